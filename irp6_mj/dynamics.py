@@ -1,0 +1,77 @@
+"""The terms of eq. 1, tau = M(q) qdd + N(q, qd) + G(q) + F(q, qd), read from MuJoCo.
+
+M comes from ``mj_fullM``; N and G are split out of ``qfrc_bias`` (bias at qd = 0 is
+gravity alone); F is the negated ``qfrc_passive`` (joint damping). Everything runs on a
+scratch :class:`mujoco.MjData`, so a running simulation is never disturbed.
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import mujoco
+import numpy as np
+
+from irp6_mj.model import check_vector
+
+
+class DynamicsTerms(NamedTuple):
+    """The terms of eq. 1 at one state.
+
+    Attributes:
+        M: Joint-space inertia matrix including reflected rotor inertia [kg m^2], (6, 6).
+        N: Coriolis and centrifugal torques [N m], (6,).
+        G: Gravity torques [N m], (6,).
+        F: Friction torques [N m], (6,) (positive opposes positive velocity).
+    """
+
+    M: np.ndarray
+    N: np.ndarray
+    G: np.ndarray
+    F: np.ndarray
+
+
+class MujocoDynamics:
+    """Evaluates M, N, G, F of a compiled model at arbitrary states.
+
+    Args:
+        model: the compiled IRp-6 model (``nv = 6``).
+        validate: check every state for length and finiteness (turn off only on a hot
+            path whose inputs are already checked).
+    """
+
+    def __init__(self, model: mujoco.MjModel, *, validate: bool = True) -> None:
+        self.model = model
+        self.validate = validate
+        self._data = mujoco.MjData(model)
+        nv = model.nv
+        self._M = np.zeros((nv, nv))
+        self._bias = np.zeros(nv)
+
+    def __call__(self, q: np.ndarray, qd: np.ndarray) -> DynamicsTerms:
+        """Evaluate the terms at joint positions ``q`` [rad] and velocities ``qd`` [rad/s]."""
+        if self.validate:
+            q = check_vector(q, "q", self.model.nv)
+            qd = check_vector(qd, "qd", self.model.nv)
+        m, d = self.model, self._data
+        d.qpos[:] = q
+        d.qvel[:] = 0.0
+        mujoco.mj_kinematics(m, d)
+        mujoco.mj_comPos(m, d)
+        mujoco.mj_crb(m, d)
+        mujoco.mj_fullM(m, d, self._M)
+        M = self._M.copy()  # (6, 6)
+        mujoco.mj_comVel(m, d)
+        mujoco.mj_rne(m, d, 0, self._bias)
+        G = self._bias.copy()  # (6,) bias at qd = 0
+        d.qvel[:] = qd
+        mujoco.mj_comVel(m, d)
+        mujoco.mj_rne(m, d, 0, self._bias)
+        N = self._bias - G  # (6,)
+        mujoco.mj_passive(m, d)
+        F = -d.qfrc_passive.copy()  # (6,)
+        return DynamicsTerms(M=M, N=N, G=G, F=F)
+
+    def gravity(self, q: np.ndarray) -> np.ndarray:
+        """Gravity torques G(q) [N m], (6,)."""
+        return self(q, np.zeros(self.model.nv)).G

@@ -1,0 +1,79 @@
+"""Run one controller on one scenario and summarise it: the engine behind ``irp6 run``."""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+from typing import Any
+
+import mujoco
+
+from irp6_mj.closed_loop import ClosedLoop, Disturbance, RunLog, SensorModel
+from irp6_mj.config import ControllerSet, parameter_set
+from irp6_mj.controllers import make_controller
+from irp6_mj.dynamics import MujocoDynamics
+from irp6_mj.metrics import compute_metrics
+from irp6_mj.model import load_model
+from irp6_mj.scenarios import Scenario, get_scenario
+
+
+@dataclass
+class RunResult:
+    """A finished run: its metrics dict and its log."""
+
+    metrics: dict[str, Any]
+    log: RunLog
+
+
+def run(
+    controller: str,
+    scenario: str | Scenario = "paper",
+    params: ControllerSet | str = "paper",
+    *,
+    plant: mujoco.MjModel | None = None,
+    controller_model: mujoco.MjModel | None = None,
+    sensor: SensorModel | None = None,
+    disturbance: Disturbance | None = None,
+    params_name: str | None = None,
+) -> RunResult:
+    """Simulate ``controller`` on ``scenario``.
+
+    Args:
+        controller: one of :data:`irp6_mj.controllers.CONTROLLERS`.
+        scenario: scenario name or object.
+        params: parameter set or its name (``paper``, ``tuned``).
+        plant: the simulated model (default ``models/scene.xml``).
+        controller_model: the model the controller's dynamics terms read (default: the
+            plant's nominal model); differs from ``plant`` in robustness studies.
+        sensor: measurement model (noise, faults).
+        disturbance: external torque on the plant.
+        params_name: label of the parameter set in the metrics.
+    """
+    sc = get_scenario(scenario) if isinstance(scenario, str) else scenario
+    if isinstance(params, str):
+        params_name = params_name or params
+        params = parameter_set(params)
+    else:
+        params = params.validated()
+    plant = plant if plant is not None else load_model()
+    dyn = MujocoDynamics(controller_model if controller_model is not None else plant, validate=False)
+    ctrl = make_controller(controller, dyn, params)
+    loop = ClosedLoop(plant, ctrl, sc.trajectory(), sc.duration, sensor=sensor, disturbance=disturbance)
+    t0 = time.perf_counter()
+    log = loop.run()
+    wall = time.perf_counter() - t0
+    extra = {"diverged_reason": loop.diverged_reason} if loop.status != "ok" else {}
+    if ctrl.stats.fallback_reasons:
+        extra["qp_fallback_reasons"] = sorted(set(ctrl.stats.fallback_reasons))
+    metrics = compute_metrics(
+        log,
+        sc,
+        controller,
+        status=loop.status,
+        wall_time_s=wall,
+        qp_fallbacks=ctrl.stats.qp_fallbacks,
+        qp_solver=getattr(ctrl, "solver_name", None),
+        params=params_name or "custom",
+        extra=extra,
+    )
+    return RunResult(metrics=metrics, log=log)

@@ -1,0 +1,70 @@
+"""Named scenarios: start pose, goal pose, move time and total simulated time."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from irp6_mj.errors import ParameterError
+from irp6_mj.params import KEYFRAMES
+from irp6_mj.trajectory import JointTrajectory
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """A point-to-point move and how long to simulate it.
+
+    Attributes:
+        name: scenario name.
+        q_start: start pose [rad], (6,); the robot starts there at rest.
+        q_goal: goal pose [rad], (6,).
+        t_f: move duration [s].
+        duration: total simulated time [s] (>= t_f; the goal is held after t_f).
+        kind: trajectory polynomial (``quintic`` default).
+        description: one line for reports.
+    """
+
+    name: str
+    q_start: np.ndarray
+    q_goal: np.ndarray
+    t_f: float
+    duration: float
+    kind: str = "quintic"
+    description: str = ""
+
+    def trajectory(self) -> JointTrajectory:
+        return JointTrajectory(self.q_start, self.q_goal, self.t_f, self.kind)
+
+
+SCENARIOS: dict[str, Scenario] = {
+    "paper": Scenario(
+        name="paper",
+        q_start=KEYFRAMES["q_int"],
+        q_goal=KEYFRAMES["q_g"],
+        t_f=1.0,
+        duration=3.0,
+        description="q_int -> q_g in t_f = 1 s (NOTES 11), held 2 s more to show settling",
+    ),
+    # Endpoints inside Table 1, each joint ending close to a limit after a fast move, so
+    # that an overshoot crosses it and the move needs torque near eq. 5.
+    "limits": Scenario(
+        name="limits",
+        q_start=np.array([-2.6, -2.3, 0.55, -1.35, -2.9, -2.9]),
+        q_goal=np.array([2.8, 0.75, -0.38, 1.5, 2.9, 2.9]),
+        t_f=1.0,
+        duration=3.0,
+        description="every joint from near one Table 1 limit to near the other in 1 s",
+    ),
+}
+
+
+def get_scenario(name: str) -> Scenario:
+    """Return a named scenario.
+
+    Raises:
+        ParameterError: if the name is unknown.
+    """
+    if name not in SCENARIOS:
+        raise ParameterError(f"unknown scenario {name!r}; expected one of {sorted(SCENARIOS)}")
+    return SCENARIOS[name]
