@@ -1,6 +1,8 @@
 """The closed loop: MuJoCo steps the plant, the controller runs every Ts (zero-order hold).
 
-The physics timestep is the model's (``models/irp6.xml``: 1 ms, RK4), chosen by the
+The model's ``opt.timestep`` (``models/irp6.xml``: 5 ms, RK4) is the largest physics
+step; each control period Ts is split into ``ceil(Ts / timestep)`` equal sub-steps (the
+loop steps its own copy of the plant model with ``opt.timestep`` set to that sub-step). The choice is checked by the
 convergence test ``tests/test_closed_loop.py::test_physics_timestep_converged``. The
 controller's command is written to ``data.ctrl``; the actuators clamp it to eq. 5, and
 a request beyond the limit is logged as saturation. All sub-steps of one control period
@@ -9,6 +11,7 @@ advance in a single ``mj_step(..., nstep)`` call.
 
 from __future__ import annotations
 
+import copy
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -24,6 +27,8 @@ MAX_ABS_Q = 50.0
 """|q| [rad] beyond which a run counts as diverged."""
 MAX_ABS_QD = 100.0
 """|qd| [rad/s] beyond which a run counts as diverged."""
+
+_BADQACC = int(mujoco.mjtWarning.mjWARN_BADQACC)
 
 SensorModel = Callable[[int, np.ndarray, np.ndarray], tuple[np.ndarray, np.ndarray]]
 """(k, q, qd) -> measured (q, qd): noise or faults on the controller's measurements."""
@@ -93,17 +98,13 @@ class ClosedLoop:
     ) -> None:
         if not (np.isfinite(duration) and duration > 0):
             raise ParameterError(f"duration must be a positive number of seconds, got {duration!r}")
-        self.model = model
-        self.data = mujoco.MjData(model)
+        self.Ts = controller.Ts
+        self.n_sub = max(1, int(np.ceil(self.Ts / model.opt.timestep - 1e-9)))
+        self.model = copy.copy(model)  # the caller's model keeps its timestep
+        self.model.opt.timestep = self.Ts / self.n_sub
+        self.data = mujoco.MjData(self.model)
         self.controller = controller
         self.trajectory = trajectory
-        self.Ts = controller.Ts
-        n_sub = self.Ts / model.opt.timestep
-        if abs(n_sub - round(n_sub)) > 1e-9 or round(n_sub) < 1:
-            raise ParameterError(
-                f"Ts = {self.Ts} s must be a whole multiple of the physics timestep {model.opt.timestep} s"
-            )
-        self.n_sub = int(round(n_sub))
         self.n_steps = int(round(duration / self.Ts))
         self.duration = self.n_steps * self.Ts
         self.q0 = trajectory.q_start.copy() if q0 is None else np.asarray(q0, float).copy()
@@ -179,7 +180,9 @@ class ClosedLoop:
             buf["compute_time"][k] = elapsed
             buf["qp_iterations"][k] = its[-1] if len(its) > it0 else 0
             self.k = k + 1
-            if not (np.all(np.isfinite(d.qpos)) and np.all(np.isfinite(d.qvel))):
+            if d.warning[_BADQACC].number:
+                self._diverge(f"MuJoCo found non-finite accelerations at t = {self.k * self.Ts:.3f} s")
+            elif not (np.all(np.isfinite(d.qpos)) and np.all(np.isfinite(d.qvel))):
                 self._diverge(f"state became non-finite at t = {self.k * self.Ts:.3f} s")
             elif np.max(np.abs(d.qpos)) > MAX_ABS_Q or np.max(np.abs(d.qvel)) > MAX_ABS_QD:
                 self._diverge(

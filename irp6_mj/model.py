@@ -17,6 +17,11 @@ ROBOT_XML = MODEL_DIR / "irp6.xml"
 SCENE_XML = MODEL_DIR / "scene.xml"
 
 
+def _one_line(exc: Exception, limit: int = 200) -> str:
+    text = " ".join(str(exc).split()) or type(exc).__name__
+    return text if len(text) <= limit else text[: limit - 3] + "..."
+
+
 def load_spec(path: str | Path | None = None, *, hard_stops: bool = False) -> mujoco.MjSpec:
     """Parse an MJCF file into an editable :class:`mujoco.MjSpec`.
 
@@ -34,8 +39,7 @@ def load_spec(path: str | Path | None = None, *, hard_stops: bool = False) -> mu
     try:
         spec = mujoco.MjSpec.from_file(str(path))
     except Exception as exc:  # mujoco raises ValueError with a multi-line message
-        first = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
-        raise ModelError(f"model file {str(path)!r} is not valid MJCF: {first}") from None
+        raise ModelError(f"model file {str(path)!r} is not valid MJCF: {_one_line(exc)}") from None
     if hard_stops:
         for joint in spec.joints:
             joint.limited = mujoco.mjtLimited.mjLIMITED_TRUE
@@ -47,8 +51,7 @@ def compile_spec(spec: mujoco.MjSpec, source: str = "model") -> mujoco.MjModel:
     try:
         model = spec.compile()
     except Exception as exc:
-        first = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
-        raise ModelError(f"{source} does not compile: {first}") from None
+        raise ModelError(f"{source} does not compile: {_one_line(exc)}") from None
     if model.nv != NJ or model.nu != NJ:
         raise ModelError(
             f"{source} has nv={model.nv}, nu={model.nu}; expected the IRp-6 with 6 hinge joints and 6 motors"

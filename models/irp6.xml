@@ -17,7 +17,10 @@
 -->
 <mujoco model="irp6">
   <compiler angle="radian" inertiafromgeom="false" autolimits="true"/>
-  <option timestep="0.001" integrator="RK4" gravity="0 0 -9.81"/>
+  <!-- Largest physics step; the closed loop splits each control period Ts into
+       ceil(Ts / timestep) equal RK4 sub-steps. Chosen by the convergence test in
+       tests/test_closed_loop.py (halving it changes no RMS error by 1 %). -->
+  <option timestep="0.005" integrator="RK4" gravity="0 0 -9.81"/>
 
   <default>
     <default class="irp6">

@@ -1,0 +1,11 @@
+from __future__ import annotations
+
+import irp6_mj  # noqa: F401  (selects MUJOCO_GL before mujoco is imported)
+import pytest
+
+from irp6_mj.model import load_model
+
+
+@pytest.fixture(scope="session")
+def model():
+    return load_model()
