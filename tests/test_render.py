@@ -1,0 +1,261 @@
+"""Off-screen rendering and mp4 videos: short, low-resolution clips of a real closed-loop run."""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+from dataclasses import replace
+from pathlib import Path
+
+import imageio.v3 as iio
+import mujoco
+import numpy as np
+import pytest
+
+from irp6_mj.errors import ParameterError, RenderError
+from irp6_mj.params import KEYFRAMES, PAPER
+from irp6_mj.render import (
+    FrameRenderer,
+    _camera_axes,
+    fit_camera,
+    log_duration,
+    make_renderer,
+    outside_limits,
+    pose_points,
+    render_fps,
+    sample_log,
+)
+from irp6_mj.runner import run
+from irp6_mj.scenarios import Scenario
+from irp6_mj.video import frame_times, render_compare, render_run, write_mp4
+
+W, H = 160, 120  # low resolution keeps every clip well under a second of rendering
+SHORT = Scenario(
+    name="short",
+    q_start=KEYFRAMES["q_int"],
+    q_goal=KEYFRAMES["q_g"],
+    t_f=0.5,
+    duration=0.5,
+    description="the paper's move in 0.5 s, for rendering tests",
+)
+
+
+@pytest.fixture(scope="module")
+def log():
+    return run("ctc-pd", SHORT).log
+
+
+@pytest.fixture(scope="module")
+def renderer(model, log):
+    q, q_d = sample_log(log, frame_times(log_duration(log), 30))
+    fr = FrameRenderer(model, W, H)
+    fr.fit(np.vstack([q, q_d]))
+    yield fr
+    fr.close()
+
+
+def _no_temp_files(folder: Path) -> bool:
+    return not [p for p in folder.iterdir() if ".tmp" in p.name]
+
+
+# ------------------------------------------------------------------ time base
+def test_frame_times_count_is_duration_times_fps():
+    assert len(frame_times(0.5, 30)) == 15
+    assert len(frame_times(3.0, 30)) == 90
+    assert len(frame_times(1.0, 24)) == 24
+    np.testing.assert_allclose(frame_times(0.5, 30)[:3], [0, 1 / 30, 2 / 30])
+
+
+def test_sample_log_hits_samples_and_final_state(log):
+    assert log_duration(log) == pytest.approx(SHORT.duration, abs=1e-9)
+    q, q_d = sample_log(log, log.t[[0, 7, 20]])
+    np.testing.assert_allclose(q, log.q[[0, 7, 20]], atol=1e-12)
+    np.testing.assert_allclose(q_d, log.q_d[[0, 7, 20]], atol=1e-12)
+    q_end, _ = sample_log(log, np.array([log_duration(log), log_duration(log) + 1.0]))
+    np.testing.assert_allclose(q_end, np.vstack([log.q_final, log.q_final]), atol=1e-12)
+    mid, _ = sample_log(log, np.array([0.5 * (log.t[3] + log.t[4])]))
+    np.testing.assert_allclose(mid[0], 0.5 * (log.q[3] + log.q[4]), atol=1e-12)
+
+
+# ------------------------------------------------------------------ camera
+def test_fitted_camera_keeps_every_pose_in_frame(model, log):
+    q, q_d = sample_log(log, frame_times(log_duration(log), 30))
+    poses = np.vstack([q, q_d])
+    cam = fit_camera(model, poses, width=W, height=H, top_reserve=0.2)
+    fwd, right, up = _camera_axes(cam.azimuth, cam.elevation)
+    eye = np.asarray(cam.lookat) - cam.distance * fwd
+    v = pose_points(model, poses) - eye
+    depth = v @ fwd
+    assert np.all(depth > 0)
+    tan_v = np.tan(np.deg2rad(model.vis.global_.fovy) / 2)
+    x, y = (v @ right) / depth / (tan_v * W / H), (v @ up) / depth / tan_v  # [-1, 1] is the image
+    assert np.all(np.abs(x) <= 1.0) and np.all(y >= -1.0)
+    assert np.all(y <= 1.0 - 2 * 0.2 + 1e-6)  # the overlay band stays free
+    assert max(x.max() - x.min(), (y.max() - y.min()) / (2 - 0.4) * 2) > 1.6  # and the arm fills the frame
+
+
+def test_unknown_camera_and_tiny_image_are_rejected(model):
+    with pytest.raises(ParameterError, match="unknown camera 'nope'"):
+        FrameRenderer(model, W, H, camera="nope")
+    with pytest.raises(ParameterError, match="at least 8 x 8"):
+        FrameRenderer(model, 4, 4)
+
+
+def test_named_model_camera_renders(model):
+    with FrameRenderer(model, W, H, camera="side") as fr:
+        img = fr.render(KEYFRAMES["q_g"], None, overlay=False)
+    assert img.shape == (H, W, 3) and img.std() > 5
+
+
+# ------------------------------------------------------------------ frames
+def test_frames_not_blank_and_change_while_moving(renderer, log):
+    q, q_d = sample_log(log, np.array([0.1, 0.2, 0.3]))
+    imgs = [renderer.render(q[i], q_d[i], label="CTC-PD", t=0.1 * (i + 1)) for i in range(3)]
+    for img in imgs:
+        assert img.shape == (H, W, 3) and img.dtype == np.uint8
+        assert img.std() > 10, "frame is (nearly) uniform"
+    for a, b in zip(imgs, imgs[1:], strict=False):
+        changed = np.abs(a.astype(int) - b.astype(int)).max(axis=2) > 20
+        assert changed.mean() > 0.005, "successive frames of a moving arm are the same"
+
+
+def test_ghost_visible_where_poses_differ(renderer):
+    q = KEYFRAMES["q_g"].copy()
+    q_d = q + np.array([0.0, 0.25, 0.0, 0.6, 0.0, 0.0])
+    plain = renderer.render(q, None, overlay=False).astype(int)
+    with_ghost = renderer.render(q, q_d, overlay=False).astype(int)
+    same_pose = renderer.render(q, q.copy(), overlay=False).astype(int)
+    np.testing.assert_array_equal(same_pose, plain)  # q_d == q: no ghost drawn
+    changed = np.abs(with_ghost - plain).max(axis=2) > 25
+    assert changed.mean() > 0.01, f"ghost changed only {changed.mean():.4f} of the pixels"
+    # The ghost tints towards its light blue: where it is drawn, blue rises relative to red.
+    d = with_ghost - plain
+    assert np.mean(d[changed][:, 2] - d[changed][:, 0]) > 10
+
+
+def test_joint_outside_limit_is_tinted_red(renderer):
+    q = KEYFRAMES["q_g"].copy()  # q_g(3) = -pi/2, below the Table 1 minimum of -25 deg
+    assert outside_limits(q).tolist() == [False, False, True, False, False, False]
+    q_in = np.clip(q, PAPER.q_min, PAPER.q_max)
+    assert not outside_limits(q_in).any()
+
+    def red(img):
+        img = img.astype(int)
+        return np.mean((img[..., 0] > 150) & (img[..., 1] < 60) & (img[..., 2] < 60))
+
+    tinted = renderer.render(q, None, overlay=False)
+    untinted = renderer.render(q, None, overlay=False, highlight=False)
+    assert red(tinted) > red(untinted) + 0.005
+
+
+def test_overlay_is_drawn_top_left(renderer):
+    q = KEYFRAMES["q_g"]
+    bare = renderer.render(q, q, overlay=False).astype(int)
+    text = renderer.render(q, q, label="CTC-PD", t=1.23).astype(int)
+    diff = np.abs(text - bare).max(axis=2) > 40
+    assert diff[: H // 5, : W // 2].mean() > 0.05
+    assert diff[H // 2 : 3 * H // 4].mean() == 0  # between the header box and the footer
+
+
+# ------------------------------------------------------------------ videos
+def test_render_run_writes_decodable_h264(model, log, tmp_path):
+    path = tmp_path / "clip.mp4"
+    info = render_run(model, log, path, label="ctc-pd", fps=30, width=W, height=H)
+    n = int(round(log_duration(log) * 30))
+    assert n == 15
+    assert info.n_frames == n and (info.width, info.height) == (W, H)
+    assert path.is_file() and info.size_bytes == path.stat().st_size > 1000
+    assert _no_temp_files(tmp_path)
+    frames = iio.imread(path, plugin="FFMPEG", index=None)
+    assert frames.shape == (n, H, W, 3)
+    meta = iio.immeta(path, plugin="FFMPEG")
+    assert meta["codec"] == "h264" and meta["pix_fmt"].startswith("yuv420p")
+    assert meta["fps"] == pytest.approx(30)
+    assert all(f.std() > 10 for f in frames)
+    moving = [np.abs(frames[i + 1].astype(int) - frames[i].astype(int)).mean() for i in range(4)]
+    assert min(moving) > 0.3  # the arm moves in the first frames, so they differ
+
+
+def test_render_compare_panels_share_one_clock(model, log, tmp_path):
+    short = run("computed-torque", SHORT).log
+    # A run that stopped early (as on divergence) holds its last pose on the same time base.
+    k = 20
+    per_step = ("t", "q", "qd", "q_d", "qd_d", "tau_cmd", "tau", "compute_time", "qp_iterations")
+    stopped = replace(short, **{f: getattr(short, f)[:k] for f in per_step}, q_final=short.q[k], qd_final=short.qd[k])
+    path = tmp_path / "compare.mp4"
+    info = render_compare(model, {"ctc-pd": log, "computed-torque": stopped}, path, fps=20, width=W, height=H)
+    assert info.n_frames == 10 and (info.width, info.height) == (2 * W, H)
+    frames = iio.imread(path, plugin="FFMPEG", index=None)
+    assert frames.shape == (10, H, 2 * W, 3)
+    # The stopped run's panel is frozen after its end (up to encoder noise).
+    right = frames[:, :, W + 4 :].astype(int)
+    assert np.abs(right[-1] - right[-2]).mean() < 1.5
+    assert _no_temp_files(tmp_path)
+
+
+def test_bad_video_arguments_raise(model, log, tmp_path):
+    with pytest.raises(ParameterError, match="even"):
+        render_run(model, log, tmp_path / "x.mp4", label="x", width=161, height=H)
+    with pytest.raises(ParameterError, match="fps"):
+        render_run(model, log, tmp_path / "x.mp4", label="x", fps=0, width=W, height=H)
+    with pytest.raises(ParameterError, match="at least one log"):
+        render_compare(model, {}, tmp_path / "x.mp4")
+    assert not (tmp_path / "x.mp4").exists()
+
+
+def test_failed_encode_leaves_no_file(tmp_path):
+    def frames():
+        for i in range(3):
+            yield np.full((32, 32, 3), 40 * i, np.uint8)
+        raise RuntimeError("renderer crashed")
+
+    with pytest.raises(RuntimeError, match="crashed"):
+        write_mp4(tmp_path / "broken.mp4", frames(), 10)
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_progress_bar_only_when_asked_or_on_a_terminal(tmp_path, capsys):
+    frames = [np.full((32, 32, 3), 10 * i, np.uint8) for i in range(5)]
+    write_mp4(tmp_path / "quiet.mp4", frames, 10, total=5)  # stderr is captured: not a terminal
+    assert capsys.readouterr().err == ""
+    write_mp4(tmp_path / "loud.mp4", frames, 10, total=5, progress=True)
+    assert "frame" in capsys.readouterr().err
+
+
+def test_render_fps_measures_positive_throughput(model):
+    fps = render_fps(model, 64, 48, n=3)
+    assert np.isfinite(fps) and fps > 0
+
+
+# ------------------------------------------------------------------ GL failures
+def test_gl_failure_becomes_one_line_render_error(model, monkeypatch):
+    def no_context(*args, **kwargs):
+        raise mujoco.FatalError("gladLoadGL error\nsecond line")
+
+    monkeypatch.setattr(mujoco, "Renderer", no_context)
+    with pytest.raises(RenderError) as exc:
+        make_renderer(model, 64, 48)
+    msg = str(exc.value)
+    assert "\n" not in msg
+    assert "MUJOCO_GL=egl" in msg and "MUJOCO_GL=osmesa" in msg and "gladLoadGL error" in msg
+    with pytest.raises(RenderError):
+        FrameRenderer(model, 64, 48)
+
+
+def test_real_backend_failure_is_reported_without_traceback():
+    env = {k: v for k, v in os.environ.items() if k not in ("DISPLAY", "WAYLAND_DISPLAY", "PYOPENGL_PLATFORM")}
+    env["MUJOCO_GL"] = "glfw"  # no display here: GLFW cannot make a context
+    code = (
+        "from irp6_mj.errors import RenderError\n"
+        "from irp6_mj.render import check_gl\n"
+        "try:\n    print('OK', check_gl())\n"
+        "except RenderError as e:\n    print('ERR', e)\n"
+    )
+    out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, timeout=60)
+    if out.stdout.startswith("OK"):
+        pytest.skip("GLFW found a display here")
+    assert out.returncode == 0, out.stderr
+    assert out.stdout.startswith("ERR ") and "MUJOCO_GL=glfw" in out.stdout
+    assert "MUJOCO_GL=egl" in out.stdout and out.stdout.count("\n") == 1
+    assert "Traceback" not in out.stderr
