@@ -8,7 +8,7 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-from irp6_mj.errors import Irp6Error
+from irp6_mj.errors import Irp6Error, ParameterError
 
 EXIT_BAD_INPUT = 2
 
@@ -122,6 +122,21 @@ def _cmd_compare(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_render(args: argparse.Namespace) -> int:
+    from irp6_mj.model import load_model
+    from irp6_mj.runner import run
+    from irp6_mj.video import render_run
+
+    if not str(args.out).endswith(".mp4"):
+        raise ParameterError(f"--out must name an .mp4 file, got {args.out!r}")
+    params, label = _controller_set(args)
+    result = run(args.controller, args.scenario, params, params_name=label)
+    info = render_run(load_model(), result.log, Path(args.out), label=args.controller, fps=args.fps,
+                      width=args.width, height=args.height)  # fmt: skip
+    print(f"wrote {info.path}: {info.n_frames} frames, {info.width}x{info.height}, {info.size_bytes / 1e6:.2f} MB")
+    return 0
+
+
 def _cmd_report(args: argparse.Namespace) -> int:
     from irp6_mj.report import write_reproduction
 
@@ -172,6 +187,20 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--height", type=int, default=480, help="video height [px]")
     _add_params_options(p)
     p.set_defaults(func=_cmd_compare)
+
+    p = sub.add_parser("render", help="run one controller and render the run as an mp4 video")
+    p.add_argument("--controller", required=True, choices=CONTROLLERS)
+    p.add_argument("--scenario", default="paper", choices=sorted(SCENARIOS))
+    p.add_argument("--out", required=True, help="output .mp4 file")
+    p.add_argument("--fps", type=float, default=30.0, help="frames per second of simulated time (default 30)")
+    p.add_argument("--width", type=int, default=640, help="frame width [px] (default 640)")
+    p.add_argument("--height", type=int, default=480, help="frame height [px] (default 480)")
+    _add_params_options(p)
+    p.set_defaults(func=_cmd_render)
+
+    from irp6_mj.viewer import add_view_command
+
+    add_view_command(sub)
 
     p = sub.add_parser("report", help="regenerate REPRODUCTION.md from fresh runs of both scenarios")
     p.add_argument("--out", default="REPRODUCTION.md")
