@@ -23,7 +23,9 @@ def _cmd_check_dynamics(args: argparse.Namespace) -> int:
     from irp6_mj.check import ABS_TOL, REL_TOL, cross_check
 
     rows = cross_check(samples=args.samples, seed=args.seed, model_path=args.model)
-    print(f"MuJoCo (mj_fullM, qfrc_bias, qfrc_passive) vs analytic Newton-Euler, {args.samples} states, seed {args.seed}")
+    print(
+        f"MuJoCo (mj_fullM, qfrc_bias, qfrc_passive) vs analytic Newton-Euler, {args.samples} states, seed {args.seed}"
+    )
     print(f"{'term':<6}{'max abs diff':>16}{'max rel diff':>16}  verdict")
     for r in rows:
         print(f"{r.term:<6}{r.max_abs:>16.3e}{r.max_rel:>16.3e}  {'ok' if r.ok else 'DISAGREE'}")
@@ -86,17 +88,15 @@ def _cmd_run(args: argparse.Namespace) -> int:
 
 
 def _cmd_compare(args: argparse.Namespace) -> int:
-    from irp6_mj.controllers import CONTROLLERS
     from irp6_mj.io import write_json
-    from irp6_mj.runner import run
+    from irp6_mj.runner import compare
 
     params, label = _controller_set(args)
     out = Path(args.out)
-    results = {}
-    for name in CONTROLLERS:
-        results[name] = run(name, args.scenario, params, params_name=label)
-        if args.logs:
-            _write_run(out / name, results[name])
+    results = compare(args.scenario, params, params_name=label)
+    if args.logs:
+        for name, result in results.items():
+            _write_run(out / name, result)
     rows = [r.metrics for r in results.values()]
     write_json(out / "compare.json", rows)
     _print_table(rows)
@@ -117,7 +117,9 @@ def _cmd_compare(args: argparse.Namespace) -> int:
         shown = ("ctc-pd", "mpc", "hybrid")
         for name in shown:
             render_run(model, results[name].log, vdir / f"{name}.mp4", label=name, width=args.width, height=args.height)
-        render_compare(model, {n: results[n].log for n in shown}, vdir / "compare.mp4", width=args.width, height=args.height)
+        render_compare(
+            model, {n: results[n].log for n in shown}, vdir / "compare.mp4", width=args.width, height=args.height
+        )
         print(f"wrote videos to {vdir}")
     return 0
 
@@ -140,8 +142,18 @@ def _cmd_render(args: argparse.Namespace) -> int:
 def _cmd_report(args: argparse.Namespace) -> int:
     from irp6_mj.report import write_reproduction
 
-    path = write_reproduction(Path(args.out))
-    print(f"wrote {path}")
+    path = write_reproduction(Path(args.out), Path(args.runs))
+    print(f"wrote {path} and {args.runs}/<scenario>-<params>/compare.json")
+    return 0
+
+
+def _cmd_tune(args: argparse.Namespace) -> int:
+    from irp6_mj.io import write_json
+    from irp6_mj.tuning import tune_all
+
+    record = tune_all(args.scenario, progress=True)
+    write_json(Path(args.out), record)
+    print(f"wrote {args.out}")
     return 0
 
 
@@ -203,8 +215,16 @@ def build_parser() -> argparse.ArgumentParser:
     add_view_command(sub)
 
     p = sub.add_parser("report", help="regenerate REPRODUCTION.md from fresh runs of both scenarios")
-    p.add_argument("--out", default="REPRODUCTION.md")
+    p.add_argument("--out", default="REPRODUCTION.md", help="report file (default REPRODUCTION.md)")
+    p.add_argument("--runs", default="runs", help="folder for the compare.json of each run (default runs/)")
     p.set_defaults(func=_cmd_report)
+
+    from irp6_mj.tuning import TUNED_JSON
+
+    p = sub.add_parser("tune", help="systematic PD-gain search (the paper's criterion); writes the tuned set")
+    p.add_argument("--scenario", default="paper", choices=sorted(SCENARIOS))
+    p.add_argument("--out", default=str(TUNED_JSON), help=f"output JSON (default {TUNED_JSON.name} in the package)")
+    p.set_defaults(func=_cmd_tune)
 
     return parser
 

@@ -95,7 +95,7 @@ class MpcParams:
     slack_penalty: float = 1e5
     slack_quadratic: float = 1e3
     disturbance_gain: float = 1.0
-    solver: str = "osqp"
+    solver: str = "active-set"
 
     def validated(self, joints: tuple[int, ...], prefix: str = "mpc") -> MpcParams:
         n = len(joints)
@@ -139,12 +139,8 @@ class HybridParams:
     """
 
     pd_joints: tuple[int, ...] = (0, 1, 2)
-    gains: PdGains = field(
-        default_factory=lambda: PdGains(kp=(1700.0, 1700.0, 20000.0), kv=(48.0, 48.0, 56.0))
-    )
-    mpc: MpcParams = field(
-        default_factory=lambda: MpcParams(psi=(800.0, 700.0, 1000.0), lam=(100e-6, 200e-6, 500e-6))
-    )
+    gains: PdGains = field(default_factory=lambda: PdGains(kp=(1700.0, 1700.0, 20000.0), kv=(48.0, 48.0, 56.0)))
+    mpc: MpcParams = field(default_factory=lambda: MpcParams(psi=(800.0, 700.0, 1000.0), lam=(100e-6, 200e-6, 500e-6)))
 
     @property
     def mpc_joints(self) -> tuple[int, ...]:
@@ -154,7 +150,9 @@ class HybridParams:
         try:
             pd = tuple(sorted(int(j) for j in self.pd_joints))
         except (TypeError, ValueError):
-            raise ParameterError(f"hybrid.pd_joints must be a list of joint indices 0..5, got {self.pd_joints!r}") from None
+            raise ParameterError(
+                f"hybrid.pd_joints must be a list of joint indices 0..5, got {self.pd_joints!r}"
+            ) from None
         if len(set(pd)) != len(pd) or any(j < 0 or j >= NJ for j in pd) or not (0 < len(pd) < NJ):
             raise ParameterError(
                 f"hybrid.pd_joints must be distinct joint indices in 0..5 leaving at least one joint "
@@ -200,17 +198,19 @@ class ControllerSet:
         )
 
 
-PARAMETER_SETS: dict[str, ControllerSet] = {"paper": ControllerSet()}
-"""Named parameter sets; ``tuned`` is registered by :mod:`irp6_mj.tuned`."""
+PARAMETER_SET_NAMES = ("paper", "tuned")
+"""Named parameter sets: the paper's, and the result of the gain search (``irp6 tune``)."""
 
 
 def parameter_set(name: str) -> ControllerSet:
     """Return a named parameter set (``paper`` or ``tuned``), validated."""
-    from irp6_mj import tuned  # noqa: F401  (registers "tuned")
+    if name == "paper":
+        return ControllerSet().validated()
+    if name == "tuned":
+        from irp6_mj.tuned import load_tuned
 
-    if name not in PARAMETER_SETS:
-        raise ParameterError(f"unknown parameter set {name!r}; expected one of {sorted(PARAMETER_SETS)}")
-    return PARAMETER_SETS[name].validated()
+        return load_tuned().validated()
+    raise ParameterError(f"unknown parameter set {name!r}; expected one of {list(PARAMETER_SET_NAMES)}")
 
 
 _SECTIONS = {"ctc-pd": "ctc_pd", "computed-torque": "computed_torque", "mpc": "mpc", "hybrid": "hybrid"}

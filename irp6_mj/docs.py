@@ -53,8 +53,14 @@ def parameter_table() -> str:
                      "changes nothing (NOTES 3)" if i == 0 else "as tabulated"))  # fmt: skip
         rows.append((f"link {i + 1} inertia Ixx, Iyy, Izz [kg m^2]", paper_inertia[i], _v(m.body_inertia[b]),
                      why_inertia[i]))  # fmt: skip
-        rows.append((f"link {i + 1} mass centre [m]", "not given", _v(m.body_ipos[b]),
-                     "r = 0, the link frame origin: the neutral reading and the toolbox default (NOTES 2)"))
+        rows.append(
+            (
+                f"link {i + 1} mass centre [m]",
+                "not given",
+                _v(m.body_ipos[b]),
+                "r = 0, the link frame origin: the neutral reading and the toolbox default (NOTES 2)",
+            )
+        )
     rows.append(("products of inertia", "0", "0 (diagonal inertia)", "as tabulated"))
     rows.append(("reflected rotor inertia Jm eta^2 [kg m^2]", "Jm, eta of Table 2", _v(m.dof_armature),
                  "joint armature (NOTES 5)"))  # fmt: skip

@@ -8,7 +8,7 @@ from typing import NamedTuple
 import numpy as np
 from scipy.optimize import least_squares
 
-from irp6_mj.params import NJ, RobotParameters, PAPER
+from irp6_mj.params import NJ, PAPER, RobotParameters
 from irp6_mj.rne import AnalyticDynamics
 
 

@@ -35,6 +35,14 @@ def compute_metrics(
 ) -> dict[str, Any]:
     """Summarise a run. Errors are measured against q_d, limits against Table 1.
 
+    Per-joint lists (six entries): ``rms_error_rad``, ``max_error_rad``, ``final_error_rad``
+    (|q_d - q| after the last step), ``overshoot_rad`` (furthest travel past the goal in
+    the direction of the move), ``max_abs_torque_nm`` and ``rms_torque_nm`` (applied),
+    ``saturation_fraction`` (share of steps whose command exceeded eq. 5),
+    ``limit_violation_max_rad`` and ``limit_violation_time_s`` (outside Table 1),
+    ``limit_violation_after_entry_rad`` (largest violation after the joint first lay inside
+    its Table 1 range; ``None`` if it never did).
+
     Args:
         log: the run's samples.
         scenario: the scenario that was run.
@@ -54,7 +62,9 @@ def compute_metrics(
         zeros = [0.0] * 6
         per_joint = dict.fromkeys(
             ("rms_error_rad", "max_error_rad", "final_error_rad", "overshoot_rad", "max_abs_torque_nm",
-             "saturation_fraction", "limit_violation_max_rad", "limit_violation_time_s"), zeros)  # fmt: skip
+             "saturation_fraction", "limit_violation_max_rad", "limit_violation_time_s", "rms_torque_nm"),
+            zeros)  # fmt: skip
+        per_joint["limit_violation_after_entry_rad"] = [None] * 6
     else:
         e = log.q_d - log.q  # (K, 6)
         delta = scenario.q_goal - scenario.q_start
@@ -68,6 +78,11 @@ def compute_metrics(
         violation = np.maximum(q_min - log.q, 0.0) + np.maximum(log.q - q_max, 0.0)
         saturated = np.abs(log.tau_cmd) > limit * (1 + 1e-12)
         final_e = scenario.trajectory()(log.t[-1] + Ts).q - log.q_final
+        inside = violation == 0.0
+        after_entry: list[float | None] = []
+        for j in range(6):
+            first = int(np.argmax(inside[:, j])) if np.any(inside[:, j]) else None
+            after_entry.append(None if first is None else float(np.max(violation[first:, j])))
         per_joint = {
             "rms_error_rad": _joint_list(np.sqrt(np.mean(e**2, axis=0))),
             "max_error_rad": _joint_list(np.max(np.abs(e), axis=0)),
@@ -77,6 +92,8 @@ def compute_metrics(
             "saturation_fraction": _joint_list(np.mean(saturated, axis=0)),
             "limit_violation_max_rad": _joint_list(np.max(violation, axis=0)),
             "limit_violation_time_s": _joint_list(Ts * np.sum(violation > 0, axis=0)),
+            "limit_violation_after_entry_rad": after_entry,
+            "rms_torque_nm": _joint_list(np.sqrt(np.mean(log.tau**2, axis=0))),
         }
     ct_us = log.compute_time * 1e6
     solved = log.qp_iterations[log.qp_iterations > 0]

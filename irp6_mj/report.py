@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -31,3 +32,256 @@ def comparison_table(rows: list[dict[str, Any]]) -> str:
             f"{m['controller_time_us']['median']:>12.1f}{m['controller_time_us']['p99']:>9.1f}{m['qp_fallbacks']:>6d}"
         )
     return "\n".join(lines)
+
+
+# ---------------------------------------------------------------- REPRODUCTION.md
+PAPER_TIMES_S = {"ctc-pd": 11.05, "mpc": 16.50, "hybrid": 13.40}
+"""MATLAB execution times the paper states [s] (NOTES 22)."""
+PAPER_SAVING_CLAIM = 0.26
+"""The paper's claimed computation saving of the hybrid over MPC [-]."""
+REACH_TOL = 1e-2
+"""Largest violation after entering the limits still counted as "inside" [rad]."""
+
+
+def _rms(values: list[float], joints: range | list[int]) -> float:
+    v = np.asarray(values, dtype=float)[list(joints)]
+    return float(np.sqrt(np.mean(v**2)))
+
+
+def _after_entry(m: dict[str, Any], joints: list[int]) -> tuple[float, list[int]]:
+    """Worst violation after entry over ``joints``, and the joints that never entered."""
+    never = [j for j in joints if m["limit_violation_after_entry_rad"][j] is None]
+    vals = [m["limit_violation_after_entry_rad"][j] for j in joints if j not in never]
+    return (max(vals) if vals else 0.0), never
+
+
+def _joints_txt(js: list[int]) -> str:
+    return ", ".join(str(j + 1) for j in js)
+
+
+def _verdict(ok: bool) -> str:
+    return "reproduced" if ok else "differs"
+
+
+def paper_claims(res: dict[str, dict[str, Any]], scenario: Any) -> list[tuple[str, str, str, str]]:
+    """(claim, measured, verdict, why) rows for one parameter set on the paper scenario."""
+    from irp6_mj.params import PAPER
+
+    c, mp, hy = res["ctc-pd"], res["mpc"], res["hybrid"]
+    rows = []
+    pos = range(3)
+    wrist = [3, 4, 5]
+    goal_inside = [j for j in range(6) if PAPER.q_min[j] <= scenario.q_goal[j] <= PAPER.q_max[j]]
+    goal_outside = [j for j in range(6) if j not in goal_inside]
+
+    # 1. CTC-PD tracks more closely than MPC.
+    ctc13, mpc13 = _rms(c["rms_error_rad"], pos), _rms(mp["rms_error_rad"], pos)
+    closer = [j + 1 for j in range(6) if c["rms_error_rad"][j] < mp["rms_error_rad"][j]]
+    why = f"CTC-PD is closer on joints {', '.join(map(str, closer)) or 'none'} of 1-6. "
+    if any(j < 3 for j in goal_outside):
+        why += (f"Joint(s) {_joints_txt([j for j in goal_outside if j < 3])} have a goal outside Table 1; "
+                "MPC's soft output bound holds them at the limit, CTC-PD ignores the limit.")  # fmt: skip
+    rows.append(("CTC-PD tracks the joints more closely than MPC (joints 1-3)",
+                 f"RMS error j1-3: CTC-PD {ctc13:.4g} rad, MPC {mpc13:.4g} rad", _verdict(ctc13 < mpc13), why))  # fmt: skip
+
+    # 2. MPC satisfies the input and output constraints.
+    mpc_sat = max(mp["saturation_fraction"])
+    viol, never = _after_entry(mp, [j for j in goal_inside])
+    ok = mpc_sat == 0.0 and viol <= REACH_TOL and not never
+    why = (f"Inputs: MPC's command exceeded eq. 5 on {100 * mpc_sat:.3g} % of steps (worst joint). Outputs: on the "
+           f"joints whose goal lies inside Table 1 ({_joints_txt(goal_inside)}), largest violation after first "
+           f"entering the range {viol:.3g} rad (tolerance {REACH_TOL} rad)"
+           + (f"; joints {_joints_txt(never)} never entered" if never else "") + ". "
+           + (f"Joint(s) {_joints_txt(goal_outside)} have the goal outside Table 1 (NOTES 8): no controller can "
+              "both reach it and respect the bound." if goal_outside else ""))  # fmt: skip
+    rows.append(("MPC satisfies the input and output constraints",
+                 f"max command/limit {max(np.array(mp['max_abs_torque_nm']) / PAPER.torque_limit):.3g}; "
+                 f"violation after entry {viol:.3g} rad", _verdict(ok), why))  # fmt: skip
+
+    # 3. Hybrid: accurate positioning of joints 1-3 and constraint-compliant wrist.
+    hy13 = _rms(hy["rms_error_rad"], pos)
+    wrist_in = [j for j in wrist if j in goal_inside]
+    hviol, hnever = _after_entry(hy, wrist_in)
+    ok = hy13 < mpc13 and hviol <= REACH_TOL and not hnever
+    why = (
+        f"RMS error j1-3: hybrid {hy13:.4g} rad vs CTC-PD {ctc13:.4g}, MPC {mpc13:.4g}. Wrist joints "
+        f"{_joints_txt(wrist_in)}: violation after entry {hviol:.3g} rad"
+        + (f"; never entered: {_joints_txt(hnever)}" if hnever else "")
+        + f". Saturated share of joints 1-3: {', '.join(f'{100 * v:.3g} %' for v in hy['saturation_fraction'][:3])}."
+    )
+    rows.append(("Hybrid positions joints 1-3 accurately and keeps the wrist within its constraints",
+                 f"RMS j1-3 {hy13:.4g} rad; wrist violation after entry {hviol:.3g} rad", _verdict(ok), why))  # fmt: skip
+
+    # 4. MPC needs less torque than CTC-PD.
+    ct, mt = np.array(c["rms_torque_nm"]), np.array(mp["rms_torque_nm"])
+    cm, mm = np.array(c["max_abs_torque_nm"]), np.array(mp["max_abs_torque_nm"])
+    less = [j + 1 for j in range(6) if mt[j] < ct[j]]
+    ok = float(np.sum(mt / PAPER.torque_limit)) < float(np.sum(ct / PAPER.torque_limit))
+    rows.append(("MPC needs less torque than CTC-PD",
+                 f"sum of RMS torque / limit: MPC {np.sum(mt / PAPER.torque_limit):.3g}, CTC-PD "
+                 f"{np.sum(ct / PAPER.torque_limit):.3g}", _verdict(ok),
+                 f"MPC's RMS torque is lower on joints {', '.join(map(str, less)) or 'none'}; peak |tau| "
+                 f"MPC [{', '.join(f'{v:.0f}' for v in mm)}] vs CTC-PD [{', '.join(f'{v:.0f}' for v in cm)}] N m."))  # fmt: skip
+
+    # 5. Execution time.
+    t = {k: res[k]["controller_time_total_s"] for k in ("ctc-pd", "mpc", "hybrid")}
+    w = {k: res[k]["wall_time_s"] for k in ("ctc-pd", "mpc", "hybrid")}
+    saving = 1 - t["hybrid"] / t["mpc"]
+    paper_ratio = PAPER_TIMES_S["mpc"] / PAPER_TIMES_S["ctc-pd"]
+    ok = t["mpc"] > t["ctc-pd"] and saving > PAPER_SAVING_CLAIM
+    rows.append(("Hybrid saves over 26 % of MPC's computation (MATLAB: CTC-PD 11.05 s, MPC 16.50 s, hybrid 13.40 s)",
+                 f"controller time: CTC-PD {1e3 * t['ctc-pd']:.3g} ms, MPC {1e3 * t['mpc']:.3g} ms, hybrid "
+                 f"{1e3 * t['hybrid']:.3g} ms; saving {100 * saving:.3g} %", _verdict(ok),
+                 f"The paper's own whole-run times give MPC/CTC-PD = {paper_ratio:.3g} and a hybrid saving of "
+                 f"{100 * (1 - PAPER_TIMES_S['hybrid'] / PAPER_TIMES_S['mpc']):.3g} % (not 26 %: NOTES 22). Here "
+                 f"MPC/CTC-PD controller time = {t['mpc'] / t['ctc-pd']:.3g}; whole-run wall time MPC/CTC-PD = "
+                 f"{w['mpc'] / w['ctc-pd']:.3g}, hybrid/MPC = {w['hybrid'] / w['mpc']:.3g}. Timings vary by machine."))  # fmt: skip
+    return rows
+
+
+def per_joint_table(res: dict[str, dict[str, Any]]) -> str:
+    """Markdown table of the main per-joint metrics of every controller."""
+    keys = [("rms_error_rad", "RMS error [rad]", 4), ("max_error_rad", "max error [rad]", 4),
+            ("final_error_rad", "final error [rad]", 3), ("overshoot_rad", "overshoot [rad]", 3),
+            ("max_abs_torque_nm", "max abs torque [N m]", 4), ("saturation_fraction", "saturated share", 3),
+            ("limit_violation_max_rad", "max limit violation [rad]", 3),
+            ("limit_violation_time_s", "time outside limits [s]", 3)]  # fmt: skip
+    out = ["| controller | metric | j1 | j2 | j3 | j4 | j5 | j6 |", "|---|---|---|---|---|---|---|---|"]
+    for name, m in res.items():
+        for key, label, digits in keys:
+            out.append(f"| {name} | {label} | " + " | ".join(_fmt(v, digits) for v in m[key]) + " |")
+    return "\n".join(out)
+
+
+def summary_table(res: dict[str, dict[str, Any]]) -> str:
+    """Markdown version of :func:`comparison_table` with QP statistics."""
+    out = ["| controller | status | RMS error j1-3 [rad] | RMS error j4-6 [rad] | saturated share (mean) | "
+           "controller time median / p99 [us] | QP solver | QP iterations median / max | QP fallbacks |",
+           "|---|---|---|---|---|---|---|---|---|"]  # fmt: skip
+    for name, m in res.items():
+        it = m.get("qp_iterations")
+        its = f"{it['median']:.3g} / {it['max']:.3g}" if it else "-"
+        out.append(
+            f"| {name} | {m['status']} | {_rms(m['rms_error_rad'], range(3)):.4g} | "
+            f"{_rms(m['rms_error_rad'], range(3, 6)):.4g} | {np.mean(m['saturation_fraction']):.3g} | "
+            f"{m['controller_time_us']['median']:.3g} / {m['controller_time_us']['p99']:.3g} | "
+            f"{m.get('qp_solver') or '-'} | {its} | {m['qp_fallbacks']} |"
+        )
+    return "\n".join(out)
+
+
+def _md_rows(rows: list[tuple[str, ...]], header: tuple[str, ...]) -> str:
+    out = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
+    out += ["| " + " | ".join(r) + " |" for r in rows]
+    return "\n".join(out)
+
+
+def limits_claims(res: dict[str, dict[str, Any]]) -> list[tuple[str, str, str]]:
+    """(controller, measured, verdict) rows for the ``limits`` scenario's design goal."""
+    rows = []
+    for name, m in res.items():
+        viol = max(m["limit_violation_max_rad"])
+        sat = max(m["saturation_fraction"])
+        if name == "ctc-pd":
+            ok = viol > 0 or sat > 0
+            goal = "crosses a position limit or saturates"
+        elif name in ("mpc", "hybrid"):
+            ok = viol <= REACH_TOL if name == "mpc" else True
+            goal = "stays inside the position limits" if name == "mpc" else "(reported)"
+        else:
+            ok, goal = True, "(reported)"
+        rows.append((name, goal, f"max violation {viol:.3g} rad, saturated share (worst joint) {sat:.3g}",
+                     "as designed" if ok else "not as designed"))  # fmt: skip
+    return rows
+
+
+def write_reproduction(path: Path, runs_dir: Path | None = None) -> Path:
+    """Run ``compare`` on both scenarios with both parameter sets, write each ``compare.json``
+    under ``runs_dir`` and the report to ``path``."""
+    from irp6_mj.config import parameter_set
+    from irp6_mj.io import write_json, write_text
+    from irp6_mj.params import PAPER
+    from irp6_mj.runner import compare
+    from irp6_mj.scenarios import get_scenario
+    from irp6_mj.tuning import TUNED_JSON
+
+    runs_dir = Path("runs") if runs_dir is None else Path(runs_dir)
+    results: dict[tuple[str, str], dict[str, dict[str, Any]]] = {}
+    for scenario in ("paper", "limits"):
+        for params in ("paper", "tuned"):
+            res = compare(scenario, params)
+            metrics = {k: r.metrics for k, r in res.items()}
+            write_json(runs_dir / f"{scenario}-{params}" / "compare.json", list(metrics.values()))
+            results[scenario, params] = metrics
+
+    sc = get_scenario("paper")
+    lim = get_scenario("limits")
+    ps, pt = parameter_set("paper"), parameter_set("tuned")
+    kp3 = ps.hybrid.gains.kp[2]
+    lines = [
+        "# Reproduction report",
+        "",
+        "Generated by `irp6 report` from fresh runs of `irp6 compare` (the JSON files are written to "
+        f"`{runs_dir}/<scenario>-<params>/compare.json`). Do not edit by hand: every number below is measured.",
+        "",
+        f"* Scenario `paper`: {sc.description}; {sc.duration:g} s simulated, Ts = {ps.Ts:g} s.",
+        f"* Scenario `limits`: {lim.description}; {lim.duration:g} s simulated.",
+        "* Parameter set `paper`: the paper's gains and weights (NOTES 12, 18, 19). Parameter set `tuned`: "
+        f"PD gains from the systematic search of `irp6 tune` (`{TUNED_JSON.name}`), MPC weights unchanged.",
+        f"* MPC QP backend: {results['paper', 'paper']['mpc'].get('qp_solver')}; hybrid: "
+        f"{results['paper', 'paper']['hybrid'].get('qp_solver')}.",
+        "",
+        "## The paper's results beside this project's",
+        "",
+    ]
+    for params in ("paper", "tuned"):
+        lines += [f"### Parameter set `{params}`, scenario `paper`", ""]
+        rows = paper_claims(results["paper", params], sc)
+        lines += [_md_rows(rows, ("paper states", "measured", "verdict", "why")), ""]
+
+    hp, ht = results["paper", "paper"]["hybrid"], results["paper", "tuned"]["hybrid"]
+    from irp6_mj.dynamics import MujocoDynamics
+    from irp6_mj.model import load_model
+
+    m33 = float(MujocoDynamics(load_model())(np.zeros(6), np.zeros(6)).M[2, 2])
+    lines += [
+        "### The hybrid's kp3 = 20000 (NOTES 19)",
+        "",
+        f"eq. 14 scales the PD by M0, so joint 3's loop has omega_n = sqrt(kp3) = {np.sqrt(kp3):.4g} rad/s and "
+        f"omega_n Ts = {np.sqrt(kp3) * ps.Ts:.3g} at Ts = {ps.Ts:g} s (CTC-PD's kp3 = {ps.ctc_pd.kp[2]:g} gives "
+        f"{np.sqrt(ps.ctc_pd.kp[2]) * ps.Ts:.3g})" + f"; M0(3,3) = {m33:.4g} kg m^2" + ". "
+        "Measured with the published gains: joints 1-3 saturated "
+        + ", ".join(f"{100 * v:.3g} %" for v in hp["saturation_fraction"][:3])
+        + " of the time, RMS error "
+        + ", ".join(f"{v:.3g}" for v in hp["rms_error_rad"][:3])
+        + " rad. With the tuned gains (kp = "
+        + ", ".join(f"{v:.4g}" for v in pt.hybrid.gains.kp)
+        + ", kv = "
+        + ", ".join(f"{v:.4g}" for v in pt.hybrid.gains.kv)
+        + "): saturated "
+        + ", ".join(f"{100 * v:.3g} %" for v in ht["saturation_fraction"][:3])
+        + ", RMS error "
+        + ", ".join(f"{v:.3g}" for v in ht["rms_error_rad"][:3])
+        + " rad.",
+        "",
+        "## Scenario `limits`: constraints bind",
+        "",
+        "Start "
+        + ", ".join(f"{v:.3g}" for v in lim.q_start)
+        + " rad, goal "
+        + ", ".join(f"{v:.3g}" for v in lim.q_goal)
+        + " rad, both inside Table 1 ("
+        + "; ".join(f"[{lo:.3g}, {hi:.3g}]" for lo, hi in zip(PAPER.q_min, PAPER.q_max, strict=True))
+        + ").",
+        "",
+    ]
+    for params in ("paper", "tuned"):
+        lines += [f"Parameter set `{params}`:", ""]
+        lines += [_md_rows(limits_claims(results["limits", params]), ("controller", "design goal", "measured",
+                                                                       "verdict")), ""]  # fmt: skip
+    lines += ["## All runs", ""]
+    for (scenario, params), res in results.items():
+        lines += [f"### `{scenario}`, parameter set `{params}`", "", summary_table(res), "", per_joint_table(res), ""]
+    path = Path(path)
+    write_text(path, "\n".join(lines))
+    return path

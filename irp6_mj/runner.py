@@ -77,3 +77,18 @@ def run(
         extra=extra,
     )
     return RunResult(metrics=metrics, log=log)
+
+
+def compare(
+    scenario: str | Scenario = "paper",
+    params: ControllerSet | str = "paper",
+    controllers: tuple[str, ...] | None = None,
+    params_name: str | None = None,
+) -> dict[str, RunResult]:
+    """Run every controller (default :data:`~irp6_mj.controllers.CONTROLLERS`) on one scenario."""
+    from irp6_mj.controllers import CONTROLLERS
+
+    plant = load_model()
+    return {
+        name: run(name, scenario, params, plant=plant, params_name=params_name) for name in (controllers or CONTROLLERS)
+    }

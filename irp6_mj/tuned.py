@@ -1,7 +1,29 @@
-"""The ``tuned`` parameter set (placeholder until the search of irp6_mj.tuning runs)."""
+"""The ``tuned`` parameter set: the paper's parameters with PD gains from ``irp6 tune``.
+
+The gains are read from ``irp6_mj/tuned.json``, written by the systematic search of
+:mod:`irp6_mj.tuning`; nothing here is typed by hand.
+"""
 
 from __future__ import annotations
 
-from irp6_mj.config import PARAMETER_SETS, ControllerSet
+import json
+from dataclasses import replace
+from pathlib import Path
 
-PARAMETER_SETS["tuned"] = ControllerSet()
+from irp6_mj.config import ControllerSet, PdGains
+from irp6_mj.errors import ParameterError
+from irp6_mj.tuning import TUNED_JSON
+
+
+def load_tuned(path: Path = TUNED_JSON) -> ControllerSet:
+    """Build the tuned set from the search's JSON record."""
+    try:
+        record = json.loads(path.read_text())
+        ctc = PdGains(kp=tuple(record["ctc-pd"]["kp"]), kv=tuple(record["ctc-pd"]["kv"]))
+        hyb = PdGains(kp=tuple(record["hybrid"]["kp"]), kv=tuple(record["hybrid"]["kv"]))
+    except (OSError, KeyError, TypeError, ValueError) as exc:
+        raise ParameterError(
+            f"tuned parameter file {str(path)!r} is missing or malformed ({exc}); run `irp6 tune`"
+        ) from None
+    base = ControllerSet()
+    return replace(base, ctc_pd=ctc, hybrid=replace(base.hybrid, gains=hyb))

@@ -1,8 +1,8 @@
 from __future__ import annotations
 
-import irp6_mj  # noqa: F401  (selects MUJOCO_GL before mujoco is imported)
 import pytest
 
+import irp6_mj  # noqa: F401  (selects MUJOCO_GL before mujoco is imported)
 from irp6_mj.model import load_model
 
 
