@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
@@ -10,7 +11,7 @@ import mujoco
 
 from irp6_mj.closed_loop import ClosedLoop, Disturbance, RunLog, SensorModel
 from irp6_mj.config import ControllerSet, parameter_set
-from irp6_mj.controllers import make_controller
+from irp6_mj.controllers import Controller, make_controller
 from irp6_mj.dynamics import MujocoDynamics
 from irp6_mj.metrics import compute_metrics
 from irp6_mj.model import load_model
@@ -19,10 +20,11 @@ from irp6_mj.scenarios import Scenario, get_scenario
 
 @dataclass
 class RunResult:
-    """A finished run: its metrics dict and its log."""
+    """A finished run: its metrics dict, its log and the controller (with its stats)."""
 
     metrics: dict[str, Any]
     log: RunLog
+    controller: Controller | None = None
 
 
 def run(
@@ -35,6 +37,8 @@ def run(
     sensor: SensorModel | None = None,
     disturbance: Disturbance | None = None,
     params_name: str | None = None,
+    configure: Callable[[Controller], None] | None = None,
+    extra: dict[str, Any] | None = None,
 ) -> RunResult:
     """Simulate ``controller`` on ``scenario``.
 
@@ -48,6 +52,8 @@ def run(
         sensor: measurement model (noise, faults).
         disturbance: external torque on the plant.
         params_name: label of the parameter set in the metrics.
+        configure: called with the built controller before the run (e.g. fault injection).
+        extra: further keys merged into the metrics.
     """
     sc = get_scenario(scenario) if isinstance(scenario, str) else scenario
     if isinstance(params, str):
@@ -58,13 +64,16 @@ def run(
     plant = plant if plant is not None else load_model()
     dyn = MujocoDynamics(controller_model if controller_model is not None else plant, validate=False)
     ctrl = make_controller(controller, dyn, params)
+    if configure is not None:
+        configure(ctrl)
     loop = ClosedLoop(plant, ctrl, sc.trajectory(), sc.duration, sensor=sensor, disturbance=disturbance)
     t0 = time.perf_counter()
     log = loop.run()
     wall = time.perf_counter() - t0
-    extra = {"diverged_reason": loop.diverged_reason} if loop.status != "ok" else {}
+    more: dict[str, Any] = {"diverged_reason": loop.diverged_reason} if loop.status != "ok" else {}
     if ctrl.stats.fallback_reasons:
-        extra["qp_fallback_reasons"] = sorted(set(ctrl.stats.fallback_reasons))
+        more["qp_fallback_reasons"] = sorted(set(ctrl.stats.fallback_reasons))
+    more.update(extra or {})
     metrics = compute_metrics(
         log,
         sc,
@@ -74,9 +83,9 @@ def run(
         qp_fallbacks=ctrl.stats.qp_fallbacks,
         qp_solver=getattr(ctrl, "solver_name", None),
         params=params_name or "custom",
-        extra=extra,
+        extra=more,
     )
-    return RunResult(metrics=metrics, log=log)
+    return RunResult(metrics=metrics, log=log, controller=ctrl)
 
 
 def compare(

@@ -1,0 +1,78 @@
+"""A minute of back-and-forth moves: no drift of the tracking error, flat memory."""
+
+from __future__ import annotations
+
+import importlib.util
+
+import numpy as np
+import pytest
+
+from irp6_mj.config import parameter_set, with_overrides
+from irp6_mj.controllers import CONTROLLERS
+from irp6_mj.errors import ParameterError
+from irp6_mj.robustness import PeriodicTrajectory, long_run
+from irp6_mj.scenarios import get_scenario
+from irp6_mj.trajectory import JointTrajectory
+
+# The active-set QP backend (what the MPC documents as its default; OSQP would take minutes).
+PARAMS = with_overrides(parameter_set("paper"), {"mpc.solver": "active-set", "hybrid.mpc.solver": "active-set"})
+HAVE_HYBRID = importlib.util.find_spec("irp6_mj.controllers.hybrid") is not None
+
+
+def test_periodic_trajectory():
+    sc = get_scenario("paper")
+    tr = PeriodicTrajectory(sc.q_start, sc.q_goal, t_move=1.0, t_dwell=2.0)
+    one = JointTrajectory(sc.q_start, sc.q_goal, 1.0)
+    assert tr.period == 6.0
+    np.testing.assert_array_equal(tr.q_start, sc.q_start)
+    np.testing.assert_array_equal(tr.q_goal, sc.q_goal)
+    t = np.linspace(0.0, 3.0, 301)
+    for a, b in zip(tr(t), one(t), strict=True):
+        np.testing.assert_allclose(a, b, atol=1e-12)
+    # The way back mirrors the way there; every cycle repeats the first.
+    np.testing.assert_allclose(tr(3.0 + t).q, sc.q_start + sc.q_goal - one(t).q, atol=1e-12)
+    np.testing.assert_allclose(tr(t + 5 * tr.period).q, tr(t).q, atol=1e-9)
+    np.testing.assert_allclose(tr(-1.0).q, sc.q_start)
+    np.testing.assert_allclose(tr(0.5).qd, one(0.5).qd)
+    assert tr(0.5).q.shape == (6,) and tr(t).qdd.shape == (301, 6)
+    # Continuous across the seams (position and velocity).
+    seam = np.array([tr.half, tr.period])
+    np.testing.assert_allclose(tr(seam - 1e-7).q, tr(seam + 1e-7).q, atol=1e-6)
+    np.testing.assert_allclose(tr(seam - 1e-7).qd, tr(seam + 1e-7).qd, atol=1e-5)
+    with pytest.raises(ParameterError, match="t_dwell"):
+        PeriodicTrajectory(sc.q_start, sc.q_goal, 1.0, -1.0)
+    with pytest.raises(ParameterError, match="t_f must be a positive"):
+        PeriodicTrajectory(sc.q_start, sc.q_goal, 0.0, 1.0)
+
+
+def test_long_run_needs_a_cycle():
+    with pytest.raises(ParameterError, match="at least one cycle"):
+        long_run("ctc-pd", "paper", duration=2.0)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("controller", CONTROLLERS)
+def test_one_minute_back_and_forth(controller):
+    if controller == "hybrid" and not HAVE_HYBRID:
+        pytest.skip("irp6_mj/controllers/hybrid.py is not written yet (another engineer)")
+    res = long_run(controller, "paper", duration=60.0, params=PARAMS, trace_memory=True)
+    assert res.status == "ok", res.diverged_reason
+    assert res.cycles == 10 and res.period_s == 6.0  # 1 s move + 2 s hold, there and back
+    rms = res.cycle_rms
+    assert np.all(np.isfinite(res.cycle_rms_error_rad))
+    # No drift: the last cycle tracks like the first, and no cycle stands out. Loose, because
+    # the first cycle starts exactly at rest, and because a controller in a saturated
+    # oscillation (the paper's hybrid gains hold joints 2-3 at +-250 N m, bang-bang, during the
+    # hold) varies by about +-12 % from cycle to cycle without a trend.
+    assert rms[-1] == pytest.approx(rms[0], rel=0.25, abs=2e-3), rms
+    assert np.max(rms) <= 1.25 * np.median(rms) + 1e-3, rms
+    # Flat memory: after two cycles of warm-up (the MPC fills a bounded cache of QP working
+    # sets; the second cycle starts from a slightly different state than the first, at rest),
+    # Python memory grows by < 256 kB in eight cycles (4800 control steps), the process by
+    # < 16 MB. (Each step appends one int to stats.qp_iterations: 8 B.)
+    traced = np.array(res.traced_bytes)
+    rss = np.array(res.rss_bytes)
+    assert traced[-1] - traced[1] < 256 * 1024, np.diff(traced)
+    assert rss[-1] - rss[1] < 16 * 1024 * 1024, np.diff(rss)
+    if controller in ("mpc", "hybrid"):
+        assert res.qp_fallbacks == 0
