@@ -46,15 +46,16 @@ SCENARIOS: dict[str, Scenario] = {
         duration=3.0,
         description="q_int -> q_g in t_f = 1 s (NOTES 11), held 2 s more to show settling",
     ),
-    # Endpoints inside Table 1, each joint ending close to a limit after a fast move, so
-    # that an overshoot crosses it and the move needs torque near eq. 5.
+    # Endpoints inside Table 1; joints 2-4 end within 0.07 rad of a limit after a fast move,
+    # so overshooting the goal crosses the limit, and joint 2's move against gravity needs
+    # torque near eq. 5.
     "limits": Scenario(
         name="limits",
-        q_start=np.array([-2.6, -2.3, 0.55, -1.35, -2.9, -2.9]),
-        q_goal=np.array([2.8, 0.75, -0.38, 1.5, 2.9, 2.9]),
+        q_start=np.array([0.0, -1.5, 0.5, -1.3, 0.0, 0.0]),
+        q_goal=np.array([0.6, 0.8, -0.4, 1.5, 1.5, 1.5]),
         t_f=1.0,
         duration=3.0,
-        description="every joint from near one Table 1 limit to near the other in 1 s",
+        description="joints 2-4 move in 1 s to goals just inside their Table 1 limits",
     ),
 }
 
