@@ -210,11 +210,13 @@ def build_parser() -> argparse.ArgumentParser:
     _add_params_options(p)
     p.set_defaults(func=_cmd_render)
 
+    from irp6_mj.bench import add_bench_command
     from irp6_mj.robustness import add_robustness_command
     from irp6_mj.viewer import add_view_command
 
     add_view_command(sub)
     add_robustness_command(sub)
+    add_bench_command(sub)
 
     p = sub.add_parser("report", help="regenerate REPRODUCTION.md from fresh runs of both scenarios")
     p.add_argument("--out", default="REPRODUCTION.md", help="report file (default REPRODUCTION.md)")

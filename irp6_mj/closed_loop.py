@@ -12,6 +12,7 @@ advance in a single ``mj_step(..., nstep)`` call.
 from __future__ import annotations
 
 import copy
+import math
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -155,39 +156,58 @@ class ClosedLoop:
 
     def step(self, n: int = 1) -> None:
         """Advance ``n`` control periods (stops early at the end or on divergence)."""
+        # The hot path: the views of the data and the log rows are fetched once per call;
+        # a step allocates nothing beyond what the controller and the sensor return. The
+        # finiteness and range checks first try one Euclidean norm per vector (a finite
+        # norm within the limit implies every entry is finite and within it) and fall back
+        # to the entry-wise tests, which give the reason, only when that fails.
         m, d, buf = self.model, self.data, self._buf
+        qpos, qvel, ctrl, force = d.qpos, d.qvel, d.ctrl, d.actuator_force
+        badqacc = d.warning[_BADQACC]
+        bq, bqd, btc, bt = buf["q"], buf["qd"], buf["tau_cmd"], buf["tau"]
+        bct, bit = buf["compute_time"], buf["qp_iterations"]
+        sensor, disturbance, n_sub, Ts = self.sensor, self.disturbance, self.n_sub, self.Ts
+        clock, norm, isfinite, mj_step = time.perf_counter, mujoco.mju_norm, math.isfinite, mujoco.mj_step
         for _ in range(n):
-            if self.done:
-                return
             k = self.k
-            q, qd = d.qpos.copy(), d.qvel.copy()
-            q_meas, qd_meas = (q, qd) if self.sensor is None else self.sensor(k, q, qd)
-            it0 = len(self.controller.stats.qp_iterations)
-            t0 = time.perf_counter()
-            tau_cmd = self.controller.compute(k - self._k_offset, q_meas, qd_meas)
-            elapsed = time.perf_counter() - t0
-            if not np.all(np.isfinite(tau_cmd)):
-                self._diverge(f"controller returned a non-finite torque at t = {k * self.Ts:.3f} s")
+            if k >= self.n_steps or self.status != "ok":
                 return
-            d.ctrl[:] = tau_cmd
-            if self.disturbance is not None:
-                d.qfrc_applied[:] = self.disturbance(k * self.Ts)
-            mujoco.mj_step(m, d, self.n_sub)
-            its = self.controller.stats.qp_iterations
-            buf["q"][k], buf["qd"][k] = q, qd
-            buf["tau_cmd"][k] = tau_cmd
-            buf["tau"][k] = d.actuator_force
-            buf["compute_time"][k] = elapsed
-            buf["qp_iterations"][k] = its[-1] if len(its) > it0 else 0
-            self.k = k + 1
-            if d.warning[_BADQACC].number:
-                self._diverge(f"MuJoCo found non-finite accelerations at t = {self.k * self.Ts:.3f} s")
-            elif not (np.all(np.isfinite(d.qpos)) and np.all(np.isfinite(d.qvel))):
-                self._diverge(f"state became non-finite at t = {self.k * self.Ts:.3f} s")
-            elif np.max(np.abs(d.qpos)) > MAX_ABS_Q or np.max(np.abs(d.qvel)) > MAX_ABS_QD:
-                self._diverge(
-                    f"state left |q| <= {MAX_ABS_Q} rad, |qd| <= {MAX_ABS_QD} rad/s at t = {self.k * self.Ts:.3f} s"
-                )
+            # Rows k of the log hold the state at the start of the period; they are fresh
+            # arrays no later step writes to, handed to the sensor / controller as copies were.
+            q, qd = bq[k], bqd[k]
+            q[:] = qpos
+            qd[:] = qvel
+            q_meas, qd_meas = (q, qd) if sensor is None else sensor(k, q, qd)
+            controller = self.controller
+            it0 = len(controller.stats.qp_iterations)
+            t0 = clock()
+            tau_cmd = controller.compute(k - self._k_offset, q_meas, qd_meas)
+            elapsed = clock() - t0
+            try:
+                finite = isfinite(norm(tau_cmd))
+            except TypeError:  # not a vector mju_norm takes: decide entry-wise
+                finite = False
+            if not finite and not np.all(np.isfinite(tau_cmd)):
+                self._diverge(f"controller returned a non-finite torque at t = {k * Ts:.3f} s")
+                return
+            ctrl[:] = tau_cmd
+            if disturbance is not None:
+                d.qfrc_applied[:] = disturbance(k * Ts)
+            mj_step(m, d, n_sub)
+            its = controller.stats.qp_iterations
+            btc[k] = tau_cmd
+            bt[k] = force
+            bct[k] = elapsed
+            bit[k] = its[-1] if len(its) > it0 else 0
+            self.k = k = k + 1
+            if badqacc.number:
+                self._diverge(f"MuJoCo found non-finite accelerations at t = {k * Ts:.3f} s")
+            elif norm(qpos) <= MAX_ABS_Q and norm(qvel) <= MAX_ABS_QD:
+                continue
+            elif not (np.all(np.isfinite(qpos)) and np.all(np.isfinite(qvel))):
+                self._diverge(f"state became non-finite at t = {k * Ts:.3f} s")
+            elif np.max(np.abs(qpos)) > MAX_ABS_Q or np.max(np.abs(qvel)) > MAX_ABS_QD:
+                self._diverge(f"state left |q| <= {MAX_ABS_Q} rad, |qd| <= {MAX_ABS_QD} rad/s at t = {k * Ts:.3f} s")
 
     def _diverge(self, reason: str) -> None:
         self.status = "diverged"

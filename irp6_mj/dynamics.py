@@ -44,32 +44,36 @@ class MujocoDynamics:
         self.model = model
         self.validate = validate
         self._data = mujoco.MjData(model)
-        nv = model.nv
-        self._M = np.zeros((nv, nv))
-        self._bias = np.zeros(nv)
+        d = self._data
+        # Views of the scratch data, fetched once (each attribute access builds a new one).
+        self._qpos, self._qvel, self._qfrc_passive = d.qpos, d.qvel, d.qfrc_passive
+        self._shape_M = (model.nv, model.nv)
+        self._nv = model.nv
 
     def __call__(self, q: np.ndarray, qd: np.ndarray) -> DynamicsTerms:
         """Evaluate the terms at joint positions ``q`` [rad] and velocities ``qd`` [rad/s]."""
         if self.validate:
             q = check_vector(q, "q", self.model.nv)
             qd = check_vector(qd, "qd", self.model.nv)
-        m, d = self.model, self._data
-        d.qpos[:] = q
-        d.qvel[:] = 0.0
+        m, d, qvel = self.model, self._data, self._qvel
+        # Every term is written straight into a new array the caller owns (no copies).
+        M = np.empty(self._shape_M)  # (6, 6)
+        G = np.empty(self._nv)  # (6,) bias at qd = 0
+        N = np.empty(self._nv)  # (6,) bias at qd, minus G below
+        self._qpos[:] = q
+        qvel[:] = 0.0
         mujoco.mj_kinematics(m, d)
         mujoco.mj_comPos(m, d)
         mujoco.mj_crb(m, d)
-        mujoco.mj_fullM(m, d, self._M)
-        M = self._M.copy()  # (6, 6)
+        mujoco.mj_fullM(m, d, M)
         mujoco.mj_comVel(m, d)
-        mujoco.mj_rne(m, d, 0, self._bias)
-        G = self._bias.copy()  # (6,) bias at qd = 0
-        d.qvel[:] = qd
+        mujoco.mj_rne(m, d, 0, G)
+        qvel[:] = qd
         mujoco.mj_comVel(m, d)
-        mujoco.mj_rne(m, d, 0, self._bias)
-        N = self._bias - G  # (6,)
+        mujoco.mj_rne(m, d, 0, N)
+        N -= G
         mujoco.mj_passive(m, d)
-        F = -d.qfrc_passive.copy()  # (6,)
+        F = np.negative(self._qfrc_passive)  # (6,)
         return DynamicsTerms(M=M, N=N, G=G, F=F)
 
     def gravity(self, q: np.ndarray) -> np.ndarray:
