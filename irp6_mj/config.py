@@ -78,12 +78,20 @@ class MpcParams:
         psi: output tracking weights [1/rad^2], > 0, one per MPC joint.
         lam: input-increment weights [1/(N m)^2], >= 0, one per MPC joint.
         T_ref: reference-trajectory time constant [s], >= 0 (0: track q_d directly).
-        du_max: input-increment bound per step [N m], > 0, one per MPC joint.
-        slack_penalty: exact (linear) penalty on output-bound violation [1/rad], > 0.
+        du_max: input-increment bound per step [N m], > 0, one per MPC joint (not in
+            the paper, NOTES 15; default ``None``: the torque limits of eq. 5, so a full
+            reversal takes two steps).
+        slack_penalty: exact (linear) penalty on output-bound violation [1/rad], > 0
+            (per joint, on the largest violation over the horizon). Must exceed the sum of
+            the joint's output-bound multipliers for the Table 1 limits to hold whenever
+            they can (NOTES 24): 1e5 leaves a margin of 1.4 on the paper scenario (the
+            MPC's ``diagnostics`` report the ratio); much larger values make a start
+            outside the limits dominate the whole QP.
         slack_quadratic: small quadratic penalty on the slacks [1/rad^2], >= 0.
-        disturbance_gain: gain of the input-disturbance estimator in (0, 1]
-            (0 disables offset-free tracking).
-        solver: QP backend, ``"osqp"`` (default) or ``"active-set"``.
+        disturbance_gain: gain g of the input-disturbance estimator in [0, 1]: d += g x
+            (one-step residual torque); 1 is dead-beat, 0 disables offset-free tracking.
+        solver: QP backend, ``"active-set"`` (default, DAQP) or ``"osqp"``; see
+            :mod:`irp6_mj.controllers.mpc` for why OSQP is not the default.
     """
 
     Np: int = 40
@@ -91,7 +99,7 @@ class MpcParams:
     psi: Any = (600.0, 600.0, 700.0, 1000.0, 1000.0, 2000.0)
     lam: Any = (1e-6, 10e-6, 30e-6, 200e-6, 100e-6, 100e-6)
     T_ref: float = 1.0
-    du_max: Any = None  # default: the torque limits (a full reversal takes two steps)
+    du_max: Any = None
     slack_penalty: float = 1e5
     slack_quadratic: float = 1e3
     disturbance_gain: float = 1.0

@@ -43,8 +43,8 @@ SCENARIOS: dict[str, Scenario] = {
         q_start=KEYFRAMES["q_int"],
         q_goal=KEYFRAMES["q_g"],
         t_f=1.0,
-        duration=3.0,
-        description="q_int -> q_g in t_f = 1 s (NOTES 11), held 2 s more to show settling",
+        duration=6.0,
+        description="q_int -> q_g in t_f = 1 s (NOTES 11), then the goal held for 5 s, five times the MPC's T_ref, to show settling",
     ),
     # Endpoints inside Table 1; joints 2-4 end within 0.07 rad of a limit after a fast move,
     # so overshooting the goal crosses the limit, and joint 2's move against gravity needs
@@ -54,7 +54,7 @@ SCENARIOS: dict[str, Scenario] = {
         q_start=np.array([0.0, -1.5, 0.5, -1.3, 0.0, 0.0]),
         q_goal=np.array([0.6, 0.8, -0.4, 1.5, 1.5, 1.5]),
         t_f=1.0,
-        duration=3.0,
+        duration=4.0,
         description="joints 2-4 move in 1 s to goals just inside their Table 1 limits",
     ),
 }
