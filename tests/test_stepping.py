@@ -14,6 +14,7 @@ from irp6_mj.closed_loop import RunLog
 from irp6_mj.config import parameter_set, with_overrides
 from irp6_mj.errors import Irp6Error, ParameterError
 from irp6_mj.runner import run
+from irp6_mj.scenarios import get_scenario
 from irp6_mj.stepping import Simulation
 from irp6_mj.viewer import DisplayUnavailable, add_view_command, display_problem, launch_viewer, run_viewer
 
@@ -42,7 +43,7 @@ def test_step_n_equals_single_steps_equals_one_run():
     chunks = Simulation.from_scenario("paper", "ctc-pd")
     for n in (0, 1, 7, 50, 1000):  # the last one stops at the end
         chunks.step(n)
-    assert chunks.k == chunks.n_steps == 300 and chunks.done
+    assert chunks.k == chunks.n_steps == round(get_scenario("paper").duration / 0.01) and chunks.done
     assert_logs_equal(chunks.log, whole)
 
 
