@@ -55,7 +55,7 @@ def test_long_run_needs_a_cycle():
 def test_one_minute_back_and_forth(controller):
     if controller == "hybrid" and not HAVE_HYBRID:
         pytest.skip("irp6_mj/controllers/hybrid.py is not written yet (another engineer)")
-    res = long_run(controller, "paper", duration=60.0, params=PARAMS, trace_memory=True)
+    res = long_run(controller, "paper", duration=60.0, t_dwell=2.0, params=PARAMS, trace_memory=True)
     assert res.status == "ok", res.diverged_reason
     assert res.cycles == 10 and res.period_s == 6.0  # 1 s move + 2 s hold, there and back
     rms = res.cycle_rms
