@@ -39,6 +39,8 @@ PAPER_TIMES_S = {"ctc-pd": 11.05, "mpc": 16.50, "hybrid": 13.40}
 """MATLAB execution times the paper states [s] (NOTES 22)."""
 PAPER_SAVING_CLAIM = 0.26
 """The paper's claimed computation saving of the hybrid over MPC [-]."""
+ACCURACY_FACTOR = 2.0
+"""The hybrid's joints 1-3 count as accurate within this factor of CTC-PD's RMS error [-]."""
 REACH_TOL = 1e-2
 """Largest violation after entering the limits still counted as "inside" [rad]."""
 
@@ -79,8 +81,8 @@ def paper_claims(res: dict[str, dict[str, Any]], scenario: Any) -> list[tuple[st
     closer = [j + 1 for j in range(6) if c["rms_error_rad"][j] < mp["rms_error_rad"][j]]
     why = f"CTC-PD is closer on joints {', '.join(map(str, closer)) or 'none'} of 1-6. "
     if any(j < 3 for j in goal_outside):
-        why += (f"Joint(s) {_joints_txt([j for j in goal_outside if j < 3])} have a goal outside Table 1; "
-                "MPC's soft output bound holds them at the limit, CTC-PD ignores the limit.")  # fmt: skip
+        why += (f"Joint {_joints_txt([j for j in goal_outside if j < 3])}: goal outside Table 1; "
+                "MPC's soft output bound holds it at the limit, CTC-PD ignores the limit.")  # fmt: skip
     rows.append(("CTC-PD tracks the joints more closely than MPC (joints 1-3)",
                  f"RMS error j1-3: CTC-PD {ctc13:.4g} rad, MPC {mpc13:.4g} rad", _verdict(ctc13 < mpc13), why))  # fmt: skip
 
@@ -92,7 +94,7 @@ def paper_claims(res: dict[str, dict[str, Any]], scenario: Any) -> list[tuple[st
            f"joints whose goal lies inside Table 1 ({_joints_txt(goal_inside)}), largest violation after first "
            f"entering the range {viol:.3g} rad (tolerance {REACH_TOL} rad)"
            + (f"; joints {_joints_txt(never)} never entered" if never else "") + ". "
-           + (f"Joint(s) {_joints_txt(goal_outside)} have the goal outside Table 1 (NOTES 8): no controller can "
+           + (f"Joint {_joints_txt(goal_outside)}: goal outside Table 1 (NOTES 8), so no controller can "
               "both reach it and respect the bound." if goal_outside else ""))  # fmt: skip
     rows.append(("MPC satisfies the input and output constraints",
                  f"max command/limit {max(np.array(mp['max_abs_torque_nm']) / PAPER.torque_limit):.3g}; "
@@ -102,12 +104,21 @@ def paper_claims(res: dict[str, dict[str, Any]], scenario: Any) -> list[tuple[st
     hy13 = _rms(hy["rms_error_rad"], pos)
     wrist_in = [j for j in wrist if j in goal_inside]
     hviol, hnever = _after_entry(hy, wrist_in)
-    ok = hy13 < mpc13 and hviol <= REACH_TOL and not hnever
+    accurate = hy13 <= ACCURACY_FACTOR * ctc13 + 1e-3
+    ok = accurate and hviol <= REACH_TOL and not hnever
+    chatter = [j + 1 for j in pos if hy["saturation_fraction"][j] > 0.5]
     why = (
+        f"Accurate is read as within {ACCURACY_FACTOR:g} x CTC-PD's RMS error (+1 mrad). "
         f"RMS error j1-3: hybrid {hy13:.4g} rad vs CTC-PD {ctc13:.4g}, MPC {mpc13:.4g}. Wrist joints "
         f"{_joints_txt(wrist_in)}: violation after entry {hviol:.3g} rad"
         + (f"; never entered: {_joints_txt(hnever)}" if hnever else "")
         + f". Saturated share of joints 1-3: {', '.join(f'{100 * v:.3g} %' for v in hy['saturation_fraction'][:3])}."
+        + (
+            f" Joints {', '.join(map(str, chatter))} chatter between their torque limits: the PD gains put the "
+            "sampled loop near its stability limit (see the kp3 section below)."
+            if chatter
+            else ""
+        )
     )
     rows.append(("Hybrid positions joints 1-3 accurately and keeps the wrist within its constraints",
                  f"RMS j1-3 {hy13:.4g} rad; wrist violation after entry {hviol:.3g} rad", _verdict(ok), why))  # fmt: skip
@@ -176,22 +187,33 @@ def _md_rows(rows: list[tuple[str, ...]], header: tuple[str, ...]) -> str:
     return "\n".join(out)
 
 
-def limits_claims(res: dict[str, dict[str, Any]]) -> list[tuple[str, str, str]]:
-    """(controller, measured, verdict) rows for the ``limits`` scenario's design goal."""
+def limits_claims(res: dict[str, dict[str, Any]]) -> list[tuple[str, str, str, str]]:
+    """(controller, design goal, measured, verdict) rows for the ``limits`` scenario."""
     rows = []
     for name, m in res.items():
         viol = max(m["limit_violation_max_rad"])
         sat = max(m["saturation_fraction"])
+        wrist = max(m["limit_violation_max_rad"][3:])
+        measured = (f"max violation {viol:.3g} rad (joint {int(np.argmax(m['limit_violation_max_rad'])) + 1}), "
+                    f"wrist {wrist:.3g} rad; saturated share (worst joint) {sat:.3g}")  # fmt: skip
         if name == "ctc-pd":
-            ok = viol > 0 or sat > 0
-            goal = "crosses a position limit or saturates"
-        elif name in ("mpc", "hybrid"):
-            ok = viol <= REACH_TOL if name == "mpc" else True
-            goal = "stays inside the position limits" if name == "mpc" else "(reported)"
+            goal, verdict = (
+                "crosses a position limit or saturates",
+                "as designed" if viol > 0 or sat > 0 else "not as designed",
+            )
+        elif name == "mpc":
+            goal, verdict = (
+                "stays inside the position limits",
+                "as designed" if viol <= REACH_TOL else "not as designed",
+            )
+        elif name == "hybrid":
+            goal, verdict = (
+                "keeps the wrist inside its limits",
+                "as designed" if wrist <= REACH_TOL else "not as designed",
+            )
         else:
-            ok, goal = True, "(reported)"
-        rows.append((name, goal, f"max violation {viol:.3g} rad, saturated share (worst joint) {sat:.3g}",
-                     "as designed" if ok else "not as designed"))  # fmt: skip
+            goal, verdict = "none (baseline, reported)", "-"
+        rows.append((name, goal, measured, verdict))
     return rows
 
 
