@@ -1,0 +1,77 @@
+"""Regenerate every measured number, figure and video the repository shows.
+
+    python scripts/regenerate.py            # everything (a few minutes on 2 cores)
+    python scripts/regenerate.py --no-bench # skip the benchmark reference run
+
+Steps, each through the project's own commands:
+1. ``irp6 report``: REPRODUCTION.md and runs/<scenario>-<params>/compare.json;
+2. ``irp6 compare --scenario paper --plots --video``: videos/*.mp4, the figures in
+   videos/figures/, and an animated GIF of videos/compare.mp4 for the README;
+3. ``irp6 robustness --scenario paper`` with both parameter sets: runs/robustness*/;
+4. ``irp6 bench``: docs/bench_reference.json (the committed reference run);
+5. the generated sections of README.md (irp6_mj.docs).
+The tuned gains (irp6_mj/tuned.json) are regenerated separately by ``irp6 tune``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parent.parent
+
+
+def irp6(*args: str) -> None:
+    cmd = [sys.executable, "-m", "irp6_mj.cli", *args]
+    print("+ irp6 " + " ".join(args), flush=True)
+    subprocess.run(cmd, cwd=ROOT, check=True)
+
+
+def make_gif(mp4: Path, gif: Path, width: int = 480, fps: float = 10.0) -> None:
+    """A small looping GIF of ``mp4`` (every n-th frame, downscaled) for the README."""
+    import imageio.v3 as iio
+    import numpy as np
+    from PIL import Image
+
+    frames = iio.imread(mp4, plugin="FFMPEG", index=None)  # (T, H, W, 3)
+    src_fps = float(iio.immeta(mp4, plugin="FFMPEG")["fps"])
+    step = max(1, round(src_fps / fps))
+    images = []
+    for f in frames[::step]:
+        img = Image.fromarray(np.asarray(f))
+        h = round(img.height * width / img.width)
+        images.append(img.resize((width, h), Image.LANCZOS).quantize(colors=128, method=Image.Quantize.MEDIANCUT))
+    tmp = gif.with_suffix(".tmp.gif")
+    images[0].save(tmp, save_all=True, append_images=images[1:], duration=int(1000 * step / src_fps), loop=0)
+    tmp.replace(gif)
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--no-bench", action="store_true", help="keep the committed benchmark reference")
+    args = parser.parse_args()
+    irp6("report", "--out", "REPRODUCTION.md", "--runs", "runs")
+    irp6("compare", "--scenario", "paper", "--plots", "--video", "--video-dir", "videos", "--out", "runs/paper")
+    figures = ROOT / "videos" / "figures"
+    figures.mkdir(parents=True, exist_ok=True)
+    for png in (ROOT / "runs" / "paper").glob("*.png"):
+        shutil.copy(png, figures / png.name)
+    make_gif(ROOT / "videos" / "compare.mp4", ROOT / "videos" / "compare.gif")
+    irp6("robustness", "--scenario", "paper", "--out", "runs/robustness")
+    shutil.copy(ROOT / "runs" / "robustness" / "robustness.png", figures / "robustness.png")
+    irp6("robustness", "--scenario", "paper", "--params", "tuned", "--out", "runs/robustness-tuned")
+    shutil.copy(ROOT / "runs" / "robustness-tuned" / "robustness.png", figures / "robustness-tuned.png")
+    if not args.no_bench:
+        irp6("bench", "--json", "docs/bench_reference.json", "--table", "runs/bench.md")
+    from irp6_mj.docs import update_readme
+
+    update_readme()
+    print("updated README.md")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
