@@ -57,9 +57,7 @@ class RobotParameters:
     """
 
     a: np.ndarray = field(default_factory=lambda: _arr(0.0, 0.0, 0.45, 0.67, 0.0, 0.0))
-    alpha: np.ndarray = field(
-        default_factory=lambda: _arr(0.0, -np.pi / 2, 0.0, 0.0, -np.pi / 2, np.pi / 2)
-    )
+    alpha: np.ndarray = field(default_factory=lambda: _arr(0.0, -np.pi / 2, 0.0, 0.0, -np.pi / 2, np.pi / 2))
     d: np.ndarray = field(default_factory=lambda: _arr(0.0, 0.0, 0.0, 0.0, 0.15, 0.0))
     mass: np.ndarray = field(default_factory=lambda: _arr(LINK1_MASS, 8.0, 29.78, 1.0, 3.0, 1.0))
     inertia: np.ndarray = field(
@@ -77,9 +75,7 @@ class RobotParameters:
         )
     )
     com: np.ndarray = field(default_factory=lambda: np.zeros((NJ, 3)))
-    motor_inertia: np.ndarray = field(
-        default_factory=lambda: _arr(1.64e-4, 160e-6, 160e-6, 160e-6, 160e-6, 160e-6)
-    )
+    motor_inertia: np.ndarray = field(default_factory=lambda: _arr(1.64e-4, 160e-6, 160e-6, 160e-6, 160e-6, 160e-6))
     gear_ratio: np.ndarray = field(default_factory=lambda: _arr(158, 158, 158, 128, 128, 128))
     # Motor-side viscous friction of the Corke toolbox's PUMA 560 template, which the
     # paper's robot object was built from (NOTES 3, 6); reflected through eta^2.
@@ -87,9 +83,7 @@ class RobotParameters:
         default_factory=lambda: _arr(1.48e-3, 0.817e-3, 1.38e-3, 71.2e-6, 82.6e-6, 36.7e-6)
     )
     torque_limit: np.ndarray = field(default_factory=lambda: _arr(450, 250, 250, 67, 67, 67))
-    q_min: np.ndarray = field(
-        default_factory=lambda: np.deg2rad(_arr(-170, -150, -25, -90, -180, -180))
-    )
+    q_min: np.ndarray = field(default_factory=lambda: np.deg2rad(_arr(-170, -150, -25, -90, -180, -180)))
     q_max: np.ndarray = field(default_factory=lambda: np.deg2rad(_arr(170, 50, 40, 90, 180, 180)))
 
     @property

@@ -49,9 +49,7 @@ class AnalyticDynamics:
         self._Rx = [_rot_x(p.alpha[i]) for i in range(NJ)]
         self._I = [np.diag(p.inertia[i]) for i in range(NJ)]  # about the mass centre, (3, 3)
 
-    def rne(
-        self, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray, gravity: float | None = None
-    ) -> np.ndarray:
+    def rne(self, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray, gravity: float | None = None) -> np.ndarray:
         """Inverse dynamics of the rigid links (no rotor inertia, no friction).
 
         Args:

@@ -18,7 +18,6 @@ from irp6_mj.params import PAPER
 from irp6_mj.runner import run
 from irp6_mj.scenarios import get_scenario
 
-
 CONVERGENCE_CASES = [(c, "paper") for c in CONTROLLERS if c != "hybrid"] + [(c, "tuned") for c in CONTROLLERS]
 
 
