@@ -111,3 +111,29 @@ def test_missing_and_malformed_model_files(tmp_path):
     other.write_text('<mujoco><worldbody><body><joint/><geom size="1"/></body></worldbody></mujoco>')
     with pytest.raises(ModelError, match="expected the IRp-6 with 6 hinge joints"):
         load_model(other)
+
+
+def test_zero_torque_equilibria():
+    from irp6_mj.equilibria import zero_torque_equilibria
+    from irp6_mj.rne import AnalyticDynamics
+
+    eqs = zero_torque_equilibria()
+    an = AnalyticDynamics()
+    assert len(eqs) == 8
+    for e in eqs:
+        np.testing.assert_allclose(an.rne(e.q, np.zeros(6), np.zeros(6)), 0.0, atol=1e-8)
+        assert e.free == (0, 4, 5)  # gravity never loads joints 1, 5, 6 with r = 0
+    stable = [e for e in eqs if e.stable]
+    assert len(stable) == 1  # arm hanging down, wrist mass below joint 4
+    np.testing.assert_allclose(stable[0].q[[1, 2, 3]], [np.pi / 2, 0.0, -np.pi / 2], atol=1e-8)
+    # The hanging pose is a potential minimum: small displacements raise the potential.
+    d = mujoco.MjData(m := load_model())
+    m.opt.enableflags |= mujoco.mjtEnableBit.mjENBL_ENERGY
+    d.qpos[:] = stable[0].q
+    mujoco.mj_forward(m, d)
+    e0 = d.energy[0]
+    rng = np.random.default_rng(2)
+    for _ in range(5):
+        d.qpos[:] = stable[0].q + rng.normal(0, 0.05, 6)
+        mujoco.mj_forward(m, d)
+        assert d.energy[0] > e0

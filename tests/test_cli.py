@@ -1,0 +1,100 @@
+"""The command line: outputs of run and compare, and one-line errors with exit status 2."""
+
+from __future__ import annotations
+
+import contextlib
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from irp6_mj.cli import main
+
+
+def _run_cli(args, capsys):
+    code = main(args)
+    captured = capsys.readouterr()
+    return code, captured.out, captured.err
+
+
+def test_run_writes_metrics_and_log(tmp_path, capsys):
+    code, out, _ = _run_cli(["run", "--controller", "mpc", "--scenario", "limits", "--out", str(tmp_path)], capsys)
+    assert code == 0 and "mpc" in out
+    m = json.loads((tmp_path / "metrics.json").read_text())
+    assert m["controller"] == "mpc" and m["scenario"] == "limits" and m["status"] == "ok"
+    log = np.load(tmp_path / "log.npz")
+    assert log["q"].shape == (len(log["t"]), 6)
+    assert not [p for p in tmp_path.iterdir() if ".tmp" in p.name]
+
+
+def test_compare_writes_a_list_of_metrics(tmp_path, capsys):
+    code, out, _ = _run_cli(["compare", "--scenario", "limits", "--out", str(tmp_path), "--params", "tuned"], capsys)
+    assert code == 0
+    rows = json.loads((tmp_path / "compare.json").read_text())
+    assert [r["controller"] for r in rows] == ["ctc-pd", "computed-torque", "mpc", "hybrid"]
+    assert all(r["params"] == "tuned" for r in rows)
+    assert "hybrid" in out
+
+
+def test_overrides_from_file_and_set(tmp_path, capsys):
+    f = tmp_path / "p.toml"
+    f.write_text("Ts = 0.005\n[mpc]\nNp = 20\nNu = 4\n")
+    code, _, _ = _run_cli(["run", "--controller", "mpc", "--scenario", "limits", "--out", str(tmp_path / "o"),
+                           "--params-file", str(f), "--set", "mpc.T_ref=0.5"], capsys)  # fmt: skip
+    assert code == 0
+    m = json.loads((tmp_path / "o" / "metrics.json").read_text())
+    assert m["params"] == "paper+overrides"
+    assert m["duration_s"] == pytest.approx(4.0)
+
+
+BAD = [
+    (["run", "--controller", "ctc-pd", "--set", "ctc-pd.kp=[1, 2, 3]"], "ctc-pd.kp must have 6 entries"),
+    (["run", "--controller", "mpc", "--set", "mpc.psi=[1, 1, 1, 1, 1, 0]"], "mpc.psi must be > 0"),
+    (["run", "--controller", "mpc", "--set", "mpc.lam=[-1, 0, 0, 0, 0, 0]"], "mpc.lam must be >= 0"),
+    (["run", "--controller", "mpc", "--set", "mpc.Nu=50"], "mpc.Nu must be <= mpc.Np"),
+    (["run", "--controller", "mpc", "--set", "mpc.Np=0"], "mpc.Np must be an integer >= 1"),
+    (["run", "--controller", "mpc", "--set", "Ts=0.05"], "Ts must lie in [0.001, 0.02] s"),
+    (["run", "--controller", "mpc", "--set", "Ts=0.0005"], "Ts must lie in [0.001, 0.02] s"),
+    (["run", "--controller", "hybrid", "--set", "hybrid.gains.kv=[1, 2]"], "hybrid.gains.kv must have 3 entries"),
+    (["run", "--controller", "mpc", "--set", "mpc.nope=1"], "unknown parameter 'mpc.nope'"),
+    (["run", "--controller", "nope"], "invalid choice: 'nope'"),
+    (["run", "--controller", "mpc", "--scenario", "nope"], "invalid choice: 'nope'"),
+    (["run", "--controller", "mpc", "--params", "nope"], "invalid choice: 'nope'"),
+    (["check-dynamics", "--samples", "0"], "samples must be an integer >= 1"),
+    (["check-dynamics", "--model", "/nonexistent.xml"], "not found; expected an MJCF file"),
+]
+
+
+@pytest.mark.parametrize(("args", "message"), BAD)
+def test_bad_input_one_line_exit_2(args, message, tmp_path, capsys):
+    if args[0] == "run":
+        args = [*args, "--out", str(tmp_path / "out")]
+    with pytest.raises(SystemExit) if "invalid choice" in message else contextlib.nullcontext():
+        code, _, err = _run_cli(args, capsys)
+        assert code == 2
+        assert message in err and err.count("\n") == 1, err
+    if "invalid choice" in message:
+        err = capsys.readouterr().err
+        assert message in err and err.count("\n") == 1, err
+    assert not (tmp_path / "out").exists(), "a failed run writes nothing"
+
+
+def test_malformed_parameter_file(tmp_path, capsys):
+    f = tmp_path / "bad.toml"
+    f.write_text("[mpc\nNp = ")
+    code, _, err = _run_cli(
+        ["run", "--controller", "mpc", "--out", str(tmp_path / "o"), "--params-file", str(f)], capsys
+    )
+    assert code == 2 and "is not valid TOML" in err and err.count("\n") == 1
+    code, _, err = _run_cli(["run", "--controller", "mpc", "--out", str(tmp_path / "o"),
+                             "--params-file", str(tmp_path / "absent.toml")], capsys)  # fmt: skip
+    assert code == 2 and "not found; expected a TOML file" in err
+
+
+def test_console_script_exit_status_and_no_traceback(tmp_path):
+    proc = subprocess.run([sys.executable, "-m", "irp6_mj.cli", "run", "--controller", "mpc", "--set", "mpc.Np=0",
+                           "--out", str(tmp_path)], capture_output=True, text=True)  # fmt: skip
+    assert proc.returncode == 2
+    assert "Traceback" not in proc.stderr and proc.stderr.strip().count("\n") == 0
