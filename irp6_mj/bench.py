@@ -898,22 +898,3 @@ def add_bench_command(subparsers: Any) -> argparse.ArgumentParser:
     p.add_argument("--no-render", action="store_true", help="skip the rendering measurement (no OpenGL needed)")
     p.set_defaults(func=_cmd_bench)
     return p
-
-
-def main(argv: list[str] | None = None) -> int:
-    """``python -m irp6_mj.bench``: the bench command on its own (same options)."""
-    from irp6_mj.errors import Irp6Error
-
-    parser = argparse.ArgumentParser(prog="irp6")
-    sub = parser.add_subparsers(dest="command", required=True)
-    add_bench_command(sub)
-    args = parser.parse_args(["bench", *(sys.argv[1:] if argv is None else argv)])
-    try:
-        return int(args.func(args) or 0)
-    except Irp6Error as exc:
-        print(f"irp6 bench: error: {exc}", file=sys.stderr)
-        return 2
-
-
-if __name__ == "__main__":
-    sys.exit(main())

@@ -8,6 +8,7 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
+from irp6_mj.cli_params import add_params_options, params_from_args
 from irp6_mj.errors import Irp6Error, ParameterError
 
 EXIT_BAD_INPUT = 2
@@ -43,20 +44,6 @@ def _cmd_equilibria(args: argparse.Namespace) -> int:
     return 0
 
 
-def _controller_set(args: argparse.Namespace) -> tuple[Any, str]:
-    from irp6_mj.config import load_overrides, parameter_set, parse_assignment, with_overrides
-
-    base = parameter_set(args.params)
-    overrides: dict[str, Any] = {}
-    if args.params_file:
-        overrides.update(load_overrides(args.params_file))
-    for text in args.set or []:
-        key, value = parse_assignment(text)
-        overrides[key] = value
-    label = args.params + ("+overrides" if overrides else "")
-    return (with_overrides(base, overrides) if overrides else base), label
-
-
 def _print_table(rows: list[dict[str, Any]]) -> None:
     from irp6_mj.report import comparison_table
 
@@ -74,7 +61,7 @@ def _write_run(out: Path, result: Any) -> None:
 def _cmd_run(args: argparse.Namespace) -> int:
     from irp6_mj.runner import run
 
-    params, label = _controller_set(args)
+    params, label = params_from_args(args)
     result = run(args.controller, args.scenario, params, params_name=label)
     out = Path(args.out)
     _write_run(out, result)
@@ -91,7 +78,7 @@ def _cmd_compare(args: argparse.Namespace) -> int:
     from irp6_mj.io import write_json
     from irp6_mj.runner import compare
 
-    params, label = _controller_set(args)
+    params, label = params_from_args(args)
     out = Path(args.out)
     results = compare(args.scenario, params, params_name=label)
     if args.logs:
@@ -131,7 +118,7 @@ def _cmd_render(args: argparse.Namespace) -> int:
 
     if not str(args.out).endswith(".mp4"):
         raise ParameterError(f"--out must name an .mp4 file, got {args.out!r}")
-    params, label = _controller_set(args)
+    params, label = params_from_args(args)
     result = run(args.controller, args.scenario, params, params_name=label)
     info = render_run(load_model(), result.log, Path(args.out), label=args.controller, fps=args.fps,
                       width=args.width, height=args.height)  # fmt: skip
@@ -158,12 +145,6 @@ def _cmd_tune(args: argparse.Namespace) -> int:
 
 
 # ---------------------------------------------------------------- parser
-def _add_params_options(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--params", default="paper", choices=["paper", "tuned"], help="parameter set (default: paper)")
-    p.add_argument("--params-file", help="TOML file of overrides: tables [ctc-pd], [computed-torque], [mpc], [hybrid]")
-    p.add_argument("--set", action="append", metavar="KEY=VALUE", help="override one parameter, e.g. mpc.Np=20")
-
-
 def build_parser() -> argparse.ArgumentParser:
     from irp6_mj.controllers import CONTROLLERS
     from irp6_mj.scenarios import SCENARIOS
@@ -185,7 +166,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--scenario", default="paper", choices=sorted(SCENARIOS))
     p.add_argument("--out", required=True, help="output folder for metrics.json and log.npz")
     p.add_argument("--plots", action="store_true", help="also write the paper's three panels as PNG")
-    _add_params_options(p)
+    add_params_options(p)
     p.set_defaults(func=_cmd_run)
 
     p = sub.add_parser("compare", help="run every controller on one scenario and compare")
@@ -197,7 +178,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--video-dir", default="videos", help="folder for the videos (default videos/)")
     p.add_argument("--width", type=int, default=640, help="video width [px]")
     p.add_argument("--height", type=int, default=480, help="video height [px]")
-    _add_params_options(p)
+    add_params_options(p)
     p.set_defaults(func=_cmd_compare)
 
     p = sub.add_parser("render", help="run one controller and render the run as an mp4 video")
@@ -207,7 +188,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--fps", type=float, default=30.0, help="frames per second of simulated time (default 30)")
     p.add_argument("--width", type=int, default=640, help="frame width [px] (default 640)")
     p.add_argument("--height", type=int, default=480, help="frame height [px] (default 480)")
-    _add_params_options(p)
+    add_params_options(p)
     p.set_defaults(func=_cmd_render)
 
     from irp6_mj.bench import add_bench_command

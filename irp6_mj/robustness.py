@@ -44,7 +44,8 @@ from typing import Any
 
 import numpy as np
 
-from irp6_mj.config import ControllerSet, load_overrides, parameter_set, parse_assignment, with_overrides
+from irp6_mj.cli_params import add_params_options, params_from_args
+from irp6_mj.config import ControllerSet, parameter_set
 from irp6_mj.errors import Irp6Error, ParameterError
 from irp6_mj.faults import Fault, MeasurementNoise, QpFailure, TorquePulse, run_with_faults, validate_faults
 from irp6_mj.params import PAPER
@@ -975,19 +976,12 @@ def spec_from_args(args: argparse.Namespace) -> StudySpec:
     if args.no_faults:
         faults = {}
     controllers = CONTROLLERS if args.controllers is None else tuple(c.strip() for c in args.controllers.split(","))
-    base = parameter_set(args.params)
-    overrides: dict[str, Any] = {}
-    if args.params_file:
-        overrides.update(load_overrides(args.params_file))
-    for text in args.set or []:
-        key, value = parse_assignment(text)
-        overrides[key] = value
-    params = with_overrides(base, overrides) if overrides else base
+    params, params_name = params_from_args(args)
     spec = StudySpec(
         scenario=args.scenario,
         controllers=controllers,
         params=params,
-        params_name=args.params + ("+overrides" if overrides else ""),
+        params_name=params_name,
         payload_kg=tuple(settings["payload_kg"]),
         friction_scale=tuple(settings["friction_scale"]),
         mass_spread=tuple(settings["mass_spread"]),
@@ -1049,30 +1043,6 @@ def add_robustness_command(subparsers: Any) -> argparse.ArgumentParser:
     p.add_argument("--workers", type=int, help="parallel processes / local Ray CPUs (default: all CPUs; 1: in-process)")
     p.add_argument("--backend", default="local", choices=BACKENDS, help="local process pool (default) or a Ray cluster")
     p.add_argument("--address", help="Ray cluster address (with --backend ray), e.g. auto or ray://host:10001")
-    p.add_argument("--params", default="paper", choices=["paper", "tuned"], help="parameter set (default: paper)")
-    p.add_argument("--params-file", help="TOML file of overrides: tables [ctc-pd], [computed-torque], [mpc], [hybrid]")
-    p.add_argument("--set", action="append", metavar="KEY=VALUE", help="override one parameter, e.g. mpc.Np=20")
+    add_params_options(p)
     p.set_defaults(func=_cmd_robustness)
     return p
-
-
-def main(argv: Sequence[str] | None = None) -> int:
-    """``python -m irp6_mj.robustness ...``: the same command outside the ``irp6`` CLI."""
-
-    class _Parser(argparse.ArgumentParser):
-        def error(self, message: str) -> None:
-            self.exit(2, f"{self.prog}: error: {message}\n")
-
-    parser = _Parser(prog="irp6")
-    sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
-    add_robustness_command(sub)
-    args = parser.parse_args(argv)
-    try:
-        return int(args.func(args) or 0)
-    except Irp6Error as exc:
-        print(f"irp6 {args.command}: error: {exc}", file=sys.stderr)
-        return 2
-
-
-if __name__ == "__main__":
-    sys.exit(main())

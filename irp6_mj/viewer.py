@@ -26,6 +26,7 @@ from typing import Any
 import mujoco
 import numpy as np
 
+from irp6_mj.cli_params import add_params_options
 from irp6_mj.errors import Irp6Error, ParameterError
 from irp6_mj.render import GHOST_RGBA, fit_camera
 from irp6_mj.stepping import Simulation
@@ -249,24 +250,13 @@ def run_viewer(
 
 
 # ----------------------------------------------------------------------- CLI
-def _controller_set(args: argparse.Namespace) -> Any:
-    from irp6_mj.config import load_overrides, parameter_set, parse_assignment, with_overrides
-
-    base = parameter_set(args.params)
-    overrides: dict[str, Any] = {}
-    if args.params_file:
-        overrides.update(load_overrides(args.params_file))
-    for text in args.set or []:
-        key, value = parse_assignment(text)
-        overrides[key] = value
-    return with_overrides(base, overrides) if overrides else base
-
-
 def _cmd_view(args: argparse.Namespace) -> int:
+    from irp6_mj.cli_params import params_from_args
+
     problem = display_problem()  # say so before building anything
     if problem:
         raise DisplayUnavailable(f"cannot open the MuJoCo viewer: {problem} (run it on a desktop session)")
-    sim = Simulation.from_scenario(args.scenario, args.controller, _controller_set(args), duration=args.duration)
+    sim = Simulation.from_scenario(args.scenario, args.controller, params_from_args(args)[0], duration=args.duration)
     run_viewer(sim, speed=args.speed, repeat=args.repeat, ghost=not args.no_ghost)
     return 0
 
@@ -292,8 +282,6 @@ def add_view_command(subparsers: Any) -> argparse.ArgumentParser:
     p.add_argument("--speed", type=float, default=1.0, help="simulated seconds per wall-clock second (default 1)")
     p.add_argument("--repeat", action="store_true", help="start again at the end instead of holding the final pose")
     p.add_argument("--no-ghost", action="store_true", help="do not draw the desired pose")
-    p.add_argument("--params", default="paper", choices=["paper", "tuned"], help="parameter set (default: paper)")
-    p.add_argument("--params-file", help="TOML file of overrides: tables [ctc-pd], [computed-torque], [mpc], [hybrid]")
-    p.add_argument("--set", action="append", metavar="KEY=VALUE", help="override one parameter, e.g. mpc.Np=20")
+    add_params_options(p)
     p.set_defaults(func=_cmd_view)
     return p

@@ -131,8 +131,7 @@ def test_cli_wiring_if_present(capsys):
 
     parser = cli.build_parser()
     sub = next(a for a in parser._actions if isinstance(a, argparse._SubParsersAction))
-    if "bench" not in sub.choices:
-        pytest.skip("irp6 bench is not wired into irp6_mj.cli yet")
+    assert "bench" in sub.choices
     with pytest.raises(SystemExit) as exc:
         cli.main(["bench", "--repeats", "0"])
     assert exc.value.code == 2

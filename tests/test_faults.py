@@ -2,21 +2,19 @@
 
 from __future__ import annotations
 
-import importlib.util
 import json
 
 import numpy as np
 import pytest
 
+from irp6_mj.cli import main
 from irp6_mj.config import parameter_set, with_overrides
 from irp6_mj.errors import ParameterError
 from irp6_mj.faults import MeasurementNoise, QpFailure, TorquePulse, run_with_faults
-from irp6_mj.robustness import main
 from irp6_mj.runner import run
 
 # The QP controllers with the active-set backend (fast, and what the MPC documents as its default).
 QP_PARAMS = with_overrides(parameter_set("paper"), {"mpc.solver": "active-set", "hybrid.mpc.solver": "active-set"})
-HAVE_HYBRID = importlib.util.find_spec("irp6_mj.controllers.hybrid") is not None
 
 
 def _strict_load(path):
@@ -91,7 +89,6 @@ def test_qp_failure_mpc_falls_back_and_is_counted():
     _qp_failure_case("mpc")
 
 
-@pytest.mark.skipif(not HAVE_HYBRID, reason="irp6_mj/controllers/hybrid.py is not written yet (another engineer)")
 def test_qp_failure_hybrid_falls_back_and_is_counted():
     _qp_failure_case("hybrid")
 

@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-import importlib.util
-
 import numpy as np
 import pytest
 
@@ -16,7 +14,6 @@ from irp6_mj.trajectory import JointTrajectory
 
 # The active-set QP backend (what the MPC documents as its default; OSQP would take minutes).
 PARAMS = with_overrides(parameter_set("paper"), {"mpc.solver": "active-set", "hybrid.mpc.solver": "active-set"})
-HAVE_HYBRID = importlib.util.find_spec("irp6_mj.controllers.hybrid") is not None
 
 
 def test_periodic_trajectory():
@@ -53,8 +50,6 @@ def test_long_run_needs_a_cycle():
 @pytest.mark.slow
 @pytest.mark.parametrize("controller", CONTROLLERS)
 def test_one_minute_back_and_forth(controller):
-    if controller == "hybrid" and not HAVE_HYBRID:
-        pytest.skip("irp6_mj/controllers/hybrid.py is not written yet (another engineer)")
     res = long_run(controller, "paper", duration=60.0, t_dwell=2.0, params=PARAMS, trace_memory=True)
     assert res.status == "ok", res.diverged_reason
     assert res.cycles == 10 and res.period_s == 6.0  # 1 s move + 2 s hold, there and back

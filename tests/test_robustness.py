@@ -9,6 +9,7 @@ import sys
 import numpy as np
 import pytest
 
+from irp6_mj.cli import main
 from irp6_mj.errors import ModelError, ParameterError
 from irp6_mj.model import ROBOT_XML, SCENE_XML, load_model
 from irp6_mj.plant import PlantPerturbation, perturbed_plant
@@ -16,7 +17,6 @@ from irp6_mj.robustness import (
     BackendError,
     StudySpec,
     execute,
-    main,
     plan,
     run_study,
     strip_timing,
@@ -332,14 +332,13 @@ def test_ray_gives_the_same_numbers_as_the_local_pool(local_ray):
 
 
 def test_irp6_cli_integration(tmp_path, capsys):
-    """Once cli.py calls add_robustness_command, ``irp6 robustness`` is this command."""
+    """``irp6 robustness`` is this command."""
     import argparse
 
     from irp6_mj import cli
 
     sub = next(a for a in cli.build_parser()._actions if isinstance(a, argparse._SubParsersAction))
-    if "robustness" not in sub.choices:
-        pytest.skip("irp6_mj/cli.py does not call robustness.add_robustness_command yet (the lead wires it)")
+    assert "robustness" in sub.choices
     assert cli.main(["robustness", "--quick", "--seeds", "-1", "--out", str(tmp_path / "o")]) == 2
     assert "seeds = -1 is outside" in capsys.readouterr().err
     out = tmp_path / "ok"
