@@ -217,6 +217,45 @@ def limits_claims(res: dict[str, dict[str, Any]]) -> list[tuple[str, str, str, s
     return rows
 
 
+def required_torque(scenario: Any, samples: int = 401) -> np.ndarray:
+    """Peak |tau| [N m] per joint that following q_d exactly needs (eq. 1 along q_d)."""
+    from irp6_mj.dynamics import MujocoDynamics
+    from irp6_mj.model import load_model
+
+    dyn = MujocoDynamics(load_model())
+    ref = scenario.trajectory()(np.linspace(0.0, scenario.t_f, samples))
+    peak = np.zeros(6)
+    for q, qd, qdd in zip(ref.q, ref.qd, ref.qdd, strict=True):
+        M, N, G, F = dyn(q, qd)
+        peak = np.maximum(peak, np.abs(M @ qdd + N + G + F))
+    return peak
+
+
+def _tuning_lines(path: Path) -> list[str]:
+    """Bullets describing the gain search behind the ``tuned`` set."""
+    import json
+
+    from irp6_mj.tuning import KV_TS_MAX
+
+    record = json.loads(Path(path).read_text())
+    out = [f"  Criterion: {record['criterion']}; kp grid {min(record['kp_grid']):.4g}-{max(record['kp_grid']):.4g}, "
+           f"damping ratios {', '.join(f'{z:g}' for z in record['zeta_grid'])}, kv Ts <= {KV_TS_MAX:g}."]  # fmt: skip
+    for name in ("ctc-pd", "hybrid"):
+        r = record[name]
+        rejected = [str(i + 1) for i, ok in enumerate(r["search"]["admissible"]) if not ok]
+        out.append(
+            f"  {name}: kp = {', '.join(f'{v:.4g}' for v in r['kp'])}, kv = {', '.join(f'{v:.4g}' for v in r['kv'])} "
+            f"({r['search']['runs']} closed-loop runs); "
+            + (
+                f"no admissible gains for joint(s) {', '.join(rejected)} (they overshoot after saturating)"
+                if rejected
+                else "every joint admissible (no overshoot beyond the tolerance)"
+            )
+            + "."  # fmt: skip
+        )
+    return out
+
+
 def write_reproduction(path: Path, runs_dir: Path | None = None) -> Path:
     """Run ``compare`` on both scenarios with both parameter sets, write each ``compare.json``
     under ``runs_dir`` and the report to ``path``."""
@@ -240,6 +279,7 @@ def write_reproduction(path: Path, runs_dir: Path | None = None) -> Path:
     lim = get_scenario("limits")
     ps, pt = parameter_set("paper"), parameter_set("tuned")
     kp3 = ps.hybrid.gains.kp[2]
+    need = required_torque(sc)
     lines = [
         "# Reproduction report",
         "",
@@ -250,6 +290,18 @@ def write_reproduction(path: Path, runs_dir: Path | None = None) -> Path:
         f"* Scenario `limits`: {lim.description}; {lim.duration:g} s simulated.",
         "* Parameter set `paper`: the paper's gains and weights (NOTES 12, 18, 19). Parameter set `tuned`: "
         f"PD gains from the systematic search of `irp6 tune` (`{TUNED_JSON.name}`), MPC weights unchanged.",
+        *_tuning_lines(TUNED_JSON),
+        "* Torque that following q_d exactly needs on `paper` (eq. 1 along the trajectory), peak per joint: "
+        + ", ".join(f"{v:.0f}" for v in need)
+        + " N m against eq. 5's "
+        + ", ".join(f"{v:.0f}" for v in PAPER.torque_limit)
+        + " N m"
+        + (
+            f": joint(s) {_joints_txt([j for j in range(6) if need[j] > PAPER.torque_limit[j]])} cannot follow "
+            "q_d during the move under any controller."
+            if np.any(need > PAPER.torque_limit)
+            else "."
+        ),  # fmt: skip
         f"* MPC QP backend: {results['paper', 'paper']['mpc'].get('qp_solver')}; hybrid: "
         f"{results['paper', 'paper']['hybrid'].get('qp_solver')}.",
         "",
