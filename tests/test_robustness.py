@@ -223,12 +223,12 @@ def test_summary_and_tolerance_rule():
     ],
 )
 def test_bad_input_fails_before_any_simulation(argv, message, tmp_path, capsys, monkeypatch):
-    import irp6_mj.robustness as rb
+    from irp6_mj.robustness import tasks  # where every backend looks execute_task up
 
     def no_sim(task):
         raise AssertionError("a simulation started before the input was validated")
 
-    monkeypatch.setattr(rb, "execute_task", no_sim)
+    monkeypatch.setattr(tasks, "execute_task", no_sim)
     out = tmp_path / "out"
     rc = main(["robustness", "--quick", "--controllers", "ctc-pd", "--out", str(out), "--workers", "1", *argv])
     err = capsys.readouterr().err

@@ -1,0 +1,19 @@
+"""What the bench runs: the controllers, the scenario, the sizes of a full and a quick bench."""
+
+from __future__ import annotations
+
+BENCH_CONTROLLERS = ("ctc-pd", "computed-torque", "mpc", "hybrid")
+"""Controllers timed, in the order they run within a repeat."""
+SCENARIO = "paper"
+"""The scenario every run uses."""
+RENDER_SIZE = (640, 480)
+"""Image size [px] of the rendering measurement."""
+
+FULL = {"repeats": 5, "dynamics_calls": 5000, "rne_calls": 100, "render_frames": 60}
+"""Sizes of a full bench: repeats of everything, calls timed per repeat, frames per repeat."""
+QUICK = {"repeats": 2, "dynamics_calls": 1000, "rne_calls": 10, "render_frames": 10}
+"""Sizes of ``--quick`` (a smoke test of the bench, not a measurement to quote)."""
+
+_KEY = {"ctc-pd": "ctc_pd_step_us", "computed-torque": "computed_torque_step_us", "mpc": "mpc_step_us",
+        "hybrid": "hybrid_step_us"}  # fmt: skip
+_LABEL = {"ctc-pd": "CTC-PD", "computed-torque": "computed torque", "mpc": "MPC", "hybrid": "hybrid"}
