@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import sys
 from pathlib import Path
 
 import mujoco
@@ -10,7 +11,16 @@ import numpy as np
 from irp6_mj.errors import ModelError, StateError
 from irp6_mj.params import NJ
 
-MODEL_DIR = Path(__file__).resolve().parent.parent / "models"
+
+def _model_dir() -> Path:
+    """``models/`` of the source tree (a clone or an editable install), else the copy a
+    regular install puts under ``<prefix>/share/irp6-mj/models``."""
+    source = Path(__file__).resolve().parent.parent / "models"
+    installed = Path(sys.prefix) / "share" / "irp6-mj" / "models"
+    return source if (source / "irp6.xml").is_file() or not (installed / "irp6.xml").is_file() else installed
+
+
+MODEL_DIR = _model_dir()
 """Folder holding ``irp6.xml`` (the robot) and ``scene.xml`` (robot plus world)."""
 
 ROBOT_XML = MODEL_DIR / "irp6.xml"
