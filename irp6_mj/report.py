@@ -131,7 +131,7 @@ def paper_claims(res: dict[str, dict[str, Any]], scenario: Any) -> list[tuple[st
     rows.append(("MPC needs less torque than CTC-PD",
                  f"sum of RMS torque / limit: MPC {np.sum(mt / PAPER.torque_limit):.3g}, CTC-PD "
                  f"{np.sum(ct / PAPER.torque_limit):.3g}", _verdict(ok),
-                 f"MPC's RMS torque is lower on joints {', '.join(map(str, less)) or 'none'}; peak |tau| "
+                 f"MPC's RMS torque is lower on joints {', '.join(map(str, less)) or 'none'}; peak torque "
                  f"MPC [{', '.join(f'{v:.0f}' for v in mm)}] vs CTC-PD [{', '.join(f'{v:.0f}' for v in cm)}] N m."))  # fmt: skip
 
     # 5. Execution time.
