@@ -231,6 +231,24 @@ def required_torque(scenario: Any, samples: int = 401) -> np.ndarray:
     return peak
 
 
+def osqp_lines(params: Any) -> list[str]:
+    """Bullets: the OSQP backend on the same MPC problems (why it is not the default)."""
+    from dataclasses import replace
+
+    from irp6_mj.runner import run
+
+    out = ["* The OSQP backend on the same QPs (`--set mpc.solver=osqp`, parameter set `paper`):"]
+    for scenario in ("paper", "limits"):
+        for name in ("mpc", "hybrid"):
+            p = replace(params, mpc=replace(params.mpc, solver="osqp"),
+                        hybrid=replace(params.hybrid, mpc=replace(params.hybrid.mpc, solver="osqp")))  # fmt: skip
+            m = run(name, scenario, p).metrics
+            it = m["qp_iterations"]
+            out.append(f"  {name} on `{scenario}`: {m['qp_fallbacks']} fallbacks in {m['qp_solved_steps']} solved steps, "
+                       f"iterations median {it['median']:.4g}, max {it['max']:.4g}.")  # fmt: skip
+    return out
+
+
 def _tuning_lines(path: Path) -> list[str]:
     """Bullets describing the gain search behind the ``tuned`` set."""
     import json
@@ -280,6 +298,7 @@ def write_reproduction(path: Path, runs_dir: Path | None = None) -> Path:
     ps, pt = parameter_set("paper"), parameter_set("tuned")
     kp3 = ps.hybrid.gains.kp[2]
     need = required_torque(sc)
+    osqp = osqp_lines(ps)
     lines = [
         "# Reproduction report",
         "",
@@ -304,6 +323,7 @@ def write_reproduction(path: Path, runs_dir: Path | None = None) -> Path:
         ),  # fmt: skip
         f"* MPC QP backend: {results['paper', 'paper']['mpc'].get('qp_solver')}; hybrid: "
         f"{results['paper', 'paper']['hybrid'].get('qp_solver')}.",
+        *osqp,
         "",
         "## The paper's results beside this project's",
         "",
