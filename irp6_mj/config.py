@@ -15,25 +15,30 @@ from typing import Any
 import numpy as np
 
 from irp6_mj.errors import ParameterError
-from irp6_mj.params import NJ, PAPER
+from irp6_mj.params import NJ
 
 TS_MIN, TS_MAX = 1e-3, 20e-3
 """Allowed control period [s] (the paper's c2d range, NOTES 14)."""
+
+
+def _show(value: Any) -> str:
+    """A value as the user would write it (arrays as lists)."""
+    return repr(value.tolist() if isinstance(value, np.ndarray) else list(value) if isinstance(value, tuple) else value)
 
 
 def _vector(name: str, value: Any, n: int, *, positive: bool = False, nonneg: bool = False) -> np.ndarray:
     try:
         arr = np.array(value, dtype=float).reshape(-1) if np.ndim(value) else np.full(n, float(value))
     except (TypeError, ValueError):
-        raise ParameterError(f"{name} must be a list of {n} numbers, got {value!r}") from None
+        raise ParameterError(f"{name} must be a list of {n} numbers, got {_show(value)}") from None
     if arr.shape != (n,):
-        raise ParameterError(f"{name} must have {n} entries, got {arr.size}: {value!r}")
+        raise ParameterError(f"{name} must have {n} entries, got {arr.size}: {_show(value)}")
     if not np.all(np.isfinite(arr)):
-        raise ParameterError(f"{name} must be finite, got {value!r}")
+        raise ParameterError(f"{name} must be finite, got {_show(value)}")
     if positive and np.any(arr <= 0):
-        raise ParameterError(f"{name} must be > 0 in every entry, got {value!r}")
+        raise ParameterError(f"{name} must be > 0 in every entry, got {_show(value)}")
     if nonneg and np.any(arr < 0):
-        raise ParameterError(f"{name} must be >= 0 in every entry, got {value!r}")
+        raise ParameterError(f"{name} must be >= 0 in every entry, got {_show(value)}")
     arr.setflags(write=False)
     return arr
 
@@ -113,14 +118,15 @@ class MpcParams:
                 raise ParameterError(f"{prefix}.{key} must be an integer >= 1, got {v!r}")
         if self.Nu > self.Np:
             raise ParameterError(f"{prefix}.Nu must be <= {prefix}.Np, got Nu={self.Nu}, Np={self.Np}")
-        du_max = PAPER.torque_limit[list(joints)] if self.du_max is None else self.du_max
         out = replace(
             self,
             Np=int(self.Np),
             Nu=int(self.Nu),
             psi=_vector(f"{prefix}.psi", self.psi, n, positive=True),
             lam=_vector(f"{prefix}.lam", self.lam, n, nonneg=True),
-            du_max=_vector(f"{prefix}.du_max", du_max, n, positive=True),
+            # None stays None: the default is the torque limit of whichever joints the MPC
+            # controls, so a later change of the hybrid's split needs no new du_max.
+            du_max=None if self.du_max is None else _vector(f"{prefix}.du_max", self.du_max, n, positive=True),
         )
         for key, lo, hi in (
             ("T_ref", 0.0, np.inf),

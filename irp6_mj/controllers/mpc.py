@@ -206,7 +206,7 @@ class LinearMpc:
         self.tau = np.array(tau_max, dtype=float)
         self.q_min = np.array(q_min, dtype=float)
         self.q_max = np.array(q_max, dtype=float)
-        self.du_max = np.array(params.du_max, dtype=float)
+        self.du_max = self.tau.copy() if params.du_max is None else np.array(params.du_max, dtype=float)
         self.alpha = 0.0 if params.T_ref == 0 else float(np.exp(-Ts / params.T_ref))
         self.gain = float(params.disturbance_gain)
         self.rho = float(params.slack_penalty)
