@@ -32,8 +32,9 @@ def parameter_table() -> str:
     for i in range(6):
         j = i + 1
         b = links[i]
-        rows.append((f"a_{i}, alpha_{i}, d_{j} (Table 1)", "as tabulated",
-                     f"body pos ({_v(m.body_pos[b])}), quat ({_v(m.body_quat[b])})",
+        paper = f"a = {PAPER.a[i]:g} m, alpha = {PAPER.alpha[i] / np.pi:+g}π, d = {PAPER.d[i]:g} m"
+        rows.append((f"joint {j}: a_{i}, alpha_{i}, d_{j} (Table 1)", paper,
+                     f"body pos ({_v(m.body_pos[b])}), quat ({_v(m.body_quat[b])}), hinge about z",
                      "modified DH placed as NOTES 1"))  # fmt: skip
     paper_mass = ["0", "8", "29.78", "1", "3", "1"]
     paper_inertia = ["1.57, 1.57, 1.57", "0.79, 0.79, 0", "1.86, 7.43, 7.43", "160e-6 x3", "160e-6 x3", "4.096, 0, 0"]
@@ -62,7 +63,8 @@ def parameter_table() -> str:
             )
         )
     rows.append(("products of inertia", "0", "0 (diagonal inertia)", "as tabulated"))
-    rows.append(("reflected rotor inertia Jm eta^2 [kg m^2]", "Jm, eta of Table 2", _v(m.dof_armature),
+    rows.append(("reflected rotor inertia Jm eta^2 [kg m^2]",
+                 f"Jm = {_v(PAPER.motor_inertia)} kg m^2, eta = {_v(PAPER.gear_ratio)} (Table 2)", _v(m.dof_armature),
                  "joint armature (NOTES 5)"))  # fmt: skip
     rows.append(("viscous friction B eta^2 [N m s/rad]", "not given", _v(m.dof_damping),
                  "joint damping; B = motor-side values of the toolbox's PUMA 560 template the robot "
