@@ -11,10 +11,16 @@ from irp6_mj.params import PAPER
 from irp6_mj.scenarios import Scenario
 
 
-def _summary(x: np.ndarray, q: float = 99.0, key: str = "p99") -> dict[str, float]:
+def _median_p99(x: np.ndarray) -> dict[str, float]:
     if x.size == 0:
-        return {"median": 0.0, key: 0.0}
-    return {"median": float(np.median(x)), key: float(np.percentile(x, q) if key == "p99" else np.max(x))}
+        return {"median": 0.0, "p99": 0.0}
+    return {"median": float(np.median(x)), "p99": float(np.percentile(x, 99.0))}
+
+
+def _median_max(x: np.ndarray) -> dict[str, float]:
+    if x.size == 0:
+        return {"median": 0.0, "max": 0.0}
+    return {"median": float(np.median(x)), "max": float(np.max(x))}
 
 
 def _joint_list(x: np.ndarray) -> list[float]:
@@ -104,12 +110,12 @@ def compute_metrics(
         "status": status,
         "duration_s": float(K * Ts),
         **per_joint,
-        "controller_time_us": _summary(ct_us),
+        "controller_time_us": _median_p99(ct_us),
         "controller_time_total_s": float(np.sum(log.compute_time)),
         "wall_time_s": float(wall_time_s),
         "qp_solver": qp_solver,
         "qp_fallbacks": int(qp_fallbacks),
-        "qp_iterations": _summary(solved.astype(float), key="max") if qp_solver else None,
+        "qp_iterations": _median_max(solved.astype(float)) if qp_solver else None,
         "qp_solved_steps": int(solved.size) if qp_solver else 0,
     }
     if extra:

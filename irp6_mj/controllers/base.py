@@ -7,7 +7,9 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from irp6_mj.config import PdGains
 from irp6_mj.dynamics import DynamicsTerms, MujocoDynamics
+from irp6_mj.params import NJ
 from irp6_mj.trajectory import TrajectoryPoint
 
 
@@ -84,3 +86,23 @@ class Controller(ABC):
         The command may exceed the actuator limits; the plant saturates it and the
         closed loop records that.
         """
+
+
+class JointPdController(Controller):
+    """A controller with diagonal PD gains on all six joints (CTC-PD, computed torque).
+
+    Args:
+        dynamics: the dynamics-terms function.
+        Ts: control period [s].
+        gains: diagonal gains Kp [1/s^2] and Kv [1/s], six each.
+    """
+
+    def __init__(self, dynamics: MujocoDynamics, Ts: float, gains: PdGains) -> None:
+        super().__init__(dynamics, Ts)
+        self.set_gains(gains)
+
+    def set_gains(self, gains: PdGains) -> None:
+        """Replace Kp, Kv (validated: six non-negative entries each)."""
+        self.gains = gains.validated(NJ, self.name)
+        self._kp = np.asarray(self.gains.kp)
+        self._kv = np.asarray(self.gains.kv)

@@ -4,13 +4,10 @@ from __future__ import annotations
 
 import numpy as np
 
-from irp6_mj.config import PdGains
-from irp6_mj.controllers.base import Controller
-from irp6_mj.dynamics import MujocoDynamics
-from irp6_mj.params import NJ
+from irp6_mj.controllers.base import JointPdController
 
 
-class ComputedTorqueController(Controller):
+class ComputedTorqueController(JointPdController):
     """tau = M(q) (qdd_d + Kp e + Kv e_dot) + N(q, qd) + G(q) + F(q, qd).
 
     Args:
@@ -20,16 +17,6 @@ class ComputedTorqueController(Controller):
     """
 
     name = "computed-torque"
-
-    def __init__(self, dynamics: MujocoDynamics, Ts: float, gains: PdGains) -> None:
-        super().__init__(dynamics, Ts)
-        self.set_gains(gains)
-
-    def set_gains(self, gains: PdGains) -> None:
-        """Replace Kp, Kv (validated: six non-negative entries each)."""
-        self.gains = gains.validated(NJ, self.name)
-        self._kp = np.asarray(self.gains.kp)
-        self._kv = np.asarray(self.gains.kv)
 
     def compute(self, k: int, q: np.ndarray, qd: np.ndarray) -> np.ndarray:
         M, N, G, F = self.dynamics(q, qd)

@@ -5,12 +5,11 @@ from __future__ import annotations
 import numpy as np
 
 from irp6_mj.config import PdGains
-from irp6_mj.controllers.base import Controller
+from irp6_mj.controllers.base import JointPdController
 from irp6_mj.dynamics import MujocoDynamics
-from irp6_mj.params import NJ
 
 
-class CtcPdController(Controller):
+class CtcPdController(JointPdController):
     """tau = M(q0) (Kp e + Kv e_dot) + N(q0, qd0) + F(q0, qd0) + G(q0), q0 = qd0 = 0.
 
     There is no desired-acceleration feedforward (NOTES 12).
@@ -24,17 +23,10 @@ class CtcPdController(Controller):
     name = "ctc-pd"
 
     def __init__(self, dynamics: MujocoDynamics, Ts: float, gains: PdGains) -> None:
-        super().__init__(dynamics, Ts)
-        self.set_gains(gains)
+        super().__init__(dynamics, Ts, gains)
         lin = self.linearisation()
         self.M0 = lin.M  # (6, 6)
         self.bias0 = lin.N + lin.F + lin.G  # (6,)
-
-    def set_gains(self, gains: PdGains) -> None:
-        """Replace Kp, Kv (validated: six non-negative entries each)."""
-        self.gains = gains.validated(NJ, self.name)
-        self._kp = np.asarray(self.gains.kp)
-        self._kv = np.asarray(self.gains.kv)
 
     def compute(self, k: int, q: np.ndarray, qd: np.ndarray) -> np.ndarray:
         e = self.ref.q[k] - q
