@@ -73,30 +73,46 @@ class PdGains:
         )
 
 
+LINEARISATIONS = ("initial", "current", "predicted")
+"""Where the MPC's model is linearised (:mod:`irp6_mj.controllers.mpc.linearisation`)."""
+
+SOFT_LIMITS = ("exact", "penalty")
+"""How the MPC treats its output limits (:mod:`irp6_mj.controllers.mpc.soft_limits`)."""
+
+MAX_HORIZON = 400
+"""Largest prediction horizon Np [steps] (4 s at Ts = 10 ms; the condensed QP is dense)."""
+
+
 @dataclass(frozen=True)
 class MpcParams:
-    """Linear MPC tuning (eq. 10-13, NOTES 14-18).
+    """Linear MPC tuning (eq. 10-13).
 
     Attributes:
-        Np: prediction horizon [steps], >= 1.
+        Np: prediction horizon [steps], 1 <= Np <= :data:`MAX_HORIZON`.
         Nu: control horizon [steps], 1 <= Nu <= Np.
         psi: output tracking weights [1/rad^2], > 0, one per MPC joint.
         lam: input-increment weights [1/(N m)^2], >= 0, one per MPC joint.
         T_ref: reference-trajectory time constant [s], >= 0 (0: track q_d directly).
         du_max: input-increment bound per step [N m], > 0, one per MPC joint (not in
-            the paper, NOTES 15; default ``None``: the torque limits of eq. 5, so a full
-            reversal takes two steps).
-        slack_penalty: exact (linear) penalty on output-bound violation [1/rad], > 0
-            (per joint, on the largest violation over the horizon). Must exceed the sum of
-            the joint's output-bound multipliers for the Table 1 limits to hold whenever
-            they can (NOTES 24): 1e5 leaves a margin of 1.4 on the paper scenario (the
-            MPC's ``diagnostics`` report the ratio); much larger values make a start
-            outside the limits dominate the whole QP.
-        slack_quadratic: small quadratic penalty on the slacks [1/rad^2], >= 0.
+            the paper; default ``None``: the torque limits of eq. 5, so a full reversal
+            takes two steps).
+        soft_limits: ``"exact"`` (default): the Table 1 limits hold in the plan whenever
+            a plan can keep them, otherwise their violation is the least possible (a
+            two-stage solve); ``"penalty"``: the classic soft constraint with a fixed
+            linear penalty ``slack_penalty``, exact only while the limit multipliers stay
+            below it.
+        slack_penalty: ``"penalty"`` only: linear penalty on each joint's largest
+            violation over the horizon [1/rad], > 0.
+        slack_quadratic: ``"penalty"`` only: quadratic penalty on the slacks [1/rad^2], >= 0.
         disturbance_gain: gain g of the input-disturbance estimator in [0, 1]: d += g x
             (one-step residual torque); 1 is dead-beat, 0 disables offset-free tracking.
-        solver: QP backend, ``"active-set"`` (default, DAQP) or ``"osqp"``; see
-            :mod:`irp6_mj.controllers.mpc` for why OSQP is not the default.
+        linearisation: where M, N, G, F of the prediction model are taken: ``"initial"``
+            (the paper's, once at q0 = qd0 = 0), ``"current"`` (at the measured state each
+            step, held over the horizon) or ``"predicted"`` (along the previous plan's
+            predicted trajectory, varying over the horizon).
+        linearisation_points: ``"predicted"`` only: horizon steps at which the terms are
+            evaluated (evenly spaced, each held until the next), 1 <= points <= Np.
+        solver: QP backend, ``"active-set"`` (default, DAQP) or ``"osqp"``.
     """
 
     Np: int = 40
@@ -105,23 +121,28 @@ class MpcParams:
     lam: Any = (1e-6, 10e-6, 30e-6, 200e-6, 100e-6, 100e-6)
     T_ref: float = 1.0
     du_max: Any = None
+    soft_limits: str = "exact"
     slack_penalty: float = 1e5
     slack_quadratic: float = 1e3
     disturbance_gain: float = 1.0
+    linearisation: str = "initial"
+    linearisation_points: int = 8
     solver: str = "active-set"
 
     def validated(self, joints: tuple[int, ...], prefix: str = "mpc") -> MpcParams:
         n = len(joints)
-        for key in ("Np", "Nu"):
+        for key, hi in (("Np", MAX_HORIZON), ("Nu", MAX_HORIZON), ("linearisation_points", MAX_HORIZON)):
             v = getattr(self, key)
-            if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < 1:
-                raise ParameterError(f"{prefix}.{key} must be an integer >= 1, got {v!r}")
+            if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or not 1 <= v <= hi:
+                raise ParameterError(f"{prefix}.{key} must be an integer in [1, {hi}], got {v!r}")
         if self.Nu > self.Np:
             raise ParameterError(f"{prefix}.Nu must be <= {prefix}.Np, got Nu={self.Nu}, Np={self.Np}")
         out = replace(
             self,
             Np=int(self.Np),
             Nu=int(self.Nu),
+            # More points than horizon steps mean every step.
+            linearisation_points=min(int(self.linearisation_points), int(self.Np)),
             psi=_vector(f"{prefix}.psi", self.psi, n, positive=True),
             lam=_vector(f"{prefix}.lam", self.lam, n, nonneg=True),
             # None stays None: the default is the torque limit of whichever joints the MPC
@@ -137,8 +158,11 @@ class MpcParams:
             v = getattr(self, key)
             if not isinstance(v, (int, float)) or isinstance(v, bool) or not (lo <= v <= hi) or not np.isfinite(v):
                 raise ParameterError(f"{prefix}.{key} must be a number in [{lo}, {hi}], got {v!r}")
-        if self.solver not in ("osqp", "active-set"):
-            raise ParameterError(f"{prefix}.solver must be 'osqp' or 'active-set', got {self.solver!r}")
+        for key, allowed in (("solver", ("active-set", "osqp")), ("linearisation", LINEARISATIONS),
+                             ("soft_limits", SOFT_LIMITS)):  # fmt: skip
+            v = getattr(self, key)
+            if v not in allowed:
+                raise ParameterError(f"{prefix}.{key} must be one of {list(allowed)}, got {v!r}")
         return out
 
 

@@ -76,6 +76,31 @@ class MujocoDynamics:
         F = np.negative(self._qfrc_passive)  # (6,)
         return DynamicsTerms(M=M, N=N, G=G, F=F)
 
+    def mass_and_bias(self, q: np.ndarray, qd: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """M(q) [kg m^2], (6, 6), and the bias b = N + G + F at (q, qd) [N m], (6,).
+
+        The same terms as :meth:`__call__` in fewer MuJoCo calls (one recursive
+        Newton-Euler pass at qd gives N + G together), for models evaluated many times a
+        step (the MPC's successive linearisation).
+        """
+        if self.validate:
+            q = check_vector(q, "q", self.model.nv)
+            qd = check_vector(qd, "qd", self.model.nv)
+        m, d = self.model, self._data
+        M = np.empty(self._shape_M)  # (6, 6)
+        b = np.empty(self._nv)  # (6,)
+        self._qpos[:] = q
+        self._qvel[:] = qd
+        mujoco.mj_kinematics(m, d)
+        mujoco.mj_comPos(m, d)
+        mujoco.mj_crb(m, d)
+        mujoco.mj_fullM(m, d, M)
+        mujoco.mj_comVel(m, d)
+        mujoco.mj_rne(m, d, 0, b)
+        mujoco.mj_passive(m, d)
+        b -= self._qfrc_passive
+        return M, b
+
     def gravity(self, q: np.ndarray) -> np.ndarray:
         """Gravity torques G(q) [N m], (6,)."""
         return self(q, np.zeros(self.model.nv)).G

@@ -25,7 +25,7 @@ import mujoco
 import numpy as np
 
 from irp6_mj.config import ControllerSet, parameter_set
-from irp6_mj.controllers.base import Controller
+from irp6_mj.controllers.base import Controller, QpController
 from irp6_mj.errors import ParameterError
 from irp6_mj.params import NJ
 from irp6_mj.runner import RunResult, run
@@ -160,18 +160,12 @@ class QpFailure:
 Fault = TorquePulse | MeasurementNoise | QpFailure
 
 
-def controller_uses_qp(ctrl: Controller) -> bool:
-    """Whether ``ctrl`` solves a QP each step (its failures can be injected)."""
-    return bool(getattr(ctrl, "uses_qp", False))
-
-
 def _inject_qp_failure(ctrl: Controller, steps: Sequence[int]) -> None:
-    hook = getattr(ctrl, "inject_qp_failure", None)
-    if hook is None:
+    if not isinstance(ctrl, QpController):
         raise ParameterError(
             f"a qp_failure fault needs a controller that solves a QP (mpc, hybrid); {ctrl.name!r} does not"
         )
-    hook(steps)
+    ctrl.inject_qp_failure(steps)
 
 
 def _combine_disturbances(pulses: list[TorquePulse]):

@@ -11,7 +11,7 @@ import mujoco
 
 from irp6_mj.closed_loop import ClosedLoop, Disturbance, RunLog, SensorModel
 from irp6_mj.config import ControllerSet, parameter_set
-from irp6_mj.controllers import Controller, make_controller
+from irp6_mj.controllers import Controller, QpController, make_controller
 from irp6_mj.dynamics import MujocoDynamics
 from irp6_mj.metrics import compute_metrics
 from irp6_mj.model import load_model
@@ -81,7 +81,7 @@ def run(
         status=loop.status,
         wall_time_s=wall,
         qp_fallbacks=ctrl.stats.qp_fallbacks,
-        qp_solver=getattr(ctrl, "solver_name", None),
+        qp_solver=ctrl.solver_name if isinstance(ctrl, QpController) else None,
         params=params_name or "custom",
         extra=more,
     )

@@ -32,7 +32,8 @@ import numpy as np
 
 from irp6_mj.closed_loop import ClosedLoop, Disturbance, RunLog, SensorModel
 from irp6_mj.config import ControllerSet, parameter_set, with_overrides
-from irp6_mj.controllers import CONTROLLERS, Controller, make_controller
+from irp6_mj.controllers import CONTROLLERS, Controller, QpController, make_controller
+from irp6_mj.controllers.base import JointPdController
 from irp6_mj.dynamics import MujocoDynamics
 from irp6_mj.errors import ParameterError
 from irp6_mj.metrics import compute_metrics
@@ -382,10 +383,10 @@ class Simulation:
         a, b = getattr(old, section), getattr(new, section)
         if _same(a, b):
             return
-        if name in ("ctc-pd", "computed-torque") and hasattr(ctrl, "set_gains"):
+        if isinstance(ctrl, JointPdController):
             ctrl.set_gains(b)
             return
-        if name in ("mpc", "hybrid") and hasattr(ctrl, "set_params"):
+        if isinstance(ctrl, QpController):
             Np = b.Np if name == "mpc" else b.mpc.Np
             if Np <= self._sampled_horizon():
                 ctrl.set_params(b)  # the MPC keeps its previous input and disturbance estimate
@@ -467,7 +468,7 @@ class Simulation:
             status=self.status,
             wall_time_s=self._wall,
             qp_fallbacks=self._fallbacks_before + self.controller.stats.qp_fallbacks,
-            qp_solver=getattr(self.controller, "solver_name", None),
+            qp_solver=self.controller.solver_name if isinstance(self.controller, QpController) else None,
             params="custom" if self._events else "initial",
             extra=extra,
         )

@@ -6,7 +6,7 @@ What is measured (all on the same machine, in one process, after a warm-up):
   run's steps, from :attr:`RunLog.compute_time <irp6_mj.closed_loop.RunLog>`) of CTC-PD,
   computed torque, MPC and the hybrid;
 * the MPC's QP solve alone: every call of the QP backend's ``solve`` (the classes of
-  :mod:`irp6_mj.controllers.qp`), timed by a shim installed around the method for one
+  :mod:`irp6_mj.controllers.mpc.backends`), timed by a shim installed around the method for one
   extra run of the MPC (and one of the hybrid) and removed afterwards. The step-time runs
   carry no shim;
 * one call of the MuJoCo dynamics terms (:class:`~irp6_mj.dynamics.MujocoDynamics`,

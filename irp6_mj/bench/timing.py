@@ -18,22 +18,19 @@ from irp6_mj.bench.settings import SCENARIO
 def time_qp_solves(record: list[tuple[int, float]], step: list[int]) -> Iterator[int]:
     """Time every QP backend ``solve`` call while the block runs.
 
-    Wraps ``solve`` on each class of :mod:`irp6_mj.controllers.qp` that defines it (the
+    Wraps ``solve`` on each class of :mod:`irp6_mj.controllers.mpc.backends` that defines it (the
     backends the MPC builds), appending ``(step[0], seconds)`` to ``record`` per call;
     the original methods are restored on exit. Yields the number of classes wrapped (0:
     nothing to time, e.g. the module has no backend classes).
     """
-    from irp6_mj.controllers import qp as qp_module
+    from irp6_mj.controllers.mpc.backends import QpBackend
 
-    base = getattr(qp_module, "QpBackend", None)
     classes: list[type] = []
-    if isinstance(base, type):
-        todo = [base]
-        while todo:
-            cls = todo.pop()
-            classes.append(cls)
-            todo.extend(cls.__subclasses__())
-    classes.extend(c for c in getattr(qp_module, "BACKENDS", {}).values() if isinstance(c, type) and c not in classes)
+    todo: list[type] = [QpBackend]
+    while todo:
+        cls = todo.pop()
+        classes.append(cls)
+        todo.extend(cls.__subclasses__())
     saved: list[tuple[type, Any]] = []
     clock = time.perf_counter
     for cls in classes:
@@ -60,7 +57,7 @@ def time_qp_solves(record: list[tuple[int, float]], step: list[int]) -> Iterator
 def _qp_run(name: str, plant: Any, params: Any) -> dict[str, Any]:
     """One run of ``name`` with the QP backends timed; per-call and per-step QP times."""
     from irp6_mj.closed_loop import ClosedLoop
-    from irp6_mj.controllers import make_controller
+    from irp6_mj.controllers import QpController, make_controller
     from irp6_mj.dynamics import MujocoDynamics
     from irp6_mj.scenarios import get_scenario
 
@@ -84,17 +81,16 @@ def _qp_run(name: str, plant: Any, params: Any) -> dict[str, Any]:
     for k, dt in record:
         per_step[k] = per_step.get(k, 0.0) + dt
     stats = ctrl.stats
-    diag = getattr(ctrl, "diagnostics", None)
     return {
         "wrapped": wrapped,
-        "row_sets": getattr(diag, "row_sets", None),
+        "row_sets": ctrl.diagnostics.row_sets if isinstance(ctrl, QpController) else None,
         "calls": calls,
         "per_step": np.array(list(per_step.values())),
         "qp_total_s": float(calls.sum()),
         "controller_total_s": float(np.sum(log.compute_time)),
-        "solves": int(getattr(stats, "qp_solves", 0)),
-        "skipped": int(getattr(stats, "qp_skipped", 0)),
-        "fallbacks": int(getattr(stats, "qp_fallbacks", 0)),
+        "solves": stats.qp_solves,
+        "skipped": stats.qp_skipped,
+        "fallbacks": stats.qp_fallbacks,
         "steps": int(log.t.size),
     }
 
@@ -107,7 +103,7 @@ def _timed_run(name: str, plant: Any, params: Any) -> dict[str, Any]:
     and the construction of controller and loop by the wall clock.
     """
     from irp6_mj.closed_loop import ClosedLoop
-    from irp6_mj.controllers import make_controller
+    from irp6_mj.controllers import QpController, make_controller
     from irp6_mj.dynamics import MujocoDynamics
     from irp6_mj.metrics import compute_metrics
     from irp6_mj.scenarios import get_scenario
@@ -121,7 +117,7 @@ def _timed_run(name: str, plant: Any, params: Any) -> dict[str, Any]:
     log = loop.run()
     c1, t1 = time.thread_time(), time.perf_counter()
     metrics = compute_metrics(log, sc, name, status=loop.status, wall_time_s=t1 - t0,
-                              qp_fallbacks=ctrl.stats.qp_fallbacks, qp_solver=getattr(ctrl, "solver_name", None),
+                              qp_fallbacks=ctrl.stats.qp_fallbacks, qp_solver=ctrl.solver_name if isinstance(ctrl, QpController) else None,
                               params="paper")  # fmt: skip
     return {"metrics": metrics, "log": log, "wall": t1 - t0, "cpu": c1 - c0, "setup": t0 - t_setup}
 

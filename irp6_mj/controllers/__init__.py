@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from irp6_mj.config import ControllerSet
-from irp6_mj.controllers.base import Controller, ControllerStats
+from irp6_mj.controllers.base import Controller, ControllerStats, QpController
 from irp6_mj.controllers.computed_torque import ComputedTorqueController
 from irp6_mj.controllers.ctc_pd import CtcPdController
 from irp6_mj.dynamics import MujocoDynamics
@@ -34,4 +34,4 @@ def make_controller(name: str, dynamics: MujocoDynamics, params: ControllerSet) 
     raise ParameterError(f"unknown controller {name!r}; expected one of {list(CONTROLLERS)}")
 
 
-__all__ = ["CONTROLLERS", "Controller", "ControllerStats", "make_controller"]
+__all__ = ["CONTROLLERS", "Controller", "ControllerStats", "QpController", "make_controller"]

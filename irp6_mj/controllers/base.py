@@ -3,7 +3,9 @@
 from __future__ import annotations
 
 from abc import ABC, abstractmethod
+from collections.abc import Iterable
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 
@@ -46,7 +48,6 @@ class Controller(ABC):
     """
 
     name: str = "controller"
-    uses_qp: bool = False
 
     def __init__(self, dynamics: MujocoDynamics, Ts: float) -> None:
         self.dynamics = dynamics
@@ -86,6 +87,40 @@ class Controller(ABC):
         The command may exceed the actuator limits; the plant saturates it and the
         closed loop records that.
         """
+
+
+class QpController(Controller):
+    """A controller that solves a QP every step (the MPC, the hybrid's wrist).
+
+    Subclasses provide the members below; the closed loop, the faults, the studies and
+    the bench read them through this interface.
+    """
+
+    @property
+    @abstractmethod
+    def solver_name(self) -> str:
+        """The QP backend's name, as recorded in every metrics file."""
+
+    @property
+    @abstractmethod
+    def diagnostics(self) -> Any:
+        """What the QP saw over the run (solver-specific record)."""
+
+    @abstractmethod
+    def inject_qp_failure(self, steps: Iterable[int]) -> None:
+        """Treat the QP solves of the given control steps as failed (fault tests).
+
+        At each listed step ``k`` (the ``k`` passed to :meth:`compute`, counted from the
+        last :meth:`reset`) no QP solution is used: the controller falls back to its
+        previous plan shifted by one step, clipped to the bounds, counts
+        ``stats.qp_fallbacks`` and records ``"injected failure"`` in
+        ``stats.fallback_reasons``. Replaces earlier injections; kept across
+        :meth:`reset` and parameter changes. ``inject_qp_failure(())`` clears them.
+        """
+
+    @abstractmethod
+    def set_params(self, params: Any) -> None:
+        """Replace the tuning between steps (validated; the controller keeps its state)."""
 
 
 class JointPdController(Controller):

@@ -1,16 +1,17 @@
-"""Hybrid controller of eq. 14 (NOTES 19): CTC-PD on some joints, linear MPC on the rest.
+"""Hybrid controller of eq. 14: CTC-PD on some joints, linear MPC on the rest.
 
 tau = [u_pd; u_mpc] with
 
 * u_pd = M0[pd, pd] (Kp e + Kv e_dot) + (N0 + G0 + F0)[pd], the CTC-PD of eq. 7 with the
   matching block of M0 and entries of N0, G0, F0 (no desired-acceleration feedforward);
 * u_mpc from the linear MPC of :mod:`irp6_mj.controllers.mpc` on its own sub-model
-  (the M0[mpc, mpc] block, (N0 + G0 + F0)[mpc]). The coupling to the PD joints is not in
-  that model; the MPC's input-disturbance estimate absorbs it.
+  (the M[mpc, mpc] block, (N + G + F)[mpc], linearised as ``mpc.linearisation`` says).
+  The coupling to the PD joints is not in that model; the MPC's input-disturbance
+  estimate absorbs it.
 
 The default split is the paper's: CTC-PD on joints 1-3 (0-based 0, 1, 2), MPC on the
 wrist 4-6, with the paper's gains and weights (:class:`~irp6_mj.config.HybridParams`,
-kp3 = 20000 as published, NOTES 19). The split is ``HybridParams.pd_joints``.
+kp3 = 20000 as published). The split is ``HybridParams.pd_joints``.
 
 The PD torque is not clipped here (the plant saturates it, eq. 5, and the closed loop
 logs it); the MPC's torque respects eq. 5 by construction.
@@ -24,37 +25,33 @@ from dataclasses import replace
 import numpy as np
 
 from irp6_mj.config import HybridParams, MpcParams, PdGains
-from irp6_mj.controllers.base import Controller
-from irp6_mj.controllers.mpc import LinearMpc, MpcDiagnostics, _rebuild
+from irp6_mj.controllers.base import QpController
+from irp6_mj.controllers.mpc import LinearMpc, MpcDiagnostics, build_mpc
 from irp6_mj.dynamics import MujocoDynamics
 from irp6_mj.params import NJ
 from irp6_mj.trajectory import TrajectoryPoint
 
 
-class HybridController(Controller):
+class HybridController(QpController):
     """CTC-PD on ``params.pd_joints``, linear MPC on the other joints (eq. 14).
 
     Args:
         dynamics: the dynamics-terms function (read once, for M0, N0, G0, F0 at q0 = 0).
         Ts: control period [s].
         params: split, PD gains and MPC tuning (validated here).
-        diagnostics: record the MPC's slack and multiplier statistics.
 
-    Fault injection: :meth:`inject_qp_failure` (as :meth:`MpcController.inject_qp_failure
-    <irp6_mj.controllers.mpc.MpcController.inject_qp_failure>`). Parameter changes between
-    steps: :meth:`set_params`, :meth:`set_gains`, :meth:`set_mpc_params`.
+    Fault injection: :meth:`inject_qp_failure` (the MPC's solves only). Parameter changes
+    between steps: :meth:`set_params`, :meth:`set_gains`, :meth:`set_mpc_params`.
     """
 
     name = "hybrid"
-    uses_qp = True
 
-    def __init__(self, dynamics: MujocoDynamics, Ts: float, params: HybridParams, *, diagnostics: bool = False) -> None:
+    def __init__(self, dynamics: MujocoDynamics, Ts: float, params: HybridParams) -> None:
         super().__init__(dynamics, Ts)
         lin = self.linearisation()
         self.M0 = lin.M
         self.bias0 = lin.N + lin.G + lin.F
-        self._diag = diagnostics
-        self.core: LinearMpc | None = None
+        self.mpc: LinearMpc | None = None
         self.params: HybridParams | None = None
         self._ref_q: np.ndarray | None = None
         self._ref_qd: np.ndarray | None = None
@@ -74,23 +71,23 @@ class HybridController(Controller):
             ParameterError: if a value is out of range (the controller is unchanged).
         """
         params = params.validated()
-        old, old_core = self.params, self.core
+        old, old_mpc = self.params, self.mpc
         pd = np.array(params.pd_joints, dtype=int)
         mp = np.array(params.mpc_joints, dtype=int)
-        if old_core is not None and old.pd_joints != params.pd_joints:
+        mpc = build_mpc(self.dynamics, self.Ts, params.mpc, mp)
+        if old_mpc is not None and old.pd_joints != params.pd_joints:
             # The MPC's joint set changes: its inputs start from the last total torque.
             u_full = self._tau.copy()
-            u_full[old_core.joints] = old_core.u_prev
-            core = _rebuild(None, self.M0, self.bias0, self.Ts, params.mpc, mp, self._diag, None)
-            core.reset_state(u_full[mp], old_core.qd_prev)
-            core.stats, core.inject = old_core.stats, old_core.inject
-        else:
-            core = _rebuild(old_core, self.M0, self.bias0, self.Ts, params.mpc, mp, self._diag, None)
+            u_full[old_mpc.joints] = old_mpc.u_prev
+            mpc.reset_state(u_full[mp], old_mpc.qd_prev)
+            mpc.stats, mpc.inject = old_mpc.stats, old_mpc.inject
+        elif old_mpc is not None:
+            mpc.carry_state_from(old_mpc)
         self._pd, self._mp = pd, mp
-        self.core = core
+        self.mpc = mpc
         self.params = params
         if self._ref_q is not None:
-            core.set_reference(self._ref_q[:, mp])
+            mpc.set_reference(self._ref_q, self._ref_qd)
         self._set_gains(params.gains)
 
     def set_gains(self, gains: PdGains) -> None:
@@ -107,11 +104,11 @@ class HybridController(Controller):
         kp, kv = np.asarray(gains.kp, float), np.asarray(gains.kv, float)
         M0pd = self.M0[np.ix_(pd, pd)]
         self._kp, self._kv, self._M0pd = kp, kv, M0pd
-        # u_pd = uff_k - Kpd [q; qd],  uff_k = M0pd (kp q_d + kv qd_d) + bias0_pd.
-        Kpd = np.zeros((pd.size, 2 * NJ))
-        Kpd[:, pd] = M0pd * kp
-        Kpd[:, NJ + pd] = M0pd * kv
-        self._Kpd = Kpd
+        # u_pd = uff_k - Kq q - Kqd qd,  uff_k = M0pd (kp q_d + kv qd_d) + bias0_pd.
+        self._Kq = np.zeros((pd.size, NJ))
+        self._Kq[:, pd] = M0pd * kp
+        self._Kqd = np.zeros((pd.size, NJ))
+        self._Kqd[:, pd] = M0pd * kv
         self._bias_pd = self.bias0[pd]
         self._load_feedforward()
 
@@ -126,41 +123,38 @@ class HybridController(Controller):
     # ------------------------------------------------------------------ interface
     @property
     def solver_name(self) -> str:
-        return self.core.solver_name
+        return self.mpc.solver_name
 
     @property
     def horizon(self) -> int:
-        return self.core.Np
+        return self.mpc.Np
 
     @property
     def diagnostics(self) -> MpcDiagnostics:
-        return self.core.diagnostics
+        return self.mpc.diagnostics
 
     def inject_qp_failure(self, steps: Iterable[int]) -> None:
-        """Treat the MPC's QP solves at the given control steps as failed (fault tests).
-
-        See :meth:`irp6_mj.controllers.mpc.MpcController.inject_qp_failure`; the PD
-        joints are unaffected.
-        """
-        self.core.inject.clear()
-        self.core.inject.update(int(k) for k in steps)
+        """As :meth:`QpController.inject_qp_failure`, for the MPC's solves; the PD joints
+        are unaffected."""
+        self.mpc.inject.clear()
+        self.mpc.inject.update(int(k) for k in steps)
 
     def reset(self, ref: TrajectoryPoint, q: np.ndarray, qd: np.ndarray, u_prev: np.ndarray | None = None) -> None:
         super().reset(ref, q, qd, u_prev)
         u_prev = self.dynamics.gravity(q) if u_prev is None else np.asarray(u_prev, float)
         self._ref_q = np.asarray(ref.q, float)
         self._ref_qd = np.asarray(ref.qd, float)
-        self.core.set_reference(self._ref_q[:, self._mp])
-        self.core.stats = self.stats
-        self.core.reset_state(u_prev[self._mp], None)
+        self.mpc.set_reference(self._ref_q, self._ref_qd)
+        self.mpc.stats = self.stats
+        self.mpc.reset_state(u_prev[self._mp])
         self._tau = u_prev.copy()
         self._load_feedforward()
 
     def compute(self, k: int, q: np.ndarray, qd: np.ndarray) -> np.ndarray:
         tau = np.empty(NJ)
-        tau[self._mp] = self.core.step(k, q, qd)
+        tau[self._mp] = self.mpc.step(k, q, qd)
         uff = self._uff
-        u_pd = uff[k if k < uff.shape[0] else -1] - self._Kpd @ self.core.state_qqd
+        u_pd = uff[k if k < uff.shape[0] else -1] - self._Kq @ q - self._Kqd @ qd
         tau[self._pd] = u_pd
         self._tau = tau
         return tau

@@ -10,6 +10,7 @@ from typing import Any
 import numpy as np
 
 from irp6_mj.config import ControllerSet
+from irp6_mj.controllers import QpController
 from irp6_mj.faults import Fault, QpFailure, run_with_faults
 from irp6_mj.params import PAPER
 from irp6_mj.plant import PlantPerturbation
@@ -36,11 +37,7 @@ def _qp_failure_skip_reason(controller: str, params: ControllerSet) -> str | Non
     from irp6_mj.dynamics import MujocoDynamics
 
     ctrl = make_controller(controller, MujocoDynamics(_nominal_model()), params)
-    if not getattr(ctrl, "uses_qp", False):
-        return "solves no QP"
-    if not callable(getattr(ctrl, "inject_qp_failure", None)):
-        return "has no inject_qp_failure hook"
-    return None
+    return None if isinstance(ctrl, QpController) else "solves no QP"
 
 
 def plan(spec: StudySpec) -> tuple[list[Task], list[dict[str, Any]], list[dict[str, str]]]:

@@ -17,7 +17,8 @@ Backends:
   so a step whose active set did not change costs one iteration. Terminates at an
   exact (to round-off) KKT point or reports why not.
 * :class:`OsqpBackend` (``"osqp"``): OSQP 1.x (ADMM) on the same problem, with
-  solution polishing. See :mod:`irp6_mj.controllers.mpc` for why it is not the default.
+  solution polishing. It is not the default: on the MPC's ill-conditioned QPs it often
+  stops at its iteration limit (the project's reading of the paper, "Solving the QP").
 
 Both return multipliers ``lam`` with the sign convention of the KKT conditions
 ``H x + f + [I; A]' lam = 0``: ``lam > 0`` where an upper bound is active, ``< 0``
@@ -84,6 +85,11 @@ class QpBackend(ABC):
     def solve(self, f: np.ndarray | None, lower: np.ndarray, upper: np.ndarray) -> QpSolution:
         """Solve with new data (arrays are read, not kept); ``f = None`` keeps f."""
 
+    @abstractmethod
+    def replace_matrices(self, H: np.ndarray, A: np.ndarray) -> None:
+        """New H and A of the same shapes for the next :meth:`solve` (where the solver
+        allows, its working set stays as the warm start)."""
+
 
 class DaqpBackend(QpBackend):
     """Dense dual active-set solver (DAQP), workspace allocated once.
@@ -91,6 +97,8 @@ class DaqpBackend(QpBackend):
     Args:
         primal_tol: allowed primal infeasibility of the returned solution.
         iter_limit: iterations per solve before it reports failure.
+        eps_prox: proximal regularisation; 0 needs H positive definite, > 0 lets DAQP
+            solve a semidefinite H by proximal-point iterations.
     """
 
     name = "active-set (daqp)"
@@ -105,11 +113,14 @@ class DaqpBackend(QpBackend):
         *,
         primal_tol: float = 1e-9,
         iter_limit: int = 1000,
+        eps_prox: float = 0.0,
     ) -> None:
         import daqp
 
         super().__init__(H, A, f, lower, upper)
         self._model = daqp.Model()
+        if eps_prox > 0:  # the setup itself needs the setting for a semidefinite H
+            self._model.settings = {"eps_prox": float(eps_prox)}
         sense = np.zeros(self.n + self.m, dtype=np.intc)
         exitflag, _ = self._model.setup(
             np.ascontiguousarray(H, dtype=float),
@@ -121,8 +132,12 @@ class DaqpBackend(QpBackend):
         )
         if exitflag < 0:
             raise ValueError(f"DAQP setup failed with exit flag {exitflag} (is H positive definite?)")
-        # Automatic proximal regularisation stays off: H is positive definite by construction.
-        self._model.settings = {"primal_tol": primal_tol, "iter_limit": int(iter_limit), "eps_prox": 0.0}
+        self._model.settings = {"primal_tol": primal_tol, "iter_limit": int(iter_limit), "eps_prox": float(eps_prox)}
+
+    def replace_matrices(self, H: np.ndarray, A: np.ndarray) -> None:
+        exitflag = self._model.update(H=np.ascontiguousarray(H, dtype=float), A=np.ascontiguousarray(A, dtype=float))
+        if exitflag < 0:
+            raise ValueError(f"DAQP update failed with exit flag {exitflag} (is H positive definite?)")
 
     def solve(self, f: np.ndarray | None, lower: np.ndarray, upper: np.ndarray) -> QpSolution:
         model = self._model
@@ -173,6 +188,8 @@ class OsqpBackend(QpBackend):
         import scipy.sparse as sp
 
         super().__init__(H, A, f, lower, upper)
+        self._options = {"eps_abs": eps_abs, "eps_rel": eps_rel, "max_iter": max_iter, "polish": polish,
+                         "precondition": precondition}  # fmt: skip
         if precondition:
             R = np.linalg.cholesky(H).T  # H = R' R
             self._T = np.linalg.solve(R, np.eye(self.n))  # x = T y
@@ -190,6 +207,11 @@ class OsqpBackend(QpBackend):
             warm_starting=True, verbose=False,
         )  # fmt: skip
         self._solved = osqp.SolverStatus.OSQP_SOLVED
+
+    def replace_matrices(self, H: np.ndarray, A: np.ndarray) -> None:
+        # The sparsity pattern may change: set up anew (OSQP keeps no working set).
+        n, m = self.n, self.m
+        self.__init__(H, A, self._f, np.full(n + m, -np.inf), np.full(n + m, np.inf), **self._options)
 
     def _q(self, f: np.ndarray) -> np.ndarray:
         return f if self._T is None else self._T.T @ f
@@ -212,13 +234,29 @@ BACKENDS = {"active-set": DaqpBackend, "osqp": OsqpBackend}
 
 
 def make_backend(
-    solver: str, H: np.ndarray, A: np.ndarray, f: np.ndarray, lower: np.ndarray, upper: np.ndarray
+    solver: str,
+    H: np.ndarray,
+    A: np.ndarray,
+    f: np.ndarray,
+    lower: np.ndarray,
+    upper: np.ndarray,
+    *,
+    semidefinite: bool = False,
 ) -> QpBackend:
-    """Build the backend named by ``MpcParams.solver``."""
+    """Build the backend named by ``MpcParams.solver``.
+
+    Args:
+        semidefinite: H is only positive semidefinite (DAQP then runs proximal-point
+            iterations; OSQP is set up without the Cholesky change of variables).
+    """
     try:
         cls = BACKENDS[solver]
     except KeyError:
         raise ValueError(f"unknown QP solver {solver!r}; expected one of {sorted(BACKENDS)}") from None
+    if semidefinite:
+        if cls is DaqpBackend:
+            return DaqpBackend(H, A, f, lower, upper, eps_prox=1.0)
+        return OsqpBackend(H, A, f, lower, upper, precondition=False)
     return cls(H, A, f, lower, upper)
 
 
