@@ -104,6 +104,39 @@ def input_sum_matrix(n: int, Nu: int) -> np.ndarray:
     return np.kron(np.tril(np.ones((Nu, Nu))), np.eye(n))
 
 
+class CondensedQpBuilder:
+    """:func:`build_condensed_qp` with the parts that never change computed once.
+
+    Args: the keyword arguments of :func:`build_condensed_qp`, and the horizons.
+    """
+
+    def __init__(self, *, n: int, Np: int, Nu: int, psi: np.ndarray, lam: np.ndarray, tau_max: np.ndarray,
+                 du_max: np.ndarray, q_min: np.ndarray, q_max: np.ndarray) -> None:  # fmt: skip
+        self.n, self.Np, self.Nu = n, Np, Nu
+        self.tau_max = np.asarray(tau_max, float)
+        self.S = np.tile(self.tau_max, Nu)  # (nU,)
+        self.Psi = np.tile(np.asarray(psi, float), Np)  # (nY,)
+        self.Lam = np.diag(np.tile(np.asarray(lam, float), Nu) * self.S**2)  # (nU, nU)
+        self.L = input_sum_matrix(n, Nu)
+        self.dz = np.tile(np.asarray(du_max, float) / self.tau_max, Nu)
+        self.y_min, self.y_max = np.tile(q_min, Np), np.tile(q_max, Np)
+
+    def build(self, Theta: np.ndarray, y_free: np.ndarray, q_ref: np.ndarray, u_prev: np.ndarray) -> CondensedQp:
+        """The QP for one step (as :func:`build_condensed_qp`)."""
+        nY = self.n * self.Np
+        ThS = Theta * self.S
+        PT = ThS.T * self.Psi  # (nU, nY)
+        H = 2.0 * (PT @ ThS + self.Lam)
+        H = 0.5 * (H + H.T)
+        y_free = np.reshape(y_free, nY)
+        f = 2.0 * PT @ (y_free - np.reshape(q_ref, nY))
+        ut = np.tile(u_prev / self.tau_max, self.Nu)
+        lower = np.concatenate([-self.dz, -1.0 - ut, self.y_min - y_free])
+        upper = np.concatenate([self.dz, 1.0 - ut, self.y_max - y_free])
+        return CondensedQp(H=H, f=f, A=np.vstack([self.L, ThS]), lower=lower, upper=upper, n=self.n, Np=self.Np,
+                           Nu=self.Nu)  # fmt: skip
+
+
 def build_condensed_qp(
     Theta: np.ndarray,
     y_free: np.ndarray,

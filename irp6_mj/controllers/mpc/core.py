@@ -33,17 +33,22 @@ import numpy as np
 
 from irp6_mj.config import MpcParams
 from irp6_mj.controllers.base import ControllerStats
-from irp6_mj.controllers.mpc.backends import make_backend
 from irp6_mj.controllers.mpc.condensed import (
     CondensedQp,
-    build_condensed_qp,
+    CondensedQpBuilder,
     reference_trajectory,
     smoothing_factor,
 )
 from irp6_mj.controllers.mpc.estimator import disturbance_update, rest_disturbance
 from irp6_mj.controllers.mpc.linearisation import HorizonModel, Linearisation
 from irp6_mj.controllers.mpc.model import increment_response, rollout
-from irp6_mj.controllers.mpc.soft_limits import SoftSolution, StageSolvers, solve_least_violation, solve_penalty
+from irp6_mj.controllers.mpc.soft_limits import (
+    SlackQp,
+    SoftSolution,
+    StageSolvers,
+    solve_least_violation,
+    solve_penalty,
+)
 from irp6_mj.dynamics import MujocoDynamics
 from irp6_mj.params import PAPER
 
@@ -67,7 +72,7 @@ class MpcDiagnostics:
             multipliers over ``slack_penalty`` at zero slack (the penalty is exact while
             it stays below 1), (n,).
         backend_solves: QPs handed to a backend (a step may need several).
-        row_sets: row-set QPs set up.
+        row_sets: QP backends set up (row sets and stages), each kept and warm-started.
     """
 
     max_slack: np.ndarray
@@ -231,6 +236,10 @@ class PlainMpc(LinearMpc):
         self._predicted: np.ndarray | None = None  # (Np, 2, n): the last plan's states k+1..k+Np
         self._sticky = np.zeros((2, self.n), dtype=bool)  # (side, joint) active at the last solve
         self._qp: CondensedQp | None = None
+        self._builder = CondensedQpBuilder(n=self.n, Np=self.Np, Nu=self.Nu, psi=self.psi, lam=self.lam,
+                                           tau_max=self.tau_max, du_max=self.du_max, q_min=self.q_min,
+                                           q_max=self.q_max)  # fmt: skip
+        self._joint_of_row = np.tile(np.arange(self.n), self.Np)  # output row r = p n + j belongs to joint j
         self._stages = StageSolvers(self.solver, fixed_matrices=self.linearisation.mode == "initial")
         self.reset_state(np.zeros(self.n))
 
@@ -292,9 +301,7 @@ class PlainMpc(LinearMpc):
         Theta = self._fixed_theta if self.linearisation.mode == "initial" else increment_response(
             model.Minv, self.Ts, self.Nu)  # fmt: skip
         q_ref = reference_trajectory(self.desired_window(k), qJ, self.alpha)
-        qp = self._qp = build_condensed_qp(Theta, free.q, q_ref, u_prev, psi=self.psi, lam=self.lam,
-                                           tau_max=self.tau_max, du_max=self.du_max, q_min=self.q_min,
-                                           q_max=self.q_max)  # fmt: skip
+        qp = self._qp = self._builder.build(Theta, free.q, q_ref, u_prev)
         if k in self.inject:
             u = self._fallback(INJECTED_FAILURE, 0, u_prev)
         else:
@@ -328,7 +335,9 @@ class PlainMpc(LinearMpc):
             self._sticky[:] = False
             return SoftSolution(z0, np.zeros(self.n), True, "optimal", 0, "hard", np.zeros(0))
         self.stats.qp_solves += 1
-        return self._solve_rows(qp, z0)
+        sol = self._solve_rows(qp, z0)
+        self.diagnostics.row_sets = self._stages.set_up
+        return sol
 
     def _solve_rows(self, qp: CondensedQp, z0: np.ndarray) -> SoftSolution:
         """The hard QP on the input rows and the output rows of the pairs in play."""
@@ -337,7 +346,7 @@ class PlainMpc(LinearMpc):
         rows = qp.rows(z0)[out].reshape(Np, n)
         flags = np.stack([(rows > qp.upper[out].reshape(Np, n)).any(axis=0),
                           (rows < qp.lower[out].reshape(Np, n)).any(axis=0)]) | self._sticky  # fmt: skip
-        joint_of_row = np.tile(np.arange(n), Np)  # output row r = p n + j belongs to joint j
+        joint_of_row = self._joint_of_row
         its = 0
         while True:
             sel = np.flatnonzero(flags.any(axis=0)[joint_of_row])  # output rows of flagged joints
@@ -346,10 +355,10 @@ class PlainMpc(LinearMpc):
             # A joint flagged on one side only has the other side open (it is checked below).
             lo = np.concatenate([qp.lower[: 2 * nU], np.where(flags[1, js], qp.lower[out][sel], -np.inf)])
             hi = np.concatenate([qp.upper[: 2 * nU], np.where(flags[0, js], qp.upper[out][sel], np.inf)])
-            sol = make_backend(self.solver, qp.H, A, qp.f, lo, hi).solve(qp.f, lo, hi)
+            key = ("rows", *flags.ravel().tolist())
+            sol = self._stages.solve(key, SlackQp(H=qp.H, f=qp.f, A=A, lower=lo, upper=hi))
             its += sol.iterations
             self.diagnostics.backend_solves += 1
-            self.diagnostics.row_sets += 1
             if not sol.ok:
                 break
             y = (qp.A[nU:] @ sol.x).reshape(Np, n)

@@ -191,6 +191,8 @@ class StageSolvers:
         self.solver = solver
         self.fixed_matrices = fixed_matrices
         self._kept: dict[Hashable, QpBackend] = {}
+        self.set_up = 0
+        """Backends set up so far."""
 
     def solve(self, key: Hashable, problem: SlackQp | CondensedQp, *, semidefinite: bool = False) -> QpSolution:
         """Solve ``problem`` on the backend kept under ``key`` (set up on first use).
@@ -205,6 +207,7 @@ class StageSolvers:
             backend = make_backend(self.solver, problem.H, problem.A, problem.f, problem.lower, problem.upper,
                                    semidefinite=semidefinite)  # fmt: skip
             self._kept[key] = backend
+            self.set_up += 1
         elif not self.fixed_matrices:
             backend.replace_matrices(problem.H, problem.A)
         return backend.solve(problem.f, problem.lower, problem.upper)
