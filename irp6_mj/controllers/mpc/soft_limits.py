@@ -11,26 +11,27 @@ order of priority:
 0. the **hard QP** (:class:`~irp6_mj.controllers.mpc.condensed.CondensedQp`, every row
    a hard constraint). If it is feasible its solution is the answer: the plan keeps
    every limit over the horizon, at any weights.
-1. Only if it is infeasible, the **least violation**: over the increments, subject to
-   their bounds and the input bounds, the smallest sum of squares of the violation at
-   every output row (each joint, each step of the horizon) of the joints in play (those
-   whose limits the unconstrained plan or the held input would cross; a joint whose
-   limits the result crosses joins them, and the stage runs again).
-2. then the **cost at that violation**: the hard QP with each output row's bounds
-   widened by the violation that stage 1's plan realises there, times
-   1 + :data:`VIOLATION_MARGIN`, plus :data:`SLACK_TOL`. Stage 1's plan is a feasible
-   point of it, and every joint takes part in it again.
+1. Only if it is infeasible, the **least violation**: one slack s_j >= 0 per joint, its
+   largest violation over the horizon (q_min - s <= Y <= q_max + s), and the smallest
+   sum of them subject to the increment and input bounds (the limit of the exact l1
+   penalty as its weight grows). The cost is linear in s: a quadratic one would be
+   flat near s = 0, and leave small violations in place at no cost.
+2. then the **cost at that violation**: the hard QP with the output bounds of each
+   joint that cannot keep its limits (s*_j > 0, as stage 1's plan realises) widened by
+   s*_j (1 + :data:`VIOLATION_MARGIN`), those of every other joint by
+   :data:`SLACK_TOL` only. Stage 1's plan is a feasible point of it; every joint takes
+   part again.
 
-Why per row and why the margin. A single slack per joint, its peak over the horizon,
-is too loose: with Nu = 6 the input is held for the last 34 steps, so a joint moving
-toward its limit shows a large peak late in the horizon even when braking keeps it
-inside now, and stage 2 would let it spend that peak at once. Per row, early rows stay
-tight. Bounding each row by exactly its least violation is too strict: the fastest
-return of one joint uses every joint's torque through the inertia coupling, and stage 2
-would have to repeat that; the margin leaves the other joints room to track.
+Why the margin: the cost is nearly flat along many directions (the Hessian's condition
+number is about 1e6 with the paper's weights), so bounding a returning joint's peak at
+exactly its least violation makes the plan hinge on 1e-5 rad: at the paper's start a
+bound 2e-5 rad tighter changes joint 3's first torque from -111 to -240 N m, for a cost
+0.02 % higher, and the closed loop follows a different path. A margin of a tenth of the
+unavoidable violation leaves the tracking optimum room; joints that can keep their
+limits get none.
 
 So the limits hold in the plan whenever they can, at any weights; when they cannot,
-the plan's violation is within the margin of the least possible, row by row.
+each joint that must leave its range does so by at most 1.1 times the least possible.
 """
 
 from __future__ import annotations
@@ -50,10 +51,10 @@ VIOLATION_MARGIN = 0.1
 """Relative margin on the least violation that stage 2 may use (module docstring)."""
 
 REGULARISATION = 1e-8
-"""Weight of 0.5 ||z||^2 in stage 1, whose cost is otherwise in the slacks alone. z is
-scaled to order one, so the violation it leaves on top of the least one is of order
-1e-6 rad; without it the stage is only semidefinite, which the dual active-set solver
-handles by slow, fragile proximal iterations."""
+"""Weight of 0.5 ||z||^2 + 0.5 ||s||^2 in stage 1, whose cost is otherwise linear in the
+slacks (1 per rad). z is scaled to order one, so it moves the least violation by far
+less than :data:`SLACK_TOL`; without it the stage is only semidefinite, which the dual
+active-set solver handles by slow, fragile proximal iterations."""
 
 
 class SlackQp(NamedTuple):
@@ -130,48 +131,21 @@ def penalty_qp(qp: CondensedQp, penalty: float, quadratic: float) -> SlackQp:
     return slack_qp(qp, per_joint(qp), hs * np.eye(n), np.full(n, float(penalty)), qp.H)
 
 
-def least_violation_qp(qp: CondensedQp, joints: np.ndarray) -> SlackQp:
-    """Stage 1: over [z; s] minimise 0.5 ||s||^2 (+ :data:`REGULARISATION` 0.5 ||z||^2)
-    with q_min <= Y_r + s_r <= q_max for the output rows r of ``joints``.
-
-    s is free in sign: s_r is minus the distance of Y_r from its range (0 inside). The
-    other joints' output rows are left out (the caller checks them). Rows of ``A``:
-    [inputs (nU); the kept output rows (m)].
-    """
-    n, Np, nU = qp.n, qp.Np, qp.n * qp.Nu
-    rows = np.flatnonzero(np.isin(np.tile(np.arange(n), Np), joints))  # output rows kept
-    m = rows.size
-    H = np.zeros((nU + m, nU + m))
-    H[:nU, :nU] = REGULARISATION * np.eye(nU)
-    H[nU:, nU:] = np.eye(m)
-    A = np.zeros((nU + m, nU + m))
-    A[:nU, :nU] = qp.A[:nU]
-    A[nU:, :nU] = qp.A[nU:][rows]
-    A[nU:, nU:] = np.eye(m)
-    out_lo, out_hi = qp.lower[qp.output_rows][rows], qp.upper[qp.output_rows][rows]
-    free = np.full(m, np.inf)
-    lower = np.concatenate([qp.lower[:nU], -free, qp.lower[nU : 2 * nU], out_lo])
-    upper = np.concatenate([qp.upper[:nU], free, qp.upper[nU : 2 * nU], out_hi])
-    return SlackQp(H=H, f=np.zeros(nU + m), A=A, lower=lower, upper=upper)
+def least_violation_qp(qp: CondensedQp) -> SlackQp:
+    """Stage 1: minimise sum(s) over [z; s] (+ :data:`REGULARISATION` 0.5 ||[z; s]||^2),
+    s >= 0 one slack per joint, its largest violation over the horizon."""
+    n, nU = qp.n, qp.n * qp.Nu
+    problem = slack_qp(qp, per_joint(qp), REGULARISATION * np.eye(n), np.ones(n), REGULARISATION * np.eye(nU))
+    return problem._replace(f=np.concatenate([np.zeros(nU), np.ones(n)]))  # z enters no cost
 
 
-def row_violation(qp: CondensedQp, z: np.ndarray) -> np.ndarray:
-    """Predicted violation of Table 1 at each output row [rad], (nY,)."""
-    return qp.violation(z)[qp.output_rows]
-
-
-def widened_qp(qp: CondensedQp, v_rows: np.ndarray) -> CondensedQp:
-    """Stage 2: ``qp`` with each output row's bounds widened by
-    ``v_rows (1 + VIOLATION_MARGIN) + SLACK_TOL``.
-
-    No slack variables: the widened bounds are hard, so the Hessian is ``qp.H`` and the
-    stage is as well conditioned as the hard QP itself.
-    """
+def widened_qp(qp: CondensedQp, s_star: np.ndarray) -> CondensedQp:
+    """Stage 2: ``qp`` with each joint's output bounds widened as the module docstring says."""
+    widen = np.where(s_star > SLACK_TOL, s_star * (1.0 + VIOLATION_MARGIN), 0.0) + SLACK_TOL
     out = qp.output_rows
-    widen = v_rows * (1.0 + VIOLATION_MARGIN) + SLACK_TOL
     lower, upper = qp.lower.copy(), qp.upper.copy()
-    lower[out] -= widen
-    upper[out] += widen
+    lower[out] -= np.tile(widen, qp.Np)
+    upper[out] += np.tile(widen, qp.Np)
     return qp._replace(lower=lower, upper=upper)
 
 
@@ -229,20 +203,12 @@ def solve_least_violation(
     """
     stages = stages or StageSolvers(solver)
     n, nU = qp.n, qp.n * qp.Nu
-    z0 = np.linalg.solve(qp.H, -qp.f)  # the unconstrained optimum
-    J = np.flatnonzero((qp.output_violation(z0) > 0.0) | (qp.output_violation(np.zeros(nU)) > 0.0))
-    its = iterations
-    while True:
-        first = stages.solve(("1", tuple(J)), least_violation_qp(qp, J))
-        its += first.iterations
-        if not first.ok:
-            return SoftSolution(first.x[:nU], np.zeros(n), False, first.status, its, "least violation", first.lam)
-        z1 = first.x[:nU]
-        crossed = np.setdiff1d(np.flatnonzero(qp.output_violation(z1) > SLACK_TOL), J)
-        if not crossed.size:
-            break
-        J = np.union1d(J, crossed)
-    second = stages.solve("2", widened_qp(qp, row_violation(qp, z1)))
+    first = stages.solve("1", least_violation_qp(qp))
+    its = iterations + first.iterations
+    if not first.ok:
+        return SoftSolution(first.x[:nU], np.zeros(n), False, first.status, its, "least violation", first.lam)
+    s_star = qp.output_violation(first.x[:nU])  # the peaks stage 1's plan realises
+    second = stages.solve("2", widened_qp(qp, s_star))
     its += second.iterations
     z = second.x[:nU]
     return SoftSolution(z, qp.output_violation(z), second.ok, second.status, its, "least violation", second.lam)
