@@ -117,7 +117,7 @@ def test_bad_repeats_rejected():
 
 
 def test_qp_shim_restores_the_backends():
-    from irp6_mj.controllers import qp
+    from irp6_mj.controllers.mpc import backends as qp
 
     before = {cls: cls.__dict__.get("solve") for cls in qp.BACKENDS.values()}
     with B.time_qp_solves([], [0]) as wrapped:

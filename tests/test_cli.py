@@ -54,7 +54,7 @@ BAD = [
     (["run", "--controller", "mpc", "--set", "mpc.psi=[1, 1, 1, 1, 1, 0]"], "mpc.psi must be > 0"),
     (["run", "--controller", "mpc", "--set", "mpc.lam=[-1, 0, 0, 0, 0, 0]"], "mpc.lam must be >= 0"),
     (["run", "--controller", "mpc", "--set", "mpc.Nu=50"], "mpc.Nu must be <= mpc.Np"),
-    (["run", "--controller", "mpc", "--set", "mpc.Np=0"], "mpc.Np must be an integer >= 1"),
+    (["run", "--controller", "mpc", "--set", "mpc.Np=0"], "mpc.Np must be an integer in [1, 400]"),
     (["run", "--controller", "mpc", "--set", "Ts=0.05"], "Ts must lie in [0.001, 0.02] s"),
     (["run", "--controller", "mpc", "--set", "Ts=0.0005"], "Ts must lie in [0.001, 0.02] s"),
     (["run", "--controller", "hybrid", "--set", "hybrid.gains.kv=[1, 2]"], "hybrid.gains.kv must have 3 entries"),

@@ -1,4 +1,4 @@
-"""Hybrid controller of eq. 14: CTC-PD on joints 1-3, MPC on the wrist (NOTES 19)."""
+"""Hybrid controller of eq. 14: CTC-PD on joints 1-3, MPC on the wrist."""
 
 from __future__ import annotations
 
@@ -9,7 +9,7 @@ import pytest
 
 from irp6_mj.closed_loop import ClosedLoop
 from irp6_mj.config import ControllerSet, HybridParams, MpcParams, PdGains, parameter_set
-from irp6_mj.controllers import make_controller
+from irp6_mj.controllers import QpController, make_controller
 from irp6_mj.controllers.hybrid import HybridController
 from irp6_mj.controllers.mpc import INJECTED_FAILURE, MpcController
 from irp6_mj.dynamics import MujocoDynamics
@@ -79,7 +79,7 @@ def test_tracks_joints_1_3_closer_than_mpc_and_keeps_the_wrist_inside():
         assert r.metrics["status"] == "ok" and r.metrics["qp_fallbacks"] == 0
     e_mpc = np.asarray(mpc.metrics["rms_error_rad"])
     e_hyb = np.asarray(hyb.metrics["rms_error_rad"])
-    # With the published kp3 = 20000 (NOTES 19) joints 2-3 saturate much of the time and
+    # With the published kp3 = 20000 joints 2-3 saturate much of the time and
     # joint 2 tracks worse than under MPC, but joints 1-3 together track far closer: the
     # MPC holds joint 3 at its Table 1 limit, short of q_g(3) = -pi/2.
     assert e_hyb[ARM].sum() < 0.5 * e_mpc[ARM].sum()
@@ -129,19 +129,19 @@ def test_parameter_changes_between_steps(model, dyn):
     ctrl = HybridController(dyn, ps.Ts, ps.hybrid)
     loop = ClosedLoop(model, ctrl, sc.trajectory(), sc.duration)
     loop.step(60)
-    core = ctrl.core
+    wrist_mpc = ctrl.mpc
     ctrl.set_gains(PdGains(kp=(1700.0, 1700.0, 2000.0), kv=(48.0, 48.0, 56.0)))
-    assert ctrl.core is core  # the MPC is untouched by a gain change
+    assert ctrl.mpc is wrist_mpc  # the MPC is untouched by a gain change
     np.testing.assert_array_equal(ctrl.params.gains.kp, [1700.0, 1700.0, 2000.0])
     loop.step(60)
-    u = ctrl.core.u_prev
+    u = ctrl.mpc.u_prev
     ctrl.set_mpc_params(replace(ps.hybrid.mpc, psi=(1600.0, 1400.0, 2000.0)))
-    np.testing.assert_array_equal(ctrl.core.u_prev, u)
+    np.testing.assert_array_equal(ctrl.mpc.u_prev, u)
     loop.step(60)
     ctrl.set_params(replace(ctrl.params, pd_joints=(0, 1, 2, 3), gains=PdGains(kp=(1700.0, 1700.0, 2000.0, 1100.0),
                                                                              kv=(48.0, 48.0, 56.0, 22.0)),
                             mpc=MpcParams(psi=(700.0, 1000.0), lam=(100e-6, 500e-6))))  # fmt: skip
-    assert tuple(ctrl.core.joints) == (4, 5)
+    assert tuple(ctrl.mpc.joints) == (4, 5)
     loop.step(120)
     assert loop.status == "ok" and loop.k == 300 and ctrl.stats.qp_fallbacks == 0
     assert len(ctrl.stats.qp_iterations) == 300
@@ -161,5 +161,5 @@ def test_injected_failure_is_counted(model, dyn):
 
 def test_make_controller_builds_the_hybrid(dyn):
     ctrl = make_controller("hybrid", dyn, parameter_set("paper"))
-    assert isinstance(ctrl, HybridController) and ctrl.name == "hybrid" and ctrl.uses_qp
+    assert isinstance(ctrl, HybridController) and isinstance(ctrl, QpController) and ctrl.name == "hybrid"
     assert ctrl.solver_name == "active-set (daqp)" and ctrl.horizon == 40

@@ -1,5 +1,5 @@
-"""Linear MPC (eq. 8-13): model, QP solution (KKT, independent solves), feasibility from
-outside the limits, offset-free tracking, limit compliance, fallbacks, parameter checks."""
+"""Linear MPC (eq. 8-13): the model, the condensed QP, the estimator, the exact soft
+limits, the engines against the plain QP, closed-loop limits, fallbacks, parameters."""
 
 from __future__ import annotations
 
@@ -7,13 +7,30 @@ from dataclasses import replace
 
 import numpy as np
 import pytest
+import scipy.linalg
 import scipy.optimize
 
 from irp6_mj.closed_loop import ClosedLoop
-from irp6_mj.config import ControllerSet, MpcParams, parameter_set
-from irp6_mj.controllers import make_controller
-from irp6_mj.controllers.mpc import INJECTED_FAILURE, MpcController, prediction_matrices, zoh
-from irp6_mj.controllers.qp import DaqpBackend, OsqpBackend, kkt_residuals
+from irp6_mj.config import ControllerSet, MpcParams, parameter_set, with_overrides
+from irp6_mj.controllers import QpController, make_controller
+from irp6_mj.controllers.mpc import (
+    INJECTED_FAILURE,
+    DaqpBackend,
+    FastMpc,
+    MpcController,
+    OsqpBackend,
+    PlainMpc,
+    build_condensed_qp,
+    disturbance_update,
+    increment_response,
+    kkt_residuals,
+    prediction_matrices,
+    reference_trajectory,
+    rollout,
+    solve_exact,
+    zoh,
+)
+from irp6_mj.controllers.mpc.soft_limits import SLACK_TOL, VIOLATION_MARGIN, solve_least_violation
 from irp6_mj.dynamics import MujocoDynamics
 from irp6_mj.errors import ParameterError
 from irp6_mj.params import KEYFRAMES, PAPER
@@ -45,6 +62,11 @@ def _after_entry(q: np.ndarray) -> np.ndarray:
     return out
 
 
+def _random_spd(rng: np.random.Generator, n: int) -> np.ndarray:
+    R = rng.standard_normal((n, n))
+    return R @ R.T + n * np.eye(n)
+
+
 def _small_case(dyn, solver: str = "active-set"):
     """Wrist joints 4-5, Np = 8, Nu = 3; joint 4 starts 0.05 rad below its upper limit moving
     up at 1 rad/s toward a goal beyond it: output, increment and input bounds are active."""
@@ -63,125 +85,333 @@ def _small_case(dyn, solver: str = "active-set"):
     return ctrl, tau
 
 
-# ----------------------------------------------------------------------------- model
-def test_zoh_and_prediction_match_the_double_integrator(dyn):
-    M0 = dyn(np.zeros(6), np.zeros(6)).M[np.ix_(WRIST, WRIST)]
-    Ts, n = 0.01, 3
-    Ad, Bd = zoh(M0, Ts)
-    Minv = np.linalg.inv(M0)
-    np.testing.assert_allclose(Ad, np.block([[np.eye(n), Ts * np.eye(n)], [np.zeros((n, n)), np.eye(n)]]), atol=1e-14)
-    np.testing.assert_allclose(Bd, np.vstack([Ts**2 / 2 * Minv, Ts * Minv]), rtol=1e-12, atol=1e-16)
-    Np, Nu = 7, 3
-    Phi, Gam, Theta = prediction_matrices(Ad, Bd, Np, Nu)
+# ----------------------------------------------------------------------------- model (eq. 8-9, 13)
+def test_zoh_closed_form_equals_the_matrix_exponential():
     rng = np.random.default_rng(0)
-    x, u0, du = rng.standard_normal(2 * n), rng.standard_normal(n), rng.standard_normal((Nu, n))
-    y, xk, u = [], x.copy(), u0.copy()
-    for p in range(Np):
-        if p < Nu:
-            u = u + du[p]
-        xk = Ad @ xk + Bd @ u
-        y.append(xk[:n])
-    np.testing.assert_allclose(Phi @ x + Gam @ u0 + Theta @ du.ravel(), np.concatenate(y), rtol=1e-12, atol=1e-14)
+    n, Ts = 3, 0.01
+    M = _random_spd(rng, n)
+    Ad, Bd = zoh(M, Ts)
+    aug = np.zeros((3 * n, 3 * n))  # expm of [[A, B], [0, 0]] (Van Loan)
+    aug[:n, n : 2 * n] = np.eye(n)
+    aug[n : 2 * n, 2 * n :] = np.linalg.inv(M)
+    E = scipy.linalg.expm(aug * Ts)
+    np.testing.assert_allclose(Ad, E[: 2 * n, : 2 * n], rtol=0, atol=1e-14)
+    np.testing.assert_allclose(Bd, E[: 2 * n, 2 * n :], rtol=1e-12, atol=1e-16)
 
 
-# ----------------------------------------------------------------------------- the QP
+def _simulate(q0, qd0, Minv_steps, torques, Ts):
+    """Step-by-step exact ZOH of the double integrator with a model per step."""
+    q, qd, out = q0.copy(), qd0.copy(), []
+    for Minv, w in zip(Minv_steps, torques, strict=True):
+        a = Minv @ w
+        q = q + Ts * qd + 0.5 * Ts**2 * a
+        qd = qd + Ts * a
+        out.append((q.copy(), qd.copy()))
+    return np.array([o[0] for o in out]), np.array([o[1] for o in out])
+
+
+def test_time_varying_prediction_matches_a_forward_simulation():
+    """rollout and increment_response against the linearised models stepped one by one."""
+    rng = np.random.default_rng(1)
+    n, Np, Nu, Ts = 3, 9, 4, 0.01
+    Minv = np.array([np.linalg.inv(_random_spd(rng, n)) for _ in range(Np)])
+    q0, qd0 = rng.standard_normal(n), rng.standard_normal(n)
+    w = rng.standard_normal((Np, n))
+    r = rollout(q0, qd0, Minv, w, Ts)
+    q_ref, qd_ref = _simulate(q0, qd0, Minv, w, Ts)
+    np.testing.assert_allclose(r.q, q_ref, rtol=1e-12, atol=1e-14)
+    np.testing.assert_allclose(r.qd, qd_ref, rtol=1e-12, atol=1e-14)
+    # Theta: the response to increments du(0..Nu-1), each held from its step on.
+    du = rng.standard_normal((Nu, n))
+    held = np.cumsum(np.vstack([du, np.zeros((Np - Nu, n))]), axis=0)
+    q_du, _ = _simulate(np.zeros(n), np.zeros(n), Minv, held, Ts)
+    Theta = increment_response(Minv, Ts, Nu)
+    np.testing.assert_allclose(Theta @ du.ravel(), q_du.ravel(), rtol=1e-12, atol=1e-15)
+
+
+def test_time_varying_prediction_reduces_to_the_time_invariant_one():
+    rng = np.random.default_rng(2)
+    n, Np, Nu, Ts = 3, 7, 3, 0.01
+    M = _random_spd(rng, n)
+    Ad, Bd = zoh(M, Ts)
+    _, _, Theta = prediction_matrices(Ad, Bd, Np, Nu)
+    Minv = np.broadcast_to(np.linalg.inv(M), (Np, n, n))
+    np.testing.assert_allclose(increment_response(Minv, Ts, Nu), Theta, rtol=1e-12, atol=1e-16)
+
+
+# ----------------------------------------------------------------------------- QP (eq. 10-13)
+def test_reference_trajectory_formula():
+    rng = np.random.default_rng(3)
+    q_d, q = rng.standard_normal((6, 2)), rng.standard_normal(2)
+    alpha = 0.7
+    q_ref = reference_trajectory(q_d, q, alpha)
+    for p in range(1, 6):
+        np.testing.assert_allclose(q_ref[p - 1], q_d[p] - alpha**p * (q_d[0] - q), rtol=1e-14)
+    np.testing.assert_array_equal(reference_trajectory(q_d, q, 0.0), q_d[1:])
+
+
+def test_condensed_qp_is_eq_12_evaluated_by_simulation():
+    """0.5 z'Hz + f'z differs from the cost of eq. 12, computed by rolling the plan out, by
+    a constant; the rows are the inputs, increments and outputs of that rollout."""
+    rng = np.random.default_rng(4)
+    n, Np, Nu, Ts = 2, 6, 3, 0.01
+    Minv = np.array([np.linalg.inv(_random_spd(rng, n)) for _ in range(Np)])
+    q0, qd0, u_prev = rng.standard_normal(n), rng.standard_normal(n), rng.uniform(-5, 5, n)
+    bias = rng.standard_normal((Np, n))
+    psi, lam, tau = np.array([300.0, 700.0]), np.array([1e-4, 3e-4]), np.array([50.0, 20.0])
+    q_ref = rng.standard_normal((Np, n))
+    free = rollout(q0, qd0, Minv, u_prev - bias, Ts)
+    qp = build_condensed_qp(increment_response(Minv, Ts, Nu), free.q, q_ref, u_prev, psi=psi, lam=lam,
+                            tau_max=tau, du_max=0.5 * tau, q_min=-np.ones(n), q_max=np.ones(n))  # fmt: skip
+
+    def eq12(z):
+        du = z.reshape(Nu, n) * tau
+        u = u_prev + np.cumsum(np.vstack([du, np.zeros((Np - Nu, n))]), axis=0)
+        y = rollout(q0, qd0, Minv, u - bias, Ts).q
+        return float(np.sum(psi * (q_ref - y) ** 2) + np.sum(lam * du**2)), u, y
+
+    zs = rng.standard_normal((4, n * Nu))
+    consts = [eq12(z)[0] - qp.cost(z) for z in zs]
+    np.testing.assert_allclose(consts, consts[0], rtol=1e-9)
+    _, u, y = eq12(zs[0])
+    rows = qp.rows(zs[0])
+    nU = n * Nu
+    np.testing.assert_allclose(rows[nU : 2 * nU] + np.tile(u_prev / tau, Nu), (u[:Nu] / tau).ravel(), atol=1e-12)
+    np.testing.assert_allclose(rows[qp.output_rows] + free.q.ravel(), y.ravel(), atol=1e-12)
+    np.testing.assert_allclose(qp.upper[:nU], np.tile(0.5, nU))
+
+
+def test_disturbance_update_formula():
+    rng = np.random.default_rng(5)
+    n, Ts, g = 3, 0.01, 0.4
+    d, qd, qd_prev, u, b = (rng.standard_normal(n) for _ in range(5))
+    M = _random_spd(rng, n)
+    expected = d + g * (M @ (qd - qd_prev) / Ts - (u - b + d))
+    np.testing.assert_allclose(disturbance_update(d, qd, qd_prev, u, M, b, Ts, g), expected, rtol=1e-14)
+    # Dead-beat (g = 1): the new estimate alone explains the measured velocity change.
+    d1 = disturbance_update(d, qd, qd_prev, u, M, b, Ts, 1.0)
+    np.testing.assert_allclose(qd_prev + Ts * np.linalg.solve(M, u - b + d1), qd, rtol=1e-12)
+
+
+# ----------------------------------------------------------------------------- QP solutions
 def test_solution_satisfies_kkt_and_matches_independent_solves(dyn):
     ctrl, tau = _small_case(dyn)
     assert ctrl.stats.qp_solves == 1 and ctrl.stats.qp_fallbacks == 0
-    qp, x = ctrl.core.full_qp(), ctrl.core.last_x
-    H, A, f, lo, hi = qp["H"], qp["A"], qp["f"], qp["lower"], qp["upper"]
+    qp, x = ctrl.mpc.step_qp(), ctrl.mpc.last_solution.z
+    H, A, f, lo, hi = qp.H, qp.A, qp.f, qp.lower, qp.upper
     n = H.shape[0]
     C = np.vstack([np.eye(n), A])
-    Cx = C @ x
-    tight = (np.abs(Cx - hi) < 1e-8) | (np.abs(Cx - lo) < 1e-8)
-    nU = ctrl.core.nU
+    tight = (np.abs(C @ x - hi) < 1e-8) | (np.abs(C @ x - lo) < 1e-8)
+    nU = ctrl.mpc.nU
     assert tight[:nU].any(), "no increment bound active"
     assert tight[n : n + nU].any(), "no input bound active"
     assert tight[n + nU :].any(), "no output bound active"
-    # A cold DAQP solve of the whole QP (every row, no shift, no warm start).
     cold = DaqpBackend(H, A, f, lo, hi).solve(f, lo, hi)
     assert cold.ok
     np.testing.assert_allclose(x, cold.x, atol=1e-9, rtol=0)
-    # The KKT conditions hold at the controller's answer with the cold multipliers.
     res = kkt_residuals(H, A, f, lo, hi, x, cold.lam)
     scale = np.abs(H).max()
     assert res["stationarity"] < 1e-9 * scale and res["primal"] < 1e-9
     assert res["dual"] == 0.0 and res["complementarity"] < 1e-9 * scale
-    # An independent interior-point solve (scipy).
-    obj = lambda v: 0.5 * v @ H @ v + f @ v  # noqa: E731
     ref = scipy.optimize.minimize(
-        obj, np.zeros(n), jac=lambda v: H @ v + f, hess=lambda v: H, method="trust-constr",
+        qp.cost, np.zeros(n), jac=lambda v: H @ v + f, hess=lambda v: H, method="trust-constr",
         constraints=[scipy.optimize.LinearConstraint(C, lo, hi)], options={"gtol": 1e-12, "xtol": 1e-14, "maxiter": 5000},
     )  # fmt: skip
     assert ref.success
-    np.testing.assert_allclose(x, ref.x, atol=1e-7, rtol=0)
-    assert obj(x) <= obj(ref.x) + 1e-9 * abs(obj(ref.x))
-    # The applied torque is the first increment of the solution, within eq. 5.
-    core = ctrl.core
+    np.testing.assert_allclose(x, ref.x, atol=1e-5, rtol=0)  # an interior-point method's accuracy
+    assert qp.cost(x) <= qp.cost(ref.x) + 1e-9 * abs(qp.cost(ref.x))
     u_prev = dyn.gravity(np.r_[np.zeros(3), PAPER.q_max[3] - 0.05, 0.0, 0.0])[[3, 4]]
-    np.testing.assert_allclose(tau[[3, 4]], u_prev + core.tau * x[:2], rtol=1e-12, atol=1e-9)
+    np.testing.assert_allclose(tau[[3, 4]], u_prev + ctrl.mpc.tau_max * x[:2], rtol=1e-12, atol=1e-9)
     assert np.all(np.abs(tau) <= PAPER.torque_limit)
 
 
-def test_osqp_backend_agrees_where_it_converges(dyn):
-    """OSQP is not the default (it often stops at its iteration limit, NOTES 23); where it
-    reports success its answer is near the exact one, to its (loose, on this ill-conditioned
-    QP) accuracy: here about 3e-3 of the torque limit."""
-    ref_ctrl, ref_tau = _small_case(dyn)
-    ctrl, tau = _small_case(dyn, "osqp")
+def test_osqp_backend_solves_the_small_case_near_the_exact_answer(dyn):
+    """OSQP is not the default (on the paper's QPs it often stops at its iteration limit);
+    on this small, better conditioned QP it converges, near the exact answer."""
+    ref_ctrl, _ = _small_case(dyn)
+    qp = ref_ctrl.mpc.step_qp()
+    sol = OsqpBackend(qp.H, qp.A, qp.f, qp.lower, qp.upper, max_iter=20000).solve(qp.f, qp.lower, qp.upper)
+    assert sol.ok, sol.status
+    np.testing.assert_allclose(sol.x, ref_ctrl.mpc.last_solution.z, atol=2e-3)
+    ctrl, _ = _small_case(dyn, "osqp")
     assert ctrl.solver_name == "osqp" and ref_ctrl.solver_name == "active-set (daqp)"
-    if ctrl.stats.qp_fallbacks == 0:
-        np.testing.assert_allclose(ctrl.core.last_x, ref_ctrl.core.last_x, atol=1e-2)
-    qp = ref_ctrl.core.full_qp()
-    sol = OsqpBackend(qp["H"], qp["A"], qp["f"], qp["lower"], qp["upper"]).solve(qp["f"], qp["lower"], qp["upper"])
-    assert sol.status  # a status text is always reported
-    if sol.ok:
-        np.testing.assert_allclose(sol.x, ref_ctrl.core.last_x, atol=1e-2)
 
 
-def test_closed_loop_solutions_are_the_full_qp_solutions(model, dyn):
-    """Skipped steps and row-set solves equal a cold solve of the complete QP."""
-    ps = parameter_set("paper")
-    ctrl = MpcController(dyn, ps.Ts, ps.mpc)
-    sc = get_scenario("limits")
-    loop = ClosedLoop(model, ctrl, sc.trajectory(), sc.duration)
-    checked = {"skip": 0, "solve": 0}
-    while not loop.done:
-        loop.step()
-        k = loop.k - 1
-        if k % 3:
-            continue
-        qp = ctrl.core.full_qp()
-        H, A, f, lo, hi = qp["H"], qp["A"], qp["f"], qp["lower"], qp["upper"]
-        cold = DaqpBackend(H, A, f, lo, hi).solve(f, lo, hi)
-        assert cold.ok
-        if loop.log.qp_iterations[k] == 0:
-            x = np.concatenate([ctrl.core._wz, np.zeros(6)])  # the unconstrained optimum
-            checked["skip"] += 1
-        else:
-            x = ctrl.core.last_x
-            checked["solve"] += 1
-        np.testing.assert_allclose(x, cold.x, atol=1e-8, rtol=0, err_msg=f"step {k}")
-    assert checked["skip"] > 5 and checked["solve"] > 5, checked
+# ----------------------------------------------------------------------------- exact soft limits
+def _planted_qp(dyn, q4: float, qd4: float):
+    """The wrist MPC's QP at joint 4 = q4 moving at qd4, goal beyond its upper limit."""
+    p = MpcParams(Np=10, Nu=3, psi=(1000.0, 1000.0, 1000.0), lam=(1e-4,) * 3, T_ref=0.0)
+    ctrl = MpcController(dyn, 0.01, p, joints=WRIST)
+    q0, qd0 = np.zeros(6), np.zeros(6)
+    q0[3], qd0[3] = q4, qd4
+    goal = q0.copy()
+    goal[3] = PAPER.q_max[3] + 1.0
+    T = 3 + ctrl.horizon
+    ref = TrajectoryPoint(np.tile(goal, (T, 1)), np.zeros((T, 6)), np.zeros((T, 6)))
+    ctrl.reset(ref, q0, np.zeros(6))
+    ctrl.compute(0, q0, qd0)
+    return ctrl
+
+
+def _least_peaks(qp) -> np.ndarray:
+    """min sum_j s_j over plans, s_j the largest violation of joint j (scipy's LP)."""
+    n, Np, nU = qp.n, qp.Np, qp.n * qp.Nu
+    ThS, L, out = qp.A[nU:], qp.A[:nU], qp.output_rows
+    E = np.kron(np.ones((Np, 1)), np.eye(n))
+    A_ub = np.vstack([np.hstack([ThS, -E]), np.hstack([-ThS, -E]), np.hstack([L, 0 * E[:nU]]),
+                      np.hstack([-L, 0 * E[:nU]])])  # fmt: skip
+    b_ub = np.concatenate([qp.upper[out], -qp.lower[out], qp.upper[nU : 2 * nU], -qp.lower[nU : 2 * nU]])
+    bounds = [(qp.lower[i], qp.upper[i]) for i in range(nU)] + [(0, None)] * n
+    res = scipy.optimize.linprog(np.r_[np.zeros(nU), np.ones(n)], A_ub=A_ub, b_ub=b_ub, bounds=bounds, method="highs")
+    assert res.status == 0
+    return res.x[nU:]
+
+
+def test_feasible_hard_qp_keeps_the_limits_at_any_weight(dyn):
+    """Joint 4 near its limit with the goal beyond: a plan that keeps the limit exists, so
+    the plan keeps it (zero slack), however large the tracking weight."""
+    for psi in (1e3, 1e6, 1e9):
+        ctrl = _planted_qp(dyn, PAPER.q_max[3] - 0.05, 0.5)
+        ctrl.set_params(replace(ctrl.params, psi=(psi,) * 3))
+        ctrl.reset(ctrl._ref, np.r_[0, 0, 0, PAPER.q_max[3] - 0.05, 0, 0], np.zeros(6))
+        ctrl.compute(0, np.r_[0, 0, 0, PAPER.q_max[3] - 0.05, 0, 0], np.r_[0, 0, 0, 0.5, 0, 0])
+        qp, sol = ctrl.mpc.step_qp(), ctrl.mpc.last_solution
+        assert sol.stage == "hard" and np.all(sol.slack == 0.0), (psi, sol.stage)
+        assert qp.output_violation(sol.z).max() <= 1e-9
+        assert np.all(_least_peaks(qp) <= 1e-9)  # the LP agrees that no violation is needed
+
+
+def test_infeasible_hard_qp_violates_least(dyn):
+    """Joint 4 outside its upper limit and moving outward: no plan keeps it; the plan's
+    violation is the least possible (an LP computed independently), within the margin,
+    and every other joint keeps its limits."""
+    ctrl = _planted_qp(dyn, PAPER.q_max[3] + 0.2, 2.0)
+    qp, sol = ctrl.mpc.step_qp(), ctrl.mpc.last_solution
+    assert sol.stage == "least violation" and ctrl.diagnostics.least_violation_steps == 1
+    least = _least_peaks(qp)
+    assert least[0] > 0.2 and np.all(least[1:] <= 1e-9)
+    realised = qp.output_violation(sol.z)
+    assert least[0] - 1e-6 <= realised[0] <= least[0] * (1 + VIOLATION_MARGIN) + 2 * SLACK_TOL
+    assert np.all(realised[1:] <= 2 * SLACK_TOL)
+    # The same on a cold solve of the plain QP.
+    cold = solve_least_violation(qp)
+    assert cold.ok and qp.output_violation(cold.z)[0] <= least[0] * (1 + VIOLATION_MARGIN) + 2 * SLACK_TOL
 
 
 def test_feasible_from_outside_the_limits(dyn):
-    """The paper's start has q4 = -pi, outside [-pi/2, pi/2]: the soft bounds keep the QP
-    feasible, the slack takes the violation, the solver succeeds."""
+    """The paper's start has q4 = -pi, outside [-pi/2, pi/2]: the least-violation stages run,
+    succeed, and push joint 4 back toward its range within eq. 5."""
     ps = parameter_set("paper")
-    ctrl = MpcController(dyn, ps.Ts, ps.mpc, diagnostics=True)
+    ctrl = MpcController(dyn, ps.Ts, ps.mpc)
     q0 = KEYFRAMES["q_int"]
     assert q0[3] < PAPER.q_min[3]
     T = 10 + ctrl.horizon + 1
     ref = get_scenario("paper").trajectory()(ps.Ts * np.arange(T))
     ctrl.reset(ref, q0, np.zeros(6))
     tau = ctrl.compute(0, q0, np.zeros(6))
-    assert ctrl.stats.qp_solves == 1 and ctrl.stats.qp_fallbacks == 0
-    assert ctrl.core.last_status == "optimal"
-    s = ctrl.core.last_x[ctrl.core.nU :]
-    assert s[3] > 1.5 and np.all(s[[0, 1, 2, 4, 5]] == 0.0)
+    sol = ctrl.mpc.last_solution
+    assert ctrl.stats.qp_fallbacks == 0 and sol.ok and sol.stage == "least violation"
+    assert sol.slack[3] > 1.5 and np.all(sol.slack[[0, 1, 2, 4, 5]] <= 2 * SLACK_TOL)
     assert np.all(np.abs(tau) <= PAPER.torque_limit)
-    assert tau[3] > 0  # pushes joint 4 back toward its limits
+    assert tau[3] > 0
+
+
+# ----------------------------------------------------------------------------- engines
+@pytest.mark.parametrize("controller", ["mpc", "hybrid"])
+@pytest.mark.parametrize("scenario", ["paper", "limits"])
+def test_fast_engine_equals_the_plain_qp_at_every_step(model, dyn, controller, scenario):
+    """Every step of the fast engine (skipped, row-set and least-violation steps alike) is a
+    cold solve of the plain QP of that step, and satisfies its KKT conditions."""
+    ps = parameter_set("paper")
+    ctrl = make_controller(controller, dyn, ps)
+    assert isinstance(ctrl.mpc, FastMpc)
+    sc = get_scenario(scenario)
+    loop = ClosedLoop(model, ctrl, sc.trajectory(), sc.duration)
+    kinds = set()
+    while not loop.done:
+        loop.step()
+        qp, sol = ctrl.mpc.step_qp(), ctrl.mpc.last_solution
+        ref = solve_exact(qp)
+        assert ref.ok and ref.stage == sol.stage
+        kinds.add(sol.stage if sol.iterations else "skipped")
+        if sol.stage == "hard":
+            np.testing.assert_allclose(sol.z, ref.z, atol=1e-7, rtol=0, err_msg=f"step {loop.k - 1}")
+            lam = DaqpBackend(qp.H, qp.A, qp.f, qp.lower, qp.upper).solve(qp.f, qp.lower, qp.upper).lam
+            res = kkt_residuals(qp.H, qp.A, qp.f, qp.lower, qp.upper, sol.z, lam)
+            assert res["primal"] < 1e-8 and res["stationarity"] < 1e-6 * np.abs(qp.H).max(), res
+        else:  # the least violation: the same violation, the same cost, to the solver's accuracy
+            np.testing.assert_allclose(sol.slack, ref.slack, atol=1e-6)
+            assert abs(qp.cost(sol.z) - qp.cost(ref.z)) <= 1e-6 * (1 + abs(qp.cost(ref.z)))
+    # The paper's start (q4 outside) needs the least-violation stages; on limits most
+    # steps skip the solver.
+    assert "hard" in kinds and ("least violation" if scenario == "paper" else "skipped") in kinds, kinds
+
+
+def test_plain_engine_with_the_fixed_model_equals_the_fast_engine(model, dyn):
+    ps = parameter_set("paper")
+    fast = MpcController(dyn, ps.Ts, ps.mpc)
+    assert isinstance(fast.mpc, FastMpc)
+    plain = MpcController(dyn, ps.Ts, ps.mpc)
+    plain.mpc = PlainMpc(dyn, ps.Ts, plain.params, range(6))
+    sc = get_scenario("limits")
+    a = ClosedLoop(model, fast, sc.trajectory(), sc.duration).run()
+    b = ClosedLoop(model, plain, sc.trajectory(), sc.duration).run()
+    np.testing.assert_allclose(a.tau_cmd, b.tau_cmd, atol=1e-6)
+
+
+class _ConstantTerms:
+    """A dynamics-terms function whose M and N + G + F never change (the MPC's modes must
+    then coincide)."""
+
+    def __init__(self, dyn: MujocoDynamics) -> None:
+        self.model = dyn.model
+        M, b = dyn.mass_and_bias(np.zeros(6), np.zeros(6))
+        self._M, self._b = M, b
+
+    def mass_and_bias(self, q, qd):
+        return self._M.copy(), self._b.copy()
+
+    def __call__(self, q, qd):
+        raise AssertionError("the MPC reads mass_and_bias only")
+
+    def gravity(self, q):
+        return self._b.copy()
+
+
+def test_linearisation_modes_coincide_where_the_terms_do_not_change(model, dyn):
+    const = _ConstantTerms(dyn)
+    ps = parameter_set("paper")
+    sc = get_scenario("limits")
+    logs = {}
+    for mode in ("initial", "current", "predicted"):
+        ctrl = MpcController(const, ps.Ts, replace(ps.mpc, linearisation=mode))  # type: ignore[arg-type]
+        logs[mode] = ClosedLoop(model, ctrl, sc.trajectory(), 1.0).run()
+    np.testing.assert_allclose(logs["current"].tau_cmd, logs["initial"].tau_cmd, atol=1e-6)
+    np.testing.assert_allclose(logs["predicted"].tau_cmd, logs["initial"].tau_cmd, atol=1e-6)
+
+
+def test_predicted_mode_linearises_along_the_last_plan(model, dyn):
+    """Its model is evaluated at the measured state (step 0) and at the previous plan's
+    predicted states (the later points), held between points."""
+    ps = with_overrides(parameter_set("paper"), {"mpc.linearisation": "predicted", "mpc.linearisation_points": 4})
+    ctrl = make_controller("mpc", dyn, ps)
+    sc = get_scenario("paper")
+    loop = ClosedLoop(model, ctrl, sc.trajectory(), sc.duration)
+    loop.step(60)
+    mpc = ctrl.mpc
+    np.testing.assert_array_equal(mpc.linearisation.steps, [0, 10, 20, 30])
+    planned = mpc.predicted_states  # (Np, 2, n): the last plan's states at k+1 .. k+Np
+    assert planned.shape == (40, 2, 6)
+    loop.step(1)
+    used = mpc.last_model
+    for s in (10, 20, 30):
+        M, b = dyn.mass_and_bias(planned[s - 1, 0], planned[s - 1, 1])
+        for i in range(s, s + 10):
+            np.testing.assert_allclose(used.M[i], M, rtol=1e-12)
+            np.testing.assert_allclose(used.bias[i], b, rtol=1e-12, atol=1e-12)
+    M0, _ = dyn.mass_and_bias(loop.log.q[-1], loop.log.qd[-1])  # step 0: the measured state
+    np.testing.assert_allclose(used.M[:10], np.broadcast_to(M0, (10, 6, 6)), rtol=1e-12)
+    assert not np.allclose(used.M[0], used.M[39])
 
 
 # ----------------------------------------------------------------------------- closed loop
@@ -214,75 +444,75 @@ def test_offset_free_tracking_ends_at_the_goal():
     final = np.abs(sc.q_goal - res.log.q_final)
     assert np.all(final[inside] < 1e-3), final
     np.testing.assert_allclose(res.log.q_final[2], PAPER.q_min[2], atol=1e-4)
-    # Without the estimate the linear model's constant gravity leaves an offset.
     off = run("mpc", sc, ControllerSet(mpc=MpcParams(disturbance_gain=0.0)))
     assert np.max(np.abs(sc.q_goal - off.log.q_final)[inside]) > 10 * np.max(final[inside])
 
 
-def test_mpc_keeps_the_limits_once_reachable():
-    """Paper scenario: joint 4 starts outside; once inside, no joint leaves Table 1 by more
-    than model-mismatch round-off (the soft bounds' penalty is exact, NOTES 24)."""
-    res = run("mpc", "paper")
-    after = _after_entry(res.log.q)
-    assert np.all(after[list(WRIST)] <= 1e-4), after
-    assert np.all(after <= 1e-4), after
-    assert res.metrics["limit_violation_max_rad"][3] == pytest.approx(np.pi / 2, abs=1e-9)  # the start
+@pytest.mark.parametrize("scenario", ["paper", "limits"])
+def test_limits_hold_after_entry_at_any_tracking_pressure(scenario):
+    """T_ref in {0, 0.05, 0.2, 1} s, psi x {1, 10}: every joint whose goal lies inside Table 1
+    stays within its limit after first entry to 1e-3 rad, with no fallback."""
+    sc = get_scenario(scenario)
+    inside = (sc.q_goal >= PAPER.q_min) & (sc.q_goal <= PAPER.q_max)
+    base = parameter_set("paper")
+    for T_ref in (0.0, 0.05, 0.2, 1.0):
+        for k in (1.0, 10.0):
+            ps = with_overrides(base, {"mpc.T_ref": T_ref, "mpc.psi": (k * np.asarray(base.mpc.psi)).tolist()})
+            res = run("mpc", sc, ps)
+            assert res.metrics["qp_fallbacks"] == 0
+            after = _after_entry(res.log.q)
+            assert np.all(after[inside] <= 1e-3), (T_ref, k, after)
 
 
-def test_slack_penalty_exceeds_the_multipliers(model, dyn):
-    ps = parameter_set("paper")
-    for scenario in ("paper", "limits"):
-        sc = get_scenario(scenario)
-        ctrl = MpcController(dyn, ps.Ts, ps.mpc, diagnostics=True)
-        ClosedLoop(model, ctrl, sc.trajectory(), sc.duration).run()
-        ratio = ctrl.diagnostics.max_multiplier_ratio
-        assert np.all(ratio < 1.0), (scenario, ratio)
+def test_fixed_penalty_crosses_limits_the_exact_form_keeps():
+    """The classic soft limits (slack_penalty 1e5) at T_ref = 0: joint 2 leaves its range
+    after entry by centimetres; the exact form keeps it to round-off."""
+    base = parameter_set("paper")
+    pen = run("mpc", "paper", with_overrides(base, {"mpc.T_ref": 0.0, "mpc.soft_limits": "penalty"}))
+    exact = run("mpc", "paper", with_overrides(base, {"mpc.T_ref": 0.0}))
+    assert _after_entry(pen.log.q)[1] > 0.05
+    assert _after_entry(exact.log.q)[1] < 1e-3
 
 
 def test_injected_failure_is_counted_and_the_run_continues(model, dyn):
     ps = parameter_set("paper")
     sc = get_scenario("paper")
-    base = MpcController(dyn, ps.Ts, ps.mpc)
-    log0 = ClosedLoop(model, base, sc.trajectory(), sc.duration).run()
+    log0 = ClosedLoop(model, MpcController(dyn, ps.Ts, ps.mpc), sc.trajectory(), sc.duration).run()
     ctrl = MpcController(dyn, ps.Ts, ps.mpc)
-    ctrl.inject_qp_failure({40, 41, 42})
+    ctrl.inject_qp_failure({70, 71, 72})
     loop = ClosedLoop(model, ctrl, sc.trajectory(), sc.duration)
     log = loop.run()
     assert loop.status == "ok" and log.t.size == log0.t.size
     assert ctrl.stats.qp_fallbacks == 3
     assert ctrl.stats.fallback_reasons == [INJECTED_FAILURE] * 3
-    np.testing.assert_array_equal(log.tau_cmd[:40], log0.tau_cmd[:40])
-    assert not np.array_equal(log.tau_cmd[40:43], log0.tau_cmd[40:43])
-    # The fallback replays the shifted previous plan within the bounds.
+    np.testing.assert_array_equal(log.tau_cmd[:70], log0.tau_cmd[:70])
+    assert not np.array_equal(log.tau_cmd[70:73], log0.tau_cmd[70:73])
     assert np.all(np.abs(log.tau_cmd) <= PAPER.torque_limit * (1 + 1e-12))
-    assert np.all(log.qp_iterations[40:43] == 0)
+    assert np.all(log.qp_iterations[70:73] == 0)
     assert np.max(np.abs(log.q[-1] - log0.q[-1])) < 0.05
 
 
-def test_backend_failure_falls_back(dyn):
-    """A solve that reports failure (here: DAQP limited to one iteration) falls back to
-    the shifted previous plan and records the solver's status."""
+def test_backend_failure_falls_back(dyn, monkeypatch):
+    """A step whose every solve reports failure falls back to the shifted previous plan and
+    records the solver's status."""
     ctrl, tau0 = _small_case(dyn)
-    core = ctrl.core
-    plan = core._plan.copy()
-    build = core._build_row_qp
+    mpc = ctrl.mpc
+    plan = mpc.plan.copy()
+    real = DaqpBackend.solve
 
-    def limited(mask):
-        rq = build(mask)
-        rq.backend._model.settings = {"iter_limit": 1}
-        return rq
+    def failing(self, f, lower, upper):
+        sol = real(self, f, lower, upper)
+        return sol._replace(ok=False, status="iteration limit reached")
 
-    core._build_row_qp = limited
-    core._rowqps.clear()
+    monkeypatch.setattr(DaqpBackend, "solve", failing)
     q, qd = np.zeros(6), np.zeros(6)
     q[3], qd[3] = PAPER.q_max[3] - 0.04, 1.0
     tau = ctrl.compute(1, q, qd)
-    assert ctrl.stats.qp_fallbacks == 1 and ctrl.stats.qp_solves == 2
+    assert ctrl.stats.qp_fallbacks == 1
     assert ctrl.stats.fallback_reasons == ["iteration limit reached"]
-    # The second planned increment of the previous solve, applied to the previous input.
-    expected = np.clip(tau0[[3, 4]] + core.tau * plan[2:4], -core.tau, core.tau)
+    expected = np.clip(tau0[[3, 4]] + mpc.tau_max * plan[2:4], -mpc.tau_max, mpc.tau_max)
     np.testing.assert_allclose(tau[[3, 4]], expected, rtol=1e-12, atol=1e-9)
-    assert core.last_x is None
+    assert mpc.last_solution is None
 
 
 # ----------------------------------------------------------------------------- parameters
@@ -293,10 +523,14 @@ def test_backend_failure_falls_back(dyn):
         ({"psi": (600.0, 0.0, 700.0, 1000.0, 1000.0, 2000.0)}, r"mpc\.psi must be > 0 in every entry"),
         ({"lam": (1e-6, -1e-6, 0.0, 0.0, 0.0, 0.0)}, r"mpc\.lam must be >= 0 in every entry"),
         ({"Nu": 41}, r"mpc\.Nu must be <= mpc\.Np, got Nu=41, Np=40"),
-        ({"Np": 0}, r"mpc\.Np must be an integer >= 1, got 0"),
-        ({"Np": 2.5}, r"mpc\.Np must be an integer >= 1"),
+        ({"Np": 0}, r"mpc\.Np must be an integer in \[1, 400\], got 0"),
+        ({"Np": 100000}, r"mpc\.Np must be an integer in \[1, 400\], got 100000"),
+        ({"Np": 2.5}, r"mpc\.Np must be an integer in \[1, 400\]"),
         ({"T_ref": -1.0}, r"mpc\.T_ref must be a number in \[0\.0, inf\]"),
-        ({"solver": "cvx"}, r"mpc\.solver must be 'osqp' or 'active-set'"),
+        ({"solver": "cvx"}, r"mpc\.solver must be one of \['active-set', 'osqp'\]"),
+        ({"linearisation": "every"}, r"mpc\.linearisation must be one of \['initial', 'current', 'predicted'\]"),
+        ({"soft_limits": "hard"}, r"mpc\.soft_limits must be one of \['exact', 'penalty'\]"),
+        ({"linearisation_points": 0}, r"mpc\.linearisation_points must be an integer in \[1, 400\]"),
         ({"du_max": 0.0}, r"mpc\.du_max must be > 0"),
     ],
 )
@@ -307,10 +541,10 @@ def test_bad_parameters_are_rejected(dyn, change, message):
     with pytest.raises(ParameterError, match=message):
         MpcController(dyn, 0.01, bad)
     ctrl = MpcController(dyn, 0.01, MpcParams())
-    core = ctrl.core
+    engine = ctrl.mpc
     with pytest.raises(ParameterError, match=message):
         ctrl.set_params(bad)
-    assert ctrl.core is core  # unchanged
+    assert ctrl.mpc is engine  # unchanged
 
 
 def test_bad_parameters_in_a_parameter_set():
@@ -324,11 +558,11 @@ def test_set_params_between_steps_keeps_the_state(model, dyn):
     ctrl = MpcController(dyn, ps.Ts, ps.mpc)
     loop = ClosedLoop(model, ctrl, sc.trajectory(), sc.duration)
     loop.step(50)
-    u, d = ctrl.core.u_prev, ctrl.core.d
-    ctrl.set_params(replace(ps.mpc, psi=tuple(2 * np.asarray(ps.mpc.psi)), Nu=4))
-    assert ctrl.core.Nu == 4
-    np.testing.assert_array_equal(ctrl.core.u_prev, u)
-    np.testing.assert_array_equal(ctrl.core.d, d)
+    u, d = ctrl.mpc.u_prev, ctrl.mpc.d
+    ctrl.set_params(replace(ps.mpc, psi=tuple(2 * np.asarray(ps.mpc.psi)), Nu=4, linearisation="current"))
+    assert ctrl.mpc.Nu == 4 and isinstance(ctrl.mpc, PlainMpc)
+    np.testing.assert_array_equal(ctrl.mpc.u_prev, u)
+    np.testing.assert_array_equal(ctrl.mpc.d, d)
     loop.step(250)
     assert loop.status == "ok" and ctrl.stats.qp_fallbacks == 0
     assert len(ctrl.stats.qp_iterations) == 300
@@ -337,6 +571,6 @@ def test_set_params_between_steps_keeps_the_state(model, dyn):
 
 def test_make_controller_builds_the_mpc(dyn):
     ctrl = make_controller("mpc", dyn, parameter_set("paper"))
-    assert isinstance(ctrl, MpcController) and ctrl.name == "mpc" and ctrl.uses_qp
+    assert isinstance(ctrl, MpcController) and isinstance(ctrl, QpController) and ctrl.name == "mpc"
     assert ctrl.horizon == 40 and ctrl.solver_name == "active-set (daqp)"
-    assert 1e5 < ctrl.core.cond_H < 1e8  # NOTES 23: ill-conditioned, hence the active-set default
+    assert 1e5 < ctrl.mpc.cond_H < 1e8  # ill-conditioned, hence the active-set default

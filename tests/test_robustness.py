@@ -280,7 +280,7 @@ def test_bad_parameter_file(tmp_path, capsys):
     params.write_text("[mpc]\nNp = 0\n")
     rc = main(["robustness", "--quick", "--params-file", str(params), "--out", str(tmp_path / "o")])
     err = capsys.readouterr().err
-    assert rc == 2 and "mpc.Np must be an integer >= 1, got 0" in err and err.count("\n") == 1, err
+    assert rc == 2 and "mpc.Np must be an integer in [1, 400], got 0" in err and err.count("\n") == 1, err
     assert not (tmp_path / "o").exists()
 
 

@@ -171,7 +171,7 @@ def test_mpc_parameter_change_in_place_or_rebuilt():
     u_last = sim.tau
     sim.set_params(Np=60)  # longer than the sampled reference: rebuilt, continues from u(k-1)
     assert sim.controller is not ctrl and sim.controller.horizon == 60
-    np.testing.assert_array_equal(sim.controller.core.u_prev, u_last)
+    np.testing.assert_array_equal(sim.controller.mpc.u_prev, u_last)
     sim.run()
     assert sim.status == "ok" and sim.log.t.size == sim.n_steps
     assert [e.kind for e in sim.events] == ["params"] * 3
@@ -210,7 +210,7 @@ def test_controller_swap_continues_the_run():
     sim.set_controller("mpc")
     assert sim.controller_name == "mpc" and sim.k == 30
     np.testing.assert_array_equal(sim.state.q, state.q)
-    np.testing.assert_array_equal(sim.controller.core.u_prev, u_last)  # u(k-1) handed over
+    np.testing.assert_array_equal(sim.controller.mpc.u_prev, u_last)  # u(k-1) handed over
     (event,) = sim.events
     assert (event.k, event.kind, event.detail) == (30, "controller", "ctc-pd -> mpc")
     sim.run()

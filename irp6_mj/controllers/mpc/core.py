@@ -269,6 +269,16 @@ class PlainMpc(LinearMpc):
         assert self._qp is not None, "no step yet"
         return self._qp
 
+    @property
+    def last_model(self) -> HorizonModel:
+        """The prediction model of the last step."""
+        return self._model_prev
+
+    @property
+    def predicted_states(self) -> np.ndarray | None:
+        """``"predicted"`` only: the last plan's states [q; qd] at k+1 .. k+Np, (Np, 2, n)."""
+        return None if self._predicted is None else self._predicted.copy()
+
     # ------------------------------------------------------------------ the step
     def _model_at(self, k: int, q: np.ndarray, qd: np.ndarray) -> HorizonModel:
         lin = self.linearisation
