@@ -126,7 +126,7 @@ class MpcParams:
     slack_quadratic: float = 1e3
     disturbance_gain: float = 1.0
     linearisation: str = "initial"
-    linearisation_points: int = 8
+    linearisation_points: int = 4
     solver: str = "active-set"
 
     def validated(self, joints: tuple[int, ...], prefix: str = "mpc") -> MpcParams:

@@ -405,7 +405,7 @@ def test_predicted_mode_linearises_along_the_last_plan(model, dyn):
     loop.step(1)
     used = mpc.last_model
     for s in (10, 20, 30):
-        M, b = dyn.mass_and_bias(planned[s - 1, 0], planned[s - 1, 1])
+        M, b = dyn.mass_and_bias(planned[s, 0], planned[s, 1])  # row s: this step + s
         for i in range(s, s + 10):
             np.testing.assert_allclose(used.M[i], M, rtol=1e-12)
             np.testing.assert_allclose(used.bias[i], b, rtol=1e-12, atol=1e-12)

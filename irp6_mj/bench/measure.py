@@ -10,7 +10,7 @@ from typing import Any
 import numpy as np
 
 from irp6_mj.bench.machine import _load_average, limit_blas_threads, machine_info
-from irp6_mj.bench.settings import _KEY, BENCH_CONTROLLERS, FULL, QUICK, RENDER_SIZE, SCENARIO
+from irp6_mj.bench.settings import _KEY, BENCH_CONTROLLERS, FULL, LINEARISATION_MODES, QUICK, RENDER_SIZE, SCENARIO
 from irp6_mj.bench.stats import _json_safe, _median, _num, _spread, _step_summary
 from irp6_mj.bench.targets import evaluate_targets
 from irp6_mj.bench.timing import _qp_run, _time_calls, _timed_run
@@ -44,6 +44,23 @@ def run_bench(
     with limit_blas_threads(blas_threads):
         out = _measure(quick=quick, repeats=repeats, render=render, progress=progress)
     out["settings"]["blas_threads"] = blas_threads
+    return out
+
+
+def _by_linearisation(controller: str, plant: Any, params: Any, repeats: int) -> dict[str, Any]:
+    """Step times [us] of ``controller`` on the bench scenario under each linearisation:
+    ``{"initial": {"median", "p99", ...}, "current": ..., "predicted": ..., "fallbacks": n}``."""
+    from irp6_mj.config import with_overrides
+
+    section = "mpc" if controller == "mpc" else "hybrid.mpc"
+    out: dict[str, Any] = {}
+    fallbacks = 0
+    for mode in LINEARISATION_MODES:
+        p = with_overrides(params, {f"{section}.linearisation": mode})
+        runs = [_timed_run(controller, plant, p) for _ in range(repeats + 1)][1:]  # the first: warm-up
+        out[mode] = _step_summary([np.asarray(r["log"].compute_time, float) for r in runs])
+        fallbacks = max([fallbacks] + [int(r["metrics"].get("qp_fallbacks") or 0) for r in runs])
+    out["fallbacks"] = fallbacks
     return out
 
 
@@ -123,6 +140,11 @@ def _measure(
         }
     out["qp_solve_us"] = {k: qp["mpc"]["solve_us"].get(k) for k in ("median", "p99", "max", "samples", "spread")}
     out["qp"] = qp
+
+    # ---- the MPC's step under each linearisation (mpc and the hybrid's wrist MPC).
+    say("MPC step by linearisation")
+    out["mpc_step_us_by_linearisation"] = _by_linearisation("mpc", plant, params, R)
+    out["hybrid_step_us_by_linearisation"] = _by_linearisation("hybrid", plant, params, R)
 
     # ---- dynamics terms, one call each.
     say("dynamics terms timing")

@@ -5,7 +5,7 @@ from __future__ import annotations
 
 from typing import Any
 
-from irp6_mj.bench.settings import _KEY, _LABEL, BENCH_CONTROLLERS, RENDER_SIZE, SCENARIO
+from irp6_mj.bench.settings import _KEY, _LABEL, BENCH_CONTROLLERS, LINEARISATION_MODES, RENDER_SIZE, SCENARIO
 from irp6_mj.bench.stats import _get
 
 PAPER_EXECUTION_TIME_S = {"ctc-pd": 11.05, "mpc": 16.50, "hybrid": 13.40}
@@ -90,6 +90,18 @@ def bench_table(bench: dict[str, Any]) -> str:
         f"| hybrid / MPC controller time | {_f(bench.get('hybrid_over_mpc_controller_time'))}"
         f"{_range(sp.get('hybrid_over_mpc_controller_time'))} | | whole run: "
         f"{_f(bench.get('hybrid_over_mpc_run_time'))} |",
+        "",
+        "MPC step by linearisation (`mpc.linearisation`, `hybrid.mpc.linearisation`), median over repeats:",
+        "",
+        "| linearisation | MPC step median [us] | MPC step p99 [us] | hybrid step median [us] | hybrid step p99 [us] |",
+        "|---|---:|---:|---:|---:|",
+    ]
+    for mode in LINEARISATION_MODES:
+        m_, h_ = _get(bench, ("mpc_step_us_by_linearisation", mode)) or {}, _get(
+            bench, ("hybrid_step_us_by_linearisation", mode)) or {}  # fmt: skip
+        lines.append(f"| {mode} | {_f(m_.get('median'))} | {_f(m_.get('p99'))} | {_f(h_.get('median'))} "
+                     f"| {_f(h_.get('p99'))} |")  # fmt: skip
+    lines += [
         "",
         "| target | threshold | measured | result |",
         "|---|---:|---:|---|",

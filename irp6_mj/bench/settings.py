@@ -14,6 +14,9 @@ FULL = {"repeats": 5, "dynamics_calls": 5000, "rne_calls": 100, "render_frames":
 QUICK = {"repeats": 2, "dynamics_calls": 1000, "rne_calls": 10, "render_frames": 10}
 """Sizes of ``--quick`` (a smoke test of the bench, not a measurement to quote)."""
 
+LINEARISATION_MODES = ("initial", "current", "predicted")
+"""The MPC's linearisations timed by ``mpc_step_us_by_linearisation``."""
+
 _KEY = {"ctc-pd": "ctc_pd_step_us", "computed-torque": "computed_torque_step_us", "mpc": "mpc_step_us",
         "hybrid": "hybrid_step_us"}  # fmt: skip
 _LABEL = {"ctc-pd": "CTC-PD", "computed-torque": "computed torque", "mpc": "MPC", "hybrid": "hybrid"}

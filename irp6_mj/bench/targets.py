@@ -22,7 +22,17 @@ TARGETS: tuple[tuple[str, str, tuple[str, ...], str, float, str], ...] = (
         "x",
     ),  # fmt: skip
     ("dynamics_terms", "MuJoCo dynamics terms, one call, median", ("dynamics_terms_us", "median"), "<=", 10.0, "us"),
-)
+    ("mpc_initial_median", "MPC step, fixed model, exact soft limits, median",
+     ("mpc_step_us_by_linearisation", "initial", "median"), "<=", 50.0, "us"),
+    ("mpc_initial_p99", "MPC step, fixed model, exact soft limits, p99",
+     ("mpc_step_us_by_linearisation", "initial", "p99"), "<=", 1000.0, "us"),
+    ("mpc_predicted_median", "MPC step, successive linearisation, median",
+     ("mpc_step_us_by_linearisation", "predicted", "median"), "<=", 100.0, "us"),
+    ("mpc_predicted_p99", "MPC step, successive linearisation, p99",
+     ("mpc_step_us_by_linearisation", "predicted", "p99"), "<=", 1000.0, "us"),
+    ("mpc_by_linearisation_fallbacks", "MPC, every linearisation: every QP solved (fallbacks)",
+     ("mpc_step_us_by_linearisation", "fallbacks"), "==", 0, ""),
+)  # fmt: skip
 """Each target: name, description, where its value sits in the bench JSON, comparison,
 threshold, unit."""
 

@@ -41,7 +41,7 @@ from irp6_mj.controllers.mpc.condensed import (
 )
 from irp6_mj.controllers.mpc.estimator import disturbance_update, rest_disturbance
 from irp6_mj.controllers.mpc.linearisation import HorizonModel, Linearisation
-from irp6_mj.controllers.mpc.model import increment_response, rollout
+from irp6_mj.controllers.mpc.model import Rollout, SegmentedHorizon
 from irp6_mj.controllers.mpc.soft_limits import (
     SlackQp,
     SoftSolution,
@@ -228,7 +228,9 @@ class PlainMpc(LinearMpc):
 
     def __init__(self, dynamics: MujocoDynamics, Ts: float, params: MpcParams, joints: Iterable[int]) -> None:
         super().__init__(dynamics, Ts, params, joints)
-        self._fixed_theta = increment_response(self.linearisation.initial.Minv, Ts, self.Nu)
+        self._single = SegmentedHorizon(self.Np, self.Nu, Ts, np.array([0]))  # until a plan exists
+        self._horizon = SegmentedHorizon(self.Np, self.Nu, Ts, self.linearisation.steps)
+        self._fixed_theta = SegmentedHorizon(self.Np, self.Nu, Ts, np.array([0])).theta(self.linearisation.initial.Minv_s)
         self._u_prev = np.zeros(self.n)
         self._d = np.zeros(self.n)
         self._qd_prev: np.ndarray | None = None
@@ -245,7 +247,7 @@ class PlainMpc(LinearMpc):
 
     def reset_state(self, u_prev: np.ndarray, qd_prev: np.ndarray | None = None, d: np.ndarray | None = None) -> None:
         self._u_prev = np.array(u_prev, dtype=float)
-        b0 = self.linearisation.initial.bias[0]
+        b0 = self.linearisation.initial.bias_s[0]
         self._d = rest_disturbance(b0, self._u_prev) if d is None else np.array(d, dtype=float)
         self._qd_prev = None if qd_prev is None else np.array(qd_prev, dtype=float)
         self._model_prev = self.linearisation.initial
@@ -292,7 +294,7 @@ class PlainMpc(LinearMpc):
             else:  # joints outside the MPC follow their desired trajectory
                 kk = min(k + s, self._ref.q.shape[0] - 1)
                 states[i] = self._ref.q[kk], self._ref.qd[kk]
-                states[i, :, J] = self._predicted[s - 1].T
+                states[i, :, J] = self._predicted[s].T  # row r: step k + r of the last plan
         return lin.at(states)
 
     def step(self, k: int, q: np.ndarray, qd: np.ndarray) -> np.ndarray:
@@ -300,16 +302,16 @@ class PlainMpc(LinearMpc):
         qJ, qdJ = q[J], qd[J]
         if self._qd_prev is not None:
             mp = self._model_prev
-            self._d = disturbance_update(self._d, qdJ, self._qd_prev[J], self._u_prev, mp.M[0], mp.bias[0], self.Ts,
-                                         self.disturbance_gain)  # fmt: skip
+            self._d = disturbance_update(self._d, qdJ, self._qd_prev[J], self._u_prev, mp.M_s[0], mp.bias_s[0],
+                                         self.Ts, self.disturbance_gain)  # fmt: skip
         self._qd_prev = np.array(qd, dtype=float)
         model = self._model_at(k, q, qd)
         self._model_prev = model
         u_prev = self._u_prev
-        w = u_prev - model.bias + self._d  # (Np, n) net torque with u held at u(k-1)
-        free = rollout(qJ, qdJ, model.Minv, w, self.Ts)
-        Theta = self._fixed_theta if self.linearisation.mode == "initial" else increment_response(
-            model.Minv, self.Ts, self.Nu)  # fmt: skip
+        w = u_prev - model.bias_s + self._d  # (S, n) net torque with u held at u(k-1)
+        horizon = self._horizon if model.starts.size == self._horizon.S else self._single
+        free = horizon.free(qJ, qdJ, model.Minv_s, w)
+        Theta = self._fixed_theta if self.linearisation.mode == "initial" else horizon.theta(model.Minv_s)
         q_ref = reference_trajectory(self.desired_window(k), qJ, self.alpha)
         qp = self._qp = self._builder.build(Theta, free.q, q_ref, u_prev)
         if k in self.inject:
@@ -318,17 +320,16 @@ class PlainMpc(LinearMpc):
             sol = self._solve(qp)
             u = self._accept(sol, u_prev) if sol.ok else self._fallback(sol.status, sol.iterations, u_prev)
         if self.linearisation.mode == "predicted":
-            self._predict(qJ, qdJ, model, u_prev)
+            self._predict(free, Theta, horizon.theta(model.Minv_s, velocity=True))
         self._u_prev = u
         return u.copy()
 
-    def _predict(self, qJ: np.ndarray, qdJ: np.ndarray, model: HorizonModel, u_prev: np.ndarray) -> None:
+    def _predict(self, free: Rollout, Theta: np.ndarray, Theta_v: np.ndarray) -> None:
         """The states the plan predicts at k+1..k+Np (the next step's linearisation)."""
-        n, Nu = self.n, self.Nu
-        dU = (self.tau_max * self.plan.reshape(Nu, n)).cumsum(axis=0)
-        u = u_prev + np.vstack([dU, np.repeat(dU[-1:], self.Np - Nu, axis=0)])
-        r = rollout(qJ, qdJ, model.Minv, u - model.bias + self._d, self.Ts)
-        self._predicted = np.stack([r.q, r.qd], axis=1)
+        dU = self.tau_max * self.plan.reshape(self.Nu, self.n)  # the plan's increments [N m]
+        q = free.q + (Theta @ dU.ravel()).reshape(self.Np, self.n)
+        qd = free.qd + (Theta_v @ dU.ravel()).reshape(self.Np, self.n)
+        self._predicted = np.stack([q, qd], axis=1)
 
     def _solve(self, qp: CondensedQp) -> SoftSolution:
         if self.params.soft_limits == "penalty":

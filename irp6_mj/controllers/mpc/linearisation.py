@@ -18,7 +18,7 @@ their measured values at step 0 and at their desired trajectory beyond it.
 
 from __future__ import annotations
 
-from typing import NamedTuple
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -28,18 +28,44 @@ from irp6_mj.dynamics import MujocoDynamics
 __all__ = ["LINEARISATIONS", "HorizonModel", "Linearisation", "point_steps"]
 
 
-class HorizonModel(NamedTuple):
-    """The prediction model of one step, for the controlled joints.
+@dataclass(frozen=True)
+class HorizonModel:
+    """The prediction model of one step, for the controlled joints: constant on segments
+    of the horizon (one segment for ``"initial"`` and ``"current"``).
 
     Attributes:
-        M: inertia block of each horizon step [kg m^2], (Np, n, n).
-        Minv: its inverse, (Np, n, n).
-        bias: N + G + F of each horizon step [N m], (Np, n).
+        starts: first horizon step of each segment, (S,).
+        M_s: inertia block of each segment [kg m^2], (S, n, n).
+        Minv_s: its inverse, (S, n, n).
+        bias_s: N + G + F of each segment [N m], (S, n).
+        Np: prediction horizon [steps].
     """
 
-    M: np.ndarray
-    Minv: np.ndarray
-    bias: np.ndarray
+    starts: np.ndarray
+    M_s: np.ndarray
+    Minv_s: np.ndarray
+    bias_s: np.ndarray
+    Np: int
+
+    @property
+    def segment_of_step(self) -> np.ndarray:
+        """Segment index of each horizon step, (Np,)."""
+        return np.searchsorted(self.starts, np.arange(self.Np), side="right") - 1
+
+    @property
+    def M(self) -> np.ndarray:
+        """Inertia block of each horizon step, (Np, n, n)."""
+        return self.M_s[self.segment_of_step]
+
+    @property
+    def Minv(self) -> np.ndarray:
+        """Inverse inertia of each horizon step, (Np, n, n)."""
+        return self.Minv_s[self.segment_of_step]
+
+    @property
+    def bias(self) -> np.ndarray:
+        """N + G + F of each horizon step, (Np, n)."""
+        return self.bias_s[self.segment_of_step]
 
 
 def point_steps(Np: int, points: int) -> np.ndarray:
@@ -61,23 +87,18 @@ class Linearisation:
     def __init__(self, dynamics: MujocoDynamics, joints: np.ndarray, Np: int, mode: str, points: int) -> None:
         self.dynamics, self.joints, self.Np, self.mode = dynamics, np.asarray(joints), Np, mode
         nv = dynamics.model.nv
-        ix = np.ix_(self.joints, self.joints)
+        self._ix = np.ix_(self.joints, self.joints)
         M0, b0 = dynamics.mass_and_bias(np.zeros(nv), np.zeros(nv))
-        self._ix = ix
-        self.initial = self._hold(M0[ix], b0[self.joints])
-        steps = point_steps(Np, points) if mode == "predicted" else np.array([0])
-        self.steps = steps
-        # Horizon step i uses point repeat[i] (the last evaluation point at or before i).
-        self._repeat = np.searchsorted(steps, np.arange(Np), side="right") - 1
+        self.steps = point_steps(Np, points) if mode == "predicted" else np.array([0])
+        """First horizon step of each segment (the evaluation points)."""
+        self.initial = self._model([M0[self._ix]], [b0[self.joints]], np.array([0]))
 
-    def _hold(self, M: np.ndarray, b: np.ndarray) -> HorizonModel:
-        Np = self.Np
-        Minv = np.linalg.inv(M)
-        return HorizonModel(np.broadcast_to(M, (Np, *M.shape)), np.broadcast_to(Minv, (Np, *M.shape)),
-                            np.broadcast_to(b, (Np, b.size)))  # fmt: skip
+    def _model(self, Ms: list[np.ndarray], bs: list[np.ndarray], starts: np.ndarray) -> HorizonModel:
+        M_s = np.stack(Ms)
+        return HorizonModel(starts=starts, M_s=M_s, Minv_s=np.linalg.inv(M_s), bias_s=np.stack(bs), Np=self.Np)
 
     def at(self, states: np.ndarray | None) -> HorizonModel:
-        """The model from full states (6-vectors [q; qd]) at the evaluation points.
+        """The model from full states (six joints, [q; qd]) at the evaluation points.
 
         Args:
             states: (len(steps), 2, nv) for ``"predicted"``, (1, 2, nv) for ``"current"``
@@ -91,8 +112,4 @@ class Linearisation:
             M, b = self.dynamics.mass_and_bias(q, qd)
             Ms.append(M[ix])
             bs.append(b[J])
-        if len(Ms) == 1:
-            return self._hold(Ms[0], bs[0])
-        M = np.stack(Ms)[self._repeat]
-        Minv = np.linalg.inv(np.stack(Ms))[self._repeat]
-        return HorizonModel(M, Minv, np.stack(bs)[self._repeat])
+        return self._model(Ms, bs, self.steps)

@@ -140,3 +140,50 @@ def increment_response(Minv: np.ndarray, Ts: float, Nu: int) -> np.ndarray:
     lc = np.minimum(l, p)  # blocks with l >= p are zero: S[p] - S[p] = 0
     blocks = (p - 0.5)[..., None, None] * (S0[p] - S0[lc]) - (S1[p] - S1[lc])  # (Np, Nu, n, n)
     return (Ts**2 * blocks).transpose(0, 2, 1, 3).reshape(Np * n, Nu * n)
+
+
+class SegmentedHorizon:
+    """The prediction of a model that is constant on segments of the horizon, fast.
+
+    With M_i^{-1} = M_s^{-1} on the steps i of segment s (the evaluation points of the
+    ``"predicted"`` linearisation), every block of :func:`increment_response` and every
+    term of :func:`rollout` is a sum over segments of a scalar weight times M_s^{-1}; the
+    weights depend on the horizon alone and are computed once.
+
+    Args:
+        Np: prediction horizon [steps].
+        Nu: control horizon [steps].
+        Ts: control period [s].
+        starts: first step of each segment, increasing from 0, (S,).
+    """
+
+    def __init__(self, Np: int, Nu: int, Ts: float, starts: np.ndarray) -> None:
+        self.Np, self.Nu, self.Ts = Np, Nu, Ts
+        starts = np.asarray(starts, dtype=int)
+        seg = np.searchsorted(starts, np.arange(Np), side="right") - 1  # segment of each step i
+        S = starts.size
+        p = np.arange(1, Np + 1)[:, None]  # (Np, 1)
+        i = np.arange(Np)[None, :]  # (1, Np)
+        w_q = np.where(i < p, Ts**2 * (p - i - 0.5), 0.0)  # (Np, Np): weight of a_i in q_p
+        w_v = np.where(i < p, Ts, 0.0)  # weight of a_i in qd_p
+        onehot = (seg[:, None] == np.arange(S)[None, :]).astype(float)  # (Np, S)
+        self.Vq, self.Vv = w_q @ onehot, w_v @ onehot  # (Np, S): free response per segment
+        # Increment weights: du_l acts on steps i >= l.
+        held = (i.T >= np.arange(Nu)[None, :]).astype(float)  # (Np_i, Nu): du_l is in u_i
+        self.Wq = np.einsum("pi,is,il->spl", w_q, onehot, held)  # (S, Np, Nu)
+        self.Wv = np.einsum("pi,is,il->spl", w_v, onehot, held)
+        self.S = S
+
+    def theta(self, Minv: np.ndarray, velocity: bool = False) -> np.ndarray:
+        """Theta (n Np, n Nu) from the segments' inverse inertias (S, n, n); with
+        ``velocity`` the velocities' response instead of the positions'."""
+        W = self.Wv if velocity else self.Wq
+        n = Minv.shape[1]
+        T = W.reshape(self.S, -1).T @ Minv.reshape(self.S, -1)  # (Np Nu, n n)
+        return T.reshape(self.Np, self.Nu, n, n).transpose(0, 2, 1, 3).reshape(self.Np * n, self.Nu * n)
+
+    def free(self, q0: np.ndarray, qd0: np.ndarray, Minv: np.ndarray, torque: np.ndarray) -> Rollout:
+        """The response to a torque held on each segment, (S, n): as :func:`rollout`."""
+        a = np.einsum("sij,sj->si", Minv, torque)  # (S, n)
+        p = np.arange(1, self.Np + 1)[:, None]
+        return Rollout(q=q0 + (p * self.Ts) * qd0 + self.Vq @ a, qd=qd0 + self.Vv @ a)
