@@ -97,13 +97,14 @@ class MpcParams:
             the paper; default ``None``: the torque limits of eq. 5, so a full reversal
             takes two steps).
         soft_limits: ``"exact"`` (default): the Table 1 limits hold in the plan whenever
-            a plan can keep them, otherwise their violation is the least possible (a
-            two-stage solve); ``"penalty"``: the classic soft constraint with a fixed
-            linear penalty ``slack_penalty``, exact only while the limit multipliers stay
-            below it.
-        slack_penalty: ``"penalty"`` only: linear penalty on each joint's largest
-            violation over the horizon [1/rad], > 0.
-        slack_quadratic: ``"penalty"`` only: quadratic penalty on the slacks [1/rad^2], >= 0.
+            a plan can keep them, otherwise each joint's violation is the least possible; ``"penalty"``: the classic soft constraint with a fixed linear
+            penalty ``slack_penalty``, exact only while the limit multipliers stay below
+            it (:mod:`irp6_mj.controllers.mpc.soft_limits`).
+        slack_penalty: linear penalty on each joint's largest violation over the horizon
+            [1/rad], > 0; with ``"exact"`` it only shapes the plan within the least
+            violation, when no plan keeps the limits.
+        slack_quadratic: quadratic penalty on the slacks [1/rad^2], >= 0 (as
+            ``slack_penalty``).
         disturbance_gain: gain g of the input-disturbance estimator in [0, 1]: d += g x
             (one-step residual torque); 1 is dead-beat, 0 disables offset-free tracking.
         linearisation: where M, N, G, F of the prediction model are taken: ``"initial"``

@@ -74,15 +74,19 @@ def test_targets_state_value_and_verdict(quick):
 
 def test_evaluate_targets_pass_fail_and_missing():
     good = {"mpc_step_us": {"median": 10.0, "p99": 100.0}, "qp_fallbacks": 0, "hybrid_over_mpc_controller_time": 0.3,
-            "realtime_factor": {"mpc": 80.0, "ctc-pd": 500.0}, "dynamics_terms_us": {"median": 4.0}}  # fmt: skip
+            "realtime_factor": {"mpc": 80.0, "ctc-pd": 500.0}, "dynamics_terms_us": {"median": 4.0},
+            "mpc_step_us_by_linearisation": {"initial": {"median": 30.0, "p99": 300.0},
+                                             "predicted": {"median": 90.0, "p99": 900.0}, "fallbacks": 0}}  # fmt: skip
     t = B.evaluate_targets(good)
     assert t["all_pass"] and all(t[n]["pass"] for n, *_ in B.TARGETS)
     bad = copy.deepcopy(good)
     bad["mpc_step_us"]["p99"] = 2000.0
     bad["qp_fallbacks"] = 3
     del bad["realtime_factor"]["ctc-pd"]
+    bad["mpc_step_us_by_linearisation"]["predicted"]["median"] = 101.0
     t = B.evaluate_targets(bad)
     assert t["mpc_step_p99"]["pass"] is False and t["mpc_qp_fallbacks"]["pass"] is False
+    assert t["mpc_predicted_median"]["pass"] is False and t["mpc_initial_median"]["pass"] is True
     assert t["ctc_pd_realtime"]["pass"] is None and not t["all_pass"]
 
 

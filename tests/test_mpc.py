@@ -30,7 +30,7 @@ from irp6_mj.controllers.mpc import (
     solve_exact,
     zoh,
 )
-from irp6_mj.controllers.mpc.soft_limits import SLACK_TOL, VIOLATION_MARGIN, solve_least_violation
+from irp6_mj.controllers.mpc.soft_limits import SLACK_TOL, VIOLATION_TOL, solve_least_violation
 from irp6_mj.dynamics import MujocoDynamics
 from irp6_mj.errors import ParameterError
 from irp6_mj.params import KEYFRAMES, PAPER
@@ -283,19 +283,19 @@ def test_feasible_hard_qp_keeps_the_limits_at_any_weight(dyn):
 
 def test_infeasible_hard_qp_violates_least(dyn):
     """Joint 4 outside its upper limit and moving outward: no plan keeps it; the plan's
-    violation is the least possible (an LP computed independently), within the margin,
-    and every other joint keeps its limits."""
+    violation is the least possible (an LP computed independently, to VIOLATION_TOL), and
+    every other joint keeps its limits."""
     ctrl = _planted_qp(dyn, PAPER.q_max[3] + 0.2, 2.0)
     qp, sol = ctrl.mpc.step_qp(), ctrl.mpc.last_solution
     assert sol.stage == "least violation" and ctrl.diagnostics.least_violation_steps == 1
     least = _least_peaks(qp)
     assert least[0] > 0.2 and np.all(least[1:] <= 1e-9)
     realised = qp.output_violation(sol.z)
-    assert least[0] - 1e-6 <= realised[0] <= least[0] * (1 + VIOLATION_MARGIN) + 2 * SLACK_TOL
+    assert least[0] - 1e-6 <= realised[0] <= least[0] + VIOLATION_TOL + SLACK_TOL
     assert np.all(realised[1:] <= 2 * SLACK_TOL)
     # The same on a cold solve of the plain QP.
     cold = solve_least_violation(qp)
-    assert cold.ok and qp.output_violation(cold.z)[0] <= least[0] * (1 + VIOLATION_MARGIN) + 2 * SLACK_TOL
+    assert cold.ok and qp.output_violation(cold.z)[0] <= least[0] + VIOLATION_TOL + SLACK_TOL
 
 
 def test_feasible_from_outside_the_limits(dyn):
@@ -563,9 +563,9 @@ def test_set_params_between_steps_keeps_the_state(model, dyn):
     assert ctrl.mpc.Nu == 4 and isinstance(ctrl.mpc, PlainMpc)
     np.testing.assert_array_equal(ctrl.mpc.u_prev, u)
     np.testing.assert_array_equal(ctrl.mpc.d, d)
-    loop.step(250)
+    loop.run()
     assert loop.status == "ok" and ctrl.stats.qp_fallbacks == 0
-    assert len(ctrl.stats.qp_iterations) == 300
+    assert len(ctrl.stats.qp_iterations) == loop.n_steps
     assert np.all(np.abs(loop.log.q[-1] - sc.q_goal)[[0, 1, 3, 4, 5]] < 0.05)
 
 

@@ -230,7 +230,9 @@ class PlainMpc(LinearMpc):
         super().__init__(dynamics, Ts, params, joints)
         self._single = SegmentedHorizon(self.Np, self.Nu, Ts, np.array([0]))  # until a plan exists
         self._horizon = SegmentedHorizon(self.Np, self.Nu, Ts, self.linearisation.steps)
-        self._fixed_theta = SegmentedHorizon(self.Np, self.Nu, Ts, np.array([0])).theta(self.linearisation.initial.Minv_s)
+        self._fixed_theta = SegmentedHorizon(self.Np, self.Nu, Ts, np.array([0])).theta(
+            self.linearisation.initial.Minv_s
+        )
         self._u_prev = np.zeros(self.n)
         self._d = np.zeros(self.n)
         self._qd_prev: np.ndarray | None = None
@@ -386,7 +388,8 @@ class PlainMpc(LinearMpc):
         # The hard QP (restricted, hence also the full one) is infeasible, or the solver
         # failed: the least violation, on every row.
         self._sticky[:] = False
-        return solve_least_violation(qp, self.solver, its, self._stages)
+        return solve_least_violation(qp, self.solver, its, self._stages, penalty=self.params.slack_penalty,
+                                     quadratic=self.params.slack_quadratic)  # fmt: skip
 
     def _record_multipliers(self, qp: CondensedQp, sol: SoftSolution) -> None:
         n, Np, nU = self.n, self.Np, self.nU

@@ -16,22 +16,22 @@ order of priority:
    sum of them subject to the increment and input bounds (the limit of the exact l1
    penalty as its weight grows). The cost is linear in s: a quadratic one would be
    flat near s = 0, and leave small violations in place at no cost.
-2. then the **cost at that violation**: the hard QP with the output bounds of each
-   joint that cannot keep its limits (s*_j > 0, as stage 1's plan realises) widened by
-   s*_j (1 + :data:`VIOLATION_MARGIN`), those of every other joint by
-   :data:`SLACK_TOL` only. Stage 1's plan is a feasible point of it; every joint takes
-   part again.
+2. then the **cost at that violation**: the soft QP of the fixed-penalty form (one slack
+   per joint, cost ``slack_penalty`` sum(s) + ``slack_quadratic`` ||s||^2) with every
+   slack bounded above by the least violation that stage 1's plan realises, plus
+   :data:`VIOLATION_TOL` (the solver's accuracy): zero, to :data:`SLACK_TOL`, for each
+   joint that can keep its limits. Stage 1's plan is a feasible point of it; every
+   joint takes part again, and the penalty decides how the plan uses what little room
+   the tolerance leaves.
 
-Why the margin: the cost is nearly flat along many directions (the Hessian's condition
-number is about 1e6 with the paper's weights), so bounding a returning joint's peak at
-exactly its least violation makes the plan hinge on 1e-5 rad: at the paper's start a
-bound 2e-5 rad tighter changes joint 3's first torque from -111 to -240 N m, for a cost
-0.02 % higher, and the closed loop follows a different path. A margin of a tenth of the
-unavoidable violation leaves the tracking optimum room; joints that can keep their
-limits get none.
-
-So the limits hold in the plan whenever they can, at any weights; when they cannot,
-each joint that must leave its range does so by at most 1.1 times the least possible.
+So the result does not depend on the weights: whatever psi, T_ref or penalty, a joint
+crosses its limits only by the least possible amount. That is a strict priority, and
+it can cost tracking: a joint far outside its range (the paper's start) reaches its
+least violation one step ahead only with every torque that helps it, other joints'
+included through the inertia coupling, and the plan takes them, where the fixed
+penalty would trade that last sliver of violation against the other joints' tracking.
+A looser bound restores their tracking but lets the returning joint come back only as
+fast as the penalty asks; REPRODUCTION.md ("Beyond the paper") measures both.
 """
 
 from __future__ import annotations
@@ -47,8 +47,10 @@ from irp6_mj.controllers.mpc.condensed import CondensedQp
 SLACK_TOL = 1e-6
 """Absolute tolerance [rad] added to the least violation when stage 2 widens the bounds."""
 
-VIOLATION_MARGIN = 0.1
-"""Relative margin on the least violation that stage 2 may use (module docstring)."""
+VIOLATION_TOL = 1e-5
+"""What a joint that cannot keep its limits may exceed its least violation by in stage 2
+[rad]: the accuracy of stage 1 (whose regularisation and solver tolerance move the least
+violation by about 1e-6 rad), with room to spare."""
 
 REGULARISATION = 1e-8
 """Weight of 0.5 ||z||^2 + 0.5 ||s||^2 in stage 1, whose cost is otherwise linear in the
@@ -139,14 +141,14 @@ def least_violation_qp(qp: CondensedQp) -> SlackQp:
     return problem._replace(f=np.concatenate([np.zeros(nU), np.ones(n)]))  # z enters no cost
 
 
-def widened_qp(qp: CondensedQp, s_star: np.ndarray) -> CondensedQp:
-    """Stage 2: ``qp`` with each joint's output bounds widened as the module docstring says."""
-    widen = np.where(s_star > SLACK_TOL, s_star * (1.0 + VIOLATION_MARGIN), 0.0) + SLACK_TOL
-    out = qp.output_rows
-    lower, upper = qp.lower.copy(), qp.upper.copy()
-    lower[out] -= np.tile(widen, qp.Np)
-    upper[out] += np.tile(widen, qp.Np)
-    return qp._replace(lower=lower, upper=upper)
+def bounded_penalty_qp(qp: CondensedQp, s_star: np.ndarray, penalty: float, quadratic: float) -> SlackQp:
+    """Stage 2: :func:`penalty_qp` with each joint's slack bounded by its least violation
+    (module docstring)."""
+    problem = penalty_qp(qp, penalty, quadratic)
+    nU, n = qp.n * qp.Nu, qp.n
+    upper = problem.upper.copy()
+    upper[nU : nU + n] = np.where(s_star > SLACK_TOL, s_star + VIOLATION_TOL, SLACK_TOL)
+    return problem._replace(upper=upper)
 
 
 class StageSolvers:
@@ -192,6 +194,9 @@ def solve_least_violation(
     solver: str = "active-set",
     iterations: int = 0,
     stages: StageSolvers | None = None,
+    *,
+    penalty: float = 1e5,
+    quadratic: float = 1e3,
 ) -> SoftSolution:
     """Stages 1 and 2 of the module docstring on ``qp``.
 
@@ -200,6 +205,8 @@ def solve_least_violation(
         solver: backend name (``MpcParams.solver``).
         iterations: iterations already spent on this step (added to the count).
         stages: backends kept between steps (default: cold solves).
+        penalty, quadratic: the slacks' cost in stage 2 (``MpcParams.slack_penalty``,
+            ``slack_quadratic``).
     """
     stages = stages or StageSolvers(solver)
     n, nU = qp.n, qp.n * qp.Nu
@@ -208,13 +215,20 @@ def solve_least_violation(
     if not first.ok:
         return SoftSolution(first.x[:nU], np.zeros(n), False, first.status, its, "least violation", first.lam)
     s_star = qp.output_violation(first.x[:nU])  # the peaks stage 1's plan realises
-    second = stages.solve("2", widened_qp(qp, s_star))
+    second = stages.solve("2", bounded_penalty_qp(qp, s_star, penalty, quadratic))
     its += second.iterations
     z = second.x[:nU]
     return SoftSolution(z, qp.output_violation(z), second.ok, second.status, its, "least violation", second.lam)
 
 
-def solve_exact(qp: CondensedQp, solver: str = "active-set", stages: StageSolvers | None = None) -> SoftSolution:
+def solve_exact(
+    qp: CondensedQp,
+    solver: str = "active-set",
+    stages: StageSolvers | None = None,
+    *,
+    penalty: float = 1e5,
+    quadratic: float = 1e3,
+) -> SoftSolution:
     """The exact-soft solve of the module docstring: stage 0 on every row.
 
     With the default ``stages`` every solve is cold: the plain reference the MPC's
@@ -224,7 +238,7 @@ def solve_exact(qp: CondensedQp, solver: str = "active-set", stages: StageSolver
     hard = stages.solve("0", qp)
     if hard.ok:
         return SoftSolution(hard.x, np.zeros(qp.n), True, hard.status, hard.iterations, "hard", hard.lam)
-    return solve_least_violation(qp, solver, hard.iterations, stages)
+    return solve_least_violation(qp, solver, hard.iterations, stages, penalty=penalty, quadratic=quadratic)
 
 
 def solve_penalty(
