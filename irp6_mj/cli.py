@@ -134,6 +134,19 @@ def _cmd_report(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_beyond(args: argparse.Namespace) -> int:
+    from irp6_mj.beyond import beyond_markdown, plot_pressure, run_beyond
+    from irp6_mj.io import write_json, write_text
+
+    out = Path(args.out)
+    data = run_beyond(quick=args.quick)
+    plot_pressure(data, out / "beyond.png")
+    write_text(out / "beyond.md", "\n".join(beyond_markdown(data, "beyond.png")) + "\n")
+    write_json(out / "beyond.json", data)
+    print(f"wrote {out / 'beyond.json'}, {out / 'beyond.md'} and {out / 'beyond.png'}")
+    return 0
+
+
 def _cmd_tune(args: argparse.Namespace) -> int:
     from irp6_mj.io import write_json
     from irp6_mj.tuning import tune_all
@@ -198,6 +211,11 @@ def build_parser() -> argparse.ArgumentParser:
     add_view_command(sub)
     add_robustness_command(sub)
     add_bench_command(sub)
+
+    p = sub.add_parser("beyond", help="the MPC's linearisations and soft limits against tracking pressure")
+    p.add_argument("--out", default="runs/beyond", help="output folder (default runs/beyond)")
+    p.add_argument("--quick", action="store_true", help="two T_ref values and no robustness study (a smoke test)")
+    p.set_defaults(func=_cmd_beyond)
 
     p = sub.add_parser("report", help="regenerate REPRODUCTION.md from fresh runs of both scenarios")
     p.add_argument("--out", default="REPRODUCTION.md", help="report file (default REPRODUCTION.md)")

@@ -274,6 +274,11 @@ def _tuning_lines(path: Path) -> list[str]:
     return out
 
 
+BEYOND_FIGURE = "videos/figures/beyond.png"
+"""Where REPRODUCTION.md expects the "Beyond the paper" figure (``scripts/regenerate.py``
+copies it there from ``<runs>/beyond/beyond.png``)."""
+
+
 def write_reproduction(path: Path, runs_dir: Path | None = None) -> Path:
     """Run ``compare`` on both scenarios with both parameter sets, write each ``compare.json``
     under ``runs_dir`` and the report to ``path``."""
@@ -373,6 +378,12 @@ def write_reproduction(path: Path, runs_dir: Path | None = None) -> Path:
         lines += [f"Parameter set `{params}`:", ""]
         lines += [_md_rows(limits_claims(results["limits", params]), ("controller", "design goal", "measured",
                                                                        "verdict")), ""]  # fmt: skip
+    from irp6_mj.beyond import beyond_markdown, plot_pressure, run_beyond
+
+    beyond = run_beyond()
+    write_json(runs_dir / "beyond" / "beyond.json", beyond)
+    plot_pressure(beyond, runs_dir / "beyond" / "beyond.png")
+    lines += [*beyond_markdown(beyond, BEYOND_FIGURE), ""]
     lines += ["## All runs", ""]
     for (scenario, params), res in results.items():
         lines += [f"### `{scenario}`, parameter set `{params}`", "", summary_table(res), "", per_joint_table(res), ""]

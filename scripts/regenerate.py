@@ -4,7 +4,8 @@
     python scripts/regenerate.py --no-bench # skip the benchmark reference run
 
 Steps, each through the project's own commands:
-1. ``irp6 report``: REPRODUCTION.md and runs/<scenario>-<params>/compare.json;
+1. ``irp6 report``: REPRODUCTION.md, runs/<scenario>-<params>/compare.json and the
+   "Beyond the paper" study (runs/beyond/, its figure copied to videos/figures/);
 2. ``irp6 compare --scenario paper --plots --video``: videos/*.mp4, the figures in
    videos/figures/, and an animated GIF of videos/compare.mp4 for the README;
 3. ``irp6 robustness --scenario paper`` with both parameter sets: runs/robustness*/;
@@ -54,6 +55,8 @@ def main() -> int:
     parser.add_argument("--no-bench", action="store_true", help="keep the committed benchmark reference")
     args = parser.parse_args()
     irp6("report", "--out", "REPRODUCTION.md", "--runs", "runs")
+    (ROOT / "videos" / "figures").mkdir(parents=True, exist_ok=True)
+    shutil.copy(ROOT / "runs" / "beyond" / "beyond.png", ROOT / "videos" / "figures" / "beyond.png")
     irp6("compare", "--scenario", "paper", "--plots", "--video", "--video-dir", "videos", "--out", "runs/paper")
     figures = ROOT / "videos" / "figures"
     figures.mkdir(parents=True, exist_ok=True)
