@@ -253,10 +253,11 @@ def run_viewer(
 def _cmd_view(args: argparse.Namespace) -> int:
     from irp6_mj.cli_params import params_from_args
 
+    params = params_from_args(args)[0]  # bad parameters first, whatever the display
     problem = display_problem()  # say so before building anything
     if problem:
         raise DisplayUnavailable(f"cannot open the MuJoCo viewer: {problem} (run it on a desktop session)")
-    sim = Simulation.from_scenario(args.scenario, args.controller, params_from_args(args)[0], duration=args.duration)
+    sim = Simulation.from_scenario(args.scenario, args.controller, params, duration=args.duration)
     run_viewer(sim, speed=args.speed, repeat=args.repeat, ghost=not args.no_ghost)
     return 0
 

@@ -31,7 +31,7 @@ mid-run, hands the run from one controller to another, and ends with a short vid
   held over the period (zero-order hold), saturated to eq. 5.
 * Frames are rendered off-screen (`MUJOCO_GL=egl`, which also works on a CPU-only
   machine through Mesa's llvmpipe). The translucent arm is the **desired** pose $q_d$.
-* The reading of every gap in the paper is in `shared/paper/NOTES.md` (quoted as NOTES n).
+* The reading of every gap in the paper is in the README's "Reading the paper" tables.
 
 Run it top to bottom; it takes well under two minutes on a laptop CPU.
 """)
@@ -202,7 +202,8 @@ q_{min} \le Y^{prd}(k) \le q_{max}$$
 
 where $J$ is the block lower-triangular matrix of identities (the inputs are sums of
 increments), $U$ the torque limits of eq. 5 and $q_{min}, q_{max}$ Table 1's joint
-limits (soft, with an exact penalty: NOTES 8, 24). The reference trajectory
+limits (kept whenever a plan can keep them; when none can, as the paper's start with
+$q_4 = -\pi$, violated by the least possible amount). The reference trajectory
 $q_{ref}(k+p) = q_d(k+p) - \alpha^p (q_d(k) - q(k))$, $\alpha = e^{-T_s/T_{ref}}$,
 $T_{ref} = 1$ s (NOTES 16), and the paper's tuning is $N_p = 40$, $N_u = 6$,
 $\psi = [600, 600, 700, 1000, 1000, 2000]$ 1/rad$^2$,
@@ -343,7 +344,32 @@ print("controller:", swap.metrics()["controller"], " events:", swap.events)
 """)
 
 md(r"""
-## 7. A short video
+## 7. Beyond the paper: where the MPC's model is linearised
+
+The paper linearises once, at $q_0 = \dot q_0 = 0$ (`mpc.linearisation = "initial"`).
+`"current"` takes $M, N, G, F$ from MuJoCo at the measured state every step and holds
+them over the horizon; `"predicted"` (successive linearisation, the paper's refs. 13-14)
+evaluates them along the trajectory the previous plan predicted, so the model varies
+over the horizon. The output limits are exact in each (`mpc.soft_limits = "exact"`).
+Same scenario, the three modes side by side; `irp6 beyond` sweeps them against
+$T_{ref}$ (REPRODUCTION.md, "Beyond the paper").
+""")
+
+code(r"""
+from irp6_mj.config import with_overrides
+from irp6_mj.runner import run
+
+for mode in ("initial", "current", "predicted"):
+    p = with_overrides(PARAMS, {"mpc.linearisation": mode})
+    m = run("mpc", SCENARIO, p).metrics
+    after = [v for v in m["limit_violation_after_entry_rad"] if v is not None]
+    print(f"{mode:9s}  RMS error [mrad] " + " ".join(f"{1e3 * e:7.1f}" for e in m["rms_error_rad"])
+          + f"   worst violation after entry {1e3 * max(after):.3g} mrad"
+          + f"   step median {m['controller_time_us']['median']:.0f} us   fallbacks {m['qp_fallbacks']}")
+""")
+
+md(r"""
+## 8. A short video
 
 `Simulation.record` steps the run and captures a frame whenever the simulation time
 passes the next frame time ($1/\mathrm{FPS}$ apart), so the video plays in real time

@@ -49,7 +49,27 @@ def test_overrides_from_file_and_set(tmp_path, capsys):
     assert m["duration_s"] == pytest.approx(4.0)
 
 
+def test_linearisation_on_every_run_command(tmp_path, capsys):
+    """--set mpc.linearisation / hybrid.mpc.linearisation reach run, compare and render."""
+    code, _, _ = _run_cli(["run", "--controller", "mpc", "--scenario", "limits", "--out", str(tmp_path / "r"),
+                           "--set", "mpc.linearisation=predicted"], capsys)  # fmt: skip
+    assert code == 0
+    predicted = json.loads((tmp_path / "r" / "metrics.json").read_text())
+    _run_cli(["run", "--controller", "mpc", "--scenario", "limits", "--out", str(tmp_path / "i")], capsys)
+    initial = json.loads((tmp_path / "i" / "metrics.json").read_text())
+    assert predicted["qp_fallbacks"] == 0 and predicted["rms_error_rad"] != initial["rms_error_rad"]
+    code, _, _ = _run_cli(["compare", "--scenario", "limits", "--out", str(tmp_path / "c"), "--set",
+                           "hybrid.mpc.linearisation=current"], capsys)  # fmt: skip
+    assert code == 0
+    code, out, _ = _run_cli(["render", "--controller", "hybrid", "--scenario", "limits", "--out",
+                             str(tmp_path / "v.mp4"), "--width", "96", "--height", "64", "--fps", "5", "--set",
+                             "hybrid.mpc.linearisation=predicted"], capsys)  # fmt: skip
+    assert code == 0 and (tmp_path / "v.mp4").stat().st_size > 0
+
+
 BAD = [
+    (["run", "--controller", "mpc", "--set", "mpc.linearisation=every"], "mpc.linearisation must be one of"),
+    (["view", "--controller", "mpc", "--set", "mpc.soft_limits=hard"], "mpc.soft_limits must be one of"),
     (["run", "--controller", "ctc-pd", "--set", "ctc-pd.kp=[1, 2, 3]"], "ctc-pd.kp must have 6 entries"),
     (["run", "--controller", "mpc", "--set", "mpc.psi=[1, 1, 1, 1, 1, 0]"], "mpc.psi must be > 0"),
     (["run", "--controller", "mpc", "--set", "mpc.lam=[-1, 0, 0, 0, 0, 0]"], "mpc.lam must be >= 0"),
