@@ -150,12 +150,16 @@ def sweep_table(data: dict[str, Any], scenario: str) -> str:
 
 def robustness_table(data: dict[str, Any]) -> str:
     """Markdown: the MPC's tolerated mismatch per linearisation and soft-limit form."""
+    from irp6_mj.robustness import format_tolerance
+
     lines = ["| MPC linearisation | soft limits | payload | friction | link masses | limit excess, nominal [mrad] |",
              "|---|---|---|---|---|---:|"]  # fmt: skip
     for case in data["robustness"].values():
         tol = case["tolerance"]
-        lines.append(f"| {case['linearisation']} | {case['soft_limits']} | {tol.get('payload', '-')} "
-                     f"| {tol.get('friction', '-')} | {tol.get('mass', '-')} "
+        cells = " | ".join(
+            format_tolerance(a, tol[a]) if a in tol else str(tol) for a in ("payload", "friction", "mass")
+        )
+        lines.append(f"| {case['linearisation']} | {case['soft_limits']} | {cells} "
                      f"| {1e3 * case['nominal_limit_excess_rad']:.3g} |")  # fmt: skip
     return "\n".join(lines)
 

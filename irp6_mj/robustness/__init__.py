@@ -44,7 +44,7 @@ from irp6_mj.robustness.backends import BACKENDS, RAY_HINT, BackendError, check_
 from irp6_mj.robustness.cli import add_robustness_command
 from irp6_mj.robustness.grid import load_grid, spec_from_args
 from irp6_mj.robustness.long_runs import LongRunResult, PeriodicTrajectory, long_run
-from irp6_mj.robustness.output import figure, table, write_json_strict, write_outputs
+from irp6_mj.robustness.output import figure, format_tolerance, table, write_json_strict, write_outputs
 from irp6_mj.robustness.spec import (
     AXES,
     AXIS_KEYS,
@@ -91,6 +91,7 @@ __all__ = [
     "execute",
     "execute_task",
     "figure",
+    "format_tolerance",
     "limit_excess",
     "load_grid",
     "long_run",

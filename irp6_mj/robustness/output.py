@@ -24,7 +24,8 @@ def _fmt_level(axis: str, level: Any) -> str:
     return str(level)
 
 
-def _fmt_tolerance(axis: str, t: dict[str, Any]) -> str:
+def format_tolerance(axis: str, t: dict[str, Any]) -> str:
+    """One axis of a tolerance record as the study's table writes it, e.g. "<= 3 kg (not at 5 kg)"."""
     tol = t["tolerated"]
     if axis == "friction":
         text = f"{tol[0]:g}x-{tol[1]:g}x"
@@ -81,7 +82,7 @@ def table(result: StudyResult) -> str:
         if "nominal" in t:
             lines.append(f"| {ctrl} | diverges at nominal | | |")
             continue
-        lines.append(f"| {ctrl} | " + " | ".join(_fmt_tolerance(a, t[a]) for a in AXES) + " |")
+        lines.append(f"| {ctrl} | " + " | ".join(format_tolerance(a, t[a]) for a in AXES) + " |")
     return "\n".join(lines) + "\n"
 
 

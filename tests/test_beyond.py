@@ -1,0 +1,94 @@
+"""The "Beyond the paper" study: its per-run numbers, tables and figure from planted data."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from irp6_mj.beyond import (
+    SOFT_LIMITS,
+    VARIANTS,
+    beyond_markdown,
+    judged_joints,
+    plot_pressure,
+    robustness_table,
+    sweep_row,
+    sweep_table,
+    variant_params,
+    worst,
+)
+from irp6_mj.config import parameter_set
+from irp6_mj.scenarios import get_scenario
+
+
+def _metrics(rms, after, fallbacks=0):
+    return {"rms_error_rad": rms, "limit_violation_after_entry_rad": after, "qp_fallbacks": fallbacks,
+            "status": "ok", "controller_time_us": {"median": 12.5, "p99": 40.0}}  # fmt: skip
+
+
+def test_judged_joints_are_the_mpcs_with_goals_inside_table_1():
+    paper = get_scenario("paper")  # q_g(3) = -pi/2 lies outside Table 1
+    np.testing.assert_array_equal(judged_joints("mpc", paper), [0, 1, 3, 4, 5])
+    np.testing.assert_array_equal(judged_joints("hybrid", paper), [3, 4, 5])
+
+
+def test_sweep_row_on_a_hand_made_log():
+    m = _metrics([0.1, 0.2, 9.0, 0.4, 0.0, 0.3], [0.0, 1e-4, 0.5, 2e-4, 0.0, None])
+    row = sweep_row(m, np.array([0, 1, 3]))
+    assert row["rms_error_rad"] == pytest.approx((0.1 + 0.2 + 0.4) / 3)
+    assert row["violation_after_entry_rad"] == pytest.approx(2e-4)
+    assert row["step_us_median"] == 12.5 and row["qp_fallbacks"] == 0
+    assert sweep_row(m, np.array([5]))["violation_after_entry_rad"] == np.inf  # never entered
+
+
+def test_variant_params_set_the_right_section():
+    base = parameter_set("paper")
+    p = variant_params(base, "hybrid", "predicted", "penalty", 0.2)
+    assert (p.hybrid.mpc.linearisation, p.hybrid.mpc.soft_limits, p.hybrid.mpc.T_ref) == ("predicted", "penalty", 0.2)
+    assert (p.mpc.linearisation, p.mpc.soft_limits, p.mpc.T_ref) == ("initial", "exact", 1.0)
+    q = variant_params(base, "mpc", "current", "exact", 0.0)
+    assert (q.mpc.linearisation, q.mpc.T_ref) == ("current", 0.0)
+    assert (q.hybrid.mpc.linearisation, q.hybrid.mpc.T_ref) == ("initial", 1.0)
+
+
+@pytest.fixture()
+def planted():
+    rows = []
+    for scenario in ("paper", "limits"):
+        for i, (controller, lin) in enumerate(VARIANTS):
+            for soft in SOFT_LIMITS:
+                for T in (0.0, 1.0):
+                    rows.append({"scenario": scenario, "controller": controller, "linearisation": lin,
+                                 "soft_limits": soft, "T_ref": T, "rms_error_rad": 0.001 * (i + 1) + 0.01 * T,
+                                 "violation_after_entry_rad": 0.0123 if soft == "penalty" else 4.56e-4 * T,
+                                 "qp_fallbacks": 2 if (lin, soft, T) == ("current", "penalty", 0.0) else 0,
+                                 "status": "ok", "step_us_median": 10.0})  # fmt: skip
+    tol = {"tolerated": 5.0, "untested_or_failed_beyond": {}}
+    robustness = {"initial/exact": {"linearisation": "initial", "soft_limits": "exact", "nominal_limit_excess_rad": 1e-4,
+                                    "tolerance": {"payload": tol, "friction": {"tolerated": [0.5, 2.0],
+                                                  "untested_or_failed_beyond": {}},
+                                                  "mass": {"tolerated": 0.1,
+                                                           "untested_or_failed_beyond": {"above": 0.2}}}}}  # fmt: skip
+    return {"t_refs": [0.0, 1.0], "sweep": rows, "robustness": robustness}
+
+
+def test_tables_render_the_planted_numbers(planted):
+    table = sweep_table(planted, "paper")
+    assert "| T_ref 0 s | T_ref 1 s |" in table
+    assert "| mpc | initial | penalty | 1 / 12.3 | 11 / 12.3 |" in table
+    assert "| mpc | initial | exact | 1 / 0 | 11 / 0.456 |" in table
+    assert "2 fallbacks" in table
+    assert len(table.splitlines()) == 2 + len(VARIANTS) * len(SOFT_LIMITS)
+    rob = robustness_table(planted)
+    assert "| initial | exact | <= 5 kg | 0.5x-2x | +-10 % (not at +-20 %) | 0.1 |" in rob
+    assert worst(planted, "penalty", "mpc") == pytest.approx(0.0123)
+    assert worst(planted, "exact", "hybrid", "limits") == pytest.approx(4.56e-4)
+    text = "\n".join(beyond_markdown(planted, "fig.png"))
+    assert "![tracking pressure against limit violation](fig.png)" in text
+    assert "MPC 12.3 mrad with the fixed penalty, 0.456 mrad with the exact soft limits" in text
+
+
+def test_figure_is_written_atomically(planted, tmp_path):
+    path = plot_pressure(planted, tmp_path / "beyond.png")
+    assert path.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    assert [p.name for p in tmp_path.iterdir()] == ["beyond.png"]
