@@ -79,6 +79,10 @@ LINEARISATIONS = ("initial", "current", "predicted")
 SOFT_LIMITS = ("exact", "penalty")
 """How the MPC treats its output limits (:mod:`irp6_mj.controllers.mpc.soft_limits`)."""
 
+DEFAULT_VIOLATION_TOL = 1e-5
+"""Default of ``MpcParams.violation_tol`` [rad]: the accuracy of the least-violation stage
+(its regularisation and solver tolerance move the least violation by about 1e-6 rad)."""
+
 MAX_HORIZON = 400
 """Largest prediction horizon Np [steps] (4 s at Ts = 10 ms; the condensed QP is dense)."""
 
@@ -105,6 +109,9 @@ class MpcParams:
             violation, when no plan keeps the limits.
         slack_quadratic: quadratic penalty on the slacks [1/rad^2], >= 0 (as
             ``slack_penalty``).
+        violation_tol: ``"exact"`` only: when no plan keeps the limits, how much more than
+            the least violation a joint may take [rad], >= 0. Larger values let the penalty
+            trade violation against tracking again (REPRODUCTION.md, "Beyond the paper").
         disturbance_gain: gain g of the input-disturbance estimator in [0, 1]: d += g x
             (one-step residual torque); 1 is dead-beat, 0 disables offset-free tracking.
         linearisation: where M, N, G, F of the prediction model are taken: ``"initial"``
@@ -125,6 +132,7 @@ class MpcParams:
     soft_limits: str = "exact"
     slack_penalty: float = 1e5
     slack_quadratic: float = 1e3
+    violation_tol: float = DEFAULT_VIOLATION_TOL
     disturbance_gain: float = 1.0
     linearisation: str = "initial"
     linearisation_points: int = 4
@@ -154,6 +162,7 @@ class MpcParams:
             ("T_ref", 0.0, np.inf),
             ("slack_penalty", 1e-12, np.inf),
             ("slack_quadratic", 0.0, np.inf),
+            ("violation_tol", 0.0, np.inf),
             ("disturbance_gain", 0.0, 1.0),
         ):
             v = getattr(self, key)

@@ -63,12 +63,12 @@ import time
 
 NB_START = time.perf_counter()  # wall clock at the start [s]
 
-import irp6_mj  # noqa: F401  (selects MUJOCO_GL=egl before mujoco is imported)
 import imageio_ffmpeg
 import matplotlib.pyplot as plt
 import mediapy
 import numpy as np
 
+import irp6_mj  # noqa: F401  (selects MUJOCO_GL=egl before mujoco is imported)
 from irp6_mj.check import ABS_TOL, REL_TOL, cross_check
 from irp6_mj.config import parameter_set, with_overrides
 from irp6_mj.dynamics import MujocoDynamics
@@ -356,7 +356,6 @@ $T_{ref}$ (REPRODUCTION.md, "Beyond the paper").
 """)
 
 code(r"""
-from irp6_mj.config import with_overrides
 from irp6_mj.runner import run
 
 for mode in ("initial", "current", "predicted"):

@@ -574,3 +574,16 @@ def test_make_controller_builds_the_mpc(dyn):
     assert isinstance(ctrl, MpcController) and isinstance(ctrl, QpController) and ctrl.name == "mpc"
     assert ctrl.horizon == 40 and ctrl.solver_name == "active-set (daqp)"
     assert 1e5 < ctrl.mpc.cond_H < 1e8  # ill-conditioned, hence the active-set default
+
+
+def test_violation_tolerance_trades_the_start_back_to_tracking():
+    """At the paper's start (joint 4 far outside) the strict least violation takes every
+    torque that helps joint 4; a looser violation_tol lets the penalty weigh joint 2's
+    tracking again, at the price of a slower return of joint 4."""
+    base = parameter_set("paper")
+    strict = run("mpc", "paper", base).metrics
+    loose = run("mpc", "paper", with_overrides(base, {"mpc.violation_tol": 1e-3})).metrics
+    assert loose["rms_error_rad"][1] < 0.5 * strict["rms_error_rad"][1]
+    for m in (strict, loose):
+        assert m["qp_fallbacks"] == 0
+        assert max(v for v in m["limit_violation_after_entry_rad"] if v is not None) <= 1e-3

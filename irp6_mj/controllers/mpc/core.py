@@ -389,7 +389,7 @@ class PlainMpc(LinearMpc):
         # failed: the least violation, on every row.
         self._sticky[:] = False
         return solve_least_violation(qp, self.solver, its, self._stages, penalty=self.params.slack_penalty,
-                                     quadratic=self.params.slack_quadratic)  # fmt: skip
+                                     quadratic=self.params.slack_quadratic, tolerance=self.params.violation_tol)  # fmt: skip
 
     def _record_multipliers(self, qp: CondensedQp, sol: SoftSolution) -> None:
         n, Np, nU = self.n, self.Np, self.nU

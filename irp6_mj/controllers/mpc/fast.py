@@ -275,7 +275,7 @@ class FastMpc(LinearMpc):
             mask |= int(np.bitwise_or.reduce(rq.ver_bits[ev > PRIMAL_TOL]))
         self._sticky = 0
         lv = solve_least_violation(self.step_qp(), self.solver, its, self._stages, penalty=self.params.slack_penalty,
-                                   quadratic=self.params.slack_quadratic)  # fmt: skip
+                                   quadratic=self.params.slack_quadratic, tolerance=self.params.violation_tol)  # fmt: skip
         return self._accept(lv, u_prev) if lv.ok else self._fallback(lv.status, lv.iterations, u_prev)
 
     def _accept_delta(self, rq: _RowQp, lam: np.ndarray, delta: np.ndarray, status: str, its: int,

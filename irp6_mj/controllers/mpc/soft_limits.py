@@ -19,7 +19,7 @@ order of priority:
 2. then the **cost at that violation**: the soft QP of the fixed-penalty form (one slack
    per joint, cost ``slack_penalty`` sum(s) + ``slack_quadratic`` ||s||^2) with every
    slack bounded above by the least violation that stage 1's plan realises, plus
-   :data:`VIOLATION_TOL` (the solver's accuracy): zero, to :data:`SLACK_TOL`, for each
+   ``MpcParams.violation_tol`` (:data:`VIOLATION_TOL`, the solver's accuracy): zero, to :data:`SLACK_TOL`, for each
    joint that can keep its limits. Stage 1's plan is a feasible point of it; every
    joint takes part again, and the penalty decides how the plan uses what little room
    the tolerance leaves.
@@ -30,8 +30,9 @@ it can cost tracking: a joint far outside its range (the paper's start) reaches 
 least violation one step ahead only with every torque that helps it, other joints'
 included through the inertia coupling, and the plan takes them, where the fixed
 penalty would trade that last sliver of violation against the other joints' tracking.
-A looser bound restores their tracking but lets the returning joint come back only as
-fast as the penalty asks; REPRODUCTION.md ("Beyond the paper") measures both.
+A looser bound (``MpcParams.violation_tol``) restores their tracking but lets the
+returning joint come back only as fast as the penalty asks; REPRODUCTION.md ("Beyond the
+paper") measures the strict form against the fixed penalty.
 """
 
 from __future__ import annotations
@@ -41,16 +42,15 @@ from typing import NamedTuple
 
 import numpy as np
 
+from irp6_mj.config import DEFAULT_VIOLATION_TOL
 from irp6_mj.controllers.mpc.backends import QpBackend, QpSolution, make_backend
 from irp6_mj.controllers.mpc.condensed import CondensedQp
 
 SLACK_TOL = 1e-6
 """Absolute tolerance [rad] added to the least violation when stage 2 widens the bounds."""
 
-VIOLATION_TOL = 1e-5
-"""What a joint that cannot keep its limits may exceed its least violation by in stage 2
-[rad]: the accuracy of stage 1 (whose regularisation and solver tolerance move the least
-violation by about 1e-6 rad), with room to spare."""
+VIOLATION_TOL = DEFAULT_VIOLATION_TOL
+"""Default of ``MpcParams.violation_tol`` [rad]."""
 
 REGULARISATION = 1e-8
 """Weight of 0.5 ||z||^2 + 0.5 ||s||^2 in stage 1, whose cost is otherwise linear in the
@@ -141,13 +141,15 @@ def least_violation_qp(qp: CondensedQp) -> SlackQp:
     return problem._replace(f=np.concatenate([np.zeros(nU), np.ones(n)]))  # z enters no cost
 
 
-def bounded_penalty_qp(qp: CondensedQp, s_star: np.ndarray, penalty: float, quadratic: float) -> SlackQp:
+def bounded_penalty_qp(
+    qp: CondensedQp, s_star: np.ndarray, penalty: float, quadratic: float, tolerance: float = VIOLATION_TOL
+) -> SlackQp:
     """Stage 2: :func:`penalty_qp` with each joint's slack bounded by its least violation
-    (module docstring)."""
+    plus ``tolerance`` [rad] (module docstring)."""
     problem = penalty_qp(qp, penalty, quadratic)
     nU, n = qp.n * qp.Nu, qp.n
     upper = problem.upper.copy()
-    upper[nU : nU + n] = np.where(s_star > SLACK_TOL, s_star + VIOLATION_TOL, SLACK_TOL)
+    upper[nU : nU + n] = np.where(s_star > SLACK_TOL, s_star + tolerance, SLACK_TOL)
     return problem._replace(upper=upper)
 
 
@@ -197,6 +199,7 @@ def solve_least_violation(
     *,
     penalty: float = 1e5,
     quadratic: float = 1e3,
+    tolerance: float = VIOLATION_TOL,
 ) -> SoftSolution:
     """Stages 1 and 2 of the module docstring on ``qp``.
 
@@ -207,6 +210,8 @@ def solve_least_violation(
         stages: backends kept between steps (default: cold solves).
         penalty, quadratic: the slacks' cost in stage 2 (``MpcParams.slack_penalty``,
             ``slack_quadratic``).
+        tolerance: what stage 2 may add to the least violation [rad]
+            (``MpcParams.violation_tol``).
     """
     stages = stages or StageSolvers(solver)
     n, nU = qp.n, qp.n * qp.Nu
@@ -215,7 +220,7 @@ def solve_least_violation(
     if not first.ok:
         return SoftSolution(first.x[:nU], np.zeros(n), False, first.status, its, "least violation", first.lam)
     s_star = qp.output_violation(first.x[:nU])  # the peaks stage 1's plan realises
-    second = stages.solve("2", bounded_penalty_qp(qp, s_star, penalty, quadratic))
+    second = stages.solve("2", bounded_penalty_qp(qp, s_star, penalty, quadratic, tolerance))
     its += second.iterations
     z = second.x[:nU]
     return SoftSolution(z, qp.output_violation(z), second.ok, second.status, its, "least violation", second.lam)
@@ -228,6 +233,7 @@ def solve_exact(
     *,
     penalty: float = 1e5,
     quadratic: float = 1e3,
+    tolerance: float = VIOLATION_TOL,
 ) -> SoftSolution:
     """The exact-soft solve of the module docstring: stage 0 on every row.
 
@@ -238,7 +244,8 @@ def solve_exact(
     hard = stages.solve("0", qp)
     if hard.ok:
         return SoftSolution(hard.x, np.zeros(qp.n), True, hard.status, hard.iterations, "hard", hard.lam)
-    return solve_least_violation(qp, solver, hard.iterations, stages, penalty=penalty, quadratic=quadratic)
+    return solve_least_violation(qp, solver, hard.iterations, stages, penalty=penalty, quadratic=quadratic,
+                                 tolerance=tolerance)  # fmt: skip
 
 
 def solve_penalty(
