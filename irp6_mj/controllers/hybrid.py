@@ -146,6 +146,7 @@ class HybridController(QpController):
         self._ref_qd = np.asarray(ref.qd, float)
         self.mpc.set_reference(self._ref_q, self._ref_qd)
         self.mpc.stats = self.stats
+        self.mpc.reset_diagnostics()
         self.mpc.reset_state(u_prev[self._mp])
         self._tau = u_prev.copy()
         self._load_feedforward()

@@ -92,6 +92,7 @@ class MpcController(QpController):
         self._ref = ref
         self.mpc.set_reference(ref.q, ref.qd)
         self.mpc.stats = self.stats
+        self.mpc.reset_diagnostics()
         self.mpc.reset_state(u_prev[self._idx])
 
     def compute(self, k: int, q: np.ndarray, qd: np.ndarray) -> np.ndarray:

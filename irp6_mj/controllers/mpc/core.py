@@ -4,13 +4,13 @@
 ``reset_state``, ``set_reference``, ``step``. Two engines implement its step:
 
 * :class:`PlainMpc` builds the condensed QP of eq. 10-13 every step
-  (:func:`~irp6_mj.controllers.mpc.condensed.build_condensed_qp`) from the model of
+  (:class:`~irp6_mj.controllers.mpc.condensed.CondensedQpBuilder`) from the model of
   :mod:`~irp6_mj.controllers.mpc.linearisation`, any mode, and solves it with the soft
   limits of :mod:`~irp6_mj.controllers.mpc.soft_limits`;
 * :class:`~irp6_mj.controllers.mpc.fast.FastMpc`, for the fixed (``"initial"``) model
   with exact soft limits: the same answers from precomputed matrices.
 
-:func:`build_mpc` picks the engine. Per step: the disturbance update
+:func:`~irp6_mj.controllers.mpc.controller.build_mpc` picks the engine. Per step: the disturbance update
 (:mod:`~irp6_mj.controllers.mpc.estimator`), the unconstrained optimum (if it meets
 every row it is the QP's solution and no solver runs), otherwise a solve on the input
 rows plus the output rows of the (joint, side) pairs in play (violated at the
@@ -155,14 +155,19 @@ class LinearMpc:
             u_prev: input applied before the next step [N m], (n,).
             qd_prev: previous velocity measurement (six joints), if any.
             d: disturbance estimate [N m], default the rest assumption (the previous
-                input held the arm at rest under the initial model).
+                input held the arm at rest under the model of the first step).
         """
         raise NotImplementedError
 
     def carry_state_from(self, old: LinearMpc) -> None:
-        """Take over the input, estimate, statistics and injected failures of ``old``."""
+        """Take over the input, estimate, statistics, diagnostics and injected failures of
+        ``old`` (and, between engines that keep them, the last step's model and plan)."""
         self.reset_state(old.u_prev, old.qd_prev, old.d)
-        self.stats, self.inject = old.stats, old.inject
+        self.stats, self.inject, self.diagnostics = old.stats, old.inject, old.diagnostics
+
+    def reset_diagnostics(self) -> None:
+        """Start a new :class:`MpcDiagnostics` record (a new run)."""
+        self.diagnostics = MpcDiagnostics(np.zeros(self.n), np.zeros(self.n))
 
     @property
     def u_prev(self) -> np.ndarray:
@@ -228,11 +233,9 @@ class PlainMpc(LinearMpc):
 
     def __init__(self, dynamics: MujocoDynamics, Ts: float, params: MpcParams, joints: Iterable[int]) -> None:
         super().__init__(dynamics, Ts, params, joints)
-        self._single = SegmentedHorizon(self.Np, self.Nu, Ts, np.array([0]))  # until a plan exists
+        self._single = SegmentedHorizon(self.Np, self.Nu, Ts, np.array([0]))  # one segment: a model held
         self._horizon = SegmentedHorizon(self.Np, self.Nu, Ts, self.linearisation.steps)
-        self._fixed_theta = SegmentedHorizon(self.Np, self.Nu, Ts, np.array([0])).theta(
-            self.linearisation.initial.Minv_s
-        )
+        self._fixed_theta = self._single.theta(self.linearisation.initial.Minv_s)
         self._u_prev = np.zeros(self.n)
         self._d = np.zeros(self.n)
         self._qd_prev: np.ndarray | None = None
@@ -251,11 +254,21 @@ class PlainMpc(LinearMpc):
         self._u_prev = np.array(u_prev, dtype=float)
         b0 = self.linearisation.initial.bias_s[0]
         self._d = rest_disturbance(b0, self._u_prev) if d is None else np.array(d, dtype=float)
+        self._rest_pending = d is None  # the first step's own model then sets the rest estimate
         self._qd_prev = None if qd_prev is None else np.array(qd_prev, dtype=float)
         self._model_prev = self.linearisation.initial
         self._predicted = None
         self._sticky[:] = False
+        self._qp = None
+        self.last_solution = None
         self.plan[:] = 0.0
+
+    def carry_state_from(self, old: LinearMpc) -> None:
+        super().carry_state_from(old)
+        if isinstance(old, PlainMpc) and old.Np == self.Np and np.array_equal(old.joints, self.joints):
+            self._model_prev = old.last_model  # the model the last step predicted with
+            if np.array_equal(old.linearisation.steps, self.linearisation.steps):
+                self._predicted = old.predicted_states
 
     @property
     def u_prev(self) -> np.ndarray:
@@ -270,7 +283,8 @@ class PlainMpc(LinearMpc):
         return None if self._qd_prev is None else self._qd_prev.copy()
 
     def step_qp(self) -> CondensedQp:
-        assert self._qp is not None, "no step yet"
+        if self._qp is None:
+            raise RuntimeError("step_qp() needs a step first: call step()")
         return self._qp
 
     @property
@@ -310,6 +324,9 @@ class PlainMpc(LinearMpc):
         model = self._model_at(k, q, qd)
         self._model_prev = model
         u_prev = self._u_prev
+        if self._rest_pending:  # rest under the model of this first step, not the initial one
+            self._d = rest_disturbance(model.bias_s[0], u_prev)
+            self._rest_pending = False
         w = u_prev - model.bias_s + self._d  # (S, n) net torque with u held at u(k-1)
         horizon = self._horizon if model.starts.size == self._horizon.S else self._single
         free = horizon.free(qJ, qdJ, model.Minv_s, w)
