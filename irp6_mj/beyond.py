@@ -35,7 +35,7 @@ SCENARIOS = ("paper", "limits")
 """Scenarios of the sweep."""
 VARIANTS = tuple((c, lin) for c in ("mpc", "hybrid") for lin in LINEARISATIONS)
 """(controller, linearisation) pairs of the sweep."""
-SOFT_LIMITS = ("penalty", "exact")
+SWEEP_SOFT_LIMITS = ("penalty", "exact")
 """Soft-limit forms of the sweep: before and after the exact ones."""
 ROBUSTNESS_CASES = (("initial", "penalty"), ("initial", "exact"), ("current", "exact"), ("predicted", "exact"))
 """(linearisation, soft limits) of the MPC in the robustness comparison."""
@@ -62,6 +62,10 @@ def judged_joints(controller: str, scenario: Any) -> np.ndarray:
 def sweep_row(metrics: dict[str, Any], joints: np.ndarray) -> dict[str, Any]:
     """The sweep's two numbers from one run's metrics: RMS error (mean over ``joints``) and
     the largest violation after first entry (over ``joints``; inf if one never entered)."""
+    if len(joints) == 0:
+        raise ValueError("sweep_row needs at least one joint to judge")
+    if len(joints) == 0:
+        raise ValueError("sweep_row needs at least one joint to judge")
     rms = np.asarray(metrics["rms_error_rad"], float)[joints]
     after = [metrics["limit_violation_after_entry_rad"][j] for j in joints]
     viol = float(np.inf) if any(v is None for v in after) else float(max(after))
@@ -85,7 +89,7 @@ def pressure_sweep(
         sc = get_scenario(scenario)
         for controller, lin in VARIANTS:
             joints = judged_joints(controller, sc)
-            for soft in SOFT_LIMITS:
+            for soft in SWEEP_SOFT_LIMITS:
                 for T_ref in t_refs:
                     res = run(controller, sc, variant_params(base, controller, lin, soft, T_ref), plant=plant)
                     rows.append({"scenario": scenario, "controller": controller, "linearisation": lin,
@@ -124,9 +128,14 @@ def run_beyond(*, quick: bool = False, workers: int | None = None) -> dict[str, 
 
 # ----------------------------------------------------------------------------- rendering
 def _mrad(x: float) -> str:
+    """A violation in mrad for the tables ("never inside": a joint never entered its range)."""
     if not np.isfinite(x):
         return "never inside"
     return "0" if x == 0 else f"{1e3 * x:.3g}"
+
+
+def _mrad_unit(x: float) -> str:
+    return _mrad(x) if not np.isfinite(x) else f"{_mrad(x)} mrad"
 
 
 def sweep_table(data: dict[str, Any], scenario: str) -> str:
@@ -137,7 +146,7 @@ def sweep_table(data: dict[str, Any], scenario: str) -> str:
     head = "| controller | linearisation | soft limits | " + " | ".join(f"T_ref {t:g} s" for t in t_refs) + " |"
     lines = [head, "|---|---|---|" + "---:|" * len(t_refs)]
     for controller, lin in VARIANTS:
-        for soft in SOFT_LIMITS:
+        for soft in SWEEP_SOFT_LIMITS:
             cells = []
             for t in t_refs:
                 (r,) = [r for r in rows if (r["controller"], r["linearisation"], r["soft_limits"], r["T_ref"])
@@ -156,9 +165,7 @@ def robustness_table(data: dict[str, Any]) -> str:
              "|---|---|---|---|---|---:|"]  # fmt: skip
     for case in data["robustness"].values():
         tol = case["tolerance"]
-        cells = " | ".join(
-            format_tolerance(a, tol[a]) if a in tol else str(tol) for a in ("payload", "friction", "mass")
-        )
+        cells = " | ".join(format_tolerance(a, tol[a]) if a in tol else "-" for a in ("payload", "friction", "mass"))
         lines.append(f"| {case['linearisation']} | {case['soft_limits']} | {cells} "
                      f"| {1e3 * case['nominal_limit_excess_rad']:.3g} |")  # fmt: skip
     return "\n".join(lines)
@@ -183,7 +190,7 @@ def plot_pressure(data: dict[str, Any], path: str | Path) -> Path:
     floor = 1e-6
     for ax, scenario in zip(axes, SCENARIOS, strict=True):
         for controller, lin in VARIANTS:
-            for soft in SOFT_LIMITS:
+            for soft in SWEEP_SOFT_LIMITS:
                 rows = sorted((r for r in data["sweep"] if (r["scenario"], r["controller"], r["linearisation"],
                                r["soft_limits"]) == (scenario, controller, lin, soft)), key=lambda r: r["T_ref"])  # fmt: skip
                 x = [max(r["violation_after_entry_rad"], floor) for r in rows]
@@ -218,8 +225,10 @@ def beyond_markdown(data: dict[str, Any], figure: str) -> list[str]:
         '(`"predicted"`, successive linearisation, the paper\'s refs. 13-14); its Table 1 limits can be soft with '
         'a fixed penalty (`mpc.soft_limits = "penalty"`, the project before) or exact (`"exact"`: kept whenever '
         "a plan can keep them, the least possible violation otherwise). T_ref is the reference trajectory's time "
-        "constant (0: track q_d directly). Each cell: RMS error / largest violation of Table 1 after first entry, "
-        "both in mrad, over the joints the MPC controls whose goal lies inside Table 1.",
+        "constant (0: track q_d directly). Each cell: the mean of the per-joint RMS tracking errors / the largest "
+        "violation of Table 1 after first entry, both in mrad, over the joints the MPC controls whose goal lies "
+        "inside Table 1 (on `paper` joint 3's goal lies outside: it is left out). The dashed line of the figure is "
+        "1 mrad.",
         "",
         f"![tracking pressure against limit violation]({figure})",
         "",
@@ -227,12 +236,14 @@ def beyond_markdown(data: dict[str, Any], figure: str) -> list[str]:
     for scenario in SCENARIOS:
         lines += [f"### Scenario `{scenario}`", "", sweep_table(data, scenario), ""]
     lines += [
-        "Largest violation after entry over the whole sweep (both scenarios, every T_ref and linearisation): "
-        f"MPC {_mrad(worst(data, 'penalty', 'mpc'))} mrad with the fixed penalty, "
-        f"{_mrad(worst(data, 'exact', 'mpc'))} mrad with the exact soft limits; the hybrid's wrist "
-        f"{_mrad(worst(data, 'penalty', 'hybrid'))} and {_mrad(worst(data, 'exact', 'hybrid'))} mrad "
-        f"(on `limits`: {_mrad(worst(data, 'exact', 'hybrid', 'limits'))} mrad exact, where the chattering PD "
-        "joints push the wrist through the coupling its sub-model lacks).",
+        "Largest violation after entry over the whole sweep (every T_ref and linearisation): MPC "
+        f"{_mrad_unit(worst(data, 'penalty', 'mpc'))} with the fixed penalty, "
+        f"{_mrad_unit(worst(data, 'exact', 'mpc'))} with the exact soft limits. The hybrid's wrist: on `paper` "
+        f"{_mrad_unit(worst(data, 'penalty', 'hybrid', 'paper'))} (penalty) and "
+        f"{_mrad_unit(worst(data, 'exact', 'hybrid', 'paper'))} (exact); on `limits` "
+        f"{_mrad_unit(worst(data, 'penalty', 'hybrid', 'limits'))} (penalty) and "
+        f"{_mrad_unit(worst(data, 'exact', 'hybrid', 'limits'))} (exact), where the PD joints push the wrist "
+        "through the coupling its sub-model lacks faster than its torque limit can hold it.",
         "",
     ]
     if data.get("robustness"):

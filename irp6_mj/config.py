@@ -80,8 +80,8 @@ SOFT_LIMITS = ("exact", "penalty")
 """How the MPC treats its output limits (:mod:`irp6_mj.controllers.mpc.soft_limits`)."""
 
 DEFAULT_VIOLATION_TOL = 1e-5
-"""Default of ``MpcParams.violation_tol`` [rad]: the accuracy of the least-violation stage
-(its regularisation and solver tolerance move the least violation by about 1e-6 rad)."""
+"""Default of ``MpcParams.violation_tol`` [rad]: above the accuracy of the least-violation
+stage (:data:`irp6_mj.controllers.mpc.soft_limits.SLACK_TOL`)."""
 
 MAX_HORIZON = 400
 """Largest prediction horizon Np [steps] (4 s at Ts = 10 ms; the condensed QP is dense)."""
@@ -101,17 +101,18 @@ class MpcParams:
             the paper; default ``None``: the torque limits of eq. 5, so a full reversal
             takes two steps).
         soft_limits: ``"exact"`` (default): the Table 1 limits hold in the plan whenever
-            a plan can keep them, otherwise each joint's violation is the least possible; ``"penalty"``: the classic soft constraint with a fixed linear
-            penalty ``slack_penalty``, exact only while the limit multipliers stay below
-            it (:mod:`irp6_mj.controllers.mpc.soft_limits`).
+            a plan can keep them, otherwise the joints cross them by the least possible
+            total (:mod:`irp6_mj.controllers.mpc.soft_limits`); ``"penalty"``: the classic
+            soft constraint with a fixed linear penalty ``slack_penalty``, exact only while
+            the limit multipliers stay below it.
         slack_penalty: linear penalty on each joint's largest violation over the horizon
             [1/rad], > 0; with ``"exact"`` it only shapes the plan within the least
             violation, when no plan keeps the limits.
         slack_quadratic: quadratic penalty on the slacks [1/rad^2], >= 0 (as
             ``slack_penalty``).
         violation_tol: ``"exact"`` only: when no plan keeps the limits, how much more than
-            the least violation a joint may take [rad], >= 0. Larger values let the penalty
-            trade violation against tracking again (REPRODUCTION.md, "Beyond the paper").
+            its least violation each joint that must cross them may take [rad], >= 0.
+            Larger values let the penalty trade violation against tracking again.
         disturbance_gain: gain g of the input-disturbance estimator in [0, 1]: d += g x
             (one-step residual torque); 1 is dead-beat, 0 disables offset-free tracking.
         linearisation: where M, N, G, F of the prediction model are taken: ``"initial"``
@@ -119,7 +120,8 @@ class MpcParams:
             step, held over the horizon) or ``"predicted"`` (along the previous plan's
             predicted trajectory, varying over the horizon).
         linearisation_points: ``"predicted"`` only: horizon steps at which the terms are
-            evaluated (evenly spaced, each held until the next), 1 <= points <= Np.
+            evaluated (evenly spaced, each held until the next), >= 1; more than Np means
+            every step.
         solver: QP backend, ``"active-set"`` (default, DAQP) or ``"osqp"``.
     """
 
@@ -167,7 +169,8 @@ class MpcParams:
         ):
             v = getattr(self, key)
             if not isinstance(v, (int, float)) or isinstance(v, bool) or not (lo <= v <= hi) or not np.isfinite(v):
-                raise ParameterError(f"{prefix}.{key} must be a number in [{lo}, {hi}], got {v!r}")
+                allowed = f"a finite number >= {lo:g}" if hi == np.inf else f"a number in [{lo:g}, {hi:g}]"
+                raise ParameterError(f"{prefix}.{key} must be {allowed}, got {v!r}")
         for key, allowed in (("solver", ("active-set", "osqp")), ("linearisation", LINEARISATIONS),
                              ("soft_limits", SOFT_LIMITS)):  # fmt: skip
             v = getattr(self, key)

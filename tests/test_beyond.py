@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from irp6_mj.beyond import (
-    SOFT_LIMITS,
+    SWEEP_SOFT_LIMITS,
     VARIANTS,
     beyond_markdown,
     judged_joints,
@@ -56,7 +56,7 @@ def planted():
     rows = []
     for scenario in ("paper", "limits"):
         for i, (controller, lin) in enumerate(VARIANTS):
-            for soft in SOFT_LIMITS:
+            for soft in SWEEP_SOFT_LIMITS:
                 for T in (0.0, 1.0):
                     rows.append({"scenario": scenario, "controller": controller, "linearisation": lin,
                                  "soft_limits": soft, "T_ref": T, "rms_error_rad": 0.001 * (i + 1) + 0.01 * T,
@@ -78,7 +78,7 @@ def test_tables_render_the_planted_numbers(planted):
     assert "| mpc | initial | penalty | 1 / 12.3 | 11 / 12.3 |" in table
     assert "| mpc | initial | exact | 1 / 0 | 11 / 0.456 |" in table
     assert "2 fallbacks" in table
-    assert len(table.splitlines()) == 2 + len(VARIANTS) * len(SOFT_LIMITS)
+    assert len(table.splitlines()) == 2 + len(VARIANTS) * len(SWEEP_SOFT_LIMITS)
     rob = robustness_table(planted)
     assert "| initial | exact | <= 5 kg | 0.5x-2x | +-10 % (not at +-20 %) | 0.1 |" in rob
     assert worst(planted, "penalty", "mpc") == pytest.approx(0.0123)
@@ -86,6 +86,7 @@ def test_tables_render_the_planted_numbers(planted):
     text = "\n".join(beyond_markdown(planted, "fig.png"))
     assert "![tracking pressure against limit violation](fig.png)" in text
     assert "MPC 12.3 mrad with the fixed penalty, 0.456 mrad with the exact soft limits" in text
+    assert "on `limits` 12.3 mrad (penalty) and 0.456 mrad (exact)" in text
 
 
 def test_figure_is_written_atomically(planted, tmp_path):

@@ -65,7 +65,7 @@ class HybridController(QpController):
         May be called between steps. With the same split the MPC keeps its previous
         input, disturbance estimate and statistics; with a new split its inputs start from
         the last total torque and its disturbance estimate from the rest assumption
-        (one step of dead-beat estimation corrects it).
+        (with the dead-beat gain, g = 1, one step of estimation corrects it).
 
         Raises:
             ParameterError: if a value is out of range (the controller is unchanged).

@@ -97,8 +97,6 @@ class DaqpBackend(QpBackend):
     Args:
         primal_tol: allowed primal infeasibility of the returned solution.
         iter_limit: iterations per solve before it reports failure.
-        eps_prox: proximal regularisation; 0 needs H positive definite, > 0 lets DAQP
-            solve a semidefinite H by proximal-point iterations.
     """
 
     name = "active-set (daqp)"
@@ -113,14 +111,11 @@ class DaqpBackend(QpBackend):
         *,
         primal_tol: float = 1e-9,
         iter_limit: int = 1000,
-        eps_prox: float = 0.0,
     ) -> None:
         import daqp
 
         super().__init__(H, A, f, lower, upper)
         self._model = daqp.Model()
-        if eps_prox > 0:  # the setup itself needs the setting for a semidefinite H
-            self._model.settings = {"eps_prox": float(eps_prox)}
         sense = np.zeros(self.n + self.m, dtype=np.intc)
         exitflag, _ = self._model.setup(
             np.ascontiguousarray(H, dtype=float),
@@ -132,7 +127,8 @@ class DaqpBackend(QpBackend):
         )
         if exitflag < 0:
             raise ValueError(f"DAQP setup failed with exit flag {exitflag} (is H positive definite?)")
-        self._model.settings = {"primal_tol": primal_tol, "iter_limit": int(iter_limit), "eps_prox": float(eps_prox)}
+        # Automatic proximal regularisation stays off: H is positive definite by construction.
+        self._model.settings = {"primal_tol": primal_tol, "iter_limit": int(iter_limit), "eps_prox": 0.0}
 
     def replace_matrices(self, H: np.ndarray, A: np.ndarray) -> None:
         exitflag = self._model.update(H=np.ascontiguousarray(H, dtype=float), A=np.ascontiguousarray(A, dtype=float))
@@ -158,8 +154,8 @@ class OsqpBackend(QpBackend):
 
     With ``precondition`` (default) the problem is solved in y = R x, H = R' R (Cholesky):
     the Hessian becomes the identity and the rows [I; A] become [R^-1; A R^-1]; OSQP's
-    own Ruiz scaling then acts on that. On the MPC's QPs this halves the failures of a
-    plain set-up, but neither converges reliably (see :mod:`irp6_mj.controllers.mpc`).
+    own Ruiz scaling then acts on that. Neither form converges reliably on the MPC's
+    ill-conditioned QPs (REPRODUCTION.md counts the failures).
 
     Args:
         eps_abs, eps_rel: OSQP's termination tolerances.
@@ -240,23 +236,12 @@ def make_backend(
     f: np.ndarray,
     lower: np.ndarray,
     upper: np.ndarray,
-    *,
-    semidefinite: bool = False,
 ) -> QpBackend:
-    """Build the backend named by ``MpcParams.solver``.
-
-    Args:
-        semidefinite: H is only positive semidefinite (DAQP then runs proximal-point
-            iterations; OSQP is set up without the Cholesky change of variables).
-    """
+    """Build the backend named by ``MpcParams.solver``."""
     try:
         cls = BACKENDS[solver]
     except KeyError:
         raise ValueError(f"unknown QP solver {solver!r}; expected one of {sorted(BACKENDS)}") from None
-    if semidefinite:
-        if cls is DaqpBackend:
-            return DaqpBackend(H, A, f, lower, upper, eps_prox=1.0)
-        return OsqpBackend(H, A, f, lower, upper, precondition=False)
     return cls(H, A, f, lower, upper)
 
 

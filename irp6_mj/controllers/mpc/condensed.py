@@ -105,7 +105,8 @@ def input_sum_matrix(n: int, Nu: int) -> np.ndarray:
 
 
 class CondensedQpBuilder:
-    """:func:`build_condensed_qp` with the parts that never change computed once.
+    """The QP of the module docstring, with the parts that never change computed once
+    (the engines build one per controller; :func:`build_condensed_qp` is the one-off form).
 
     Args: the keyword arguments of :func:`build_condensed_qp`, and the horizons.
     """
@@ -165,17 +166,6 @@ def build_condensed_qp(
     """
     n = len(u_prev)
     nY, nU = Theta.shape
-    Np, Nu = nY // n, nU // n
-    S = np.tile(tau_max, Nu)  # dU = S z
-    ThS = Theta * S  # (nY, nU)
-    Psi = np.tile(psi, Np)  # (nY,)
-    H = 2.0 * (ThS.T @ (Psi[:, None] * ThS) + np.diag(np.tile(lam, Nu) * S**2))
-    H = 0.5 * (H + H.T)
-    y_free = np.reshape(y_free, nY)
-    f = 2.0 * ThS.T @ (Psi * (y_free - np.reshape(q_ref, nY)))
-    A = np.vstack([input_sum_matrix(n, Nu), ThS])
-    ut = np.tile(u_prev / tau_max, Nu)
-    dz = np.tile(du_max / tau_max, Nu)
-    lower = np.concatenate([-dz, -1.0 - ut, np.tile(q_min, Np) - y_free])
-    upper = np.concatenate([dz, 1.0 - ut, np.tile(q_max, Np) - y_free])
-    return CondensedQp(H=H, f=f, A=A, lower=lower, upper=upper, n=n, Np=Np, Nu=Nu)
+    builder = CondensedQpBuilder(n=n, Np=nY // n, Nu=nU // n, psi=psi, lam=lam, tau_max=tau_max, du_max=du_max,
+                                 q_min=q_min, q_max=q_max)  # fmt: skip
+    return builder.build(Theta, y_free, q_ref, u_prev)

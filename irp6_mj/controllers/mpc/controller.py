@@ -66,8 +66,9 @@ class MpcController(QpController):
         """Replace the tuning (validated as at construction) and rebuild the QP.
 
         May be called between steps: the previous input, the disturbance estimate, the
-        reference, the statistics and injected failures carry over; the previous plan
-        (used by a fallback) is dropped. A larger ``Np`` reads the reference further
+        reference, the statistics, the diagnostics and injected failures carry over (and,
+        between engines that keep them, the last step's model and predicted trajectory);
+        the previous plan (used by a fallback) and the set of active rows are dropped. A larger ``Np`` reads the reference further
         ahead; beyond the samples given to :meth:`reset` the last one is held.
 
         Raises:

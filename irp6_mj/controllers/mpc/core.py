@@ -71,8 +71,9 @@ class MpcDiagnostics:
         max_multiplier_ratio: ``"penalty"`` only: the largest sum of a joint's output-bound
             multipliers over ``slack_penalty`` at zero slack (the penalty is exact while
             it stays below 1), (n,).
-        backend_solves: QPs handed to a backend (a step may need several).
-        row_sets: QP backends set up (row sets and stages), each kept and warm-started.
+        backend_solves: QPs handed to a backend, row sets and least-violation stages alike
+            (a step may need several).
+        row_sets: QP backends set up (row sets and stages; each is kept and warm-started).
     """
 
     max_slack: np.ndarray
@@ -190,7 +191,8 @@ class LinearMpc:
         raise NotImplementedError
 
     def step_qp(self) -> CondensedQp:
-        """The hard condensed QP of the last step (eq. 10-13, every row; copies)."""
+        """The hard condensed QP of the last step (eq. 10-13, every row); treat it as
+        read-only."""
         raise NotImplementedError
 
     # ------------------------------------------------------------------ shared pieces
@@ -351,9 +353,16 @@ class PlainMpc(LinearMpc):
         self._predicted = np.stack([q, qd], axis=1)
 
     def _solve(self, qp: CondensedQp) -> SoftSolution:
+        stages, dg = self._stages, self.diagnostics
+        solves0, set_up0 = stages.solves, stages.set_up
+        sol = self._solve_step(qp)
+        dg.backend_solves += stages.solves - solves0
+        dg.row_sets += stages.set_up - set_up0
+        return sol
+
+    def _solve_step(self, qp: CondensedQp) -> SoftSolution:
         if self.params.soft_limits == "penalty":
             self.stats.qp_solves += 1
-            self.diagnostics.backend_solves += 1
             sol = solve_penalty(qp, self.params.slack_penalty, self.params.slack_quadratic, self.solver, self._stages)
             if sol.ok:
                 self._record_multipliers(qp, sol)
@@ -365,9 +374,7 @@ class PlainMpc(LinearMpc):
             self._sticky[:] = False
             return SoftSolution(z0, np.zeros(self.n), True, "optimal", 0, "hard", np.zeros(0))
         self.stats.qp_solves += 1
-        sol = self._solve_rows(qp, z0)
-        self.diagnostics.row_sets = self._stages.set_up
-        return sol
+        return self._solve_rows(qp, z0)
 
     def _solve_rows(self, qp: CondensedQp, z0: np.ndarray) -> SoftSolution:
         """The hard QP on the input rows and the output rows of the pairs in play."""
@@ -388,7 +395,6 @@ class PlainMpc(LinearMpc):
             key = ("rows", *flags.ravel().tolist())
             sol = self._stages.solve(key, SlackQp(H=qp.H, f=qp.f, A=A, lower=lo, upper=hi))
             its += sol.iterations
-            self.diagnostics.backend_solves += 1
             if not sol.ok:
                 break
             y = (qp.A[nU:] @ sol.x).reshape(Np, n)

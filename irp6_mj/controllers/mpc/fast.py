@@ -93,7 +93,6 @@ class FastMpc(LinearMpc):
         H = 2.0 * (ThS.T @ (psi[:, None] * ThS) + np.diag(lam * S**2))
         self.H = H = 0.5 * (H + H.T)  # (nU, nU)
         self.K = K = -np.linalg.solve(H, 2.0 * ThS.T * psi)  # z0 = K (y_free - q_ref)
-        self.cond_H = float(np.linalg.cond(H))
 
         # xi = [q (N); qd (N); u_prev (n); d - b0 (n); qd_prev (N)].
         sel = np.zeros((n, N))
@@ -169,6 +168,11 @@ class FastMpc(LinearMpc):
         self.reset_state(np.zeros(n))
         self._row_qp(0)  # the backends for the input rows alone, and for every row
         self._row_qp((1 << 2 * n) - 1)
+
+    @property
+    def cond_H(self) -> float:
+        """Condition number of the QP's Hessian (2-norm)."""
+        return float(np.linalg.cond(self.H))
 
     # ------------------------------------------------------------------ state
     def _reference_changed(self) -> None:
@@ -274,8 +278,12 @@ class FastMpc(LinearMpc):
                 return self._accept_delta(rq, sol.lam, delta, sol.status, its, u_prev)
             mask |= int(np.bitwise_or.reduce(rq.ver_bits[ev > PRIMAL_TOL]))
         self._sticky = 0
-        lv = solve_least_violation(self.step_qp(), self.solver, its, self._stages, penalty=self.params.slack_penalty,
+        stages, dg = self._stages, self.diagnostics
+        solves0, set_up0 = stages.solves, stages.set_up
+        lv = solve_least_violation(self.step_qp(), self.solver, its, stages, penalty=self.params.slack_penalty,
                                    quadratic=self.params.slack_quadratic, tolerance=self.params.violation_tol)  # fmt: skip
+        dg.backend_solves += stages.solves - solves0
+        dg.row_sets += stages.set_up - set_up0
         return self._accept(lv, u_prev) if lv.ok else self._fallback(lv.status, lv.iterations, u_prev)
 
     def _accept_delta(self, rq: _RowQp, lam: np.ndarray, delta: np.ndarray, status: str, its: int,
@@ -345,8 +353,3 @@ class FastMpc(LinearMpc):
         return CondensedQp(H=self.H.copy(), f=-self.H @ z0, A=np.vstack([self.L, self.ThS]),
                            lower=self.lo_c - base, upper=self.hi_c - base, n=self.n, Np=self.Np,
                            Nu=self.Nu)  # fmt: skip
-
-    @property
-    def unconstrained_optimum(self) -> np.ndarray:
-        """z0 of the last step, (nU,) (a copy)."""
-        return self._wz.copy()

@@ -160,6 +160,8 @@ class SegmentedHorizon:
     def __init__(self, Np: int, Nu: int, Ts: float, starts: np.ndarray) -> None:
         self.Np, self.Nu, self.Ts = Np, Nu, Ts
         starts = np.asarray(starts, dtype=int)
+        if starts.size == 0 or starts[0] != 0 or np.any(np.diff(starts) <= 0) or starts[-1] >= Np:
+            raise ValueError(f"segment starts must rise from 0 below Np = {Np}, got {starts.tolist()}")
         seg = np.searchsorted(starts, np.arange(Np), side="right") - 1  # segment of each step i
         S = starts.size
         p = np.arange(1, Np + 1)[:, None]  # (Np, 1)

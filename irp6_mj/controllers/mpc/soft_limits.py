@@ -24,8 +24,10 @@ order of priority:
    joint takes part again, and the penalty decides how the plan uses what little room
    the tolerance leaves.
 
-So the result does not depend on the weights: whatever psi, T_ref or penalty, a joint
-crosses its limits only by the least possible amount. That is a strict priority, and
+So the result does not depend on the weights: whatever psi, T_ref or penalty, the joints
+cross their limits only by the least possible total (the sum over joints of each
+joint's largest violation over the horizon), plus ``violation_tol`` for each joint that
+must cross. That is a strict priority, and
 it can cost tracking: a joint far outside its range (the paper's start) reaches its
 least violation one step ahead only with every torque that helps it, other joints'
 included through the inertia coupling, and the plan takes them, where the fixed
@@ -47,16 +49,16 @@ from irp6_mj.controllers.mpc.backends import QpBackend, QpSolution, make_backend
 from irp6_mj.controllers.mpc.condensed import CondensedQp
 
 SLACK_TOL = 1e-6
-"""Absolute tolerance [rad] added to the least violation when stage 2 widens the bounds."""
+"""A joint whose least violation is at most this [rad] counts as keeping its limits; in
+stage 2 its slack is bounded by it (the solver's accuracy)."""
 
 VIOLATION_TOL = DEFAULT_VIOLATION_TOL
 """Default of ``MpcParams.violation_tol`` [rad]."""
 
 REGULARISATION = 1e-8
 """Weight of 0.5 ||z||^2 + 0.5 ||s||^2 in stage 1, whose cost is otherwise linear in the
-slacks (1 per rad). z is scaled to order one, so it moves the least violation by far
-less than :data:`SLACK_TOL`; without it the stage is only semidefinite, which the dual
-active-set solver handles by slow, fragile proximal iterations."""
+slacks (1 per rad, with z of order one): it makes the stage strictly convex, one dense
+solve, where a semidefinite Hessian would need the solver's proximal iterations."""
 
 
 class SlackQp(NamedTuple):
@@ -106,7 +108,7 @@ def slack_qp(qp: CondensedQp, E: np.ndarray, H_s: np.ndarray, f_s: np.ndarray, H
             keeps that row hard).
         H_s: slack Hessian, (m, m).
         f_s: slack linear term, (m,).
-        H_z: Hessian of z (``qp.H``, or zeros for the least-violation stage).
+        H_z: Hessian of z (``qp.H``, or a small regularisation for the least-violation stage).
     """
     nU, nY = qp.n * qp.Nu, qp.n * qp.Np
     m = E.shape[1]
@@ -138,7 +140,7 @@ def least_violation_qp(qp: CondensedQp) -> SlackQp:
     s >= 0 one slack per joint, its largest violation over the horizon."""
     n, nU = qp.n, qp.n * qp.Nu
     problem = slack_qp(qp, per_joint(qp), REGULARISATION * np.eye(n), np.ones(n), REGULARISATION * np.eye(nU))
-    return problem._replace(f=np.concatenate([np.zeros(nU), np.ones(n)]))  # z enters no cost
+    return problem._replace(f=np.concatenate([np.zeros(nU), np.ones(n)]))  # no tracking cost: slacks only
 
 
 def bounded_penalty_qp(
@@ -171,23 +173,21 @@ class StageSolvers:
         self._kept: dict[Hashable, QpBackend] = {}
         self.set_up = 0
         """Backends set up so far."""
+        self.solves = 0
+        """Solves handed to the backends so far."""
 
-    def solve(self, key: Hashable, problem: SlackQp | CondensedQp, *, semidefinite: bool = False) -> QpSolution:
-        """Solve ``problem`` on the backend kept under ``key`` (set up on first use).
-
-        Args:
-            semidefinite: ``problem.H`` is only positive semidefinite.
-        """
+    def solve(self, key: Hashable, problem: SlackQp | CondensedQp) -> QpSolution:
+        """Solve ``problem`` on the backend kept under ``key`` (set up on first use)."""
         backend = self._kept.get(key)
         if backend is None:
             if len(self._kept) >= self.MAX_KEPT:
                 self._kept.clear()
-            backend = make_backend(self.solver, problem.H, problem.A, problem.f, problem.lower, problem.upper,
-                                   semidefinite=semidefinite)  # fmt: skip
+            backend = make_backend(self.solver, problem.H, problem.A, problem.f, problem.lower, problem.upper)
             self._kept[key] = backend
             self.set_up += 1
         elif not self.fixed_matrices:
             backend.replace_matrices(problem.H, problem.A)
+        self.solves += 1
         return backend.solve(problem.f, problem.lower, problem.upper)
 
 
