@@ -249,5 +249,7 @@ def beyond_markdown(data: dict[str, Any], figure: str) -> list[str]:
     if data.get("robustness"):
         lines += ["### Robustness of the MPC by linearisation", "",
                   "The robustness study (`irp6 robustness`, scenario `paper`, default grid, no faults) for the MPC "
-                  "alone; rule as in the study.", "", robustness_table(data), ""]  # fmt: skip
+                  "alone; rule as in the study. Its limit excess is the study's measure: the largest violation of "
+                  "Table 1 beyond the reference's own, over every joint (joint 3, whose goal lies outside, "
+                  "included).", "", robustness_table(data), ""]  # fmt: skip
     return lines
