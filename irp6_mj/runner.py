@@ -4,10 +4,11 @@ from __future__ import annotations
 
 import time
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import asdict, dataclass
 from typing import Any
 
 import mujoco
+import numpy as np
 
 from irp6_mj.closed_loop import ClosedLoop, Disturbance, RunLog, SensorModel
 from irp6_mj.config import ControllerSet, parameter_set
@@ -16,6 +17,23 @@ from irp6_mj.dynamics import MujocoDynamics
 from irp6_mj.metrics import compute_metrics
 from irp6_mj.model import load_model
 from irp6_mj.scenarios import Scenario, get_scenario
+
+_SECTION = {"ctc-pd": "ctc_pd", "computed-torque": "computed_torque", "mpc": "mpc", "hybrid": "hybrid"}
+
+
+def controller_parameters(params: ControllerSet, controller: str) -> dict[str, Any]:
+    """The validated parameters ``controller`` ran with, JSON-ready (arrays as lists), and Ts."""
+
+    def plain(x: Any) -> Any:
+        if isinstance(x, np.ndarray):
+            return x.tolist()
+        if isinstance(x, dict):
+            return {k: plain(v) for k, v in x.items()}
+        if isinstance(x, (list, tuple)):
+            return [plain(v) for v in x]
+        return x
+
+    return {"Ts": params.Ts, **plain(asdict(getattr(params, _SECTION[controller])))}
 
 
 @dataclass
@@ -73,6 +91,7 @@ def run(
     more: dict[str, Any] = {"diverged_reason": loop.diverged_reason} if loop.status != "ok" else {}
     if ctrl.stats.fallback_reasons:
         more["qp_fallback_reasons"] = sorted(set(ctrl.stats.fallback_reasons))
+    more["controller_params"] = controller_parameters(params, controller)
     more.update(extra or {})
     metrics = compute_metrics(
         log,

@@ -58,6 +58,9 @@ def test_linearisation_on_every_run_command(tmp_path, capsys):
     _run_cli(["run", "--controller", "mpc", "--scenario", "limits", "--out", str(tmp_path / "i")], capsys)
     initial = json.loads((tmp_path / "i" / "metrics.json").read_text())
     assert predicted["qp_fallbacks"] == 0 and predicted["rms_error_rad"] != initial["rms_error_rad"]
+    # The run can be repeated from its own output: the parameters it ran with are recorded.
+    assert predicted["controller_params"]["linearisation"] == "predicted"
+    assert initial["controller_params"]["linearisation"] == "initial" and initial["controller_params"]["Ts"] == 0.01
     code, _, _ = _run_cli(["compare", "--scenario", "limits", "--out", str(tmp_path / "c"), "--set",
                            "hybrid.mpc.linearisation=current"], capsys)  # fmt: skip
     assert code == 0
