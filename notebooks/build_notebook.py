@@ -87,9 +87,9 @@ FPS = 20                 # video frames per simulated second [1/s]
 CHECK_SAMPLES = 50       # random states of the dynamics cross-check [-]
 JOINTS = [f"j{i + 1}" for i in range(6)]
 
-# The paper's parameters (NOTES 12, 18, 19), with the dense active-set QP solver (DAQP),
-# which solves the paper's ill-conditioned MPC problem in a few iterations (NOTES 23).
-PARAMS = with_overrides(parameter_set("paper"), {"mpc.solver": "active-set", "hybrid.mpc.solver": "active-set"})
+# The paper's parameters; the MPC's QPs go to the dense active-set solver DAQP (the default),
+# which solves the paper's ill-conditioned problem in a few iterations.
+PARAMS = parameter_set("paper")
 TS = PARAMS.Ts           # control period [s]
 print(f"Ts = {TS} s, torque limits {PAPER.torque_limit} N m")
 """)

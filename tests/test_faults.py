@@ -8,13 +8,12 @@ import numpy as np
 import pytest
 
 from irp6_mj.cli import main
-from irp6_mj.config import parameter_set, with_overrides
+from irp6_mj.config import parameter_set
 from irp6_mj.errors import ParameterError
 from irp6_mj.faults import MeasurementNoise, QpFailure, TorquePulse, run_with_faults
 from irp6_mj.runner import run
 
-# The QP controllers with the active-set backend (fast, and what the MPC documents as its default).
-QP_PARAMS = with_overrides(parameter_set("paper"), {"mpc.solver": "active-set", "hybrid.mpc.solver": "active-set"})
+QP_PARAMS = parameter_set("paper")
 
 
 def _strict_load(path):

@@ -319,9 +319,9 @@ def local_ray():
 
 
 def test_ray_gives_the_same_numbers_as_the_local_pool(local_ray):
-    from irp6_mj.config import parameter_set, with_overrides
+    from irp6_mj.config import parameter_set
 
-    params = with_overrides(parameter_set("paper"), {"mpc.solver": "active-set"})
+    params = parameter_set("paper")
     spec = _tiny_spec(controllers=("ctc-pd", "mpc"), payload_kg=(0.0, 5.0), friction_scale=(0.5,),
                       mass_spread=(0.2,), seeds=1, params=params)  # fmt: skip
     on_ray = run_study(spec, backend="ray")

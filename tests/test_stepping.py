@@ -11,19 +11,16 @@ import numpy as np
 import pytest
 
 from irp6_mj.closed_loop import RunLog
-from irp6_mj.config import parameter_set, with_overrides
+from irp6_mj.config import parameter_set
 from irp6_mj.errors import Irp6Error, ParameterError
 from irp6_mj.runner import run
 from irp6_mj.scenarios import get_scenario
 from irp6_mj.stepping import Simulation
 from irp6_mj.viewer import DisplayUnavailable, add_view_command, display_problem, launch_viewer, run_viewer
 
-FAST_MPC = {"mpc.solver": "active-set", "hybrid.mpc.solver": "active-set"}
-"""The dense active-set QP solver keeps the MPC tests fast (NOTES 23)."""
-
 
 def fast_params():
-    return with_overrides(parameter_set("paper"), FAST_MPC)
+    return parameter_set("paper")
 
 
 def assert_logs_equal(a: RunLog, b: RunLog) -> None:
