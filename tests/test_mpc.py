@@ -616,3 +616,18 @@ def test_violation_tolerance_trades_the_start_back_to_tracking():
     for m in (strict, loose):
         assert m["qp_fallbacks"] == 0
         assert max(v for v in m["limit_violation_after_entry_rad"] if v is not None) <= 1e-3
+
+
+def test_fixed_penalty_multipliers_approach_the_penalty_under_pressure(model, dyn):
+    """``"penalty"``: where a joint's slack is zero its limit multipliers stay below the
+    penalty (exact-penalty theory), and they climb toward it as T_ref shrinks, the margin
+    the exact soft limits no longer depend on."""
+    base = parameter_set("paper")
+    sc = get_scenario("paper")
+    ratios = {}
+    for T_ref in (1.0, 0.0):
+        ps = with_overrides(base, {"mpc.soft_limits": "penalty", "mpc.T_ref": T_ref})
+        ctrl = MpcController(dyn, ps.Ts, ps.mpc)
+        ClosedLoop(model, ctrl, sc.trajectory(), sc.duration).run()
+        ratios[T_ref] = ctrl.diagnostics.max_multiplier_ratio.max()
+    assert 0.0 < ratios[1.0] < ratios[0.0] <= 1.0 + 1e-6, ratios
