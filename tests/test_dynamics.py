@@ -127,4 +127,19 @@ def test_bad_states_are_rejected(dyn, q, qd, message):
     with pytest.raises(StateError, match=message):
         dyn(q, qd)
     with pytest.raises(StateError, match=message):
+        dyn.mass_and_bias(q, qd)
+    with pytest.raises(StateError, match=message):
         AnalyticDynamics()(q, qd)
+
+
+def test_mass_and_bias_are_the_terms_of_eq_1(dyn):
+    """M and b = N + G + F in one pass equal the analytic model's (and MuJoCo's separate terms)."""
+    an = AnalyticDynamics()
+    for q, qd in _states(8, 3):
+        M, b = dyn.mass_and_bias(q, qd)
+        t = an(q, qd)
+        np.testing.assert_allclose(M, t.M, rtol=1e-9, atol=1e-9)
+        np.testing.assert_allclose(b, t.N + t.G + t.F, rtol=1e-9, atol=1e-8)
+    fast = MujocoDynamics(dyn.model, validate=False)
+    M, b = fast.mass_and_bias(q, qd)
+    np.testing.assert_allclose(b, an(q, qd).N + an(q, qd).G + an(q, qd).F, rtol=1e-9, atol=1e-8)

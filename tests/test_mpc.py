@@ -27,9 +27,11 @@ from irp6_mj.controllers.mpc import (
     prediction_matrices,
     reference_trajectory,
     rollout,
+    smoothing_factor,
     solve_exact,
     zoh,
 )
+from irp6_mj.controllers.mpc.model import SegmentedHorizon
 from irp6_mj.controllers.mpc.soft_limits import SLACK_TOL, VIOLATION_TOL, solve_least_violation
 from irp6_mj.dynamics import MujocoDynamics
 from irp6_mj.errors import ParameterError
@@ -140,6 +142,37 @@ def test_time_varying_prediction_reduces_to_the_time_invariant_one():
 
 
 # ----------------------------------------------------------------------------- QP (eq. 10-13)
+def test_segmented_horizon_equals_the_general_prediction():
+    """The fast piecewise-constant form against increment_response / rollout, positions and
+    velocities, on random segment layouts."""
+    rng = np.random.default_rng(11)
+    for n, Np, Nu, starts in ((3, 12, 4, [0, 3, 7]), (2, 9, 9, [0]), (1, 10, 2, [0, 1, 2, 3, 9])):
+        sh = SegmentedHorizon(Np, Nu, 0.02, np.array(starts))
+        Ms = np.array([np.linalg.inv(_random_spd(rng, n)) for _ in starts])
+        seg = np.searchsorted(starts, np.arange(Np), side="right") - 1
+        np.testing.assert_allclose(sh.theta(Ms), increment_response(Ms[seg], 0.02, Nu), rtol=1e-12, atol=1e-16)
+        w, q0, qd0 = rng.standard_normal((len(starts), n)), rng.standard_normal(n), rng.standard_normal(n)
+        r, f = rollout(q0, qd0, Ms[seg], w[seg], 0.02), sh.free(q0, qd0, Ms, w)
+        np.testing.assert_allclose(f.q, r.q, rtol=1e-12, atol=1e-14)
+        np.testing.assert_allclose(f.qd, r.qd, rtol=1e-12, atol=1e-14)
+        du = rng.standard_normal((Nu, n))
+        held = np.cumsum(np.vstack([du, np.zeros((Np - Nu, n))]), axis=0)
+        rv = rollout(np.zeros(n), np.zeros(n), Ms[seg], held, 0.02)
+        np.testing.assert_allclose(sh.theta(Ms, velocity=True) @ du.ravel(), rv.qd.ravel(), rtol=1e-12, atol=1e-14)
+
+
+@pytest.mark.parametrize("starts", [[], [1, 4], [0, 4, 4], [0, 6, 3], [0, 12]])
+def test_segmented_horizon_rejects_bad_segments(starts):
+    with pytest.raises(ValueError, match="segment starts must rise from 0 below Np = 12"):
+        SegmentedHorizon(12, 3, 0.01, np.array(starts, dtype=int))
+
+
+def test_smoothing_factor():
+    assert smoothing_factor(0.01, 0.0) == 0.0
+    assert smoothing_factor(0.01, 0.2) == pytest.approx(np.exp(-0.05), rel=1e-15)
+    assert smoothing_factor(0.02, 2.0) == pytest.approx(np.exp(-0.01), rel=1e-15)
+
+
 def test_reference_trajectory_formula():
     rng = np.random.default_rng(3)
     q_d, q = rng.standard_normal((6, 2)), rng.standard_normal(2)
