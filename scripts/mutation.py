@@ -41,7 +41,9 @@ def module_of(name: str) -> str:
 
 
 def diff_of(name: str) -> str:
-    lines = [ln for ln in mutmut("show", name).splitlines() if ln.startswith(("-", "+")) and ln[:3] not in ("---", "+++")]
+    lines = [
+        ln for ln in mutmut("show", name).splitlines() if ln.startswith(("-", "+")) and ln[:3] not in ("---", "+++")
+    ]
     return " / ".join(ln.strip() for ln in lines)[:240]
 
 
