@@ -14,7 +14,7 @@ from irp6_mj.rne import AnalyticDynamics
 from irp6_mj.trajectory import TrajectoryPoint
 
 
-@pytest.fixture(scope="module")
+@pytest.fixture()
 def dyn(model):
     return MujocoDynamics(model)
 
@@ -40,6 +40,7 @@ def test_ctc_pd_is_eq_7(dyn, analytic):
     for _ in range(3):
         gains = _gains(rng)
         ctrl = CtcPdController(dyn, 0.01, gains)
+        assert ctrl.Ts == 0.01 and ctrl.name == "ctc-pd"
         ref = _random_reference(rng, 5)
         ctrl.reset(ref, ref.q[0], ref.qd[0])
         for k in range(5):

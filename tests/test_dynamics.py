@@ -15,8 +15,8 @@ from irp6_mj.params import PAPER
 from irp6_mj.rne import AnalyticDynamics
 
 
-@pytest.fixture(scope="module")
-def dyn(model):
+@pytest.fixture()
+def dyn(model):  # per test: each test is then seen to build one (mutation testing)
     return MujocoDynamics(model)
 
 

@@ -63,6 +63,9 @@ def test_final_error_of_a_run_stopped_mid_move():
     q_d_next = _scenario().trajectory()(2 * TS).q
     assert m["final_error_rad"] == pytest.approx(np.abs(q_d_next - _log(K=4).q[1]).tolist())
     assert m["duration_s"] == pytest.approx(2 * TS)
+    # No sample after t_f: a joint that stays put counts its travel in the direction of
+    # "up" (delta = 0 reads as a non-negative move): joint 3 went 0.3 -> 0.1 around 0.1.
+    assert m["overshoot_rad"][2] == pytest.approx(0.2)
 
 
 def test_a_single_sample_has_no_period():
