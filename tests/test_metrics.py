@@ -18,7 +18,7 @@ PER_JOINT = ("rms_error_rad", "max_error_rad", "final_error_rad", "overshoot_rad
 
 def _scenario() -> Scenario:
     q_start = np.array([0.0, 0.0, 0.1, -0.8, 0.0, 0.0])
-    q_goal = np.array([1.0, -1.0, 0.1, 0.5, 0.0, 0.0])  # joints 3, 5, 6 stay put
+    q_goal = np.array([1.0, -1.0, 0.1, 0.5, 0.5, 0.0])  # joints 3 and 6 stay put
     return Scenario(name="hand-made", q_start=q_start, q_goal=q_goal, t_f=T_F, duration=4 * TS)
 
 
@@ -30,12 +30,13 @@ def _log(K: int = 4) -> RunLog:
     q[:, 1] = [0.0, -0.5, -1.2, -1.0]  # joint 2 (moving down): 0.2 past its goal at k = 2
     q[:, 2] = [0.3, 0.1, 0.17, 0.1]  # joint 3 stays put at 0.1: 0.07 off at t = t_f, 0.2 before
     q[:, 3] = [-np.pi / 2 - 0.4, 0.0, np.pi / 2 + 0.05, 0.2]  # joint 4: out, in, out by 0.05, in
+    q[:, 4] = [0.0, 0.3, 0.6, 0.5]  # joint 5 (moving up by 0.5): 0.1 past its goal at k = 2
     q[:, 5] = np.pi + 0.1  # joint 6: never inside +-pi
     for j in range(1, 6):
         q_d[:, j] = q[:, j]
     tau_cmd = np.zeros((4, 6))
     tau_cmd[:, 1] = [100.0, 300.0, -260.0, 0.0]  # joint 2, limit 250: saturated at k = 1, 2
-    tau_cmd[:, 2] = [250.0, 250.0 * (1 + 5e-13), 0.0, 0.0]  # joint 3: at the limit, not beyond it
+    tau_cmd[:, 2] = [250.0, 250.0 * (1 + 5e-13), 250.0 * (1 + 1e-12), 0.0]  # joint 3: at the limit, round-off
     tau = np.clip(tau_cmd, -PAPER.torque_limit, PAPER.torque_limit)
     return RunLog(t=TS * np.arange(K), q=q[:K], qd=np.zeros((K, 6)), q_d=q_d[:K], qd_d=np.zeros((K, 6)),
                   tau_cmd=tau_cmd[:K], tau=tau[:K], compute_time=np.array([1e-6, 2e-6, 3e-6, 4e-6])[:K],
@@ -79,7 +80,8 @@ def test_overshoot():
     assert m["overshoot_rad"][1] == pytest.approx(0.2)  # -1.2 against the goal -1.0
     assert m["overshoot_rad"][2] == pytest.approx(0.07)  # held joint: its largest offset from t_f on
     assert m["overshoot_rad"][3] == pytest.approx(np.pi / 2 + 0.05 - 0.5)  # moving up from -0.8 to 0.5
-    assert m["overshoot_rad"][4] == 0.0 and m["overshoot_rad"][5] == pytest.approx(np.pi + 0.1)
+    assert m["overshoot_rad"][4] == pytest.approx(0.1)  # moving up by 0.5 (less than 1)
+    assert m["overshoot_rad"][5] == pytest.approx(np.pi + 0.1)
 
 
 def test_torque_metrics():

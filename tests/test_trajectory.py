@@ -30,10 +30,11 @@ def test_boundary_conditions(kind):
     np.testing.assert_allclose(after.qdd, 0)
 
 
+@pytest.mark.parametrize("t_f", [1.0, 2.5])
 @pytest.mark.parametrize("kind", KINDS)
-def test_derivatives_match_finite_differences(kind):
-    tr = JointTrajectory(Q0, QG, 1.0, kind)
-    t = np.linspace(0.01, 0.99, 37)
+def test_derivatives_match_finite_differences(kind, t_f):
+    tr = JointTrajectory(Q0, QG, t_f, kind)
+    t = np.linspace(0.01, 0.99, 37) * t_f
     h = 1e-6
     np.testing.assert_allclose(tr(t).qd, (tr(t + h).q - tr(t - h).q) / (2 * h), atol=1e-6)
     np.testing.assert_allclose(tr(t).qdd, (tr(t + h).qd - tr(t - h).qd) / (2 * h), atol=1e-5)
@@ -69,3 +70,23 @@ def test_bad_trajectories(kwargs, message):
     args = {"q_start": Q0, "q_goal": QG, "t_f": 1.0, "kind": "quintic"} | kwargs
     with pytest.raises(ParameterError if "q_goal" not in kwargs else Exception, match=message):
         JointTrajectory(**args)
+
+
+def test_at_rest_outside_the_move():
+    """The cubic's acceleration jumps at the ends of the move; at t = 0 and t_f the arm is
+    at rest (zero acceleration), just inside it the jump shows."""
+    tr = JointTrajectory(Q0, QG, 2.0, "cubic")
+    np.testing.assert_array_equal(tr(0.0).qdd, 0.0)
+    np.testing.assert_allclose(tr(1e-9).qdd, 6 * (QG - Q0) / 2.0**2, rtol=1e-6)
+
+
+def test_endpoints_are_stored_as_float_vectors():
+    tr = JointTrajectory(list(Q0), tuple(QG), 1.0)
+    assert isinstance(tr.q_start, np.ndarray) and tr.q_start.dtype == float
+    assert isinstance(tr.q_goal, np.ndarray) and tr.q_goal.dtype == float
+    from irp6_mj.errors import StateError
+
+    with pytest.raises(StateError, match="q_start must have shape"):
+        JointTrajectory(np.zeros(5), QG, 1.0)
+    with pytest.raises(StateError, match="q_goal must be finite"):
+        JointTrajectory(Q0, np.full(6, np.nan), 1.0)
