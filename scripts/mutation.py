@@ -44,7 +44,7 @@ def diff_of(name: str) -> str:
     lines = [
         ln for ln in mutmut("show", name).splitlines() if ln.startswith(("-", "+")) and ln[:3] not in ("---", "+++")
     ]
-    return " / ".join(ln.strip() for ln in lines)[:240]
+    return " / ".join(ln.strip() for ln in lines)[:240].replace("|", "\\|")  # inside a table cell
 
 
 def report() -> str:
