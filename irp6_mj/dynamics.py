@@ -50,11 +50,14 @@ class MujocoDynamics:
         self._shape_M = (model.nv, model.nv)
         self._nv = model.nv
 
+    def _checked(self, q: np.ndarray, qd: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        if not self.validate:
+            return q, qd
+        return check_vector(q, "q", self.model.nv), check_vector(qd, "qd", self.model.nv)
+
     def __call__(self, q: np.ndarray, qd: np.ndarray) -> DynamicsTerms:
         """Evaluate the terms at joint positions ``q`` [rad] and velocities ``qd`` [rad/s]."""
-        if self.validate:
-            q = check_vector(q, "q", self.model.nv)
-            qd = check_vector(qd, "qd", self.model.nv)
+        q, qd = self._checked(q, qd)
         m, d, qvel = self.model, self._data, self._qvel
         # Every term is written straight into a new array the caller owns (no copies).
         M = np.empty(self._shape_M)  # (6, 6)
@@ -83,9 +86,7 @@ class MujocoDynamics:
         Newton-Euler pass at qd gives N + G together), for models evaluated many times a
         step (the MPC's successive linearisation).
         """
-        if self.validate:
-            q = check_vector(q, "q", self.model.nv)
-            qd = check_vector(qd, "qd", self.model.nv)
+        q, qd = self._checked(q, qd)
         m, d = self.model, self._data
         M = np.empty(self._shape_M)  # (6, 6)
         b = np.empty(self._nv)  # (6,)

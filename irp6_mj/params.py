@@ -5,8 +5,8 @@ This module is the single source of the robot's numbers for the *analytic* model
 model is written separately (``models/irp6.xml``); ``tests/test_model.py`` asserts that
 the two agree, so an edit to either side is caught.
 
-Where the paper is silent or physically impossible (``shared/paper/NOTES.md`` 2-8) the
-reading taken is stated next to the value and in the README's parameter table.
+Where the paper is silent or physically impossible the reading taken is stated next to
+the value and in the README's parameter table.
 """
 
 from __future__ import annotations

@@ -1,6 +1,6 @@
 <!--
   IRp-6 six-joint industrial arm, built from the tables of "Application of Linear
-  MPC-CTC Hybrid Controller to IRp_6 Robot" (shared/paper), read as in NOTES.md.
+  MPC-CTC Hybrid Controller to IRp_6 Robot", read as the README's "Reading the paper" tables say.
 
   Kinematics: Table 1, modified (Craig) DH. Frame i = Rx(alpha_{i-1}) Tx(a_{i-1})
   Rz(theta_i) Tz(d_i), so body i sits at pos (a_{i-1}, -d_i sin(alpha_{i-1}),

@@ -19,20 +19,18 @@ logs it); the MPC's torque respects eq. 5 by construction.
 
 from __future__ import annotations
 
-from collections.abc import Iterable
 from dataclasses import replace
 
 import numpy as np
 
 from irp6_mj.config import HybridParams, MpcParams, PdGains
-from irp6_mj.controllers.base import QpController
-from irp6_mj.controllers.mpc import LinearMpc, MpcDiagnostics, build_mpc
+from irp6_mj.controllers.mpc import LinearMpc, MpcBackedController, build_mpc
 from irp6_mj.dynamics import MujocoDynamics
 from irp6_mj.params import NJ
 from irp6_mj.trajectory import TrajectoryPoint
 
 
-class HybridController(QpController):
+class HybridController(MpcBackedController):
     """CTC-PD on ``params.pd_joints``, linear MPC on the other joints (eq. 14).
 
     Args:
@@ -121,23 +119,8 @@ class HybridController(QpController):
         self._uff = np.ascontiguousarray(uff)
 
     # ------------------------------------------------------------------ interface
-    @property
-    def solver_name(self) -> str:
-        return self.mpc.solver_name
-
-    @property
-    def horizon(self) -> int:
-        return self.mpc.Np
-
-    @property
-    def diagnostics(self) -> MpcDiagnostics:
-        return self.mpc.diagnostics
-
-    def inject_qp_failure(self, steps: Iterable[int]) -> None:
-        """As :meth:`QpController.inject_qp_failure`, for the MPC's solves; the PD joints
-        are unaffected."""
-        self.mpc.inject.clear()
-        self.mpc.inject.update(int(k) for k in steps)
+    # solver_name, horizon, diagnostics, inject_qp_failure: MpcBackedController's, on the
+    # wrist MPC (the PD joints have no QP; a failed solve affects the MPC joints only).
 
     def reset(self, ref: TrajectoryPoint, q: np.ndarray, qd: np.ndarray, u_prev: np.ndarray | None = None) -> None:
         super().reset(ref, q, qd, u_prev)

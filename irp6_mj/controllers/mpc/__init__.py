@@ -12,9 +12,11 @@
 * :mod:`~irp6_mj.controllers.mpc.backends`: the QP solvers (DAQP, OSQP) behind one
   interface;
 * :mod:`~irp6_mj.controllers.mpc.core`: one MPC on a joint subset (state, reference,
-  fallback) and the plain engine that builds the QP every step;
+  fallback, diagnostics);
+* :mod:`~irp6_mj.controllers.mpc.plain`: the plain engine that builds the QP every step;
 * :mod:`~irp6_mj.controllers.mpc.fast`: the fast engine of the fixed model;
-* :mod:`~irp6_mj.controllers.mpc.controller`: the ``mpc`` controller.
+* :mod:`~irp6_mj.controllers.mpc.controller`: the ``mpc`` controller, and the members every
+  controller that drives one of these engines shares (:class:`MpcBackedController`).
 """
 
 from __future__ import annotations
@@ -29,12 +31,13 @@ from irp6_mj.controllers.mpc.backends import (
     make_backend,
 )
 from irp6_mj.controllers.mpc.condensed import CondensedQp, build_condensed_qp, reference_trajectory, smoothing_factor
-from irp6_mj.controllers.mpc.controller import MpcController, build_mpc
-from irp6_mj.controllers.mpc.core import INJECTED_FAILURE, LinearMpc, MpcDiagnostics, PlainMpc
+from irp6_mj.controllers.mpc.controller import MpcBackedController, MpcController, build_mpc
+from irp6_mj.controllers.mpc.core import INJECTED_FAILURE, LinearMpc, MpcDiagnostics
 from irp6_mj.controllers.mpc.estimator import disturbance_update, rest_disturbance
 from irp6_mj.controllers.mpc.fast import FastMpc
 from irp6_mj.controllers.mpc.linearisation import LINEARISATIONS, HorizonModel, Linearisation
 from irp6_mj.controllers.mpc.model import increment_response, prediction_matrices, rollout, zoh
+from irp6_mj.controllers.mpc.plain import PlainMpc
 from irp6_mj.controllers.mpc.soft_limits import (
     SoftSolution,
     solve_exact,
@@ -52,6 +55,7 @@ __all__ = [
     "HorizonModel",
     "Linearisation",
     "LinearMpc",
+    "MpcBackedController",
     "MpcController",
     "MpcDiagnostics",
     "OsqpBackend",

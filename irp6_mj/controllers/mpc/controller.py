@@ -8,8 +8,9 @@ import numpy as np
 
 from irp6_mj.config import MpcParams
 from irp6_mj.controllers.base import QpController
-from irp6_mj.controllers.mpc.core import LinearMpc, MpcDiagnostics, PlainMpc
+from irp6_mj.controllers.mpc.core import LinearMpc, MpcDiagnostics
 from irp6_mj.controllers.mpc.fast import FastMpc
+from irp6_mj.controllers.mpc.plain import PlainMpc
 from irp6_mj.dynamics import MujocoDynamics
 from irp6_mj.params import NJ
 from irp6_mj.trajectory import TrajectoryPoint
@@ -19,7 +20,7 @@ def build_mpc(dynamics: MujocoDynamics, Ts: float, params: MpcParams, joints: It
     """The MPC engine for validated ``params`` on ``joints``.
 
     :class:`~irp6_mj.controllers.mpc.fast.FastMpc` for the fixed model with exact soft
-    limits (the paper's set-up), :class:`~irp6_mj.controllers.mpc.core.PlainMpc` for
+    limits (the paper's set-up), :class:`~irp6_mj.controllers.mpc.plain.PlainMpc` for
     every other linearisation or the fixed-penalty soft limits.
     """
     if params.linearisation == "initial" and params.soft_limits == "exact":
@@ -27,7 +28,30 @@ def build_mpc(dynamics: MujocoDynamics, Ts: float, params: MpcParams, joints: It
     return PlainMpc(dynamics, Ts, params, joints)
 
 
-class MpcController(QpController):
+class MpcBackedController(QpController):
+    """The :class:`~irp6_mj.controllers.base.QpController` members of a controller whose
+    QPs are those of the engine in :attr:`mpc` (the ``mpc`` controller, the hybrid)."""
+
+    mpc: LinearMpc
+
+    @property
+    def solver_name(self) -> str:
+        return self.mpc.solver_name
+
+    @property
+    def horizon(self) -> int:
+        return self.mpc.Np
+
+    @property
+    def diagnostics(self) -> MpcDiagnostics:
+        return self.mpc.diagnostics
+
+    def inject_qp_failure(self, steps: Iterable[int]) -> None:
+        self.mpc.inject.clear()
+        self.mpc.inject.update(int(k) for k in steps)
+
+
+class MpcController(MpcBackedController):
     """Linear MPC on all six joints (the paper's ``mpc``), or on a subset ``joints``.
 
     Args:
@@ -50,18 +74,6 @@ class MpcController(QpController):
         self._ref: TrajectoryPoint | None = None
         self.set_params(params)
 
-    @property
-    def solver_name(self) -> str:
-        return self.mpc.solver_name
-
-    @property
-    def horizon(self) -> int:
-        return self.mpc.Np
-
-    @property
-    def diagnostics(self) -> MpcDiagnostics:
-        return self.mpc.diagnostics
-
     def set_params(self, params: MpcParams) -> None:
         """Replace the tuning (validated as at construction) and rebuild the QP.
 
@@ -82,10 +94,6 @@ class MpcController(QpController):
             new.set_reference(self._ref.q, self._ref.qd)
         self.mpc = new
         self.params = params
-
-    def inject_qp_failure(self, steps: Iterable[int]) -> None:
-        self.mpc.inject.clear()
-        self.mpc.inject.update(int(k) for k in steps)
 
     def reset(self, ref: TrajectoryPoint, q: np.ndarray, qd: np.ndarray, u_prev: np.ndarray | None = None) -> None:
         super().reset(ref, q, qd, u_prev)

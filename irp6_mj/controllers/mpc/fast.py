@@ -1,6 +1,6 @@
 """The fast engine for the fixed model (``linearisation = "initial"``, exact soft limits).
 
-It gives the answers of :class:`~irp6_mj.controllers.mpc.core.PlainMpc` (the tests check
+It gives the answers of :class:`~irp6_mj.controllers.mpc.plain.PlainMpc` (the tests check
 every step of both scenarios against a cold solve of the plain QP) from matrices built
 once per controller:
 
