@@ -20,6 +20,7 @@ from irp6_mj.controllers.mpc import (
     MpcController,
     OsqpBackend,
     PlainMpc,
+    VaryingMpc,
     build_condensed_qp,
     disturbance_update,
     increment_response,
@@ -378,6 +379,77 @@ def test_fast_engine_equals_the_plain_qp_at_every_step(model, dyn, controller, s
     # The paper's start (q4 outside) needs the least-violation stages; on limits most
     # steps skip the solver.
     assert "hard" in kinds and ("least violation" if scenario == "paper" else "skipped") in kinds, kinds
+
+
+@pytest.mark.parametrize(
+    ("controller", "scenario", "mode"),
+    [("mpc", "paper", "predicted"), ("mpc", "limits", "current"), ("hybrid", "paper", "current"),
+     ("hybrid", "limits", "predicted")],
+)  # fmt: skip
+def test_varying_engine_equals_the_plain_qp_at_every_step(model, dyn, controller, scenario, mode):
+    """Every step of the varying-model engine (last active set, unconstrained, row-set and
+    least-violation steps alike) is a cold solve of the plain QP of that step."""
+    section = "mpc" if controller == "mpc" else "hybrid.mpc"
+    ps = with_overrides(parameter_set("paper"), {f"{section}.linearisation": mode})
+    ctrl = make_controller(controller, dyn, ps)
+    assert isinstance(ctrl.mpc, VaryingMpc)
+    sc = get_scenario(scenario)
+    loop = ClosedLoop(model, ctrl, sc.trajectory(), sc.duration)
+    kinds = set()
+    while not loop.done:
+        solves = ctrl.mpc.diagnostics.backend_solves
+        loop.step()
+        qp, sol = ctrl.mpc.step_qp(), ctrl.mpc.last_solution
+        ref = solve_exact(qp)
+        assert ref.ok and ref.stage == sol.stage
+        backend = ctrl.mpc.diagnostics.backend_solves > solves
+        kinds.add(sol.stage if backend else ("active set" if sol.iterations else "skipped"))
+        if sol.stage == "hard":
+            np.testing.assert_allclose(sol.z, ref.z, atol=1e-7, rtol=0, err_msg=f"step {loop.k - 1}")
+            res = kkt_residuals(qp.H, qp.A, qp.f, qp.lower, qp.upper, sol.z, sol.lam)  # its own multipliers
+            scale = np.abs(qp.H).max()
+            assert res["primal"] < 1e-8 and res["stationarity"] < 1e-7 * scale, res
+            assert res["dual"] == 0.0 and res["complementarity"] < 1e-7 * scale, res
+        else:
+            np.testing.assert_allclose(sol.slack, ref.slack, atol=1e-6)
+            assert abs(qp.cost(sol.z) - qp.cost(ref.z)) <= 1e-6 * (1 + abs(qp.cost(ref.z)))
+    assert {"active set", "hard"} <= kinds, kinds  # the shortcut ran, and so did the solver
+    assert ("least violation" if scenario == "paper" else "skipped") in kinds, kinds
+
+
+def test_varying_engine_rejects_a_stale_active_set(dyn):
+    """The optimum's working set gives the optimum in one step; a working set with a wrong
+    side, a row missing or a row too many is refused (the step then goes to the solver)."""
+    p = MpcParams(Np=8, Nu=3, psi=(1000.0, 1000.0), lam=(1e-4, 1e-4), T_ref=0.0, linearisation="current")
+    ctrl = MpcController(dyn, 0.01, p, joints=(3, 4))
+    assert isinstance(ctrl.mpc, VaryingMpc)
+    q0, qd0 = np.zeros(6), np.zeros(6)
+    q0[3], qd0[3] = PAPER.q_max[3] - 0.05, 1.0
+    goal = q0.copy()
+    goal[3], goal[4] = PAPER.q_max[3] + 0.5, 1.0
+    T = 5 + ctrl.horizon + 1
+    ctrl.reset(TrajectoryPoint(np.tile(goal, (T, 1)), np.zeros((T, 6)), np.zeros((T, 6))), q0, np.zeros(6))
+    ctrl.compute(0, q0, qd0)  # a solver step (no working set yet)
+    mpc = ctrl.mpc
+    qp, sol = mpc.step_qp(), mpc.last_solution
+    rows = np.flatnonzero(sol.lam)
+    sides = np.sign(sol.lam[rows])
+    assert rows.size >= 3
+    model, _, free, _, u_prev = mpc._step_terms
+    args = (scipy.linalg.cholesky(qp.H), np.linalg.solve(qp.H, -qp.f), model.Minv_s * mpc.tau_max,
+            u_prev / mpc.tau_max, free.q)  # fmt: skip
+    good = mpc._try_active_set(*args, rows, sides)
+    assert good is not None and good.iterations == 1
+    np.testing.assert_allclose(good.z, sol.z, atol=1e-9)
+    np.testing.assert_allclose(good.lam, sol.lam, atol=1e-6 * np.abs(sol.lam).max())
+    assert mpc._try_active_set(*args, rows, -sides) is None  # wrong sides
+    assert mpc._try_active_set(*args, rows[1:], sides[1:]) is None  # a row missing: it is then violated
+    inactive = np.setdiff1d(np.flatnonzero(np.abs(qp.violation(sol.z)) == 0.0), rows)
+    extra = inactive[inactive >= 2 * mpc.nU][:1]  # an output row with room to spare
+    both = np.sort(np.concatenate([rows, extra]))
+    both_sides = np.where(np.isin(both, rows), 0.0, 1.0)
+    both_sides[np.isin(both, rows)] = sides
+    assert mpc._try_active_set(*args, both, both_sides) is None  # a row too many: a multiplier of the wrong sign
 
 
 @pytest.mark.parametrize("scenario", ["paper", "limits"])

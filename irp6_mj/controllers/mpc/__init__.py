@@ -15,6 +15,8 @@
   fallback, diagnostics);
 * :mod:`~irp6_mj.controllers.mpc.plain`: the plain engine that builds the QP every step;
 * :mod:`~irp6_mj.controllers.mpc.fast`: the fast engine of the fixed model;
+* :mod:`~irp6_mj.controllers.mpc.varying`: the fast engine of a model evaluated every
+  step (structured matrices, the last active set tried first);
 * :mod:`~irp6_mj.controllers.mpc.controller`: the ``mpc`` controller, and the members every
   controller that drives one of these engines shares (:class:`MpcBackedController`).
 """
@@ -44,6 +46,7 @@ from irp6_mj.controllers.mpc.soft_limits import (
     solve_least_violation,
     solve_penalty,
 )
+from irp6_mj.controllers.mpc.varying import VaryingMpc
 
 __all__ = [
     "BACKENDS",
@@ -63,6 +66,7 @@ __all__ = [
     "QpBackend",
     "QpSolution",
     "SoftSolution",
+    "VaryingMpc",
     "build_condensed_qp",
     "build_mpc",
     "disturbance_update",

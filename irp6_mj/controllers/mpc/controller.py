@@ -11,6 +11,7 @@ from irp6_mj.controllers.base import QpController
 from irp6_mj.controllers.mpc.core import LinearMpc, MpcDiagnostics
 from irp6_mj.controllers.mpc.fast import FastMpc
 from irp6_mj.controllers.mpc.plain import PlainMpc
+from irp6_mj.controllers.mpc.varying import VaryingMpc
 from irp6_mj.dynamics import MujocoDynamics
 from irp6_mj.params import NJ
 from irp6_mj.trajectory import TrajectoryPoint
@@ -19,12 +20,15 @@ from irp6_mj.trajectory import TrajectoryPoint
 def build_mpc(dynamics: MujocoDynamics, Ts: float, params: MpcParams, joints: Iterable[int]) -> LinearMpc:
     """The MPC engine for validated ``params`` on ``joints``.
 
-    :class:`~irp6_mj.controllers.mpc.fast.FastMpc` for the fixed model with exact soft
-    limits (the paper's set-up), :class:`~irp6_mj.controllers.mpc.plain.PlainMpc` for
-    every other linearisation or the fixed-penalty soft limits.
+    With exact soft limits: :class:`~irp6_mj.controllers.mpc.fast.FastMpc` for the fixed
+    model (the paper's set-up), :class:`~irp6_mj.controllers.mpc.varying.VaryingMpc` for
+    a model evaluated every step; with the fixed penalty
+    :class:`~irp6_mj.controllers.mpc.plain.PlainMpc`.
     """
-    if params.linearisation == "initial" and params.soft_limits == "exact":
-        return FastMpc(dynamics, Ts, params, joints)
+    if params.soft_limits == "exact":
+        if params.linearisation == "initial":
+            return FastMpc(dynamics, Ts, params, joints)
+        return VaryingMpc(dynamics, Ts, params, joints)
     return PlainMpc(dynamics, Ts, params, joints)
 
 

@@ -1,13 +1,16 @@
 """The MPC of one joint subset: state, reference, fallback, diagnostics.
 
 :class:`LinearMpc` is what both controllers (``mpc`` and the hybrid's wrist) drive:
-``reset_state``, ``set_reference``, ``step``. Two engines implement its step:
+``reset_state``, ``set_reference``, ``step``. Three engines implement its step:
 
 * :class:`~irp6_mj.controllers.mpc.plain.PlainMpc` builds the condensed QP of eq. 10-13
   every step from the model of :mod:`~irp6_mj.controllers.mpc.linearisation`, any mode,
   and solves it with the soft limits of :mod:`~irp6_mj.controllers.mpc.soft_limits`;
 * :class:`~irp6_mj.controllers.mpc.fast.FastMpc`, for the fixed (``"initial"``) model
-  with exact soft limits: the same answers from precomputed matrices.
+  with exact soft limits: the same answers from precomputed matrices;
+* :class:`~irp6_mj.controllers.mpc.varying.VaryingMpc`, for ``"current"`` and
+  ``"predicted"`` with exact soft limits: the same answers from the structure of a
+  model constant on segments of the horizon.
 
 :func:`~irp6_mj.controllers.mpc.controller.build_mpc` picks the engine.
 

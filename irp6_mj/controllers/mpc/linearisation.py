@@ -107,9 +107,11 @@ class Linearisation:
         if self.mode == "initial":
             return self.initial
         J, ix = self.joints, self._ix
-        Ms, bs = [], []
-        for q, qd in states:
-            M, b = self.dynamics.mass_and_bias(q, qd)
-            Ms.append(M[ix])
-            bs.append(b[J])
-        return self._model(Ms, bs, self.steps)
+        S = len(states)
+        M_s = np.empty((S, J.size, J.size))
+        bias_s = np.empty((S, J.size))
+        for i in range(S):
+            M, b = self.dynamics.mass_and_bias(states[i, 0], states[i, 1])
+            M_s[i] = M[ix]
+            bias_s[i] = b[J]
+        return HorizonModel(starts=self.steps, M_s=M_s, Minv_s=np.linalg.inv(M_s), bias_s=bias_s, Np=self.Np)

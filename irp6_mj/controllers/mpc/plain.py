@@ -66,6 +66,7 @@ class PlainMpc(LinearMpc):
         self._predicted = None
         self._sticky[:] = False
         self._qp = None
+        self._step_terms: tuple | None = None  # (model, horizon, free, q_ref, u_prev) of the last step
         self.last_solution = None
         self.plan[:] = 0.0
 
@@ -90,7 +91,9 @@ class PlainMpc(LinearMpc):
 
     def step_qp(self) -> CondensedQp:
         if self._qp is None:
-            raise RuntimeError("step_qp() needs a step first: call step()")
+            if self._step_terms is None:
+                raise RuntimeError("step_qp() needs a step first: call step()")
+            self._qp = self._build_qp()
         return self._qp
 
     @property
@@ -108,15 +111,15 @@ class PlainMpc(LinearMpc):
         lin = self.linearisation
         if lin.mode == "initial":
             return lin.initial
-        states = np.empty((lin.steps.size, 2, self.nv))
-        J = self.joints
-        for i, s in enumerate(lin.steps):
-            if s == 0 or self._predicted is None:
-                states[i] = q, qd
-            else:  # joints outside the MPC follow their desired trajectory
-                kk = min(k + s, self._ref.q.shape[0] - 1)
-                states[i] = self._ref.q[kk], self._ref.qd[kk]
-                states[i, :, J] = self._predicted[s].T  # row r: step k + r of the last plan
+        steps = lin.steps  # steps[0] = 0: the measured state
+        states = np.empty((steps.size, 2, self.nv))
+        if self._predicted is None:
+            states[:] = q, qd
+        else:  # joints outside the MPC follow their desired trajectory
+            kk = np.minimum(k + steps, self._ref.q.shape[0] - 1)
+            states[:, 0], states[:, 1] = self._ref.q[kk], self._ref.qd[kk]
+            states[:, :, self.joints] = self._predicted[steps]  # row r: step k + r of the last plan
+            states[0] = q, qd
         return lin.at(states)
 
     def step(self, k: int, q: np.ndarray, qd: np.ndarray) -> np.ndarray:
@@ -136,24 +139,37 @@ class PlainMpc(LinearMpc):
         w = u_prev - model.bias_s + self._d  # (S, n) net torque with u held at u(k-1)
         horizon = self._horizon if model.starts.size == self._horizon.S else self._single
         free = horizon.free(qJ, qdJ, model.Minv_s, w)
-        Theta = self._fixed_theta if self.linearisation.mode == "initial" else horizon.theta(model.Minv_s)
         q_ref = reference_trajectory(self.desired_window(k), qJ, self.alpha)
-        qp = self._qp = self._builder.build(Theta, free.q, q_ref, u_prev)
         if k in self.inject:
+            self._step_terms = (model, horizon, free, q_ref, u_prev)
+            self._qp = None
             u = self._fallback(INJECTED_FAILURE, 0, u_prev)
         else:
-            sol = self._solve(qp)
-            u = self._accept(sol, u_prev) if sol.ok else self._fallback(sol.status, sol.iterations, u_prev)
+            u = self._plan(model, horizon, free, q_ref, u_prev)
         if self.linearisation.mode == "predicted":
-            self._predict(free, Theta, horizon.theta(model.Minv_s, velocity=True))
+            self._predict(model, horizon, free)
         self._u_prev = u
         return u.copy()
 
-    def _predict(self, free: Rollout, Theta: np.ndarray, Theta_v: np.ndarray) -> None:
+    def _plan(self, model: HorizonModel, horizon: SegmentedHorizon, free: Rollout, q_ref: np.ndarray,
+              u_prev: np.ndarray) -> np.ndarray:  # fmt: skip
+        """The step's QP built and solved: the first input of its plan (or the fallback's)."""
+        self._step_terms = (model, horizon, free, q_ref, u_prev)
+        qp = self._qp = self._build_qp()
+        sol = self._solve(qp)
+        return self._accept(sol, u_prev) if sol.ok else self._fallback(sol.status, sol.iterations, u_prev)
+
+    def _build_qp(self) -> CondensedQp:
+        """The condensed QP of the step whose terms :meth:`_plan` recorded."""
+        model, horizon, free, q_ref, u_prev = self._step_terms
+        Theta = self._fixed_theta if self.linearisation.mode == "initial" else horizon.theta(model.Minv_s)
+        return self._builder.build(Theta, free.q, q_ref, u_prev)
+
+    def _predict(self, model: HorizonModel, horizon: SegmentedHorizon, free: Rollout) -> None:
         """The states the plan predicts at k+1..k+Np (the next step's linearisation)."""
-        dU = self.tau_max * self.plan.reshape(self.Nu, self.n)  # the plan's increments [N m]
-        q = free.q + (Theta @ dU.ravel()).reshape(self.Np, self.n)
-        qd = free.qd + (Theta_v @ dU.ravel()).reshape(self.Np, self.n)
+        dU = (self.tau_max * self.plan.reshape(self.Nu, self.n)).ravel()  # the plan's increments [N m]
+        q = free.q + (horizon.theta(model.Minv_s) @ dU).reshape(self.Np, self.n)
+        qd = free.qd + (horizon.theta(model.Minv_s, velocity=True) @ dU).reshape(self.Np, self.n)
         self._predicted = np.stack([q, qd], axis=1)
 
     def _solve(self, qp: CondensedQp) -> SoftSolution:
@@ -210,7 +226,10 @@ class PlainMpc(LinearMpc):
                 active[0, js[lam > 0]] = True
                 active[1, js[lam < 0]] = True
                 self._sticky = active
-                return SoftSolution(sol.x, np.zeros(n), True, sol.status, its, "hard", sol.lam)
+                full = np.zeros(2 * nU + self.nY)  # the multipliers of every row of the QP
+                full[: 2 * nU] = sol.lam[: 2 * nU]
+                full[2 * nU + sel] = lam
+                return SoftSolution(sol.x, np.zeros(n), True, sol.status, its, "hard", full)
             flags = flags | bad
         # The hard QP (restricted, hence also the full one) is infeasible, or the solver
         # failed: the least violation, on every row.

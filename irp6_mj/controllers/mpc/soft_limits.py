@@ -87,7 +87,9 @@ class SoftSolution(NamedTuple):
         iterations: solver iterations of all stages.
         stage: ``"hard"`` (limits kept), ``"least violation"`` (stages 1-2) or
             ``"penalty"``.
-        lam: multipliers of the last stage's rows (backend convention), for KKT checks.
+        lam: multipliers of the rows the last stage solved with (backend convention),
+            for KKT checks; a hard plan of the plain and varying engines carries those
+            of every row of the hard QP, ``[z; A z]`` (zero where a row is inactive).
     """
 
     z: np.ndarray
