@@ -24,7 +24,7 @@ md(r"""
 
 This notebook drives the three controllers of the paper (*Application of Linear MPC-CTC
 Hybrid Controller to IRp_6 Robot*) a few control periods at a time through
-`irp6_mj.stepping.Simulation`: it looks at the arm between steps, changes a gain
+`irp6_mj.simulation.stepping.Simulation`: it looks at the arm between steps, changes a gain
 mid-run, hands the run from one controller to another, and ends with a short video.
 
 * MuJoCo steps the plant (eq. 1); the controller runs every $T_s$ and its torque is
@@ -53,8 +53,8 @@ $$\tau = M(q)\,\ddot q + N(q, \dot q) + G(q) + F(q, \dot q) \qquad (1)$$
 | $F(q, \dot q)$ | friction torques | N m |
 
 The torques are limited to $|\tau| \le [450, 250, 250, 67, 67, 67]$ N m (eq. 5).
-`irp6_mj.dynamics.MujocoDynamics` reads $M, N, G, F$ out of MuJoCo (`mj_fullM`,
-`qfrc_bias`, `qfrc_passive`); `irp6_mj.check.cross_check` compares them with an
+`irp6_mj.model.dynamics.MujocoDynamics` reads $M, N, G, F$ out of MuJoCo (`mj_fullM`,
+`qfrc_bias`, `qfrc_passive`); `irp6_mj.model.check.cross_check` compares them with an
 independent analytic Newton-Euler model built from the paper's Tables 1 and 2.
 """)
 
@@ -69,13 +69,13 @@ import mediapy
 import numpy as np
 
 import irp6_mj  # noqa: F401  (selects MUJOCO_GL=egl before mujoco is imported)
-from irp6_mj.check import ABS_TOL, REL_TOL, cross_check
-from irp6_mj.config import parameter_set, with_overrides
-from irp6_mj.dynamics import MujocoDynamics
+from irp6_mj.model.check import ABS_TOL, REL_TOL, cross_check
+from irp6_mj.control.config import parameter_set, with_overrides
+from irp6_mj.model.dynamics import MujocoDynamics
 from irp6_mj.errors import ParameterError
-from irp6_mj.model import load_model
-from irp6_mj.params import PAPER
-from irp6_mj.stepping import Simulation
+from irp6_mj.model.mjcf import load_model
+from irp6_mj.model.params import PAPER
+from irp6_mj.simulation.stepping import Simulation
 
 mediapy.set_ffmpeg(imageio_ffmpeg.get_ffmpeg_exe())  # the ffmpeg that imageio-ffmpeg ships
 
@@ -270,7 +270,7 @@ md(r"""
 ## 5. Changing a gain mid-run
 
 `Simulation.set_params` changes parameters between two steps. The whole parameter set
-is validated exactly as at construction (`irp6_mj.config.with_overrides`): a bad value
+is validated exactly as at construction (`irp6_mj.control.config.with_overrides`): a bad value
 raises `ParameterError` and leaves the simulation as it was. Keyword arguments name
 fields of the running controller (`kp=...` for CTC-PD, `psi=...` or `Np=...` for the
 MPC); dotted keys (`{"hybrid.gains.kp": [...]}`) reach any controller.
@@ -356,7 +356,7 @@ $T_{ref}$ (REPRODUCTION.md, "Beyond the paper").
 """)
 
 code(r"""
-from irp6_mj.runner import run
+from irp6_mj.simulation.runner import run
 
 for mode in ("initial", "current", "predicted"):
     p = with_overrides(PARAMS, {"mpc.linearisation": mode})

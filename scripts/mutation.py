@@ -35,7 +35,7 @@ def mutmut(*args: str) -> str:
 
 
 def module_of(name: str) -> str:
-    """``irp6_mj.metrics.x_compute_metrics__mutmut_3`` -> ``irp6_mj.metrics``."""
+    """``irp6_mj.simulation.metrics.x_compute_metrics__mutmut_3`` -> ``irp6_mj.simulation.metrics``."""
     head = name.split("__mutmut_")[0]
     return head.rsplit(".", 1)[0]
 

@@ -10,8 +10,8 @@ Steps, each through the project's own commands:
    videos/figures/, and an animated GIF of videos/compare.mp4 for the README;
 3. ``irp6 robustness --scenario paper`` with both parameter sets: runs/robustness*/;
 4. ``irp6 bench``: docs/bench_reference.json (the committed reference run);
-5. the generated sections of README.md (irp6_mj.docs).
-The tuned gains (irp6_mj/tuned.json) are regenerated separately by ``irp6 tune``.
+5. the generated sections of README.md (irp6_mj.studies.docs).
+The tuned gains (irp6_mj/control/tuned.json) are regenerated separately by ``irp6 tune``.
 """
 
 from __future__ import annotations
@@ -69,7 +69,7 @@ def main() -> int:
     shutil.copy(ROOT / "runs" / "robustness-tuned" / "robustness.png", figures / "robustness-tuned.png")
     if not args.no_bench:
         irp6("bench", "--json", "docs/bench_reference.json", "--table", "runs/bench.md")
-    from irp6_mj.docs import update_readme
+    from irp6_mj.studies.docs import update_readme
 
     update_readme()
     print("updated README.md")

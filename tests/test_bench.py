@@ -9,7 +9,7 @@ import json
 
 import pytest
 
-from irp6_mj import bench as B
+from irp6_mj.studies import bench as B
 from irp6_mj.errors import ParameterError
 
 STEP_KEYS = ("ctc_pd_step_us", "computed_torque_step_us", "mpc_step_us", "hybrid_step_us")
@@ -121,7 +121,7 @@ def test_bad_repeats_rejected():
 
 
 def test_qp_shim_restores_the_backends():
-    from irp6_mj.controllers.mpc import backends as qp
+    from irp6_mj.control.mpc import backends as qp
 
     before = {cls: cls.__dict__.get("solve") for cls in qp.BACKENDS.values()}
     with B.time_qp_solves([], [0]) as wrapped:

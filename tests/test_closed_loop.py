@@ -7,16 +7,16 @@ import json
 import numpy as np
 import pytest
 
-from irp6_mj.closed_loop import ClosedLoop
-from irp6_mj.config import parameter_set
-from irp6_mj.controllers import CONTROLLERS, make_controller
-from irp6_mj.controllers.base import Controller
-from irp6_mj.dynamics import MujocoDynamics
+from irp6_mj.simulation.closed_loop import ClosedLoop
+from irp6_mj.control.config import parameter_set
+from irp6_mj.control import CONTROLLERS, make_controller
+from irp6_mj.control.base import Controller
+from irp6_mj.model.dynamics import MujocoDynamics
 from irp6_mj.errors import ParameterError
-from irp6_mj.model import load_model
-from irp6_mj.params import PAPER
-from irp6_mj.runner import run
-from irp6_mj.scenarios import get_scenario
+from irp6_mj.model.mjcf import load_model
+from irp6_mj.model.params import PAPER
+from irp6_mj.simulation.runner import run
+from irp6_mj.simulation.scenarios import get_scenario
 
 CONVERGENCE_CASES = [(c, "paper") for c in CONTROLLERS if c != "hybrid"] + [(c, "tuned") for c in CONTROLLERS]
 

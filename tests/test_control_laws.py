@@ -1,17 +1,17 @@
 """Each PD control law against its equation at random states, with the dynamics terms
-computed independently (the analytic Newton-Euler of irp6_mj.rne, not MuJoCo)."""
+computed independently (the analytic Newton-Euler of irp6_mj.model.rne, not MuJoCo)."""
 
 from __future__ import annotations
 
 import numpy as np
 import pytest
 
-from irp6_mj.config import PdGains, parameter_set
-from irp6_mj.controllers.computed_torque import ComputedTorqueController
-from irp6_mj.controllers.ctc_pd import CtcPdController
-from irp6_mj.dynamics import MujocoDynamics
-from irp6_mj.rne import AnalyticDynamics
-from irp6_mj.trajectory import TrajectoryPoint
+from irp6_mj.control.config import PdGains, parameter_set
+from irp6_mj.control.computed_torque import ComputedTorqueController
+from irp6_mj.control.ctc_pd import CtcPdController
+from irp6_mj.model.dynamics import MujocoDynamics
+from irp6_mj.model.rne import AnalyticDynamics
+from irp6_mj.simulation.trajectory import TrajectoryPoint
 
 
 @pytest.fixture()

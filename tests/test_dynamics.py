@@ -6,13 +6,13 @@ import mujoco
 import numpy as np
 import pytest
 
-from irp6_mj.check import cross_check
+from irp6_mj.model.check import cross_check
 from irp6_mj.cli import main
-from irp6_mj.dynamics import MujocoDynamics
+from irp6_mj.model.dynamics import MujocoDynamics
 from irp6_mj.errors import StateError
-from irp6_mj.model import load_model
-from irp6_mj.params import PAPER
-from irp6_mj.rne import AnalyticDynamics
+from irp6_mj.model.mjcf import load_model
+from irp6_mj.model.params import PAPER
+from irp6_mj.model.rne import AnalyticDynamics
 
 
 @pytest.fixture()

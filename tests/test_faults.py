@@ -8,10 +8,10 @@ import numpy as np
 import pytest
 
 from irp6_mj.cli import main
-from irp6_mj.config import parameter_set
+from irp6_mj.control.config import parameter_set
 from irp6_mj.errors import ParameterError
-from irp6_mj.faults import MeasurementNoise, QpFailure, TorquePulse, run_with_faults
-from irp6_mj.runner import run
+from irp6_mj.simulation.faults import MeasurementNoise, QpFailure, TorquePulse, run_with_faults
+from irp6_mj.simulation.runner import run
 
 QP_PARAMS = parameter_set("paper")
 

@@ -7,16 +7,16 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from irp6_mj.closed_loop import ClosedLoop
-from irp6_mj.config import ControllerSet, HybridParams, MpcParams, PdGains, parameter_set
-from irp6_mj.controllers import QpController, make_controller
-from irp6_mj.controllers.hybrid import HybridController
-from irp6_mj.controllers.mpc import INJECTED_FAILURE, MpcController
-from irp6_mj.dynamics import MujocoDynamics
+from irp6_mj.simulation.closed_loop import ClosedLoop
+from irp6_mj.control.config import ControllerSet, HybridParams, MpcParams, PdGains, parameter_set
+from irp6_mj.control import QpController, make_controller
+from irp6_mj.control.hybrid import HybridController
+from irp6_mj.control.mpc import INJECTED_FAILURE, MpcController
+from irp6_mj.model.dynamics import MujocoDynamics
 from irp6_mj.errors import ParameterError
-from irp6_mj.params import PAPER
-from irp6_mj.runner import run
-from irp6_mj.scenarios import get_scenario
+from irp6_mj.model.params import PAPER
+from irp6_mj.simulation.runner import run
+from irp6_mj.simulation.scenarios import get_scenario
 
 WRIST = [3, 4, 5]
 ARM = [0, 1, 2]

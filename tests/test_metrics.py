@@ -5,10 +5,10 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from irp6_mj.closed_loop import RunLog
-from irp6_mj.metrics import compute_metrics
-from irp6_mj.params import PAPER
-from irp6_mj.scenarios import Scenario
+from irp6_mj.simulation.closed_loop import RunLog
+from irp6_mj.simulation.metrics import compute_metrics
+from irp6_mj.model.params import PAPER
+from irp6_mj.simulation.scenarios import Scenario
 
 TS = 0.4
 T_F = 0.8  # the samples at t = 0.8 and 1.2 s are after the move

@@ -7,8 +7,8 @@ import numpy as np
 import pytest
 
 from irp6_mj.errors import ModelError
-from irp6_mj.model import ROBOT_XML, SCENE_XML, keyframe_qpos, load_model
-from irp6_mj.params import KEYFRAMES, MOTOR_CURRENT_MAX, PAPER, TORQUE_CONSTANT
+from irp6_mj.model.mjcf import ROBOT_XML, SCENE_XML, keyframe_qpos, load_model
+from irp6_mj.model.params import KEYFRAMES, MOTOR_CURRENT_MAX, PAPER, TORQUE_CONSTANT
 
 
 def test_robot_compiles_alone_and_in_scene():
@@ -114,8 +114,8 @@ def test_missing_and_malformed_model_files(tmp_path):
 
 
 def test_zero_torque_equilibria():
-    from irp6_mj.equilibria import zero_torque_equilibria
-    from irp6_mj.rne import AnalyticDynamics
+    from irp6_mj.model.equilibria import zero_torque_equilibria
+    from irp6_mj.model.rne import AnalyticDynamics
 
     eqs = zero_torque_equilibria()
     an = AnalyticDynamics()

@@ -10,10 +10,10 @@ import pytest
 import scipy.linalg
 import scipy.optimize
 
-from irp6_mj.closed_loop import ClosedLoop
-from irp6_mj.config import ControllerSet, MpcParams, parameter_set, with_overrides
-from irp6_mj.controllers import QpController, make_controller
-from irp6_mj.controllers.mpc import (
+from irp6_mj.simulation.closed_loop import ClosedLoop
+from irp6_mj.control.config import ControllerSet, MpcParams, parameter_set, with_overrides
+from irp6_mj.control import QpController, make_controller
+from irp6_mj.control.mpc import (
     INJECTED_FAILURE,
     DaqpBackend,
     FastMpc,
@@ -32,14 +32,14 @@ from irp6_mj.controllers.mpc import (
     solve_exact,
     zoh,
 )
-from irp6_mj.controllers.mpc.model import SegmentedHorizon
-from irp6_mj.controllers.mpc.soft_limits import SLACK_TOL, VIOLATION_TOL, solve_least_violation
-from irp6_mj.dynamics import MujocoDynamics
+from irp6_mj.control.mpc.model import SegmentedHorizon
+from irp6_mj.control.mpc.soft_limits import SLACK_TOL, VIOLATION_TOL, solve_least_violation
+from irp6_mj.model.dynamics import MujocoDynamics
 from irp6_mj.errors import ParameterError
-from irp6_mj.params import KEYFRAMES, PAPER
-from irp6_mj.runner import run
-from irp6_mj.scenarios import get_scenario
-from irp6_mj.trajectory import TrajectoryPoint
+from irp6_mj.model.params import KEYFRAMES, PAPER
+from irp6_mj.simulation.runner import run
+from irp6_mj.simulation.scenarios import get_scenario
+from irp6_mj.simulation.trajectory import TrajectoryPoint
 
 WRIST = (3, 4, 5)
 

@@ -5,9 +5,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from irp6_mj.controllers import CONTROLLERS
-from irp6_mj.params import PAPER
-from irp6_mj.runner import compare, run
+from irp6_mj.control import CONTROLLERS
+from irp6_mj.model.params import PAPER
+from irp6_mj.simulation.runner import compare, run
 
 TIMING = {"controller_time_us", "controller_time_total_s", "wall_time_s"}
 
@@ -50,7 +50,7 @@ def test_limits_scenario_binds_the_constraints(limits):
     mpc = limits["mpc"].metrics
     assert max(mpc["limit_violation_max_rad"]) < 1e-3, mpc["limit_violation_max_rad"]
     # Endpoints inside Table 1.
-    from irp6_mj.scenarios import get_scenario
+    from irp6_mj.simulation.scenarios import get_scenario
 
     sc = get_scenario("limits")
     for q in (sc.q_start, sc.q_goal):

@@ -14,8 +14,8 @@ import numpy as np
 import pytest
 
 from irp6_mj.errors import ParameterError, RenderError
-from irp6_mj.params import KEYFRAMES, PAPER
-from irp6_mj.render import (
+from irp6_mj.model.params import KEYFRAMES, PAPER
+from irp6_mj.visual.render import (
     FrameRenderer,
     _camera_axes,
     fit_camera,
@@ -26,9 +26,9 @@ from irp6_mj.render import (
     render_fps,
     sample_log,
 )
-from irp6_mj.runner import run
-from irp6_mj.scenarios import Scenario
-from irp6_mj.video import frame_times, render_compare, render_run, write_mp4
+from irp6_mj.simulation.runner import run
+from irp6_mj.simulation.scenarios import Scenario
+from irp6_mj.visual.video import frame_times, render_compare, render_run, write_mp4
 
 W, H = 160, 120  # low resolution keeps every clip well under a second of rendering
 SHORT = Scenario(
@@ -248,7 +248,7 @@ def test_real_backend_failure_is_reported_without_traceback():
     env["MUJOCO_GL"] = "glfw"  # no display here: GLFW cannot make a context
     code = (
         "from irp6_mj.errors import RenderError\n"
-        "from irp6_mj.render import check_gl\n"
+        "from irp6_mj.visual.render import check_gl\n"
         "try:\n    print('OK', check_gl())\n"
         "except RenderError as e:\n    print('ERR', e)\n"
     )

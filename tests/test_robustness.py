@@ -11,9 +11,9 @@ import pytest
 
 from irp6_mj.cli import main
 from irp6_mj.errors import ModelError, ParameterError
-from irp6_mj.model import ROBOT_XML, SCENE_XML, load_model
-from irp6_mj.plant import PlantPerturbation, perturbed_plant
-from irp6_mj.robustness import (
+from irp6_mj.model.mjcf import ROBOT_XML, SCENE_XML, load_model
+from irp6_mj.model.plant import PlantPerturbation, perturbed_plant
+from irp6_mj.studies.robustness import (
     BackendError,
     StudySpec,
     execute,
@@ -23,7 +23,7 @@ from irp6_mj.robustness import (
     summarise,
     tolerance,
 )
-from irp6_mj.runner import run
+from irp6_mj.simulation.runner import run
 
 FAST = ("ctc-pd", "computed-torque")
 
@@ -95,7 +95,7 @@ def test_controller_keeps_its_nominal_model():
     """With a 5 kg payload, computed torque on the nominal model tracks worse than with the true one."""
     from dataclasses import replace
 
-    from irp6_mj.scenarios import get_scenario
+    from irp6_mj.simulation.scenarios import get_scenario
 
     slow = replace(get_scenario("paper"), name="slow", t_f=4.0, duration=5.0)  # no saturation
     heavy = perturbed_plant(PlantPerturbation(payload_kg=5.0))
@@ -110,7 +110,7 @@ def test_controller_keeps_its_nominal_model():
 
 # ---------------------------------------------------------------- the study
 def test_quick_study_end_to_end(tmp_path, capsys):
-    from irp6_mj.controllers import CONTROLLERS
+    from irp6_mj.control import CONTROLLERS
 
     out = tmp_path / "study"
     rc = main(["robustness", "--quick", "--out", str(out), "--workers", "2"])
@@ -223,7 +223,7 @@ def test_summary_and_tolerance_rule():
     ],
 )
 def test_bad_input_fails_before_any_simulation(argv, message, tmp_path, capsys, monkeypatch):
-    from irp6_mj.robustness import tasks  # where every backend looks execute_task up
+    from irp6_mj.studies.robustness import tasks  # where every backend looks execute_task up
 
     def no_sim(task):
         raise AssertionError("a simulation started before the input was validated")
@@ -262,7 +262,7 @@ def test_bad_grid_file(text, message, tmp_path, capsys):
 def test_grid_file_and_options(tmp_path):
     from argparse import Namespace
 
-    from irp6_mj.robustness import spec_from_args
+    from irp6_mj.studies.robustness import spec_from_args
 
     grid = tmp_path / "grid.toml"
     grid.write_text("payload_kg = [0, 2]\nfriction_scale = [0.5]\nseeds = 3\nfaults = {}\n")
@@ -292,7 +292,7 @@ def test_out_is_a_file(tmp_path, capsys):
 
 
 def test_plant_model_error_is_irp6_error(tmp_path):
-    from irp6_mj.plant import perturbed_spec
+    from irp6_mj.model.plant import perturbed_spec
 
     with pytest.raises(ModelError, match="not found"):
         perturbed_spec(PlantPerturbation(), tmp_path / "missing.xml")
@@ -319,7 +319,7 @@ def local_ray():
 
 
 def test_ray_gives_the_same_numbers_as_the_local_pool(local_ray):
-    from irp6_mj.config import parameter_set
+    from irp6_mj.control.config import parameter_set
 
     params = parameter_set("paper")
     spec = _tiny_spec(controllers=("ctc-pd", "mpc"), payload_kg=(0.0, 5.0), friction_scale=(0.5,),

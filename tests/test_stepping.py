@@ -1,4 +1,4 @@
-"""The stepping API (irp6_mj.stepping) and the ``irp6 view`` command (irp6_mj.viewer)."""
+"""The stepping API (irp6_mj.simulation.stepping) and the ``irp6 view`` command (irp6_mj.visual.viewer)."""
 
 from __future__ import annotations
 
@@ -10,13 +10,13 @@ import mujoco
 import numpy as np
 import pytest
 
-from irp6_mj.closed_loop import RunLog
-from irp6_mj.config import parameter_set
+from irp6_mj.simulation.closed_loop import RunLog
+from irp6_mj.control.config import parameter_set
 from irp6_mj.errors import Irp6Error, ParameterError
-from irp6_mj.runner import run
-from irp6_mj.scenarios import get_scenario
-from irp6_mj.stepping import Simulation
-from irp6_mj.viewer import DisplayUnavailable, add_view_command, display_problem, launch_viewer, run_viewer
+from irp6_mj.simulation.runner import run
+from irp6_mj.simulation.scenarios import get_scenario
+from irp6_mj.simulation.stepping import Simulation
+from irp6_mj.visual.viewer import DisplayUnavailable, add_view_command, display_problem, launch_viewer, run_viewer
 
 
 def fast_params():

@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 
 from irp6_mj.errors import ParameterError
-from irp6_mj.params import KEYFRAMES
-from irp6_mj.trajectory import KINDS, JointTrajectory
+from irp6_mj.model.params import KEYFRAMES
+from irp6_mj.simulation.trajectory import KINDS, JointTrajectory
 
 Q0, QG = KEYFRAMES["q_int"], KEYFRAMES["q_g"]
 

@@ -1,0 +1,316 @@
+"""Controller parameter records, the paper's and tuned parameter sets, and overrides.
+
+Each controller takes one frozen dataclass; every field is validated on construction so
+a bad value fails before any simulation starts, with a message naming the key, the value
+and what is allowed.
+"""
+
+from __future__ import annotations
+
+import tomllib
+from dataclasses import dataclass, field, fields, replace
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from irp6_mj.errors import ParameterError
+from irp6_mj.model.params import NJ
+
+TS_MIN, TS_MAX = 1e-3, 20e-3
+"""Allowed control period [s] (the paper's c2d range, NOTES 14)."""
+
+
+def _show(value: Any) -> str:
+    """A value as the user would write it (arrays as lists)."""
+    return repr(value.tolist() if isinstance(value, np.ndarray) else list(value) if isinstance(value, tuple) else value)
+
+
+def _vector(name: str, value: Any, n: int, *, positive: bool = False, nonneg: bool = False) -> np.ndarray:
+    try:
+        arr = np.array(value, dtype=float).reshape(-1) if np.ndim(value) else np.full(n, float(value))
+    except (TypeError, ValueError):
+        raise ParameterError(f"{name} must be a list of {n} numbers, got {_show(value)}") from None
+    if arr.shape != (n,):
+        raise ParameterError(f"{name} must have {n} entries, got {arr.size}: {_show(value)}")
+    if not np.all(np.isfinite(arr)):
+        raise ParameterError(f"{name} must be finite, got {_show(value)}")
+    if positive and np.any(arr <= 0):
+        raise ParameterError(f"{name} must be > 0 in every entry, got {_show(value)}")
+    if nonneg and np.any(arr < 0):
+        raise ParameterError(f"{name} must be >= 0 in every entry, got {_show(value)}")
+    arr.setflags(write=False)
+    return arr
+
+
+def check_ts(Ts: float) -> float:
+    """Validate a control period [s]."""
+    try:
+        Ts = float(Ts)
+    except (TypeError, ValueError):
+        raise ParameterError(f"Ts must be a number of seconds in [0.001, 0.02], got {Ts!r}") from None
+    if not (TS_MIN <= Ts <= TS_MAX):
+        raise ParameterError(f"Ts must lie in [0.001, 0.02] s, got {Ts!r}")
+    return Ts
+
+
+@dataclass(frozen=True)
+class PdGains:
+    """Diagonal PD gains of eq. 7 / eq. 14.
+
+    Attributes:
+        kp: proportional gains [1/s^2], one per controlled joint.
+        kv: derivative gains [1/s], one per controlled joint.
+    """
+
+    kp: np.ndarray
+    kv: np.ndarray
+
+    def validated(self, n: int, prefix: str) -> PdGains:
+        return PdGains(
+            kp=_vector(f"{prefix}.kp", self.kp, n, nonneg=True),
+            kv=_vector(f"{prefix}.kv", self.kv, n, nonneg=True),
+        )
+
+
+LINEARISATIONS = ("initial", "current", "predicted")
+"""Where the MPC's model is linearised (:mod:`irp6_mj.control.mpc.linearisation`)."""
+
+SOFT_LIMITS = ("exact", "penalty")
+"""How the MPC treats its output limits (:mod:`irp6_mj.control.mpc.soft_limits`)."""
+
+DEFAULT_VIOLATION_TOL = 1e-5
+"""Default of ``MpcParams.violation_tol`` [rad]: above the accuracy of the least-violation
+stage (:data:`irp6_mj.control.mpc.soft_limits.SLACK_TOL`)."""
+
+MAX_HORIZON = 400
+"""Largest prediction horizon Np [steps] (4 s at Ts = 10 ms; the condensed QP is dense)."""
+
+
+@dataclass(frozen=True)
+class MpcParams:
+    """Linear MPC tuning (eq. 10-13).
+
+    Attributes:
+        Np: prediction horizon [steps], 1 <= Np <= :data:`MAX_HORIZON`.
+        Nu: control horizon [steps], 1 <= Nu <= Np.
+        psi: output tracking weights [1/rad^2], > 0, one per MPC joint.
+        lam: input-increment weights [1/(N m)^2], >= 0, one per MPC joint.
+        T_ref: reference-trajectory time constant [s], >= 0 (0: track q_d directly).
+        du_max: input-increment bound per step [N m], > 0, one per MPC joint (not in
+            the paper; default ``None``: the torque limits of eq. 5, so a full reversal
+            takes two steps).
+        soft_limits: ``"exact"`` (default): the Table 1 limits hold in the plan whenever
+            a plan can keep them, otherwise the joints cross them by the least possible
+            total (:mod:`irp6_mj.control.mpc.soft_limits`); ``"penalty"``: the classic
+            soft constraint with a fixed linear penalty ``slack_penalty``, exact only while
+            the limit multipliers stay below it.
+        slack_penalty: linear penalty on each joint's largest violation over the horizon
+            [1/rad], > 0; with ``"exact"`` it only shapes the plan within the least
+            violation, when no plan keeps the limits.
+        slack_quadratic: quadratic penalty on the slacks [1/rad^2], >= 0 (as
+            ``slack_penalty``).
+        violation_tol: ``"exact"`` only: when no plan keeps the limits, how much more than
+            its least violation each joint that must cross them may take [rad], >= 0.
+            Larger values let the penalty trade violation against tracking again.
+        disturbance_gain: gain g of the input-disturbance estimator in [0, 1]: d += g x
+            (one-step residual torque); 1 is dead-beat, 0 disables offset-free tracking.
+        linearisation: where M, N, G, F of the prediction model are taken: ``"initial"``
+            (the paper's, once at q0 = qd0 = 0), ``"current"`` (at the measured state each
+            step, held over the horizon) or ``"predicted"`` (along the previous plan's
+            predicted trajectory, varying over the horizon).
+        linearisation_points: ``"predicted"`` only: horizon steps at which the terms are
+            evaluated (evenly spaced, each held until the next), >= 1; more than Np means
+            every step.
+        solver: QP backend, ``"active-set"`` (default, DAQP) or ``"osqp"``.
+    """
+
+    Np: int = 40
+    Nu: int = 6
+    psi: Any = (600.0, 600.0, 700.0, 1000.0, 1000.0, 2000.0)
+    lam: Any = (1e-6, 10e-6, 30e-6, 200e-6, 100e-6, 100e-6)
+    T_ref: float = 1.0
+    du_max: Any = None
+    soft_limits: str = "exact"
+    slack_penalty: float = 1e5
+    slack_quadratic: float = 1e3
+    violation_tol: float = DEFAULT_VIOLATION_TOL
+    disturbance_gain: float = 1.0
+    linearisation: str = "initial"
+    linearisation_points: int = 4
+    solver: str = "active-set"
+
+    def validated(self, joints: tuple[int, ...], prefix: str = "mpc") -> MpcParams:
+        n = len(joints)
+        for key, hi in (("Np", MAX_HORIZON), ("Nu", MAX_HORIZON), ("linearisation_points", MAX_HORIZON)):
+            v = getattr(self, key)
+            if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or not 1 <= v <= hi:
+                raise ParameterError(f"{prefix}.{key} must be an integer in [1, {hi}], got {v!r}")
+        if self.Nu > self.Np:
+            raise ParameterError(f"{prefix}.Nu must be <= {prefix}.Np, got Nu={self.Nu}, Np={self.Np}")
+        out = replace(
+            self,
+            Np=int(self.Np),
+            Nu=int(self.Nu),
+            # More points than horizon steps mean every step.
+            linearisation_points=min(int(self.linearisation_points), int(self.Np)),
+            psi=_vector(f"{prefix}.psi", self.psi, n, positive=True),
+            lam=_vector(f"{prefix}.lam", self.lam, n, nonneg=True),
+            # None stays None: the default is the torque limit of whichever joints the MPC
+            # controls, so a later change of the hybrid's split needs no new du_max.
+            du_max=None if self.du_max is None else _vector(f"{prefix}.du_max", self.du_max, n, positive=True),
+        )
+        for key, lo, hi in (
+            ("T_ref", 0.0, np.inf),
+            ("slack_penalty", 1e-12, np.inf),
+            ("slack_quadratic", 0.0, np.inf),
+            ("violation_tol", 0.0, np.inf),
+            ("disturbance_gain", 0.0, 1.0),
+        ):
+            v = getattr(self, key)
+            if not isinstance(v, (int, float)) or isinstance(v, bool) or not (lo <= v <= hi) or not np.isfinite(v):
+                allowed = f"a finite number >= {lo:g}" if hi == np.inf else f"a number in [{lo:g}, {hi:g}]"
+                raise ParameterError(f"{prefix}.{key} must be {allowed}, got {v!r}")
+        for key, allowed in (("solver", ("active-set", "osqp")), ("linearisation", LINEARISATIONS),
+                             ("soft_limits", SOFT_LIMITS)):  # fmt: skip
+            v = getattr(self, key)
+            if v not in allowed:
+                raise ParameterError(f"{prefix}.{key} must be one of {list(allowed)}, got {v!r}")
+        return out
+
+
+@dataclass(frozen=True)
+class HybridParams:
+    """Hybrid controller of eq. 14 (NOTES 19).
+
+    Attributes:
+        pd_joints: joints (0-based) under CTC-PD; the others are under MPC.
+        gains: PD gains of the CTC-PD joints.
+        mpc: MPC tuning for the remaining joints.
+    """
+
+    pd_joints: tuple[int, ...] = (0, 1, 2)
+    gains: PdGains = field(default_factory=lambda: PdGains(kp=(1700.0, 1700.0, 20000.0), kv=(48.0, 48.0, 56.0)))
+    mpc: MpcParams = field(default_factory=lambda: MpcParams(psi=(800.0, 700.0, 1000.0), lam=(100e-6, 200e-6, 500e-6)))
+
+    @property
+    def mpc_joints(self) -> tuple[int, ...]:
+        return tuple(j for j in range(NJ) if j not in self.pd_joints)
+
+    def validated(self) -> HybridParams:
+        try:
+            pd = tuple(sorted(int(j) for j in self.pd_joints))
+        except (TypeError, ValueError):
+            raise ParameterError(
+                f"hybrid.pd_joints must be a list of joint indices 0..5, got {self.pd_joints!r}"
+            ) from None
+        if len(set(pd)) != len(pd) or any(j < 0 or j >= NJ for j in pd) or not (0 < len(pd) < NJ):
+            raise ParameterError(
+                f"hybrid.pd_joints must be distinct joint indices in 0..5 leaving at least one joint "
+                f"to each controller, got {self.pd_joints!r}"
+            )
+        out = replace(self, pd_joints=pd)
+        return replace(
+            out,
+            gains=self.gains.validated(len(pd), "hybrid.gains"),
+            mpc=self.mpc.validated(out.mpc_joints, "hybrid.mpc"),
+        )
+
+
+PAPER_CTC_GAINS = PdGains(kp=(1300.0, 1350.0, 1550.0, 1100.0, 1100.0, 1300.0), kv=(27.0, 24.0, 25.0, 22.0, 24.0, 25.0))
+"""CTC-PD gains of the paper (NOTES 12)."""
+
+
+@dataclass(frozen=True)
+class ControllerSet:
+    """One parameter set for every controller, plus the control period.
+
+    Attributes:
+        Ts: control period [s] in [0.001, 0.02].
+        ctc_pd: gains of eq. 7.
+        computed_torque: gains of the full computed-torque baseline.
+        mpc: linear MPC tuning.
+        hybrid: hybrid tuning.
+    """
+
+    Ts: float = 0.01
+    ctc_pd: PdGains = PAPER_CTC_GAINS
+    computed_torque: PdGains = PAPER_CTC_GAINS
+    mpc: MpcParams = field(default_factory=MpcParams)
+    hybrid: HybridParams = field(default_factory=HybridParams)
+
+    def validated(self) -> ControllerSet:
+        return ControllerSet(
+            Ts=check_ts(self.Ts),
+            ctc_pd=self.ctc_pd.validated(NJ, "ctc-pd"),
+            computed_torque=self.computed_torque.validated(NJ, "computed-torque"),
+            mpc=self.mpc.validated(tuple(range(NJ)), "mpc"),
+            hybrid=self.hybrid.validated(),
+        )
+
+
+PARAMETER_SET_NAMES = ("paper", "tuned")
+"""Named parameter sets: the paper's, and the result of the gain search (``irp6 tune``)."""
+
+
+def parameter_set(name: str) -> ControllerSet:
+    """Return a named parameter set (``paper`` or ``tuned``), validated."""
+    if name == "paper":
+        return ControllerSet().validated()
+    if name == "tuned":
+        from irp6_mj.control.tuned import load_tuned
+
+        return load_tuned().validated()
+    raise ParameterError(f"unknown parameter set {name!r}; expected one of {list(PARAMETER_SET_NAMES)}")
+
+
+_SECTIONS = {"ctc-pd": "ctc_pd", "computed-torque": "computed_torque", "mpc": "mpc", "hybrid": "hybrid"}
+
+
+def _apply(obj: Any, key: str, value: Any, where: str) -> Any:
+    """Return a copy of dataclass ``obj`` with dotted ``key`` set to ``value``."""
+    head, _, rest = key.partition(".")
+    head = _SECTIONS.get(head, head)
+    names = {f.name for f in fields(obj)}
+    if head not in names:
+        raise ParameterError(f"unknown parameter {where!r}; allowed keys here: {sorted(names)}")
+    if rest:
+        return replace(obj, **{head: _apply(getattr(obj, head), rest, value, where)})
+    if isinstance(value, dict):
+        sub = getattr(obj, head)
+        for k, v in value.items():
+            sub = _apply(sub, k, v, f"{where}.{k}")
+        return replace(obj, **{head: sub})
+    return replace(obj, **{head: tuple(value) if isinstance(value, list) else value})
+
+
+def with_overrides(base: ControllerSet, overrides: dict[str, Any]) -> ControllerSet:
+    """Apply ``{"mpc.psi": [...], "Ts": 0.005, ...}`` (or nested tables) and validate."""
+    out = base
+    for key, value in overrides.items():
+        out = _apply(out, key, value, key)
+    return out.validated()
+
+
+def load_overrides(path: str | Path) -> dict[str, Any]:
+    """Read a TOML parameter file (tables ``[ctc-pd]``, ``[mpc]``, ``[hybrid]``, key ``Ts``)."""
+    path = Path(path)
+    try:
+        with path.open("rb") as fh:
+            return tomllib.load(fh)
+    except FileNotFoundError:
+        raise ParameterError(f"parameter file {str(path)!r} not found; expected a TOML file") from None
+    except tomllib.TOMLDecodeError as exc:
+        raise ParameterError(f"parameter file {str(path)!r} is not valid TOML: {exc}") from None
+
+
+def parse_assignment(text: str) -> tuple[str, Any]:
+    """Parse a ``--set key=value`` option; the value is read as TOML (``[1, 2]``, ``3e-6``)."""
+    key, sep, raw = text.partition("=")
+    if not sep or not key.strip():
+        raise ParameterError(f"--set expects KEY=VALUE such as mpc.Np=20, got {text!r}")
+    try:
+        value = tomllib.loads(f"v = {raw.strip()}")["v"]
+    except tomllib.TOMLDecodeError:
+        value = raw.strip()
+    return key.strip(), value

@@ -1,0 +1,217 @@
+"""The MPC of one joint subset: state, reference, fallback, diagnostics.
+
+:class:`LinearMpc` is what both controllers (``mpc`` and the hybrid's wrist) drive:
+``reset_state``, ``set_reference``, ``step``. Three engines implement its step:
+
+* :class:`~irp6_mj.control.mpc.plain.PlainMpc` builds the condensed QP of eq. 10-13
+  every step from the model of :mod:`~irp6_mj.control.mpc.linearisation`, any mode,
+  and solves it with the soft limits of :mod:`~irp6_mj.control.mpc.soft_limits`;
+* :class:`~irp6_mj.control.mpc.fast.FastMpc`, for the fixed (``"initial"``) model
+  with exact soft limits: the same answers from precomputed matrices;
+* :class:`~irp6_mj.control.mpc.varying.VaryingMpc`, for ``"current"`` and
+  ``"predicted"`` with exact soft limits: the same answers from the structure of a
+  model constant on segments of the horizon.
+
+:func:`~irp6_mj.control.mpc.controller.build_mpc` picks the engine.
+
+Failures: a solve whose status is not optimal falls back to the previous plan shifted
+by one step, clipped to the increment and torque bounds (``stats.qp_fallbacks``,
+``stats.fallback_reasons``). :attr:`LinearMpc.inject` holds control steps whose solve is
+treated as failed (status :data:`INJECTED_FAILURE`).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterable
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from irp6_mj.control.config import MpcParams
+from irp6_mj.control.base import ControllerStats
+from irp6_mj.control.mpc.condensed import (
+    CondensedQp,
+    smoothing_factor,
+)
+from irp6_mj.control.mpc.linearisation import Linearisation
+from irp6_mj.control.mpc.soft_limits import (
+    SoftSolution,
+)
+from irp6_mj.model.dynamics import MujocoDynamics
+from irp6_mj.model.params import PAPER
+
+INJECTED_FAILURE = "injected failure"
+"""Status text recorded for a solve failed on purpose (:attr:`LinearMpc.inject`)."""
+
+PRIMAL_TOL = 1e-9
+"""Bound violation [rad, or torque / tau_max] allowed in an accepted solution."""
+
+
+@dataclass
+class MpcDiagnostics:
+    """What the MPC saw over a run.
+
+    Attributes:
+        max_slack: largest planned violation of each joint's limits [rad], (n,): nonzero
+            only at steps whose hard QP was infeasible (or, with ``"penalty"``, where the
+            penalty let the plan cross).
+        least_violation_steps: steps whose hard QP was infeasible (stages 1-2 ran).
+        max_multiplier_ratio: ``"penalty"`` only: the largest sum of a joint's output-bound
+            multipliers over ``slack_penalty`` at zero slack (the penalty is exact while
+            it stays below 1), (n,).
+        backend_solves: QPs handed to a backend, row sets and least-violation stages alike
+            (a step may need several).
+        row_sets: QP backends set up (row sets and stages; each is kept and warm-started).
+    """
+
+    max_slack: np.ndarray
+    max_multiplier_ratio: np.ndarray
+    least_violation_steps: int = 0
+    backend_solves: int = 0
+    row_sets: int = 0
+
+
+@dataclass
+class _Reference:
+    q: np.ndarray  # (T + Np + 1, 6) desired positions, last one held
+    qd: np.ndarray  # (T + Np + 1, 6) desired velocities
+    T: int = field(default=1)
+
+
+class LinearMpc:
+    """The shared part of both engines: limits, weights, state, reference, fallback.
+
+    Args:
+        dynamics: the dynamics-terms function (the controller's model).
+        Ts: control period [s].
+        params: tuning, validated for the joints.
+        joints: controlled joints (0-based) of the six.
+    """
+
+    def __init__(self, dynamics: MujocoDynamics, Ts: float, params: MpcParams, joints: Iterable[int]) -> None:
+        self.joints = np.array(list(joints), dtype=int)
+        n = self.n = self.joints.size
+        self.Np, self.Nu, self.Ts = params.Np, params.Nu, Ts
+        self.nU, self.nY = n * params.Nu, n * params.Np
+        self.params = params
+        self.nv = dynamics.model.nv
+        self.tau_max = PAPER.torque_limit[self.joints].copy()
+        self.q_min = PAPER.q_min[self.joints].copy()
+        self.q_max = PAPER.q_max[self.joints].copy()
+        self.du_max = self.tau_max.copy() if params.du_max is None else np.array(params.du_max, dtype=float)
+        self.psi = np.asarray(params.psi, float)
+        self.lam = np.asarray(params.lam, float)
+        self.alpha = smoothing_factor(Ts, params.T_ref)
+        self.disturbance_gain = float(params.disturbance_gain)
+        self.solver = params.solver
+        self.solver_name = {"active-set": "active-set (daqp)", "osqp": "osqp"}[params.solver]
+        self.linearisation = Linearisation(dynamics, self.joints, params.Np, params.linearisation,
+                                           params.linearisation_points)  # fmt: skip
+        self.stats = ControllerStats()
+        self.inject: set[int] = set()
+        self.diagnostics = MpcDiagnostics(np.zeros(n), np.zeros(n))
+        self.last_status = ""
+        self.last_solution: SoftSolution | None = None
+        """The last step's plan (None after a fallback or a skipped step)."""
+        self.plan = np.zeros(self.nU)
+        """Scaled increments z = dU / tau_max of the last step's plan (shifted after a fallback)."""
+        self._ref = _Reference(np.zeros((self.Np + 2, self.nv)), np.zeros((self.Np + 2, self.nv)))
+
+    # ------------------------------------------------------------------ reference
+    def set_reference(self, q_d: np.ndarray, qd_d: np.ndarray | None = None) -> None:
+        """Desired positions (and velocities) of all six joints at steps 0, 1, ... (T, 6);
+        the last sample is held beyond T."""
+        q_d = np.asarray(q_d, dtype=float)
+        qd_d = np.zeros_like(q_d) if qd_d is None else np.asarray(qd_d, dtype=float)
+        pad = self.Np + 1
+        self._ref = _Reference(np.vstack([q_d, np.repeat(q_d[-1:], pad, axis=0)]),
+                               np.vstack([qd_d, np.zeros((pad, q_d.shape[1]))]), q_d.shape[0])  # fmt: skip
+        self._reference_changed()
+
+    def _reference_changed(self) -> None:
+        """Hook for engines that precompute reference terms."""
+
+    def desired_window(self, k: int) -> np.ndarray:
+        """q_d of the controlled joints at steps k..k+Np [rad], (Np + 1, n)."""
+        k = min(k, self._ref.T - 1)
+        return self._ref.q[k : k + self.Np + 1, self.joints]
+
+    # ------------------------------------------------------------------ state
+    def reset_state(self, u_prev: np.ndarray, qd_prev: np.ndarray | None = None, d: np.ndarray | None = None) -> None:
+        """Restart from the previous input ``u_prev`` [N m] of the joints, (n,).
+
+        Args:
+            u_prev: input applied before the next step [N m], (n,).
+            qd_prev: previous velocity measurement (six joints), if any.
+            d: disturbance estimate [N m], default the rest assumption (the previous
+                input held the arm at rest under the model of the first step).
+        """
+        raise NotImplementedError
+
+    def carry_state_from(self, old: LinearMpc) -> None:
+        """Take over the input, estimate, statistics, diagnostics and injected failures of
+        ``old`` (and, between engines that keep them, the last step's model and plan)."""
+        self.reset_state(old.u_prev, old.qd_prev, old.d)
+        self.stats, self.inject, self.diagnostics = old.stats, old.inject, old.diagnostics
+
+    def reset_diagnostics(self) -> None:
+        """Start a new :class:`MpcDiagnostics` record (a new run)."""
+        self.diagnostics = MpcDiagnostics(np.zeros(self.n), np.zeros(self.n))
+
+    @property
+    def u_prev(self) -> np.ndarray:
+        """The last input [N m] of the joints (a copy)."""
+        raise NotImplementedError
+
+    @property
+    def d(self) -> np.ndarray:
+        """The input-disturbance estimate [N m] (a copy)."""
+        raise NotImplementedError
+
+    @property
+    def qd_prev(self) -> np.ndarray | None:
+        """The previous velocity measurement (six joints), None before the first step."""
+        raise NotImplementedError
+
+    def step(self, k: int, q: np.ndarray, qd: np.ndarray) -> np.ndarray:
+        """Torque of the joints [N m], (n,), at control step ``k`` from the measured state
+        ``q``, ``qd`` of all six joints. The returned array is the caller's."""
+        raise NotImplementedError
+
+    def step_qp(self) -> CondensedQp:
+        """The hard condensed QP of the last step (eq. 10-13, every row); treat it as
+        read-only."""
+        raise NotImplementedError
+
+    # ------------------------------------------------------------------ shared pieces
+    def _fallback(self, status: str, iterations: int, u_prev: np.ndarray) -> np.ndarray:
+        """Safe input: the previous plan shifted by one step, clipped to the bounds."""
+        n, stats = self.n, self.stats
+        stats.qp_fallbacks += 1
+        stats.fallback_reasons.append(status)
+        stats.qp_iterations.append(iterations)
+        self.last_status = status
+        plan = self.plan
+        plan[:-n] = plan[n:].copy()
+        plan[-n:] = 0.0
+        du = np.clip(self.tau_max * plan[:n], -self.du_max, self.du_max)
+        u = np.clip(u_prev + du, -self.tau_max, self.tau_max)
+        plan[:n] = (u - u_prev) / self.tau_max
+        self.last_solution = None
+        return u
+
+    def _record(self, sol: SoftSolution) -> None:
+        dg = self.diagnostics
+        np.maximum(dg.max_slack, sol.slack, out=dg.max_slack)
+        if sol.stage == "least violation":
+            dg.least_violation_steps += 1
+
+    def _accept(self, sol: SoftSolution, u_prev: np.ndarray) -> np.ndarray:
+        """Record an optimal plan and return its first input (within eq. 5)."""
+        self.stats.qp_iterations.append(sol.iterations)
+        self.last_status = sol.status
+        self.last_solution = sol
+        self._record(sol)
+        self.plan[:] = sol.z
+        u = u_prev + self.tau_max * sol.z[: self.n]
+        return np.clip(u, -self.tau_max, self.tau_max)  # round-off: the solver meets |u| <= tau to 1e-9

@@ -1,0 +1,355 @@
+"""The fast engine for the fixed model (``linearisation = "initial"``, exact soft limits).
+
+It gives the answers of :class:`~irp6_mj.control.mpc.plain.PlainMpc` (the tests check
+every step of both scenarios against a cold solve of the plain QP) from matrices built
+once per controller:
+
+* A step is affine in xi = [q; qd; u(k-1); d - b0; qd(k-1)] plus a reference term known
+  at reset, so one matrix-vector product w = W xi + pre_k yields the unconstrained
+  optimum z0, its input, the disturbance update and the violation of every row at z0
+  (``pre_k`` is precomputed for :attr:`FastMpc.CHUNK` steps at a time). If no row is
+  violated z0 is the QP's solution and no solver runs.
+* Otherwise the hard QP is solved in the shifted variables delta = z - z0 (its linear
+  term is then zero, only bounds change) with the output rows of the (joint, side)
+  pairs in play; rows left out are checked at the solution and added if violated. Each
+  row set keeps its own warm-started backend, set up on first use.
+* If the hard QP is infeasible the step goes to the least-violation stages of
+  :mod:`~irp6_mj.control.mpc.soft_limits` on the plain QP (:meth:`FastMpc.step_qp`).
+
+The work vector ``w`` holds, in this order (offsets in :class:`_Layout`): the input if z0
+is the answer (n), z0 (nU), the violations ``c - hi`` of rows [box; inputs; outputs]
+(nc), the violations ``lo - c`` of rows [outputs; box; inputs] (nc), the updated
+disturbance (n), then ``hi - c`` (nc, filled on the solve path) and the constants
+0, +inf, -inf that unbounded sides gather.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterable
+from typing import NamedTuple
+
+import numpy as np
+
+from irp6_mj.control.config import MpcParams
+from irp6_mj.control.mpc.backends import QpBackend, make_backend
+from irp6_mj.control.mpc.condensed import CondensedQp, input_sum_matrix
+from irp6_mj.control.mpc.core import INJECTED_FAILURE, PRIMAL_TOL, LinearMpc
+from irp6_mj.control.mpc.model import prediction_matrices, zoh
+from irp6_mj.control.mpc.soft_limits import SoftSolution, StageSolvers, solve_least_violation
+from irp6_mj.model.dynamics import MujocoDynamics
+
+
+class _Layout(NamedTuple):
+    """Offsets of the sections of the work vector (module docstring)."""
+
+    u: int
+    z: int
+    e_hi: int
+    e_lo: int
+    dm: int
+    hi_minus_c: int
+    zero: int
+    inf: int
+    neg_inf: int
+
+
+class _RowQp:
+    """The hard QP in delta restricted to the output rows of some (side, joint) flags.
+
+    Rows: [inputs; upper rows of the upper flags; lower rows of the lower flags], bounds
+    gathered from the work vector at ``iu`` / ``il``; the output rows left out are
+    checked after the solve (``ver_*``).
+    """
+
+    __slots__ = ("flag_bits", "backend", "iu", "il", "bu", "bl", "ver_M", "ver_idx", "ver_bits", "ver_buf")
+
+    flag_bits: np.ndarray
+    backend: QpBackend
+
+
+class FastMpc(LinearMpc):
+    """The MPC of :mod:`~irp6_mj.control.mpc.core` on precomputed matrices.
+
+    Args: as :class:`~irp6_mj.control.mpc.core.LinearMpc`.
+    """
+
+    CHUNK = 1024
+    """Control steps whose reference terms are precomputed together."""
+    MAX_ROW_SETS = 256
+    """Row-set QPs kept set up (the cache is emptied when full)."""
+
+    def __init__(self, dynamics: MujocoDynamics, Ts: float, params: MpcParams, joints: Iterable[int]) -> None:
+        super().__init__(dynamics, Ts, params, joints)
+        n, Np, Nu, nU, nY, N = self.n, self.Np, self.Nu, self.nU, self.nY, self.nv
+        init = self.linearisation.initial
+        self.M0, self.bias0 = init.M[0].copy(), init.bias[0].copy()
+        nc = 2 * nU + nY
+        self.nc = nc
+        Ad, Bd = zoh(self.M0, Ts)
+        Phi, Gam, Theta = prediction_matrices(Ad, Bd, Np, Nu)
+        S = np.tile(self.tau_max, Nu)  # z = dU / S
+        self.ThS = ThS = Theta * S  # (nY, nU)
+        psi, lam = np.tile(self.psi, Np), np.tile(self.lam, Nu)
+        H = 2.0 * (ThS.T @ (psi[:, None] * ThS) + np.diag(lam * S**2))
+        self.H = H = 0.5 * (H + H.T)  # (nU, nU)
+        self.K = K = -np.linalg.solve(H, 2.0 * ThS.T * psi)  # z0 = K (y_free - q_ref)
+
+        # xi = [q (N); qd (N); u_prev (n); d - b0 (n); qd_prev (N)].
+        sel = np.zeros((n, N))
+        sel[np.arange(n), self.joints] = 1.0
+        nxi = 3 * N + 2 * n
+        iq, iqd, iu = slice(0, N), slice(N, 2 * N), slice(2 * N, 2 * N + n)
+        idm, iqdp = slice(2 * N + n, 2 * N + 2 * n), slice(2 * N + 2 * n, nxi)
+        self._iq, self._iqd, self._iu, self._idm, self._iqdp = iq, iqd, iu, idm, iqdp
+        Aal = np.kron((self.alpha ** np.arange(1, Np + 1))[:, None], np.eye(n))  # (nY, n)
+        Pxi = np.zeros((nY, nxi))  # y_free = Pxi xi (the held torque is u_prev - b0 + d)
+        Pxi[:, iq] = Phi[:, :n] @ sel
+        Pxi[:, iqd] = Phi[:, n:] @ sel
+        Pxi[:, iu] = Gam
+        Pxi[:, idm] = Gam
+        Vxi = Pxi.copy()  # y_free - q_ref = Vxi xi + (alpha terms of q_d(k)) - q_d(k+1..k+Np)
+        Vxi[:, iq] -= Aal @ sel
+        Kxi = K @ Vxi
+        self._KA = K @ Aal  # z0's q_d(k) term
+        self.L = input_sum_matrix(n, Nu)
+        dz = np.tile(self.du_max, Nu) / S
+        Cc = np.vstack([np.eye(nU), self.L, ThS])  # rows c = Cc z + Bxi xi in [lo_c, hi_c]
+        Bxi = np.zeros((nc, nxi))
+        Bxi[nU : 2 * nU, iu] = np.kron(np.ones((Nu, 1)), np.diag(1.0 / self.tau_max))
+        Bxi[2 * nU :] = Pxi
+        self.Cc = Cc
+        self.lo_c = np.concatenate([-dz, -np.ones(nU), np.tile(self.q_min, Np)])
+        self.hi_c = np.concatenate([dz, np.ones(nU), np.tile(self.q_max, Np)])
+        Cx = Cc @ Kxi + Bxi  # c(z0) = Cx xi + Cc zr_k
+        self._perm_lo = np.concatenate([np.arange(2 * nU, nc), np.arange(2 * nU)])
+        Eu = np.zeros((n, nxi))
+        Eu[:, iu] = np.eye(n)
+        Edm = np.zeros((n, nxi))
+        Edm[:, idm] = np.eye(n)
+        W0 = np.vstack([Eu + self.tau_max[:, None] * Kxi[:n], Kxi, Cx, -Cx[self._perm_lo], Edm])
+        # The disturbance update dm += g (M0 (qd - qd_prev) / Ts - u_prev - dm), folded in:
+        # the product with xi (new q, qd; old u_prev, dm, qd_prev) sees the updated dm.
+        M0Ts = self.M0 / Ts
+        Dd = np.zeros((n, nxi))
+        Dd[:, iqd] = M0Ts @ sel
+        Dd[:, iqdp] = -M0Ts @ sel
+        Dd[:, iu] = -np.eye(n)
+        Dd[:, idm] = -np.eye(n)
+        update = np.eye(nxi) + Edm.T @ (self.disturbance_gain * Dd)
+        self._W0 = np.ascontiguousarray(W0)  # first step of a run: no previous velocity
+        self._W = np.ascontiguousarray(W0 @ update)
+        o_z = n
+        o_e = o_z + nU
+        o_dm = o_e + 2 * nc
+        nlin = o_dm + n
+        o_0 = nlin + nc
+        self._o = o = _Layout(0, o_z, o_e, o_e + nc, o_dm, nlin, o_0, o_0 + 1, o_0 + 2)
+        self._w = np.zeros(o_0 + 3)
+        self._w[o_0:] = (0.0, np.inf, -np.inf)
+        self._wlin = self._w[:nlin]
+        self._wu = self._w[o.u : o.u + n]
+        self._wz = self._w[o.z : o.z + nU]
+        self._we = self._w[o.e_hi : o.e_hi + 2 * nc]
+        self._wehi = self._w[o.e_hi : o.e_hi + nc]
+        self._wneg = self._w[o.hi_minus_c : o.hi_minus_c + nc]
+        self._wdm = self._w[o.dm : o.dm + n]
+        self._wout = self._w[o.e_hi + 2 * nU : o.e_lo + nY].reshape(2, Np, n)  # out rows [hi; lo]
+        self._pow2 = 1 << np.arange(2 * n, dtype=np.int64)  # flag bit side * n + joint, side 0: upper
+
+        self._no_lam = np.zeros(0)
+        self._stages = StageSolvers(self.solver, fixed_matrices=True)
+        self._rowqps: dict[int, _RowQp] = {}
+        self._sticky = 0
+        self._xi = np.zeros(nxi)
+        self._have_prev = False
+        self._pre = np.zeros((1, nlin))
+        self._chunk0 = 0
+        self._reference_changed()
+        self.reset_state(np.zeros(n))
+        self._row_qp(0)  # the backends for the input rows alone, and for every row
+        self._row_qp((1 << 2 * n) - 1)
+
+    @property
+    def cond_H(self) -> float:
+        """Condition number of the QP's Hessian (2-norm)."""
+        return float(np.linalg.cond(self.H))
+
+    # ------------------------------------------------------------------ state
+    def _reference_changed(self) -> None:
+        self._load_chunk(0)
+
+    def _load_chunk(self, k0: int) -> None:
+        """Precompute the reference terms of w for steps k0 .. k0 + CHUNK - 1."""
+        n, Np, T = self.n, self.Np, self._ref.T
+        k1 = min(k0 + self.CHUNK, T)
+        k0 = min(k0, k1 - 1)
+        ks = np.arange(k0, k1)
+        ref = self._ref.q[:, self.joints]
+        win = ref[ks[:, None] + np.arange(1, Np + 1)].reshape(ks.size, Np * n)
+        zr = ref[ks] @ self._KA.T - win @ self.K.T  # (m, nU): z0's reference term
+        cz = zr @ self.Cc.T
+        self._pre = np.ascontiguousarray(np.hstack([
+            self.tau_max * zr[:, :n], zr, cz - self.hi_c, (self.lo_c - cz)[:, self._perm_lo], np.zeros((ks.size, n)),
+        ]))  # fmt: skip
+        self._chunk0 = k0
+
+    def reset_state(self, u_prev: np.ndarray, qd_prev: np.ndarray | None = None, d: np.ndarray | None = None) -> None:
+        xi = self._xi
+        u_prev = np.array(u_prev, dtype=float)
+        xi[self._iu] = u_prev
+        xi[self._idm] = (self.bias0 - u_prev if d is None else np.asarray(d, float)) - self.bias0
+        if qd_prev is not None:
+            xi[self._iqdp] = qd_prev
+        self._have_prev = qd_prev is not None
+        self.plan[:] = 0.0
+        self._sticky = 0
+
+    @property
+    def u_prev(self) -> np.ndarray:
+        return self._xi[self._iu].copy()
+
+    @property
+    def d(self) -> np.ndarray:
+        return self._xi[self._idm] + self.bias0
+
+    @property
+    def qd_prev(self) -> np.ndarray | None:
+        return self._xi[self._iqdp].copy() if self._have_prev else None
+
+    # ------------------------------------------------------------------ step
+    def step(self, k: int, q: np.ndarray, qd: np.ndarray) -> np.ndarray:
+        xi = self._xi
+        u_prev = xi[self._iu].copy()
+        xi[self._iq] = q
+        xi[self._iqd] = qd
+        T = self._ref.T
+        j = (k if k < T else T - 1) - self._chunk0
+        if not 0 <= j < self._pre.shape[0]:
+            self._load_chunk(min(k, T - 1))
+            j = 0
+        wlin = self._wlin
+        np.dot(self._W if self._have_prev else self._W0, xi, out=wlin)
+        wlin += self._pre[j]
+        xi[self._idm] = self._wdm
+        xi[self._iqdp] = qd
+        self._have_prev = True
+        if k in self.inject:
+            u = self._fallback(INJECTED_FAILURE, 0, u_prev)
+        elif self._we.max() <= 0.0:
+            # The unconstrained optimum satisfies every row: it is the QP's solution.
+            stats = self.stats
+            stats.qp_skipped += 1
+            stats.qp_iterations.append(0)
+            self.last_status = "optimal"
+            self.last_solution = SoftSolution(
+                self._wz.copy(), np.zeros(self.n), True, "optimal", 0, "hard", self._no_lam
+            )
+            self._sticky = 0
+            self.plan[:] = self._wz
+            u = self._wu.copy()
+        else:
+            self.stats.qp_solves += 1
+            u = self._solve(u_prev)
+        xi[self._iu] = u
+        return u
+
+    def _solve(self, u_prev: np.ndarray) -> np.ndarray:
+        """The hard QP on the row sets in play (module docstring), else the least violation."""
+        w = self._w
+        np.negative(self._wehi, out=self._wneg)
+        mask = int(self._pow2 @ (self._wout.max(axis=1) > 0.0).ravel()) | self._sticky
+        full = (1 << 2 * self.n) - 1
+        its = 0
+        while True:
+            rq = self._rowqps.get(mask) or self._row_qp(mask)
+            w.take(rq.iu, out=rq.bu)
+            w.take(rq.il, out=rq.bl)
+            sol = rq.backend.solve(None, rq.bl, rq.bu)
+            its += sol.iterations
+            self.diagnostics.backend_solves += 1
+            if not sol.ok:
+                break
+            delta = sol.x
+            if rq.ver_M is None:
+                return self._accept_delta(rq, sol.lam, delta, sol.status, its, u_prev)
+            ev = rq.ver_M @ delta
+            ev += w.take(rq.ver_idx, out=rq.ver_buf)
+            if ev.max() <= PRIMAL_TOL or mask == full:
+                return self._accept_delta(rq, sol.lam, delta, sol.status, its, u_prev)
+            mask |= int(np.bitwise_or.reduce(rq.ver_bits[ev > PRIMAL_TOL]))
+        self._sticky = 0
+        stages, dg = self._stages, self.diagnostics
+        solves0, set_up0 = stages.solves, stages.set_up
+        lv = solve_least_violation(self.step_qp(), self.solver, its, stages, penalty=self.params.slack_penalty,
+                                   quadratic=self.params.slack_quadratic, tolerance=self.params.violation_tol)  # fmt: skip
+        dg.backend_solves += stages.solves - solves0
+        dg.row_sets += stages.set_up - set_up0
+        return self._accept(lv, u_prev) if lv.ok else self._fallback(lv.status, lv.iterations, u_prev)
+
+    def _accept_delta(self, rq: _RowQp, lam: np.ndarray, delta: np.ndarray, status: str, its: int,
+                      u_prev: np.ndarray) -> np.ndarray:  # fmt: skip
+        lam_out = lam[2 * self.nU :]
+        if rq.flag_bits.size:
+            self._sticky = int(rq.flag_bits @ (lam_out.reshape(rq.flag_bits.size, self.Np) != 0.0).any(axis=1))
+        else:
+            self._sticky = 0
+        return self._accept(SoftSolution(delta + self._wz, np.zeros(self.n), True, status, its, "hard", lam), u_prev)
+
+    def _row_qp(self, mask: int) -> _RowQp:
+        rq = self._rowqps.get(mask)
+        if rq is None:
+            if len(self._rowqps) >= self.MAX_ROW_SETS:
+                self._rowqps.clear()
+            rq = self._rowqps[mask] = self._build_row_qp(mask)
+            self.diagnostics.row_sets += 1
+        return rq
+
+    def _build_row_qp(self, mask: int) -> _RowQp:
+        n, Np, nU = self.n, self.Np, self.nU
+        o = self._o
+        bits = np.array([b for b in range(2 * n) if mask >> b & 1], dtype=np.int64)
+        side, jnt = np.divmod(bits, n)
+        p = np.arange(Np)
+        bits = np.concatenate([bits[side == 0], bits[side == 1]])
+        # Output rows (p, j) of each flag, flag-major: index r = p n + j into the nY rows.
+        r_up = (p[None, :] * n + jnt[side == 0][:, None]).ravel()
+        r_lo = (p[None, :] * n + jnt[side == 1][:, None]).ravel()
+        A = np.vstack([self.L, self.ThS[r_up], self.ThS[r_lo]])
+        a = np.arange(nU)
+        c = o.hi_minus_c  # hi - c, rows [box, inputs, outputs]
+        e_lo = o.e_lo  # lo - c, rows [outputs, box, inputs]
+        iu = np.concatenate([c + a, c + nU + a, c + 2 * nU + r_up, np.full(r_lo.size, o.inf)])
+        il = np.concatenate([e_lo + self.nY + a, e_lo + self.nY + nU + a, np.full(r_up.size, o.neg_inf), e_lo + r_lo])
+        rq = _RowQp()
+        rq.flag_bits = 1 << bits
+        rq.iu, rq.il = iu.astype(np.intp), il.astype(np.intp)
+        rq.bu, rq.bl = np.zeros(iu.size), np.zeros(il.size)
+        lo0 = np.where(np.isfinite(self._w[rq.il]), -1.0, -np.inf)
+        hi0 = np.where(np.isfinite(self._w[rq.iu]), 1.0, np.inf)
+        rq.backend = make_backend(self.solver, self.H, A, np.zeros(nU), lo0, hi0)
+        # Rows left out, checked after the solve: e + (+-ThS) delta <= tol.
+        out_bits = np.array([b for b in range(2 * n) if not mask >> b & 1], dtype=np.int64)
+        if out_bits.size:
+            o_side, o_j = np.divmod(out_bits, n)
+            r = (o_j[:, None] + p[None, :] * n).ravel()
+            s_r = np.repeat(o_side, Np)
+            rq.ver_M = np.ascontiguousarray(self.ThS[r] * np.where(s_r == 0, 1.0, -1.0)[:, None])
+            rq.ver_idx = np.where(s_r == 0, o.e_hi + 2 * nU + r, e_lo + r).astype(np.intp)
+            rq.ver_bits = np.repeat(1 << out_bits, Np)
+            rq.ver_buf = np.zeros(r.size)
+        else:
+            rq.ver_M = rq.ver_idx = rq.ver_bits = rq.ver_buf = None
+        return rq
+
+    # ------------------------------------------------------------------ inspection
+    def step_qp(self) -> CondensedQp:
+        """The hard QP of the last step in the unshifted variables z (copies).
+
+        Its linear term follows from z0 being the unconstrained optimum: f = -H z0.
+        """
+        z0 = self._wz.copy()
+        c = self._wehi + self.hi_c  # row values at z0
+        base = c - self.Cc @ z0  # the rows' constant parts: [0; u_prev / tau; y_free]
+        return CondensedQp(H=self.H.copy(), f=-self.H @ z0, A=np.vstack([self.L, self.ThS]),
+                           lower=self.lo_c - base, upper=self.hi_c - base, n=self.n, Np=self.Np,
+                           Nu=self.Nu)  # fmt: skip

@@ -1,0 +1,31 @@
+"""The ``tuned`` parameter set: the paper's parameters with PD gains from ``irp6 tune``.
+
+The gains are read from ``irp6_mj/control/tuned.json``, written by the systematic search of
+:mod:`irp6_mj.studies.tuning`; nothing here is typed by hand.
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import replace
+from pathlib import Path
+
+from irp6_mj.control.config import ControllerSet, PdGains
+from irp6_mj.errors import ParameterError
+
+TUNED_JSON = Path(__file__).resolve().parent / "tuned.json"
+"""The search's record of the tuned gains (package data)."""
+
+
+def load_tuned(path: Path = TUNED_JSON) -> ControllerSet:
+    """Build the tuned set from the search's JSON record."""
+    try:
+        record = json.loads(path.read_text())
+        ctc = PdGains(kp=tuple(record["ctc-pd"]["kp"]), kv=tuple(record["ctc-pd"]["kv"]))
+        hyb = PdGains(kp=tuple(record["hybrid"]["kp"]), kv=tuple(record["hybrid"]["kv"]))
+    except (OSError, KeyError, TypeError, ValueError) as exc:
+        raise ParameterError(
+            f"tuned parameter file {str(path)!r} is missing or malformed ({exc}); run `irp6 tune`"
+        ) from None
+    base = ControllerSet()
+    return replace(base, ctc_pd=ctc, hybrid=replace(base.hybrid, gains=hyb))

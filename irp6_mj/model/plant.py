@@ -1,0 +1,151 @@
+"""Perturbed copies of the IRp-6 plant for robustness studies (built through MjSpec).
+
+The simulated plant may differ from the model the controllers use:
+
+* a payload of ``payload_kg`` at the flange (site ``flange`` on ``link6``), a solid
+  sphere of radius :data:`PAYLOAD_RADIUS` welded there as a child body;
+* viscous friction scaled by ``friction_scale`` (every joint's ``damping``);
+* link masses perturbed by up to +-``mass_spread`` (a fraction), one independent uniform
+  factor per link drawn from ``mass_seed``. A link's rotational inertia is scaled with
+  its mass (same shape, different density), so the perturbed tensor stays physical.
+
+The model file on disk is never written: every plant is a fresh spec, edited, compiled.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass
+from pathlib import Path
+from typing import Any
+
+import mujoco
+import numpy as np
+
+from irp6_mj.errors import ParameterError
+from irp6_mj.model.mjcf import compile_spec, load_spec
+
+PAYLOAD_MAX_KG = 50.0
+"""Largest payload a study may put at the flange [kg]."""
+FRICTION_SCALE_MAX = 100.0
+"""Largest friction scale factor [-] (the scale must be > 0)."""
+MASS_SPREAD_MAX = 0.9
+"""Largest relative link-mass perturbation (a link keeps >= 10 % of its mass)."""
+PAYLOAD_RADIUS = 0.05
+"""Radius of the payload sphere [m] (its inertia is 2/5 m r^2 about each axis)."""
+
+LINK_BODIES = ("link1", "link2", "link3", "link4", "link5", "link6")
+
+
+def _number(key: str, value: Any, allowed: str, ok) -> float:
+    if isinstance(value, bool):
+        raise ParameterError(f"{key} must be a number in {allowed}, got {value!r}")
+    try:
+        x = float(value)
+    except (TypeError, ValueError):
+        raise ParameterError(f"{key} must be a number in {allowed}, got {value!r}") from None
+    if not (math.isfinite(x) and ok(x)):
+        raise ParameterError(f"{key} = {value!r} is outside the allowed range {allowed}")
+    return x
+
+
+def check_payload(value: Any, key: str = "payload_kg") -> float:
+    """Validate a payload mass [kg] in [0, 50]."""
+    return _number(key, value, f"[0, {PAYLOAD_MAX_KG:g}] kg", lambda x: 0.0 <= x <= PAYLOAD_MAX_KG)
+
+
+def check_friction_scale(value: Any, key: str = "friction_scale") -> float:
+    """Validate a friction scale factor in (0, 100]."""
+    return _number(key, value, f"(0, {FRICTION_SCALE_MAX:g}] (a factor > 0)", lambda x: 0.0 < x <= FRICTION_SCALE_MAX)
+
+
+def check_mass_spread(value: Any, key: str = "mass_spread") -> float:
+    """Validate a relative link-mass perturbation in [0, 0.9]."""
+    return _number(key, value, f"[0, {MASS_SPREAD_MAX:g}] (a fraction: 0.2 is +-20 %)",
+                   lambda x: 0.0 <= x <= MASS_SPREAD_MAX)  # fmt: skip
+
+
+def check_count(value: Any, key: str, minimum: int = 0) -> int:
+    """Validate an integer >= ``minimum`` (seed counts, seeds, workers)."""
+    if isinstance(value, bool) or not isinstance(value, (int, np.integer)):
+        try:
+            as_float = float(value)
+        except (TypeError, ValueError):
+            as_float = math.nan
+        if not (math.isfinite(as_float) and as_float == int(as_float)):
+            raise ParameterError(f"{key} must be an integer >= {minimum}, got {value!r}")
+        value = int(as_float)
+    if value < minimum:
+        raise ParameterError(f"{key} = {value!r} is outside the allowed range: an integer >= {minimum}")
+    return int(value)
+
+
+@dataclass(frozen=True)
+class PlantPerturbation:
+    """How the simulated plant differs from the nominal model.
+
+    Attributes:
+        payload_kg: mass at the flange [kg], in [0, 50].
+        friction_scale: factor on every joint's viscous friction, in (0, 100].
+        mass_spread: relative link-mass perturbation, in [0, 0.9] (0.2: each link's
+            mass times a factor drawn uniformly from [0.8, 1.2]).
+        mass_seed: seed of those factors (integer >= 0).
+    """
+
+    payload_kg: float = 0.0
+    friction_scale: float = 1.0
+    mass_spread: float = 0.0
+    mass_seed: int = 0
+
+    def validated(self) -> PlantPerturbation:
+        return PlantPerturbation(
+            payload_kg=check_payload(self.payload_kg),
+            friction_scale=check_friction_scale(self.friction_scale),
+            mass_spread=check_mass_spread(self.mass_spread),
+            mass_seed=check_count(self.mass_seed, "mass_seed"),
+        )
+
+    @property
+    def is_nominal(self) -> bool:
+        return self.payload_kg == 0.0 and self.friction_scale == 1.0 and self.mass_spread == 0.0
+
+    def mass_factors(self) -> np.ndarray:
+        """The six links' mass factors (all 1 when ``mass_spread`` is 0)."""
+        if self.mass_spread == 0.0:
+            return np.ones(len(LINK_BODIES))
+        rng = np.random.default_rng(self.mass_seed)
+        return 1.0 + self.mass_spread * rng.uniform(-1.0, 1.0, len(LINK_BODIES))
+
+    def to_dict(self) -> dict[str, Any]:
+        out = asdict(self)
+        out["mass_factors"] = [float(x) for x in self.mass_factors()]
+        return out
+
+
+def perturbed_spec(p: PlantPerturbation, path: str | Path | None = None) -> mujoco.MjSpec:
+    """A fresh spec of the model (default ``models/scene.xml``) with ``p`` applied."""
+    p = p.validated()
+    spec = load_spec(path)
+    for name, factor in zip(LINK_BODIES, p.mass_factors(), strict=True):
+        if factor != 1.0:
+            body = spec.body(name)
+            body.mass = body.mass * factor
+            body.inertia = np.asarray(body.inertia) * factor
+    if p.friction_scale != 1.0:
+        for joint in spec.joints:
+            joint.damping = np.asarray(joint.damping) * p.friction_scale
+    if p.payload_kg > 0.0:
+        link6 = spec.body("link6")
+        flange = spec.site("flange")
+        payload = link6.add_body(name="payload", pos=np.asarray(flange.pos).copy())
+        payload.explicitinertial = True
+        payload.mass = p.payload_kg
+        payload.inertia = np.full(3, max(0.4 * p.payload_kg * PAYLOAD_RADIUS**2, 1e-9))
+        payload.add_geom(type=mujoco.mjtGeom.mjGEOM_SPHERE, size=[PAYLOAD_RADIUS, 0, 0], density=0,
+                         contype=0, conaffinity=0, group=2, rgba=[0.2, 0.4, 0.9, 1.0])  # fmt: skip
+    return spec
+
+
+def perturbed_plant(p: PlantPerturbation, path: str | Path | None = None) -> mujoco.MjModel:
+    """Compile the model with perturbation ``p`` (validated first)."""
+    return compile_spec(perturbed_spec(p, path), source=f"plant with {p}")

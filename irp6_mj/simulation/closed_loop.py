@@ -1,0 +1,245 @@
+"""The closed loop: MuJoCo steps the plant, the controller runs every Ts (zero-order hold).
+
+The model's ``opt.timestep`` (``models/irp6.xml``: 5 ms, RK4) is the largest physics
+step; each control period Ts is split into ``ceil(Ts / timestep)`` equal sub-steps (the
+loop steps its own copy of the plant model with ``opt.timestep`` set to that sub-step). The choice is checked by the
+convergence test ``tests/test_closed_loop.py::test_physics_timestep_converged``. The
+controller's command is written to ``data.ctrl``; the actuators clamp it to eq. 5, and
+a request beyond the limit is logged as saturation. All sub-steps of one control period
+advance in a single ``mj_step(..., nstep)`` call.
+"""
+
+from __future__ import annotations
+
+import copy
+import math
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import mujoco
+import numpy as np
+
+from irp6_mj.control.base import Controller
+from irp6_mj.errors import ParameterError
+from irp6_mj.simulation.trajectory import JointTrajectory, TrajectoryPoint
+
+MAX_ABS_Q = 50.0
+"""|q| [rad] beyond which a run counts as diverged."""
+MAX_ABS_QD = 100.0
+"""|qd| [rad/s] beyond which a run counts as diverged."""
+
+_BADQACC = int(mujoco.mjtWarning.mjWARN_BADQACC)
+
+SensorModel = Callable[[int, np.ndarray, np.ndarray], tuple[np.ndarray, np.ndarray]]
+"""(k, q, qd) -> measured (q, qd): noise or faults on the controller's measurements."""
+Disturbance = Callable[[float], np.ndarray]
+"""t -> external joint torque [N m] (6,) added to the plant as ``qfrc_applied``."""
+
+
+@dataclass
+class RunLog:
+    """Samples of one run, one row per control step k (state at the start of the period).
+
+    Attributes:
+        t: times [s], (K,).
+        q, qd: measured joint positions [rad] and velocities [rad/s], (K, 6).
+        q_d, qd_d: desired positions and velocities, (K, 6).
+        tau_cmd: commanded torque [N m], (K, 6).
+        tau: applied (saturated) torque [N m], (K, 6).
+        compute_time: controller wall time per step [s], (K,).
+        qp_iterations: QP solver iterations per step (0: no solve), (K,).
+        q_final, qd_final: state after the last step, (6,).
+    """
+
+    t: np.ndarray
+    q: np.ndarray
+    qd: np.ndarray
+    q_d: np.ndarray
+    qd_d: np.ndarray
+    tau_cmd: np.ndarray
+    tau: np.ndarray
+    compute_time: np.ndarray
+    qp_iterations: np.ndarray
+    q_final: np.ndarray
+    qd_final: np.ndarray
+
+    def save(self, path: str) -> None:
+        """Write the log as ``.npz`` (to a temporary name, then renamed)."""
+        from irp6_mj.io import atomic_path
+
+        with atomic_path(path) as tmp:
+            with open(tmp, "wb") as fh:
+                np.savez(fh, **self.__dict__)
+
+
+class ClosedLoop:
+    """Steppable simulation of one controller on one trajectory.
+
+    Args:
+        model: compiled IRp-6 model (the plant).
+        controller: the controller (its dynamics may come from another model).
+        trajectory: the desired move.
+        duration: simulated time [s].
+        q0, qd0: initial state; default the trajectory's start, at rest.
+        sensor: optional measurement model (noise, faults).
+        disturbance: optional external torque on the plant.
+    """
+
+    def __init__(
+        self,
+        model: mujoco.MjModel,
+        controller: Controller,
+        trajectory: JointTrajectory,
+        duration: float,
+        q0: np.ndarray | None = None,
+        qd0: np.ndarray | None = None,
+        sensor: SensorModel | None = None,
+        disturbance: Disturbance | None = None,
+    ) -> None:
+        if not (np.isfinite(duration) and duration > 0):
+            raise ParameterError(f"duration must be a positive number of seconds, got {duration!r}")
+        self.Ts = controller.Ts
+        self.n_sub = max(1, int(np.ceil(self.Ts / model.opt.timestep - 1e-9)))
+        self.model = copy.copy(model)  # the caller's model keeps its timestep
+        self.model.opt.timestep = self.Ts / self.n_sub
+        self.data = mujoco.MjData(self.model)
+        self.controller = controller
+        self.trajectory = trajectory
+        self.n_steps = int(round(duration / self.Ts))
+        self.duration = self.n_steps * self.Ts
+        self.q0 = trajectory.q_start.copy() if q0 is None else np.asarray(q0, float).copy()
+        self.qd0 = np.zeros(model.nv) if qd0 is None else np.asarray(qd0, float).copy()
+        self.sensor = sensor
+        self.disturbance = disturbance
+        self.limit = model.actuator_ctrlrange[:, 1].copy()
+        self.reset()
+
+    # ------------------------------------------------------------------ stepping
+    def _sample_reference(self, horizon: int) -> TrajectoryPoint:
+        t = self.Ts * np.arange(self.n_steps + horizon + 1)
+        return self.trajectory(t)
+
+    def reset(self) -> None:
+        """Put the plant back at the initial state and restart the controller."""
+        mujoco.mj_resetData(self.model, self.data)
+        self.data.qpos[:] = self.q0
+        self.data.qvel[:] = self.qd0
+        mujoco.mj_forward(self.model, self.data)
+        self.k = 0
+        self.status = "ok"
+        self.diverged_reason = ""
+        n, K = self.model.nv, self.n_steps
+        self._buf = {
+            "q": np.zeros((K, n)), "qd": np.zeros((K, n)), "tau_cmd": np.zeros((K, n)),
+            "tau": np.zeros((K, n)), "compute_time": np.zeros(K), "qp_iterations": np.zeros(K, dtype=np.int64),
+        }  # fmt: skip
+        self.attach(self.controller, u_prev=None)
+
+    def attach(self, controller: Controller, u_prev: np.ndarray | None = None) -> None:
+        """Hand the loop to ``controller`` from the current step on (a controller swap)."""
+        if controller.Ts != self.Ts:
+            raise ParameterError(f"controller Ts = {controller.Ts} s differs from the loop's {self.Ts} s")
+        self.controller = controller
+        self.ref = self._sample_reference(controller.horizon)
+        ref_k = TrajectoryPoint(*(a[self.k :] for a in self.ref))
+        controller.reset(ref_k, self.data.qpos.copy(), self.data.qvel.copy(), u_prev)
+        self._k_offset = self.k
+
+    @property
+    def done(self) -> bool:
+        return self.k >= self.n_steps or self.status != "ok"
+
+    @property
+    def time(self) -> float:
+        return self.k * self.Ts
+
+    def step(self, n: int = 1) -> None:
+        """Advance ``n`` control periods (stops early at the end or on divergence)."""
+        # The hot path: the views of the data and the log rows are fetched once per call;
+        # a step allocates nothing beyond what the controller and the sensor return. The
+        # finiteness and range checks first try one Euclidean norm per vector (a finite
+        # norm within the limit implies every entry is finite and within it) and fall back
+        # to the entry-wise tests, which give the reason, only when that fails.
+        m, d, buf = self.model, self.data, self._buf
+        qpos, qvel, ctrl, force = d.qpos, d.qvel, d.ctrl, d.actuator_force
+        badqacc = d.warning[_BADQACC]
+        bq, bqd, btc, bt = buf["q"], buf["qd"], buf["tau_cmd"], buf["tau"]
+        bct, bit = buf["compute_time"], buf["qp_iterations"]
+        sensor, disturbance, n_sub, Ts = self.sensor, self.disturbance, self.n_sub, self.Ts
+        clock, norm, isfinite, mj_step = time.perf_counter, mujoco.mju_norm, math.isfinite, mujoco.mj_step
+        for _ in range(n):
+            k = self.k
+            if k >= self.n_steps or self.status != "ok":
+                return
+            # Rows k of the log hold the state at the start of the period; they are fresh
+            # arrays no later step writes to, handed to the sensor / controller as copies were.
+            q, qd = bq[k], bqd[k]
+            q[:] = qpos
+            qd[:] = qvel
+            q_meas, qd_meas = (q, qd) if sensor is None else sensor(k, q, qd)
+            controller = self.controller
+            it0 = len(controller.stats.qp_iterations)
+            t0 = clock()
+            tau_cmd = controller.compute(k - self._k_offset, q_meas, qd_meas)
+            elapsed = clock() - t0
+            try:
+                finite = isfinite(norm(tau_cmd))
+            except TypeError:  # not a vector mju_norm takes: decide entry-wise
+                finite = False
+            if not finite and not np.all(np.isfinite(tau_cmd)):
+                self._diverge(f"controller returned a non-finite torque at t = {k * Ts:.3f} s")
+                return
+            ctrl[:] = tau_cmd
+            if disturbance is not None:
+                d.qfrc_applied[:] = disturbance(k * Ts)
+            mj_step(m, d, n_sub)
+            its = controller.stats.qp_iterations
+            btc[k] = tau_cmd
+            bt[k] = force
+            bct[k] = elapsed
+            bit[k] = its[-1] if len(its) > it0 else 0
+            self.k = k = k + 1
+            if badqacc.number:
+                self._diverge(f"MuJoCo found non-finite accelerations at t = {k * Ts:.3f} s")
+            elif norm(qpos) <= MAX_ABS_Q and norm(qvel) <= MAX_ABS_QD:
+                continue
+            elif not (np.all(np.isfinite(qpos)) and np.all(np.isfinite(qvel))):
+                self._diverge(f"state became non-finite at t = {k * Ts:.3f} s")
+            elif np.max(np.abs(qpos)) > MAX_ABS_Q or np.max(np.abs(qvel)) > MAX_ABS_QD:
+                self._diverge(f"state left |q| <= {MAX_ABS_Q} rad, |qd| <= {MAX_ABS_QD} rad/s at t = {k * Ts:.3f} s")
+
+    def _diverge(self, reason: str) -> None:
+        self.status = "diverged"
+        self.diverged_reason = reason
+        # The last recorded sample is the last finite one; drop a partially written row.
+        self._last_good = (self._buf["q"][self.k - 1].copy(), self._buf["qd"][self.k - 1].copy()) if self.k else (
+            self.q0.copy(), self.qd0.copy())  # fmt: skip
+
+    def run(self) -> RunLog:
+        """Run to the end (or divergence) from the current step and return the log."""
+        while not self.done:
+            self.step(self.n_steps)
+        return self.log
+
+    @property
+    def log(self) -> RunLog:
+        """The samples recorded so far."""
+        K = self.k
+        if self.status == "ok":
+            q_final, qd_final = self.data.qpos.copy(), self.data.qvel.copy()
+        else:
+            q_final, qd_final = self._last_good
+        return RunLog(
+            t=self.Ts * np.arange(K),
+            q=self._buf["q"][:K].copy(),
+            qd=self._buf["qd"][:K].copy(),
+            q_d=self.ref.q[:K].copy(),
+            qd_d=self.ref.qd[:K].copy(),
+            tau_cmd=self._buf["tau_cmd"][:K].copy(),
+            tau=self._buf["tau"][:K].copy(),
+            compute_time=self._buf["compute_time"][:K].copy(),
+            qp_iterations=self._buf["qp_iterations"][:K].copy(),
+            q_final=q_final,
+            qd_final=qd_final,
+        )

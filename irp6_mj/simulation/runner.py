@@ -1,0 +1,122 @@
+"""Run one controller on one scenario and summarise it: the engine behind ``irp6 run``."""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from dataclasses import asdict, dataclass
+from typing import Any
+
+import mujoco
+import numpy as np
+
+from irp6_mj.simulation.closed_loop import ClosedLoop, Disturbance, RunLog, SensorModel
+from irp6_mj.control.config import ControllerSet, parameter_set
+from irp6_mj.control import Controller, QpController, make_controller
+from irp6_mj.model.dynamics import MujocoDynamics
+from irp6_mj.simulation.metrics import compute_metrics
+from irp6_mj.model.mjcf import load_model
+from irp6_mj.simulation.scenarios import Scenario, get_scenario
+
+_SECTION = {"ctc-pd": "ctc_pd", "computed-torque": "computed_torque", "mpc": "mpc", "hybrid": "hybrid"}
+
+
+def controller_parameters(params: ControllerSet, controller: str) -> dict[str, Any]:
+    """The validated parameters ``controller`` ran with, JSON-ready (arrays as lists), and Ts."""
+
+    def plain(x: Any) -> Any:
+        if isinstance(x, np.ndarray):
+            return x.tolist()
+        if isinstance(x, dict):
+            return {k: plain(v) for k, v in x.items()}
+        if isinstance(x, (list, tuple)):
+            return [plain(v) for v in x]
+        return x
+
+    return {"Ts": params.Ts, **plain(asdict(getattr(params, _SECTION[controller])))}
+
+
+@dataclass
+class RunResult:
+    """A finished run: its metrics dict, its log and the controller (with its stats)."""
+
+    metrics: dict[str, Any]
+    log: RunLog
+    controller: Controller | None = None
+
+
+def run(
+    controller: str,
+    scenario: str | Scenario = "paper",
+    params: ControllerSet | str = "paper",
+    *,
+    plant: mujoco.MjModel | None = None,
+    controller_model: mujoco.MjModel | None = None,
+    sensor: SensorModel | None = None,
+    disturbance: Disturbance | None = None,
+    params_name: str | None = None,
+    configure: Callable[[Controller], None] | None = None,
+    extra: dict[str, Any] | None = None,
+) -> RunResult:
+    """Simulate ``controller`` on ``scenario``.
+
+    Args:
+        controller: one of :data:`irp6_mj.control.CONTROLLERS`.
+        scenario: scenario name or object.
+        params: parameter set or its name (``paper``, ``tuned``).
+        plant: the simulated model (default ``models/scene.xml``).
+        controller_model: the model the controller's dynamics terms read (default: the
+            plant's nominal model); differs from ``plant`` in robustness studies.
+        sensor: measurement model (noise, faults).
+        disturbance: external torque on the plant.
+        params_name: label of the parameter set in the metrics.
+        configure: called with the built controller before the run (e.g. fault injection).
+        extra: further keys merged into the metrics.
+    """
+    sc = get_scenario(scenario) if isinstance(scenario, str) else scenario
+    if isinstance(params, str):
+        params_name = params_name or params
+        params = parameter_set(params)
+    else:
+        params = params.validated()
+    plant = plant if plant is not None else load_model()
+    dyn = MujocoDynamics(controller_model if controller_model is not None else plant, validate=False)
+    ctrl = make_controller(controller, dyn, params)
+    if configure is not None:
+        configure(ctrl)
+    loop = ClosedLoop(plant, ctrl, sc.trajectory(), sc.duration, sensor=sensor, disturbance=disturbance)
+    t0 = time.perf_counter()
+    log = loop.run()
+    wall = time.perf_counter() - t0
+    more: dict[str, Any] = {"diverged_reason": loop.diverged_reason} if loop.status != "ok" else {}
+    if ctrl.stats.fallback_reasons:
+        more["qp_fallback_reasons"] = sorted(set(ctrl.stats.fallback_reasons))
+    more["controller_params"] = controller_parameters(params, controller)
+    more.update(extra or {})
+    metrics = compute_metrics(
+        log,
+        sc,
+        controller,
+        status=loop.status,
+        wall_time_s=wall,
+        qp_fallbacks=ctrl.stats.qp_fallbacks,
+        qp_solver=ctrl.solver_name if isinstance(ctrl, QpController) else None,
+        params=params_name or "custom",
+        extra=more,
+    )
+    return RunResult(metrics=metrics, log=log, controller=ctrl)
+
+
+def compare(
+    scenario: str | Scenario = "paper",
+    params: ControllerSet | str = "paper",
+    controllers: tuple[str, ...] | None = None,
+    params_name: str | None = None,
+) -> dict[str, RunResult]:
+    """Run every controller (default :data:`~irp6_mj.control.CONTROLLERS`) on one scenario."""
+    from irp6_mj.control import CONTROLLERS
+
+    plant = load_model()
+    return {
+        name: run(name, scenario, params, plant=plant, params_name=params_name) for name in (controllers or CONTROLLERS)
+    }

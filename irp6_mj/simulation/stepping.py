@@ -1,0 +1,586 @@
+"""Interactive stepping: run a controller a few control periods at a time, look, change.
+
+:class:`Simulation` wraps one :class:`~irp6_mj.simulation.closed_loop.ClosedLoop` (MuJoCo steps the
+plant, the controller runs every Ts with a zero-order hold) and adds what a notebook or
+a viewer needs between steps: the current and desired state, the last torque, the log
+so far, parameter changes validated exactly as at construction, a controller swap that
+continues the run, and off-screen frames of the current pose.
+
+Example::
+
+    sim = Simulation.from_scenario("paper", controller="ctc-pd", duration=1.5)
+    sim.step(50)                      # 0.5 s
+    sim.set_params(kp=[650.0] * 6)    # halve Kp of the running controller
+    sim.set_controller("mpc")         # the MPC takes over from here
+    img = sim.render()                # (240, 320, 3) uint8
+    log = sim.run()                   # to the end
+
+A run is deterministic: :meth:`Simulation.step` with ``n`` steps gives the same log as
+``n`` calls of ``step()``, and :meth:`Simulation.reset` followed by the same calls
+reproduces it.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Mapping
+from dataclasses import dataclass, fields, is_dataclass, replace
+from typing import Any
+
+import mujoco
+import numpy as np
+
+from irp6_mj.simulation.closed_loop import ClosedLoop, Disturbance, RunLog, SensorModel
+from irp6_mj.control.config import ControllerSet, parameter_set, with_overrides
+from irp6_mj.control import CONTROLLERS, Controller, QpController, make_controller
+from irp6_mj.control.base import JointPdController
+from irp6_mj.model.dynamics import MujocoDynamics
+from irp6_mj.errors import ParameterError
+from irp6_mj.simulation.metrics import compute_metrics
+from irp6_mj.model.mjcf import load_model
+from irp6_mj.simulation.scenarios import Scenario, get_scenario
+from irp6_mj.simulation.trajectory import TrajectoryPoint
+
+FRAME_WIDTH = 320
+"""Default width of :meth:`Simulation.render` frames [px]."""
+FRAME_HEIGHT = 240
+"""Default height of :meth:`Simulation.render` frames [px]."""
+
+_SECTION = {"ctc-pd": "ctc_pd", "computed-torque": "computed_torque", "mpc": "mpc", "hybrid": "hybrid"}
+"""Controller name -> its field of :class:`~irp6_mj.control.config.ControllerSet`."""
+
+
+# ----------------------------------------------------------------------- records
+@dataclass(frozen=True)
+class JointState:
+    """A joint state.
+
+    Attributes:
+        q: joint positions [rad], (6,).
+        qd: joint velocities [rad/s], (6,).
+    """
+
+    q: np.ndarray
+    qd: np.ndarray
+
+
+@dataclass(frozen=True)
+class Snapshot:
+    """Where a simulation stands at control step ``k`` (before that step is computed).
+
+    Attributes:
+        k: control step [-] (0 at the start; ``n_steps`` at the end).
+        t: simulation time k Ts [s].
+        q, qd: plant state [rad], [rad/s], (6,).
+        q_d, qd_d: desired state at step k [rad], [rad/s], (6,).
+        error: q_d - q [rad], (6,).
+        tau_cmd: torque commanded in the last step [N m], (6,); None before the first step.
+        tau: torque applied (saturated to eq. 5) in the last step [N m], (6,); None
+            before the first step.
+        controller: name of the controller in charge.
+        status: ``"ok"`` or ``"diverged"``.
+    """
+
+    k: int
+    t: float
+    q: np.ndarray
+    qd: np.ndarray
+    q_d: np.ndarray
+    qd_d: np.ndarray
+    error: np.ndarray
+    tau_cmd: np.ndarray | None
+    tau: np.ndarray | None
+    controller: str
+    status: str
+
+
+@dataclass(frozen=True)
+class Event:
+    """A change made between steps.
+
+    Attributes:
+        k: control step from which the change acts [-].
+        t: its time k Ts [s].
+        kind: ``"params"`` (parameter change) or ``"controller"`` (controller swap).
+        detail: what changed, e.g. ``"ctc-pd.kp=[650, ...]"`` or ``"ctc-pd -> mpc"``.
+    """
+
+    k: int
+    t: float
+    kind: str
+    detail: str
+
+
+def _same(a: Any, b: Any) -> bool:
+    """Equality of parameter records whose fields may be numpy arrays."""
+    if is_dataclass(a) and is_dataclass(b):
+        return type(a) is type(b) and all(_same(getattr(a, f.name), getattr(b, f.name)) for f in fields(a))
+    if isinstance(a, np.ndarray) or isinstance(b, np.ndarray):
+        return np.shape(a) == np.shape(b) and bool(np.array_equal(a, b))
+    return a == b
+
+
+def _short(value: Any) -> str:
+    if isinstance(value, (list, tuple, np.ndarray)):
+        return "[" + ", ".join(f"{float(v):g}" if np.isscalar(v) else str(v) for v in value) + "]"
+    return repr(value)
+
+
+# ----------------------------------------------------------------------- simulation
+class Simulation:
+    """A closed-loop run that can be stepped, inspected, re-tuned and rendered.
+
+    Args:
+        controller: one of :data:`irp6_mj.control.CONTROLLERS`.
+        scenario: scenario name or object (:mod:`irp6_mj.simulation.scenarios`).
+        params: parameter set or its name (``"paper"``, ``"tuned"``); validated.
+        duration: simulated time [s]; default the scenario's.
+        plant: the simulated model (default ``models/scene.xml``).
+        controller_model: the model the controllers' dynamics terms read (default the
+            plant).
+        sensor: measurement model (noise, faults).
+        disturbance: external joint torque on the plant [N m].
+
+    Raises:
+        ParameterError: on an unknown controller, scenario or parameter set, a bad
+            parameter value, or a non-positive duration.
+    """
+
+    def __init__(
+        self,
+        controller: str = "ctc-pd",
+        scenario: str | Scenario = "paper",
+        params: ControllerSet | str = "paper",
+        *,
+        duration: float | None = None,
+        plant: mujoco.MjModel | None = None,
+        controller_model: mujoco.MjModel | None = None,
+        sensor: SensorModel | None = None,
+        disturbance: Disturbance | None = None,
+    ) -> None:
+        self.scenario = get_scenario(scenario) if isinstance(scenario, str) else scenario
+        if duration is not None:
+            try:
+                duration = float(duration)
+            except (TypeError, ValueError):
+                raise ParameterError(f"duration must be a number of seconds, got {duration!r}") from None
+            self.scenario = replace(self.scenario, duration=duration)
+        self._params = parameter_set(params) if isinstance(params, str) else params.validated()
+        self.plant = plant if plant is not None else load_model()
+        self._dyn = MujocoDynamics(controller_model if controller_model is not None else self.plant, validate=False)
+        self._name = self._check_name(controller)
+        ctrl = make_controller(self._name, self._dyn, self._params)
+        self._loop = ClosedLoop(
+            self.plant, ctrl, self.scenario.trajectory(), self.scenario.duration, sensor=sensor, disturbance=disturbance
+        )
+        self._initial = (self._name, self._params)
+        self._events: list[Event] = []
+        self._history: list[str] = [self._name]
+        self._wall = 0.0
+        self._fallbacks_before = 0
+        self._renderer: Any = None
+        self._renderer_key: tuple[Any, ...] | None = None
+
+    @classmethod
+    def from_scenario(
+        cls,
+        scenario: str | Scenario = "paper",
+        controller: str = "ctc-pd",
+        params: ControllerSet | str = "paper",
+        **kwargs: Any,
+    ) -> Simulation:
+        """Build a simulation of ``controller`` on ``scenario``; kwargs as in the constructor."""
+        return cls(controller, scenario, params, **kwargs)
+
+    @staticmethod
+    def _check_name(name: str) -> str:
+        if name not in CONTROLLERS:
+            raise ParameterError(f"unknown controller {name!r}; expected one of {list(CONTROLLERS)}")
+        return name
+
+    # ------------------------------------------------------------------ read-outs
+    @property
+    def model(self) -> mujoco.MjModel:
+        """The model being stepped (a copy of the plant whose timestep is Ts / sub-steps)."""
+        return self._loop.model
+
+    @property
+    def data(self) -> mujoco.MjData:
+        """The plant's live :class:`mujoco.MjData` (read it; change it only through this class)."""
+        return self._loop.data
+
+    @property
+    def controller(self) -> Controller:
+        """The controller object in charge."""
+        return self._loop.controller
+
+    @property
+    def controller_name(self) -> str:
+        """Name of the controller in charge."""
+        return self._name
+
+    @property
+    def params(self) -> ControllerSet:
+        """The current (validated) parameter set."""
+        return self._params
+
+    @property
+    def Ts(self) -> float:
+        """Control period [s]."""
+        return self._loop.Ts
+
+    @property
+    def k(self) -> int:
+        """Control steps taken [-]."""
+        return self._loop.k
+
+    @property
+    def time(self) -> float:
+        """Simulation time [s] (k Ts)."""
+        return self._loop.time
+
+    @property
+    def n_steps(self) -> int:
+        """Control steps in the whole run [-]."""
+        return self._loop.n_steps
+
+    @property
+    def duration(self) -> float:
+        """Length of the whole run [s]."""
+        return self._loop.duration
+
+    @property
+    def done(self) -> bool:
+        """Whether the run reached its end or diverged."""
+        return self._loop.done
+
+    @property
+    def status(self) -> str:
+        """``"ok"`` or ``"diverged"`` (see :attr:`diverged_reason`)."""
+        return self._loop.status
+
+    @property
+    def diverged_reason(self) -> str:
+        """Why the run stopped early (empty while it is ok)."""
+        return self._loop.diverged_reason
+
+    @property
+    def state(self) -> JointState:
+        """Current plant state (copies)."""
+        return JointState(q=self.data.qpos.copy(), qd=self.data.qvel.copy())
+
+    @property
+    def desired(self) -> TrajectoryPoint:
+        """Desired q_d [rad], qd_d [rad/s], qdd_d [rad/s^2] at the current step, each (6,)."""
+        ref, k = self._loop.ref, self.k
+        return TrajectoryPoint(q=ref.q[k].copy(), qd=ref.qd[k].copy(), qdd=ref.qdd[k].copy())
+
+    @property
+    def error(self) -> np.ndarray:
+        """Tracking error q_d - q [rad] at the current step, (6,)."""
+        return self.desired.q - self.data.qpos
+
+    @property
+    def tau_cmd(self) -> np.ndarray | None:
+        """Torque commanded in the last step [N m], (6,); None before the first step."""
+        return self.data.ctrl.copy() if self.k else None
+
+    @property
+    def tau(self) -> np.ndarray | None:
+        """Torque applied (saturated to eq. 5) in the last step [N m], (6,); None before the first."""
+        return self.data.actuator_force.copy() if self.k else None
+
+    @property
+    def log(self) -> RunLog:
+        """The samples recorded so far (one row per step taken)."""
+        return self._loop.log
+
+    @property
+    def events(self) -> list[Event]:
+        """Parameter changes and controller swaps since the last reset, in order."""
+        return list(self._events)
+
+    def snapshot(self) -> Snapshot:
+        """The current step's state, desired state, last torque and status."""
+        s, d = self.state, self.desired
+        return Snapshot(
+            k=self.k,
+            t=self.time,
+            q=s.q,
+            qd=s.qd,
+            q_d=d.q,
+            qd_d=d.qd,
+            error=d.q - s.q,
+            tau_cmd=self.tau_cmd,
+            tau=self.tau,
+            controller=self._name,
+            status=self.status,
+        )
+
+    # ------------------------------------------------------------------ stepping
+    def step(self, n: int = 1) -> Snapshot:
+        """Advance ``n`` control periods (fewer at the end of the run or on divergence).
+
+        Args:
+            n: control periods [-], >= 0.
+
+        Returns:
+            The snapshot after the last step taken.
+        """
+        if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 0:
+            raise ParameterError(f"n must be an integer number of control steps >= 0, got {n!r}")
+        t0 = time.perf_counter()
+        self._loop.step(int(n))
+        self._wall += time.perf_counter() - t0
+        return self.snapshot()
+
+    def step_until(self, t: float) -> Snapshot:
+        """Step until the simulation time reaches ``t`` [s] (rounded to a whole step)."""
+        target = min(int(round(float(t) / self.Ts)), self.n_steps)
+        return self.step(max(0, target - self.k))
+
+    def run(self) -> RunLog:
+        """Step to the end of the run (or divergence) and return the whole log."""
+        self.step(self.n_steps - self.k)
+        return self.log
+
+    def reset(self, *, initial: bool = False) -> None:
+        """Go back to t = 0 at the scenario's start pose, at rest; the log is cleared.
+
+        The controller is rebuilt from the parameters, so the run repeats exactly as a new
+        :class:`Simulation` would (QP warm starts and estimates do not carry over).
+
+        Args:
+            initial: also restore the controller and parameters the simulation was built
+                with (default: keep the current ones, so a re-tuned run can be compared).
+        """
+        if initial:
+            self._name, self._params = self._initial
+        # A fresh controller, so that no solver warm start or estimate survives the reset.
+        self._loop.controller = make_controller(self._name, self._dyn, self._params)
+        self._loop.reset()  # attaches it at k = 0
+        self._events = []
+        self._history = [self._name]
+        self._wall = 0.0
+        self._fallbacks_before = 0
+
+    # ------------------------------------------------------------------ changes
+    def _u_prev(self) -> np.ndarray | None:
+        """The torque applied in the last step [N m], the new controller's u(k-1)."""
+        return self.tau
+
+    def _attach(self, ctrl: Controller) -> None:
+        self._fallbacks_before += self.controller.stats.qp_fallbacks
+        self._loop.attach(ctrl, u_prev=self._u_prev())
+
+    def _sampled_horizon(self) -> int:
+        return len(self._loop.ref.q) - 1 - self.n_steps
+
+    def _apply(self, new: ControllerSet) -> None:
+        """Hand the changed parameters of the running controller to it (or rebuild it)."""
+        name, old, ctrl = self._name, self._params, self.controller
+        section = _SECTION[name]
+        a, b = getattr(old, section), getattr(new, section)
+        if _same(a, b):
+            return
+        if isinstance(ctrl, JointPdController):
+            ctrl.set_gains(b)
+            return
+        if isinstance(ctrl, QpController):
+            Np = b.Np if name == "mpc" else b.mpc.Np
+            if Np <= self._sampled_horizon():
+                ctrl.set_params(b)  # the MPC keeps its previous input and disturbance estimate
+                return
+        # Otherwise (a horizon beyond the sampled reference) a new controller takes over at
+        # this step from the last applied torque.
+        self._attach(make_controller(name, self._dyn, new))
+
+    def set_params(self, overrides: Mapping[str, Any] | None = None, /, **kwargs: Any) -> ControllerSet:
+        """Change controller parameters from the next step on.
+
+        Keys are those of :func:`irp6_mj.control.config.with_overrides` (``"mpc.psi"``,
+        ``"hybrid.gains.kp"``, ``"ctc-pd.kv"`` ...) in ``overrides``; keyword arguments
+        name fields of the running controller's section (``kp=...`` for CTC-PD,
+        ``psi=...``, ``Np=...`` for MPC, ``pd_joints=...`` or ``gains__kp=...`` (``__``
+        for ``.``) for the hybrid). The whole set is validated as at construction before
+        anything changes: on a bad value :class:`ParameterError` is raised and the
+        simulation is left as it was. The running controller takes the change in place
+        (its ``set_gains`` / ``set_params``: gains, weights, horizons, the hybrid's split);
+        only an MPC horizon longer than the reference sampled at its start builds a new
+        controller, which continues from the last applied torque. Sections of controllers
+        not running are stored for a later :meth:`set_controller`.
+
+        Args:
+            overrides: dotted keys -> values.
+            **kwargs: keys relative to the running controller's section.
+
+        Returns:
+            The new parameter set.
+
+        Raises:
+            ParameterError: on an unknown key, a bad value, or a change of Ts.
+        """
+        changes: dict[str, Any] = dict(overrides or {})
+        for key, value in kwargs.items():
+            changes[f"{self._name}.{key.replace('__', '.')}"] = value
+        if not changes:
+            return self._params
+        new = with_overrides(self._params, changes)
+        if new.Ts != self._params.Ts:
+            raise ParameterError(
+                f"Ts cannot change during a run (it is {self._params.Ts} s); build a new Simulation instead"
+            )
+        self._apply(new)
+        self._params = new
+        detail = ", ".join(f"{k}={_short(v)}" for k, v in changes.items())
+        self._events.append(Event(k=self.k, t=self.time, kind="params", detail=detail))
+        return new
+
+    def set_controller(self, name: str) -> None:
+        """Hand the run to controller ``name`` from the current step on.
+
+        The new controller is built from the current parameter set and starts from the
+        last applied torque (its u(k-1)); the plant state and the log continue.
+
+        Raises:
+            ParameterError: on an unknown name.
+        """
+        name = self._check_name(name)
+        ctrl = make_controller(name, self._dyn, self._params)
+        self._attach(ctrl)
+        self._events.append(Event(k=self.k, t=self.time, kind="controller", detail=f"{self._name} -> {name}"))
+        self._name = name
+        self._history.append(name)
+
+    # ------------------------------------------------------------------ summary
+    def metrics(self) -> dict[str, Any]:
+        """Metrics of the log so far (:func:`irp6_mj.simulation.metrics.compute_metrics`).
+
+        The controller is named by its history (``"ctc-pd>mpc"`` after a swap).
+        """
+        extra: dict[str, Any] = {"events": [e.__dict__ for e in self._events]}
+        if self.status != "ok":
+            extra["diverged_reason"] = self.diverged_reason
+        return compute_metrics(
+            self.log,
+            self.scenario,
+            ">".join(self._history),
+            status=self.status,
+            wall_time_s=self._wall,
+            qp_fallbacks=self._fallbacks_before + self.controller.stats.qp_fallbacks,
+            qp_solver=self.controller.solver_name if isinstance(self.controller, QpController) else None,
+            params="custom" if self._events else "initial",
+            extra=extra,
+        )
+
+    # ------------------------------------------------------------------ frames
+    def _frame_renderer(self, width: int, height: int, camera: Any, shadows: bool) -> Any:
+        from irp6_mj.visual.render import FrameRenderer
+
+        key = (int(width), int(height), camera if isinstance(camera, (str, int, type(None))) else id(camera), shadows)
+        if self._renderer is None or self._renderer_key != key:
+            self.close()
+            fr = FrameRenderer(self.plant, int(width), int(height), camera=camera, shadows=shadows)
+            if camera is None or camera == "auto":
+                traj = self.scenario.trajectory()
+                poses = traj(np.linspace(0.0, self.scenario.t_f, 12)).q
+                fr.fit(poses)
+            self._renderer, self._renderer_key = fr, key
+        return self._renderer
+
+    def render(
+        self,
+        width: int = FRAME_WIDTH,
+        height: int = FRAME_HEIGHT,
+        *,
+        camera: str | int | None = None,
+        ghost: bool = True,
+        overlay: bool = True,
+        shadows: bool = False,
+    ) -> np.ndarray:
+        """Render the current pose off-screen, with a translucent ghost of q_d.
+
+        The renderer is kept between calls (its OpenGL context is slow to make); call
+        :meth:`close` to free it.
+
+        Args:
+            width, height: image size [px].
+            camera: ``None``/``"auto"`` (fitted to the scenario's motion) or a model
+                camera (``"front"``, ``"side"``).
+            ghost: draw the desired pose.
+            overlay: draw the controller name, time and largest error.
+            shadows: draw shadows (several times slower on a CPU renderer).
+
+        Returns:
+            RGB image (height, width, 3), uint8.
+
+        Raises:
+            RenderError: if no OpenGL context can be created.
+        """
+        fr = self._frame_renderer(width, height, camera, shadows)
+        return fr.render(
+            self.data.qpos.copy(),
+            self.desired.q if ghost else None,
+            label=self._name,
+            t=self.time,
+            ghost=ghost,
+            overlay=overlay,
+            note=None if self.status == "ok" else "diverged",
+        )
+
+    def record(
+        self,
+        seconds: float | None = None,
+        fps: float = 25.0,
+        width: int = FRAME_WIDTH,
+        height: int = FRAME_HEIGHT,
+        **render_kwargs: Any,
+    ) -> list[np.ndarray]:
+        """Step for ``seconds`` of simulation time, capturing frames by simulation time.
+
+        Frame i shows the state at the first control step at or after t0 + i / fps (t0
+        the current time), so a video played at ``fps`` runs in real time whatever Ts is.
+
+        Args:
+            seconds: simulation time to run [s]; default to the end of the run.
+            fps: frames per simulated second [1/s], > 0.
+            width, height: frame size [px].
+            **render_kwargs: passed to :meth:`render`.
+
+        Returns:
+            The frames, each (height, width, 3) uint8, the first at the current time.
+        """
+        if isinstance(fps, bool) or not isinstance(fps, (int, float)) or not (np.isfinite(fps) and fps > 0):
+            raise ParameterError(f"fps must be a positive number of frames per second, got {fps!r}")
+        t0 = self.time
+        t_end = self.duration if seconds is None else min(self.duration, t0 + float(seconds))
+        frames = [self.render(width, height, **render_kwargs)]
+        i = 1
+        while not self.done:
+            t_i = t0 + i / fps
+            if t_i > t_end + 1e-9:
+                break
+            k_i = int(np.ceil(t_i / self.Ts - 1e-9))
+            if k_i > self.k:
+                self.step(k_i - self.k)
+            frames.append(self.render(width, height, **render_kwargs))
+            i += 1
+        return frames
+
+    def close(self) -> None:
+        """Free the off-screen renderer (a later :meth:`render` makes a new one)."""
+        if self._renderer is not None:
+            self._renderer.close()
+        self._renderer, self._renderer_key = None, None
+
+    def __enter__(self) -> Simulation:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    def __repr__(self) -> str:
+        return (
+            f"Simulation({self._name!r} on {self.scenario.name!r}, t = {self.time:.3f} / {self.duration:.3f} s, "
+            f"status {self.status!r})"
+        )

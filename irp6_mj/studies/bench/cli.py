@@ -1,0 +1,72 @@
+"""``irp6 bench``: the sub-command and its options."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+from typing import Any
+
+from irp6_mj.studies.bench.measure import run_bench
+from irp6_mj.studies.bench.report import bench_table, machine_line, performance_markdown
+
+
+def _cmd_bench(args: argparse.Namespace) -> int:
+    from irp6_mj.io import write_json, write_text
+
+    bench = run_bench(
+        quick=args.quick,
+        repeats=args.repeats,
+        render=not args.no_render,
+        blas_threads=args.blas_threads,
+        progress=lambda msg: print(f"bench: {msg}", file=sys.stderr, flush=True),
+    )
+    table = bench_table(bench)
+    write_json(args.json, bench)
+    written = [str(args.json)]
+    if args.table:
+        write_text(args.table, table)
+        written.append(str(args.table))
+    if args.section:
+        write_text(args.section, performance_markdown(bench))
+        written.append(str(args.section))
+    print(f"machine: {machine_line(bench)}")
+    print(table, end="")
+    print(f"wrote {', '.join(written)} ({bench['bench_wall_s']:.1f} s)")
+    return 0
+
+
+def _positive_int(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a positive integer, got {text!r}") from None
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"expected a positive integer, got {text!r}")
+    return value
+
+
+def add_bench_command(subparsers: Any) -> argparse.ArgumentParser:
+    """Add ``irp6 bench`` to the CLI's sub-parsers (``argparse`` ``add_subparsers()`` result).
+
+    Returns:
+        The new sub-parser.
+    """
+    p = subparsers.add_parser(
+        "bench",
+        help="time the controllers, QP, dynamics terms, whole runs and rendering; write JSON and a table",
+        description="Measure per-step controller time (CTC-PD, computed torque, MPC, hybrid), the MPC's QP solve, "
+        "the dynamics terms, whole paper runs as real-time factors and rendering speed, on this machine, and "
+        "record the performance targets as pass / fail.",
+    )
+    p.add_argument("--json", type=Path, default=Path("runs/bench.json"), help="output JSON (default runs/bench.json)")
+    p.add_argument("--table", type=Path, default=Path("runs/bench.md"),
+                   help="output markdown table (default runs/bench.md)")  # fmt: skip
+    p.add_argument("--section", type=Path, default=None, help="also write the README Performance section here")
+    p.add_argument("--quick", action="store_true", help="small sizes, 2 repeats: a smoke test, not a measurement")
+    p.add_argument("--repeats", type=_positive_int, default=None, help="repeats (default 5, --quick 2)")
+    p.add_argument("--blas-threads", type=_positive_int, default=None,
+                   help="set numpy's OpenBLAS to this many threads for the bench (default: as found)")  # fmt: skip
+    p.add_argument("--no-render", action="store_true", help="skip the rendering measurement (no OpenGL needed)")
+    p.set_defaults(func=_cmd_bench)
+    return p

@@ -1,0 +1,229 @@
+"""Markdown from a bench JSON object: :func:`bench_table`, :func:`machine_line` and the
+README "Performance" section (:func:`performance_markdown`)."""
+
+from __future__ import annotations
+
+from typing import Any
+
+from irp6_mj.studies.bench.settings import _KEY, _LABEL, BENCH_CONTROLLERS, LINEARISATION_MODES, RENDER_SIZE, SCENARIO
+from irp6_mj.studies.bench.stats import _get
+
+PAPER_EXECUTION_TIME_S = {"ctc-pd": 11.05, "mpc": 16.50, "hybrid": 13.40}
+"""The paper's MATLAB execution times [s] (simulated duration not stated; NOTES 22)."""
+PAPER_CLAIMED_SAVING = 0.26
+"""The paper's conclusion: the hybrid "saves over 26%" of MPC's computation effort."""
+
+
+def _f(x: Any, digits: int = 3) -> str:
+    """A number with ``digits`` significant digits (integers in full); '-' if missing."""
+    if x is None:
+        return "-"
+    x = float(x)
+    if abs(x) >= 10 ** (digits - 1):
+        return f"{x:,.0f}"
+    return f"{x:.{digits}g}"
+
+
+def _range(sp: Any, digits: int = 3) -> str:
+    if not sp or sp[0] is None:
+        return ""
+    return f" ({_f(sp[0], digits)}-{_f(sp[1], digits)})"
+
+
+def _pct(x: float | None) -> str:
+    return "-" if x is None else f"{100.0 * x:.1f}%"
+
+
+def bench_table(bench: dict[str, Any]) -> str:
+    """Markdown tables of a bench JSON object: per controller, components, targets."""
+    s = bench.get("settings", {})
+    lines = [
+        f"Per controller, `{bench.get('scenario', SCENARIO)}` scenario ({_f(bench.get('duration_s'))} s simulated, "
+        f"{bench.get('control_steps')} control steps), median over {s.get('repeats')} repeats "
+        f"(min-max over repeats in parentheses):",
+        "",
+        "| controller | step median [us] | step p99 [us] | controller time per run [ms] | whole run [ms] "
+        "| real-time factor [x] | real-time factor, thread CPU time [x] | end to end incl. set-up [x] |",
+        "|---|---:|---:|---:|---:|---:|---:|---:|",
+    ]
+    sp = bench.get("spread", {})
+    for c in BENCH_CONTROLLERS:
+        st = bench.get(_KEY[c]) or {}
+        ssp = st.get("spread", {})
+        lines.append(
+            f"| {_LABEL[c]} | {_f(st.get('median'))}{_range(ssp.get('median'))} "
+            f"| {_f(st.get('p99'))}{_range(ssp.get('p99'))} "
+            f"| {_f(_get(bench, ('controller_time_total_ms', c)))}{_range(_get(sp, ('controller_time_total_ms', c)))} "
+            f"| {_f(_get(bench, ('run_wall_ms', c)))}{_range(_get(sp, ('run_wall_ms', c)))} "
+            f"| {_f(_get(bench, ('realtime_factor', c)))}{_range(_get(sp, ('realtime_factor', c)))} "
+            f"| {_f(_get(bench, ('realtime_factor_cpu', c)))}{_range(_get(sp, ('realtime_factor_cpu', c)))} "
+            f"| {_f(_get(bench, ('realtime_factor_end_to_end', c)))} |"
+        )
+    qs = bench.get("qp_solve_us") or {}
+    dyn = bench.get("dynamics_terms_us") or {}
+    rne = bench.get("analytic_rne_us") or {}
+    mpcq = _get(bench, ("qp", "mpc")) or {}
+    hq = _get(bench, ("qp", "hybrid")) or {}
+    it = bench.get("qp_iterations") or {}
+    size = "x".join(str(v) for v in s.get("render_size", RENDER_SIZE))
+    render = _f(bench.get("render_fps")) + _range(sp.get("render_fps")) if bench.get("render_fps") is not None else (
+        f"not measured: {bench.get('render_error')}")  # fmt: skip
+    lines += [
+        "",
+        "| quantity | median | p99 | note |",
+        "|---|---:|---:|---|",
+        f"| MPC QP solve, one backend call [us] | {_f(qs.get('median'))}{_range(_get(qs, ('spread', 'median')))} "
+        f"| {_f(qs.get('p99'))} | {bench.get('qp_solver')}; {mpcq.get('backend_calls_per_run')} calls per run, "
+        f"{mpcq.get('qp_skipped_per_run')} of {mpcq.get('steps_per_run')} steps skip the solver; "
+        f"QP share of MPC controller time {_pct(mpcq.get('share_of_controller_time'))} |",
+        f"| hybrid QP solve, one backend call [us] | {_f(_get(hq, ('solve_us', 'median')))} "
+        f"| {_f(_get(hq, ('solve_us', 'p99')))} | {hq.get('backend_calls_per_run')} calls per run; "
+        f"QP share of hybrid controller time {_pct(hq.get('share_of_controller_time'))} |",
+        f"| MuJoCo dynamics terms, one call [us] | {_f(dyn.get('median'))}{_range(_get(dyn, ('spread', 'median')))} "
+        f"| {_f(dyn.get('p99'))} | `MujocoDynamics(validate=False)`, M, N, G, F |",
+        f"| analytic Newton-Euler, one call [us] | {_f(rne.get('median'))}{_range(_get(rne, ('spread', 'median')))} "
+        f"| {_f(rne.get('p99'))} | `AnalyticDynamics`, numpy |",
+        f"| rendering {size} [frames/s] | {render} | | ghost and overlay, encoder excluded; "
+        f"MUJOCO_GL={_get(bench, ('machine', 'mujoco_gl'))} |",
+        f"| MPC QP iterations per solved step | {_f(it.get('median'))} | max {_f(it.get('max'))} "
+        f"| {bench.get('qp_solved_steps')} solved steps; fallbacks {bench.get('qp_fallbacks')} |",
+        f"| hybrid / MPC controller time | {_f(bench.get('hybrid_over_mpc_controller_time'))}"
+        f"{_range(sp.get('hybrid_over_mpc_controller_time'))} | | whole run: "
+        f"{_f(bench.get('hybrid_over_mpc_run_time'))} |",
+        "",
+        "MPC step by linearisation (`mpc.linearisation`, `hybrid.mpc.linearisation`), median over repeats:",
+        "",
+        "| linearisation | MPC step median [us] | MPC step p99 [us] | hybrid step median [us] | hybrid step p99 [us] |",
+        "|---|---:|---:|---:|---:|",
+    ]
+    for mode in LINEARISATION_MODES:
+        m_, h_ = _get(bench, ("mpc_step_us_by_linearisation", mode)) or {}, _get(
+            bench, ("hybrid_step_us_by_linearisation", mode)) or {}  # fmt: skip
+        lines.append(f"| {mode} | {_f(m_.get('median'))} | {_f(m_.get('p99'))} | {_f(h_.get('median'))} "
+                     f"| {_f(h_.get('p99'))} |")  # fmt: skip
+    lines += [
+        "",
+        "| target | threshold | measured | result |",
+        "|---|---:|---:|---|",
+    ]
+    for name, t in (bench.get("targets") or {}).items():
+        if not isinstance(t, dict):
+            continue
+        unit = f" {t['unit']}" if t.get("unit") else ""
+        res = {True: "pass", False: "**fail**", None: "not measured"}[t.get("pass")]
+        lines.append(f"| {t.get('description', name)} | {t['op']} {_f(t['threshold'])}{unit} "
+                     f"| {_f(t.get('measured'))}{unit} | {res} |")  # fmt: skip
+    return "\n".join(lines) + "\n"
+
+
+def machine_line(bench: dict[str, Any]) -> str:
+    """One sentence naming the machine and software of a bench JSON object."""
+    m = bench.get("machine") or {}
+    load = m.get("load_average_start")
+    load_end = m.get("load_average_end")
+    text = (
+        f"{m.get('cpu_model')}, {m.get('cpu_count')} cores ({m.get('cpu_usable')} usable), {m.get('platform')}; "
+        f"Python {m.get('python')}, numpy {m.get('numpy')}, SciPy {m.get('scipy')}, MuJoCo {m.get('mujoco')}, "
+        f"OSQP {m.get('osqp')}, DAQP {m.get('daqp')}; MUJOCO_GL={m.get('mujoco_gl')}"
+    )
+    if m.get("gl_renderer"):
+        text += f" ({m['gl_renderer']})"
+    blas = m.get("blas") or {}
+    if blas.get("numpy_blas"):
+        text += f"; numpy's BLAS {blas['numpy_blas']}"
+        n = _numpy_blas_threads(bench)
+        if n is not None:
+            text += f" with {n} thread{'s' if n != 1 else ''}"
+    if load:
+        text += f"; 1/5/15-minute load average {'/'.join(_f(x) for x in load)} at the start"
+        if load_end:
+            text += f", {'/'.join(_f(x) for x in load_end)} at the end"
+    return text
+
+
+def _numpy_blas_threads(bench: dict[str, Any]) -> int | None:
+    """Threads of numpy's bundled OpenBLAS in a bench JSON object (the first library listed)."""
+    libs = _get(bench, ("machine", "blas", "openblas")) or {}
+    for v in libs.values():
+        return v.get("threads")
+    return None
+
+
+def performance_markdown(bench: dict[str, Any]) -> str:
+    """The README "Performance" section from a bench JSON object.
+
+    Every number is read from ``bench`` or is one of the paper's stated values
+    (:data:`PAPER_EXECUTION_TIME_S`, :data:`PAPER_CLAIMED_SAVING`).
+    """
+    s = bench.get("settings", {})
+    p = PAPER_EXECUTION_TIME_S
+    paper = {"mpc/ctc-pd": p["mpc"] / p["ctc-pd"], "hybrid/mpc": p["hybrid"] / p["mpc"],
+             "hybrid/ctc-pd": p["hybrid"] / p["ctc-pd"]}  # fmt: skip
+    rt = _get(bench, ("ratios", "run_time")) or {}
+    ct = _get(bench, ("ratios", "controller_time")) or {}
+    quick = " This was a `--quick` run (a smoke test): do not quote it." if s.get("quick") else ""
+    out = [
+        "## Performance",
+        "",
+        f"Measured by `irp6 bench` ({s.get('repeats')} repeats after {s.get('warmup_rounds')} warm-up round, "
+        f"controllers run round-robin; medians, min-max over repeats in parentheses) on: {machine_line(bench)}. "
+        f"The MPC's QP backend: {bench.get('qp_solver')}.{quick} Wall-clock times include the time slices "
+        "lost to other processes on the machine (a whole run takes milliseconds, a slice several); the "
+        "real-time factor by thread CPU time leaves those out.",
+        "",
+        bench_table(bench).rstrip("\n"),
+        "",
+        "### Against the paper",
+        "",
+        f"The paper reports MATLAB execution times of {p['ctc-pd']:.2f} s (CTC-PD), {p['mpc']:.2f} s (MPC) and "
+        f"{p['hybrid']:.2f} s (hybrid), for a simulated duration it does not state, on unstated hardware. The "
+        "language and the machine differ, so the seconds do not compare; the ratios do. The paper's times are "
+        "presumably whole simulations, closest to the whole-run column here; the controller-time column counts "
+        "the control law alone.",
+        "",
+        "| ratio | paper (MATLAB execution time) | here: whole run | here: controller time |",
+        "|---|---:|---:|---:|",
+    ]
+    for key, label in (("mpc/ctc-pd", "MPC / CTC-PD"), ("hybrid/mpc", "hybrid / MPC"),
+                       ("hybrid/ctc-pd", "hybrid / CTC-PD")):  # fmt: skip
+        out.append(f"| {label} | {paper[key]:.3f} | {_f(_get(rt, (key, 'median')))}{_range(_get(rt, (key, 'spread')))} "
+                   f"| {_f(_get(ct, (key, 'median')))}{_range(_get(ct, (key, 'spread')))} |")  # fmt: skip
+    paper_saving = 1.0 - paper["hybrid/mpc"]
+    h_ct = _get(ct, ("hybrid/mpc", "median"))
+    h_rt = _get(rt, ("hybrid/mpc", "median"))
+    claim = f"over {PAPER_CLAIMED_SAVING * 100:.0f}%"
+    out += [
+        "",
+        f'The paper\'s conclusion says the hybrid "saves {claim} of the computation effort" of MPC; its own '
+        f"times give {p['hybrid']:.2f} / {p['mpc']:.2f} = {paper['hybrid/mpc']:.3f}, a saving of "
+        f"{_pct(paper_saving)} (NOTES 22), so the claim presumably counts something other than the whole "
+        "execution time.",
+    ]
+    if h_ct is not None and h_rt is not None:
+        verdict = "more than" if 1.0 - h_ct > PAPER_CLAIMED_SAVING else "less than"
+        out[-1] += (
+            f" Here the hybrid saves {_pct(1.0 - h_ct)} of the MPC's controller time ({verdict} the claimed "
+            f"{PAPER_CLAIMED_SAVING * 100:.0f}%) and {_pct(1.0 - h_rt)} of its whole-run time; the physics "
+            f"and the loop cost the same under every controller, which dilutes the whole-run saving."
+        )
+    mpc_ct = _get(ct, ("mpc/ctc-pd", "median"))
+    if mpc_ct is not None:
+        out += [
+            "",
+            f"MPC / CTC-PD: the paper's whole-run ratio is {paper['mpc/ctc-pd']:.3f}; here the MPC's controller "
+            f"costs {_f(mpc_ct)} times CTC-PD's, because CTC-PD is a handful of vector operations "
+            f"({_f(_get(bench, ('ctc_pd_step_us', 'median')))} us a step) while the MPC forms a QP every step and "
+            f"hands it to the solver at {_get(bench, ('qp', 'mpc', 'qp_solves_per_run'))} of "
+            f"{_get(bench, ('qp', 'mpc', 'steps_per_run'))} steps "
+            f"({_f(_get(bench, ('mpc_step_us', 'median')))} us a step, of which the solver takes "
+            f"{_pct(_get(bench, ('qp', 'mpc', 'share_of_controller_time')))}).",
+        ]
+    n = _numpy_blas_threads(bench)
+    if n is not None and n > 1:
+        out += [
+            "",
+            f"numpy's OpenBLAS ran with {n} threads. Where other processes load the cores, its worker threads "
+            "compete with the loop, which shows as wall-clock time above thread CPU time (compare the two "
+            "real-time-factor columns); `irp6 bench --blas-threads 1` measures with one.",
+        ]
+    return "\n".join(out) + "\n"

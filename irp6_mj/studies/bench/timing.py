@@ -1,0 +1,136 @@
+"""The timed pieces of the bench: one whole run, one run with the QP backends timed
+(:func:`time_qp_solves`), and single calls of a function at random states."""
+
+from __future__ import annotations
+
+import gc
+import time
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
+from typing import Any
+
+import numpy as np
+
+from irp6_mj.studies.bench.settings import SCENARIO
+
+
+@contextmanager
+def time_qp_solves(record: list[tuple[int, float]], step: list[int]) -> Iterator[int]:
+    """Time every QP backend ``solve`` call while the block runs.
+
+    Wraps ``solve`` on each class of :mod:`irp6_mj.control.mpc.backends` that defines it (the
+    backends the MPC builds), appending ``(step[0], seconds)`` to ``record`` per call;
+    the original methods are restored on exit. Yields the number of classes wrapped (0:
+    nothing to time, e.g. the module has no backend classes).
+    """
+    from irp6_mj.control.mpc.backends import QpBackend
+
+    classes: list[type] = []
+    todo: list[type] = [QpBackend]
+    while todo:
+        cls = todo.pop()
+        classes.append(cls)
+        todo.extend(cls.__subclasses__())
+    saved: list[tuple[type, Any]] = []
+    clock = time.perf_counter
+    for cls in classes:
+        orig = cls.__dict__.get("solve")
+        if orig is None or getattr(orig, "__isabstractmethod__", False):
+            continue
+
+        def timed(self: Any, *args: Any, _orig: Any = orig, **kwargs: Any) -> Any:
+            t0 = clock()
+            out = _orig(self, *args, **kwargs)
+            record.append((step[0], clock() - t0))
+            return out
+
+        saved.append((cls, orig))
+        cls.solve = timed  # type: ignore[attr-defined]
+    try:
+        yield len(saved)
+    finally:
+        for cls, orig in saved:
+            cls.solve = orig  # type: ignore[attr-defined]
+
+
+# --------------------------------------------------------------------------- measurements
+def _qp_run(name: str, plant: Any, params: Any) -> dict[str, Any]:
+    """One run of ``name`` with the QP backends timed; per-call and per-step QP times."""
+    from irp6_mj.simulation.closed_loop import ClosedLoop
+    from irp6_mj.control import QpController, make_controller
+    from irp6_mj.model.dynamics import MujocoDynamics
+    from irp6_mj.simulation.scenarios import get_scenario
+
+    sc = get_scenario(SCENARIO)
+    ctrl = make_controller(name, MujocoDynamics(plant, validate=False), params)
+    record: list[tuple[int, float]] = []
+    step = [0]
+    compute = ctrl.compute
+
+    def tagged(k: int, q: np.ndarray, qd: np.ndarray) -> np.ndarray:
+        step[0] = k
+        return compute(k, q, qd)
+
+    ctrl.compute = tagged  # type: ignore[method-assign]  # instance attribute: this run only
+    loop = ClosedLoop(plant, ctrl, sc.trajectory(), sc.duration)
+    gc.collect()
+    with time_qp_solves(record, step) as wrapped:
+        log = loop.run()
+    calls = np.array([dt for _, dt in record])
+    per_step: dict[int, float] = {}
+    for k, dt in record:
+        per_step[k] = per_step.get(k, 0.0) + dt
+    stats = ctrl.stats
+    return {
+        "wrapped": wrapped,
+        "row_sets": ctrl.diagnostics.row_sets if isinstance(ctrl, QpController) else None,
+        "calls": calls,
+        "per_step": np.array(list(per_step.values())),
+        "qp_total_s": float(calls.sum()),
+        "controller_total_s": float(np.sum(log.compute_time)),
+        "solves": stats.qp_solves,
+        "skipped": stats.qp_skipped,
+        "fallbacks": stats.qp_fallbacks,
+        "steps": int(log.t.size),
+    }
+
+
+def _timed_run(name: str, plant: Any, params: Any) -> dict[str, Any]:
+    """One whole run of ``name``, built exactly as :func:`irp6_mj.simulation.runner.run` builds it.
+
+    Times :meth:`ClosedLoop.run` by the wall clock (the runner's ``wall_time_s``) and by
+    this thread's CPU time (which time slices lost to other processes do not inflate),
+    and the construction of controller and loop by the wall clock.
+    """
+    from irp6_mj.simulation.closed_loop import ClosedLoop
+    from irp6_mj.control import QpController, make_controller
+    from irp6_mj.model.dynamics import MujocoDynamics
+    from irp6_mj.simulation.metrics import compute_metrics
+    from irp6_mj.simulation.scenarios import get_scenario
+
+    sc = get_scenario(SCENARIO)
+    gc.collect()
+    t_setup = time.perf_counter()
+    ctrl = make_controller(name, MujocoDynamics(plant, validate=False), params)
+    loop = ClosedLoop(plant, ctrl, sc.trajectory(), sc.duration)
+    t0, c0 = time.perf_counter(), time.thread_time()
+    log = loop.run()
+    c1, t1 = time.thread_time(), time.perf_counter()
+    metrics = compute_metrics(log, sc, name, status=loop.status, wall_time_s=t1 - t0,
+                              qp_fallbacks=ctrl.stats.qp_fallbacks, qp_solver=ctrl.solver_name if isinstance(ctrl, QpController) else None,
+                              params="paper")  # fmt: skip
+    return {"metrics": metrics, "log": log, "wall": t1 - t0, "cpu": c1 - c0, "setup": t0 - t_setup}
+
+
+def _time_calls(f: Callable[[np.ndarray, np.ndarray], Any], states: np.ndarray, n: int) -> np.ndarray:
+    """Seconds of each of ``n`` calls ``f(q, qd)``, cycling through ``states`` (S, 2, 6)."""
+    clock = time.perf_counter
+    out = np.empty(n)
+    S = len(states)
+    gc.collect()
+    for i in range(n):
+        q, qd = states[i % S]
+        t0 = clock()
+        f(q, qd)
+        out[i] = clock() - t0
+    return out

@@ -1,0 +1,165 @@
+"""Where a study's tasks run: a local process pool (or this process) or a Ray cluster.
+
+Results come back in task order, never in completion order, so both backends give the
+same numbers for the same seeds."""
+
+from __future__ import annotations
+
+import os
+import sys
+from collections.abc import Callable
+from typing import Any
+
+from irp6_mj.errors import Irp6Error, ParameterError
+from irp6_mj.model.plant import check_count
+from irp6_mj.studies.robustness.tasks import Task
+
+
+class BackendError(Irp6Error):
+    """The requested execution backend is unavailable (Ray missing, cluster unreachable)."""
+
+
+RAY_HINT = 'the ray backend needs Ray, which is not installed; install it with: pip install -e ".[ray]"'
+
+BACKENDS = ("local", "ray")
+
+
+def _worker_function() -> Callable[[Task], dict[str, Any]]:
+    """:func:`~irp6_mj.studies.robustness.tasks.execute_task`, looked up on its importable module
+    :mod:`irp6_mj.studies.robustness.tasks` at call time (never a ``__main__`` copy), so other
+    processes find it by name. Every backend, this process included, runs tasks through
+    it: patch ``irp6_mj.studies.robustness.tasks.execute_task`` to replace the simulation."""
+    from irp6_mj.studies.robustness import tasks
+
+    return tasks.execute_task
+
+
+_THREAD_VARS = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")
+
+
+def _progress(total: int, enabled: bool | None):
+    from tqdm import tqdm
+
+    enabled = sys.stderr.isatty() if enabled is None else enabled
+    return tqdm(total=total, desc="robustness", unit="run", file=sys.stderr, disable=not enabled, leave=False)
+
+
+def _run_local(tasks: list[Task], workers: int, progress: bool | None) -> list[dict[str, Any]]:
+    results: list[dict[str, Any] | None] = [None] * len(tasks)
+    with _progress(len(tasks), progress) as bar:
+        if workers == 1 or len(tasks) <= 1:
+            fn = _worker_function()
+            for t in tasks:
+                results[t.index] = fn(t)
+                bar.update()
+            return results  # type: ignore[return-value]
+        import multiprocessing as mp
+        from concurrent.futures import ProcessPoolExecutor, as_completed
+
+        # One BLAS thread per worker (as Ray gives its workers), so both backends do the
+        # same arithmetic; the children read the environment when they import numpy.
+        saved = {v: os.environ.get(v) for v in _THREAD_VARS}
+        os.environ.update(dict.fromkeys(_THREAD_VARS, "1"))
+        try:
+            with ProcessPoolExecutor(max_workers=min(workers, len(tasks)), mp_context=mp.get_context("spawn")) as pool:
+                fn = _worker_function()
+                futures = {pool.submit(fn, t): t.index for t in tasks}
+                for fut in as_completed(futures):
+                    results[futures[fut]] = fut.result()
+                    bar.update()
+        finally:
+            for v, old in saved.items():
+                if old is None:
+                    os.environ.pop(v, None)
+                else:
+                    os.environ[v] = old
+    return results  # type: ignore[return-value]
+
+
+def _import_ray():
+    try:
+        import ray
+    except ImportError:
+        raise BackendError(RAY_HINT) from None
+    return ray
+
+
+def _one_line(exc: BaseException, limit: int = 200) -> str:
+    text = " ".join(str(exc).split()) or type(exc).__name__
+    return text if len(text) <= limit else text[: limit - 3] + "..."
+
+
+def _run_ray(
+    tasks: list[Task], workers: int | None, address: str | None, progress: bool | None
+) -> list[dict[str, Any]]:
+    ray = _import_ray()
+    started = False
+    if not ray.is_initialized():
+        kwargs: dict[str, Any] = {"include_dashboard": False, "log_to_driver": False}
+        if address is None and workers is not None:
+            kwargs["num_cpus"] = workers
+        try:
+            ray.init(address=address, **kwargs)
+        except Exception as exc:  # ConnectionError, ValueError on a bad address, ...
+            where = f"the Ray cluster at {address!r}" if address else "a local Ray instance"
+            raise BackendError(f"could not start or reach {where}: {_one_line(exc)}") from None
+        started = True
+    try:
+        remote = ray.remote(num_cpus=1)(_worker_function())
+        refs = [remote.remote(t) for t in tasks]
+        pending = list(refs)
+        try:
+            with _progress(len(tasks), progress) as bar:
+                while pending:
+                    done, pending = ray.wait(pending, num_returns=1)
+                    bar.update(len(done))
+            return list(ray.get(refs))  # in task order, whatever finished first
+        except ray.exceptions.RayTaskError as exc:
+            cause = getattr(exc, "cause", None)
+            if isinstance(cause, Irp6Error):
+                raise cause from None
+            raise
+    finally:
+        if started:
+            ray.shutdown()
+
+
+def execute(
+    tasks: list[Task],
+    *,
+    backend: str = "local",
+    workers: int | None = None,
+    address: str | None = None,
+    progress: bool | None = None,
+) -> list[dict[str, Any]]:
+    """Run ``tasks`` and return their records in task order.
+
+    Args:
+        tasks: from :func:`plan`.
+        backend: ``"local"`` (a process pool; ``workers=1`` runs in this process) or
+            ``"ray"`` (a Ray cluster at ``address``, or a local Ray instance).
+        workers: processes (local) or CPUs of a local Ray instance; default all CPUs.
+        address: Ray cluster address (``auto``, ``ray://host:10001``); ray only.
+        progress: show a tqdm bar (default: when stderr is a terminal).
+    """
+    backend, workers, address = check_backend(backend, workers, address)
+    if backend == "ray":
+        return _run_ray(tasks, workers, address, progress)
+    return _run_local(tasks, workers or (os.cpu_count() or 1), progress)
+
+
+def check_backend(backend: str, workers: Any, address: Any) -> tuple[str, int | None, str | None]:
+    """Validate the execution options."""
+    if backend not in BACKENDS:
+        raise ParameterError(f"backend must be one of {list(BACKENDS)}, got {backend!r}")
+    if workers is not None:
+        workers = check_count(workers, "workers", 1)
+    if address is not None:
+        if backend != "ray":
+            raise ParameterError(f"address {address!r} is only used with backend 'ray', got backend {backend!r}")
+        if not isinstance(address, str) or not address.strip():
+            raise ParameterError(f"address must be a Ray address such as 'auto' or 'ray://host:10001', got {address!r}")
+        address = address.strip()
+    if backend == "ray":
+        _import_ray()
+    return backend, workers, address

@@ -1,0 +1,73 @@
+"""``irp6 robustness``: the sub-command and its options."""
+
+from __future__ import annotations
+
+import argparse
+import os
+from pathlib import Path
+from typing import Any
+
+from irp6_mj.cli.params import add_params_options
+from irp6_mj.errors import ParameterError
+from irp6_mj.studies.robustness.backends import BACKENDS, check_backend
+from irp6_mj.studies.robustness.grid import spec_from_args
+from irp6_mj.studies.robustness.output import table, write_outputs
+from irp6_mj.studies.robustness.spec import DEFAULT_SEEDS, QUICK_SEEDS
+from irp6_mj.studies.robustness.study import run_study
+from irp6_mj.studies.robustness.tasks import plan
+
+
+def _cmd_robustness(args: argparse.Namespace) -> int:
+    spec = spec_from_args(args)
+    backend, workers, address = check_backend(args.backend, args.workers, args.address)
+    out = Path(args.out)
+    if out.exists() and not out.is_dir():
+        raise ParameterError(f"--out {str(out)!r} is a file; expected a folder for the study's outputs")
+    tasks, _, _ = plan(spec)
+    where = f"ray ({address or 'local instance'})" if backend == "ray" else f"{workers or os.cpu_count()} local workers"
+    print(f"robustness: {len(tasks)} runs of {', '.join(spec.controllers)} on {spec.scenario}, {where}", flush=True)
+    result = run_study(spec, backend=backend, workers=workers, address=address)
+    paths = write_outputs(result, out)
+    print(table(result))
+    print(f"wrote {paths['json']}, {paths['table']} and {paths['figure']} ({result.wall_time_s:.1f} s)")
+    return 0
+
+
+def add_robustness_command(subparsers: Any) -> argparse.ArgumentParser:
+    """Add ``irp6 robustness`` to an ``argparse`` sub-parser collection."""
+    from irp6_mj.control import CONTROLLERS
+    from irp6_mj.simulation.scenarios import SCENARIOS
+
+    p = subparsers.add_parser(
+        "robustness",
+        help="run every controller on a plant that differs from its model, and under faults",
+        description="Model-mismatch and fault study: payload, friction and link-mass mismatch, "
+        "one factor at a time, plus a torque pulse, sensor noise and failing QP solves.",
+    )
+    p.add_argument("--scenario", default="paper", help=f"scenario, one of {sorted(SCENARIOS)} (default paper)")
+    p.add_argument("--out", default="runs/robustness", help="output folder (default runs/robustness)")
+    p.add_argument("--quick", action="store_true", help="a small grid (payload 0, 5 kg; friction 0.5x, 2x; "
+                   "mass +-20 %%, one seed) for tests")  # fmt: skip
+    p.add_argument(
+        "--seeds", type=int, help=f"link-mass draws per spread level (default {DEFAULT_SEEDS}, --quick {QUICK_SEEDS})"
+    )
+    p.add_argument("--seed", type=int, help="first link-mass seed (default 0)")
+    p.add_argument("--payload", metavar="KG,...", help="payload levels, e.g. 0,1,2,5 (each in [0, 50] kg)")
+    p.add_argument("--friction", metavar="X,...", help="friction scales, e.g. 0.5,1,2 (each > 0)")
+    p.add_argument(
+        "--mass-spread", metavar="F,...", help="link-mass spreads as fractions, e.g. 0.1,0.2 (each in [0, 0.9])"
+    )
+    p.add_argument("--grid", metavar="FILE", help="TOML grid file (payload_kg, friction_scale, mass_spread, seeds, "
+                   "seed, [faults.*]); options given on the command line win")  # fmt: skip
+    p.add_argument("--controllers", metavar="NAME,...", help=f"subset of {','.join(CONTROLLERS)} (default all)")
+    p.add_argument("--pulse", metavar="J,NM,T0,DUR", help="torque-pulse fault: joint 1-6, torque [N m], start [s], "
+                   "length [s] (default 2,100,0.5,0.1)")  # fmt: skip
+    p.add_argument("--noise", metavar="QSTD,QDSTD", help="sensor-noise fault: std of q [rad] and qd [rad/s] "
+                   "(default 0.001,0.01)")  # fmt: skip
+    p.add_argument("--no-faults", action="store_true", help="skip the fault cases")
+    p.add_argument("--workers", type=int, help="parallel processes / local Ray CPUs (default: all CPUs; 1: in-process)")
+    p.add_argument("--backend", default="local", choices=BACKENDS, help="local process pool (default) or a Ray cluster")
+    p.add_argument("--address", help="Ray cluster address (with --backend ray), e.g. auto or ray://host:10001")
+    add_params_options(p)
+    p.set_defaults(func=_cmd_robustness)
+    return p

@@ -1,0 +1,288 @@
+"""``irp6 view``: MuJoCo's interactive viewer, with a controller stepping in real time.
+
+The viewer is :func:`mujoco.viewer.launch_passive`: this process owns the simulation and
+steps it (:class:`~irp6_mj.simulation.stepping.Simulation`), the viewer only draws it, with a
+translucent ghost of the desired pose q_d. The run is paced against the wall clock
+(``--speed`` times real time); at the end it holds the final pose until the window is
+closed, or starts again with ``--repeat``.
+
+Without a display (Linux with neither ``DISPLAY`` nor ``WAYLAND_DISPLAY``, or a viewer
+that fails to start) :class:`DisplayUnavailable` says so in one line; the CLI turns it
+into exit status 2.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import queue
+import sys
+import threading
+import time
+import warnings
+from collections.abc import Callable
+from typing import Any
+
+import mujoco
+import numpy as np
+
+from irp6_mj.cli.params import add_params_options
+from irp6_mj.errors import Irp6Error, ParameterError
+from irp6_mj.visual.render import GHOST_RGBA, fit_camera
+from irp6_mj.simulation.stepping import Simulation
+
+VIEWER_START_TIMEOUT = 20.0
+"""Seconds [s] to wait for the viewer window before giving up."""
+MAX_CATCH_UP = 0.25
+"""Largest lag [s] of simulation behind the wall clock that is made up; beyond it the
+run slows down rather than skipping frames."""
+
+
+class DisplayUnavailable(Irp6Error):
+    """No display to open MuJoCo's interactive viewer on, or the viewer did not start."""
+
+
+def display_problem() -> str | None:
+    """Why no window can be opened here, or None when a display looks available.
+
+    Only Linux and other X11/Wayland systems are checked (a missing ``DISPLAY`` and
+    ``WAYLAND_DISPLAY``); on macOS and Windows the viewer itself decides.
+    """
+    if sys.platform.startswith(("linux", "freebsd", "openbsd", "netbsd")):
+        if not (os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")):
+            return "no display: neither DISPLAY nor WAYLAND_DISPLAY is set"
+    return None
+
+
+def _first_line(exc: BaseException) -> str:
+    text = str(exc).strip()
+    return f"{type(exc).__name__}: {text.splitlines()[0]}" if text else type(exc).__name__
+
+
+def _glfw_probe() -> None:
+    """Initialise GLFW here, turning a failure (e.g. a display that cannot be opened) into
+    :class:`DisplayUnavailable` instead of a viewer thread that never reports back."""
+    try:
+        import glfw
+    except Exception as exc:  # ImportError, or the GLFW shared library missing
+        raise DisplayUnavailable(f"cannot open the MuJoCo viewer: GLFW is not usable ({_first_line(exc)})") from None
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        ok = glfw.init()
+    if not ok:
+        why = "; ".join(str(w.message) for w in caught) or "glfw.init() failed"
+        raise DisplayUnavailable(f"cannot open the MuJoCo viewer: {why}")
+
+
+class ViewerSession:
+    """A passive viewer handle whose :meth:`close` waits for the window to be torn down
+    (leaving the process while MuJoCo's render thread still runs can crash it)."""
+
+    def __init__(self, handle: Any, threads: list[threading.Thread]) -> None:
+        self.handle = handle
+        self.threads = threads
+        self.user_scn = handle.user_scn
+        self.cam = handle.cam
+
+    def is_running(self) -> bool:
+        return bool(self.handle.is_running())
+
+    def lock(self) -> Any:
+        return self.handle.lock()
+
+    def sync(self) -> None:
+        self.handle.sync()
+
+    def close(self, timeout: float = 5.0) -> None:
+        self.handle.close()
+        for t in self.threads:
+            t.join(timeout)
+
+
+def launch_viewer(model: mujoco.MjModel, data: mujoco.MjData, timeout: float = VIEWER_START_TIMEOUT) -> ViewerSession:
+    """Open :func:`mujoco.viewer.launch_passive` on ``model``/``data``.
+
+    Raises:
+        DisplayUnavailable: if there is no display, GLFW cannot start, or the window
+            does not come up within ``timeout`` seconds.
+    """
+    problem = display_problem()
+    if problem:
+        raise DisplayUnavailable(f"cannot open the MuJoCo viewer: {problem} (run it on a desktop session)")
+    try:
+        import mujoco.viewer
+    except Exception as exc:
+        raise DisplayUnavailable(f"cannot open the MuJoCo viewer: {_first_line(exc)}") from None
+    if sys.platform != "darwin":
+        _glfw_probe()
+    result: queue.Queue[tuple[bool, Any]] = queue.Queue(1)
+
+    def start() -> None:
+        try:
+            result.put((True, mujoco.viewer.launch_passive(model, data, show_left_ui=False, show_right_ui=False)))
+        except BaseException as exc:  # report every failure to the waiting thread
+            result.put((False, exc))
+
+    before = set(threading.enumerate())
+    starter = threading.Thread(target=start, daemon=True, name="irp6-viewer-start")
+    if sys.platform == "darwin":  # launch_passive must run on the main thread (mjpython)
+        start()
+    else:
+        starter.start()
+    try:
+        ok, value = result.get(timeout=timeout)
+    except queue.Empty:
+        raise DisplayUnavailable(f"the MuJoCo viewer did not start within {timeout:g} s") from None
+    if not ok:
+        raise DisplayUnavailable(f"cannot open the MuJoCo viewer: {_first_line(value)}")
+    threads = [t for t in threading.enumerate() if t not in before and t is not starter]
+    return ViewerSession(value, threads)
+
+
+class _Ghost:
+    """Draws the desired pose as translucent geoms into the viewer's ``user_scn``."""
+
+    def __init__(self, model: mujoco.MjModel) -> None:
+        self.model = model
+        self.data = mujoco.MjData(model)
+        self.option = mujoco.MjvOption()
+        self.perturb = mujoco.MjvPerturb()
+
+    def draw(self, scn: mujoco.MjvScene | None, q_d: np.ndarray) -> None:
+        if scn is None:
+            return
+        self.data.qpos[:] = q_d
+        mujoco.mj_kinematics(self.model, self.data)
+        scn.ngeom = 0
+        mujoco.mjv_addGeoms(self.model, self.data, self.option, self.perturb, mujoco.mjtCatBit.mjCAT_DYNAMIC, scn)
+        for i in range(scn.ngeom):
+            g = scn.geoms[i]
+            g.rgba[:] = GHOST_RGBA
+            g.matid = -1
+            g.castshadow = False
+            g.transparent = True
+
+
+def run_viewer(
+    sim: Simulation,
+    *,
+    speed: float = 1.0,
+    repeat: bool = False,
+    ghost: bool = True,
+    launcher: Callable[[mujoco.MjModel, mujoco.MjData], Any] = launch_viewer,
+    clock: Callable[[], float] = time.perf_counter,
+    sleep: Callable[[float], None] = time.sleep,
+    status: Callable[[str], None] | None = print,
+) -> Simulation:
+    """Step ``sim`` in (``speed`` times) real time inside the interactive viewer.
+
+    Args:
+        sim: the simulation to show (stepped from its current time).
+        speed: simulated seconds per wall-clock second [-], > 0.
+        repeat: start again at the end instead of holding the final pose.
+        ghost: draw the desired pose q_d as a translucent arm.
+        launcher: opens the viewer and returns its handle (``is_running``, ``lock``,
+            ``sync``, ``user_scn``); a stand-in in tests.
+        clock, sleep: wall-clock source [s] and wait, replaceable in tests.
+        status: where one-line progress messages go (None: silent).
+
+    Returns:
+        The simulation, at the time the window was closed.
+
+    Raises:
+        DisplayUnavailable: if the viewer cannot be opened.
+        ParameterError: on a non-positive speed.
+    """
+    if isinstance(speed, bool) or not isinstance(speed, (int, float)) or not (np.isfinite(speed) and speed > 0):
+        raise ParameterError(f"speed must be a positive factor of real time, got {speed!r}")
+    handle = launcher(sim.model, sim.data)
+    cam = getattr(handle, "cam", None)
+    if cam is not None:  # frame the whole move, as the videos do
+        fitted = fit_camera(sim.model, sim.scenario.trajectory()(np.linspace(0.0, sim.scenario.t_f, 12)).q)
+        with handle.lock():
+            cam.type = mujoco.mjtCamera.mjCAMERA_FREE
+            cam.lookat[:] = fitted.lookat
+            cam.distance, cam.azimuth, cam.elevation = fitted.distance, fitted.azimuth, fitted.elevation
+    drawer = _Ghost(sim.model) if ghost else None
+    say = status or (lambda _msg: None)
+    say(f"irp6 view: {sim.controller_name} on {sim.scenario.name}, {sim.duration:g} s at {speed:g}x real time")
+    try:
+        sim_t0, wall_t0 = sim.time, clock()
+        reported = False
+        while handle.is_running():
+            if sim.done:
+                if not reported:
+                    say(
+                        f"irp6 view: run {'ended' if sim.status == 'ok' else 'diverged: ' + sim.diverged_reason} "
+                        f"at t = {sim.time:.2f} s" + ("; restarting" if repeat else "; holding the final pose")
+                    )
+                    reported = True
+                if repeat:
+                    with handle.lock():
+                        sim.reset()
+                    sim_t0, wall_t0, reported = sim.time, clock(), False
+                else:
+                    with handle.lock():
+                        if drawer is not None:
+                            drawer.draw(handle.user_scn, sim.desired.q)
+                    handle.sync()
+                    sleep(0.05)
+                    continue
+            target = sim_t0 + (clock() - wall_t0) * speed  # where the run should be [s]
+            behind = target - sim.time
+            if behind > MAX_CATCH_UP:  # too slow to keep up: run slower, do not jump
+                wall_t0 += (behind - MAX_CATCH_UP) / speed
+                behind = MAX_CATCH_UP
+            n = int(np.floor(behind / sim.Ts + 1e-9))
+            with handle.lock():
+                if n > 0:
+                    sim.step(n)
+                if drawer is not None:
+                    drawer.draw(handle.user_scn, sim.desired.q)
+            handle.sync()
+            wall_next = wall_t0 + (sim.time + sim.Ts - sim_t0) / speed  # when the next step is due
+            sleep(min(0.05, max(0.0, wall_next - clock())))
+    finally:
+        close = getattr(handle, "close", None)
+        if close is not None:
+            close()
+    return sim
+
+
+# ----------------------------------------------------------------------- CLI
+def _cmd_view(args: argparse.Namespace) -> int:
+    from irp6_mj.cli.params import params_from_args
+
+    params = params_from_args(args)[0]  # bad parameters first, whatever the display
+    problem = display_problem()  # say so before building anything
+    if problem:
+        raise DisplayUnavailable(f"cannot open the MuJoCo viewer: {problem} (run it on a desktop session)")
+    sim = Simulation.from_scenario(args.scenario, args.controller, params, duration=args.duration)
+    run_viewer(sim, speed=args.speed, repeat=args.repeat, ghost=not args.no_ghost)
+    return 0
+
+
+def add_view_command(subparsers: Any) -> argparse.ArgumentParser:
+    """Add ``irp6 view`` to the CLI's sub-parsers (``argparse`` ``add_subparsers()`` result).
+
+    Returns:
+        The new sub-parser.
+    """
+    from irp6_mj.control import CONTROLLERS
+    from irp6_mj.simulation.scenarios import SCENARIOS
+
+    p = subparsers.add_parser(
+        "view",
+        help="open MuJoCo's interactive viewer and run a controller in real time (needs a display)",
+        description="Open MuJoCo's interactive viewer and step a controller in real time, with a translucent "
+        "ghost of the desired pose. Exits with status 2 where no display is available.",
+    )
+    p.add_argument("--controller", default="ctc-pd", choices=CONTROLLERS, help="controller (default ctc-pd)")
+    p.add_argument("--scenario", default="paper", choices=sorted(SCENARIOS), help="scenario (default paper)")
+    p.add_argument("--duration", type=float, default=None, help="simulated time [s] (default: the scenario's)")
+    p.add_argument("--speed", type=float, default=1.0, help="simulated seconds per wall-clock second (default 1)")
+    p.add_argument("--repeat", action="store_true", help="start again at the end instead of holding the final pose")
+    p.add_argument("--no-ghost", action="store_true", help="do not draw the desired pose")
+    add_params_options(p)
+    p.set_defaults(func=_cmd_view)
+    return p
