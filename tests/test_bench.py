@@ -9,8 +9,8 @@ import json
 
 import pytest
 
-from irp6_mj.studies import bench as B
 from irp6_mj.errors import ParameterError
+from irp6_mj.studies import bench as B
 
 STEP_KEYS = ("ctc_pd_step_us", "computed_torque_step_us", "mpc_step_us", "hybrid_step_us")
 TOP_KEYS = (*STEP_KEYS, "qp_solve_us", "dynamics_terms_us", "analytic_rne_us", "realtime_factor", "render_fps",

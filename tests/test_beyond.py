@@ -5,6 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from irp6_mj.control.config import parameter_set
+from irp6_mj.simulation.scenarios import get_scenario
 from irp6_mj.studies.beyond import (
     SWEEP_SOFT_LIMITS,
     VARIANTS,
@@ -17,8 +19,6 @@ from irp6_mj.studies.beyond import (
     variant_params,
     worst,
 )
-from irp6_mj.control.config import parameter_set
-from irp6_mj.simulation.scenarios import get_scenario
 
 
 def _metrics(rms, after, fallbacks=0):

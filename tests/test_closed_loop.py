@@ -7,14 +7,14 @@ import json
 import numpy as np
 import pytest
 
-from irp6_mj.simulation.closed_loop import ClosedLoop
-from irp6_mj.control.config import parameter_set
 from irp6_mj.control import CONTROLLERS, make_controller
 from irp6_mj.control.base import Controller
-from irp6_mj.model.dynamics import MujocoDynamics
+from irp6_mj.control.config import parameter_set
 from irp6_mj.errors import ParameterError
+from irp6_mj.model.dynamics import MujocoDynamics
 from irp6_mj.model.mjcf import load_model
 from irp6_mj.model.params import PAPER
+from irp6_mj.simulation.closed_loop import ClosedLoop
 from irp6_mj.simulation.runner import run
 from irp6_mj.simulation.scenarios import get_scenario
 

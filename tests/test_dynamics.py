@@ -6,10 +6,10 @@ import mujoco
 import numpy as np
 import pytest
 
-from irp6_mj.model.check import cross_check
 from irp6_mj.cli import main
-from irp6_mj.model.dynamics import MujocoDynamics
 from irp6_mj.errors import StateError
+from irp6_mj.model.check import cross_check
+from irp6_mj.model.dynamics import MujocoDynamics
 from irp6_mj.model.mjcf import load_model
 from irp6_mj.model.params import PAPER
 from irp6_mj.model.rne import AnalyticDynamics

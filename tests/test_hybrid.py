@@ -7,14 +7,14 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from irp6_mj.simulation.closed_loop import ClosedLoop
-from irp6_mj.control.config import ControllerSet, HybridParams, MpcParams, PdGains, parameter_set
 from irp6_mj.control import QpController, make_controller
+from irp6_mj.control.config import ControllerSet, HybridParams, MpcParams, PdGains, parameter_set
 from irp6_mj.control.hybrid import HybridController
 from irp6_mj.control.mpc import INJECTED_FAILURE, MpcController
-from irp6_mj.model.dynamics import MujocoDynamics
 from irp6_mj.errors import ParameterError
+from irp6_mj.model.dynamics import MujocoDynamics
 from irp6_mj.model.params import PAPER
+from irp6_mj.simulation.closed_loop import ClosedLoop
 from irp6_mj.simulation.runner import run
 from irp6_mj.simulation.scenarios import get_scenario
 

@@ -5,12 +5,12 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from irp6_mj.control.config import parameter_set
 from irp6_mj.control import CONTROLLERS
+from irp6_mj.control.config import parameter_set
 from irp6_mj.errors import ParameterError
-from irp6_mj.studies.robustness import PeriodicTrajectory, long_run
 from irp6_mj.simulation.scenarios import get_scenario
 from irp6_mj.simulation.trajectory import JointTrajectory
+from irp6_mj.studies.robustness import PeriodicTrajectory, long_run
 
 PARAMS = parameter_set("paper")
 

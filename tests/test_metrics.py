@@ -5,9 +5,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from irp6_mj.model.params import PAPER
 from irp6_mj.simulation.closed_loop import RunLog
 from irp6_mj.simulation.metrics import compute_metrics
-from irp6_mj.model.params import PAPER
 from irp6_mj.simulation.scenarios import Scenario
 
 TS = 0.4

@@ -10,9 +10,8 @@ import pytest
 import scipy.linalg
 import scipy.optimize
 
-from irp6_mj.simulation.closed_loop import ClosedLoop
-from irp6_mj.control.config import ControllerSet, MpcParams, parameter_set, with_overrides
 from irp6_mj.control import QpController, make_controller
+from irp6_mj.control.config import ControllerSet, MpcParams, parameter_set, with_overrides
 from irp6_mj.control.mpc import (
     INJECTED_FAILURE,
     DaqpBackend,
@@ -34,9 +33,10 @@ from irp6_mj.control.mpc import (
 )
 from irp6_mj.control.mpc.model import SegmentedHorizon
 from irp6_mj.control.mpc.soft_limits import SLACK_TOL, VIOLATION_TOL, solve_least_violation
-from irp6_mj.model.dynamics import MujocoDynamics
 from irp6_mj.errors import ParameterError
+from irp6_mj.model.dynamics import MujocoDynamics
 from irp6_mj.model.params import KEYFRAMES, PAPER
+from irp6_mj.simulation.closed_loop import ClosedLoop
 from irp6_mj.simulation.runner import run
 from irp6_mj.simulation.scenarios import get_scenario
 from irp6_mj.simulation.trajectory import TrajectoryPoint

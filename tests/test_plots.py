@@ -10,9 +10,9 @@ from PIL import Image
 
 from irp6_mj.errors import ParameterError
 from irp6_mj.model.params import KEYFRAMES
-from irp6_mj.visual.plots import DPI, plot_compare, plot_run
 from irp6_mj.simulation.runner import run
 from irp6_mj.simulation.scenarios import Scenario
+from irp6_mj.visual.plots import DPI, plot_compare, plot_run
 
 SHORT = Scenario(
     name="short", q_start=KEYFRAMES["q_int"], q_goal=KEYFRAMES["q_g"], t_f=0.5, duration=0.5,

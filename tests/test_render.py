@@ -15,6 +15,8 @@ import pytest
 
 from irp6_mj.errors import ParameterError, RenderError
 from irp6_mj.model.params import KEYFRAMES, PAPER
+from irp6_mj.simulation.runner import run
+from irp6_mj.simulation.scenarios import Scenario
 from irp6_mj.visual.render import (
     FrameRenderer,
     _camera_axes,
@@ -26,8 +28,6 @@ from irp6_mj.visual.render import (
     render_fps,
     sample_log,
 )
-from irp6_mj.simulation.runner import run
-from irp6_mj.simulation.scenarios import Scenario
 from irp6_mj.visual.video import frame_times, render_compare, render_run, write_mp4
 
 W, H = 160, 120  # low resolution keeps every clip well under a second of rendering

@@ -13,6 +13,7 @@ from irp6_mj.cli import main
 from irp6_mj.errors import ModelError, ParameterError
 from irp6_mj.model.mjcf import ROBOT_XML, SCENE_XML, load_model
 from irp6_mj.model.plant import PlantPerturbation, perturbed_plant
+from irp6_mj.simulation.runner import run
 from irp6_mj.studies.robustness import (
     BackendError,
     StudySpec,
@@ -23,7 +24,6 @@ from irp6_mj.studies.robustness import (
     summarise,
     tolerance,
 )
-from irp6_mj.simulation.runner import run
 
 FAST = ("ctc-pd", "computed-torque")
 

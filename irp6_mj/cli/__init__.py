@@ -135,8 +135,8 @@ def _cmd_report(args: argparse.Namespace) -> int:
 
 
 def _cmd_beyond(args: argparse.Namespace) -> int:
-    from irp6_mj.studies.beyond import beyond_markdown, plot_pressure, run_beyond
     from irp6_mj.io import write_json, write_text
+    from irp6_mj.studies.beyond import beyond_markdown, plot_pressure, run_beyond
 
     out = Path(args.out)
     data = run_beyond(quick=args.quick)

@@ -2,12 +2,12 @@
 
 from __future__ import annotations
 
-from irp6_mj.control.config import ControllerSet
 from irp6_mj.control.base import Controller, ControllerStats, QpController
 from irp6_mj.control.computed_torque import ComputedTorqueController
+from irp6_mj.control.config import ControllerSet
 from irp6_mj.control.ctc_pd import CtcPdController
-from irp6_mj.model.dynamics import MujocoDynamics
 from irp6_mj.errors import ParameterError
+from irp6_mj.model.dynamics import MujocoDynamics
 
 CONTROLLERS = ("ctc-pd", "computed-torque", "mpc", "hybrid")
 """Names accepted by :func:`make_controller` and the CLI."""

@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from irp6_mj.control.config import PdGains
 from irp6_mj.control.base import JointPdController
+from irp6_mj.control.config import PdGains
 from irp6_mj.model.dynamics import MujocoDynamics
 
 

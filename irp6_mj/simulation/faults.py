@@ -24,8 +24,8 @@ from typing import Any
 import mujoco
 import numpy as np
 
-from irp6_mj.control.config import ControllerSet, parameter_set
 from irp6_mj.control.base import Controller, QpController
+from irp6_mj.control.config import ControllerSet, parameter_set
 from irp6_mj.errors import ParameterError
 from irp6_mj.model.params import NJ
 from irp6_mj.simulation.runner import RunResult, run

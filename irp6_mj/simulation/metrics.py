@@ -6,8 +6,8 @@ from typing import Any
 
 import numpy as np
 
-from irp6_mj.simulation.closed_loop import RunLog
 from irp6_mj.model.params import PAPER
+from irp6_mj.simulation.closed_loop import RunLog
 from irp6_mj.simulation.scenarios import Scenario
 
 

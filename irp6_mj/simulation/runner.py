@@ -10,12 +10,12 @@ from typing import Any
 import mujoco
 import numpy as np
 
-from irp6_mj.simulation.closed_loop import ClosedLoop, Disturbance, RunLog, SensorModel
-from irp6_mj.control.config import ControllerSet, parameter_set
 from irp6_mj.control import Controller, QpController, make_controller
+from irp6_mj.control.config import ControllerSet, parameter_set
 from irp6_mj.model.dynamics import MujocoDynamics
-from irp6_mj.simulation.metrics import compute_metrics
 from irp6_mj.model.mjcf import load_model
+from irp6_mj.simulation.closed_loop import ClosedLoop, Disturbance, RunLog, SensorModel
+from irp6_mj.simulation.metrics import compute_metrics
 from irp6_mj.simulation.scenarios import Scenario, get_scenario
 
 _SECTION = {"ctc-pd": "ctc_pd", "computed-torque": "computed_torque", "mpc": "mpc", "hybrid": "hybrid"}

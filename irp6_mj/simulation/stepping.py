@@ -30,14 +30,14 @@ from typing import Any
 import mujoco
 import numpy as np
 
-from irp6_mj.simulation.closed_loop import ClosedLoop, Disturbance, RunLog, SensorModel
-from irp6_mj.control.config import ControllerSet, parameter_set, with_overrides
 from irp6_mj.control import CONTROLLERS, Controller, QpController, make_controller
 from irp6_mj.control.base import JointPdController
-from irp6_mj.model.dynamics import MujocoDynamics
+from irp6_mj.control.config import ControllerSet, parameter_set, with_overrides
 from irp6_mj.errors import ParameterError
-from irp6_mj.simulation.metrics import compute_metrics
+from irp6_mj.model.dynamics import MujocoDynamics
 from irp6_mj.model.mjcf import load_model
+from irp6_mj.simulation.closed_loop import ClosedLoop, Disturbance, RunLog, SensorModel
+from irp6_mj.simulation.metrics import compute_metrics
 from irp6_mj.simulation.scenarios import Scenario, get_scenario
 from irp6_mj.simulation.trajectory import TrajectoryPoint
 

@@ -283,11 +283,11 @@ def write_reproduction(path: Path, runs_dir: Path | None = None) -> Path:
     """Run ``compare`` on both scenarios with both parameter sets, write each ``compare.json``
     under ``runs_dir`` and the report to ``path``."""
     from irp6_mj.control.config import parameter_set
+    from irp6_mj.control.tuned import TUNED_JSON
     from irp6_mj.io import write_json, write_text
     from irp6_mj.model.params import PAPER
     from irp6_mj.simulation.runner import compare
     from irp6_mj.simulation.scenarios import get_scenario
-    from irp6_mj.control.tuned import TUNED_JSON
 
     runs_dir = Path("runs") if runs_dir is None else Path(runs_dir)
     results: dict[tuple[str, str], dict[str, dict[str, Any]]] = {}

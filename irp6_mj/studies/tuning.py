@@ -18,7 +18,6 @@ loaded as the ``tuned`` parameter set.
 from __future__ import annotations
 
 from dataclasses import replace
-from pathlib import Path
 from typing import Any
 
 import numpy as np

@@ -19,10 +19,10 @@ import numpy as np
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
-from irp6_mj.simulation.closed_loop import RunLog
 from irp6_mj.errors import ParameterError
 from irp6_mj.io import atomic_path
 from irp6_mj.model.params import NJ, PAPER
+from irp6_mj.simulation.closed_loop import RunLog
 
 DPI = 110
 """Resolution of the PNGs [dots per inch]."""

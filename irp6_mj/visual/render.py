@@ -30,9 +30,9 @@ import mujoco
 import numpy as np
 from PIL import Image, ImageDraw, ImageFont
 
-from irp6_mj.simulation.closed_loop import RunLog
 from irp6_mj.errors import ParameterError, RenderError
 from irp6_mj.model.params import NJ, PAPER
+from irp6_mj.simulation.closed_loop import RunLog
 
 GHOST_RGB = (0.35, 0.8, 1.0)
 """Colour of the desired-pose ghost."""

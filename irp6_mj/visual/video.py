@@ -22,9 +22,9 @@ import mujoco
 import numpy as np
 from tqdm import tqdm
 
-from irp6_mj.simulation.closed_loop import RunLog
 from irp6_mj.errors import ParameterError
 from irp6_mj.io import atomic_path
+from irp6_mj.simulation.closed_loop import RunLog
 from irp6_mj.visual.render import CameraSpec, FrameRenderer, log_duration, sample_log
 
 DEFAULT_CRF = 23

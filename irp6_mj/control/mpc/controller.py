@@ -6,8 +6,8 @@ from collections.abc import Iterable
 
 import numpy as np
 
-from irp6_mj.control.config import MpcParams
 from irp6_mj.control.base import QpController
+from irp6_mj.control.config import MpcParams
 from irp6_mj.control.mpc.core import LinearMpc, MpcDiagnostics
 from irp6_mj.control.mpc.fast import FastMpc
 from irp6_mj.control.mpc.plain import PlainMpc

@@ -27,8 +27,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from irp6_mj.control.config import MpcParams
 from irp6_mj.control.base import ControllerStats
+from irp6_mj.control.config import MpcParams
 from irp6_mj.control.mpc.condensed import (
     CondensedQp,
     smoothing_factor,

@@ -9,6 +9,7 @@ from typing import Any
 
 import numpy as np
 
+from irp6_mj.errors import ParameterError
 from irp6_mj.studies.bench.machine import _load_average, limit_blas_threads, machine_info
 from irp6_mj.studies.bench.settings import (
     _KEY,
@@ -22,7 +23,6 @@ from irp6_mj.studies.bench.settings import (
 from irp6_mj.studies.bench.stats import _json_safe, _median, _num, _spread, _step_summary
 from irp6_mj.studies.bench.targets import evaluate_targets
 from irp6_mj.studies.bench.timing import _qp_run, _time_calls, _timed_run
-from irp6_mj.errors import ParameterError
 
 
 def run_bench(

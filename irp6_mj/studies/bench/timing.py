@@ -56,9 +56,9 @@ def time_qp_solves(record: list[tuple[int, float]], step: list[int]) -> Iterator
 # --------------------------------------------------------------------------- measurements
 def _qp_run(name: str, plant: Any, params: Any) -> dict[str, Any]:
     """One run of ``name`` with the QP backends timed; per-call and per-step QP times."""
-    from irp6_mj.simulation.closed_loop import ClosedLoop
     from irp6_mj.control import QpController, make_controller
     from irp6_mj.model.dynamics import MujocoDynamics
+    from irp6_mj.simulation.closed_loop import ClosedLoop
     from irp6_mj.simulation.scenarios import get_scenario
 
     sc = get_scenario(SCENARIO)
@@ -102,9 +102,9 @@ def _timed_run(name: str, plant: Any, params: Any) -> dict[str, Any]:
     this thread's CPU time (which time slices lost to other processes do not inflate),
     and the construction of controller and loop by the wall clock.
     """
-    from irp6_mj.simulation.closed_loop import ClosedLoop
     from irp6_mj.control import QpController, make_controller
     from irp6_mj.model.dynamics import MujocoDynamics
+    from irp6_mj.simulation.closed_loop import ClosedLoop
     from irp6_mj.simulation.metrics import compute_metrics
     from irp6_mj.simulation.scenarios import get_scenario
 

@@ -15,8 +15,8 @@ import numpy as np
 
 from irp6_mj.control.config import ControllerSet, parameter_set
 from irp6_mj.errors import ParameterError
-from irp6_mj.studies.robustness.tasks import _nominal_model
 from irp6_mj.simulation.trajectory import JointTrajectory, TrajectoryPoint
+from irp6_mj.studies.robustness.tasks import _nominal_model
 
 
 @dataclass(frozen=True)
@@ -134,9 +134,9 @@ def long_run(
         params: parameter set or its name.
         trace_memory: also record tracemalloc's traced memory after each cycle (slower).
     """
-    from irp6_mj.simulation.closed_loop import ClosedLoop
     from irp6_mj.control import make_controller
     from irp6_mj.model.dynamics import MujocoDynamics
+    from irp6_mj.simulation.closed_loop import ClosedLoop
     from irp6_mj.simulation.scenarios import get_scenario
 
     sc = get_scenario(scenario)

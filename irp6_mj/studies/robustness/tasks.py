@@ -9,11 +9,11 @@ from typing import Any
 
 import numpy as np
 
-from irp6_mj.control.config import ControllerSet
 from irp6_mj.control import QpController
-from irp6_mj.simulation.faults import Fault, QpFailure, run_with_faults
+from irp6_mj.control.config import ControllerSet
 from irp6_mj.model.params import PAPER
 from irp6_mj.model.plant import PlantPerturbation
+from irp6_mj.simulation.faults import Fault, QpFailure, run_with_faults
 from irp6_mj.studies.robustness.spec import AXES, AXIS_KEYS, StudySpec
 
 
