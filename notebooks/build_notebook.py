@@ -70,7 +70,8 @@ import numpy as np
 
 import irp6_mj  # noqa: F401  (selects MUJOCO_GL=egl before mujoco is imported)
 from irp6_mj.model.check import ABS_TOL, REL_TOL, cross_check
-from irp6_mj.control.config import parameter_set, with_overrides
+from irp6_mj.control.overrides import with_overrides
+from irp6_mj.control.sets import parameter_set
 from irp6_mj.model.dynamics import MujocoDynamics
 from irp6_mj.errors import ParameterError
 from irp6_mj.model.mjcf import load_model
@@ -270,7 +271,7 @@ md(r"""
 ## 5. Changing a gain mid-run
 
 `Simulation.set_params` changes parameters between two steps. The whole parameter set
-is validated exactly as at construction (`irp6_mj.control.config.with_overrides`): a bad value
+is validated exactly as at construction (`irp6_mj.control.params.with_overrides`): a bad value
 raises `ParameterError` and leaves the simulation as it was. Keyword arguments name
 fields of the running controller (`kp=...` for CTC-PD, `psi=...` or `Np=...` for the
 MPC); dotted keys (`{"hybrid.gains.kp": [...]}`) reach any controller.

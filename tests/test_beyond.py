@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from irp6_mj.control.config import parameter_set
+from irp6_mj.control.sets import parameter_set
 from irp6_mj.simulation.scenarios import get_scenario
 from irp6_mj.studies.beyond import (
     SWEEP_SOFT_LIMITS,

@@ -9,7 +9,7 @@ import pytest
 
 from irp6_mj.control import CONTROLLERS, make_controller
 from irp6_mj.control.base import Controller
-from irp6_mj.control.config import parameter_set
+from irp6_mj.control.sets import parameter_set
 from irp6_mj.errors import ParameterError
 from irp6_mj.model.dynamics import MujocoDynamics
 from irp6_mj.model.mjcf import load_model

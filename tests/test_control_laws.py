@@ -7,8 +7,9 @@ import numpy as np
 import pytest
 
 from irp6_mj.control.computed_torque import ComputedTorqueController
-from irp6_mj.control.config import PdGains, parameter_set
 from irp6_mj.control.ctc_pd import CtcPdController
+from irp6_mj.control.params import PdGains
+from irp6_mj.control.sets import parameter_set
 from irp6_mj.model.dynamics import MujocoDynamics
 from irp6_mj.model.rne import AnalyticDynamics
 from irp6_mj.simulation.trajectory import TrajectoryPoint

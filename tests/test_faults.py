@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from irp6_mj.cli import main
-from irp6_mj.control.config import parameter_set
+from irp6_mj.control.sets import parameter_set
 from irp6_mj.errors import ParameterError
 from irp6_mj.simulation.faults import MeasurementNoise, QpFailure, TorquePulse, run_with_faults
 from irp6_mj.simulation.runner import run

@@ -8,9 +8,10 @@ import numpy as np
 import pytest
 
 from irp6_mj.control import QpController, make_controller
-from irp6_mj.control.config import ControllerSet, HybridParams, MpcParams, PdGains, parameter_set
 from irp6_mj.control.hybrid import HybridController
 from irp6_mj.control.mpc import INJECTED_FAILURE, MpcController
+from irp6_mj.control.params import ControllerSet, HybridParams, MpcParams, PdGains
+from irp6_mj.control.sets import parameter_set
 from irp6_mj.errors import ParameterError
 from irp6_mj.model.dynamics import MujocoDynamics
 from irp6_mj.model.params import PAPER

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from irp6_mj.control import CONTROLLERS
-from irp6_mj.control.config import parameter_set
+from irp6_mj.control.sets import parameter_set
 from irp6_mj.errors import ParameterError
 from irp6_mj.simulation.scenarios import get_scenario
 from irp6_mj.simulation.trajectory import JointTrajectory

@@ -11,7 +11,6 @@ import scipy.linalg
 import scipy.optimize
 
 from irp6_mj.control import QpController, make_controller
-from irp6_mj.control.config import ControllerSet, MpcParams, parameter_set, with_overrides
 from irp6_mj.control.mpc import (
     INJECTED_FAILURE,
     DaqpBackend,
@@ -33,6 +32,9 @@ from irp6_mj.control.mpc import (
 )
 from irp6_mj.control.mpc.model import SegmentedHorizon
 from irp6_mj.control.mpc.soft_limits import SLACK_TOL, VIOLATION_TOL, solve_least_violation
+from irp6_mj.control.overrides import with_overrides
+from irp6_mj.control.params import ControllerSet, MpcParams
+from irp6_mj.control.sets import parameter_set
 from irp6_mj.errors import ParameterError
 from irp6_mj.model.dynamics import MujocoDynamics
 from irp6_mj.model.params import KEYFRAMES, PAPER

@@ -319,7 +319,7 @@ def local_ray():
 
 
 def test_ray_gives_the_same_numbers_as_the_local_pool(local_ray):
-    from irp6_mj.control.config import parameter_set
+    from irp6_mj.control.sets import parameter_set
 
     params = parameter_set("paper")
     spec = _tiny_spec(controllers=("ctc-pd", "mpc"), payload_kg=(0.0, 5.0), friction_scale=(0.5,),

@@ -10,7 +10,7 @@ import mujoco
 import numpy as np
 import pytest
 
-from irp6_mj.control.config import parameter_set
+from irp6_mj.control.sets import parameter_set
 from irp6_mj.errors import Irp6Error, ParameterError
 from irp6_mj.simulation.closed_loop import RunLog
 from irp6_mj.simulation.runner import run

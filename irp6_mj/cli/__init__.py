@@ -222,7 +222,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--runs", default="runs", help="folder for the compare.json of each run (default runs/)")
     p.set_defaults(func=_cmd_report)
 
-    from irp6_mj.control.tuned import TUNED_JSON
+    from irp6_mj.control.sets import TUNED_JSON
 
     p = sub.add_parser("tune", help="systematic PD-gain search (the paper's criterion); writes the tuned set")
     p.add_argument("--scenario", default="paper", choices=sorted(SCENARIOS))

@@ -5,14 +5,9 @@ from __future__ import annotations
 import argparse
 from typing import Any
 
-from irp6_mj.control.config import (
-    PARAMETER_SET_NAMES,
-    ControllerSet,
-    load_overrides,
-    parameter_set,
-    parse_assignment,
-    with_overrides,
-)
+from irp6_mj.control.overrides import load_overrides, parse_assignment, with_overrides
+from irp6_mj.control.params import ControllerSet
+from irp6_mj.control.sets import PARAMETER_SET_NAMES, parameter_set
 
 
 def add_params_options(p: argparse.ArgumentParser) -> None:

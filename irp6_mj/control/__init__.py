@@ -4,8 +4,8 @@ from __future__ import annotations
 
 from irp6_mj.control.base import Controller, ControllerStats, QpController
 from irp6_mj.control.computed_torque import ComputedTorqueController
-from irp6_mj.control.config import ControllerSet
 from irp6_mj.control.ctc_pd import CtcPdController
+from irp6_mj.control.params import ControllerSet
 from irp6_mj.errors import ParameterError
 from irp6_mj.model.dynamics import MujocoDynamics
 

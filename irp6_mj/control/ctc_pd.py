@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 from irp6_mj.control.base import JointPdController
-from irp6_mj.control.config import PdGains
+from irp6_mj.control.params import PdGains
 from irp6_mj.model.dynamics import MujocoDynamics
 
 

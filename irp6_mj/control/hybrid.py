@@ -10,7 +10,7 @@ tau = [u_pd; u_mpc] with
   estimate absorbs it.
 
 The default split is the paper's: CTC-PD on joints 1-3 (0-based 0, 1, 2), MPC on the
-wrist 4-6, with the paper's gains and weights (:class:`~irp6_mj.control.config.HybridParams`,
+wrist 4-6, with the paper's gains and weights (:class:`~irp6_mj.control.params.HybridParams`,
 kp3 = 20000 as published). The split is ``HybridParams.pd_joints``.
 
 The PD torque is not clipped here (the plant saturates it, eq. 5, and the closed loop
@@ -23,8 +23,8 @@ from dataclasses import replace
 
 import numpy as np
 
-from irp6_mj.control.config import HybridParams, MpcParams, PdGains
 from irp6_mj.control.mpc import LinearMpc, MpcBackedController, build_mpc
+from irp6_mj.control.params import HybridParams, MpcParams, PdGains
 from irp6_mj.model.dynamics import MujocoDynamics
 from irp6_mj.model.params import NJ
 from irp6_mj.simulation.trajectory import TrajectoryPoint

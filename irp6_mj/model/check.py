@@ -7,10 +7,11 @@ from typing import NamedTuple
 import numpy as np
 
 from irp6_mj.errors import ParameterError
-from irp6_mj.model.dynamics import DynamicsTerms, MujocoDynamics
+from irp6_mj.model.dynamics import MujocoDynamics
 from irp6_mj.model.mjcf import load_model
 from irp6_mj.model.params import NJ
 from irp6_mj.model.rne import AnalyticDynamics
+from irp6_mj.model.terms import DynamicsTerms
 
 REL_TOL = 1e-9
 """Agreement required, relative to the term's magnitude [-]."""

@@ -7,28 +7,11 @@ scratch :class:`mujoco.MjData`, so a running simulation is never disturbed.
 
 from __future__ import annotations
 
-from typing import NamedTuple
-
 import mujoco
 import numpy as np
 
-from irp6_mj.model.mjcf import check_vector
-
-
-class DynamicsTerms(NamedTuple):
-    """The terms of eq. 1 at one state.
-
-    Attributes:
-        M: Joint-space inertia matrix including reflected rotor inertia [kg m^2], (6, 6).
-        N: Coriolis and centrifugal torques [N m], (6,).
-        G: Gravity torques [N m], (6,).
-        F: Friction torques [N m], (6,) (positive opposes positive velocity).
-    """
-
-    M: np.ndarray
-    N: np.ndarray
-    G: np.ndarray
-    F: np.ndarray
+from irp6_mj.model.terms import DynamicsTerms
+from irp6_mj.validation import check_vector
 
 
 class MujocoDynamics:

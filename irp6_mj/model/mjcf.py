@@ -8,7 +8,7 @@ from pathlib import Path
 import mujoco
 import numpy as np
 
-from irp6_mj.errors import ModelError, StateError
+from irp6_mj.errors import ModelError
 from irp6_mj.model.params import NJ
 
 
@@ -97,20 +97,3 @@ def keyframe_qpos(model: mujoco.MjModel, name: str) -> np.ndarray:
         names = [model.key(i).name for i in range(model.nkey)]
         raise ModelError(f"unknown keyframe {name!r}; expected one of {names}")
     return model.key_qpos[key_id].copy()
-
-
-def check_vector(x: object, name: str, n: int = NJ) -> np.ndarray:
-    """Return ``x`` as a finite float vector of length ``n``.
-
-    Raises:
-        StateError: if ``x`` has the wrong shape or holds NaN or inf.
-    """
-    try:
-        arr = np.asarray(x, dtype=float)
-    except (TypeError, ValueError):
-        raise StateError(f"{name} must be a sequence of {n} numbers, got {x!r}") from None
-    if arr.shape != (n,):
-        raise StateError(f"{name} must have shape ({n},), got shape {arr.shape}")
-    if not np.all(np.isfinite(arr)):
-        raise StateError(f"{name} must be finite, got {np.array2string(arr, precision=4)}")
-    return arr

@@ -14,7 +14,6 @@ The model file on disk is never written: every plant is a fresh spec, edited, co
 
 from __future__ import annotations
 
-import math
 from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any
@@ -22,8 +21,8 @@ from typing import Any
 import mujoco
 import numpy as np
 
-from irp6_mj.errors import ParameterError
 from irp6_mj.model.mjcf import compile_spec, load_spec
+from irp6_mj.validation import check_count, check_real
 
 PAYLOAD_MAX_KG = 50.0
 """Largest payload a study may put at the flange [kg]."""
@@ -37,47 +36,19 @@ PAYLOAD_RADIUS = 0.05
 LINK_BODIES = ("link1", "link2", "link3", "link4", "link5", "link6")
 
 
-def _number(key: str, value: Any, allowed: str, ok) -> float:
-    if isinstance(value, bool):
-        raise ParameterError(f"{key} must be a number in {allowed}, got {value!r}")
-    try:
-        x = float(value)
-    except (TypeError, ValueError):
-        raise ParameterError(f"{key} must be a number in {allowed}, got {value!r}") from None
-    if not (math.isfinite(x) and ok(x)):
-        raise ParameterError(f"{key} = {value!r} is outside the allowed range {allowed}")
-    return x
-
-
 def check_payload(value: Any, key: str = "payload_kg") -> float:
     """Validate a payload mass [kg] in [0, 50]."""
-    return _number(key, value, f"[0, {PAYLOAD_MAX_KG:g}] kg", lambda x: 0.0 <= x <= PAYLOAD_MAX_KG)
+    return check_real(key, value, 0.0, PAYLOAD_MAX_KG, f"[0, {PAYLOAD_MAX_KG:g}] kg")
 
 
 def check_friction_scale(value: Any, key: str = "friction_scale") -> float:
     """Validate a friction scale factor in (0, 100]."""
-    return _number(key, value, f"(0, {FRICTION_SCALE_MAX:g}] (a factor > 0)", lambda x: 0.0 < x <= FRICTION_SCALE_MAX)
+    return check_real(key, value, 0.0, FRICTION_SCALE_MAX, f"(0, {FRICTION_SCALE_MAX:g}] (a factor > 0)", open_lo=True)
 
 
 def check_mass_spread(value: Any, key: str = "mass_spread") -> float:
     """Validate a relative link-mass perturbation in [0, 0.9]."""
-    return _number(key, value, f"[0, {MASS_SPREAD_MAX:g}] (a fraction: 0.2 is +-20 %)",
-                   lambda x: 0.0 <= x <= MASS_SPREAD_MAX)  # fmt: skip
-
-
-def check_count(value: Any, key: str, minimum: int = 0) -> int:
-    """Validate an integer >= ``minimum`` (seed counts, seeds, workers)."""
-    if isinstance(value, bool) or not isinstance(value, (int, np.integer)):
-        try:
-            as_float = float(value)
-        except (TypeError, ValueError):
-            as_float = math.nan
-        if not (math.isfinite(as_float) and as_float == int(as_float)):
-            raise ParameterError(f"{key} must be an integer >= {minimum}, got {value!r}")
-        value = int(as_float)
-    if value < minimum:
-        raise ParameterError(f"{key} = {value!r} is outside the allowed range: an integer >= {minimum}")
-    return int(value)
+    return check_real(key, value, 0.0, MASS_SPREAD_MAX, f"[0, {MASS_SPREAD_MAX:g}] (a fraction: 0.2 is +-20 %)")
 
 
 @dataclass(frozen=True)

@@ -13,9 +13,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from irp6_mj.model.dynamics import DynamicsTerms
-from irp6_mj.model.mjcf import check_vector
 from irp6_mj.model.params import GRAVITY, NJ, PAPER, RobotParameters
+from irp6_mj.model.terms import DynamicsTerms
+from irp6_mj.validation import check_vector
 
 _Z = np.array([0.0, 0.0, 1.0])
 
@@ -100,8 +100,8 @@ class AnalyticDynamics:
 
     def __call__(self, q: np.ndarray, qd: np.ndarray) -> DynamicsTerms:
         """M, N, G, F at joint positions ``q`` [rad] and velocities ``qd`` [rad/s]."""
-        q = check_vector(q, "q")
-        qd = check_vector(qd, "qd")
+        q = check_vector(q, "q", NJ)
+        qd = check_vector(qd, "qd", NJ)
         zeros = np.zeros(NJ)
         M = self.rne(q, zeros, np.eye(NJ), gravity=0.0).T + np.diag(self.params.armature)  # (6, 6)
         M = 0.5 * (M + M.T)

@@ -25,38 +25,19 @@ import mujoco
 import numpy as np
 
 from irp6_mj.control.base import Controller, QpController
-from irp6_mj.control.config import ControllerSet, parameter_set
+from irp6_mj.control.params import ControllerSet
+from irp6_mj.control.sets import parameter_set
 from irp6_mj.errors import ParameterError
 from irp6_mj.model.params import NJ
 from irp6_mj.simulation.runner import RunResult, run
 from irp6_mj.simulation.scenarios import Scenario
+from irp6_mj.validation import check_int, check_real
 
 INJECTED_FAILURE = "injected failure"
 """Fallback reason the MPC records for a solve failed on purpose (``inject_qp_failure``)."""
 
 PULSE_MAX_NM = 1e6
 """Largest |torque pulse| accepted [N m] (far beyond any actuator: for divergence tests)."""
-
-
-def _real(key: str, value: Any, lo: float, hi: float, allowed: str, *, open_lo: bool = False) -> float:
-    try:
-        if isinstance(value, bool):
-            raise TypeError
-        x = float(value)
-    except (TypeError, ValueError):
-        raise ParameterError(f"{key} must be a number in {allowed}, got {value!r}") from None
-    if not math.isfinite(x) or x > hi or x < lo or (open_lo and x == lo):
-        raise ParameterError(f"{key} = {value!r} is outside the allowed range {allowed}")
-    return x
-
-
-def _int(key: str, value: Any, lo: int, hi: int | None = None) -> int:
-    allowed = f"an integer in [{lo}, {hi}]" if hi is not None else f"an integer >= {lo}"
-    if isinstance(value, bool) or not isinstance(value, (int, np.integer)):
-        raise ParameterError(f"{key} must be {allowed}, got {value!r}")
-    if value < lo or (hi is not None and value > hi):
-        raise ParameterError(f"{key} = {value!r} is outside the allowed range: {allowed}")
-    return int(value)
 
 
 @dataclass(frozen=True)
@@ -78,16 +59,16 @@ class TorquePulse:
 
     def validated(self) -> TorquePulse:
         return TorquePulse(
-            joint=_int("pulse.joint", self.joint, 1, NJ),
-            magnitude_nm=_real(
+            joint=check_int("pulse.joint", self.joint, 1, NJ),
+            magnitude_nm=check_real(
                 "pulse.magnitude_nm",
                 self.magnitude_nm,
                 -PULSE_MAX_NM,
                 PULSE_MAX_NM,
                 f"[-{PULSE_MAX_NM:g}, {PULSE_MAX_NM:g}] N m",
             ),  # fmt: skip
-            t_start_s=_real("pulse.t_start_s", self.t_start_s, 0.0, math.inf, "[0, inf) s"),
-            duration_s=_real("pulse.duration_s", self.duration_s, 0.0, math.inf, "(0, inf) s", open_lo=True),
+            t_start_s=check_real("pulse.t_start_s", self.t_start_s, 0.0, math.inf, "[0, inf) s"),
+            duration_s=check_real("pulse.duration_s", self.duration_s, 0.0, math.inf, "(0, inf) s", open_lo=True),
         )
 
     def __call__(self, t: float) -> np.ndarray:
@@ -120,9 +101,9 @@ class MeasurementNoise:
 
     def validated(self) -> MeasurementNoise:
         return MeasurementNoise(
-            q_std_rad=_real("noise.q_std_rad", self.q_std_rad, 0.0, 0.5, "[0, 0.5] rad"),
-            qd_std_rad_s=_real("noise.qd_std_rad_s", self.qd_std_rad_s, 0.0, 10.0, "[0, 10] rad/s"),
-            seed=_int("noise.seed", self.seed, 0),
+            q_std_rad=check_real("noise.q_std_rad", self.q_std_rad, 0.0, 0.5, "[0, 0.5] rad"),
+            qd_std_rad_s=check_real("noise.qd_std_rad_s", self.qd_std_rad_s, 0.0, 10.0, "[0, 10] rad/s"),
+            seed=check_int("noise.seed", self.seed, 0),
         )
 
     def __call__(self, k: int, q: np.ndarray, qd: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -149,8 +130,8 @@ class QpFailure:
 
     def validated(self) -> QpFailure:
         return QpFailure(
-            t_start_s=_real("qp_failure.t_start_s", self.t_start_s, 0.0, math.inf, "[0, inf) s"),
-            steps=_int("qp_failure.steps", self.steps, 1),
+            t_start_s=check_real("qp_failure.t_start_s", self.t_start_s, 0.0, math.inf, "[0, inf) s"),
+            steps=check_int("qp_failure.steps", self.steps, 1),
         )
 
     def describe(self) -> dict[str, Any]:

@@ -11,7 +11,8 @@ import mujoco
 import numpy as np
 
 from irp6_mj.control import Controller, QpController, make_controller
-from irp6_mj.control.config import ControllerSet, parameter_set
+from irp6_mj.control.params import ControllerSet
+from irp6_mj.control.sets import parameter_set
 from irp6_mj.model.dynamics import MujocoDynamics
 from irp6_mj.model.mjcf import load_model
 from irp6_mj.simulation.closed_loop import ClosedLoop, Disturbance, RunLog, SensorModel

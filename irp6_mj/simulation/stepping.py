@@ -32,7 +32,9 @@ import numpy as np
 
 from irp6_mj.control import CONTROLLERS, Controller, QpController, make_controller
 from irp6_mj.control.base import JointPdController
-from irp6_mj.control.config import ControllerSet, parameter_set, with_overrides
+from irp6_mj.control.overrides import with_overrides
+from irp6_mj.control.params import ControllerSet
+from irp6_mj.control.sets import parameter_set
 from irp6_mj.errors import ParameterError
 from irp6_mj.model.dynamics import MujocoDynamics
 from irp6_mj.model.mjcf import load_model
@@ -47,7 +49,7 @@ FRAME_HEIGHT = 240
 """Default height of :meth:`Simulation.render` frames [px]."""
 
 _SECTION = {"ctc-pd": "ctc_pd", "computed-torque": "computed_torque", "mpc": "mpc", "hybrid": "hybrid"}
-"""Controller name -> its field of :class:`~irp6_mj.control.config.ControllerSet`."""
+"""Controller name -> its field of :class:`~irp6_mj.control.params.ControllerSet`."""
 
 
 # ----------------------------------------------------------------------- records
@@ -398,7 +400,7 @@ class Simulation:
     def set_params(self, overrides: Mapping[str, Any] | None = None, /, **kwargs: Any) -> ControllerSet:
         """Change controller parameters from the next step on.
 
-        Keys are those of :func:`irp6_mj.control.config.with_overrides` (``"mpc.psi"``,
+        Keys are those of :func:`irp6_mj.control.params.with_overrides` (``"mpc.psi"``,
         ``"hybrid.gains.kp"``, ``"ctc-pd.kv"`` ...) in ``overrides``; keyword arguments
         name fields of the running controller's section (``kp=...`` for CTC-PD,
         ``psi=...``, ``Np=...`` for MPC, ``pd_joints=...`` or ``gains__kp=...`` (``__``

@@ -13,7 +13,8 @@ from typing import NamedTuple
 import numpy as np
 
 from irp6_mj.errors import ParameterError
-from irp6_mj.model.mjcf import check_vector
+from irp6_mj.model.params import NJ
+from irp6_mj.validation import check_vector
 
 # Normalised blend s(tau), tau in [0, 1], as polynomial coefficients (highest power first).
 _BLENDS: dict[str, np.ndarray] = {
@@ -50,8 +51,8 @@ class JointTrajectory:
     kind: str = "quintic"
 
     def __post_init__(self) -> None:
-        object.__setattr__(self, "q_start", check_vector(self.q_start, "q_start"))
-        object.__setattr__(self, "q_goal", check_vector(self.q_goal, "q_goal"))
+        object.__setattr__(self, "q_start", check_vector(self.q_start, "q_start", NJ))
+        object.__setattr__(self, "q_goal", check_vector(self.q_goal, "q_goal", NJ))
         if not (np.isfinite(self.t_f) and self.t_f > 0):
             raise ParameterError(f"t_f must be a positive duration in seconds, got {self.t_f!r}")
         if self.kind not in _BLENDS:

@@ -25,7 +25,9 @@ import numpy as np
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
-from irp6_mj.control.config import LINEARISATIONS, ControllerSet, parameter_set, with_overrides
+from irp6_mj.control.overrides import with_overrides
+from irp6_mj.control.params import LINEARISATIONS, ControllerSet
+from irp6_mj.control.sets import parameter_set
 from irp6_mj.io import atomic_path
 from irp6_mj.model.params import PAPER
 

@@ -282,8 +282,7 @@ copies it there from ``<runs>/beyond/beyond.png``)."""
 def write_reproduction(path: Path, runs_dir: Path | None = None) -> Path:
     """Run ``compare`` on both scenarios with both parameter sets, write each ``compare.json``
     under ``runs_dir`` and the report to ``path``."""
-    from irp6_mj.control.config import parameter_set
-    from irp6_mj.control.tuned import TUNED_JSON
+    from irp6_mj.control.sets import TUNED_JSON, parameter_set
     from irp6_mj.io import write_json, write_text
     from irp6_mj.model.params import PAPER
     from irp6_mj.simulation.runner import compare

@@ -22,7 +22,8 @@ from typing import Any
 
 import numpy as np
 
-from irp6_mj.control.config import ControllerSet, PdGains, parameter_set
+from irp6_mj.control.params import ControllerSet, PdGains
+from irp6_mj.control.sets import parameter_set
 from irp6_mj.simulation.runner import run
 
 OVERSHOOT_TOL = 1e-3

@@ -226,7 +226,7 @@ class OsqpBackend(QpBackend):
 
 
 BACKENDS = {"active-set": DaqpBackend, "osqp": OsqpBackend}
-"""Backend class by :attr:`~irp6_mj.control.config.MpcParams.solver` value."""
+"""Backend class by :attr:`~irp6_mj.control.params.MpcParams.solver` value."""
 
 
 def make_backend(

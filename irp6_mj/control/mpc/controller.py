@@ -7,11 +7,11 @@ from collections.abc import Iterable
 import numpy as np
 
 from irp6_mj.control.base import QpController
-from irp6_mj.control.config import MpcParams
 from irp6_mj.control.mpc.core import LinearMpc, MpcDiagnostics
 from irp6_mj.control.mpc.fast import FastMpc
 from irp6_mj.control.mpc.plain import PlainMpc
 from irp6_mj.control.mpc.varying import VaryingMpc
+from irp6_mj.control.params import MpcParams
 from irp6_mj.model.dynamics import MujocoDynamics
 from irp6_mj.model.params import NJ
 from irp6_mj.simulation.trajectory import TrajectoryPoint

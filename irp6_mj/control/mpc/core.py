@@ -28,7 +28,6 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from irp6_mj.control.base import ControllerStats
-from irp6_mj.control.config import MpcParams
 from irp6_mj.control.mpc.condensed import (
     CondensedQp,
     smoothing_factor,
@@ -37,6 +36,7 @@ from irp6_mj.control.mpc.linearisation import Linearisation
 from irp6_mj.control.mpc.soft_limits import (
     SoftSolution,
 )
+from irp6_mj.control.params import MpcParams
 from irp6_mj.model.dynamics import MujocoDynamics
 from irp6_mj.model.params import PAPER
 

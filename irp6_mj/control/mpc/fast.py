@@ -30,12 +30,12 @@ from typing import NamedTuple
 
 import numpy as np
 
-from irp6_mj.control.config import MpcParams
 from irp6_mj.control.mpc.backends import QpBackend, make_backend
 from irp6_mj.control.mpc.condensed import CondensedQp, input_sum_matrix
 from irp6_mj.control.mpc.core import INJECTED_FAILURE, PRIMAL_TOL, LinearMpc
 from irp6_mj.control.mpc.model import prediction_matrices, zoh
 from irp6_mj.control.mpc.soft_limits import SoftSolution, StageSolvers, solve_least_violation
+from irp6_mj.control.params import MpcParams
 from irp6_mj.model.dynamics import MujocoDynamics
 
 

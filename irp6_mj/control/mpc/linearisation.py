@@ -22,7 +22,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from irp6_mj.control.config import LINEARISATIONS
+from irp6_mj.control.params import LINEARISATIONS
 from irp6_mj.model.dynamics import MujocoDynamics
 
 __all__ = ["LINEARISATIONS", "HorizonModel", "Linearisation", "point_steps"]

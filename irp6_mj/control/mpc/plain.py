@@ -17,7 +17,6 @@ from collections.abc import Iterable
 
 import numpy as np
 
-from irp6_mj.control.config import MpcParams
 from irp6_mj.control.mpc.condensed import CondensedQp, CondensedQpBuilder, reference_trajectory
 from irp6_mj.control.mpc.core import INJECTED_FAILURE, PRIMAL_TOL, LinearMpc
 from irp6_mj.control.mpc.estimator import disturbance_update, rest_disturbance
@@ -30,6 +29,7 @@ from irp6_mj.control.mpc.soft_limits import (
     solve_least_violation,
     solve_penalty,
 )
+from irp6_mj.control.params import MpcParams
 from irp6_mj.model.dynamics import MujocoDynamics
 
 

@@ -44,9 +44,9 @@ from typing import NamedTuple
 
 import numpy as np
 
-from irp6_mj.control.config import DEFAULT_VIOLATION_TOL
 from irp6_mj.control.mpc.backends import QpBackend, QpSolution, make_backend
 from irp6_mj.control.mpc.condensed import CondensedQp
+from irp6_mj.control.params import DEFAULT_VIOLATION_TOL
 
 SLACK_TOL = 1e-6
 """A joint whose least violation is at most this [rad] counts as keeping its limits; in

@@ -35,12 +35,12 @@ from collections.abc import Iterable
 import numpy as np
 from scipy.linalg.lapack import dposv, dpotrf, dpotrs
 
-from irp6_mj.control.config import MpcParams
 from irp6_mj.control.mpc.core import PRIMAL_TOL
 from irp6_mj.control.mpc.linearisation import HorizonModel
 from irp6_mj.control.mpc.model import Rollout, SegmentedHorizon
 from irp6_mj.control.mpc.plain import PlainMpc
 from irp6_mj.control.mpc.soft_limits import SoftSolution
+from irp6_mj.control.params import MpcParams
 from irp6_mj.model.dynamics import MujocoDynamics
 
 DUAL_TOL = 1e-10

@@ -58,7 +58,7 @@ def run_bench(
 def _by_linearisation(controller: str, plant: Any, params: Any, repeats: int) -> dict[str, Any]:
     """Step times [us] of ``controller`` on the bench scenario under each linearisation:
     ``{"initial": {"median", "p99", ...}, "current": ..., "predicted": ..., "fallbacks": n}``."""
-    from irp6_mj.control.config import with_overrides
+    from irp6_mj.control.overrides import with_overrides
 
     section = "mpc" if controller == "mpc" else "hybrid.mpc"
     out: dict[str, Any] = {}
@@ -75,7 +75,7 @@ def _by_linearisation(controller: str, plant: Any, params: Any, repeats: int) ->
 def _measure(
     *, quick: bool, repeats: int | None, render: bool, progress: Callable[[str], None] | None
 ) -> dict[str, Any]:
-    from irp6_mj.control.config import parameter_set
+    from irp6_mj.control.sets import parameter_set
     from irp6_mj.model.dynamics import MujocoDynamics
     from irp6_mj.model.mjcf import load_model
     from irp6_mj.model.rne import AnalyticDynamics

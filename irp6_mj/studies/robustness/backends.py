@@ -11,8 +11,8 @@ from collections.abc import Callable
 from typing import Any
 
 from irp6_mj.errors import Irp6Error, ParameterError
-from irp6_mj.model.plant import check_count
 from irp6_mj.studies.robustness.tasks import Task
+from irp6_mj.validation import check_count
 
 
 class BackendError(Irp6Error):

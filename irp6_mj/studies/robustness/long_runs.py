@@ -13,7 +13,8 @@ from typing import Any
 
 import numpy as np
 
-from irp6_mj.control.config import ControllerSet, parameter_set
+from irp6_mj.control.params import ControllerSet
+from irp6_mj.control.sets import parameter_set
 from irp6_mj.errors import ParameterError
 from irp6_mj.simulation.trajectory import JointTrajectory, TrajectoryPoint
 from irp6_mj.studies.robustness.tasks import _nominal_model

@@ -7,10 +7,12 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field, replace
 from typing import Any
 
-from irp6_mj.control.config import ControllerSet, parameter_set
+from irp6_mj.control.params import ControllerSet
+from irp6_mj.control.sets import parameter_set
 from irp6_mj.errors import ParameterError
-from irp6_mj.model.plant import check_count, check_friction_scale, check_mass_spread, check_payload
+from irp6_mj.model.plant import check_friction_scale, check_mass_spread, check_payload
 from irp6_mj.simulation.faults import Fault, MeasurementNoise, QpFailure, TorquePulse, validate_faults
+from irp6_mj.validation import check_count
 
 AXES = ("payload", "friction", "mass")
 AXIS_KEYS = {"payload": "payload_kg", "friction": "friction_scale", "mass": "mass_spread"}

@@ -10,7 +10,7 @@ from typing import Any
 import numpy as np
 
 from irp6_mj.control import QpController
-from irp6_mj.control.config import ControllerSet
+from irp6_mj.control.params import ControllerSet
 from irp6_mj.model.params import PAPER
 from irp6_mj.model.plant import PlantPerturbation
 from irp6_mj.simulation.faults import Fault, QpFailure, run_with_faults

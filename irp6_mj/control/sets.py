@@ -1,7 +1,8 @@
-"""The ``tuned`` parameter set: the paper's parameters with PD gains from ``irp6 tune``.
+"""The named parameter sets: ``paper`` (the paper's values) and ``tuned`` (the paper's
+with the PD gains of ``irp6 tune``).
 
-The gains are read from ``irp6_mj/control/tuned.json``, written by the systematic search of
-:mod:`irp6_mj.studies.tuning`; nothing here is typed by hand.
+The tuned gains are read from ``irp6_mj/control/tuned.json``, written by the systematic
+search of :mod:`irp6_mj.studies.tuning`; nothing here is typed by hand.
 """
 
 from __future__ import annotations
@@ -10,7 +11,7 @@ import json
 from dataclasses import replace
 from pathlib import Path
 
-from irp6_mj.control.config import ControllerSet, PdGains
+from irp6_mj.control.params import ControllerSet, PdGains
 from irp6_mj.errors import ParameterError
 
 TUNED_JSON = Path(__file__).resolve().parent / "tuned.json"
@@ -29,3 +30,16 @@ def load_tuned(path: Path = TUNED_JSON) -> ControllerSet:
         ) from None
     base = ControllerSet()
     return replace(base, ctc_pd=ctc, hybrid=replace(base.hybrid, gains=hyb))
+
+
+PARAMETER_SET_NAMES = ("paper", "tuned")
+"""Named parameter sets: the paper's, and the result of the gain search (``irp6 tune``)."""
+
+
+def parameter_set(name: str) -> ControllerSet:
+    """Return a named parameter set (``paper`` or ``tuned``), validated."""
+    if name == "paper":
+        return ControllerSet().validated()
+    if name == "tuned":
+        return load_tuned().validated()
+    raise ParameterError(f"unknown parameter set {name!r}; expected one of {list(PARAMETER_SET_NAMES)}")

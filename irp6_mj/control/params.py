@@ -1,4 +1,4 @@
-"""Controller parameter records, the paper's and tuned parameter sets, and overrides.
+"""Controller parameter records: one frozen dataclass per controller, and the set of all four.
 
 Each controller takes one frozen dataclass; every field is validated on construction so
 a bad value fails before any simulation starts, with a message naming the key, the value
@@ -7,40 +7,17 @@ and what is allowed.
 
 from __future__ import annotations
 
-import tomllib
-from dataclasses import dataclass, field, fields, replace
-from pathlib import Path
+from dataclasses import dataclass, field, replace
 from typing import Any
 
 import numpy as np
 
 from irp6_mj.errors import ParameterError
 from irp6_mj.model.params import NJ
+from irp6_mj.validation import parameter_vector
 
 TS_MIN, TS_MAX = 1e-3, 20e-3
 """Allowed control period [s] (the paper's c2d range, NOTES 14)."""
-
-
-def _show(value: Any) -> str:
-    """A value as the user would write it (arrays as lists)."""
-    return repr(value.tolist() if isinstance(value, np.ndarray) else list(value) if isinstance(value, tuple) else value)
-
-
-def _vector(name: str, value: Any, n: int, *, positive: bool = False, nonneg: bool = False) -> np.ndarray:
-    try:
-        arr = np.array(value, dtype=float).reshape(-1) if np.ndim(value) else np.full(n, float(value))
-    except (TypeError, ValueError):
-        raise ParameterError(f"{name} must be a list of {n} numbers, got {_show(value)}") from None
-    if arr.shape != (n,):
-        raise ParameterError(f"{name} must have {n} entries, got {arr.size}: {_show(value)}")
-    if not np.all(np.isfinite(arr)):
-        raise ParameterError(f"{name} must be finite, got {_show(value)}")
-    if positive and np.any(arr <= 0):
-        raise ParameterError(f"{name} must be > 0 in every entry, got {_show(value)}")
-    if nonneg and np.any(arr < 0):
-        raise ParameterError(f"{name} must be >= 0 in every entry, got {_show(value)}")
-    arr.setflags(write=False)
-    return arr
 
 
 def check_ts(Ts: float) -> float:
@@ -68,8 +45,8 @@ class PdGains:
 
     def validated(self, n: int, prefix: str) -> PdGains:
         return PdGains(
-            kp=_vector(f"{prefix}.kp", self.kp, n, nonneg=True),
-            kv=_vector(f"{prefix}.kv", self.kv, n, nonneg=True),
+            kp=parameter_vector(f"{prefix}.kp", self.kp, n, nonneg=True),
+            kv=parameter_vector(f"{prefix}.kv", self.kv, n, nonneg=True),
         )
 
 
@@ -154,11 +131,11 @@ class MpcParams:
             Nu=int(self.Nu),
             # More points than horizon steps mean every step.
             linearisation_points=min(int(self.linearisation_points), int(self.Np)),
-            psi=_vector(f"{prefix}.psi", self.psi, n, positive=True),
-            lam=_vector(f"{prefix}.lam", self.lam, n, nonneg=True),
+            psi=parameter_vector(f"{prefix}.psi", self.psi, n, positive=True),
+            lam=parameter_vector(f"{prefix}.lam", self.lam, n, nonneg=True),
             # None stays None: the default is the torque limit of whichever joints the MPC
             # controls, so a later change of the hybrid's split needs no new du_max.
-            du_max=None if self.du_max is None else _vector(f"{prefix}.du_max", self.du_max, n, positive=True),
+            du_max=None if self.du_max is None else parameter_vector(f"{prefix}.du_max", self.du_max, n, positive=True),
         )
         for key, lo, hi in (
             ("T_ref", 0.0, np.inf),
@@ -247,70 +224,3 @@ class ControllerSet:
             mpc=self.mpc.validated(tuple(range(NJ)), "mpc"),
             hybrid=self.hybrid.validated(),
         )
-
-
-PARAMETER_SET_NAMES = ("paper", "tuned")
-"""Named parameter sets: the paper's, and the result of the gain search (``irp6 tune``)."""
-
-
-def parameter_set(name: str) -> ControllerSet:
-    """Return a named parameter set (``paper`` or ``tuned``), validated."""
-    if name == "paper":
-        return ControllerSet().validated()
-    if name == "tuned":
-        from irp6_mj.control.tuned import load_tuned
-
-        return load_tuned().validated()
-    raise ParameterError(f"unknown parameter set {name!r}; expected one of {list(PARAMETER_SET_NAMES)}")
-
-
-_SECTIONS = {"ctc-pd": "ctc_pd", "computed-torque": "computed_torque", "mpc": "mpc", "hybrid": "hybrid"}
-
-
-def _apply(obj: Any, key: str, value: Any, where: str) -> Any:
-    """Return a copy of dataclass ``obj`` with dotted ``key`` set to ``value``."""
-    head, _, rest = key.partition(".")
-    head = _SECTIONS.get(head, head)
-    names = {f.name for f in fields(obj)}
-    if head not in names:
-        raise ParameterError(f"unknown parameter {where!r}; allowed keys here: {sorted(names)}")
-    if rest:
-        return replace(obj, **{head: _apply(getattr(obj, head), rest, value, where)})
-    if isinstance(value, dict):
-        sub = getattr(obj, head)
-        for k, v in value.items():
-            sub = _apply(sub, k, v, f"{where}.{k}")
-        return replace(obj, **{head: sub})
-    return replace(obj, **{head: tuple(value) if isinstance(value, list) else value})
-
-
-def with_overrides(base: ControllerSet, overrides: dict[str, Any]) -> ControllerSet:
-    """Apply ``{"mpc.psi": [...], "Ts": 0.005, ...}`` (or nested tables) and validate."""
-    out = base
-    for key, value in overrides.items():
-        out = _apply(out, key, value, key)
-    return out.validated()
-
-
-def load_overrides(path: str | Path) -> dict[str, Any]:
-    """Read a TOML parameter file (tables ``[ctc-pd]``, ``[mpc]``, ``[hybrid]``, key ``Ts``)."""
-    path = Path(path)
-    try:
-        with path.open("rb") as fh:
-            return tomllib.load(fh)
-    except FileNotFoundError:
-        raise ParameterError(f"parameter file {str(path)!r} not found; expected a TOML file") from None
-    except tomllib.TOMLDecodeError as exc:
-        raise ParameterError(f"parameter file {str(path)!r} is not valid TOML: {exc}") from None
-
-
-def parse_assignment(text: str) -> tuple[str, Any]:
-    """Parse a ``--set key=value`` option; the value is read as TOML (``[1, 2]``, ``3e-6``)."""
-    key, sep, raw = text.partition("=")
-    if not sep or not key.strip():
-        raise ParameterError(f"--set expects KEY=VALUE such as mpc.Np=20, got {text!r}")
-    try:
-        value = tomllib.loads(f"v = {raw.strip()}")["v"]
-    except tomllib.TOMLDecodeError:
-        value = raw.strip()
-    return key.strip(), value

@@ -1,0 +1,71 @@
+"""Overrides of a parameter set: ``--set KEY=VALUE``, TOML parameter files, and nested
+keys such as ``hybrid.mpc.psi``; the result is validated as a whole."""
+
+from __future__ import annotations
+
+import tomllib
+from dataclasses import fields, replace
+from pathlib import Path
+from typing import Any
+
+from irp6_mj.control.params import ControllerSet
+from irp6_mj.errors import ParameterError
+
+_SECTIONS = {"ctc-pd": "ctc_pd", "computed-torque": "computed_torque", "mpc": "mpc", "hybrid": "hybrid"}
+
+
+def _apply(obj: Any, key: str, value: Any, where: str) -> Any:
+    """Return a copy of dataclass ``obj`` with dotted ``key`` set to ``value``."""
+    head, _, rest = key.partition(".")
+    head = _SECTIONS.get(head, head)
+    names = {f.name for f in fields(obj)}
+    if head not in names:
+        raise ParameterError(f"unknown parameter {where!r}; allowed keys here: {sorted(names)}")
+    if rest:
+        return replace(obj, **{head: _apply(getattr(obj, head), rest, value, where)})
+    if isinstance(value, dict):
+        sub = getattr(obj, head)
+        for k, v in value.items():
+            sub = _apply(sub, k, v, f"{where}.{k}")
+        return replace(obj, **{head: sub})
+    return replace(obj, **{head: tuple(value) if isinstance(value, list) else value})
+
+
+def with_overrides(base: ControllerSet, overrides: dict[str, Any]) -> ControllerSet:
+    """Apply ``{"mpc.psi": [...], "Ts": 0.005, ...}`` (or nested tables) and validate."""
+    out = base
+    for key, value in overrides.items():
+        out = _apply(out, key, value, key)
+    return out.validated()
+
+
+def load_overrides(path: str | Path) -> dict[str, Any]:
+    """Read a TOML parameter file (tables ``[ctc-pd]``, ``[mpc]``, ``[hybrid]``, key ``Ts``)."""
+    path = Path(path)
+    try:
+        with path.open("rb") as fh:
+            return tomllib.load(fh)
+    except FileNotFoundError:
+        raise ParameterError(f"parameter file {str(path)!r} not found; expected a TOML file") from None
+    except IsADirectoryError:
+        raise ParameterError(f"parameter file {str(path)!r} is a directory; expected a TOML file") from None
+    except OSError as exc:
+        raise ParameterError(
+            f"parameter file {str(path)!r} cannot be read ({exc.strerror}); expected a readable TOML file"
+        ) from None
+    except UnicodeDecodeError:
+        raise ParameterError(f"parameter file {str(path)!r} is not UTF-8 text; expected a TOML file") from None
+    except tomllib.TOMLDecodeError as exc:
+        raise ParameterError(f"parameter file {str(path)!r} is not valid TOML: {exc}") from None
+
+
+def parse_assignment(text: str) -> tuple[str, Any]:
+    """Parse a ``--set key=value`` option; the value is read as TOML (``[1, 2]``, ``3e-6``)."""
+    key, sep, raw = text.partition("=")
+    if not sep or not key.strip():
+        raise ParameterError(f"--set expects KEY=VALUE such as mpc.Np=20, got {text!r}")
+    try:
+        value = tomllib.loads(f"v = {raw.strip()}")["v"]
+    except tomllib.TOMLDecodeError:
+        value = raw.strip()
+    return key.strip(), value

@@ -1,0 +1,112 @@
+"""Input validation shared by every layer: one function per kind of input, one error type
+per kind (:class:`~irp6_mj.errors.StateError` for joint states,
+:class:`~irp6_mj.errors.ParameterError` for parameters). Each message names the key,
+the value and what is allowed. Nothing here needs MuJoCo."""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+
+from irp6_mj.errors import ParameterError, StateError
+
+__all__ = ["check_count", "check_int", "check_real", "check_vector", "parameter_vector", "show"]
+
+
+def show(value: Any) -> str:
+    """A value as the user would write it (arrays and tuples as lists)."""
+    return repr(value.tolist() if isinstance(value, np.ndarray) else list(value) if isinstance(value, tuple) else value)
+
+
+def check_vector(x: object, name: str, n: int) -> np.ndarray:
+    """A joint state ``x`` as a finite float vector of length ``n``.
+
+    Raises:
+        StateError: if ``x`` has the wrong shape or holds NaN or inf.
+    """
+    try:
+        arr = np.asarray(x, dtype=float)
+    except (TypeError, ValueError):
+        raise StateError(f"{name} must be a sequence of {n} numbers, got {x!r}") from None
+    if arr.shape != (n,):
+        raise StateError(f"{name} must have shape ({n},), got shape {arr.shape}")
+    if not np.all(np.isfinite(arr)):
+        raise StateError(f"{name} must be finite, got {np.array2string(arr, precision=4)}")
+    return arr
+
+
+def parameter_vector(name: str, value: Any, n: int, *, positive: bool = False, nonneg: bool = False) -> np.ndarray:
+    """A parameter of ``n`` entries (a scalar is repeated), finite, read-only.
+
+    Raises:
+        ParameterError: on a wrong length, a non-number, NaN or inf, or a sign outside
+            ``positive`` (> 0) / ``nonneg`` (>= 0).
+    """
+    try:
+        arr = np.array(value, dtype=float).reshape(-1) if np.ndim(value) else np.full(n, float(value))
+    except (TypeError, ValueError):
+        raise ParameterError(f"{name} must be a list of {n} numbers, got {show(value)}") from None
+    if arr.shape != (n,):
+        raise ParameterError(f"{name} must have {n} entries, got {arr.size}: {show(value)}")
+    if not np.all(np.isfinite(arr)):
+        raise ParameterError(f"{name} must be finite, got {show(value)}")
+    if positive and np.any(arr <= 0):
+        raise ParameterError(f"{name} must be > 0 in every entry, got {show(value)}")
+    if nonneg and np.any(arr < 0):
+        raise ParameterError(f"{name} must be >= 0 in every entry, got {show(value)}")
+    arr.setflags(write=False)
+    return arr
+
+
+def check_real(key: str, value: Any, lo: float, hi: float, allowed: str, *, open_lo: bool = False) -> float:
+    """A finite number in [lo, hi] ((lo, hi] with ``open_lo``); ``allowed`` describes the
+    range to the user (units included).
+
+    Raises:
+        ParameterError: naming ``key``, the value and ``allowed``.
+    """
+    try:
+        if isinstance(value, bool):
+            raise TypeError
+        x = float(value)
+    except (TypeError, ValueError):
+        raise ParameterError(f"{key} must be a number in {allowed}, got {value!r}") from None
+    if not math.isfinite(x) or x > hi or x < lo or (open_lo and x == lo):
+        raise ParameterError(f"{key} = {value!r} is outside the allowed range {allowed}")
+    return x
+
+
+def check_int(key: str, value: Any, lo: int, hi: int | None = None) -> int:
+    """An integer (not a bool, not a float) in [lo, hi] (no upper end if ``hi`` is None).
+
+    Raises:
+        ParameterError: naming ``key``, the value and the range.
+    """
+    allowed = f"an integer in [{lo}, {hi}]" if hi is not None else f"an integer >= {lo}"
+    if isinstance(value, bool) or not isinstance(value, (int, np.integer)):
+        raise ParameterError(f"{key} must be {allowed}, got {value!r}")
+    if value < lo or (hi is not None and value > hi):
+        raise ParameterError(f"{key} = {value!r} is outside the allowed range: {allowed}")
+    return int(value)
+
+
+def check_count(value: Any, key: str, minimum: int = 0) -> int:
+    """An integer >= ``minimum`` (seed counts, seeds, workers); a float with an integral
+    value (``4.0``, from a command line or a TOML file) is accepted.
+
+    Raises:
+        ParameterError: naming ``key``, the value and the minimum.
+    """
+    if isinstance(value, bool) or not isinstance(value, (int, np.integer)):
+        try:
+            as_float = float(value)
+        except (TypeError, ValueError):
+            as_float = math.nan
+        if not (math.isfinite(as_float) and as_float == int(as_float)):
+            raise ParameterError(f"{key} must be an integer >= {minimum}, got {value!r}")
+        value = int(as_float)
+    if value < minimum:
+        raise ParameterError(f"{key} = {value!r} is outside the allowed range: an integer >= {minimum}")
+    return int(value)
