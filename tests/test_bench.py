@@ -9,6 +9,7 @@ import json
 
 import pytest
 
+from irp6_mj.cli import bench as bench_cli
 from irp6_mj.errors import ParameterError
 from irp6_mj.studies import bench as B
 
@@ -21,7 +22,7 @@ MACHINE_KEYS = ("cpu_model", "cpu_count", "python", "numpy", "mujoco", "osqp", "
 def _parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="irp6")
     sub = parser.add_subparsers(dest="command", required=True)
-    B.add_bench_command(sub)
+    bench_cli.add_parser(sub)
     return parser
 
 

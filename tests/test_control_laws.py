@@ -9,10 +9,10 @@ import pytest
 from irp6_mj.control.computed_torque import ComputedTorqueController
 from irp6_mj.control.ctc_pd import CtcPdController
 from irp6_mj.control.params import PdGains
+from irp6_mj.control.reference import TrajectoryPoint
 from irp6_mj.control.sets import parameter_set
 from irp6_mj.model.dynamics import MujocoDynamics
 from irp6_mj.model.rne import AnalyticDynamics
-from irp6_mj.simulation.trajectory import TrajectoryPoint
 
 
 @pytest.fixture()

@@ -34,6 +34,7 @@ from irp6_mj.control.mpc.model import SegmentedHorizon
 from irp6_mj.control.mpc.soft_limits import SLACK_TOL, VIOLATION_TOL, solve_least_violation
 from irp6_mj.control.overrides import with_overrides
 from irp6_mj.control.params import ControllerSet, MpcParams
+from irp6_mj.control.reference import TrajectoryPoint
 from irp6_mj.control.sets import parameter_set
 from irp6_mj.errors import ParameterError
 from irp6_mj.model.dynamics import MujocoDynamics
@@ -41,7 +42,6 @@ from irp6_mj.model.params import KEYFRAMES, PAPER
 from irp6_mj.simulation.closed_loop import ClosedLoop
 from irp6_mj.simulation.runner import run
 from irp6_mj.simulation.scenarios import get_scenario
-from irp6_mj.simulation.trajectory import TrajectoryPoint
 
 WRIST = (3, 4, 5)
 

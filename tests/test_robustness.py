@@ -262,7 +262,7 @@ def test_bad_grid_file(text, message, tmp_path, capsys):
 def test_grid_file_and_options(tmp_path):
     from argparse import Namespace
 
-    from irp6_mj.studies.robustness import spec_from_args
+    from irp6_mj.cli.robustness import spec_from_args
 
     grid = tmp_path / "grid.toml"
     grid.write_text("payload_kg = [0, 2]\nfriction_scale = [0.5]\nseeds = 3\nfaults = {}\n")

@@ -10,10 +10,10 @@ from typing import Any
 import numpy as np
 
 from irp6_mj.control.params import PdGains
+from irp6_mj.control.reference import TrajectoryPoint
 from irp6_mj.model.dynamics import MujocoDynamics
 from irp6_mj.model.params import NJ
 from irp6_mj.model.terms import DynamicsTerms
-from irp6_mj.simulation.trajectory import TrajectoryPoint
 
 
 @dataclass

@@ -25,9 +25,9 @@ import numpy as np
 
 from irp6_mj.control.mpc import LinearMpc, MpcBackedController, build_mpc
 from irp6_mj.control.params import HybridParams, MpcParams, PdGains
+from irp6_mj.control.reference import TrajectoryPoint
 from irp6_mj.model.dynamics import MujocoDynamics
 from irp6_mj.model.params import NJ
-from irp6_mj.simulation.trajectory import TrajectoryPoint
 
 
 class HybridController(MpcBackedController):

@@ -21,8 +21,9 @@ import mujoco
 import numpy as np
 
 from irp6_mj.control.base import Controller
+from irp6_mj.control.reference import TrajectoryPoint
 from irp6_mj.errors import ParameterError
-from irp6_mj.simulation.trajectory import JointTrajectory, TrajectoryPoint
+from irp6_mj.simulation.trajectory import JointTrajectory
 
 MAX_ABS_Q = 50.0
 """|q| [rad] beyond which a run counts as diverged."""

@@ -34,6 +34,7 @@ from irp6_mj.control import CONTROLLERS, Controller, QpController, make_controll
 from irp6_mj.control.base import JointPdController
 from irp6_mj.control.overrides import with_overrides
 from irp6_mj.control.params import ControllerSet
+from irp6_mj.control.reference import TrajectoryPoint
 from irp6_mj.control.sets import parameter_set
 from irp6_mj.errors import ParameterError
 from irp6_mj.model.dynamics import MujocoDynamics
@@ -41,7 +42,6 @@ from irp6_mj.model.mjcf import load_model
 from irp6_mj.simulation.closed_loop import ClosedLoop, Disturbance, RunLog, SensorModel
 from irp6_mj.simulation.metrics import compute_metrics
 from irp6_mj.simulation.scenarios import Scenario, get_scenario
-from irp6_mj.simulation.trajectory import TrajectoryPoint
 
 FRAME_WIDTH = 320
 """Default width of :meth:`Simulation.render` frames [px]."""

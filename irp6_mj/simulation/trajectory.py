@@ -8,10 +8,10 @@ Before t = 0 the trajectory holds q_int, after t_f it holds q_g.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import NamedTuple
 
 import numpy as np
 
+from irp6_mj.control.reference import TrajectoryPoint
 from irp6_mj.errors import ParameterError
 from irp6_mj.model.params import NJ
 from irp6_mj.validation import check_vector
@@ -23,15 +23,6 @@ _BLENDS: dict[str, np.ndarray] = {
     "septic": np.array([-20.0, 70.0, -84.0, 35.0, 0.0, 0.0, 0.0, 0.0]),
 }
 KINDS = tuple(_BLENDS)
-
-
-class TrajectoryPoint(NamedTuple):
-    """Desired joint state at one time: q_d [rad], qd_d [rad/s], qdd_d [rad/s^2], each (6,)
-    (or (T, 6) when evaluated at T times)."""
-
-    q: np.ndarray
-    qd: np.ndarray
-    qdd: np.ndarray
 
 
 @dataclass(frozen=True)

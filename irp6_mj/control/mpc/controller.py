@@ -12,9 +12,9 @@ from irp6_mj.control.mpc.fast import FastMpc
 from irp6_mj.control.mpc.plain import PlainMpc
 from irp6_mj.control.mpc.varying import VaryingMpc
 from irp6_mj.control.params import MpcParams
+from irp6_mj.control.reference import TrajectoryPoint
 from irp6_mj.model.dynamics import MujocoDynamics
 from irp6_mj.model.params import NJ
-from irp6_mj.simulation.trajectory import TrajectoryPoint
 
 
 def build_mpc(dynamics: MujocoDynamics, Ts: float, params: MpcParams, joints: Iterable[int]) -> LinearMpc:

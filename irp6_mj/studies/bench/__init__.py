@@ -39,13 +39,11 @@ The package, one concept per module:
 * :mod:`~irp6_mj.studies.bench.measure`: :func:`run_bench`, the bench JSON object;
 * :mod:`~irp6_mj.studies.bench.stats`: medians, percentiles and spreads over repeats;
 * :mod:`~irp6_mj.studies.bench.targets`: :data:`TARGETS` and :func:`evaluate_targets`;
-* :mod:`~irp6_mj.studies.bench.report`: the markdown table and the README section;
-* :mod:`~irp6_mj.studies.bench.cli`: ``irp6 bench``.
+* :mod:`~irp6_mj.studies.bench.report`: the markdown table and the README section.
 """
 
 from __future__ import annotations
 
-from irp6_mj.studies.bench.cli import add_bench_command
 from irp6_mj.studies.bench.machine import blas_info, limit_blas_threads, machine_info
 from irp6_mj.studies.bench.measure import run_bench
 from irp6_mj.studies.bench.report import (
@@ -68,7 +66,6 @@ __all__ = [
     "RENDER_SIZE",
     "SCENARIO",
     "TARGETS",
-    "add_bench_command",
     "bench_table",
     "blas_info",
     "evaluate_targets",

@@ -28,21 +28,19 @@ and the process memory cycle by cycle.
 The package, one concept per module:
 
 * :mod:`~irp6_mj.studies.robustness.spec`: the grid, the fault cases, the tolerance rule, :class:`StudySpec`;
-* :mod:`~irp6_mj.studies.robustness.grid`: a study from a TOML grid file or command-line options;
+* :mod:`~irp6_mj.studies.robustness.grid`: a study's grid from a TOML file;
 * :mod:`~irp6_mj.studies.robustness.tasks`: the study as independent simulations, and one of them run;
 * :mod:`~irp6_mj.studies.robustness.backends`: the local process pool and Ray;
 * :mod:`~irp6_mj.studies.robustness.summary`: per-level summaries and tolerated mismatch;
 * :mod:`~irp6_mj.studies.robustness.study`: :func:`run_study` and its :class:`StudyResult`;
 * :mod:`~irp6_mj.studies.robustness.output`: table, figure, JSON;
 * :mod:`~irp6_mj.studies.robustness.long_runs`: :class:`PeriodicTrajectory` and :func:`long_run`;
-* :mod:`~irp6_mj.studies.robustness.cli`: ``irp6 robustness``.
 """
 
 from __future__ import annotations
 
 from irp6_mj.studies.robustness.backends import BACKENDS, RAY_HINT, BackendError, check_backend, execute
-from irp6_mj.studies.robustness.cli import add_robustness_command
-from irp6_mj.studies.robustness.grid import load_grid, spec_from_args
+from irp6_mj.studies.robustness.grid import load_grid
 from irp6_mj.studies.robustness.long_runs import LongRunResult, PeriodicTrajectory, long_run
 from irp6_mj.studies.robustness.output import figure, format_tolerance, table, write_json_strict, write_outputs
 from irp6_mj.studies.robustness.spec import (
@@ -86,7 +84,6 @@ __all__ = [
     "StudyResult",
     "StudySpec",
     "Task",
-    "add_robustness_command",
     "check_backend",
     "execute",
     "execute_task",
@@ -97,7 +94,6 @@ __all__ = [
     "long_run",
     "plan",
     "run_study",
-    "spec_from_args",
     "strip_timing",
     "summarise",
     "table",

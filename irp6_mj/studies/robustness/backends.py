@@ -29,7 +29,7 @@ def _worker_function() -> Callable[[Task], dict[str, Any]]:
     :mod:`irp6_mj.studies.robustness.tasks` at call time (never a ``__main__`` copy), so other
     processes find it by name. Every backend, this process included, runs tasks through
     it: patch ``irp6_mj.studies.robustness.tasks.execute_task`` to replace the simulation."""
-    from irp6_mj.studies.robustness import tasks
+    import irp6_mj.studies.robustness.tasks as tasks
 
     return tasks.execute_task
 

@@ -14,10 +14,11 @@ from typing import Any
 import numpy as np
 
 from irp6_mj.control.params import ControllerSet
+from irp6_mj.control.reference import TrajectoryPoint
 from irp6_mj.control.sets import parameter_set
 from irp6_mj.errors import ParameterError
-from irp6_mj.simulation.trajectory import JointTrajectory, TrajectoryPoint
-from irp6_mj.studies.robustness.tasks import _nominal_model
+from irp6_mj.simulation.trajectory import JointTrajectory
+from irp6_mj.studies.robustness.tasks import nominal_model
 
 
 @dataclass(frozen=True)
@@ -148,7 +149,7 @@ def long_run(
     cycles = int(duration // (steps_per_cycle * params.Ts) + 1e-9)
     if cycles < 1:
         raise ParameterError(f"duration must cover at least one cycle of {traj.period:g} s, got {duration!r}")
-    model = _nominal_model()
+    model = nominal_model()
     ctrl = make_controller(controller, MujocoDynamics(model, validate=False), params)
     loop = ClosedLoop(model, ctrl, traj, cycles * steps_per_cycle * params.Ts)  # type: ignore[arg-type]
     rss, traced = [], []

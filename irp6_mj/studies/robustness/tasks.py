@@ -36,7 +36,7 @@ def _qp_failure_skip_reason(controller: str, params: ControllerSet) -> str | Non
     from irp6_mj.control import make_controller
     from irp6_mj.model.dynamics import MujocoDynamics
 
-    ctrl = make_controller(controller, MujocoDynamics(_nominal_model()), params)
+    ctrl = make_controller(controller, MujocoDynamics(nominal_model()), params)
     return None if isinstance(ctrl, QpController) else "solves no QP"
 
 
@@ -90,7 +90,7 @@ def plan(spec: StudySpec) -> tuple[list[Task], list[dict[str, Any]], list[dict[s
 
 
 @lru_cache(maxsize=1)
-def _nominal_model():
+def nominal_model():
     from irp6_mj.model.mjcf import load_model
 
     return load_model()
@@ -115,7 +115,7 @@ def execute_task(task: Task) -> dict[str, Any]:
     """Run one task (in whichever process) and return its JSON-ready record."""
     from irp6_mj.model.plant import perturbed_plant
 
-    nominal = _nominal_model()
+    nominal = nominal_model()
     plant = nominal if task.perturbation.is_nominal else perturbed_plant(task.perturbation)
     result = run_with_faults(task.controller, task.scenario, task.params, task.faults, plant=plant,
                              controller_model=nominal, params_name=task.params_name)  # fmt: skip

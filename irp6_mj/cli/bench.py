@@ -1,4 +1,4 @@
-"""``irp6 bench``: the sub-command and its options."""
+"""``irp6 bench``: the benchmarks, their JSON, table and README section."""
 
 from __future__ import annotations
 
@@ -7,11 +7,13 @@ import sys
 from pathlib import Path
 from typing import Any
 
+from irp6_mj.cli.common import positive_int
 from irp6_mj.studies.bench.measure import run_bench
 from irp6_mj.studies.bench.report import bench_table, machine_line, performance_markdown
 
 
-def _cmd_bench(args: argparse.Namespace) -> int:
+def main(args: argparse.Namespace) -> int:
+    """Run ``irp6 bench`` with parsed ``args``; the exit status."""
     from irp6_mj.io import write_json, write_text
 
     bench = run_bench(
@@ -36,17 +38,7 @@ def _cmd_bench(args: argparse.Namespace) -> int:
     return 0
 
 
-def _positive_int(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a positive integer, got {text!r}") from None
-    if value < 1:
-        raise argparse.ArgumentTypeError(f"expected a positive integer, got {text!r}")
-    return value
-
-
-def add_bench_command(subparsers: Any) -> argparse.ArgumentParser:
+def add_parser(subparsers: Any) -> argparse.ArgumentParser:
     """Add ``irp6 bench`` to the CLI's sub-parsers (``argparse`` ``add_subparsers()`` result).
 
     Returns:
@@ -64,9 +56,9 @@ def add_bench_command(subparsers: Any) -> argparse.ArgumentParser:
                    help="output markdown table (default runs/bench.md)")  # fmt: skip
     p.add_argument("--section", type=Path, default=None, help="also write the README Performance section here")
     p.add_argument("--quick", action="store_true", help="small sizes, 2 repeats: a smoke test, not a measurement")
-    p.add_argument("--repeats", type=_positive_int, default=None, help="repeats (default 5, --quick 2)")
-    p.add_argument("--blas-threads", type=_positive_int, default=None,
+    p.add_argument("--repeats", type=positive_int, default=None, help="repeats (default 5, --quick 2)")
+    p.add_argument("--blas-threads", type=positive_int, default=None,
                    help="set numpy's OpenBLAS to this many threads for the bench (default: as found)")  # fmt: skip
     p.add_argument("--no-render", action="store_true", help="skip the rendering measurement (no OpenGL needed)")
-    p.set_defaults(func=_cmd_bench)
+    p.set_defaults(func=main)
     return p

@@ -1,4 +1,5 @@
-"""``irp6 robustness``: the sub-command and its options."""
+"""``irp6 robustness``: the study from command-line options (validated before any run), its
+outputs and table."""
 
 from __future__ import annotations
 
@@ -7,17 +8,87 @@ import os
 from pathlib import Path
 from typing import Any
 
-from irp6_mj.cli.params import add_params_options
+from irp6_mj.cli.params import add_params_options, params_from_args
 from irp6_mj.errors import ParameterError
+from irp6_mj.simulation.faults import MeasurementNoise, TorquePulse
 from irp6_mj.studies.robustness.backends import BACKENDS, check_backend
-from irp6_mj.studies.robustness.grid import spec_from_args
+from irp6_mj.studies.robustness.grid import load_grid
 from irp6_mj.studies.robustness.output import table, write_outputs
-from irp6_mj.studies.robustness.spec import DEFAULT_SEEDS, QUICK_SEEDS
+from irp6_mj.studies.robustness.spec import (
+    DEFAULT_FAULTS,
+    DEFAULT_GRID,
+    DEFAULT_SEEDS,
+    QUICK_GRID,
+    QUICK_SEEDS,
+    StudySpec,
+)
 from irp6_mj.studies.robustness.study import run_study
 from irp6_mj.studies.robustness.tasks import plan
 
 
-def _cmd_robustness(args: argparse.Namespace) -> int:
+def float_list(text: str, option: str) -> list[float]:
+    """Comma-separated numbers of a command-line option."""
+    out = []
+    for item in text.split(","):
+        item = item.strip()
+        try:
+            out.append(float(item))
+        except ValueError:
+            raise ParameterError(
+                f"{option} expects comma-separated numbers such as 0,1,5; got {item!r} in {text!r}"
+            ) from None
+    return out
+
+
+def spec_from_args(args: argparse.Namespace) -> StudySpec:
+    """Build and validate the study from parsed options (no simulation runs here)."""
+    from irp6_mj.control import CONTROLLERS
+
+    grid = dict(QUICK_GRID if args.quick else DEFAULT_GRID)
+    settings: dict[str, Any] = {**grid, "seeds": QUICK_SEEDS if args.quick else DEFAULT_SEEDS, "seed": 0,
+                                "faults": dict(DEFAULT_FAULTS)}  # fmt: skip
+    if args.grid:
+        settings.update(load_grid(args.grid))
+    for option, key in (("payload", "payload_kg"), ("friction", "friction_scale"), ("mass_spread", "mass_spread")):
+        text = getattr(args, option)
+        if text is not None:
+            settings[key] = float_list(text, "--" + option.replace("_", "-"))
+    if args.seeds is not None:
+        settings["seeds"] = args.seeds
+    if args.seed is not None:
+        settings["seed"] = args.seed
+    faults = dict(settings["faults"])
+    if args.pulse is not None:
+        v = float_list(args.pulse, "--pulse")
+        if len(v) != 4 or v[0] != int(v[0]):
+            raise ParameterError(f"--pulse expects JOINT,NM,T_START,DURATION such as 2,100,0.5,0.1; got {args.pulse!r}")
+        faults["torque-pulse"] = (TorquePulse(int(v[0]), v[1], v[2], v[3]),)
+    if args.noise is not None:
+        v = float_list(args.noise, "--noise")
+        if len(v) != 2:
+            raise ParameterError(f"--noise expects Q_STD,QD_STD such as 0.001,0.01; got {args.noise!r}")
+        faults["sensor-noise"] = (MeasurementNoise(v[0], v[1], 0),)
+    if args.no_faults:
+        faults = {}
+    controllers = CONTROLLERS if args.controllers is None else tuple(c.strip() for c in args.controllers.split(","))
+    params, params_name = params_from_args(args)
+    spec = StudySpec(
+        scenario=args.scenario,
+        controllers=controllers,
+        params=params,
+        params_name=params_name,
+        payload_kg=tuple(settings["payload_kg"]),
+        friction_scale=tuple(settings["friction_scale"]),
+        mass_spread=tuple(settings["mass_spread"]),
+        seeds=settings["seeds"],
+        seed=settings["seed"],
+        faults=faults,
+    )
+    return spec.validated()
+
+
+def main(args: argparse.Namespace) -> int:
+    """Run ``irp6 robustness`` with parsed ``args``; the exit status."""
     spec = spec_from_args(args)
     backend, workers, address = check_backend(args.backend, args.workers, args.address)
     out = Path(args.out)
@@ -33,7 +104,7 @@ def _cmd_robustness(args: argparse.Namespace) -> int:
     return 0
 
 
-def add_robustness_command(subparsers: Any) -> argparse.ArgumentParser:
+def add_parser(subparsers: Any) -> argparse.ArgumentParser:
     """Add ``irp6 robustness`` to an ``argparse`` sub-parser collection."""
     from irp6_mj.control import CONTROLLERS
     from irp6_mj.simulation.scenarios import SCENARIOS
@@ -69,5 +140,5 @@ def add_robustness_command(subparsers: Any) -> argparse.ArgumentParser:
     p.add_argument("--backend", default="local", choices=BACKENDS, help="local process pool (default) or a Ray cluster")
     p.add_argument("--address", help="Ray cluster address (with --backend ray), e.g. auto or ray://host:10001")
     add_params_options(p)
-    p.set_defaults(func=_cmd_robustness)
+    p.set_defaults(func=main)
     return p

@@ -1,0 +1,30 @@
+"""``irp6 beyond``: the MPC's linearisations and soft limits against tracking pressure."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+from typing import Any
+
+
+def main(args: argparse.Namespace) -> int:
+    """Run ``irp6 beyond`` with parsed ``args``; the exit status."""
+    from irp6_mj.io import write_json, write_text
+    from irp6_mj.studies.beyond import beyond_markdown, plot_pressure, run_beyond
+
+    out = Path(args.out)
+    data = run_beyond(quick=args.quick)
+    plot_pressure(data, out / "beyond.png")
+    write_text(out / "beyond.md", "\n".join(beyond_markdown(data, "beyond.png")) + "\n")
+    write_json(out / "beyond.json", data)
+    print(f"wrote {out / 'beyond.json'}, {out / 'beyond.md'} and {out / 'beyond.png'}")
+    return 0
+
+
+def add_parser(subparsers: Any) -> argparse.ArgumentParser:
+    """Add ``irp6 beyond`` to the sub-parsers of :func:`irp6_mj.cli.build_parser`."""
+    p = subparsers.add_parser("beyond", help="the MPC's linearisations and soft limits against tracking pressure")
+    p.add_argument("--out", default="runs/beyond", help="output folder (default runs/beyond)")
+    p.add_argument("--quick", action="store_true", help="two T_ref values and no robustness study (a smoke test)")
+    p.set_defaults(func=main)
+    return p

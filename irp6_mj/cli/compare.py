@@ -1,0 +1,76 @@
+"""``irp6 compare``: every controller on one scenario; the comparison table, and on request
+each run's files, the figures and the videos."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+from typing import Any
+
+from irp6_mj.cli.common import print_table, write_run
+from irp6_mj.cli.params import add_params_options, params_from_args
+
+SHOWN = ("ctc-pd", "mpc", "hybrid")
+"""The controllers of the videos (the paper's three)."""
+
+
+def main(args: argparse.Namespace) -> int:
+    """Run ``irp6 compare`` with parsed ``args``; the exit status."""
+    from irp6_mj.io import write_json
+    from irp6_mj.simulation.runner import compare
+
+    params, label = params_from_args(args)
+    out = Path(args.out)
+    results = compare(args.scenario, params, params_name=label)
+    if args.logs:
+        for name, result in results.items():
+            write_run(out / name, result)
+    rows = [r.metrics for r in results.values()]
+    write_json(out / "compare.json", rows)
+    print_table(rows)
+    print(f"wrote {out / 'compare.json'}")
+    if args.plots:
+        write_figures(results, out, f"{args.scenario} ({label})")
+        print(f"wrote figures to {out}")
+    if args.video:
+        write_videos(results, Path(args.video_dir), args.width, args.height)
+        print(f"wrote videos to {args.video_dir}")
+    return 0
+
+
+def write_figures(results: dict[str, Any], out: Path, caption: str) -> None:
+    """Each controller's three panels and the comparison figure, as PNG in ``out``."""
+    from irp6_mj.visual.plots import plot_compare, plot_run
+
+    for name, r in results.items():
+        plot_run(r.log, out / f"{name}.png", title=f"{name} on {caption}")
+    plot_compare({n: r.log for n, r in results.items()}, out / "compare.png")
+
+
+def write_videos(results: dict[str, Any], vdir: Path, width: int, height: int) -> None:
+    """One video per controller of :data:`SHOWN` and the side-by-side ``compare.mp4``."""
+    from irp6_mj.model.mjcf import load_model
+    from irp6_mj.visual.video import render_compare, render_run
+
+    model = load_model()
+    for name in SHOWN:
+        render_run(model, results[name].log, vdir / f"{name}.mp4", label=name, width=width, height=height)
+    render_compare(model, {n: results[n].log for n in SHOWN}, vdir / "compare.mp4", width=width, height=height)
+
+
+def add_parser(subparsers: Any) -> argparse.ArgumentParser:
+    """Add ``irp6 compare`` to the sub-parsers of :func:`irp6_mj.cli.build_parser`."""
+    from irp6_mj.simulation.scenarios import SCENARIOS
+
+    p = subparsers.add_parser("compare", help="run every controller on one scenario and compare")
+    p.add_argument("--scenario", default="paper", choices=sorted(SCENARIOS))
+    p.add_argument("--out", default="runs/compare", help="output folder for compare.json (default runs/compare)")
+    p.add_argument("--logs", action="store_true", help="also write each controller's metrics.json and log.npz")
+    p.add_argument("--plots", action="store_true", help="write per-controller and comparison figures (PNG)")
+    p.add_argument("--video", action="store_true", help="write ctc-pd, mpc, hybrid and side-by-side compare videos")
+    p.add_argument("--video-dir", default="videos", help="folder for the videos (default videos/)")
+    p.add_argument("--width", type=int, default=640, help="video width [px]")
+    p.add_argument("--height", type=int, default=480, help="video height [px]")
+    add_params_options(p)
+    p.set_defaults(func=main)
+    return p

@@ -1,0 +1,25 @@
+"""``irp6 report``: REPRODUCTION.md from fresh runs of both scenarios."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+from typing import Any
+
+
+def main(args: argparse.Namespace) -> int:
+    """Run ``irp6 report`` with parsed ``args``; the exit status."""
+    from irp6_mj.studies.report import write_reproduction
+
+    path = write_reproduction(Path(args.out), Path(args.runs))
+    print(f"wrote {path} and {args.runs}/<scenario>-<params>/compare.json")
+    return 0
+
+
+def add_parser(subparsers: Any) -> argparse.ArgumentParser:
+    """Add ``irp6 report`` to the sub-parsers of :func:`irp6_mj.cli.build_parser`."""
+    p = subparsers.add_parser("report", help="regenerate REPRODUCTION.md from fresh runs of both scenarios")
+    p.add_argument("--out", default="REPRODUCTION.md", help="report file (default REPRODUCTION.md)")
+    p.add_argument("--runs", default="runs", help="folder for the compare.json of each run (default runs/)")
+    p.set_defaults(func=main)
+    return p
