@@ -17,17 +17,11 @@ from irp6_mj.errors import ParameterError, RenderError
 from irp6_mj.model.params import KEYFRAMES, PAPER
 from irp6_mj.simulation.runner import run
 from irp6_mj.simulation.scenarios import Scenario
-from irp6_mj.visual.render import (
-    FrameRenderer,
-    _camera_axes,
-    fit_camera,
-    log_duration,
-    make_renderer,
-    outside_limits,
-    pose_points,
-    render_fps,
-    sample_log,
-)
+from irp6_mj.studies.bench.render_speed import render_fps
+from irp6_mj.visual.camera import camera_axes, fit_camera, pose_points
+from irp6_mj.visual.gl import make_renderer
+from irp6_mj.visual.overlay import outside_limits
+from irp6_mj.visual.renderer import FrameRenderer
 from irp6_mj.visual.video import frame_times, render_compare, render_run, write_mp4
 
 W, H = 160, 120  # low resolution keeps every clip well under a second of rendering
@@ -48,7 +42,7 @@ def log():
 
 @pytest.fixture(scope="module")
 def renderer(model, log):
-    q, q_d = sample_log(log, frame_times(log_duration(log), 30))
+    q, q_d = log.sample(frame_times(log.duration, 30))
     fr = FrameRenderer(model, W, H)
     fr.fit(np.vstack([q, q_d]))
     yield fr
@@ -68,22 +62,22 @@ def test_frame_times_count_is_duration_times_fps():
 
 
 def test_sample_log_hits_samples_and_final_state(log):
-    assert log_duration(log) == pytest.approx(SHORT.duration, abs=1e-9)
-    q, q_d = sample_log(log, log.t[[0, 7, 20]])
+    assert log.duration == pytest.approx(SHORT.duration, abs=1e-9)
+    q, q_d = log.sample(log.t[[0, 7, 20]])
     np.testing.assert_allclose(q, log.q[[0, 7, 20]], atol=1e-12)
     np.testing.assert_allclose(q_d, log.q_d[[0, 7, 20]], atol=1e-12)
-    q_end, _ = sample_log(log, np.array([log_duration(log), log_duration(log) + 1.0]))
+    q_end, _ = log.sample(np.array([log.duration, log.duration + 1.0]))
     np.testing.assert_allclose(q_end, np.vstack([log.q_final, log.q_final]), atol=1e-12)
-    mid, _ = sample_log(log, np.array([0.5 * (log.t[3] + log.t[4])]))
+    mid, _ = log.sample(np.array([0.5 * (log.t[3] + log.t[4])]))
     np.testing.assert_allclose(mid[0], 0.5 * (log.q[3] + log.q[4]), atol=1e-12)
 
 
 # ------------------------------------------------------------------ camera
 def test_fitted_camera_keeps_every_pose_in_frame(model, log):
-    q, q_d = sample_log(log, frame_times(log_duration(log), 30))
+    q, q_d = log.sample(frame_times(log.duration, 30))
     poses = np.vstack([q, q_d])
     cam = fit_camera(model, poses, width=W, height=H, top_reserve=0.2)
-    fwd, right, up = _camera_axes(cam.azimuth, cam.elevation)
+    fwd, right, up = camera_axes(cam.azimuth, cam.elevation)
     eye = np.asarray(cam.lookat) - cam.distance * fwd
     v = pose_points(model, poses) - eye
     depth = v @ fwd
@@ -110,7 +104,7 @@ def test_named_model_camera_renders(model):
 
 # ------------------------------------------------------------------ frames
 def test_frames_not_blank_and_change_while_moving(renderer, log):
-    q, q_d = sample_log(log, np.array([0.1, 0.2, 0.3]))
+    q, q_d = log.sample(np.array([0.1, 0.2, 0.3]))
     imgs = [renderer.render(q[i], q_d[i], label="CTC-PD", t=0.1 * (i + 1)) for i in range(3)]
     for img in imgs:
         assert img.shape == (H, W, 3) and img.dtype == np.uint8
@@ -162,7 +156,7 @@ def test_overlay_is_drawn_top_left(renderer):
 def test_render_run_writes_decodable_h264(model, log, tmp_path):
     path = tmp_path / "clip.mp4"
     info = render_run(model, log, path, label="ctc-pd", fps=30, width=W, height=H)
-    n = int(round(log_duration(log) * 30))
+    n = int(round(log.duration * 30))
     assert n == 15
     assert info.n_frames == n and (info.width, info.height) == (W, H)
     assert path.is_file() and info.size_bytes == path.stat().st_size > 1000
@@ -248,7 +242,7 @@ def test_real_backend_failure_is_reported_without_traceback():
     env["MUJOCO_GL"] = "glfw"  # no display here: GLFW cannot make a context
     code = (
         "from irp6_mj.errors import RenderError\n"
-        "from irp6_mj.visual.render import check_gl\n"
+        "from irp6_mj.visual.gl import check_gl\n"
         "try:\n    print('OK', check_gl())\n"
         "except RenderError as e:\n    print('ERR', e)\n"
     )

@@ -64,6 +64,40 @@ class RunLog:
     q_final: np.ndarray
     qd_final: np.ndarray
 
+    @property
+    def duration(self) -> float:
+        """Simulated time [s] the log covers: its K samples at Ts plus the final state at K Ts.
+
+        Raises:
+            ParameterError: if the log holds fewer than 2 samples (Ts is unknown).
+        """
+        t = np.asarray(self.t, float)
+        if t.size < 2:
+            raise ParameterError(f"a log needs at least 2 samples to be rendered or plotted, got {t.size}")
+        Ts = float(np.median(np.diff(t)))
+        return float(t[-1] + Ts)
+
+    def sample(self, times: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Actual and desired joint positions [rad] at ``times`` [s], linearly interpolated.
+
+        The final state ``q_final`` closes the actual trajectory at :attr:`duration`; the
+        desired pose is held after its last sample. Times outside the log are clamped (a
+        log that ended early, e.g. on divergence, holds its last pose).
+
+        Args:
+            times: sample times [s], (N,).
+
+        Returns:
+            ``(q, q_d)``, each of shape ``(N, 6)``.
+        """
+        t = np.asarray(self.t, float)
+        t_ext = np.append(t, self.duration)
+        q_ext = np.vstack([self.q, np.asarray(self.q_final, float)[None, :]])
+        times = np.asarray(times, float)
+        q = np.column_stack([np.interp(times, t_ext, q_ext[:, j]) for j in range(q_ext.shape[1])])
+        q_d = np.column_stack([np.interp(times, t, self.q_d[:, j]) for j in range(self.q_d.shape[1])])
+        return q, q_d
+
     def save(self, path: str) -> None:
         """Write the log as ``.npz`` (to a temporary name, then renamed)."""
         from irp6_mj.io import atomic_path

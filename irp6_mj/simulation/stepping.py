@@ -475,7 +475,7 @@ class Simulation:
 
     # ------------------------------------------------------------------ frames
     def _frame_renderer(self, width: int, height: int, camera: Any, shadows: bool) -> Any:
-        from irp6_mj.visual.render import FrameRenderer
+        from irp6_mj.visual.renderer import FrameRenderer
 
         key = (int(width), int(height), camera if isinstance(camera, (str, int, type(None))) else id(camera), shadows)
         if self._renderer is None or self._renderer_key != key:

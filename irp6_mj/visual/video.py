@@ -1,7 +1,7 @@
 """MP4 videos of closed-loop runs: one controller, or several side by side on one time base.
 
 Frames are taken by simulation time: frame i shows t_i = i / fps, with the joint
-positions linearly interpolated between control samples (:func:`irp6_mj.visual.render.sample_log`),
+positions linearly interpolated between control samples (:meth:`irp6_mj.simulation.closed_loop.RunLog.sample`),
 so a run of duration T gives round(T fps) frames. Encoding is H.264 (libx264, yuv420p,
 constant quality CRF with a peak-rate cap) through the ffmpeg binary that
 ``imageio-ffmpeg`` ships; no system ffmpeg is needed. Files are written to a temporary
@@ -25,7 +25,8 @@ from tqdm import tqdm
 from irp6_mj.errors import ParameterError
 from irp6_mj.io import atomic_path
 from irp6_mj.simulation.closed_loop import RunLog
-from irp6_mj.visual.render import CameraSpec, FrameRenderer, log_duration, sample_log
+from irp6_mj.visual.camera import CameraSpec
+from irp6_mj.visual.renderer import FrameRenderer
 
 DEFAULT_CRF = 23
 """x264 constant-rate factor (0 lossless ... 51 worst); 23 is x264's default."""
@@ -282,14 +283,14 @@ def render_compare(
         raise ParameterError("render_compare needs at least one log")
     _check_video_args(fps, width * len(logs), height)
     _check_video_args(fps, width, height)
-    ends = {name: log_duration(log) for name, log in logs.items()}
+    ends = {name: log.duration for name, log in logs.items()}
     T = max(ends.values()) if duration is None else float(duration)
     if not (np.isfinite(T) and T > 0):
         raise ParameterError(f"duration must be a positive number of seconds, got {duration!r}")
     times = frame_times(T, fps)
     if times.size == 0:
         raise ParameterError(f"a {T} s clip at {fps} fps has no frames")
-    samples = {name: sample_log(log, times) for name, log in logs.items()}
+    samples = {name: log.sample(times) for name, log in logs.items()}
     with FrameRenderer(model, width, height, camera=camera, shadows=shadows) as fr:
         if camera is None or (isinstance(camera, str) and camera == "auto"):
             fr.fit(np.vstack([np.vstack(s) for s in samples.values()]))

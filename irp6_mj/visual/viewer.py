@@ -29,7 +29,8 @@ import numpy as np
 from irp6_mj.cli.params import add_params_options
 from irp6_mj.errors import Irp6Error, ParameterError
 from irp6_mj.simulation.stepping import Simulation
-from irp6_mj.visual.render import GHOST_RGBA, fit_camera
+from irp6_mj.visual.camera import fit_camera
+from irp6_mj.visual.renderer import GHOST_RGBA
 
 VIEWER_START_TIMEOUT = 20.0
 """Seconds [s] to wait for the viewer window before giving up."""

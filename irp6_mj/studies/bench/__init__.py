@@ -19,7 +19,7 @@ What is measured (all on the same machine, in one process, after a warm-up):
   CPU time (free of time slices lost to other processes: on a shared machine a 4 ms
   slice is a large part of a 10 ms run) and the end-to-end factor including the
   construction of controller and loop;
-* rendering throughput at 640 x 480 (:func:`irp6_mj.visual.render.render_fps`, the video
+* rendering throughput at 640 x 480 (:func:`irp6_mj.studies.bench.render_speed.render_fps`, the video
   pipeline with ghost and overlay, encoder excluded);
 * the hybrid's total controller time over the MPC's (and the other ratios the paper's
   execution times allow, NOTES 22).

@@ -46,7 +46,7 @@ def machine_info(*, gl: bool = True) -> dict[str, Any]:
     Args:
         gl: also create a small OpenGL context to name the GL renderer.
     """
-    from irp6_mj.visual.render import gl_backend
+    from irp6_mj.visual.gl import gl_backend
 
     try:
         usable = len(os.sched_getaffinity(0))
@@ -71,7 +71,7 @@ def machine_info(*, gl: bool = True) -> dict[str, Any]:
     }
     if gl:
         from irp6_mj.errors import RenderError
-        from irp6_mj.visual.render import check_gl
+        from irp6_mj.visual.gl import check_gl
 
         try:
             line = check_gl()  # "MUJOCO_GL=egl: <renderer> / OpenGL <version>"

@@ -187,7 +187,7 @@ def _measure(
     fps: list[float] = []
     if render:
         from irp6_mj.errors import RenderError
-        from irp6_mj.visual.render import render_fps
+        from irp6_mj.studies.bench.render_speed import render_fps
 
         say("rendering")
         w, h = RENDER_SIZE

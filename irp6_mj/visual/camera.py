@@ -1,0 +1,140 @@
+"""The camera of the off-screen frames: a free camera fitted to a run's poses.
+
+The default camera is fitted to the run: a free camera at a fixed elevation whose
+distance and look-at point keep every link of every pose (actual and desired) in frame,
+so the arm is as large as the motion allows; the top of the image is kept free for the
+overlay (:data:`OVERLAY_TOP`).
+"""
+
+from __future__ import annotations
+
+import mujoco
+import numpy as np
+
+from irp6_mj.errors import ParameterError
+
+OVERLAY_TOP = 0.2
+"""Fraction of the image height at the top that the fitted camera keeps free for the overlay."""
+DEFAULT_ELEVATION = -18.0
+"""Elevation [deg] of the fitted camera (negative: looking down)."""
+AZIMUTH_OFFSET = 125.0
+"""Fitted camera's azimuth [deg] relative to the arm's mean heading (joint 1 angle)."""
+
+CameraSpec = str | int | mujoco.MjvCamera | None
+"""``None`` or ``"auto"``: camera fitted to the motion; a model camera's name or id; or
+a ready :class:`mujoco.MjvCamera`."""
+
+
+def camera_axes(azimuth: float, elevation: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Forward, right and up unit vectors of a MuJoCo free camera.
+
+    Args:
+        azimuth: camera azimuth [deg].
+        elevation: camera elevation [deg], negative looks down.
+
+    Returns:
+        ``(forward, right, up)``, each (3,) in world coordinates [-].
+    """
+    az, el = np.deg2rad(azimuth), np.deg2rad(elevation)
+    fwd = np.array([np.cos(el) * np.cos(az), np.cos(el) * np.sin(az), np.sin(el)])
+    up = np.array([-np.sin(el) * np.cos(az), -np.sin(el) * np.sin(az), np.cos(el)])
+    right = np.cross(fwd, up)
+    return fwd, right, up
+
+
+def pose_points(model: mujoco.MjModel, poses: np.ndarray) -> np.ndarray:
+    """World positions [m] of the bounding-box corners of the arm's visible geoms over ``poses``.
+
+    Only geoms that move count (the fixed pedestal may be cropped at the bottom of the
+    frame, which lets the links fill more of it).
+
+    Args:
+        model: the model.
+        poses: joint positions [rad], (P, 6).
+
+    Returns:
+        Points (P * G * 8, 3) for the G moving geoms of the visible groups (0-2).
+    """
+    data = mujoco.MjData(model)
+    keep = [
+        i
+        for i in range(model.ngeom)
+        if model.geom_type[i] != mujoco.mjtGeom.mjGEOM_PLANE
+        and model.geom_group[i] < 3
+        and model.body_weldid[model.geom_bodyid[i]] != 0
+    ]
+    signs = np.array([[sx, sy, sz] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)], float)
+    aabb = model.geom_aabb[keep]  # local centre (3) and half-sizes (3) per geom
+    local = aabb[:, None, :3] + signs[None, :, :] * aabb[:, None, 3:]  # (G, 8, 3)
+    pts = []
+    for q in np.atleast_2d(poses):
+        data.qpos[:] = q
+        mujoco.mj_kinematics(model, data)
+        R = data.geom_xmat[keep].reshape(-1, 3, 3)
+        pts.append((np.einsum("gij,gkj->gki", R, local) + data.geom_xpos[keep][:, None, :]).reshape(-1, 3))
+    return np.vstack(pts)
+
+
+def fit_camera(
+    model: mujoco.MjModel,
+    poses: np.ndarray,
+    *,
+    width: int = 640,
+    height: int = 480,
+    azimuth: float | None = None,
+    elevation: float = DEFAULT_ELEVATION,
+    margin: float = 0.05,
+    top_reserve: float = OVERLAY_TOP,
+) -> mujoco.MjvCamera:
+    """A free camera that keeps the whole arm in frame for every pose in ``poses``.
+
+    Args:
+        model: the model (its ``vis.global_.fovy`` is the camera's vertical field of view).
+        poses: joint positions [rad] the view must hold, (P, 6): actual and desired.
+        width, height: image size [px] (the aspect ratio matters).
+        azimuth: camera azimuth [deg]; default: :data:`AZIMUTH_OFFSET` from the circular
+            mean of joint 1 over ``poses``, a three-quarter view of the arm's plane.
+        elevation: camera elevation [deg], negative looks down.
+        margin: fraction of the half-image kept free at the edges [-].
+        top_reserve: fraction of the image height at the top kept free (for the overlay).
+
+    Returns:
+        A ``mjCAMERA_FREE`` camera.
+    """
+    poses = np.atleast_2d(np.asarray(poses, float))
+    if azimuth is None:
+        heading = np.degrees(np.arctan2(np.mean(np.sin(poses[:, 0])), np.mean(np.cos(poses[:, 0]))))
+        azimuth = float(heading + AZIMUTH_OFFSET)
+    pts = pose_points(model, poses)
+    rad = np.zeros(len(pts))
+    fwd, right, up = camera_axes(azimuth, elevation)
+    if not 0 <= top_reserve < 0.8:
+        raise ParameterError(f"top_reserve must lie in [0, 0.8), got {top_reserve!r}")
+    tan_full = np.tan(np.deg2rad(model.vis.global_.fovy) / 2)
+    # Vertical window in normalised image coordinates: [-tan_full, tan_full - 2 tan_full top_reserve].
+    lo, hi = -tan_full, tan_full * (1 - 2 * top_reserve)
+    tan_v = 0.5 * (hi - lo) * (1 - margin)
+    tan_h = tan_full * width / height * (1 - margin)
+    centre_v = 0.5 * (hi + lo)
+    ch, cv = np.cos(np.arctan(tan_h)), np.cos(np.arctan(tan_v))
+    lookat = 0.5 * (pts.min(axis=0) + pts.max(axis=0))
+    dist = 1.0
+    for _ in range(5):  # centre the projected extent, then fit the distance; a few passes converge
+        v = pts - lookat
+        x, y, z = v @ right, v @ up, v @ fwd
+        # A sphere of radius r at depth D + z stays inside a frustum of half-angle a when
+        # |x| + r / cos(a) <= tan(a) (D + z); take the smallest D that holds for all.
+        dist = float(max(np.max((np.abs(x) + rad / ch) / tan_h - z), np.max((np.abs(y) + rad / cv) / tan_v - z)))
+        depth = dist + z
+        u_lo, u_hi = np.min((x - rad) / depth), np.max((x + rad) / depth)
+        w_lo, w_hi = np.min((y - rad) / depth), np.max((y + rad) / depth)
+        lookat = lookat + right * 0.5 * (u_lo + u_hi) * dist + up * 0.5 * (w_lo + w_hi) * dist
+    # Move the (centred) content into the window below the overlay band.
+    lookat = lookat - up * centre_v * dist
+    cam = mujoco.MjvCamera()
+    cam.type = mujoco.mjtCamera.mjCAMERA_FREE
+    cam.lookat[:] = lookat
+    cam.distance = dist
+    cam.azimuth = azimuth
+    cam.elevation = elevation
+    return cam

@@ -1,0 +1,228 @@
+"""Off-screen frames of the arm: actual pose, a translucent ghost of the desired pose,
+joints outside their Table 1 limits tinted red, and a text overlay.
+
+The ghost is drawn in a second pass: the arm's moving geoms placed at q_d (only those
+whose placement differs from the actual one) are rendered alone, opaque and lit, and
+blended over the first image with :data:`GHOST_ALPHA`. It shows "through" the arm
+(X-ray style), so a ghost that nearly coincides with a link tints it evenly instead of
+z-fighting with it, and a ghost hidden behind the arm is still seen.
+
+The OpenGL context comes from :func:`irp6_mj.visual.gl.make_renderer`, the camera from
+:mod:`irp6_mj.visual.camera` and the text from :mod:`irp6_mj.visual.overlay`.
+"""
+
+from __future__ import annotations
+
+import mujoco
+import numpy as np
+
+from irp6_mj.errors import ParameterError
+from irp6_mj.model.params import NJ
+from irp6_mj.visual.camera import CameraSpec, fit_camera
+from irp6_mj.visual.gl import make_renderer
+from irp6_mj.visual.overlay import draw_overlay, outside_limits, overlay_lines
+
+GHOST_RGB = (0.35, 0.8, 1.0)
+"""Colour of the desired-pose ghost."""
+GHOST_ALPHA = 0.45
+"""Opacity of the ghost composited over the rendered arm [-]."""
+GHOST_RGBA = (*GHOST_RGB, GHOST_ALPHA)
+"""Ghost colour and opacity as one RGBA tuple (for drawing a ghost in other scenes)."""
+LIMIT_RGBA = (0.95, 0.08, 0.05, 1.0)
+"""Tint of the links whose joint is outside its Table 1 limit."""
+GHOST_POS_TOL = 2e-3
+"""Ghost copies are drawn for geoms whose desired position differs by more [m] ..."""
+GHOST_ROT_TOL = 5e-3
+"""... or whose desired rotation matrix differs by more in any entry [-] (about 0.3 deg)."""
+
+
+class FrameRenderer:
+    """Renders frames of the arm at a pose, with the desired-pose ghost and the overlay.
+
+    Args:
+        model: the IRp-6 model (not modified: a copy is rendered, with an off-screen buffer
+            large enough for the image and the chosen shadow-map size).
+        width, height: image size [px].
+        camera: see :data:`CameraSpec`; ``None``/``"auto"`` uses :meth:`fit` (or a fit to
+            the model's rest pose until :meth:`fit` is called).
+        shadows: draw shadows (off by default: barely visible with the scene's lights,
+            and 3x slower on a CPU renderer).
+        reflection: draw the floor's reflection (doubles the geometry pass).
+        shadowsize: shadow map size [px] when ``shadows``.
+
+    Raises:
+        RenderError: if no OpenGL context can be created.
+        ParameterError: on a non-positive size or an unknown camera.
+    """
+
+    def __init__(
+        self,
+        model: mujoco.MjModel,
+        width: int = 640,
+        height: int = 480,
+        *,
+        camera: CameraSpec = None,
+        shadows: bool = False,
+        reflection: bool = False,
+        shadowsize: int = 2048,
+    ) -> None:
+        if int(width) < 8 or int(height) < 8:
+            raise ParameterError(f"image size must be at least 8 x 8 px, got {width} x {height}")
+        self.width, self.height = int(width), int(height)
+        m = model.__copy__()
+        m.vis.global_.offwidth = max(m.vis.global_.offwidth, self.width)
+        m.vis.global_.offheight = max(m.vis.global_.offheight, self.height)
+        m.vis.quality.shadowsize = int(shadowsize)
+        self.model = m
+        self.data = mujoco.MjData(m)
+        self.ghost_data = mujoco.MjData(m)
+        self.option = mujoco.MjvOption()
+        self.shadows, self.reflection = shadows, reflection
+        # Link body of each joint (the geoms tinted when that joint is off its limit).
+        self._joint_body = np.array([m.jnt_bodyid[j] for j in range(m.njnt)])
+        self._geom_joint = np.full(m.ngeom, -1)
+        for g in range(m.ngeom):
+            hits = np.flatnonzero(self._joint_body == m.geom_bodyid[g])
+            if hits.size:
+                self._geom_joint[g] = int(hits[0])
+        self.camera = self._resolve_camera(camera)
+        self._renderer = make_renderer(m, self.width, self.height)
+
+    # -- camera
+    def _resolve_camera(self, camera: CameraSpec) -> mujoco.MjvCamera:
+        if camera is None or (isinstance(camera, str) and camera == "auto"):
+            return fit_camera(self.model, self.model.qpos0[None, :], width=self.width, height=self.height)
+        if isinstance(camera, mujoco.MjvCamera):
+            return camera
+        cam_id = camera
+        if isinstance(camera, str):
+            cam_id = mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_CAMERA, camera)
+        names = ["auto"] + [self.model.camera(i).name for i in range(self.model.ncam)]
+        if not isinstance(cam_id, int | np.integer) or not 0 <= int(cam_id) < self.model.ncam:
+            raise ParameterError(f"unknown camera {camera!r}; expected one of {names}")
+        cam = mujoco.MjvCamera()
+        cam.type = mujoco.mjtCamera.mjCAMERA_FIXED
+        cam.fixedcamid = int(cam_id)
+        return cam
+
+    def fit(self, poses: np.ndarray, **kwargs: float | None) -> None:
+        """Fit the free camera to ``poses`` [rad] (P, 6); kwargs go to :func:`fit_camera`."""
+        self.camera = fit_camera(self.model, poses, width=self.width, height=self.height, **kwargs)
+
+    # -- frames
+    def render(
+        self,
+        q: np.ndarray,
+        q_d: np.ndarray | None = None,
+        *,
+        label: str | None = None,
+        t: float | None = None,
+        note: str | None = None,
+        ghost: bool = True,
+        overlay: bool = True,
+        highlight: bool = True,
+    ) -> np.ndarray:
+        """Render the arm at ``q`` [rad] with a ghost at ``q_d`` [rad].
+
+        Args:
+            q: actual joint positions [rad], (6,).
+            q_d: desired joint positions [rad], (6,); no ghost or error line when None.
+            label: controller name for the overlay.
+            t: simulation time [s] for the overlay.
+            note: an extra overlay line.
+            ghost: draw the translucent desired pose.
+            overlay: draw the text overlay (needs ``label``).
+            highlight: tint the links of joints outside their Table 1 limit red.
+
+        Returns:
+            RGB image (height, width, 3), uint8.
+        """
+        m, d, scn = self.model, self.data, self._renderer.scene
+        d.qpos[:] = q
+        mujoco.mj_kinematics(m, d)
+        self._renderer.update_scene(d, self.camera, self.option)
+        scn.flags[mujoco.mjtRndFlag.mjRND_SHADOW] = self.shadows
+        scn.flags[mujoco.mjtRndFlag.mjRND_REFLECTION] = self.reflection
+        n_actual = scn.ngeom
+        if highlight:
+            bad = outside_limits(q)
+            if bad.any():
+                for i in range(n_actual):
+                    g = scn.geoms[i]
+                    if g.objtype == mujoco.mjtObj.mjOBJ_GEOM and g.objid >= 0:
+                        j = self._geom_joint[g.objid]
+                        if j >= 0 and j < NJ and bad[j]:
+                            g.rgba[:] = LIMIT_RGBA
+        img = self._renderer.render()
+        if ghost and q_d is not None:
+            img = self._composite_ghost(img, q_d, n_actual)
+        if overlay and label is not None:
+            swatch = tuple(int(255 * c) for c in GHOST_RGB) if ghost and q_d is not None else None
+            img = draw_overlay(
+                img,
+                overlay_lines(label, t, q, q_d, note=note),
+                footer="translucent: desired pose q_d" if swatch else None,
+                footer_swatch=swatch,
+            )
+        return img
+
+    def _composite_ghost(self, img: np.ndarray, q_d: np.ndarray, n_actual: int) -> np.ndarray:
+        """Render the moving geoms at ``q_d`` alone and blend them over ``img``.
+
+        The scene still holds the actual geoms (camera and lights set); they are
+        compacted in place into ghost copies. A geom whose desired placement matches its
+        actual one (within :data:`GHOST_POS_TOL`, :data:`GHOST_ROT_TOL`) gets no copy,
+        so the ghost appears only where the poses differ.
+        """
+        m, d, gd, scn = self.model, self.data, self.ghost_data, self._renderer.scene
+        gd.qpos[:] = q_d
+        mujoco.mj_kinematics(m, gd)
+        rgba = np.array([*GHOST_RGB, 1.0], dtype=np.float32)
+        k = 0
+        for i in range(n_actual):
+            g = scn.geoms[i]
+            if g.objtype != mujoco.mjtObj.mjOBJ_GEOM or g.category != mujoco.mjtCatBit.mjCAT_DYNAMIC:
+                continue
+            gid = g.objid
+            pos, mat = gd.geom_xpos[gid], gd.geom_xmat[gid]
+            if (
+                np.linalg.norm(pos - d.geom_xpos[gid]) < GHOST_POS_TOL
+                and np.max(np.abs(mat - d.geom_xmat[gid])) < GHOST_ROT_TOL
+            ):
+                continue
+            gtype, size, dataid = int(g.type), np.asarray(g.size, float).copy(), int(g.dataid)
+            new = scn.geoms[k]  # k <= i: compacting in place never overwrites an unread geom
+            mujoco.mjv_initGeom(new, gtype, size, pos, mat, rgba)
+            new.dataid = dataid
+            new.category = mujoco.mjtCatBit.mjCAT_DECOR
+            new.objtype = mujoco.mjtObj.mjOBJ_UNKNOWN
+            new.objid = -1
+            new.emission = 0.35
+            new.specular = 0.3
+            new.shininess = 0.5
+            new.castshadow = False
+            k += 1
+        if k == 0:
+            return img
+        scn.ngeom = k
+        saved = scn.flags.copy()
+        for f in (mujoco.mjtRndFlag.mjRND_SKYBOX, mujoco.mjtRndFlag.mjRND_SHADOW, mujoco.mjtRndFlag.mjRND_REFLECTION):
+            scn.flags[f] = False
+        try:
+            ghost = self._renderer.render()  # black background where no ghost geom is
+        finally:
+            scn.flags[:] = saved  # the flags outlive mjv_updateScene: restore the skybox
+        mask = ghost.max(axis=2) > 0
+        out = img.copy()
+        out[mask] = (out[mask] * (1 - GHOST_ALPHA) + ghost[mask] * GHOST_ALPHA).astype(np.uint8)
+        return out
+
+    def close(self) -> None:
+        """Free the GL context."""
+        self._renderer.close()
+
+    def __enter__(self) -> FrameRenderer:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
