@@ -25,7 +25,8 @@ md(r"""
 This notebook drives the three controllers of the paper (*Application of Linear MPC-CTC
 Hybrid Controller to IRp_6 Robot*) a few control periods at a time through
 `irp6_mj.simulation.stepping.Simulation`: it looks at the arm between steps, changes a gain
-mid-run, hands the run from one controller to another, and ends with a short video.
+mid-run, hands the run from one controller to another, and ends with a short video. The
+frames come from `irp6_mj.visual.recording.FrameRecorder`, which draws a `Simulation`.
 
 * MuJoCo steps the plant (eq. 1); the controller runs every $T_s$ and its torque is
   held over the period (zero-order hold), saturated to eq. 5.
@@ -76,6 +77,7 @@ from irp6_mj.errors import ParameterError
 from irp6_mj.model.mjcf import load_model
 from irp6_mj.model.params import PAPER
 from irp6_mj.simulation.stepping import Simulation
+from irp6_mj.visual.recording import FrameRecorder
 
 mediapy.set_ffmpeg(imageio_ffmpeg.get_ffmpeg_exe())  # the ffmpeg that imageio-ffmpeg ships
 
@@ -130,13 +132,18 @@ render the arm.
 """)
 
 code(r"""
+recorders: dict[Simulation, FrameRecorder] = {}  # one off-screen renderer per simulation
+
+
 def look(sim: Simulation) -> np.ndarray:
     # One line about the current step, and the current frame.
     s = sim.snapshot()
     j = int(np.argmax(np.abs(s.error)))
     tau = "-" if s.tau is None else f"{np.max(np.abs(s.tau) / PAPER.torque_limit):.2f}"
     print(f"t = {s.t:4.2f} s  max |e| = {abs(s.error[j]):.3f} rad at {JOINTS[j]}  max |tau|/limit = {tau}")
-    return sim.render(FRAME_W, FRAME_H)
+    if sim not in recorders:
+        recorders[sim] = FrameRecorder(sim)
+    return recorders[sim].render(FRAME_W, FRAME_H)
 
 
 ctc = Simulation.from_scenario(SCENARIO, "ctc-pd", PARAMS, duration=DURATION)
@@ -370,18 +377,19 @@ for mode in ("initial", "current", "predicted"):
 md(r"""
 ## 8. A short video
 
-`Simulation.record` steps the run and captures a frame whenever the simulation time
+`FrameRecorder.record` steps the run and captures a frame whenever the simulation time
 passes the next frame time ($1/\mathrm{FPS}$ apart), so the video plays in real time
 whatever $T_s$ is. The translucent arm is the desired pose.
 """)
 
 code(r"""
 video = Simulation.from_scenario(SCENARIO, "hybrid", PARAMS, duration=DURATION)
-clip = video.record(fps=FPS, width=FRAME_W, height=FRAME_H)
+recorders[video] = FrameRecorder(video)
+clip = recorders[video].record(fps=FPS, width=FRAME_W, height=FRAME_H)
 print(f"{len(clip)} frames of {clip[0].shape}, {video.time:.2f} s simulated")
 mediapy.show_video(clip, fps=FPS)
-for sim in (ctc, mpc, hyb, base, soft, swap, video):
-    sim.close()  # free the off-screen GL contexts
+for rec in recorders.values():
+    rec.close()  # free the off-screen GL contexts
 print(f"notebook ran in {time.perf_counter() - NB_START:.1f} s")
 """)
 

@@ -1,4 +1,5 @@
-"""The stepping API (irp6_mj.simulation.stepping) and the ``irp6 view`` command (irp6_mj.visual.viewer)."""
+"""The stepping API (irp6_mj.simulation.stepping), its frames (irp6_mj.visual.recording) and the ``irp6 view``
+command (irp6_mj.visual.viewer)."""
 
 from __future__ import annotations
 
@@ -16,6 +17,7 @@ from irp6_mj.simulation.closed_loop import RunLog
 from irp6_mj.simulation.runner import run
 from irp6_mj.simulation.scenarios import get_scenario
 from irp6_mj.simulation.stepping import Simulation
+from irp6_mj.visual.recording import FrameRecorder
 from irp6_mj.visual.viewer import DisplayUnavailable, add_view_command, display_problem, launch_viewer, run_viewer
 
 
@@ -225,21 +227,22 @@ def test_controller_swap_continues_the_run():
 
 # ----------------------------------------------------------------------- frames
 def test_rendered_frame_shape_and_content():
-    with Simulation.from_scenario("paper", "ctc-pd", duration=0.5) as sim:
+    sim = Simulation.from_scenario("paper", "ctc-pd", duration=0.5)
+    with FrameRecorder(sim) as rec:
         sim.step(25)
-        img = sim.render()
+        img = rec.render()
         assert img.shape == (240, 320, 3) and img.dtype == np.uint8
         assert img.std() > 10 and len(np.unique(img.reshape(-1, 3), axis=0)) > 100, "frame looks blank"
-        bare = sim.render(ghost=False, overlay=False)
+        bare = rec.render(ghost=False, overlay=False)
         assert bare.shape == img.shape and np.mean(bare != img) > 0.01, "ghost and overlay drawn"
-        small = sim.render(160, 120)
+        small = rec.render(160, 120)
         assert small.shape == (120, 160, 3)
-        frames = sim.record(0.2, fps=25)  # t = 0.25 .. 0.45
+        frames = rec.record(0.2, fps=25)  # t = 0.25 .. 0.45
         assert len(frames) == 6 and sim.time == pytest.approx(0.45)
         assert all(f.shape == (240, 320, 3) for f in frames)
         assert not np.array_equal(frames[0], frames[-1])
         with pytest.raises(ParameterError):
-            sim.record(0.1, fps=0)
+            rec.record(0.1, fps=0)
 
 
 # ----------------------------------------------------------------------- viewer

@@ -3,8 +3,9 @@
 :class:`Simulation` wraps one :class:`~irp6_mj.simulation.closed_loop.ClosedLoop` (MuJoCo steps the
 plant, the controller runs every Ts with a zero-order hold) and adds what a notebook or
 a viewer needs between steps: the current and desired state, the last torque, the log
-so far, parameter changes validated exactly as at construction, a controller swap that
-continues the run, and off-screen frames of the current pose.
+so far, parameter changes validated exactly as at construction, and a controller swap
+that continues the run. Off-screen frames of a simulation come from
+:class:`irp6_mj.visual.recording.FrameRecorder`.
 
 Example::
 
@@ -12,7 +13,6 @@ Example::
     sim.step(50)                      # 0.5 s
     sim.set_params(kp=[650.0] * 6)    # halve Kp of the running controller
     sim.set_controller("mpc")         # the MPC takes over from here
-    img = sim.render()                # (240, 320, 3) uint8
     log = sim.run()                   # to the end
 
 A run is deterministic: :meth:`Simulation.step` with ``n`` steps gives the same log as
@@ -40,11 +40,6 @@ from irp6_mj.simulation.closed_loop import ClosedLoop, Disturbance, RunLog, Sens
 from irp6_mj.simulation.metrics import compute_metrics
 from irp6_mj.simulation.scenarios import Scenario, get_scenario
 from irp6_mj.simulation.trajectory import TrajectoryPoint
-
-FRAME_WIDTH = 320
-"""Default width of :meth:`Simulation.render` frames [px]."""
-FRAME_HEIGHT = 240
-"""Default height of :meth:`Simulation.render` frames [px]."""
 
 _SECTION = {"ctc-pd": "ctc_pd", "computed-torque": "computed_torque", "mpc": "mpc", "hybrid": "hybrid"}
 """Controller name -> its field of :class:`~irp6_mj.control.config.ControllerSet`."""
@@ -128,7 +123,7 @@ def _short(value: Any) -> str:
 
 # ----------------------------------------------------------------------- simulation
 class Simulation:
-    """A closed-loop run that can be stepped, inspected, re-tuned and rendered.
+    """A closed-loop run that can be stepped, inspected and re-tuned.
 
     Args:
         controller: one of :data:`irp6_mj.control.CONTROLLERS`.
@@ -178,8 +173,6 @@ class Simulation:
         self._history: list[str] = [self._name]
         self._wall = 0.0
         self._fallbacks_before = 0
-        self._renderer: Any = None
-        self._renderer_key: tuple[Any, ...] | None = None
 
     @classmethod
     def from_scenario(
@@ -472,112 +465,6 @@ class Simulation:
             params="custom" if self._events else "initial",
             extra=extra,
         )
-
-    # ------------------------------------------------------------------ frames
-    def _frame_renderer(self, width: int, height: int, camera: Any, shadows: bool) -> Any:
-        from irp6_mj.visual.renderer import FrameRenderer
-
-        key = (int(width), int(height), camera if isinstance(camera, (str, int, type(None))) else id(camera), shadows)
-        if self._renderer is None or self._renderer_key != key:
-            self.close()
-            fr = FrameRenderer(self.plant, int(width), int(height), camera=camera, shadows=shadows)
-            if camera is None or camera == "auto":
-                traj = self.scenario.trajectory()
-                poses = traj(np.linspace(0.0, self.scenario.t_f, 12)).q
-                fr.fit(poses)
-            self._renderer, self._renderer_key = fr, key
-        return self._renderer
-
-    def render(
-        self,
-        width: int = FRAME_WIDTH,
-        height: int = FRAME_HEIGHT,
-        *,
-        camera: str | int | None = None,
-        ghost: bool = True,
-        overlay: bool = True,
-        shadows: bool = False,
-    ) -> np.ndarray:
-        """Render the current pose off-screen, with a translucent ghost of q_d.
-
-        The renderer is kept between calls (its OpenGL context is slow to make); call
-        :meth:`close` to free it.
-
-        Args:
-            width, height: image size [px].
-            camera: ``None``/``"auto"`` (fitted to the scenario's motion) or a model
-                camera (``"front"``, ``"side"``).
-            ghost: draw the desired pose.
-            overlay: draw the controller name, time and largest error.
-            shadows: draw shadows (several times slower on a CPU renderer).
-
-        Returns:
-            RGB image (height, width, 3), uint8.
-
-        Raises:
-            RenderError: if no OpenGL context can be created.
-        """
-        fr = self._frame_renderer(width, height, camera, shadows)
-        return fr.render(
-            self.data.qpos.copy(),
-            self.desired.q if ghost else None,
-            label=self._name,
-            t=self.time,
-            ghost=ghost,
-            overlay=overlay,
-            note=None if self.status == "ok" else "diverged",
-        )
-
-    def record(
-        self,
-        seconds: float | None = None,
-        fps: float = 25.0,
-        width: int = FRAME_WIDTH,
-        height: int = FRAME_HEIGHT,
-        **render_kwargs: Any,
-    ) -> list[np.ndarray]:
-        """Step for ``seconds`` of simulation time, capturing frames by simulation time.
-
-        Frame i shows the state at the first control step at or after t0 + i / fps (t0
-        the current time), so a video played at ``fps`` runs in real time whatever Ts is.
-
-        Args:
-            seconds: simulation time to run [s]; default to the end of the run.
-            fps: frames per simulated second [1/s], > 0.
-            width, height: frame size [px].
-            **render_kwargs: passed to :meth:`render`.
-
-        Returns:
-            The frames, each (height, width, 3) uint8, the first at the current time.
-        """
-        if isinstance(fps, bool) or not isinstance(fps, (int, float)) or not (np.isfinite(fps) and fps > 0):
-            raise ParameterError(f"fps must be a positive number of frames per second, got {fps!r}")
-        t0 = self.time
-        t_end = self.duration if seconds is None else min(self.duration, t0 + float(seconds))
-        frames = [self.render(width, height, **render_kwargs)]
-        i = 1
-        while not self.done:
-            t_i = t0 + i / fps
-            if t_i > t_end + 1e-9:
-                break
-            k_i = int(np.ceil(t_i / self.Ts - 1e-9))
-            if k_i > self.k:
-                self.step(k_i - self.k)
-            frames.append(self.render(width, height, **render_kwargs))
-            i += 1
-        return frames
-
-    def close(self) -> None:
-        """Free the off-screen renderer (a later :meth:`render` makes a new one)."""
-        if self._renderer is not None:
-            self._renderer.close()
-        self._renderer, self._renderer_key = None, None
-
-    def __enter__(self) -> Simulation:
-        return self
-
-    def __exit__(self, *exc: object) -> None:
-        self.close()
 
     def __repr__(self) -> str:
         return (
