@@ -20,9 +20,10 @@ from irp6_mj.simulation.scenarios import Scenario
 from irp6_mj.studies.bench.render_speed import render_fps
 from irp6_mj.visual.camera import camera_axes, fit_camera, pose_points
 from irp6_mj.visual.gl import make_renderer
+from irp6_mj.visual.mp4 import write_mp4
 from irp6_mj.visual.overlay import outside_limits
 from irp6_mj.visual.renderer import FrameRenderer
-from irp6_mj.visual.video import frame_times, render_compare, render_run, write_mp4
+from irp6_mj.visual.video import frame_times, render_compare, render_run
 
 W, H = 160, 120  # low resolution keeps every clip well under a second of rendering
 SHORT = Scenario(

@@ -2,37 +2,24 @@
 
 Frames are taken by simulation time: frame i shows t_i = i / fps, with the joint
 positions linearly interpolated between control samples (:meth:`irp6_mj.simulation.closed_loop.RunLog.sample`),
-so a run of duration T gives round(T fps) frames. Encoding is H.264 (libx264, yuv420p,
-constant quality CRF with a peak-rate cap) through the ffmpeg binary that
-``imageio-ffmpeg`` ships; no system ffmpeg is needed. Files are written to a temporary
-name and renamed when complete.
+so a run of duration T gives round(T fps) frames. The frames are drawn by
+:class:`~irp6_mj.visual.renderer.FrameRenderer` and encoded by :mod:`irp6_mj.visual.mp4`
+(H.264, written atomically).
 """
 
 from __future__ import annotations
 
-import os
-import sys
-from collections.abc import Callable, Iterable, Iterator, Mapping
-from contextlib import contextmanager
-from dataclasses import dataclass
+from collections.abc import Iterator, Mapping
 from pathlib import Path
 
-import imageio_ffmpeg
 import mujoco
 import numpy as np
-from tqdm import tqdm
 
 from irp6_mj.errors import ParameterError
-from irp6_mj.io import atomic_path
 from irp6_mj.simulation.closed_loop import RunLog
 from irp6_mj.visual.camera import CameraSpec
+from irp6_mj.visual.mp4 import DEFAULT_CRF, VideoInfo, check_video_args, write_mp4
 from irp6_mj.visual.renderer import FrameRenderer
-
-DEFAULT_CRF = 23
-"""x264 constant-rate factor (0 lossless ... 51 worst); 23 is x264's default."""
-MAXRATE_PER_PIXEL = 6e6 / (640 * 480)
-"""Peak bit rate [bit/s] per pixel of the frame: 6 Mbit/s at 640x480, so a 3 s clip
-stays under about 2.3 MB even in the worst case (typical clips are far smaller)."""
 
 DISPLAY_NAMES = {
     "ctc-pd": "CTC-PD",
@@ -48,147 +35,10 @@ def display_name(label: str) -> str:
     return DISPLAY_NAMES.get(label, label)
 
 
-@dataclass(frozen=True)
-class VideoInfo:
-    """What was written.
-
-    Attributes:
-        path: the mp4 file.
-        n_frames: frames written.
-        fps: frame rate [1/s].
-        width, height: frame size [px].
-        size_bytes: file size [B].
-    """
-
-    path: Path
-    n_frames: int
-    fps: float
-    width: int
-    height: int
-    size_bytes: int
-
-    @property
-    def duration(self) -> float:
-        """Video length [s]."""
-        return self.n_frames / self.fps
-
-    @property
-    def bitrate(self) -> float:
-        """Mean bit rate [bit/s]."""
-        return 8 * self.size_bytes / self.duration if self.n_frames else 0.0
-
-
 def frame_times(duration: float, fps: float) -> np.ndarray:
     """Times [s] of the frames of a ``duration`` [s] clip at ``fps``: i / fps, round(duration fps) of them."""
     n = int(round(duration * fps))
     return np.arange(n) / fps
-
-
-def _check_video_args(fps: float, width: int, height: int) -> None:
-    if not (np.isfinite(fps) and 1 <= fps <= 240):
-        raise ParameterError(f"fps must be a number in [1, 240], got {fps!r}")
-    for name, v in (("width", width), ("height", height)):
-        if int(v) != v or v < 16 or v % 2:
-            raise ParameterError(f"{name} must be an even number of pixels >= 16 (H.264 yuv420p), got {v!r}")
-
-
-def progress_bar(total: int, desc: str, enabled: bool | None = None) -> tqdm:
-    """A tqdm bar on stderr, shown when ``enabled`` (default: when stderr is a terminal)."""
-    if enabled is None:
-        enabled = sys.stderr.isatty()
-    return tqdm(total=total, desc=desc, unit="frame", disable=not enabled, leave=False, file=sys.stderr)
-
-
-@contextmanager
-def mp4_writer(
-    path: str | Path, width: int, height: int, fps: float, *, crf: int = DEFAULT_CRF
-) -> Iterator[Callable[[np.ndarray], None]]:
-    """Open an H.264 mp4 for writing; yields ``write(frame)`` for RGB uint8 (height, width, 3) frames.
-
-    The file appears at ``path`` only when the block exits normally.
-
-    Args:
-        path: output file.
-        width, height: frame size [px], even.
-        fps: frame rate [1/s].
-        crf: x264 constant-rate factor (quality; lower is better and larger).
-
-    Raises:
-        ParameterError: on a bad size, frame rate or frame shape.
-    """
-    _check_video_args(fps, width, height)
-    if not 0 <= crf <= 51:
-        raise ParameterError(f"crf must lie in [0, 51], got {crf!r}")
-    maxrate = int(MAXRATE_PER_PIXEL * width * height)
-    with atomic_path(path) as tmp:
-        gen = imageio_ffmpeg.write_frames(
-            tmp,
-            (width, height),
-            pix_fmt_in="rgb24",
-            pix_fmt_out="yuv420p",
-            fps=fps,
-            quality=None,
-            codec="libx264",
-            macro_block_size=2,
-            ffmpeg_log_level="error",
-            output_params=(
-                f"-crf {crf} -preset medium -maxrate {maxrate} -bufsize {2 * maxrate} -movflags +faststart -f mp4"
-            ).split(),
-        )
-        gen.send(None)
-
-        def write(frame: np.ndarray) -> None:
-            if frame.shape != (height, width, 3) or frame.dtype != np.uint8:
-                raise ParameterError(f"frame must be uint8 ({height}, {width}, 3), got {frame.dtype} {frame.shape}")
-            gen.send(np.ascontiguousarray(frame))
-
-        try:
-            yield write
-        finally:
-            gen.close()  # flushes and waits for ffmpeg (or stops it on an exception)
-
-
-def write_mp4(
-    path: str | Path,
-    frames: Iterable[np.ndarray],
-    fps: float,
-    *,
-    crf: int = DEFAULT_CRF,
-    total: int | None = None,
-    progress: bool | None = None,
-) -> VideoInfo:
-    """Encode RGB uint8 frames (all the same even size) as an H.264 mp4, atomically.
-
-    Args:
-        path: output file.
-        frames: the frames, (H, W, 3) uint8 each; may be a lazy generator.
-        fps: frame rate [1/s].
-        crf: x264 constant-rate factor.
-        total: number of frames, for the progress bar.
-        progress: show a progress bar (default: when stderr is a terminal).
-
-    Returns:
-        What was written.
-    """
-    it = iter(frames)
-    try:
-        first = next(it)
-    except StopIteration:
-        raise ParameterError("no frames to write; the clip must last at least one frame") from None
-    h, w = first.shape[:2]
-    n = 0
-    with progress_bar(total or 0, f"video {Path(path).name}", progress) as bar:
-        with mp4_writer(path, w, h, fps, crf=crf) as write:
-            for frame in _chain(first, it):
-                write(frame)
-                n += 1
-                bar.update(1)
-    return VideoInfo(Path(path), n, float(fps), w, h, os.path.getsize(path))
-
-
-def _chain(first: np.ndarray, rest: Iterator[np.ndarray]) -> Iterator[np.ndarray]:
-    yield first
-    yield from rest
 
 
 def _note(log_end: float, t: float) -> str | None:
@@ -281,8 +131,8 @@ def render_compare(
     """
     if not logs:
         raise ParameterError("render_compare needs at least one log")
-    _check_video_args(fps, width * len(logs), height)
-    _check_video_args(fps, width, height)
+    check_video_args(fps, width * len(logs), height)
+    check_video_args(fps, width, height)
     ends = {name: log.duration for name, log in logs.items()}
     T = max(ends.values()) if duration is None else float(duration)
     if not (np.isfinite(T) and T > 0):
