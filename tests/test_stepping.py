@@ -18,7 +18,7 @@ from irp6_mj.simulation.runner import run
 from irp6_mj.simulation.scenarios import get_scenario
 from irp6_mj.simulation.stepping import Simulation
 from irp6_mj.visual.recording import FrameRecorder
-from irp6_mj.visual.viewer import DisplayUnavailable, add_view_command, display_problem, launch_viewer, run_viewer
+from irp6_mj.visual.viewer import DisplayUnavailable, display_problem, launch_viewer, run_viewer
 
 
 def fast_params():
@@ -328,13 +328,12 @@ def test_unopenable_display_is_reported(monkeypatch, model):
 
 
 def _view_parser() -> argparse.ArgumentParser:
-    """The lead's CLI parser with ``view``, added here if the CLI does not register it yet."""
+    """The CLI's parser; it registers ``view``."""
     from irp6_mj import cli
 
     parser = cli.build_parser()
     sub = next(a for a in parser._actions if isinstance(a, argparse._SubParsersAction))
-    if "view" not in sub.choices:
-        add_view_command(sub)
+    assert "view" in sub.choices
     return parser
 
 

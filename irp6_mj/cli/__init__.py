@@ -17,6 +17,7 @@ from irp6_mj.cli import (
     robustness,
     run,
     tune,
+    view,
 )
 from irp6_mj.cli.common import EXIT_BAD_INPUT, Parser
 from irp6_mj.errors import Irp6Error
@@ -26,14 +27,9 @@ __all__ = ["EXIT_BAD_INPUT", "build_parser", "main"]
 
 def build_parser() -> Parser:
     """The ``irp6`` parser with every sub-command."""
-    from irp6_mj.visual.viewer import add_view_command
-
     parser = Parser(prog="irp6", description=__doc__)
     sub = parser.add_subparsers(dest="command", required=True, parser_class=Parser)
-    for command in (check_dynamics, equilibria, run, compare, render):
-        command.add_parser(sub)
-    add_view_command(sub)
-    for command in (robustness, bench, beyond, report, tune):
+    for command in (check_dynamics, equilibria, run, compare, render, view, robustness, bench, beyond, report, tune):
         command.add_parser(sub)
     return parser
 

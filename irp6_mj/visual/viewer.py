@@ -1,4 +1,4 @@
-"""``irp6 view``: MuJoCo's interactive viewer, with a controller stepping in real time.
+"""MuJoCo's interactive viewer, with a controller stepping in real time (``irp6 view``).
 
 The viewer is :func:`mujoco.viewer.launch_passive`: this process owns the simulation and
 steps it (:class:`~irp6_mj.simulation.stepping.Simulation`), the viewer only draws it, with a
@@ -8,12 +8,11 @@ closed, or starts again with ``--repeat``.
 
 Without a display (Linux with neither ``DISPLAY`` nor ``WAYLAND_DISPLAY``, or a viewer
 that fails to start) :class:`DisplayUnavailable` says so in one line; the CLI turns it
-into exit status 2.
+into exit status 2 (:mod:`irp6_mj.cli.view`).
 """
 
 from __future__ import annotations
 
-import argparse
 import os
 import queue
 import sys
@@ -26,7 +25,6 @@ from typing import Any
 import mujoco
 import numpy as np
 
-from irp6_mj.cli.params import add_params_options
 from irp6_mj.errors import Irp6Error, ParameterError
 from irp6_mj.simulation.stepping import Simulation
 from irp6_mj.visual.camera import fit_camera
@@ -248,42 +246,3 @@ def run_viewer(
         if close is not None:
             close()
     return sim
-
-
-# ----------------------------------------------------------------------- CLI
-def _cmd_view(args: argparse.Namespace) -> int:
-    from irp6_mj.cli.params import params_from_args
-
-    params = params_from_args(args)[0]  # bad parameters first, whatever the display
-    problem = display_problem()  # say so before building anything
-    if problem:
-        raise DisplayUnavailable(f"cannot open the MuJoCo viewer: {problem} (run it on a desktop session)")
-    sim = Simulation.from_scenario(args.scenario, args.controller, params, duration=args.duration)
-    run_viewer(sim, speed=args.speed, repeat=args.repeat, ghost=not args.no_ghost)
-    return 0
-
-
-def add_view_command(subparsers: Any) -> argparse.ArgumentParser:
-    """Add ``irp6 view`` to the CLI's sub-parsers (``argparse`` ``add_subparsers()`` result).
-
-    Returns:
-        The new sub-parser.
-    """
-    from irp6_mj.control import CONTROLLERS
-    from irp6_mj.simulation.scenarios import SCENARIOS
-
-    p = subparsers.add_parser(
-        "view",
-        help="open MuJoCo's interactive viewer and run a controller in real time (needs a display)",
-        description="Open MuJoCo's interactive viewer and step a controller in real time, with a translucent "
-        "ghost of the desired pose. Exits with status 2 where no display is available.",
-    )
-    p.add_argument("--controller", default="ctc-pd", choices=CONTROLLERS, help="controller (default ctc-pd)")
-    p.add_argument("--scenario", default="paper", choices=sorted(SCENARIOS), help="scenario (default paper)")
-    p.add_argument("--duration", type=float, default=None, help="simulated time [s] (default: the scenario's)")
-    p.add_argument("--speed", type=float, default=1.0, help="simulated seconds per wall-clock second (default 1)")
-    p.add_argument("--repeat", action="store_true", help="start again at the end instead of holding the final pose")
-    p.add_argument("--no-ghost", action="store_true", help="do not draw the desired pose")
-    add_params_options(p)
-    p.set_defaults(func=_cmd_view)
-    return p

@@ -33,7 +33,8 @@ def _cpu_model() -> str:
     return platform.processor() or platform.machine() or "unknown"
 
 
-def _load_average() -> list[float] | None:
+def load_average() -> list[float] | None:
+    """The 1, 5 and 15 minute load averages (None where the OS has none)."""
     try:
         return [round(x, 2) for x in os.getloadavg()]
     except (OSError, AttributeError):
@@ -67,7 +68,7 @@ def machine_info(*, gl: bool = True) -> dict[str, Any]:
         "mujoco_gl": gl_backend(),
         "blas": blas_info(),
         "gl_renderer": None,
-        "load_average_start": _load_average(),
+        "load_average_start": load_average(),
     }
     if gl:
         from irp6_mj.errors import RenderError

@@ -10,19 +10,19 @@ from typing import Any
 import numpy as np
 
 from irp6_mj.errors import ParameterError
-from irp6_mj.studies.bench.machine import _load_average, limit_blas_threads, machine_info
+from irp6_mj.studies.bench.machine import limit_blas_threads, load_average, machine_info
 from irp6_mj.studies.bench.settings import (
-    _KEY,
     BENCH_CONTROLLERS,
     FULL,
     LINEARISATION_MODES,
     QUICK,
     RENDER_SIZE,
     SCENARIO,
+    STEP_KEY,
 )
-from irp6_mj.studies.bench.stats import _json_safe, _median, _num, _spread, _step_summary
+from irp6_mj.studies.bench.stats import finite_median, finite_range, json_number, json_safe, step_summary
 from irp6_mj.studies.bench.targets import evaluate_targets
-from irp6_mj.studies.bench.timing import _qp_run, _time_calls, _timed_run
+from irp6_mj.studies.bench.timing import qp_run, time_calls, timed_run
 
 
 def run_bench(
@@ -65,8 +65,8 @@ def _by_linearisation(controller: str, plant: Any, params: Any, repeats: int) ->
     fallbacks = 0
     for mode in LINEARISATION_MODES:
         p = with_overrides(params, {f"{section}.linearisation": mode})
-        runs = [_timed_run(controller, plant, p) for _ in range(repeats + 1)][1:]  # the first: warm-up
-        out[mode] = _step_summary([np.asarray(r["log"].compute_time, float) for r in runs])
+        runs = [timed_run(controller, plant, p) for _ in range(repeats + 1)][1:]  # the first: warm-up
+        out[mode] = step_summary([np.asarray(r["log"].compute_time, float) for r in runs])
         fallbacks = max([fallbacks] + [int(r["metrics"].get("qp_fallbacks") or 0) for r in runs])
     out["fallbacks"] = fallbacks
     return out
@@ -102,7 +102,7 @@ def _measure(
     for r in range(R + 1):
         say("warm-up round" if r == 0 else f"controller runs, repeat {r}/{R}")
         for c in BENCH_CONTROLLERS:
-            res = _timed_run(c, plant, params)
+            res = timed_run(c, plant, params)
             if r == 0:
                 continue
             m = res["metrics"]
@@ -118,7 +118,7 @@ def _measure(
 
     out: dict[str, Any] = {"schema": "irp6-bench/1", "scenario": SCENARIO, "params": "paper"}
     for c in BENCH_CONTROLLERS:
-        out[_KEY[c]] = _step_summary(steps[c])
+        out[STEP_KEY[c]] = step_summary(steps[c])
 
     # ---- QP solve alone (separate, instrumented runs).
     say("QP solve timing")
@@ -129,21 +129,21 @@ def _measure(
         share: list[float] = []
         info: dict[str, Any] = {}
         for _ in range(R):
-            info = _qp_run(c, plant, params)
+            info = qp_run(c, plant, params)
             calls.append(info["calls"])
             per_step.append(info["per_step"])
             if info["controller_total_s"] > 0:
                 share.append(info["qp_total_s"] / info["controller_total_s"])
-        summary = _step_summary(calls) if info.get("wrapped") else {"median": None, "p99": None}
+        summary = step_summary(calls) if info.get("wrapped") else {"median": None, "p99": None}
         qp[c] = {
             "solve_us": summary,
-            "per_solved_step_us": _step_summary(per_step) if info.get("wrapped") else None,
+            "per_solved_step_us": step_summary(per_step) if info.get("wrapped") else None,
             "backend_calls_per_run": int(calls[-1].size) if calls else 0,
             "qp_solves_per_run": info.get("solves"),
             "qp_skipped_per_run": info.get("skipped"),
             "steps_per_run": info.get("steps"),
             "row_set_qps_built_per_run": info.get("row_sets"),
-            "share_of_controller_time": _median(share),
+            "share_of_controller_time": finite_median(share),
             "timed": bool(info.get("wrapped")),
         }
     out["qp_solve_us"] = {k: qp["mpc"]["solve_us"].get(k) for k in ("median", "p99", "max", "samples", "spread")}
@@ -160,22 +160,26 @@ def _measure(
     states = np.stack([rng.uniform(-np.pi, np.pi, (64, 6)), rng.uniform(-2.0, 2.0, (64, 6))], axis=1)
     mj_dyn = MujocoDynamics(plant, validate=False)
     an_dyn = AnalyticDynamics()
-    _time_calls(mj_dyn, states, 200)  # warm-up
-    _time_calls(an_dyn, states, 3)
-    mj_t = [_time_calls(mj_dyn, states, sizes["dynamics_calls"]) for _ in range(R)]
-    an_t = [_time_calls(an_dyn, states, sizes["rne_calls"]) for _ in range(R)]
-    out["dynamics_terms_us"] = _step_summary(mj_t)
-    out["analytic_rne_us"] = _step_summary(an_t)
+    time_calls(mj_dyn, states, 200)  # warm-up
+    time_calls(an_dyn, states, 3)
+    mj_t = [time_calls(mj_dyn, states, sizes["dynamics_calls"]) for _ in range(R)]
+    an_t = [time_calls(an_dyn, states, sizes["rne_calls"]) for _ in range(R)]
+    out["dynamics_terms_us"] = step_summary(mj_t)
+    out["analytic_rne_us"] = step_summary(an_t)
 
     # ---- whole runs as real-time factors.
-    rtf = {c: _median([duration / w for w in loop_wall[c]]) for c in BENCH_CONTROLLERS}
+    rtf = {c: finite_median([duration / w for w in loop_wall[c]]) for c in BENCH_CONTROLLERS}
     out["realtime_factor"] = rtf
-    out["realtime_factor_cpu"] = {c: _median([duration / w for w in loop_cpu[c] if w > 0]) for c in BENCH_CONTROLLERS}
+    out["realtime_factor_cpu"] = {
+        c: finite_median([duration / w for w in loop_cpu[c] if w > 0]) for c in BENCH_CONTROLLERS
+    }
     out["realtime_factor_best"] = {c: max(duration / w for w in loop_wall[c]) for c in BENCH_CONTROLLERS}
-    out["realtime_factor_end_to_end"] = {c: _median([duration / w for w in e2e_wall[c]]) for c in BENCH_CONTROLLERS}
-    out["run_wall_ms"] = {c: _median([w * 1e3 for w in loop_wall[c]]) for c in BENCH_CONTROLLERS}
-    out["controller_time_total_ms"] = {c: _median([w * 1e3 for w in ctrl_total[c]]) for c in BENCH_CONTROLLERS}
-    out["setup_ms"] = {c: _median([(e - w) * 1e3 for e, w in zip(e2e_wall[c], loop_wall[c], strict=True)])
+    out["realtime_factor_end_to_end"] = {
+        c: finite_median([duration / w for w in e2e_wall[c]]) for c in BENCH_CONTROLLERS
+    }
+    out["run_wall_ms"] = {c: finite_median([w * 1e3 for w in loop_wall[c]]) for c in BENCH_CONTROLLERS}
+    out["controller_time_total_ms"] = {c: finite_median([w * 1e3 for w in ctrl_total[c]]) for c in BENCH_CONTROLLERS}
+    out["setup_ms"] = {c: finite_median([(e - w) * 1e3 for e, w in zip(e2e_wall[c], loop_wall[c], strict=True)])
                        for c in BENCH_CONTROLLERS}  # fmt: skip
     out["duration_s"] = duration
     out["control_steps"] = int(steps["ctc-pd"][0].size) if steps["ctc-pd"] else 0
@@ -194,7 +198,7 @@ def _measure(
         try:
             for _ in range(1 if quick else R):
                 fps.append(render_fps(plant, w, h, n=sizes["render_frames"]))
-            out["render_fps"] = _median(fps)
+            out["render_fps"] = finite_median(fps)
         except RenderError as exc:
             out["render_error"] = str(exc)
     else:
@@ -203,20 +207,20 @@ def _measure(
     # ---- QP statistics of the MPC (deterministic run to run) and ratios.
     mpc_m = last["mpc"]
     it = mpc_m.get("qp_iterations") or {}
-    out["qp_iterations"] = {"median": _num(it.get("median")), "max": _num(it.get("max"))}
+    out["qp_iterations"] = {"median": json_number(it.get("median")), "max": json_number(it.get("max"))}
     out["qp_solved_steps"] = mpc_m.get("qp_solved_steps")
     out["qp_fallbacks"] = fallbacks["mpc"]
     out["qp_solver"] = mpc_m.get("qp_solver")
     hyb_m = last["hybrid"]
     hit = hyb_m.get("qp_iterations") or {}
-    out["hybrid_qp"] = {"iterations": {"median": _num(hit.get("median")), "max": _num(hit.get("max"))},
+    out["hybrid_qp"] = {"iterations": {"median": json_number(hit.get("median")), "max": json_number(hit.get("max"))},
                         "solved_steps": hyb_m.get("qp_solved_steps"), "fallbacks": fallbacks["hybrid"],
                         "solver": hyb_m.get("qp_solver")}  # fmt: skip
 
     def ratio(table: dict[str, list[float]], a: str, b: str) -> tuple[float | None, list[float | None]]:
-        ma, mb = _median(table[a]), _median(table[b])
+        ma, mb = finite_median(table[a]), finite_median(table[b])
         per = [x / y for x, y in zip(table[a], table[b], strict=True) if y > 0]
-        return (ma / mb if ma is not None and mb else None), _spread(per)
+        return (ma / mb if ma is not None and mb else None), finite_range(per)
 
     ratios: dict[str, dict[str, Any]] = {"controller_time": {}, "run_time": {}}
     for kind, table in (("controller_time", ctrl_total), ("run_time", loop_wall)):
@@ -228,15 +232,17 @@ def _measure(
     out["hybrid_over_mpc_run_time"] = ratios["run_time"]["hybrid/mpc"]["median"]
 
     out["spread"] = {
-        "realtime_factor": {c: _spread([duration / w for w in loop_wall[c]]) for c in BENCH_CONTROLLERS},
-        "realtime_factor_cpu": {c: _spread([duration / w for w in loop_cpu[c] if w > 0]) for c in BENCH_CONTROLLERS},
-        "run_wall_ms": {c: _spread([w * 1e3 for w in loop_wall[c]]) for c in BENCH_CONTROLLERS},
-        "controller_time_total_ms": {c: _spread([w * 1e3 for w in ctrl_total[c]]) for c in BENCH_CONTROLLERS},
-        "render_fps": _spread(fps),
+        "realtime_factor": {c: finite_range([duration / w for w in loop_wall[c]]) for c in BENCH_CONTROLLERS},
+        "realtime_factor_cpu": {
+            c: finite_range([duration / w for w in loop_cpu[c] if w > 0]) for c in BENCH_CONTROLLERS
+        },
+        "run_wall_ms": {c: finite_range([w * 1e3 for w in loop_wall[c]]) for c in BENCH_CONTROLLERS},
+        "controller_time_total_ms": {c: finite_range([w * 1e3 for w in ctrl_total[c]]) for c in BENCH_CONTROLLERS},
+        "render_fps": finite_range(fps),
         "hybrid_over_mpc_controller_time": ratios["controller_time"]["hybrid/mpc"]["spread"],
     }
     out["targets"] = evaluate_targets(out)
-    machine["load_average_end"] = _load_average()
+    machine["load_average_end"] = load_average()
     out["machine"] = machine
     out["settings"] = {
         "quick": bool(quick),
@@ -251,4 +257,4 @@ def _measure(
         "spread": "minimum and maximum over repeats",
     }
     out["bench_wall_s"] = time.perf_counter() - t_start
-    return _json_safe(out)
+    return json_safe(out)

@@ -5,8 +5,15 @@ from __future__ import annotations
 
 from typing import Any
 
-from irp6_mj.studies.bench.settings import _KEY, _LABEL, BENCH_CONTROLLERS, LINEARISATION_MODES, RENDER_SIZE, SCENARIO
-from irp6_mj.studies.bench.stats import _get
+from irp6_mj.studies.bench.settings import (
+    BENCH_CONTROLLERS,
+    LABEL,
+    LINEARISATION_MODES,
+    RENDER_SIZE,
+    SCENARIO,
+    STEP_KEY,
+)
+from irp6_mj.studies.bench.stats import get_path
 
 PAPER_EXECUTION_TIME_S = {"ctc-pd": 11.05, "mpc": 16.50, "hybrid": 13.40}
 """The paper's MATLAB execution times [s] (simulated duration not stated; NOTES 22)."""
@@ -48,22 +55,22 @@ def bench_table(bench: dict[str, Any]) -> str:
     ]
     sp = bench.get("spread", {})
     for c in BENCH_CONTROLLERS:
-        st = bench.get(_KEY[c]) or {}
+        st = bench.get(STEP_KEY[c]) or {}
         ssp = st.get("spread", {})
         lines.append(
-            f"| {_LABEL[c]} | {_f(st.get('median'))}{_range(ssp.get('median'))} "
+            f"| {LABEL[c]} | {_f(st.get('median'))}{_range(ssp.get('median'))} "
             f"| {_f(st.get('p99'))}{_range(ssp.get('p99'))} "
-            f"| {_f(_get(bench, ('controller_time_total_ms', c)))}{_range(_get(sp, ('controller_time_total_ms', c)))} "
-            f"| {_f(_get(bench, ('run_wall_ms', c)))}{_range(_get(sp, ('run_wall_ms', c)))} "
-            f"| {_f(_get(bench, ('realtime_factor', c)))}{_range(_get(sp, ('realtime_factor', c)))} "
-            f"| {_f(_get(bench, ('realtime_factor_cpu', c)))}{_range(_get(sp, ('realtime_factor_cpu', c)))} "
-            f"| {_f(_get(bench, ('realtime_factor_end_to_end', c)))} |"
+            f"| {_f(get_path(bench, ('controller_time_total_ms', c)))}{_range(get_path(sp, ('controller_time_total_ms', c)))} "
+            f"| {_f(get_path(bench, ('run_wall_ms', c)))}{_range(get_path(sp, ('run_wall_ms', c)))} "
+            f"| {_f(get_path(bench, ('realtime_factor', c)))}{_range(get_path(sp, ('realtime_factor', c)))} "
+            f"| {_f(get_path(bench, ('realtime_factor_cpu', c)))}{_range(get_path(sp, ('realtime_factor_cpu', c)))} "
+            f"| {_f(get_path(bench, ('realtime_factor_end_to_end', c)))} |"
         )
     qs = bench.get("qp_solve_us") or {}
     dyn = bench.get("dynamics_terms_us") or {}
     rne = bench.get("analytic_rne_us") or {}
-    mpcq = _get(bench, ("qp", "mpc")) or {}
-    hq = _get(bench, ("qp", "hybrid")) or {}
+    mpcq = get_path(bench, ("qp", "mpc")) or {}
+    hq = get_path(bench, ("qp", "hybrid")) or {}
     it = bench.get("qp_iterations") or {}
     size = "x".join(str(v) for v in s.get("render_size", RENDER_SIZE))
     render = _f(bench.get("render_fps")) + _range(sp.get("render_fps")) if bench.get("render_fps") is not None else (
@@ -72,19 +79,19 @@ def bench_table(bench: dict[str, Any]) -> str:
         "",
         "| quantity | median | p99 | note |",
         "|---|---:|---:|---|",
-        f"| MPC QP solve, one backend call [us] | {_f(qs.get('median'))}{_range(_get(qs, ('spread', 'median')))} "
+        f"| MPC QP solve, one backend call [us] | {_f(qs.get('median'))}{_range(get_path(qs, ('spread', 'median')))} "
         f"| {_f(qs.get('p99'))} | {bench.get('qp_solver')}; {mpcq.get('backend_calls_per_run')} calls per run, "
         f"{mpcq.get('qp_skipped_per_run')} of {mpcq.get('steps_per_run')} steps skip the solver; "
         f"QP share of MPC controller time {_pct(mpcq.get('share_of_controller_time'))} |",
-        f"| hybrid QP solve, one backend call [us] | {_f(_get(hq, ('solve_us', 'median')))} "
-        f"| {_f(_get(hq, ('solve_us', 'p99')))} | {hq.get('backend_calls_per_run')} calls per run; "
+        f"| hybrid QP solve, one backend call [us] | {_f(get_path(hq, ('solve_us', 'median')))} "
+        f"| {_f(get_path(hq, ('solve_us', 'p99')))} | {hq.get('backend_calls_per_run')} calls per run; "
         f"QP share of hybrid controller time {_pct(hq.get('share_of_controller_time'))} |",
-        f"| MuJoCo dynamics terms, one call [us] | {_f(dyn.get('median'))}{_range(_get(dyn, ('spread', 'median')))} "
+        f"| MuJoCo dynamics terms, one call [us] | {_f(dyn.get('median'))}{_range(get_path(dyn, ('spread', 'median')))} "
         f"| {_f(dyn.get('p99'))} | `MujocoDynamics(validate=False)`, M, N, G, F |",
-        f"| analytic Newton-Euler, one call [us] | {_f(rne.get('median'))}{_range(_get(rne, ('spread', 'median')))} "
+        f"| analytic Newton-Euler, one call [us] | {_f(rne.get('median'))}{_range(get_path(rne, ('spread', 'median')))} "
         f"| {_f(rne.get('p99'))} | `AnalyticDynamics`, numpy |",
         f"| rendering {size} [frames/s] | {render} | | ghost and overlay, encoder excluded; "
-        f"MUJOCO_GL={_get(bench, ('machine', 'mujoco_gl'))} |",
+        f"MUJOCO_GL={get_path(bench, ('machine', 'mujoco_gl'))} |",
         f"| MPC QP iterations per solved step | {_f(it.get('median'))} | max {_f(it.get('max'))} "
         f"| {bench.get('qp_solved_steps')} solved steps; fallbacks {bench.get('qp_fallbacks')} |",
         f"| hybrid / MPC controller time | {_f(bench.get('hybrid_over_mpc_controller_time'))}"
@@ -97,7 +104,7 @@ def bench_table(bench: dict[str, Any]) -> str:
         "|---|---:|---:|---:|---:|",
     ]
     for mode in LINEARISATION_MODES:
-        m_, h_ = _get(bench, ("mpc_step_us_by_linearisation", mode)) or {}, _get(
+        m_, h_ = get_path(bench, ("mpc_step_us_by_linearisation", mode)) or {}, get_path(
             bench, ("hybrid_step_us_by_linearisation", mode)) or {}  # fmt: skip
         lines.append(f"| {mode} | {_f(m_.get('median'))} | {_f(m_.get('p99'))} | {_f(h_.get('median'))} "
                      f"| {_f(h_.get('p99'))} |")  # fmt: skip
@@ -143,7 +150,7 @@ def machine_line(bench: dict[str, Any]) -> str:
 
 def _numpy_blas_threads(bench: dict[str, Any]) -> int | None:
     """Threads of numpy's bundled OpenBLAS in a bench JSON object (the first library listed)."""
-    libs = _get(bench, ("machine", "blas", "openblas")) or {}
+    libs = get_path(bench, ("machine", "blas", "openblas")) or {}
     for v in libs.values():
         return v.get("threads")
     return None
@@ -159,8 +166,8 @@ def performance_markdown(bench: dict[str, Any]) -> str:
     p = PAPER_EXECUTION_TIME_S
     paper = {"mpc/ctc-pd": p["mpc"] / p["ctc-pd"], "hybrid/mpc": p["hybrid"] / p["mpc"],
              "hybrid/ctc-pd": p["hybrid"] / p["ctc-pd"]}  # fmt: skip
-    rt = _get(bench, ("ratios", "run_time")) or {}
-    ct = _get(bench, ("ratios", "controller_time")) or {}
+    rt = get_path(bench, ("ratios", "run_time")) or {}
+    ct = get_path(bench, ("ratios", "controller_time")) or {}
     quick = " This was a `--quick` run (a smoke test): do not quote it." if s.get("quick") else ""
     out = [
         "## Performance",
@@ -186,11 +193,11 @@ def performance_markdown(bench: dict[str, Any]) -> str:
     ]
     for key, label in (("mpc/ctc-pd", "MPC / CTC-PD"), ("hybrid/mpc", "hybrid / MPC"),
                        ("hybrid/ctc-pd", "hybrid / CTC-PD")):  # fmt: skip
-        out.append(f"| {label} | {paper[key]:.3f} | {_f(_get(rt, (key, 'median')))}{_range(_get(rt, (key, 'spread')))} "
-                   f"| {_f(_get(ct, (key, 'median')))}{_range(_get(ct, (key, 'spread')))} |")  # fmt: skip
+        out.append(f"| {label} | {paper[key]:.3f} | {_f(get_path(rt, (key, 'median')))}{_range(get_path(rt, (key, 'spread')))} "
+                   f"| {_f(get_path(ct, (key, 'median')))}{_range(get_path(ct, (key, 'spread')))} |")  # fmt: skip
     paper_saving = 1.0 - paper["hybrid/mpc"]
-    h_ct = _get(ct, ("hybrid/mpc", "median"))
-    h_rt = _get(rt, ("hybrid/mpc", "median"))
+    h_ct = get_path(ct, ("hybrid/mpc", "median"))
+    h_rt = get_path(rt, ("hybrid/mpc", "median"))
     claim = f"over {PAPER_CLAIMED_SAVING * 100:.0f}%"
     out += [
         "",
@@ -206,17 +213,17 @@ def performance_markdown(bench: dict[str, Any]) -> str:
             f"{PAPER_CLAIMED_SAVING * 100:.0f}%) and {_pct(1.0 - h_rt)} of its whole-run time; the physics "
             f"and the loop cost the same under every controller, which dilutes the whole-run saving."
         )
-    mpc_ct = _get(ct, ("mpc/ctc-pd", "median"))
+    mpc_ct = get_path(ct, ("mpc/ctc-pd", "median"))
     if mpc_ct is not None:
         out += [
             "",
             f"MPC / CTC-PD: the paper's whole-run ratio is {paper['mpc/ctc-pd']:.3f}; here the MPC's controller "
             f"costs {_f(mpc_ct)} times CTC-PD's, because CTC-PD is a handful of vector operations "
-            f"({_f(_get(bench, ('ctc_pd_step_us', 'median')))} us a step) while the MPC forms a QP every step and "
-            f"hands it to the solver at {_get(bench, ('qp', 'mpc', 'qp_solves_per_run'))} of "
-            f"{_get(bench, ('qp', 'mpc', 'steps_per_run'))} steps "
-            f"({_f(_get(bench, ('mpc_step_us', 'median')))} us a step, of which the solver takes "
-            f"{_pct(_get(bench, ('qp', 'mpc', 'share_of_controller_time')))}).",
+            f"({_f(get_path(bench, ('ctc_pd_step_us', 'median')))} us a step) while the MPC forms a QP every step and "
+            f"hands it to the solver at {get_path(bench, ('qp', 'mpc', 'qp_solves_per_run'))} of "
+            f"{get_path(bench, ('qp', 'mpc', 'steps_per_run'))} steps "
+            f"({_f(get_path(bench, ('mpc_step_us', 'median')))} us a step, of which the solver takes "
+            f"{_pct(get_path(bench, ('qp', 'mpc', 'share_of_controller_time')))}).",
         ]
     n = _numpy_blas_threads(bench)
     if n is not None and n > 1:

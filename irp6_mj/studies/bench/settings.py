@@ -17,6 +17,6 @@ QUICK = {"repeats": 2, "dynamics_calls": 1000, "rne_calls": 10, "render_frames":
 LINEARISATION_MODES = ("initial", "current", "predicted")
 """The MPC's linearisations timed by ``mpc_step_us_by_linearisation``."""
 
-_KEY = {"ctc-pd": "ctc_pd_step_us", "computed-torque": "computed_torque_step_us", "mpc": "mpc_step_us",
+STEP_KEY = {"ctc-pd": "ctc_pd_step_us", "computed-torque": "computed_torque_step_us", "mpc": "mpc_step_us",
         "hybrid": "hybrid_step_us"}  # fmt: skip
-_LABEL = {"ctc-pd": "CTC-PD", "computed-torque": "computed torque", "mpc": "MPC", "hybrid": "hybrid"}
+LABEL = {"ctc-pd": "CTC-PD", "computed-torque": "computed torque", "mpc": "MPC", "hybrid": "hybrid"}

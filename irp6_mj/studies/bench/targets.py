@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from typing import Any
 
-from irp6_mj.studies.bench.stats import _get
+from irp6_mj.studies.bench.stats import get_path
 
 # The targets of issue 6: (name, description, JSON path of the measured value, op, threshold, unit).
 TARGETS: tuple[tuple[str, str, tuple[str, ...], str, float, str], ...] = (
@@ -42,7 +42,7 @@ def evaluate_targets(bench: dict[str, Any]) -> dict[str, Any]:
     ops = {"<=": lambda a, b: a <= b, ">=": lambda a, b: a >= b, "==": lambda a, b: a == b}
     out: dict[str, Any] = {}
     for name, desc, path, op, threshold, unit in TARGETS:
-        value = _get(bench, path)
+        value = get_path(bench, path)
         ok = None if value is None else bool(ops[op](value, threshold))
         out[name] = {"description": desc, "measured": value, "op": op, "threshold": threshold, "unit": unit,
                      "source": ".".join(path), "pass": ok}  # fmt: skip

@@ -54,7 +54,7 @@ def time_qp_solves(record: list[tuple[int, float]], step: list[int]) -> Iterator
 
 
 # --------------------------------------------------------------------------- measurements
-def _qp_run(name: str, plant: Any, params: Any) -> dict[str, Any]:
+def qp_run(name: str, plant: Any, params: Any) -> dict[str, Any]:
     """One run of ``name`` with the QP backends timed; per-call and per-step QP times."""
     from irp6_mj.control import QpController, make_controller
     from irp6_mj.model.dynamics import MujocoDynamics
@@ -95,7 +95,7 @@ def _qp_run(name: str, plant: Any, params: Any) -> dict[str, Any]:
     }
 
 
-def _timed_run(name: str, plant: Any, params: Any) -> dict[str, Any]:
+def timed_run(name: str, plant: Any, params: Any) -> dict[str, Any]:
     """One whole run of ``name``, built exactly as :func:`irp6_mj.simulation.runner.run` builds it.
 
     Times :meth:`ClosedLoop.run` by the wall clock (the runner's ``wall_time_s``) and by
@@ -122,7 +122,7 @@ def _timed_run(name: str, plant: Any, params: Any) -> dict[str, Any]:
     return {"metrics": metrics, "log": log, "wall": t1 - t0, "cpu": c1 - c0, "setup": t0 - t_setup}
 
 
-def _time_calls(f: Callable[[np.ndarray, np.ndarray], Any], states: np.ndarray, n: int) -> np.ndarray:
+def time_calls(f: Callable[[np.ndarray, np.ndarray], Any], states: np.ndarray, n: int) -> np.ndarray:
     """Seconds of each of ``n`` calls ``f(q, qd)``, cycling through ``states`` (S, 2, 6)."""
     clock = time.perf_counter
     out = np.empty(n)
