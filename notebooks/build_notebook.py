@@ -175,7 +175,7 @@ def plot_run(log, title: str, events=(), joints=range(6)):
 
 
 ctc.run()  # the rest of the run in one go
-plot_run(ctc.log, "CTC-PD (eq. 7), paper gains")
+plot_run(ctc.loop.log, "CTC-PD (eq. 7), paper gains")
 m = ctc.metrics()
 print("RMS error [rad]:", np.round(m["rms_error_rad"], 4))
 print("saturated fraction of steps:", np.round(m["saturation_fraction"], 2))
@@ -224,7 +224,7 @@ mpc = Simulation.from_scenario(SCENARIO, "mpc", PARAMS, duration=DURATION)
 frames = [look(mpc)]
 for _ in range(4):
     mpc.step(CHUNK)
-    log = mpc.log
+    log = mpc.loop.log
     recent = slice(-CHUNK, None)
     print(f"    last {CHUNK} steps: QP solved in {np.count_nonzero(log.qp_iterations[recent])}, "
           f"max {log.qp_iterations[recent].max()} iterations, "
@@ -232,7 +232,7 @@ for _ in range(4):
     frames.append(look(mpc))
 mediapy.show_images(frames, columns=5, titles=[f"t = {i * CHUNK * TS:.2f} s" for i in range(len(frames))])
 mpc.run()
-plot_run(mpc.log, "linear MPC (eq. 8-13), paper tuning")
+plot_run(mpc.loop.log, "linear MPC (eq. 8-13), paper tuning")
 print("RMS error [rad]:", np.round(mpc.metrics()["rms_error_rad"], 4))
 """)
 
@@ -260,7 +260,7 @@ for _ in range(4):
     frames.append(look(hyb))
 mediapy.show_images(frames, columns=5, titles=[f"t = {i * CHUNK * TS:.2f} s" for i in range(len(frames))])
 hyb.run()
-plot_run(hyb.log, "hybrid (eq. 14): CTC-PD on j1-j3, MPC on j4-j6")
+plot_run(hyb.loop.log, "hybrid (eq. 14): CTC-PD on j1-j3, MPC on j4-j6")
 
 print(f"{'':<10}" + "".join(f"{j:>9}" for j in JOINTS) + "   RMS error [rad]")
 for name, sim in (("ctc-pd", ctc), ("mpc", mpc), ("hybrid", hyb)):
@@ -304,16 +304,16 @@ try:
     soft.set_params(kp=[-1.0] * 6)  # rejected: gains must be >= 0
 except ParameterError as exc:
     print("rejected:", exc)
-print("still the paper gains:", soft.controller.gains.kp)
+print("still the paper gains:", soft.loop.controller.gains.kp)
 soft.set_params(kp=list(KP_FACTOR * np.asarray(PARAMS.ctc_pd.kp)))
-print("from t =", soft.time, "s on:", soft.controller.gains.kp)
+print("from t =", soft.loop.time, "s on:", soft.loop.controller.gains.kp)
 soft.run()
 print("events:", soft.events)
 
 fig, axes = plt.subplots(1, len(FREE), figsize=(11, 3), constrained_layout=True, sharex=True)
 for ax, j in zip(axes, FREE, strict=True):
-    ax.plot(base.log.t, 1e3 * (base.log.q_d[:, j] - base.log.q[:, j]), label="paper Kp")
-    ax.plot(soft.log.t, 1e3 * (soft.log.q_d[:, j] - soft.log.q[:, j]), label=f"Kp x {KP_FACTOR} from {T_CHANGE} s")
+    ax.plot(base.loop.log.t, 1e3 * (base.loop.log.q_d[:, j] - base.loop.log.q[:, j]), label="paper Kp")
+    ax.plot(soft.loop.log.t, 1e3 * (soft.loop.log.q_d[:, j] - soft.loop.log.q[:, j]), label=f"Kp x {KP_FACTOR} from {T_CHANGE} s")
     ax.axvline(T_CHANGE, color="k", ls="--", lw=0.8)
     ax.set_title(JOINTS[j])
     ax.set_xlabel("t [s]")
@@ -322,9 +322,9 @@ axes[0].set_ylabel("e = q_d - q [mrad]")
 axes[0].legend(fontsize=8)
 plt.show()
 
-after = base.log.t >= T_CHANGE
+after = base.loop.log.t >= T_CHANGE
 rms = lambda log: np.sqrt(np.mean((log.q_d[after] - log.q[after]) ** 2, axis=0))  # noqa: E731
-print("RMS error after the change, soft / paper:", np.round(rms(soft.log)[FREE] / rms(base.log)[FREE], 2))
+print("RMS error after the change, soft / paper:", np.round(rms(soft.loop.log)[FREE] / rms(base.loop.log)[FREE], 2))
 """)
 
 md(r"""
@@ -347,7 +347,7 @@ swap.step(CHUNK)
 frames.append(look(swap))
 mediapy.show_images(frames, columns=2, titles=["at the swap", f"{CHUNK * TS:.2f} s later"])
 swap.run()
-plot_run(swap.log, f"CTC-PD, then the hybrid from t = {T_SWAP} s", events=swap.events)
+plot_run(swap.loop.log, f"CTC-PD, then the hybrid from t = {T_SWAP} s", events=swap.events)
 print("controller:", swap.metrics()["controller"], " events:", swap.events)
 """)
 
@@ -387,7 +387,7 @@ code(r"""
 video = Simulation.from_scenario(SCENARIO, "hybrid", PARAMS, duration=DURATION)
 recorders[video] = FrameRecorder(video)
 clip = recorders[video].record(fps=FPS, width=FRAME_W, height=FRAME_H)
-print(f"{len(clip)} frames of {clip[0].shape}, {video.time:.2f} s simulated")
+print(f"{len(clip)} frames of {clip[0].shape}, {video.loop.time:.2f} s simulated")
 mediapy.show_video(clip, fps=FPS)
 for rec in recorders.values():
     rec.close()  # free the off-screen GL contexts

@@ -36,14 +36,14 @@ def test_step_n_equals_single_steps_equals_one_run():
     sim = Simulation.from_scenario("paper", "ctc-pd")
     assert_logs_equal(sim.run(), whole)
     single = Simulation.from_scenario("paper", "ctc-pd")
-    while not single.done:
+    while not single.loop.done:
         single.step()
-    assert_logs_equal(single.log, whole)
+    assert_logs_equal(single.loop.log, whole)
     chunks = Simulation.from_scenario("paper", "ctc-pd")
     for n in (0, 1, 7, 50, 1000):  # the last one stops at the end
         chunks.step(n)
-    assert chunks.k == chunks.n_steps == round(get_scenario("paper").duration / 0.01) and chunks.done
-    assert_logs_equal(chunks.log, whole)
+    assert chunks.loop.k == chunks.loop.n_steps == round(get_scenario("paper").duration / 0.01) and chunks.loop.done
+    assert_logs_equal(chunks.loop.log, whole)
 
 
 def test_readouts_follow_the_run():
@@ -52,12 +52,12 @@ def test_readouts_follow_the_run():
     assert s0.k == 0 and s0.t == 0.0 and s0.tau is None and s0.tau_cmd is None
     np.testing.assert_array_equal(s0.q, sim.scenario.q_start)
     s = sim.step(20)
-    assert s.k == 20 and s.t == pytest.approx(0.2) and sim.time == pytest.approx(0.2)
+    assert s.k == 20 and s.t == pytest.approx(0.2) and sim.loop.time == pytest.approx(0.2)
     traj = sim.scenario.trajectory()(0.2)
     np.testing.assert_allclose(s.q_d, traj.q)
     np.testing.assert_allclose(sim.desired.qd, traj.qd)
     np.testing.assert_allclose(s.error, traj.q - sim.state.q)
-    log = sim.log
+    log = sim.loop.log
     assert log.t.shape == (20,)
     np.testing.assert_array_equal(s.tau, log.tau[-1])
     np.testing.assert_array_equal(s.tau_cmd, log.tau_cmd[-1])
@@ -71,12 +71,12 @@ def test_readouts_follow_the_run():
 def test_reset_reproduces():
     sim = Simulation.from_scenario("paper", "mpc", fast_params(), duration=0.6)
     sim.step(37)
-    first = sim.log
+    first = sim.loop.log
     sim.step(5)
     sim.reset()
-    assert sim.k == 0 and sim.log.t.size == 0 and sim.tau is None
+    assert sim.loop.k == 0 and sim.loop.log.t.size == 0 and sim.tau is None
     sim.step(37)
-    assert_logs_equal(sim.log, first)
+    assert_logs_equal(sim.loop.log, first)
 
 
 def test_reset_initial_restores_the_controller_and_params():
@@ -101,16 +101,16 @@ def test_gain_change_takes_effect_from_the_next_step():
     base.run()
     sim = Simulation.from_scenario("paper", "ctc-pd", duration=1.0)
     sim.step(40)
-    ctrl = sim.controller
+    ctrl = sim.loop.controller
     new = sim.set_params(kp=[650.0] * 6)
-    assert sim.controller is ctrl, "gains change in place"
+    assert sim.loop.controller is ctrl, "gains change in place"
     np.testing.assert_array_equal(new.ctc_pd.kp, [650.0] * 6)
     np.testing.assert_array_equal(sim.params.ctc_pd.kp, [650.0] * 6)
-    np.testing.assert_array_equal(sim.controller.gains.kp, [650.0] * 6)
+    np.testing.assert_array_equal(sim.loop.controller.gains.kp, [650.0] * 6)
     (event,) = sim.events
     assert (event.k, event.kind) == (40, "params") and "ctc-pd.kp" in event.detail
     sim.run()
-    a, b = base.log, sim.log
+    a, b = base.loop.log, sim.loop.log
     np.testing.assert_array_equal(a.tau_cmd[:40], b.tau_cmd[:40])
     assert not np.allclose(a.tau_cmd[40], b.tau_cmd[40])
     free = [0, 4, 5]  # joints whose torque stays inside eq. 5 (2 and 4 saturate in this move)
@@ -122,9 +122,9 @@ def test_dotted_keys_and_inactive_sections():
     sim = Simulation.from_scenario("paper", "ctc-pd", duration=0.3)
     sim.set_params({"mpc.psi": [1.0] * 6, "ctc-pd.kv": [30.0] * 6})
     np.testing.assert_array_equal(sim.params.mpc.psi, [1.0] * 6)
-    np.testing.assert_array_equal(sim.controller.gains.kv, [30.0] * 6)
+    np.testing.assert_array_equal(sim.loop.controller.gains.kv, [30.0] * 6)
     sim.set_controller("mpc")
-    np.testing.assert_array_equal(sim.controller.params.psi, [1.0] * 6)
+    np.testing.assert_array_equal(sim.loop.controller.params.psi, [1.0] * 6)
     assert sim.set_params() is sim.params  # nothing to change
 
 
@@ -146,43 +146,43 @@ def test_bad_parameters_raise_and_leave_the_simulation_unchanged(change):
     untouched.run()
     sim = Simulation.from_scenario("paper", "ctc-pd", duration=0.4)
     sim.step(15)
-    params, ctrl, gains, state = sim.params, sim.controller, sim.controller.gains, sim.state
+    params, ctrl, gains, state = sim.params, sim.loop.controller, sim.loop.controller.gains, sim.state
     with pytest.raises(ParameterError):
         if "_" in change:
             sim.set_params(change["_"])
         else:
             sim.set_params(**change)
-    assert sim.params is params and sim.controller is ctrl and sim.controller.gains is gains
-    assert sim.k == 15 and sim.events == []
+    assert sim.params is params and sim.loop.controller is ctrl and sim.loop.controller.gains is gains
+    assert sim.loop.k == 15 and sim.events == []
     np.testing.assert_array_equal(sim.state.q, state.q)
     sim.run()
-    assert_logs_equal(sim.log, untouched.log)
+    assert_logs_equal(sim.loop.log, untouched.loop.log)
 
 
 def test_mpc_parameter_change_in_place_or_rebuilt():
     sim = Simulation.from_scenario("paper", "mpc", fast_params(), duration=0.5)
     sim.step(10)
-    ctrl = sim.controller
+    ctrl = sim.loop.controller
     sim.set_params(psi=[600.0, 600.0, 700.0, 1000.0, 1000.0, 4000.0], Nu=4)
-    assert sim.controller is ctrl and ctrl.params.Nu == 4 and ctrl.params.psi[5] == 4000.0
+    assert sim.loop.controller is ctrl and ctrl.params.Nu == 4 and ctrl.params.psi[5] == 4000.0
     sim.set_params(Np=20)  # shorter horizon: the sampled reference suffices
-    assert sim.controller is ctrl and sim.controller.horizon == 20
+    assert sim.loop.controller is ctrl and sim.loop.controller.horizon == 20
     u_last = sim.tau
     sim.set_params(Np=60)  # longer than the sampled reference: rebuilt, continues from u(k-1)
-    assert sim.controller is not ctrl and sim.controller.horizon == 60
-    np.testing.assert_array_equal(sim.controller.mpc.u_prev, u_last)
+    assert sim.loop.controller is not ctrl and sim.loop.controller.horizon == 60
+    np.testing.assert_array_equal(sim.loop.controller.mpc.u_prev, u_last)
     sim.run()
-    assert sim.status == "ok" and sim.log.t.size == sim.n_steps
+    assert sim.loop.status == "ok" and sim.loop.log.t.size == sim.loop.n_steps
     assert [e.kind for e in sim.events] == ["params"] * 3
 
 
 def test_hybrid_gains_and_split_change_in_place():
     sim = Simulation.from_scenario("paper", "hybrid", fast_params(), duration=0.4)
     sim.step(10)
-    ctrl = sim.controller
+    ctrl = sim.loop.controller
     sim.set_params(gains__kp=[1700.0, 1700.0, 2000.0])
     np.testing.assert_array_equal(sim.params.hybrid.gains.kp, [1700.0, 1700.0, 2000.0])
-    assert sim.controller is ctrl and ctrl.params.gains.kp[2] == 2000.0
+    assert sim.loop.controller is ctrl and ctrl.params.gains.kp[2] == 2000.0
     with pytest.raises(ParameterError):  # gains must match the PD joints
         sim.set_params(pd_joints=[0, 1, 2, 3])
     assert sim.params.hybrid.pd_joints == (0, 1, 2) and ctrl.params.pd_joints == (0, 1, 2)
@@ -191,11 +191,11 @@ def test_hybrid_gains_and_split_change_in_place():
     sim.set_params({"hybrid.pd_joints": [0, 1, 2, 3], "hybrid.gains.kp": [1700.0] * 4, "hybrid.gains.kv": [48.0] * 4,
                     "hybrid.mpc.psi": [1000.0] * 2, "hybrid.mpc.lam": [1e-4] * 2,
                     "hybrid.mpc.du_max": [67.0] * 2})  # fmt: skip
-    assert sim.controller is ctrl and ctrl.params.pd_joints == (0, 1, 2, 3) and ctrl.params.mpc_joints == (4, 5)
+    assert sim.loop.controller is ctrl and ctrl.params.pd_joints == (0, 1, 2, 3) and ctrl.params.mpc_joints == (4, 5)
     sim.set_params(mpc__Np=80)  # longer than the sampled reference: rebuilt
-    assert sim.controller is not ctrl and sim.controller.horizon == 80
+    assert sim.loop.controller is not ctrl and sim.loop.controller.horizon == 80
     sim.run()
-    assert sim.status == "ok" and sim.log.t.size == sim.n_steps
+    assert sim.loop.status == "ok" and sim.loop.log.t.size == sim.loop.n_steps
     assert len(sim.events) == 3
 
 
@@ -207,16 +207,16 @@ def test_controller_swap_continues_the_run():
     sim.step(30)
     state, u_last = sim.state, sim.tau
     sim.set_controller("mpc")
-    assert sim.controller_name == "mpc" and sim.k == 30
+    assert sim.controller_name == "mpc" and sim.loop.k == 30
     np.testing.assert_array_equal(sim.state.q, state.q)
-    np.testing.assert_array_equal(sim.controller.mpc.u_prev, u_last)  # u(k-1) handed over
+    np.testing.assert_array_equal(sim.loop.controller.mpc.u_prev, u_last)  # u(k-1) handed over
     (event,) = sim.events
     assert (event.k, event.kind, event.detail) == (30, "controller", "ctc-pd -> mpc")
     sim.run()
-    log = sim.log
-    assert log.t.size == sim.n_steps and sim.status == "ok"
-    np.testing.assert_array_equal(log.q[:31], ctc.log.q[:31])  # the state at the swap is the CTC's
-    assert not np.allclose(log.tau_cmd[30], ctc.log.tau_cmd[30])
+    log = sim.loop.log
+    assert log.t.size == sim.loop.n_steps and sim.loop.status == "ok"
+    np.testing.assert_array_equal(log.q[:31], ctc.loop.log.q[:31])  # the state at the swap is the CTC's
+    assert not np.allclose(log.tau_cmd[30], ctc.loop.log.tau_cmd[30])
     assert np.all(np.isfinite(log.q)) and np.all(log.qp_iterations[:30] == 0) and np.any(log.qp_iterations[30:] > 0)
     m = sim.metrics()
     assert m["controller"] == "ctc-pd>mpc" and m["qp_solver"] is not None and len(m["events"]) == 1
@@ -238,7 +238,7 @@ def test_rendered_frame_shape_and_content():
         small = rec.render(160, 120)
         assert small.shape == (120, 160, 3)
         frames = rec.record(0.2, fps=25)  # t = 0.25 .. 0.45
-        assert len(frames) == 6 and sim.time == pytest.approx(0.45)
+        assert len(frames) == 6 and sim.loop.time == pytest.approx(0.45)
         assert all(f.shape == (240, 320, 3) for f in frames)
         assert not np.array_equal(frames[0], frames[-1])
         with pytest.raises(ParameterError):
@@ -283,14 +283,14 @@ def test_viewer_loop_steps_in_real_time_and_holds_the_end():
     clock, handles = _FakeClock(), []
 
     def launcher(model, data):
-        assert data is sim.data
+        assert data is sim.loop.data
         handles.append(_FakeViewer(model, frames=200))
         return handles[0]
 
     msgs: list[str] = []
     run_viewer(sim, speed=2.0, launcher=launcher, clock=clock, sleep=clock.sleep, status=msgs.append)
     viewer = handles[0]
-    assert sim.done and sim.status == "ok" and viewer.closed
+    assert sim.loop.done and sim.loop.status == "ok" and viewer.closed
     assert viewer.user_scn.ngeom > 0, "ghost of q_d drawn"
     assert any("holding the final pose" in m for m in msgs)
     assert clock.now >= 0.3 / 2.0 - 0.02, "paced against the wall clock at 2x"

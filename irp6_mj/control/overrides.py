@@ -8,16 +8,14 @@ from dataclasses import fields, replace
 from pathlib import Path
 from typing import Any
 
-from irp6_mj.control.params import ControllerSet
+from irp6_mj.control.params import CONTROLLER_SECTIONS, ControllerSet
 from irp6_mj.errors import ParameterError
-
-_SECTIONS = {"ctc-pd": "ctc_pd", "computed-torque": "computed_torque", "mpc": "mpc", "hybrid": "hybrid"}
 
 
 def _apply(obj: Any, key: str, value: Any, where: str) -> Any:
     """Return a copy of dataclass ``obj`` with dotted ``key`` set to ``value``."""
     head, _, rest = key.partition(".")
-    head = _SECTIONS.get(head, head)
+    head = CONTROLLER_SECTIONS.get(head, head)
     names = {f.name for f in fields(obj)}
     if head not in names:
         raise ParameterError(f"unknown parameter {where!r}; allowed keys here: {sorted(names)}")

@@ -174,6 +174,10 @@ class HybridParams:
     def mpc_joints(self) -> tuple[int, ...]:
         return tuple(j for j in range(NJ) if j not in self.pd_joints)
 
+    def section(self, controller: str) -> PdGains | MpcParams | HybridParams:
+        """The parameters of ``controller`` (a name of :data:`CONTROLLER_SECTIONS`)."""
+        return getattr(self, CONTROLLER_SECTIONS[controller])
+
     def validated(self) -> HybridParams:
         try:
             pd = tuple(sorted(int(j) for j in self.pd_joints))
@@ -196,6 +200,11 @@ class HybridParams:
 
 PAPER_CTC_GAINS = PdGains(kp=(1300.0, 1350.0, 1550.0, 1100.0, 1100.0, 1300.0), kv=(27.0, 24.0, 25.0, 22.0, 24.0, 25.0))
 """CTC-PD gains of the paper (NOTES 12)."""
+
+
+CONTROLLER_SECTIONS = {"ctc-pd": "ctc_pd", "computed-torque": "computed_torque", "mpc": "mpc", "hybrid": "hybrid"}
+"""Controller name -> its field of :class:`ControllerSet` (also the section of a TOML
+parameter file and of a ``--set`` key)."""
 
 
 @dataclass(frozen=True)

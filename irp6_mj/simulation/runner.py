@@ -19,8 +19,6 @@ from irp6_mj.simulation.closed_loop import ClosedLoop, Disturbance, RunLog, Sens
 from irp6_mj.simulation.metrics import compute_metrics
 from irp6_mj.simulation.scenarios import Scenario, get_scenario
 
-_SECTION = {"ctc-pd": "ctc_pd", "computed-torque": "computed_torque", "mpc": "mpc", "hybrid": "hybrid"}
-
 
 def controller_parameters(params: ControllerSet, controller: str) -> dict[str, Any]:
     """The validated parameters ``controller`` ran with, JSON-ready (arrays as lists), and Ts."""
@@ -34,7 +32,7 @@ def controller_parameters(params: ControllerSet, controller: str) -> dict[str, A
             return [plain(v) for v in x]
         return x
 
-    return {"Ts": params.Ts, **plain(asdict(getattr(params, _SECTION[controller])))}
+    return {"Ts": params.Ts, **plain(asdict(params.section(controller)))}
 
 
 @dataclass

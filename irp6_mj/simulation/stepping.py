@@ -24,7 +24,7 @@ from __future__ import annotations
 
 import time
 from collections.abc import Mapping
-from dataclasses import dataclass, fields, is_dataclass, replace
+from dataclasses import replace
 from typing import Any
 
 import mujoco
@@ -42,85 +42,7 @@ from irp6_mj.model.mjcf import load_model
 from irp6_mj.simulation.closed_loop import ClosedLoop, Disturbance, RunLog, SensorModel
 from irp6_mj.simulation.metrics import compute_metrics
 from irp6_mj.simulation.scenarios import Scenario, get_scenario
-
-_SECTION = {"ctc-pd": "ctc_pd", "computed-torque": "computed_torque", "mpc": "mpc", "hybrid": "hybrid"}
-"""Controller name -> its field of :class:`~irp6_mj.control.params.ControllerSet`."""
-
-
-# ----------------------------------------------------------------------- records
-@dataclass(frozen=True)
-class JointState:
-    """A joint state.
-
-    Attributes:
-        q: joint positions [rad], (6,).
-        qd: joint velocities [rad/s], (6,).
-    """
-
-    q: np.ndarray
-    qd: np.ndarray
-
-
-@dataclass(frozen=True)
-class Snapshot:
-    """Where a simulation stands at control step ``k`` (before that step is computed).
-
-    Attributes:
-        k: control step [-] (0 at the start; ``n_steps`` at the end).
-        t: simulation time k Ts [s].
-        q, qd: plant state [rad], [rad/s], (6,).
-        q_d, qd_d: desired state at step k [rad], [rad/s], (6,).
-        error: q_d - q [rad], (6,).
-        tau_cmd: torque commanded in the last step [N m], (6,); None before the first step.
-        tau: torque applied (saturated to eq. 5) in the last step [N m], (6,); None
-            before the first step.
-        controller: name of the controller in charge.
-        status: ``"ok"`` or ``"diverged"``.
-    """
-
-    k: int
-    t: float
-    q: np.ndarray
-    qd: np.ndarray
-    q_d: np.ndarray
-    qd_d: np.ndarray
-    error: np.ndarray
-    tau_cmd: np.ndarray | None
-    tau: np.ndarray | None
-    controller: str
-    status: str
-
-
-@dataclass(frozen=True)
-class Event:
-    """A change made between steps.
-
-    Attributes:
-        k: control step from which the change acts [-].
-        t: its time k Ts [s].
-        kind: ``"params"`` (parameter change) or ``"controller"`` (controller swap).
-        detail: what changed, e.g. ``"ctc-pd.kp=[650, ...]"`` or ``"ctc-pd -> mpc"``.
-    """
-
-    k: int
-    t: float
-    kind: str
-    detail: str
-
-
-def _same(a: Any, b: Any) -> bool:
-    """Equality of parameter records whose fields may be numpy arrays."""
-    if is_dataclass(a) and is_dataclass(b):
-        return type(a) is type(b) and all(_same(getattr(a, f.name), getattr(b, f.name)) for f in fields(a))
-    if isinstance(a, np.ndarray) or isinstance(b, np.ndarray):
-        return np.shape(a) == np.shape(b) and bool(np.array_equal(a, b))
-    return a == b
-
-
-def _short(value: Any) -> str:
-    if isinstance(value, (list, tuple, np.ndarray)):
-        return "[" + ", ".join(f"{float(v):g}" if np.isscalar(v) else str(v) for v in value) + "]"
-    return repr(value)
+from irp6_mj.simulation.snapshot import Event, JointState, Snapshot, describe_value, same_parameters
 
 
 # ----------------------------------------------------------------------- simulation
@@ -195,19 +117,12 @@ class Simulation:
 
     # ------------------------------------------------------------------ read-outs
     @property
-    def model(self) -> mujoco.MjModel:
-        """The model being stepped (a copy of the plant whose timestep is Ts / sub-steps)."""
-        return self._loop.model
-
-    @property
-    def data(self) -> mujoco.MjData:
-        """The plant's live :class:`mujoco.MjData` (read it; change it only through this class)."""
-        return self._loop.data
-
-    @property
-    def controller(self) -> Controller:
-        """The controller object in charge."""
-        return self._loop.controller
+    def loop(self) -> ClosedLoop:
+        """The closed loop this simulation steps: its ``model``, ``data``, ``controller``,
+        ``Ts``, ``k``, ``time``, ``n_steps``, ``duration``, ``done``, ``status``,
+        ``diverged_reason`` and ``log`` are the run's (read them; change the run only
+        through this class)."""
+        return self._loop
 
     @property
     def controller_name(self) -> str:
@@ -220,75 +135,30 @@ class Simulation:
         return self._params
 
     @property
-    def Ts(self) -> float:
-        """Control period [s]."""
-        return self._loop.Ts
-
-    @property
-    def k(self) -> int:
-        """Control steps taken [-]."""
-        return self._loop.k
-
-    @property
-    def time(self) -> float:
-        """Simulation time [s] (k Ts)."""
-        return self._loop.time
-
-    @property
-    def n_steps(self) -> int:
-        """Control steps in the whole run [-]."""
-        return self._loop.n_steps
-
-    @property
-    def duration(self) -> float:
-        """Length of the whole run [s]."""
-        return self._loop.duration
-
-    @property
-    def done(self) -> bool:
-        """Whether the run reached its end or diverged."""
-        return self._loop.done
-
-    @property
-    def status(self) -> str:
-        """``"ok"`` or ``"diverged"`` (see :attr:`diverged_reason`)."""
-        return self._loop.status
-
-    @property
-    def diverged_reason(self) -> str:
-        """Why the run stopped early (empty while it is ok)."""
-        return self._loop.diverged_reason
-
-    @property
     def state(self) -> JointState:
         """Current plant state (copies)."""
-        return JointState(q=self.data.qpos.copy(), qd=self.data.qvel.copy())
+        return JointState(q=self._loop.data.qpos.copy(), qd=self._loop.data.qvel.copy())
 
     @property
     def desired(self) -> TrajectoryPoint:
         """Desired q_d [rad], qd_d [rad/s], qdd_d [rad/s^2] at the current step, each (6,)."""
-        ref, k = self._loop.ref, self.k
+        ref, k = self._loop.ref, self._loop.k
         return TrajectoryPoint(q=ref.q[k].copy(), qd=ref.qd[k].copy(), qdd=ref.qdd[k].copy())
 
     @property
     def error(self) -> np.ndarray:
         """Tracking error q_d - q [rad] at the current step, (6,)."""
-        return self.desired.q - self.data.qpos
+        return self.desired.q - self._loop.data.qpos
 
     @property
     def tau_cmd(self) -> np.ndarray | None:
         """Torque commanded in the last step [N m], (6,); None before the first step."""
-        return self.data.ctrl.copy() if self.k else None
+        return self._loop.data.ctrl.copy() if self._loop.k else None
 
     @property
     def tau(self) -> np.ndarray | None:
         """Torque applied (saturated to eq. 5) in the last step [N m], (6,); None before the first."""
-        return self.data.actuator_force.copy() if self.k else None
-
-    @property
-    def log(self) -> RunLog:
-        """The samples recorded so far (one row per step taken)."""
-        return self._loop.log
+        return self._loop.data.actuator_force.copy() if self._loop.k else None
 
     @property
     def events(self) -> list[Event]:
@@ -299,8 +169,8 @@ class Simulation:
         """The current step's state, desired state, last torque and status."""
         s, d = self.state, self.desired
         return Snapshot(
-            k=self.k,
-            t=self.time,
+            k=self._loop.k,
+            t=self._loop.time,
             q=s.q,
             qd=s.qd,
             q_d=d.q,
@@ -309,7 +179,7 @@ class Simulation:
             tau_cmd=self.tau_cmd,
             tau=self.tau,
             controller=self._name,
-            status=self.status,
+            status=self._loop.status,
         )
 
     # ------------------------------------------------------------------ stepping
@@ -331,13 +201,13 @@ class Simulation:
 
     def step_until(self, t: float) -> Snapshot:
         """Step until the simulation time reaches ``t`` [s] (rounded to a whole step)."""
-        target = min(int(round(float(t) / self.Ts)), self.n_steps)
-        return self.step(max(0, target - self.k))
+        target = min(int(round(float(t) / self._loop.Ts)), self._loop.n_steps)
+        return self.step(max(0, target - self._loop.k))
 
     def run(self) -> RunLog:
         """Step to the end of the run (or divergence) and return the whole log."""
-        self.step(self.n_steps - self.k)
-        return self.log
+        self.step(self._loop.n_steps - self._loop.k)
+        return self._loop.log
 
     def reset(self, *, initial: bool = False) -> None:
         """Go back to t = 0 at the scenario's start pose, at rest; the log is cleared.
@@ -365,18 +235,17 @@ class Simulation:
         return self.tau
 
     def _attach(self, ctrl: Controller) -> None:
-        self._fallbacks_before += self.controller.stats.qp_fallbacks
+        self._fallbacks_before += self._loop.controller.stats.qp_fallbacks
         self._loop.attach(ctrl, u_prev=self._u_prev())
 
     def _sampled_horizon(self) -> int:
-        return len(self._loop.ref.q) - 1 - self.n_steps
+        return len(self._loop.ref.q) - 1 - self._loop.n_steps
 
     def _apply(self, new: ControllerSet) -> None:
         """Hand the changed parameters of the running controller to it (or rebuild it)."""
-        name, old, ctrl = self._name, self._params, self.controller
-        section = _SECTION[name]
-        a, b = getattr(old, section), getattr(new, section)
-        if _same(a, b):
+        name, old, ctrl = self._name, self._params, self._loop.controller
+        a, b = old.section(name), new.section(name)
+        if same_parameters(a, b):
             return
         if isinstance(ctrl, JointPdController):
             ctrl.set_gains(b)
@@ -427,8 +296,8 @@ class Simulation:
             )
         self._apply(new)
         self._params = new
-        detail = ", ".join(f"{k}={_short(v)}" for k, v in changes.items())
-        self._events.append(Event(k=self.k, t=self.time, kind="params", detail=detail))
+        detail = ", ".join(f"{k}={describe_value(v)}" for k, v in changes.items())
+        self._events.append(Event(k=self._loop.k, t=self._loop.time, kind="params", detail=detail))
         return new
 
     def set_controller(self, name: str) -> None:
@@ -443,7 +312,9 @@ class Simulation:
         name = self._check_name(name)
         ctrl = make_controller(name, self._dyn, self._params)
         self._attach(ctrl)
-        self._events.append(Event(k=self.k, t=self.time, kind="controller", detail=f"{self._name} -> {name}"))
+        self._events.append(
+            Event(k=self._loop.k, t=self._loop.time, kind="controller", detail=f"{self._name} -> {name}")
+        )
         self._name = name
         self._history.append(name)
 
@@ -454,22 +325,22 @@ class Simulation:
         The controller is named by its history (``"ctc-pd>mpc"`` after a swap).
         """
         extra: dict[str, Any] = {"events": [e.__dict__ for e in self._events]}
-        if self.status != "ok":
-            extra["diverged_reason"] = self.diverged_reason
+        if self._loop.status != "ok":
+            extra["diverged_reason"] = self._loop.diverged_reason
         return compute_metrics(
-            self.log,
+            self._loop.log,
             self.scenario,
             ">".join(self._history),
-            status=self.status,
+            status=self._loop.status,
             wall_time_s=self._wall,
-            qp_fallbacks=self._fallbacks_before + self.controller.stats.qp_fallbacks,
-            qp_solver=self.controller.solver_name if isinstance(self.controller, QpController) else None,
+            qp_fallbacks=self._fallbacks_before + self._loop.controller.stats.qp_fallbacks,
+            qp_solver=self._loop.controller.solver_name if isinstance(self._loop.controller, QpController) else None,
             params="custom" if self._events else "initial",
             extra=extra,
         )
 
     def __repr__(self) -> str:
         return (
-            f"Simulation({self._name!r} on {self.scenario.name!r}, t = {self.time:.3f} / {self.duration:.3f} s, "
-            f"status {self.status!r})"
+            f"Simulation({self._name!r} on {self.scenario.name!r}, t = {self._loop.time:.3f} / {self._loop.duration:.3f} s, "
+            f"status {self._loop.status!r})"
         )

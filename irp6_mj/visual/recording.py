@@ -87,13 +87,13 @@ class FrameRecorder:
         sim = self.sim
         fr = self._frame_renderer(width, height, camera, shadows)
         return fr.render(
-            sim.data.qpos.copy(),
+            sim.loop.data.qpos.copy(),
             sim.desired.q if ghost else None,
             label=sim.controller_name,
-            t=sim.time,
+            t=sim.loop.time,
             ghost=ghost,
             overlay=overlay,
-            note=None if sim.status == "ok" else "diverged",
+            note=None if sim.loop.status == "ok" else "diverged",
         )
 
     def record(
@@ -125,17 +125,17 @@ class FrameRecorder:
         sim = self.sim
         if isinstance(fps, bool) or not isinstance(fps, (int, float)) or not (np.isfinite(fps) and fps > 0):
             raise ParameterError(f"fps must be a positive number of frames per second, got {fps!r}")
-        t0 = sim.time
-        t_end = sim.duration if seconds is None else min(sim.duration, t0 + float(seconds))
+        t0 = sim.loop.time
+        t_end = sim.loop.duration if seconds is None else min(sim.loop.duration, t0 + float(seconds))
         frames = [self.render(width, height, **render_kwargs)]
         i = 1
-        while not sim.done:
+        while not sim.loop.done:
             t_i = t0 + i / fps
             if t_i > t_end + 1e-9:
                 break
-            k_i = int(np.ceil(t_i / sim.Ts - 1e-9))
-            if k_i > sim.k:
-                sim.step(k_i - sim.k)
+            k_i = int(np.ceil(t_i / sim.loop.Ts - 1e-9))
+            if k_i > sim.loop.k:
+                sim.step(k_i - sim.loop.k)
             frames.append(self.render(width, height, **render_kwargs))
             i += 1
         return frames

@@ -194,32 +194,32 @@ def run_viewer(
     """
     if isinstance(speed, bool) or not isinstance(speed, (int, float)) or not (np.isfinite(speed) and speed > 0):
         raise ParameterError(f"speed must be a positive factor of real time, got {speed!r}")
-    handle = launcher(sim.model, sim.data)
+    handle = launcher(sim.loop.model, sim.loop.data)
     cam = getattr(handle, "cam", None)
     if cam is not None:  # frame the whole move, as the videos do
-        fitted = fit_camera(sim.model, sim.scenario.trajectory()(np.linspace(0.0, sim.scenario.t_f, 12)).q)
+        fitted = fit_camera(sim.loop.model, sim.scenario.trajectory()(np.linspace(0.0, sim.scenario.t_f, 12)).q)
         with handle.lock():
             cam.type = mujoco.mjtCamera.mjCAMERA_FREE
             cam.lookat[:] = fitted.lookat
             cam.distance, cam.azimuth, cam.elevation = fitted.distance, fitted.azimuth, fitted.elevation
-    drawer = _Ghost(sim.model) if ghost else None
+    drawer = _Ghost(sim.loop.model) if ghost else None
     say = status or (lambda _msg: None)
-    say(f"irp6 view: {sim.controller_name} on {sim.scenario.name}, {sim.duration:g} s at {speed:g}x real time")
+    say(f"irp6 view: {sim.controller_name} on {sim.scenario.name}, {sim.loop.duration:g} s at {speed:g}x real time")
     try:
-        sim_t0, wall_t0 = sim.time, clock()
+        sim_t0, wall_t0 = sim.loop.time, clock()
         reported = False
         while handle.is_running():
-            if sim.done:
+            if sim.loop.done:
                 if not reported:
                     say(
-                        f"irp6 view: run {'ended' if sim.status == 'ok' else 'diverged: ' + sim.diverged_reason} "
-                        f"at t = {sim.time:.2f} s" + ("; restarting" if repeat else "; holding the final pose")
+                        f"irp6 view: run {'ended' if sim.loop.status == 'ok' else 'diverged: ' + sim.loop.diverged_reason} "
+                        f"at t = {sim.loop.time:.2f} s" + ("; restarting" if repeat else "; holding the final pose")
                     )
                     reported = True
                 if repeat:
                     with handle.lock():
                         sim.reset()
-                    sim_t0, wall_t0, reported = sim.time, clock(), False
+                    sim_t0, wall_t0, reported = sim.loop.time, clock(), False
                 else:
                     with handle.lock():
                         if drawer is not None:
@@ -228,18 +228,18 @@ def run_viewer(
                     sleep(0.05)
                     continue
             target = sim_t0 + (clock() - wall_t0) * speed  # where the run should be [s]
-            behind = target - sim.time
+            behind = target - sim.loop.time
             if behind > MAX_CATCH_UP:  # too slow to keep up: run slower, do not jump
                 wall_t0 += (behind - MAX_CATCH_UP) / speed
                 behind = MAX_CATCH_UP
-            n = int(np.floor(behind / sim.Ts + 1e-9))
+            n = int(np.floor(behind / sim.loop.Ts + 1e-9))
             with handle.lock():
                 if n > 0:
                     sim.step(n)
                 if drawer is not None:
                     drawer.draw(handle.user_scn, sim.desired.q)
             handle.sync()
-            wall_next = wall_t0 + (sim.time + sim.Ts - sim_t0) / speed  # when the next step is due
+            wall_next = wall_t0 + (sim.loop.time + sim.loop.Ts - sim_t0) / speed  # when the next step is due
             sleep(min(0.05, max(0.0, wall_next - clock())))
     finally:
         close = getattr(handle, "close", None)
