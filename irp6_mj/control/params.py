@@ -174,10 +174,6 @@ class HybridParams:
     def mpc_joints(self) -> tuple[int, ...]:
         return tuple(j for j in range(NJ) if j not in self.pd_joints)
 
-    def section(self, controller: str) -> PdGains | MpcParams | HybridParams:
-        """The parameters of ``controller`` (a name of :data:`CONTROLLER_SECTIONS`)."""
-        return getattr(self, CONTROLLER_SECTIONS[controller])
-
     def validated(self) -> HybridParams:
         try:
             pd = tuple(sorted(int(j) for j in self.pd_joints))
@@ -224,6 +220,10 @@ class ControllerSet:
     computed_torque: PdGains = PAPER_CTC_GAINS
     mpc: MpcParams = field(default_factory=MpcParams)
     hybrid: HybridParams = field(default_factory=HybridParams)
+
+    def section(self, controller: str) -> PdGains | MpcParams | HybridParams:
+        """The parameters of ``controller`` (a name of :data:`CONTROLLER_SECTIONS`)."""
+        return getattr(self, CONTROLLER_SECTIONS[controller])
 
     def validated(self) -> ControllerSet:
         return ControllerSet(
