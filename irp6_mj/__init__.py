@@ -1,17 +1,25 @@
 """irp6-mj: CTC-PD, linear MPC and their hybrid on the IRp-6 arm, simulated in MuJoCo.
 
+The public API is importable from the package itself (``from irp6_mj import run``);
+the layers below it (:mod:`irp6_mj.model`, :mod:`irp6_mj.control`,
+:mod:`irp6_mj.simulation`, :mod:`irp6_mj.visual`, :mod:`irp6_mj.studies`,
+:mod:`irp6_mj.cli`) may move things between their modules, this list does not change.
+Names are imported on first use, so ``import irp6_mj`` stays light and the analytic
+dynamics can be used without MuJoCo.
+
 Importing the package selects the headless EGL OpenGL backend unless the user already
 chose one through ``MUJOCO_GL``; this must happen before :mod:`mujoco` is imported.
 It also limits the BLAS thread pool to one thread unless the user chose otherwise
 (``OPENBLAS_NUM_THREADS``, ``MKL_NUM_THREADS``, ``OMP_NUM_THREADS``): the controllers'
-matrices are small, and a split matrix-vector product competes with the simulation loop
-(``irp6 bench`` measured the MPC's p99 step time doubling with two threads). It takes
-effect when this package is imported before numpy, as the ``irp6`` command does.
+matrices are small, and a split matrix-vector product competes with the simulation loop.
+It takes effect when this package is imported before numpy, as the ``irp6`` command does.
 """
 
 from __future__ import annotations
 
+import importlib
 import os
+from typing import Any
 
 os.environ.setdefault("MUJOCO_GL", "egl")
 for _var in ("OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS", "OMP_NUM_THREADS"):
@@ -20,3 +28,79 @@ if os.environ["MUJOCO_GL"] in ("egl", "osmesa"):
     os.environ.setdefault("PYOPENGL_PLATFORM", os.environ["MUJOCO_GL"])
 
 __version__ = "0.1.0"
+
+_EXPORTS: dict[str, str] = {
+    # model: the robot, its MJCF, its dynamics terms
+    "NJ": "irp6_mj.model.params",
+    "PAPER": "irp6_mj.model.params",
+    "KEYFRAMES": "irp6_mj.model.params",
+    "RobotParameters": "irp6_mj.model.params",
+    "load_model": "irp6_mj.model.mjcf",
+    "load_spec": "irp6_mj.model.mjcf",
+    "DynamicsTerms": "irp6_mj.model.terms",
+    "MujocoDynamics": "irp6_mj.model.dynamics",
+    "AnalyticDynamics": "irp6_mj.model.rne",
+    "PlantPerturbation": "irp6_mj.model.plant",
+    "perturbed_plant": "irp6_mj.model.plant",
+    "cross_check": "irp6_mj.model.check",
+    "CROSS_CHECK_ABS_TOL": "irp6_mj.model.check",
+    "CROSS_CHECK_REL_TOL": "irp6_mj.model.check",
+    # control: parameter sets and controllers
+    "PdGains": "irp6_mj.control.params",
+    "MpcParams": "irp6_mj.control.params",
+    "HybridParams": "irp6_mj.control.params",
+    "ControllerSet": "irp6_mj.control.params",
+    "PARAMETER_SET_NAMES": "irp6_mj.control.sets",
+    "parameter_set": "irp6_mj.control.sets",
+    "with_overrides": "irp6_mj.control.overrides",
+    "load_overrides": "irp6_mj.control.overrides",
+    "CONTROLLERS": "irp6_mj.control",
+    "Controller": "irp6_mj.control",
+    "QpController": "irp6_mj.control",
+    "make_controller": "irp6_mj.control",
+    "CtcPdController": "irp6_mj.control.ctc_pd",
+    "ComputedTorqueController": "irp6_mj.control.computed_torque",
+    "MpcController": "irp6_mj.control.mpc",
+    "HybridController": "irp6_mj.control.hybrid",
+    "TrajectoryPoint": "irp6_mj.control.reference",
+    # simulation: scenarios, the closed loop, runs, stepping, metrics
+    "JointTrajectory": "irp6_mj.simulation.trajectory",
+    "Scenario": "irp6_mj.simulation.scenarios",
+    "SCENARIOS": "irp6_mj.simulation.scenarios",
+    "get_scenario": "irp6_mj.simulation.scenarios",
+    "ClosedLoop": "irp6_mj.simulation.closed_loop",
+    "RunLog": "irp6_mj.simulation.closed_loop",
+    "RunResult": "irp6_mj.simulation.runner",
+    "run": "irp6_mj.simulation.runner",
+    "compare": "irp6_mj.simulation.runner",
+    "compute_metrics": "irp6_mj.simulation.metrics",
+    "Simulation": "irp6_mj.simulation.stepping",
+    "Snapshot": "irp6_mj.simulation.snapshot",
+    # visual: frames and videos of a run
+    "FrameRecorder": "irp6_mj.visual.recording",
+    "render_run": "irp6_mj.visual.video",
+    "plot_run": "irp6_mj.visual.plots",
+    # errors
+    "Irp6Error": "irp6_mj.errors",
+    "ModelError": "irp6_mj.errors",
+    "ParameterError": "irp6_mj.errors",
+    "StateError": "irp6_mj.errors",
+}
+
+_ALIASES = {"CROSS_CHECK_ABS_TOL": "ABS_TOL", "CROSS_CHECK_REL_TOL": "REL_TOL"}
+"""Exported names that differ from the defining module's."""
+
+__all__ = sorted(_EXPORTS)
+
+
+def __getattr__(name: str) -> Any:
+    module = _EXPORTS.get(name)
+    if module is None:
+        raise AttributeError(f"module 'irp6_mj' has no attribute {name!r}")
+    value = getattr(importlib.import_module(module), _ALIASES.get(name, name))
+    globals()[name] = value  # later lookups skip this function
+    return value
+
+
+def __dir__() -> list[str]:
+    return sorted([*globals(), *_EXPORTS])

@@ -12,8 +12,8 @@
   friction of the Corke toolbox's PUMA 560 template (NOTES 6); no Coulomb friction.
   Ranges: Table 1, kept as controller constraints; limited="false" so the paper's
   start q_int(4) = -pi, outside [-90, 90] deg, can run (NOTES 8). Load with
-  irp6_mj.model.load_model(hard_stops=True) to make them hard stops.
-  The numbers here are restated in irp6_mj/params.py; tests/test_model.py checks both.
+  irp6_mj.load_model(hard_stops=True) to make them hard stops.
+  The numbers here are restated in irp6_mj/model/params.py; tests/test_model.py checks both.
 -->
 <mujoco model="irp6">
   <compiler angle="radian" inertiafromgeom="false" autolimits="true"/>
@@ -31,8 +31,16 @@
           <geom type="cylinder" material="housing"/>
         </default>
       </default>
-      <default class="collision">
-        <geom group="3" contype="0" conaffinity="0" density="0"/>
+      <!-- Drives shared by several joints: the reflected rotor inertia Jm eta^2 (NOTES 5)
+           and the torque limit of eq. 5 (derived above the actuators below); joint 1's
+           drive is its own, and damping differs per joint. -->
+      <default class="arm_drive">
+        <joint armature="3.99424"/>
+        <motor ctrlrange="-250 250"/>
+      </default>
+      <default class="wrist_drive">
+        <joint armature="2.62144"/>
+        <motor ctrlrange="-67 67"/>
       </default>
     </default>
   </default>
@@ -63,16 +71,16 @@
         <!-- Joint 2: a_1 = 0, alpha_1 = -pi/2, d_2 = 0. Range Table 1: [-150, 50] deg. -->
         <body name="link2" axisangle="1 0 0 -1.5707963267948966">
           <inertial pos="0 0 0" mass="8" diaginertia="0.79 0.79 1e-6"/>
-          <joint name="j2" range="-2.6179938779914944 0.8726646259971648"
-                 armature="3.99424" damping="20.395588"/>
+          <joint name="j2" class="arm_drive" range="-2.6179938779914944 0.8726646259971648"
+                 damping="20.395588"/>
           <geom class="visual" type="capsule" size="0.07" fromto="0 0 0.12 0.45 0 0.12"/>
           <geom class="housing" size="0.1 0.06" pos="0 0 0.12"/>
 
           <!-- Joint 3: a_2 = 0.45, alpha_2 = 0, d_3 = 0. Range Table 1: [-25, 40] deg. -->
           <body name="link3" pos="0.45 0 0">
             <inertial pos="0 0 0" mass="29.78" diaginertia="1.86 7.43 7.43"/>
-            <joint name="j3" range="-0.4363323129985824 0.6981317007977318"
-                   armature="3.99424" damping="34.45032"/>
+            <joint name="j3" class="arm_drive" range="-0.4363323129985824 0.6981317007977318"
+                 damping="34.45032"/>
             <geom class="housing" size="0.09 0.07" pos="0 0 0.12"/>
             <geom class="visual" type="capsule" size="0.06" fromto="0 0 0.12 0.67 0 0.12"/>
             <geom class="visual" type="box" size="0.08 0.05 0.05" pos="-0.08 0 0.12"/>
@@ -80,8 +88,8 @@
             <!-- Joint 4: a_3 = 0.67, alpha_3 = 0, d_4 = 0. Range Table 1: [-90, 90] deg. -->
             <body name="link4" pos="0.67 0 0">
               <inertial pos="0 0 0" mass="1" diaginertia="160e-6 160e-6 160e-6"/>
-              <joint name="j4" range="-1.5707963267948966 1.5707963267948966"
-                     armature="2.62144" damping="1.1665408"/>
+              <joint name="j4" class="wrist_drive" range="-1.5707963267948966 1.5707963267948966"
+                 damping="1.1665408"/>
               <geom class="housing" size="0.065 0.06" pos="0 0 0.12"/>
               <geom class="visual" type="capsule" size="0.045" fromto="0 0 0.12 0 0.15 0.12"/>
               <geom class="visual" type="capsule" size="0.045" fromto="0 0.15 0.12 0 0.15 0"/>
@@ -89,15 +97,15 @@
               <!-- Joint 5: a_4 = 0, alpha_4 = -pi/2, d_5 = 0.15. Range Table 1: [-180, 180] deg. -->
               <body name="link5" pos="0 0.15 0" axisangle="1 0 0 -1.5707963267948966">
                 <inertial pos="0 0 0" mass="3" diaginertia="160e-6 160e-6 160e-6"/>
-                <joint name="j5" range="-3.141592653589793 3.141592653589793"
-                       armature="2.62144" damping="1.3533184"/>
+                <joint name="j5" class="wrist_drive" range="-3.141592653589793 3.141592653589793"
+                 damping="1.3533184"/>
                 <geom class="housing" size="0.055 0.05"/>
 
                 <!-- Joint 6: a_5 = 0, alpha_5 = pi/2, d_6 = 0. Range Table 1: [-180, 180] deg. -->
                 <body name="link6" axisangle="1 0 0 1.5707963267948966">
                   <inertial pos="0 0 0" mass="1" diaginertia="2.048 2.048 1e-6"/>
-                  <joint name="j6" range="-3.141592653589793 3.141592653589793"
-                         armature="2.62144" damping="0.6012928"/>
+                  <joint name="j6" class="wrist_drive" range="-3.141592653589793 3.141592653589793"
+                 damping="0.6012928"/>
                   <!-- Gripper flange along z6; red finger marks +x6, green tab marks +y6. -->
                   <geom class="visual" type="cylinder" size="0.03 0.05" pos="0 0 0.06" material="flange"/>
                   <geom class="visual" type="cylinder" size="0.07 0.012" pos="0 0 0.12" material="flange"/>
@@ -121,11 +129,11 @@
   -->
   <actuator>
     <motor name="a1" joint="j1" ctrlrange="-450 450"/>
-    <motor name="a2" joint="j2" ctrlrange="-250 250"/>
-    <motor name="a3" joint="j3" ctrlrange="-250 250"/>
-    <motor name="a4" joint="j4" ctrlrange="-67 67"/>
-    <motor name="a5" joint="j5" ctrlrange="-67 67"/>
-    <motor name="a6" joint="j6" ctrlrange="-67 67"/>
+    <motor name="a2" joint="j2" class="arm_drive"/>
+    <motor name="a3" joint="j3" class="arm_drive"/>
+    <motor name="a4" joint="j4" class="wrist_drive"/>
+    <motor name="a5" joint="j5" class="wrist_drive"/>
+    <motor name="a6" joint="j6" class="wrist_drive"/>
   </actuator>
 
   <!-- Named poses of NOTES 11. -->

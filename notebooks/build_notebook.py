@@ -69,16 +69,19 @@ import matplotlib.pyplot as plt
 import mediapy
 import numpy as np
 
-import irp6_mj  # noqa: F401  (selects MUJOCO_GL=egl before mujoco is imported)
-from irp6_mj.model.check import ABS_TOL, REL_TOL, cross_check
-from irp6_mj.control.overrides import with_overrides
-from irp6_mj.control.sets import parameter_set
-from irp6_mj.model.dynamics import MujocoDynamics
-from irp6_mj.errors import ParameterError
-from irp6_mj.model.mjcf import load_model
-from irp6_mj.model.params import PAPER
-from irp6_mj.simulation.stepping import Simulation
-from irp6_mj.visual.recording import FrameRecorder
+from irp6_mj import (  # importing irp6_mj first selects MUJOCO_GL=egl before mujoco loads
+    CROSS_CHECK_ABS_TOL,
+    CROSS_CHECK_REL_TOL,
+    PAPER,
+    FrameRecorder,
+    MujocoDynamics,
+    ParameterError,
+    Simulation,
+    cross_check,
+    load_model,
+    parameter_set,
+    with_overrides,
+)
 
 mediapy.set_ffmpeg(imageio_ffmpeg.get_ffmpeg_exe())  # the ffmpeg that imageio-ffmpeg ships
 
@@ -105,7 +108,7 @@ print(f"{'term':<5}{'max abs diff':>14}{'max rel diff':>14}  verdict")
 for r in rows:
     print(f"{r.term:<5}{r.max_abs:>14.2e}{r.max_rel:>14.2e}  {'ok' if r.ok else 'DISAGREE'}")
 assert all(r.ok for r in rows), "the two dynamics models disagree"
-print(f"tolerance: {REL_TOL:g} relative, {ABS_TOL:g} absolute near zero")
+print(f"tolerance: {CROSS_CHECK_REL_TOL:g} relative, {CROSS_CHECK_ABS_TOL:g} absolute near zero")
 
 lin = MujocoDynamics(model)(np.zeros(6), np.zeros(6))  # the linearisation point q0 = qd0 = 0
 with np.printoptions(precision=3, suppress=True):
@@ -364,7 +367,7 @@ $T_{ref}$ (REPRODUCTION.md, "Beyond the paper").
 """)
 
 code(r"""
-from irp6_mj.simulation.runner import run
+from irp6_mj import run
 
 for mode in ("initial", "current", "predicted"):
     p = with_overrides(PARAMS, {"mpc.linearisation": mode})

@@ -96,12 +96,6 @@ class RobotParameters:
         """Joint-side viscous friction B * eta^2 [N m s/rad] (NOTES 6)."""
         return self.viscous_motor * self.gear_ratio**2
 
-    def with_friction_scale(self, scale: float) -> RobotParameters:
-        """Return a copy whose viscous friction is multiplied by ``scale``."""
-        from dataclasses import replace
-
-        return replace(self, viscous_motor=self.viscous_motor * scale)
-
 
 PAPER = RobotParameters()
 """The parameter set of this project's reading of the paper."""
@@ -116,16 +110,3 @@ KEYFRAMES: dict[str, np.ndarray] = {
     "q_g": _arr(np.pi / 4, np.pi / 4, -np.pi / 2, 0, 0, 0),
 }
 """Named joint poses [rad] (NOTES 11); each is a keyframe in ``models/irp6.xml``."""
-
-
-def keyframe(name: str) -> np.ndarray:
-    """Return the joint pose [rad] of a named keyframe.
-
-    Raises:
-        ParameterError: if ``name`` is not one of :data:`KEYFRAMES`.
-    """
-    from irp6_mj.errors import ParameterError
-
-    if name not in KEYFRAMES:
-        raise ParameterError(f"unknown keyframe {name!r}; expected one of {sorted(KEYFRAMES)}")
-    return KEYFRAMES[name].copy()
