@@ -21,7 +21,7 @@ from irp6_mj.studies.bench.render_speed import render_fps
 from irp6_mj.visual.camera import camera_axes, fit_camera, pose_points
 from irp6_mj.visual.gl import make_renderer
 from irp6_mj.visual.mp4 import write_mp4
-from irp6_mj.visual.overlay import outside_limits
+from irp6_mj.visual.overlay import TINT_TOL, outside_limits
 from irp6_mj.visual.renderer import FrameRenderer
 from irp6_mj.visual.video import frame_times, render_compare, render_run
 
@@ -134,6 +134,11 @@ def test_joint_outside_limit_is_tinted_red(renderer):
     assert outside_limits(q).tolist() == [False, False, True, False, False, False]
     q_in = np.clip(q, PAPER.q_min, PAPER.q_max)
     assert not outside_limits(q_in).any()
+    near = q_in.copy()
+    near[2] = PAPER.q_min[2] - 0.5 * TINT_TOL  # resting on the limit to the solver's accuracy
+    assert not outside_limits(near).any()
+    near[2] = PAPER.q_min[2] - 2 * TINT_TOL
+    assert outside_limits(near).tolist() == [False, False, True, False, False, False]
 
     def red(img):
         img = img.astype(int)

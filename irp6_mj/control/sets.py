@@ -43,3 +43,12 @@ def parameter_set(name: str) -> ControllerSet:
     if name == "tuned":
         return load_tuned().validated()
     raise ParameterError(f"unknown parameter set {name!r}; expected one of {list(PARAMETER_SET_NAMES)}")
+
+
+def resolve_parameter_set(params: ControllerSet | str) -> ControllerSet:
+    """A parameter set given by name (:data:`PARAMETER_SET_NAMES`) or as a record, validated.
+
+    Raises:
+        ParameterError: on an unknown name or a value out of range.
+    """
+    return parameter_set(params) if isinstance(params, str) else params.validated()

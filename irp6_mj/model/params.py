@@ -110,3 +110,18 @@ KEYFRAMES: dict[str, np.ndarray] = {
     "q_g": _arr(np.pi / 4, np.pi / 4, -np.pi / 2, 0, 0, 0),
 }
 """Named joint poses [rad] (NOTES 11); each is a keyframe in ``models/irp6.xml``."""
+
+
+def limit_violation(q: np.ndarray, q_min: np.ndarray | None = None, q_max: np.ndarray | None = None) -> np.ndarray:
+    """How far each joint lies outside its range [rad], 0 inside; the shape of ``q``.
+
+    .. math:: v = \\max(q_{min} - q, 0) + \\max(q - q_{max}, 0)
+
+    Args:
+        q: joint positions [rad], (..., 6).
+        q_min, q_max: the range [rad], (6,); default Table 1 (:data:`PAPER`).
+    """
+    q = np.asarray(q, dtype=float)
+    lo = PAPER.q_min if q_min is None else q_min
+    hi = PAPER.q_max if q_max is None else q_max
+    return np.maximum(lo - q, 0.0) + np.maximum(q - hi, 0.0)

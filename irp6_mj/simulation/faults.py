@@ -26,7 +26,7 @@ import numpy as np
 
 from irp6_mj.control.base import Controller, QpController
 from irp6_mj.control.params import ControllerSet
-from irp6_mj.control.sets import parameter_set
+from irp6_mj.control.sets import resolve_parameter_set
 from irp6_mj.errors import ParameterError
 from irp6_mj.model.params import NJ
 from irp6_mj.simulation.runner import RunResult, run
@@ -211,9 +211,7 @@ def run_with_faults(
     faults = validate_faults(faults)
     if isinstance(params, str):
         params_name = params_name or params
-        params = parameter_set(params)
-    else:
-        params = params.validated()
+    params = resolve_parameter_set(params)
     pulses = [f for f in faults if isinstance(f, TorquePulse)]
     noises = [f for f in faults if isinstance(f, MeasurementNoise)]
     failing: set[int] = set()

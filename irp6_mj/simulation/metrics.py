@@ -6,7 +6,7 @@ from typing import Any
 
 import numpy as np
 
-from irp6_mj.model.params import PAPER
+from irp6_mj.model.params import PAPER, limit_violation
 from irp6_mj.simulation.closed_loop import RunLog
 from irp6_mj.simulation.scenarios import Scenario
 
@@ -81,7 +81,7 @@ def compute_metrics(
         still = delta == 0
         if np.any(still) and np.any(after):
             overshoot[still] = np.max(np.abs(log.q[after][:, still] - scenario.q_goal[still]), axis=0)
-        violation = np.maximum(q_min - log.q, 0.0) + np.maximum(log.q - q_max, 0.0)
+        violation = limit_violation(log.q, q_min, q_max)
         saturated = np.abs(log.tau_cmd) > limit * (1 + 1e-12)
         final_e = scenario.trajectory()(log.t[-1] + Ts).q - log.q_final
         inside = violation == 0.0

@@ -12,7 +12,7 @@ import numpy as np
 
 from irp6_mj.control import Controller, QpController, make_controller
 from irp6_mj.control.params import ControllerSet
-from irp6_mj.control.sets import parameter_set
+from irp6_mj.control.sets import resolve_parameter_set
 from irp6_mj.model.dynamics import MujocoDynamics
 from irp6_mj.model.mjcf import load_model
 from irp6_mj.simulation.closed_loop import ClosedLoop, Disturbance, RunLog, SensorModel
@@ -75,9 +75,7 @@ def run(
     sc = get_scenario(scenario) if isinstance(scenario, str) else scenario
     if isinstance(params, str):
         params_name = params_name or params
-        params = parameter_set(params)
-    else:
-        params = params.validated()
+    params = resolve_parameter_set(params)
     plant = plant if plant is not None else load_model()
     dyn = MujocoDynamics(controller_model if controller_model is not None else plant, validate=False)
     ctrl = make_controller(controller, dyn, params)

@@ -35,7 +35,7 @@ from irp6_mj.control.base import JointPdController
 from irp6_mj.control.overrides import with_overrides
 from irp6_mj.control.params import ControllerSet
 from irp6_mj.control.reference import TrajectoryPoint
-from irp6_mj.control.sets import parameter_set
+from irp6_mj.control.sets import resolve_parameter_set
 from irp6_mj.errors import ParameterError
 from irp6_mj.model.dynamics import MujocoDynamics
 from irp6_mj.model.mjcf import load_model
@@ -84,7 +84,7 @@ class Simulation:
             except (TypeError, ValueError):
                 raise ParameterError(f"duration must be a number of seconds, got {duration!r}") from None
             self.scenario = replace(self.scenario, duration=duration)
-        self._params = parameter_set(params) if isinstance(params, str) else params.validated()
+        self._params = resolve_parameter_set(params)
         self.plant = plant if plant is not None else load_model()
         self._dyn = MujocoDynamics(controller_model if controller_model is not None else self.plant, validate=False)
         self._name = self._check_name(controller)

@@ -15,7 +15,7 @@ from pathlib import Path
 import numpy as np
 from PIL import Image, ImageDraw, ImageFont
 
-from irp6_mj.model.params import PAPER
+from irp6_mj.model.params import limit_violation
 
 
 @lru_cache(maxsize=16)
@@ -87,10 +87,14 @@ def draw_overlay(
     return np.asarray(pil)
 
 
-def outside_limits(q: np.ndarray) -> np.ndarray:
-    """Boolean mask (6,) of joints whose position [rad] is outside the Table 1 range."""
-    q = np.asarray(q, float)
-    return (q < PAPER.q_min) | (q > PAPER.q_max)
+TINT_TOL = 1e-3
+"""Excess over a Table 1 limit [rad] below which a link is not tinted red (an MPC that
+keeps its limits to the solver's accuracy rests on them)."""
+
+
+def outside_limits(q: np.ndarray, tol: float = TINT_TOL) -> np.ndarray:
+    """Boolean mask (6,) of joints more than ``tol`` [rad] outside their Table 1 range."""
+    return limit_violation(q) > tol
 
 
 def overlay_lines(

@@ -15,7 +15,7 @@ import numpy as np
 
 from irp6_mj.control.params import ControllerSet
 from irp6_mj.control.reference import TrajectoryPoint
-from irp6_mj.control.sets import parameter_set
+from irp6_mj.control.sets import resolve_parameter_set
 from irp6_mj.errors import ParameterError
 from irp6_mj.simulation.trajectory import JointTrajectory
 from irp6_mj.studies.robustness.tasks import nominal_model
@@ -142,7 +142,7 @@ def long_run(
     from irp6_mj.simulation.scenarios import get_scenario
 
     sc = get_scenario(scenario)
-    params = parameter_set(params) if isinstance(params, str) else params.validated()
+    params = resolve_parameter_set(params)
     t_dwell = sc.duration - sc.t_f if t_dwell is None else t_dwell
     traj = PeriodicTrajectory(sc.q_start, sc.q_goal, sc.t_f, t_dwell, sc.kind)
     steps_per_cycle = int(round(traj.period / params.Ts))

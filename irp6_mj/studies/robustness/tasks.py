@@ -11,7 +11,7 @@ import numpy as np
 
 from irp6_mj.control import QpController
 from irp6_mj.control.params import ControllerSet
-from irp6_mj.model.params import PAPER
+from irp6_mj.model.params import PAPER, limit_violation
 from irp6_mj.model.plant import PlantPerturbation
 from irp6_mj.simulation.faults import Fault, QpFailure, run_with_faults
 from irp6_mj.studies.robustness.spec import AXES, AXIS_KEYS, StudySpec
@@ -105,10 +105,7 @@ def limit_excess(q: np.ndarray, q_d: np.ndarray) -> float:
     if q.size == 0:
         return 0.0
 
-    def viol(x: np.ndarray) -> np.ndarray:
-        return np.maximum(PAPER.q_min - x, 0.0) + np.maximum(x - PAPER.q_max, 0.0)
-
-    return float(np.max(np.maximum(viol(q) - viol(q_d), 0.0)))
+    return float(np.max(np.maximum(limit_violation(q) - limit_violation(q_d), 0.0)))
 
 
 def execute_task(task: Task) -> dict[str, Any]:
