@@ -31,7 +31,7 @@ def positive_int(text: str) -> int:
 
 def print_table(rows: list[dict[str, Any]]) -> None:
     """Print the comparison table of some runs' metrics."""
-    from irp6_mj.studies.report import comparison_table
+    from irp6_mj.studies.tables import comparison_table
 
     print(comparison_table(rows))
 

@@ -134,7 +134,7 @@ def _load_compare(path: Path) -> dict[str, dict]:
 
 def results_section(runs: Path = ROOT / "runs") -> str:
     """Summary tables of the paper scenario from ``irp6 report``'s compare.json files."""
-    from irp6_mj.studies.report import summary_table
+    from irp6_mj.studies.tables import summary_table
 
     out = []
     for scenario in ("paper", "limits"):
@@ -155,22 +155,21 @@ def performance_section(path: Path = ROOT / "docs" / "bench_reference.json") -> 
 
 
 def robustness_section(runs: Path = ROOT / "runs") -> str:
-    """What each controller tolerates and the fault runs, from ``irp6 robustness`` with both
-    parameter sets (the full per-level tables stay in ``runs/robustness*/robustness.md``)."""
+    """What each controller tolerates and the fault runs, from the ``robustness.json`` of
+    ``irp6 robustness`` with both parameter sets (the per-level tables stay in
+    ``runs/robustness*/robustness.md``)."""
+    import json
+
+    from irp6_mj.studies.robustness import faults_table, tolerance_table
+
     out = []
     for params, folder in (("paper", "robustness"), ("tuned", "robustness-tuned")):
-        lines = (runs / folder / "robustness.md").read_text().splitlines()
-        keep = False
+        data = json.loads((runs / folder / "robustness.json").read_text())
         out += [f"**Parameter set `{params}`** (`irp6 robustness --scenario paper --params {params}`)", ""]
-        for ln in lines:
-            if ln.startswith("## "):
-                keep = ln.startswith("## Faults") or ln.startswith("## Tolerated")
-                if keep:
-                    out.append("#### " + ln[3:].strip() + f" (`{params}`)")
-                continue
-            if keep:
-                out.append(ln)
-        out.append("")
+        faults = faults_table(data)
+        if faults:
+            out += [f"#### Faults (nominal plant) (`{params}`)", "", *faults, ""]
+        out += [f"#### Tolerated mismatch (`{params}`)", "", *tolerance_table(data), ""]
     return "\n".join(out).rstrip("\n")
 
 

@@ -42,7 +42,16 @@ from __future__ import annotations
 from irp6_mj.studies.robustness.backends import BACKENDS, RAY_HINT, BackendError, check_backend, execute
 from irp6_mj.studies.robustness.grid import load_grid
 from irp6_mj.studies.robustness.long_runs import LongRunResult, PeriodicTrajectory, long_run
-from irp6_mj.studies.robustness.output import figure, format_tolerance, table, write_json_strict, write_outputs
+from irp6_mj.studies.robustness.output import (
+    faults_table,
+    figure,
+    format_tolerance,
+    mismatch_table,
+    table,
+    tolerance_table,
+    write_json_strict,
+    write_outputs,
+)
 from irp6_mj.studies.robustness.spec import (
     AXES,
     AXIS_KEYS,
@@ -87,6 +96,7 @@ __all__ = [
     "check_backend",
     "execute",
     "execute_task",
+    "faults_table",
     "figure",
     "format_tolerance",
     "limit_excess",
@@ -96,7 +106,9 @@ __all__ = [
     "run_study",
     "strip_timing",
     "summarise",
+    "mismatch_table",
     "table",
+    "tolerance_table",
     "tolerance",
     "write_json_strict",
     "write_outputs",

@@ -39,21 +39,12 @@ def format_tolerance(axis: str, t: dict[str, Any]) -> str:
     return text
 
 
-def table(result: StudyResult) -> str:
-    """The study's tables as markdown (readable as plain text)."""
-    spec = result.spec
-    lines = [
-        f"# Robustness: scenario {spec.scenario}, parameters {spec.params_name}",
-        "",
-        "Plant differs from the controllers' nominal model; one factor at a time. Mass rows pool "
-        f"{spec.seeds} seed(s) (mean RMS error, worst of the rest). Errors in mrad; limit excess: Table 1 "
-        "violation beyond the reference's own.",
-        "",
-        "| mismatch | level | controller | status | RMS err | max err | RMS tau/limit | max tau/limit | sat % "
-        "| limit excess | QP fb |",
-        "|---|---|---|---|---:|---:|---:|---:|---:|---:|---:|",
-    ]
-    for r in result.summary:
+def mismatch_table(data: dict[str, Any]) -> list[str]:
+    """The per-level rows of a study's JSON record (:meth:`StudyResult.to_json`), markdown."""
+    lines = ["| mismatch | level | controller | status | RMS err [mrad] | max err [mrad] | RMS tau/limit [-] "
+             "| max tau/limit [-] | saturated [%] | limit excess [mrad] | QP fallbacks |",
+             "|---|---|---|---|---:|---:|---:|---:|---:|---:|---:|"]  # fmt: skip
+    for r in data["summary"]:
         if r["axis"] == "fault" or (r["axis"] in AXIS_NOMINAL and r["level"] == AXIS_NOMINAL[r["axis"]]):
             continue  # faults below; a nominal level repeats the nominal row
         lines.append(
@@ -62,27 +53,59 @@ def table(result: StudyResult) -> str:
             f"| {r['max_torque_ratio']:.3f} | {r['saturation_pct']:.1f} | {1e3 * r['limit_excess_rad']:.2f} "
             f"| {r['qp_fallbacks']} |"
         )
-    faults = [r for r in result.summary if r["axis"] == "fault"]
-    if faults:
-        lines += ["", "## Faults (nominal plant)", "",
-                  "| fault | controller | status | RMS err | max err | max tau/limit | QP fb | note |",
-                  "|---|---|---|---:|---:|---:|---:|---|"]  # fmt: skip
-        for r in faults:
-            note = "; ".join(r.get("diverged_reasons", []))
-            lines.append(
-                f"| {r['level']} | {r['controller']} | {r['status']} | {1e3 * r['rms_error_rad']:.2f} "
-                f"| {1e3 * r['max_error_rad']:.2f} | {r['max_torque_ratio']:.3f} | {r['qp_fallbacks']} | {note} |"
-            )
-    if result.skipped:
+    return lines
+
+
+def faults_table(data: dict[str, Any]) -> list[str]:
+    """The fault runs of a study's JSON record, markdown (empty without fault runs)."""
+    faults = [r for r in data["summary"] if r["axis"] == "fault"]
+    if not faults:
+        return []
+    lines = ["| fault | controller | status | RMS err [mrad] | max err [mrad] | max tau/limit [-] | QP fallbacks "
+             "| note |", "|---|---|---|---:|---:|---:|---:|---|"]  # fmt: skip
+    for r in faults:
+        note = "; ".join(r.get("diverged_reasons", []))
+        lines.append(
+            f"| {r['level']} | {r['controller']} | {r['status']} | {1e3 * r['rms_error_rad']:.2f} "
+            f"| {1e3 * r['max_error_rad']:.2f} | {r['max_torque_ratio']:.3f} | {r['qp_fallbacks']} | {note} |"
+        )
+    skipped = data["study"].get("skipped_faults") or []
+    if skipped:
         lines += ["", "Not run: " + "; ".join(f"{k['fault_case']} on {k['controller']} ({k['reason']})"
-                                           for k in result.skipped) + "."]  # fmt: skip
-    lines += ["", "## Tolerated mismatch", "", f"Rule: {spec.describe()['tolerance_rule']}.", "",
-              "| controller | payload | friction | link masses |", "|---|---|---|---|"]  # fmt: skip
-    for ctrl, t in result.tolerance.items():
+                                           for k in skipped) + "."]  # fmt: skip
+    return lines
+
+
+def tolerance_table(data: dict[str, Any]) -> list[str]:
+    """What each controller tolerates, from a study's JSON record, markdown."""
+    lines = [f"Rule: {data['study']['tolerance_rule']}.", "",
+             "| controller | payload | friction | link masses |", "|---|---|---|---|"]  # fmt: skip
+    for ctrl, t in data["tolerance"].items():
         if "nominal" in t:
             lines.append(f"| {ctrl} | diverges at nominal | | |")
             continue
         lines.append(f"| {ctrl} | " + " | ".join(format_tolerance(a, t[a]) for a in AXES) + " |")
+    return lines
+
+
+def table(data: dict[str, Any] | StudyResult) -> str:
+    """A study's tables as markdown (readable as plain text), from its JSON record."""
+    if isinstance(data, StudyResult):
+        data = data.to_json()
+    study = data["study"]
+    lines = [
+        f"# Robustness: scenario {study['scenario']}, parameters {study['params']}",
+        "",
+        "Plant differs from the controllers' nominal model; one factor at a time. Mass rows pool "
+        f"{study['seeds']} seed(s) (mean RMS error, worst of the rest). Limit excess: Table 1 "
+        "violation beyond the reference's own.",
+        "",
+        *mismatch_table(data),
+    ]
+    faults = faults_table(data)
+    if faults:
+        lines += ["", "## Faults (nominal plant)", "", *faults]
+    lines += ["", "## Tolerated mismatch", "", *tolerance_table(data)]
     return "\n".join(lines) + "\n"
 
 
