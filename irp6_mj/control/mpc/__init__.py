@@ -14,7 +14,8 @@
 * :mod:`~irp6_mj.control.mpc.core`: one MPC on a joint subset (state, reference,
   fallback, diagnostics);
 * :mod:`~irp6_mj.control.mpc.plain`: the plain engine that builds the QP every step;
-* :mod:`~irp6_mj.control.mpc.fast`: the fast engine of the fixed model;
+* :mod:`~irp6_mj.control.mpc.fast`: the fast engine of the fixed model, and its row-set
+  QPs (:mod:`~irp6_mj.control.mpc.row_sets`);
 * :mod:`~irp6_mj.control.mpc.varying`: the fast engine of a model evaluated every
   step (structured matrices, the last active set tried first);
 * :mod:`~irp6_mj.control.mpc.controller`: the ``mpc`` controller, and the members every

@@ -16,7 +16,7 @@ once per controller:
 * If the hard QP is infeasible the step goes to the least-violation stages of
   :mod:`~irp6_mj.control.mpc.soft_limits` on the plain QP (:meth:`FastMpc.step_qp`).
 
-The work vector ``w`` holds, in this order (offsets in :class:`_Layout`): the input if z0
+The work vector ``w`` holds, in this order (offsets in :class:`~irp6_mj.control.mpc.row_sets.WorkLayout`): the input if z0
 is the answer (n), z0 (nU), the violations ``c - hi`` of rows [box; inputs; outputs]
 (nc), the violations ``lo - c`` of rows [outputs; box; inputs] (nc), the updated
 disturbance (n), then ``hi - c`` (nc, filled on the solve path) and the constants
@@ -26,45 +26,16 @@ disturbance (n), then ``hi - c`` (nc, filled on the solve path) and the constant
 from __future__ import annotations
 
 from collections.abc import Iterable
-from typing import NamedTuple
 
 import numpy as np
 
-from irp6_mj.control.mpc.backends import QpBackend, make_backend
 from irp6_mj.control.mpc.condensed import CondensedQp, input_sum_matrix
 from irp6_mj.control.mpc.core import INJECTED_FAILURE, PRIMAL_TOL, LinearMpc
 from irp6_mj.control.mpc.model import prediction_matrices, zoh
+from irp6_mj.control.mpc.row_sets import RowSetQp, WorkLayout
 from irp6_mj.control.mpc.soft_limits import SoftSolution, StageSolvers, solve_least_violation
 from irp6_mj.control.params import MpcParams
 from irp6_mj.model.dynamics import MujocoDynamics
-
-
-class _Layout(NamedTuple):
-    """Offsets of the sections of the work vector (module docstring)."""
-
-    u: int
-    z: int
-    e_hi: int
-    e_lo: int
-    dm: int
-    hi_minus_c: int
-    zero: int
-    inf: int
-    neg_inf: int
-
-
-class _RowQp:
-    """The hard QP in delta restricted to the output rows of some (side, joint) flags.
-
-    Rows: [inputs; upper rows of the upper flags; lower rows of the lower flags], bounds
-    gathered from the work vector at ``iu`` / ``il``; the output rows left out are
-    checked after the solve (``ver_*``).
-    """
-
-    __slots__ = ("flag_bits", "backend", "iu", "il", "bu", "bl", "ver_M", "ver_idx", "ver_bits", "ver_buf")
-
-    flag_bits: np.ndarray
-    backend: QpBackend
 
 
 class FastMpc(LinearMpc):
@@ -143,7 +114,7 @@ class FastMpc(LinearMpc):
         o_dm = o_e + 2 * nc
         nlin = o_dm + n
         o_0 = nlin + nc
-        self._o = o = _Layout(0, o_z, o_e, o_e + nc, o_dm, nlin, o_0, o_0 + 1, o_0 + 2)
+        self._o = o = WorkLayout(0, o_z, o_e, o_e + nc, o_dm, nlin, o_0, o_0 + 1, o_0 + 2)
         self._w = np.zeros(o_0 + 3)
         self._w[o_0:] = (0.0, np.inf, -np.inf)
         self._wlin = self._w[:nlin]
@@ -158,7 +129,7 @@ class FastMpc(LinearMpc):
 
         self._no_lam = np.zeros(0)
         self._stages = StageSolvers(self.solver, fixed_matrices=True)
-        self._rowqps: dict[int, _RowQp] = {}
+        self._rowqps: dict[int, RowSetQp] = {}
         self._sticky = 0
         self._xi = np.zeros(nxi)
         self._have_prev = False
@@ -286,7 +257,7 @@ class FastMpc(LinearMpc):
         dg.row_sets += stages.set_up - set_up0
         return self._accept(lv, u_prev) if lv.ok else self._fallback(lv.status, lv.iterations, u_prev)
 
-    def _accept_delta(self, rq: _RowQp, lam: np.ndarray, delta: np.ndarray, status: str, its: int,
+    def _accept_delta(self, rq: RowSetQp, lam: np.ndarray, delta: np.ndarray, status: str, its: int,
                       u_prev: np.ndarray) -> np.ndarray:  # fmt: skip
         lam_out = lam[2 * self.nU :]
         if rq.flag_bits.size:
@@ -295,50 +266,15 @@ class FastMpc(LinearMpc):
             self._sticky = 0
         return self._accept(SoftSolution(delta + self._wz, np.zeros(self.n), True, status, its, "hard", lam), u_prev)
 
-    def _row_qp(self, mask: int) -> _RowQp:
+    def _row_qp(self, mask: int) -> RowSetQp:
         rq = self._rowqps.get(mask)
         if rq is None:
             if len(self._rowqps) >= self.MAX_ROW_SETS:
                 self._rowqps.clear()
-            rq = self._rowqps[mask] = self._build_row_qp(mask)
+            rq = self._rowqps[mask] = RowSetQp(
+                mask, self._o, self._w, self.H, self.L, self.ThS, n=self.n, Np=self.Np, Nu=self.Nu, solver=self.solver
+            )
             self.diagnostics.row_sets += 1
-        return rq
-
-    def _build_row_qp(self, mask: int) -> _RowQp:
-        n, Np, nU = self.n, self.Np, self.nU
-        o = self._o
-        bits = np.array([b for b in range(2 * n) if mask >> b & 1], dtype=np.int64)
-        side, jnt = np.divmod(bits, n)
-        p = np.arange(Np)
-        bits = np.concatenate([bits[side == 0], bits[side == 1]])
-        # Output rows (p, j) of each flag, flag-major: index r = p n + j into the nY rows.
-        r_up = (p[None, :] * n + jnt[side == 0][:, None]).ravel()
-        r_lo = (p[None, :] * n + jnt[side == 1][:, None]).ravel()
-        A = np.vstack([self.L, self.ThS[r_up], self.ThS[r_lo]])
-        a = np.arange(nU)
-        c = o.hi_minus_c  # hi - c, rows [box, inputs, outputs]
-        e_lo = o.e_lo  # lo - c, rows [outputs, box, inputs]
-        iu = np.concatenate([c + a, c + nU + a, c + 2 * nU + r_up, np.full(r_lo.size, o.inf)])
-        il = np.concatenate([e_lo + self.nY + a, e_lo + self.nY + nU + a, np.full(r_up.size, o.neg_inf), e_lo + r_lo])
-        rq = _RowQp()
-        rq.flag_bits = 1 << bits
-        rq.iu, rq.il = iu.astype(np.intp), il.astype(np.intp)
-        rq.bu, rq.bl = np.zeros(iu.size), np.zeros(il.size)
-        lo0 = np.where(np.isfinite(self._w[rq.il]), -1.0, -np.inf)
-        hi0 = np.where(np.isfinite(self._w[rq.iu]), 1.0, np.inf)
-        rq.backend = make_backend(self.solver, self.H, A, np.zeros(nU), lo0, hi0)
-        # Rows left out, checked after the solve: e + (+-ThS) delta <= tol.
-        out_bits = np.array([b for b in range(2 * n) if not mask >> b & 1], dtype=np.int64)
-        if out_bits.size:
-            o_side, o_j = np.divmod(out_bits, n)
-            r = (o_j[:, None] + p[None, :] * n).ravel()
-            s_r = np.repeat(o_side, Np)
-            rq.ver_M = np.ascontiguousarray(self.ThS[r] * np.where(s_r == 0, 1.0, -1.0)[:, None])
-            rq.ver_idx = np.where(s_r == 0, o.e_hi + 2 * nU + r, e_lo + r).astype(np.intp)
-            rq.ver_bits = np.repeat(1 << out_bits, Np)
-            rq.ver_buf = np.zeros(r.size)
-        else:
-            rq.ver_M = rq.ver_idx = rq.ver_bits = rq.ver_buf = None
         return rq
 
     # ------------------------------------------------------------------ inspection

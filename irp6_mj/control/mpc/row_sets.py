@@ -1,0 +1,91 @@
+"""The row-set QPs of the fast engine (:mod:`~irp6_mj.control.mpc.fast`): the hard QP in
+delta = z - z0 with the input rows and only the output rows of some (side, joint) pairs,
+its bounds gathered from the engine's work vector (:class:`WorkLayout`), the rows left
+out checked after the solve."""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import numpy as np
+
+from irp6_mj.control.mpc.backends import QpBackend, make_backend
+
+
+class WorkLayout(NamedTuple):
+    """Offsets of the sections of the fast engine's work vector (its module docstring)."""
+
+    u: int
+    z: int
+    e_hi: int
+    e_lo: int
+    dm: int
+    hi_minus_c: int
+    zero: int
+    inf: int
+    neg_inf: int
+
+
+class RowSetQp:
+    """The hard QP in delta restricted to the output rows of the (side, joint) flags of
+    ``mask`` (bit ``side * n + joint``, side 0 the upper limits), with a warm-started
+    backend set up once.
+
+    Rows: [inputs; upper rows of the upper flags; lower rows of the lower flags]; bounds
+    gathered from the work vector at ``iu`` / ``il`` into ``bu`` / ``bl``; the output rows
+    left out are checked after the solve: ``ver_M delta + w[ver_idx] <= tol`` (``ver_bits``
+    names each row's flag; all None when every row is in).
+
+    Args:
+        mask: the flags.
+        o: the work vector's layout.
+        w: the work vector (read for which bounds are finite).
+        H: the QP's Hessian, (nU, nU).
+        L: the input rows J of eq. 12, (nU, nU).
+        ThS: the output rows, (nY, nU).
+        n: controlled joints.
+        Np: prediction horizon [steps].
+        Nu: control horizon [steps].
+        solver: ``MpcParams.solver``.
+    """
+
+    __slots__ = ("flag_bits", "backend", "iu", "il", "bu", "bl", "ver_M", "ver_idx", "ver_bits", "ver_buf")
+
+    flag_bits: np.ndarray
+    backend: QpBackend
+
+    def __init__(self, mask: int, o: WorkLayout, w: np.ndarray, H: np.ndarray, L: np.ndarray, ThS: np.ndarray, *,
+                 n: int, Np: int, Nu: int, solver: str) -> None:  # fmt: skip
+        nU, nY = n * Nu, n * Np
+        bits = np.array([b for b in range(2 * n) if mask >> b & 1], dtype=np.int64)
+        side, jnt = np.divmod(bits, n)
+        p = np.arange(Np)
+        bits = np.concatenate([bits[side == 0], bits[side == 1]])
+        # Output rows (p, j) of each flag, flag-major: index r = p n + j into the nY rows.
+        r_up = (p[None, :] * n + jnt[side == 0][:, None]).ravel()
+        r_lo = (p[None, :] * n + jnt[side == 1][:, None]).ravel()
+        A = np.vstack([L, ThS[r_up], ThS[r_lo]])
+        a = np.arange(nU)
+        c = o.hi_minus_c  # hi - c, rows [box, inputs, outputs]
+        e_lo = o.e_lo  # lo - c, rows [outputs, box, inputs]
+        iu = np.concatenate([c + a, c + nU + a, c + 2 * nU + r_up, np.full(r_lo.size, o.inf)])
+        il = np.concatenate([e_lo + nY + a, e_lo + nY + nU + a, np.full(r_up.size, o.neg_inf), e_lo + r_lo])
+        rq = self
+        rq.flag_bits = 1 << bits
+        rq.iu, rq.il = iu.astype(np.intp), il.astype(np.intp)
+        rq.bu, rq.bl = np.zeros(iu.size), np.zeros(il.size)
+        lo0 = np.where(np.isfinite(w[rq.il]), -1.0, -np.inf)
+        hi0 = np.where(np.isfinite(w[rq.iu]), 1.0, np.inf)
+        rq.backend = make_backend(solver, H, A, np.zeros(nU), lo0, hi0)
+        # Rows left out, checked after the solve: e + (+-ThS) delta <= tol.
+        out_bits = np.array([b for b in range(2 * n) if not mask >> b & 1], dtype=np.int64)
+        if out_bits.size:
+            o_side, o_j = np.divmod(out_bits, n)
+            r = (o_j[:, None] + p[None, :] * n).ravel()
+            s_r = np.repeat(o_side, Np)
+            rq.ver_M = np.ascontiguousarray(ThS[r] * np.where(s_r == 0, 1.0, -1.0)[:, None])
+            rq.ver_idx = np.where(s_r == 0, o.e_hi + 2 * nU + r, e_lo + r).astype(np.intp)
+            rq.ver_bits = np.repeat(1 << out_bits, Np)
+            rq.ver_buf = np.zeros(r.size)
+        else:
+            rq.ver_M = rq.ver_idx = rq.ver_bits = rq.ver_buf = None
