@@ -205,11 +205,13 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=_cmd_render)
 
     from irp6_mj.bench import add_bench_command
+    from irp6_mj.leaderboard import add_leaderboard_command
     from irp6_mj.robustness import add_robustness_command
     from irp6_mj.viewer import add_view_command
 
     add_view_command(sub)
     add_robustness_command(sub)
+    add_leaderboard_command(sub)
     add_bench_command(sub)
 
     p = sub.add_parser("beyond", help="the MPC's linearisations and soft limits against tracking pressure")

@@ -35,6 +35,9 @@ SensorModel = Callable[[int, np.ndarray, np.ndarray], tuple[np.ndarray, np.ndarr
 """(k, q, qd) -> measured (q, qd): noise or faults on the controller's measurements."""
 Disturbance = Callable[[float], np.ndarray]
 """t -> external joint torque [N m] (6,) added to the plant as ``qfrc_applied``."""
+ActuatorModel = Callable[[int, np.ndarray], np.ndarray]
+"""(k, commanded torque [N m]) -> torque [N m] written to the actuators (lag, noise); the
+log keeps the controller's command as ``tau_cmd`` and the applied torque as ``tau``."""
 
 
 @dataclass
@@ -84,6 +87,7 @@ class ClosedLoop:
         q0, qd0: initial state; default the trajectory's start, at rest.
         sensor: optional measurement model (noise, faults).
         disturbance: optional external torque on the plant.
+        actuator: optional actuator model between the controller and the plant.
     """
 
     def __init__(
@@ -96,6 +100,7 @@ class ClosedLoop:
         qd0: np.ndarray | None = None,
         sensor: SensorModel | None = None,
         disturbance: Disturbance | None = None,
+        actuator: ActuatorModel | None = None,
     ) -> None:
         if not (np.isfinite(duration) and duration > 0):
             raise ParameterError(f"duration must be a positive number of seconds, got {duration!r}")
@@ -112,6 +117,7 @@ class ClosedLoop:
         self.qd0 = np.zeros(model.nv) if qd0 is None else np.asarray(qd0, float).copy()
         self.sensor = sensor
         self.disturbance = disturbance
+        self.actuator = actuator
         self.limit = model.actuator_ctrlrange[:, 1].copy()
         self.reset()
 
@@ -167,6 +173,7 @@ class ClosedLoop:
         bq, bqd, btc, bt = buf["q"], buf["qd"], buf["tau_cmd"], buf["tau"]
         bct, bit = buf["compute_time"], buf["qp_iterations"]
         sensor, disturbance, n_sub, Ts = self.sensor, self.disturbance, self.n_sub, self.Ts
+        actuator = self.actuator
         clock, norm, isfinite, mj_step = time.perf_counter, mujoco.mju_norm, math.isfinite, mujoco.mj_step
         for _ in range(n):
             k = self.k
@@ -190,7 +197,7 @@ class ClosedLoop:
             if not finite and not np.all(np.isfinite(tau_cmd)):
                 self._diverge(f"controller returned a non-finite torque at t = {k * Ts:.3f} s")
                 return
-            ctrl[:] = tau_cmd
+            ctrl[:] = tau_cmd if actuator is None else actuator(k, tau_cmd)
             if disturbance is not None:
                 d.qfrc_applied[:] = disturbance(k * Ts)
             mj_step(m, d, n_sub)

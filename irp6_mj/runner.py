@@ -10,7 +10,7 @@ from typing import Any
 import mujoco
 import numpy as np
 
-from irp6_mj.closed_loop import ClosedLoop, Disturbance, RunLog, SensorModel
+from irp6_mj.closed_loop import ActuatorModel, ClosedLoop, Disturbance, RunLog, SensorModel
 from irp6_mj.config import ControllerSet, parameter_set
 from irp6_mj.controllers import Controller, QpController, make_controller
 from irp6_mj.dynamics import MujocoDynamics
@@ -54,6 +54,7 @@ def run(
     controller_model: mujoco.MjModel | None = None,
     sensor: SensorModel | None = None,
     disturbance: Disturbance | None = None,
+    actuator: ActuatorModel | None = None,
     params_name: str | None = None,
     configure: Callable[[Controller], None] | None = None,
     extra: dict[str, Any] | None = None,
@@ -69,6 +70,7 @@ def run(
             plant's nominal model); differs from ``plant`` in robustness studies.
         sensor: measurement model (noise, faults).
         disturbance: external torque on the plant.
+        actuator: actuator model between the controller's command and the plant (lag, noise).
         params_name: label of the parameter set in the metrics.
         configure: called with the built controller before the run (e.g. fault injection).
         extra: further keys merged into the metrics.
@@ -84,7 +86,8 @@ def run(
     ctrl = make_controller(controller, dyn, params)
     if configure is not None:
         configure(ctrl)
-    loop = ClosedLoop(plant, ctrl, sc.trajectory(), sc.duration, sensor=sensor, disturbance=disturbance)
+    loop = ClosedLoop(plant, ctrl, sc.trajectory(), sc.duration, sensor=sensor, disturbance=disturbance,
+                      actuator=actuator)  # fmt: skip
     t0 = time.perf_counter()
     log = loop.run()
     wall = time.perf_counter() - t0

@@ -37,20 +37,32 @@ def _worker_function() -> Callable[[Task], dict[str, Any]]:
 _THREAD_VARS = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")
 
 
-def _progress(total: int, enabled: bool | None):
+Worker = Callable[[Any], dict[str, Any]]
+"""A module-level function (picklable by name) that runs one task and returns its record."""
+OnResult = Callable[[Any, dict[str, Any]], None]
+"""Called in this process with (task, record) as each task finishes, in completion order."""
+
+
+def _progress(total: int, enabled: bool | None, desc: str = "robustness"):
     from tqdm import tqdm
 
     enabled = sys.stderr.isatty() if enabled is None else enabled
-    return tqdm(total=total, desc="robustness", unit="run", file=sys.stderr, disable=not enabled, leave=False)
+    return tqdm(total=total, desc=desc, unit="run", file=sys.stderr, disable=not enabled, leave=False)
 
 
-def _run_local(tasks: list[Task], workers: int, progress: bool | None) -> list[dict[str, Any]]:
+def _run_local(
+    tasks: list[Task], workers: int, progress: bool | None, worker: Worker | None = None,
+    on_result: OnResult | None = None, desc: str = "robustness",
+) -> list[dict[str, Any]]:  # fmt: skip
     results: list[dict[str, Any] | None] = [None] * len(tasks)
-    with _progress(len(tasks), progress) as bar:
+    position = {id(t): i for i, t in enumerate(tasks)}
+    with _progress(len(tasks), progress, desc) as bar:
         if workers == 1 or len(tasks) <= 1:
-            fn = _worker_function()
+            fn = worker or _worker_function()
             for t in tasks:
-                results[t.index] = fn(t)
+                results[position[id(t)]] = fn(t)
+                if on_result is not None:
+                    on_result(t, results[position[id(t)]])
                 bar.update()
             return results  # type: ignore[return-value]
         import multiprocessing as mp
@@ -62,10 +74,13 @@ def _run_local(tasks: list[Task], workers: int, progress: bool | None) -> list[d
         os.environ.update(dict.fromkeys(_THREAD_VARS, "1"))
         try:
             with ProcessPoolExecutor(max_workers=min(workers, len(tasks)), mp_context=mp.get_context("spawn")) as pool:
-                fn = _worker_function()
-                futures = {pool.submit(fn, t): t.index for t in tasks}
+                fn = worker or _worker_function()
+                futures = {pool.submit(fn, t): position[id(t)] for t in tasks}
                 for fut in as_completed(futures):
-                    results[futures[fut]] = fut.result()
+                    i = futures[fut]
+                    results[i] = fut.result()
+                    if on_result is not None:
+                        on_result(tasks[i], results[i])
                     bar.update()
         finally:
             for v, old in saved.items():
@@ -90,8 +105,9 @@ def _one_line(exc: BaseException, limit: int = 200) -> str:
 
 
 def _run_ray(
-    tasks: list[Task], workers: int | None, address: str | None, progress: bool | None
-) -> list[dict[str, Any]]:
+    tasks: list[Task], workers: int | None, address: str | None, progress: bool | None,
+    worker: Worker | None = None, on_result: OnResult | None = None, desc: str = "robustness",
+) -> list[dict[str, Any]]:  # fmt: skip
     ray = _import_ray()
     started = False
     if not ray.is_initialized():
@@ -105,13 +121,17 @@ def _run_ray(
             raise BackendError(f"could not start or reach {where}: {_one_line(exc)}") from None
         started = True
     try:
-        remote = ray.remote(num_cpus=1)(_worker_function())
+        remote = ray.remote(num_cpus=1)(worker or _worker_function())
         refs = [remote.remote(t) for t in tasks]
+        task_of = {ref: t for ref, t in zip(refs, tasks, strict=True)}
         pending = list(refs)
         try:
-            with _progress(len(tasks), progress) as bar:
+            with _progress(len(tasks), progress, desc) as bar:
                 while pending:
                     done, pending = ray.wait(pending, num_returns=1)
+                    if on_result is not None:
+                        for ref in done:
+                            on_result(task_of[ref], ray.get(ref))
                     bar.update(len(done))
             return list(ray.get(refs))  # in task order, whatever finished first
         except ray.exceptions.RayTaskError as exc:
@@ -131,6 +151,9 @@ def execute(
     workers: int | None = None,
     address: str | None = None,
     progress: bool | None = None,
+    worker: Worker | None = None,
+    on_result: OnResult | None = None,
+    desc: str = "robustness",
 ) -> list[dict[str, Any]]:
     """Run ``tasks`` and return their records in task order.
 
@@ -141,11 +164,17 @@ def execute(
         workers: processes (local) or CPUs of a local Ray instance; default all CPUs.
         address: Ray cluster address (``auto``, ``ray://host:10001``); ray only.
         progress: show a tqdm bar (default: when stderr is a terminal).
+        worker: the function that runs one task (default
+            :func:`irp6_mj.robustness.tasks.execute_task`); a module-level function, so
+            other processes find it by name.
+        on_result: called here with (task, record) as each task finishes (e.g. to save
+            it, so an interrupted study can resume).
+        desc: label of the progress bar.
     """
     backend, workers, address = check_backend(backend, workers, address)
     if backend == "ray":
-        return _run_ray(tasks, workers, address, progress)
-    return _run_local(tasks, workers or (os.cpu_count() or 1), progress)
+        return _run_ray(tasks, workers, address, progress, worker, on_result, desc)
+    return _run_local(tasks, workers or (os.cpu_count() or 1), progress, worker, on_result, desc)
 
 
 def check_backend(backend: str, workers: Any, address: Any) -> tuple[str, int | None, str | None]:
