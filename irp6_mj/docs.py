@@ -174,6 +174,38 @@ def robustness_section(runs: Path = ROOT / "runs") -> str:
     return "\n".join(out).rstrip("\n")
 
 
+def leaderboard_section(runs: Path = ROOT / "runs") -> str:
+    """The robustness leaderboard from ``irp6 leaderboard``'s JSON (``runs/leaderboard/leaderboard.json``):
+    rules, the ranked tables, the criteria and the figure (copied to ``videos/figures/leaderboard.png``)."""
+    import json
+
+    from irp6_mj.leaderboard.output import criteria_table, ranked_table
+
+    doc = json.loads((runs / "leaderboard" / "leaderboard.json").read_text())
+    lb = doc["leaderboard"]
+    return "\n".join([
+        f"`irp6 leaderboard --scenario {lb['scenario']}`: each criterion swept from nominal to its maximum in "
+        f"{lb['levels_per_criterion']} levels, {lb['seeds_per_random_level']} seeds per level where random, one "
+        f"criterion at a time ({doc['unique_runs']} distinct runs of {lb['duration_s']:g} s). Score: the share of "
+        "successful runs [%]; overall: the mean over criteria.",
+        "",
+        f"**Success rule**: {doc['success_rule']}.",
+        "",
+        ranked_table(doc),
+        "",
+        f"**Tracking only** ({doc['tracking_rule']}):",
+        "",
+        ranked_table(doc, "tracking_scores"),
+        "",
+        "Criteria:",
+        "",
+        criteria_table(doc),
+        "",
+        "![robustness leaderboard: scores per controller and criterion, and success against level]"
+        "(videos/figures/leaderboard.png)",
+    ])  # fmt: skip
+
+
 def media_section(videos: Path = ROOT / "videos") -> str:
     """The README's first picture: the side-by-side GIF, links to the mp4s and the figures."""
     names = {"ctc-pd": "CTC-PD", "mpc": "MPC", "hybrid": "hybrid", "computed-torque": "computed torque"}
@@ -198,5 +230,6 @@ SECTIONS.update(
         "results": results_section,
         "performance": performance_section,
         "robustness": robustness_section,
+        "leaderboard": leaderboard_section,
     }
 )

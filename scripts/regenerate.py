@@ -9,8 +9,10 @@ Steps, each through the project's own commands:
 2. ``irp6 compare --scenario paper --plots --video``: videos/*.mp4, the figures in
    videos/figures/, and an animated GIF of videos/compare.mp4 for the README;
 3. ``irp6 robustness --scenario paper`` with both parameter sets: runs/robustness*/;
-4. ``irp6 bench``: docs/bench_reference.json (the committed reference run);
-5. the generated sections of README.md (irp6_mj.docs).
+4. ``irp6 leaderboard`` (the full sweep): runs/leaderboard/, its figure copied to
+   videos/figures/leaderboard.png (``--leaderboard-only``: this step and its README section alone);
+5. ``irp6 bench``: docs/bench_reference.json (the committed reference run);
+6. the generated sections of README.md (irp6_mj.docs).
 The tuned gains (irp6_mj/tuned.json) are regenerated separately by ``irp6 tune``.
 """
 
@@ -50,10 +52,27 @@ def make_gif(mp4: Path, gif: Path, width: int = 480, fps: float = 10.0) -> None:
     tmp.replace(gif)
 
 
+def leaderboard() -> None:
+    """The full leaderboard into runs/leaderboard (resuming the runs saved there), figure to videos/figures/."""
+    irp6("leaderboard", "--scenario", "paper", "--out", "runs/leaderboard")
+    figures = ROOT / "videos" / "figures"
+    figures.mkdir(parents=True, exist_ok=True)
+    shutil.copy(ROOT / "runs" / "leaderboard" / "leaderboard.png", figures / "leaderboard.png")
+
+
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--no-bench", action="store_true", help="keep the committed benchmark reference")
+    parser.add_argument("--leaderboard-only", action="store_true",
+                        help="only run the leaderboard and regenerate its README section")  # fmt: skip
     args = parser.parse_args()
+    if args.leaderboard_only:
+        leaderboard()
+        from irp6_mj.docs import leaderboard_section, update_readme
+
+        update_readme(sections={"leaderboard": leaderboard_section})
+        print("updated the leaderboard section of README.md")
+        return 0
     irp6("report", "--out", "REPRODUCTION.md", "--runs", "runs")
     (ROOT / "videos" / "figures").mkdir(parents=True, exist_ok=True)
     shutil.copy(ROOT / "runs" / "beyond" / "beyond.png", ROOT / "videos" / "figures" / "beyond.png")
@@ -67,6 +86,7 @@ def main() -> int:
     shutil.copy(ROOT / "runs" / "robustness" / "robustness.png", figures / "robustness.png")
     irp6("robustness", "--scenario", "paper", "--params", "tuned", "--out", "runs/robustness-tuned")
     shutil.copy(ROOT / "runs" / "robustness-tuned" / "robustness.png", figures / "robustness-tuned.png")
+    leaderboard()
     if not args.no_bench:
         irp6("bench", "--json", "docs/bench_reference.json", "--table", "runs/bench.md")
     from irp6_mj.docs import update_readme

@@ -81,16 +81,19 @@ def figure(doc: dict[str, Any], path: str | Path) -> None:
     fig.colorbar(im, ax=ax, label="successful runs [%]", shrink=0.9)
     ax.set_title(f"Robustness leaderboard, scenario {doc['leaderboard']['scenario']}: {doc['success_rule']}",
                  fontsize=8)  # fmt: skip
-    cmap = fig.colormaps["tab20"] if hasattr(fig, "colormaps") else None
+    from matplotlib import colormaps
+
+    cmap = colormaps["tab20"]
     for k, c in enumerate(crits):
         a = fig.add_subplot(grid[1 + k // ncol, k % ncol])
         info = doc["criteria"][c]
         x = np.array(doc["levels"][c])
         for n, e in enumerate(entries):
-            color = cmap(n % 20) if cmap is not None else None
-            a.plot(x, doc["level_scores"][c][e], marker="o", ms=3, lw=1, label=e, color=color)
+            a.plot(x, doc["level_scores"][c][e], marker="o", ms=3, lw=1, label=e, color=cmap(n % 20))
         a.set_xlabel(f"{info['label']} [{info['unit']}]")
         a.set_ylim(-5, 105)
+        if info["max"] < info["nominal"]:
+            a.invert_xaxis()  # severity grows to the right
         a.grid(True, alpha=0.3)
         if k % ncol == 0:
             a.set_ylabel("successful runs [%]")

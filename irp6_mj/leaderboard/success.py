@@ -2,7 +2,7 @@
 
 A run succeeds when all of these hold (the same rule for every controller):
 
-* ``status`` is ``ok`` (no divergence);
+* ``status`` is ``ok`` (no divergence, and the controller raised no error);
 * no QP fallback (``qp_fallbacks`` = 0; the leaderboard injects no QP failures);
 * final error: every joint ends within :data:`TOL_FINAL_RAD` of its goal held within
   Table 1 (the goal clipped to the joint's range: where the goal lies outside Table 1,
@@ -43,18 +43,21 @@ def judge(summary: dict[str, Any]) -> dict[str, Any]:
     Returns:
         ``{"success": bool, "tracking_success": bool, "failed": [clauses that failed]}``.
     """
+
+    def within(key: str, tol: float) -> bool:  # a missing (non-finite) value fails
+        return summary.get(key) is not None and summary[key] <= tol
+
     failed = []
     if summary["status"] != "ok":
         failed.append("status")
     if summary["qp_fallbacks"] > 0:
         failed.append("qp_fallback")
-    final_ok = summary["final_error_rad"] <= TOL_FINAL_RAD
-    if not final_ok:
+    if not within("final_error_rad", TOL_FINAL_RAD):
         failed.append("final_error")
-    if summary["violation_after_entry_rad"] > TOL_LIMIT_RAD:
+    if not within("violation_after_entry_rad", TOL_LIMIT_RAD):
         failed.append("limits")
     base = summary["status"] == "ok" and summary["qp_fallbacks"] == 0
-    tracking = base and min(summary["final_error_rad"], summary["final_error_unclipped_rad"]) <= TOL_FINAL_RAD
+    tracking = base and (within("final_error_rad", TOL_FINAL_RAD) or within("final_error_unclipped_rad", TOL_FINAL_RAD))
     return {"success": not failed, "tracking_success": bool(tracking), "failed": failed}
 
 

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+import time
 from dataclasses import dataclass, field
 from functools import lru_cache
 from typing import Any
@@ -101,7 +102,7 @@ def summarise_run(metrics: dict[str, Any], q_final: np.ndarray, q_goal: np.ndarr
         Table 1| [rad]), ``final_error_unclipped_rad`` (to the goal itself [rad]),
         ``violation_after_entry_rad`` (largest over joints [rad], a joint that never lay in
         its range counting 0), ``rms_error_rad`` (over joints and time [rad]), and
-        ``diverged_reason`` where the run diverged.
+        ``diverged_reason`` where the run diverged. An error that is not finite is ``None``.
     """
     goal_in = np.clip(q_goal, PAPER.q_min, PAPER.q_max)
     q_final = np.asarray(q_final, float)
@@ -113,15 +114,20 @@ def summarise_run(metrics: dict[str, Any], q_final: np.ndarray, q_goal: np.ndarr
         "violation_after_entry_rad": float(max(v or 0.0 for v in metrics["limit_violation_after_entry_rad"])),
         "rms_error_rad": float(np.sqrt(np.mean(np.square(metrics["rms_error_rad"])))),
     }
-    if not all(np.isfinite(v) for v in (out["final_error_rad"], out["final_error_unclipped_rad"])):
-        out["final_error_rad"] = out["final_error_unclipped_rad"] = 1e9  # a non-finite end: far from the goal
+    for key in ("final_error_rad", "final_error_unclipped_rad", "rms_error_rad"):
+        if not np.isfinite(out[key]):
+            out[key] = None  # a non-finite end (JSON has no inf): fails the rule
     if metrics.get("diverged_reason"):
         out["diverged_reason"] = metrics["diverged_reason"]
     return out
 
 
 def execute_task(task: Task) -> dict[str, Any]:
-    """Run one task and return its record: ``key``, ``identity``, ``summary`` and ``wall_time_s``."""
+    """Run one task and return its record: ``key``, ``identity``, ``summary`` and ``wall_time_s``.
+
+    A run whose controller raises (a solver failure mid-run) is recorded with ``status``
+    ``error`` and the exception's one-line message under ``error``; it fails the rule.
+    """
     from dataclasses import replace
 
     from irp6_mj.plant import perturbed_plant
@@ -131,11 +137,14 @@ def execute_task(task: Task) -> dict[str, Any]:
     plant_p, sensor, actuator, disturbance = task.setup.hooks(task.params.Ts, 0.5 * task.duration_s)
     nominal = _nominal_model()
     plant = nominal if plant_p.is_nominal else perturbed_plant(plant_p)
-    result = run(task.controller, sc, task.params, plant=plant, controller_model=nominal, sensor=sensor,
-                 disturbance=disturbance, actuator=actuator)  # fmt: skip
-    return {
-        "key": task.key,
-        "identity": task.identity,
-        "summary": summarise_run(result.metrics, result.log.q_final, sc.q_goal),
-        "wall_time_s": float(result.metrics["wall_time_s"]),
-    }
+    t0 = time.perf_counter()
+    try:
+        result = run(task.controller, sc, task.params, plant=plant, controller_model=nominal, sensor=sensor,
+                     disturbance=disturbance, actuator=actuator)  # fmt: skip
+    except Exception as exc:  # the controller failed mid-run (e.g. its QP solver raised): the run fails
+        summary = {"status": "error", "qp_fallbacks": 0, "final_error_rad": None, "final_error_unclipped_rad": None,
+                   "violation_after_entry_rad": None, "rms_error_rad": None,
+                   "error": f"{type(exc).__name__}: {' '.join(str(exc).split())}"[:300]}  # fmt: skip
+    else:
+        summary = summarise_run(result.metrics, result.log.q_final, sc.q_goal)
+    return {"key": task.key, "identity": task.identity, "summary": summary, "wall_time_s": time.perf_counter() - t0}
