@@ -121,3 +121,14 @@ def test_console_script_exit_status_and_no_traceback(tmp_path):
                            "--out", str(tmp_path)], capture_output=True, text=True)  # fmt: skip
     assert proc.returncode == 2
     assert "Traceback" not in proc.stderr and proc.stderr.strip().count("\n") == 0
+
+
+def test_leaderboard_console_script_bad_input_exit_2_nothing_written(tmp_path):
+    """``irp6 leaderboard`` as a process: one line on stderr, exit 2, no traceback, no output folder."""
+    out = tmp_path / "lb"
+    for bad in (["--workers", "-1"], ["--scenario", "nope"]):
+        proc = subprocess.run([sys.executable, "-m", "irp6_mj.cli", "leaderboard", "--quick", *bad, "--out", str(out)],
+                              capture_output=True, text=True)  # fmt: skip
+        assert proc.returncode == 2, proc.stderr
+        assert "Traceback" not in proc.stderr and proc.stderr.strip().count("\n") == 0
+        assert not out.exists()

@@ -316,3 +316,19 @@ def test_ray_gives_the_same_leaderboard_as_the_pool(tmp_path):
     pooled, _ = run_leaderboard(TINY, tmp_path / "pool", workers=2, progress=False)
     assert not ray.is_initialized()
     assert on_ray == pooled
+
+
+def test_readme_section_is_rendered_from_the_json(tmp_path, monkeypatch):
+    from irp6_mj.docs import SECTIONS, leaderboard_section, replace_section
+
+    monkeypatch.setattr(lb_tasks, "execute_task", fake_execute_task)
+    doc, _ = run_leaderboard(TINY, tmp_path, workers=1, progress=False)
+    (tmp_path / "leaderboard").mkdir()
+    (tmp_path / "leaderboard" / "leaderboard.json").write_text(json.dumps(doc))
+    text = leaderboard_section(tmp_path)
+    row = next(ln for ln in text.splitlines() if "| ctc-pd/paper |" in ln)
+    assert f"| {doc['scores']['ctc-pd/paper']['overall']:.1f} |" in row
+    assert "(videos/figures/leaderboard.png)" in text and doc["success_rule"] in text
+    assert SECTIONS["leaderboard"] is leaderboard_section
+    readme = "a\n<!-- BEGIN leaderboard -->\nold\n<!-- END leaderboard -->\nb\n"
+    assert "old" not in replace_section(readme, "leaderboard", text)

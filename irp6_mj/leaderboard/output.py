@@ -70,17 +70,20 @@ def figure(doc: dict[str, Any], path: str | Path) -> None:
     fig = Figure(figsize=(16, 3.2 * nrow + 1.5), layout="constrained")
     FigureCanvasAgg(fig)
     grid = fig.add_gridspec(nrow, ncol, height_ratios=[1.6] + [1] * (nrow - 1))
-    ax = fig.add_subplot(grid[0, :])
-    data = np.array([[scores[e][c] for c in crits + ["overall"]] for e in entries])
-    im = ax.imshow(data, cmap="RdYlGn", vmin=0, vmax=100, aspect="auto")
-    ax.set_xticks(range(len(crits) + 1), [doc["criteria"][c]["label"] for c in crits] + ["overall"])
-    ax.set_yticks(range(len(entries)), entries)
-    for i in range(data.shape[0]):
-        for j in range(data.shape[1]):
-            ax.text(j, i, f"{data[i, j]:.0f}", ha="center", va="center", fontsize=7)
+    top = grid[0, :].subgridspec(1, 2)
+    for n, (key, title) in enumerate((("scores", "success rule"), ("tracking_scores", "tracking only"))):
+        ax = fig.add_subplot(top[0, n])
+        data = np.array([[doc[key][e][c] for c in crits + ["overall"]] for e in entries])
+        im = ax.imshow(data, cmap="RdYlGn", vmin=0, vmax=100, aspect="auto")
+        ax.set_xticks(range(len(crits) + 1), [doc["criteria"][c]["label"] for c in crits] + ["overall"],
+                      rotation=35, ha="right", fontsize=8)  # fmt: skip
+        ax.set_yticks(range(len(entries)), entries if n == 0 else [""] * len(entries), fontsize=8)
+        for i in range(data.shape[0]):
+            for j in range(data.shape[1]):
+                ax.text(j, i, f"{data[i, j]:.0f}", ha="center", va="center", fontsize=7)
+        ax.set_title(f"successful runs [%], {title} (rows ranked by the success rule)", fontsize=9)
     fig.colorbar(im, ax=ax, label="successful runs [%]", shrink=0.9)
-    ax.set_title(f"Robustness leaderboard, scenario {doc['leaderboard']['scenario']}: {doc['success_rule']}",
-                 fontsize=8)  # fmt: skip
+    fig.suptitle(f"Robustness leaderboard, scenario {doc['leaderboard']['scenario']}", fontsize=11)
     from matplotlib import colormaps
 
     cmap = colormaps["tab20"]
