@@ -229,11 +229,14 @@ TINY = LeaderboardSpec(levels=2, seeds=2, entries=(Entry("ctc-pd/paper", "ctc-pd
 
 
 def test_pool_and_serial_give_the_same_leaderboard(tmp_path):
-    serial, ex1 = run_leaderboard(TINY, tmp_path / "serial", workers=1, progress=False)
-    pooled, ex2 = run_leaderboard(TINY, tmp_path / "pool", workers=2, progress=False)
-    assert ex1["ran"] == ex2["ran"] == 5  # nominal, 5 kg... : 1 + 1 + 2 + 1 distinct runs
+    spec = replace(TINY, entries=(*TINY.entries, Entry("mpc/paper", "mpc", "paper")), criteria=("payload", "delay",
+                   "torque_noise"))  # fmt: skip
+    serial, ex1 = run_leaderboard(spec, tmp_path / "serial", workers=1, progress=False)
+    pooled, ex2 = run_leaderboard(spec, tmp_path / "pool", workers=2, progress=False)
+    assert ex1["ran"] == ex2["ran"] == 2 * 5  # per controller: nominal, 20 kg, 10 steps, two torque-noise seeds
     assert serial == pooled
-    assert set(serial["scores"]["ctc-pd/paper"]) == {"payload", "q_noise", "delay", "overall"}
+    assert set(serial["scores"]["mpc/paper"]) == {"payload", "delay", "torque_noise", "overall"}
+    assert len({json.dumps(r["summary"]) for r in serial["runs"]}) > 2  # the runs differ
 
 
 def test_resume_gives_the_same_json_as_an_uninterrupted_run(tmp_path, monkeypatch, capsys):
