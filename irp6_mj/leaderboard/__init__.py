@@ -11,7 +11,8 @@ the output folder, so an interrupted leaderboard resumes.
 
 The package, one concept per module:
 
-* :mod:`~irp6_mj.leaderboard.perturbations`: delay, velocity filter, torque lag and noise, random torque pulses;
+* :mod:`~irp6_mj.leaderboard.perturbations`: delay, velocity filter, torque lag and noise;
+* :mod:`~irp6_mj.leaderboard.pulses`: random perturbation torque pulses;
 * :mod:`~irp6_mj.leaderboard.criteria`: the criteria, their levels, :class:`Setup` (one run's perturbations);
 * :mod:`~irp6_mj.leaderboard.success`: the success rule and the scores;
 * :mod:`~irp6_mj.leaderboard.tasks`: entries, tasks and one run executed;
@@ -28,10 +29,10 @@ from irp6_mj.leaderboard.output import figure, markdown, ranked_table, write_out
 from irp6_mj.leaderboard.perturbations import (
     ActuatorLag,
     MeasurementDelay,
-    RandomPerturbations,
     TorqueNoise,
     VelocityFilter,
 )
+from irp6_mj.leaderboard.pulses import RandomPerturbations
 from irp6_mj.leaderboard.study import LeaderboardSpec, document, plan, run_leaderboard
 from irp6_mj.leaderboard.success import SUCCESS_RULE, TOL_FINAL_RAD, TOL_LIMIT_RAD, TRACKING_RULE, judge, scores
 from irp6_mj.leaderboard.tasks import Entry, Task, default_entries, execute_task, summarise_run

@@ -18,12 +18,12 @@ from irp6_mj.faults import MeasurementNoise
 from irp6_mj.leaderboard.perturbations import (
     ActuatorLag,
     MeasurementDelay,
-    RandomPerturbations,
     TorqueNoise,
     VelocityFilter,
     chain_actuators,
     chain_sensors,
 )
+from irp6_mj.leaderboard.pulses import RandomPerturbations
 from irp6_mj.plant import PlantPerturbation
 
 FILTER_TIME_CONSTANT_S = 0.01
@@ -91,8 +91,8 @@ CRITERIA: tuple[Criterion, ...] = (
     Criterion("delay", "delay", "steps", 0.0, 10.0, False, True,
               "the controller sees the measurement of this many control steps ago"),
     Criterion("perturbation", "perturbations", "% limit", 0.0, 500.0, True, False,
-              f"{PERTURBATION_COUNT} external torque pulses of {PERTURBATION_WIDTH_S:g} s at seeded times on "
-              "seeded joints, each this share of the joint's eq. 5 limit, seeded sign"),
+              f"{PERTURBATION_COUNT} external torque pulses of {PERTURBATION_WIDTH_S:g} s at seeded times in the "
+              "first half of the run on seeded joints, each this share of the joint's eq. 5 limit, seeded sign"),
 )  # fmt: skip
 """The criteria, in the leaderboard's column order."""
 
