@@ -292,6 +292,7 @@ def test_outputs_json_markdown_and_figure(tmp_path, monkeypatch):
         (["--backend", "mpi"], "invalid choice"),
         (["--address", "auto"], "only used with backend 'ray'"),
         (["--out", "FILE"], "is a file; expected a folder"),
+        (["--out", "FILE/sub"], "is not a writable folder"),
     ],
 )
 def test_bad_input_one_line_exit_2_nothing_written(argv, message, tmp_path, capsys, monkeypatch):
@@ -300,7 +301,7 @@ def test_bad_input_one_line_exit_2_nothing_written(argv, message, tmp_path, caps
 
     monkeypatch.setattr(lb_tasks, "execute_task", must_not_run)
     (tmp_path / "FILE").write_text("x")
-    argv = [str(tmp_path / "FILE") if a == "FILE" else a for a in argv]
+    argv = [str(tmp_path / a) if a.startswith("FILE") else a for a in argv]
     out = [] if "--out" in argv else ["--out", str(tmp_path / "o")]
     try:
         rc = main(["leaderboard", "--quick", *argv, *out])

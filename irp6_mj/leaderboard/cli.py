@@ -21,6 +21,9 @@ def _cmd_leaderboard(args: argparse.Namespace) -> int:
     out = Path(args.out)
     if out.exists() and not out.is_dir():
         raise ParameterError(f"--out {str(out)!r} is a file; expected a folder for the leaderboard's outputs")
+    existing = next(p for p in (out.absolute(), *out.absolute().parents) if p.exists())
+    if not existing.is_dir() or not os.access(existing, os.W_OK | os.X_OK):
+        raise ParameterError(f"--out {str(out)!r} cannot be created: {str(existing)!r} is not a writable folder")
     tasks, points, _ = plan(spec)
     where = f"ray ({address or 'local instance'})" if backend == "ray" else f"{workers or os.cpu_count()} local workers"
     print(f"leaderboard: {len(points)} points, {len(tasks)} distinct runs on {spec.scenario}, {where}", flush=True)
@@ -42,7 +45,9 @@ def add_leaderboard_command(subparsers: Any) -> argparse.ArgumentParser:
         "link mass, position and velocity noise (with and without a filter), torque noise, torque lag, measurement "
         "delay and random perturbation torques, one at a time; score: the share of successful runs.",
     )
-    p.add_argument("--scenario", default="paper", help="scenario (default paper)")
+    from irp6_mj.scenarios import SCENARIOS
+
+    p.add_argument("--scenario", default="paper", help=f"scenario, one of {sorted(SCENARIOS)} (default paper)")
     p.add_argument("--out", default="runs/leaderboard", help="output folder (default runs/leaderboard); runs "
                    "already saved in its runs/ are not run again")  # fmt: skip
     p.add_argument("--quick", action="store_true", help=f"{QUICK_LEVELS} levels per criterion and {QUICK_SEEDS} "
