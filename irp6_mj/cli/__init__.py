@@ -12,6 +12,7 @@ from irp6_mj.cli import (
     check_dynamics,
     compare,
     equilibria,
+    leaderboard,
     render,
     report,
     robustness,
@@ -29,7 +30,20 @@ def build_parser() -> Parser:
     """The ``irp6`` parser with every sub-command."""
     parser = Parser(prog="irp6", description=__doc__)
     sub = parser.add_subparsers(dest="command", required=True, parser_class=Parser)
-    for command in (check_dynamics, equilibria, run, compare, render, view, robustness, bench, beyond, report, tune):
+    for command in (
+        check_dynamics,
+        equilibria,
+        run,
+        compare,
+        render,
+        view,
+        robustness,
+        leaderboard,
+        bench,
+        beyond,
+        report,
+        tune,
+    ):
         command.add_parser(sub)
     return parser
 

@@ -15,7 +15,7 @@ from irp6_mj.control.params import ControllerSet
 from irp6_mj.control.sets import resolve_parameter_set
 from irp6_mj.model.dynamics import MujocoDynamics
 from irp6_mj.model.mjcf import load_model
-from irp6_mj.simulation.closed_loop import ClosedLoop, Disturbance, RunLog, SensorModel
+from irp6_mj.simulation.closed_loop import ActuatorModel, ClosedLoop, Disturbance, RunLog, SensorModel
 from irp6_mj.simulation.metrics import compute_metrics
 from irp6_mj.simulation.scenarios import Scenario, get_scenario
 
@@ -53,6 +53,7 @@ def run(
     controller_model: mujoco.MjModel | None = None,
     sensor: SensorModel | None = None,
     disturbance: Disturbance | None = None,
+    actuator: ActuatorModel | None = None,
     params_name: str | None = None,
     configure: Callable[[Controller], None] | None = None,
     extra: dict[str, Any] | None = None,
@@ -68,6 +69,7 @@ def run(
             plant's nominal model); differs from ``plant`` in robustness studies.
         sensor: measurement model (noise, faults).
         disturbance: external torque on the plant.
+        actuator: actuator model between the controller's command and the plant (lag, noise).
         params_name: label of the parameter set in the metrics.
         configure: called with the built controller before the run (e.g. fault injection).
         extra: further keys merged into the metrics.
@@ -81,7 +83,8 @@ def run(
     ctrl = make_controller(controller, dyn, params)
     if configure is not None:
         configure(ctrl)
-    loop = ClosedLoop(plant, ctrl, sc.trajectory(), sc.duration, sensor=sensor, disturbance=disturbance)
+    loop = ClosedLoop(plant, ctrl, sc.trajectory(), sc.duration, sensor=sensor, disturbance=disturbance,
+                      actuator=actuator)  # fmt: skip
     t0 = time.perf_counter()
     log = loop.run()
     wall = time.perf_counter() - t0
