@@ -177,7 +177,7 @@ def test_plan_shares_equal_runs():
 # ---------------------------------------------------------------- success rule and scores
 def _summary(**kw):
     base = {"status": "ok", "qp_fallbacks": 0, "final_error_rad": 0.0, "final_error_unclipped_rad": 0.0,
-            "violation_after_entry_rad": 0.0, "rms_error_rad": 0.1}  # fmt: skip
+            "violation_after_entry_rad": 0.0, "limit_excess_rad": 0.0, "rms_error_rad": 0.1}  # fmt: skip
     return {**base, **kw}
 
 
@@ -185,14 +185,20 @@ def test_success_rule_on_both_sides_of_each_tolerance():
     eps = 1e-9
     assert judge(_summary())["success"]
     assert judge(_summary(final_error_rad=TOL_FINAL_RAD))["success"]
-    assert judge(_summary(final_error_rad=TOL_FINAL_RAD + eps))["failed"] == ["final_error"]
-    assert judge(_summary(violation_after_entry_rad=TOL_LIMIT_RAD))["success"]
-    assert judge(_summary(violation_after_entry_rad=TOL_LIMIT_RAD + eps))["failed"] == ["limits"]
+    both = {"final_error_rad": TOL_FINAL_RAD + eps, "final_error_unclipped_rad": TOL_FINAL_RAD + eps}
+    assert judge(_summary(**both))["failed"] == ["final_error"]
+    # The goal itself or its Table 1 clip: either end is a success.
+    assert judge(_summary(final_error_rad=1.0, final_error_unclipped_rad=TOL_FINAL_RAD))["success"]
+    assert judge(_summary(final_error_rad=TOL_FINAL_RAD, final_error_unclipped_rad=1.0))["success"]
+    assert judge(_summary(limit_excess_rad=TOL_LIMIT_RAD))["success"]
+    assert judge(_summary(limit_excess_rad=TOL_LIMIT_RAD + eps))["failed"] == ["limits"]
+    assert judge(_summary(limit_excess_rad=None))["failed"] == ["limits"]  # not finite
+    assert judge(_summary(violation_after_entry_rad=1.0))["success"]  # following a reference outside Table 1
     assert judge(_summary(qp_fallbacks=1))["failed"] == ["qp_fallback"]
     assert judge(_summary(status="diverged"))["failed"] == ["status"]
     # Tracking: the goal itself or its Table-1 clip, no limit clause.
-    far_clip = _summary(final_error_rad=1.0, final_error_unclipped_rad=TOL_FINAL_RAD, violation_after_entry_rad=1.0)
-    assert not judge(far_clip)["success"] and judge(far_clip)["tracking_success"]
+    beyond = _summary(final_error_rad=1.0, final_error_unclipped_rad=TOL_FINAL_RAD, limit_excess_rad=1.0)
+    assert not judge(beyond)["success"] and judge(beyond)["tracking_success"]
     assert not judge(_summary(final_error_rad=1.0, final_error_unclipped_rad=TOL_FINAL_RAD + eps))["tracking_success"]
     assert not judge(_summary(qp_fallbacks=1))["tracking_success"]
 
@@ -203,10 +209,15 @@ def test_summarise_run_clips_the_goal_to_table_1():
     q[2] = PAPER.q_min[2]
     metrics = {"status": "ok", "qp_fallbacks": 0, "limit_violation_after_entry_rad": [0.0, None, 0.003, 0, 0, 0],
                "rms_error_rad": [0.1] * 6}  # fmt: skip
-    s = lb_tasks.summarise_run(metrics, q, goal)
+    ref = np.zeros((3, 6))
+    ref[:, 2] = [-1.0, -1.5, -1.5]  # the reference leaves Table 1 (q_min(3) = -25 deg)
+    path = ref.copy()
+    path[:, 2] = [-1.0, -1.6, PAPER.q_min[2]]  # 0.1 rad beyond the reference at the second sample
+    s = lb_tasks.summarise_run(metrics, q, goal, path, ref)
     assert s["final_error_rad"] == 0.0
     assert s["final_error_unclipped_rad"] == pytest.approx(1.5 - abs(PAPER.q_min[2]))
     assert s["violation_after_entry_rad"] == 0.003
+    assert s["limit_excess_rad"] == pytest.approx(0.1)
 
 
 def test_scores_are_shares_and_overall_is_their_mean():

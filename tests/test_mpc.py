@@ -650,6 +650,22 @@ def test_backend_failure_falls_back(dyn, monkeypatch):
     assert mpc.last_solution is None
 
 
+def test_matrices_refused_by_the_solver_fall_back(model, dyn, monkeypatch):
+    """A model at which the backend refuses the new H and A (DAQP: not positive definite to
+    its accuracy) is a failed solve, counted as a fallback; the run goes on."""
+    ps = with_overrides(parameter_set("paper"), {"mpc.linearisation": "current"})
+
+    def refuse(self, H, A):
+        raise ValueError("DAQP update failed with exit flag -1 (is H positive definite?)")
+
+    monkeypatch.setattr(DaqpBackend, "replace_matrices", refuse)
+    ctrl = make_controller("mpc", dyn, ps)
+    sc = get_scenario("paper")
+    log = ClosedLoop(model, ctrl, sc.trajectory(), 0.3).run()
+    assert log.t.size == 30 and ctrl.stats.qp_fallbacks > 0
+    assert all(r.startswith("setup failed: DAQP update failed") for r in ctrl.stats.fallback_reasons)
+
+
 # ----------------------------------------------------------------------------- parameters
 @pytest.mark.parametrize(
     "change, message",

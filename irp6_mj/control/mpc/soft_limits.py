@@ -179,16 +179,25 @@ class StageSolvers:
         """Solves handed to the backends so far."""
 
     def solve(self, key: Hashable, problem: SlackQp | CondensedQp) -> QpSolution:
-        """Solve ``problem`` on the backend kept under ``key`` (set up on first use)."""
+        """Solve ``problem`` on the backend kept under ``key`` (set up on first use).
+
+        A backend that refuses the matrices (DAQP finds H not positive definite to its
+        accuracy, at a state far from any the model was meant for) is a failed solve,
+        not an error: the status says why, and the MPC falls back.
+        """
         backend = self._kept.get(key)
-        if backend is None:
-            if len(self._kept) >= self.MAX_KEPT:
-                self._kept.clear()
-            backend = make_backend(self.solver, problem.H, problem.A, problem.f, problem.lower, problem.upper)
-            self._kept[key] = backend
-            self.set_up += 1
-        elif not self.fixed_matrices:
-            backend.replace_matrices(problem.H, problem.A)
+        try:
+            if backend is None:
+                if len(self._kept) >= self.MAX_KEPT:
+                    self._kept.clear()
+                backend = make_backend(self.solver, problem.H, problem.A, problem.f, problem.lower, problem.upper)
+                self._kept[key] = backend
+                self.set_up += 1
+            elif not self.fixed_matrices:
+                backend.replace_matrices(problem.H, problem.A)
+        except ValueError as exc:
+            self._kept.pop(key, None)  # set up afresh next time
+            return QpSolution(np.zeros(problem.H.shape[0]), False, f"setup failed: {exc}", 0, np.zeros(0))
         self.solves += 1
         return backend.solve(problem.f, problem.lower, problem.upper)
 

@@ -4,16 +4,17 @@ A run succeeds when all of these hold (the same rule for every controller):
 
 * ``status`` is ``ok`` (no divergence, and the controller raised no error);
 * no QP fallback (``qp_fallbacks`` = 0; the leaderboard injects no QP failures);
-* final error: every joint ends within :data:`TOL_FINAL_RAD` of its goal held within
-  Table 1 (the goal clipped to the joint's range: where the goal lies outside Table 1,
-  as q_g(3) of the ``paper`` scenario, the reachable goal is the limit);
-* limits: no joint violates Table 1 by more than :data:`TOL_LIMIT_RAD` after it first lay
-  inside its range (the metrics' ``limit_violation_after_entry_rad``: what the start pose
-  brings at t = 0 is excluded).
+* final error: every joint ends within :data:`TOL_FINAL_RAD` of its goal, or of its goal
+  clipped to Table 1 (where the goal lies outside Table 1, as q_g(3) of the ``paper``
+  scenario, a controller may honour either the goal or the limit: the paper's CTC-PD
+  follows q_d, its MPC keeps the limit);
+* limits: no joint violates Table 1 by more than :data:`TOL_LIMIT_RAD` beyond the
+  reference's own violation at the same time (``limit_excess_rad``, the robustness
+  study's limit excess: a reference that leaves Table 1, as the paper's start pose and
+  goal do, is no fault of the controller that follows it).
 
-The *tracking* rule drops the limit clause and accepts either the goal or its clipped
-value as the final target: it scores how robustly a controller reaches where it aims,
-whether or not it keeps Table 1.
+The *tracking* rule drops the limit clause: it scores how robustly a controller reaches
+where it aims, whether or not it keeps Table 1.
 """
 
 from __future__ import annotations
@@ -25,11 +26,13 @@ import numpy as np
 TOL_FINAL_RAD = 0.02
 """Largest final error of any joint for a successful run [rad]."""
 TOL_LIMIT_RAD = 0.02
-"""Largest Table 1 violation after entry of any joint for a successful run [rad]."""
+"""Largest Table 1 violation beyond the reference's own, of any joint at any time, for a
+successful run [rad]."""
 
 SUCCESS_RULE = (
-    f"status ok, no QP fallback, every joint's final error to its goal clipped to Table 1 <= {TOL_FINAL_RAD:g} rad, "
-    f"and no joint outside Table 1 by more than {TOL_LIMIT_RAD:g} rad after it first lay inside its range"
+    f"status ok, no QP fallback, every joint's final error to its goal or to the goal clipped to Table 1 "
+    f"<= {TOL_FINAL_RAD:g} rad, and no joint outside Table 1 by more than {TOL_LIMIT_RAD:g} rad beyond the "
+    "reference's own violation"
 )
 TRACKING_RULE = (
     f"status ok, no QP fallback, every joint's final error to its goal or to the goal clipped to Table 1 "
@@ -52,12 +55,13 @@ def judge(summary: dict[str, Any]) -> dict[str, Any]:
         failed.append("status")
     if summary["qp_fallbacks"] > 0:
         failed.append("qp_fallback")
-    if not within("final_error_rad", TOL_FINAL_RAD):
+    reached = within("final_error_rad", TOL_FINAL_RAD) or within("final_error_unclipped_rad", TOL_FINAL_RAD)
+    if not reached:
         failed.append("final_error")
-    if not within("violation_after_entry_rad", TOL_LIMIT_RAD):
+    if not within("limit_excess_rad", TOL_LIMIT_RAD):
         failed.append("limits")
     base = summary["status"] == "ok" and summary["qp_fallbacks"] == 0
-    tracking = base and (within("final_error_rad", TOL_FINAL_RAD) or within("final_error_unclipped_rad", TOL_FINAL_RAD))
+    tracking = base and reached
     return {"success": not failed, "tracking_success": bool(tracking), "failed": failed}
 
 

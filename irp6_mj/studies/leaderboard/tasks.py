@@ -19,6 +19,11 @@ from irp6_mj.model.params import PAPER
 from irp6_mj.simulation.runner import controller_parameters, run
 from irp6_mj.simulation.scenarios import get_scenario
 from irp6_mj.studies.leaderboard.criteria import Setup
+from irp6_mj.studies.robustness.tasks import limit_excess
+
+RECORD_VERSION = 2
+"""Version of a run's summary (part of its identity, so records of another version are
+not resumed from)."""
 
 
 @dataclass(frozen=True)
@@ -82,7 +87,7 @@ class Task:
 def make_task(index: int, controller: str, params: ControllerSet, scenario: str, duration_s: float,
               setup: Setup) -> Task:  # fmt: skip
     """A task whose key is a digest of everything the run depends on (equal runs share a key)."""
-    identity = {"controller": controller, "params": controller_parameters(params, controller),
+    identity = {"record": RECORD_VERSION, "controller": controller, "params": controller_parameters(params, controller),
                 "scenario": scenario, "duration_s": duration_s, "setup": setup.to_dict()}  # fmt: skip
     digest = hashlib.sha256(json.dumps(identity, sort_keys=True).encode()).hexdigest()[:12]
     return Task(index, f"{controller}-{setup.label()}-{digest}", controller, params, scenario, duration_s, setup,
@@ -96,14 +101,16 @@ def _nominal_model():
     return load_model()
 
 
-def summarise_run(metrics: dict[str, Any], q_final: np.ndarray, q_goal: np.ndarray) -> dict[str, Any]:
+def summarise_run(metrics: dict[str, Any], q_final: np.ndarray, q_goal: np.ndarray, q: np.ndarray,
+                  q_d: np.ndarray) -> dict[str, Any]:  # fmt: skip
     """The figures the success rule reads, from a run's metrics and final state.
 
     Returns:
         ``status``, ``qp_fallbacks``, ``final_error_rad`` (largest |q_final - goal clipped to
         Table 1| [rad]), ``final_error_unclipped_rad`` (to the goal itself [rad]),
         ``violation_after_entry_rad`` (largest over joints [rad], a joint that never lay in
-        its range counting 0), ``rms_error_rad`` (over joints and time [rad]), and
+        its range counting 0), ``limit_excess_rad`` (the largest Table 1 violation beyond the
+        reference's own, over joints and time [rad]), ``rms_error_rad`` (over joints and time [rad]), and
         ``diverged_reason`` where the run diverged. An error that is not finite is ``None``.
     """
     goal_in = np.clip(q_goal, PAPER.q_min, PAPER.q_max)
@@ -114,9 +121,10 @@ def summarise_run(metrics: dict[str, Any], q_final: np.ndarray, q_goal: np.ndarr
         "final_error_rad": float(np.max(np.abs(q_final - goal_in))),
         "final_error_unclipped_rad": float(np.max(np.abs(q_final - q_goal))),
         "violation_after_entry_rad": float(max(v or 0.0 for v in metrics["limit_violation_after_entry_rad"])),
+        "limit_excess_rad": limit_excess(np.asarray(q, float), np.asarray(q_d, float)),
         "rms_error_rad": float(np.sqrt(np.mean(np.square(metrics["rms_error_rad"])))),
     }
-    for key in ("final_error_rad", "final_error_unclipped_rad", "rms_error_rad"):
+    for key in ("final_error_rad", "final_error_unclipped_rad", "limit_excess_rad", "rms_error_rad"):
         if not np.isfinite(out[key]):
             out[key] = None  # a non-finite end (JSON has no inf): fails the rule
     if metrics.get("diverged_reason"):
@@ -145,8 +153,8 @@ def execute_task(task: Task) -> dict[str, Any]:
                      disturbance=disturbance, actuator=actuator)  # fmt: skip
     except Exception as exc:  # the controller failed mid-run (e.g. its QP solver raised): the run fails
         summary = {"status": "error", "qp_fallbacks": 0, "final_error_rad": None, "final_error_unclipped_rad": None,
-                   "violation_after_entry_rad": None, "rms_error_rad": None,
+                   "violation_after_entry_rad": None, "limit_excess_rad": None, "rms_error_rad": None,
                    "error": f"{type(exc).__name__}: {' '.join(str(exc).split())}"[:300]}  # fmt: skip
     else:
-        summary = summarise_run(result.metrics, result.log.q_final, sc.q_goal)
+        summary = summarise_run(result.metrics, result.log.q_final, sc.q_goal, result.log.q, result.log.q_d)
     return {"key": task.key, "identity": task.identity, "summary": summary, "wall_time_s": time.perf_counter() - t0}
