@@ -27,10 +27,13 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parent.parent
 
 
-def irp6(*args: str) -> None:
+def irp6(*args: str, ok: tuple[int, ...] = (0,)) -> None:
+    """Run ``irp6 args``; an exit status outside ``ok`` stops the regeneration."""
     cmd = [sys.executable, "-m", "irp6_mj.cli", *args]
     print("+ irp6 " + " ".join(args), flush=True)
-    subprocess.run(cmd, cwd=ROOT, check=True)
+    code = subprocess.run(cmd, cwd=ROOT).returncode
+    if code not in ok:
+        raise SystemExit(f"irp6 {args[0]} exited with status {code}")
 
 
 def make_gif(mp4: Path, gif: Path, width: int = 480, fps: float = 10.0) -> None:
@@ -88,7 +91,9 @@ def main() -> int:
     shutil.copy(ROOT / "runs" / "robustness-tuned" / "robustness.png", figures / "robustness-tuned.png")
     leaderboard()
     if not args.no_bench:
-        irp6("bench", "--json", "docs/bench_reference.json", "--table", "runs/bench.md")
+        irp6(
+            "bench", "--json", "docs/bench_reference.json", "--table", "runs/bench.md", ok=(0, 1)
+        )  # 1: a target missed
     from irp6_mj.studies.docs import update_readme
 
     update_readme()

@@ -69,8 +69,28 @@ def test_targets_state_value_and_verdict(quick):
     for name, _desc, path, op, threshold, _unit in B.TARGETS:
         t = targets[name]
         assert t["op"] == op and t["threshold"] == threshold and t["source"] == ".".join(path)
-        assert t["pass"] in (True, False), name
-    assert targets["all_pass"] == all(targets[n]["pass"] for n, *_ in B.TARGETS)
+        assert t["pass"] is None and t["measured"] is not None, name  # --quick: measured, not judged
+    assert targets["all_pass"] is None
+    table = B.bench_table(quick["json"])
+    assert "not judged (--quick)" in table and "fail" not in table
+
+
+def test_quick_bench_exit_status_agrees_with_its_output(quick, tmp_path, capsys, monkeypatch):
+    from irp6_mj import cli
+
+    bench = json.loads(json.dumps(quick["json"]))  # a copy
+    monkeypatch.setattr(bench_cli, "run_bench", lambda **kw: bench)
+    code = cli.main(["bench", "--quick", "--json", str(tmp_path / "b.json"), "--table", str(tmp_path / "b.md")])
+    assert code == 0 and "no target judged" in capsys.readouterr().err
+    full = json.loads(json.dumps(quick["json"]))
+    full["settings"]["quick"] = False
+    full["targets"] = B.evaluate_targets(full)
+    first = B.TARGETS[0][0]
+    full["targets"][first] = {**full["targets"][first], "pass": False}  # a missed target
+    monkeypatch.setattr(bench_cli, "run_bench", lambda **kw: full)
+    code = cli.main(["bench", "--json", str(tmp_path / "c.json"), "--table", str(tmp_path / "c.md")])
+    err = capsys.readouterr().err
+    assert code == bench_cli.EXIT_TARGETS_MISSED and "targets not met" in err
 
 
 def test_evaluate_targets_pass_fail_and_missing():

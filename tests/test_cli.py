@@ -132,3 +132,66 @@ def test_leaderboard_console_script_bad_input_exit_2_nothing_written(tmp_path):
         assert proc.returncode == 2, proc.stderr
         assert "Traceback" not in proc.stderr and proc.stderr.strip().count("\n") == 0
         assert not out.exists()
+
+
+# ---------------------------------------------------------------- files, divergence, provenance
+@pytest.mark.parametrize(
+    ("make", "args", "message"),
+    [("file", ["run", "--controller", "ctc-pd", "--out", "{f}"], "is a file; expected a folder"),
+     ("file", ["run", "--controller", "ctc-pd", "--out", "{f}/sub"], "is a file, so no folder can be made below it"),
+     ("file", ["render", "--controller", "ctc-pd", "--out", "{f}/v.mp4"], "its folder"),
+     ("file", ["compare", "--out", "{f}"], "is a file; expected a folder"),
+     ("dir", ["render", "--controller", "ctc-pd", "--out", "{d}"], "is a folder; expected a file name"),
+     ("dir", ["run", "--controller", "ctc-pd", "--params-file", "{d}", "--out", "{o}"], "is a directory"),
+     ("bytes", ["run", "--controller", "ctc-pd", "--params-file", "{b}", "--out", "{o}"], "not UTF-8 text"),
+     ("none", ["run", "--controller", "ctc-pd", "--duration", "0", "--out", "{o}"], "duration = 0.0 is outside"),
+     ("none", ["compare", "--video", "--width", "15", "--out", "{o}", "--video-dir", "{o}/v"], "width must be")],
+)  # fmt: skip
+def test_output_and_file_errors_are_one_line_before_any_run(make, args, message, tmp_path, capsys):
+    f, d, b, o = tmp_path / "afile", tmp_path / "adir.mp4", tmp_path / "bytes.toml", tmp_path / "out"
+    f.write_text("x")
+    (tmp_path / "adir.mp4").mkdir()
+    b.write_bytes(bytes(range(128, 256)))
+    args = [a.format(f=f, d=d, b=b, o=o) for a in args]
+    code, out, err = _run_cli(args, capsys)
+    assert code == 2 and message in err and len(err.strip().splitlines()) == 1, err
+    assert not o.exists()  # nothing of its own written
+    assert out == ""  # refused before any simulation printed its table
+
+
+def test_diverged_run_exits_3_with_its_metrics(tmp_path, capsys):
+    code, _, err = _run_cli(["run", "--controller", "ctc-pd", "--set", "ctc-pd.kp=1e308", "--out", str(tmp_path)],
+                            capsys)  # fmt: skip
+    assert code == 3
+    (line,) = err.strip().splitlines()
+    assert "diverged" in line and "non-finite torque" in line and "metrics cover t = 0 to" in line
+    m = json.loads((tmp_path / "metrics.json").read_text())
+    assert m["status"] == "diverged" and 0 < m["duration_s"] < 6.0 and m["diverged_reason"] in line
+
+
+def test_params_toml_repeats_the_run_exactly(tmp_path, capsys):
+    first = ["run", "--controller", "mpc", "--scenario", "limits", "--duration", "0.8", "--set", "mpc.T_ref=0.2",
+             "--set", "Ts=0.005", "--out", str(tmp_path / "a")]  # fmt: skip
+    assert _run_cli(first, capsys)[0] == 0
+    again = ["run", "--controller", "mpc", "--scenario", "limits", "--duration", "0.8", "--params", "tuned",
+             "--params-file", str(tmp_path / "a" / "params.toml"), "--out", str(tmp_path / "b")]  # fmt: skip
+    assert _run_cli(again, capsys)[0] == 0
+    a, b = (json.loads((tmp_path / x / "metrics.json").read_text()) for x in ("a", "b"))
+    timing = {"wall_time_s", "controller_time_us", "controller_time_total_s", "params"}
+    assert {k for k in a if a[k] != b[k]} <= timing
+    assert a["rms_error_rad"] == b["rms_error_rad"] and a["controller_params"]["Ts"] == 0.005
+    assert a["scenario_definition"]["duration_s"] == 0.8 and a["scenario_definition"]["name"] == "limits"
+    assert {"irp6_mj", "mujoco", "numpy", "daqp", "osqp", "python"} <= set(a["versions"])
+    np.testing.assert_array_equal(np.load(tmp_path / "a" / "log.npz")["q"], np.load(tmp_path / "b" / "log.npz")["q"])
+
+
+def test_help_says_what_each_scenario_is(capsys):
+    from irp6_mj.simulation.scenarios import SCENARIOS
+
+    for command in ("run", "compare", "render"):
+        with pytest.raises(SystemExit):
+            main([command, "--help"])
+        text = " ".join(capsys.readouterr().out.split())
+        for sc in SCENARIOS.values():
+            assert f"{sc.name}: " in text and f"{sc.duration:g} s simulated" in text
+        assert "--duration" in text

@@ -3,6 +3,7 @@
 
 from __future__ import annotations
 
+import signal
 import sys
 from collections.abc import Sequence
 
@@ -48,15 +49,43 @@ def build_parser() -> Parser:
     return parser
 
 
+class Terminated(KeyboardInterrupt):
+    """SIGTERM, raised in the main thread so that every atomic write cleans up as on Ctrl-C."""
+
+
+def _terminate(signum: int, frame: object) -> None:
+    raise Terminated
+
+
 def main(argv: Sequence[str] | None = None) -> int:
-    """Entry point of the ``irp6`` console script."""
+    """Entry point of the ``irp6`` console script.
+
+    Exit status: 0 done, 2 bad input (or a file that cannot be written; one line on
+    stderr, no traceback), 3 a run diverged (its metrics are written), 130 interrupted
+    (SIGINT), 143 terminated (SIGTERM); an interrupted command leaves none of its output
+    behind.
+    """
     parser = build_parser()
     args = parser.parse_args(argv)
+    previous = signal.signal(signal.SIGTERM, _terminate)
     try:
         return int(args.func(args) or 0)
     except Irp6Error as exc:
         print(f"irp6 {args.command}: error: {exc}", file=sys.stderr)
         return EXIT_BAD_INPUT
+    except OSError as exc:  # a file system or resource error the checks could not foresee
+        where = f" {str(exc.filename)!r}" if exc.filename else ""
+        print(f"irp6 {args.command}: error: cannot write{where}: {exc.strerror or exc}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    except MemoryError:
+        print(f"irp6 {args.command}: error: out of memory; expected smaller sizes (horizons, durations, frames)",
+              file=sys.stderr)  # fmt: skip
+        return EXIT_BAD_INPUT
+    except Terminated:
+        print("irp6: terminated", file=sys.stderr)
+        return 143
     except KeyboardInterrupt:
         print("irp6: interrupted", file=sys.stderr)
         return 130
+    finally:
+        signal.signal(signal.SIGTERM, previous)

@@ -11,6 +11,9 @@ from irp6_mj.cli.common import positive_int
 from irp6_mj.studies.bench.measure import run_bench
 from irp6_mj.studies.bench.report import bench_table, machine_line, performance_markdown
 
+EXIT_TARGETS_MISSED = 1
+"""Exit status of a full bench whose measurements miss a target (the JSON is written)."""
+
 
 def main(args: argparse.Namespace) -> int:
     """Run ``irp6 bench`` with parsed ``args``; the exit status."""
@@ -35,6 +38,14 @@ def main(args: argparse.Namespace) -> int:
     print(f"machine: {machine_line(bench)}")
     print(table, end="")
     print(f"wrote {', '.join(written)} ({bench['bench_wall_s']:.1f} s)")
+    targets = [t for t in bench["targets"].values() if isinstance(t, dict)]
+    if args.quick:
+        print("bench --quick: a smoke test; no target judged", file=sys.stderr)
+        return 0
+    failed = [t["description"] for t in targets if t["pass"] is False]
+    if failed:
+        print(f"irp6 bench: {len(failed)} of {len(targets)} targets not met: {'; '.join(failed)}", file=sys.stderr)
+        return EXIT_TARGETS_MISSED
     return 0
 
 

@@ -7,7 +7,16 @@ import argparse
 from pathlib import Path
 from typing import Any
 
-from irp6_mj.cli.common import print_table, write_run
+from irp6_mj.cli.common import (
+    add_duration_option,
+    check_out_dir,
+    phase,
+    print_table,
+    removed_on_failure,
+    report_divergence,
+    scenario_from_args,
+    write_run,
+)
 from irp6_mj.cli.params import add_params_options, params_from_args
 
 SHOWN = ("ctc-pd", "mpc", "hybrid")
@@ -15,27 +24,45 @@ SHOWN = ("ctc-pd", "mpc", "hybrid")
 
 
 def main(args: argparse.Namespace) -> int:
-    """Run ``irp6 compare`` with parsed ``args``; the exit status."""
+    """Run ``irp6 compare`` with parsed ``args``; the exit status (3 if a run diverged)."""
+    from irp6_mj.control import CONTROLLERS
     from irp6_mj.io import write_json
     from irp6_mj.simulation.runner import compare
 
-    params, label = params_from_args(args)
-    out = Path(args.out)
-    results = compare(args.scenario, params, params_name=label)
-    if args.logs:
-        for name, result in results.items():
-            write_run(out / name, result)
-    rows = [r.metrics for r in results.values()]
-    write_json(out / "compare.json", rows)
-    print_table(rows)
-    print(f"wrote {out / 'compare.json'}")
-    if args.plots:
-        write_figures(results, out, f"{args.scenario} ({label})")
-        print(f"wrote figures to {out}")
+    out = check_out_dir(args.out)
+    vdir = check_out_dir(args.video_dir, "--video-dir") if args.video else None
     if args.video:
-        write_videos(results, Path(args.video_dir), args.width, args.height)
-        print(f"wrote videos to {args.video_dir}")
-    return 0
+        from irp6_mj.visual.mp4 import check_video_args
+
+        check_video_args(30.0, args.width, args.height)
+    params, label = params_from_args(args)
+    scenario = scenario_from_args(args)
+    written = [out / "compare.json"]
+    if args.logs:
+        written += [out / c / f for c in CONTROLLERS for f in ("metrics.json", "log.npz", "params.toml")]
+    if args.plots:
+        written += [out / f"{c}.png" for c in CONTROLLERS] + [out / "compare.png"]
+    if vdir is not None:
+        written += [vdir / f"{c}.mp4" for c in SHOWN] + [vdir / "compare.mp4"]
+    phase(f"running {', '.join(CONTROLLERS)} on {scenario.name} ({scenario.duration:g} s)")
+    results = compare(scenario, params, params_name=label)
+    rows = [r.metrics for r in results.values()]
+    with removed_on_failure(*written):
+        if args.logs:
+            for name, result in results.items():
+                write_run(out / name, result, params)
+        write_json(out / "compare.json", rows)
+        print_table(rows)
+        print(f"wrote {out / 'compare.json'}")
+        if args.plots:
+            phase("writing figures")
+            write_figures(results, out, f"{args.scenario} ({label})")
+            print(f"wrote figures to {out}")
+        if vdir is not None:
+            phase(f"rendering videos into {vdir}")
+            write_videos(results, vdir, args.width, args.height)
+            print(f"wrote videos to {vdir}")
+    return max(report_divergence("compare", m) for m in rows)
 
 
 def write_figures(results: dict[str, Any], out: Path, caption: str) -> None:
@@ -60,12 +87,17 @@ def write_videos(results: dict[str, Any], vdir: Path, width: int, height: int) -
 
 def add_parser(subparsers: Any) -> argparse.ArgumentParser:
     """Add ``irp6 compare`` to the sub-parsers of :func:`irp6_mj.cli.build_parser`."""
-    from irp6_mj.simulation.scenarios import SCENARIOS
+    from irp6_mj.simulation.scenarios import SCENARIOS, scenario_help
 
-    p = subparsers.add_parser("compare", help="run every controller on one scenario and compare")
-    p.add_argument("--scenario", default="paper", choices=sorted(SCENARIOS))
+    p = subparsers.add_parser("compare", help="run every controller on one scenario and compare",
+                              description="Run every controller on one scenario and compare them. Scenarios: "
+                              + scenario_help() + ".")  # fmt: skip
+    p.add_argument("--scenario", default="paper", choices=sorted(SCENARIOS), help="scenario (default paper)")
+    add_duration_option(p)
     p.add_argument("--out", default="runs/compare", help="output folder for compare.json (default runs/compare)")
-    p.add_argument("--logs", action="store_true", help="also write each controller's metrics.json and log.npz")
+    p.add_argument(
+        "--logs", action="store_true", help="also write each controller's metrics.json, log.npz and params.toml"
+    )
     p.add_argument("--plots", action="store_true", help="write per-controller and comparison figures (PNG)")
     p.add_argument("--video", action="store_true", help="write ctc-pd, mpc, hybrid and side-by-side compare videos")
     p.add_argument("--video-dir", default="videos", help="folder for the videos (default videos/)")

@@ -1,39 +1,44 @@
-"""``irp6 render``: one controller's run as an mp4 video."""
+"""``irp6 render``: one controller's run as an mp4 video (every option checked before the
+run; exit 3 if the run diverged, the video then shows it up to the divergence)."""
 
 from __future__ import annotations
 
 import argparse
-from pathlib import Path
 from typing import Any
 
+from irp6_mj.cli.common import add_duration_option, check_out_file, report_divergence, scenario_from_args
 from irp6_mj.cli.params import add_params_options, params_from_args
-from irp6_mj.errors import ParameterError
 
 
 def main(args: argparse.Namespace) -> int:
     """Run ``irp6 render`` with parsed ``args``; the exit status."""
     from irp6_mj.model.mjcf import load_model
     from irp6_mj.simulation.runner import run
+    from irp6_mj.visual.mp4 import check_video_args
     from irp6_mj.visual.video import render_run
 
-    if not str(args.out).endswith(".mp4"):
-        raise ParameterError(f"--out must name an .mp4 file, got {args.out!r}")
+    out = check_out_file(args.out, suffix=".mp4")
+    check_video_args(args.fps, args.width, args.height)
     params, label = params_from_args(args)
-    result = run(args.controller, args.scenario, params, params_name=label)
-    info = render_run(load_model(), result.log, Path(args.out), label=args.controller, fps=args.fps,
+    scenario = scenario_from_args(args)
+    result = run(args.controller, scenario, params, params_name=label)
+    info = render_run(load_model(), result.log, out, label=args.controller, fps=args.fps,
                       width=args.width, height=args.height)  # fmt: skip
     print(f"wrote {info.path}: {info.n_frames} frames, {info.width}x{info.height}, {info.size_bytes / 1e6:.2f} MB")
-    return 0
+    return report_divergence("render", result.metrics)
 
 
 def add_parser(subparsers: Any) -> argparse.ArgumentParser:
     """Add ``irp6 render`` to the sub-parsers of :func:`irp6_mj.cli.build_parser`."""
     from irp6_mj.control import CONTROLLERS
-    from irp6_mj.simulation.scenarios import SCENARIOS
+    from irp6_mj.simulation.scenarios import SCENARIOS, scenario_help
 
-    p = subparsers.add_parser("render", help="run one controller and render the run as an mp4 video")
+    p = subparsers.add_parser("render", help="run one controller and render the run as an mp4 video",
+                              description="Run one controller and render the run as an H.264 mp4 video. "
+                              "Scenarios: " + scenario_help() + ".")  # fmt: skip
     p.add_argument("--controller", required=True, choices=CONTROLLERS)
-    p.add_argument("--scenario", default="paper", choices=sorted(SCENARIOS))
+    p.add_argument("--scenario", default="paper", choices=sorted(SCENARIOS), help="scenario (default paper)")
+    add_duration_option(p)
     p.add_argument("--out", required=True, help="output .mp4 file")
     p.add_argument("--fps", type=float, default=30.0, help="frames per second of simulated time (default 30)")
     p.add_argument("--width", type=int, default=640, help="frame width [px] (default 640)")

@@ -1,12 +1,20 @@
-"""``irp6 run``: one controller on one scenario."""
+"""``irp6 run``: one controller on one scenario: ``metrics.json``, ``log.npz`` and the
+resolved ``params.toml`` in ``--out``; exit 3 if the run diverged."""
 
 from __future__ import annotations
 
 import argparse
-from pathlib import Path
 from typing import Any
 
-from irp6_mj.cli.common import print_table, write_run
+from irp6_mj.cli.common import (
+    add_duration_option,
+    check_out_dir,
+    print_table,
+    removed_on_failure,
+    report_divergence,
+    scenario_from_args,
+    write_run,
+)
 from irp6_mj.cli.params import add_params_options, params_from_args
 
 
@@ -14,28 +22,33 @@ def main(args: argparse.Namespace) -> int:
     """Run ``irp6 run`` with parsed ``args``; the exit status."""
     from irp6_mj.simulation.runner import run
 
+    out = check_out_dir(args.out)
     params, label = params_from_args(args)
-    result = run(args.controller, args.scenario, params, params_name=label)
-    out = Path(args.out)
-    write_run(out, result)
-    if args.plots:
-        from irp6_mj.visual.plots import plot_run
+    scenario = scenario_from_args(args)
+    result = run(args.controller, scenario, params, params_name=label)
+    files = [out / name for name in ("metrics.json", "log.npz", "params.toml", f"{args.controller}.png")]
+    with removed_on_failure(*files):
+        write_run(out, result, params)
+        if args.plots:
+            from irp6_mj.visual.plots import plot_run
 
-        plot_run(result.log, out / f"{args.controller}.png", title=f"{args.controller} on {args.scenario}")
+            plot_run(result.log, files[3], title=f"{args.controller} on {args.scenario}")
     print_table([result.metrics])
-    print(f"wrote {out / 'metrics.json'} and {out / 'log.npz'}")
-    return 0
+    print(f"wrote {out / 'metrics.json'}, {out / 'log.npz'} and {out / 'params.toml'}")
+    return report_divergence("run", result.metrics)
 
 
 def add_parser(subparsers: Any) -> argparse.ArgumentParser:
     """Add ``irp6 run`` to the sub-parsers of :func:`irp6_mj.cli.build_parser`."""
     from irp6_mj.control import CONTROLLERS
-    from irp6_mj.simulation.scenarios import SCENARIOS
+    from irp6_mj.simulation.scenarios import SCENARIOS, scenario_help
 
-    p = subparsers.add_parser("run", help="run one controller on one scenario")
+    p = subparsers.add_parser("run", help="run one controller on one scenario",
+                              description="Run one controller on one scenario. Scenarios: " + scenario_help() + ".")  # fmt: skip
     p.add_argument("--controller", required=True, choices=CONTROLLERS)
-    p.add_argument("--scenario", default="paper", choices=sorted(SCENARIOS))
-    p.add_argument("--out", required=True, help="output folder for metrics.json and log.npz")
+    p.add_argument("--scenario", default="paper", choices=sorted(SCENARIOS), help="scenario (default paper)")
+    add_duration_option(p)
+    p.add_argument("--out", required=True, help="output folder for metrics.json, log.npz and params.toml")
     p.add_argument("--plots", action="store_true", help="also write the paper's three panels as PNG")
     add_params_options(p)
     p.set_defaults(func=main)

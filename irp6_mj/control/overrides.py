@@ -3,10 +3,13 @@ keys such as ``hybrid.mpc.psi``; the result is validated as a whole."""
 
 from __future__ import annotations
 
+import json
 import tomllib
 from dataclasses import fields, replace
 from pathlib import Path
 from typing import Any
+
+import numpy as np
 
 from irp6_mj.control.params import CONTROLLER_SECTIONS, ControllerSet
 from irp6_mj.errors import ParameterError
@@ -67,3 +70,43 @@ def parse_assignment(text: str) -> tuple[str, Any]:
     except tomllib.TOMLDecodeError:
         value = raw.strip()
     return key.strip(), value
+
+
+def _toml_value(value: Any) -> str:
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, (int, np.integer)):
+        return str(int(value))
+    if isinstance(value, (float, np.floating)):
+        return repr(float(value))  # the shortest string that reads back as the same float
+    if isinstance(value, str):
+        return json.dumps(value)  # a TOML basic string
+    if isinstance(value, (list, tuple, np.ndarray)):
+        return "[" + ", ".join(_toml_value(v) for v in value) + "]"
+    raise TypeError(f"cannot write {value!r} as TOML")
+
+
+def to_toml(params: ControllerSet) -> str:
+    """The whole parameter set as a TOML parameter file: :func:`load_overrides` reads it
+    back, and :func:`with_overrides` of it on any named set gives ``params`` exactly (a
+    value that is None, the default, is left out)."""
+    lines = ["# Parameter set of a run, every value resolved (irp6 ... --params-file this file).",
+             f"Ts = {_toml_value(params.Ts)}"]  # fmt: skip
+
+    def table(name: str, record: Any) -> None:
+        lines.extend(["", f"[{name}]"])
+        nested = []
+        for f in fields(record):
+            value = getattr(record, f.name)
+            if value is None:
+                continue
+            if hasattr(value, "__dataclass_fields__"):
+                nested.append((f"{name}.{f.name}", value))
+            else:
+                lines.append(f"{f.name} = {_toml_value(value)}")
+        for sub, value in nested:
+            table(sub, value)
+
+    for controller, attr in CONTROLLER_SECTIONS.items():
+        table(controller, getattr(params, attr))
+    return "\n".join(lines) + "\n"

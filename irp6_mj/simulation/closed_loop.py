@@ -196,7 +196,16 @@ class ClosedLoop:
         return self.k * self.Ts
 
     def step(self, n: int = 1) -> None:
-        """Advance ``n`` control periods (stops early at the end or on divergence)."""
+        """Advance ``n`` control periods (stops early at the end or on divergence).
+
+        A law that diverges overflows on its way: the loop reports that as divergence
+        (:attr:`status`, :attr:`diverged_reason`), so numpy's floating-point warnings are
+        silenced while it steps.
+        """
+        with np.errstate(all="ignore"):
+            self._advance(n)
+
+    def _advance(self, n: int) -> None:
         # The hot path: the views of the data and the log rows are fetched once per call;
         # a step allocates nothing beyond what the controller and the sensor return. The
         # finiteness and range checks first try one Euclidean norm per vector (a finite

@@ -20,6 +20,20 @@ from irp6_mj.simulation.metrics import compute_metrics
 from irp6_mj.simulation.scenarios import Scenario, get_scenario
 
 
+def software_versions() -> dict[str, str]:
+    """Versions of this package, Python, MuJoCo, numpy and the QP solvers."""
+    import platform
+    from importlib.metadata import PackageNotFoundError, version
+
+    out = {"python": platform.python_version(), "mujoco": mujoco.__version__, "numpy": np.__version__}
+    for dist, key in (("irp6-mj", "irp6_mj"), ("daqp", "daqp"), ("osqp", "osqp")):
+        try:
+            out[key] = version(dist)
+        except PackageNotFoundError:
+            out[key] = "not installed"
+    return out
+
+
 def controller_parameters(params: ControllerSet, controller: str) -> dict[str, Any]:
     """The validated parameters ``controller`` ran with, JSON-ready (arrays as lists), and Ts."""
 
@@ -92,6 +106,8 @@ def run(
     if ctrl.stats.fallback_reasons:
         more["qp_fallback_reasons"] = sorted(set(ctrl.stats.fallback_reasons))
     more["controller_params"] = controller_parameters(params, controller)
+    more["scenario_definition"] = sc.to_dict()
+    more["versions"] = software_versions()
     more.update(extra or {})
     metrics = compute_metrics(
         log,

@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+import math
+from dataclasses import dataclass, replace
+from typing import Any
 
 import numpy as np
 
@@ -34,7 +36,35 @@ class Scenario:
     description: str = ""
 
     def trajectory(self) -> JointTrajectory:
+        """The desired motion q_d(t) of this scenario."""
         return JointTrajectory(self.q_start, self.q_goal, self.t_f, self.kind)
+
+    def with_duration(self, duration: Any) -> Scenario:
+        """The same move simulated for ``duration`` [s], in (0, :data:`MAX_DURATION_S`].
+
+        Raises:
+            ParameterError: naming the value and the range.
+        """
+        allowed = f"(0, {MAX_DURATION_S:g}] s"
+        try:
+            if isinstance(duration, bool):
+                raise TypeError
+            d = float(duration)
+        except (TypeError, ValueError):
+            raise ParameterError(f"duration must be a number of seconds in {allowed}, got {duration!r}") from None
+        if not (math.isfinite(d) and 0.0 < d <= MAX_DURATION_S):
+            raise ParameterError(f"duration = {duration!r} is outside the allowed range {allowed}")
+        return replace(self, duration=d)
+
+    def to_dict(self) -> dict[str, Any]:
+        """The scenario's definition, JSON-ready (recorded with every run's metrics)."""
+        return {"name": self.name, "q_start_rad": self.q_start.tolist(), "q_goal_rad": self.q_goal.tolist(),
+                "t_f_s": self.t_f, "duration_s": self.duration, "trajectory": self.kind,
+                "description": self.description}  # fmt: skip
+
+
+MAX_DURATION_S = 600.0
+"""Longest simulated time of a run [s] (ten minutes at Ts = 10 ms is 60000 control steps)."""
 
 
 SCENARIOS: dict[str, Scenario] = {
@@ -69,3 +99,8 @@ def get_scenario(name: str) -> Scenario:
     if name not in SCENARIOS:
         raise ParameterError(f"unknown scenario {name!r}; expected one of {sorted(SCENARIOS)}")
     return SCENARIOS[name]
+
+
+def scenario_help() -> str:
+    """One line per scenario for ``--help``: its start, goal, move time and duration."""
+    return "; ".join(f"{s.name}: {s.description} ({s.duration:g} s simulated)" for s in SCENARIOS.values())

@@ -241,7 +241,7 @@ def _measure(
         "render_fps": finite_range(fps),
         "hybrid_over_mpc_controller_time": ratios["controller_time"]["hybrid/mpc"]["spread"],
     }
-    out["targets"] = evaluate_targets(out)
+    out["targets"] = evaluate_targets(out, judged=not quick)
     machine["load_average_end"] = load_average()
     out["machine"] = machine
     out["settings"] = {

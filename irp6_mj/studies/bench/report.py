@@ -117,7 +117,10 @@ def bench_table(bench: dict[str, Any]) -> str:
         if not isinstance(t, dict):
             continue
         unit = f" {t['unit']}" if t.get("unit") else ""
-        res = {True: "pass", False: "**fail**", None: "not measured"}[t.get("pass")]
+        quick = (bench.get("settings") or {}).get("quick")
+        res = {True: "pass", False: "**fail**", None: "not judged (--quick)" if quick else "not measured"}[
+            t.get("pass")
+        ]
         lines.append(f"| {t.get('description', name)} | {t['op']} {_f(t['threshold'])}{unit} "
                      f"| {_f(t.get('measured'))}{unit} | {res} |")  # fmt: skip
     return "\n".join(lines) + "\n"

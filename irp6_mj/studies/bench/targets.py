@@ -37,14 +37,16 @@ TARGETS: tuple[tuple[str, str, tuple[str, ...], str, float, str], ...] = (
 threshold, unit."""
 
 
-def evaluate_targets(bench: dict[str, Any]) -> dict[str, Any]:
-    """Each target of :data:`TARGETS` with its measured value and pass / fail (None: not measured)."""
+def evaluate_targets(bench: dict[str, Any], *, judged: bool = True) -> dict[str, Any]:
+    """Each target of :data:`TARGETS` with its measured value and pass / fail (None: not
+    measured, or not ``judged``: a ``--quick`` bench is a smoke test, its sizes too small
+    for a verdict). ``all_pass`` is None when nothing was judged."""
     ops = {"<=": lambda a, b: a <= b, ">=": lambda a, b: a >= b, "==": lambda a, b: a == b}
     out: dict[str, Any] = {}
     for name, desc, path, op, threshold, unit in TARGETS:
         value = get_path(bench, path)
-        ok = None if value is None else bool(ops[op](value, threshold))
+        ok = None if value is None or not judged else bool(ops[op](value, threshold))
         out[name] = {"description": desc, "measured": value, "op": op, "threshold": threshold, "unit": unit,
                      "source": ".".join(path), "pass": ok}  # fmt: skip
-    out["all_pass"] = all(t["pass"] for t in out.values() if isinstance(t, dict))
+    out["all_pass"] = all(t["pass"] for t in out.values() if isinstance(t, dict)) if judged else None
     return out
