@@ -6,12 +6,12 @@
   Rz(theta_i) Tz(d_i), so body i sits at pos (a_{i-1}, -d_i sin(alpha_{i-1}),
   d_i cos(alpha_{i-1})) with rotation Rx(alpha_{i-1}) and a hinge about its local z.
   Inertia: Table 2, principal moments in the link frame, mass centre at the link frame
-  origin (the paper gives none: NOTES 2). Link 1 mass 0 -> 1e-3 kg (NOTES 3); zero
-  moments -> 1e-6 kg m^2; link 6 (4.096, 0, 0) -> (2.048, 2.048, 1e-6) (NOTES 4).
-  armature = Jm * eta^2 (NOTES 5); damping = B * eta^2 with B the motor-side viscous
-  friction of the Corke toolbox's PUMA 560 template (NOTES 6); no Coulomb friction.
+  origin (the paper gives none: Reading 2). Link 1 mass 0 -> 1e-3 kg (Reading 3); zero
+  moments -> 1e-6 kg m^2; link 6 (4.096, 0, 0) -> (2.048, 2.048, 1e-6) (Reading 4).
+  armature = Jm * eta^2 (Reading 5); damping = B * eta^2 with B the motor-side viscous
+  friction of the Corke toolbox's PUMA 560 template (Reading 6); no Coulomb friction.
   Ranges: Table 1, kept as controller constraints; limited="false" so the paper's
-  start q_int(4) = -pi, outside [-90, 90] deg, can run (NOTES 8). Load with
+  start q_int(4) = -pi, outside [-90, 90] deg, can run (Reading 8). Load with
   irp6_mj.load_model(hard_stops=True) to make them hard stops.
   The numbers here are restated in irp6_mj/model/params.py; tests/test_model.py checks both.
 -->
@@ -31,7 +31,7 @@
           <geom type="cylinder" material="housing"/>
         </default>
       </default>
-      <!-- Drives shared by several joints: the reflected rotor inertia Jm eta^2 (NOTES 5)
+      <!-- Drives shared by several joints: the reflected rotor inertia Jm eta^2 (Reading 5)
            and the torque limit of eq. 5 (derived above the actuators below); joint 1's
            drive is its own, and damping differs per joint. -->
       <default class="arm_drive">
@@ -136,7 +136,7 @@
     <motor name="a6" joint="j6" class="wrist_drive"/>
   </actuator>
 
-  <!-- Named poses of NOTES 11. -->
+  <!-- Named poses of Reading 11. -->
   <keyframe>
     <key name="zero" qpos="0 0 0 0 0 0"/>
     <key name="q_int" qpos="0 -0.7853981633974483 0 -3.141592653589793 -1.5707963267948966 -1.5707963267948966"/>

@@ -48,7 +48,7 @@ $$\tau = M(q)\,\ddot q + N(q, \dot q) + G(q) + F(q, \dot q) \qquad (1)$$
 |---|---|---|
 | $q, \dot q, \ddot q \in \mathbb{R}^6$ | joint positions, velocities, accelerations | rad, rad/s, rad/s$^2$ |
 | $\tau$ | joint torques (motor torque times gear ratio) | N m |
-| $M(q)$ | inertia matrix, including the reflected rotor inertia $J_m \eta^2$ (NOTES 5) | kg m$^2$ |
+| $M(q)$ | inertia matrix, including the reflected rotor inertia $J_m \eta^2$ (Reading 5) | kg m$^2$ |
 | $N(q, \dot q)$ | Coriolis and centrifugal torques | N m |
 | $G(q)$ | gravity torques | N m |
 | $F(q, \dot q)$ | friction torques | N m |
@@ -85,7 +85,7 @@ from irp6_mj import (  # importing irp6_mj first selects MUJOCO_GL=egl before mu
 
 mediapy.set_ffmpeg(imageio_ffmpeg.get_ffmpeg_exe())  # the ffmpeg that imageio-ffmpeg ships
 
-SCENARIO = "paper"       # q_int -> q_g in t_f = 1 s (NOTES 11)
+SCENARIO = "paper"       # q_int -> q_g in t_f = 1 s (Reading 11)
 DURATION = 1.5           # simulated time of each run [s]: the 1 s move and 0.5 s of holding
 CHUNK = 25               # control steps between looks at the arm [-] (25 x Ts = 0.25 s)
 FRAME_W, FRAME_H = 320, 240  # size of the inline frames [px]
@@ -120,7 +120,7 @@ md(r"""
 ## 2. CTC-PD: eq. 7
 
 The paper's computed-torque PD is linearised at one point $q_0 = 0, \dot q_0 = 0$
-(NOTES 12): the model terms are constants and there is no feed-forward of
+(Reading 12): the model terms are constants and there is no feed-forward of
 $\ddot q_d$,
 
 $$\tau = M(q_0)\,\big(K_p\, e + K_v\, \dot e\big) + N(q_0, \dot q_0) + F(q_0, \dot q_0) + G(q_0),
@@ -193,14 +193,14 @@ stay inside their torque limits and track to about 0.01 rad.
 md(r"""
 ## 3. Linear MPC: eq. 8-13
 
-The MPC predicts with the linear model at $q_0$ (NOTES 14), $x = [q; \dot q]$,
+The MPC predicts with the linear model at $q_0$ (Reading 14), $x = [q; \dot q]$,
 
 $$\dot x = \begin{bmatrix} 0 & I \\ 0 & 0 \end{bmatrix} x +
 \begin{bmatrix} 0 \\ M_0^{-1} \end{bmatrix} \big(u - N_0 - G_0 - F_0 + d\big), \qquad y = [I\;\; 0]\, x,$$
 
 discretised by zero-order hold at $T_s$, with $d$ an estimated input disturbance
-(offset-free MPC, NOTES 17). Every $T_s$ it minimises over the input increments
-$\Delta U = [\Delta u(k), \dots, \Delta u(k+N_u-1)]$ (eq. 12, NOTES 15)
+(offset-free MPC, Reading 17). Every $T_s$ it minimises over the input increments
+$\Delta U = [\Delta u(k), \dots, \Delta u(k+N_u-1)]$ (eq. 12, Reading 15)
 
 $$\min_{\Delta U}\; J = \sum_{p=1}^{N_p} \big\| q_{ref}(k+p) - y(k+p) \big\|^2_{\psi}
  + \sum_{p=0}^{N_u-1} \big\| \Delta u(k+p) \big\|^2_{\lambda}$$
@@ -216,9 +216,9 @@ increments), $U$ the torque limits of eq. 5 and $q_{min}, q_{max}$ Table 1's joi
 limits (kept whenever a plan can keep them; when none can, as the paper's start with
 $q_4 = -\pi$, violated by the least possible amount). The reference trajectory
 $q_{ref}(k+p) = q_d(k+p) - \alpha^p (q_d(k) - q(k))$, $\alpha = e^{-T_s/T_{ref}}$,
-$T_{ref} = 1$ s (NOTES 16), and the paper's tuning is $N_p = 40$, $N_u = 6$,
+$T_{ref} = 1$ s (Reading 16), and the paper's tuning is $N_p = 40$, $N_u = 6$,
 $\psi = [600, 600, 700, 1000, 1000, 2000]$ 1/rad$^2$,
-$\lambda = [1, 10, 30, 200, 100, 100] \cdot 10^{-6}$ 1/(N m)$^2$ (NOTES 18).
+$\lambda = [1, 10, 30, 200, 100, 100] \cdot 10^{-6}$ 1/(N m)$^2$ (Reading 18).
 Only the first increment is applied; the problem is solved again at the next step.
 """)
 
@@ -250,7 +250,7 @@ $$\tau(k) = \begin{bmatrix} u_{pd}(k) \\ u_{mpc}(k) \end{bmatrix}, \qquad
 u_{pd} = [u_1; u_2; u_3] \text{ from (7)}, \quad u_{mpc} = [u_4; u_5; u_6] \text{ from (10-13)} \qquad (14)$$
 
 with $K_p = [1700, 1700, 20000]$, $K_v = [48, 48, 56]$, $\psi = [800, 700, 1000]$,
-$\lambda = [100, 200, 500] \cdot 10^{-6}$, $N_p = 40$, $N_u = 6$ (NOTES 19; the
+$\lambda = [100, 200, 500] \cdot 10^{-6}$, $N_p = 40$, $N_u = 6$ (Reading 19; the
 $K_{p,3} = 20000$ may be a misprint, and is run as published). The split is a
 parameter (`hybrid.pd_joints`).
 """)
@@ -271,7 +271,7 @@ for name, sim in (("ctc-pd", ctc), ("mpc", mpc), ("hybrid", hyb)):
 """)
 
 md(r"""
-With the published $K_{p,3} = 20000$, look at joint 3's torque: NOTES 19 estimates
+With the published $K_{p,3} = 20000$, look at joint 3's torque: Reading 19 estimates
 $\omega_n T_s \approx 1.4$ for that loop, close to the stability limit of a sampled PD
 loop, so its command chatters between the eq. 5 limits. Section 5 shows how to change a
 gain between steps, e.g. `sim.set_params(gains__kp=[1700, 1700, 2000])` on the hybrid.

@@ -122,3 +122,25 @@ def test_examples_use_the_public_api_only(source):
     assert "irp6_mj" in code
     deep = [line for line in code.splitlines() if re.search(r"\birp6_mj\.\w", line)]
     assert not deep, deep
+
+
+def _tracked_text_files() -> list[Path]:
+    out = subprocess.run(["git", "ls-files"], cwd=ROOT, capture_output=True, text=True, check=True).stdout.split()
+    return [ROOT / f for f in out if Path(f).suffix in (".py", ".md", ".xml", ".toml", ".ipynb", ".txt")]
+
+
+def test_the_repository_cites_nothing_outside_itself():
+    reading = (ROOT / "docs" / "reading-the-paper.md").read_text()
+    items = {int(n) for n in re.findall(r"^(\d+)\. ", reading, re.M)}
+    assert items == set(range(1, max(items) + 1))
+    outside, unknown = [], []
+    for path in _tracked_text_files():
+        if path.name == "test_architecture.py":
+            continue
+        text = path.read_text(errors="replace")
+        if re.search(r"shared/paper|\.\./shared|NOTES\.md|\bNOTES \d", text):
+            outside.append(str(path.relative_to(ROOT)))
+        for group in re.findall(r"\bReading ((?:\d+(?:, )?)+)", text):
+            unknown += [f"{path.name}: Reading {n}" for n in re.findall(r"\d+", group) if int(n) not in items]
+    assert not outside, outside
+    assert not unknown, unknown

@@ -36,7 +36,7 @@ def test_model_equals_parameter_table(model):
     np.testing.assert_allclose(model.actuator_ctrlrange[:, 1], PAPER.torque_limit)
     assert np.all(model.actuator_ctrllimited)
     np.testing.assert_allclose(model.actuator_gear[:, 0], 1.0)
-    # Kinematics: body frames of Table 1 in modified DH (NOTES 1).
+    # Kinematics: body frames of Table 1 in modified DH (Reading 1).
     for i, b in enumerate(bodies):
         pos = [PAPER.a[i], -PAPER.d[i] * np.sin(PAPER.alpha[i]), PAPER.d[i] * np.cos(PAPER.alpha[i])]
         np.testing.assert_allclose(model.body_pos[b], pos, atol=1e-12)

@@ -1,4 +1,4 @@
-"""Full computed-torque control: the stronger baseline (NOTES 12)."""
+"""Full computed-torque control: the stronger baseline (Reading 12)."""
 
 from __future__ import annotations
 

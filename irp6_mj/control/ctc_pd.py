@@ -12,7 +12,7 @@ from irp6_mj.model.dynamics import MujocoDynamics
 class CtcPdController(JointPdController):
     """tau = M(q0) (Kp e + Kv e_dot) + N(q0, qd0) + F(q0, qd0) + G(q0), q0 = qd0 = 0.
 
-    There is no desired-acceleration feedforward (NOTES 12).
+    There is no desired-acceleration feedforward (Reading 12).
 
     Args:
         dynamics: the dynamics-terms function.

@@ -17,7 +17,7 @@ from irp6_mj.model.params import NJ
 from irp6_mj.validation import parameter_vector
 
 TS_MIN, TS_MAX = 1e-3, 20e-3
-"""Allowed control period [s] (the paper's c2d range, NOTES 14)."""
+"""Allowed control period [s] (the paper's c2d range, Reading 14)."""
 
 
 def check_ts(Ts: float) -> float:
@@ -158,7 +158,7 @@ class MpcParams:
 
 @dataclass(frozen=True)
 class HybridParams:
-    """Hybrid controller of eq. 14 (NOTES 19).
+    """Hybrid controller of eq. 14 (Reading 19).
 
     Attributes:
         pd_joints: joints (0-based) under CTC-PD; the others are under MPC.
@@ -195,7 +195,7 @@ class HybridParams:
 
 
 PAPER_CTC_GAINS = PdGains(kp=(1300.0, 1350.0, 1550.0, 1100.0, 1100.0, 1300.0), kv=(27.0, 24.0, 25.0, 22.0, 24.0, 25.0))
-"""CTC-PD gains of the paper (NOTES 12)."""
+"""CTC-PD gains of the paper (Reading 12)."""
 
 
 CONTROLLER_SECTIONS = {"ctc-pd": "ctc_pd", "computed-torque": "computed_torque", "mpc": "mpc", "hybrid": "hybrid"}

@@ -1,4 +1,4 @@
-"""Zero-torque equilibria of the model: G(q) = 0, with their stability (NOTES 9)."""
+"""Zero-torque equilibria of the model: G(q) = 0, with their stability (Reading 9)."""
 
 from __future__ import annotations
 

@@ -25,7 +25,7 @@ TINY_INERTIA = 1e-6
 """Stand-in for a tabulated principal moment of 0 [kg m^2] (MuJoCo needs > 0)."""
 
 LINK1_MASS = 1e-3
-"""Stand-in for the tabulated link-1 mass of 0 [kg] (NOTES 3)."""
+"""Stand-in for the tabulated link-1 mass of 0 [kg] (Reading 3)."""
 
 
 def _arr(*values: float) -> np.ndarray:
@@ -45,13 +45,13 @@ class RobotParameters:
         a: Modified-DH link length a_{i-1} [m] (Table 1).
         alpha: Modified-DH twist alpha_{i-1} [rad] (Table 1).
         d: Modified-DH offset d_i [m] (Table 1).
-        mass: Link masses [kg] (Table 2; link 1: NOTES 3).
+        mass: Link masses [kg] (Table 2; link 1: Reading 3).
         inertia: Principal moments (Ixx, Iyy, Izz) about the mass centre in the link
-            frame [kg m^2] (Table 2; links 2 and 6: NOTES 4).
-        com: Mass centres in the link frame [m] (not in the paper: NOTES 2, r = 0).
+            frame [kg m^2] (Table 2; links 2 and 6: Reading 4).
+        com: Mass centres in the link frame [m] (not in the paper: Reading 2, r = 0).
         motor_inertia: Rotor inertia Jm [kg m^2] (Table 2).
         gear_ratio: Gear ratio eta [-] (Table 2).
-        viscous_motor: Viscous friction on the motor side B [N m s/rad] (NOTES 6).
+        viscous_motor: Viscous friction on the motor side B [N m s/rad] (Reading 6).
         torque_limit: Joint torque limits [N m] (eq. 5).
         q_min, q_max: Joint position limits [rad] (Table 1), controller constraints.
     """
@@ -78,7 +78,7 @@ class RobotParameters:
     motor_inertia: np.ndarray = field(default_factory=lambda: _arr(1.64e-4, 160e-6, 160e-6, 160e-6, 160e-6, 160e-6))
     gear_ratio: np.ndarray = field(default_factory=lambda: _arr(158, 158, 158, 128, 128, 128))
     # Motor-side viscous friction of the Corke toolbox's PUMA 560 template, which the
-    # paper's robot object was built from (NOTES 3, 6); reflected through eta^2.
+    # paper's robot object was built from (Reading 3, 6); reflected through eta^2.
     viscous_motor: np.ndarray = field(
         default_factory=lambda: _arr(1.48e-3, 0.817e-3, 1.38e-3, 71.2e-6, 82.6e-6, 36.7e-6)
     )
@@ -88,12 +88,12 @@ class RobotParameters:
 
     @property
     def armature(self) -> np.ndarray:
-        """Reflected rotor inertia Jm * eta^2 [kg m^2], added to M's diagonal (NOTES 5)."""
+        """Reflected rotor inertia Jm * eta^2 [kg m^2], added to M's diagonal (Reading 5)."""
         return self.motor_inertia * self.gear_ratio**2
 
     @property
     def viscous(self) -> np.ndarray:
-        """Joint-side viscous friction B * eta^2 [N m s/rad] (NOTES 6)."""
+        """Joint-side viscous friction B * eta^2 [N m s/rad] (Reading 6)."""
         return self.viscous_motor * self.gear_ratio**2
 
 
@@ -109,7 +109,7 @@ KEYFRAMES: dict[str, np.ndarray] = {
     "q_int": _arr(0, -np.pi / 4, 0, -np.pi, -np.pi / 2, -np.pi / 2),
     "q_g": _arr(np.pi / 4, np.pi / 4, -np.pi / 2, 0, 0, 0),
 }
-"""Named joint poses [rad] (NOTES 11); each is a keyframe in ``models/irp6.xml``."""
+"""Named joint poses [rad] (Reading 11); each is a keyframe in ``models/irp6.xml``."""
 
 
 def limit_violation(q: np.ndarray, q_min: np.ndarray | None = None, q_max: np.ndarray | None = None) -> np.ndarray:

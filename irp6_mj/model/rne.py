@@ -3,9 +3,9 @@
 This is independent of MuJoCo: it is built from :class:`irp6_mj.model.params.RobotParameters`
 (the paper's tables restated), not from the MJCF file. Reflected rotor inertia and
 friction are added as the Corke toolbox does: ``Jm eta^2 qdd`` on each joint and viscous
-friction ``B eta^2 qd`` (Coulomb friction is not modelled, NOTES 6).
+friction ``B eta^2 qd`` (Coulomb friction is not modelled, Reading 6).
 
-Frames follow NOTES 1: frame i = Rx(alpha_{i-1}) Tx(a_{i-1}) Rz(theta_i) Tz(d_i); the
+Frames follow Reading 1: frame i = Rx(alpha_{i-1}) Tx(a_{i-1}) Rz(theta_i) Tz(d_i); the
 base frame has z up and gravity pulls along -z.
 """
 

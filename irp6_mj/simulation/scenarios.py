@@ -74,7 +74,7 @@ SCENARIOS: dict[str, Scenario] = {
         q_goal=KEYFRAMES["q_g"],
         t_f=1.0,
         duration=6.0,
-        description="q_int -> q_g in t_f = 1 s (NOTES 11), then the goal held for 5 s, five times the MPC's T_ref, to show settling",
+        description="q_int -> q_g in t_f = 1 s (Reading 11), then the goal held for 5 s, five times the MPC's T_ref, to show settling",
     ),
     # Endpoints inside Table 1; joints 2-4 end within 0.07 rad of a limit after a fast move,
     # so overshooting the goal crosses the limit, and joint 2's move against gravity needs

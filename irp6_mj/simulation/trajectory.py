@@ -1,4 +1,4 @@
-"""Joint-space polynomial trajectories from q_int to q_g (NOTES 10).
+"""Joint-space polynomial trajectories from q_int to q_g (Reading 10).
 
 ``quintic`` is the Corke toolbox's ``jtraj`` (zero boundary velocity and acceleration),
 the default; ``cubic`` has zero boundary velocity; ``septic`` also zero boundary jerk.

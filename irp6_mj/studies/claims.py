@@ -13,7 +13,7 @@ from irp6_mj.studies.tables import rms_over
 NAMES = {"ctc-pd": "CTC-PD", "mpc": "MPC", "hybrid": "hybrid"}
 """How the paper names the controllers."""
 PAPER_TIMES_S = {"ctc-pd": 11.05, "mpc": 16.50, "hybrid": 13.40}
-"""MATLAB execution times the paper states [s] (NOTES 22)."""
+"""MATLAB execution times the paper states [s] (Reading 22)."""
 PAPER_SAVING_CLAIM = 0.26
 """The paper's claimed computation saving of the hybrid over MPC [-]."""
 ACCURACY_FACTOR = 2.0
@@ -68,7 +68,7 @@ def paper_claims(res: dict[str, dict[str, Any]], scenario: Any) -> list[tuple[st
            f"joints whose goal lies inside Table 1 ({joints_txt(goal_inside)}), largest violation after first "
            f"entering the range {viol:.3g} rad (tolerance {REACH_TOL} rad)"
            + (f"; joints {joints_txt(never)} never entered" if never else "") + ". "
-           + (f"Joint {joints_txt(goal_outside)}: goal outside Table 1 (NOTES 8), so no controller can "
+           + (f"Joint {joints_txt(goal_outside)}: goal outside Table 1 (Reading 8), so no controller can "
               "both reach it and respect the bound." if goal_outside else ""))  # fmt: skip
     rows.append(("MPC satisfies the input and output constraints",
                  f"max command/limit {max(np.array(mp['max_abs_torque_nm']) / PAPER.torque_limit):.3g}; "
@@ -124,7 +124,7 @@ def paper_claims(res: dict[str, dict[str, Any]], scenario: Any) -> list[tuple[st
                  f"{1e3 * t['mpc']:.3g} ms, hybrid {1e3 * t['hybrid']:.3g} ms. The paper's own whole-run times "
                  f"give MPC/CTC-PD = {paper_ratio:.3g} and a hybrid saving of "
                  f"{100 * (1 - PAPER_TIMES_S['hybrid'] / PAPER_TIMES_S['mpc']):.3g} % (not "
-                 f"{100 * PAPER_SAVING_CLAIM:.0f} %: NOTES 22). Whole-run wall time MPC/CTC-PD = "
+                 f"{100 * PAPER_SAVING_CLAIM:.0f} %: Reading 22). Whole-run wall time MPC/CTC-PD = "
                  f"{w['mpc'] / w['ctc-pd']:.3g}, hybrid/MPC = {w['hybrid'] / w['mpc']:.3g}. Timings vary by "
                  "machine."))  # fmt: skip
     return rows

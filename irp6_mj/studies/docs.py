@@ -35,23 +35,23 @@ def parameter_table() -> str:
         paper = f"a = {PAPER.a[i]:g} m, alpha = {PAPER.alpha[i] / np.pi:+g}π, d = {PAPER.d[i]:g} m"
         rows.append((f"joint {j}: a_{i}, alpha_{i}, d_{j} (Table 1)", paper,
                      f"body pos ({_v(m.body_pos[b])}), quat ({_v(m.body_quat[b])}), hinge about z",
-                     "modified DH placed as NOTES 1"))  # fmt: skip
+                     "modified DH placed as Reading 1"))  # fmt: skip
     paper_mass = ["0", "8", "29.78", "1", "3", "1"]
     paper_inertia = ["1.57, 1.57, 1.57", "0.79, 0.79, 0", "1.86, 7.43, 7.43", "160e-6 x3", "160e-6 x3", "4.096, 0, 0"]
     why_inertia = [
         "as tabulated",
-        "Izz = 0 -> 1e-6: MuJoCo needs positive moments (a rod along z2, NOTES 4)",
+        "Izz = 0 -> 1e-6: MuJoCo needs positive moments (a rod along z2, Reading 4)",
         "as tabulated",
         "as tabulated",
         "as tabulated",
         "violates Iyy + Izz >= Ixx; nearest valid tensor keeping the tabulated Izz "
-        "(the joint-6 axis): Ixx = Iyy = 4.096/2 (NOTES 4)",
+        "(the joint-6 axis): Ixx = Iyy = 4.096/2 (Reading 4)",
     ]
     for i in range(6):
         b = links[i]
         rows.append((f"link {i + 1} mass [kg] (Table 2)", paper_mass[i], _v(m.body_mass[b]),
                      "MuJoCo refuses a moving body of mass 0; the mass sits on joint 1's axis, so it "
-                     "changes nothing (NOTES 3)" if i == 0 else "as tabulated"))  # fmt: skip
+                     "changes nothing (Reading 3)" if i == 0 else "as tabulated"))  # fmt: skip
         rows.append((f"link {i + 1} inertia Ixx, Iyy, Izz [kg m^2]", paper_inertia[i], _v(m.body_inertia[b]),
                      why_inertia[i]))  # fmt: skip
         rows.append(
@@ -59,29 +59,29 @@ def parameter_table() -> str:
                 f"link {i + 1} mass centre [m]",
                 "not given",
                 _v(m.body_ipos[b]),
-                "r = 0, the link frame origin: the neutral reading and the toolbox default (NOTES 2)",
+                "r = 0, the link frame origin: the neutral reading and the toolbox default (Reading 2)",
             )
         )
     rows.append(("products of inertia", "0", "0 (diagonal inertia)", "as tabulated"))
     rows.append(("reflected rotor inertia Jm eta^2 [kg m^2]",
                  f"Jm = {_v(PAPER.motor_inertia)} kg m^2, eta = {_v(PAPER.gear_ratio)} (Table 2)", _v(m.dof_armature),
-                 "joint armature (NOTES 5)"))  # fmt: skip
+                 "joint armature (Reading 5)"))  # fmt: skip
     rows.append(("viscous friction B eta^2 [N m s/rad]", "not given", _v(m.dof_damping),
                  "joint damping; B = motor-side values of the toolbox's PUMA 560 template the robot "
-                 "object was built from (NOTES 6)"))  # fmt: skip
+                 "object was built from (Reading 6)"))  # fmt: skip
     rows.append(("Coulomb friction [N m]", "not given", _v(m.dof_frictionloss),
                  "zero: MuJoCo's frictionloss is a constraint force, not in qfrc_passive, and the "
-                 "paper's controllers evaluate F at qd0 = 0 (NOTES 6)"))  # fmt: skip
+                 "paper's controllers evaluate F at qd0 = 0 (Reading 6)"))  # fmt: skip
     derived = TORQUE_CONSTANT * MOTOR_CURRENT_MAX * PAPER.gear_ratio
     rows.append(("torque limits [N m] (eq. 4-5)", "450, 250, 250, 67, 67, 67", _v(m.actuator_ctrlrange[:, 1]),
-                 f"eq. 4 gives {_v(derived)}; the paper rounds to eq. 5, which is used (NOTES 7)"))  # fmt: skip
+                 f"eq. 4 gives {_v(derived)}; the paper rounds to eq. 5, which is used (Reading 7)"))  # fmt: skip
     rows.append(("joint ranges [deg] (Table 1)", "±170, [-150, 50], [-25, 40], ±90, ±180, ±180",
                  "; ".join(f"[{np.rad2deg(lo):.4g}, {np.rad2deg(hi):.4g}]" for lo, hi in m.jnt_range),
                  f"controller constraints, limited = {bool(np.any(m.jnt_limited))}: q_int(4) and q_g(3) "
-                 "lie outside (NOTES 8); hard stops via load_model(hard_stops=True)"))  # fmt: skip
+                 "lie outside (Reading 8); hard stops via load_model(hard_stops=True)"))  # fmt: skip
     rows.append(("gravity [m/s^2]", "not given (toolbox: 9.81)", _v(-m.opt.gravity[2]), "along -z of the base"))
     rows.append(("physics step / integrator", "modified Euler, Tp = 0.01 s", f"{m.opt.timestep:g} s max, RK4",
-                 "MuJoCo steps the plant, chosen by the convergence test (NOTES 13)"))  # fmt: skip
+                 "MuJoCo steps the plant, chosen by the convergence test (Reading 13)"))  # fmt: skip
     out = ["| parameter | paper | model | why |", "|---|---|---|---|"]
     out += [f"| {a} | {b} | {c} | {d} |" for a, b, c, d in rows]
     return "\n".join(out)

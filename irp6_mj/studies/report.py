@@ -155,7 +155,7 @@ def reproduction_markdown(data: dict[str, Any]) -> str:
         "",
         f"* Scenario `paper`: {sc.description}; {sc.duration:g} s simulated, Ts = {ps.Ts:g} s.",
         f"* Scenario `limits`: {lim.description}; {lim.duration:g} s simulated.",
-        "* Parameter set `paper`: the paper's gains and weights (NOTES 12, 18, 19). Parameter set `tuned`: "
+        "* Parameter set `paper`: the paper's gains and weights (Reading 12, 18, 19). Parameter set `tuned`: "
         f"PD gains from the systematic search of `irp6 tune` (`{TUNED_JSON.name}`), MPC weights unchanged.",
         *_tuning_lines(TUNED_JSON),
         "* Torque that following q_d exactly needs on `paper` (eq. 1 along the trajectory), peak per joint: "
@@ -183,7 +183,7 @@ def reproduction_markdown(data: dict[str, Any]) -> str:
 
     hp, ht = results["paper-paper"]["hybrid"], results["paper-tuned"]["hybrid"]
     lines += [
-        "### The hybrid's kp3 = 20000 (NOTES 19)",
+        "### The hybrid's kp3 = 20000 (Reading 19)",
         "",
         f"eq. 14 scales the PD by M0, so joint 3's loop has omega_n = sqrt(kp3) = {np.sqrt(kp3):.4g} rad/s and "
         f"omega_n Ts = {np.sqrt(kp3) * ps.Ts:.3g} at Ts = {ps.Ts:g} s (CTC-PD's kp3 = {ps.ctc_pd.kp[2]:g} gives "

@@ -10,7 +10,7 @@ admissible when the run stays ok and joint i does not overshoot its goal by more
 overshooting after saturation; the penalty then picks its least-overshooting gains.
 The grid keeps the sampled loop well inside its stability region (kp Ts^2 <= 0.64 and
 kv Ts <= 1 at Ts = 0.01 s); the paper's hybrid kp3 = 20000 (kp Ts^2 = 2) lies outside it
-(NOTES 19). Two sweeps over the joints; the result is written as JSON and loaded as the
+(Reading 19). Two sweeps over the joints; the result is written as JSON and loaded as the
 ``tuned`` parameter set. The result is written as JSON and
 loaded as the ``tuned`` parameter set.
 """

@@ -22,7 +22,7 @@ What is measured (all on the same machine, in one process, after a warm-up):
 * rendering throughput at 640 x 480 (:func:`irp6_mj.studies.bench.render_speed.render_fps`, the video
   pipeline with ghost and overlay, encoder excluded);
 * the hybrid's total controller time over the MPC's (and the other ratios the paper's
-  execution times allow, NOTES 22).
+  execution times allow, Reading 22).
 
 The controllers run round-robin, one run of each per repeat, so load from other
 processes falls on all of them alike; medians over repeats are reported with their

@@ -16,7 +16,7 @@ from irp6_mj.studies.bench.settings import (
 from irp6_mj.studies.bench.stats import get_path
 
 PAPER_EXECUTION_TIME_S = {"ctc-pd": 11.05, "mpc": 16.50, "hybrid": 13.40}
-"""The paper's MATLAB execution times [s] (simulated duration not stated; NOTES 22)."""
+"""The paper's MATLAB execution times [s] (simulated duration not stated; Reading 22)."""
 PAPER_CLAIMED_SAVING = 0.26
 """The paper's conclusion: the hybrid "saves over 26%" of MPC's computation effort."""
 
@@ -206,7 +206,7 @@ def performance_markdown(bench: dict[str, Any]) -> str:
         "",
         f'The paper\'s conclusion says the hybrid "saves {claim} of the computation effort" of MPC; its own '
         f"times give {p['hybrid']:.2f} / {p['mpc']:.2f} = {paper['hybrid/mpc']:.3f}, a saving of "
-        f"{_pct(paper_saving)} (NOTES 22), so the claim presumably counts something other than the whole "
+        f"{_pct(paper_saving)} (Reading 22), so the claim presumably counts something other than the whole "
         "execution time.",
     ]
     if h_ct is not None and h_rt is not None:
