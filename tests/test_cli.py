@@ -3,12 +3,12 @@
 from __future__ import annotations
 
 import contextlib
-import json
 import subprocess
 import sys
 
 import numpy as np
 import pytest
+from conftest import load_json_strict
 
 from irp6_mj.cli import main
 
@@ -22,7 +22,7 @@ def _run_cli(args, capsys):
 def test_run_writes_metrics_and_log(tmp_path, capsys):
     code, out, _ = _run_cli(["run", "--controller", "mpc", "--scenario", "limits", "--out", str(tmp_path)], capsys)
     assert code == 0 and "mpc" in out
-    m = json.loads((tmp_path / "metrics.json").read_text())
+    m = load_json_strict(tmp_path / "metrics.json")
     assert m["controller"] == "mpc" and m["scenario"] == "limits" and m["status"] == "ok"
     log = np.load(tmp_path / "log.npz")
     assert log["q"].shape == (len(log["t"]), 6)
@@ -32,7 +32,7 @@ def test_run_writes_metrics_and_log(tmp_path, capsys):
 def test_compare_writes_a_list_of_metrics(tmp_path, capsys):
     code, out, _ = _run_cli(["compare", "--scenario", "limits", "--out", str(tmp_path), "--params", "tuned"], capsys)
     assert code == 0
-    rows = json.loads((tmp_path / "compare.json").read_text())
+    rows = load_json_strict(tmp_path / "compare.json")
     assert [r["controller"] for r in rows] == ["ctc-pd", "computed-torque", "mpc", "hybrid"]
     assert all(r["params"] == "tuned" for r in rows)
     assert "hybrid" in out
@@ -44,7 +44,7 @@ def test_overrides_from_file_and_set(tmp_path, capsys):
     code, _, _ = _run_cli(["run", "--controller", "mpc", "--scenario", "limits", "--out", str(tmp_path / "o"),
                            "--params-file", str(f), "--set", "mpc.T_ref=0.5"], capsys)  # fmt: skip
     assert code == 0
-    m = json.loads((tmp_path / "o" / "metrics.json").read_text())
+    m = load_json_strict(tmp_path / "o" / "metrics.json")
     assert m["params"] == "paper+overrides"
     assert m["duration_s"] == pytest.approx(4.0)
 
@@ -54,9 +54,9 @@ def test_linearisation_on_every_run_command(tmp_path, capsys):
     code, _, _ = _run_cli(["run", "--controller", "mpc", "--scenario", "limits", "--out", str(tmp_path / "r"),
                            "--set", "mpc.linearisation=predicted"], capsys)  # fmt: skip
     assert code == 0
-    predicted = json.loads((tmp_path / "r" / "metrics.json").read_text())
+    predicted = load_json_strict(tmp_path / "r" / "metrics.json")
     _run_cli(["run", "--controller", "mpc", "--scenario", "limits", "--out", str(tmp_path / "i")], capsys)
-    initial = json.loads((tmp_path / "i" / "metrics.json").read_text())
+    initial = load_json_strict(tmp_path / "i" / "metrics.json")
     assert predicted["qp_fallbacks"] == 0 and predicted["rms_error_rad"] != initial["rms_error_rad"]
     # The run can be repeated from its own output: the parameters it ran with are recorded.
     assert predicted["controller_params"]["linearisation"] == "predicted"
@@ -165,7 +165,7 @@ def test_diverged_run_exits_3_with_its_metrics(tmp_path, capsys):
     assert code == 3
     (line,) = err.strip().splitlines()
     assert "diverged" in line and "non-finite torque" in line and "metrics cover t = 0 to" in line
-    m = json.loads((tmp_path / "metrics.json").read_text())
+    m = load_json_strict(tmp_path / "metrics.json")
     assert m["status"] == "diverged" and 0 < m["duration_s"] < 6.0 and m["diverged_reason"] in line
 
 
@@ -176,7 +176,7 @@ def test_params_toml_repeats_the_run_exactly(tmp_path, capsys):
     again = ["run", "--controller", "mpc", "--scenario", "limits", "--duration", "0.8", "--params", "tuned",
              "--params-file", str(tmp_path / "a" / "params.toml"), "--out", str(tmp_path / "b")]  # fmt: skip
     assert _run_cli(again, capsys)[0] == 0
-    a, b = (json.loads((tmp_path / x / "metrics.json").read_text()) for x in ("a", "b"))
+    a, b = (load_json_strict(tmp_path / x / "metrics.json") for x in ("a", "b"))
     timing = {"wall_time_s", "controller_time_us", "controller_time_total_s", "params"}
     assert {k for k in a if a[k] != b[k]} <= timing
     assert a["rms_error_rad"] == b["rms_error_rad"] and a["controller_params"]["Ts"] == 0.005

@@ -6,6 +6,7 @@ import json
 
 import numpy as np
 import pytest
+from conftest import without_timing
 
 from irp6_mj.control import CONTROLLERS, make_controller
 from irp6_mj.control.base import Controller
@@ -51,11 +52,10 @@ def test_applied_torque_within_eq5_and_saturation_recorded(controller):
         PAPER.torque_limit, log.tau.shape)[saturated])  # fmt: skip
 
 
-def test_two_identical_runs_give_identical_metrics():
-    a = run("ctc-pd", "paper").metrics
-    b = run("ctc-pd", "paper").metrics
-    timing = {"controller_time_us", "controller_time_total_s", "wall_time_s"}
-    assert {k: v for k, v in a.items() if k not in timing} == {k: v for k, v in b.items() if k not in timing}
+@pytest.mark.parametrize("controller", CONTROLLERS)
+def test_two_identical_runs_give_identical_metrics(controller):
+    a, b = run(controller, "limits").metrics, run(controller, "limits").metrics
+    assert without_timing(a) == without_timing(b)
 
 
 def test_log_shapes_and_metric_keys():

@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 import scipy.linalg
 import scipy.optimize
+from conftest import short_scenario
 
 from irp6_mj.control import QpController, make_controller
 from irp6_mj.control.mpc import (
@@ -660,8 +661,8 @@ def test_matrices_refused_by_the_solver_fall_back(model, dyn, monkeypatch):
 
     monkeypatch.setattr(DaqpBackend, "replace_matrices", refuse)
     ctrl = make_controller("mpc", dyn, ps)
-    sc = get_scenario("paper")
-    log = ClosedLoop(model, ctrl, sc.trajectory(), 0.3).run()
+    sc = short_scenario("paper", 0.3)
+    log = ClosedLoop(model, ctrl, sc.trajectory(), sc.duration).run()
     assert log.t.size == 30 and ctrl.stats.qp_fallbacks > 0
     assert all(r.startswith("setup failed: DAQP update failed") for r in ctrl.stats.fallback_reasons)
 
