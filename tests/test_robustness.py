@@ -345,3 +345,13 @@ def test_irp6_cli_integration(tmp_path, capsys):
     args = ["robustness", "--quick", "--controllers", "ctc-pd", "--no-faults", "--workers", "1", "--out", str(out)]
     assert cli.main(args) == 0
     assert _strict_load(out / "robustness.json")["study"]["controllers"] == ["ctc-pd"]
+
+
+def test_progress_without_a_terminal_is_a_line_per_tenth(capsys):
+    from irp6_mj.studies.robustness.backends import LineProgress
+
+    bar = LineProgress(20, "study")
+    for _ in range(20):
+        bar.update()
+    lines = capsys.readouterr().err.splitlines()
+    assert lines == [f"study: {k}/20 runs" for k in range(2, 21, 2)]

@@ -43,10 +43,35 @@ OnResult = Callable[[Any, dict[str, Any]], None]
 """Called in this process with (task, record) as each task finishes, in completion order."""
 
 
+class LineProgress:
+    """Progress without a terminal: a line on stderr at every tenth of the runs."""
+
+    def __init__(self, total: int, desc: str) -> None:
+        self.total, self.desc, self.done, self._next = total, desc, 0, 1
+
+    def __enter__(self) -> LineProgress:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        return None
+
+    def update(self, n: int = 1) -> None:
+        """Count ``n`` finished runs."""
+        self.done += n
+        if self.total and self.done * 10 >= self._next * self.total:
+            self._next = self.done * 10 // self.total + 1
+            print(f"{self.desc}: {self.done}/{self.total} runs", file=sys.stderr, flush=True)
+
+
 def _progress(total: int, enabled: bool | None, desc: str = "robustness"):
+    """A tqdm bar in a terminal; without one (``enabled`` None) :class:`LineProgress`;
+    nothing when ``enabled`` is False."""
     from tqdm import tqdm
 
-    enabled = sys.stderr.isatty() if enabled is None else enabled
+    if enabled is None:
+        if not sys.stderr.isatty():
+            return LineProgress(total, desc)
+        enabled = True
     return tqdm(total=total, desc=desc, unit="run", file=sys.stderr, disable=not enabled, leave=False)
 
 
