@@ -81,12 +81,12 @@ def test_log_shapes_and_metric_keys():
 class _NanAfter(Controller):
     name = "nan-after"
 
-    def __init__(self, dynamics, Ts, k_bad):
+    def __init__(self, dynamics, Ts, k_bad, bad=np.nan):
         super().__init__(dynamics, Ts)
-        self.k_bad = k_bad
+        self.k_bad, self.bad = k_bad, bad
 
     def compute(self, k, q, qd):
-        return np.full(6, np.nan) if k >= self.k_bad else np.zeros(6)
+        return np.full(6, self.bad) if k >= self.k_bad else np.zeros(6)
 
 
 class _Explode(Controller):
@@ -131,3 +131,136 @@ def test_bad_duration(model):
     ctrl = make_controller("ctc-pd", MujocoDynamics(model), parameter_set("paper"))
     with pytest.raises(ParameterError, match="duration must be a positive number"):
         ClosedLoop(model, ctrl, get_scenario("paper").trajectory(), 0.0)
+
+
+# ---------------------------------------------------------------- the loop's bookkeeping, pinned
+class _Recorder(Controller):
+    """A controller that commands ``tau`` and records every call it gets."""
+
+    def __init__(self, dyn, Ts, tau=None, iterations=None):
+        super().__init__(dyn, Ts)
+        self.tau = np.zeros(6) if tau is None else np.asarray(tau, float)
+        self.iterations = iterations
+        self.calls, self.resets = [], []
+
+    def reset(self, ref, q, qd, u_prev=None):
+        super().reset(ref, q, qd, u_prev)
+        self.resets.append((ref.q.shape[0], q.copy(), qd.copy(), None if u_prev is None else u_prev.copy()))
+
+    def compute(self, k, q, qd):
+        self.calls.append((k, q.copy(), qd.copy()))
+        if self.iterations is not None and k % 2 == 0:
+            self.stats.qp_iterations.append(self.iterations + k)
+        return self.tau.copy()
+
+
+def test_sub_steps_duration_and_initial_state(model):
+    fine = load_model()
+    fine.opt.timestep = 0.003
+    sc = get_scenario("limits")
+    q0, qd0 = sc.q_start + 0.01, np.full(6, 0.2)
+    loop = ClosedLoop(fine, _Recorder(MujocoDynamics(fine), 0.01), sc.trajectory(), 0.237, q0=q0, qd0=qd0)
+    assert loop.n_sub == 4 and loop.model.opt.timestep == pytest.approx(0.0025) and fine.opt.timestep == 0.003
+    assert loop.n_steps == 24 and loop.duration == pytest.approx(0.24)
+    np.testing.assert_array_equal(loop.data.qpos, q0)
+    np.testing.assert_array_equal(loop.data.qvel, qd0)
+    ((n_ref, q, qd, u_prev),) = loop.controller.resets
+    assert n_ref == 25 and u_prev is None  # K + horizon + 1 reference samples; no torque before k = 0
+    np.testing.assert_array_equal(q, q0)
+    np.testing.assert_array_equal(qd, qd0)
+    exact = ClosedLoop(model, _Recorder(MujocoDynamics(model), 0.01), sc.trajectory(), 0.05)
+    assert exact.n_sub == 2 and exact.model.opt.timestep == pytest.approx(0.005)
+
+
+def test_sensor_sees_the_plant_and_the_controller_sees_the_sensor(model):
+    seen = []
+
+    def sensor(k, q, qd):
+        seen.append((k, q.copy(), qd.copy()))
+        return q + 0.1 * k, qd - 1.0
+
+    sc = get_scenario("limits")
+    ctrl = _Recorder(MujocoDynamics(model), 0.01, tau=np.full(6, 5.0))
+    log = ClosedLoop(model, ctrl, sc.trajectory(), 0.1, sensor=sensor).run()
+    assert [s[0] for s in seen] == list(range(10)) and [c[0] for c in ctrl.calls] == list(range(10))
+    for (k, q, qd), (_, qc, qdc), q_log, qd_log in zip(seen, ctrl.calls, log.q, log.qd, strict=True):
+        np.testing.assert_array_equal(q, q_log)  # the sensor reads the true state ...
+        np.testing.assert_array_equal(qd, qd_log)
+        np.testing.assert_allclose(qc, q_log + 0.1 * k)  # ... and the controller its output
+        np.testing.assert_allclose(qdc, qd_log - 1.0)
+
+
+def test_disturbance_is_applied_at_each_control_time(model):
+    times = []
+
+    def push(t):
+        times.append(t)
+        return np.array([0.0, 0.0, 0.0, 0.0, 0.0, 20.0])
+
+    sc = get_scenario("limits")
+    free = ClosedLoop(model, _Recorder(MujocoDynamics(model), 0.01), sc.trajectory(), 0.2).run()
+    pushed = ClosedLoop(model, _Recorder(MujocoDynamics(model), 0.01), sc.trajectory(), 0.2, disturbance=push).run()
+    np.testing.assert_allclose(times, 0.01 * np.arange(20), rtol=0, atol=1e-12)
+    assert pushed.qd[-1, 5] - free.qd[-1, 5] > 0.1  # joint 6 pushed forward
+    np.testing.assert_allclose(pushed.q[:, :5], free.q[:, :5], atol=0.05)
+
+
+def test_log_records_commands_iterations_and_compute_time(model, tmp_path):
+    sc = get_scenario("limits")
+    ctrl = _Recorder(MujocoDynamics(model), 0.01, tau=np.array([1000.0, -10, 0, 0, 0, 99.0]), iterations=3)
+    log = ClosedLoop(model, ctrl, sc.trajectory(), 0.06).run()
+    np.testing.assert_array_equal(log.tau_cmd, np.tile([1000.0, -10, 0, 0, 0, 99.0], (6, 1)))
+    np.testing.assert_array_equal(log.tau[:, 0], np.full(6, PAPER.torque_limit[0]))  # the actuator's clamp
+    np.testing.assert_array_equal(log.qp_iterations, [3, 0, 5, 0, 7, 0])  # iterations of the steps that solved
+    assert log.qp_iterations.dtype.kind == "i"
+    assert np.all((log.compute_time >= 0) & (log.compute_time < 0.1))
+    log.save(str(tmp_path / "log.npz"))
+    saved = np.load(tmp_path / "log.npz")
+    for name, value in log.__dict__.items():
+        np.testing.assert_array_equal(saved[name], value, err_msg=name)
+
+
+def test_attach_hands_over_the_last_torque_and_the_step_count(model):
+    sc = get_scenario("limits")
+    first = _Recorder(MujocoDynamics(model), 0.01)
+    loop = ClosedLoop(model, first, sc.trajectory(), 0.2)
+    loop.step(8)
+    second = _Recorder(MujocoDynamics(model), 0.01)
+    u = np.arange(6.0)
+    loop.attach(second, u_prev=u)
+    loop.run()
+    ((n_ref, q, qd, u_prev),) = second.resets
+    np.testing.assert_array_equal(u_prev, u)
+    np.testing.assert_array_equal(q, loop.log.q[8])
+    np.testing.assert_array_equal(qd, loop.log.qd[8])
+    assert n_ref == 20 - 8 + 1 and [c[0] for c in second.calls] == list(range(12))  # k counts from the handover
+    with pytest.raises(ParameterError, match="controller Ts = 0.005 s differs from the loop's 0.01 s"):
+        loop.attach(_Recorder(MujocoDynamics(model), 0.005))
+
+
+@pytest.mark.parametrize(
+    ("kind", "reason"),
+    [("nan", "controller returned a non-finite torque at t = 0.070 s"),
+     ("inf", "controller returned a non-finite torque at t = 0.070 s"),
+     ("fast", "state left |q| <= 50.0 rad, |qd| <= 100.0 rad/s at t = "),
+     ("huge", "MuJoCo found non-finite accelerations at t = 0.010 s")],
+)  # fmt: skip
+def test_divergence_reasons_and_the_last_good_state(kind, reason):
+    unlimited = load_model()
+    unlimited.actuator_ctrllimited[:] = 0
+    dyn = MujocoDynamics(unlimited)
+    ctrl = {"nan": lambda: _NanAfter(dyn, 0.01, 7), "inf": lambda: _NanAfter(dyn, 0.01, 7, np.inf),
+            "fast": lambda: _Recorder(dyn, 0.01, tau=[0, 0, 0, 0, 0, 3000.0]),
+            "huge": lambda: _Explode(dyn, 0.01)}[kind]()  # fmt: skip
+    loop = ClosedLoop(unlimited, ctrl, get_scenario("paper").trajectory(), 2.0)
+    log = loop.run()
+    assert loop.status == "diverged" and loop.diverged_reason.startswith(reason), loop.diverged_reason
+    k = log.t.size
+    assert 0 < k < loop.n_steps
+    if kind == "fast":
+        assert loop.diverged_reason == f"state left |q| <= 50.0 rad, |qd| <= 100.0 rad/s at t = {k * 0.01:.3f} s"
+    # The last good state: the last recorded sample, both q and qd.
+    np.testing.assert_array_equal(log.q_final, log.q[-1])
+    np.testing.assert_array_equal(log.qd_final, log.qd[-1])
+    loop.reset()
+    assert loop.status == "ok" and loop.diverged_reason == "" and loop.k == 0

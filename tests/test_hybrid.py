@@ -165,3 +165,58 @@ def test_make_controller_builds_the_hybrid(dyn):
     ctrl = make_controller("hybrid", dyn, parameter_set("paper"))
     assert isinstance(ctrl, HybridController) and isinstance(ctrl, QpController) and ctrl.name == "hybrid"
     assert ctrl.solver_name == "active-set (daqp)" and ctrl.horizon == 40
+
+
+def _two_pd_joints(ps: ControllerSet) -> HybridParams:
+    """The hybrid with joints 1-2 under PD and 3-6 under the MPC."""
+    return replace(ps.hybrid, pd_joints=(0, 1), gains=PdGains(kp=(1700.0, 1700.0), kv=(48.0, 48.0)),
+                   mpc=replace(ps.hybrid.mpc, psi=(700.0, 800.0, 700.0, 1000.0), lam=(30e-6, 1e-4, 2e-4, 5e-4)))  # fmt: skip
+
+
+def test_pd_part_holds_the_last_reference_beyond_its_end(dyn):
+    """At steps beyond the sampled reference the PD part tracks its last sample (eq. 14
+    with q_d held), exactly as at the last sampled step."""
+    ps = parameter_set("paper")
+    hyb = HybridController(dyn, ps.Ts, ps.hybrid)
+    sc = get_scenario("limits")
+    T = 5 + hyb.horizon
+    ref = sc.trajectory()(ps.Ts * np.arange(T))
+    hyb.reset(ref, sc.q_start, np.zeros(6))
+    lin = dyn(np.zeros(6), np.zeros(6))
+    M0pd, bias = lin.M[np.ix_(ARM, ARM)], (lin.N + lin.G + lin.F)[ARM]
+    kp, kv = np.asarray(ps.hybrid.gains.kp), np.asarray(ps.hybrid.gains.kv)
+    q, qd = sc.q_start + 0.01, np.full(6, 0.1)
+    expected = M0pd @ (kp * (ref.q[-1, ARM] - q[ARM]) + kv * (ref.qd[-1, ARM] - qd[ARM])) + bias
+    for k in (T - 1, T, T + 7):
+        np.testing.assert_allclose(hyb.compute(k, q, qd)[ARM], expected, rtol=1e-12, atol=1e-9)
+
+
+def test_reset_hands_the_previous_torque_to_the_mpc_and_a_new_split(dyn):
+    ps = parameter_set("paper")
+    hyb = HybridController(dyn, ps.Ts, ps.hybrid)
+    sc = get_scenario("limits")
+    ref = sc.trajectory()(ps.Ts * np.arange(10 + hyb.horizon))
+    u = np.array([10.0, -20.0, 30.0, 4.0, -5.0, 6.0])
+    hyb.reset(ref, sc.q_start, np.zeros(6), u_prev=u)
+    np.testing.assert_array_equal(hyb.mpc.u_prev, u[list(WRIST)])
+    hyb.set_params(_two_pd_joints(ps))
+    np.testing.assert_array_equal(hyb.mpc.joints, [2, 3, 4, 5])
+    np.testing.assert_array_equal(hyb.mpc.u_prev, u[2:])  # the last total torque, not a gravity hold
+    assert hyb.mpc.qd_prev is None  # no step taken yet
+
+
+def test_a_new_split_mid_run_keeps_the_velocity_estimate(model, dyn):
+    ps = parameter_set("paper")
+    hyb = HybridController(dyn, ps.Ts, ps.hybrid)
+    sc = get_scenario("limits")
+    loop = ClosedLoop(model, hyb, sc.trajectory(), 0.3)
+    loop.step(10)
+    qd_prev = hyb.mpc.qd_prev
+    np.testing.assert_array_equal(qd_prev, loop.log.qd[-1])  # the last measurement
+    tau = hyb._tau.copy()
+    hyb.set_params(_two_pd_joints(ps))
+    np.testing.assert_array_equal(hyb.mpc.qd_prev, qd_prev)
+    np.testing.assert_array_equal(hyb.mpc.u_prev[0], tau[2])  # joint 3 joins from its last PD torque
+    np.testing.assert_array_equal(hyb.mpc.u_prev[1:], tau[3:])
+    loop.run()
+    assert loop.status == "ok"
