@@ -4,6 +4,7 @@ each run's files, the figures and the videos."""
 from __future__ import annotations
 
 import argparse
+import sys
 from pathlib import Path
 from typing import Any
 
@@ -48,14 +49,34 @@ def write_figures(results: dict[str, Any], out: Path, caption: str) -> None:
 
 
 def write_videos(results: dict[str, Any], vdir: Path, width: int, height: int) -> None:
-    """One video per controller of :data:`SHOWN` and the side-by-side ``compare.mp4``."""
+    """One video per controller of :data:`SHOWN` and the side-by-side ``compare.mp4``.
+
+    Each controller's frames are drawn once, for its own video and its panel; every
+    video uses one camera fitted to the runs of all the controllers in ``results``.
+    A run whose links would go below the floor is reported on stderr.
+    """
+    import numpy as np
+
     from irp6_mj.model.mjcf import load_model
-    from irp6_mj.visual.video import render_compare, render_run
+    from irp6_mj.visual.floor import check_floor
+    from irp6_mj.visual.video import clip_times, render_videos, scenario_camera
 
     model = load_model()
-    for name in SHOWN:
-        render_run(model, results[name].log, vdir / f"{name}.mp4", label=name, width=width, height=height)
-    render_compare(model, {n: results[n].log for n in SHOWN}, vdir / "compare.mp4", width=width, height=height)
+    logs = {n: r.log for n, r in results.items()}
+    camera = scenario_camera(model, logs, width=width, height=height)
+    times = clip_times(logs, 30)
+    for name, log in logs.items():
+        check = check_floor(model, np.vstack(log.sample(times)))
+        if check is not None and check.through_floor:
+            print(
+                f"irp6 compare: warning: {name} puts {check.geom} {-check.clearance:.3f} m below the floor "
+                f"at t = {times[check.pose_index % len(times)]:.2f} s",
+                file=sys.stderr,
+            )
+    render_videos(
+        model, {n: logs[n] for n in SHOWN}, {n: vdir / f"{n}.mp4" for n in SHOWN},
+        compare_path=vdir / "compare.mp4", width=width, height=height, camera=camera,
+    )  # fmt: skip
 
 
 def add_parser(subparsers: Any) -> argparse.ArgumentParser:

@@ -1,9 +1,12 @@
-"""The camera of the off-screen frames: a free camera fitted to a run's poses.
+"""The camera of the off-screen frames: a free camera fitted to a set of poses.
 
-The default camera is fitted to the run: a free camera at a fixed elevation whose
-distance and look-at point keep every link of every pose (actual and desired) in frame,
-so the arm is as large as the motion allows; the top of the image is kept free for the
-overlay (:data:`OVERLAY_TOP`).
+The default camera is fitted to the poses it must show: a free camera at a fixed
+elevation whose distance and look-at point keep the whole arm (the fixed pedestal and
+every moving link of every pose, actual and desired) in frame, so the arm is as large
+as the motion allows; the top of the image is kept free for the overlay
+(:data:`OVERLAY_TOP`). The videos fit one camera to every run of a scenario
+(:func:`irp6_mj.visual.video.scenario_camera`), so all of them share it; the camera
+is never placed below the floor. :func:`camera_record` describes a camera as plain data.
 """
 
 from __future__ import annotations
@@ -12,11 +15,14 @@ import mujoco
 import numpy as np
 
 from irp6_mj.errors import ParameterError
+from irp6_mj.visual.floor import floor_height, moving_geoms
 
 OVERLAY_TOP = 0.2
 """Fraction of the image height at the top that the fitted camera keeps free for the overlay."""
 DEFAULT_ELEVATION = -18.0
 """Elevation [deg] of the fitted camera (negative: looking down)."""
+EYE_CLEARANCE = 0.05
+"""Least height [m] of the fitted camera's eye above the floor."""
 AZIMUTH_OFFSET = 125.0
 """Fitted camera's azimuth [deg] relative to the arm's mean heading (joint 1 angle)."""
 
@@ -42,37 +48,66 @@ def camera_axes(azimuth: float, elevation: float) -> tuple[np.ndarray, np.ndarra
     return fwd, right, up
 
 
-def pose_points(model: mujoco.MjModel, poses: np.ndarray) -> np.ndarray:
+def pose_points(model: mujoco.MjModel, poses: np.ndarray, *, static: bool = True) -> np.ndarray:
     """World positions [m] of the bounding-box corners of the arm's visible geoms over ``poses``.
-
-    Only geoms that move count (the fixed pedestal may be cropped at the bottom of the
-    frame, which lets the links fill more of it).
 
     Args:
         model: the model.
         poses: joint positions [rad], (P, 6).
+        static: include (once) the visible geoms that do not move, the pedestal; planes
+            (the floor) never count.
 
     Returns:
-        Points (P * G * 8, 3) for the G moving geoms of the visible groups (0-2).
+        Points (P * G * 8 + S * 8, 3) for the G moving geoms of the visible groups (0-2)
+        and the S static ones.
     """
     data = mujoco.MjData(model)
-    keep = [
+    keep = moving_geoms(model)
+    fixed = [
         i
         for i in range(model.ngeom)
-        if model.geom_type[i] != mujoco.mjtGeom.mjGEOM_PLANE
+        if static
+        and model.geom_type[i] != mujoco.mjtGeom.mjGEOM_PLANE
         and model.geom_group[i] < 3
-        and model.body_weldid[model.geom_bodyid[i]] != 0
+        and model.body_weldid[model.geom_bodyid[i]] == 0
     ]
     signs = np.array([[sx, sy, sz] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)], float)
-    aabb = model.geom_aabb[keep]  # local centre (3) and half-sizes (3) per geom
-    local = aabb[:, None, :3] + signs[None, :, :] * aabb[:, None, 3:]  # (G, 8, 3)
+
+    def corners(geoms: list[int]) -> np.ndarray:
+        aabb = model.geom_aabb[geoms]  # local centre (3) and half-sizes (3) per geom
+        local = aabb[:, None, :3] + signs[None, :, :] * aabb[:, None, 3:]  # (G, 8, 3)
+        R = data.geom_xmat[geoms].reshape(-1, 3, 3)
+        return (np.einsum("gij,gkj->gki", R, local) + data.geom_xpos[geoms][:, None, :]).reshape(-1, 3)
+
     pts = []
-    for q in np.atleast_2d(poses):
+    for p, q in enumerate(np.atleast_2d(poses)):
         data.qpos[:] = q
         mujoco.mj_kinematics(model, data)
-        R = data.geom_xmat[keep].reshape(-1, 3, 3)
-        pts.append((np.einsum("gij,gkj->gki", R, local) + data.geom_xpos[keep][:, None, :]).reshape(-1, 3))
-    return np.vstack(pts)
+        pts.append(corners(keep))
+        if p == 0 and fixed:
+            pts.append(corners(fixed))
+    return np.vstack(pts) if pts else np.zeros((0, 3))
+
+
+def camera_record(cam: mujoco.MjvCamera) -> dict[str, object]:
+    """A camera as plain data (JSON-ready): its type and, for a free camera, its placement.
+
+    Args:
+        cam: the camera.
+
+    Returns:
+        ``{"type": "free", "lookat": [x, y, z] [m], "distance": [m], "azimuth": [deg],
+        "elevation": [deg]}``, or ``{"type": "fixed", "camera_id": id}`` for a model camera.
+    """
+    if cam.type == mujoco.mjtCamera.mjCAMERA_FIXED:
+        return {"type": "fixed", "camera_id": int(cam.fixedcamid)}
+    return {
+        "type": "free",
+        "lookat": [float(v) for v in cam.lookat],
+        "distance": float(cam.distance),
+        "azimuth": float(cam.azimuth),
+        "elevation": float(cam.elevation),
+    }
 
 
 def fit_camera(
@@ -100,6 +135,10 @@ def fit_camera(
 
     Returns:
         A ``mjCAMERA_FREE`` camera.
+
+    Raises:
+        ParameterError: on a bad ``top_reserve``, or if the eye would lie less than
+            :data:`EYE_CLEARANCE` above the floor (it would look from below it).
     """
     poses = np.atleast_2d(np.asarray(poses, float))
     if azimuth is None:
@@ -131,6 +170,13 @@ def fit_camera(
         lookat = lookat + right * 0.5 * (u_lo + u_hi) * dist + up * 0.5 * (w_lo + w_hi) * dist
     # Move the (centred) content into the window below the overlay band.
     lookat = lookat - up * centre_v * dist
+    floor = floor_height(model)
+    eye_z = float(lookat[2] - dist * fwd[2])
+    if floor is not None and eye_z < floor + EYE_CLEARANCE:
+        raise ParameterError(
+            f"a camera at elevation {elevation} deg would sit at z = {eye_z:.3f} m, "
+            f"not above the floor (z = {floor:g} m); use a negative elevation"
+        )
     cam = mujoco.MjvCamera()
     cam.type = mujoco.mjtCamera.mjCAMERA_FREE
     cam.lookat[:] = lookat

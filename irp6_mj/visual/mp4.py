@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import os
 import sys
-from collections.abc import Callable, Iterable, Iterator
+from collections.abc import Callable, Iterable, Iterator, Mapping
 from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
@@ -39,6 +39,8 @@ class VideoInfo:
         fps: frame rate [1/s].
         width, height: frame size [px].
         size_bytes: file size [B].
+        camera: the camera the frames were drawn with
+            (:func:`irp6_mj.visual.camera.camera_record`), when known.
     """
 
     path: Path
@@ -47,6 +49,7 @@ class VideoInfo:
     width: int
     height: int
     size_bytes: int
+    camera: Mapping[str, object] | None = None
 
     @property
     def duration(self) -> float:
