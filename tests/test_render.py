@@ -18,7 +18,7 @@ from irp6_mj.model.params import KEYFRAMES, PAPER
 from irp6_mj.simulation.runner import run
 from irp6_mj.simulation.scenarios import Scenario
 from irp6_mj.studies.bench.render_speed import render_fps
-from irp6_mj.visual.camera import camera_axes, fit_camera, pose_points
+from irp6_mj.visual.camera import camera_axes, fit_camera, pose_spheres
 from irp6_mj.visual.gl import make_renderer
 from irp6_mj.visual.mp4 import write_mp4
 from irp6_mj.visual.overlay import TINT_TOL, outside_limits
@@ -80,7 +80,10 @@ def test_fitted_camera_keeps_every_pose_in_frame(model, log):
     cam = fit_camera(model, poses, width=W, height=H, top_reserve=0.2)
     fwd, right, up = camera_axes(cam.azimuth, cam.elevation)
     eye = np.asarray(cam.lookat) - cam.distance * fwd
-    v = pose_points(model, poses) - eye
+    centres, radii = pose_spheres(model, poses)
+    assert np.all(radii >= 0) and radii.max() > 0
+    pts = np.vstack([centres + s * radii[:, None] * axis for axis in (right, up) for s in (-1, 1)])
+    v = pts - eye
     depth = v @ fwd
     assert np.all(depth > 0)
     tan_v = np.tan(np.deg2rad(model.vis.global_.fovy) / 2)
@@ -88,6 +91,12 @@ def test_fitted_camera_keeps_every_pose_in_frame(model, log):
     assert np.all(np.abs(x) <= 1.0) and np.all(y >= -1.0)
     assert np.all(y <= 1.0 - 2 * 0.2 + 1e-6)  # the overlay band stays free
     assert max(x.max() - x.min(), (y.max() - y.min()) / (2 - 0.4) * 2) > 1.6  # and the arm fills the frame
+    # The fixed pedestal is in frame too, down to the rim of its foot on the floor; the eye is above the floor.
+    a = np.linspace(0, 2 * np.pi, 24, endpoint=False)
+    foot = np.column_stack([0.28 * np.cos(a), 0.28 * np.sin(a), np.zeros_like(a)]) - eye
+    d = foot @ fwd
+    assert np.all(np.abs((foot @ right) / d / (tan_v * W / H)) <= 1.0) and np.all((foot @ up) / d / tan_v >= -1.0)
+    assert eye[2] > 0.05
 
 
 def test_unknown_camera_and_tiny_image_are_rejected(model):

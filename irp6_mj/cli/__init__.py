@@ -19,7 +19,7 @@ from irp6_mj.cli import (
     tune,
     view,
 )
-from irp6_mj.cli.common import EXIT_BAD_INPUT, Parser
+from irp6_mj.cli.common import EXIT_BAD_INPUT, EXIT_TERMINATED, Parser, Terminated, sigterm_raises
 from irp6_mj.errors import Irp6Error
 
 __all__ = ["EXIT_BAD_INPUT", "build_parser", "main"]
@@ -39,10 +39,14 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
     try:
-        return int(args.func(args) or 0)
+        with sigterm_raises():
+            return int(args.func(args) or 0)
     except Irp6Error as exc:
         print(f"irp6 {args.command}: error: {exc}", file=sys.stderr)
         return EXIT_BAD_INPUT
     except KeyboardInterrupt:
         print("irp6: interrupted", file=sys.stderr)
         return 130
+    except Terminated:
+        print("irp6: terminated", file=sys.stderr)
+        return EXIT_TERMINATED

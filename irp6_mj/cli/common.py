@@ -1,14 +1,45 @@
-"""What every sub-command shares: the parser that exits 2 in one line, writing a run's
-files, the metrics table."""
+"""What every sub-command shares: the parser that exits 2 in one line, SIGTERM turned
+into an exception (so atomic writes clean up), writing a run's files, the metrics table."""
 
 from __future__ import annotations
 
 import argparse
+import signal
+from collections.abc import Iterator
+from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
 EXIT_BAD_INPUT = 2
 """Exit status of bad input (one line on stderr, no traceback)."""
+EXIT_TERMINATED = 128 + signal.SIGTERM
+"""Exit status after SIGTERM (the shell's convention, 128 + signal number)."""
+
+
+class Terminated(BaseException):
+    """Raised in the main thread on SIGTERM, so that ``finally`` blocks and the atomic
+    writes' clean-up run as they do for Ctrl-C (a ``BaseException``, like ``KeyboardInterrupt``)."""
+
+
+def _raise_terminated(signum: int, frame: object) -> None:
+    raise Terminated(signum)
+
+
+@contextmanager
+def sigterm_raises() -> Iterator[None]:
+    """Within the block, SIGTERM raises :class:`Terminated`; the previous handler is restored after.
+
+    Only the main thread can install a handler; elsewhere the block runs unchanged.
+    """
+    try:
+        previous = signal.signal(signal.SIGTERM, _raise_terminated)
+    except ValueError:  # not the main thread
+        yield
+        return
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGTERM, previous)
 
 
 class Parser(argparse.ArgumentParser):

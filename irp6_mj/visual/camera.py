@@ -48,8 +48,39 @@ def camera_axes(azimuth: float, elevation: float) -> tuple[np.ndarray, np.ndarra
     return fwd, right, up
 
 
-def pose_points(model: mujoco.MjModel, poses: np.ndarray, *, static: bool = True) -> np.ndarray:
-    """World positions [m] of the bounding-box corners of the arm's visible geoms over ``poses``.
+RIM_POINTS = 16
+"""Points on each end circle of a cylinder in :func:`pose_spheres`."""
+
+
+def _geom_spheres(model: mujoco.MjModel, g: int) -> tuple[np.ndarray, np.ndarray]:
+    """Spheres in the geom's own frame that cover geom ``g``: centres (N, 3) [m], radii (N,) [m].
+
+    Capsules and spheres are covered exactly (spheres along the axis, spaced by a
+    quarter radius), cylinders by points on their end circles, boxes by their corners,
+    anything else by its bounding box's corners.
+    """
+    size, kind = model.geom_size[g], model.geom_type[g]
+    signs = np.array([[sx, sy, sz] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)], float)
+    if kind == mujoco.mjtGeom.mjGEOM_SPHERE:
+        return np.zeros((1, 3)), np.array([size[0]])
+    if kind == mujoco.mjtGeom.mjGEOM_CAPSULE:
+        r, h = size[0], size[1]
+        z = np.linspace(-h, h, max(2, int(np.ceil(8 * h / r)) + 1))
+        return np.column_stack([np.zeros_like(z), np.zeros_like(z), z]), np.full(z.size, r)
+    if kind == mujoco.mjtGeom.mjGEOM_CYLINDER:
+        r, h = size[0], size[1]
+        a = np.linspace(0, 2 * np.pi, RIM_POINTS, endpoint=False)
+        rim = np.column_stack([r * np.cos(a), r * np.sin(a)])
+        pts = np.vstack([np.column_stack([rim, np.full(a.size, z)]) for z in (-h, h)])
+        return pts, np.zeros(len(pts))
+    if kind == mujoco.mjtGeom.mjGEOM_BOX:
+        return signs * size[:3], np.zeros(8)
+    centre, half = model.geom_aabb[g][:3], model.geom_aabb[g][3:]
+    return centre + signs * half, np.zeros(8)
+
+
+def pose_spheres(model: mujoco.MjModel, poses: np.ndarray, *, static: bool = True) -> tuple[np.ndarray, np.ndarray]:
+    """Spheres [m] that cover the arm's visible geoms over ``poses`` (a point is a sphere of radius 0).
 
     Args:
         model: the model.
@@ -58,11 +89,10 @@ def pose_points(model: mujoco.MjModel, poses: np.ndarray, *, static: bool = True
             (the floor) never count.
 
     Returns:
-        Points (P * G * 8 + S * 8, 3) for the G moving geoms of the visible groups (0-2)
-        and the S static ones.
+        ``(centres, radii)``: world centres (N, 3) [m] and radii (N,) [m].
     """
     data = mujoco.MjData(model)
-    keep = moving_geoms(model)
+    moving = moving_geoms(model)
     fixed = [
         i
         for i in range(model.ngeom)
@@ -71,22 +101,24 @@ def pose_points(model: mujoco.MjModel, poses: np.ndarray, *, static: bool = True
         and model.geom_group[i] < 3
         and model.body_weldid[model.geom_bodyid[i]] == 0
     ]
-    signs = np.array([[sx, sy, sz] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)], float)
+    local = {g: _geom_spheres(model, g) for g in moving + fixed}
 
-    def corners(geoms: list[int]) -> np.ndarray:
-        aabb = model.geom_aabb[geoms]  # local centre (3) and half-sizes (3) per geom
-        local = aabb[:, None, :3] + signs[None, :, :] * aabb[:, None, 3:]  # (G, 8, 3)
-        R = data.geom_xmat[geoms].reshape(-1, 3, 3)
-        return (np.einsum("gij,gkj->gki", R, local) + data.geom_xpos[geoms][:, None, :]).reshape(-1, 3)
+    def place(geoms: list[int]) -> tuple[np.ndarray, np.ndarray]:
+        c = [local[g][0] @ data.geom_xmat[g].reshape(3, 3).T + data.geom_xpos[g] for g in geoms]
+        return np.vstack(c), np.concatenate([local[g][1] for g in geoms])
 
-    pts = []
+    centres, radii = [], []
     for p, q in enumerate(np.atleast_2d(poses)):
         data.qpos[:] = q
         mujoco.mj_kinematics(model, data)
-        pts.append(corners(keep))
-        if p == 0 and fixed:
-            pts.append(corners(fixed))
-    return np.vstack(pts) if pts else np.zeros((0, 3))
+        for geoms in (moving, fixed) if p == 0 else (moving,):
+            if geoms:
+                c, r = place(geoms)
+                centres.append(c)
+                radii.append(r)
+    if not centres:
+        return np.zeros((0, 3)), np.zeros(0)
+    return np.vstack(centres), np.concatenate(radii)
 
 
 def camera_record(cam: mujoco.MjvCamera) -> dict[str, object]:
@@ -144,8 +176,7 @@ def fit_camera(
     if azimuth is None:
         heading = np.degrees(np.arctan2(np.mean(np.sin(poses[:, 0])), np.mean(np.cos(poses[:, 0]))))
         azimuth = float(heading + AZIMUTH_OFFSET)
-    pts = pose_points(model, poses)
-    rad = np.zeros(len(pts))
+    pts, rad = pose_spheres(model, poses)
     fwd, right, up = camera_axes(azimuth, elevation)
     if not 0 <= top_reserve < 0.8:
         raise ParameterError(f"top_reserve must lie in [0, 0.8), got {top_reserve!r}")
@@ -156,7 +187,7 @@ def fit_camera(
     tan_h = tan_full * width / height * (1 - margin)
     centre_v = 0.5 * (hi + lo)
     ch, cv = np.cos(np.arctan(tan_h)), np.cos(np.arctan(tan_v))
-    lookat = 0.5 * (pts.min(axis=0) + pts.max(axis=0))
+    lookat = 0.5 * ((pts - rad[:, None]).min(axis=0) + (pts + rad[:, None]).max(axis=0))
     dist = 1.0
     for _ in range(5):  # centre the projected extent, then fit the distance; a few passes converge
         v = pts - lookat
