@@ -51,40 +51,39 @@ def draw_overlay(
     """
     h, w = img.shape[:2]
     base = max(7, round(min(h * 0.036, w * 0.028)))  # 17 px at 640 x 480
-    pil = Image.fromarray(img)
-    draw = ImageDraw.Draw(pil)
     pad = max(3, base // 3)
     fonts = [_font(round(base * 1.25) if i == 0 else base, bold) for i, (_, _, bold) in enumerate(lines)]
-    boxes = [draw.textbbox((0, 0), text, font=f) for (text, _, _), f in zip(lines, fonts, strict=True)]
+    boxes = [f.getbbox(text) for (text, _, _), f in zip(lines, fonts, strict=True)]
     heights = [max(b[3], round(f.size * 1.15)) for b, f in zip(boxes, fonts, strict=True)]
     box_w = min(w, max((b[2] for b in boxes), default=0) + 2 * pad)
     box_h = min(h, sum(heights) + 2 * pad)
-    out = np.asarray(pil).copy()
-    out[:box_h, :box_w] = (out[:box_h, :box_w] * 0.35).astype(np.uint8)
-    pil = Image.fromarray(out)
-    draw = ImageDraw.Draw(pil)
+    out = img.copy()
+    # Only the two boxes are drawn on (as PIL images of their own): the rest of the frame is untouched.
+    head = Image.fromarray((out[:box_h, :box_w] * 0.35).astype(np.uint8))
+    draw = ImageDraw.Draw(head)
     y = pad
     for (text, rgb, _), f, lh in zip(lines, fonts, heights, strict=True):
         draw.text((pad, y), text, fill=rgb, font=f)
         y += lh
+    out[:box_h, :box_w] = np.asarray(head)
     if footer:
         f = _font(max(6, round(base * 0.8)))
-        fb = draw.textbbox((0, 0), footer, font=f)
+        fb = f.getbbox(footer)
         sw = f.size if footer_swatch is not None else 0
         fw, fh = fb[2] + sw + (pad if sw else 0) + 2 * pad, round(f.size * 1.2) + 2 * pad
-        y0 = h - fh
-        arr = np.asarray(pil).copy()
-        arr[y0:, :fw] = (arr[y0:, :fw] * 0.35).astype(np.uint8)
-        pil = Image.fromarray(arr)
-        draw = ImageDraw.Draw(pil)
+        y0 = max(0, h - fh)
+        foot = Image.fromarray((out[y0:, :fw] * 0.35).astype(np.uint8))
+        draw = ImageDraw.Draw(foot)
+        top = h - fh - y0  # 0 unless the footer is taller than the image
         x = pad
         if footer_swatch is not None:
             draw.rectangle(
-                [x, y0 + pad + 1, x + sw - 2, y0 + pad + sw - 1], fill=footer_swatch, outline=(255, 255, 255)
+                [x, top + pad + 1, x + sw - 2, top + pad + sw - 1], fill=footer_swatch, outline=(255, 255, 255)
             )
             x += sw + pad
-        draw.text((x, y0 + pad), footer, fill=(235, 235, 235), font=f)
-    return np.asarray(pil)
+        draw.text((x, top + pad), footer, fill=(235, 235, 235), font=f)
+        out[y0:, : foot.width] = np.asarray(foot)
+    return out
 
 
 TINT_TOL = 1e-3

@@ -36,6 +36,30 @@ GHOST_ROT_TOL = 5e-3
 """... or whose desired rotation matrix differs by more in any entry [-] (about 0.3 deg)."""
 
 
+def blend_ghost(img: np.ndarray, ghost: np.ndarray, alpha: float = GHOST_ALPHA) -> np.ndarray:
+    """Blend the non-black pixels of ``ghost`` over ``img`` with opacity ``alpha`` [-].
+
+    Only the bounding box of the ghost's pixels is touched, so a small ghost costs little.
+
+    Args:
+        img: RGB image (H, W, 3), uint8.
+        ghost: RGB image of the same size, black (0, 0, 0) where there is no ghost.
+        alpha: opacity of the ghost.
+
+    Returns:
+        A new image.
+    """
+    mask = (ghost[..., 0] | ghost[..., 1] | ghost[..., 2]) > 0
+    out = img.copy()
+    rows, cols = np.flatnonzero(mask.any(axis=1)), np.flatnonzero(mask.any(axis=0))
+    if rows.size == 0:
+        return out
+    box = (slice(rows[0], rows[-1] + 1), slice(cols[0], cols[-1] + 1))
+    m, o, g = mask[box], out[box], ghost[box]
+    o[m] = (o[m] * (1 - alpha) + g[m] * alpha).astype(np.uint8)
+    return out
+
+
 class FrameRenderer:
     """Renders frames of the arm at a pose, with the desired-pose ghost and the overlay.
 
@@ -212,10 +236,7 @@ class FrameRenderer:
             ghost = self._renderer.render()  # black background where no ghost geom is
         finally:
             scn.flags[:] = saved  # the flags outlive mjv_updateScene: restore the skybox
-        mask = ghost.max(axis=2) > 0
-        out = img.copy()
-        out[mask] = (out[mask] * (1 - GHOST_ALPHA) + ghost[mask] * GHOST_ALPHA).astype(np.uint8)
-        return out
+        return blend_ghost(img, ghost)
 
     def close(self) -> None:
         """Free the GL context."""
