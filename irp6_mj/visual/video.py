@@ -8,8 +8,9 @@ so a run of duration T gives round(T fps) frames. The frames are drawn by
 
 :func:`render_videos` draws each run's frame once and feeds it both to that run's own
 video and, as a panel, to the side-by-side video (:func:`compose_panels`); every
-encoder runs in its own ffmpeg process fed through a pipe, so encoding overlaps the
-rendering. All the videos share one camera (:func:`scenario_camera`), fitted to every
+encoder runs in its own ffmpeg process, fed through a pipe as the frames are drawn, so
+no clip is held in memory (a separate encoding thread gains nothing where rendering
+already keeps every core busy). All the videos share one camera (:func:`scenario_camera`), fitted to every
 run's actual and desired poses.
 """
 
