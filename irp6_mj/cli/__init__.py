@@ -3,7 +3,6 @@
 
 from __future__ import annotations
 
-import signal
 import sys
 from collections.abc import Sequence
 
@@ -21,7 +20,7 @@ from irp6_mj.cli import (
     tune,
     view,
 )
-from irp6_mj.cli.common import EXIT_BAD_INPUT, Parser
+from irp6_mj.cli.common import EXIT_BAD_INPUT, EXIT_TERMINATED, Parser, Terminated, sigterm_raises
 from irp6_mj.errors import Irp6Error
 
 __all__ = ["EXIT_BAD_INPUT", "build_parser", "main"]
@@ -49,14 +48,6 @@ def build_parser() -> Parser:
     return parser
 
 
-class Terminated(KeyboardInterrupt):
-    """SIGTERM, raised in the main thread so that every atomic write cleans up as on Ctrl-C."""
-
-
-def _terminate(signum: int, frame: object) -> None:
-    raise Terminated
-
-
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``irp6`` console script.
 
@@ -67,9 +58,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     """
     parser = build_parser()
     args = parser.parse_args(argv)
-    previous = signal.signal(signal.SIGTERM, _terminate)
     try:
-        return int(args.func(args) or 0)
+        with sigterm_raises():
+            return int(args.func(args) or 0)
     except Irp6Error as exc:
         print(f"irp6 {args.command}: error: {exc}", file=sys.stderr)
         return EXIT_BAD_INPUT
@@ -81,11 +72,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(f"irp6 {args.command}: error: out of memory; expected smaller sizes (horizons, durations, frames)",
               file=sys.stderr)  # fmt: skip
         return EXIT_BAD_INPUT
-    except Terminated:
-        print("irp6: terminated", file=sys.stderr)
-        return 143
     except KeyboardInterrupt:
         print("irp6: interrupted", file=sys.stderr)
         return 130
-    finally:
-        signal.signal(signal.SIGTERM, previous)
+    except Terminated:
+        print("irp6: terminated", file=sys.stderr)
+        return EXIT_TERMINATED
