@@ -62,12 +62,16 @@ class VideoInfo:
         return 8 * self.size_bytes / self.duration if self.n_frames else 0.0
 
 
+MAX_FRAME_SIZE = 4096
+"""Largest frame width or height [px] (the off-screen framebuffer of a typical GL driver)."""
+
+
 def check_video_args(fps: float, width: int, height: int) -> None:
     """Check a frame rate and a frame size for an H.264 (yuv420p) mp4.
 
     Args:
         fps: frame rate [1/s], in [1, 240].
-        width, height: frame size [px], even and at least 16.
+        width, height: frame size [px], even, in [16, :data:`MAX_FRAME_SIZE`].
 
     Raises:
         ParameterError: on a frame rate or size outside these bounds.
@@ -75,8 +79,9 @@ def check_video_args(fps: float, width: int, height: int) -> None:
     if not (np.isfinite(fps) and 1 <= fps <= 240):
         raise ParameterError(f"fps must be a number in [1, 240], got {fps!r}")
     for name, v in (("width", width), ("height", height)):
-        if int(v) != v or v < 16 or v % 2:
-            raise ParameterError(f"{name} must be an even number of pixels >= 16 (H.264 yuv420p), got {v!r}")
+        if int(v) != v or v < 16 or v % 2 or v > MAX_FRAME_SIZE:
+            raise ParameterError(f"{name} must be an even number of pixels in [16, {MAX_FRAME_SIZE}] (H.264 yuv420p), "
+                                 f"got {v!r}")  # fmt: skip
 
 
 def progress_bar(total: int, desc: str, enabled: bool | None = None) -> tqdm:
