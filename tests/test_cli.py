@@ -146,7 +146,11 @@ def test_leaderboard_console_script_bad_input_exit_2_nothing_written(tmp_path):
      ("bytes", ["run", "--controller", "ctc-pd", "--params-file", "{b}", "--out", "{o}"], "not UTF-8 text"),
      ("none", ["run", "--controller", "ctc-pd", "--duration", "0", "--out", "{o}"], "duration = 0.0 is outside"),
      ("none", ["compare", "--video", "--width", "15", "--out", "{o}", "--video-dir", "{o}/v"], "width must be"),
-     ("none", ["render", "--controller", "ctc-pd", "--height", "20000", "--out", "{o}/v.mp4"], "in [16, 4096]")],
+     ("none", ["render", "--controller", "ctc-pd", "--height", "20000", "--out", "{o}/v.mp4"], "in [16, 4096]"),
+     ("file", ["report", "--out", "{f}/R.md", "--runs", "{o}"], "its folder"),
+     ("file", ["beyond", "--quick", "--out", "{f}"], "is a file; expected a folder"),
+     ("file", ["tune", "--out", "{f}/t.json"], "its folder"),
+     ("file", ["bench", "--quick", "--json", "{f}/b.json"], "its folder")],
 )  # fmt: skip
 def test_output_and_file_errors_are_one_line_before_any_run(make, args, message, tmp_path, capsys):
     f, d, b, o = tmp_path / "afile", tmp_path / "adir.mp4", tmp_path / "bytes.toml", tmp_path / "out"

@@ -17,8 +17,14 @@ EXIT_TARGETS_MISSED = 1
 
 def main(args: argparse.Namespace) -> int:
     """Run ``irp6 bench`` with parsed ``args``; the exit status."""
+    from irp6_mj.cli.common import check_out_file
     from irp6_mj.io import write_json, write_text
 
+    check_out_file(str(args.json), "--json", suffix=".json")
+    if args.table:
+        check_out_file(str(args.table), "--table")
+    if args.section:
+        check_out_file(str(args.section), "--section")
     bench = run_bench(
         quick=args.quick,
         repeats=args.repeats,

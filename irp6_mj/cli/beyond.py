@@ -3,20 +3,21 @@
 from __future__ import annotations
 
 import argparse
-from pathlib import Path
 from typing import Any
 
 
 def main(args: argparse.Namespace) -> int:
     """Run ``irp6 beyond`` with parsed ``args``; the exit status."""
+    from irp6_mj.cli.common import check_out_dir, removed_on_failure
     from irp6_mj.io import write_json, write_text
     from irp6_mj.studies.beyond import beyond_markdown, plot_pressure, run_beyond
 
-    out = Path(args.out)
+    out = check_out_dir(args.out)
     data = run_beyond(quick=args.quick)
-    plot_pressure(data, out / "beyond.png")
-    write_text(out / "beyond.md", "\n".join(beyond_markdown(data, "beyond.png")) + "\n")
-    write_json(out / "beyond.json", data)
+    with removed_on_failure(out / "beyond.png", out / "beyond.md", out / "beyond.json"):
+        plot_pressure(data, out / "beyond.png")
+        write_text(out / "beyond.md", "\n".join(beyond_markdown(data, "beyond.png")) + "\n")
+        write_json(out / "beyond.json", data)
     print(f"wrote {out / 'beyond.json'}, {out / 'beyond.md'} and {out / 'beyond.png'}")
     return 0
 

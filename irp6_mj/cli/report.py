@@ -3,15 +3,17 @@
 from __future__ import annotations
 
 import argparse
-from pathlib import Path
 from typing import Any
 
 
 def main(args: argparse.Namespace) -> int:
     """Run ``irp6 report`` with parsed ``args``; the exit status."""
+    from irp6_mj.cli.common import check_out_dir, check_out_file
     from irp6_mj.studies.report import write_reproduction
 
-    path = write_reproduction(Path(args.out), Path(args.runs))
+    out = check_out_file(args.out, suffix=".md")
+    runs = check_out_dir(args.runs, "--runs")
+    path = write_reproduction(out, runs)
     print(f"wrote {path} and {args.runs}/<scenario>-<params>/compare.json")
     return 0
 

@@ -3,17 +3,18 @@
 from __future__ import annotations
 
 import argparse
-from pathlib import Path
 from typing import Any
 
 
 def main(args: argparse.Namespace) -> int:
     """Run ``irp6 tune`` with parsed ``args``; the exit status."""
+    from irp6_mj.cli.common import check_out_file
     from irp6_mj.io import write_json
     from irp6_mj.studies.tuning import tune_all
 
+    out = check_out_file(args.out, suffix=".json")
     record = tune_all(args.scenario, progress=True)
-    write_json(Path(args.out), record)
+    write_json(out, record)
     print(f"wrote {args.out}")
     return 0
 
