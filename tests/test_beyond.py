@@ -74,7 +74,7 @@ def planted():
 
 def test_tables_render_the_planted_numbers(planted):
     table = sweep_table(planted, "paper")
-    assert "| T_ref 0 s | T_ref 1 s |" in table
+    assert "| T_ref 0 s: RMS [mrad] / viol. [mrad] | T_ref 1 s: RMS [mrad] / viol. [mrad] |" in table
     assert "| mpc | initial | penalty | 1 / 12.3 | 11 / 12.3 |" in table
     assert "| mpc | initial | exact | 1 / 0 | 11 / 0.456 |" in table
     assert "2 fallbacks" in table

@@ -8,12 +8,12 @@ from typing import Any
 
 def main(args: argparse.Namespace) -> int:
     """Run ``irp6 report`` with parsed ``args``; the exit status."""
-    from irp6_mj.cli.common import check_out_dir, check_out_file
+    from irp6_mj.cli.common import check_out_dir, check_out_file, phase
     from irp6_mj.studies.report import write_reproduction
 
     out = check_out_file(args.out, suffix=".md")
     runs = check_out_dir(args.runs, "--runs")
-    path = write_reproduction(out, runs)
+    path = write_reproduction(out, runs, progress=phase)
     print(f"wrote {path} and {args.runs}/<scenario>-<params>/compare.json")
     return 0
 

@@ -145,7 +145,8 @@ def sweep_table(data: dict[str, Any], scenario: str) -> str:
     each cell "RMS error / violation after entry" in mrad."""
     t_refs = data["t_refs"]
     rows = [r for r in data["sweep"] if r["scenario"] == scenario]
-    head = "| controller | linearisation | soft limits | " + " | ".join(f"T_ref {t:g} s" for t in t_refs) + " |"
+    head = ("| controller | linearisation | soft limits | "
+            + " | ".join(f"T_ref {t:g} s: RMS [mrad] / viol. [mrad]" for t in t_refs) + " |")  # fmt: skip
     lines = [head, "|---|---|---|" + "---:|" * len(t_refs)]
     for controller, lin in VARIANTS:
         for soft in SWEEP_SOFT_LIMITS:

@@ -4,6 +4,7 @@ from those records (:func:`reproduction_markdown`)."""
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -89,11 +90,12 @@ SCENARIOS = ("paper", "limits")
 PARAMETER_SETS = ("paper", "tuned")
 
 
-def run_reproduction(runs_dir: Path | None = None) -> dict[str, Any]:
+def run_reproduction(runs_dir: Path | None = None, progress: Callable[[str], None] | None = None) -> dict[str, Any]:
     """Everything REPRODUCTION.md shows, measured: ``compare`` on both scenarios with both
     parameter sets (each ``compare.json`` written under ``runs_dir``), the OSQP runs, the
     torque q_d needs, M0(3,3) and the "Beyond the paper" study; also written as
-    ``runs_dir/reproduction.json``, from which :func:`reproduction_markdown` renders."""
+    ``runs_dir/reproduction.json``, from which :func:`reproduction_markdown` renders.
+    ``progress`` is told each phase as it starts."""
     from irp6_mj.control.sets import parameter_set
     from irp6_mj.io import write_json
     from irp6_mj.model.dynamics import MujocoDynamics
@@ -103,15 +105,19 @@ def run_reproduction(runs_dir: Path | None = None) -> dict[str, Any]:
     from irp6_mj.studies.beyond import plot_pressure, run_beyond
 
     runs_dir = Path("runs") if runs_dir is None else Path(runs_dir)
+    say = progress or (lambda text: None)
     results: dict[str, dict[str, dict[str, Any]]] = {}
     for scenario in SCENARIOS:
         for params in PARAMETER_SETS:
+            say(f"every controller on {scenario}, parameter set {params}")
             metrics = {k: r.metrics for k, r in compare(scenario, params).items()}
             write_json(runs_dir / f"{scenario}-{params}" / "compare.json", list(metrics.values()))
             results[f"{scenario}-{params}"] = metrics
+    say("the MPC beyond the paper (T_ref sweep, robustness by linearisation)")
     beyond = run_beyond()
     write_json(runs_dir / "beyond" / "beyond.json", beyond)
     plot_pressure(beyond, runs_dir / "beyond" / "beyond.png")
+    say("the OSQP backend, the torque q_d needs")
     data = {
         "runs_dir": str(runs_dir),
         "results": results,
@@ -124,12 +130,12 @@ def run_reproduction(runs_dir: Path | None = None) -> dict[str, Any]:
     return data
 
 
-def write_reproduction(path: Path, runs_dir: Path | None = None) -> Path:
+def write_reproduction(path: Path, runs_dir: Path | None = None, progress: Callable[[str], None] | None = None) -> Path:
     """:func:`run_reproduction`, then the report rendered from its record to ``path``."""
     from irp6_mj.io import write_text
 
     path = Path(path)
-    write_text(path, reproduction_markdown(run_reproduction(runs_dir)))
+    write_text(path, reproduction_markdown(run_reproduction(runs_dir, progress)))
     return path
 
 
