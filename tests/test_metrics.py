@@ -99,6 +99,8 @@ def test_limit_violation():
     after = m["limit_violation_after_entry_rad"]
     assert after[3] == pytest.approx(0.05) and after[0] == 0.0  # joint 4 entered at k = 1
     assert after[5] is None  # never inside
+    # What the start pose brings (t = 0), apart from what the controller does.
+    assert m["limit_violation_at_start_rad"] == pytest.approx([0.0, 0.0, 0.0, 0.4, 0.0, 0.1])
 
 
 def test_run_facts():

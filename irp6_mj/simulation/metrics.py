@@ -47,7 +47,9 @@ def compute_metrics(
     ``saturation_fraction`` (share of steps whose command exceeded eq. 5),
     ``limit_violation_max_rad`` and ``limit_violation_time_s`` (outside Table 1),
     ``limit_violation_after_entry_rad`` (largest violation after the joint first lay inside
-    its Table 1 range; ``None`` if it never did).
+    its Table 1 range; ``None`` if it never did: what the controller does) and
+    ``limit_violation_at_start_rad`` (the start pose's own violation at t = 0: what the
+    scenario brings).
 
     Args:
         log: the run's samples.
@@ -68,7 +70,8 @@ def compute_metrics(
         zeros = [0.0] * 6
         per_joint = dict.fromkeys(
             ("rms_error_rad", "max_error_rad", "final_error_rad", "overshoot_rad", "max_abs_torque_nm",
-             "saturation_fraction", "limit_violation_max_rad", "limit_violation_time_s", "rms_torque_nm"),
+             "saturation_fraction", "limit_violation_max_rad", "limit_violation_time_s", "rms_torque_nm",
+             "limit_violation_at_start_rad"),
             zeros)  # fmt: skip
         per_joint["limit_violation_after_entry_rad"] = [None] * 6
     else:
@@ -99,6 +102,7 @@ def compute_metrics(
             "limit_violation_max_rad": _joint_list(np.max(violation, axis=0)),
             "limit_violation_time_s": _joint_list(Ts * np.sum(violation > 0, axis=0)),
             "limit_violation_after_entry_rad": after_entry,
+            "limit_violation_at_start_rad": _joint_list(violation[0]),
             "rms_torque_nm": _joint_list(np.sqrt(np.mean(log.tau**2, axis=0))),
         }
     ct_us = log.compute_time * 1e6
