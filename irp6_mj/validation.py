@@ -47,7 +47,7 @@ def parameter_vector(name: str, value: Any, n: int, *, positive: bool = False, n
     try:
         arr = np.array(value, dtype=float).reshape(-1) if np.ndim(value) else np.full(n, float(value))
     except (TypeError, ValueError):
-        raise ParameterError(f"{name} must be a list of {n} numbers, got {show(value)}") from None
+        raise ParameterError(f"{name} must be a number or a list of {n} numbers, got {show(value)}") from None
     if arr.shape != (n,):
         raise ParameterError(f"{name} must have {n} entries, got {arr.size}: {show(value)}")
     if not np.all(np.isfinite(arr)):

@@ -150,7 +150,10 @@ def test_leaderboard_console_script_bad_input_exit_2_nothing_written(tmp_path):
      ("file", ["report", "--out", "{f}/R.md", "--runs", "{o}"], "its folder"),
      ("file", ["beyond", "--quick", "--out", "{f}"], "is a file; expected a folder"),
      ("file", ["tune", "--out", "{f}/t.json"], "its folder"),
-     ("file", ["bench", "--quick", "--json", "{f}/b.json"], "its folder")],
+     ("file", ["bench", "--quick", "--json", "{f}/b.json"], "its folder"),
+     ("dir", ["check-dynamics", "--model", "{d}"], "is a directory; expected an MJCF file"),
+     ("dir", ["robustness", "--quick", "--grid", "{d}", "--out", "{o}"], "grid file"),
+     ("none", ["run", "--controller", "ctc-pd", "--set", "nope.kp=1", "--out", "{o}"], "'ctc-pd', 'hybrid'")],
 )  # fmt: skip
 def test_output_and_file_errors_are_one_line_before_any_run(make, args, message, tmp_path, capsys):
     f, d, b, o = tmp_path / "afile", tmp_path / "adir.mp4", tmp_path / "bytes.toml", tmp_path / "out"
@@ -200,3 +203,10 @@ def test_help_says_what_each_scenario_is(capsys):
         for sc in SCENARIOS.values():
             assert f"{sc.name}: " in text and f"{sc.duration:g} s simulated" in text
         assert "--duration" in text
+
+
+def test_an_unforeseen_write_error_names_the_file_asked_for(tmp_path, capsys):
+    """/proc accepts no new files although the checks cannot tell: one line naming the
+    requested path (not a temporary name), exit 2."""
+    code, _, err = _run_cli(["render", "--controller", "ctc-pd", "--duration", "0.05", "--out", "/proc/x.mp4"], capsys)
+    assert code == 2 and "cannot write '/proc/x.mp4'" in err and ".tmp" not in err, err

@@ -299,7 +299,7 @@ def test_outputs_json_markdown_and_figure(tmp_path, monkeypatch):
         (["--workers", "-1"], "workers = -1 is outside"),
         (["--workers", "0"], "workers = 0 is outside"),
         (["--workers", "two"], "invalid int value"),
-        (["--scenario", "nope"], "unknown scenario 'nope'"),
+        (["--scenario", "nope"], "invalid choice: 'nope'"),
         (["--backend", "mpi"], "invalid choice"),
         (["--address", "auto"], "only used with backend 'ray'"),
         (["--out", "FILE"], "is a file; expected a folder"),

@@ -209,7 +209,7 @@ def test_summary_and_tolerance_rule():
         (["--mass-spread", "0.95"], "mass_spread = 0.95 is outside the allowed range [0, 0.9]"),
         (["--seeds", "-1"], "seeds = -1 is outside the allowed range: an integer >= 1"),
         (["--seed", "-3"], "seed = -3 is outside the allowed range: an integer >= 0"),
-        (["--scenario", "nope"], "unknown scenario 'nope'; expected one of ["),
+        (["--scenario", "nope"], "unknown scenario 'nope'; expected one of ['limits', 'paper']"),
         (["--controllers", "ctc-pd,pid"], "unknown controller 'pid'"),
         (["--workers", "0"], "workers = 0 is outside the allowed range: an integer >= 1"),
         (["--address", "auto"], "address 'auto' is only used with backend 'ray'"),

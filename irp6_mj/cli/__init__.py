@@ -25,10 +25,13 @@ from irp6_mj.errors import Irp6Error
 
 __all__ = ["EXIT_BAD_INPUT", "build_parser", "main"]
 
+DESCRIPTION = ("CTC-PD, linear MPC and their hybrid on the IRp-6 arm, simulated in MuJoCo. Bad input prints one "
+               "line and exits with status 2; a diverged run exits with status 3.")  # fmt: skip
+
 
 def build_parser() -> Parser:
     """The ``irp6`` parser with every sub-command."""
-    parser = Parser(prog="irp6", description=__doc__)
+    parser = Parser(prog="irp6", description=DESCRIPTION)
     sub = parser.add_subparsers(dest="command", required=True, parser_class=Parser)
     for command in (
         check_dynamics,

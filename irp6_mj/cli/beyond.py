@@ -24,7 +24,10 @@ def main(args: argparse.Namespace) -> int:
 
 def add_parser(subparsers: Any) -> argparse.ArgumentParser:
     """Add ``irp6 beyond`` to the sub-parsers of :func:`irp6_mj.cli.build_parser`."""
-    p = subparsers.add_parser("beyond", help="the MPC's linearisations and soft limits against tracking pressure")
+    p = subparsers.add_parser("beyond", help="the MPC's linearisations and soft limits against tracking pressure",
+                              description="Sweep T_ref for the MPC's three linearisations and both soft-limit "
+                              "forms (and the hybrid), and run the robustness study by linearisation: "
+                              "DIR/beyond.{json,md,png}.")  # fmt: skip
     p.add_argument("--out", default="runs/beyond", help="output folder (default runs/beyond)")
     p.add_argument("--quick", action="store_true", help="two T_ref values and no robustness study (a smoke test)")
     p.set_defaults(func=main)

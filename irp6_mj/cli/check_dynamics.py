@@ -24,7 +24,10 @@ def main(args: argparse.Namespace) -> int:
 
 def add_parser(subparsers: Any) -> argparse.ArgumentParser:
     """Add ``irp6 check-dynamics`` to the sub-parsers of :func:`irp6_mj.cli.build_parser`."""
-    p = subparsers.add_parser("check-dynamics", help="cross-check MuJoCo's M, N, G, F against analytic Newton-Euler")
+    p = subparsers.add_parser("check-dynamics", help="cross-check MuJoCo's M, N, G, F against analytic Newton-Euler",
+                              description="Evaluate M, N, G, F at random states from MuJoCo (mj_fullM, qfrc_bias, "
+                              "qfrc_passive) and from the analytic Newton-Euler model; exit 0 only when every "
+                              "term agrees to 1e-9.")  # fmt: skip
     p.add_argument("--samples", type=int, default=200, help="random states (default 200)")
     p.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
     p.add_argument("--model", help="MJCF file (default models/scene.xml)")

@@ -116,16 +116,20 @@ def check_out_file(text: str, option: str = "--out", suffix: str | None = None) 
 
 
 @contextmanager
-def removed_on_failure(*paths: Path) -> Iterator[None]:
-    """Remove ``paths`` (files this command wrote) if the block fails or is interrupted,
-    so that a failed command leaves none of its output behind."""
-    existed = {p: p.exists() for p in paths}
+def removed_on_failure(*paths: Path, folders: tuple[Path, ...] = ()) -> Iterator[None]:
+    """Remove ``paths`` (files this command writes) and, of ``folders``, those it created
+    and left empty, if the block fails or is interrupted: a failed command leaves none of
+    its output behind."""
+    existed = {p: p.exists() for p in (*paths, *folders)}
     try:
         yield
     except BaseException:
         for p in paths:
             if p.is_file() and not existed[p]:
                 p.unlink()
+        for d in sorted(folders, key=lambda d: len(d.parts), reverse=True):  # deepest first
+            if d.is_dir() and not existed[d] and not any(d.iterdir()):
+                d.rmdir()
         raise
 
 

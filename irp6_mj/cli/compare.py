@@ -48,7 +48,8 @@ def main(args: argparse.Namespace) -> int:
     phase(f"running {', '.join(CONTROLLERS)} on {scenario.name} ({scenario.duration:g} s)")
     results = compare(scenario, params, params_name=label)
     rows = [r.metrics for r in results.values()]
-    with removed_on_failure(*written):
+    folders = (out, *(out / c for c in CONTROLLERS), *((vdir,) if vdir is not None else ()))
+    with removed_on_failure(*written, folders=folders):
         if args.logs:
             for name, result in results.items():
                 write_run(out / name, result, params)
@@ -122,8 +123,8 @@ def add_parser(subparsers: Any) -> argparse.ArgumentParser:
     p.add_argument("--plots", action="store_true", help="write per-controller and comparison figures (PNG)")
     p.add_argument("--video", action="store_true", help="write ctc-pd, mpc, hybrid and side-by-side compare videos")
     p.add_argument("--video-dir", default="videos", help="folder for the videos (default videos/)")
-    p.add_argument("--width", type=int, default=640, help="video width [px]")
-    p.add_argument("--height", type=int, default=480, help="video height [px]")
+    p.add_argument("--width", type=int, default=640, help="video width [px] (default 640)")
+    p.add_argument("--height", type=int, default=480, help="video height [px] (default 480)")
     add_params_options(p)
     p.set_defaults(func=main)
     return p

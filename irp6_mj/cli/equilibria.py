@@ -18,6 +18,7 @@ def main(args: argparse.Namespace) -> int:
 
 def add_parser(subparsers: Any) -> argparse.ArgumentParser:
     """Add ``irp6 equilibria`` to the sub-parsers of :func:`irp6_mj.cli.build_parser`."""
-    p = subparsers.add_parser("equilibria", help="list the model's zero-torque equilibria")
+    p = subparsers.add_parser("equilibria", help="list the model's zero-torque equilibria",
+                              description="The poses where gravity needs no torque, with their stability.")  # fmt: skip
     p.set_defaults(func=main)
     return p

@@ -48,7 +48,7 @@ def add_parser(subparsers: Any) -> argparse.ArgumentParser:
     )
     from irp6_mj.simulation.scenarios import SCENARIOS
 
-    p.add_argument("--scenario", default="paper", help=f"scenario, one of {sorted(SCENARIOS)} (default paper)")
+    p.add_argument("--scenario", default="paper", choices=sorted(SCENARIOS), help="scenario (default paper)")
     p.add_argument("--out", default="runs/leaderboard", help="output folder (default runs/leaderboard); runs "
                    "already saved in its runs/ are not run again")  # fmt: skip
     p.add_argument("--quick", action="store_true", help=f"{QUICK_LEVELS} levels per criterion and {QUICK_SEEDS} "

@@ -20,7 +20,9 @@ def main(args: argparse.Namespace) -> int:
 
 def add_parser(subparsers: Any) -> argparse.ArgumentParser:
     """Add ``irp6 report`` to the sub-parsers of :func:`irp6_mj.cli.build_parser`."""
-    p = subparsers.add_parser("report", help="regenerate REPRODUCTION.md from fresh runs of both scenarios")
+    p = subparsers.add_parser("report", help="regenerate REPRODUCTION.md from fresh runs of both scenarios",
+                              description="Run every controller on both scenarios with both parameter sets, and the "
+                              "MPC study beyond the paper, and write REPRODUCTION.md (a few minutes).")  # fmt: skip
     p.add_argument("--out", default="REPRODUCTION.md", help="report file (default REPRODUCTION.md)")
     p.add_argument("--runs", default="runs", help="folder for the compare.json of each run (default runs/)")
     p.set_defaults(func=main)

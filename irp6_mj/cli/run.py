@@ -27,7 +27,7 @@ def main(args: argparse.Namespace) -> int:
     scenario = scenario_from_args(args)
     result = run(args.controller, scenario, params, params_name=label)
     files = [out / name for name in ("metrics.json", "log.npz", "params.toml", f"{args.controller}.png")]
-    with removed_on_failure(*files):
+    with removed_on_failure(*files, folders=(out,)):
         write_run(out, result, params)
         if args.plots:
             from irp6_mj.visual.plots import plot_run

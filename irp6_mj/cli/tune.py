@@ -24,8 +24,13 @@ def add_parser(subparsers: Any) -> argparse.ArgumentParser:
     from irp6_mj.control.sets import TUNED_JSON
     from irp6_mj.simulation.scenarios import SCENARIOS
 
-    p = subparsers.add_parser("tune", help="systematic PD-gain search (the paper's criterion); writes the tuned set")
-    p.add_argument("--scenario", default="paper", choices=sorted(SCENARIOS))
+    p = subparsers.add_parser("tune", help="systematic PD-gain search (the paper's criterion); writes the tuned set",
+                              description="Search the PD gains of CTC-PD and the hybrid (closest tracking without "
+                              "overshoot). By default this replaces the package's tuned set (--params tuned); give "
+                              "--out to keep it.")  # fmt: skip
+    p.add_argument(
+        "--scenario", default="paper", choices=sorted(SCENARIOS), help="scenario searched on (default paper)"
+    )
     p.add_argument("--out", default=str(TUNED_JSON), help=f"output JSON (default {TUNED_JSON.name} in the package)")
     p.set_defaults(func=main)
     return p

@@ -21,7 +21,10 @@ def _apply(obj: Any, key: str, value: Any, where: str) -> Any:
     head = CONTROLLER_SECTIONS.get(head, head)
     names = {f.name for f in fields(obj)}
     if head not in names:
-        raise ParameterError(f"unknown parameter {where!r}; allowed keys here: {sorted(names)}")
+        spelled = {name: user for user, name in CONTROLLER_SECTIONS.items()}
+        raise ParameterError(
+            f"unknown parameter {where!r}; allowed keys here: {sorted(spelled.get(n, n) for n in names)}"
+        )
     if rest:
         return replace(obj, **{head: _apply(getattr(obj, head), rest, value, where)})
     if isinstance(value, dict):
@@ -42,22 +45,9 @@ def with_overrides(base: ControllerSet, overrides: dict[str, Any]) -> Controller
 
 def load_overrides(path: str | Path) -> dict[str, Any]:
     """Read a TOML parameter file (tables ``[ctc-pd]``, ``[mpc]``, ``[hybrid]``, key ``Ts``)."""
-    path = Path(path)
-    try:
-        with path.open("rb") as fh:
-            return tomllib.load(fh)
-    except FileNotFoundError:
-        raise ParameterError(f"parameter file {str(path)!r} not found; expected a TOML file") from None
-    except IsADirectoryError:
-        raise ParameterError(f"parameter file {str(path)!r} is a directory; expected a TOML file") from None
-    except OSError as exc:
-        raise ParameterError(
-            f"parameter file {str(path)!r} cannot be read ({exc.strerror}); expected a readable TOML file"
-        ) from None
-    except UnicodeDecodeError:
-        raise ParameterError(f"parameter file {str(path)!r} is not UTF-8 text; expected a TOML file") from None
-    except tomllib.TOMLDecodeError as exc:
-        raise ParameterError(f"parameter file {str(path)!r} is not valid TOML: {exc}") from None
+    from irp6_mj.io import read_toml
+
+    return read_toml(path, "parameter file")
 
 
 def parse_assignment(text: str) -> tuple[str, Any]:

@@ -44,6 +44,8 @@ def load_spec(path: str | Path | None = None, *, hard_stops: bool = False) -> mu
         ModelError: if the file is missing or is not a valid MJCF model.
     """
     path = Path(path) if path is not None else SCENE_XML
+    if path.is_dir():
+        raise ModelError(f"model file {str(path)!r} is a directory; expected an MJCF file such as {SCENE_XML}")
     if not path.is_file():
         raise ModelError(f"model file {str(path)!r} not found; expected an MJCF file such as {SCENE_XML}")
     try:

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import tomllib
 from pathlib import Path
 from typing import Any
 
@@ -18,14 +17,10 @@ def load_grid(path: str | Path) -> dict[str, Any]:
     ``seeds``, ``seed``, and ``[faults.torque-pulse]`` / ``[faults.sensor-noise]`` /
     ``[faults.qp-failure]`` tables of fault fields (an empty ``faults = {}`` disables them).
     """
+    from irp6_mj.io import read_toml
+
     path = Path(path)
-    try:
-        with path.open("rb") as fh:
-            data = tomllib.load(fh)
-    except FileNotFoundError:
-        raise ParameterError(f"grid file {str(path)!r} not found; expected a TOML file") from None
-    except tomllib.TOMLDecodeError as exc:
-        raise ParameterError(f"grid file {str(path)!r} is not valid TOML: {exc}") from None
+    data = read_toml(path, "grid file")
     out: dict[str, Any] = {}
     for key, value in data.items():
         if key not in _GRID_KEYS:
