@@ -264,3 +264,28 @@ def test_divergence_reasons_and_the_last_good_state(kind, reason):
     np.testing.assert_array_equal(log.qd_final, log.qd[-1])
     loop.reset()
     assert loop.status == "ok" and loop.diverged_reason == "" and loop.k == 0
+
+
+def test_log_time_base_and_sampling_on_a_hand_made_log():
+    """duration = last t + Ts; sample interpolates q linearly, closes it with q_final at
+    the duration, holds q_d after its last sample and clamps times outside the log."""
+    from irp6_mj.simulation.closed_loop import RunLog
+
+    t = np.array([0.0, 0.1, 0.2])
+    q = np.array([[0.0] * 6, [1.0] * 6, [3.0] * 6]) * np.arange(1, 7)  # joint j scaled by j + 1
+    q_d = np.array([[0.5] * 6, [1.5] * 6, [2.5] * 6]) * np.arange(1, 7)
+    z = np.zeros((3, 6))
+    log = RunLog(t=t, q=q, qd=z, q_d=q_d, qd_d=z, tau_cmd=z, tau=z, compute_time=np.zeros(3),
+                 qp_iterations=np.zeros(3, dtype=np.int64), q_final=np.full(6, 7.0), qd_final=np.zeros(6))  # fmt: skip
+    assert log.duration == pytest.approx(0.3)
+    qs, qds = log.sample(np.array([0.0, 0.05, 0.15, 0.25, 0.3, 0.5, -1.0]))
+    scale = np.arange(1, 7)
+    np.testing.assert_allclose(qs[:, 0], [0.0, 0.5, 2.0, 3.0 + 0.5 * (7.0 - 3.0), 7.0, 7.0, 0.0])
+    np.testing.assert_allclose(qs[1], 0.5 * scale)  # every joint interpolated
+    np.testing.assert_allclose(qds[:, 0], [0.5, 1.0, 2.0, 2.5, 2.5, 2.5, 0.5])  # held after t = 0.2
+    np.testing.assert_allclose(qds[2], 2.0 * scale)
+    assert qs.shape == qds.shape == (7, 6)
+    with pytest.raises(ParameterError, match="at least 2 samples"):
+        _ = RunLog(t=t[:1], q=q[:1], qd=z[:1], q_d=q_d[:1], qd_d=z[:1], tau_cmd=z[:1], tau=z[:1],
+               compute_time=np.zeros(1), qp_iterations=np.zeros(1, dtype=np.int64), q_final=q[0],
+               qd_final=np.zeros(6)).duration  # fmt: skip

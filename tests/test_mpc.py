@@ -628,6 +628,50 @@ def test_injected_failure_is_counted_and_the_run_continues(model, dyn):
     assert np.max(np.abs(log.q[-1] - log0.q[-1])) < 0.05
 
 
+@pytest.mark.parametrize("engine", ["initial", "current"])
+def test_fallback_is_the_shifted_plan_clipped_to_both_bounds(dyn, engine):
+    """A failed step applies u = clip(u(k-1) + clip(tau_max z_1, -du_max, du_max), -tau_max,
+    tau_max) with z_1 the old plan's second increment, and keeps the plan shifted by one
+    block, the last block zero and the first the increment applied."""
+    p = MpcParams(Np=8, Nu=3, psi=(1000.0, 1000.0), lam=(1e-4, 1e-4), T_ref=0.0, du_max=(5.0, 5.0),
+                  linearisation=engine)  # fmt: skip
+    ctrl = MpcController(dyn, 0.01, p, joints=(3, 4))
+    q0 = np.zeros(6)
+    T = 5 + ctrl.horizon + 1
+    ctrl.reset(TrajectoryPoint(np.tile(q0, (T, 1)), np.zeros((T, 6)), np.zeros((T, 6))), q0, np.zeros(6),
+               u_prev=np.array([0, 0, 0, 60.0, -60.0, 0]))  # fmt: skip
+    mpc = ctrl.mpc
+    tau = mpc.tau_max
+    old = np.array([0.0, 0.0, 0.5, -0.5, 0.02, -0.03])  # scaled increments of three blocks
+    mpc.plan[:] = old
+    ctrl.inject_qp_failure({0})
+    u = ctrl.compute(0, q0, np.zeros(6))[[3, 4]]
+    du = np.clip(tau * old[2:4], -5.0, 5.0)  # 33.5 -> 5, -33.5 -> -5
+    expected = np.clip(np.array([60.0, -60.0]) + du, -tau, tau)  # 65 -> 65, -65 -> -65: within 67
+    np.testing.assert_allclose(u, expected, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(mpc.plan, [*((expected - [60.0, -60.0]) / tau), 0.02, -0.03, 0.0, 0.0], atol=1e-15)
+    assert mpc.last_status == INJECTED_FAILURE and mpc.last_solution is None
+    mpc.reset_state(np.array([66.0, -66.0]))  # now the torque bound clips, on both sides
+    mpc.plan[:] = old
+    ctrl.inject_qp_failure({1})
+    u = ctrl.compute(1, q0, np.zeros(6))[[3, 4]]
+    np.testing.assert_allclose(u, [67.0, -67.0], rtol=0, atol=1e-12)
+
+
+def test_reference_is_padded_with_its_last_sample(dyn):
+    ps = with_overrides(parameter_set("paper"), {"mpc.linearisation": "predicted"})
+    mpc = MpcController(dyn, ps.Ts, ps.mpc).mpc
+    rng = np.random.default_rng(3)
+    q_d, qd_d = rng.standard_normal((7, 6)), rng.standard_normal((7, 6))
+    mpc.set_reference(q_d, qd_d)
+    window = mpc.desired_window(5)  # steps 5 .. 5 + Np: two samples, then the last held
+    assert window.shape == (mpc.Np + 1, 6)
+    np.testing.assert_array_equal(window[:2], q_d[5:7])
+    np.testing.assert_array_equal(window[2:], np.tile(q_d[6], (mpc.Np - 1, 1)))
+    np.testing.assert_array_equal(mpc.desired_window(50), np.tile(q_d[6], (mpc.Np + 1, 1)))  # beyond: held
+    np.testing.assert_array_equal(mpc.desired_window(0)[:7], q_d)
+
+
 def test_backend_failure_falls_back(dyn, monkeypatch):
     """A step whose every solve reports failure falls back to the shifted previous plan and
     records the solver's status."""
