@@ -60,6 +60,7 @@ def report() -> str:
     survivors = [n for n, s in statuses.items() if s in ("survived", "no tests")]
     killed = sum(1 for s in statuses.values() if s in ("killed", "timeout"))
     explained = [n for n in survivors if n in equivalents]
+    unchecked = sum(1 for s in statuses.values() if s == "not checked")
     open_ = [n for n in survivors if n not in equivalents]
     lines = [
         "# Testing",
@@ -75,7 +76,7 @@ def report() -> str:
         "",
         f"Mutants: {len(statuses)}; killed {killed} ({100.0 * killed / max(len(statuses), 1):.1f} %, timeouts "
         f"counted as killed); survived {len(survivors)}, of which {len(explained)} are explained as equivalent "
-        f"and {len(open_)} are open.",
+        f"and {len(open_)} are open; not checked {unchecked}.",
         "",
         "| module | mutants | killed | timeout | survived | explained |",
         "|---|---:|---:|---:|---:|---:|",
