@@ -115,7 +115,9 @@ def add_parser(subparsers: Any) -> argparse.ArgumentParser:
         description="Model-mismatch and fault study: payload, friction and link-mass mismatch, "
         "one factor at a time, plus a torque pulse, sensor noise and failing QP solves.",
     )
-    p.add_argument("--scenario", default="paper", help=f"scenario, one of {', '.join(sorted(SCENARIOS))} (default paper)")
+    p.add_argument(
+        "--scenario", default="paper", help=f"scenario, one of {', '.join(sorted(SCENARIOS))} (default paper)"
+    )
     p.add_argument("--out", default="runs/robustness", help="output folder (default runs/robustness)")
     p.add_argument("--quick", action="store_true", help="a small grid (payload 0, 5 kg; friction 0.5x, 2x; "
                    "mass +-20 %%, one seed) for tests")  # fmt: skip
