@@ -239,6 +239,7 @@ TINY = LeaderboardSpec(levels=2, seeds=2, entries=(Entry("ctc-pd/paper", "ctc-pd
                        criteria=("payload", "q_noise", "delay"))  # fmt: skip
 
 
+@pytest.mark.slow  # seconds of runs; CI runs it, -m 'not slow' skips it
 def test_pool_and_serial_give_the_same_leaderboard(tmp_path):
     spec = replace(TINY, entries=(*TINY.entries, Entry("mpc/paper", "mpc", "paper")), criteria=("payload", "delay",
                    "torque_noise"))  # fmt: skip
@@ -250,6 +251,7 @@ def test_pool_and_serial_give_the_same_leaderboard(tmp_path):
     assert len({json.dumps(r["summary"]) for r in serial["runs"]}) > 2  # the runs differ
 
 
+@pytest.mark.slow  # seconds of runs; CI runs it, -m 'not slow' skips it
 def test_resume_gives_the_same_json_as_an_uninterrupted_run(tmp_path, monkeypatch, capsys):
     monkeypatch.setattr(lb_tasks, "execute_task", fake_execute_task)
     full = tmp_path / "full"

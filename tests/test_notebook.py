@@ -28,6 +28,7 @@ def test_notebook_is_committed_without_outputs():
     assert nb.metadata.kernelspec.name == "python3"
 
 
+@pytest.mark.slow  # seconds of runs; CI runs it, -m 'not slow' skips it
 def test_notebook_executes_headless():
     nb = nbformat.read(NOTEBOOK, as_version=4)
     # A first cell, added only here, reports the kernel's interpreter: it must be this one
