@@ -124,6 +124,12 @@ def test_examples_use_the_public_api_only(source):
     assert not deep, deep
 
 
+OUTSIDE = re.compile("|".join(re.escape(a) + re.escape(b) for a, b in (("../", "shared"), ("shared/", "paper"),
+                                                                      ("NOTES", ".md"))) + r"|\bNOTES \d")  # fmt: skip
+"""Citations of the reading notes that live outside the repository (spelled in two parts
+here, so that this file does not cite them itself)."""
+
+
 def _tracked_text_files() -> list[Path]:
     out = subprocess.run(["git", "ls-files"], cwd=ROOT, capture_output=True, text=True, check=True).stdout.split()
     return [ROOT / f for f in out if Path(f).suffix in (".py", ".md", ".xml", ".toml", ".ipynb", ".txt")]
@@ -135,10 +141,8 @@ def test_the_repository_cites_nothing_outside_itself():
     assert items == set(range(1, max(items) + 1))
     outside, unknown = [], []
     for path in _tracked_text_files():
-        if path.name == "test_architecture.py":
-            continue
         text = path.read_text(errors="replace")
-        if re.search(r"shared/paper|\.\./shared|NOTES\.md|\bNOTES \d", text):
+        if OUTSIDE.search(text):
             outside.append(str(path.relative_to(ROOT)))
         for group in re.findall(r"\bReading ((?:\d+(?:, )?)+)", text):
             unknown += [f"{path.name}: Reading {n}" for n in re.findall(r"\d+", group) if int(n) not in items]

@@ -29,6 +29,7 @@ from irp6_mj.control.params import ControllerSet
 from irp6_mj.control.sets import resolve_parameter_set
 from irp6_mj.errors import ParameterError
 from irp6_mj.model.params import NJ
+from irp6_mj.simulation.closed_loop import SensorModel
 from irp6_mj.simulation.runner import RunResult, run
 from irp6_mj.simulation.scenarios import Scenario
 from irp6_mj.validation import check_int, check_real
@@ -161,15 +162,16 @@ def _combine_disturbances(pulses: list[TorquePulse]):
     return disturbance
 
 
-def _combine_sensors(noises: list[MeasurementNoise]):
-    if not noises:
+def chain_sensors(sensors: Sequence[SensorModel]) -> SensorModel | None:
+    """The measurement models applied in order (None when there are none)."""
+    if not sensors:
         return None
-    if len(noises) == 1:
-        return noises[0]
+    if len(sensors) == 1:
+        return sensors[0]
 
     def sensor(k: int, q: np.ndarray, qd: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        for n in noises:
-            q, qd = n(k, q, qd)
+        for s in sensors:
+            q, qd = s(k, q, qd)
         return q, qd
 
     return sensor
@@ -225,7 +227,7 @@ def run_with_faults(
         params,
         plant=plant,
         controller_model=controller_model,
-        sensor=_combine_sensors(noises),
+        sensor=chain_sensors(noises),
         disturbance=_combine_disturbances(pulses),
         params_name=params_name,
         configure=(lambda ctrl: _inject_qp_failure(ctrl, sorted(failing))) if failing else None,

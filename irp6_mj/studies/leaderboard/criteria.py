@@ -15,14 +15,13 @@ from typing import Any
 import numpy as np
 
 from irp6_mj.model.plant import PlantPerturbation
-from irp6_mj.simulation.faults import MeasurementNoise
+from irp6_mj.simulation.faults import MeasurementNoise, chain_sensors
 from irp6_mj.studies.leaderboard.perturbations import (
     ActuatorLag,
     MeasurementDelay,
     TorqueNoise,
     VelocityFilter,
     chain_actuators,
-    chain_sensors,
 )
 from irp6_mj.studies.leaderboard.pulses import RandomPerturbations
 

@@ -27,7 +27,7 @@ import numpy as np
 
 from irp6_mj.errors import ParameterError
 from irp6_mj.model.params import NJ, PAPER
-from irp6_mj.model.plant import check_count
+from irp6_mj.validation import check_count
 
 Sensor = Callable[[int, np.ndarray, np.ndarray], tuple[np.ndarray, np.ndarray]]
 Actuator = Callable[[int, np.ndarray], np.ndarray]
@@ -183,21 +183,6 @@ class TorqueNoise:
             return np.asarray(tau_des, float) + std * np.random.default_rng((seed, k)).standard_normal(NJ)
 
         return actuator
-
-
-def chain_sensors(sensors: Sequence[Sensor]) -> Sensor | None:
-    """The sensors applied in order (None when there are none)."""
-    if not sensors:
-        return None
-    if len(sensors) == 1:
-        return sensors[0]
-
-    def sensor(k: int, q: np.ndarray, qd: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        for s in sensors:
-            q, qd = s(k, q, qd)
-        return q, qd
-
-    return sensor
 
 
 def chain_actuators(actuators: Sequence[Actuator]) -> Actuator | None:
