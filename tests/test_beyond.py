@@ -14,6 +14,7 @@ from irp6_mj.studies.beyond import (
     judged_joints,
     plot_pressure,
     robustness_table,
+    soft_limit_forms,
     sweep_row,
     sweep_table,
     variant_params,
@@ -46,6 +47,10 @@ def test_variant_params_set_the_right_section():
     p = variant_params(base, "hybrid", "predicted", "penalty", 0.2)
     assert (p.hybrid.mpc.linearisation, p.hybrid.mpc.soft_limits, p.hybrid.mpc.T_ref) == ("predicted", "penalty", 0.2)
     assert (p.mpc.linearisation, p.mpc.soft_limits, p.mpc.T_ref) == ("initial", "exact", 1.0)
+    assert variant_params(base, "hybrid", "current", "exact", 0.0, "predicted").hybrid.coupling == "predicted"
+    assert variant_params(base, "hybrid", "current", "exact", 0.0).hybrid.coupling == "estimated"
+    with pytest.raises(ValueError, match="coupling is the hybrid's"):
+        variant_params(base, "mpc", "current", "exact", 0.0, "predicted")
     q = variant_params(base, "mpc", "current", "exact", 0.0)
     assert (q.mpc.linearisation, q.mpc.T_ref) == ("current", 0.0)
     assert (q.hybrid.mpc.linearisation, q.hybrid.mpc.T_ref) == ("initial", 1.0)
@@ -55,12 +60,15 @@ def test_variant_params_set_the_right_section():
 def planted():
     rows = []
     for scenario in ("paper", "limits"):
-        for i, (controller, lin) in enumerate(VARIANTS):
-            for soft in SWEEP_SOFT_LIMITS:
+        for i, (controller, lin, coupling) in enumerate(VARIANTS):
+            for soft in soft_limit_forms(coupling):
                 for T in (0.0, 1.0):
+                    viol = 0.0123 if soft == "penalty" else 4.56e-4 * T
+                    if coupling == "predicted":
+                        viol = {"initial": 7.0e-3, "current": 0.0, "predicted": 2.0e-4}[lin] * T
                     rows.append({"scenario": scenario, "controller": controller, "linearisation": lin,
-                                 "soft_limits": soft, "T_ref": T, "rms_error_rad": 0.001 * (i + 1) + 0.01 * T,
-                                 "violation_after_entry_rad": 0.0123 if soft == "penalty" else 4.56e-4 * T,
+                                 "coupling": coupling, "soft_limits": soft, "T_ref": T,
+                                 "rms_error_rad": 0.001 * (i + 1) + 0.01 * T, "violation_after_entry_rad": viol,
                                  "qp_fallbacks": 2 if (lin, soft, T) == ("current", "penalty", 0.0) else 0,
                                  "status": "ok", "step_us_median": 10.0})  # fmt: skip
     tol = {"tolerated": 5.0, "untested_or_failed_beyond": {}}
@@ -78,15 +86,20 @@ def test_tables_render_the_planted_numbers(planted):
     assert "| mpc | initial | penalty | 1 / 12.3 | 11 / 12.3 |" in table
     assert "| mpc | initial | exact | 1 / 0 | 11 / 0.456 |" in table
     assert "2 fallbacks" in table
-    assert len(table.splitlines()) == 2 + len(VARIANTS) * len(SWEEP_SOFT_LIMITS)
+    assert len(table.splitlines()) == 2 + sum(len(soft_limit_forms(cp)) for _, _, cp in VARIANTS)
+    assert len(VARIANTS) == 9 and SWEEP_SOFT_LIMITS == ("penalty", "exact")
+    assert "| hybrid (coupling predicted) | current | exact | 8 / 0 | 18 / 0 |" in table
+    assert "| hybrid (coupling predicted) | initial | penalty |" not in table
     rob = robustness_table(planted)
     assert "| initial | exact | <= 5 kg | 0.5x-2x | +-10 % (not at +-20 %) | 0.1 |" in rob
     assert worst(planted, "penalty", "mpc") == pytest.approx(0.0123)
-    assert worst(planted, "exact", "hybrid", "limits") == pytest.approx(4.56e-4)
+    assert worst(planted, "exact", "hybrid", "limits") == pytest.approx(4.56e-4)  # the paper's coupling
+    assert worst(planted, "exact", "hybrid", "limits", coupling="predicted") == pytest.approx(7.0e-3)
     text = "\n".join(beyond_markdown(planted, "fig.png"))
     assert "![tracking pressure against limit violation](fig.png)" in text
     assert "MPC 12.3 mrad with the fixed penalty, 0.456 mrad with the exact soft limits" in text
     assert "on `limits` 12.3 mrad (penalty) and 0.456 mrad (exact)" in text
+    assert "on `limits`: 7 mrad (initial), 0 mrad (current), 0.2 mrad (predicted)" in text
 
 
 def test_figure_is_written_atomically(planted, tmp_path):

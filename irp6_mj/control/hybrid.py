@@ -6,8 +6,10 @@ tau = [u_pd; u_mpc] with
   matching block of M0 and entries of N0, G0, F0 (no desired-acceleration feedforward);
 * u_mpc from the linear MPC of :mod:`irp6_mj.control.mpc` on its own sub-model
   (the M[mpc, mpc] block, (N + G + F)[mpc], linearised as ``mpc.linearisation`` says).
-  The coupling to the PD joints is not in that model; the MPC's input-disturbance
-  estimate absorbs it.
+  The coupling to the PD joints is not in that model: with ``hybrid.coupling =
+  "estimated"`` (the paper's) the MPC's input-disturbance estimate absorbs it; with
+  ``"predicted"`` the hybrid predicts it from the PD joints' control law and hands it
+  to the MPC as a known torque (:mod:`~irp6_mj.control.coupling`).
 
 The default split is the paper's: CTC-PD on joints 1-3 (0-based 0, 1, 2), MPC on the
 wrist 4-6, with the paper's gains and weights (:class:`~irp6_mj.control.params.HybridParams`,
@@ -23,11 +25,12 @@ from dataclasses import replace
 
 import numpy as np
 
+from irp6_mj.control.coupling import CouplingPredictor
 from irp6_mj.control.mpc import LinearMpc, MpcBackedController, build_mpc
 from irp6_mj.control.params import HybridParams, MpcParams, PdGains
 from irp6_mj.control.reference import TrajectoryPoint
 from irp6_mj.model.dynamics import MujocoDynamics
-from irp6_mj.model.params import NJ
+from irp6_mj.model.params import NJ, PAPER
 
 
 class HybridController(MpcBackedController):
@@ -54,6 +57,7 @@ class HybridController(MpcBackedController):
         self._ref_q: np.ndarray | None = None
         self._ref_qd: np.ndarray | None = None
         self._tau = np.zeros(NJ)
+        self._coupling: CouplingPredictor | None = None
         self.set_params(params)
 
     # ------------------------------------------------------------------ parameters
@@ -72,7 +76,8 @@ class HybridController(MpcBackedController):
         old, old_mpc = self.params, self.mpc
         pd = np.array(params.pd_joints, dtype=int)
         mp = np.array(params.mpc_joints, dtype=int)
-        mpc = build_mpc(self.dynamics, self.Ts, params.mpc, mp)
+        predicted = params.coupling == "predicted"
+        mpc = build_mpc(self.dynamics, self.Ts, params.mpc, mp, known_torque=predicted)
         if old_mpc is not None and old.pd_joints != params.pd_joints:
             # The MPC's joint set changes: its inputs start from the last total torque.
             u_full = self._tau.copy()
@@ -83,6 +88,8 @@ class HybridController(MpcBackedController):
             mpc.carry_state_from(old_mpc)
         self._pd, self._mp = pd, mp
         self.mpc = mpc
+        self._coupling = (CouplingPredictor(self.dynamics, pd, mp, self.Ts, params.mpc.Np, PAPER.torque_limit)
+                          if predicted else None)  # fmt: skip
         self.params = params
         if self._ref_q is not None:
             mpc.set_reference(self._ref_q, self._ref_qd)
@@ -131,14 +138,23 @@ class HybridController(MpcBackedController):
         self.mpc.stats = self.stats
         self.mpc.reset_diagnostics()
         self.mpc.reset_state(u_prev[self._mp])
+        if self._coupling is not None:
+            self._coupling.reset()
         self._tau = u_prev.copy()
         self._load_feedforward()
 
+    def pd_torque(self, k: int, q: np.ndarray, qd: np.ndarray) -> np.ndarray:
+        """The PD joints' torque of eq. 14 [N m] at step k from the full state (unclipped)."""
+        uff = self._uff
+        return uff[k if k < uff.shape[0] else -1] - self._Kq @ q - self._Kqd @ qd
+
     def compute(self, k: int, q: np.ndarray, qd: np.ndarray) -> np.ndarray:
         tau = np.empty(NJ)
-        tau[self._mp] = self.mpc.step(k, q, qd)
-        uff = self._uff
-        u_pd = uff[k if k < uff.shape[0] else -1] - self._Kq @ q - self._Kqd @ qd
-        tau[self._pd] = u_pd
+        if self._coupling is None:
+            tau[self._mp] = self.mpc.step(k, q, qd)
+        else:
+            known = self._coupling.predict(k, q, qd, self.pd_torque, self.mpc.planned_inputs())
+            tau[self._mp] = self.mpc.step(k, q, qd, known)
+        tau[self._pd] = self.pd_torque(k, q, qd)
         self._tau = tau
         return tau

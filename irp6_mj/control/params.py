@@ -55,6 +55,8 @@ LINEARISATIONS = ("initial", "current", "predicted")
 
 SOFT_LIMITS = ("exact", "penalty")
 """How the MPC treats its output limits (:mod:`irp6_mj.control.mpc.soft_limits`)."""
+COUPLINGS = ("estimated", "predicted")
+"""How the hybrid's MPC sees its coupling to the PD joints (:class:`HybridParams`)."""
 
 DEFAULT_VIOLATION_TOL = 1e-5
 """Default of ``MpcParams.violation_tol`` [rad]: above the accuracy of the least-violation
@@ -164,11 +166,17 @@ class HybridParams:
         pd_joints: joints (0-based) under CTC-PD; the others are under MPC.
         gains: PD gains of the CTC-PD joints.
         mpc: MPC tuning for the remaining joints.
+        coupling: how the MPC sees the torque the PD joints' motion exerts on its joints
+            (:data:`COUPLINGS`, Reading 25): ``"estimated"`` (the paper's: its disturbance
+            estimate absorbs it) or ``"predicted"`` (the hybrid rolls the PD joints'
+            control law forward over the horizon and hands the MPC the coupling torque,
+            :mod:`~irp6_mj.control.coupling`).
     """
 
     pd_joints: tuple[int, ...] = (0, 1, 2)
     gains: PdGains = field(default_factory=lambda: PdGains(kp=(1700.0, 1700.0, 20000.0), kv=(48.0, 48.0, 56.0)))
     mpc: MpcParams = field(default_factory=lambda: MpcParams(psi=(800.0, 700.0, 1000.0), lam=(100e-6, 200e-6, 500e-6)))
+    coupling: str = "estimated"
 
     @property
     def mpc_joints(self) -> tuple[int, ...]:
@@ -186,6 +194,8 @@ class HybridParams:
                 f"hybrid.pd_joints must be distinct joint indices in 0..5 leaving at least one joint "
                 f"to each controller, got {self.pd_joints!r}"
             )
+        if self.coupling not in COUPLINGS:
+            raise ParameterError(f"hybrid.coupling must be one of {list(COUPLINGS)}, got {self.coupling!r}")
         out = replace(self, pd_joints=pd)
         return replace(
             out,

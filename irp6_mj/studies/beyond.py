@@ -5,7 +5,8 @@ Two studies, both from the project's own runs:
 * :func:`pressure_sweep`: the reference-trajectory time constant T_ref (0 tracks q_d
   directly; the paper's 1 s is sluggish) for the MPC under each linearisation and for
   the hybrid, each with the fixed-penalty soft limits (``"penalty"``, the project before
-  this study) and the exact ones (``"exact"``). Per run: the RMS tracking error and the
+  this study) and the exact ones (``"exact"``); and the hybrid with its coupling to the
+  PD joints predicted (``hybrid.coupling = "predicted"``, exact soft limits only). Per run: the RMS tracking error and the
   largest violation of Table 1 after first entry, both over the joints whose goal lies
   inside Table 1 and that the MPC controls (the rest cannot be judged by either).
 * :func:`robustness_by_linearisation`: the robustness study's tolerated payload,
@@ -35,10 +36,12 @@ T_REF_SWEEP = (0.0, 0.05, 0.1, 0.2, 0.5, 1.0)
 """Reference time constants of the sweep [s]."""
 SCENARIOS = ("paper", "limits")
 """Scenarios of the sweep."""
-VARIANTS = tuple((c, lin) for c in ("mpc", "hybrid") for lin in LINEARISATIONS)
-"""(controller, linearisation) pairs of the sweep."""
+VARIANTS = tuple((c, lin, cp) for c, cp in (("mpc", None), ("hybrid", "estimated"), ("hybrid", "predicted"))
+                 for lin in LINEARISATIONS)  # fmt: skip
+"""(controller, linearisation, hybrid coupling or None) of the sweep."""
 SWEEP_SOFT_LIMITS = ("penalty", "exact")
-"""Soft-limit forms of the sweep: before and after the exact ones."""
+"""Soft-limit forms of the sweep: before and after the exact ones (the predicted
+coupling, which comes after both, with the exact ones only)."""
 ROBUSTNESS_CASES = (("initial", "penalty"), ("initial", "exact"), ("current", "exact"), ("predicted", "exact"))
 """(linearisation, soft limits) of the MPC in the robustness comparison."""
 
@@ -49,10 +52,27 @@ def _section(controller: str) -> str:
     return "mpc" if controller == "mpc" else "hybrid.mpc"
 
 
-def variant_params(base: ControllerSet, controller: str, linearisation: str, soft: str, T_ref: float) -> ControllerSet:
-    """``base`` with the MPC of ``controller`` set to one point of the sweep."""
+def soft_limit_forms(coupling: str | None) -> tuple[str, ...]:
+    """The soft-limit forms a variant of the sweep runs with."""
+    return ("exact",) if coupling == "predicted" else SWEEP_SOFT_LIMITS
+
+
+def variant_label(controller: str, coupling: str | None) -> str:
+    """The controller column of the tables and the figure's legend."""
+    return f"{controller} (coupling predicted)" if coupling == "predicted" else controller
+
+
+def variant_params(base: ControllerSet, controller: str, linearisation: str, soft: str, T_ref: float,
+                   coupling: str | None = None) -> ControllerSet:  # fmt: skip
+    """``base`` with the MPC of ``controller`` set to one point of the sweep (and, for the
+    hybrid, its ``coupling``, default the base's)."""
     s = _section(controller)
-    return with_overrides(base, {f"{s}.linearisation": linearisation, f"{s}.soft_limits": soft, f"{s}.T_ref": T_ref})
+    ov: dict[str, Any] = {f"{s}.linearisation": linearisation, f"{s}.soft_limits": soft, f"{s}.T_ref": T_ref}
+    if coupling is not None:
+        if controller != "hybrid":
+            raise ValueError(f"coupling is the hybrid's, not {controller!r}'s")
+        ov["hybrid.coupling"] = coupling
+    return with_overrides(base, ov)
 
 
 def judged_joints(controller: str, scenario: Any) -> np.ndarray:
@@ -66,8 +86,6 @@ def sweep_row(metrics: dict[str, Any], joints: np.ndarray) -> dict[str, Any]:
     the largest violation after first entry (over ``joints``; inf if one never entered)."""
     if len(joints) == 0:
         raise ValueError("sweep_row needs at least one joint to judge")
-    if len(joints) == 0:
-        raise ValueError("sweep_row needs at least one joint to judge")
     rms = np.asarray(metrics["rms_error_rad"], float)[joints]
     after = [metrics["limit_violation_after_entry_rad"][j] for j in joints]
     viol = float(np.inf) if any(v is None for v in after) else float(max(after))
@@ -79,7 +97,7 @@ def sweep_row(metrics: dict[str, Any], joints: np.ndarray) -> dict[str, Any]:
 def pressure_sweep(
     scenarios: tuple[str, ...] = SCENARIOS, t_refs: tuple[float, ...] = T_REF_SWEEP, params: str = "paper"
 ) -> list[dict[str, Any]]:
-    """One row per (scenario, controller, linearisation, soft limits, T_ref)."""
+    """One row per (scenario, variant of :data:`VARIANTS`, soft limits, T_ref)."""
     from irp6_mj.model.mjcf import load_model
     from irp6_mj.simulation.runner import run
     from irp6_mj.simulation.scenarios import get_scenario
@@ -89,14 +107,15 @@ def pressure_sweep(
     rows = []
     for scenario in scenarios:
         sc = get_scenario(scenario)
-        for controller, lin in VARIANTS:
+        for controller, lin, coupling in VARIANTS:
             joints = judged_joints(controller, sc)
-            for soft in SWEEP_SOFT_LIMITS:
+            for soft in soft_limit_forms(coupling):
                 for T_ref in t_refs:
-                    res = run(controller, sc, variant_params(base, controller, lin, soft, T_ref), plant=plant)
+                    params = variant_params(base, controller, lin, soft, T_ref, coupling)
+                    res = run(controller, sc, params, plant=plant)
                     rows.append({"scenario": scenario, "controller": controller, "linearisation": lin,
-                                 "soft_limits": soft, "T_ref": float(T_ref), "joints": [int(j) + 1 for j in joints],
-                                 **sweep_row(res.metrics, joints)})  # fmt: skip
+                                 "coupling": coupling, "soft_limits": soft, "T_ref": float(T_ref),
+                                 "joints": [int(j) + 1 for j in joints], **sweep_row(res.metrics, joints)})  # fmt: skip
     return rows
 
 
@@ -141,22 +160,21 @@ def _mrad_unit(x: float) -> str:
 
 
 def sweep_table(data: dict[str, Any], scenario: str) -> str:
-    """Markdown: one row per (controller, linearisation, soft limits), one column per T_ref,
-    each cell "RMS error / violation after entry" in mrad."""
+    """Markdown: one row per (variant, soft limits), one column per T_ref, each cell "RMS
+    error / violation after entry" in mrad."""
     t_refs = data["t_refs"]
     rows = [r for r in data["sweep"] if r["scenario"] == scenario]
     head = ("| controller | linearisation | soft limits | "
             + " | ".join(f"T_ref {t:g} s: RMS [mrad] / viol. [mrad]" for t in t_refs) + " |")  # fmt: skip
     lines = [head, "|---|---|---|" + "---:|" * len(t_refs)]
-    for controller, lin in VARIANTS:
-        for soft in SWEEP_SOFT_LIMITS:
+    for controller, lin, coupling in VARIANTS:
+        for soft in soft_limit_forms(coupling):
             cells = []
             for t in t_refs:
-                (r,) = [r for r in rows if (r["controller"], r["linearisation"], r["soft_limits"], r["T_ref"])
-                        == (controller, lin, soft, t)]  # fmt: skip
+                (r,) = [r for r in rows if _key(r) == (controller, lin, coupling, soft, t)]
                 fb = f", {r['qp_fallbacks']} fallbacks" if r["qp_fallbacks"] else ""
                 cells.append(f"{1e3 * r['rms_error_rad']:.3g} / {_mrad(r['violation_after_entry_rad'])}{fb}")
-            lines.append(f"| {controller} | {lin} | {soft} | " + " | ".join(cells) + " |")
+            lines.append(f"| {variant_label(controller, coupling)} | {lin} | {soft} | " + " | ".join(cells) + " |")
     return "\n".join(lines)
 
 
@@ -174,10 +192,28 @@ def robustness_table(data: dict[str, Any]) -> str:
     return "\n".join(lines)
 
 
-def worst(data: dict[str, Any], soft: str, controller: str, scenario: str | None = None) -> float:
-    """Largest violation after entry over the sweep's rows of one soft-limit form."""
+def _key(row: dict[str, Any]) -> tuple[Any, ...]:
+    """(controller, linearisation, coupling, soft limits, T_ref) of a sweep row."""
+    coupling = row.get("coupling", "estimated" if row["controller"] == "hybrid" else None)
+    return row["controller"], row["linearisation"], coupling, row["soft_limits"], row["T_ref"]
+
+
+def worst(data: dict[str, Any], soft: str, controller: str, scenario: str | None = None,
+          coupling: str | None = None) -> float:  # fmt: skip
+    """Largest violation after entry over the sweep's rows of one soft-limit form (for the
+    hybrid, of one ``coupling``: default the paper's, ``"estimated"``)."""
+    if controller == "hybrid" and coupling is None:
+        coupling = "estimated"
     vals = [r["violation_after_entry_rad"] for r in data["sweep"]
-            if r["soft_limits"] == soft and r["controller"] == controller and scenario in (None, r["scenario"])]  # fmt: skip
+            if r["soft_limits"] == soft and _key(r)[:3:2] == (controller, coupling)
+            and scenario in (None, r["scenario"])]  # fmt: skip
+    return float(max(vals)) if vals else float("nan")
+
+
+def _worst_lin(data: dict[str, Any], scenario: str, linearisation: str) -> float:
+    """Largest violation after entry of the hybrid with the predicted coupling, one linearisation."""
+    vals = [r["violation_after_entry_rad"] for r in data["sweep"] if r["scenario"] == scenario
+            and _key(r)[:3] == ("hybrid", linearisation, "predicted")]  # fmt: skip
     return float(max(vals)) if vals else float("nan")
 
 
@@ -187,20 +223,22 @@ def plot_pressure(data: dict[str, Any], path: str | Path) -> Path:
     fig = Figure(figsize=(11, 4.6), layout="constrained")
     FigureCanvasAgg(fig)
     axes = fig.subplots(1, len(SCENARIOS))
-    colors = {("mpc", "initial"): "tab:orange", ("mpc", "current"): "tab:red", ("mpc", "predicted"): "tab:brown",
-              ("hybrid", "initial"): "tab:green", ("hybrid", "current"): "tab:olive",
-              ("hybrid", "predicted"): "tab:cyan"}  # fmt: skip
+    colors = {("mpc", "initial", None): "tab:orange", ("mpc", "current", None): "tab:red",
+              ("mpc", "predicted", None): "tab:brown", ("hybrid", "initial", "estimated"): "tab:green",
+              ("hybrid", "current", "estimated"): "tab:olive", ("hybrid", "predicted", "estimated"): "tab:cyan",
+              ("hybrid", "initial", "predicted"): "tab:blue", ("hybrid", "current", "predicted"): "tab:purple",
+              ("hybrid", "predicted", "predicted"): "tab:pink"}  # fmt: skip
     floor = 1e-6
     for ax, scenario in zip(axes, SCENARIOS, strict=True):
-        for controller, lin in VARIANTS:
-            for soft in SWEEP_SOFT_LIMITS:
-                rows = sorted((r for r in data["sweep"] if (r["scenario"], r["controller"], r["linearisation"],
-                               r["soft_limits"]) == (scenario, controller, lin, soft)), key=lambda r: r["T_ref"])  # fmt: skip
+        for controller, lin, coupling in VARIANTS:
+            for soft in soft_limit_forms(coupling):
+                rows = sorted((r for r in data["sweep"] if r["scenario"] == scenario
+                               and _key(r)[:4] == (controller, lin, coupling, soft)), key=lambda r: r["T_ref"])  # fmt: skip
                 x = [max(r["violation_after_entry_rad"], floor) for r in rows]
                 y = [1e3 * r["rms_error_rad"] for r in rows]
-                c = colors[controller, lin]
+                c = colors[controller, lin, coupling]
                 ax.plot(x, y, "-" if soft == "exact" else ":", color=c, lw=1,
-                        label=f"{controller}, {lin}" if soft == "exact" else None)  # fmt: skip
+                        label=f"{variant_label(controller, coupling)}, {lin}" if soft == "exact" else None)  # fmt: skip
                 ax.scatter(x, y, s=[12 + 40 * r["T_ref"] for r in rows], color=c if soft == "exact" else "none",
                            edgecolors=c, zorder=3)  # fmt: skip
         ax.axvline(1e-3, color="0.5", lw=0.8, ls="--")
@@ -246,7 +284,12 @@ def beyond_markdown(data: dict[str, Any], figure: str) -> list[str]:
         f"{_mrad_unit(worst(data, 'exact', 'hybrid', 'paper'))} (exact); on `limits` "
         f"{_mrad_unit(worst(data, 'penalty', 'hybrid', 'limits'))} (penalty) and "
         f"{_mrad_unit(worst(data, 'exact', 'hybrid', 'limits'))} (exact), where the PD joints push the wrist "
-        "through the coupling its sub-model lacks faster than its torque limit can hold it.",
+        "through the coupling its sub-model lacks faster than its torque limit can hold it. With the coupling "
+        'predicted (`hybrid.coupling = "predicted"`, Reading 25), on `limits`: '
+        + ", ".join(f"{_mrad_unit(_worst_lin(data, 'limits', lin))} ({lin})" for lin in LINEARISATIONS)
+        + "; on `paper`: "
+        + ", ".join(f"{_mrad_unit(_worst_lin(data, 'paper', lin))} ({lin})" for lin in LINEARISATIONS)
+        + ".",
         "",
     ]
     if data.get("robustness"):

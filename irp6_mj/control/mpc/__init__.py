@@ -39,7 +39,7 @@ from irp6_mj.control.mpc.core import INJECTED_FAILURE, LinearMpc, MpcDiagnostics
 from irp6_mj.control.mpc.estimator import disturbance_update, rest_disturbance
 from irp6_mj.control.mpc.fast import FastMpc
 from irp6_mj.control.mpc.linearisation import LINEARISATIONS, HorizonModel, Linearisation
-from irp6_mj.control.mpc.model import increment_response, prediction_matrices, rollout, zoh
+from irp6_mj.control.mpc.model import KnownTorque, increment_response, prediction_matrices, rollout, zoh
 from irp6_mj.control.mpc.plain import PlainMpc
 from irp6_mj.control.mpc.soft_limits import (
     SoftSolution,
@@ -50,6 +50,7 @@ from irp6_mj.control.mpc.soft_limits import (
 from irp6_mj.control.mpc.varying import VaryingMpc
 
 __all__ = [
+    "KnownTorque",
     "BACKENDS",
     "INJECTED_FAILURE",
     "LINEARISATIONS",

@@ -17,16 +17,18 @@ from irp6_mj.model.dynamics import MujocoDynamics
 from irp6_mj.model.params import NJ
 
 
-def build_mpc(dynamics: MujocoDynamics, Ts: float, params: MpcParams, joints: Iterable[int]) -> LinearMpc:
+def build_mpc(
+    dynamics: MujocoDynamics, Ts: float, params: MpcParams, joints: Iterable[int], known_torque: bool = False
+) -> LinearMpc:
     """The MPC engine for validated ``params`` on ``joints``.
 
     With exact soft limits: :class:`~irp6_mj.control.mpc.fast.FastMpc` for the fixed
     model (the paper's set-up), :class:`~irp6_mj.control.mpc.varying.VaryingMpc` for
-    a model evaluated every step; with the fixed penalty
-    :class:`~irp6_mj.control.mpc.plain.PlainMpc`.
+    a model evaluated every step or a step that takes a known torque (``known_torque``);
+    with the fixed penalty :class:`~irp6_mj.control.mpc.plain.PlainMpc`.
     """
     if params.soft_limits == "exact":
-        if params.linearisation == "initial":
+        if params.linearisation == "initial" and not known_torque:
             return FastMpc(dynamics, Ts, params, joints)
         return VaryingMpc(dynamics, Ts, params, joints)
     return PlainMpc(dynamics, Ts, params, joints)

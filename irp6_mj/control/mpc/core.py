@@ -33,6 +33,7 @@ from irp6_mj.control.mpc.condensed import (
     smoothing_factor,
 )
 from irp6_mj.control.mpc.linearisation import Linearisation
+from irp6_mj.control.mpc.model import KnownTorque
 from irp6_mj.control.mpc.soft_limits import (
     SoftSolution,
 )
@@ -173,10 +174,29 @@ class LinearMpc:
         """The previous velocity measurement (six joints), None before the first step."""
         raise NotImplementedError
 
-    def step(self, k: int, q: np.ndarray, qd: np.ndarray) -> np.ndarray:
+    accepts_known_torque = False
+    """Whether :meth:`step` takes a :class:`~irp6_mj.control.mpc.model.KnownTorque`."""
+
+    def step(self, k: int, q: np.ndarray, qd: np.ndarray, known: KnownTorque | None = None) -> np.ndarray:
         """Torque of the joints [N m], (n,), at control step ``k`` from the measured state
-        ``q``, ``qd`` of all six joints. The returned array is the caller's."""
+        ``q``, ``qd`` of all six joints. The returned array is the caller's.
+
+        Args:
+            known: torques the model leaves out but the caller knows (engines with
+                :attr:`accepts_known_torque` only; build with ``known_torque=True``).
+        """
         raise NotImplementedError
+
+    def planned_inputs(self) -> np.ndarray:
+        """The inputs [N m] the last plan holds for steps k+1 .. k+Np after step k, (Np, n):
+        u(k) plus the planned increments, the last one held beyond the control horizon."""
+        n = self.n
+        Z = self.tau_max * self.plan.reshape(self.Nu, n)  # (Nu, n) increments [N m]; row 0 was applied
+        u = np.empty((self.Np, n))
+        m = min(self.Nu - 1, self.Np)
+        u[:m] = self.u_prev + np.cumsum(Z[1 : m + 1], axis=0)
+        u[m:] = u[m - 1] if m else self.u_prev
+        return u
 
     def step_qp(self) -> CondensedQp:
         """The hard condensed QP of the last step (eq. 10-13, every row); treat it as

@@ -31,7 +31,7 @@ import numpy as np
 
 from irp6_mj.control.mpc.condensed import CondensedQp, input_sum_matrix
 from irp6_mj.control.mpc.core import INJECTED_FAILURE, PRIMAL_TOL, LinearMpc
-from irp6_mj.control.mpc.model import prediction_matrices, zoh
+from irp6_mj.control.mpc.model import KnownTorque, prediction_matrices, zoh
 from irp6_mj.control.mpc.row_sets import RowSetQp, WorkLayout
 from irp6_mj.control.mpc.soft_limits import SoftSolution, StageSolvers, solve_least_violation
 from irp6_mj.control.params import MpcParams
@@ -188,7 +188,9 @@ class FastMpc(LinearMpc):
         return self._xi[self._iqdp].copy() if self._have_prev else None
 
     # ------------------------------------------------------------------ step
-    def step(self, k: int, q: np.ndarray, qd: np.ndarray) -> np.ndarray:
+    def step(self, k: int, q: np.ndarray, qd: np.ndarray, known: KnownTorque | None = None) -> np.ndarray:
+        if known is not None:
+            raise ValueError("the fixed-model engine takes no known torque: build the MPC with known_torque=True")
         xi = self._xi
         u_prev = xi[self._iu].copy()
         xi[self._iq] = q

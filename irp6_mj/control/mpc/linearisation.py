@@ -13,7 +13,9 @@
   until the next one (``Np`` points: every step).
 
 Joints outside the MPC (the hybrid's CTC-PD joints) enter the linearisation state at
-their measured values at step 0 and at their desired trajectory beyond it.
+their measured values at step 0 and at their desired trajectory beyond it, or, where the
+step is given a :class:`~irp6_mj.control.mpc.model.KnownTorque` with states (the
+hybrid's predicted coupling, :mod:`~irp6_mj.control.coupling`), at that prediction.
 """
 
 from __future__ import annotations

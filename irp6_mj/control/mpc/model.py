@@ -87,6 +87,24 @@ def prediction_matrices(Ad: np.ndarray, Bd: np.ndarray, Np: int, Nu: int) -> tup
     return Phi, Gam, Theta
 
 
+class KnownTorque(NamedTuple):
+    """Torques on the MPC's joints that its model leaves out but its caller knows (a
+    measured disturbance, in MPC terms; the hybrid's coupling to its PD joints, see
+    :mod:`~irp6_mj.control.coupling`). They add to the input: in the disturbance
+    update (:mod:`~irp6_mj.control.mpc.estimator`) over the last period, and in the free
+    response over the horizon.
+
+    Attributes:
+        previous: the torque that acted over the last period [N m], (n,), or None
+            (nothing known: the estimate takes the whole residual).
+        horizon: the torque over each step k .. k+Np-1 of the horizon [N m], (Np, n).
+    """
+
+    previous: np.ndarray | None
+    horizon: np.ndarray
+    states: np.ndarray | None = None
+
+
 class Rollout(NamedTuple):
     """States predicted over a horizon.
 
@@ -168,6 +186,8 @@ class SegmentedHorizon:
         i = np.arange(Np)[None, :]  # (1, Np)
         w_q = np.where(i < p, Ts**2 * (p - i - 0.5), 0.0)  # (Np, Np): weight of a_i in q_p
         w_v = np.where(i < p, Ts, 0.0)  # weight of a_i in qd_p
+        self.seg = seg
+        self.w_q, self.w_v = w_q, w_v  # (Np, Np): weights of the step accelerations a_i
         onehot = (seg[:, None] == np.arange(S)[None, :]).astype(float)  # (Np, S)
         self.Vq, self.Vv = w_q @ onehot, w_v @ onehot  # (Np, S): free response per segment
         # Increment weights: du_l acts on steps i >= l.
@@ -189,3 +209,9 @@ class SegmentedHorizon:
         a = np.einsum("sij,sj->si", Minv, torque)  # (S, n)
         p = np.arange(1, self.Np + 1)[:, None]
         return Rollout(q=q0 + (p * self.Ts) * qd0 + self.Vq @ a, qd=qd0 + self.Vv @ a)
+
+    def known_response(self, Minv: np.ndarray, torque: np.ndarray) -> Rollout:
+        """The response from rest to a torque on each step, (Np, n), through the segments'
+        inverse inertias (S, n, n): as :func:`rollout` with q0 = qd0 = 0."""
+        a = np.einsum("pij,pj->pi", Minv[self.seg], torque)  # (Np, n)
+        return Rollout(q=self.w_q @ a, qd=self.w_v @ a)

@@ -21,7 +21,7 @@ from irp6_mj.control.mpc.condensed import CondensedQp, CondensedQpBuilder, refer
 from irp6_mj.control.mpc.core import INJECTED_FAILURE, PRIMAL_TOL, LinearMpc
 from irp6_mj.control.mpc.estimator import disturbance_update, rest_disturbance
 from irp6_mj.control.mpc.linearisation import HorizonModel
-from irp6_mj.control.mpc.model import Rollout, SegmentedHorizon
+from irp6_mj.control.mpc.model import KnownTorque, Rollout, SegmentedHorizon
 from irp6_mj.control.mpc.soft_limits import (
     SlackQp,
     SoftSolution,
@@ -107,7 +107,7 @@ class PlainMpc(LinearMpc):
         return None if self._predicted is None else self._predicted.copy()
 
     # ------------------------------------------------------------------ the step
-    def _model_at(self, k: int, q: np.ndarray, qd: np.ndarray) -> HorizonModel:
+    def _model_at(self, k: int, q: np.ndarray, qd: np.ndarray, known: KnownTorque | None = None) -> HorizonModel:
         lin = self.linearisation
         if lin.mode == "initial":
             return lin.initial
@@ -116,21 +116,27 @@ class PlainMpc(LinearMpc):
         if self._predicted is None:
             states[:] = q, qd
         else:  # joints outside the MPC follow their desired trajectory
-            kk = np.minimum(k + steps, self._ref.q.shape[0] - 1)
-            states[:, 0], states[:, 1] = self._ref.q[kk], self._ref.qd[kk]
+            if known is not None and known.states is not None:  # the caller's prediction of the other joints
+                states[:] = known.states[steps]
+            else:
+                kk = np.minimum(k + steps, self._ref.q.shape[0] - 1)
+                states[:, 0], states[:, 1] = self._ref.q[kk], self._ref.qd[kk]
             states[:, :, self.joints] = self._predicted[steps]  # row r: step k + r of the last plan
             states[0] = q, qd
         return lin.at(states)
 
-    def step(self, k: int, q: np.ndarray, qd: np.ndarray) -> np.ndarray:
+    accepts_known_torque = True
+
+    def step(self, k: int, q: np.ndarray, qd: np.ndarray, known: KnownTorque | None = None) -> np.ndarray:
         J = self.joints
         qJ, qdJ = q[J], qd[J]
         if self._qd_prev is not None:
             mp = self._model_prev
-            self._d = disturbance_update(self._d, qdJ, self._qd_prev[J], self._u_prev, mp.M_s[0], mp.bias_s[0],
+            u_acted = self._u_prev if known is None or known.previous is None else self._u_prev + known.previous
+            self._d = disturbance_update(self._d, qdJ, self._qd_prev[J], u_acted, mp.M_s[0], mp.bias_s[0],
                                          self.Ts, self.disturbance_gain)  # fmt: skip
         self._qd_prev = np.array(qd, dtype=float)
-        model = self._model_at(k, q, qd)
+        model = self._model_at(k, q, qd, known)
         self._model_prev = model
         u_prev = self._u_prev
         if self._rest_pending:  # rest under the model of this first step, not the initial one
@@ -139,6 +145,11 @@ class PlainMpc(LinearMpc):
         w = u_prev - model.bias_s + self._d  # (S, n) net torque with u held at u(k-1)
         horizon = self._horizon if model.starts.size == self._horizon.S else self._single
         free = horizon.free(qJ, qdJ, model.Minv_s, w)
+        if known is not None:  # the known torque's response adds to the free response
+            if known.horizon.shape != (self.Np, self.n):
+                raise ValueError(f"known.horizon must be (Np, n) = {(self.Np, self.n)}, got {known.horizon.shape}")
+            extra = horizon.known_response(model.Minv_s, known.horizon)
+            free = Rollout(q=free.q + extra.q, qd=free.qd + extra.qd)
         q_ref = reference_trajectory(self.desired_window(k), qJ, self.alpha)
         if k in self.inject:
             self._step_terms = (model, horizon, free, q_ref, u_prev)
