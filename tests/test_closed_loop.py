@@ -2,8 +2,11 @@
 
 from __future__ import annotations
 
+import copy
 import json
+import warnings
 
+import mujoco
 import numpy as np
 import pytest
 from conftest import without_timing
@@ -289,3 +292,177 @@ def test_log_time_base_and_sampling_on_a_hand_made_log():
         _ = RunLog(t=t[:1], q=q[:1], qd=z[:1], q_d=q_d[:1], qd_d=z[:1], tau_cmd=z[:1], tau=z[:1],
                compute_time=np.zeros(1), qp_iterations=np.zeros(1, dtype=np.int64), q_final=q[0],
                qd_final=np.zeros(6)).duration  # fmt: skip
+
+
+# ---------------------------------------------------------------- sub-steps, actuator, commands, decisions
+def _step_like_the_loop(model: mujoco.MjModel, q0: np.ndarray, ctrls: list[np.ndarray], dt: float, n_sub: int):
+    """States at the start of each period and after the last one, stepped here with MuJoCo."""
+    m = copy.copy(model)
+    m.opt.timestep = dt
+    d = mujoco.MjData(m)
+    d.qpos[:] = q0
+    mujoco.mj_forward(m, d)
+    states, forces = [], []
+    for u in ctrls:
+        states.append(d.qpos.copy())
+        d.ctrl[:] = u
+        mujoco.mj_step(m, d, n_sub)
+        forces.append(d.actuator_force.copy())
+    return np.array(states), d.qpos.copy(), np.array(forces)
+
+
+@pytest.mark.parametrize("timestep", [0.01, 0.02])
+def test_a_physics_step_of_ts_or_longer_gives_one_sub_step(timestep: float) -> None:
+    """n_sub = 1 (at dt = Ts) when the model's timestep is Ts or longer: the log equals one
+    MuJoCo step of Ts per period."""
+    coarse = load_model()
+    coarse.opt.timestep = timestep
+    sc = get_scenario("limits")
+    tau = np.array([30.0, -20, 10, 1, -1, 0.5])
+    loop = ClosedLoop(coarse, _Recorder(MujocoDynamics(coarse), 0.01, tau=tau), sc.trajectory(), 0.05)
+    assert loop.n_sub == 1 and loop.model.opt.timestep == pytest.approx(0.01)
+    log = loop.run()
+    states, final, _ = _step_like_the_loop(coarse, sc.q_start, [tau] * 5, 0.01, 1)
+    np.testing.assert_allclose(log.q, states, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(log.q_final, final, rtol=0, atol=1e-12)
+
+
+def test_the_actuator_model_sits_between_controller_and_plant(model) -> None:
+    """The actuator gets (k, command) every period; the plant gets its output; the log keeps
+    the command as tau_cmd and the plant's actuator force as tau (checked against stepping here)."""
+    calls = []
+
+    def actuator(k: int, tau: np.ndarray) -> np.ndarray:
+        calls.append((k, tau.copy()))
+        return 0.5 * tau + k
+
+    sc = get_scenario("limits")
+    tau = np.array([40.0, -30, 20, 2, -2, 1])
+    log = ClosedLoop(model, _Recorder(MujocoDynamics(model), 0.01, tau=tau), sc.trajectory(), 0.06,
+                     actuator=actuator).run()  # fmt: skip
+    assert [c[0] for c in calls] == list(range(6))
+    for _, seen in calls:
+        np.testing.assert_array_equal(seen, tau)
+    applied = [0.5 * tau + k for k in range(6)]
+    states, final, forces = _step_like_the_loop(model, sc.q_start, applied, 0.005, 2)
+    np.testing.assert_array_equal(log.tau_cmd, np.tile(tau, (6, 1)))
+    np.testing.assert_allclose(log.tau, applied, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(log.tau, forces, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(log.q, states, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(log.q_final, final, rtol=0, atol=1e-12)
+
+
+def test_a_finite_command_whose_norm_overflows_is_not_divergence(model) -> None:
+    """1e155 N m is finite though its squared norm overflows: the loop checks entry-wise and
+    runs on (an actuator model clips the command into the limits here)."""
+    limit = PAPER.torque_limit
+    sc = get_scenario("paper")
+    ctrl = _Recorder(MujocoDynamics(model), 0.01, tau=[1e155, 0, 0, 0, 0, 0])
+    loop = ClosedLoop(model, ctrl, sc.trajectory(), 0.05, actuator=lambda k, u: np.clip(u, -limit, limit))
+    log = loop.run()
+    assert loop.status == "ok" and log.t.size == 5
+    np.testing.assert_array_equal(log.tau_cmd[:, 0], np.full(5, 1e155))
+    np.testing.assert_array_equal(log.tau[:, 0], np.full(5, limit[0]))
+
+
+class _Row(Controller):
+    """Commands a (1, 6) row (a shape mju_norm refuses): zeros, then NaN from k_bad on."""
+
+    name = "row"
+
+    def __init__(self, dynamics: MujocoDynamics, Ts: float, k_bad: int) -> None:
+        super().__init__(dynamics, Ts)
+        self.k_bad = k_bad
+
+    def compute(self, k: int, q: np.ndarray, qd: np.ndarray) -> np.ndarray:
+        return np.full((1, 6), np.nan if k >= self.k_bad else 1.0)
+
+
+def test_a_command_of_another_shape_is_checked_entry_wise(model) -> None:
+    """A (1, 6) command is written row-wise while finite and stops the run once non-finite."""
+    loop = ClosedLoop(model, _Row(MujocoDynamics(model), 0.01, 3), get_scenario("paper").trajectory(), 0.1)
+    log = loop.run()
+    assert loop.status == "diverged"
+    assert loop.diverged_reason == "controller returned a non-finite torque at t = 0.030 s"
+    np.testing.assert_array_equal(log.tau_cmd, np.ones((3, 6)))
+
+
+def test_divergence_at_the_first_step_keeps_the_initial_state(model) -> None:
+    """A non-finite command at k = 0: an empty log whose final state is (q0, qd0)."""
+    sc = get_scenario("paper")
+    qd0 = np.linspace(0.1, 0.6, 6)
+    loop = ClosedLoop(model, _NanAfter(MujocoDynamics(model), 0.01, 0), sc.trajectory(), 0.1, qd0=qd0)
+    log = loop.run()
+    assert loop.status == "diverged" and log.t.size == 0 and loop.k == 0
+    assert loop.diverged_reason == "controller returned a non-finite torque at t = 0.000 s"
+    np.testing.assert_array_equal(log.q_final, sc.q_start)
+    np.testing.assert_array_equal(log.qd_final, qd0)
+
+
+def test_step_advances_one_period_by_default(model) -> None:
+    loop = ClosedLoop(model, _Recorder(MujocoDynamics(model), 0.01), get_scenario("paper").trajectory(), 0.1)
+    loop.step()
+    assert loop.k == 1 and loop.time == pytest.approx(0.01) and len(loop.controller.calls) == 1
+    loop.step(3)
+    assert loop.k == 4
+
+
+class _Overflow(Controller):
+    """A law whose arithmetic overflows (numpy would warn) to an infinite command at k = 2."""
+
+    name = "overflow"
+
+    def compute(self, k: int, q: np.ndarray, qd: np.ndarray) -> np.ndarray:
+        return np.full(6, 1e300) * (1e300 if k >= 2 else 0.0)
+
+
+def test_stepping_silences_numpy_floating_point_warnings(model) -> None:
+    """The overflow of a diverging law is reported as divergence, not as a numpy warning."""
+    loop = ClosedLoop(model, _Overflow(MujocoDynamics(model), 0.01), get_scenario("paper").trajectory(), 0.1)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        loop.step(5)
+    assert loop.status == "diverged" and loop.diverged_reason.startswith("controller returned a non-finite torque")
+    assert np.seterr()["over"] == "warn"  # the caller's setting is back
+
+
+@pytest.mark.parametrize(
+    ("q0_j", "qd0_j", "joint"),
+    [(60.0, 0.0, 0),  # |q| beyond 50 rad, |qd| small
+     (0.0, 150.0, 5)],  # |qd| beyond 100 rad/s, |q| small
+)  # fmt: skip
+def test_either_bound_alone_stops_the_run(q0_j: float, qd0_j: float, joint: int) -> None:
+    """A start beyond one bound only (the other within it) ends the run after its first period."""
+    plant = load_model()
+    sc = get_scenario("paper")
+    q0, qd0 = sc.q_start.copy(), np.zeros(6)
+    q0[joint] += q0_j
+    qd0[joint] = qd0_j
+    loop = ClosedLoop(plant, _Recorder(MujocoDynamics(plant), 0.01), sc.trajectory(), 0.5, q0=q0, qd0=qd0)
+    log = loop.run()
+    assert loop.status == "diverged" and log.t.size == 1
+    assert loop.diverged_reason == "state left |q| <= 50.0 rad, |qd| <= 100.0 rad/s at t = 0.010 s"
+
+
+@pytest.mark.parametrize(
+    ("qpos", "qvel", "reason"),
+    [([50.0, 1.0, 0, 0, 0, 0], np.zeros(6), ""),  # exactly at the bound: inside
+     (np.zeros(6), [100.0, 1.0, 0, 0, 0, 0], ""),
+     ([50.0 + 1e-9, 0, 0, 0, 0, 0], np.zeros(6), "state left |q| <= 50.0 rad, |qd| <= 100.0 rad/s at t = 0.010 s"),
+     ([0, np.nan, 0, 0, 0, 0], np.zeros(6), "state became non-finite at t = 0.010 s"),
+     (np.zeros(6), [0, 0, np.inf, 0, 0, 0], "state became non-finite at t = 0.010 s")],
+)  # fmt: skip
+def test_the_state_checks_on_a_stand_in_plant(model, monkeypatch, qpos, qvel, reason: str) -> None:
+    """The loop's decision on the state after a period, for states MuJoCo's own checks would
+    not let through (a stand-in for mj_step puts the plant there): the bounds themselves are
+    inside, beyond them or non-finite ends the run with that reason."""
+
+    def stand_in(m: mujoco.MjModel, d: mujoco.MjData, nstep: int = 1) -> None:
+        d.qpos[:] = qpos
+        d.qvel[:] = qvel
+
+    loop = ClosedLoop(model, _Recorder(MujocoDynamics(model), 0.01), get_scenario("paper").trajectory(), 0.03)
+    monkeypatch.setattr(mujoco, "mj_step", stand_in)
+    loop.run()
+    assert loop.diverged_reason == reason
+    assert (loop.status, loop.k) == (("diverged", 1) if reason else ("ok", 3))
