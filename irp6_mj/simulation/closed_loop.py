@@ -153,7 +153,6 @@ class ClosedLoop:
         self.sensor = sensor
         self.disturbance = disturbance
         self.actuator = actuator
-        self.limit = model.actuator_ctrlrange[:, 1].copy()
         self.reset()
 
     # ------------------------------------------------------------------ stepping
