@@ -137,4 +137,6 @@ def test_a_run_without_steps():
     for key in PER_JOINT:
         assert m[key] == [0.0] * 6, key
     assert m["limit_violation_after_entry_rad"] == [None] * 6
+    assert m["limit_violation_at_start_rad"] == [0.0] * 6
     assert m["controller_time_us"] == {"median": 0.0, "p99": 0.0}
+    assert set(m) == set(_metrics()), "an empty run has the keys of any other"
