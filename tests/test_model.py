@@ -8,7 +8,7 @@ import pytest
 
 from irp6_mj.errors import ModelError
 from irp6_mj.model.mjcf import ROBOT_XML, SCENE_XML, keyframe_qpos, load_model
-from irp6_mj.model.params import KEYFRAMES, MOTOR_CURRENT_MAX, PAPER, TORQUE_CONSTANT
+from irp6_mj.model.params import KEYFRAMES, MOTOR_CURRENT_MAX, PAPER, TORQUE_CONSTANT, RobotParameters, limit_violation
 
 
 def test_robot_compiles_alone_and_in_scene():
@@ -137,3 +137,31 @@ def test_zero_torque_equilibria():
         d.qpos[:] = stable[0].q + rng.normal(0, 0.05, 6)
         mujoco.mj_forward(m, d)
         assert d.energy[0] > e0
+
+
+def test_a_fresh_parameter_table_is_read_only_float() -> None:
+    """Every vector of a new RobotParameters is a read-only float64 copy of its table values."""
+    p = RobotParameters()
+    np.testing.assert_array_equal(p.torque_limit, [450.0, 250.0, 250.0, 67.0, 67.0, 67.0])
+    np.testing.assert_array_equal(p.gear_ratio, [158.0, 158.0, 158.0, 128.0, 128.0, 128.0])
+    for name in ("a", "alpha", "d", "mass", "motor_inertia", "gear_ratio", "viscous_motor", "torque_limit"):
+        v = getattr(p, name)
+        assert v.shape == (6,) and v.dtype == np.float64 and not v.flags.writeable, name
+    assert p.gear_ratio is not PAPER.gear_ratio
+    with pytest.raises(ValueError, match="read-only"):
+        p.torque_limit[0] = 1.0
+
+
+def test_limit_violation_against_table_1_and_given_limits() -> None:
+    """v = max(q_min - q, 0) + max(q - q_max, 0): Table 1 by default, else the given range."""
+    q = np.array([[0.0, 0.0, 0.0, 0.0, 0.0, 0.0], [3.0, -2.7, 0.8, 1.5, -3.2, 3.0]])
+    expected = np.array([[0.0] * 6, [3.0 - np.deg2rad(170), np.deg2rad(-150) + 2.7, 0.8 - np.deg2rad(40), 0.0,
+                                     np.deg2rad(-180) + 3.2, 0.0]])  # fmt: skip
+    np.testing.assert_allclose(limit_violation(q), expected, rtol=0, atol=1e-12)
+    lo, hi = np.full(6, -0.5), np.full(6, 1.0)
+    np.testing.assert_allclose(limit_violation(q, lo, hi), [[0.0] * 6, [2.0, 2.2, 0.0, 0.5, 2.7, 2.0]], atol=1e-12)
+    # Each side may be given alone; the other stays Table 1's.
+    np.testing.assert_allclose(limit_violation(q, q_min=lo)[1], [expected[1, 0], 2.2, expected[1, 2], 0.0, 2.7, 0.0],
+                               atol=1e-12)  # fmt: skip
+    np.testing.assert_allclose(limit_violation(q, q_max=hi)[1], [2.0, expected[1, 1], 0.0, 0.5, expected[1, 4], 2.0],
+                               atol=1e-12)  # fmt: skip
