@@ -14,7 +14,7 @@ from conftest import without_timing
 from irp6_mj.control import CONTROLLERS, make_controller
 from irp6_mj.control.base import Controller
 from irp6_mj.control.sets import parameter_set
-from irp6_mj.errors import ParameterError
+from irp6_mj.errors import ParameterError, StateError
 from irp6_mj.model.dynamics import MujocoDynamics
 from irp6_mj.model.mjcf import load_model
 from irp6_mj.model.params import PAPER
@@ -134,6 +134,20 @@ def test_bad_duration(model):
     ctrl = make_controller("ctc-pd", MujocoDynamics(model), parameter_set("paper"))
     with pytest.raises(ParameterError, match="duration must be a positive number"):
         ClosedLoop(model, ctrl, get_scenario("paper").trajectory(), 0.0)
+
+
+@pytest.mark.parametrize(
+    ("q0", "qd0", "message"),
+    [(np.full(6, np.nan), None, r"q0 must be finite"),
+     (None, np.array([0, 0, np.inf, 0, 0, 0]), r"qd0 must be finite"),
+     (np.zeros(5), None, r"q0 must have shape \(6,\)")],
+)  # fmt: skip
+def test_a_bad_initial_state_is_refused(model, q0, qd0, message: str) -> None:
+    """A non-finite start is refused (MuJoCo would silently reset it to the home pose and the
+    run would report ok)."""
+    ctrl = _Recorder(MujocoDynamics(model), 0.01)
+    with pytest.raises(StateError, match=message):
+        ClosedLoop(model, ctrl, get_scenario("paper").trajectory(), 0.1, q0=q0, qd0=qd0)
 
 
 # ---------------------------------------------------------------- the loop's bookkeeping, pinned

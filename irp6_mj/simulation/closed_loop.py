@@ -24,6 +24,7 @@ from irp6_mj.control.base import Controller
 from irp6_mj.control.reference import TrajectoryPoint
 from irp6_mj.errors import ParameterError
 from irp6_mj.simulation.trajectory import JointTrajectory
+from irp6_mj.validation import check_vector
 
 MAX_ABS_Q = 50.0
 """|q| [rad] beyond which a run counts as diverged."""
@@ -123,6 +124,10 @@ class ClosedLoop:
         sensor: optional measurement model (noise, faults).
         disturbance: optional external torque on the plant.
         actuator: optional actuator model between the controller and the plant.
+
+    Raises:
+        ParameterError: if ``duration`` is not a positive number.
+        StateError: if ``q0`` or ``qd0`` is not a finite vector of the model's nv entries.
     """
 
     def __init__(
@@ -153,6 +158,9 @@ class ClosedLoop:
         self.sensor = sensor
         self.disturbance = disturbance
         self.actuator = actuator
+        # MuJoCo would reset a non-finite start to the model's home pose without a word.
+        check_vector(self.q0, "q0", model.nv)
+        check_vector(self.qd0, "qd0", model.nv)
         self.reset()
 
     # ------------------------------------------------------------------ stepping
