@@ -94,6 +94,10 @@ class Linearisation:
         self.steps = point_steps(Np, points) if mode == "predicted" else np.array([0])
         """First horizon step of each segment (the evaluation points)."""
         self.initial = self._model([M0[self._ix]], [b0[self.joints]], np.array([0]))
+        if mode != "initial":  # compiled on first use; the fixed model never needs it
+            from irp6_mj.control.mpc.kernels import spd_inverse
+
+            self._spd_inverse = spd_inverse
 
     def _model(self, Ms: list[np.ndarray], bs: list[np.ndarray], starts: np.ndarray) -> HorizonModel:
         M_s = np.stack(Ms)
@@ -116,4 +120,7 @@ class Linearisation:
             M, b = self.dynamics.mass_and_bias(states[i, 0], states[i, 1])
             M_s[i] = M[ix]
             bias_s[i] = b[J]
-        return HorizonModel(starts=self.steps, M_s=M_s, Minv_s=np.linalg.inv(M_s), bias_s=bias_s, Np=self.Np)
+        Minv_s = np.empty_like(M_s)
+        if not self._spd_inverse(M_s, Minv_s):  # an inertia that is not positive definite
+            Minv_s = np.linalg.inv(M_s)
+        return HorizonModel(starts=self.steps, M_s=M_s, Minv_s=Minv_s, bias_s=bias_s, Np=self.Np)

@@ -144,7 +144,7 @@ class PlainMpc(LinearMpc):
             self._rest_pending = False
         w = u_prev - model.bias_s + self._d  # (S, n) net torque with u held at u(k-1)
         horizon = self._horizon if model.starts.size == self._horizon.S else self._single
-        free = horizon.free(qJ, qdJ, model.Minv_s, w)
+        free = self._free_response(horizon, qJ, qdJ, model.Minv_s, w)
         if known is not None:  # the known torque's response adds to the free response
             if known.horizon.shape != (self.Np, self.n):
                 raise ValueError(f"known.horizon must be (Np, n) = {(self.Np, self.n)}, got {known.horizon.shape}")
@@ -161,6 +161,11 @@ class PlainMpc(LinearMpc):
             self._predict(model, horizon, free)
         self._u_prev = u
         return u.copy()
+
+    def _free_response(self, horizon: SegmentedHorizon, q: np.ndarray, qd: np.ndarray, Minv_s: np.ndarray,
+                       w: np.ndarray) -> Rollout:  # fmt: skip
+        """The response to the torque ``w`` (S, n) held on each segment, from (q, qd)."""
+        return horizon.free(q, qd, Minv_s, w)
 
     def _plan(self, model: HorizonModel, horizon: SegmentedHorizon, free: Rollout, q_ref: np.ndarray,
               u_prev: np.ndarray) -> np.ndarray:  # fmt: skip

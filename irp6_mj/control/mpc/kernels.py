@@ -1,0 +1,367 @@
+"""Compiled kernels of the varying-model engine (:mod:`~irp6_mj.control.mpc.varying`).
+
+The engine's step is a few hundred small dense operations (n <= 6 joints, nU = n Nu <= 36
+increments, S segments); written as loops and compiled by numba they run without the
+per-call cost of numpy. Each kernel implements one formula of the engine's docstring;
+``tests/test_kernels.py`` checks each against numpy at random inputs. Shapes:
+``T`` (S, n, n) = M_s^-1 diag(tau_max), ``Wq`` (S, Np, Nu), ``z`` (nU,) ordered (l, joint),
+rows of [z; inputs; outputs] indexed as in :class:`~irp6_mj.control.mpc.condensed.CondensedQp`.
+
+numba compiles each kernel on first use and caches the machine code beside this file
+(``cache=True``); with ``NUMBA_DISABLE_JIT=1`` (the mutation runs) they run as Python.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+PLAN_WORKING_SET = 0
+""":func:`plan_step`: the last working set's equality-constrained optimum is the QP's."""
+PLAN_UNCONSTRAINED = 1
+""":func:`plan_step`: the unconstrained optimum meets every row."""
+PLAN_NEEDS_SOLVER = 2
+""":func:`plan_step`: neither; the QP goes to the solver."""
+
+
+@njit(cache=True)
+def hessian_and_gradient(
+    T: np.ndarray,
+    psi: np.ndarray,
+    G4: np.ndarray,
+    lam2: np.ndarray,
+    Wq: np.ndarray,
+    E: np.ndarray,
+    H: np.ndarray,
+    f: np.ndarray,
+) -> None:
+    """H = sum_{s,t} G4[:, :, s, t] kron (T_s' Psi T_t) + diag(lam2) and
+    f = 2 sum_s vec(W_s' E Psi T_s), written into ``H`` (nU, nU) and ``f`` (nU,).
+
+    G4 (Nu, Nu, S, S) holds 2 W_s' W_t; E (Np, n) = y_free - q_ref; lam2 (nU,) the
+    diagonal 2 Lambda.
+    """
+    S, n = T.shape[0], T.shape[1]
+    Np, Nu = Wq.shape[1], Wq.shape[2]
+    B = np.empty((S, S, n, n))  # T_s' Psi T_t
+    for s in range(S):
+        for t in range(S):
+            for i in range(n):
+                for j in range(n):
+                    acc = 0.0
+                    for r in range(n):
+                        acc += T[s, r, i] * psi[r] * T[t, r, j]
+                    B[s, t, i, j] = acc
+    for l in range(Nu):
+        for m in range(l, Nu):
+            for i in range(n):
+                for j in range(n):
+                    acc = 0.0
+                    for s in range(S):
+                        for t in range(S):
+                            acc += G4[l, m, s, t] * B[s, t, i, j]
+                    H[l * n + i, m * n + j] = acc
+                    H[m * n + j, l * n + i] = acc
+    for r in range(Nu * n):
+        H[r, r] += lam2[r]
+    EP = np.empty((S, Np, n))  # E Psi T_s
+    for s in range(S):
+        for p in range(Np):
+            for j in range(n):
+                acc = 0.0
+                for i in range(n):
+                    acc += E[p, i] * psi[i] * T[s, i, j]
+                EP[s, p, j] = acc
+    for l in range(Nu):
+        for j in range(n):
+            acc = 0.0
+            for s in range(S):
+                for p in range(Np):
+                    acc += Wq[s, p, l] * EP[s, p, j]
+            f[l * n + j] = 2.0 * acc
+
+
+@njit(cache=True)
+def cholesky(A: np.ndarray, L: np.ndarray) -> bool:
+    """Lower Cholesky factor of the symmetric ``A`` into ``L`` (A = L L'); False if ``A``
+    is not positive definite (a pivot <= 0)."""
+    N = A.shape[0]
+    for j in range(N):
+        d = A[j, j]
+        for k in range(j):
+            d -= L[j, k] * L[j, k]
+        if not d > 0.0:
+            return False
+        d = math.sqrt(d)
+        L[j, j] = d
+        for i in range(j + 1, N):
+            acc = A[i, j]
+            for k in range(j):
+                acc -= L[i, k] * L[j, k]
+            L[i, j] = acc / d
+        for i in range(j):
+            L[i, j] = 0.0
+    return True
+
+
+@njit(cache=True)
+def cholesky_solve(L: np.ndarray, b: np.ndarray, x: np.ndarray) -> None:
+    """x = (L L')^-1 b, by forward then backward substitution (``x`` may be ``b``)."""
+    N = L.shape[0]
+    for i in range(N):
+        acc = b[i]
+        for k in range(i):
+            acc -= L[i, k] * x[k]
+        x[i] = acc / L[i, i]
+    for i in range(N - 1, -1, -1):
+        acc = x[i]
+        for k in range(i + 1, N):
+            acc -= L[k, i] * x[k]
+        x[i] = acc / L[i, i]
+
+
+@njit(cache=True)
+def plan_outputs(T: np.ndarray, Wq: np.ndarray, z: np.ndarray, out: np.ndarray) -> None:
+    """The plan's response sum_s W_s Z T_s' (Np, n) into ``out``, Z = z as (Nu, n)."""
+    S, n = T.shape[0], T.shape[1]
+    Np, Nu = Wq.shape[1], Wq.shape[2]
+    V = np.empty((S, Nu, n))  # Z T_s'
+    for s in range(S):
+        for l in range(Nu):
+            for j in range(n):
+                acc = 0.0
+                for i in range(n):
+                    acc += z[l * n + i] * T[s, j, i]
+                V[s, l, j] = acc
+    for p in range(Np):
+        for j in range(n):
+            acc = 0.0
+            for s in range(S):
+                for l in range(Nu):
+                    acc += Wq[s, p, l] * V[s, l, j]
+            out[p, j] = acc
+
+
+@njit(cache=True)
+def feasible(
+    z: np.ndarray,
+    T: np.ndarray,
+    Wq: np.ndarray,
+    ut: np.ndarray,
+    y_free: np.ndarray,
+    dz: np.ndarray,
+    q_min: np.ndarray,
+    q_max: np.ndarray,
+    tol: float,
+) -> bool:
+    """Every row of [z; inputs; outputs] within its bounds to ``tol``: |z| <= dz,
+    |ut + cumsum(Z)| <= 1, q_min <= y_free + sum_s W_s Z T_s' <= q_max."""
+    nU, n = z.size, T.shape[1]
+    Nu = nU // n
+    for r in range(nU):
+        if abs(z[r]) - dz[r] > tol:
+            return False
+    for j in range(n):
+        u = ut[j]
+        for l in range(Nu):
+            u += z[l * n + j]
+            if abs(u) > 1.0 + tol:
+                return False
+    y = np.empty(y_free.shape)
+    plan_outputs(T, Wq, z, y)
+    for p in range(y.shape[0]):
+        for j in range(n):
+            v = y_free[p, j] + y[p, j]
+            if v - q_max[j] > tol or q_min[j] - v > tol:
+                return False
+    return True
+
+
+@njit(cache=True)
+def try_working_set(
+    L: np.ndarray,
+    z0: np.ndarray,
+    T: np.ndarray,
+    Wq: np.ndarray,
+    ut: np.ndarray,
+    y_free: np.ndarray,
+    dz: np.ndarray,
+    q_min: np.ndarray,
+    q_max: np.ndarray,
+    rows: np.ndarray,
+    sides: np.ndarray,
+    tol: float,
+    dual_tol: float,
+    z: np.ndarray,
+    lam: np.ndarray,
+) -> bool:
+    """The equality-constrained QP on ``rows`` held at their ``sides``' bounds (+1 upper,
+    -1 lower), accepted if it is the full QP's optimum (every row holds to ``tol``, every
+    multiplier has its side's sign to ``dual_tol``): z = z0 - H^-1 A' lam with
+    (A H^-1 A') lam = A z0 - b, H = L L'. Writes ``z`` (nU,) and ``lam[:m]``; False if
+    refused (or the rows are dependent)."""
+    nU, n, S = z0.size, T.shape[1], T.shape[0]
+    Nu = nU // n
+    m = rows.size
+    if m == 0 or m > nU:
+        return False
+    A = np.zeros((m, nU))
+    b = np.empty(m)
+    for k in range(m):
+        r = rows[k]
+        up = sides[k] > 0
+        if r < nU:  # box row of z
+            A[k, r] = 1.0
+            b[k] = dz[r] if up else -dz[r]
+        elif r < 2 * nU:  # input row: ut + sum_{l' <= l} z[l', j]
+            l, j = (r - nU) // n, (r - nU) % n
+            for ll in range(l + 1):
+                A[k, ll * n + j] = 1.0
+            b[k] = (1.0 if up else -1.0) - ut[j]
+        else:  # output row (p, j)
+            p, j = (r - 2 * nU) // n, (r - 2 * nU) % n
+            for l in range(Nu):
+                for i in range(n):
+                    acc = 0.0
+                    for s in range(S):
+                        acc += Wq[s, p, l] * T[s, j, i]
+                    A[k, l * n + i] = acc
+            b[k] = (q_max[j] if up else q_min[j]) - y_free[p, j]
+    HA = np.empty((m, nU))  # rows: H^-1 a_k
+    for k in range(m):
+        cholesky_solve(L, A[k], HA[k])
+    Sm = np.empty((m, m))
+    rhs = np.empty(m)
+    for k in range(m):
+        for q in range(m):
+            acc = 0.0
+            for r in range(nU):
+                acc += A[k, r] * HA[q, r]
+            Sm[k, q] = acc
+        acc = -b[k]
+        for r in range(nU):
+            acc += A[k, r] * z0[r]
+        rhs[k] = acc
+    Ls = np.empty((m, m))
+    if not cholesky(Sm, Ls):
+        return False
+    mu = np.empty(m)
+    cholesky_solve(Ls, rhs, mu)
+    for k in range(m):
+        if mu[k] * sides[k] < -dual_tol:
+            return False
+    for r in range(nU):
+        acc = z0[r]
+        for k in range(m):
+            acc -= HA[k, r] * mu[k]
+        z[r] = acc
+    if not feasible(z, T, Wq, ut, y_free, dz, q_min, q_max, tol):
+        return False
+    lam[:m] = mu
+    return True
+
+
+@njit(cache=True)
+def plan_step(T: np.ndarray, psi: np.ndarray, G4: np.ndarray, lam2: np.ndarray, Wq: np.ndarray, E: np.ndarray,
+              y_free: np.ndarray, ut: np.ndarray, dz: np.ndarray, q_min: np.ndarray, q_max: np.ndarray,
+              rows: np.ndarray, sides: np.ndarray, tol: float, dual_tol: float, H: np.ndarray, L: np.ndarray,
+              z0: np.ndarray, z: np.ndarray, lam: np.ndarray) -> int:  # fmt: skip
+    """One step of the engine short of the solver: H and f, H's factor L, the
+    unconstrained optimum z0, then the working set ``rows`` (if any) and z0 as
+    candidates. Returns :data:`PLAN_WORKING_SET` (``z``, ``lam[:m]``),
+    :data:`PLAN_UNCONSTRAINED` (``z`` = z0) or :data:`PLAN_NEEDS_SOLVER`."""
+    f = np.empty(z0.size)
+    hessian_and_gradient(T, psi, G4, lam2, Wq, E, H, f)
+    if not cholesky(H, L):
+        return PLAN_NEEDS_SOLVER
+    for r in range(f.size):
+        f[r] = -f[r]
+    cholesky_solve(L, f, z0)
+    if rows.size and try_working_set(L, z0, T, Wq, ut, y_free, dz, q_min, q_max, rows, sides, tol, dual_tol, z,
+                                     lam):  # fmt: skip
+        return PLAN_WORKING_SET
+    if feasible(z0, T, Wq, ut, y_free, dz, q_min, q_max, tol):
+        z[:] = z0
+        return PLAN_UNCONSTRAINED
+    return PLAN_NEEDS_SOLVER
+
+
+@njit(cache=True)
+def spd_inverse(M: np.ndarray, out: np.ndarray) -> bool:
+    """The inverse of each symmetric positive definite block of ``M`` (S, n, n) into
+    ``out``, through its Cholesky factor; False if a block is not positive definite."""
+    S, n = M.shape[0], M.shape[1]
+    L = np.empty((n, n))
+    e = np.empty(n)
+    x = np.empty(n)
+    for s in range(S):
+        if not cholesky(M[s], L):
+            return False
+        for j in range(n):
+            e[:] = 0.0
+            e[j] = 1.0
+            cholesky_solve(L, e, x)
+            for i in range(n):
+                out[s, i, j] = x[i]
+    return True
+
+
+@njit(cache=True)
+def free_response(
+    q0: np.ndarray,
+    qd0: np.ndarray,
+    Minv_s: np.ndarray,
+    w: np.ndarray,
+    Vq: np.ndarray,
+    Vv: np.ndarray,
+    Ts: float,
+    q: np.ndarray,
+    qd: np.ndarray,
+) -> None:
+    """The free response of :meth:`~irp6_mj.control.mpc.model.SegmentedHorizon.free`:
+    a_s = M_s^-1 w_s, q_p = q0 + p Ts qd0 + sum_s Vq[p, s] a_s, qd_p = qd0 + sum_s Vv[p, s] a_s
+    (p = 1 .. Np), into ``q``, ``qd`` (Np, n)."""
+    S, n = Minv_s.shape[0], Minv_s.shape[1]
+    Np = Vq.shape[0]
+    a = np.empty((S, n))
+    for s in range(S):
+        for i in range(n):
+            acc = 0.0
+            for j in range(n):
+                acc += Minv_s[s, i, j] * w[s, j]
+            a[s, i] = acc
+    for p in range(Np):
+        for i in range(n):
+            aq = q0[i] + (p + 1) * Ts * qd0[i]
+            av = qd0[i]
+            for s in range(S):
+                aq += Vq[p, s] * a[s, i]
+                av += Vv[p, s] * a[s, i]
+            q[p, i] = aq
+            qd[p, i] = av
+
+
+@njit(cache=True)
+def predicted_states(
+    T: np.ndarray,
+    Wq: np.ndarray,
+    Wv: np.ndarray,
+    z: np.ndarray,
+    q_free: np.ndarray,
+    qd_free: np.ndarray,
+    out: np.ndarray,
+) -> None:
+    """The states the plan ``z`` predicts at k+1 .. k+Np into ``out`` (Np, 2, n):
+    [q_free + sum_s Wq_s Z T_s'; qd_free + sum_s Wv_s Z T_s']."""
+    Np, n = q_free.shape[0], q_free.shape[1]
+    y = np.empty((Np, n))
+    plan_outputs(T, Wq, z, y)
+    for p in range(Np):
+        for j in range(n):
+            out[p, 0, j] = q_free[p, j] + y[p, j]
+    plan_outputs(T, Wv, z, y)
+    for p in range(Np):
+        for j in range(n):
+            out[p, 1, j] = qd_free[p, j] + y[p, j]

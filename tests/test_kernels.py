@@ -1,0 +1,179 @@
+"""The compiled kernels of the varying-model engine, each against numpy at random inputs."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from irp6_mj.control.mpc import kernels
+from irp6_mj.control.mpc.condensed import CondensedQp
+from irp6_mj.control.mpc.model import SegmentedHorizon
+from irp6_mj.control.mpc.soft_limits import solve_exact
+
+TOL = 1e-9
+
+
+def _problem(seed: int, n: int = 3, Np: int = 10, Nu: int = 4, starts: tuple[int, ...] = (0, 3, 7)):
+    """A random segmented horizon, SPD inertias, weights and a free response."""
+    rng = np.random.default_rng(seed)
+    hz = SegmentedHorizon(Np, Nu, 0.01, np.array(starts))
+    S = hz.S
+    A = rng.standard_normal((S, n, n))
+    M = A @ A.transpose(0, 2, 1) + n * np.eye(n)  # (S, n, n) SPD
+    tau_max = rng.uniform(50.0, 300.0, n)
+    T = np.linalg.inv(M) * tau_max
+    psi = rng.uniform(100.0, 1000.0, n)
+    lam2 = rng.uniform(1.0, 10.0, n * Nu)
+    E = 0.1 * rng.standard_normal((Np, n))
+    y_free = 0.5 * rng.standard_normal((Np, n))
+    G4 = 2.0 * np.einsum("spl,tpm->lmst", hz.Wq, hz.Wq)
+    return rng, hz, M, T, psi, lam2, E, y_free, G4
+
+
+def _dense_theta(hz: SegmentedHorizon, T: np.ndarray) -> np.ndarray:
+    """Theta (Np n, Nu n) of the scaled increments: block (p, l) = sum_s Wq[s, p, l] T_s."""
+    S, Np, Nu = hz.Wq.shape
+    n = T.shape[1]
+    Th = np.zeros((Np * n, Nu * n))
+    for p in range(Np):
+        for l in range(Nu):
+            Th[p * n : (p + 1) * n, l * n : (l + 1) * n] = sum(hz.Wq[s, p, l] * T[s] for s in range(S))
+    return Th
+
+
+@pytest.mark.parametrize("seed", [0, 1])
+def test_hessian_and_gradient_are_the_dense_condensed_ones(seed):
+    """H = 2 Theta' Psi Theta + diag(lam2), f = 2 Theta' Psi vec(E)."""
+    _, hz, _, T, psi, lam2, E, _, G4 = _problem(seed)
+    Th = _dense_theta(hz, T)
+    Psi = np.diag(np.tile(psi, hz.Np))
+    H_ref = 2.0 * Th.T @ Psi @ Th + np.diag(lam2)
+    f_ref = 2.0 * Th.T @ Psi @ E.ravel()
+    nU = lam2.size
+    H, f = np.empty((nU, nU)), np.empty(nU)
+    kernels.hessian_and_gradient(T, psi, G4, lam2, np.ascontiguousarray(hz.Wq), E, H, f)
+    np.testing.assert_allclose(H, H_ref, rtol=1e-12, atol=1e-12 * np.abs(H_ref).max())
+    np.testing.assert_allclose(f, f_ref, rtol=1e-12, atol=1e-12 * np.abs(f_ref).max())
+
+
+def test_cholesky_solve_and_spd_inverse_against_numpy():
+    rng = np.random.default_rng(2)
+    A = rng.standard_normal((7, 7))
+    H = A @ A.T + 0.5 * np.eye(7)
+    L = np.empty_like(H)
+    assert kernels.cholesky(H, L)
+    np.testing.assert_allclose(L, np.linalg.cholesky(H), rtol=1e-12, atol=1e-12)
+    b = rng.standard_normal(7)
+    x = np.empty(7)
+    kernels.cholesky_solve(L, b, x)
+    np.testing.assert_allclose(x, np.linalg.solve(H, b), rtol=1e-10)
+    indefinite = H - 10.0 * np.abs(H).max() * np.eye(7)
+    assert not kernels.cholesky(indefinite, L)
+    M = np.stack([H, H + np.eye(7)])
+    out = np.empty_like(M)
+    assert kernels.spd_inverse(M, out)
+    np.testing.assert_allclose(out, np.linalg.inv(M), rtol=1e-10, atol=1e-12)
+    assert not kernels.spd_inverse(np.stack([H, indefinite]), out)
+
+
+def test_free_response_and_predicted_states_are_the_numpy_ones():
+    rng, hz, M, T, _, _, _, _, _ = _problem(3)
+    n, S = 3, hz.S
+    q0, qd0 = rng.standard_normal(n), rng.standard_normal(n)
+    w = 30.0 * rng.standard_normal((S, n))
+    Minv = np.linalg.inv(M)
+    ref = hz.free(q0, qd0, Minv, w)
+    q, qd = np.empty((hz.Np, n)), np.empty((hz.Np, n))
+    kernels.free_response(q0, qd0, Minv, w, hz.Vq, hz.Vv, hz.Ts, q, qd)
+    np.testing.assert_allclose(q, ref.q, rtol=1e-12, atol=1e-14)
+    np.testing.assert_allclose(qd, ref.qd, rtol=1e-12, atol=1e-14)
+    z = rng.standard_normal(hz.Nu * n)
+    out = np.empty((hz.Np, 2, n))
+    kernels.predicted_states(T, np.ascontiguousarray(hz.Wq), np.ascontiguousarray(hz.Wv), z, q, qd, out)
+    dU = (z.reshape(hz.Nu, n)).ravel()
+    np.testing.assert_allclose(out[:, 0], q + (_dense_theta(hz, T) @ dU).reshape(hz.Np, n), rtol=1e-12, atol=1e-14)
+    theta_v = hz.theta(T @ np.eye(n), velocity=True)  # T_s in place of M_s^-1: the velocity response of z
+    np.testing.assert_allclose(out[:, 1], qd + (theta_v @ dU).reshape(hz.Np, n), rtol=1e-12, atol=1e-14)
+
+
+def _rows_of(hz: SegmentedHorizon, T: np.ndarray, y_free: np.ndarray, ut: np.ndarray, dz, q_min, q_max):
+    """The dense rows of [z; inputs; outputs] and their bounds (condensed.CondensedQp's order)."""
+    n, Nu = T.shape[1], hz.Nu
+    nU = n * Nu
+    A = np.vstack([np.eye(nU), np.kron(np.tril(np.ones((Nu, Nu))), np.eye(n)), _dense_theta(hz, T)])
+    lo = np.concatenate([-dz, -1.0 - np.tile(ut, Nu), np.tile(q_min, hz.Np) - y_free.ravel()])
+    hi = np.concatenate([dz, 1.0 - np.tile(ut, Nu), np.tile(q_max, hz.Np) - y_free.ravel()])
+    return A, lo, hi
+
+
+@pytest.mark.parametrize("seed", [4, 5, 6])
+def test_feasible_is_every_dense_row_within_its_bounds(seed):
+    rng, hz, _, T, _, _, _, y_free, _ = _problem(seed)
+    y_free = np.clip(y_free, -0.8, 0.8)  # inside the limits: small plans are feasible
+    n, nU = 3, 3 * hz.Nu
+    ut = rng.uniform(-0.5, 0.5, n)
+    dz = np.full(nU, 0.4)
+    q_min, q_max = np.full(n, -1.0), np.full(n, 1.0)
+    A, lo, hi = _rows_of(hz, T, y_free, ut, dz, q_min, q_max)
+    Wq = np.ascontiguousarray(hz.Wq)
+    answers = set()
+    for _ in range(40):
+        z = rng.uniform(-0.1, 0.1, nU) * rng.choice([0.1, 1.0, 5.0])
+        r = A @ z
+        expected = bool(np.all(r <= hi + 1e-9) and np.all(r >= lo - 1e-9))
+        assert kernels.feasible(z, T, Wq, ut, y_free, dz, q_min, q_max, 1e-9) == expected
+        answers.add(expected)
+    assert answers == {True, False}
+
+
+def test_working_set_is_the_equality_constrained_optimum_and_its_kkt_check():
+    """On a planted QP whose limits cut the unconstrained plan: the working set of the
+    optimum (DAQP's, on the dense rows) gives the optimum and its multipliers in one
+    solve; a wrong side, a missing row and no row are refused."""
+    rng, hz, _, T, psi, lam2, E, y_free, G4 = _problem(7)
+    n, nU = 3, 3 * hz.Nu
+    Wq = np.ascontiguousarray(hz.Wq)
+    H, f = np.empty((nU, nU)), np.empty(nU)
+    kernels.hessian_and_gradient(T, psi, G4, lam2, Wq, E, H, f)
+    L = np.linalg.cholesky(H)
+    z0 = np.linalg.solve(H, -f)
+    ut = np.zeros(n)
+    dz = np.full(nU, 10.0)
+    y0 = y_free + (_dense_theta(hz, T) @ z0).reshape(hz.Np, n)
+    q_max = np.maximum(y0, y_free).max(axis=0) + 1.0
+    q_min = np.minimum(y0, y_free).min(axis=0) - 1.0
+    for j in range(n):  # each limit halfway between the free response (z = 0: feasible) and z0
+        if y0[:, j].max() > y_free[:, j].max():
+            q_max[j] = 0.5 * (y0[:, j].max() + y_free[:, j].max())
+        else:
+            q_min[j] = 0.5 * (y0[:, j].min() + y_free[:, j].min())
+    A, lo, hi = _rows_of(hz, T, y_free, ut, dz, q_min, q_max)
+    qp = CondensedQp(H=H, f=f, A=A[nU:], lower=lo, upper=hi, n=n, Np=hz.Np, Nu=hz.Nu)
+    ref = solve_exact(qp)
+    assert ref.ok and ref.stage == "hard"
+    rows = np.flatnonzero(ref.lam)
+    sides = np.sign(ref.lam[rows])
+    assert rows.size >= 2 and {1.0, -1.0} <= set(sides.tolist())
+    z, lam = np.empty(nU), np.empty(nU)
+    args = (L, z0, T, Wq, ut, y_free, dz, q_min, q_max)
+    assert kernels.try_working_set(*args, rows, sides, 1e-9, 1e-10, z, lam)
+    np.testing.assert_allclose(z, ref.z, rtol=0, atol=1e-8)
+    np.testing.assert_allclose(lam[: rows.size], ref.lam[rows], rtol=1e-6)
+    assert not kernels.try_working_set(*args, rows, -sides, 1e-9, 1e-10, z, lam)  # wrong sides
+    assert not kernels.try_working_set(*args, rows[1:], sides[1:], 1e-9, 1e-10, z, lam)  # a row missing
+    assert not kernels.try_working_set(*args, np.empty(0, np.int64), np.empty(0), 1e-9, 1e-10, z, lam)
+    work = (np.empty((nU, nU)), np.empty((nU, nU)), np.empty(nU), z, lam)
+    code = kernels.plan_step(T, psi, G4, lam2, Wq, E, y_free, ut, dz, q_min, q_max, rows, sides, 1e-9, 1e-10, *work)
+    assert code == kernels.PLAN_WORKING_SET
+    np.testing.assert_allclose(z, ref.z, rtol=0, atol=1e-8)
+    loose = (np.full(n, -100.0), np.full(n, 100.0))
+    small = 0.01 * E  # a small tracking error: the unconstrained plan meets every row
+    z_small = np.linalg.solve(H, -2.0 * _dense_theta(hz, T).T @ np.diag(np.tile(psi, hz.Np)) @ small.ravel())
+    A2, lo2, hi2 = _rows_of(hz, T, y_free, ut, dz, *loose)
+    assert np.all(A2 @ z_small <= hi2) and np.all(A2 @ z_small >= lo2)
+    code = kernels.plan_step(T, psi, G4, lam2, Wq, small, y_free, ut, dz, *loose, rows, sides, 1e-9, 1e-10, *work)
+    assert code == kernels.PLAN_UNCONSTRAINED  # the stale working set is refused; z0 meets every row
+    np.testing.assert_allclose(z, z_small, rtol=1e-9, atol=1e-12)
+    code = kernels.plan_step(T, psi, G4, lam2, Wq, E, y_free, ut, dz, q_min, q_max, np.empty(0, np.int64),
+                             np.empty(0), 1e-9, 1e-10, *work)  # fmt: skip
+    assert code == kernels.PLAN_NEEDS_SOLVER
