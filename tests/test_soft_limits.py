@@ -1,0 +1,330 @@
+"""The soft limits' QP layer (:mod:`irp6_mj.control.mpc.soft_limits`) on planted QPs small
+enough to solve by hand: the slack QPs' blocks, the stages' answers, multipliers and
+statuses, and the kept backends of :class:`StageSolvers` (counts, cache, failures)."""
+
+from __future__ import annotations
+
+from collections.abc import Hashable
+
+import numpy as np
+import pytest
+
+from irp6_mj.control.mpc.backends import DaqpBackend, QpSolution, kkt_residuals
+from irp6_mj.control.mpc.condensed import CondensedQp
+from irp6_mj.control.mpc.soft_limits import (
+    SLACK_TOL,
+    SlackQp,
+    StageSolvers,
+    bounded_penalty_qp,
+    penalty_qp,
+    per_joint,
+    slack_qp,
+    solve_exact,
+    solve_least_violation,
+    solve_penalty,
+)
+from irp6_mj.control.params import MpcParams
+
+INF = np.inf
+
+
+class _Recording(StageSolvers):
+    """StageSolvers that keeps every (key, solution) it hands back."""
+
+    def __init__(self, solver: str = "active-set", **kw: bool) -> None:
+        super().__init__(solver, **kw)
+        self.log: list[tuple[Hashable, QpSolution]] = []
+
+    def solve(self, key: Hashable, problem: SlackQp | CondensedQp) -> QpSolution:
+        sol = super().solve(key, problem)
+        self.log.append((key, sol))
+        return sol
+
+
+def _one_joint(h: float, f: float, z: tuple[float, float], u: tuple[float, float], y_max: float) -> CondensedQp:
+    """n = Np = Nu = 1, A = [1; 1]: min 0.5 h z^2 + f z over z in ``z``, the input row z in
+    ``u``, the output row -10 <= z <= ``y_max``."""
+    return CondensedQp(H=np.array([[h]]), f=np.array([f]), A=np.array([[1.0], [1.0]]),
+                       lower=np.array([z[0], u[0], -10.0]), upper=np.array([z[1], u[1], y_max]),
+                       n=1, Np=1, Nu=1)  # fmt: skip
+
+
+def _feasible() -> CondensedQp:
+    """min z^2 - 4 z, |z| <= 2, z <= 1: z = 1 on the output bound, its multiplier
+    -(H z + f) = 2, every other row inactive."""
+    return _one_joint(2.0, -4.0, (-2.0, 2.0), (-2.0, 2.0), 1.0)
+
+
+def _infeasible(f: float) -> CondensedQp:
+    """z >= 1 by the input row but the output z <= 0.5: the least violation is s* = 0.5 (at
+    z = 1). With the output row active (z = 0.5 + s) the cost at slack s is 0.5 h (0.5 +
+    s)^2 + f (0.5 + s) + p s + q s^2, least at s = -(0.5 h + f + p) / (h + 2 q)."""
+    return _one_joint(2.0, f, (-2.0, 2.0), (1.0, 2.0), 0.5)
+
+
+def _f_for_slack(s: float, penalty: float, quadratic: float, h: float = 2.0) -> float:
+    """The f of :func:`_infeasible` whose soft optimum lies at slack ``s``."""
+    return -(penalty + (h + 2.0 * quadratic) * s + 0.5 * h)
+
+
+def _two_joints() -> CondensedQp:
+    """n = 2, Np = 2, Nu = 1, arbitrary numbers (diag H = (2, 6), mean 4)."""
+    rng = np.random.default_rng(11)
+    H = np.array([[2.0, 0.5], [0.5, 6.0]])
+    A = rng.standard_normal((2 + 4, 2))
+    lower = -1.0 - rng.random(8)
+    upper = 1.0 + rng.random(8)
+    return CondensedQp(H=H, f=rng.standard_normal(2), A=A, lower=lower, upper=upper, n=2, Np=2, Nu=1)
+
+
+# ----------------------------------------------------------------------------- the slack QPs
+def test_slack_qp_blocks_written_out():
+    """slack_qp: x = [z; s]; H = diag(H_z, H_s); rows [inputs; Y - E s <= q_max; Y + E s
+    >= q_min], s >= 0 without an upper bound; a float array of bounds."""
+    qp = _two_joints()
+    E = np.array([[1.0, 0.0], [0.0, 0.0], [0.0, 1.0], [1.0, 0.0]])  # row 1 stays hard
+    Hs, fs, Hz = np.array([[3.0, 0.0], [0.0, 5.0]]), np.array([7.0, 8.0]), np.eye(2)
+    p = slack_qp(qp, E, Hs, fs, Hz)
+    Ain, Aout = qp.A[:2], qp.A[2:]
+    H = np.zeros((4, 4))
+    H[:2, :2], H[2:, 2:] = Hz, Hs
+    A = np.zeros((2 + 8, 4))
+    A[:2, :2] = Ain
+    for r in range(4):
+        A[2 + r, :2] = A[6 + r, :2] = Aout[r]
+        A[2 + r, 2:], A[6 + r, 2:] = -E[r], E[r]
+    lz, lin, lout = qp.lower[:2], qp.lower[2:4], qp.lower[4:]
+    uz, uin, uout = qp.upper[:2], qp.upper[2:4], qp.upper[4:]
+    lower = np.r_[lz, 0.0, 0.0, lin, [-INF] * 4, lout]
+    upper = np.r_[uz, INF, INF, uin, uout, [INF] * 4]
+    np.testing.assert_array_equal(p.H, H)
+    np.testing.assert_array_equal(p.f, np.r_[qp.f, fs])
+    np.testing.assert_array_equal(p.A, A)
+    assert p.lower.dtype == p.upper.dtype == np.float64
+    np.testing.assert_array_equal(p.lower, lower)
+    np.testing.assert_array_equal(p.upper, upper)
+
+
+@pytest.mark.parametrize(
+    ("quadratic", "hs"),
+    [(3.0, 6.0), (0.5, 1.0), (0.0, 4e-9), (-1.0, 4e-9)],  # q <= 0: 1e-9 mean(diag H) = 4e-9
+)
+def test_penalty_qp_slack_cost(quadratic: float, hs: float):
+    """penalty_qp: slack Hessian 2 quadratic I (so 0.5 s' H_s s = quadratic ||s||^2), or
+    1e-9 mean(diag H) I where quadratic <= 0 (positive definite still); linear cost penalty
+    per joint; one slack per joint on every output row; the z block is the QP's own."""
+    qp = _two_joints()
+    p = penalty_qp(qp, 123.0, quadratic)
+    np.testing.assert_allclose(p.H[2:, 2:], hs * np.eye(2), rtol=1e-12, atol=0)
+    np.testing.assert_array_equal(p.H[:2, :2], qp.H)
+    np.testing.assert_array_equal(p.f, np.r_[qp.f, 123.0, 123.0])
+    np.testing.assert_array_equal(p.A, slack_qp(qp, per_joint(qp), np.eye(2), np.zeros(2), qp.H).A)
+
+
+def test_bounded_penalty_qp_slack_bounds():
+    """Stage 2 bounds each slack by its least violation + tolerance where that violation
+    exceeds SLACK_TOL, by SLACK_TOL where it does not (at SLACK_TOL exactly: kept)."""
+    qp = CondensedQp(H=np.eye(4), f=np.zeros(4), A=np.zeros((4 + 4, 4)), lower=-np.ones(12), upper=np.ones(12),
+                     n=4, Np=1, Nu=1)  # fmt: skip
+    s_star = np.array([0.0, SLACK_TOL, 2 * SLACK_TOL, 0.3])
+    p = bounded_penalty_qp(qp, s_star, 10.0, 1.0, tolerance=0.01)
+    np.testing.assert_array_equal(p.upper[4:8], [SLACK_TOL, SLACK_TOL, 2 * SLACK_TOL + 0.01, 0.31])
+    ref = penalty_qp(qp, 10.0, 1.0)
+    np.testing.assert_array_equal(np.delete(p.upper, np.s_[4:8]), np.delete(ref.upper, np.s_[4:8]))
+    np.testing.assert_array_equal(p.lower, ref.lower)
+
+
+# ----------------------------------------------------------------------------- the stages
+def test_solve_exact_feasible_is_the_hard_solution():
+    """A feasible hard QP: the hand solution z = 1, zero slack per joint, the backend's
+    status, its iterations and multipliers [0, 0, 2] (KKT holds)."""
+    qp = _feasible()
+    rec = _Recording()
+    sol = solve_exact(qp, stages=rec)
+    assert [k for k, _ in rec.log] == ["0"]
+    hard = rec.log[0][1]
+    np.testing.assert_allclose(sol.z, [1.0], atol=1e-12)
+    assert isinstance(sol.slack, np.ndarray)
+    np.testing.assert_array_equal(sol.slack, np.zeros(1))
+    assert sol.ok is True and sol.status == "optimal" and sol.stage == "hard"
+    assert sol.iterations == hard.iterations >= 1
+    np.testing.assert_allclose(sol.lam, [0.0, 0.0, 2.0], atol=1e-12)
+    res = kkt_residuals(qp.H, qp.A, qp.f, qp.lower, qp.upper, sol.z, sol.lam)
+    assert max(res.values()) < 1e-12, res
+
+
+def _check_least_violation(sol, qp: CondensedQp, s: float, penalty: float, quadratic: float, tol: float) -> None:
+    """The stage-2 answer of :func:`_infeasible` at interior slack ``s``: z = 0.5 + s, and
+    only the output upper row active, multiplier -(h z + f) = penalty + 2 quadratic s."""
+    np.testing.assert_allclose(sol.z, [0.5 + s], rtol=0, atol=1e-9)
+    np.testing.assert_allclose(sol.slack, [s], rtol=0, atol=1e-9)
+    assert sol.ok is True and sol.status == "optimal" and sol.stage == "least violation"
+    mu = penalty + 2.0 * quadratic * s
+    np.testing.assert_allclose(sol.lam, [0.0, 0.0, 0.0, mu, 0.0], rtol=1e-9, atol=1e-9 * mu)
+    stage2 = bounded_penalty_qp(qp, np.array([0.5]), penalty, quadratic, tol)
+    res = kkt_residuals(stage2.H, stage2.A, stage2.f, stage2.lower, stage2.upper, np.r_[sol.z, sol.slack], sol.lam)
+    assert max(res.values()) < 1e-7 * mu, res
+
+
+def test_solve_exact_defaults_are_the_parameters_defaults():
+    """Without penalty or quadratic, stage 2 prices the slack as MpcParams' defaults
+    (slack_penalty 1e5, slack_quadratic 1e3): the soft optimum at s = 1 (tolerance 1 leaves
+    it interior) comes out at s = 1, through solve_exact and solve_least_violation."""
+    p, q = MpcParams.slack_penalty, MpcParams.slack_quadratic
+    qp = _infeasible(_f_for_slack(1.0, p, q))
+    _check_least_violation(solve_exact(qp, tolerance=1.0), qp, 1.0, p, q, 1.0)
+    _check_least_violation(solve_least_violation(qp, tolerance=1.0), qp, 1.0, p, q, 1.0)
+
+
+@pytest.mark.parametrize(("penalty", "quadratic"), [(50.0, 5.0), (1e4, 0.0)])
+def test_solve_exact_passes_its_slack_cost_and_tolerance_on(penalty: float, quadratic: float):
+    """solve_exact hands penalty, quadratic and tolerance to stages 1-2: the planted soft
+    optimum s = 0.8 (inside s* = 0.5 .. s* + 0.6) is the answer, at every stage that ran."""
+    qp = _infeasible(_f_for_slack(0.8, penalty, quadratic))
+    rec = _Recording()
+    sol = solve_exact(qp, stages=rec, penalty=penalty, quadratic=quadratic, tolerance=0.6)
+    hs = 2.0 * quadratic if quadratic > 0 else 1e-9 * 2.0
+    s = -(1.0 + qp.f[0] + penalty) / (2.0 + hs)  # the optimum with the Hessian penalty_qp uses
+    _check_least_violation(sol, qp, s, penalty, hs / 2.0, 0.6)
+    np.testing.assert_allclose(s, 0.8, atol=1e-6)
+    assert [k for k, _ in rec.log] == ["0", "1", "2"]
+    assert not rec.log[0][1].ok and rec.set_up == 3 and rec.solves == 3
+    assert sol.iterations == sum(r.iterations for _, r in rec.log)
+
+
+def test_tolerance_caps_the_slack():
+    """The same planted QP with tolerance 0.1: stage 2 may go only to s* + 0.1 = 0.6."""
+    qp = _infeasible(_f_for_slack(0.8, 50.0, 5.0))
+    sol = solve_exact(qp, penalty=50.0, quadratic=5.0, tolerance=0.1)
+    np.testing.assert_allclose(sol.slack, [0.6], atol=1e-9)
+    np.testing.assert_allclose(sol.z, [1.1], atol=1e-9)
+
+
+def test_least_violation_counts_every_stage_iteration():
+    """iterations = those passed in (default none) + stage 1's + stage 2's."""
+    qp = _infeasible(_f_for_slack(0.8, 50.0, 5.0))
+    for passed in (None, 7):
+        rec = _Recording()
+        kw = {} if passed is None else {"iterations": passed}
+        sol = solve_least_violation(qp, stages=rec, penalty=50.0, quadratic=5.0, tolerance=0.6, **kw)
+        assert [k for k, _ in rec.log] == ["1", "2"]
+        its = [r.iterations for _, r in rec.log]
+        assert min(its) >= 1
+        assert sol.iterations == (passed or 0) + sum(its)
+
+
+def test_failed_stage_one_reports_its_own_solve():
+    """Input rows no plan meets (|z| <= 1, z >= 2): stage 1 is infeasible; the answer is
+    stage 1's iterate, zero slack, not ok, its status and multipliers, stage "least
+    violation", the iterations of both solves that ran."""
+    qp = _one_joint(2.0, -4.0, (-1.0, 1.0), (2.0, 3.0), 0.5)
+    rec = _Recording()
+    sol = solve_exact(qp, stages=rec)
+    assert [k for k, _ in rec.log] == ["0", "1"]
+    first = rec.log[1][1]
+    assert not first.ok and first.status == "primal infeasible"
+    np.testing.assert_array_equal(sol.z, first.x[:1])
+    assert isinstance(sol.slack, np.ndarray)
+    np.testing.assert_array_equal(sol.slack, np.zeros(1))
+    assert sol.ok is False and sol.status == "primal infeasible" and sol.stage == "least violation"
+    assert sol.iterations == rec.log[0][1].iterations + first.iterations
+    assert sol.lam is first.lam
+
+
+def test_solve_penalty_is_the_fixed_penalty_optimum():
+    """The fixed penalty (p = 10, q = 5) on the infeasible planted QP: no cap on s, the
+    optimum s = 0.8, z = 1.3, output row multiplier p + 2 q s = 18; the default backend,
+    cold; on kept stages, one solve."""
+    qp = _infeasible(_f_for_slack(0.8, 10.0, 5.0))
+    for stages in (None, _Recording()):
+        sol = solve_penalty(qp, 10.0, 5.0, stages=stages)
+        np.testing.assert_allclose(sol.z, [1.3], atol=1e-9)
+        np.testing.assert_allclose(sol.slack, [0.8], atol=1e-9)
+        assert sol.ok is True and sol.status == "optimal" and sol.stage == "penalty"
+        np.testing.assert_allclose(sol.lam, [0.0, 0.0, 0.0, 18.0, 0.0], atol=1e-9)
+        if stages is not None:
+            assert stages.solves == 1 and len(stages.log) == 1 and stages.log[0][1].lam is sol.lam
+    sol = solve_penalty(qp, 10.0, 5.0)  # the default solver name is a real backend
+    assert sol.ok and sol.iterations >= 1
+
+
+# ----------------------------------------------------------------------------- StageSolvers
+def test_stage_solvers_count_set_ups_and_solves():
+    """set_up counts backends built, solves every solve handed over; both start at zero."""
+    st = StageSolvers("active-set")
+    assert (st.set_up, st.solves) == (0, 0)
+    qp = _feasible()
+    for key, counts in (("a", (1, 1)), ("a", (1, 2)), ("b", (2, 3)), ("a", (2, 4))):
+        sol = st.solve(key, qp)
+        assert sol.ok and (st.set_up, st.solves) == counts
+
+
+def test_stage_solvers_replace_matrices_unless_fixed(monkeypatch):
+    """By default a kept backend gets the new H and A (the answer is the new problem's); with
+    fixed_matrices it gets only f and the bounds."""
+    calls: list[int] = []
+    real = DaqpBackend.replace_matrices
+
+    def counting(self, H, A):
+        calls.append(1)
+        real(self, H, A)
+
+    monkeypatch.setattr(DaqpBackend, "replace_matrices", counting)
+    other = _one_joint(8.0, -4.0, (-2.0, 2.0), (-2.0, 2.0), 1.0)  # min 4 z^2 - 4 z: z = 0.5 inside
+    st = StageSolvers("active-set")
+    assert st.solve("k", _feasible()).ok
+    sol = st.solve("k", other)
+    np.testing.assert_allclose(sol.x, [0.5], atol=1e-12)
+    assert len(calls) == 1
+    fixed = StageSolvers("active-set", fixed_matrices=True)
+    fixed.solve("k", _feasible())
+    sol = fixed.solve("k", _feasible()._replace(f=np.array([-1.0])))  # min z^2 - z: z = 0.5
+    np.testing.assert_allclose(sol.x, [0.5], atol=1e-12)
+    assert len(calls) == 1
+
+
+def test_stage_solvers_refused_matrices_are_a_failed_solve():
+    """A backend that refuses H (not positive definite) on set-up or on replacement: a failed
+    solve (zero x of H's size, not ok, "setup failed: ..." status, no iterations, no
+    multipliers), nothing kept; the next solve of that key sets up afresh."""
+    bad = _feasible()._replace(H=np.array([[-2.0]]))
+    st = StageSolvers("active-set")
+    for key, why in (("new", "DAQP setup failed"), ("kept", "DAQP update failed")):
+        if key == "kept":
+            assert st.solve(key, _feasible()).ok
+        set_up = st.set_up
+        sol = st.solve(key, bad)
+        np.testing.assert_array_equal(sol.x, np.zeros(1))
+        assert sol.ok is False and sol.status.startswith(f"setup failed: {why}")
+        assert sol.iterations == 0 and sol.lam.shape == (0,)
+        assert st.set_up == set_up
+        sol = st.solve(key, _feasible())
+        assert sol.ok and st.set_up == set_up + 1
+        np.testing.assert_allclose(sol.x, [1.0], atol=1e-12)
+    assert st.solves == 3
+
+
+def test_stage_solvers_empty_the_cache_when_full():
+    """MAX_KEPT backends are kept; the next new key empties the cache first, so a key from
+    before must be set up again."""
+    st = StageSolvers("active-set")
+    qp = _feasible()
+    N = StageSolvers.MAX_KEPT
+    for i in range(N):
+        st.solve(i, qp)
+    st.solve(0, qp)
+    assert st.set_up == N  # all still kept
+    st.solve(N, qp)
+    assert st.set_up == N + 1
+    st.solve(0, qp)
+    assert st.set_up == N + 2
+    st.solve(N, qp)
+    assert st.set_up == N + 2  # kept after the clear
+
+
+def test_stage_solvers_osqp_backend():
+    """The "osqp" backend is set up with the problem's f and solves the planted QP."""
+    st = StageSolvers("osqp")
+    sol = st.solve("k", _feasible())
+    assert sol.ok, sol.status
+    np.testing.assert_allclose(sol.x, [1.0], atol=1e-5)
