@@ -1,0 +1,215 @@
+"""The MPC's shared core (:mod:`irp6_mj.control.mpc.core`) and its linearisation
+(:mod:`irp6_mj.control.mpc.linearisation`): an engine's state before its first step, the
+default and the padded reference in the successive linearisation, what accepting a plan
+records, the fallback's increment, and the fixed model at rest."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from irp6_mj.control.base import ControllerStats
+from irp6_mj.control.mpc import (
+    FastMpc,
+    Linearisation,
+    LinearMpc,
+    MpcController,
+    PlainMpc,
+    VaryingMpc,
+    build_mpc,
+)
+from irp6_mj.control.mpc.soft_limits import SoftSolution
+from irp6_mj.control.params import MpcParams
+from irp6_mj.control.reference import TrajectoryPoint
+from irp6_mj.model.dynamics import MujocoDynamics
+from irp6_mj.model.params import PAPER
+
+J = (3, 4)
+"""The engines here drive joints 4 and 5; the other four enter only their models."""
+
+
+@pytest.fixture(scope="module")
+def dyn(model) -> MujocoDynamics:
+    return MujocoDynamics(model)
+
+
+def _params(**kw: object) -> MpcParams:
+    base = {"Np": 8, "Nu": 3, "psi": (1000.0, 1000.0), "lam": (1e-4, 1e-4), "T_ref": 0.0}
+    return MpcParams(**{**base, **kw}).validated(J)
+
+
+def _state() -> tuple[np.ndarray, np.ndarray]:
+    """Every joint away from zero and moving (the outside joints' velocities load N)."""
+    return np.array([0.3, -0.6, 0.4, 0.2, -0.3, 0.1]), np.array([1.5, -2.0, 1.0, 0.5, -0.4, 0.2])
+
+
+# ----------------------------------------------------------------------------- a fresh engine
+@pytest.mark.parametrize(
+    ("kw", "engine"),
+    [({}, FastMpc), ({"linearisation": "current"}, VaryingMpc), ({"soft_limits": "penalty"}, PlainMpc)],
+)
+def test_fresh_engine_state_and_a_step_without_a_controller(dyn, kw: dict, engine: type):
+    """Built by build_mpc, before any step: zero statistics and diagnostics of its own, no
+    status, no solution, a zero plan. Stepped directly (no controller around it), it counts
+    into those statistics and records the solve's status."""
+    mpc = build_mpc(dyn, 0.01, _params(**kw), J)
+    assert type(mpc) is engine
+    assert isinstance(mpc.stats, ControllerStats) and mpc.stats == ControllerStats()
+    dg = mpc.diagnostics
+    np.testing.assert_array_equal(dg.max_slack, np.zeros(2))
+    np.testing.assert_array_equal(dg.max_multiplier_ratio, np.zeros(2))
+    assert (dg.least_violation_steps, dg.backend_solves) == (0, 0)  # row_sets: the fast engine sets up two
+    assert mpc.last_status == "" and mpc.last_solution is None
+    np.testing.assert_array_equal(mpc.plan, np.zeros(6))
+    q, qd = np.zeros(6), np.zeros(6)
+    q[3], qd[3] = PAPER.q_max[3] - 0.05, 1.0  # toward the upper limit: a QP with active rows
+    goal = q.copy()
+    goal[3] = PAPER.q_max[3] + 0.5
+    mpc.set_reference(np.tile(goal, (20, 1)))
+    mpc.reset_state(dyn.gravity(q)[list(J)])
+    mpc.step(0, q, qd)
+    assert mpc.stats.qp_solves == 1 and mpc.stats.qp_skipped == 0 and len(mpc.stats.qp_iterations) == 1
+    assert mpc.last_status == "optimal" and mpc.last_solution is not None and mpc.last_solution.ok
+
+
+@pytest.mark.parametrize("kw", [{}, {"linearisation": "current"}, {"soft_limits": "penalty"}])
+@pytest.mark.parametrize("du_max", [(5.0, 7.0), None])
+def test_increment_bound_is_du_max(dyn, kw: dict, du_max: tuple[float, float] | None):
+    """Every engine bounds the scaled increments by du_max / tau_max (tau_max / tau_max = 1
+    when du_max is not given); a step toward a far goal takes the bound on joint 4."""
+    mpc = build_mpc(dyn, 0.01, _params(du_max=du_max, **kw), J)
+    tau = mpc.tau_max
+    bound = tau if du_max is None else np.array(du_max)
+    np.testing.assert_array_equal(mpc.du_max, bound)
+    q = np.zeros(6)
+    goal = q.copy()
+    goal[3], goal[4] = 1.0, -0.2
+    mpc.set_reference(np.tile(goal, (20, 1)))
+    u_prev = dyn.gravity(q)[list(J)]
+    mpc.reset_state(u_prev)
+    du = mpc.step(0, q, np.zeros(6)) - u_prev
+    qp = mpc.step_qp()
+    np.testing.assert_allclose(qp.upper[:6], np.tile(bound / tau, 3), rtol=1e-15)
+    np.testing.assert_allclose(qp.lower[:6], -np.tile(bound / tau, 3), rtol=1e-15)
+    assert np.all(np.abs(du) <= bound * (1 + 1e-9))
+    np.testing.assert_allclose(du[0], bound[0], rtol=1e-9)
+
+
+# ----------------------------------------------------------------------------- the reference
+def test_default_reference_is_rest_at_zero(dyn):
+    """Before set_reference an engine tracks q_d = 0 with qd_d = 0 held: its steps (the
+    successive linearisation reading the outside joints' reference past its end) equal
+    those of an engine given that one-sample reference."""
+    q, qd = _state()
+    p = _params(linearisation="predicted", linearisation_points=8)
+    plain, given = build_mpc(dyn, 0.01, p, J), build_mpc(dyn, 0.01, p, J)
+    given.set_reference(np.zeros((1, 6)))
+    for mpc in (plain, given):
+        mpc.reset_state(np.zeros(2))
+    for k in range(6):
+        np.testing.assert_array_equal(plain.desired_window(k), np.zeros((9, 2)))
+        np.testing.assert_allclose(plain.step(k, q, qd), given.step(k, q, qd), rtol=0, atol=1e-12)
+
+
+@pytest.mark.parametrize("with_velocity", [True, False])
+def test_outside_joints_linearise_along_their_reference(dyn, with_velocity: bool):
+    """Successive linearisation on joints 4-5: at each later evaluation point k + s the
+    other joints sit at their reference q_d(k + s), qd_d(k + s) (zero when no velocities are
+    given), joints 4-5 at the last plan's prediction; M and N + G + F are evaluated there."""
+    rng = np.random.default_rng(5)
+    T = 30
+    q_d = np.cumsum(0.02 * rng.standard_normal((T, 6)), axis=0)
+    qd_d = rng.uniform(-2.0, 2.0, (T, 6))
+    mpc = build_mpc(dyn, 0.01, _params(linearisation="predicted", linearisation_points=4), J)
+    mpc.set_reference(q_d, qd_d if with_velocity else None)
+    q, qd = _state()
+    mpc.reset_state(dyn.gravity(q)[list(J)])
+    mpc.step(0, q, qd)
+    planned = mpc.predicted_states  # (Np, 2, n), row r: step 1 + r
+    mpc.step(1, q, qd)
+    model = mpc.last_model
+    steps = mpc.linearisation.steps
+    np.testing.assert_array_equal(steps, [0, 2, 4, 6])
+    ix = np.ix_(J, J)
+    for i, s in enumerate(steps):
+        if s == 0:
+            qs, qds = q, qd
+        else:
+            qs, qds = q_d[1 + s].copy(), (qd_d[1 + s] if with_velocity else np.zeros(6)).copy()
+            qs[list(J)], qds[list(J)] = planned[s, 0], planned[s, 1]
+        M, b = dyn.mass_and_bias(qs, qds)
+        np.testing.assert_allclose(model.M_s[i], M[ix], rtol=1e-12, atol=1e-12)
+        np.testing.assert_allclose(model.bias_s[i], b[list(J)], rtol=1e-12, atol=1e-12)
+
+
+# ----------------------------------------------------------------------------- accept, fallback
+def test_accepting_a_plan_records_it_and_clips_to_eq_5(dyn):
+    """_accept (the engines' shared acceptance): the first input u(k-1) + tau_max z_1 clipped
+    to +-tau_max on both sides, the plan, status, solution and iterations kept; max_slack
+    the running per-joint maximum, least_violation_steps a count of such plans."""
+    mpc = LinearMpc(dyn, 0.01, _params(), J)
+    tau = mpc.tau_max
+    z = np.zeros(6)
+
+    def plan(z1: list[float], slack: list[float], stage: str, status: str, its: int) -> SoftSolution:
+        zz = z.copy()
+        zz[:2] = z1
+        zz[2:] = [0.1, -0.1, 0.0, 0.2]
+        return SoftSolution(zz, np.array(slack), True, status, its, stage, np.zeros(0))
+
+    cases = [  # (plan, u_prev, expected u, max_slack, least_violation_steps)
+        (plan([1.5, -1.5], [0.3, 0.0], "least violation", "optimal", 4), [0.0, 0.0], tau * [1, -1], [0.3, 0.0], 1),
+        (plan([0.1, -0.2], [0.0, 0.0], "hard", "soft optimal", 2), [10.0, -5.0],
+         [10.0 + 0.1 * tau[0], -5.0 - 0.2 * tau[1]], [0.3, 0.0], 1),
+        (plan([0.0, 0.0], [0.1, 0.2], "least violation", "optimal", 3), [-1.0, 2.0], [-1.0, 2.0], [0.3, 0.2], 2),
+    ]  # fmt: skip
+    for i, (sol, u_prev, u, max_slack, lv) in enumerate(cases):
+        got = mpc._accept(sol, np.array(u_prev))
+        np.testing.assert_allclose(got, u, rtol=1e-15, atol=1e-12)
+        assert mpc.last_status == sol.status and mpc.last_solution is sol
+        np.testing.assert_array_equal(mpc.plan, sol.z)
+        assert mpc.stats.qp_iterations == [c[0].iterations for c in cases[: i + 1]]
+        np.testing.assert_array_equal(mpc.diagnostics.max_slack, max_slack)
+        assert mpc.diagnostics.least_violation_steps == lv
+
+
+def test_fallback_applies_the_next_planned_increment(dyn):
+    """A failed step within the bounds: u = u(k-1) + tau_max z_1 of the shifted plan (no
+    clip binds), and the plan shifted by one block."""
+    p = MpcParams(Np=8, Nu=3, psi=(1000.0, 1000.0), lam=(1e-4, 1e-4), T_ref=0.0)
+    ctrl = MpcController(dyn, 0.01, p, joints=J)
+    q0 = np.zeros(6)
+    T = 5 + ctrl.horizon
+    ctrl.reset(TrajectoryPoint(np.tile(q0, (T, 1)), np.zeros((T, 6)), np.zeros((T, 6))), q0, np.zeros(6),
+               u_prev=np.array([0, 0, 0, 20.0, -10.0, 0]))  # fmt: skip
+    mpc = ctrl.mpc
+    tau = mpc.tau_max
+    mpc.plan[:] = [0.3, -0.2, 0.01, -0.02, 0.05, 0.04]
+    ctrl.inject_qp_failure({0})
+    u = ctrl.compute(0, q0, np.zeros(6))[list(J)]
+    np.testing.assert_allclose(u, [20.0 + 0.01 * tau[0], -10.0 - 0.02 * tau[1]], rtol=0, atol=1e-12)
+    np.testing.assert_allclose(mpc.plan, [0.01, -0.02, 0.05, 0.04, 0.0, 0.0], rtol=0, atol=1e-15)
+
+
+# ----------------------------------------------------------------------------- linearisation
+def test_fixed_model_is_the_rest_state_on_one_segment(dyn):
+    """The "initial" model: M and N + G + F at q = qd = 0, one segment from step 0 held over
+    the horizon; at() returns it whatever states it is given. "current" evaluates at() at
+    the given state instead."""
+    Np = 8
+    M0, b0 = dyn.mass_and_bias(np.zeros(6), np.zeros(6))
+    ix = np.ix_(J, J)
+    lin = Linearisation(dyn, np.array(J), Np, "initial", 1)
+    m = lin.initial
+    np.testing.assert_array_equal(m.starts, [0])
+    np.testing.assert_array_equal(m.segment_of_step, np.zeros(Np, dtype=int))
+    np.testing.assert_allclose(m.M, np.broadcast_to(M0[ix], (Np, 2, 2)), rtol=1e-14)
+    np.testing.assert_allclose(m.bias, np.broadcast_to(b0[list(J)], (Np, 2)), rtol=1e-14, atol=1e-14)
+    np.testing.assert_allclose(m.Minv_s[0] @ m.M_s[0], np.eye(2), atol=1e-12)
+    q, qd = _state()
+    assert lin.at(None) is m and lin.at(np.array([[q, qd]])) is m
+    cur = Linearisation(dyn, np.array(J), Np, "current", 1).at(np.array([[q, qd]]))
+    M, b = dyn.mass_and_bias(q, qd)
+    np.testing.assert_allclose(cur.M_s[0], M[ix], rtol=1e-14)
+    np.testing.assert_allclose(cur.bias_s[0], b[list(J)], rtol=1e-14, atol=1e-14)
+    assert not np.allclose(cur.bias_s[0], m.bias_s[0])
