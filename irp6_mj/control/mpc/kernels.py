@@ -38,49 +38,54 @@ def hessian_and_gradient(
     f: np.ndarray,
 ) -> None:
     """H = sum_{s,t} G4[:, :, s, t] kron (T_s' Psi T_t) + diag(lam2) and
-    f = 2 sum_s vec(W_s' E Psi T_s), written into ``H`` (nU, nU) and ``f`` (nU,).
+    f = 2 sum_s vec((W_s' E) Psi T_s), written into ``H`` (nU, nU) and ``f`` (nU,).
 
     G4 (Nu, Nu, S, S) holds 2 W_s' W_t; E (Np, n) = y_free - q_ref; lam2 (nU,) the
     diagonal 2 Lambda.
     """
     S, n = T.shape[0], T.shape[1]
     Np, Nu = Wq.shape[1], Wq.shape[2]
-    B = np.empty((S, S, n, n))  # T_s' Psi T_t
+    B = np.zeros((S, S, n, n))  # T_s' Psi T_t (inner loops run along contiguous rows)
     for s in range(S):
         for t in range(S):
-            for i in range(n):
-                for j in range(n):
-                    acc = 0.0
-                    for r in range(n):
-                        acc += T[s, r, i] * psi[r] * T[t, r, j]
-                    B[s, t, i, j] = acc
+            for r in range(n):
+                for i in range(n):
+                    a = T[s, r, i] * psi[r]
+                    for j in range(n):
+                        B[s, t, i, j] += a * T[t, r, j]
+    blk = np.empty((n, n))
     for l in range(Nu):
         for m in range(l, Nu):
+            blk[:, :] = 0.0
+            for s in range(S):
+                for t in range(S):
+                    g = G4[l, m, s, t]
+                    for i in range(n):
+                        for j in range(n):
+                            blk[i, j] += g * B[s, t, i, j]
             for i in range(n):
                 for j in range(n):
-                    acc = 0.0
-                    for s in range(S):
-                        for t in range(S):
-                            acc += G4[l, m, s, t] * B[s, t, i, j]
-                    H[l * n + i, m * n + j] = acc
-                    H[m * n + j, l * n + i] = acc
+                    H[l * n + i, m * n + j] = blk[i, j]
+                    H[m * n + j, l * n + i] = blk[i, j]
     for r in range(Nu * n):
         H[r, r] += lam2[r]
-    EP = np.empty((S, Np, n))  # E Psi T_s
+    WE = np.zeros((S, Nu, n))  # W_s' E
     for s in range(S):
         for p in range(Np):
-            for j in range(n):
-                acc = 0.0
-                for i in range(n):
-                    acc += E[p, i] * psi[i] * T[s, i, j]
-                EP[s, p, j] = acc
+            for l in range(Nu):
+                w = Wq[s, p, l]
+                if w != 0.0:
+                    for i in range(n):
+                        WE[s, l, i] += w * E[p, i]
     for l in range(Nu):
         for j in range(n):
-            acc = 0.0
-            for s in range(S):
-                for p in range(Np):
-                    acc += Wq[s, p, l] * EP[s, p, j]
-            f[l * n + j] = 2.0 * acc
+            f[l * n + j] = 0.0
+    for s in range(S):
+        for l in range(Nu):
+            for i in range(n):
+                a = 2.0 * WE[s, l, i] * psi[i]
+                for j in range(n):
+                    f[l * n + j] += a * T[s, i, j]
 
 
 @njit(cache=True)
