@@ -480,3 +480,122 @@ def test_the_state_checks_on_a_stand_in_plant(model, monkeypatch, qpos, qvel, re
     loop.run()
     assert loop.diverged_reason == reason
     assert (loop.status, loop.k) == (("diverged", 1) if reason else ("ok", 3))
+
+
+# ---------------------------------------------------------------- MuJoCo's own interventions end the run
+@pytest.mark.parametrize("bad", [np.nan, np.inf])
+def test_a_non_finite_actuator_output_stops_the_run_before_the_plant_steps(model, bad: float) -> None:
+    """An actuator model's NaN (MuJoCo would zero every actuator) or inf (it would clamp it to the
+    limit) at k = 4 ends the run there, the plant not stepped: the log holds k = 0..3."""
+
+    def actuator(k: int, tau: np.ndarray) -> np.ndarray:
+        return np.where(np.arange(6) == 2, bad, tau) if k >= 4 else tau
+
+    sc = get_scenario("paper")
+    ctrl = _Recorder(MujocoDynamics(model), 0.01, tau=np.full(6, 3.0))
+    loop = ClosedLoop(model, ctrl, sc.trajectory(), 0.1, actuator=actuator)
+    log = loop.run()
+    assert (loop.status, loop.k, log.t.size, len(ctrl.calls)) == ("diverged", 4, 4, 5)
+    assert loop.diverged_reason == (
+        "actuator model returned a non-finite torque at t = 0.040 s (step 4); "
+        "the plant was not stepped with it: make the actuator model return finite torques"
+    )
+    assert loop.data.time == pytest.approx(0.04) and not loop.data.warning.number.any()
+    np.testing.assert_array_equal(log.tau, np.full((4, 6), 3.0))
+    np.testing.assert_array_equal(log.q_final, log.q[-1])
+
+
+def test_a_finite_actuator_output_whose_norm_overflows_is_clamped_not_divergence(model) -> None:
+    """1e155 N m from the actuator model is finite (its squared norm overflows): the actuators
+    clamp it to eq. 5 and the run goes on."""
+    sc = get_scenario("paper")
+    loop = ClosedLoop(model, _Recorder(MujocoDynamics(model), 0.01), sc.trajectory(), 0.05,
+                      actuator=lambda k, u: u + np.array([1e155, 0, 0, 0, 0, 0]))  # fmt: skip
+    log = loop.run()
+    assert (loop.status, log.t.size) == ("ok", 5)
+    np.testing.assert_array_equal(log.tau[:, 0], np.full(5, PAPER.torque_limit[0]))
+
+
+def test_a_huge_command_to_unlimited_actuators_is_divergence() -> None:
+    """MuJoCo zeroes every unlimited actuator on a command beyond 1e10 (mjWARN_BADCTRL): the run
+    diverges after that period instead of reporting ok with tau = 0."""
+    unlimited = load_model()
+    unlimited.actuator_ctrllimited[:] = 0
+    ctrl = _Recorder(MujocoDynamics(unlimited), 0.01, tau=[0, 0, 0, 0, 0, 1e11])
+    loop = ClosedLoop(unlimited, ctrl, get_scenario("paper").trajectory(), 0.1)
+    log = loop.run()
+    assert (loop.status, loop.k, log.t.size) == ("diverged", 1, 1)
+    assert loop.diverged_reason == (
+        "MuJoCo found a non-finite or huge (> 1e10) actuator command and zeroed every actuator (mjWARN_BADCTRL) "
+        "in step 0, ending at t = 0.010 s; the run is void from there: keep the commands within 1e10 N m or "
+        "limit the actuators (ctrllimited)"
+    )
+    np.testing.assert_array_equal(log.tau, np.zeros((1, 6)))
+    np.testing.assert_array_equal(log.q_final, log.q[0])
+
+
+_STATE_REMEDY = "the law drove the state beyond what MuJoCo integrates: lower its gains or its torques"
+
+
+@pytest.mark.parametrize(
+    ("warnings_raised", "reason"),
+    [(["mjWARN_BADQPOS"], "MuJoCo found a non-finite or huge (> 1e10) joint position and reset the plant to its "
+      f"home pose (mjWARN_BADQPOS) in step 2, ending at t = 0.030 s; the run is void from there: {_STATE_REMEDY}"),
+     (["mjWARN_BADQVEL"], "MuJoCo found a non-finite or huge (> 1e10) joint velocity and reset the plant to its "
+      f"home pose (mjWARN_BADQVEL) in step 2, ending at t = 0.030 s; the run is void from there: {_STATE_REMEDY}"),
+     (["mjWARN_BADCTRL"], "MuJoCo found a non-finite or huge (> 1e10) actuator command and zeroed every actuator "
+      "(mjWARN_BADCTRL) in step 2, ending at t = 0.030 s; the run is void from there: keep the commands within "
+      "1e10 N m or limit the actuators (ctrllimited)"),
+     (["mjWARN_BADQVEL", "mjWARN_BADCTRL"], "MuJoCo found a non-finite or huge (> 1e10) joint velocity and reset "
+      f"the plant to its home pose (mjWARN_BADQVEL) in step 2, ending at t = 0.030 s; the run is void from there: "
+      f"{_STATE_REMEDY}"),
+     (["mjWARN_BADQACC", "mjWARN_BADQPOS"], "MuJoCo found non-finite accelerations at t = 0.030 s")],
+)  # fmt: skip
+def test_mujoco_warnings_on_a_stand_in_plant(model, monkeypatch, warnings_raised: list[str], reason: str) -> None:
+    """A MuJoCo warning raised in step 2 (a stand-in for mj_step raises it) ends the run at t = 0.03 s
+    naming the warning (the first of several; bad accelerations keep their own reason); reset
+    clears the warnings and the run then goes to its end."""
+    calls = []
+
+    def stand_in(m: mujoco.MjModel, d: mujoco.MjData, nstep: int = 1) -> None:
+        calls.append(nstep)
+        if len(calls) == 3:
+            for name in warnings_raised:
+                d.warning[int(getattr(mujoco.mjtWarning, name))].number += 1
+
+    loop = ClosedLoop(model, _Recorder(MujocoDynamics(model), 0.01), get_scenario("paper").trajectory(), 0.05)
+    monkeypatch.setattr(mujoco, "mj_step", stand_in)
+    log = loop.run()
+    assert (loop.status, loop.k, log.t.size, loop.diverged_reason) == ("diverged", 3, 3, reason)
+    loop.reset()
+    assert not loop.data.warning.number.any()
+    loop.run()
+    assert (loop.status, loop.k, len(calls)) == ("ok", 5, 8)
+
+
+@pytest.mark.parametrize(
+    ("q0_0", "qd0_2", "message"),
+    [(1e11, 0.0, "q0 must lie within +-1e+10 (MuJoCo would reset a larger entry to the home pose), got "
+      "[ 1.0000e+11 -1.5708e+00  1.2346e-01  0.0000e+00  1.5708e+00  0.0000e+00]"),
+     (0.0, -np.nextafter(1e10, np.inf), "qd0 must lie within +-1e+10 (MuJoCo would reset a larger entry to the "
+      "home pose), got [ 0.e+00  0.e+00 -1.e+10  0.e+00  0.e+00  0.e+00]")],
+)  # fmt: skip
+def test_a_start_beyond_mujocos_range_is_refused(model, q0_0: float, qd0_2: float, message: str) -> None:
+    """A finite start beyond MuJoCo's 1e10 (it would reset it to the home pose and the run report ok)
+    is refused like a non-finite one."""
+    q0 = np.array([q0_0, -np.pi / 2, 0.123456, 0.0, np.pi / 2, 0.0])
+    qd0 = np.array([0.0, 0.0, qd0_2, 0.0, 0.0, 0.0])
+    with pytest.raises(StateError) as info:
+        ClosedLoop(model, _Recorder(MujocoDynamics(model), 0.01), get_scenario("paper").trajectory(), 0.1,
+                   q0=q0, qd0=qd0)  # fmt: skip
+    assert str(info.value) == message
+
+
+def test_a_start_at_mujocos_bound_is_a_run_that_diverges(model) -> None:
+    """A start entry of exactly 1e10 is one MuJoCo keeps: accepted, and the loop's own bound ends the run."""
+    q0 = get_scenario("paper").q_start.copy()
+    q0[0] = 1e10
+    loop = ClosedLoop(model, _Recorder(MujocoDynamics(model), 0.01), get_scenario("paper").trajectory(), 0.1, q0=q0)
+    log = loop.run()
+    assert (loop.status, log.t.size) == ("diverged", 1)
+    assert loop.diverged_reason == "state left |q| <= 50.0 rad, |qd| <= 100.0 rad/s at t = 0.010 s"

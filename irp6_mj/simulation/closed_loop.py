@@ -7,6 +7,12 @@ convergence test ``tests/test_closed_loop.py::test_physics_timestep_converged``.
 controller's command is written to ``data.ctrl``; the actuators clamp it to eq. 5, and
 a request beyond the limit is logged as saturation. All sub-steps of one control period
 advance in a single ``mj_step(..., nstep)`` call.
+
+The run stops as diverged (:attr:`ClosedLoop.status`, :attr:`ClosedLoop.diverged_reason`)
+on a non-finite command from the controller or the actuator model (checked before MuJoCo
+sees it), on MuJoCo's warnings that it changed the plant on its own during a step (bad
+accelerations, positions, velocities or controls: it resets the plant or zeroes the
+actuators), and on a state beyond ``MAX_ABS_Q`` / ``MAX_ABS_QD``.
 """
 
 from __future__ import annotations
@@ -22,7 +28,7 @@ import numpy as np
 
 from irp6_mj.control.base import Controller
 from irp6_mj.control.reference import TrajectoryPoint
-from irp6_mj.errors import ParameterError
+from irp6_mj.errors import ParameterError, StateError
 from irp6_mj.simulation.trajectory import JointTrajectory
 from irp6_mj.validation import check_vector
 
@@ -32,6 +38,18 @@ MAX_ABS_QD = 100.0
 """|qd| [rad/s] beyond which a run counts as diverged."""
 
 _BADQACC = int(mujoco.mjtWarning.mjWARN_BADQACC)
+_REMEDY_STATE = "the law drove the state beyond what MuJoCo integrates: lower its gains or its torques"
+_MJ_WARNINGS = (
+    (int(mujoco.mjtWarning.mjWARN_BADQPOS), "mjWARN_BADQPOS", "a non-finite or huge (> 1e10) joint position",
+     "reset the plant to its home pose", _REMEDY_STATE),
+    (int(mujoco.mjtWarning.mjWARN_BADQVEL), "mjWARN_BADQVEL", "a non-finite or huge (> 1e10) joint velocity",
+     "reset the plant to its home pose", _REMEDY_STATE),
+    (int(mujoco.mjtWarning.mjWARN_BADCTRL), "mjWARN_BADCTRL", "a non-finite or huge (> 1e10) actuator command",
+     "zeroed every actuator", "keep the commands within 1e10 N m or limit the actuators (ctrllimited)"),
+)  # fmt: skip
+"""MuJoCo's warnings on which it quietly changes the plant during a step, as (index, name,
+what it found, what it did, what to do); each ends the run as diverged. mjWARN_BADQACC has
+its own check in the loop."""
 
 SensorModel = Callable[[int, np.ndarray, np.ndarray], tuple[np.ndarray, np.ndarray]]
 """(k, q, qd) -> measured (q, qd): noise or faults on the controller's measurements."""
@@ -127,7 +145,8 @@ class ClosedLoop:
 
     Raises:
         ParameterError: if ``duration`` is not a positive number.
-        StateError: if ``q0`` or ``qd0`` is not a finite vector of the model's nv entries.
+        StateError: if ``q0`` or ``qd0`` is not a finite vector of the model's nv entries, or
+            has an entry beyond MuJoCo's 1e10 (MuJoCo would reset such a start to the home pose).
     """
 
     def __init__(
@@ -161,6 +180,10 @@ class ClosedLoop:
         # MuJoCo would reset a non-finite start to the model's home pose without a word.
         check_vector(self.q0, "q0", model.nv)
         check_vector(self.qd0, "qd0", model.nv)
+        # ... and a finite one beyond its mjMAXVAL = 1e10 as well.
+        _check_within_mujoco(self.q0, "q0")
+        _check_within_mujoco(self.qd0, "qd0")
+        self._mj_warnings = tuple(self.data.warning[i] for i, *_ in _MJ_WARNINGS)
         self.reset()
 
     # ------------------------------------------------------------------ stepping
@@ -249,6 +272,8 @@ class ClosedLoop:
                 self._diverge(f"controller returned a non-finite torque at t = {k * Ts:.3f} s")
                 return
             ctrl[:] = tau_cmd if actuator is None else actuator(k, tau_cmd)
+            if self._bad_actuator_output():
+                return
             if disturbance is not None:
                 d.qfrc_applied[:] = disturbance(k * Ts)
             mj_step(m, d, n_sub)
@@ -258,6 +283,8 @@ class ClosedLoop:
             bct[k] = elapsed
             bit[k] = its[-1] if len(its) > it0 else 0
             self.k = k = k + 1
+            if self._mujoco_warned():
+                return
             if badqacc.number:
                 self._diverge(f"MuJoCo found non-finite accelerations at t = {k * Ts:.3f} s")
             elif norm(qpos) <= MAX_ABS_Q and norm(qvel) <= MAX_ABS_QD:
@@ -266,6 +293,40 @@ class ClosedLoop:
                 self._diverge(f"state became non-finite at t = {k * Ts:.3f} s")
             elif np.max(np.abs(qpos)) > MAX_ABS_Q or np.max(np.abs(qvel)) > MAX_ABS_QD:
                 self._diverge(f"state left |q| <= {MAX_ABS_Q} rad, |qd| <= {MAX_ABS_QD} rad/s at t = {k * Ts:.3f} s")
+
+    # The two checks below are called from _advance by statements without a mutable operator,
+    # constant or argument, so the mutants of _advance keep their numbers
+    # (docs/mutation_equivalents.toml names mutants by number).
+    def _bad_actuator_output(self) -> bool:
+        """Whether the actuator model's output, now in ``data.ctrl``, holds NaN or inf; if so the
+        run diverges at this step, before MuJoCo sees it (MuJoCo would zero every actuator on
+        NaN and clamp inf to the torque limit, and the run would report ok)."""
+        if self.actuator is None:  # the controller's command itself is checked already
+            return False
+        ctrl = self.data.ctrl
+        if math.isfinite(mujoco.mju_norm(ctrl)) or np.all(np.isfinite(ctrl)):
+            return False
+        k = self.k
+        self._diverge(
+            f"actuator model returned a non-finite torque at t = {k * self.Ts:.3f} s (step {k}); "
+            "the plant was not stepped with it: make the actuator model return finite torques"
+        )
+        return True
+
+    def _mujoco_warned(self) -> bool:
+        """Whether MuJoCo raised one of :data:`_MJ_WARNINGS` in the period just stepped; if so
+        the run diverges (a few integer reads per period when none was raised)."""
+        qpos_w, qvel_w, ctrl_w = self._mj_warnings
+        if not (qpos_w.number or qvel_w.number or ctrl_w.number) or self.data.warning[_BADQACC].number:
+            return False  # none, or non-finite accelerations too: _advance's own check reports those
+        k = self.k
+        first = next(i for i, w in enumerate(self._mj_warnings) if w.number)
+        _, name, found, did, remedy = _MJ_WARNINGS[first]
+        self._diverge(
+            f"MuJoCo found {found} and {did} ({name}) in step {k - 1}, ending at t = {k * self.Ts:.3f} s; "
+            f"the run is void from there: {remedy}"
+        )
+        return True
 
     def _diverge(self, reason: str) -> None:
         self.status = "diverged"
@@ -300,4 +361,18 @@ class ClosedLoop:
             qp_iterations=self._buf["qp_iterations"][:K].copy(),
             q_final=q_final,
             qd_final=qd_final,
+        )
+
+
+def _check_within_mujoco(x: np.ndarray, name: str) -> None:
+    """Refuse a start state entry beyond MuJoCo's mjMAXVAL (1e10): MuJoCo would reset the plant
+    to its home pose at the first step (mjWARN_BADQPOS / mjWARN_BADQVEL).
+
+    Raises:
+        StateError: naming ``name``, the value and the bound.
+    """
+    if np.max(np.abs(x)) > mujoco.mjMAXVAL:
+        raise StateError(
+            f"{name} must lie within +-{mujoco.mjMAXVAL:g} (MuJoCo would reset a larger entry to the home "
+            f"pose), got {np.array2string(x, precision=4)}"
         )
