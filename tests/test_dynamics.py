@@ -143,3 +143,8 @@ def test_mass_and_bias_are_the_terms_of_eq_1(dyn):
     fast = MujocoDynamics(dyn.model, validate=False)
     M, b = fast.mass_and_bias(q, qd)
     np.testing.assert_allclose(b, an(q, qd).N + an(q, qd).G + an(q, qd).F, rtol=1e-9, atol=1e-8)
+    M_s, b_s = np.zeros((3, 6, 6)), np.zeros((3, 6))  # into views of larger arrays
+    fast.mass_and_bias_into(q, qd, M_s[1], b_s[1])
+    np.testing.assert_array_equal(M_s[1], M)
+    np.testing.assert_array_equal(b_s[1], b)
+    assert not M_s[[0, 2]].any() and not b_s[[0, 2]].any()

@@ -96,6 +96,13 @@ def test_free_response_and_predicted_states_are_the_numpy_ones():
     np.testing.assert_allclose(out[:, 1], qd + (theta_v @ dU).reshape(hz.Np, n), rtol=1e-12, atol=1e-14)
 
 
+def test_scaled_theta_is_the_dense_one():
+    _, hz, _, T, _, _, _, _, _ = _problem(8)
+    out = np.full((hz.Np * 3, hz.Nu * 3), np.nan)
+    kernels.scaled_theta(T, np.ascontiguousarray(hz.Wq), out)
+    np.testing.assert_allclose(out, _dense_theta(hz, T), rtol=1e-12, atol=1e-15)
+
+
 def _rows_of(hz: SegmentedHorizon, T: np.ndarray, y_free: np.ndarray, ut: np.ndarray, dz, q_min, q_max):
     """The dense rows of [z; inputs; outputs] and their bounds (condensed.CondensedQp's order)."""
     n, Nu = T.shape[1], hz.Nu
@@ -162,7 +169,7 @@ def test_working_set_is_the_equality_constrained_optimum_and_its_kkt_check():
     assert not kernels.try_working_set(*args, rows, -sides, 1e-9, 1e-10, z, lam)  # wrong sides
     assert not kernels.try_working_set(*args, rows[1:], sides[1:], 1e-9, 1e-10, z, lam)  # a row missing
     assert not kernels.try_working_set(*args, np.empty(0, np.int64), np.empty(0), 1e-9, 1e-10, z, lam)
-    work = (np.empty((nU, nU)), np.empty((nU, nU)), np.empty(nU), z, lam)
+    work = (np.empty((nU, nU)), np.empty((nU, nU)), np.empty(nU), z, lam, np.empty(nU))
     code = kernels.plan_step(T, psi, G4, lam2, Wq, E, y_free, ut, dz, q_min, q_max, rows, sides, 1e-9, 1e-10, *work)
     assert code == kernels.PLAN_WORKING_SET
     np.testing.assert_allclose(z, ref.z, rtol=0, atol=1e-8)

@@ -32,7 +32,7 @@ from irp6_mj.control.mpc import (
     zoh,
 )
 from irp6_mj.control.mpc.model import SegmentedHorizon
-from irp6_mj.control.mpc.soft_limits import SLACK_TOL, VIOLATION_TOL, solve_least_violation
+from irp6_mj.control.mpc.soft_limits import SLACK_TOL, VIOLATION_TOL, StageSolvers, solve_least_violation
 from irp6_mj.control.overrides import with_overrides
 from irp6_mj.control.params import ControllerSet, MpcParams
 from irp6_mj.control.reference import TrajectoryPoint
@@ -403,6 +403,9 @@ def test_varying_engine_equals_the_plain_qp_at_every_step(model, dyn, controller
         solves = ctrl.mpc.diagnostics.backend_solves
         loop.step()
         qp, sol = ctrl.mpc.step_qp(), ctrl.mpc.last_solution
+        plain_qp = PlainMpc._build_qp(ctrl.mpc)  # the plain engine's build of the same step
+        for a, b in zip(qp[:5], plain_qp[:5], strict=True):
+            np.testing.assert_allclose(a, b, rtol=1e-10, atol=1e-10 * np.abs(b).max())
         ref = solve_exact(qp)
         assert ref.ok and ref.stage == sol.stage
         backend = ctrl.mpc.diagnostics.backend_solves > solves
@@ -505,6 +508,9 @@ class _ConstantTerms:
 
     def mass_and_bias(self, q, qd):
         return self._M.copy(), self._b.copy()
+
+    def mass_and_bias_into(self, q, qd, M, b):
+        M[:], b[:] = self._M, self._b
 
     def __call__(self, q, qd):
         raise AssertionError("the MPC reads mass_and_bias only")
@@ -799,3 +805,31 @@ def test_fixed_penalty_multipliers_approach_the_penalty_under_pressure(model, dy
         ClosedLoop(model, ctrl, sc.trajectory(), sc.duration).run()
         ratios[T_ref] = ctrl.diagnostics.max_multiplier_ratio.max()
     assert 0.0 < ratios[1.0] < ratios[0.0] <= 1.0 + 1e-6, ratios
+
+
+def test_least_violation_from_the_joints_in_play_is_the_full_one(model, dyn):
+    """Started from one joint's rows, the stages add the joints whose dropped rows the plan
+    breaks, and end at the full stages' answer (the paper's start: joint 4 outside)."""
+    ps = with_overrides(parameter_set("paper"), {"mpc.linearisation": "current"})
+    ctrl = make_controller("mpc", dyn, ps)
+    sc = get_scenario("paper")
+    loop = ClosedLoop(model, ctrl, sc.trajectory(), sc.duration)
+    loop.step(3)
+    qp = ctrl.mpc.step_qp()
+    full = solve_least_violation(qp)
+    assert full.ok and full.least[3] > 0.1  # joint 4 far outside its range
+    keys = []
+
+    class Keys(StageSolvers):
+        def solve(self, key, problem):
+            keys.append(key)
+            return super().solve(key, problem)
+
+    part = solve_least_violation(qp, stages=Keys("active-set"), joints=np.array([3]))
+    assert part.ok and part.stage == "least violation"
+    np.testing.assert_allclose(part.least, full.least, rtol=0, atol=1e-7)
+    np.testing.assert_allclose(part.slack, full.slack, rtol=0, atol=1e-6)
+    assert abs(qp.cost(part.z) - qp.cost(full.z)) <= 1e-6 * (1.0 + abs(qp.cost(full.z)))
+    assert keys[0] == ("1", 3) and len(keys) > 2  # it started from joint 4 alone and had to grow
+    grown = keys[-1]
+    assert grown[0] == "2" and 3 in grown[1:] and len(grown) > 2

@@ -69,10 +69,16 @@ class MujocoDynamics:
         Newton-Euler pass at qd gives N + G together), for models evaluated many times a
         step (the MPC's successive linearisation).
         """
-        q, qd = self._checked(q, qd)
-        m, d = self.model, self._data
         M = np.empty(self._shape_M)  # (6, 6)
         b = np.empty(self._nv)  # (6,)
+        self.mass_and_bias_into(q, qd, M, b)
+        return M, b
+
+    def mass_and_bias_into(self, q: np.ndarray, qd: np.ndarray, M: np.ndarray, b: np.ndarray) -> None:
+        """:meth:`mass_and_bias` written into ``M`` (6, 6) and ``b`` (6,), C-contiguous
+        float64 arrays the caller owns (views into larger arrays included)."""
+        q, qd = self._checked(q, qd)
+        m, d = self.model, self._data
         self._qpos[:] = q
         self._qvel[:] = qd
         mujoco.mj_kinematics(m, d)
@@ -83,7 +89,6 @@ class MujocoDynamics:
         mujoco.mj_rne(m, d, 0, b)
         mujoco.mj_passive(m, d)
         b -= self._qfrc_passive
-        return M, b
 
     def gravity(self, q: np.ndarray) -> np.ndarray:
         """Gravity torques G(q) [N m], (6,)."""

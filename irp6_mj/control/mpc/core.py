@@ -44,9 +44,6 @@ from irp6_mj.model.params import PAPER
 INJECTED_FAILURE = "injected failure"
 """Status text recorded for a solve failed on purpose (:attr:`LinearMpc.inject`)."""
 
-PRIMAL_TOL = 1e-9
-"""Bound violation [rad, or torque / tau_max] allowed in an accepted solution."""
-
 
 @dataclass
 class MpcDiagnostics:

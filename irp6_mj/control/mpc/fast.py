@@ -30,10 +30,10 @@ from collections.abc import Iterable
 import numpy as np
 
 from irp6_mj.control.mpc.condensed import CondensedQp, input_sum_matrix
-from irp6_mj.control.mpc.core import INJECTED_FAILURE, PRIMAL_TOL, LinearMpc
+from irp6_mj.control.mpc.core import INJECTED_FAILURE, LinearMpc
 from irp6_mj.control.mpc.model import KnownTorque, prediction_matrices, zoh
 from irp6_mj.control.mpc.row_sets import RowSetQp, WorkLayout
-from irp6_mj.control.mpc.soft_limits import SoftSolution, StageSolvers, solve_least_violation
+from irp6_mj.control.mpc.soft_limits import PRIMAL_TOL, SoftSolution, StageSolvers, solve_least_violation
 from irp6_mj.control.params import MpcParams
 from irp6_mj.model.dynamics import MujocoDynamics
 

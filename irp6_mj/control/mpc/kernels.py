@@ -45,28 +45,28 @@ def hessian_and_gradient(
     """
     S, n = T.shape[0], T.shape[1]
     Np, Nu = Wq.shape[1], Wq.shape[2]
-    B = np.zeros((S, S, n, n))  # T_s' Psi T_t (inner loops run along contiguous rows)
+    nn = n * n
+    B = np.zeros((S, S, nn))  # T_s' Psi T_t, each block flat (i, j) -> i n + j
     for s in range(S):
         for t in range(S):
             for r in range(n):
                 for i in range(n):
                     a = T[s, r, i] * psi[r]
                     for j in range(n):
-                        B[s, t, i, j] += a * T[t, r, j]
-    blk = np.empty((n, n))
+                        B[s, t, i * n + j] += a * T[t, r, j]
+    blk = np.empty(nn)
     for l in range(Nu):
         for m in range(l, Nu):
-            blk[:, :] = 0.0
+            blk[:] = 0.0
             for s in range(S):
                 for t in range(S):
                     g = G4[l, m, s, t]
-                    for i in range(n):
-                        for j in range(n):
-                            blk[i, j] += g * B[s, t, i, j]
+                    for ij in range(nn):
+                        blk[ij] += g * B[s, t, ij]
             for i in range(n):
                 for j in range(n):
-                    H[l * n + i, m * n + j] = blk[i, j]
-                    H[m * n + j, l * n + i] = blk[i, j]
+                    H[l * n + i, m * n + j] = blk[i * n + j]
+                    H[m * n + j, l * n + i] = blk[i * n + j]
     for r in range(Nu * n):
         H[r, r] += lam2[r]
     WE = np.zeros((S, Nu, n))  # W_s' E
@@ -142,11 +142,13 @@ def plan_outputs(T: np.ndarray, Wq: np.ndarray, z: np.ndarray, out: np.ndarray) 
                 V[s, l, j] = acc
     for p in range(Np):
         for j in range(n):
-            acc = 0.0
-            for s in range(S):
-                for l in range(Nu):
-                    acc += Wq[s, p, l] * V[s, l, j]
-            out[p, j] = acc
+            out[p, j] = 0.0
+        for s in range(S):
+            for l in range(Nu):
+                w = Wq[s, p, l]
+                if w != 0.0:  # segment s lies after step p, or l > p
+                    for j in range(n):
+                        out[p, j] += w * V[s, l, j]
 
 
 @njit(cache=True)
@@ -272,18 +274,18 @@ def try_working_set(
 def plan_step(T: np.ndarray, psi: np.ndarray, G4: np.ndarray, lam2: np.ndarray, Wq: np.ndarray, E: np.ndarray,
               y_free: np.ndarray, ut: np.ndarray, dz: np.ndarray, q_min: np.ndarray, q_max: np.ndarray,
               rows: np.ndarray, sides: np.ndarray, tol: float, dual_tol: float, H: np.ndarray, L: np.ndarray,
-              z0: np.ndarray, z: np.ndarray, lam: np.ndarray) -> int:  # fmt: skip
-    """One step of the engine short of the solver: H and f, H's factor L, the
+              z0: np.ndarray, z: np.ndarray, lam: np.ndarray, f: np.ndarray) -> int:  # fmt: skip
+    """One step of the engine short of the solver: H and f (into ``H``, ``f``), H's factor L, the
     unconstrained optimum z0, then the working set ``rows`` (if any) and z0 as
     candidates. Returns :data:`PLAN_WORKING_SET` (``z``, ``lam[:m]``),
     :data:`PLAN_UNCONSTRAINED` (``z`` = z0) or :data:`PLAN_NEEDS_SOLVER`."""
-    f = np.empty(z0.size)
     hessian_and_gradient(T, psi, G4, lam2, Wq, E, H, f)
     if not cholesky(H, L):
         return PLAN_NEEDS_SOLVER
+    mf = np.empty(f.size)
     for r in range(f.size):
-        f[r] = -f[r]
-    cholesky_solve(L, f, z0)
+        mf[r] = -f[r]
+    cholesky_solve(L, mf, z0)
     if rows.size and try_working_set(L, z0, T, Wq, ut, y_free, dz, q_min, q_max, rows, sides, tol, dual_tol, z,
                                      lam):  # fmt: skip
         return PLAN_WORKING_SET
@@ -370,3 +372,47 @@ def predicted_states(
     for p in range(Np):
         for j in range(n):
             out[p, 1, j] = qd_free[p, j] + y[p, j]
+
+
+@njit(cache=True)
+def accepted_working_set(
+    rows: np.ndarray, sides: np.ndarray, lam_w: np.ndarray, nU: int, n: int, n_rows: int, active: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The bookkeeping of an accepted working set: the multipliers of every row (zero off
+    ``rows``), ``active`` (2, n) set where an output row of the joint is in the set at
+    its upper (row 0) or lower (row 1) bound, and the rows and sides whose multipliers
+    are nonzero (the next step's working set)."""
+    lam = np.zeros(n_rows)
+    active[:, :] = False
+    kept = 0
+    for k in range(rows.size):
+        lam[rows[k]] = lam_w[k]
+        if rows[k] >= 2 * nU:
+            active[0 if sides[k] > 0 else 1, (rows[k] - 2 * nU) % n] = True
+        if lam_w[k] != 0.0:
+            kept += 1
+    keep_rows = np.empty(kept, dtype=np.int64)
+    keep_sides = np.empty(kept)
+    c = 0
+    for k in range(rows.size):
+        if lam_w[k] != 0.0:
+            keep_rows[c] = rows[k]
+            keep_sides[c] = sides[k]
+            c += 1
+    return lam, keep_rows, keep_sides
+
+
+@njit(cache=True)
+def scaled_theta(T: np.ndarray, Wq: np.ndarray, out: np.ndarray) -> None:
+    """Theta diag(tau_max) (Np n, Nu n) into ``out``: block (p, l) = sum_s Wq[s, p, l] T_s."""
+    S, n = T.shape[0], T.shape[1]
+    Np, Nu = Wq.shape[1], Wq.shape[2]
+    out[:, :] = 0.0
+    for s in range(S):
+        for p in range(Np):
+            for l in range(Nu):
+                w = Wq[s, p, l]
+                if w != 0.0:
+                    for j in range(n):
+                        for i in range(n):
+                            out[p * n + j, l * n + i] += w * T[s, j, i]

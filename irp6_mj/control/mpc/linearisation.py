@@ -113,13 +113,19 @@ class Linearisation:
         if self.mode == "initial":
             return self.initial
         J, ix = self.joints, self._ix
-        S = len(states)
-        M_s = np.empty((S, J.size, J.size))
-        bias_s = np.empty((S, J.size))
-        for i in range(S):
-            M, b = self.dynamics.mass_and_bias(states[i, 0], states[i, 1])
-            M_s[i] = M[ix]
-            bias_s[i] = b[J]
+        S, nv = len(states), states.shape[2]
+        into = self.dynamics.mass_and_bias_into
+        if J.size == nv:  # every joint: MuJoCo writes straight into the segments' blocks
+            M_s = np.empty((S, nv, nv))
+            bias_s = np.empty((S, nv))
+            for i in range(S):
+                into(states[i, 0], states[i, 1], M_s[i], bias_s[i])
+        else:
+            M_full, b_full = np.empty((S, nv, nv)), np.empty((S, nv))
+            for i in range(S):
+                into(states[i, 0], states[i, 1], M_full[i], b_full[i])
+            M_s = M_full[:, ix[0], ix[1]]
+            bias_s = b_full[:, J]
         Minv_s = np.empty_like(M_s)
         if not self._spd_inverse(M_s, Minv_s):  # an inertia that is not positive definite
             Minv_s = np.linalg.inv(M_s)

@@ -8,7 +8,10 @@ solve on the input rows plus the output rows of the (joint, side) pairs in play 
 at the unconstrained optimum or active at the last solve); rows left out are checked at
 the solution and added if violated, so the answer is the full QP's. A hard QP that is
 infeasible goes to the least-violation stages of
-:mod:`~irp6_mj.control.mpc.soft_limits`.
+:mod:`~irp6_mj.control.mpc.soft_limits`, started from the output rows of the joints in
+play. After a step that had to cross, the next step runs those stages first: a least
+violation above :data:`~irp6_mj.control.mpc.soft_limits.SLACK_TOL` proves the hard QP
+infeasible, so its solve is skipped; otherwise the step takes the hard path.
 """
 
 from __future__ import annotations
@@ -18,11 +21,13 @@ from collections.abc import Iterable
 import numpy as np
 
 from irp6_mj.control.mpc.condensed import CondensedQp, CondensedQpBuilder, reference_trajectory
-from irp6_mj.control.mpc.core import INJECTED_FAILURE, PRIMAL_TOL, LinearMpc
+from irp6_mj.control.mpc.core import INJECTED_FAILURE, LinearMpc
 from irp6_mj.control.mpc.estimator import disturbance_update, rest_disturbance
 from irp6_mj.control.mpc.linearisation import HorizonModel
 from irp6_mj.control.mpc.model import KnownTorque, Rollout, SegmentedHorizon
 from irp6_mj.control.mpc.soft_limits import (
+    PRIMAL_TOL,
+    SLACK_TOL,
     SlackQp,
     SoftSolution,
     StageSolvers,
@@ -48,6 +53,7 @@ class PlainMpc(LinearMpc):
         self._model_prev: HorizonModel = self.linearisation.initial  # the model of the last step
         self._predicted: np.ndarray | None = None  # (Np, 2, n): the last plan's states k+1..k+Np
         self._sticky = np.zeros((2, self.n), dtype=bool)  # (side, joint) active at the last solve
+        self._lv_joints = np.zeros(self.n, dtype=bool)  # joints the last least-violation plan let cross
         self._qp: CondensedQp | None = None
         self._builder = CondensedQpBuilder(n=self.n, Np=self.Np, Nu=self.Nu, psi=self.psi, lam=self.lam,
                                            tau_max=self.tau_max, du_max=self.du_max, q_min=self.q_min,
@@ -65,6 +71,7 @@ class PlainMpc(LinearMpc):
         self._model_prev = self.linearisation.initial
         self._predicted = None
         self._sticky[:] = False
+        self._lv_joints[:] = False
         self._qp = None
         self._step_terms: tuple | None = None  # (model, horizon, free, q_ref, u_prev) of the last step
         self.last_solution = None
@@ -116,13 +123,16 @@ class PlainMpc(LinearMpc):
         if self._predicted is None:
             states[:] = q, qd
         else:  # joints outside the MPC follow their desired trajectory
-            if known is not None and known.states is not None:  # the caller's prediction of the other joints
-                states[:] = known.states[steps]
+            if self.n == self.nv:  # every joint is the MPC's
+                states[:] = self._predicted[steps]  # row r: step k + r of the last plan
             else:
-                kk = np.minimum(k + steps, self._ref.q.shape[0] - 1)
-                states[:, 0], states[:, 1] = self._ref.q[kk], self._ref.qd[kk]
-            states[:, :, self.joints] = self._predicted[steps]  # row r: step k + r of the last plan
-            states[0] = q, qd
+                if known is not None and known.states is not None:  # the caller's prediction of the other joints
+                    states[:] = known.states[steps]
+                else:
+                    kk = np.minimum(k + steps, self._ref.q.shape[0] - 1)
+                    states[:, 0], states[:, 1] = self._ref.q[kk], self._ref.qd[kk]
+                states[:, :, self.joints] = self._predicted[steps]
+            states[0, 0], states[0, 1] = q, qd
         return lin.at(states)
 
     accepts_known_torque = True
@@ -210,7 +220,22 @@ class PlainMpc(LinearMpc):
             self._sticky[:] = False
             return SoftSolution(z0, np.zeros(self.n), True, "optimal", 0, "hard", np.zeros(0))
         self.stats.qp_solves += 1
-        return self._solve_rows(qp, z0)
+        if self._lv_joints.any():
+            # The last step had to cross: the least violation first, whose stage 1 proves
+            # the hard QP infeasible (a violation above SLACK_TOL) or sends it to the hard path.
+            out = viol[qp.output_rows].reshape(self.Np, self.n).max(axis=0) > 0.0
+            sol = solve_least_violation(qp, self.solver, 0, self._stages, penalty=self.params.slack_penalty,
+                                        quadratic=self.params.slack_quadratic, tolerance=self.params.violation_tol,
+                                        joints=np.flatnonzero(out | self._lv_joints))  # fmt: skip
+            if sol.ok and sol.least is not None and sol.least.max() > SLACK_TOL:
+                self._sticky[:] = False
+                self._lv_joints = sol.slack > 0.0
+                return sol
+            its = sol.iterations
+        else:
+            its = 0
+        sol = self._solve_rows(qp, z0)
+        return sol._replace(iterations=sol.iterations + its) if its else sol
 
     def _solve_rows(self, qp: CondensedQp, z0: np.ndarray) -> SoftSolution:
         """The hard QP on the input rows and the output rows of the pairs in play."""
@@ -242,16 +267,20 @@ class PlainMpc(LinearMpc):
                 active[0, js[lam > 0]] = True
                 active[1, js[lam < 0]] = True
                 self._sticky = active
+                self._lv_joints[:] = False
                 full = np.zeros(2 * nU + self.nY)  # the multipliers of every row of the QP
                 full[: 2 * nU] = sol.lam[: 2 * nU]
                 full[2 * nU + sel] = lam
                 return SoftSolution(sol.x, np.zeros(n), True, sol.status, its, "hard", full)
             flags = flags | bad
         # The hard QP (restricted, hence also the full one) is infeasible, or the solver
-        # failed: the least violation, on every row.
+        # failed: the least violation, from the joints in play and those that crossed last time.
         self._sticky[:] = False
-        return solve_least_violation(qp, self.solver, its, self._stages, penalty=self.params.slack_penalty,
-                                     quadratic=self.params.slack_quadratic, tolerance=self.params.violation_tol)  # fmt: skip
+        sol = solve_least_violation(qp, self.solver, its, self._stages, penalty=self.params.slack_penalty,
+                                     quadratic=self.params.slack_quadratic, tolerance=self.params.violation_tol,
+                                     joints=np.flatnonzero(flags.any(axis=0) | self._lv_joints))  # fmt: skip
+        self._lv_joints = sol.slack > 0.0
+        return sol
 
     def _record_multipliers(self, qp: CondensedQp, sol: SoftSolution) -> None:
         n, Np, nU = self.n, self.Np, self.nU

@@ -55,6 +55,13 @@ stage 2 its slack is bounded by it (the solver's accuracy)."""
 VIOLATION_TOL = DEFAULT_VIOLATION_TOL
 """Default of ``MpcParams.violation_tol`` [rad]."""
 
+PRIMAL_TOL = 1e-9
+"""Bound violation [rad, or torque / tau_max] allowed in an accepted solution."""
+
+ROW_TOL = PRIMAL_TOL
+"""A dropped output row (:func:`solve_least_violation` with ``joints``) counts as met up
+to this violation [rad]."""
+
 REGULARISATION = 1e-8
 """Weight of 0.5 ||z||^2 + 0.5 ||s||^2 in stage 1, whose cost is otherwise linear in the
 slacks (1 per rad, with z of order one): it makes the stage strictly convex, one dense
@@ -87,9 +94,12 @@ class SoftSolution(NamedTuple):
         iterations: solver iterations of all stages.
         stage: ``"hard"`` (limits kept), ``"least violation"`` (stages 1-2) or
             ``"penalty"``.
-        lam: multipliers of the rows the last stage solved with (backend convention),
-            for KKT checks; a hard plan of the plain and varying engines carries those
+        lam: multipliers of the rows the last stage solved with (backend convention;
+            a least-violation stage restricted to the joints in play has only their
+            output rows), for KKT checks; a hard plan of the plain and varying engines carries those
             of every row of the hard QP, ``[z; A z]`` (zero where a row is inactive).
+        least: ``"least violation"`` only: stage 1's least violation of each joint [rad],
+            (n,); any entry above :data:`SLACK_TOL` proves the hard QP infeasible.
     """
 
     z: np.ndarray
@@ -99,61 +109,90 @@ class SoftSolution(NamedTuple):
     iterations: int
     stage: str
     lam: np.ndarray
+    least: np.ndarray | None = None
 
 
-def slack_qp(qp: CondensedQp, E: np.ndarray, H_s: np.ndarray, f_s: np.ndarray, H_z: np.ndarray) -> SlackQp:
+def slack_qp(
+    qp: CondensedQp, E: np.ndarray, H_s: np.ndarray, f_s: np.ndarray, H_z: np.ndarray, rows: np.ndarray | None = None
+) -> SlackQp:
     """The QP in [z; s]: output rows ``Y - E s <= q_max`` and ``Y + E s >= q_min``.
 
     Args:
         qp: the hard QP.
-        E: which slack relaxes which output row, (nY, m) of zeros and ones (a zero row
+        E: which slack relaxes which output row, (nY', m) of zeros and ones (a zero row
             keeps that row hard).
         H_s: slack Hessian, (m, m).
         f_s: slack linear term, (m,).
         H_z: Hessian of z (``qp.H``, or a small regularisation for the least-violation stage).
+        rows: the output rows kept (indices into the nY outputs, nY' of them); default all.
     """
-    nU, nY = qp.n * qp.Nu, qp.n * qp.Np
+    nU = qp.n * qp.Nu
     m = E.shape[1]
-    H = np.block([[H_z, np.zeros((nU, m))], [np.zeros((m, nU)), H_s]])
-    Ain, Aout = qp.A[:nU], qp.A[nU:]
-    A = np.block([[Ain, np.zeros((nU, m))], [Aout, -E], [Aout, E]])
-    out = qp.output_rows
-    inf = np.full(nY, np.inf)
-    lower = np.concatenate([qp.lower[:nU], np.zeros(m), qp.lower[nU : 2 * nU], -inf, qp.lower[out]])
-    upper = np.concatenate([qp.upper[:nU], np.full(m, np.inf), qp.upper[nU : 2 * nU], qp.upper[out], inf])
+    H = np.zeros((nU + m, nU + m))  # blockdiag(H_z, H_s)
+    H[:nU, :nU] = H_z
+    H[nU:, nU:] = H_s
+    out = np.arange(qp.n * qp.Np) if rows is None else np.asarray(rows)
+    k = out.size
+    A = np.zeros((nU + 2 * k, nU + m))  # [[inputs, 0], [outputs, -E], [outputs, E]]
+    A[:nU, :nU] = qp.A[:nU]
+    A[nU : nU + k, :nU] = A[nU + k :, :nU] = qp.A[nU:][out]
+    A[nU : nU + k, nU:] = -E
+    A[nU + k :, nU:] = E
+    inf = np.full(k, np.inf)
+    lower = np.concatenate([qp.lower[:nU], np.zeros(m), qp.lower[nU : 2 * nU], -inf, qp.lower[2 * nU :][out]])
+    upper = np.concatenate([qp.upper[:nU], np.full(m, np.inf), qp.upper[nU : 2 * nU], qp.upper[2 * nU :][out], inf])
     return SlackQp(H=H, f=np.concatenate([qp.f, f_s]), A=A, lower=lower, upper=upper)
 
 
-def per_joint(qp: CondensedQp) -> np.ndarray:
-    """E of one slack per joint, on every row of that joint, (nY, n)."""
-    return np.kron(np.ones((qp.Np, 1)), np.eye(qp.n))
+def per_joint(qp: CondensedQp, joints: np.ndarray | None = None) -> np.ndarray:
+    """E of one slack per joint, on every row of that joint, (nY, n); with ``joints``,
+    the output rows of those joints only, (Np len(joints), len(joints))."""
+    m = qp.n if joints is None else len(joints)
+    return np.kron(np.ones((qp.Np, 1)), np.eye(m))
 
 
-def penalty_qp(qp: CondensedQp, penalty: float, quadratic: float) -> SlackQp:
+def output_rows_of(qp: CondensedQp, joints: np.ndarray | None) -> np.ndarray | None:
+    """Indices of the output rows (p, j) of ``joints`` into the nY outputs, p-major
+    (None: every joint)."""
+    if joints is None:
+        return None
+    return (qp.n * np.arange(qp.Np)[:, None] + np.asarray(joints)[None, :]).ravel()
+
+
+def penalty_qp(qp: CondensedQp, penalty: float, quadratic: float, joints: np.ndarray | None = None) -> SlackQp:
     """The fixed-penalty soft QP: cost + penalty sum(s) + quadratic ||s||^2 (``"penalty"``),
-    one slack per joint."""
-    n = qp.n
+    one slack per joint (of ``joints`` only, whose output rows alone are kept)."""
+    m = qp.n if joints is None else len(joints)
     hs = 2.0 * quadratic if quadratic > 0 else 1e-9 * float(np.mean(np.diag(qp.H)))
-    return slack_qp(qp, per_joint(qp), hs * np.eye(n), np.full(n, float(penalty)), qp.H)
+    return slack_qp(qp, per_joint(qp, joints), hs * np.eye(m), np.full(m, float(penalty)), qp.H,
+                    output_rows_of(qp, joints))  # fmt: skip
 
 
-def least_violation_qp(qp: CondensedQp) -> SlackQp:
+def least_violation_qp(qp: CondensedQp, joints: np.ndarray | None = None) -> SlackQp:
     """Stage 1: minimise sum(s) over [z; s] (+ :data:`REGULARISATION` 0.5 ||[z; s]||^2),
-    s >= 0 one slack per joint, its largest violation over the horizon."""
-    n, nU = qp.n, qp.n * qp.Nu
-    problem = slack_qp(qp, per_joint(qp), REGULARISATION * np.eye(n), np.ones(n), REGULARISATION * np.eye(nU))
-    return problem._replace(f=np.concatenate([np.zeros(nU), np.ones(n)]))  # no tracking cost: slacks only
+    s >= 0 one slack per joint, its largest violation over the horizon (of ``joints``
+    only, whose output rows alone are kept)."""
+    nU = qp.n * qp.Nu
+    m = qp.n if joints is None else len(joints)
+    problem = slack_qp(qp, per_joint(qp, joints), REGULARISATION * np.eye(m), np.ones(m), REGULARISATION * np.eye(nU),
+                       output_rows_of(qp, joints))  # fmt: skip
+    return problem._replace(f=np.concatenate([np.zeros(nU), np.ones(m)]))  # no tracking cost: slacks only
 
 
 def bounded_penalty_qp(
-    qp: CondensedQp, s_star: np.ndarray, penalty: float, quadratic: float, tolerance: float = VIOLATION_TOL
+    qp: CondensedQp,
+    s_star: np.ndarray,
+    penalty: float,
+    quadratic: float,
+    tolerance: float = VIOLATION_TOL,
+    joints: np.ndarray | None = None,
 ) -> SlackQp:
     """Stage 2: :func:`penalty_qp` with each joint's slack bounded by its least violation
-    plus ``tolerance`` [rad] (module docstring)."""
-    problem = penalty_qp(qp, penalty, quadratic)
-    nU, n = qp.n * qp.Nu, qp.n
+    ``s_star`` (one per joint of ``joints``) plus ``tolerance`` [rad] (module docstring)."""
+    problem = penalty_qp(qp, penalty, quadratic, joints)
+    nU, m = qp.n * qp.Nu, len(s_star)
     upper = problem.upper.copy()
-    upper[nU : nU + n] = np.where(s_star > SLACK_TOL, s_star + tolerance, SLACK_TOL)
+    upper[nU : nU + m] = np.where(s_star > SLACK_TOL, s_star + tolerance, SLACK_TOL)
     return problem._replace(upper=upper)
 
 
@@ -211,8 +250,15 @@ def solve_least_violation(
     penalty: float = 1e5,
     quadratic: float = 1e3,
     tolerance: float = VIOLATION_TOL,
+    joints: np.ndarray | None = None,
 ) -> SoftSolution:
     """Stages 1 and 2 of the module docstring on ``qp``.
+
+    With ``joints`` the stages start from the output rows and slacks of those joints
+    alone (the joints in play); a joint whose dropped rows the plan of a stage violates
+    (by more than :data:`ROW_TOL`) joins and the stages run again. The restricted stage is
+    a relaxation of the full one, so a plan that meets the dropped rows with zero slack
+    is the full stage's plan.
 
     Args:
         qp: the hard QP (infeasible, or this returns its solution with zero violation).
@@ -223,18 +269,36 @@ def solve_least_violation(
             ``slack_quadratic``).
         tolerance: what stage 2 may add to the least violation [rad]
             (``MpcParams.violation_tol``).
+        joints: the joints whose output rows start in play (default every joint).
     """
     stages = stages or StageSolvers(solver)
     n, nU = qp.n, qp.n * qp.Nu
-    first = stages.solve("1", least_violation_qp(qp))
-    its = iterations + first.iterations
-    if not first.ok:
-        return SoftSolution(first.x[:nU], np.zeros(n), False, first.status, its, "least violation", first.lam)
-    s_star = qp.output_violation(first.x[:nU])  # the peaks stage 1's plan realises
-    second = stages.solve("2", bounded_penalty_qp(qp, s_star, penalty, quadratic, tolerance))
-    its += second.iterations
-    z = second.x[:nU]
-    return SoftSolution(z, qp.output_violation(z), second.ok, second.status, its, "least violation", second.lam)
+    J = np.arange(n) if joints is None else np.unique(np.asarray(joints, dtype=int))
+    its = iterations
+    while True:
+        sub = None if J.size == n else J
+        tag = () if sub is None else tuple(J.tolist())
+        first = stages.solve(("1", *tag) if tag else "1", least_violation_qp(qp, sub))
+        its += first.iterations
+        if not first.ok:
+            return SoftSolution(first.x[:nU], np.zeros(n), False, first.status, its, "least violation", first.lam)
+        s_star = qp.output_violation(first.x[:nU])  # the peaks stage 1's plan realises, (n,)
+        kept = np.zeros(n, dtype=bool)
+        kept[J] = True
+        out = (s_star > ROW_TOL) & ~kept
+        if out.any():  # stage 1's plan breaks a dropped joint's rows
+            J = np.flatnonzero(kept | out)
+            continue
+        second = stages.solve(("2", *tag) if tag else "2", bounded_penalty_qp(qp, s_star[J], penalty, quadratic,
+                                                                            tolerance, sub))  # fmt: skip
+        its += second.iterations
+        z = second.x[:nU]
+        slack = qp.output_violation(z)
+        out = (slack > ROW_TOL) & ~kept
+        if second.ok and out.any():
+            J = np.flatnonzero(kept | out)
+            continue
+        return SoftSolution(z, slack, second.ok, second.status, its, "least violation", second.lam, s_star)
 
 
 def solve_exact(

@@ -20,7 +20,7 @@ A step then tries, in order:
 
 1. the last step's active set (the working set an active-set solver would start from):
    the equality-constrained QP on those rows, one KKT solve, accepted if every row holds
-   to :data:`~irp6_mj.control.mpc.core.PRIMAL_TOL` and every multiplier has its
+   to :data:`~irp6_mj.control.mpc.soft_limits.PRIMAL_TOL` and every multiplier has its
    side's sign; these are the KKT conditions of the full QP, whose optimum is unique (H
    is positive definite), so the answer is the full QP's;
 2. the unconstrained optimum, accepted if it meets every row;
@@ -35,11 +35,11 @@ from collections.abc import Iterable
 
 import numpy as np
 
-from irp6_mj.control.mpc.core import PRIMAL_TOL
+from irp6_mj.control.mpc.condensed import CondensedQp
 from irp6_mj.control.mpc.linearisation import HorizonModel
 from irp6_mj.control.mpc.model import Rollout, SegmentedHorizon
 from irp6_mj.control.mpc.plain import PlainMpc
-from irp6_mj.control.mpc.soft_limits import SoftSolution
+from irp6_mj.control.mpc.soft_limits import PRIMAL_TOL, SoftSolution
 from irp6_mj.control.params import MpcParams
 from irp6_mj.model.dynamics import MujocoDynamics
 
@@ -68,10 +68,14 @@ class VaryingMpc(PlainMpc):
         self._H = np.empty((nU, nU))
         self._L = np.empty((nU, nU))
         self._z0 = np.empty(nU)
+        self._f = np.empty(nU)
+        self._qp_terms_of: HorizonModel | None = None  # the model self._H, self._f were built for
+        self._builder_rows = (self._builder.L, np.tile(self.q_min, self.Np), np.tile(self.q_max, self.Np))
         self._z = np.empty(nU)
         self._lam_w = np.empty(nU)
         self._no_rows = (np.empty(0, dtype=np.int64), np.empty(0))
         self._active: tuple[np.ndarray, np.ndarray] | None = None  # rows and sides active in the last plan
+        self._T_of: tuple[HorizonModel | None, np.ndarray] = (None, np.empty(0))  # (model, its T) of the last plan
 
     def reset_state(self, u_prev: np.ndarray, qd_prev: np.ndarray | None = None, d: np.ndarray | None = None) -> None:
         super().reset_state(u_prev, qd_prev, d)
@@ -84,11 +88,13 @@ class VaryingMpc(PlainMpc):
         self._qp = None
         n, nU = self.n, self.nU
         T = model.Minv_s * self.tau_max  # (S, n, n): M_s^-1 diag(tau_max)
+        self._T_of = (model, T)  # for the prediction of this step
         ut = u_prev / self.tau_max
         rows, sides = self._no_rows if self._active is None else self._active
         code = self._k.plan_step(T, self.psi, self._G4, self._lam2, self._Wq, free.q - q_ref, free.q, ut, self._dz,
                                  self.q_min, self.q_max, rows, sides, PRIMAL_TOL, DUAL_TOL, self._H, self._L,
-                                 self._z0, self._z, self._lam_w)  # fmt: skip
+                                 self._z0, self._z, self._lam_w, self._f)  # fmt: skip
+        self._qp_terms_of = model  # self._H and self._f are this step's
         if code == self._k.PLAN_WORKING_SET:
             return self._accept(self._working_set_solution(rows, sides, self._lam_w[: rows.size]), u_prev)
         if code == self._k.PLAN_UNCONSTRAINED:
@@ -103,22 +109,35 @@ class VaryingMpc(PlainMpc):
         self._active = self._active_set_of(sol) if sol.ok and sol.stage == "hard" else None
         return self._accept(sol, u_prev) if sol.ok else self._fallback(sol.status, sol.iterations, u_prev)
 
+    def _build_qp(self) -> CondensedQp:
+        """The step's QP as :class:`~irp6_mj.control.mpc.plain.PlainMpc` builds it, from
+        the structured H and f and the compiled increment response (the tests check the
+        two builds agree)."""
+        model, horizon, free, q_ref, u_prev = self._step_terms
+        n, Np, Nu, nU, nY = self.n, self.Np, self.Nu, self.nU, self.nY
+        T = model.Minv_s * self.tau_max
+        if self._qp_terms_of is not model:  # the step did not plan (an injected failure)
+            self._k.hessian_and_gradient(T, self.psi, self._G4, self._lam2, self._Wq, free.q - q_ref, self._H, self._f)
+            self._qp_terms_of = model
+        ThS = np.empty((nY, nU))
+        self._k.scaled_theta(T, self._Wq, ThS)
+        L, y_min, y_max = self._builder_rows
+        y_free = free.q.reshape(nY)
+        ut = np.tile(u_prev / self.tau_max, Nu)
+        lower = np.concatenate([-self._dz, -1.0 - ut, y_min - y_free])
+        upper = np.concatenate([self._dz, 1.0 - ut, y_max - y_free])
+        return CondensedQp(H=self._H.copy(), f=self._f.copy(), A=np.vstack([L, ThS]), lower=lower, upper=upper, n=n,
+                           Np=Np, Nu=Nu)  # fmt: skip
+
     def _working_set_solution(self, rows: np.ndarray, sides: np.ndarray, lam_w: np.ndarray) -> SoftSolution:
         """The accepted working-set plan in ``self._z`` as a solution: the multipliers of
         every row, the output sides that were active (the plain path's row sets), and the
         rows with nonzero multipliers as the next step's working set."""
-        n, nU = self.n, self.nU
-        lam = np.zeros(2 * nU + self.nY)
-        lam[rows] = lam_w
+        n = self.n
         self.stats.qp_solves += 1
-        self._sticky[:] = False
-        out = rows >= 2 * nU
-        j = (rows[out] - 2 * nU) % n
-        up = sides[out] > 0
-        self._sticky[0, j[up]] = True
-        self._sticky[1, j[~up]] = True
-        keep = lam_w != 0.0
-        self._active = (rows[keep], sides[keep])
+        lam, keep_rows, keep_sides = self._k.accepted_working_set(rows, sides, lam_w, self.nU, n,
+                                                                  2 * self.nU + self.nY, self._sticky)  # fmt: skip
+        self._active = (keep_rows, keep_sides)
         return SoftSolution(self._z.copy(), np.zeros(n), True, "optimal", 1, "hard", lam)
 
     def _active_set_of(self, sol: SoftSolution) -> tuple[np.ndarray, np.ndarray]:
@@ -157,6 +176,8 @@ class VaryingMpc(PlainMpc):
 
     def _predict(self, model: HorizonModel, horizon: SegmentedHorizon, free: Rollout) -> None:
         out = np.empty((self.Np, 2, self.n))
-        T = model.Minv_s * self.tau_max
+        of, T = self._T_of
+        if of is not model:  # the step did not plan (an injected failure)
+            T = model.Minv_s * self.tau_max
         self._k.predicted_states(T, self._Wq, self._Wv, self.plan, free.q, free.qd, out)
         self._predicted = out
