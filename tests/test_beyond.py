@@ -7,6 +7,7 @@ import pytest
 
 from irp6_mj.control.sets import parameter_set
 from irp6_mj.simulation.scenarios import get_scenario
+from irp6_mj.studies.acceptance import acceptance_grid, acceptance_markdown
 from irp6_mj.studies.beyond import (
     SWEEP_SOFT_LIMITS,
     VARIANTS,
@@ -106,3 +107,34 @@ def test_figure_is_written_atomically(planted, tmp_path):
     path = plot_pressure(planted, tmp_path / "beyond.png")
     assert path.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     assert [p.name for p in tmp_path.iterdir()] == ["beyond.png"]
+
+
+def test_acceptance_table_from_planted_rows():
+    """Per variant and (scenario, psi) column: the worst violation over T_ref, the failing
+    runs counted (above 1 mrad or with a fallback), and whether every run passes."""
+    rows = []
+    for controller, lin, coupling in VARIANTS:
+        for scenario in ("paper", "limits"):
+            for scale in (1.0, 10.0):
+                for T in (0.0, 1.0):
+                    bad = (controller, coupling, scenario, scale, T) == ("hybrid", "estimated", "limits", 10.0, 0.0)
+                    rows.append({"scenario": scenario, "controller": controller, "linearisation": lin,
+                                 "coupling": coupling, "T_ref": T, "psi_scale": scale,
+                                 "violation_after_entry_rad": 0.174 if bad else 2e-4 * T,
+                                 "qp_fallbacks": 1 if (controller, lin, T) == ("mpc", "current", 1.0) else 0})  # fmt: skip
+    lines = acceptance_markdown(rows)
+    text = "\n".join(lines)
+    assert "| controller | linearisation | `paper`, psi x1 [mrad] | `paper`, psi x10 [mrad] | `limits`, psi x1 [mrad] " \
+           "| `limits`, psi x10 [mrad] | all pass |" in text  # fmt: skip
+    assert "| mpc | initial | 0.2 | 0.2 | 0.2 | 0.2 | yes |" in text
+    assert "| mpc | current | 0.2, 1 fallbacks (1 of 2 fail) |" in text and text.count("| no |") == 4
+    assert "| hybrid | initial | 0.2 | 0.2 | 0.2 | 174 (1 of 2 fail) | no |" in text
+    assert "| hybrid (coupling predicted) | predicted | 0.2 | 0.2 | 0.2 | 0.2 | yes |" in text
+    assert acceptance_markdown([]) == []
+
+
+def test_acceptance_grid_runs_each_cell():
+    rows = acceptance_grid(scenarios=("limits",), t_refs=(1.0,), psi_scales=(1.0, 10.0),
+                           variants=(("mpc", "initial", None),))  # fmt: skip
+    assert [(r["psi_scale"], r["joints"]) for r in rows] == [(1.0, [1, 2, 3, 4, 5, 6]), (10.0, [1, 2, 3, 4, 5, 6])]
+    assert all(r["qp_fallbacks"] == 0 and r["violation_after_entry_rad"] <= 1e-3 for r in rows)

@@ -102,6 +102,7 @@ def run_reproduction(runs_dir: Path | None = None, progress: Callable[[str], Non
     from irp6_mj.model.mjcf import load_model
     from irp6_mj.simulation.runner import compare
     from irp6_mj.simulation.scenarios import get_scenario
+    from irp6_mj.studies.acceptance import acceptance_grid
     from irp6_mj.studies.beyond import plot_pressure, run_beyond
 
     runs_dir = Path("runs") if runs_dir is None else Path(runs_dir)
@@ -117,6 +118,9 @@ def run_reproduction(runs_dir: Path | None = None, progress: Callable[[str], Non
     beyond = run_beyond()
     write_json(runs_dir / "beyond" / "beyond.json", beyond)
     plot_pressure(beyond, runs_dir / "beyond" / "beyond.png")
+    say("the exact soft limits at any tracking pressure (T_ref x psi grid)")
+    acceptance = acceptance_grid()
+    write_json(runs_dir / "beyond" / "acceptance.json", acceptance)
     say("the OSQP backend, the torque q_d needs")
     data = {
         "runs_dir": str(runs_dir),
@@ -125,6 +129,7 @@ def run_reproduction(runs_dir: Path | None = None, progress: Callable[[str], Non
         "required_torque_nm": required_torque(get_scenario("paper")).tolist(),
         "M0_33": float(MujocoDynamics(load_model())(np.zeros(6), np.zeros(6)).M[2, 2]),
         "beyond": beyond,
+        "acceptance": acceptance,
     }
     write_json(runs_dir / "reproduction.json", data)
     return data
@@ -144,6 +149,7 @@ def reproduction_markdown(data: dict[str, Any]) -> str:
     from irp6_mj.control.sets import TUNED_JSON, parameter_set
     from irp6_mj.model.params import PAPER
     from irp6_mj.simulation.scenarios import get_scenario
+    from irp6_mj.studies.acceptance import acceptance_markdown
     from irp6_mj.studies.beyond import beyond_markdown
 
     results, runs_dir = data["results"], data["runs_dir"]
@@ -224,6 +230,7 @@ def reproduction_markdown(data: dict[str, Any]) -> str:
         lines += [md_rows(limits_claims(results[f"limits-{params}"]), ("controller", "design goal", "measured",
                                                                        "verdict")), ""]  # fmt: skip
     lines += [*beyond_markdown(data["beyond"], BEYOND_FIGURE), ""]
+    lines += acceptance_markdown(data.get("acceptance", []))
     lines += ["## All runs", ""]
     for key, res in results.items():
         scenario, params = key.split("-", 1)
