@@ -94,18 +94,13 @@ def test_no_joint_in_play_starts_from_the_input_rows():
     qp = _two_joints(0.0, 1.0)
     st = _Log(2)
     sol = solve_least_violation(qp, stages=st, joints=[])
-    assert st.log == [("1", 2, 2), (("1", 0), 3, 4), (("2", 0), 3, 4)]
+    assert st.log == [(("1",), 2, 2), (("1", 0), 3, 4), (("2", 0), 3, 4)]  # the empty set has a key of its own
     full = solve_least_violation(qp)
     np.testing.assert_allclose(sol.z, full.z, rtol=0, atol=1e-9)
     np.testing.assert_allclose(sol.slack, [0.5, 0.0], rtol=0, atol=1e-9)
     np.testing.assert_allclose(sol.least, [0.5, 0.0], rtol=0, atol=1e-7)
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="solve_least_violation keys an empty joint set's stage 1 as '1', the full set's key: "
-    "grown to every joint, stage 1 re-solves the empty set's problem on its kept backend",
-)
 def test_no_joint_in_play_grown_to_every_joint_is_the_full_least_violation():
     """joints = (): stage 1's plan z = (1, 0) breaks both joints' rows (z1 <= -1), both
     join, and the least violation is the full one, (0.5, 0): z1 = -1 keeps joint 1's limit."""

@@ -278,7 +278,7 @@ def solve_least_violation(
     while True:
         sub = None if J.size == n else J
         tag = () if sub is None else tuple(J.tolist())
-        first = stages.solve(("1", *tag) if tag else "1", least_violation_qp(qp, sub))
+        first = stages.solve("1" if sub is None else ("1", *tag), least_violation_qp(qp, sub))
         its += first.iterations
         if not first.ok:
             return SoftSolution(first.x[:nU], np.zeros(n), False, first.status, its, "least violation", first.lam)
@@ -289,7 +289,7 @@ def solve_least_violation(
         if out.any():  # stage 1's plan breaks a dropped joint's rows
             J = np.flatnonzero(kept | out)
             continue
-        second = stages.solve(("2", *tag) if tag else "2", bounded_penalty_qp(qp, s_star[J], penalty, quadratic,
+        second = stages.solve("2" if sub is None else ("2", *tag), bounded_penalty_qp(qp, s_star[J], penalty, quadratic,
                                                                             tolerance, sub))  # fmt: skip
         its += second.iterations
         z = second.x[:nU]
