@@ -370,7 +370,6 @@ def test_the_fixed_model_hands_no_matrices_to_its_backends(dyn: MujocoDynamics, 
     assert counts == {"initial": 0, "current": counts["current"]} and counts["current"] > 0
 
 
-@pytest.mark.xfail(strict=True, reason="PlainMpc's skipped step returns lam = zeros(0), not every row's (zeros)")
 def test_a_skipped_step_carries_every_rows_multipliers(dyn: MujocoDynamics) -> None:
     """SoftSolution.lam: a hard plan of the plain engine carries the multipliers of every row
     of the hard QP, [z; A z], zero where inactive (the varying engine's skipped steps do)."""

@@ -218,7 +218,7 @@ class PlainMpc(LinearMpc):
         if viol.max() <= 0.0:
             self.stats.qp_skipped += 1
             self._sticky[:] = False
-            return SoftSolution(z0, np.zeros(self.n), True, "optimal", 0, "hard", np.zeros(0))
+            return SoftSolution(z0, np.zeros(self.n), True, "optimal", 0, "hard", np.zeros(2 * self.nU + self.nY))
         self.stats.qp_solves += 1
         if self._lv_joints.any():
             # The last step had to cross: the least violation first, whose stage 1 proves
