@@ -186,12 +186,6 @@ def test_step_qp_after_an_injected_failure_is_the_plain_build(dyn: MujocoDynamic
     _assert_plain_build(mpc)
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="bug: with the fixed model and a known torque (hybrid coupling='predicted', "
-    "linearisation='initial') the model object is the same every step, so _build_qp after "
-    "an injected failure takes the last planned step's f as this step's",
-)
 def test_step_qp_after_an_injected_failure_with_the_fixed_model(dyn: MujocoDynamics) -> None:
     """As above for the fixed model with a known torque (the varying engine then runs it)."""
     mpc = _engine(dyn, "initial", known_torque=True)

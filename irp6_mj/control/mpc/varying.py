@@ -37,7 +37,7 @@ import numpy as np
 
 from irp6_mj.control.mpc.condensed import CondensedQp
 from irp6_mj.control.mpc.linearisation import HorizonModel
-from irp6_mj.control.mpc.model import Rollout, SegmentedHorizon
+from irp6_mj.control.mpc.model import KnownTorque, Rollout, SegmentedHorizon
 from irp6_mj.control.mpc.plain import PlainMpc
 from irp6_mj.control.mpc.soft_limits import PRIMAL_TOL, SoftSolution
 from irp6_mj.control.params import MpcParams
@@ -80,6 +80,10 @@ class VaryingMpc(PlainMpc):
     def reset_state(self, u_prev: np.ndarray, qd_prev: np.ndarray | None = None, d: np.ndarray | None = None) -> None:
         super().reset_state(u_prev, qd_prev, d)
         self._active = None
+
+    def step(self, k: int, q: np.ndarray, qd: np.ndarray, known: KnownTorque | None = None) -> np.ndarray:
+        self._qp_terms_of = None  # this step's H and f are not built yet (an injected failure builds none)
+        return super().step(k, q, qd, known)
 
     # ------------------------------------------------------------------ the plan
     def _plan(self, model: HorizonModel, horizon: SegmentedHorizon, free: Rollout, q_ref: np.ndarray,
