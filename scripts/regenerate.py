@@ -2,6 +2,7 @@
 
     python scripts/regenerate.py            # everything (a few minutes on 2 cores)
     python scripts/regenerate.py --no-bench # skip the benchmark reference run
+    python scripts/regenerate.py --bench-only  # only the benchmark reference and the README
 
 Steps, each through the project's own commands:
 1. ``irp6 report``: REPRODUCTION.md, runs/<scenario>-<params>/compare.json and the
@@ -63,12 +64,26 @@ def leaderboard() -> None:
     shutil.copy(ROOT / "runs" / "leaderboard" / "leaderboard.png", figures / "leaderboard.png")
 
 
+def bench() -> None:
+    """The benchmark reference run into docs/bench_reference.json (exit 1, a target missed, is recorded, not fatal)."""
+    irp6("bench", "--json", "docs/bench_reference.json", "--table", "runs/bench.md", ok=(0, 1))
+
+
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--no-bench", action="store_true", help="keep the committed benchmark reference")
     parser.add_argument("--leaderboard-only", action="store_true",
                         help="only run the leaderboard and regenerate its README section")  # fmt: skip
+    parser.add_argument("--bench-only", action="store_true",
+                        help="only run the benchmark reference and regenerate README.md from the records")  # fmt: skip
     args = parser.parse_args()
+    if args.bench_only:
+        bench()
+        from irp6_mj.studies.docs import update_readme
+
+        update_readme()
+        print("updated README.md")
+        return 0
     if args.leaderboard_only:
         leaderboard()
         from irp6_mj.studies.docs import leaderboard_section, update_readme
@@ -91,9 +106,7 @@ def main() -> int:
     shutil.copy(ROOT / "runs" / "robustness-tuned" / "robustness.png", figures / "robustness-tuned.png")
     leaderboard()
     if not args.no_bench:
-        irp6(
-            "bench", "--json", "docs/bench_reference.json", "--table", "runs/bench.md", ok=(0, 1)
-        )  # 1: a target missed
+        bench()
     from irp6_mj.studies.docs import update_readme
 
     update_readme()
