@@ -77,19 +77,26 @@ def report() -> str:
         "`tests/test_kernels.py` checks each kernel against numpy at random inputs, and every step of the engine "
         "is checked against a cold solve of the plain QP (`tests/test_mpc.py`).",
         "",
-        f"Mutants: {len(statuses)}; killed {killed} ({100.0 * killed / max(len(statuses), 1):.1f} %, timeouts "
-        f"counted as killed); survived {len(survivors)}, of which {len(explained)} are explained as equivalent "
+        f"Mutants: {len(statuses)}; killed {killed} ({100.0 * killed / max(len(statuses), 1):.1f} % of all, "
+        f"{100.0 * killed / max(len(statuses) - unchecked, 1):.1f} % of those checked; timeouts counted as killed); survived {len(survivors)}, of which {len(explained)} are explained as equivalent "
         f"and {len(open_)} are open; not checked {unchecked}.",
         "",
-        "| module | mutants | killed | timeout | survived | explained |",
-        "|---|---:|---:|---:|---:|---:|",
+    ]
+    if unchecked:
+        mods = sorted({module_of(n) for n, st in statuses.items() if st == "not checked"})
+        lines += [f"{unchecked} mutants are not checked: the last run was stopped before them ("
+                  + ", ".join(f"`{m}`" for m in mods) + "; each of their mutants runs most of the closed-loop "
+                  "tests); `python scripts/mutation.py` resumes it where it stopped.", ""]  # fmt: skip
+    lines += [
+        "| module | mutants | killed | timeout | survived | explained | not checked |",
+        "|---|---:|---:|---:|---:|---:|---:|",
     ]
     for module in sorted(by_module):
         c = by_module[module]
         n = sum(c.values())
         surv = [s for s in survivors if module_of(s) == module]
         lines.append(f"| `{module}` | {n} | {c['killed']} | {c['timeout']} | {len(surv)} "
-                     f"| {sum(1 for s in surv if s in equivalents)} |")  # fmt: skip
+                     f"| {sum(1 for s in surv if s in equivalents)} | {c['not checked']} |")  # fmt: skip
     lines += ["", "## Survivors explained as equivalent", "", "| mutant | change | why no test can tell |",
               "|---|---|---|"]  # fmt: skip
     for name in sorted(explained):
