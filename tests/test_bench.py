@@ -40,6 +40,7 @@ def quick(tmp_path_factory):
     }
 
 
+@pytest.mark.slow  # the quick bench runs every controller and linearisation (CI runs it)
 def test_quick_json_has_every_field(quick):
     b = quick["json"]
     for key in TOP_KEYS:
@@ -63,6 +64,7 @@ def test_quick_json_has_every_field(quick):
     json.dumps(b, allow_nan=False)
 
 
+@pytest.mark.slow  # the quick bench runs every controller and linearisation (CI runs it)
 def test_targets_state_value_and_verdict(quick):
     targets = quick["json"]["targets"]
     assert {name for name, *_ in B.TARGETS} <= set(targets)
@@ -75,6 +77,7 @@ def test_targets_state_value_and_verdict(quick):
     assert "not judged (--quick)" in table and "fail" not in table
 
 
+@pytest.mark.slow  # the quick bench runs every controller and linearisation (CI runs it)
 def test_quick_bench_exit_status_agrees_with_its_output(quick, tmp_path, capsys, monkeypatch):
     from irp6_mj import cli
 
@@ -111,6 +114,7 @@ def test_evaluate_targets_pass_fail_and_missing():
     assert t["ctc_pd_realtime"]["pass"] is None and not t["all_pass"]
 
 
+@pytest.mark.slow  # the quick bench runs every controller and linearisation (CI runs it)
 def test_table_and_section_come_from_the_json(quick):
     assert "| MPC |" in quick["table"] and "| target |" in quick["table"]
     section = quick["section"]
