@@ -72,7 +72,7 @@ def report() -> str:
         "hand-made log (`tests/test_metrics.py`), the dynamics terms against an independent Newton-Euler "
         "model (`tests/test_dynamics.py`). Mutation testing checks the checks: each mutant changes one "
         "operator, constant or call in the modules below, and the tests that cover the changed function "
-        "must fail. The compiled kernels of the varying-model engine (`irp6_mj/control/mpc/kernels.py`, numba) "
+        "must fail. The compiled kernels of the varying-model engine (`irp6_mj/control/mpc/kernels.py` and `cholesky.py`, numba) "
         "are not mutated (mutmut rewrites Python functions, and numba compiles them before a mutant could run); "
         "`tests/test_kernels.py` checks each kernel against numpy at random inputs, and every step of the engine "
         "is checked against a cold solve of the plain QP (`tests/test_mpc.py`).",

@@ -7,16 +7,17 @@ per-call cost of numpy. Each kernel implements one formula of the engine's docst
 ``T`` (S, n, n) = M_s^-1 diag(tau_max), ``Wq`` (S, Np, Nu), ``z`` (nU,) ordered (l, joint),
 rows of [z; inputs; outputs] indexed as in :class:`~irp6_mj.control.mpc.condensed.CondensedQp`.
 
-numba compiles each kernel on first use and caches the machine code beside this file
+The Cholesky factor, its solves and SPD inverses are in :mod:`~irp6_mj.control.mpc.cholesky`
+(re-exported here). numba compiles each kernel on first use and caches the machine code beside this file
 (``cache=True``); with ``NUMBA_DISABLE_JIT=1`` (the mutation runs) they run as Python.
 """
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
 from numba import njit
+
+from irp6_mj.control.mpc.cholesky import cholesky, cholesky_solve, spd_inverse  # noqa: F401 (spd_inverse: one kernel set)
 
 PLAN_WORKING_SET = 0
 """:func:`plan_step`: the last working set's equality-constrained optimum is the QP's."""
@@ -86,45 +87,6 @@ def hessian_and_gradient(
                 a = 2.0 * WE[s, l, i] * psi[i]
                 for j in range(n):
                     f[l * n + j] += a * T[s, i, j]
-
-
-@njit(cache=True)
-def cholesky(A: np.ndarray, L: np.ndarray) -> bool:
-    """Lower Cholesky factor of the symmetric ``A`` into ``L`` (A = L L'); False if ``A``
-    is not positive definite (a pivot <= 0)."""
-    N = A.shape[0]
-    for j in range(N):
-        d = A[j, j]
-        for k in range(j):
-            d -= L[j, k] * L[j, k]
-        if not d > 0.0:
-            return False
-        d = math.sqrt(d)
-        L[j, j] = d
-        for i in range(j + 1, N):
-            acc = A[i, j]
-            for k in range(j):
-                acc -= L[i, k] * L[j, k]
-            L[i, j] = acc / d
-        for i in range(j):
-            L[i, j] = 0.0
-    return True
-
-
-@njit(cache=True)
-def cholesky_solve(L: np.ndarray, b: np.ndarray, x: np.ndarray) -> None:
-    """x = (L L')^-1 b, by forward then backward substitution (``x`` may be ``b``)."""
-    N = L.shape[0]
-    for i in range(N):
-        acc = b[i]
-        for k in range(i):
-            acc -= L[i, k] * x[k]
-        x[i] = acc / L[i, i]
-    for i in range(N - 1, -1, -1):
-        acc = x[i]
-        for k in range(i + 1, N):
-            acc -= L[k, i] * x[k]
-        x[i] = acc / L[i, i]
 
 
 @njit(cache=True)
@@ -293,26 +255,6 @@ def plan_step(T: np.ndarray, psi: np.ndarray, G4: np.ndarray, lam2: np.ndarray, 
         z[:] = z0
         return PLAN_UNCONSTRAINED
     return PLAN_NEEDS_SOLVER
-
-
-@njit(cache=True)
-def spd_inverse(M: np.ndarray, out: np.ndarray) -> bool:
-    """The inverse of each symmetric positive definite block of ``M`` (S, n, n) into
-    ``out``, through its Cholesky factor; False if a block is not positive definite."""
-    S, n = M.shape[0], M.shape[1]
-    L = np.empty((n, n))
-    e = np.empty(n)
-    x = np.empty(n)
-    for s in range(S):
-        if not cholesky(M[s], L):
-            return False
-        for j in range(n):
-            e[:] = 0.0
-            e[j] = 1.0
-            cholesky_solve(L, e, x)
-            for i in range(n):
-                out[s, i, j] = x[i]
-    return True
 
 
 @njit(cache=True)
