@@ -830,6 +830,6 @@ def test_least_violation_from_the_joints_in_play_is_the_full_one(model, dyn):
     np.testing.assert_allclose(part.least, full.least, rtol=0, atol=1e-7)
     np.testing.assert_allclose(part.slack, full.slack, rtol=0, atol=1e-6)
     assert abs(qp.cost(part.z) - qp.cost(full.z)) <= 1e-6 * (1.0 + abs(qp.cost(full.z)))
-    assert keys[0] == ("1", 3) and len(keys) > 2  # it started from joint 4 alone and had to grow
-    grown = keys[-1]
-    assert grown[0] == "2" and 3 in grown[1:] and len(grown) > 2
+    assert keys[0] == ("1", 3, 9) and len(keys) > 2  # it started from joint 4 alone (both sides) and had to grow
+    grown = [k for k in keys if k[0] == "1"][-1]
+    assert 9 in grown[1:] and len(grown) > 3

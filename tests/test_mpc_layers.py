@@ -49,19 +49,22 @@ def _two_joints(f1: float, y1_max: float) -> CondensedQp:
                        upper=np.array([5.0, 5.0, 5.0, 5.0, 0.5, y1_max]), n=2, Np=1, Nu=1)  # fmt: skip
 
 
-def test_stage_two_breaking_a_dropped_row_grows_the_joints():
-    """From joint 0: stage 1's plan (z1 = 0) meets z1 <= 1, stage 2's (z1 = 2, its tracking
-    optimum) breaks it, so joint 1 joins and the full stages give the hand answer z = (1, 1),
-    slack (0.5, 0), least (0.5, 0), the multipliers of every row."""
+def test_stage_two_breaking_a_dropped_row_grows_its_sides():
+    """From joint 0 (both sides, flat side indices 0 and 2 of (2, n)): stage 1's plan
+    (z1 = 0) meets z1 <= 1, stage 2's (z1 = 2, its tracking optimum) breaks it, so joint 1's
+    upper side (index 1) joins stage 2 alone (stage 1's answer stands) and gives the hand
+    answer z = (1, 1), slack (0.5, 0), least (0.5, 0)."""
     qp = _two_joints(-4.0, 1.0)
     st = _Log(2)
     sol = solve_least_violation(qp, stages=st, joints=np.array([0]))
-    assert [k for k, _, _ in st.log] == [("1", 0), ("2", 0), "1", "2"]
+    assert st.log == [(("1", 0, 2), 3, 4), (("2", 0, 2), 3, 4), (("2", 0, 1, 2), 4, 5)]
     assert sol.ok and sol.stage == "least violation"
     np.testing.assert_allclose(sol.z, [1.0, 1.0], rtol=0, atol=1e-9)
     np.testing.assert_allclose(sol.slack, [0.5, 0.0], rtol=0, atol=1e-9)
     np.testing.assert_allclose(sol.least, [0.5, 0.0], rtol=0, atol=1e-7)
-    assert sol.lam.shape == (4 + 2 + 4,)  # [z; s] bounds, input rows, both output rows of both joints
+    assert sol.lam.shape == (4 + 2 + 3,)  # [z; s] bounds, input rows, the three output rows in play
+    np.testing.assert_array_equal(st.hints["1"], [[True, False], [True, False]])  # what stage 1 needed
+    np.testing.assert_array_equal(st.hints["2"], [[True, True], [False, False]])  # both upper rows active
 
 
 def test_restricted_stages_solve_the_joints_in_play_only():
@@ -70,7 +73,7 @@ def test_restricted_stages_solve_the_joints_in_play_only():
     qp = _two_joints(0.0, 1.0)
     st = _Log(2)
     sol = solve_least_violation(qp, stages=st, joints=[0])
-    assert st.log == [(("1", 0), 3, 4), (("2", 0), 3, 4)]
+    assert st.log == [(("1", 0, 2), 3, 4), (("2", 0, 2), 3, 4)]
     np.testing.assert_allclose(sol.z, [1.0, 0.0], rtol=0, atol=1e-9)
     np.testing.assert_allclose(sol.least, [0.5, 0.0], rtol=0, atol=1e-7)
     assert sol.lam.shape == (3 + 4,)
@@ -82,7 +85,7 @@ def test_a_dropped_row_met_to_row_tol_counts_as_met():
     qp = _two_joints(0.0, -ROW_TOL)
     st = _Log(2)
     sol = solve_least_violation(qp, stages=st, joints=np.array([0]))
-    assert [k for k, _, _ in st.log] == [("1", 0), ("2", 0)]
+    assert [k for k, _, _ in st.log] == [("1", 0, 2), ("2", 0, 2)]
     assert sol.z[1] == 0.0
     assert sol.slack[1] == ROW_TOL and sol.least[1] == ROW_TOL
     np.testing.assert_allclose(sol.slack[0], 0.5, rtol=0, atol=1e-9)
@@ -90,11 +93,12 @@ def test_a_dropped_row_met_to_row_tol_counts_as_met():
 
 def test_no_joint_in_play_starts_from_the_input_rows():
     """joints = () (a list, no dtype): stage 1 on the input rows alone puts z0 at 1, which
-    breaks joint 0's rows; joint 0 joins, and its stages give the full answer."""
+    breaks joint 0's upper row; that side joins, stage 2 starts from it (the side stage 1's
+    plan crosses), and the stages give the full answer."""
     qp = _two_joints(0.0, 1.0)
     st = _Log(2)
     sol = solve_least_violation(qp, stages=st, joints=[])
-    assert st.log == [(("1",), 2, 2), (("1", 0), 3, 4), (("2", 0), 3, 4)]  # the empty set has a key of its own
+    assert st.log == [(("1",), 2, 2), (("1", 0), 3, 3), (("2", 0), 3, 3)]  # the empty set has a key of its own
     full = solve_least_violation(qp)
     np.testing.assert_allclose(sol.z, full.z, rtol=0, atol=1e-9)
     np.testing.assert_allclose(sol.slack, [0.5, 0.0], rtol=0, atol=1e-9)

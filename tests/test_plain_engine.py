@@ -69,8 +69,16 @@ def _pairs(rows: np.ndarray, lower: np.ndarray, upper: np.ndarray, tol: float, N
     return np.stack([(rows - upper > tol).reshape(Np, n).any(axis=0), (lower - rows > tol).reshape(Np, n).any(axis=0)])
 
 
-def _start_key(tag: str, J: np.ndarray, n: int) -> Any:
-    return tag if J.size == n else (tag, *J.tolist())
+def _start_key(tag: str, sides: np.ndarray, n: int) -> Any:
+    """A stage's key from its output sides in play (2, n): flat indices side * n + joint."""
+    return tag if sides.all() else (tag, *np.flatnonzero(sides.ravel()).tolist())
+
+
+def _sides_of(key: Any, n: int) -> np.ndarray:
+    """The output sides (2, n) of a stage's key."""
+    out = np.zeros(2 * n, dtype=bool)
+    out[list(key[1:]) if isinstance(key, tuple) else slice(None)] = True
+    return out.reshape(2, n)
 
 
 def _is_stage(key: Any) -> bool:
@@ -86,7 +94,8 @@ class Checker:
         self.mpc = mpc
         self.rec = _recorded(mpc)
         self.sticky = np.zeros((2, mpc.n), dtype=bool)
-        self.lv = np.zeros(mpc.n, dtype=bool)
+        self.lv = np.zeros((2, mpc.n), dtype=bool)  # the sides the last least-violation plan crossed
+        self.hint = np.zeros((2, mpc.n), dtype=bool)  # the sides stage 1 last needed (reset by a hard plan)
         self.seen: set = set()
         self.kinds: list[str] = []
 
@@ -113,13 +122,14 @@ class Checker:
             assert not sol.lam.any() and not sol.slack.any()
             np.testing.assert_array_equal(sol.z, z0)
             self.sticky[:] = False
+            self.hint[:] = False
             self.kinds.append("skipped")
             return u
         assert stats.qp_solves == before[0] + 1 and stats.qp_skipped == before[1]
         i = 0
-        if self.lv.any():  # the least violation first, from the joints in play
-            out = qp.output_violation(z0) > 0.0
-            assert calls[0][0] == _start_key("1", np.flatnonzero(out | self.lv), n)
+        if self.lv.any():  # the least violation first, from the sides in play and those stage 1 last needed
+            out = qp.side_violation(z0) > 0.0
+            assert calls[0][0] == _start_key("1", out | self.lv | self.hint, n)
             while i < len(calls) and _is_stage(calls[i][0]):
                 i += 1
             if i == len(calls):  # it proved the hard QP infeasible
@@ -142,7 +152,7 @@ class Checker:
             np.testing.assert_array_equal(prob.lower, np.concatenate([qp.lower[: 2 * nU], lo]))
             np.testing.assert_array_equal(prob.upper, np.concatenate([qp.upper[: 2 * nU], hi]))
             if not res.ok:  # the hard QP is infeasible: the least violation from the pairs in play
-                assert calls[i][0] == _start_key("1", np.flatnonzero(flags.any(axis=0) | self.lv), n)
+                assert calls[i][0] == _start_key("1", flags | self.lv | self.hint, n)
                 assert sol.stage == "least violation"
                 return self._least(qp, sol, u)
             bad = _pairs(qp.A[nU:] @ res.x, qp.lower[out], qp.upper[out], PRIMAL_TOL, Np, n) & ~flags
@@ -165,6 +175,8 @@ class Checker:
         lam_out = sol.lam[2 * nU :].reshape(Np, n)
         self.sticky = np.stack([(lam_out > 0).any(axis=0), (lam_out < 0).any(axis=0)])
         self.lv[:] = False
+        self.hint[:] = False
+        assert not self.mpc._stages.hints
         self.kinds.append("lv, rows" if any(_is_stage(c[0]) for c in calls) else "rows")
         return u
 
@@ -175,7 +187,10 @@ class Checker:
         np.testing.assert_allclose(sol.slack, ref.slack, atol=1e-6, rtol=0)
         assert abs(qp.cost(sol.z) - qp.cost(ref.z)) <= 1e-6 * (1.0 + abs(qp.cost(ref.z)))
         self.sticky[:] = False
-        self.lv = sol.slack > 0.0
+        self.lv = qp.side_violation(sol.z) > 0.0
+        ones = [c[0] for c in self.rec.calls if _is_stage(c[0]) and c[0][0] == "1"]
+        self.hint = _sides_of(ones[-1], self.mpc.n)  # the sides stage 1's last solve had
+        np.testing.assert_array_equal(self.mpc._stages.hints["1"], self.hint)
         self.kinds.append("least violation")
         return u
 
@@ -545,9 +560,28 @@ def test_a_least_violation_of_slack_tol_does_not_prove_infeasibility(dyn: Mujoco
     step to the hard path (a violation above SLACK_TOL is the proof)."""
     mpc = _wrist_engine(dyn)
     rec = _recorded(mpc)
-    mpc._lv_joints[1] = True
+    mpc._lv_sides[0, 1] = True  # joint 1 crossed its upper limit last step
     qp = _made_up_qp(z_bound=0.0, rows={_ROW: (-10.0, -SLACK_TOL)})  # z = 0 only, the row broken by SLACK_TOL
     sol = mpc._solve_step(qp)
     keys = [c[0] for c in rec.calls]
     assert len(keys) > 2 and keys[:2] == [("1", 1), ("2", 1)] and not _is_stage(keys[2]), keys
     assert sol.stage == "least violation" and sol.least[1] == SLACK_TOL
+
+
+@pytest.mark.parametrize("mode", ["initial", "current"])
+def test_reset_state_and_a_hard_plan_forget_the_stage_hints(dyn: MujocoDynamics, mode: str) -> None:
+    """The least-violation stages' starting sides (StageSolvers.hints) belong to one episode of
+    crossings: reset_state forgets them (a run starts afresh), and so does a plan that keeps
+    every limit. Both engines of the paper's set-up (FastMpc, VaryingMpc)."""
+    from irp6_mj.control.mpc import build_mpc
+
+    p = MpcParams(Np=8, Nu=3, psi=(1000.0,) * 3, lam=(1e-4,) * 3, T_ref=0.0, linearisation=mode).validated(WRIST)
+    mpc = build_mpc(dyn, 0.01, p, WRIST)
+    mpc._stages.hints["1"] = np.ones((2, 3), dtype=bool)
+    mpc.reset_state(np.zeros(3))
+    assert mpc._stages.hints == {}
+    mpc._stages.hints["1"] = np.ones((2, 3), dtype=bool)
+    mpc.set_reference(np.zeros((5, 6)))
+    mpc.step(0, np.zeros(6), np.zeros(6))  # at rest inside every limit: a hard plan
+    assert mpc.last_solution is not None and mpc.last_solution.stage == "hard"
+    assert mpc._stages.hints == {}

@@ -16,8 +16,12 @@ from irp6_mj.control.mpc.soft_limits import (
     SlackQp,
     StageSolvers,
     bounded_penalty_qp,
+    in_play,
+    least_violation_qp,
     penalty_qp,
     per_joint,
+    side_rows,
+    sided_slack_qp,
     slack_qp,
     solve_exact,
     solve_least_violation,
@@ -103,6 +107,108 @@ def test_slack_qp_blocks_written_out():
     assert p.lower.dtype == p.upper.dtype == np.float64
     np.testing.assert_array_equal(p.lower, lower)
     np.testing.assert_array_equal(p.upper, upper)
+
+
+def test_side_violation_written_out():
+    """side_violation: per joint the largest y - q_max (row 0) and q_min - y (row 1) over
+    the horizon, floored at 0; output_violation is its larger side."""
+    qp = _two_joints()
+    z = np.array([0.7, -1.3])
+    y = qp.A[2:] @ z  # (4,) rows (p, j) p-major
+    lo, hi = qp.lower[4:], qp.upper[4:]
+    want = np.zeros((2, 2))
+    for r in range(4):
+        j = r % 2
+        want[0, j] = max(want[0, j], y[r] - hi[r])
+        want[1, j] = max(want[1, j], lo[r] - y[r])
+    got = qp.side_violation(z)
+    np.testing.assert_allclose(got, want, rtol=0, atol=1e-15)
+    big = 5.0 * z / np.abs(qp.A[2:] @ z).max() * 3.0  # far outside on some sides
+    np.testing.assert_allclose(qp.side_violation(big).max(axis=0), qp.output_violation(big), rtol=0, atol=1e-15)
+    assert qp.side_violation(np.zeros(2)).max() == 0.0  # the bounds straddle zero
+
+
+def test_in_play_forms():
+    """in_play: every side by default, both sides of ``joints``, or ``sides`` as given
+    (a copy, of shape (2, n) only)."""
+    np.testing.assert_array_equal(in_play(3), np.ones((2, 3), dtype=bool))
+    np.testing.assert_array_equal(in_play(3, [2]), [[False, False, True], [False, False, True]])
+    np.testing.assert_array_equal(in_play(3, []), np.zeros((2, 3), dtype=bool))
+    mask = np.array([[True, False, False], [False, False, True]])
+    got = in_play(3, [0, 1], mask)
+    np.testing.assert_array_equal(got, mask)
+    got[0, 0] = False
+    assert mask[0, 0]
+    with pytest.raises(ValueError, match=r"sides must be \(2, n\) = \(2, 3\)"):
+        in_play(3, None, np.ones(6, dtype=bool))
+
+
+def test_sided_slack_qp_of_every_side_is_slack_qp_of_per_joint():
+    qp = _two_joints()
+    Hs, fs = np.array([[3.0, 0.5], [0.5, 5.0]]), np.array([7.0, 8.0])
+    a = sided_slack_qp(qp, np.ones((2, 2), dtype=bool), Hs, fs, qp.H)
+    b = slack_qp(qp, per_joint(qp), Hs, fs, qp.H)
+    for x, y in zip(a, b, strict=True):
+        np.testing.assert_array_equal(x, y)
+
+
+def test_sided_slack_qp_blocks_written_out():
+    """Joint 0's lower side and joint 1's upper side only (flat sides 1 and 2 of (2, 2)):
+    x = [z (2); s_0; s_1]; rows [inputs (2); y(p, 1) - s_1 <= q_max (p = 0, 1); y(p, 0)
+    + s_0 >= q_min (p = 0, 1)]; and with joint 1 alone, one slack."""
+    qp = _two_joints()
+    S = np.array([[False, True], [True, False]])
+    Hs, fs = np.array([[3.0, 0.0], [0.0, 5.0]]), np.array([7.0, 8.0])
+    p = sided_slack_qp(qp, S, Hs, fs, np.eye(2))
+    Aout = qp.A[2:]  # rows (p, j) = 2 p + j
+    A = np.zeros((2 + 4, 4))
+    A[:2, :2] = qp.A[:2]
+    A[2, :2], A[3, :2] = Aout[1], Aout[3]  # upper rows of joint 1
+    A[4, :2], A[5, :2] = Aout[0], Aout[2]  # lower rows of joint 0
+    A[2, 3] = A[3, 3] = -1.0
+    A[4, 2] = A[5, 2] = 1.0
+    np.testing.assert_array_equal(p.A, A)
+    np.testing.assert_array_equal(p.H, np.block([[np.eye(2), np.zeros((2, 2))], [np.zeros((2, 2)), Hs]]))
+    np.testing.assert_array_equal(p.f, np.r_[qp.f, fs])
+    lo, hi = qp.lower, qp.upper
+    np.testing.assert_array_equal(p.lower, np.r_[lo[:2], 0.0, 0.0, lo[2:4], -INF, -INF, lo[4], lo[6]])
+    np.testing.assert_array_equal(p.upper, np.r_[hi[:2], INF, INF, hi[2:4], hi[5], hi[7], INF, INF])
+    r = side_rows(2, 2, S)
+    np.testing.assert_array_equal(r.joints, [0, 1])
+    np.testing.assert_array_equal(r.slack_of, [0, 1])
+    one = sided_slack_qp(qp, np.array([[False, True], [False, False]]), np.eye(1), np.ones(1), np.eye(2))
+    assert one.H.shape == (3, 3) and one.A.shape == (2 + 2, 3)
+    np.testing.assert_array_equal(one.A[2:, 2], [-1.0, -1.0])
+    np.testing.assert_array_equal(side_rows(2, 2, np.array([[False, True], [False, False]])).slack_of, [-1, 0])
+    lv = least_violation_qp(qp, sides=S)
+    np.testing.assert_array_equal(lv.A, A)
+    np.testing.assert_array_equal(lv.f, [0.0, 0.0, 1.0, 1.0])
+
+
+def test_stage_hints_grow_for_stage_one_until_cleared():
+    """StageSolvers.hints: stage 1 starts from what it needed last time (the start's sides
+    and the hint), stage 2 from its last active sides; clear_hints forgets both."""
+    qp = _two_joints()
+    st = _Recording()
+    first = solve_least_violation(qp, stages=st, joints=[0])
+    ones = [k for k, _ in st.log if (k if isinstance(k, str) else k[0]) == "1"]
+    assert ones[0] == ("1", 0, 2)  # joint 0's two sides, flat indices side * n + joint
+    h1 = st.hints["1"].copy()
+    np.testing.assert_array_equal(h1, _key_sides(ones[-1]))  # what its last solve had
+    st.log.clear()
+    again = solve_least_violation(qp, stages=st, joints=[1])
+    start = h1 | in_play(2, [1])
+    assert st.log[0][0] == ("1" if start.all() else ("1", *np.flatnonzero(start.ravel()).tolist()))
+    assert (st.hints["1"] >= h1).all()  # it only grows
+    np.testing.assert_allclose(again.z, first.z, rtol=0, atol=1e-7)  # the same QP: the same answer from any start
+    st.clear_hints()
+    assert st.hints == {}
+
+
+def _key_sides(key: Hashable) -> np.ndarray:
+    out = np.zeros(4, dtype=bool)
+    out[list(key[1:]) if isinstance(key, tuple) else slice(None)] = True
+    return out.reshape(2, 2)
 
 
 @pytest.mark.parametrize(

@@ -7,7 +7,7 @@
 * :mod:`~irp6_mj.control.mpc.condensed`: the condensed QP of eq. 10-13 as a record
   (:class:`CondensedQp`), and the reference trajectory;
 * :mod:`~irp6_mj.control.mpc.soft_limits`: output limits kept whenever they can be
-  (two-stage solve), or the fixed-penalty form;
+  (two-stage solve), or the fixed-penalty form; its QPs in :mod:`~irp6_mj.control.mpc.slack_qps`;
 * :mod:`~irp6_mj.control.mpc.estimator`: the input-disturbance estimate;
 * :mod:`~irp6_mj.control.mpc.backends`: the QP solvers (DAQP, OSQP) behind one
   interface;

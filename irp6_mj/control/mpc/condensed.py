@@ -74,6 +74,16 @@ class CondensedQp(NamedTuple):
         """Largest predicted violation of Table 1 over the horizon, per joint [rad], (n,)."""
         return self.violation(z)[self.output_rows].reshape(self.Np, self.n).max(axis=0)
 
+    def side_violation(self, z: np.ndarray) -> np.ndarray:
+        """Largest predicted violation over the horizon of each joint's upper limit (row 0)
+        and lower limit (row 1) [rad], (2, n), >= 0."""
+        nU = self.n * self.Nu
+        y = self.A[nU:] @ z  # (nY,) the outputs' parts that z moves
+        out = np.empty((2, self.n))
+        np.max((y - self.upper[2 * nU :]).reshape(self.Np, self.n), axis=0, out=out[0])
+        np.max((self.lower[2 * nU :] - y).reshape(self.Np, self.n), axis=0, out=out[1])
+        return np.maximum(out, 0.0, out=out)
+
     def cost(self, z: np.ndarray) -> float:
         """``0.5 z' H z + f' z``."""
         return float(0.5 * z @ self.H @ z + self.f @ z)

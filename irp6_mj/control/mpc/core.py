@@ -34,9 +34,7 @@ from irp6_mj.control.mpc.condensed import (
 )
 from irp6_mj.control.mpc.linearisation import Linearisation
 from irp6_mj.control.mpc.model import KnownTorque
-from irp6_mj.control.mpc.soft_limits import (
-    SoftSolution,
-)
+from irp6_mj.control.mpc.soft_limits import SoftSolution, StageSolvers
 from irp6_mj.control.params import MpcParams
 from irp6_mj.model.dynamics import MujocoDynamics
 from irp6_mj.model.params import PAPER
@@ -114,6 +112,8 @@ class LinearMpc:
         self.plan = np.zeros(self.nU)
         """Scaled increments z = dU / tau_max of the last step's plan (shifted after a fallback)."""
         self._ref = _Reference(np.zeros((self.Np + 2, self.nv)), np.zeros((self.Np + 2, self.nv)))
+        self._stages = StageSolvers(self.solver, fixed_matrices=params.linearisation == "initial")
+        """The backends of the row sets and least-violation stages, kept between steps."""
 
     # ------------------------------------------------------------------ reference
     def set_reference(self, q_d: np.ndarray, qd_d: np.ndarray | None = None) -> None:
@@ -222,6 +222,8 @@ class LinearMpc:
         np.maximum(dg.max_slack, sol.slack, out=dg.max_slack)
         if sol.stage == "least violation":
             dg.least_violation_steps += 1
+        elif sol.stage == "hard":  # the limits hold again: the stages start afresh next time
+            self._stages.clear_hints()
 
     def _accept(self, sol: SoftSolution, u_prev: np.ndarray) -> np.ndarray:
         """Record an optimal plan and return its first input (within eq. 5)."""

@@ -33,7 +33,7 @@ from irp6_mj.control.mpc.condensed import CondensedQp, input_sum_matrix
 from irp6_mj.control.mpc.core import INJECTED_FAILURE, LinearMpc
 from irp6_mj.control.mpc.model import KnownTorque, prediction_matrices, zoh
 from irp6_mj.control.mpc.row_sets import RowSetQp, WorkLayout
-from irp6_mj.control.mpc.soft_limits import PRIMAL_TOL, SoftSolution, StageSolvers, solve_least_violation
+from irp6_mj.control.mpc.soft_limits import PRIMAL_TOL, SoftSolution, solve_least_violation
 from irp6_mj.control.params import MpcParams
 from irp6_mj.model.dynamics import MujocoDynamics
 
@@ -128,7 +128,6 @@ class FastMpc(LinearMpc):
         self._pow2 = 1 << np.arange(2 * n, dtype=np.int64)  # flag bit side * n + joint, side 0: upper
 
         self._no_lam = np.zeros(0)
-        self._stages = StageSolvers(self.solver, fixed_matrices=True)
         self._rowqps: dict[int, RowSetQp] = {}
         self._sticky = 0
         self._xi = np.zeros(nxi)
@@ -174,6 +173,7 @@ class FastMpc(LinearMpc):
         self._have_prev = qd_prev is not None
         self.plan[:] = 0.0
         self._sticky = 0
+        self._stages.clear_hints()
 
     @property
     def u_prev(self) -> np.ndarray:
@@ -218,6 +218,7 @@ class FastMpc(LinearMpc):
                 self._wz.copy(), np.zeros(self.n), True, "optimal", 0, "hard", self._no_lam
             )
             self._sticky = 0
+            self._stages.clear_hints()
             self.plan[:] = self._wz
             u = self._wu.copy()
         else:
@@ -254,7 +255,8 @@ class FastMpc(LinearMpc):
         stages, dg = self._stages, self.diagnostics
         solves0, set_up0 = stages.solves, stages.set_up
         lv = solve_least_violation(self.step_qp(), self.solver, its, stages, penalty=self.params.slack_penalty,
-                                   quadratic=self.params.slack_quadratic, tolerance=self.params.violation_tol)  # fmt: skip
+                                   quadratic=self.params.slack_quadratic, tolerance=self.params.violation_tol,
+                                   sides=(mask & self._pow2 != 0).reshape(2, self.n))  # fmt: skip
         dg.backend_solves += stages.solves - solves0
         dg.row_sets += stages.set_up - set_up0
         return self._accept(lv, u_prev) if lv.ok else self._fallback(lv.status, lv.iterations, u_prev)

@@ -8,8 +8,8 @@ solve on the input rows plus the output rows of the (joint, side) pairs in play 
 at the unconstrained optimum or active at the last solve); rows left out are checked at
 the solution and added if violated, so the answer is the full QP's. A hard QP that is
 infeasible goes to the least-violation stages of
-:mod:`~irp6_mj.control.mpc.soft_limits`, started from the output rows of the joints in
-play. After a step that had to cross, the next step runs those stages first: a least
+:mod:`~irp6_mj.control.mpc.soft_limits`, started from the output rows of the (joint,
+side) pairs in play and those the last crossing crossed. After a step that had to cross, the next step runs those stages first: a least
 violation above :data:`~irp6_mj.control.mpc.soft_limits.SLACK_TOL` proves the hard QP
 infeasible, so its solve is skipped; otherwise the step takes the hard path.
 """
@@ -30,7 +30,6 @@ from irp6_mj.control.mpc.soft_limits import (
     SLACK_TOL,
     SlackQp,
     SoftSolution,
-    StageSolvers,
     solve_least_violation,
     solve_penalty,
 )
@@ -53,13 +52,12 @@ class PlainMpc(LinearMpc):
         self._model_prev: HorizonModel = self.linearisation.initial  # the model of the last step
         self._predicted: np.ndarray | None = None  # (Np, 2, n): the last plan's states k+1..k+Np
         self._sticky = np.zeros((2, self.n), dtype=bool)  # (side, joint) active at the last solve
-        self._lv_joints = np.zeros(self.n, dtype=bool)  # joints the last least-violation plan let cross
+        self._lv_sides = np.zeros((2, self.n), dtype=bool)  # (side, joint) the last least-violation plan crossed
         self._qp: CondensedQp | None = None
         self._builder = CondensedQpBuilder(n=self.n, Np=self.Np, Nu=self.Nu, psi=self.psi, lam=self.lam,
                                            tau_max=self.tau_max, du_max=self.du_max, q_min=self.q_min,
                                            q_max=self.q_max)  # fmt: skip
         self._joint_of_row = np.tile(np.arange(self.n), self.Np)  # output row r = p n + j belongs to joint j
-        self._stages = StageSolvers(self.solver, fixed_matrices=self.linearisation.mode == "initial")
         self.reset_state(np.zeros(self.n))
 
     def reset_state(self, u_prev: np.ndarray, qd_prev: np.ndarray | None = None, d: np.ndarray | None = None) -> None:
@@ -71,7 +69,8 @@ class PlainMpc(LinearMpc):
         self._model_prev = self.linearisation.initial
         self._predicted = None
         self._sticky[:] = False
-        self._lv_joints[:] = False
+        self._lv_sides[:] = False
+        self._stages.clear_hints()
         self._qp = None
         self._step_terms: tuple | None = None  # (model, horizon, free, q_ref, u_prev) of the last step
         self.last_solution = None
@@ -220,16 +219,15 @@ class PlainMpc(LinearMpc):
             self._sticky[:] = False
             return SoftSolution(z0, np.zeros(self.n), True, "optimal", 0, "hard", np.zeros(2 * self.nU + self.nY))
         self.stats.qp_solves += 1
-        if self._lv_joints.any():
+        if self._lv_sides.any():
             # The last step had to cross: the least violation first, whose stage 1 proves
             # the hard QP infeasible (a violation above SLACK_TOL) or sends it to the hard path.
-            out = viol[qp.output_rows].reshape(self.Np, self.n).max(axis=0) > 0.0
             sol = solve_least_violation(qp, self.solver, 0, self._stages, penalty=self.params.slack_penalty,
                                         quadratic=self.params.slack_quadratic, tolerance=self.params.violation_tol,
-                                        joints=np.flatnonzero(out | self._lv_joints))  # fmt: skip
+                                        sides=(qp.side_violation(z0) > 0.0) | self._lv_sides)  # fmt: skip
             if sol.ok and sol.least is not None and sol.least.max() > SLACK_TOL:
                 self._sticky[:] = False
-                self._lv_joints = sol.slack > 0.0
+                self._lv_sides = qp.side_violation(sol.z) > 0.0
                 return sol
             its = sol.iterations
         else:
@@ -267,19 +265,19 @@ class PlainMpc(LinearMpc):
                 active[0, js[lam > 0]] = True
                 active[1, js[lam < 0]] = True
                 self._sticky = active
-                self._lv_joints[:] = False
+                self._lv_sides[:] = False
                 full = np.zeros(2 * nU + self.nY)  # the multipliers of every row of the QP
                 full[: 2 * nU] = sol.lam[: 2 * nU]
                 full[2 * nU + sel] = lam
                 return SoftSolution(sol.x, np.zeros(n), True, sol.status, its, "hard", full)
             flags = flags | bad
         # The hard QP (restricted, hence also the full one) is infeasible, or the solver
-        # failed: the least violation, from the joints in play and those that crossed last time.
+        # failed: the least violation, from the pairs in play and those that crossed last time.
         self._sticky[:] = False
         sol = solve_least_violation(qp, self.solver, its, self._stages, penalty=self.params.slack_penalty,
                                      quadratic=self.params.slack_quadratic, tolerance=self.params.violation_tol,
-                                     joints=np.flatnonzero(flags.any(axis=0) | self._lv_joints))  # fmt: skip
-        self._lv_joints = sol.slack > 0.0
+                                     sides=flags | self._lv_sides)  # fmt: skip
+        self._lv_sides = qp.side_violation(sol.z) > 0.0
         return sol
 
     def _record_multipliers(self, qp: CondensedQp, sol: SoftSolution) -> None:

@@ -35,51 +35,48 @@ penalty would trade that last sliver of violation against the other joints' trac
 A looser bound (``MpcParams.violation_tol``) restores their tracking but lets the
 returning joint come back only as fast as the penalty asks; REPRODUCTION.md ("Beyond the
 paper") measures the strict form against the fixed penalty.
+
+Each stage may keep the output rows of some (joint, side) pairs only, upper or lower
+limit (:func:`solve_least_violation` with ``sides``). That is a relaxation of the full
+stage; a pair whose dropped rows the stage's plan breaks joins, and the stage runs
+again, so the answer is the full stage's. Stage 2 needs only the pairs its own plan
+presses on (those stage 1's plan crosses, and what it meets on the way), not all of stage
+1's: stage 1 has no tracking cost, and its plan swings the other joints to whatever
+helps the crossing joint, so it presses on more of them. The size of the problems handed
+to the solver follows the pairs kept.
 """
 
 from __future__ import annotations
 
-from collections.abc import Hashable
+from collections.abc import Hashable, Iterable
 from typing import NamedTuple
 
 import numpy as np
 
 from irp6_mj.control.mpc.backends import QpBackend, QpSolution, make_backend
 from irp6_mj.control.mpc.condensed import CondensedQp
-from irp6_mj.control.params import DEFAULT_VIOLATION_TOL
-
-SLACK_TOL = 1e-6
-"""A joint whose least violation is at most this [rad] counts as keeping its limits; in
-stage 2 its slack is bounded by it (the solver's accuracy)."""
-
-VIOLATION_TOL = DEFAULT_VIOLATION_TOL
-"""Default of ``MpcParams.violation_tol`` [rad]."""
+from irp6_mj.control.mpc.slack_qps import (
+    REGULARISATION,
+    SLACK_TOL,
+    VIOLATION_TOL,
+    SideRows,
+    SlackQp,
+    bounded_penalty_qp,
+    in_play,
+    least_violation_qp,
+    penalty_qp,
+    per_joint,
+    side_rows,
+    sided_slack_qp,
+    slack_qp,
+)
 
 PRIMAL_TOL = 1e-9
 """Bound violation [rad, or torque / tau_max] allowed in an accepted solution."""
 
 ROW_TOL = PRIMAL_TOL
-"""A dropped output row (:func:`solve_least_violation` with ``joints``) counts as met up
-to this violation [rad]."""
-
-REGULARISATION = 1e-8
-"""Weight of 0.5 ||z||^2 + 0.5 ||s||^2 in stage 1, whose cost is otherwise linear in the
-slacks (1 per rad, with z of order one): it makes the stage strictly convex, one dense
-solve, where a semidefinite Hessian would need the solver's proximal iterations."""
-
-
-class SlackQp(NamedTuple):
-    """A QP in x = [z (nU); s (n)], in the backend convention ``lower <= [x; A x] <= upper``.
-
-    Rows of ``A``: [inputs (nU); outputs - E s (nY, upper bounds); outputs + E s (nY,
-    lower bounds)], E as :func:`slack_qp` describes.
-    """
-
-    H: np.ndarray
-    f: np.ndarray
-    A: np.ndarray
-    lower: np.ndarray
-    upper: np.ndarray
+"""A dropped output row (:func:`solve_least_violation` with ``joints`` or ``sides``)
+counts as met up to this violation [rad]."""
 
 
 class SoftSolution(NamedTuple):
@@ -95,7 +92,7 @@ class SoftSolution(NamedTuple):
         stage: ``"hard"`` (limits kept), ``"least violation"`` (stages 1-2) or
             ``"penalty"``.
         lam: multipliers of the rows the last stage solved with (backend convention;
-            a least-violation stage restricted to the joints in play has only their
+            a least-violation stage restricted to the sides in play has only their
             output rows), for KKT checks; a hard plan of the plain and varying engines carries those
             of every row of the hard QP, ``[z; A z]`` (zero where a row is inactive).
         least: ``"least violation"`` only: stage 1's least violation of each joint [rad],
@@ -110,90 +107,6 @@ class SoftSolution(NamedTuple):
     stage: str
     lam: np.ndarray
     least: np.ndarray | None = None
-
-
-def slack_qp(
-    qp: CondensedQp, E: np.ndarray, H_s: np.ndarray, f_s: np.ndarray, H_z: np.ndarray, rows: np.ndarray | None = None
-) -> SlackQp:
-    """The QP in [z; s]: output rows ``Y - E s <= q_max`` and ``Y + E s >= q_min``.
-
-    Args:
-        qp: the hard QP.
-        E: which slack relaxes which output row, (nY', m) of zeros and ones (a zero row
-            keeps that row hard).
-        H_s: slack Hessian, (m, m).
-        f_s: slack linear term, (m,).
-        H_z: Hessian of z (``qp.H``, or a small regularisation for the least-violation stage).
-        rows: the output rows kept (indices into the nY outputs, nY' of them); default all.
-    """
-    nU = qp.n * qp.Nu
-    m = E.shape[1]
-    H = np.zeros((nU + m, nU + m))  # blockdiag(H_z, H_s)
-    H[:nU, :nU] = H_z
-    H[nU:, nU:] = H_s
-    out = np.arange(qp.n * qp.Np) if rows is None else np.asarray(rows)
-    k = out.size
-    A = np.zeros((nU + 2 * k, nU + m))  # [[inputs, 0], [outputs, -E], [outputs, E]]
-    A[:nU, :nU] = qp.A[:nU]
-    A[nU : nU + k, :nU] = A[nU + k :, :nU] = qp.A[nU:][out]
-    A[nU : nU + k, nU:] = -E
-    A[nU + k :, nU:] = E
-    inf = np.full(k, np.inf)
-    lower = np.concatenate([qp.lower[:nU], np.zeros(m), qp.lower[nU : 2 * nU], -inf, qp.lower[2 * nU :][out]])
-    upper = np.concatenate([qp.upper[:nU], np.full(m, np.inf), qp.upper[nU : 2 * nU], qp.upper[2 * nU :][out], inf])
-    return SlackQp(H=H, f=np.concatenate([qp.f, f_s]), A=A, lower=lower, upper=upper)
-
-
-def per_joint(qp: CondensedQp, joints: np.ndarray | None = None) -> np.ndarray:
-    """E of one slack per joint, on every row of that joint, (nY, n); with ``joints``,
-    the output rows of those joints only, (Np len(joints), len(joints))."""
-    m = qp.n if joints is None else len(joints)
-    return np.kron(np.ones((qp.Np, 1)), np.eye(m))
-
-
-def output_rows_of(qp: CondensedQp, joints: np.ndarray | None) -> np.ndarray | None:
-    """Indices of the output rows (p, j) of ``joints`` into the nY outputs, p-major
-    (None: every joint)."""
-    if joints is None:
-        return None
-    return (qp.n * np.arange(qp.Np)[:, None] + np.asarray(joints)[None, :]).ravel()
-
-
-def penalty_qp(qp: CondensedQp, penalty: float, quadratic: float, joints: np.ndarray | None = None) -> SlackQp:
-    """The fixed-penalty soft QP: cost + penalty sum(s) + quadratic ||s||^2 (``"penalty"``),
-    one slack per joint (of ``joints`` only, whose output rows alone are kept)."""
-    m = qp.n if joints is None else len(joints)
-    hs = 2.0 * quadratic if quadratic > 0 else 1e-9 * float(np.mean(np.diag(qp.H)))
-    return slack_qp(qp, per_joint(qp, joints), hs * np.eye(m), np.full(m, float(penalty)), qp.H,
-                    output_rows_of(qp, joints))  # fmt: skip
-
-
-def least_violation_qp(qp: CondensedQp, joints: np.ndarray | None = None) -> SlackQp:
-    """Stage 1: minimise sum(s) over [z; s] (+ :data:`REGULARISATION` 0.5 ||[z; s]||^2),
-    s >= 0 one slack per joint, its largest violation over the horizon (of ``joints``
-    only, whose output rows alone are kept)."""
-    nU = qp.n * qp.Nu
-    m = qp.n if joints is None else len(joints)
-    problem = slack_qp(qp, per_joint(qp, joints), REGULARISATION * np.eye(m), np.ones(m), REGULARISATION * np.eye(nU),
-                       output_rows_of(qp, joints))  # fmt: skip
-    return problem._replace(f=np.concatenate([np.zeros(nU), np.ones(m)]))  # no tracking cost: slacks only
-
-
-def bounded_penalty_qp(
-    qp: CondensedQp,
-    s_star: np.ndarray,
-    penalty: float,
-    quadratic: float,
-    tolerance: float = VIOLATION_TOL,
-    joints: np.ndarray | None = None,
-) -> SlackQp:
-    """Stage 2: :func:`penalty_qp` with each joint's slack bounded by its least violation
-    ``s_star`` (one per joint of ``joints``) plus ``tolerance`` [rad] (module docstring)."""
-    problem = penalty_qp(qp, penalty, quadratic, joints)
-    nU, m = qp.n * qp.Nu, len(s_star)
-    upper = problem.upper.copy()
-    upper[nU : nU + m] = np.where(s_star > SLACK_TOL, s_star + tolerance, SLACK_TOL)
-    return problem._replace(upper=upper)
 
 
 class StageSolvers:
@@ -216,6 +129,17 @@ class StageSolvers:
         """Backends set up so far."""
         self.solves = 0
         """Solves handed to the backends so far."""
+        self.hints: dict[str, np.ndarray] = {}
+        """Where :func:`solve_least_violation` starts its stages next time, output sides
+        (2, n): for stage 1 (``"1"``) every side its last solve needed, for stage 2
+        (``"2"``) those active in its last plan. The restricted stages give the full ones'
+        answers from any start; a good start saves solves. Stage 1's plan is one of many
+        with the least violation (its cost is nearly flat), so a side can be needed
+        without being active; its hint therefore only grows, until :meth:`clear_hints`."""
+
+    def clear_hints(self) -> None:
+        """Forget :attr:`hints` (the engines call this when a plan keeps every limit)."""
+        self.hints.clear()
 
     def solve(self, key: Hashable, problem: SlackQp | CondensedQp) -> QpSolution:
         """Solve ``problem`` on the backend kept under ``key`` (set up on first use).
@@ -241,6 +165,21 @@ class StageSolvers:
         return backend.solve(problem.f, problem.lower, problem.upper)
 
 
+def _stage_key(stage: str, sides: np.ndarray) -> Hashable:
+    """A stage's backend key: its name alone for every side, else with the sides in play."""
+    return stage if sides.all() else (stage, *np.flatnonzero(sides.ravel()).tolist())
+
+
+def _active_sides(lam: np.ndarray, nU: int, rows: SideRows, n: int) -> np.ndarray:
+    """The output sides (2, n) with a nonzero multiplier in a stage's solution ``lam``."""
+    m, ku = rows.joints.size, rows.upper.size
+    out_lam = lam[2 * nU + m :]  # [upper rows (ku); lower rows (kl)]
+    active = np.zeros((2, n), dtype=bool)
+    active[0, rows.upper_joint[out_lam[:ku] != 0.0]] = True
+    active[1, rows.lower_joint[out_lam[ku:] != 0.0]] = True
+    return active
+
+
 def solve_least_violation(
     qp: CondensedQp,
     solver: str = "active-set",
@@ -250,15 +189,17 @@ def solve_least_violation(
     penalty: float = 1e5,
     quadratic: float = 1e3,
     tolerance: float = VIOLATION_TOL,
-    joints: np.ndarray | None = None,
+    joints: Iterable[int] | None = None,
+    sides: np.ndarray | None = None,
 ) -> SoftSolution:
     """Stages 1 and 2 of the module docstring on ``qp``.
 
-    With ``joints`` the stages start from the output rows and slacks of those joints
-    alone (the joints in play); a joint whose dropped rows the plan of a stage violates
-    (by more than :data:`ROW_TOL`) joins and the stages run again. The restricted stage is
-    a relaxation of the full one, so a plan that meets the dropped rows with zero slack
-    is the full stage's plan.
+    With ``joints`` (both their sides) or ``sides`` (a (2, n) mask, :func:`in_play`) each
+    stage starts from the output rows of those sides alone, plus those the stage's
+    :attr:`StageSolvers.hints` name, and stage 2 also from the sides stage 1's plan
+    crosses; a side whose dropped rows the stage's plan violates (by more than
+    :data:`ROW_TOL`) joins and the stage runs again. A restricted stage is a relaxation of
+    the full one, so a plan that meets the dropped rows is the full stage's plan.
 
     Args:
         qp: the hard QP (infeasible, or this returns its solution with zero violation).
@@ -270,35 +211,39 @@ def solve_least_violation(
         tolerance: what stage 2 may add to the least violation [rad]
             (``MpcParams.violation_tol``).
         joints: the joints whose output rows start in play (default every joint).
+        sides: the output sides that start in play, (2, n) (instead of ``joints``).
     """
     stages = stages or StageSolvers(solver)
     n, nU = qp.n, qp.n * qp.Nu
-    J = np.arange(n) if joints is None else np.unique(np.asarray(joints, dtype=int))
+    start = in_play(n, joints, sides)
     its = iterations
-    while True:
-        sub = None if J.size == n else J
-        tag = () if sub is None else tuple(J.tolist())
-        first = stages.solve("1" if sub is None else ("1", *tag), least_violation_qp(qp, sub))
+    S = start | stages.hints.get("1", False)
+    while True:  # stage 1, grown until its plan meets every dropped row
+        first = stages.solve(_stage_key("1", S), least_violation_qp(qp, sides=S))
         its += first.iterations
         if not first.ok:
             return SoftSolution(first.x[:nU], np.zeros(n), False, first.status, its, "least violation", first.lam)
-        s_star = qp.output_violation(first.x[:nU])  # the peaks stage 1's plan realises, (n,)
-        kept = np.zeros(n, dtype=bool)
-        kept[J] = True
-        out = (s_star > ROW_TOL) & ~kept
-        if out.any():  # stage 1's plan breaks a dropped joint's rows
-            J = np.flatnonzero(kept | out)
-            continue
-        second = stages.solve("2" if sub is None else ("2", *tag), bounded_penalty_qp(qp, s_star[J], penalty, quadratic,
-                                                                            tolerance, sub))  # fmt: skip
+        crossed = qp.side_violation(first.x[:nU]) > ROW_TOL
+        if not (crossed & ~S).any():
+            break
+        S |= crossed
+    stages.hints["1"] = S.copy()
+    s_star = qp.output_violation(first.x[:nU])  # the peaks stage 1's plan realises, (n,)
+    S = start | crossed | stages.hints.get("2", False)
+    while True:  # stage 2, grown the same way
+        rows = side_rows(n, qp.Np, S)
+        second = stages.solve(_stage_key("2", S), bounded_penalty_qp(qp, s_star[rows.joints], penalty, quadratic,
+                                                                     tolerance, sides=S))  # fmt: skip
         its += second.iterations
         z = second.x[:nU]
-        slack = qp.output_violation(z)
-        out = (slack > ROW_TOL) & ~kept
-        if second.ok and out.any():
-            J = np.flatnonzero(kept | out)
-            continue
-        return SoftSolution(z, slack, second.ok, second.status, its, "least violation", second.lam, s_star)
+        crossed = qp.side_violation(z) > ROW_TOL
+        if not (second.ok and (crossed & ~S).any()):
+            break
+        S |= crossed
+    if second.ok:
+        stages.hints["2"] = _active_sides(second.lam, nU, rows, n)
+    return SoftSolution(z, qp.output_violation(z), second.ok, second.status, its, "least violation", second.lam,
+                        s_star)  # fmt: skip
 
 
 def solve_exact(
@@ -330,3 +275,27 @@ def solve_penalty(
     nU = qp.n * qp.Nu
     sol = (stages or StageSolvers(solver)).solve("penalty", penalty_qp(qp, penalty, quadratic))
     return SoftSolution(sol.x[:nU], sol.x[nU:], sol.ok, sol.status, sol.iterations, "penalty", sol.lam)
+
+
+__all__ = [
+    "PRIMAL_TOL",
+    "REGULARISATION",
+    "ROW_TOL",
+    "SLACK_TOL",
+    "VIOLATION_TOL",
+    "SideRows",
+    "SlackQp",
+    "SoftSolution",
+    "StageSolvers",
+    "bounded_penalty_qp",
+    "in_play",
+    "least_violation_qp",
+    "penalty_qp",
+    "per_joint",
+    "side_rows",
+    "sided_slack_qp",
+    "slack_qp",
+    "solve_exact",
+    "solve_least_violation",
+    "solve_penalty",
+]

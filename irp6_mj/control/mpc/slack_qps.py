@@ -1,0 +1,215 @@
+"""The QPs of the soft output limits, in x = [z; s]: one slack s_j >= 0 per joint.
+
+Built from the hard :class:`~irp6_mj.control.mpc.condensed.CondensedQp` for the stages of
+:mod:`~irp6_mj.control.mpc.soft_limits` (which says what each is for): the fixed-penalty
+QP (:func:`penalty_qp`), stage 1's least violation (:func:`least_violation_qp`) and stage
+2's cost at that violation (:func:`bounded_penalty_qp`). Each can keep the output rows of
+some (joint, side) pairs only (``sides``, :func:`in_play`): :func:`sided_slack_qp` lays
+out the rows kept.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterable
+from functools import lru_cache
+from typing import NamedTuple
+
+import numpy as np
+
+from irp6_mj.control.mpc.condensed import CondensedQp
+from irp6_mj.control.params import DEFAULT_VIOLATION_TOL
+
+SLACK_TOL = 1e-6
+"""A joint whose least violation is at most this [rad] counts as keeping its limits; in
+stage 2 its slack is bounded by it (the solver's accuracy)."""
+
+VIOLATION_TOL = DEFAULT_VIOLATION_TOL
+"""Default of ``MpcParams.violation_tol`` [rad]."""
+
+REGULARISATION = 1e-8
+"""Weight of 0.5 ||z||^2 + 0.5 ||s||^2 in stage 1, whose cost is otherwise linear in the
+slacks (1 per rad, with z of order one): it makes the stage strictly convex, one dense
+solve, where a semidefinite Hessian would need the solver's proximal iterations."""
+
+
+class SlackQp(NamedTuple):
+    """A QP in x = [z (nU); s (n)], in the backend convention ``lower <= [x; A x] <= upper``.
+
+    Rows of ``A``: [inputs (nU); outputs - E s (nY, upper bounds); outputs + E s (nY,
+    lower bounds)], E as :func:`slack_qp` describes.
+    """
+
+    H: np.ndarray
+    f: np.ndarray
+    A: np.ndarray
+    lower: np.ndarray
+    upper: np.ndarray
+
+
+def slack_qp(
+    qp: CondensedQp, E: np.ndarray, H_s: np.ndarray, f_s: np.ndarray, H_z: np.ndarray, rows: np.ndarray | None = None
+) -> SlackQp:
+    """The QP in [z; s]: output rows ``Y - E s <= q_max`` and ``Y + E s >= q_min``.
+
+    Args:
+        qp: the hard QP.
+        E: which slack relaxes which output row, (nY', m) of zeros and ones (a zero row
+            keeps that row hard).
+        H_s: slack Hessian, (m, m).
+        f_s: slack linear term, (m,).
+        H_z: Hessian of z (``qp.H``, or a small regularisation for the least-violation stage).
+        rows: the output rows kept (indices into the nY outputs, nY' of them); default all.
+    """
+    nU = qp.n * qp.Nu
+    m = E.shape[1]
+    H = np.zeros((nU + m, nU + m))  # blockdiag(H_z, H_s)
+    H[:nU, :nU] = H_z
+    H[nU:, nU:] = H_s
+    out = np.arange(qp.n * qp.Np) if rows is None else np.asarray(rows)
+    k = out.size
+    A = np.zeros((nU + 2 * k, nU + m))  # [[inputs, 0], [outputs, -E], [outputs, E]]
+    A[:nU, :nU] = qp.A[:nU]
+    A[nU : nU + k, :nU] = A[nU + k :, :nU] = qp.A[nU:][out]
+    A[nU : nU + k, nU:] = -E
+    A[nU + k :, nU:] = E
+    inf = np.full(k, np.inf)
+    lower = np.concatenate([qp.lower[:nU], np.zeros(m), qp.lower[nU : 2 * nU], -inf, qp.lower[2 * nU :][out]])
+    upper = np.concatenate([qp.upper[:nU], np.full(m, np.inf), qp.upper[nU : 2 * nU], qp.upper[2 * nU :][out], inf])
+    return SlackQp(H=H, f=np.concatenate([qp.f, f_s]), A=A, lower=lower, upper=upper)
+
+
+def per_joint(qp: CondensedQp, joints: np.ndarray | None = None) -> np.ndarray:
+    """E of one slack per joint, on every row of that joint, (nY, n); with ``joints``,
+    the output rows of those joints only, (Np len(joints), len(joints))."""
+    m = qp.n if joints is None else len(joints)
+    return np.kron(np.ones((qp.Np, 1)), np.eye(m))
+
+
+def in_play(n: int, joints: Iterable[int] | None = None, sides: np.ndarray | None = None) -> np.ndarray:
+    """The output sides in play, (2, n) booleans: row 0 the upper limits, row 1 the lower.
+
+    ``sides`` as given (a copy); else both sides of ``joints``; else every side.
+    """
+    if sides is not None:
+        out = np.array(sides, dtype=bool)
+        if out.shape != (2, n):
+            raise ValueError(f"sides must be (2, n) = (2, {n}) booleans, got shape {out.shape}")
+        return out
+    out = np.zeros((2, n), dtype=bool)
+    out[:, np.arange(n) if joints is None else np.asarray(list(joints), dtype=int)] = True
+    return out
+
+
+class SideRows(NamedTuple):
+    """The rows of a slack QP restricted to some output sides (:func:`side_rows`).
+
+    Attributes:
+        upper, lower: the output rows (indices into the nY outputs, p-major) whose upper
+            (lower) limit is kept, (ku,), (kl,).
+        upper_joint, lower_joint: the joint of each of those rows, (ku,), (kl,).
+        slack_of: the slack of each joint (its column after z), -1 for a joint without
+            one (no side in play), (n,).
+        joints: the joints with a slack, ascending, (m,).
+    """
+
+    upper: np.ndarray
+    lower: np.ndarray
+    upper_joint: np.ndarray
+    lower_joint: np.ndarray
+    slack_of: np.ndarray
+    joints: np.ndarray
+
+
+@lru_cache(maxsize=256)
+def _side_rows(n: int, Np: int, key: tuple[bool, ...]) -> SideRows:
+    sides = np.array(key, dtype=bool).reshape(2, n)
+    joints = np.flatnonzero(sides.any(axis=0))
+    slack_of = np.full(n, -1)
+    slack_of[joints] = np.arange(joints.size)
+    p = n * np.arange(Np)[:, None]
+    ju, jl = np.flatnonzero(sides[0]), np.flatnonzero(sides[1])
+    out = SideRows((p + ju).ravel(), (p + jl).ravel(), np.tile(ju, Np), np.tile(jl, Np), slack_of, joints)
+    for a in out:
+        a.flags.writeable = False  # shared by every call with these sides
+    return out
+
+
+def side_rows(n: int, Np: int, sides: np.ndarray) -> SideRows:
+    """The rows and slacks of the output ``sides`` in play, (2, n) (read-only arrays)."""
+    return _side_rows(n, Np, tuple(np.asarray(sides, dtype=bool).ravel().tolist()))
+
+
+def sided_slack_qp(qp: CondensedQp, sides: np.ndarray, H_s: np.ndarray, f_s: np.ndarray, H_z: np.ndarray) -> SlackQp:
+    """:func:`slack_qp` with one slack per joint that has a side in play, on the output
+    rows of the sides in play only: ``Y - s_j <= q_max`` where joint j's upper side is in
+    play, ``Y + s_j >= q_min`` where its lower side is (both sides of every joint:
+    ``slack_qp(qp, per_joint(qp), ...)``).
+
+    Args:
+        qp: the hard QP.
+        sides: the output sides in play, (2, n) (:func:`in_play`).
+        H_s: slack Hessian, (m, m), m the joints with a side in play.
+        f_s: slack linear term, (m,).
+        H_z: Hessian of z, (nU, nU).
+    """
+    r = side_rows(qp.n, qp.Np, sides)
+    nU, m = qp.n * qp.Nu, r.joints.size
+    ku, kl = r.upper.size, r.lower.size
+    H = np.zeros((nU + m, nU + m))  # blockdiag(H_z, H_s)
+    H[:nU, :nU] = H_z
+    H[nU:, nU:] = H_s
+    Ay = qp.A[nU:]
+    A = np.zeros((nU + ku + kl, nU + m))  # [[inputs, 0], [upper rows, -E_u], [lower rows, E_l]]
+    A[:nU, :nU] = qp.A[:nU]
+    A[nU : nU + ku, :nU] = Ay[r.upper]
+    A[nU + ku :, :nU] = Ay[r.lower]
+    A[nU + np.arange(ku), nU + r.slack_of[r.upper_joint]] = -1.0
+    A[nU + ku + np.arange(kl), nU + r.slack_of[r.lower_joint]] = 1.0
+    y_lo, y_hi = qp.lower[2 * nU :], qp.upper[2 * nU :]
+    lower = np.concatenate([qp.lower[:nU], np.zeros(m), qp.lower[nU : 2 * nU], np.full(ku, -np.inf), y_lo[r.lower]])
+    upper = np.concatenate(
+        [qp.upper[:nU], np.full(m, np.inf), qp.upper[nU : 2 * nU], y_hi[r.upper], np.full(kl, np.inf)]
+    )
+    return SlackQp(H=H, f=np.concatenate([qp.f, f_s]), A=A, lower=lower, upper=upper)
+
+
+def penalty_qp(qp: CondensedQp, penalty: float, quadratic: float, joints: Iterable[int] | None = None,
+               sides: np.ndarray | None = None) -> SlackQp:  # fmt: skip
+    """The fixed-penalty soft QP: cost + penalty sum(s) + quadratic ||s||^2 (``"penalty"``),
+    one slack per joint (restricted to ``joints``, or to the output ``sides`` in play, by
+    :func:`sided_slack_qp`)."""
+    S = in_play(qp.n, joints, sides)
+    m = int(S.any(axis=0).sum())
+    hs = 2.0 * quadratic if quadratic > 0 else 1e-9 * float(np.mean(np.diag(qp.H)))
+    return sided_slack_qp(qp, S, hs * np.eye(m), np.full(m, float(penalty)), qp.H)
+
+
+def least_violation_qp(
+    qp: CondensedQp, joints: Iterable[int] | None = None, sides: np.ndarray | None = None
+) -> SlackQp:
+    """Stage 1: minimise sum(s) over [z; s] (+ :data:`REGULARISATION` 0.5 ||[z; s]||^2),
+    s >= 0 one slack per joint, its largest violation over the horizon (restricted to
+    ``joints`` or ``sides`` as :func:`penalty_qp` is)."""
+    S = in_play(qp.n, joints, sides)
+    nU, m = qp.n * qp.Nu, int(S.any(axis=0).sum())
+    problem = sided_slack_qp(qp, S, REGULARISATION * np.eye(m), np.ones(m), REGULARISATION * np.eye(nU))
+    return problem._replace(f=np.concatenate([np.zeros(nU), np.ones(m)]))  # no tracking cost: slacks only
+
+
+def bounded_penalty_qp(
+    qp: CondensedQp,
+    s_star: np.ndarray,
+    penalty: float,
+    quadratic: float,
+    tolerance: float = VIOLATION_TOL,
+    joints: Iterable[int] | None = None,
+    sides: np.ndarray | None = None,
+) -> SlackQp:
+    """Stage 2: :func:`penalty_qp` with each slack bounded by its joint's least violation
+    ``s_star`` (one per joint with a slack, ascending) plus ``tolerance`` [rad] (module
+    docstring of :mod:`~irp6_mj.control.mpc.soft_limits`)."""
+    problem = penalty_qp(qp, penalty, quadratic, joints, sides)
+    nU, m = qp.n * qp.Nu, len(s_star)
+    upper = problem.upper.copy()
+    upper[nU : nU + m] = np.where(s_star > SLACK_TOL, s_star + tolerance, SLACK_TOL)
+    return problem._replace(upper=upper)
