@@ -564,7 +564,7 @@ def test_a_least_violation_of_slack_tol_does_not_prove_infeasibility(dyn: Mujoco
     qp = _made_up_qp(z_bound=0.0, rows={_ROW: (-10.0, -SLACK_TOL)})  # z = 0 only, the row broken by SLACK_TOL
     sol = mpc._solve_step(qp)
     keys = [c[0] for c in rec.calls]
-    assert len(keys) > 2 and keys[:2] == [("1", 1), ("2", 1)] and not _is_stage(keys[2]), keys
+    assert len(keys) > 1 and keys[0] == ("1", 1) and not _is_stage(keys[1]), keys  # stage 2 skipped: no crossing
     assert sol.stage == "least violation" and sol.least[1] == SLACK_TOL
 
 

@@ -24,7 +24,10 @@ PLAN_WORKING_SET = 0
 PLAN_UNCONSTRAINED = 1
 """:func:`plan_step`: the unconstrained optimum meets every row."""
 PLAN_NEEDS_SOLVER = 2
-""":func:`plan_step`: neither; the QP goes to the solver."""
+""":func:`plan_step`: neither; the QP goes to the solver (z0 holds the unconstrained optimum)."""
+PLAN_NOT_DEFINITE = 3
+""":func:`plan_step`: H is not positive definite to round-off (no factor, no z0); the QP goes
+to the solver, which reports why it fails."""
 
 
 @njit(cache=True)
@@ -240,10 +243,11 @@ def plan_step(T: np.ndarray, psi: np.ndarray, G4: np.ndarray, lam2: np.ndarray, 
     """One step of the engine short of the solver: H and f (into ``H``, ``f``), H's factor L, the
     unconstrained optimum z0, then the working set ``rows`` (if any) and z0 as
     candidates. Returns :data:`PLAN_WORKING_SET` (``z``, ``lam[:m]``),
-    :data:`PLAN_UNCONSTRAINED` (``z`` = z0) or :data:`PLAN_NEEDS_SOLVER`."""
+    :data:`PLAN_UNCONSTRAINED` (``z`` = z0), :data:`PLAN_NEEDS_SOLVER` or
+    :data:`PLAN_NOT_DEFINITE`."""
     hessian_and_gradient(T, psi, G4, lam2, Wq, E, H, f)
     if not cholesky(H, L):
-        return PLAN_NEEDS_SOLVER
+        return PLAN_NOT_DEFINITE
     mf = np.empty(f.size)
     for r in range(f.size):
         mf[r] = -f[r]

@@ -11,7 +11,8 @@ infeasible goes to the least-violation stages of
 :mod:`~irp6_mj.control.mpc.soft_limits`, started from the output rows of the (joint,
 side) pairs in play and those the last crossing crossed. After a step that had to cross, the next step runs those stages first: a least
 violation above :data:`~irp6_mj.control.mpc.soft_limits.SLACK_TOL` proves the hard QP
-infeasible, so its solve is skipped; otherwise the step takes the hard path.
+infeasible, so its solve is skipped; otherwise the step takes the hard path (and stage 2
+does not run).
 """
 
 from __future__ import annotations
@@ -212,9 +213,10 @@ class PlainMpc(LinearMpc):
             if sol.ok:
                 self._record_multipliers(qp, sol)
             return sol
-        z0 = np.linalg.solve(qp.H, -qp.f)  # the unconstrained optimum
-        viol = qp.violation(z0)
-        if viol.max() <= 0.0:
+        z0 = self._unconstrained(qp)
+        r = qp.rows(z0)
+        over, under = r - qp.upper, qp.lower - r
+        if max(over.max(), under.max()) <= 0.0:
             self.stats.qp_skipped += 1
             self._sticky[:] = False
             return SoftSolution(z0, np.zeros(self.n), True, "optimal", 0, "hard", np.zeros(2 * self.nU + self.nY))
@@ -224,16 +226,28 @@ class PlainMpc(LinearMpc):
             # the hard QP infeasible (a violation above SLACK_TOL) or sends it to the hard path.
             sol = solve_least_violation(qp, self.solver, 0, self._stages, penalty=self.params.slack_penalty,
                                         quadratic=self.params.slack_quadratic, tolerance=self.params.violation_tol,
-                                        sides=(qp.side_violation(z0) > 0.0) | self._lv_sides)  # fmt: skip
+                                        sides=self._sides_of(over, under) | self._lv_sides,
+                                        stop_if_kept=True)  # fmt: skip
             if sol.ok and sol.least is not None and sol.least.max() > SLACK_TOL:
                 self._sticky[:] = False
-                self._lv_sides = qp.side_violation(sol.z) > 0.0
+                self._lv_sides = sol.sides > 0.0
                 return sol
             its = sol.iterations
         else:
             its = 0
         sol = self._solve_rows(qp, z0)
         return sol._replace(iterations=sol.iterations + its) if its else sol
+
+    def _unconstrained(self, qp: CondensedQp) -> np.ndarray:
+        """The unconstrained optimum -H^-1 f of ``qp``."""
+        return np.linalg.solve(qp.H, -qp.f)
+
+    def _sides_of(self, over: np.ndarray, under: np.ndarray) -> np.ndarray:
+        """The (side, joint) pairs (2, n) whose output rows a plan breaks, from its rows'
+        excess over the upper bounds and shortfall below the lower ones ([z; A z])."""
+        out = slice(2 * self.nU, 2 * self.nU + self.nY)
+        return np.stack([(over[out] > 0.0).reshape(self.Np, self.n).any(axis=0),
+                         (under[out] > 0.0).reshape(self.Np, self.n).any(axis=0)])  # fmt: skip
 
     def _solve_rows(self, qp: CondensedQp, z0: np.ndarray) -> SoftSolution:
         """The hard QP on the input rows and the output rows of the pairs in play."""
@@ -277,7 +291,7 @@ class PlainMpc(LinearMpc):
         sol = solve_least_violation(qp, self.solver, its, self._stages, penalty=self.params.slack_penalty,
                                      quadratic=self.params.slack_quadratic, tolerance=self.params.violation_tol,
                                      sides=flags | self._lv_sides)  # fmt: skip
-        self._lv_sides = qp.side_violation(sol.z) > 0.0
+        self._lv_sides = sol.sides > 0.0
         return sol
 
     def _record_multipliers(self, qp: CondensedQp, sol: SoftSolution) -> None:

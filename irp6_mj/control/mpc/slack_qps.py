@@ -139,6 +139,43 @@ def side_rows(n: int, Np: int, sides: np.ndarray) -> SideRows:
     return _side_rows(n, Np, tuple(np.asarray(sides, dtype=bool).ravel().tolist()))
 
 
+class _Layout(NamedTuple):
+    """Where :func:`sided_slack_qp` puts each entry, for one (n, Np, Nu, sides)."""
+
+    A_rows: np.ndarray  # the rows of qp.A kept below the inputs: upper sides, then lower
+    slack_rows: np.ndarray  # the rows of the slack entries (-1 upper, +1 lower) ...
+    slack_cols: np.ndarray  # ... their columns
+    slack_signs: np.ndarray  # ... and values
+    lower_index: np.ndarray  # lower bounds: indices into [qp.lower; 0; -inf; inf]
+    upper_index: np.ndarray  # upper bounds: indices into [qp.upper; 0; -inf; inf]
+
+
+_CONSTANTS = np.array([0.0, -np.inf, np.inf])
+"""Appended to a hard QP's bounds for the entries :class:`_Layout` indexes past them."""
+
+
+@lru_cache(maxsize=256)
+def _layout(n: int, Np: int, Nu: int, key: tuple[bool, ...]) -> _Layout:
+    r = _side_rows(n, Np, key)
+    nU, nb = n * Nu, 2 * n * Nu + n * Np  # unknowns z; bounds of the hard QP
+    m, ku, kl = r.joints.size, r.upper.size, r.lower.size
+    zero, minus_inf, plus_inf = nb, nb + 1, nb + 2  # where _CONSTANTS lands
+    z, inputs = np.arange(nU), nU + np.arange(nU)
+    lower = np.concatenate([z, np.full(m, zero), inputs, np.full(ku, minus_inf), 2 * nU + r.lower])
+    upper = np.concatenate([z, np.full(m, plus_inf), inputs, 2 * nU + r.upper, np.full(kl, plus_inf)])
+    layout = _Layout(
+        A_rows=nU + np.concatenate([r.upper, r.lower]),
+        slack_rows=nU + np.arange(ku + kl),
+        slack_cols=nU + np.concatenate([r.slack_of[r.upper_joint], r.slack_of[r.lower_joint]]),
+        slack_signs=np.concatenate([np.full(ku, -1.0), np.full(kl, 1.0)]),
+        lower_index=lower,
+        upper_index=upper,
+    )
+    for a in layout:
+        a.flags.writeable = False
+    return layout
+
+
 def sided_slack_qp(qp: CondensedQp, sides: np.ndarray, H_s: np.ndarray, f_s: np.ndarray, H_z: np.ndarray) -> SlackQp:
     """:func:`slack_qp` with one slack per joint that has a side in play, on the output
     rows of the sides in play only: ``Y - s_j <= q_max`` where joint j's upper side is in
@@ -152,24 +189,17 @@ def sided_slack_qp(qp: CondensedQp, sides: np.ndarray, H_s: np.ndarray, f_s: np.
         f_s: slack linear term, (m,).
         H_z: Hessian of z, (nU, nU).
     """
-    r = side_rows(qp.n, qp.Np, sides)
-    nU, m = qp.n * qp.Nu, r.joints.size
-    ku, kl = r.upper.size, r.lower.size
+    lay = _layout(qp.n, qp.Np, qp.Nu, tuple(np.asarray(sides, dtype=bool).ravel().tolist()))
+    nU, m = qp.n * qp.Nu, H_s.shape[0]
     H = np.zeros((nU + m, nU + m))  # blockdiag(H_z, H_s)
     H[:nU, :nU] = H_z
     H[nU:, nU:] = H_s
-    Ay = qp.A[nU:]
-    A = np.zeros((nU + ku + kl, nU + m))  # [[inputs, 0], [upper rows, -E_u], [lower rows, E_l]]
+    A = np.zeros((nU + lay.A_rows.size, nU + m))  # [[inputs, 0], [upper rows, -E_u], [lower rows, E_l]]
     A[:nU, :nU] = qp.A[:nU]
-    A[nU : nU + ku, :nU] = Ay[r.upper]
-    A[nU + ku :, :nU] = Ay[r.lower]
-    A[nU + np.arange(ku), nU + r.slack_of[r.upper_joint]] = -1.0
-    A[nU + ku + np.arange(kl), nU + r.slack_of[r.lower_joint]] = 1.0
-    y_lo, y_hi = qp.lower[2 * nU :], qp.upper[2 * nU :]
-    lower = np.concatenate([qp.lower[:nU], np.zeros(m), qp.lower[nU : 2 * nU], np.full(ku, -np.inf), y_lo[r.lower]])
-    upper = np.concatenate(
-        [qp.upper[:nU], np.full(m, np.inf), qp.upper[nU : 2 * nU], y_hi[r.upper], np.full(kl, np.inf)]
-    )
+    A[nU:, :nU] = qp.A[lay.A_rows]
+    A[lay.slack_rows, lay.slack_cols] = lay.slack_signs
+    lower = np.concatenate([qp.lower, _CONSTANTS])[lay.lower_index]
+    upper = np.concatenate([qp.upper, _CONSTANTS])[lay.upper_index]
     return SlackQp(H=H, f=np.concatenate([qp.f, f_s]), A=A, lower=lower, upper=upper)
 
 

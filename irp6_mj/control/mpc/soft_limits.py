@@ -97,6 +97,8 @@ class SoftSolution(NamedTuple):
             of every row of the hard QP, ``[z; A z]`` (zero where a row is inactive).
         least: ``"least violation"`` only: stage 1's least violation of each joint [rad],
             (n,); any entry above :data:`SLACK_TOL` proves the hard QP infeasible.
+        sides: ``"least violation"`` only: the plan's largest violation of each joint's
+            upper (row 0) and lower (row 1) limit [rad], (2, n); ``slack`` is its larger side.
     """
 
     z: np.ndarray
@@ -107,6 +109,7 @@ class SoftSolution(NamedTuple):
     stage: str
     lam: np.ndarray
     least: np.ndarray | None = None
+    sides: np.ndarray | None = None
 
 
 class StageSolvers:
@@ -191,6 +194,7 @@ def solve_least_violation(
     tolerance: float = VIOLATION_TOL,
     joints: Iterable[int] | None = None,
     sides: np.ndarray | None = None,
+    stop_if_kept: bool = False,
 ) -> SoftSolution:
     """Stages 1 and 2 of the module docstring on ``qp``.
 
@@ -212,6 +216,9 @@ def solve_least_violation(
             (``MpcParams.violation_tol``).
         joints: the joints whose output rows start in play (default every joint).
         sides: the output sides that start in play, (2, n) (instead of ``joints``).
+        stop_if_kept: return after stage 1 if its least violation is at most
+            :data:`SLACK_TOL` for every joint (stage 1's plan then; the caller solves the
+            hard QP, which is feasible to that accuracy).
     """
     stages = stages or StageSolvers(solver)
     n, nU = qp.n, qp.n * qp.Nu
@@ -222,13 +229,17 @@ def solve_least_violation(
         first = stages.solve(_stage_key("1", S), least_violation_qp(qp, sides=S))
         its += first.iterations
         if not first.ok:
-            return SoftSolution(first.x[:nU], np.zeros(n), False, first.status, its, "least violation", first.lam)
-        crossed = qp.side_violation(first.x[:nU]) > ROW_TOL
+            return SoftSolution(first.x[:nU], np.zeros(n), False, first.status, its, "least violation", first.lam,
+                                sides=np.zeros((2, n)))  # fmt: skip
+        v = qp.side_violation(first.x[:nU])  # (2, n)
+        crossed = v > ROW_TOL
         if not (crossed & ~S).any():
             break
         S |= crossed
     stages.hints["1"] = S.copy()
-    s_star = qp.output_violation(first.x[:nU])  # the peaks stage 1's plan realises, (n,)
+    s_star = v.max(axis=0)  # the peaks stage 1's plan realises, (n,)
+    if stop_if_kept and s_star.max() <= SLACK_TOL:
+        return SoftSolution(first.x[:nU], s_star, True, first.status, its, "least violation", first.lam, s_star, v)
     S = start | crossed | stages.hints.get("2", False)
     while True:  # stage 2, grown the same way
         rows = side_rows(n, qp.Np, S)
@@ -236,14 +247,14 @@ def solve_least_violation(
                                                                      tolerance, sides=S))  # fmt: skip
         its += second.iterations
         z = second.x[:nU]
-        crossed = qp.side_violation(z) > ROW_TOL
+        v = qp.side_violation(z)
+        crossed = v > ROW_TOL
         if not (second.ok and (crossed & ~S).any()):
             break
         S |= crossed
     if second.ok:
         stages.hints["2"] = _active_sides(second.lam, nU, rows, n)
-    return SoftSolution(z, qp.output_violation(z), second.ok, second.status, its, "least violation", second.lam,
-                        s_star)  # fmt: skip
+    return SoftSolution(z, v.max(axis=0), second.ok, second.status, its, "least violation", second.lam, s_star, v)
 
 
 def solve_exact(

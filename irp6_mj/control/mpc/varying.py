@@ -75,6 +75,7 @@ class VaryingMpc(PlainMpc):
         self._lam_w = np.empty(nU)
         self._no_rows = (np.empty(0, dtype=np.int64), np.empty(0))
         self._active: tuple[np.ndarray, np.ndarray] | None = None  # rows and sides active in the last plan
+        self._z0_of: CondensedQp | None = None  # the QP whose unconstrained optimum self._z0 holds
         self._T_of: tuple[HorizonModel | None, np.ndarray] = (None, np.empty(0))  # (model, its T) of the last plan
 
     def reset_state(self, u_prev: np.ndarray, qd_prev: np.ndarray | None = None, d: np.ndarray | None = None) -> None:
@@ -109,9 +110,15 @@ class VaryingMpc(PlainMpc):
             return self._accept(sol, u_prev)
         # The plain engine's path on the built QP; its active set seeds the next step.
         qp = self._qp = self._build_qp()
+        self._z0_of = qp if code == self._k.PLAN_NEEDS_SOLVER else None  # self._z0 is this QP's optimum
         sol = self._solve(qp)
         self._active = self._active_set_of(sol) if sol.ok and sol.stage == "hard" else None
         return self._accept(sol, u_prev) if sol.ok else self._fallback(sol.status, sol.iterations, u_prev)
+
+    def _unconstrained(self, qp: CondensedQp) -> np.ndarray:
+        if qp is self._z0_of:  # the kernel's, from the factor of the same H
+            return self._z0.copy()
+        return super()._unconstrained(qp)
 
     def _build_qp(self) -> CondensedQp:
         """The step's QP as :class:`~irp6_mj.control.mpc.plain.PlainMpc` builds it, from
