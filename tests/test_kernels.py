@@ -184,3 +184,7 @@ def test_working_set_is_the_equality_constrained_optimum_and_its_kkt_check():
     code = kernels.plan_step(T, psi, G4, lam2, Wq, E, y_free, ut, dz, q_min, q_max, np.empty(0, np.int64),
                              np.empty(0), 1e-9, 1e-10, *work)  # fmt: skip
     assert code == kernels.PLAN_NEEDS_SOLVER
+    np.testing.assert_allclose(work[2], z0, rtol=0, atol=1e-9 * (1.0 + np.abs(z0).max()))  # z0 for the solver
+    code = kernels.plan_step(T, psi, G4, -1e6 * np.abs(lam2) - 1e6, Wq, E, y_free, ut, dz, q_min, q_max,
+                             rows, sides, 1e-9, 1e-10, *work)  # fmt: skip
+    assert code == kernels.PLAN_NOT_DEFINITE  # H indefinite: no factor, no candidate

@@ -434,3 +434,24 @@ def test_stage_solvers_osqp_backend():
     sol = st.solve("k", _feasible())
     assert sol.ok, sol.status
     np.testing.assert_allclose(sol.x, [1.0], atol=1e-5)
+
+
+def test_stop_if_kept_ends_after_stage_one_only_when_the_limits_can_be_kept():
+    """stop_if_kept: a QP whose limits can be kept ends after stage 1 (one solve), its plan
+    and least violation 0; an infeasible one runs both stages as without it. Either way
+    ``sides`` is the plan's side_violation and ``slack`` its larger side."""
+    st = _Recording()
+    qp = _feasible()
+    sol = solve_least_violation(qp, stages=st, stop_if_kept=True)
+    assert [k for k, _ in st.log] == ["1"] and sol.ok and sol.stage == "least violation"
+    assert sol.least.max() <= SLACK_TOL
+    np.testing.assert_array_equal(sol.sides, qp.side_violation(sol.z))
+    np.testing.assert_array_equal(sol.slack, sol.sides.max(axis=0))
+    st = _Recording()
+    bad = _infeasible(_f_for_slack(0.2, 1e5, 1e3))
+    sol = solve_least_violation(bad, stages=st, stop_if_kept=True)
+    assert [k for k, _ in st.log] == ["1", "2"] and sol.ok
+    np.testing.assert_allclose(sol.least, [0.5], rtol=0, atol=1e-7)
+    np.testing.assert_array_equal(sol.sides, bad.side_violation(sol.z))
+    np.testing.assert_allclose(sol.sides, [[0.5], [0.0]], rtol=0, atol=1e-5)
+    np.testing.assert_array_equal(sol.slack, sol.sides.max(axis=0))

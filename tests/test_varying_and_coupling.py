@@ -327,3 +327,31 @@ def test_hybrid_predicted_coupling_with_the_fixed_model(dyn: MujocoDynamics) -> 
         tau = ctrl.compute(k, q, qd)
         np.testing.assert_allclose(tau[mp], expected, rtol=0, atol=1e-9, err_msg=f"step {k}")
     assert np.abs(known.horizon).max() > 0.0
+
+
+def test_the_solver_path_starts_from_the_kernels_unconstrained_optimum(dyn: MujocoDynamics) -> None:
+    """A step that needs the solver hands the kernel's z0 (from the factor of the same H)
+    to the solve path: it is -H^-1 f of the step's QP to round-off, and it belongs to that
+    QP alone (another QP gets its own)."""
+    mpc = _engine(dyn)
+    q, qd, goal = _approach()
+    mpc.set_reference(np.tile(goal, (40, 1)))
+    tau = dyn.gravity(q)
+    mpc.reset_state(tau[J])
+    seen = []
+    orig = mpc._unconstrained
+
+    def spy(qp: CondensedQp) -> np.ndarray:
+        z0 = orig(qp)
+        seen.append((qp is mpc._z0_of, z0, np.linalg.solve(qp.H, -qp.f)))
+        return z0
+
+    mpc._unconstrained = spy  # type: ignore[method-assign]
+    for k in range(6):
+        tau[J] = mpc.step(k, q, qd)
+        q, qd = _plant(dyn, q, qd, tau)
+    assert seen and all(mine for mine, _, _ in seen)
+    for _, z0, ref in seen:
+        np.testing.assert_allclose(z0, ref, rtol=0, atol=1e-9 * (1.0 + np.abs(ref).max()))
+    other = mpc.step_qp()._replace(f=2.0 * mpc.step_qp().f)
+    np.testing.assert_allclose(orig(other), np.linalg.solve(other.H, -other.f), rtol=1e-12, atol=1e-12)
