@@ -57,6 +57,11 @@ class CouplingPredictor:
         self.tau_max_pd = np.asarray(tau_max, float)[self.pd]
         self._wa = np.ix_(self.mp, self.pd)
         self._last: tuple[np.ndarray, np.ndarray] | None = None  # M and qd at the previous step
+        from irp6_mj.control.mpc import cholesky  # numba, imported with the first predictor
+
+        self._cholesky, self._cholesky_solve = cholesky.cholesky, cholesky.cholesky_solve
+        nv = dynamics.model.nv
+        self._M, self._b, self._L = np.empty((nv, nv)), np.empty(nv), np.empty((nv, nv))
 
     def reset(self) -> None:
         """Forget the previous step (a new run: nothing is known of the last period)."""
@@ -79,15 +84,22 @@ class CouplingPredictor:
         c = np.empty((self.Np, mp.size))
         x, v = np.array(q, dtype=float), np.array(qd, dtype=float)
         tau = np.empty(x.size)
+        qdd = np.empty(x.size)
         states = np.empty((self.Np, 2, x.size))
+        M, b, L, lo, hi = self._M, self._b, self._L, -self.tau_max_pd, self.tau_max_pd
+        into = self.dynamics.mass_and_bias_into
         for i in range(self.Np):
             states[i, 0], states[i, 1] = x, v
-            M, b = self.dynamics.mass_and_bias(x, v)
+            into(x, v, M, b)
             if i == 0:
-                self._last = (M, v.copy())
-            tau[pd] = np.clip(pd_law(k + i, x, v), -self.tau_max_pd, self.tau_max_pd)
+                self._last = (M.copy(), v.copy())
+            tau[pd] = np.minimum(np.maximum(pd_law(k + i, x, v), lo), hi)  # eq. 5
             tau[mp] = u_mpc[i]
-            qdd = np.linalg.solve(M, tau - b)  # (6,)
+            tau -= b
+            if self._cholesky(M, L):
+                self._cholesky_solve(L, tau, qdd)  # qdd = M^-1 (tau - b), (6,)
+            else:  # an inertia that is not positive definite to round-off: LU
+                qdd[:] = np.linalg.solve(M, tau)
             c[i] = -M[self._wa] @ qdd[pd]
             x += Ts * v + (0.5 * Ts**2) * qdd
             v += Ts * qdd

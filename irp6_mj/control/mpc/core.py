@@ -233,4 +233,4 @@ class LinearMpc:
         self._record(sol)
         self.plan[:] = sol.z
         u = u_prev + self.tau_max * sol.z[: self.n]
-        return np.clip(u, -self.tau_max, self.tau_max)  # round-off: the solver meets |u| <= tau to 1e-9
+        return np.minimum(np.maximum(u, -self.tau_max), self.tau_max)  # round-off: the solver meets |u| <= tau to 1e-9
