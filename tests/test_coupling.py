@@ -136,6 +136,11 @@ def test_coupling_rollout_is_the_whole_arm_under_the_pd_law(dyn):
     np.testing.assert_allclose(second.previous, -M[np.ix_(WRIST, ARM)] @ (qd2[ARM] - qd[ARM]) / Ts, rtol=1e-12)
     pred.reset()
     assert pred.predict(0, q, qd, law, u_w).previous is None
+    lu = CouplingPredictor(dyn, ARM, WRIST, Ts, Np, PAPER.torque_limit)
+    lu._cholesky = lambda M, L: False  # an inertia without a factor: the LU solve, the same rollout
+    again = lu.predict(0, q, qd, law, u_w)
+    np.testing.assert_allclose(again.horizon, first.horizon, rtol=1e-9, atol=1e-9)
+    np.testing.assert_allclose(again.states, first.states, rtol=0, atol=1e-12)
 
 
 def test_hybrid_hands_the_mpc_the_predicted_coupling(dyn):
