@@ -105,6 +105,33 @@ def test_no_joint_in_play_starts_from_the_input_rows():
     np.testing.assert_allclose(sol.least, [0.5, 0.0], rtol=0, atol=1e-7)
 
 
+def test_stage_two_starts_where_it_needed_to_be_last_time():
+    """A second solve with the same stages: stage 2 starts from the sides active in its last
+    plan (both upper sides), so it needs no growth this time: one stage-2 solve."""
+    qp = _two_joints(-4.0, 1.0)
+    st = _Log(2)
+    first = solve_least_violation(qp, stages=st, joints=np.array([0]))
+    st.log.clear()
+    again = solve_least_violation(qp, stages=st, joints=np.array([0]))
+    assert [k for k, _, _ in st.log] == [("1", 0, 2), ("2", 0, 1, 2)]
+    np.testing.assert_allclose(again.z, first.z, rtol=0, atol=1e-9)
+
+
+def test_stage_two_hint_is_the_active_sides_only():
+    """Every side in play, only joint 0's upper limit active (z0 = 0.5 + s against z0 >= 1 by
+    its input row; z1 = 0 inside its limit): the hint is that side alone. Mirrored (every
+    sign flipped), joint 0's lower limit alone."""
+    qp = _two_joints(0.0, 1.0)
+    st = _Log(2)
+    solve_least_violation(qp, stages=st)
+    np.testing.assert_array_equal(st.hints["2"], [[True, False], [False, False]])
+    mirrored = qp._replace(lower=-qp.upper, upper=-qp.lower)
+    st = _Log(2)
+    sol = solve_least_violation(mirrored, stages=st)
+    np.testing.assert_allclose(sol.least, [0.5, 0.0], rtol=0, atol=1e-7)
+    np.testing.assert_array_equal(st.hints["2"], [[False, False], [True, False]])
+
+
 def test_no_joint_in_play_grown_to_every_joint_is_the_full_least_violation():
     """joints = (): stage 1's plan z = (1, 0) breaks both joints' rows (z1 <= -1), both
     join, and the least violation is the full one, (0.5, 0): z1 = -1 keeps joint 1's limit."""
@@ -181,3 +208,27 @@ def test_the_fixed_model_never_imports_the_compiled_kernels():
     root = Path(irp6_mj.__file__).parents[1]  # this package, not another installed copy
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True, timeout=60, cwd=root)
     assert out.stdout.split() == ["False", "True"]
+
+
+@pytest.mark.parametrize(
+    ("soft", "mode", "known", "engine"),
+    [("exact", "initial", False, "FastMpc"), ("exact", "initial", True, "VaryingMpc"),
+     ("exact", "current", False, "VaryingMpc"), ("exact", "predicted", True, "VaryingMpc"),
+     ("penalty", "initial", False, "PlainMpc"), ("penalty", "current", True, "PlainMpc")],
+)  # fmt: skip
+def test_build_mpc_picks_the_engine_and_hands_it_the_set_up(model, soft, mode, known, engine):
+    """build_mpc: the fixed-model engine for the paper's set-up, the varying-model one for a
+    model evaluated every step or a known torque, the plain engine for the fixed penalty;
+    each with the dynamics, period, parameters and joints it was given (and the default
+    takes no known torque)."""
+    from irp6_mj.control.mpc import FastMpc, PlainMpc, VaryingMpc
+
+    dyn = MujocoDynamics(model)
+    wrist = (3, 4, 5)
+    p = replace(parameter_set("paper").hybrid.mpc, soft_limits=soft, linearisation=mode).validated(wrist, "hybrid.mpc")
+    mpc = build_mpc(dyn, 0.02, p, wrist, known_torque=known) if known else build_mpc(dyn, 0.02, p, wrist)
+    assert type(mpc) is {"FastMpc": FastMpc, "VaryingMpc": VaryingMpc, "PlainMpc": PlainMpc}[engine]
+    assert mpc.Ts == 0.02 and mpc.params is p and mpc.joints.tolist() == [3, 4, 5] and mpc.nv == 6
+    mpc.set_reference(np.zeros((3, 6)))
+    u = mpc.step(0, np.zeros(6), np.zeros(6))
+    assert u.shape == (3,) and np.all(np.isfinite(u))

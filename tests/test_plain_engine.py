@@ -585,3 +585,16 @@ def test_reset_state_and_a_hard_plan_forget_the_stage_hints(dyn: MujocoDynamics,
     mpc.step(0, np.zeros(6), np.zeros(6))  # at rest inside every limit: a hard plan
     assert mpc.last_solution is not None and mpc.last_solution.stage == "hard"
     assert mpc._stages.hints == {}
+
+
+@pytest.mark.parametrize("side", ["upper", "lower"])
+def test_an_unconstrained_optimum_on_a_bound_is_the_plan_without_a_solve(dyn: MujocoDynamics, side: str) -> None:
+    """f = 0: z0 = 0, and a row whose bound is exactly its value there (0) is met, so the step
+    takes z0 with no solver call, counted as skipped."""
+    mpc = _wrist_engine(dyn)
+    rec = _recorded(mpc)
+    qp = _made_up_qp(rows={_ROW: (-10.0, 0.0) if side == "upper" else (0.0, 10.0)})
+    skipped, solves = mpc.stats.qp_skipped, mpc.stats.qp_solves
+    sol = mpc._solve_step(qp)
+    assert rec.calls == [] and sol.ok and sol.stage == "hard" and not sol.z.any()
+    assert mpc.stats.qp_skipped == skipped + 1 and mpc.stats.qp_solves == solves

@@ -141,6 +141,22 @@ def test_in_play_forms():
     assert mask[0, 0]
     with pytest.raises(ValueError, match=r"sides must be \(2, n\) = \(2, 3\)"):
         in_play(3, None, np.ones(6, dtype=bool))
+    assert in_play(3, None, [[1, 0, 0], [0, 0, 2]]).dtype == bool  # any truth values, as booleans
+
+
+def test_slack_qps_of_joints_are_those_of_both_their_sides():
+    """``joints`` (without ``sides``) keeps both sides of those joints, in every builder."""
+    qp = _two_joints()
+    both = in_play(2, [1])
+    for a, b in (
+        (least_violation_qp(qp, [1]), least_violation_qp(qp, sides=both)),
+        (penalty_qp(qp, 7.0, 2.0, [1]), penalty_qp(qp, 7.0, 2.0, sides=both)),
+        (bounded_penalty_qp(qp, np.array([0.3]), 7.0, 2.0, 0.01, [1]),
+         bounded_penalty_qp(qp, np.array([0.3]), 7.0, 2.0, 0.01, sides=both)),
+    ):  # fmt: skip
+        assert a.H.shape == (2 + 1, 2 + 1) and a.A.shape == (2 + 2 * 2, 2 + 1)  # one slack, 2 rows each side
+        for x, y in zip(a, b, strict=True):
+            np.testing.assert_array_equal(x, y)
 
 
 def test_sided_slack_qp_of_every_side_is_slack_qp_of_per_joint():
@@ -335,6 +351,7 @@ def test_failed_stage_one_reports_its_own_solve():
     assert sol.ok is False and sol.status == "primal infeasible" and sol.stage == "least violation"
     assert sol.iterations == rec.log[0][1].iterations + first.iterations
     assert sol.lam is first.lam
+    np.testing.assert_array_equal(sol.sides, np.zeros((2, 1)))  # (2, n) like every other answer
 
 
 def test_solve_penalty_is_the_fixed_penalty_optimum():
@@ -444,7 +461,12 @@ def test_stop_if_kept_ends_after_stage_one_only_when_the_limits_can_be_kept():
     qp = _feasible()
     sol = solve_least_violation(qp, stages=st, stop_if_kept=True)
     assert [k for k, _ in st.log] == ["1"] and sol.ok and sol.stage == "least violation"
+    assert sol.status == "optimal" and sol.lam is st.log[0][1].lam  # stage 1's own
     assert sol.least.max() <= SLACK_TOL
+    np.testing.assert_array_equal(sol.z, st.log[0][1].x[:1])
+    st.log.clear()
+    solve_least_violation(qp, stages=st)
+    assert [k for k, _ in st.log] == ["1", "2"]  # by default both stages run
     np.testing.assert_array_equal(sol.sides, qp.side_violation(sol.z))
     np.testing.assert_array_equal(sol.slack, sol.sides.max(axis=0))
     st = _Recording()

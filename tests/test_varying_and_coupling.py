@@ -355,3 +355,37 @@ def test_the_solver_path_starts_from_the_kernels_unconstrained_optimum(dyn: Mujo
         np.testing.assert_allclose(z0, ref, rtol=0, atol=1e-9 * (1.0 + np.abs(ref).max()))
     other = mpc.step_qp()._replace(f=2.0 * mpc.step_qp().f)
     np.testing.assert_allclose(orig(other), np.linalg.solve(other.H, -other.f), rtol=1e-12, atol=1e-12)
+
+
+def test_no_factor_leaves_the_solve_path_its_own_unconstrained_optimum(dyn: MujocoDynamics) -> None:
+    """A kernel that finds no factor of H (PLAN_NOT_DEFINITE, z0 undefined) hands the solve
+    path nothing: it computes -H^-1 f itself, and the plan is the one with the factor."""
+    q, qd, goal = _approach()
+    plans = []
+    for broken in (False, True):
+        mpc = _engine(dyn)
+        mpc.set_reference(np.tile(goal, (40, 1)))
+        mpc.reset_state(dyn.gravity(q)[J])
+        if broken:
+            real = mpc._k
+
+            class NoFactor:
+                def __getattr__(self, name: str):  # every other kernel as it is
+                    return getattr(real, name)
+
+                def plan_step(self, *args):
+                    code = real.plan_step(*args)
+                    if code != real.PLAN_NEEDS_SOLVER:
+                        return code
+                    args[-4][:] = np.nan  # z0 undefined
+                    return real.PLAN_NOT_DEFINITE
+
+            mpc._k = NoFactor()
+        mpc.step(0, q, qd)
+        assert mpc.diagnostics.backend_solves > 0  # the step went to the solver
+        if broken:
+            assert mpc._z0_of is None
+            qp = mpc.step_qp()
+            np.testing.assert_allclose(mpc._unconstrained(qp), np.linalg.solve(qp.H, -qp.f), rtol=1e-12, atol=0)
+        plans.append(mpc.plan.copy())
+    np.testing.assert_allclose(plans[1], plans[0], rtol=0, atol=1e-9)

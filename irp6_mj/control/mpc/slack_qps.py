@@ -33,10 +33,11 @@ solve, where a semidefinite Hessian would need the solver's proximal iterations.
 
 
 class SlackQp(NamedTuple):
-    """A QP in x = [z (nU); s (n)], in the backend convention ``lower <= [x; A x] <= upper``.
+    """A QP in x = [z (nU); s (m)], in the backend convention ``lower <= [x; A x] <= upper``.
 
-    Rows of ``A``: [inputs (nU); outputs - E s (nY, upper bounds); outputs + E s (nY,
-    lower bounds)], E as :func:`slack_qp` describes.
+    Rows of ``A``: [inputs (nU); output rows minus their slack, upper bounds; output rows
+    plus their slack, lower bounds]: every output row twice (:func:`slack_qp`), or those
+    of the sides in play (:func:`sided_slack_qp`).
     """
 
     H: np.ndarray
@@ -46,43 +47,36 @@ class SlackQp(NamedTuple):
     upper: np.ndarray
 
 
-def slack_qp(
-    qp: CondensedQp, E: np.ndarray, H_s: np.ndarray, f_s: np.ndarray, H_z: np.ndarray, rows: np.ndarray | None = None
-) -> SlackQp:
-    """The QP in [z; s]: output rows ``Y - E s <= q_max`` and ``Y + E s >= q_min``.
+def slack_qp(qp: CondensedQp, E: np.ndarray, H_s: np.ndarray, f_s: np.ndarray, H_z: np.ndarray) -> SlackQp:
+    """The QP in [z; s] on every output row: ``Y - E s <= q_max`` and ``Y + E s >= q_min``.
 
     Args:
         qp: the hard QP.
-        E: which slack relaxes which output row, (nY', m) of zeros and ones (a zero row
+        E: which slack relaxes which output row, (nY, m) of zeros and ones (a zero row
             keeps that row hard).
         H_s: slack Hessian, (m, m).
         f_s: slack linear term, (m,).
         H_z: Hessian of z (``qp.H``, or a small regularisation for the least-violation stage).
-        rows: the output rows kept (indices into the nY outputs, nY' of them); default all.
     """
-    nU = qp.n * qp.Nu
+    nU, nY = qp.n * qp.Nu, qp.n * qp.Np
     m = E.shape[1]
     H = np.zeros((nU + m, nU + m))  # blockdiag(H_z, H_s)
     H[:nU, :nU] = H_z
     H[nU:, nU:] = H_s
-    out = np.arange(qp.n * qp.Np) if rows is None else np.asarray(rows)
-    k = out.size
-    A = np.zeros((nU + 2 * k, nU + m))  # [[inputs, 0], [outputs, -E], [outputs, E]]
+    A = np.zeros((nU + 2 * nY, nU + m))  # [[inputs, 0], [outputs, -E], [outputs, E]]
     A[:nU, :nU] = qp.A[:nU]
-    A[nU : nU + k, :nU] = A[nU + k :, :nU] = qp.A[nU:][out]
-    A[nU : nU + k, nU:] = -E
-    A[nU + k :, nU:] = E
-    inf = np.full(k, np.inf)
-    lower = np.concatenate([qp.lower[:nU], np.zeros(m), qp.lower[nU : 2 * nU], -inf, qp.lower[2 * nU :][out]])
-    upper = np.concatenate([qp.upper[:nU], np.full(m, np.inf), qp.upper[nU : 2 * nU], qp.upper[2 * nU :][out], inf])
+    A[nU : nU + nY, :nU] = A[nU + nY :, :nU] = qp.A[nU:]
+    A[nU : nU + nY, nU:] = -E
+    A[nU + nY :, nU:] = E
+    inf = np.full(nY, np.inf)
+    lower = np.concatenate([qp.lower[:nU], np.zeros(m), qp.lower[nU : 2 * nU], -inf, qp.lower[2 * nU :]])
+    upper = np.concatenate([qp.upper[:nU], np.full(m, np.inf), qp.upper[nU : 2 * nU], qp.upper[2 * nU :], inf])
     return SlackQp(H=H, f=np.concatenate([qp.f, f_s]), A=A, lower=lower, upper=upper)
 
 
-def per_joint(qp: CondensedQp, joints: np.ndarray | None = None) -> np.ndarray:
-    """E of one slack per joint, on every row of that joint, (nY, n); with ``joints``,
-    the output rows of those joints only, (Np len(joints), len(joints))."""
-    m = qp.n if joints is None else len(joints)
-    return np.kron(np.ones((qp.Np, 1)), np.eye(m))
+def per_joint(qp: CondensedQp) -> np.ndarray:
+    """E of one slack per joint, on every output row of that joint, (nY, n)."""
+    return np.kron(np.ones((qp.Np, 1)), np.eye(qp.n))
 
 
 def in_play(n: int, joints: Iterable[int] | None = None, sides: np.ndarray | None = None) -> np.ndarray:
