@@ -138,3 +138,29 @@ def test_acceptance_grid_runs_each_cell():
                            variants=(("mpc", "initial", None),))  # fmt: skip
     assert [(r["psi_scale"], r["joints"]) for r in rows] == [(1.0, [1, 2, 3, 4, 5, 6]), (10.0, [1, 2, 3, 4, 5, 6])]
     assert all(r["qp_fallbacks"] == 0 and r["violation_after_entry_rad"] <= 1e-3 for r in rows)
+
+
+def test_variant_grid_rows_carry_the_variant_the_cell_and_the_judged_joints():
+    """variant_grid: one row per (scenario, variant, cell), in that order, each with the
+    variant's names, the cell's fields, the judged joints (1-based) and what row_of makes
+    of the run's metrics (here, the run's own scenario check: the hybrid judges its wrist)."""
+    from irp6_mj.studies.beyond import variant_grid
+
+    seen = []
+
+    def cells(base, controller, lin, coupling):
+        for T_ref in (1.0, 0.5):
+            seen.append((controller, lin, coupling, T_ref))
+            yield {"T_ref": T_ref}, variant_params(base, controller, lin, "exact", T_ref, coupling)
+
+    def row_of(metrics, joints):
+        return {"n_judged": len(joints), "status": metrics["status"]}
+
+    rows = variant_grid(cells, row_of, scenarios=("paper",), variants=(("hybrid", "initial", "estimated"),))
+    assert seen == [("hybrid", "initial", "estimated", 1.0), ("hybrid", "initial", "estimated", 0.5)]
+    wrist = [int(j) + 1 for j in judged_joints("hybrid", get_scenario("paper"))]
+    assert rows == [
+        {"scenario": "paper", "controller": "hybrid", "linearisation": "initial", "coupling": "estimated",
+         "T_ref": T, "joints": wrist, "n_judged": len(wrist), "status": "ok"}
+        for T in (1.0, 0.5)
+    ]  # fmt: skip

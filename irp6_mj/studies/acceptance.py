@@ -12,13 +12,14 @@ the hybrid with its coupling to the PD joints estimated (the paper's) and predic
 
 from __future__ import annotations
 
+from collections.abc import Iterator
 from typing import Any
 
 import numpy as np
 
 from irp6_mj.control.overrides import with_overrides
-from irp6_mj.control.sets import parameter_set
-from irp6_mj.studies.beyond import SCENARIOS, VARIANTS, judged_joints, variant_label, variant_params
+from irp6_mj.control.params import ControllerSet
+from irp6_mj.studies.beyond import SCENARIOS, VARIANTS, Cell, variant_grid, variant_label, variant_params
 
 ACCEPT_T_REFS = (0.0, 0.05, 0.2, 1.0)
 """Reference time constants of the grid [s]."""
@@ -37,31 +38,24 @@ def acceptance_grid(
 ) -> list[dict[str, Any]]:
     """One row per (scenario, variant, T_ref, psi scale): the largest violation after
     entry over the judged joints [rad] (inf if one never entered) and the fallbacks."""
-    from irp6_mj.model.mjcf import load_model
-    from irp6_mj.simulation.runner import run
-    from irp6_mj.simulation.scenarios import get_scenario
 
-    base = parameter_set(params)
-    plant = load_model()
-    rows = []
-    for scenario in scenarios:
-        sc = get_scenario(scenario)
-        for controller, lin, coupling in variants:
-            joints = judged_joints(controller, sc)
-            section = "mpc" if controller == "mpc" else "hybrid.mpc"
-            psi0 = np.asarray(base.mpc.psi if controller == "mpc" else base.hybrid.mpc.psi, float)
-            for T_ref in t_refs:
-                for scale in psi_scales:
-                    p = variant_params(base, controller, lin, "exact", T_ref, coupling)
-                    p = with_overrides(p, {f"{section}.psi": (scale * psi0).tolist()})
-                    m = run(controller, sc, p, plant=plant).metrics
-                    after = [m["limit_violation_after_entry_rad"][j] for j in joints]
-                    viol = float(np.inf) if any(v is None for v in after) else float(max(after, default=0.0))
-                    rows.append({"scenario": scenario, "controller": controller, "linearisation": lin,
-                                 "coupling": coupling, "T_ref": float(T_ref), "psi_scale": float(scale),
-                                 "joints": [int(j) + 1 for j in joints], "violation_after_entry_rad": viol,
-                                 "qp_fallbacks": int(m["qp_fallbacks"]), "status": m["status"]})  # fmt: skip
-    return rows
+    def cells(base: ControllerSet, controller: str, lin: str, coupling: str | None) -> Iterator[Cell]:
+        section = "mpc" if controller == "mpc" else "hybrid.mpc"
+        psi0 = np.asarray(base.mpc.psi if controller == "mpc" else base.hybrid.mpc.psi, float)
+        for T_ref in t_refs:
+            for scale in psi_scales:
+                p = variant_params(base, controller, lin, "exact", T_ref, coupling)
+                yield ({"T_ref": float(T_ref), "psi_scale": float(scale)},
+                       with_overrides(p, {f"{section}.psi": (scale * psi0).tolist()}))  # fmt: skip
+
+    return variant_grid(cells, _acceptance_row, scenarios, variants, params)
+
+
+def _acceptance_row(metrics: dict[str, Any], joints: np.ndarray) -> dict[str, Any]:
+    after = [metrics["limit_violation_after_entry_rad"][j] for j in joints]
+    viol = float(np.inf) if any(v is None for v in after) else float(max(after, default=0.0))
+    return {"violation_after_entry_rad": viol, "qp_fallbacks": int(metrics["qp_fallbacks"]),
+            "status": metrics["status"]}  # fmt: skip
 
 
 def _cell(rows: list[dict[str, Any]]) -> str:

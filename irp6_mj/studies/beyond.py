@@ -19,6 +19,7 @@ Two studies, both from the project's own runs:
 
 from __future__ import annotations
 
+from collections.abc import Callable, Iterable, Iterator
 from pathlib import Path
 from typing import Any
 
@@ -94,10 +95,20 @@ def sweep_row(metrics: dict[str, Any], joints: np.ndarray) -> dict[str, Any]:
             "step_us_median": float(metrics["controller_time_us"]["median"])}  # fmt: skip
 
 
-def pressure_sweep(
-    scenarios: tuple[str, ...] = SCENARIOS, t_refs: tuple[float, ...] = T_REF_SWEEP, params: str = "paper"
-) -> list[dict[str, Any]]:
-    """One row per (scenario, variant of :data:`VARIANTS`, soft limits, T_ref)."""
+Cell = tuple[dict[str, Any], ControllerSet]
+"""One run of a variant: the fields it adds to its row, and its parameters."""
+Cells = Callable[[ControllerSet, str, str, str | None], Iterable[Cell]]
+"""The runs of one variant (base set, controller, linearisation, coupling)."""
+RowOf = Callable[[dict[str, Any], np.ndarray], dict[str, Any]]
+"""A row's measured fields from one run's metrics and the judged joints (0-based)."""
+
+
+def variant_grid(cells: Cells, row_of: RowOf, scenarios: tuple[str, ...] = SCENARIOS,
+                 variants: tuple[tuple[str, str, str | None], ...] = VARIANTS,
+                 params: str = "paper") -> list[dict[str, Any]]:  # fmt: skip
+    """Every variant on every scenario, at each of its ``cells``: one row per run, in that
+    order, ``{scenario, controller, linearisation, coupling, **cell fields, joints (1-based),
+    **row_of(metrics, judged joints)}`` (:func:`judged_joints`)."""
     from irp6_mj.model.mjcf import load_model
     from irp6_mj.simulation.runner import run
     from irp6_mj.simulation.scenarios import get_scenario
@@ -107,16 +118,28 @@ def pressure_sweep(
     rows = []
     for scenario in scenarios:
         sc = get_scenario(scenario)
-        for controller, lin, coupling in VARIANTS:
+        for controller, lin, coupling in variants:
             joints = judged_joints(controller, sc)
-            for soft in soft_limit_forms(coupling):
-                for T_ref in t_refs:
-                    params = variant_params(base, controller, lin, soft, T_ref, coupling)
-                    res = run(controller, sc, params, plant=plant)
-                    rows.append({"scenario": scenario, "controller": controller, "linearisation": lin,
-                                 "coupling": coupling, "soft_limits": soft, "T_ref": float(T_ref),
-                                 "joints": [int(j) + 1 for j in joints], **sweep_row(res.metrics, joints)})  # fmt: skip
+            for fields, p in cells(base, controller, lin, coupling):
+                metrics = run(controller, sc, p, plant=plant).metrics
+                rows.append({"scenario": scenario, "controller": controller, "linearisation": lin,
+                             "coupling": coupling, **fields, "joints": [int(j) + 1 for j in joints],
+                             **row_of(metrics, joints)})  # fmt: skip
     return rows
+
+
+def pressure_sweep(
+    scenarios: tuple[str, ...] = SCENARIOS, t_refs: tuple[float, ...] = T_REF_SWEEP, params: str = "paper"
+) -> list[dict[str, Any]]:
+    """One row per (scenario, variant of :data:`VARIANTS`, soft limits, T_ref)."""
+
+    def cells(base: ControllerSet, controller: str, lin: str, coupling: str | None) -> Iterator[Cell]:
+        for soft in soft_limit_forms(coupling):
+            for T_ref in t_refs:
+                yield ({"soft_limits": soft, "T_ref": float(T_ref)},
+                       variant_params(base, controller, lin, soft, T_ref, coupling))  # fmt: skip
+
+    return variant_grid(cells, sweep_row, scenarios, params=params)
 
 
 def robustness_by_linearisation(scenario: str = "paper", workers: int | None = None) -> dict[str, Any]:
