@@ -833,3 +833,18 @@ def test_least_violation_from_the_joints_in_play_is_the_full_one(model, dyn):
     assert keys[0] == ("1", 3, 9) and len(keys) > 2  # it started from joint 4 alone (both sides) and had to grow
     grown = [k for k in keys if k[0] == "1"][-1]
     assert 9 in grown[1:] and len(grown) > 3
+
+
+def test_reset_and_set_params_hand_the_engine_the_whole_reference(dyn):
+    """The reference's velocities reach the engine (the joints outside a subset MPC follow
+    them in its model), at reset and after set_params; reset records the reference."""
+    ps = parameter_set("paper")
+    p = MpcParams(Np=8, Nu=3, psi=(1000.0, 1000.0), lam=(1e-4, 1e-4), linearisation="predicted")
+    ctrl = MpcController(dyn, ps.Ts, p, joints=(3, 4))
+    ref = get_scenario("paper").trajectory()(ps.Ts * np.arange(60))
+    assert np.abs(ref.qd).max() > 0.1
+    ctrl.reset(ref, ref.q[0], ref.qd[0])
+    assert ctrl.ref is ref
+    np.testing.assert_array_equal(ctrl.mpc._ref.qd[:60], ref.qd)
+    ctrl.set_params(replace(ctrl.params, Np=20))
+    np.testing.assert_array_equal(ctrl.mpc._ref.qd[:60], ref.qd)

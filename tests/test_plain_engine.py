@@ -598,3 +598,24 @@ def test_an_unconstrained_optimum_on_a_bound_is_the_plan_without_a_solve(dyn: Mu
     sol = mpc._solve_step(qp)
     assert rec.calls == [] and sol.ok and sol.stage == "hard" and not sol.z.any()
     assert mpc.stats.qp_skipped == skipped + 1 and mpc.stats.qp_solves == solves
+
+
+@pytest.mark.parametrize(("side", "bound", "flagged"), [("upper", 0.0, False), ("upper", -0.5, True),
+                                                         ("lower", 0.0, False), ("lower", 0.5, True)])  # fmt: skip
+def test_the_stages_run_first_start_from_the_sides_z0_breaks(dyn: MujocoDynamics, side: str, bound: float,
+                                                             flagged: bool) -> None:  # fmt: skip
+    """After a crossing (the first wrist joint's upper side), the least violation starts from
+    that side and those z0 breaks by any amount (0.5 rad here), not those it meets exactly
+    (z0 = 0 on the bound of the second wrist joint's row _ROW)."""
+    mpc = _wrist_engine(dyn)
+    rec = _recorded(mpc)
+    mpc._lv_sides[0, 0] = True
+    j = _ROW % _N
+    broken = _ROW - 1  # the first wrist joint's row at the same step, broken by 0.5: no skip
+    assert broken % _N == 0
+    qp = _made_up_qp(rows={broken: (-10.0, -0.5), _ROW: (-10.0, bound) if side == "upper" else (bound, 10.0)})
+    mpc._solve_step(qp)
+    start = np.zeros((2, _N), dtype=bool)
+    start[0, 0] = True
+    start[0 if side == "upper" else 1, j] = flagged
+    assert j != 0 and rec.calls[0][0] == ("1", *np.flatnonzero(start.ravel()).tolist())
