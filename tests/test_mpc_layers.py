@@ -22,6 +22,7 @@ from irp6_mj.control.mpc.linearisation import Linearisation
 from irp6_mj.control.mpc.soft_limits import ROW_TOL, SlackQp, StageSolvers, solve_least_violation
 from irp6_mj.control.sets import parameter_set
 from irp6_mj.model.dynamics import MujocoDynamics
+from irp6_mj.simulation.scenarios import get_scenario
 
 
 class _Log(StageSolvers):
@@ -232,3 +233,32 @@ def test_build_mpc_picks_the_engine_and_hands_it_the_set_up(model, soft, mode, k
     mpc.set_reference(np.zeros((3, 6)))
     u = mpc.step(0, np.zeros(6), np.zeros(6))
     assert u.shape == (3,) and np.all(np.isfinite(u))
+
+
+def test_fast_engine_starts_the_stages_from_its_row_sets_sides(model, monkeypatch):
+    """FastMpc hands the least-violation stages the (side, joint) pairs its row sets had in
+    play, as a (2, n) mask: at the paper's start joint 4's lower side among them, not every
+    side; the answer is the full stages' all the same."""
+    from irp6_mj.control.mpc import fast
+
+    seen = []
+    real = fast.solve_least_violation
+
+    def spy(qp, *args, **kw):
+        seen.append((qp, kw.get("sides")))
+        return real(qp, *args, **kw)
+
+    monkeypatch.setattr(fast, "solve_least_violation", spy)
+    ps = parameter_set("paper")
+    mpc = build_mpc(MujocoDynamics(model), ps.Ts, ps.mpc, range(6))
+    assert isinstance(mpc, fast.FastMpc)
+    sc = get_scenario("paper")
+    ref = sc.trajectory()(ps.Ts * np.arange(60))
+    mpc.set_reference(ref.q, ref.qd)
+    mpc.reset_state(MujocoDynamics(model).gravity(sc.q_start))
+    mpc.step(0, sc.q_start, np.zeros(6))
+    assert seen, "the paper's start needs the least violation"
+    qp, sides = seen[0]
+    assert sides.shape == (2, 6) and sides.dtype == bool and sides[1, 3] and not sides.all()
+    full = real(qp)
+    np.testing.assert_allclose(mpc.last_solution.z, full.z, rtol=0, atol=1e-7)

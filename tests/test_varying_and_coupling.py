@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 import pytest
 
@@ -360,6 +362,23 @@ def test_the_solver_path_starts_from_the_kernels_unconstrained_optimum(dyn: Mujo
 def test_no_factor_leaves_the_solve_path_its_own_unconstrained_optimum(dyn: MujocoDynamics) -> None:
     """A kernel that finds no factor of H (PLAN_NOT_DEFINITE, z0 undefined) hands the solve
     path nothing: it computes -H^-1 f itself, and the plan is the one with the factor."""
+
+    class NoFactor:
+        """The engine's kernels, but plan_step reports no factor where it would need the solver."""
+
+        def __init__(self, real: Any) -> None:
+            self.real = real
+
+        def __getattr__(self, name: str) -> Any:  # every other kernel as it is
+            return getattr(self.real, name)
+
+        def plan_step(self, *args: Any) -> int:
+            code = self.real.plan_step(*args)
+            if code != self.real.PLAN_NEEDS_SOLVER:
+                return code
+            args[-4][:] = np.nan  # z0 undefined
+            return self.real.PLAN_NOT_DEFINITE
+
     q, qd, goal = _approach()
     plans = []
     for broken in (False, True):
@@ -367,20 +386,7 @@ def test_no_factor_leaves_the_solve_path_its_own_unconstrained_optimum(dyn: Mujo
         mpc.set_reference(np.tile(goal, (40, 1)))
         mpc.reset_state(dyn.gravity(q)[J])
         if broken:
-            real = mpc._k
-
-            class NoFactor:
-                def __getattr__(self, name: str):  # every other kernel as it is
-                    return getattr(real, name)
-
-                def plan_step(self, *args):
-                    code = real.plan_step(*args)
-                    if code != real.PLAN_NEEDS_SOLVER:
-                        return code
-                    args[-4][:] = np.nan  # z0 undefined
-                    return real.PLAN_NOT_DEFINITE
-
-            mpc._k = NoFactor()
+            mpc._k = NoFactor(mpc._k)
         mpc.step(0, q, qd)
         assert mpc.diagnostics.backend_solves > 0  # the step went to the solver
         if broken:
@@ -389,3 +395,22 @@ def test_no_factor_leaves_the_solve_path_its_own_unconstrained_optimum(dyn: Mujo
             np.testing.assert_allclose(mpc._unconstrained(qp), np.linalg.solve(qp.H, -qp.f), rtol=1e-12, atol=0)
         plans.append(mpc.plan.copy())
     np.testing.assert_allclose(plans[1], plans[0], rtol=0, atol=1e-9)
+
+
+def test_the_kernels_z0_belongs_to_the_step_that_made_it(dyn: MujocoDynamics) -> None:
+    """_z0_of names the QP whose optimum the kernel left in _z0 only on the step that sent
+    that QP to the solver: a later step that plans without one, and reset_state, drop it."""
+    mpc = _engine(dyn)
+    q, qd, goal = _approach()
+    mpc.set_reference(np.tile(goal, (40, 1)))
+    mpc.reset_state(dyn.gravity(q)[J])
+    mpc.step(0, q, qd)
+    assert mpc._z0_of is mpc.step_qp()
+    mpc.reset_state(dyn.gravity(q)[J])
+    assert mpc._z0_of is None
+    far = MpcParams(Np=8, Nu=3, psi=(1e-6, 1e-6), lam=(1.0, 1.0), T_ref=1.0, linearisation="current")
+    calm = build_mpc(dyn, TS, far.validated(tuple(J), "mpc"), J)
+    calm.set_reference(np.zeros((5, 6)))
+    calm._z0_of = "stale"
+    calm.step(0, np.zeros(6), np.zeros(6))  # at rest, the goal where it stands: no solver
+    assert calm.stats.qp_skipped == 1 and calm._z0_of is None

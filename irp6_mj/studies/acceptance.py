@@ -19,7 +19,7 @@ import numpy as np
 
 from irp6_mj.control.overrides import with_overrides
 from irp6_mj.control.params import ControllerSet
-from irp6_mj.studies.beyond import SCENARIOS, VARIANTS, Cell, variant_grid, variant_label, variant_params
+from irp6_mj.studies.beyond import SCENARIOS, VARIANTS, Cell, mpc_section, variant_grid, variant_label, variant_params
 
 ACCEPT_T_REFS = (0.0, 0.05, 0.2, 1.0)
 """Reference time constants of the grid [s]."""
@@ -40,7 +40,7 @@ def acceptance_grid(
     entry over the judged joints [rad] (inf if one never entered) and the fallbacks."""
 
     def cells(base: ControllerSet, controller: str, lin: str, coupling: str | None) -> Iterator[Cell]:
-        section = "mpc" if controller == "mpc" else "hybrid.mpc"
+        section = mpc_section(controller)
         psi0 = np.asarray(base.mpc.psi if controller == "mpc" else base.hybrid.mpc.psi, float)
         for T_ref in t_refs:
             for scale in psi_scales:

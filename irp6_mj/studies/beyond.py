@@ -49,7 +49,8 @@ ROBUSTNESS_CASES = (("initial", "penalty"), ("initial", "exact"), ("current", "e
 _MPC_JOINTS = {"mpc": np.arange(6), "hybrid": np.arange(3, 6)}
 
 
-def _section(controller: str) -> str:
+def mpc_section(controller: str) -> str:
+    """The parameter section of ``controller``'s MPC: ``"mpc"`` or ``"hybrid.mpc"``."""
     return "mpc" if controller == "mpc" else "hybrid.mpc"
 
 
@@ -67,7 +68,7 @@ def variant_params(base: ControllerSet, controller: str, linearisation: str, sof
                    coupling: str | None = None) -> ControllerSet:  # fmt: skip
     """``base`` with the MPC of ``controller`` set to one point of the sweep (and, for the
     hybrid, its ``coupling``, default the base's)."""
-    s = _section(controller)
+    s = mpc_section(controller)
     ov: dict[str, Any] = {f"{s}.linearisation": linearisation, f"{s}.soft_limits": soft, f"{s}.T_ref": T_ref}
     if coupling is not None:
         if controller != "hybrid":

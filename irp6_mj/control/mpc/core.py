@@ -113,7 +113,8 @@ class LinearMpc:
         """Scaled increments z = dU / tau_max of the last step's plan (shifted after a fallback)."""
         self._ref = _Reference(np.zeros((self.Np + 2, self.nv)), np.zeros((self.Np + 2, self.nv)))
         self._stages = StageSolvers(self.solver, fixed_matrices=params.linearisation == "initial")
-        """The backends of the row sets and least-violation stages, kept between steps."""
+        """The backends of the least-violation stages (and the plain engine's row sets), kept
+        between steps, with the stages' starting sides (:attr:`StageSolvers.hints`)."""
 
     # ------------------------------------------------------------------ reference
     def set_reference(self, q_d: np.ndarray, qd_d: np.ndarray | None = None) -> None:

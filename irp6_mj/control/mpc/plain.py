@@ -9,7 +9,8 @@ at the unconstrained optimum or active at the last solve); rows left out are che
 the solution and added if violated, so the answer is the full QP's. A hard QP that is
 infeasible goes to the least-violation stages of
 :mod:`~irp6_mj.control.mpc.soft_limits`, started from the output rows of the (joint,
-side) pairs in play and those the last crossing crossed. After a step that had to cross, the next step runs those stages first: a least
+side) pairs in play, those the last crossing crossed and those the stages last needed
+(:attr:`~irp6_mj.control.mpc.soft_limits.StageSolvers.hints`). After a step that had to cross, the next step runs those stages first: a least
 violation above :data:`~irp6_mj.control.mpc.soft_limits.SLACK_TOL` proves the hard QP
 infeasible, so its solve is skipped; otherwise the step takes the hard path (and stage 2
 does not run).

@@ -130,7 +130,7 @@ def _side_rows(n: int, Np: int, key: tuple[bool, ...]) -> SideRows:
 
 def side_rows(n: int, Np: int, sides: np.ndarray) -> SideRows:
     """The rows and slacks of the output ``sides`` in play, (2, n) (read-only arrays)."""
-    return _side_rows(n, Np, tuple(np.asarray(sides, dtype=bool).ravel().tolist()))
+    return _side_rows(n, Np, tuple(in_play(n, None, sides).ravel().tolist()))
 
 
 class _Layout(NamedTuple):
@@ -146,6 +146,7 @@ class _Layout(NamedTuple):
 
 _CONSTANTS = np.array([0.0, -np.inf, np.inf])
 """Appended to a hard QP's bounds for the entries :class:`_Layout` indexes past them."""
+_CONSTANTS.flags.writeable = False
 
 
 @lru_cache(maxsize=256)
@@ -183,7 +184,7 @@ def sided_slack_qp(qp: CondensedQp, sides: np.ndarray, H_s: np.ndarray, f_s: np.
         f_s: slack linear term, (m,).
         H_z: Hessian of z, (nU, nU).
     """
-    lay = _layout(qp.n, qp.Np, qp.Nu, tuple(np.asarray(sides, dtype=bool).ravel().tolist()))
+    lay = _layout(qp.n, qp.Np, qp.Nu, tuple(in_play(qp.n, None, sides).ravel().tolist()))
     nU, m = qp.n * qp.Nu, H_s.shape[0]
     H = np.zeros((nU + m, nU + m))  # blockdiag(H_z, H_s)
     H[:nU, :nU] = H_z

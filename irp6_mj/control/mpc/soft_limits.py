@@ -89,7 +89,8 @@ class SoftSolution(NamedTuple):
         ok: every stage that ran reported an optimal solution.
         status: the failing stage's solver status, or ``"optimal"``.
         iterations: solver iterations of all stages.
-        stage: ``"hard"`` (limits kept), ``"least violation"`` (stages 1-2) or
+        stage: ``"hard"`` (limits kept), ``"least violation"`` (stages 1-2; stage 1
+            alone where :func:`solve_least_violation` stopped with ``stop_if_kept``) or
             ``"penalty"``.
         lam: multipliers of the rows the last stage solved with (backend convention;
             a least-violation stage restricted to the sides in play has only their
@@ -141,7 +142,8 @@ class StageSolvers:
         without being active; its hint therefore only grows, until :meth:`clear_hints`."""
 
     def clear_hints(self) -> None:
-        """Forget :attr:`hints` (the engines call this when a plan keeps every limit)."""
+        """Forget :attr:`hints` (the engines call this when a plan keeps every limit, and in
+        ``reset_state``)."""
         self.hints.clear()
 
     def solve(self, key: Hashable, problem: SlackQp | CondensedQp) -> QpSolution:
@@ -239,7 +241,8 @@ def solve_least_violation(
     stages.hints["1"] = S.copy()
     s_star = v.max(axis=0)  # the peaks stage 1's plan realises, (n,)
     if stop_if_kept and s_star.max() <= SLACK_TOL:
-        return SoftSolution(first.x[:nU], s_star, True, first.status, its, "least violation", first.lam, s_star, v)
+        return SoftSolution(first.x[:nU], s_star.copy(), True, first.status, its, "least violation", first.lam, s_star,
+                            v)  # fmt: skip
     S = start | crossed | stages.hints.get("2", False)
     while True:  # stage 2, grown the same way
         rows = side_rows(n, qp.Np, S)

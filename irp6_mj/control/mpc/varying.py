@@ -81,6 +81,7 @@ class VaryingMpc(PlainMpc):
     def reset_state(self, u_prev: np.ndarray, qd_prev: np.ndarray | None = None, d: np.ndarray | None = None) -> None:
         super().reset_state(u_prev, qd_prev, d)
         self._active = None
+        self._z0_of = None
 
     def step(self, k: int, q: np.ndarray, qd: np.ndarray, known: KnownTorque | None = None) -> np.ndarray:
         self._qp_terms_of = None  # this step's H and f are not built yet (an injected failure builds none)
@@ -91,6 +92,7 @@ class VaryingMpc(PlainMpc):
               u_prev: np.ndarray) -> np.ndarray:  # fmt: skip
         self._step_terms = (model, horizon, free, q_ref, u_prev)
         self._qp = None
+        self._z0_of = None  # set below if this step's QP goes to the solve path
         n, nU = self.n, self.nU
         T = model.Minv_s * self.tau_max  # (S, n, n): M_s^-1 diag(tau_max)
         self._T_of = (model, T)  # for the prediction of this step
