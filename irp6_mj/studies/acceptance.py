@@ -80,7 +80,9 @@ def acceptance_markdown(rows: list[dict[str, Any]]) -> list[str]:
         "Exact soft limits, T_ref in {" + ", ".join(f"{t:g}" for t in t_refs) + "} s, psi scaled as the columns "
         "say. Each cell: the largest violation of Table 1 after first entry over those runs, in mrad, over the "
         "joints the MPC controls whose goal lies inside Table 1; a run fails above "
-        f"{1e3 * ACCEPT_LIMIT_RAD:g} mrad or with a QP fallback.",
+        f"{1e3 * ACCEPT_LIMIT_RAD:g} mrad or with a QP fallback. The hybrid's closed loop, with joints 2-3 "
+        "switching between their torque limits, amplifies differences of round-off size (docs/reading-the-paper.md, "
+        "Reading 25): read its cells near the threshold as single samples.",
         "",
         "| controller | linearisation | " + " | ".join(f"`{s}`, psi x{k:g} [mrad]" for s, k in cols) + " | all pass |",
         "|---|---|" + "---:|" * len(cols) + "---|",
