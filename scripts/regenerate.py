@@ -57,7 +57,13 @@ def make_gif(mp4: Path, gif: Path, width: int = 480, fps: float = 10.0) -> None:
 
 
 def leaderboard() -> None:
-    """The full leaderboard into runs/leaderboard (resuming the runs saved there), figure to videos/figures/."""
+    """The full leaderboard, run afresh into runs/leaderboard, figure to videos/figures/.
+
+    The runs saved there by an earlier leaderboard are removed first: their keys name the
+    run, not the code that ran it, so resuming from them could publish an older version's
+    numbers (``irp6 leaderboard`` itself still resumes, for an interrupted sweep).
+    """
+    shutil.rmtree(ROOT / "runs" / "leaderboard" / "runs", ignore_errors=True)
     irp6("leaderboard", "--scenario", "paper", "--out", "runs/leaderboard")
     figures = ROOT / "videos" / "figures"
     figures.mkdir(parents=True, exist_ok=True)
