@@ -19,10 +19,8 @@ from irp6_mj.control.mpc.soft_limits import (
     in_play,
     least_violation_qp,
     penalty_qp,
-    per_joint,
     side_rows,
     sided_slack_qp,
-    slack_qp,
     solve_exact,
     solve_least_violation,
     solve_penalty,
@@ -82,8 +80,32 @@ def _two_joints() -> CondensedQp:
 
 
 # ----------------------------------------------------------------------------- the slack QPs
+def slack_qp(qp: CondensedQp, E: np.ndarray, H_s: np.ndarray, f_s: np.ndarray, H_z: np.ndarray) -> SlackQp:
+    """The reference slack QP on every output row, written out here: ``Y - E s <= q_max``
+    and ``Y + E s >= q_min`` (E (nY, m) of zeros and ones; a zero row keeps that row hard)."""
+    nU, nY = qp.n * qp.Nu, qp.n * qp.Np
+    m = E.shape[1]
+    H = np.zeros((nU + m, nU + m))  # blockdiag(H_z, H_s)
+    H[:nU, :nU] = H_z
+    H[nU:, nU:] = H_s
+    A = np.zeros((nU + 2 * nY, nU + m))  # [[inputs, 0], [outputs, -E], [outputs, E]]
+    A[:nU, :nU] = qp.A[:nU]
+    A[nU : nU + nY, :nU] = A[nU + nY :, :nU] = qp.A[nU:]
+    A[nU : nU + nY, nU:] = -E
+    A[nU + nY :, nU:] = E
+    inf = np.full(nY, np.inf)
+    lower = np.concatenate([qp.lower[:nU], np.zeros(m), qp.lower[nU : 2 * nU], -inf, qp.lower[2 * nU :]])
+    upper = np.concatenate([qp.upper[:nU], np.full(m, np.inf), qp.upper[nU : 2 * nU], qp.upper[2 * nU :], inf])
+    return SlackQp(H=H, f=np.concatenate([qp.f, f_s]), A=A, lower=lower, upper=upper)
+
+
+def per_joint(qp: CondensedQp) -> np.ndarray:
+    """E of one slack per joint, on every output row of that joint, (nY, n)."""
+    return np.kron(np.ones((qp.Np, 1)), np.eye(qp.n))
+
+
 def test_slack_qp_blocks_written_out():
-    """slack_qp: x = [z; s]; H = diag(H_z, H_s); rows [inputs; Y - E s <= q_max; Y + E s
+    """The reference slack_qp: x = [z; s]; H = diag(H_z, H_s); rows [inputs; Y - E s <= q_max; Y + E s
     >= q_min], s >= 0 without an upper bound; a float array of bounds."""
     qp = _two_joints()
     E = np.array([[1.0, 0.0], [0.0, 0.0], [0.0, 1.0], [1.0, 0.0]])  # row 1 stays hard

@@ -36,8 +36,7 @@ class SlackQp(NamedTuple):
     """A QP in x = [z (nU); s (m)], in the backend convention ``lower <= [x; A x] <= upper``.
 
     Rows of ``A``: [inputs (nU); output rows minus their slack, upper bounds; output rows
-    plus their slack, lower bounds]: every output row twice (:func:`slack_qp`), or those
-    of the sides in play (:func:`sided_slack_qp`).
+    plus their slack, lower bounds], those of the sides in play (:func:`sided_slack_qp`).
     """
 
     H: np.ndarray
@@ -45,38 +44,6 @@ class SlackQp(NamedTuple):
     A: np.ndarray
     lower: np.ndarray
     upper: np.ndarray
-
-
-def slack_qp(qp: CondensedQp, E: np.ndarray, H_s: np.ndarray, f_s: np.ndarray, H_z: np.ndarray) -> SlackQp:
-    """The QP in [z; s] on every output row: ``Y - E s <= q_max`` and ``Y + E s >= q_min``.
-
-    Args:
-        qp: the hard QP.
-        E: which slack relaxes which output row, (nY, m) of zeros and ones (a zero row
-            keeps that row hard).
-        H_s: slack Hessian, (m, m).
-        f_s: slack linear term, (m,).
-        H_z: Hessian of z (``qp.H``, or a small regularisation for the least-violation stage).
-    """
-    nU, nY = qp.n * qp.Nu, qp.n * qp.Np
-    m = E.shape[1]
-    H = np.zeros((nU + m, nU + m))  # blockdiag(H_z, H_s)
-    H[:nU, :nU] = H_z
-    H[nU:, nU:] = H_s
-    A = np.zeros((nU + 2 * nY, nU + m))  # [[inputs, 0], [outputs, -E], [outputs, E]]
-    A[:nU, :nU] = qp.A[:nU]
-    A[nU : nU + nY, :nU] = A[nU + nY :, :nU] = qp.A[nU:]
-    A[nU : nU + nY, nU:] = -E
-    A[nU + nY :, nU:] = E
-    inf = np.full(nY, np.inf)
-    lower = np.concatenate([qp.lower[:nU], np.zeros(m), qp.lower[nU : 2 * nU], -inf, qp.lower[2 * nU :]])
-    upper = np.concatenate([qp.upper[:nU], np.full(m, np.inf), qp.upper[nU : 2 * nU], qp.upper[2 * nU :], inf])
-    return SlackQp(H=H, f=np.concatenate([qp.f, f_s]), A=A, lower=lower, upper=upper)
-
-
-def per_joint(qp: CondensedQp) -> np.ndarray:
-    """E of one slack per joint, on every output row of that joint, (nY, n)."""
-    return np.kron(np.ones((qp.Np, 1)), np.eye(qp.n))
 
 
 def in_play(n: int, joints: Iterable[int] | None = None, sides: np.ndarray | None = None) -> np.ndarray:
@@ -172,10 +139,9 @@ def _layout(n: int, Np: int, Nu: int, key: tuple[bool, ...]) -> _Layout:
 
 
 def sided_slack_qp(qp: CondensedQp, sides: np.ndarray, H_s: np.ndarray, f_s: np.ndarray, H_z: np.ndarray) -> SlackQp:
-    """:func:`slack_qp` with one slack per joint that has a side in play, on the output
-    rows of the sides in play only: ``Y - s_j <= q_max`` where joint j's upper side is in
-    play, ``Y + s_j >= q_min`` where its lower side is (both sides of every joint:
-    ``slack_qp(qp, per_joint(qp), ...)``).
+    """The QP in [z; s], one slack per joint that has a side in play, on the output rows of
+    the sides in play only: ``Y - s_j <= q_max`` where joint j's upper side is in play,
+    ``Y + s_j >= q_min`` where its lower side is.
 
     Args:
         qp: the hard QP.

@@ -65,10 +65,8 @@ from irp6_mj.control.mpc.slack_qps import (
     in_play,
     least_violation_qp,
     penalty_qp,
-    per_joint,
     side_rows,
     sided_slack_qp,
-    slack_qp,
 )
 
 PRIMAL_TOL = 1e-9
@@ -305,10 +303,8 @@ __all__ = [
     "in_play",
     "least_violation_qp",
     "penalty_qp",
-    "per_joint",
     "side_rows",
     "sided_slack_qp",
-    "slack_qp",
     "solve_exact",
     "solve_least_violation",
     "solve_penalty",
