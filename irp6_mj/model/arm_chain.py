@@ -1,0 +1,268 @@
+"""Finding the arm in a compiled model: the serial chain of hinge and slide joints that
+actuators drive, each joint's torque limit, its range and the start pose.
+
+The arm, unless ``[robot] joints`` names it: walk down from the world body while exactly
+one child carries actuated joints, taking the joints actuators drive on the way. Where two
+or more children do (a gripper's fingers), the walk stops; what lies below is held. Such a
+split is refused as a branching chain when nothing was taken above it, or when a branch
+below it carries as many actuated joints as the arm (two arms on a torso, say).
+
+Refused, each in one line naming the element: a free or ball joint in the chain (bodies
+from the world to the last arm joint), a hinge or slide joint in the chain that no actuator
+drives (unless ``joints`` is given: then it is held), a joint driven by two actuators, and
+an actuator on a tendon (or a site, body or slider-crank) that moves an arm joint. Actuators
+that move only held joints (a gripper's tendon) are removed with them.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import mujoco
+import numpy as np
+
+from irp6_mj.errors import ModelError, ParameterError
+
+JOINT_KIND = {int(mujoco.mjtJoint.mjJNT_HINGE): "hinge", int(mujoco.mjtJoint.mjJNT_SLIDE): "slide",
+              int(mujoco.mjtJoint.mjJNT_BALL): "ball", int(mujoco.mjtJoint.mjJNT_FREE): "free"}  # fmt: skip
+"""Name of each MuJoCo joint type."""
+_ON_JOINT = (int(mujoco.mjtTrn.mjTRN_JOINT), int(mujoco.mjtTrn.mjTRN_JOINTINPARENT))
+_TRN = {int(mujoco.mjtTrn.mjTRN_TENDON): "tendon", int(mujoco.mjtTrn.mjTRN_SITE): "site",
+        int(mujoco.mjtTrn.mjTRN_BODY): "body", int(mujoco.mjtTrn.mjTRN_SLIDERCRANK): "slider-crank"}  # fmt: skip
+_HINT = "name the arm's joints with [robot] joints"
+
+
+@dataclass(frozen=True)
+class Chain:
+    """The arm found in a model (ids of that model).
+
+    Attributes:
+        joints: the arm's joints, root to tip.
+        actuators: the actuator driving each (-1: none, a motor will be added).
+        held: every other joint, held at the start pose.
+    """
+
+    joints: tuple[int, ...]
+    actuators: tuple[int, ...]
+    held: tuple[int, ...]
+
+
+def name_of(model: mujoco.MjModel, kind: str, i: int) -> str:
+    """The name of element ``i`` of ``kind`` ("joint", "body", "actuator", "tendon"), or ``#i``."""
+    return getattr(model, kind)(i).name or f"#{i}"
+
+
+def _path(model: mujoco.MjModel, body: int) -> list[int]:
+    """Bodies from ``body`` up to (not including) the world."""
+    out = []
+    while body > 0:
+        out.append(body)
+        body = int(model.body_parentid[body])
+    return out
+
+
+def _driven(model: mujoco.MjModel) -> dict[int, int]:
+    """Joint -> the actuator driving it through a joint transmission."""
+    driven: dict[int, int] = {}
+    for a in range(model.nu):
+        if int(model.actuator_trntype[a]) not in _ON_JOINT:
+            continue
+        j = int(model.actuator_trnid[a, 0])
+        kind = JOINT_KIND[int(model.jnt_type[j])]
+        if kind in ("free", "ball"):
+            raise ModelError(f"actuator {name_of(model, 'actuator', a)!r} drives the {kind} joint "
+                             f"{name_of(model, 'joint', j)!r}; expected an arm of hinge and slide joints")  # fmt: skip
+        if j in driven:
+            raise ModelError(f"joint {name_of(model, 'joint', j)!r} is driven by two actuators, "
+                             f"{name_of(model, 'actuator', driven[j])!r} and {name_of(model, 'actuator', a)!r}; "
+                             "expected one actuator per arm joint")  # fmt: skip
+        driven[j] = a
+    return driven
+
+
+def _default_arm(model: mujoco.MjModel, driven: dict[int, int]) -> list[int]:
+    count = np.zeros(model.nbody, dtype=int)  # actuated joints in each body's subtree
+    for j in driven:
+        count[_path(model, int(model.jnt_bodyid[j]))] += 1
+    children: dict[int, list[int]] = {}
+    for b in range(1, model.nbody):
+        children.setdefault(int(model.body_parentid[b]), []).append(b)
+    arm: list[int] = []
+    body = 0
+    while True:
+        arm += sorted(j for j in driven if int(model.jnt_bodyid[j]) == body)
+        kids = [c for c in children.get(body, []) if count[c] > 0]
+        if len(kids) != 1:
+            break
+        body = kids[0]
+    if not driven:
+        raise ModelError("the model has no actuator on a hinge or slide joint; expected an arm whose joints "
+                         f"actuators drive, or {_HINT}")  # fmt: skip
+    if len(kids) > 1 and (not arm or max(count[kids]) >= len(arm)):
+        names = [name_of(model, "body", c) for c in kids]
+        raise ModelError(f"branching chain: body {name_of(model, 'body', body)!r} carries actuated branches "
+                         f"{names}; expected one serial arm (a gripper may branch below it), or {_HINT}")  # fmt: skip
+    return arm
+
+
+def _named(model: mujoco.MjModel, names: tuple[str, ...]) -> list[int]:
+    ids = []
+    for name in names:
+        j = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, name)
+        if j < 0:
+            known = [model.joint(i).name for i in range(model.njnt) if JOINT_KIND[int(model.jnt_type[i])] in
+                     ("hinge", "slide")]  # fmt: skip
+            raise ParameterError(f"robot.joints names {name!r}, which the model lacks; expected some of {known}")
+        kind = JOINT_KIND[int(model.jnt_type[j])]
+        if kind not in ("hinge", "slide"):
+            raise ModelError(f"robot.joints names the {kind} joint {name!r}; expected hinge and slide joints")
+        ids.append(j)
+    depth = {j: len(_path(model, int(model.jnt_bodyid[j]))) for j in ids}
+    return sorted(ids, key=lambda j: (depth[j], j))
+
+
+def find_chain(model: mujoco.MjModel, joints: tuple[str, ...] | None = None) -> Chain:
+    """The arm of ``model``: its joints (``joints`` by name, else found as the module says),
+    their actuators, and the joints held.
+
+    Raises:
+        ModelError: one line naming the element, for each refusal the module lists.
+        ParameterError: if ``joints`` names a joint the model lacks.
+    """
+    driven = _driven(model)
+    arm = _named(model, joints) if joints is not None else _default_arm(model, driven)
+    for a, b in zip(arm, arm[1:], strict=False):
+        if int(model.jnt_bodyid[a]) not in _path(model, int(model.jnt_bodyid[b])):
+            raise ModelError(f"branching chain: joints {name_of(model, 'joint', a)!r} and {name_of(model, 'joint', b)!r}"
+                             " are on different branches; expected one serial arm")  # fmt: skip
+    chain_bodies = set(_path(model, int(model.jnt_bodyid[arm[-1]])))
+    for j in range(model.njnt):
+        body = int(model.jnt_bodyid[j])
+        if j in arm or body not in chain_bodies:
+            continue
+        kind, where = JOINT_KIND[int(model.jnt_type[j])], f"(body {name_of(model, 'body', body)!r})"
+        if kind in ("free", "ball"):
+            raise ModelError(f"{kind} joint {name_of(model, 'joint', j)!r} {where} is in the chain; expected a "
+                             "fixed-base arm of hinge and slide joints")  # fmt: skip
+        if joints is None:
+            raise ModelError(f"{kind} joint {name_of(model, 'joint', j)!r} {where} is in the chain but no actuator "
+                             f"drives it; give it one, or {_HINT} to hold it")  # fmt: skip
+    _check_other_actuators(model, arm, set(driven[j] for j in arm if j in driven))
+    held = tuple(j for j in range(model.njnt) if j not in arm)
+    return Chain(tuple(arm), tuple(driven.get(j, -1) for j in arm), held)
+
+
+def _check_other_actuators(model: mujoco.MjModel, arm: list[int], arm_actuators: set[int]) -> None:
+    """Refuse an actuator that is not an arm joint's own but moves an arm joint."""
+    data = mujoco.MjData(model)
+    mujoco.mj_fwdPosition(model, data)
+    arm_dofs = {int(model.jnt_dofadr[j]): j for j in arm}
+    for a in range(model.nu):
+        if a in arm_actuators:
+            continue
+        start, nnz = int(data.moment_rowadr[a]), int(data.moment_rownnz[a])
+        cols = data.moment_colind[start : start + nnz]
+        hit = [arm_dofs[int(c)] for c, v in zip(cols, data.actuator_moment[start : start + nnz], strict=True)
+               if int(c) in arm_dofs and v != 0.0]  # fmt: skip
+        if not hit:
+            continue
+        trn = int(model.actuator_trntype[a])
+        via = (f"drives tendon {name_of(model, 'tendon', int(model.actuator_trnid[a, 0]))!r}, which"
+               if trn == int(mujoco.mjtTrn.mjTRN_TENDON) else f"({_TRN.get(trn, 'joint')} transmission)")  # fmt: skip
+        raise ModelError(f"actuator {name_of(model, 'actuator', a)!r} {via} moves arm joint "
+                         f"{name_of(model, 'joint', hit[0])!r}; expected each arm joint driven by its own joint "
+                         "actuator")  # fmt: skip
+
+
+def _symmetric(lo: float, hi: float, what: str) -> float:
+    if not (lo < 0.0 < hi):
+        raise ModelError(f"{what} [{lo:g}, {hi:g}] does not contain 0; expected a range -limit..limit")
+    return min(-lo, hi)
+
+
+def torque_limits(
+    model: mujoco.MjModel, chain: Chain, given: float | tuple[float, ...] | None
+) -> tuple[np.ndarray, tuple[str, ...]]:
+    """Each arm joint's torque limit [N m] (force [N] on a slide joint) and where it came from.
+
+    The model's limit is the smallest of: the actuator's ``forcerange`` times its gear, a
+    motor's ``ctrlrange`` times gain and gear, and the joint's ``actuatorfrcrange``
+    (MuJoCo clamps to each). ``given`` (``[robot] torque_limit``) replaces them all.
+
+    Raises:
+        ModelError: naming every joint without a known limit.
+        ParameterError: if ``given`` has neither 1 nor n entries.
+    """
+    n = len(chain.joints)
+    if given is not None:
+        values = np.full(n, given) if isinstance(given, float) else np.array(given, dtype=float)
+        if values.shape != (n,):
+            raise ParameterError(f"robot.torque_limit has {values.size} entries; expected 1 or {n} (one per arm "
+                                 f"joint: {[name_of(model, 'joint', j) for j in chain.joints]})")  # fmt: skip
+        return values, ("[robot] torque_limit",) * n
+    values, sources, missing = np.zeros(n), [], []
+    for i, (j, a) in enumerate(zip(chain.joints, chain.actuators, strict=True)):
+        found: list[tuple[float, str]] = []
+        if a >= 0:
+            an, gear = name_of(model, "actuator", a), abs(float(model.actuator_gear[a, 0]))
+            if model.actuator_forcelimited[a]:
+                lo, hi = model.actuator_forcerange[a]
+                found.append((gear * _symmetric(lo, hi, f"actuator {an!r} forcerange"), f"actuator {an!r} forcerange"))
+            motor = (int(model.actuator_gaintype[a]) == int(mujoco.mjtGain.mjGAIN_FIXED)
+                     and int(model.actuator_biastype[a]) == int(mujoco.mjtBias.mjBIAS_NONE)
+                     and int(model.actuator_dyntype[a]) == int(mujoco.mjtDyn.mjDYN_NONE))  # fmt: skip
+            if motor and model.actuator_ctrllimited[a]:
+                lo, hi = model.actuator_ctrlrange[a]
+                gain = abs(float(model.actuator_gainprm[a, 0]))
+                found.append((gear * gain * _symmetric(lo, hi, f"motor {an!r} ctrlrange"), f"motor {an!r} ctrlrange"))
+        if model.jnt_actfrclimited[j]:
+            jn = name_of(model, "joint", j)
+            lo, hi = model.jnt_actfrcrange[j]
+            found.append((_symmetric(lo, hi, f"joint {jn!r} actuatorfrcrange"), f"joint {jn!r} actuatorfrcrange"))
+        found = [f for f in found if f[0] > 0.0]
+        if not found:
+            missing.append(name_of(model, "joint", j))
+            continue
+        values[i], source = min(found)
+        sources.append(source)
+    if missing:
+        raise ModelError(f"no torque limit for joint(s) {missing}: no actuator forcerange (or motor ctrlrange) and "
+                         "no joint actuatorfrcrange; give one with [robot] torque_limit [N m]")  # fmt: skip
+    return values, tuple(sources)
+
+
+def joint_ranges(model: mujoco.MjModel, joints: tuple[int, ...]) -> tuple[np.ndarray, np.ndarray]:
+    """Lower and upper position limits [rad or m] from ``jnt_range``; +-inf where unlimited."""
+    limited = model.jnt_limited[list(joints)].astype(bool)
+    rng = model.jnt_range[list(joints)]
+    return np.where(limited, rng[:, 0], -np.inf), np.where(limited, rng[:, 1], np.inf)
+
+
+def start_qpos(model: mujoco.MjModel, chain: Chain, start: str | tuple[float, ...] | None) -> np.ndarray:
+    """The whole start configuration (``nq``): keyframe ``start``, else the ``home``
+    keyframe, else ``qpos0``; a pose ``start`` (one entry per arm joint) replaces the arm's.
+
+    Raises:
+        ModelError: for an unknown keyframe or a keyframe outside an arm joint's range.
+        ParameterError: for a pose of the wrong length or outside a range.
+    """
+    keys = [model.key(k).name for k in range(model.nkey)]
+    name = start if isinstance(start, str) else "home"
+    if name in keys:
+        qpos = model.key_qpos[keys.index(name)].copy()
+    elif isinstance(start, str):
+        raise ModelError(f"robot.start names the keyframe {start!r}, which the model lacks; expected one of {keys}")
+    else:
+        qpos = model.qpos0.copy()
+    adr = model.jnt_qposadr[list(chain.joints)]
+    if start is not None and not isinstance(start, str):
+        if len(start) != len(adr):
+            raise ParameterError(f"robot.start has {len(start)} entries; expected {len(adr)}, one per arm joint")
+        qpos[adr] = start
+    lower, upper = joint_ranges(model, chain.joints)
+    for j, q, lo, hi in zip(chain.joints, qpos[adr], lower, upper, strict=True):
+        if not lo <= q <= hi:
+            error = ParameterError if start is not None and not isinstance(start, str) else ModelError
+            raise error(f"start pose of joint {name_of(model, 'joint', j)!r} is {q:g}, outside its range "
+                        f"[{lo:g}, {hi:g}]; expected a start inside every range")  # fmt: skip
+    return qpos
