@@ -45,6 +45,18 @@ _EXPORTS: dict[str, str] = {
     "cross_check": "irp6_mj.model.check",
     "CROSS_CHECK_ABS_TOL": "irp6_mj.model.check",
     "CROSS_CHECK_REL_TOL": "irp6_mj.model.check",
+    # model: any arm a user brings (docs/your-own-arm.md)
+    "resolve_robot": "irp6_mj.model.robot",
+    "RobotOptions": "irp6_mj.model.arm_options",
+    "robot_options": "irp6_mj.model.arm_options",
+    "load_robot_options": "irp6_mj.model.arm_options",
+    "TorqueArm": "irp6_mj.model.arm",
+    "torque_arm": "irp6_mj.model.arm",
+    "write_model": "irp6_mj.model.arm",
+    "ChainInertia": "irp6_mj.model.rne_tree",
+    "ChainDynamics": "irp6_mj.model.rne_tree",
+    "chain_inertia": "irp6_mj.model.arm_check",
+    "cross_check_arm": "irp6_mj.model.arm_check",
     # control: parameter sets and controllers
     "PdGains": "irp6_mj.control.params",
     "MpcParams": "irp6_mj.control.params",

@@ -34,7 +34,9 @@ def two_link_xml(p: dict[str, float] = TWO_LINK) -> str:
 """
 
 
-def seven_joint_xml(*, forcerange: bool = True, chain_joint: str = "", tendon: str = "", branch: bool = False) -> str:
+def seven_joint_xml(
+    *, forcerange: bool = True, chain_joint: str = "", base_joint: str = "", tendon: str = "", branch: bool = False
+) -> str:
     """A seven-joint arm on a fixed base with a two-finger gripper.
 
     Joints 1-4 are ``general`` servos with affine bias (Panda style) and a forcerange;
@@ -45,7 +47,8 @@ def seven_joint_xml(*, forcerange: bool = True, chain_joint: str = "", tendon: s
 
     Args:
         forcerange: give the servos their torque limits (False: none anywhere).
-        chain_joint: extra joint XML placed in link 3 (e.g. a free joint, to be refused).
+        chain_joint: extra joint XML placed in link 3 (e.g. a ball joint, to be refused).
+        base_joint: joint XML placed in the base body (e.g. a free joint: a floating base).
         tendon: extra tendon and actuator XML (e.g. one on arm joints, to be refused).
         branch: add a second three-joint arm on the base (a branching chain).
     """
@@ -77,7 +80,7 @@ def seven_joint_xml(*, forcerange: bool = True, chain_joint: str = "", tendon: s
   <worldbody>
     <geom name="floor" type="plane" size="2 2 0.1"/>
     <body name="base" pos="0.1 -0.2 0.05" quat="0.9659258 0 0 0.2588190">
-      <inertial pos="0 0 0.05" mass="3" diaginertia="0.02 0.02 0.02"/>{second}
+      <inertial pos="0 0 0.05" mass="3" diaginertia="0.02 0.02 0.02"/>{base_joint}{second}
       <body name="link1" pos="0 0 0.33">
         <joint name="j1" range="-2.8 2.8"/>
         <inertial pos="0.003 0.002 -0.05" mass="4.9" fullinertia="0.70 0.70 0.009 -0.0001 0.0067 0.019"/>
@@ -145,6 +148,36 @@ def seven_joint_xml(*, forcerange: bool = True, chain_joint: str = "", tendon: s
   </keyframe>
 </mujoco>
 """
+
+
+MIXED_XML = """<mujoco model="mixed">
+  <option gravity="0.5 -1 -9.7"/>
+  <worldbody>
+    <body name="carriage" pos="0.2 0 0.3" euler="0.1 0.2 0.3">
+      <joint name="rail" type="slide" axis="1 0.2 0" range="-0.5 0.5"/>
+      <inertial pos="0.05 0.01 0" mass="2" fullinertia="0.02 0.03 0.04 0.001 0.002 0.003"/>
+      <body name="wrist" pos="0 0 0.2">
+        <joint name="tilt" axis="0 1 0" pos="0.01 0 -0.02" ref="0.2"/>
+        <joint name="roll" axis="1 0 0.3" pos="0 0.02 0"/>
+        <inertial pos="0.1 0 0.02" mass="1.1" fullinertia="0.01 0.02 0.015 0.001 -0.002 0.0005"/>
+        <body name="tip" pos="0.3 0 0" quat="0.9 0.1 0.3 0.2">
+          <joint name="extend" type="slide" axis="0 0 1" ref="0.05"/>
+          <inertial pos="0 0.03 0.1" mass="0.6" diaginertia="0.004 0.005 0.006"/>
+        </body>
+      </body>
+    </body>
+  </worldbody>
+  <actuator>
+    <motor joint="rail" ctrlrange="-200 200"/>
+    <motor joint="tilt" ctrlrange="-50 50" gear="2"/>
+    <motor joint="roll" ctrlrange="-30 30"/>
+    <motor joint="extend" ctrlrange="-80 80"/>
+  </actuator>
+</mujoco>
+"""
+"""A four-joint arm of slide and hinge joints: a slide at the root, two hinges in one body
+(with anchors off the origin and a ref), a slide at the tip, gravity off the vertical,
+unnamed motors (one geared)."""
 
 
 def write(tmp_path: Path, name: str, xml: str) -> Path:
