@@ -43,7 +43,8 @@ def seven_joint_xml(
     joints 5-7 ``position`` servos with kp/kv (UR style), joint 7's limit on the joint
     (actuatorfrcrange) instead; the fingers are slide joints with position servos; a
     ``home`` keyframe. Full inertias, a rotated jointless body mid-chain, an euler-rotated
-    body, joint armature and damping, and an actuator armature make the dynamics general.
+    body, joint armature and damping, and an actuator armature make the dynamics general;
+    link 5 has gravity compensation (gravcomp), which the torque-driven arm must not keep.
 
     Args:
         forcerange: give the servos their torque limits (False: none anywhere).
@@ -95,7 +96,7 @@ def seven_joint_xml(
               <body name="link4" pos="0.0425 0 0" quat="1 1 0 0">
                 <joint name="j4" range="-3.0 -0.07"/>
                 <inertial pos="-0.053 0.104 0.027" mass="3.6" fullinertia="0.026 0.0196 0.0283 0.0078 -0.0013 0.0086"/>
-                <body name="link5" pos="-0.0825 0.384 0" euler="-1.5707963 0 0">
+                <body name="link5" pos="-0.0825 0.384 0" euler="-1.5707963 0 0" gravcomp="1">
                   <joint name="j5" range="-2.8 2.8"/>
                   <inertial pos="-0.012 0.041 -0.038" mass="1.2" fullinertia="0.0355 0.0295 0.0086 -0.0021 -0.004 0.0002"/>
                   <body name="link6" quat="1 1 0 0">

@@ -53,6 +53,7 @@ def test_servos_become_torque_motors_with_the_models_limits(seven):
     assert set(m.actuator_dyntype.tolist()) == {int(mujoco.mjtDyn.mjDYN_NONE)}
     np.testing.assert_array_equal(m.actuator_gear[:, 0], 1.0)
     np.testing.assert_array_equal(m.actuator_armature, [0, 0, 0.2, 0, 0, 0, 0])  # a3's drive inertia kept
+    assert not m.body_gravcomp.any()  # the controllers compensate gravity, not the plant
     np.testing.assert_array_equal(seven.lower, [-2.8, -1.7, -np.inf, -3.0, -2.8, -0.0175, -2.8])
     np.testing.assert_array_equal(seven.upper, [2.8, 1.7, np.inf, -0.07, 2.8, 3.75, 2.8])
     np.testing.assert_array_equal(seven.torque_rate_limit, np.inf)
@@ -103,6 +104,14 @@ def test_the_written_model_is_the_converted_model(tmp_path, seven):
     np.testing.assert_allclose(m.actuator_ctrlrange, seven.model.actuator_ctrlrange)
     np.testing.assert_allclose(m.body_mass, seven.model.body_mass, rtol=1e-6)
     np.testing.assert_allclose(m.body_pos, seven.model.body_pos, atol=1e-6)
+
+
+def test_a_spec_converts_and_is_left_unchanged():
+    """``torque_arm`` takes an MjSpec too; the caller's spec is not edited."""
+    spec = mujoco.MjSpec.from_string(seven_joint_xml())
+    arm = torque_arm(spec)
+    assert arm.n == 7 and arm.source == "<MjSpec>"
+    assert spec.compile().nu == 9 and len(spec.joints) == 9
 
 
 def test_the_irp6_model_converts_to_itself():

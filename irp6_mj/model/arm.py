@@ -14,6 +14,7 @@
   ``quat``, the joint removed), so ``nq = nv = nu = n`` and the held parts move rigidly
   with the arm. Tendons, equality constraints and sensors on removed joints, tendons or
   actuators go with them; keyframes keep the arm's entries; a keyframe ``start`` is added.
+* body gravity compensation (``gravcomp``) is removed: the controllers compensate gravity.
 * mesh and texture folders are made absolute, so the written model loads from anywhere.
 
 Joint ranges (``jnt_range``) and the joints' ``limited`` flags are kept as the model has
@@ -33,6 +34,7 @@ from irp6_mj.model.arm_chain import find_chain, joint_ranges, name_of, start_qpo
 from irp6_mj.model.arm_edit import (
     absolute_asset_dirs,
     add_motors,
+    clear_gravcomp,
     remove_dependents,
     restrict_keys,
     spec_elements,
@@ -173,6 +175,7 @@ def torque_arm(robot: str | Path | mujoco.MjSpec, options: RobotOptions | None =
     weld_held(spec, model, chain, qpos, els)
     add_motors(spec, model, chain, names, limit)
     restrict_keys(spec, model, chain, qpos)
+    clear_gravcomp(spec)
     absolute_asset_dirs(spec)
     converted = _compile(spec, f"the torque-driven model of {source!r}")
     try:

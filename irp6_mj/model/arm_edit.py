@@ -1,6 +1,6 @@
 """The edits :func:`~irp6_mj.model.arm.torque_arm` makes to a spec (see that module): held
 joints welded at the start pose, their dependents removed, torque motors added, keyframes
-cut to the arm, asset folders made absolute. Each takes the ids of the model compiled from
+cut to the arm, gravity compensation removed, asset folders made absolute. Each takes the ids of the model compiled from
 the unedited spec."""
 
 from __future__ import annotations
@@ -122,6 +122,17 @@ def restrict_keys(spec: mujoco.MjSpec, model: mujoco.MjModel, chain: Chain, qpos
         key.qpos, key.qvel, key.ctrl, key.act = model.key_qpos[k][qadr], model.key_qvel[k][dadr], [], []
     if "start" not in [model.key(k).name for k in range(model.nkey)]:
         spec.add_key(name="start", qpos=qpos[qadr])
+
+
+def clear_gravcomp(spec: mujoco.MjSpec) -> list[str]:
+    """Remove every body's gravity compensation (``gravcomp``): on a torque-driven arm the
+    controllers compensate gravity, within the torque limits. The bodies it was removed from."""
+    cleared = []
+    for body in spec.bodies:
+        if body.gravcomp != 0.0:
+            cleared.append(body.name)
+            body.gravcomp = 0.0
+    return cleared
 
 
 def absolute_asset_dirs(spec: mujoco.MjSpec) -> None:
