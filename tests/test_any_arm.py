@@ -96,6 +96,15 @@ def test_a_gripper_on_a_tendon_is_held_with_its_tendon(tmp_path):
     assert arm.n == 7 and arm.model.ntendon == 0 and arm.model.neq == 0 and arm.model.nu == 7
 
 
+def test_equalities_inside_the_held_gripper_are_removed(tmp_path):
+    """A connect between two bodies that move as one once the fingers are held (a gripper's
+    linkage) is removed; an inactive weld on the arm is kept as the model has it."""
+    extra = ('<equality><connect name="link" body1="left_finger" body2="right_finger" anchor="0 0 0"/>'
+             '<weld name="off" body1="link7" active="false"/></equality>')  # fmt: skip
+    arm = _arm(tmp_path, tendon=extra)
+    assert [arm.model.equality(e).name for e in range(arm.model.neq)] == ["off"]
+
+
 def test_the_written_model_is_the_converted_model(tmp_path, seven):
     """``write_model`` writes MJCF that compiles, anywhere, to the same arm (to 6 digits)."""
     path = write_model(seven, tmp_path / "out" / "arm_torque.xml")
@@ -155,8 +164,16 @@ def test_no_torque_limit_is_an_error_naming_the_joints_then_robot_table_fixes_it
         ),
         (dict(branch=True), "branching chain: body 'base' carries actuated branches ['other1', 'link1']"),
         (dict(tendon=COUPLED), "actuator 'tm' drives tendon 'couple', which moves arm joint 'j2'"),
+        (
+            dict(tendon='<equality><joint name="mimic" joint1="j6" joint2="j5"/></equality>'),
+            "equality 'mimic' couples arm joint 'j6'",
+        ),
+        (
+            dict(tendon='<equality><weld name="bolt" body1="link7"/></equality>'),
+            "equality 'bolt' ties body 'link7' to body 'world' across arm joints",
+        ),
     ],
-    ids=["free-joint", "ball-joint", "undriven-joint", "branching", "tendon-actuator"],
+    ids=["free-joint", "ball-joint", "undriven-joint", "branching", "tendon-actuator", "coupled-joints", "closed-loop"],
 )
 def test_refusals_name_the_element(tmp_path, kw, message):
     """A floating base, a ball joint or an undriven joint in the chain, a branching chain and

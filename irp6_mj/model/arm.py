@@ -30,7 +30,7 @@ import mujoco
 import numpy as np
 
 from irp6_mj.errors import ModelError, ParameterError
-from irp6_mj.model.arm_chain import find_chain, joint_ranges, name_of, start_qpos, torque_limits
+from irp6_mj.model.arm_chain import find_chain, name_of
 from irp6_mj.model.arm_edit import (
     absolute_asset_dirs,
     add_motors,
@@ -40,6 +40,7 @@ from irp6_mj.model.arm_edit import (
     spec_elements,
     weld_held,
 )
+from irp6_mj.model.arm_limits import joint_ranges, start_qpos, torque_limits
 from irp6_mj.model.arm_options import RobotOptions
 from irp6_mj.model.mjcf import load_spec
 

@@ -1,5 +1,5 @@
 """Finding the arm in a compiled model: the serial chain of hinge and slide joints that
-actuators drive, each joint's torque limit, its range and the start pose.
+actuators drive (its limits and start pose: :mod:`~irp6_mj.model.arm_limits`).
 
 The arm, unless ``[robot] joints`` names it: walk down from the world body while exactly
 one child carries actuated joints, taking the joints actuators drive on the way. Where two
@@ -10,8 +10,10 @@ below it carries as many actuated joints as the arm (two arms on a torso, say).
 Refused, each in one line naming the element: a free or ball joint in the chain (bodies
 from the world to the last arm joint), a hinge or slide joint in the chain that no actuator
 drives (unless ``joints`` is given: then it is held), a joint driven by two actuators, and
-an actuator on a tendon (or a site, body or slider-crank) that moves an arm joint. Actuators
-that move only held joints (a gripper's tendon) are removed with them.
+an actuator on a tendon (or a site, body or slider-crank) that moves an arm joint, an active
+equality on an arm joint (or a tendon over one), and a connect or weld equality between
+bodies that arm joints separate (a loop closed through the arm). Actuators that move only
+held joints (a gripper's tendon) are removed with them.
 """
 
 from __future__ import annotations
@@ -148,8 +150,55 @@ def find_chain(model: mujoco.MjModel, joints: tuple[str, ...] | None = None) -> 
             raise ModelError(f"{kind} joint {name_of(model, 'joint', j)!r} {where} is in the chain but no actuator "
                              f"drives it; give it one, or {_HINT} to hold it")  # fmt: skip
     _check_other_actuators(model, arm, set(driven[j] for j in arm if j in driven))
+    _check_equalities(model, arm)
     held = tuple(j for j in range(model.njnt) if j not in arm)
     return Chain(tuple(arm), tuple(driven.get(j, -1) for j in arm), held)
+
+
+def rigid_group(model: mujoco.MjModel, joints: tuple[int, ...] | list[int]) -> np.ndarray:
+    """For each body, the nearest ancestor-or-self holding one of ``joints`` (0: the world):
+    bodies with the same group move as one once every other joint is held."""
+    holders = {int(model.jnt_bodyid[j]) for j in joints}
+    group = np.zeros(model.nbody, dtype=int)
+    for b in range(1, model.nbody):  # parents come before children
+        group[b] = b if b in holders else group[int(model.body_parentid[b])]
+    return group
+
+
+def equality_bodies(model: mujoco.MjModel, e: int) -> tuple[int, int]:
+    """The two bodies a connect or weld equality ties (sites mapped to their bodies)."""
+    ids = [int(model.eq_obj1id[e]), int(model.eq_obj2id[e])]
+    if int(model.eq_objtype[e]) == int(mujoco.mjtObj.mjOBJ_SITE):
+        return tuple(int(model.site_bodyid[i]) if i >= 0 else 0 for i in ids)  # type: ignore[return-value]
+    return tuple(max(i, 0) for i in ids)  # type: ignore[return-value]
+
+
+def _check_equalities(model: mujoco.MjModel, arm: list[int]) -> None:
+    """Refuse an active equality that couples arm joints or closes a loop through the arm."""
+    group, eq = rigid_group(model, arm), mujoco.mjtEq
+    for e in range(model.neq):
+        if not model.eq_active0[e]:
+            continue
+        kind, name = int(model.eq_type[e]), model.equality(e).name or f"#{e}"
+        joints: list[int] = []
+        if kind == eq.mjEQ_JOINT:
+            joints = [int(model.eq_obj1id[e]), int(model.eq_obj2id[e])]
+        elif kind == eq.mjEQ_TENDON:
+            for t in (int(model.eq_obj1id[e]), int(model.eq_obj2id[e])):
+                wraps = (
+                    range(int(model.tendon_adr[t]), int(model.tendon_adr[t] + model.tendon_num[t])) if t >= 0 else []
+                )
+                joints += [int(model.wrap_objid[w]) for w in wraps if model.wrap_type[w] == mujoco.mjtWrap.mjWRAP_JOINT]
+        coupled = [j for j in joints if j in arm]
+        if coupled:
+            raise ModelError(f"equality {name!r} couples arm joint {name_of(model, 'joint', coupled[0])!r}; expected "
+                             f"arm joints free of couplings, or {_HINT}")  # fmt: skip
+        if kind in (eq.mjEQ_CONNECT, eq.mjEQ_WELD):
+            b1, b2 = equality_bodies(model, e)
+            if group[b1] != group[b2]:
+                raise ModelError(f"equality {name!r} ties body {name_of(model, 'body', b1)!r} to body "
+                                 f"{name_of(model, 'body', b2)!r} across arm joints; expected no loop closed "
+                                 "through the arm")  # fmt: skip
 
 
 def _check_other_actuators(model: mujoco.MjModel, arm: list[int], arm_actuators: set[int]) -> None:
@@ -172,97 +221,3 @@ def _check_other_actuators(model: mujoco.MjModel, arm: list[int], arm_actuators:
         raise ModelError(f"actuator {name_of(model, 'actuator', a)!r} {via} moves arm joint "
                          f"{name_of(model, 'joint', hit[0])!r}; expected each arm joint driven by its own joint "
                          "actuator")  # fmt: skip
-
-
-def _symmetric(lo: float, hi: float, what: str) -> float:
-    if not (lo < 0.0 < hi):
-        raise ModelError(f"{what} [{lo:g}, {hi:g}] does not contain 0; expected a range -limit..limit")
-    return min(-lo, hi)
-
-
-def torque_limits(
-    model: mujoco.MjModel, chain: Chain, given: float | tuple[float, ...] | None
-) -> tuple[np.ndarray, tuple[str, ...]]:
-    """Each arm joint's torque limit [N m] (force [N] on a slide joint) and where it came from.
-
-    The model's limit is the smallest of: the actuator's ``forcerange`` times its gear, a
-    motor's ``ctrlrange`` times gain and gear, and the joint's ``actuatorfrcrange``
-    (MuJoCo clamps to each). ``given`` (``[robot] torque_limit``) replaces them all.
-
-    Raises:
-        ModelError: naming every joint without a known limit.
-        ParameterError: if ``given`` has neither 1 nor n entries.
-    """
-    n = len(chain.joints)
-    if given is not None:
-        values = np.full(n, given) if isinstance(given, float) else np.array(given, dtype=float)
-        if values.shape != (n,):
-            raise ParameterError(f"robot.torque_limit has {values.size} entries; expected 1 or {n} (one per arm "
-                                 f"joint: {[name_of(model, 'joint', j) for j in chain.joints]})")  # fmt: skip
-        return values, ("[robot] torque_limit",) * n
-    values, sources, missing = np.zeros(n), [], []
-    for i, (j, a) in enumerate(zip(chain.joints, chain.actuators, strict=True)):
-        found: list[tuple[float, str]] = []
-        if a >= 0:
-            an, gear = name_of(model, "actuator", a), abs(float(model.actuator_gear[a, 0]))
-            if model.actuator_forcelimited[a]:
-                lo, hi = model.actuator_forcerange[a]
-                found.append((gear * _symmetric(lo, hi, f"actuator {an!r} forcerange"), f"actuator {an!r} forcerange"))
-            motor = (int(model.actuator_gaintype[a]) == int(mujoco.mjtGain.mjGAIN_FIXED)
-                     and int(model.actuator_biastype[a]) == int(mujoco.mjtBias.mjBIAS_NONE)
-                     and int(model.actuator_dyntype[a]) == int(mujoco.mjtDyn.mjDYN_NONE))  # fmt: skip
-            if motor and model.actuator_ctrllimited[a]:
-                lo, hi = model.actuator_ctrlrange[a]
-                gain = abs(float(model.actuator_gainprm[a, 0]))
-                found.append((gear * gain * _symmetric(lo, hi, f"motor {an!r} ctrlrange"), f"motor {an!r} ctrlrange"))
-        if model.jnt_actfrclimited[j]:
-            jn = name_of(model, "joint", j)
-            lo, hi = model.jnt_actfrcrange[j]
-            found.append((_symmetric(lo, hi, f"joint {jn!r} actuatorfrcrange"), f"joint {jn!r} actuatorfrcrange"))
-        found = [f for f in found if f[0] > 0.0]
-        if not found:
-            missing.append(name_of(model, "joint", j))
-            continue
-        values[i], source = min(found)
-        sources.append(source)
-    if missing:
-        raise ModelError(f"no torque limit for joint(s) {missing}: no actuator forcerange (or motor ctrlrange) and "
-                         "no joint actuatorfrcrange; give one with [robot] torque_limit [N m]")  # fmt: skip
-    return values, tuple(sources)
-
-
-def joint_ranges(model: mujoco.MjModel, joints: tuple[int, ...]) -> tuple[np.ndarray, np.ndarray]:
-    """Lower and upper position limits [rad or m] from ``jnt_range``; +-inf where unlimited."""
-    limited = model.jnt_limited[list(joints)].astype(bool)
-    rng = model.jnt_range[list(joints)]
-    return np.where(limited, rng[:, 0], -np.inf), np.where(limited, rng[:, 1], np.inf)
-
-
-def start_qpos(model: mujoco.MjModel, chain: Chain, start: str | tuple[float, ...] | None) -> np.ndarray:
-    """The whole start configuration (``nq``): keyframe ``start``, else the ``home``
-    keyframe, else ``qpos0``; a pose ``start`` (one entry per arm joint) replaces the arm's.
-
-    Raises:
-        ModelError: for an unknown keyframe or a keyframe outside an arm joint's range.
-        ParameterError: for a pose of the wrong length or outside a range.
-    """
-    keys = [model.key(k).name for k in range(model.nkey)]
-    name = start if isinstance(start, str) else "home"
-    if name in keys:
-        qpos = model.key_qpos[keys.index(name)].copy()
-    elif isinstance(start, str):
-        raise ModelError(f"robot.start names the keyframe {start!r}, which the model lacks; expected one of {keys}")
-    else:
-        qpos = model.qpos0.copy()
-    adr = model.jnt_qposadr[list(chain.joints)]
-    if start is not None and not isinstance(start, str):
-        if len(start) != len(adr):
-            raise ParameterError(f"robot.start has {len(start)} entries; expected {len(adr)}, one per arm joint")
-        qpos[adr] = start
-    lower, upper = joint_ranges(model, chain.joints)
-    for j, q, lo, hi in zip(chain.joints, qpos[adr], lower, upper, strict=True):
-        if not lo <= q <= hi:
-            error = ParameterError if start is not None and not isinstance(start, str) else ModelError
-            raise error(f"start pose of joint {name_of(model, 'joint', j)!r} is {q:g}, outside its range "
-                        f"[{lo:g}, {hi:g}]; expected a start inside every range")  # fmt: skip
-    return qpos

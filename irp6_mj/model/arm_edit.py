@@ -11,7 +11,7 @@ import mujoco
 import numpy as np
 
 from irp6_mj.errors import ModelError
-from irp6_mj.model.arm_chain import Chain, name_of
+from irp6_mj.model.arm_chain import Chain, equality_bodies, name_of, rigid_group
 
 _TRUE, _FALSE = mujoco.mjtLimited.mjLIMITED_TRUE, mujoco.mjtLimited.mjLIMITED_FALSE
 
@@ -66,7 +66,8 @@ def weld_held(spec: mujoco.MjSpec, model: mujoco.MjModel, chain: Chain, qpos: np
 
 
 def remove_dependents(spec: mujoco.MjSpec, model: mujoco.MjModel, chain: Chain, els: dict) -> None:
-    """Remove the actuators, and the tendons, equalities and sensors on removed elements."""
+    """Remove the actuators, and the tendons, equalities and sensors on removed elements
+    (connect and weld equalities too where both bodies now move as one)."""
     held = set(chain.held)
     gone_tendons = set()
     for t in range(model.ntendon):
@@ -81,12 +82,14 @@ def remove_dependents(spec: mujoco.MjSpec, model: mujoco.MjModel, chain: Chain, 
         if ((kind == obj.mjOBJ_JOINT and oid in held) or (kind == obj.mjOBJ_TENDON and oid in gone_tendons)
                 or (kind == obj.mjOBJ_ACTUATOR and oid not in arm_actuators)):  # fmt: skip
             spec.delete(sensor)
+    group, eq_kind = rigid_group(model, chain.joints), mujoco.mjtEq
     for e, eq in els["equalities"].items():
         kind, ids = int(model.eq_type[e]), {int(model.eq_obj1id[e]), int(model.eq_obj2id[e])}
-        if (kind == mujoco.mjtEq.mjEQ_JOINT and ids & held) or (
-            kind == mujoco.mjtEq.mjEQ_TENDON and ids & gone_tendons
-        ):
-            spec.delete(eq)
+        rigid = (
+            kind in (eq_kind.mjEQ_CONNECT, eq_kind.mjEQ_WELD) and len(set(group[list(equality_bodies(model, e))])) == 1
+        )
+        if (kind == eq_kind.mjEQ_JOINT and ids & held) or (kind == eq_kind.mjEQ_TENDON and ids & gone_tendons) or rigid:
+            spec.delete(eq)  # on removed joints or tendons, or between bodies that now move as one
     for actuator in els["actuators"].values():
         spec.delete(actuator)
     for t in gone_tendons:
