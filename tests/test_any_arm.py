@@ -4,6 +4,8 @@ take is refused in one line naming the element."""
 
 from __future__ import annotations
 
+import dataclasses
+
 import mujoco
 import numpy as np
 import pytest
@@ -12,6 +14,7 @@ from arms import seven_joint_xml, write
 from irp6_mj.cli import main
 from irp6_mj.errors import ModelError, ParameterError
 from irp6_mj.model.arm import torque_arm, write_model
+from irp6_mj.model.arm_check import chain_inertia
 from irp6_mj.model.arm_options import RobotOptions, load_robot_options, robot_options
 from irp6_mj.model.mjcf import SCENE_XML
 from irp6_mj.model.params import PAPER
@@ -68,22 +71,33 @@ def test_ctrl_is_the_joint_torque(seven):
     np.testing.assert_allclose(d.qfrc_actuator, [10, -20, 30, -40, 5, -12, 3], atol=1e-12)
 
 
-def test_fingers_are_held_where_the_start_pose_puts_them(tmp_path, seven):
+def _in_a_frame(xml: str) -> str:
+    """The left finger moved into a rotated ``<frame>``, the right one oriented by euler angles."""
+    a, b = xml.index('<body name="left_finger"'), xml.index('<body name="right_finger"')
+    xml = xml[:a] + '<frame pos="0.01 0 0" euler="0 0 0.5">' + xml[a:b].rstrip() + "</frame>\n" + xml[b:]
+    return xml.replace(
+        'name="right_finger" pos="0 0 0.0584" quat="0 0 0 1"', 'name="right_finger" pos="0 0 0.0584" euler="0 0 3.1"'
+    )
+
+
+@pytest.mark.parametrize("xml", [seven_joint_xml(), _in_a_frame(seven_joint_xml())], ids=["quat", "frame-and-euler"])
+def test_fingers_are_held_where_the_start_pose_puts_them(xml):
     """The gripper's joints are welded at the home keyframe: every body of the converted
-    model sits where the original model puts it at that keyframe; their servos, sensors and
-    keyframe entries are gone."""
-    src = mujoco.MjModel.from_xml_string(seven_joint_xml())
+    model sits where the original model puts it at that keyframe (bodies in frames and with
+    euler orientations too); their servos, sensors and keyframe entries are gone."""
+    src = mujoco.MjModel.from_xml_string(xml)
     d0 = mujoco.MjData(src)
     mujoco.mj_resetDataKeyframe(src, d0, 0)
     mujoco.mj_kinematics(src, d0)
-    m = seven.model
+    arm = torque_arm(mujoco.MjSpec.from_string(xml))
+    m = arm.model
     d = mujoco.MjData(m)
-    d.qpos[:] = seven.start
+    d.qpos[:] = arm.start
     mujoco.mj_kinematics(m, d)
     for name in ("hand", "left_finger", "right_finger", "link7"):
         np.testing.assert_allclose(d.xpos[m.body(name).id], d0.xpos[src.body(name).id], atol=1e-12)
         np.testing.assert_allclose(d.xmat[m.body(name).id], d0.xmat[src.body(name).id], atol=1e-12)
-    assert seven.held == ("finger_left", "finger_right")
+    assert arm.held == ("finger_left", "finger_right")
     assert [m.sensor(i).name for i in range(m.nsensor)] == ["q1", "f1"]
     assert {m.key(k).name for k in range(m.nkey)} == {"home", "start"}
     np.testing.assert_array_equal(m.key("home").qpos, HOME)
@@ -113,6 +127,19 @@ def test_the_written_model_is_the_converted_model(tmp_path, seven):
     np.testing.assert_allclose(m.actuator_ctrlrange, seven.model.actuator_ctrlrange)
     np.testing.assert_allclose(m.body_mass, seven.model.body_mass, rtol=1e-6)
     np.testing.assert_allclose(m.body_pos, seven.model.body_pos, atol=1e-6)
+
+
+def test_records_are_validated(seven):
+    """The arm and chain records refuse fields that disagree (wrong lengths, bad signs)."""
+    with pytest.raises(ModelError, match=r"arm.torque_limit has shape \(2,\); expected \(7,\)"):
+        dataclasses.replace(seven, torque_limit=np.ones(2)).validated()
+    with pytest.raises(ModelError, match="arm.start = .* lies outside"):
+        dataclasses.replace(seven, start=seven.start + np.r_[0, 5.0, np.zeros(5)]).validated()
+    chain = chain_inertia(seven)
+    with pytest.raises(ModelError, match="chain.mass and chain.armature must be >= 0"):
+        dataclasses.replace(chain, mass=-chain.mass).validated()
+    with pytest.raises(ModelError, match="chain.kinds"):
+        dataclasses.replace(chain, kinds=("ball",) * 7).validated()
 
 
 def test_a_spec_converts_and_is_left_unchanged():
