@@ -41,7 +41,7 @@ def seven_joint_xml(
 
     Joints 1-4 are ``general`` servos with affine bias (Panda style) and a forcerange;
     joints 5-7 ``position`` servos with kp/kv (UR style), joint 7's limit on the joint
-    (actuatorfrcrange) instead; the fingers are slide joints with position servos; a
+    (actuatorfrcrange) instead, joint 6 limited by both (the joint's the tighter); the fingers are slide joints with position servos; a
     ``home`` keyframe. Full inertias, a rotated jointless body mid-chain, an euler-rotated
     body, joint armature and damping, and an actuator armature make the dynamics general;
     link 5 has gravity compensation (gravcomp), which the torque-driven arm must not keep.
@@ -54,7 +54,7 @@ def seven_joint_xml(
         branch: add a second three-joint arm on the base (a branching chain).
     """
     fr = (lambda lim: f' forcerange="-{lim} {lim}"') if forcerange else (lambda lim: "")
-    afr = ' actuatorfrcrange="-9 9"' if forcerange else ""
+    afr = (lambda lim: f' actuatorfrcrange="-{lim} {lim}"') if forcerange else (lambda lim: "")
     second = (
         """
       <body name="other1" pos="0 0.5 0.1"><joint name="o1" axis="0 0 1"/><inertial pos="0 0 0.1" mass="1" diaginertia="0.01 0.01 0.01"/>
@@ -100,10 +100,10 @@ def seven_joint_xml(
                   <joint name="j5" range="-2.8 2.8"/>
                   <inertial pos="-0.012 0.041 -0.038" mass="1.2" fullinertia="0.0355 0.0295 0.0086 -0.0021 -0.004 0.0002"/>
                   <body name="link6" quat="1 1 0 0">
-                    <joint name="j6" range="-0.0175 3.75"/>
+                    <joint name="j6" range="-0.0175 3.75"{afr(10)}/>
                     <inertial pos="0.06 -0.014 -0.0105" mass="1.67" fullinertia="0.002 0.0044 0.0054 0.0001 -0.0012 0.0003"/>
                     <body name="link7" pos="0.088 0 0" quat="1 1 0 0">
-                      <joint name="j7" range="-2.8 2.8"{afr}/>
+                      <joint name="j7" range="-2.8 2.8"{afr(9)}/>
                       <inertial pos="0.0105 -0.004 0.062" mass="0.74" fullinertia="0.0125 0.01 0.0048 -0.0004 -0.0012 -0.0007"/>
                       <body name="hand" pos="0 0 0.107" quat="0.9238795 0 0 -0.3826834">
                         <inertial pos="-0.01 0 0.03" mass="0.73" diaginertia="0.001 0.0025 0.0017"/>

@@ -41,13 +41,14 @@ def seven(tmp_path_factory):
 def test_servos_become_torque_motors_with_the_models_limits(seven):
     """Each arm joint gets a motor (gain 1, no bias, gear 1, ctrlrange = +-limit): the
     limit from the actuator's forcerange (general with affine bias, position with kp/kv), or
-    the joint's actuatorfrcrange where the actuator has none; ranges from jnt_range."""
+    the joint's actuatorfrcrange where that is tighter or the actuator has none; ranges from
+    jnt_range."""
     m = seven.model
     assert seven.joint_names == tuple(f"j{i}" for i in range(1, 8)) and seven.n == 7
     assert (m.nq, m.nv, m.nu) == (7, 7, 7)
-    np.testing.assert_array_equal(seven.torque_limit, [87, 87, 87, 87, 12, 12, 9])
+    np.testing.assert_array_equal(seven.torque_limit, [87, 87, 87, 87, 12, 10, 9])
     assert seven.torque_limit_source[0] == "actuator 'a1' forcerange"
-    assert seven.torque_limit_source[6] == "joint 'j7' actuatorfrcrange"
+    assert seven.torque_limit_source[5:] == ("joint 'j6' actuatorfrcrange", "joint 'j7' actuatorfrcrange")
     assert [m.actuator(i).name for i in seven.actuator_ids] == [f"a{i}" for i in range(1, 8)]
     np.testing.assert_array_equal(m.actuator_ctrlrange, np.c_[-seven.torque_limit, seven.torque_limit])
     np.testing.assert_array_equal(m.actuator_gainprm[:, 0], 1.0)
@@ -68,7 +69,7 @@ def test_ctrl_is_the_joint_torque(seven):
     d = mujoco.MjData(seven.model)
     d.ctrl[:] = [10, -20, 30, -40, 5, -100, 3]
     mujoco.mj_forward(seven.model, d)
-    np.testing.assert_allclose(d.qfrc_actuator, [10, -20, 30, -40, 5, -12, 3], atol=1e-12)
+    np.testing.assert_allclose(d.qfrc_actuator, [10, -20, 30, -40, 5, -10, 3], atol=1e-12)
 
 
 def _in_a_frame(xml: str) -> str:
@@ -119,14 +120,26 @@ def test_equalities_inside_the_held_gripper_are_removed(tmp_path):
     assert [arm.model.equality(e).name for e in range(arm.model.neq)] == ["off"]
 
 
-def test_the_written_model_is_the_converted_model(tmp_path, seven):
-    """``write_model`` writes MJCF that compiles, anywhere, to the same arm (to 6 digits)."""
-    path = write_model(seven, tmp_path / "out" / "arm_torque.xml")
+TETRAHEDRON = "v 0 0 0\nv 0.05 0 0\nv 0 0.05 0\nv 0 0 0.05\nf 1 3 2\nf 1 2 4\nf 1 4 3\nf 2 3 4\n"
+
+
+def test_the_written_model_is_the_converted_model(tmp_path):
+    """``write_model`` writes MJCF that compiles from another folder (its mesh folder made
+    absolute) to the same arm, to the six digits MJCF keeps."""
+    (tmp_path / "robot" / "assets").mkdir(parents=True)
+    (tmp_path / "robot" / "assets" / "tet.obj").write_text(TETRAHEDRON)
+    xml = seven_joint_xml().replace('autolimits="true"/>', 'autolimits="true" meshdir="assets"/>\n'
+                                    '  <asset><mesh name="tet" file="tet.obj"/></asset>')  # fmt: skip
+    xml = xml.replace(
+        '<joint name="j1" range="-2.8 2.8"/>', '<joint name="j1" range="-2.8 2.8"/><geom type="mesh" mesh="tet"/>'
+    )
+    arm = torque_arm(write(tmp_path / "robot", "arm.xml", xml))
+    path = write_model(arm, tmp_path / "elsewhere" / "arm_torque.xml")
     m = mujoco.MjModel.from_xml_path(str(path))
-    assert (m.nq, m.nu) == (7, 7)
-    np.testing.assert_allclose(m.actuator_ctrlrange, seven.model.actuator_ctrlrange)
-    np.testing.assert_allclose(m.body_mass, seven.model.body_mass, rtol=1e-6)
-    np.testing.assert_allclose(m.body_pos, seven.model.body_pos, atol=1e-6)
+    assert (m.nq, m.nu, m.nmesh) == (7, 7, 1)
+    np.testing.assert_allclose(m.actuator_ctrlrange, arm.model.actuator_ctrlrange)
+    np.testing.assert_allclose(m.body_mass, arm.model.body_mass, rtol=1e-6)
+    np.testing.assert_allclose(m.body_pos, arm.model.body_pos, atol=1e-6)
 
 
 def test_records_are_validated(seven):
