@@ -43,6 +43,7 @@ from irp6_mj.model.arm_edit import (
 from irp6_mj.model.arm_limits import joint_ranges, start_qpos, torque_limits
 from irp6_mj.model.arm_options import RobotOptions
 from irp6_mj.model.mjcf import load_spec
+from irp6_mj.model.robot import check_mjcf_file
 
 
 def _frozen(x: np.ndarray) -> np.ndarray:
@@ -119,17 +120,6 @@ class TorqueArm:
         return self
 
 
-def _arm_names(model: mujoco.MjModel, joints: tuple[int, ...]) -> list[str]:
-    taken = {model.joint(j).name for j in range(model.njnt)}
-    names = []
-    for i, j in enumerate(joints):
-        name = model.joint(j).name
-        if not name:  # an unnamed arm joint gets joint<i> (i from 1), or arm_joint<i> if taken
-            name = f"joint{i + 1}" if f"joint{i + 1}" not in taken else f"arm_joint{i + 1}"
-        names.append(name)
-    return names
-
-
 def _compile(spec: mujoco.MjSpec, what: str) -> mujoco.MjModel:
     try:
         return spec.compile()
@@ -157,7 +147,7 @@ def torque_arm(robot: str | Path | mujoco.MjSpec, options: RobotOptions | None =
     if isinstance(robot, mujoco.MjSpec):
         spec, source = robot.copy(), "<MjSpec>"
     else:
-        spec, source = load_spec(robot), str(robot)
+        spec, source = load_spec(check_mjcf_file(Path(robot), option="model file")), str(robot)
     model = _compile(spec, f"model {source!r}")
     els = spec_elements(spec)
     chain = find_chain(model, options.joints)
@@ -169,9 +159,7 @@ def torque_arm(robot: str | Path | mujoco.MjSpec, options: RobotOptions | None =
                              f"or {n}, one per arm joint")  # fmt: skip
     rate = np.full(n, np.inf) if options.torque_rate_limit is None else np.broadcast_to(options.torque_rate_limit, n)
     lower, upper = joint_ranges(model, chain.joints)
-    names = _arm_names(model, chain.joints)
-    for j, name in zip(chain.joints, names, strict=True):
-        els["joints"][j].name = name
+    names = [model.joint(j).name for j in chain.joints]  # an actuator or [robot] joints names each
     remove_dependents(spec, model, chain, els)
     weld_held(spec, model, chain, qpos, els)
     add_motors(spec, model, chain, names, limit)

@@ -50,7 +50,8 @@ class RobotOptions:
             every joint or one per arm joint; replaces the model's.
         torque_rate_limit: limit of the torque's rate of change [N m/s], one number or one
             per joint; none means unbounded.
-        joints: the arm's joints by name (root to tip), in place of the ones found.
+        joints: the arm's joints by name, in place of the ones found (put in tree order, root
+            to tip).
         start: the start pose: a keyframe's name, or one position per arm joint [rad or m].
     """
 
