@@ -106,9 +106,12 @@ def test_fingers_are_held_where_the_start_pose_puts_them(xml):
 
 def test_a_gripper_on_a_tendon_is_held_with_its_tendon(tmp_path):
     """Panda's gripper style (one actuator on a tendon over the fingers, an equality
-    between them) is removed with the fingers; the arm is unchanged."""
+    between them) is removed with the fingers, as is a finger's second (velocity) servo;
+    the arm is unchanged."""
     arm = _arm(tmp_path, tendon=GRIPPER_TENDON)
     assert arm.n == 7 and arm.model.ntendon == 0 and arm.model.neq == 0 and arm.model.nu == 7
+    arm = _arm(tmp_path, tendon='<actuator><velocity name="damp" joint="finger_left" kv="2"/></actuator>')
+    assert arm.n == 7 and arm.held == ("finger_left", "finger_right")
 
 
 def test_equalities_inside_the_held_gripper_are_removed(tmp_path):
@@ -205,6 +208,10 @@ def test_no_torque_limit_is_an_error_naming_the_joints_then_robot_table_fixes_it
         (dict(branch=True), "branching chain: body 'base' carries actuated branches ['other1', 'link1']"),
         (dict(tendon=COUPLED), "actuator 'tm' drives tendon 'couple', which moves arm joint 'j2'"),
         (
+            dict(tendon='<actuator><velocity name="v2" joint="j2" kv="5"/></actuator>'),
+            "arm joint 'j2' is driven by two actuators, 'a2' and 'v2'",
+        ),
+        (
             dict(tendon='<equality><joint name="mimic" joint1="j6" joint2="j5"/></equality>'),
             "equality 'mimic' couples arm joint 'j6'",
         ),
@@ -213,7 +220,16 @@ def test_no_torque_limit_is_an_error_naming_the_joints_then_robot_table_fixes_it
             "equality 'bolt' ties body 'link7' to body 'world' across arm joints",
         ),
     ],
-    ids=["free-joint", "ball-joint", "undriven-joint", "branching", "tendon-actuator", "coupled-joints", "closed-loop"],
+    ids=[
+        "free-joint",
+        "ball-joint",
+        "undriven-joint",
+        "branching",
+        "tendon-actuator",
+        "two-actuators",
+        "coupled-joints",
+        "closed-loop",
+    ],
 )
 def test_refusals_name_the_element(tmp_path, kw, message):
     """A floating base, a ball joint or an undriven joint in the chain, a branching chain and

@@ -9,7 +9,7 @@ below it carries as many actuated joints as the arm (two arms on a torso, say).
 
 Refused, each in one line naming the element: a free or ball joint in the chain (bodies
 from the world to the last arm joint), a hinge or slide joint in the chain that no actuator
-drives (unless ``joints`` is given: then it is held), a joint driven by two actuators, and
+drives (unless ``joints`` is given: then it is held), an arm joint driven by two actuators,
 an actuator on a tendon (or a site, body or slider-crank) that moves an arm joint, an active
 equality on an arm joint (or a tendon over one), and a connect or weld equality between
 bodies that arm joints separate (a loop closed through the arm). Actuators that move only
@@ -63,26 +63,20 @@ def _path(model: mujoco.MjModel, body: int) -> list[int]:
     return out
 
 
-def _driven(model: mujoco.MjModel) -> dict[int, int]:
-    """Joint -> the actuator driving it through a joint transmission."""
-    driven: dict[int, int] = {}
+def _driven(model: mujoco.MjModel) -> dict[int, list[int]]:
+    """Hinge or slide joint -> the actuators driving it through a joint transmission (a
+    driven free or ball joint is left to the chain check: refused in the chain, else held)."""
+    driven: dict[int, list[int]] = {}
     for a in range(model.nu):
         if int(model.actuator_trntype[a]) not in _ON_JOINT:
             continue
         j = int(model.actuator_trnid[a, 0])
-        kind = JOINT_KIND[int(model.jnt_type[j])]
-        if kind in ("free", "ball"):
-            raise ModelError(f"actuator {name_of(model, 'actuator', a)!r} drives the {kind} joint "
-                             f"{name_of(model, 'joint', j)!r}; expected an arm of hinge and slide joints")  # fmt: skip
-        if j in driven:
-            raise ModelError(f"joint {name_of(model, 'joint', j)!r} is driven by two actuators, "
-                             f"{name_of(model, 'actuator', driven[j])!r} and {name_of(model, 'actuator', a)!r}; "
-                             "expected one actuator per arm joint")  # fmt: skip
-        driven[j] = a
+        if JOINT_KIND[int(model.jnt_type[j])] in ("hinge", "slide"):
+            driven.setdefault(j, []).append(a)
     return driven
 
 
-def _default_arm(model: mujoco.MjModel, driven: dict[int, int]) -> list[int]:
+def _default_arm(model: mujoco.MjModel, driven: dict[int, list[int]]) -> list[int]:
     count = np.zeros(model.nbody, dtype=int)  # actuated joints in each body's subtree
     for j in driven:
         count[_path(model, int(model.jnt_bodyid[j]))] += 1
@@ -149,10 +143,15 @@ def find_chain(model: mujoco.MjModel, joints: tuple[str, ...] | None = None) -> 
         if joints is None:
             raise ModelError(f"{kind} joint {name_of(model, 'joint', j)!r} {where} is in the chain but no actuator "
                              f"drives it; give it one, or {_HINT} to hold it")  # fmt: skip
-    _check_other_actuators(model, arm, set(driven[j] for j in arm if j in driven))
+    for j in arm:
+        if len(driven.get(j, [])) > 1:
+            first, second = (name_of(model, "actuator", a) for a in driven[j][:2])
+            raise ModelError(f"arm joint {name_of(model, 'joint', j)!r} is driven by two actuators, {first!r} and "
+                             f"{second!r}; expected one actuator per arm joint")  # fmt: skip
+    _check_other_actuators(model, arm, {driven[j][0] for j in arm if j in driven})
     _check_equalities(model, arm)
     held = tuple(j for j in range(model.njnt) if j not in arm)
-    return Chain(tuple(arm), tuple(driven.get(j, -1) for j in arm), held)
+    return Chain(tuple(arm), tuple(driven[j][0] if j in driven else -1 for j in arm), held)
 
 
 def rigid_group(model: mujoco.MjModel, joints: tuple[int, ...] | list[int]) -> np.ndarray:
