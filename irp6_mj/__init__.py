@@ -7,25 +7,16 @@ the layers below it (:mod:`irp6_mj.model`, :mod:`irp6_mj.control`,
 Names are imported on first use, so ``import irp6_mj`` stays light and the analytic
 dynamics can be used without MuJoCo.
 
-Importing the package selects the headless EGL OpenGL backend unless the user already
-chose one through ``MUJOCO_GL``; this must happen before :mod:`mujoco` is imported.
-It also limits the BLAS thread pool to one thread unless the user chose otherwise
-(``OPENBLAS_NUM_THREADS``, ``MKL_NUM_THREADS``, ``OMP_NUM_THREADS``): the controllers'
-matrices are small, and a split matrix-vector product competes with the simulation loop.
-It takes effect when this package is imported before numpy, as the ``irp6`` command does.
+Importing the package changes no process-wide setting. Off-screen rendering without a
+display needs ``MUJOCO_GL=egl`` (or ``osmesa``) in the environment before :mod:`mujoco`
+is imported; the ``irp6`` command sets it, and one BLAS thread, for itself
+(:func:`irp6_mj.cli.setup.process_settings`).
 """
 
 from __future__ import annotations
 
 import importlib
-import os
 from typing import Any
-
-os.environ.setdefault("MUJOCO_GL", "egl")
-for _var in ("OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS", "OMP_NUM_THREADS"):
-    os.environ.setdefault(_var, "1")
-if os.environ["MUJOCO_GL"] in ("egl", "osmesa"):
-    os.environ.setdefault("PYOPENGL_PLATFORM", os.environ["MUJOCO_GL"])
 
 __version__ = "0.1.0"
 

@@ -53,28 +53,79 @@ def write_text(path: str | Path, text: str) -> None:
             fh.write(text)
 
 
-def read_toml(path: str | Path, what: str) -> dict[str, Any]:
-    """The TOML file ``path``, a ``what`` (e.g. "parameter file") the user named.
+MAX_INPUT_BYTES = 4 * 1024 * 1024
+"""Largest TOML file a user may hand in [bytes] (a parameter file is a few hundred)."""
+
+
+def read_input_bytes(path: str | Path, what: str, max_bytes: int = MAX_INPUT_BYTES) -> bytes:
+    """The bytes of the regular file ``path`` of at most ``max_bytes``, a ``what`` the user named.
+
+    The file is checked with ``os.stat`` before it is opened, and opened non-blocking, so a
+    FIFO, a device (``/dev/zero``) or a huge file is refused in one line instead of hanging
+    or filling the memory.
 
     Raises:
-        ParameterError: if it is missing, a directory, unreadable, not UTF-8 or not TOML.
+        ParameterError: if it is missing, not a regular file, too large or unreadable.
+    """
+    import stat
+
+    from irp6_mj.errors import ParameterError
+
+    name = repr(str(path))
+    try:
+        st = os.stat(path)
+    except FileNotFoundError:
+        raise ParameterError(f"{what} {name} not found; expected a TOML file") from None
+    except (OSError, ValueError) as exc:  # a symlink loop, a name too long, a NUL byte
+        why = getattr(exc, "strerror", None) or str(exc)
+        raise ParameterError(f"{what} {name} cannot be read ({why}); expected a readable TOML file") from None
+    if stat.S_ISDIR(st.st_mode):
+        raise ParameterError(f"{what} {name} is a directory; expected a TOML file")
+    if not stat.S_ISREG(st.st_mode):
+        raise ParameterError(f"{what} {name} is not a regular file (a FIFO, socket or device); expected a TOML file")
+    if st.st_size > max_bytes:
+        raise ParameterError(f"{what} {name} is {st.st_size} bytes; expected a TOML file of at most {max_bytes} bytes")
+    try:
+        fd = os.open(path, os.O_RDONLY | os.O_NONBLOCK | getattr(os, "O_NOCTTY", 0))
+    except OSError as exc:
+        raise ParameterError(f"{what} {name} cannot be read ({exc.strerror}); expected a readable TOML file") from None
+    try:
+        st = os.fstat(fd)  # the file opened, not one swapped in after the check
+        if not stat.S_ISREG(st.st_mode):
+            raise ParameterError(f"{what} {name} is not a regular file; expected a TOML file")
+        data = os.read(fd, max_bytes + 1)
+    except OSError as exc:
+        raise ParameterError(f"{what} {name} cannot be read ({exc.strerror}); expected a readable TOML file") from None
+    finally:
+        os.close(fd)
+    if len(data) > max_bytes:
+        raise ParameterError(f"{what} {name} is over {max_bytes} bytes; expected a TOML file of at most that")
+    return data
+
+
+def read_toml(path: str | Path, what: str) -> dict[str, Any]:
+    """The TOML file ``path``, a ``what`` (e.g. "parameter file") the user named
+    (read by :func:`read_input_bytes`: a regular file of at most :data:`MAX_INPUT_BYTES`).
+
+    Raises:
+        ParameterError: if it is missing, not a regular file, too large, unreadable, not
+            UTF-8, binary or not TOML.
     """
     import tomllib
 
     from irp6_mj.errors import ParameterError
 
-    path = Path(path)
     name = repr(str(path))
+    data = read_input_bytes(path, what)
     try:
-        with path.open("rb") as fh:
-            return tomllib.load(fh)
-    except FileNotFoundError:
-        raise ParameterError(f"{what} {name} not found; expected a TOML file") from None
-    except IsADirectoryError:
-        raise ParameterError(f"{what} {name} is a directory; expected a TOML file") from None
-    except OSError as exc:
-        raise ParameterError(f"{what} {name} cannot be read ({exc.strerror}); expected a readable TOML file") from None
+        text = data.decode("utf-8")
     except UnicodeDecodeError:
         raise ParameterError(f"{what} {name} is not UTF-8 text; expected a TOML file") from None
+    if "\x00" in text:
+        raise ParameterError(f"{what} {name} holds NUL bytes (a binary file); expected a TOML file")
+    try:
+        return tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise ParameterError(f"{what} {name} is not valid TOML: {exc}") from None
+    except RecursionError:
+        raise ParameterError(f"{what} {name} nests too deeply; expected a TOML parameter file") from None

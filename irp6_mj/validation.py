@@ -12,7 +12,15 @@ import numpy as np
 
 from irp6_mj.errors import ParameterError, StateError
 
-__all__ = ["check_count", "check_int", "check_real", "check_vector", "parameter_vector", "show"]
+WEIGHT_MAX = 1e12
+"""Largest MPC weight (``psi``, ``lam``) [1/rad^2, 1/(N m)^2]. The condensed QP's Hessian
+adds lam to psi times the squared input gain; once psi / lam passes 1/eps (about 4.5e15
+in double precision) lam is lost in round-off, the Hessian is singular to the solver, and
+further on DAQP's setup fails (exit flag -5 at psi = 1e50). With the paper's lam >= 1e-6,
+1e12 keeps psi / lam below 1e18, within a factor of the limit, and far above any tuning."""
+WEIGHT_WHY = " (larger weights exceed what the QP solver's double-precision arithmetic resolves)"
+
+__all__ = ["WEIGHT_MAX", "WEIGHT_WHY", "check_count", "check_int", "check_real", "check_vector", "parameter_vector", "show"]
 
 
 def show(value: Any) -> str:
@@ -37,16 +45,30 @@ def check_vector(x: object, name: str, n: int) -> np.ndarray:
     return arr
 
 
-def parameter_vector(name: str, value: Any, n: int, *, positive: bool = False, nonneg: bool = False) -> np.ndarray:
+def _is_number(x: Any) -> bool:
+    """A real number as a user types it: an int or a float (numpy's too), never a bool or a string."""
+    return isinstance(x, (int, float, np.integer, np.floating)) and not isinstance(x, (bool, np.bool_))
+
+
+def parameter_vector(
+    name: str, value: Any, n: int, *, positive: bool = False, nonneg: bool = False, hi: float | None = None,
+    why_hi: str = "",
+) -> np.ndarray:
     """A parameter of ``n`` entries (a scalar is repeated), finite, read-only.
 
+    Entries must be numbers: a string (``"1300"``) or a boolean is refused, not converted.
+
     Raises:
-        ParameterError: on a wrong length, a non-number, NaN or inf, or a sign outside
-            ``positive`` (> 0) / ``nonneg`` (>= 0).
+        ParameterError: on a wrong length, a non-number, NaN or inf, a sign outside
+            ``positive`` (> 0) / ``nonneg`` (>= 0), or an entry above ``hi`` (``why_hi``
+            says why the bound is there).
     """
+    entries = list(np.asarray(value, dtype=object).reshape(-1)) if np.ndim(value) else [value]
+    if not entries or not all(_is_number(x) for x in entries):
+        raise ParameterError(f"{name} must be a number or a list of {n} numbers, got {show(value)}")
     try:
         arr = np.array(value, dtype=float).reshape(-1) if np.ndim(value) else np.full(n, float(value))
-    except (TypeError, ValueError):
+    except (TypeError, ValueError, OverflowError):
         raise ParameterError(f"{name} must be a number or a list of {n} numbers, got {show(value)}") from None
     if arr.shape != (n,):
         raise ParameterError(f"{name} must have {n} entries, got {arr.size}: {show(value)}")
@@ -56,6 +78,8 @@ def parameter_vector(name: str, value: Any, n: int, *, positive: bool = False, n
         raise ParameterError(f"{name} must be > 0 in every entry, got {show(value)}")
     if nonneg and np.any(arr < 0):
         raise ParameterError(f"{name} must be >= 0 in every entry, got {show(value)}")
+    if hi is not None and np.any(arr > hi):
+        raise ParameterError(f"{name} must be <= {hi:g} in every entry{why_hi}, got {show(value)}")
     arr.setflags(write=False)
     return arr
 
@@ -67,12 +91,12 @@ def check_real(key: str, value: Any, lo: float, hi: float, allowed: str, *, open
     Raises:
         ParameterError: naming ``key``, the value and ``allowed``.
     """
+    if not _is_number(value):  # "0.01" and true are not numbers
+        raise ParameterError(f"{key} must be a number in {allowed}, got {value!r}")
     try:
-        if isinstance(value, bool):
-            raise TypeError
         x = float(value)
-    except (TypeError, ValueError):
-        raise ParameterError(f"{key} must be a number in {allowed}, got {value!r}") from None
+    except OverflowError:  # an integer too large for a float
+        x = math.inf
     if not math.isfinite(x) or x > hi or x < lo or (open_lo and x == lo):
         raise ParameterError(f"{key} = {value!r} is outside the allowed range {allowed}")
     return x
@@ -101,8 +125,8 @@ def check_count(value: Any, key: str, minimum: int = 0) -> int:
     """
     if isinstance(value, bool) or not isinstance(value, (int, np.integer)):
         try:
-            as_float = float(value)
-        except (TypeError, ValueError):
+            as_float = float(value) if _is_number(value) else math.nan
+        except OverflowError:
             as_float = math.nan
         if not (math.isfinite(as_float) and as_float == int(as_float)):
             raise ParameterError(f"{key} must be an integer >= {minimum}, got {value!r}")

@@ -9,7 +9,10 @@ from typing import Any
 
 import pytest
 
-import irp6_mj  # noqa: F401  (selects MUJOCO_GL before mujoco is imported)
+from irp6_mj.cli.setup import process_settings
+
+process_settings()  # what the irp6 command sets (MUJOCO_GL=egl, one BLAS thread), before mujoco loads
+
 from irp6_mj.model.mjcf import load_model
 from irp6_mj.simulation.scenarios import Scenario, get_scenario
 

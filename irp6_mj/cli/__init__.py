@@ -1,26 +1,17 @@
 """The ``irp6`` command line: one module per sub-command, each with its parser
-(``add_parser``) and its ``main``. Bad input prints one line and exits with status 2."""
+(``add_parser``) and its ``main``, imported by :func:`build_parser` (so that :func:`main`
+makes the process settings of :mod:`irp6_mj.cli.setup` before numpy and mujoco load).
+Bad input prints one line and exits with status 2."""
 
 from __future__ import annotations
 
+import signal
 import sys
 from collections.abc import Sequence
 
-from irp6_mj.cli import (
-    bench,
-    beyond,
-    check_dynamics,
-    compare,
-    equilibria,
-    leaderboard,
-    render,
-    report,
-    robustness,
-    run,
-    tune,
-    view,
-)
-from irp6_mj.cli.common import EXIT_BAD_INPUT, EXIT_TERMINATED, Parser, Terminated, sigterm_raises
+from irp6_mj.cli.common import EXIT_BAD_INPUT, EXIT_INTERRUPTED, EXIT_TERMINATED, Parser, Terminated, signals_raise
+from irp6_mj.cli.outputs import interrupted
+from irp6_mj.cli.setup import announce_numba_compilation, process_settings
 from irp6_mj.errors import Irp6Error
 
 __all__ = ["EXIT_BAD_INPUT", "build_parser", "main"]
@@ -31,7 +22,24 @@ DESCRIPTION = ("CTC-PD, linear MPC and their hybrid on the IRp-6 arm, simulated 
 
 def build_parser() -> Parser:
     """The ``irp6`` parser with every sub-command."""
+    from irp6_mj import __version__
+    from irp6_mj.cli import (
+        bench,
+        beyond,
+        check_dynamics,
+        compare,
+        equilibria,
+        leaderboard,
+        render,
+        report,
+        robustness,
+        run,
+        tune,
+        view,
+    )
+
     parser = Parser(prog="irp6", description=DESCRIPTION)
+    parser.add_argument("--version", action="version", version=f"irp6 {__version__}")
     sub = parser.add_subparsers(dest="command", required=True, parser_class=Parser)
     for command in (
         check_dynamics,
@@ -59,11 +67,17 @@ def main(argv: Sequence[str] | None = None) -> int:
     (SIGINT), 143 terminated (SIGTERM); an interrupted command leaves none of its output
     behind.
     """
+    process_settings()  # before the sub-commands import numpy and mujoco
+    announce_numba_compilation()
     parser = build_parser()
     args = parser.parse_args(argv)
     try:
-        with sigterm_raises():
-            return int(args.func(args) or 0)
+        with signals_raise():
+            status = int(args.func(args) or 0)
+        signum = interrupted()
+        if signum is not None:  # a signal whose exception a library swallowed: no output was committed
+            raise KeyboardInterrupt if signum == signal.SIGINT else Terminated(signum)
+        return status
     except Irp6Error as exc:
         print(f"irp6 {args.command}: error: {exc}", file=sys.stderr)
         return EXIT_BAD_INPUT
@@ -77,7 +91,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         return EXIT_BAD_INPUT
     except KeyboardInterrupt:
         print("irp6: interrupted", file=sys.stderr)
-        return 130
+        return EXIT_INTERRUPTED
     except Terminated:
         print("irp6: terminated", file=sys.stderr)
         return EXIT_TERMINATED

@@ -6,7 +6,6 @@ report of a diverged run, the metrics table."""
 from __future__ import annotations
 
 import argparse
-import os
 import signal
 import sys
 from collections.abc import Iterator
@@ -20,6 +19,8 @@ EXIT_BAD_INPUT = 2
 """Exit status of bad input (one line on stderr, no traceback)."""
 EXIT_DIVERGED = 3
 """Exit status of a run that diverged (its metrics are written, with status ``diverged``)."""
+EXIT_INTERRUPTED = 128 + signal.SIGINT
+"""Exit status after Ctrl-C (SIGINT)."""
 EXIT_TERMINATED = 128 + signal.SIGTERM
 """Exit status after SIGTERM (the shell's convention, 128 + signal number)."""
 
@@ -29,25 +30,35 @@ class Terminated(BaseException):
     writes' clean-up run as they do for Ctrl-C (a ``BaseException``, like ``KeyboardInterrupt``)."""
 
 
-def _raise_terminated(signum: int, frame: object) -> None:
+def _on_signal(signum: int, frame: object) -> None:
+    from irp6_mj.cli.outputs import note_signal
+
+    note_signal(signum)
+    if signum == signal.SIGINT:
+        raise KeyboardInterrupt
     raise Terminated(signum)
 
 
 @contextmanager
-def sigterm_raises() -> Iterator[None]:
-    """Within the block, SIGTERM raises :class:`Terminated`; the previous handler is restored after.
-
-    Only the main thread can install a handler; elsewhere the block runs unchanged.
+def signals_raise() -> Iterator[None]:
+    """Within the block, SIGINT raises ``KeyboardInterrupt`` and SIGTERM :class:`Terminated`,
+    and both are recorded (:func:`irp6_mj.cli.outputs.interrupted`), so a signal whose
+    exception a library swallows still stops the command before it commits any output.
+    The previous handlers are restored after; outside the main thread the block runs unchanged.
     """
+    from irp6_mj.cli.outputs import clear_signals
+
+    clear_signals()
     try:
-        previous = signal.signal(signal.SIGTERM, _raise_terminated)
+        previous = {s: signal.signal(s, _on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
     except ValueError:  # not the main thread
         yield
         return
     try:
         yield
     finally:
-        signal.signal(signal.SIGTERM, previous)
+        for s, handler in previous.items():
+            signal.signal(s, handler)
 
 
 class Parser(argparse.ArgumentParser):
@@ -75,27 +86,20 @@ def print_table(rows: list[dict[str, Any]]) -> None:
     print(comparison_table(rows))
 
 
-def _nearest_existing(path: Path) -> Path:
-    p = path
-    while not p.exists() and p != p.parent:
-        p = p.parent
-    return p
-
-
 def check_out_dir(text: str, option: str = "--out") -> Path:
-    """An output folder that exists or can be created, and can be written.
+    """An output folder that exists or can be created, and can be written (the rules of
+    :func:`irp6_mj.cli.outputs.check_target`: not ``/``, empty, a pseudo file system or
+    the package).
 
     Raises:
         ParameterError: naming the option, the path and what is wrong with it.
     """
+    from irp6_mj.cli.outputs import check_target
+
     path = Path(text)
     if path.exists() and not path.is_dir():
         raise ParameterError(f"{option} {text!r} is a file; expected a folder (existing or to be created)")
-    base = _nearest_existing(path)
-    if not base.is_dir():
-        raise ParameterError(f"{option} {text!r}: {str(base)!r} is a file, so no folder can be made below it")
-    if not os.access(base, os.W_OK | os.X_OK):
-        raise ParameterError(f"{option} {text!r}: {str(base)!r} is not writable; expected a folder you can write")
+    check_target(text, option)
     return path
 
 
@@ -165,12 +169,32 @@ def add_duration_option(p: argparse.ArgumentParser) -> None:
     from irp6_mj.simulation.scenarios import MAX_DURATION_S
 
     p.add_argument("--duration", type=float, default=None,
-                   help=f"simulated time [s], in (0, {MAX_DURATION_S:g}] (default: the scenario's)")  # fmt: skip
+                   help=f"simulated time [s], at least {MIN_CONTROL_STEPS} control steps and at most {MAX_DURATION_S:g} "
+                   "(default: the scenario's)")  # fmt: skip
 
 
-def scenario_from_args(args: argparse.Namespace) -> Any:
-    """The scenario the options name, with ``--duration`` applied (validated)."""
-    from irp6_mj.simulation.scenarios import get_scenario
+MIN_CONTROL_STEPS = 5
+"""Shortest ``--duration`` in control steps: a shorter run has no metrics worth the name."""
+
+
+def scenario_from_args(args: argparse.Namespace, Ts: float | None = None) -> Any:
+    """The scenario the options name, with ``--duration`` applied (validated: at least
+    :data:`MIN_CONTROL_STEPS` control periods ``Ts`` [s] when ``Ts`` is given).
+
+    Raises:
+        ParameterError: naming ``--duration``, its value and the allowed range.
+    """
+    from irp6_mj.simulation.scenarios import MAX_DURATION_S, get_scenario
 
     sc = get_scenario(args.scenario)
-    return sc if getattr(args, "duration", None) is None else sc.with_duration(args.duration)
+    duration = getattr(args, "duration", None)
+    if duration is None:
+        return sc
+    lo = MIN_CONTROL_STEPS * (Ts if Ts is not None else 0.0)
+    if Ts is not None and not (lo <= duration <= MAX_DURATION_S):  # NaN fails both
+        raise ParameterError(f"--duration {duration!r} is outside [{lo:g}, {MAX_DURATION_S:g}] s (at least "
+                             f"{MIN_CONTROL_STEPS} control steps of Ts = {Ts:g} s)")  # fmt: skip
+    try:
+        return sc.with_duration(duration)
+    except ParameterError as exc:
+        raise ParameterError(f"--duration: {exc}") from None

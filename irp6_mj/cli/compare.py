@@ -10,60 +10,78 @@ from typing import Any
 
 from irp6_mj.cli.common import (
     add_duration_option,
-    check_out_dir,
     phase,
     print_table,
-    removed_on_failure,
     report_divergence,
     scenario_from_args,
     write_run,
 )
+from irp6_mj.cli.outputs import output_folder
 from irp6_mj.cli.params import add_params_options, params_from_args
 
 SHOWN = ("ctc-pd", "mpc", "hybrid")
 """The controllers of the videos (the paper's three)."""
 
 
+def check_video_options(width: int, height: int, panels: int = len(SHOWN)) -> None:
+    """Check ``--width`` and ``--height`` for the single videos and for the side-by-side
+    ``compare.mp4`` (``panels`` times as wide), naming the options the user typed.
+
+    Raises:
+        ParameterError: a size outside what H.264 and the framebuffer allow.
+    """
+    from irp6_mj.errors import ParameterError
+    from irp6_mj.visual.mp4 import MAX_FRAME_SIZE, check_video_args
+
+    try:
+        check_video_args(30.0, width, height)
+    except ParameterError as exc:
+        raise ParameterError(f"--width {width} --height {height}: {exc}") from None
+    if panels * width > MAX_FRAME_SIZE:
+        raise ParameterError(f"--width {width} makes the side-by-side compare.mp4 {panels} x {width} = "
+                             f"{panels * width} px wide; expected --width <= {MAX_FRAME_SIZE // panels // 2 * 2} "
+                             f"(that video is at most {MAX_FRAME_SIZE} px wide)")  # fmt: skip
+
+
 def main(args: argparse.Namespace) -> int:
-    """Run ``irp6 compare`` with parsed ``args``; the exit status (3 if a run diverged)."""
+    """Run ``irp6 compare`` with parsed ``args``; the exit status (3 if a run diverged).
+
+    Everything is checked before the runs start; the output folder (and ``--video-dir``
+    when it is given) is written whole or not at all (:mod:`irp6_mj.cli.outputs`).
+    """
+    from contextlib import ExitStack
+
     from irp6_mj.control import CONTROLLERS
     from irp6_mj.io import write_json
     from irp6_mj.simulation.runner import compare
 
-    out = check_out_dir(args.out)
-    vdir = check_out_dir(args.video_dir, "--video-dir") if args.video else None
     if args.video:
-        from irp6_mj.visual.mp4 import check_video_args
-
-        check_video_args(30.0, args.width, args.height)
+        check_video_options(args.width, args.height)
     params, label = params_from_args(args)
-    scenario = scenario_from_args(args)
-    written = [out / "compare.json"]
-    if args.logs:
-        written += [out / c / f for c in CONTROLLERS for f in ("metrics.json", "log.npz", "params.toml")]
-    if args.plots:
-        written += [out / f"{c}.png" for c in CONTROLLERS] + [out / "compare.png"]
-    if vdir is not None:
-        written += [vdir / f"{c}.mp4" for c in SHOWN] + [vdir / "compare.mp4"]
-    phase(f"running {', '.join(CONTROLLERS)} on {scenario.name} ({scenario.duration:g} s)")
-    results = compare(scenario, params, params_name=label)
-    rows = [r.metrics for r in results.values()]
-    folders = (out, *(out / c for c in CONTROLLERS), *((vdir,) if vdir is not None else ()))
-    with removed_on_failure(*written, folders=folders):
+    scenario = scenario_from_args(args, params.Ts)
+    with ExitStack() as stack:
+        out = stack.enter_context(output_folder(args.out, command="irp6 compare"))
+        vdir = None
+        if args.video:
+            vdir = (out / "videos" if args.video_dir is None
+                    else stack.enter_context(output_folder(args.video_dir, "--video-dir", "irp6 compare")))  # fmt: skip
+        phase(f"running {', '.join(CONTROLLERS)} on {scenario.name} ({scenario.duration:g} s)")
+        results = compare(scenario, params, params_name=label)
+        rows = [r.metrics for r in results.values()]
         if args.logs:
             for name, result in results.items():
                 write_run(out / name, result, params)
         write_json(out / "compare.json", rows)
-        print_table(rows)
-        print(f"wrote {out / 'compare.json'}")
         if args.plots:
             phase("writing figures")
             write_figures(results, out, f"{args.scenario} ({label})")
-            print(f"wrote figures to {out}")
         if vdir is not None:
-            phase(f"rendering videos into {vdir}")
+            phase("rendering videos")
+            vdir.mkdir(exist_ok=True)
             write_videos(results, vdir, args.width, args.height)
-            print(f"wrote videos to {vdir}")
+    print_table(rows)
+    print(f"wrote {args.out}/compare.json" + (", the logs" if args.logs else "") + (", the figures" if args.plots else "")
+          + (f" and the videos in {args.video_dir or args.out + '/videos'}" if args.video else ""))  # fmt: skip
     return max(report_divergence("compare", m) for m in rows)
 
 
@@ -116,13 +134,15 @@ def add_parser(subparsers: Any) -> argparse.ArgumentParser:
                               + scenario_help() + ".")  # fmt: skip
     p.add_argument("--scenario", default="paper", choices=sorted(SCENARIOS), help="scenario (default paper)")
     add_duration_option(p)
-    p.add_argument("--out", default="runs/compare", help="output folder for compare.json (default runs/compare)")
+    p.add_argument("--out", default="runs/compare", help="output folder for compare.json, the logs, figures and "
+                   "videos, replaced whole (default runs/compare)")  # fmt: skip
     p.add_argument(
         "--logs", action="store_true", help="also write each controller's metrics.json, log.npz and params.toml"
     )
     p.add_argument("--plots", action="store_true", help="write per-controller and comparison figures (PNG)")
     p.add_argument("--video", action="store_true", help="write ctc-pd, mpc, hybrid and side-by-side compare videos")
-    p.add_argument("--video-dir", default="videos", help="folder for the videos (default videos/)")
+    p.add_argument("--video-dir", default=None, help="folder for the videos, replaced whole (default: videos/ in "
+                   "--out)")  # fmt: skip
     p.add_argument("--width", type=int, default=640, help="video width [px] (default 640)")
     p.add_argument("--height", type=int, default=480, help="video height [px] (default 480)")
     add_params_options(p)

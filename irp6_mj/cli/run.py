@@ -1,20 +1,13 @@
 """``irp6 run``: one controller on one scenario: ``metrics.json``, ``log.npz`` and the
-resolved ``params.toml`` in ``--out``; exit 3 if the run diverged."""
+resolved ``params.toml`` in ``--out`` (written whole or not at all); exit 3 if the run diverged."""
 
 from __future__ import annotations
 
 import argparse
 from typing import Any
 
-from irp6_mj.cli.common import (
-    add_duration_option,
-    check_out_dir,
-    print_table,
-    removed_on_failure,
-    report_divergence,
-    scenario_from_args,
-    write_run,
-)
+from irp6_mj.cli.common import add_duration_option, print_table, report_divergence, scenario_from_args, write_run
+from irp6_mj.cli.outputs import output_folder
 from irp6_mj.cli.params import add_params_options, params_from_args
 
 
@@ -22,19 +15,17 @@ def main(args: argparse.Namespace) -> int:
     """Run ``irp6 run`` with parsed ``args``; the exit status."""
     from irp6_mj.simulation.runner import run
 
-    out = check_out_dir(args.out)
     params, label = params_from_args(args)
-    scenario = scenario_from_args(args)
-    result = run(args.controller, scenario, params, params_name=label)
-    files = [out / name for name in ("metrics.json", "log.npz", "params.toml", f"{args.controller}.png")]
-    with removed_on_failure(*files, folders=(out,)):
-        write_run(out, result, params)
+    scenario = scenario_from_args(args, params.Ts)
+    with output_folder(args.out, command="irp6 run") as tmp:
+        result = run(args.controller, scenario, params, params_name=label)
+        write_run(tmp, result, params)
         if args.plots:
             from irp6_mj.visual.plots import plot_run
 
-            plot_run(result.log, files[3], title=f"{args.controller} on {args.scenario}")
+            plot_run(result.log, tmp / f"{args.controller}.png", title=f"{args.controller} on {args.scenario}")
     print_table([result.metrics])
-    print(f"wrote {out / 'metrics.json'}, {out / 'log.npz'} and {out / 'params.toml'}")
+    print(f"wrote {args.out}/: metrics.json, log.npz, params.toml" + (f", {args.controller}.png" if args.plots else ""))
     return report_divergence("run", result.metrics)
 
 
@@ -48,7 +39,8 @@ def add_parser(subparsers: Any) -> argparse.ArgumentParser:
     p.add_argument("--controller", required=True, choices=CONTROLLERS)
     p.add_argument("--scenario", default="paper", choices=sorted(SCENARIOS), help="scenario (default paper)")
     add_duration_option(p)
-    p.add_argument("--out", required=True, help="output folder for metrics.json, log.npz and params.toml")
+    p.add_argument("--out", default="runs/run", help="output folder for metrics.json, log.npz and params.toml, "
+                   "replaced whole (default runs/run)")  # fmt: skip
     p.add_argument("--plots", action="store_true", help="also write the paper's three panels as PNG")
     add_params_options(p)
     p.set_defaults(func=main)

@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import json
 import tomllib
-from dataclasses import fields, replace
+from dataclasses import fields, is_dataclass, replace
 from pathlib import Path
 from typing import Any
 
@@ -25,13 +25,25 @@ def _apply(obj: Any, key: str, value: Any, where: str) -> Any:
         raise ParameterError(
             f"unknown parameter {where!r}; allowed keys here: {sorted(spelled.get(n, n) for n in names)}"
         )
+    current = getattr(obj, head)
+    is_table = is_dataclass(current)
     if rest:
-        return replace(obj, **{head: _apply(getattr(obj, head), rest, value, where)})
+        if not is_table:
+            raise ParameterError(f"unknown parameter {where!r}: {where[: len(where) - len(rest) - 1]!r} is a value, "
+                                 "not a table")  # fmt: skip
+        return replace(obj, **{head: _apply(current, rest, value, where)})
     if isinstance(value, dict):
-        sub = getattr(obj, head)
+        if not is_table:
+            raise ParameterError(f"{where} must be a value, got a table {value!r}")
+        sub = current
         for k, v in value.items():
             sub = _apply(sub, k, v, f"{where}.{k}")
         return replace(obj, **{head: sub})
+    if is_table:
+        keys = sorted(f.name for f in fields(current))
+        raise ParameterError(f"{where} is a table of {keys}; expected a table or dotted keys, got {value!r}")
+    if isinstance(value, list) and any(isinstance(v, (list, dict)) for v in value):
+        raise ParameterError(f"{where} must be a number or a flat list of numbers, got {value!r}")
     return replace(obj, **{head: tuple(value) if isinstance(value, list) else value})
 
 

@@ -14,7 +14,7 @@ import numpy as np
 
 from irp6_mj.errors import ParameterError
 from irp6_mj.model.params import NJ
-from irp6_mj.validation import parameter_vector
+from irp6_mj.validation import WEIGHT_MAX, WEIGHT_WHY, check_real, parameter_vector
 
 TS_MIN, TS_MAX = 1e-3, 20e-3
 """Allowed control period [s] (the paper's c2d range, Reading 14)."""
@@ -22,13 +22,7 @@ TS_MIN, TS_MAX = 1e-3, 20e-3
 
 def check_ts(Ts: float) -> float:
     """Validate a control period [s]."""
-    try:
-        Ts = float(Ts)
-    except (TypeError, ValueError):
-        raise ParameterError(f"Ts must be a number of seconds in [0.001, 0.02], got {Ts!r}") from None
-    if not (TS_MIN <= Ts <= TS_MAX):
-        raise ParameterError(f"Ts must lie in [0.001, 0.02] s, got {Ts!r}")
-    return Ts
+    return check_real("Ts", Ts, TS_MIN, TS_MAX, "[0.001, 0.02] s")
 
 
 @dataclass(frozen=True)
@@ -133,8 +127,8 @@ class MpcParams:
             Nu=int(self.Nu),
             # More points than horizon steps mean every step.
             linearisation_points=min(int(self.linearisation_points), int(self.Np)),
-            psi=parameter_vector(f"{prefix}.psi", self.psi, n, positive=True),
-            lam=parameter_vector(f"{prefix}.lam", self.lam, n, nonneg=True),
+            psi=parameter_vector(f"{prefix}.psi", self.psi, n, positive=True, hi=WEIGHT_MAX, why_hi=WEIGHT_WHY),
+            lam=parameter_vector(f"{prefix}.lam", self.lam, n, nonneg=True, hi=WEIGHT_MAX, why_hi=WEIGHT_WHY),
             # None stays None: the default is the torque limit of whichever joints the MPC
             # controls, so a later change of the hybrid's split needs no new du_max.
             du_max=None if self.du_max is None else parameter_vector(f"{prefix}.du_max", self.du_max, n, positive=True),

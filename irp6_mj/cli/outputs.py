@@ -1,0 +1,259 @@
+"""Output folders and files of the ``irp6`` commands: checked before any work, held by one
+command at a time, written whole or not at all.
+
+A command's output folder is built in a temporary sibling (``.NAME.irp6-tmp-XXXX``) and
+renamed into place only when everything in it is written; an earlier output folder there
+is replaced in the same step (two renames with the signals held back between them), so an
+interrupted or failed run leaves the previous results untouched and no temporary file
+anywhere. While a command holds a folder, a lock (``flock`` on ``.NAME.irp6-lock`` beside
+it) makes a second command on the same folder fail in one line before it starts work.
+
+A folder is only replaced if it is empty or was written by ``irp6`` (it holds
+:data:`MARKER`): ``--out ~/Documents`` is refused instead of emptied.
+"""
+
+from __future__ import annotations
+
+import errno
+import fcntl
+import os
+import shutil
+import signal
+import tempfile
+from collections.abc import Iterator
+from contextlib import contextmanager
+from pathlib import Path
+
+from irp6_mj.cli.common import Terminated
+from irp6_mj.errors import ParameterError
+
+MARKER = ".irp6-output"
+"""The file that marks a folder as an ``irp6`` command's output (its command line inside)."""
+
+FORBIDDEN_ROOTS = ("/proc", "/sys", "/dev")
+"""Pseudo file systems no command writes into."""
+
+PACKAGE = Path(__file__).resolve().parents[1]
+"""The installed package's folder (no command writes into it)."""
+
+_pending: list[int] = []
+"""Signals received (SIGINT, SIGTERM) since the command started: a command that has had
+one never commits its outputs, even where the exception it raised was swallowed by a
+library (``Exception ignored in ...``)."""
+
+
+def interrupted() -> int | None:
+    """The first SIGINT or SIGTERM the command received, or None."""
+    return _pending[0] if _pending else None
+
+
+def note_signal(signum: int) -> None:
+    """Record ``signum`` (called by the CLI's signal handlers)."""
+    _pending.append(signum)
+
+
+def clear_signals() -> None:
+    """Forget the recorded signals (the start of a command; tests that call ``main`` twice)."""
+    _pending.clear()
+
+
+def _resolved(text: str, option: str) -> Path:
+    if not text or not text.strip():
+        raise ParameterError(f"{option} is empty; expected a folder path such as runs/x")
+    if "\x00" in text:
+        raise ParameterError(f"{option} {text!r} holds a NUL byte; expected a path")
+    try:
+        return Path(text).expanduser().resolve()
+    except (OSError, RuntimeError) as exc:  # RuntimeError: a symlink loop on Python 3.11/3.12
+        raise ParameterError(f"{option} {text!r} cannot be resolved ({exc}); expected a folder path") from None
+
+
+def check_target(text: str, option: str = "--out") -> Path:
+    """An output path the command may create or replace: not ``/``, not empty, not under
+    /proc, /sys or /dev, not in the package, and its nearest existing parent a folder the
+    user can write. Returns the resolved path.
+
+    Raises:
+        ParameterError: naming the option, the path and what is wrong with it.
+    """
+    path = _resolved(text, option)
+    if path == Path(path.anchor):
+        raise ParameterError(f"{option} {text!r} is the file system's root; expected a folder below it such as runs/x")
+    for root in FORBIDDEN_ROOTS:
+        if path == Path(root) or Path(root) in path.parents:
+            raise ParameterError(f"{option} {text!r} is under {root}, a pseudo file system; expected a folder on disk")
+    if path == PACKAGE or PACKAGE in path.parents:
+        raise ParameterError(f"{option} {text!r} is inside the installed package {str(PACKAGE)!r}; expected a folder "
+                             "outside it such as runs/x")  # fmt: skip
+    base = path
+    while not base.exists() and base != base.parent:
+        base = base.parent
+    if not base.is_dir():
+        raise ParameterError(f"{option} {text!r}: {str(base)!r} is a file, so no folder can be made below it")
+    if not os.access(base, os.W_OK | os.X_OK):
+        raise ParameterError(f"{option} {text!r}: {str(base)!r} is not writable; expected a folder you can write")
+    return path
+
+
+def _check_replaceable(path: Path, text: str, option: str) -> None:
+    if not path.exists():
+        return
+    if not path.is_dir():
+        raise ParameterError(f"{option} {text!r} is a file; expected a folder (new, empty or an earlier irp6 output)")
+    if (path / MARKER).is_file():
+        return
+    if any(path.iterdir()):
+        raise ParameterError(f"{option} {text!r} holds files irp6 did not write; expected a new or empty folder, or "
+                             "an earlier irp6 output folder (which is replaced)")  # fmt: skip
+
+
+@contextmanager
+def _locked(path: Path, text: str, option: str) -> Iterator[None]:
+    """Hold ``.NAME.irp6-lock`` beside ``path`` (``flock``, non-blocking) for the block."""
+    lock = path.parent / f".{path.name}.irp6-lock"
+    while True:
+        try:
+            fd = os.open(lock, os.O_RDWR | os.O_CREAT, 0o644)
+        except OSError as exc:
+            raise ParameterError(f"{option} {text!r}: cannot create the lock {str(lock)!r} ({exc.strerror})") from None
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError as exc:
+            os.close(fd)
+            if exc.errno in (errno.EWOULDBLOCK, errno.EAGAIN):
+                raise ParameterError(f"{option} {text!r} is being written by another irp6 command (lock "
+                                     f"{str(lock)!r}); wait for it or choose another folder") from None  # fmt: skip
+            raise
+        try:  # the holder before us may have removed the file after we opened it: retry on the new one
+            same = os.path.samestat(os.fstat(fd), os.stat(lock))
+        except FileNotFoundError:
+            same = False
+        if same:
+            break
+        os.close(fd)
+    try:
+        yield
+    finally:
+        try:
+            os.unlink(lock)
+        finally:
+            os.close(fd)
+
+
+@contextmanager
+def _signals_held() -> Iterator[None]:
+    """SIGINT and SIGTERM held back (delivered after the block): the renames of a commit
+    happen both or neither."""
+    sigs = {signal.SIGINT, signal.SIGTERM}
+    try:
+        old = signal.pthread_sigmask(signal.SIG_BLOCK, sigs)
+    except (AttributeError, OSError):  # pragma: no cover - not POSIX
+        yield
+        return
+    try:
+        yield
+    finally:
+        signal.pthread_sigmask(signal.SIG_SETMASK, old)
+
+
+def _commit(tmp: Path, path: Path) -> None:
+    old = None
+    with _signals_held():
+        if path.exists():
+            old = Path(tempfile.mkdtemp(prefix=f".{path.name}.irp6-old-", dir=path.parent))
+            os.rename(path, old / path.name)
+        os.rename(tmp, path)
+    if old is not None:
+        shutil.rmtree(old, ignore_errors=True)
+
+
+def _umask() -> int:
+    umask = os.umask(0)
+    os.umask(umask)
+    return umask
+
+
+def _made_parents(path: Path) -> list[Path]:
+    made = []
+    p = path.parent
+    while not p.exists():
+        made.append(p)
+        p = p.parent
+    path.parent.mkdir(parents=True, exist_ok=True)
+    return made
+
+
+@contextmanager
+def output_folder(text: str, option: str = "--out", command: str = "irp6") -> Iterator[Path]:
+    """Check ``text`` (:func:`check_target`), lock it, and yield an empty temporary folder
+    beside it to write the outputs into; on success it replaces ``text`` whole.
+
+    On any exception, Ctrl-C or SIGTERM (also one a library swallowed: :func:`interrupted`)
+    the temporary folder and the parents this made are removed and ``text`` is unchanged.
+
+    Raises:
+        ParameterError: a bad path, a folder irp6 did not write, or a folder another
+            command holds.
+    """
+    path = check_target(text, option)
+    _check_replaceable(path, text, option)
+    made = _made_parents(path)
+    try:
+        with _locked(path, text, option):
+            _check_replaceable(path, text, option)  # again, now that no other command writes it
+            tmp = Path(tempfile.mkdtemp(prefix=f".{path.name}.irp6-tmp-", dir=path.parent))
+            try:
+                os.chmod(tmp, 0o777 & ~_umask())  # mkdtemp makes it owner-only; use the usual mode
+                (tmp / MARKER).write_text(f"{command}\n")
+                yield tmp
+                signum = interrupted()
+                if signum is not None:  # a signal whose exception something swallowed
+                    raise KeyboardInterrupt if signum == signal.SIGINT else Terminated(signum)
+                _commit(tmp, path)
+            finally:
+                if tmp.exists():
+                    shutil.rmtree(tmp, ignore_errors=True)
+    except BaseException:
+        for p in made:  # deepest first
+            try:
+                p.rmdir()
+            except OSError:
+                break
+        raise
+
+
+@contextmanager
+def output_file(text: str, option: str = "--out", suffix: str | None = None) -> Iterator[Path]:
+    """Check and lock the output file ``text``; yield a temporary path beside it that is
+    renamed onto ``text`` on success (removed otherwise, ``text`` unchanged).
+
+    Raises:
+        ParameterError: a bad path or suffix, a folder, or a file another command holds.
+    """
+    if suffix is not None and Path(text).suffix != suffix:
+        raise ParameterError(f"{option} must name a {suffix} file, got {text!r}")
+    path = check_target(text, option)
+    if path.is_dir():
+        raise ParameterError(f"{option} {text!r} is a folder; expected a file name")
+    made = _made_parents(path)
+    try:
+        with _locked(path, text, option):
+            fd, name = tempfile.mkstemp(prefix=f".{path.stem}.irp6-tmp-", suffix=path.suffix, dir=path.parent)
+            os.close(fd)
+            tmp = Path(name)
+            try:
+                yield tmp
+                signum = interrupted()
+                if signum is not None:
+                    raise KeyboardInterrupt if signum == signal.SIGINT else Terminated(signum)
+                os.chmod(tmp, 0o666 & ~_umask())
+                os.replace(tmp, path)
+            finally:
+                tmp.unlink(missing_ok=True)
+    except BaseException:
+        for p in made:
+            try:
+                p.rmdir()
+            except OSError:
+                break
+        raise
