@@ -8,17 +8,16 @@ from typing import Any
 
 def main(args: argparse.Namespace) -> int:
     """Run ``irp6 beyond`` with parsed ``args``; the exit status."""
-    from irp6_mj.cli.common import check_out_dir, removed_on_failure
+    from irp6_mj.cli.outputs import output_folder
     from irp6_mj.io import write_json, write_text
     from irp6_mj.studies.beyond import beyond_markdown, plot_pressure, run_beyond
 
-    out = check_out_dir(args.out)
-    data = run_beyond(quick=args.quick)
-    with removed_on_failure(out / "beyond.png", out / "beyond.md", out / "beyond.json"):
-        plot_pressure(data, out / "beyond.png")
-        write_text(out / "beyond.md", "\n".join(beyond_markdown(data, "beyond.png")) + "\n")
-        write_json(out / "beyond.json", data)
-    print(f"wrote {out / 'beyond.json'}, {out / 'beyond.md'} and {out / 'beyond.png'}")
+    with output_folder(args.out, command="irp6 beyond") as tmp:
+        data = run_beyond(quick=args.quick)
+        plot_pressure(data, tmp / "beyond.png")
+        write_text(tmp / "beyond.md", "\n".join(beyond_markdown(data, "beyond.png")) + "\n")
+        write_json(tmp / "beyond.json", data)
+    print(f"wrote {args.out}/: beyond.json, beyond.md and beyond.png")
     return 0
 
 
@@ -28,7 +27,7 @@ def add_parser(subparsers: Any) -> argparse.ArgumentParser:
                               description="Sweep T_ref for the MPC's three linearisations and both soft-limit "
                               "forms (and the hybrid), and run the robustness study by linearisation: "
                               "DIR/beyond.{json,md,png}.")  # fmt: skip
-    p.add_argument("--out", default="runs/beyond", help="output folder (default runs/beyond)")
+    p.add_argument("--out", default="runs/beyond", help="output folder, replaced whole (default runs/beyond)")
     p.add_argument("--quick", action="store_true", help="two T_ref values and no robustness study (a smoke test)")
     p.set_defaults(func=main)
     return p

@@ -1,4 +1,5 @@
-"""``irp6 report``: REPRODUCTION.md from fresh runs of both scenarios."""
+"""``irp6 report``: REPRODUCTION.md from fresh runs of both scenarios, with the runs'
+records beside it, in one output folder (written whole or not at all)."""
 
 from __future__ import annotations
 
@@ -8,22 +9,27 @@ from typing import Any
 
 def main(args: argparse.Namespace) -> int:
     """Run ``irp6 report`` with parsed ``args``; the exit status."""
-    from irp6_mj.cli.common import check_out_dir, check_out_file, phase
-    from irp6_mj.studies.report import write_reproduction
+    from irp6_mj.cli.common import phase
+    from irp6_mj.cli.outputs import output_folder
+    from irp6_mj.io import write_json, write_text
+    from irp6_mj.studies.report import reproduction_markdown, run_reproduction
 
-    out = check_out_file(args.out, suffix=".md")
-    runs = check_out_dir(args.runs, "--runs")
-    path = write_reproduction(out, runs, progress=phase)
-    print(f"wrote {path} and {args.runs}/<scenario>-<params>/compare.json")
+    with output_folder(args.out, command="irp6 report") as tmp:
+        data = run_reproduction(tmp, progress=phase)
+        data["runs_dir"] = args.out  # the folder's name once it is in place, not the temporary one's
+        write_json(tmp / "reproduction.json", data)
+        write_text(tmp / "REPRODUCTION.md", reproduction_markdown(data))
+    print(f"wrote {args.out}/REPRODUCTION.md and {args.out}/<scenario>-<params>/compare.json")
     return 0
 
 
 def add_parser(subparsers: Any) -> argparse.ArgumentParser:
     """Add ``irp6 report`` to the sub-parsers of :func:`irp6_mj.cli.build_parser`."""
-    p = subparsers.add_parser("report", help="regenerate REPRODUCTION.md from fresh runs of both scenarios",
+    p = subparsers.add_parser("report", help="REPRODUCTION.md from fresh runs of both scenarios",
                               description="Run every controller on both scenarios with both parameter sets, and the "
-                              "MPC study beyond the paper, and write REPRODUCTION.md (a few minutes).")  # fmt: skip
-    p.add_argument("--out", default="REPRODUCTION.md", help="report file (default REPRODUCTION.md)")
-    p.add_argument("--runs", default="runs", help="folder for the compare.json of each run (default runs/)")
+                              "MPC study beyond the paper, and write REPRODUCTION.md with the runs' records (a few "
+                              "minutes). The repository's copy is updated by scripts/regenerate.py.")  # fmt: skip
+    p.add_argument("--out", default="runs/report", help="output folder for REPRODUCTION.md and the runs' records, "
+                   "replaced whole (default runs/report)")  # fmt: skip
     p.set_defaults(func=main)
     return p

@@ -5,7 +5,6 @@ from __future__ import annotations
 
 import argparse
 import os
-from pathlib import Path
 from typing import Any
 
 from irp6_mj.cli.params import add_params_options, params_from_args
@@ -91,16 +90,17 @@ def main(args: argparse.Namespace) -> int:
     """Run ``irp6 robustness`` with parsed ``args``; the exit status."""
     spec = spec_from_args(args)
     backend, workers, address = check_backend(args.backend, args.workers, args.address)
-    out = Path(args.out)
-    if out.exists() and not out.is_dir():
-        raise ParameterError(f"--out {str(out)!r} is a file; expected a folder for the study's outputs")
-    tasks, _, _ = plan(spec)
-    where = f"ray ({address or 'local instance'})" if backend == "ray" else f"{workers or os.cpu_count()} local workers"
-    print(f"robustness: {len(tasks)} runs of {', '.join(spec.controllers)} on {spec.scenario}, {where}", flush=True)
-    result = run_study(spec, backend=backend, workers=workers, address=address)
-    paths = write_outputs(result, out)
+    from irp6_mj.cli.outputs import output_folder
+
+    with output_folder(args.out, command="irp6 robustness") as tmp:
+        tasks, _, _ = plan(spec)
+        where = f"ray ({address or 'local instance'})" if backend == "ray" else f"{workers or os.cpu_count()} local workers"
+        print(f"robustness: {len(tasks)} runs of {', '.join(spec.controllers)} on {spec.scenario}, {where}", flush=True)
+        result = run_study(spec, backend=backend, workers=workers, address=address)
+        paths = write_outputs(result, tmp)
     print(table(result))
-    print(f"wrote {paths['json']}, {paths['table']} and {paths['figure']} ({result.wall_time_s:.1f} s)")
+    names = ", ".join(paths[k].name for k in ("json", "table", "figure"))
+    print(f"wrote {args.out}/: {names} ({result.wall_time_s:.1f} s)")
     return 0
 
 

@@ -74,7 +74,7 @@ class _NumbaNotice:
             def on_end(self, ev: Any) -> None:
                 pass
 
-        event.install_listener("numba:compile", _Listener())
+        event.register("numba:compile", _Listener())
 
 
 def announce_numba_compilation() -> None:

@@ -202,12 +202,19 @@ def execute(
     return _run_local(tasks, workers or (os.cpu_count() or 1), progress, worker, on_result, desc)
 
 
+MAX_WORKERS = 256
+"""Most parallel worker processes (or Ray CPUs) a study may ask for."""
+
+
 def check_backend(backend: str, workers: Any, address: Any) -> tuple[str, int | None, str | None]:
     """Validate the execution options."""
     if backend not in BACKENDS:
         raise ParameterError(f"backend must be one of {list(BACKENDS)}, got {backend!r}")
     if workers is not None:
         workers = check_count(workers, "workers", 1)
+        if workers > MAX_WORKERS:
+            raise ParameterError(f"workers = {workers} is outside the allowed range: an integer in [1, {MAX_WORKERS}] "
+                                 "(each is a process with its own model)")  # fmt: skip
     if address is not None:
         if backend != "ray":
             raise ParameterError(f"address {address!r} is only used with backend 'ray', got backend {backend!r}")

@@ -1,0 +1,152 @@
+"""Output folders (irp6_mj.cli.outputs): written whole or not at all, one command at a
+time, never left half-written by Ctrl-C or SIGTERM, whenever it comes."""
+
+from __future__ import annotations
+
+import json
+import os
+import random
+import signal
+
+import pytest
+
+from irp6_mj.cli import main
+from irp6_mj.cli.outputs import MARKER, output_file, output_folder
+from irp6_mj.errors import ParameterError
+
+
+def _siblings(parent, keep):
+    return sorted(p.name for p in parent.iterdir() if p.name != keep)
+
+
+def test_a_failed_command_leaves_the_previous_folder_and_no_temporary_file(tmp_path):
+    """An exception inside the block leaves the earlier output folder exactly as it was,
+    and nothing else (no temporary folder, no lock) beside it."""
+    out = tmp_path / "out"
+    with output_folder(str(out)) as tmp:
+        (tmp / "a.txt").write_text("first")
+    with pytest.raises(RuntimeError), output_folder(str(out)) as tmp:
+        (tmp / "a.txt").write_text("second")
+        (tmp / "b.txt").write_text("second")
+        raise RuntimeError
+    assert sorted(p.name for p in out.iterdir()) == [MARKER, "a.txt"] and (out / "a.txt").read_text() == "first"
+    assert _siblings(tmp_path, "out") == []
+
+
+def test_success_replaces_the_whole_folder(tmp_path):
+    """A finished command's folder holds its files only: nothing of the run before survives."""
+    out = tmp_path / "out"
+    with output_folder(str(out)) as tmp:
+        (tmp / "old.txt").write_text("1")
+    with output_folder(str(out)) as tmp:
+        (tmp / "new.txt").write_text("2")
+    assert sorted(p.name for p in out.iterdir()) == [MARKER, "new.txt"] and _siblings(tmp_path, "out") == []
+
+
+def test_a_folder_irp6_did_not_write_is_refused(tmp_path):
+    """A non-empty folder without the marker (a user's own folder) is never replaced."""
+    (tmp_path / "mine.txt").write_text("keep")
+    with pytest.raises(ParameterError, match="holds files irp6 did not write"), output_folder(str(tmp_path)):
+        pass
+    assert (tmp_path / "mine.txt").read_text() == "keep"
+
+
+def test_a_second_command_on_the_same_folder_is_refused_while_the_first_holds_it(tmp_path):
+    """While one command holds a folder (or a file), a second is refused in one line and the
+    first finishes unharmed; once released, the folder can be taken again."""
+    out = tmp_path / "out"
+    with output_folder(str(out)) as tmp:
+        with pytest.raises(ParameterError, match="being written by another irp6 command"), output_folder(str(out)):
+            pass
+        (tmp / "x").write_text("1")
+    assert (out / "x").read_text() == "1"
+    with output_folder(str(out)):
+        pass
+    f = tmp_path / "t.json"
+    with output_file(str(f), suffix=".json") as tmp:
+        with pytest.raises(ParameterError, match="being written"), output_file(str(f), suffix=".json"):
+            pass
+        tmp.write_text("{}")
+    assert f.read_text() == "{}" and sorted(p.name for p in tmp_path.iterdir()) == ["out", "t.json"]
+
+
+def test_the_cli_refuses_a_held_folder_before_any_work(tmp_path, capsys):
+    """``irp6 run`` on a folder another command holds: exit 2, one line, nothing simulated."""
+    out = tmp_path / "out"
+    with output_folder(str(out)):
+        code = main(["run", "--controller", "ctc-pd", "--duration", "0.1", "--out", str(out)])
+    captured = capsys.readouterr()
+    assert code == 2 and "being written by another irp6 command" in captured.err and captured.out == ""
+
+
+def _interrupted_runs(args_of, expected_of, out, delays, capsys):
+    """Run ``main(args_of(i))`` with SIGINT or SIGTERM sent at ``delays[i]`` seconds; after
+    each, ``out`` holds exactly one complete run's files (``expected_of``) and nothing else
+    lies beside it. Returns the exit statuses."""
+    rng = random.Random(0)
+    active = {"on": False}
+
+    def fire(signum, frame):
+        # Only while main's own handlers are installed (not after it restored pytest's).
+        if active["on"] and signal.getsignal(signal.SIGINT) is not signal.default_int_handler:
+            os.kill(os.getpid(), rng.choice([signal.SIGINT, signal.SIGTERM]))
+
+    previous = signal.signal(signal.SIGALRM, fire)
+    codes = []
+    try:
+        for i, delay in enumerate(delays):
+            active["on"] = True
+            signal.setitimer(signal.ITIMER_REAL, delay)
+            try:
+                code = main(args_of(i))
+            finally:
+                active["on"] = False
+                signal.setitimer(signal.ITIMER_REAL, 0)
+            capsys.readouterr()
+            assert code in (0, 130, 143), code
+            codes.append(code)
+            files = sorted(str(p.relative_to(out)) for p in out.rglob("*") if p.is_file())
+            assert files in [sorted(e) for e in expected_of], files
+            assert _siblings(out.parent, out.name) == []
+            for p in out.rglob("*.json"):
+                json.loads(p.read_text())  # complete, not cut
+    finally:
+        signal.signal(signal.SIGALRM, previous)
+    return codes
+
+
+@pytest.mark.filterwarnings("ignore::pytest.PytestUnraisableExceptionWarning")
+def test_ctrl_c_and_sigterm_during_a_run_leave_one_complete_result(tmp_path, capsys):
+    """``irp6 run`` interrupted at random moments (simulating, writing): exit 130 or 143,
+    the folder holds the previous run's files, whole; a run not interrupted replaced it."""
+    out = tmp_path / "out"
+    base = ["run", "--duration", "0.1", "--out", str(out)]
+    assert main([*base, "--controller", "ctc-pd"]) == 0
+    run_files = [MARKER, "metrics.json", "log.npz", "params.toml"]
+    delays = [random.Random(1).uniform(0.0005, 0.08) for _ in range(12)]
+    codes = _interrupted_runs(lambda i: [*base, "--controller", ("mpc", "ctc-pd")[i % 2]], [run_files], out, delays,
+                              capsys)  # fmt: skip
+    assert {130, 143} & set(codes)
+    m = json.loads((out / "metrics.json").read_text())
+    toml = (out / "params.toml").read_text()
+    assert m["controller"] in ("mpc", "ctc-pd") and toml.startswith("# Parameter set")
+
+
+# A signal that lands in a finalizer is reported by Python as "Exception ignored" and not
+# raised: the case the recorded signal (irp6_mj.cli.outputs.interrupted) is there for.
+@pytest.mark.filterwarnings("ignore::pytest.PytestUnraisableExceptionWarning")
+def test_ctrl_c_and_sigterm_while_rendering_leave_no_partial_video(tmp_path, capsys):
+    """``irp6 compare --video`` (tiny frames) interrupted at random moments of simulating,
+    rendering and encoding: the folder is the previous complete output or the new one, no
+    temporary mp4 anywhere."""
+    out = tmp_path / "out"
+    base = ["compare", "--duration", "0.1", "--video", "--width", "32", "--height", "32", "--out", str(out)]
+    assert main(base) == 0
+    videos = [f"videos/{n}.mp4" for n in ("ctc-pd", "mpc", "hybrid", "compare")]
+    plain = [MARKER, "compare.json", *videos]
+    logs = plain + [f"{c}/{f}" for c in ("ctc-pd", "computed-torque", "mpc", "hybrid")
+                    for f in ("metrics.json", "log.npz", "params.toml")]  # fmt: skip
+    rng = random.Random(2)
+    delays = [rng.uniform(0.05, 0.9) for _ in range(6)]
+    codes = _interrupted_runs(lambda i: base + (["--logs"] if i % 2 else []), [plain, logs], out, delays, capsys)
+    assert {130, 143} & set(codes)
