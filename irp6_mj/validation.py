@@ -20,7 +20,16 @@ further on DAQP's setup fails (exit flag -5 at psi = 1e50). With the paper's lam
 1e12 keeps psi / lam below 1e18, within a factor of the limit, and far above any tuning."""
 WEIGHT_WHY = " (larger weights exceed what the QP solver's double-precision arithmetic resolves)"
 
-__all__ = ["WEIGHT_MAX", "WEIGHT_WHY", "check_count", "check_int", "check_real", "check_vector", "parameter_vector", "show"]
+__all__ = [
+    "WEIGHT_MAX",
+    "WEIGHT_WHY",
+    "check_count",
+    "check_int",
+    "check_real",
+    "check_vector",
+    "parameter_vector",
+    "show",
+]
 
 
 def show(value: Any) -> str:
@@ -51,7 +60,13 @@ def _is_number(x: Any) -> bool:
 
 
 def parameter_vector(
-    name: str, value: Any, n: int, *, positive: bool = False, nonneg: bool = False, hi: float | None = None,
+    name: str,
+    value: Any,
+    n: int,
+    *,
+    positive: bool = False,
+    nonneg: bool = False,
+    hi: float | None = None,
     why_hi: str = "",
 ) -> np.ndarray:
     """A parameter of ``n`` entries (a scalar is repeated), finite, read-only.

@@ -13,8 +13,8 @@ from irp6_mj.cli.setup import process_settings
 
 process_settings()  # what the irp6 command sets (MUJOCO_GL=egl, one BLAS thread), before mujoco loads
 
-from irp6_mj.model.mjcf import load_model
-from irp6_mj.simulation.scenarios import Scenario, get_scenario
+from irp6_mj.model.mjcf import load_model  # noqa: E402  (after process_settings)
+from irp6_mj.simulation.scenarios import Scenario, get_scenario  # noqa: E402
 
 TIMING_KEYS = frozenset({"controller_time_us", "controller_time_total_s", "wall_time_s"})
 """Metrics that measure the machine, not the run (they differ between identical runs)."""

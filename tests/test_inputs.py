@@ -18,11 +18,11 @@ from irp6_mj.validation import WEIGHT_MAX
 RUN = ["run", "--controller", "ctc-pd", "--duration", "0.1"]
 
 CASES = [
-    ([*RUN, "--set", "Ts=\"0.01\""], "Ts must be a number in [0.001, 0.02] s, got '0.01'"),
+    ([*RUN, "--set", 'Ts="0.01"'], "Ts must be a number in [0.001, 0.02] s, got '0.01'"),
     ([*RUN, "--set", "Ts=true"], "Ts must be a number in [0.001, 0.02] s, got True"),
-    ([*RUN, "--set", "ctc-pd.kp=\"1300\""], "ctc-pd.kp must be a number or a list of 6 numbers, got '1300'"),
+    ([*RUN, "--set", 'ctc-pd.kp="1300"'], "ctc-pd.kp must be a number or a list of 6 numbers, got '1300'"),
     ([*RUN, "--set", "ctc-pd.kv=[true,1,1,1,1,1]"], "ctc-pd.kv must be a number or a list of 6 numbers"),
-    ([*RUN, "--set", "mpc.T_ref=\"1.0\""], "mpc.T_ref must be a finite number >= 0, got '1.0'"),
+    ([*RUN, "--set", 'mpc.T_ref="1.0"'], "mpc.T_ref must be a finite number >= 0, got '1.0'"),
     ([*RUN, "--set", "mpc.psi=[1e50,600,700,1000,1000,2000]"], "mpc.psi must be <= 1e+12 in every entry (larger"),
     ([*RUN, "--set", "mpc.lam=nan"], "mpc.lam must be finite"),
     ([*RUN, "--set", "ctc-pd.kp=-inf"], "ctc-pd.kp must be finite"),
@@ -32,7 +32,10 @@ CASES = [
     (["run", "--controller", "ctc-pd", "--duration", "1e-9"], "--duration 1e-09 is outside [0.05, 600] s (at least 5"),
     (["run", "--controller", "ctc-pd", "--duration", "nan"], "--duration nan is outside"),
     (["run", "--controller", "ctc-pd", "--duration", "-1"], "--duration -1.0 is outside"),
-    (["run", "--controller", "ctc-pd", "--duration", "0.05", "--set", "Ts=0.02"], "--duration 0.05 is outside [0.1, 600]"),
+    (
+        ["run", "--controller", "ctc-pd", "--duration", "0.05", "--set", "Ts=0.02"],
+        "--duration 0.05 is outside [0.1, 600]",
+    ),
     (["compare", "--video", "--width", "1366"], "--width 1366 makes the side-by-side compare.mp4 3 x 1366 = 4098 px"),
     (["compare", "--video", "--width", "-2"], "--width -2 --height 480: width must be an even number"),
     (["compare", "--video", "--height", "100000"], "height must be an even number of pixels in [16, 4096]"),

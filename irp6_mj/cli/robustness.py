@@ -94,7 +94,9 @@ def main(args: argparse.Namespace) -> int:
 
     with output_folder(args.out, command="irp6 robustness") as tmp:
         tasks, _, _ = plan(spec)
-        where = f"ray ({address or 'local instance'})" if backend == "ray" else f"{workers or os.cpu_count()} local workers"
+        where = (
+            f"ray ({address or 'local instance'})" if backend == "ray" else f"{workers or os.cpu_count()} local workers"
+        )
         print(f"robustness: {len(tasks)} runs of {', '.join(spec.controllers)} on {spec.scenario}, {where}", flush=True)
         result = run_study(spec, backend=backend, workers=workers, address=address)
         paths = write_outputs(result, tmp)
