@@ -2,19 +2,26 @@
 
     python scripts/regenerate.py            # everything (a few minutes on 2 cores)
     python scripts/regenerate.py --no-bench # skip the benchmark reference run
-    python scripts/regenerate.py --bench-only  # only the benchmark reference and the README
+    python scripts/regenerate.py --bench-only  # only the benchmark reference and the generated sections
+    python scripts/regenerate.py --tune     # only the tuned gains (then regenerate the rest)
 
-Steps, each through the project's own commands:
-1. ``irp6 report``: REPRODUCTION.md, runs/<scenario>-<params>/compare.json and the
-   "Beyond the paper" study (runs/beyond/, its figure copied to videos/figures/);
-2. ``irp6 compare --scenario paper --plots --video``: videos/*.mp4, the figures in
-   videos/figures/, and an animated GIF of videos/compare.mp4 for the README;
+This script alone writes the committed results: every ``irp6`` command writes under
+``runs/``, and the steps below copy what the repository shows out of it (each copy
+atomic). Steps, each through the project's own commands:
+
+1. ``irp6 report --out runs/report``: REPRODUCTION.md, the runs' ``compare.json`` and the
+   "Beyond the paper" study; copied: ``REPRODUCTION.md``, ``videos/figures/beyond.png``;
+2. ``irp6 compare --scenario paper --plots --video --out runs/paper``; copied: the four
+   videos into ``videos/``, the figures into ``videos/figures/``, and an animated GIF of
+   ``compare.mp4`` for the README;
 3. ``irp6 robustness --scenario paper`` with both parameter sets: runs/robustness*/;
 4. ``irp6 leaderboard`` (the full sweep): runs/leaderboard/, its figure copied to
-   videos/figures/leaderboard.png (``--leaderboard-only``: this step and its README section alone);
+   videos/figures/leaderboard.png (``--leaderboard-only``: this step and its section alone);
 5. ``irp6 bench``: docs/bench_reference.json (the committed reference run);
-6. the generated sections of README.md (irp6_mj.studies.docs).
-The tuned gains (irp6_mj/control/tuned.json) are regenerated separately by ``irp6 tune``.
+6. the generated sections of README.md and docs/*.md (:func:`irp6_mj.studies.docs.update_docs`).
+
+``--tune`` runs ``irp6 tune --out runs/tune/tuned.json`` and copies it over the package's
+``irp6_mj/control/tuned.json`` (the ``tuned`` parameter set); the other steps use it.
 """
 
 from __future__ import annotations
@@ -37,6 +44,17 @@ def irp6(*args: str, ok: tuple[int, ...] = (0,)) -> None:
         raise SystemExit(f"irp6 {args[0]} exited with status {code}")
 
 
+def install(src: Path, dst: Path) -> None:
+    """Copy ``src`` (under runs/) onto the committed ``dst`` atomically (a temporary name beside it, renamed)."""
+    dst.parent.mkdir(parents=True, exist_ok=True)
+    tmp = dst.with_name(f".{dst.name}.regenerate-tmp")
+    try:
+        shutil.copyfile(src, tmp)
+        tmp.replace(dst)
+    finally:
+        tmp.unlink(missing_ok=True)
+
+
 def make_gif(mp4: Path, gif: Path, width: int = 480, fps: float = 10.0) -> None:
     """A small looping GIF of ``mp4`` (every n-th frame, downscaled) for the README."""
     import imageio.v3 as iio
@@ -51,9 +69,12 @@ def make_gif(mp4: Path, gif: Path, width: int = 480, fps: float = 10.0) -> None:
         img = Image.fromarray(np.asarray(f))
         h = round(img.height * width / img.width)
         images.append(img.resize((width, h), Image.LANCZOS).quantize(colors=128, method=Image.Quantize.MEDIANCUT))
-    tmp = gif.with_suffix(".tmp.gif")
-    images[0].save(tmp, save_all=True, append_images=images[1:], duration=int(1000 * step / src_fps), loop=0)
-    tmp.replace(gif)
+    tmp = gif.with_name(f".{gif.stem}.regenerate-tmp.gif")
+    try:
+        images[0].save(tmp, save_all=True, append_images=images[1:], duration=int(1000 * step / src_fps), loop=0)
+        tmp.replace(gif)
+    finally:
+        tmp.unlink(missing_ok=True)
 
 
 def leaderboard() -> None:
@@ -65,9 +86,7 @@ def leaderboard() -> None:
     """
     shutil.rmtree(ROOT / "runs" / "leaderboard" / "runs", ignore_errors=True)
     irp6("leaderboard", "--scenario", "paper", "--out", "runs/leaderboard")
-    figures = ROOT / "videos" / "figures"
-    figures.mkdir(parents=True, exist_ok=True)
-    shutil.copy(ROOT / "runs" / "leaderboard" / "leaderboard.png", figures / "leaderboard.png")
+    install(ROOT / "runs" / "leaderboard" / "leaderboard.png", ROOT / "videos" / "figures" / "leaderboard.png")
 
 
 def bench() -> None:
@@ -75,48 +94,57 @@ def bench() -> None:
     irp6("bench", "--json", "docs/bench_reference.json", "--table", "runs/bench.md", ok=(0, 1))
 
 
+def tune() -> None:
+    """The systematic gain search into runs/tune/, copied over the package's tuned set."""
+    irp6("tune", "--scenario", "paper", "--out", "runs/tune/tuned.json")
+    install(ROOT / "runs" / "tune" / "tuned.json", ROOT / "irp6_mj" / "control" / "tuned.json")
+
+
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--no-bench", action="store_true", help="keep the committed benchmark reference")
     parser.add_argument("--leaderboard-only", action="store_true",
-                        help="only run the leaderboard and regenerate its README section")  # fmt: skip
+                        help="only run the leaderboard and regenerate its section")  # fmt: skip
     parser.add_argument("--bench-only", action="store_true",
-                        help="only run the benchmark reference and regenerate README.md from the records")  # fmt: skip
+                        help="only run the benchmark reference and regenerate the sections from the records")  # fmt: skip
+    parser.add_argument("--tune", action="store_true",
+                        help="only rerun the gain search and replace irp6_mj/control/tuned.json")  # fmt: skip
     args = parser.parse_args()
+    from irp6_mj.studies.docs import leaderboard_section, update_docs
+
+    if args.tune:
+        tune()
+        print("replaced irp6_mj/control/tuned.json; run scripts/regenerate.py for the numbers that depend on it")
+        return 0
     if args.bench_only:
         bench()
-        from irp6_mj.studies.docs import update_readme
-
-        update_readme()
-        print("updated README.md")
+        update_docs()
+        print("updated the generated sections")
         return 0
     if args.leaderboard_only:
         leaderboard()
-        from irp6_mj.studies.docs import leaderboard_section, update_readme
-
-        update_readme(sections={"leaderboard": leaderboard_section})
-        print("updated the leaderboard section of README.md")
+        update_docs(sections={"leaderboard": leaderboard_section})
+        print("updated the leaderboard section")
         return 0
-    irp6("report", "--out", "REPRODUCTION.md", "--runs", "runs")
-    (ROOT / "videos" / "figures").mkdir(parents=True, exist_ok=True)
-    shutil.copy(ROOT / "runs" / "beyond" / "beyond.png", ROOT / "videos" / "figures" / "beyond.png")
-    irp6("compare", "--scenario", "paper", "--plots", "--video", "--video-dir", "videos", "--out", "runs/paper")
-    figures = ROOT / "videos" / "figures"
-    figures.mkdir(parents=True, exist_ok=True)
-    for png in (ROOT / "runs" / "paper").glob("*.png"):
-        shutil.copy(png, figures / png.name)
-    make_gif(ROOT / "videos" / "compare.mp4", ROOT / "videos" / "compare.gif")
+    videos, figures = ROOT / "videos", ROOT / "videos" / "figures"
+    irp6("report", "--out", "runs/report")
+    install(ROOT / "runs" / "report" / "REPRODUCTION.md", ROOT / "REPRODUCTION.md")
+    install(ROOT / "runs" / "report" / "beyond" / "beyond.png", figures / "beyond.png")
+    irp6("compare", "--scenario", "paper", "--plots", "--video", "--out", "runs/paper")
+    for mp4 in sorted((ROOT / "runs" / "paper" / "videos").glob("*.mp4")):
+        install(mp4, videos / mp4.name)
+    for png in sorted((ROOT / "runs" / "paper").glob("*.png")):
+        install(png, figures / png.name)
+    make_gif(videos / "compare.mp4", videos / "compare.gif")
     irp6("robustness", "--scenario", "paper", "--out", "runs/robustness")
-    shutil.copy(ROOT / "runs" / "robustness" / "robustness.png", figures / "robustness.png")
+    install(ROOT / "runs" / "robustness" / "robustness.png", figures / "robustness.png")
     irp6("robustness", "--scenario", "paper", "--params", "tuned", "--out", "runs/robustness-tuned")
-    shutil.copy(ROOT / "runs" / "robustness-tuned" / "robustness.png", figures / "robustness-tuned.png")
+    install(ROOT / "runs" / "robustness-tuned" / "robustness.png", figures / "robustness-tuned.png")
     leaderboard()
     if not args.no_bench:
         bench()
-    from irp6_mj.studies.docs import update_readme
-
-    update_readme()
-    print("updated README.md")
+    update_docs()
+    print("updated README.md and docs/")
     return 0
 
 

@@ -147,7 +147,7 @@ def test_leaderboard_console_script_bad_input_exit_2_nothing_written(tmp_path):
      ("none", ["run", "--controller", "ctc-pd", "--duration", "0", "--out", "{o}"], "--duration 0.0 is outside [0.05, 600] s"),
      ("none", ["compare", "--video", "--width", "15", "--out", "{o}", "--video-dir", "{o}/v"], "width must be"),
      ("none", ["render", "--controller", "ctc-pd", "--height", "20000", "--out", "{o}/v.mp4"], "in [16, 4096]"),
-     ("file", ["report", "--out", "{f}/R.md", "--runs", "{o}"], "its folder"),
+     ("file", ["report", "--out", "{f}/R"], "is a file, so no folder can be made below it"),
      ("file", ["beyond", "--quick", "--out", "{f}"], "is a file; expected a folder"),
      ("file", ["tune", "--out", "{f}/t.json"], "its folder"),
      ("file", ["bench", "--quick", "--json", "{f}/b.json"], "its folder"),
@@ -205,8 +205,9 @@ def test_help_says_what_each_scenario_is(capsys):
         assert "--duration" in text
 
 
-def test_an_unforeseen_write_error_names_the_file_asked_for(tmp_path, capsys):
-    """/proc accepts no new files although the checks cannot tell: one line naming the
-    requested path (not a temporary name), exit 2."""
-    code, _, err = _run_cli(["render", "--controller", "ctc-pd", "--duration", "0.05", "--out", "/proc/x.mp4"], capsys)
-    assert code == 2 and "cannot write '/proc/x.mp4'" in err and ".tmp" not in err, err
+def test_a_pseudo_file_system_is_refused_before_any_work(tmp_path, capsys):
+    """/proc accepts no new files: refused by the output checks, in one line naming the
+    requested path (not a temporary name), exit 2, before the run."""
+    code, out, err = _run_cli(["render", "--controller", "ctc-pd", "--duration", "0.05", "--out", "/proc/x.mp4"],
+                              capsys)  # fmt: skip
+    assert code == 2 and "'/proc/x.mp4'" in err and "under /proc" in err and ".tmp" not in err and out == "", err

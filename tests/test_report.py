@@ -175,15 +175,31 @@ def test_readme_robustness_section_renders_from_the_json(tmp_path):
 
 
 def test_readme_results_section_renders_from_compare_json(tmp_path):
-    for scenario in ("paper", "limits"):
-        for params in ("paper", "tuned"):
-            rows = [_metrics(c) for c in ("ctc-pd", "mpc")]
-            rows[1]["rms_error_rad"] = [0.5] * 6 if (scenario, params) == ("limits", "tuned") else [0.01] * 6
-            (tmp_path / f"{scenario}-{params}").mkdir()
-            (tmp_path / f"{scenario}-{params}" / "compare.json").write_text(json.dumps(rows))
+    """The README's one table: the paper scenario, both sets, RMS over j1-3 and j4-6 of each run."""
+    for params in ("paper", "tuned"):
+        rows = [_metrics(c) for c in ("ctc-pd", "mpc")]
+        rows[1]["rms_error_rad"] = [0.5] * 3 + [0.2] * 3 if params == "tuned" else [0.01] * 6
+        (tmp_path / f"paper-{params}").mkdir()
+        (tmp_path / f"paper-{params}" / "compare.json").write_text(json.dumps(rows))
     text = docs.results_section(tmp_path)
-    assert text.count("| ctc-pd | ok |") == 4 and "**Scenario `limits`, parameter set `tuned`**" in text
-    assert "| mpc | ok | 0.5 | 0.5 |" in text
+    assert "| mpc | 0.01 | 0.01 | 0.5 | 0.2 |" in text and text.count("\n| ctc-pd |") == 1
+    assert text.splitlines()[0].startswith("| controller | `paper` set: RMS j1-3 [rad]")
+
+
+def test_generated_sections_are_rebased_for_pages_in_docs(tmp_path):
+    """update_docs writes each section into its document; a page in docs/ gets links that
+    resolve from docs/ (``../videos/...``), the README keeps them as written."""
+    for doc, names in docs.DOCUMENTS.items():
+        (tmp_path / doc).parent.mkdir(parents=True, exist_ok=True)
+        (tmp_path / doc).write_text("".join(f"<!-- BEGIN {n} -->\nold\n<!-- END {n} -->\n" for n in names))
+    body = "![fig](videos/figures/x.png) [web](https://example.org) [here](#a)"
+    written = docs.update_docs(tmp_path, {"leaderboard": lambda: body, "media": lambda: body})
+    assert sorted(p.name for p in written) == ["README.md", "robustness.md"]
+    page = (tmp_path / "docs" / "robustness.md").read_text()
+    assert "](../videos/figures/x.png)" in page and "(https://example.org)" in page and "(#a)" in page
+    assert "](videos/figures/x.png)" in (tmp_path / "README.md").read_text()
+    with pytest.raises(KeyError):
+        docs.update_docs(tmp_path, {"nowhere": lambda: ""})
 
 
 def test_generators_leave_their_inputs_alone():

@@ -13,6 +13,7 @@ from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
+from irp6_mj.cli.outputs import Terminated, check_target, clear_signals, note_signal
 from irp6_mj.errors import ParameterError
 
 EXIT_BAD_INPUT = 2
@@ -25,14 +26,7 @@ EXIT_TERMINATED = 128 + signal.SIGTERM
 """Exit status after SIGTERM (the shell's convention, 128 + signal number)."""
 
 
-class Terminated(BaseException):
-    """Raised in the main thread on SIGTERM, so that ``finally`` blocks and the atomic
-    writes' clean-up run as they do for Ctrl-C (a ``BaseException``, like ``KeyboardInterrupt``)."""
-
-
 def _on_signal(signum: int, frame: object) -> None:
-    from irp6_mj.cli.outputs import note_signal
-
     note_signal(signum)
     if signum == signal.SIGINT:
         raise KeyboardInterrupt
@@ -46,8 +40,6 @@ def signals_raise() -> Iterator[None]:
     exception a library swallows still stops the command before it commits any output.
     The previous handlers are restored after; outside the main thread the block runs unchanged.
     """
-    from irp6_mj.cli.outputs import clear_signals
-
     clear_signals()
     try:
         previous = {s: signal.signal(s, _on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
@@ -94,8 +86,6 @@ def check_out_dir(text: str, option: str = "--out") -> Path:
     Raises:
         ParameterError: naming the option, the path and what is wrong with it.
     """
-    from irp6_mj.cli.outputs import check_target
-
     path = Path(text)
     if path.exists() and not path.is_dir():
         raise ParameterError(f"{option} {text!r} is a file; expected a folder (existing or to be created)")

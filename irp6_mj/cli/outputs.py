@@ -24,7 +24,6 @@ from collections.abc import Iterator
 from contextlib import contextmanager
 from pathlib import Path
 
-from irp6_mj.cli.common import Terminated
 from irp6_mj.errors import ParameterError
 
 MARKER = ".irp6-output"
@@ -35,6 +34,12 @@ FORBIDDEN_ROOTS = ("/proc", "/sys", "/dev")
 
 PACKAGE = Path(__file__).resolve().parents[1]
 """The installed package's folder (no command writes into it)."""
+
+
+class Terminated(BaseException):
+    """Raised in the main thread on SIGTERM, so that ``finally`` blocks and the atomic
+    writes' clean-up run as they do for Ctrl-C (a ``BaseException``, like ``KeyboardInterrupt``)."""
+
 
 _pending: list[int] = []
 """Signals received (SIGINT, SIGTERM) since the command started: a command that has had
@@ -85,7 +90,7 @@ def check_target(text: str, option: str = "--out") -> Path:
     if path == PACKAGE or PACKAGE in path.parents:
         raise ParameterError(f"{option} {text!r} is inside the installed package {str(PACKAGE)!r}; expected a folder "
                              "outside it such as runs/x")  # fmt: skip
-    base = path
+    base = path if path.is_dir() or not path.exists() else path.parent  # a file there: the caller's to judge
     while not base.exists() and base != base.parent:
         base = base.parent
     if not base.is_dir():
@@ -232,9 +237,14 @@ def output_file(text: str, option: str = "--out", suffix: str | None = None) -> 
     """
     if suffix is not None and Path(text).suffix != suffix:
         raise ParameterError(f"{option} must name a {suffix} file, got {text!r}")
-    path = check_target(text, option)
+    if not text or not text.strip():
+        raise ParameterError(f"{option} is empty; expected a file name")
+    path = _resolved(text, option)
     if path.is_dir():
         raise ParameterError(f"{option} {text!r} is a folder; expected a file name")
+    if path.parent.exists() and not path.parent.is_dir():
+        raise ParameterError(f"{option} {text!r}: its folder {str(path.parent)!r} is a file; expected a folder")
+    check_target(str(path.parent), f"{option} {text!r}: its folder")
     made = _made_parents(path)
     try:
         with _locked(path, text, option):

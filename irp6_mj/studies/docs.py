@@ -1,7 +1,10 @@
-"""Generated sections of README.md: every number there comes from this module's functions.
+"""Generated sections of README.md and of the pages in docs/: every number there comes from
+this module's functions.
 
-Sections are delimited by ``<!-- BEGIN name -->`` and ``<!-- END name -->``; the
-command ``python scripts/regenerate.py`` rewrites them (and REPRODUCTION.md).
+Sections are delimited by ``<!-- BEGIN name -->`` and ``<!-- END name -->``; each lives in
+one document (:data:`DOCUMENTS`), and ``python scripts/regenerate.py`` rewrites them (and
+REPRODUCTION.md). Links a section writes relative to the repository root (``videos/...``)
+are rebased for a page in docs/.
 """
 
 from __future__ import annotations
@@ -115,14 +118,55 @@ def replace_section(text: str, name: str, body: str) -> str:
     return pattern.sub(lambda mt: mt.group(1) + body.rstrip("\n") + "\n" + mt.group(2), text)
 
 
-def update_readme(path: Path = ROOT / "README.md", sections: dict[str, Callable[[], str]] | None = None) -> None:
-    """Regenerate every generated section of the README in place (atomically)."""
+DOCUMENTS: dict[str, tuple[str, ...]] = {
+    "README.md": ("media", "results"),
+    "docs/model.md": ("params", "equilibria"),
+    "docs/robustness.md": ("robustness", "leaderboard"),
+    "docs/performance.md": ("performance",),
+}
+"""Which generated sections each document holds (path relative to the repository root)."""
+
+
+def _rebased(body: str, document: str) -> str:
+    """``body``'s repository-relative links (``](videos/...)``, ``](docs/...)``) as seen from ``document``."""
+    depth = document.count("/")
+    if not depth:
+        return body
+    up = "../" * depth
+    return re.sub(r"\]\((?!https?:|#|/|\.\./)([^)]+)\)", lambda mt: f"]({up}{mt.group(1)})", body)
+
+
+def update_docs(root: Path = ROOT, sections: dict[str, Callable[[], str]] | None = None) -> list[Path]:
+    """Regenerate ``sections`` (default: every one of :data:`SECTIONS`) in the documents of
+    :data:`DOCUMENTS` under ``root``, each file atomically; the files written.
+
+    Raises:
+        KeyError: a section no document holds, or a document without a section's markers.
+    """
     from irp6_mj.io import write_text
 
-    text = path.read_text()
-    for name, fn in (sections or SECTIONS).items():
-        text = replace_section(text, name, fn())
-    write_text(path, text)
+    wanted = dict(SECTIONS if sections is None else sections)
+    homeless = [n for n in wanted if not any(n in names for names in DOCUMENTS.values())]
+    if homeless:
+        raise KeyError(f"no document holds the sections {homeless}")
+    written = []
+    for document, names in DOCUMENTS.items():
+        todo = [n for n in names if n in wanted]
+        if not todo:
+            continue
+        path = root / document
+        text = path.read_text()
+        for name in todo:
+            text = replace_section(text, name, _rebased(wanted[name](), document))
+        write_text(path, text)
+        written.append(path)
+    return written
+
+
+def update_readme(path: Path = ROOT / "README.md", sections: dict[str, Callable[[], str]] | None = None) -> None:
+    """Regenerate the generated sections (:func:`update_docs`; ``path``: the README of the
+    repository whose documents are rewritten)."""
+    update_docs(Path(path).parent, sections)
 
 
 def _load_compare(path: Path) -> dict[str, dict]:
@@ -132,16 +176,24 @@ def _load_compare(path: Path) -> dict[str, dict]:
     return {m["controller"]: m for m in rows}
 
 
-def results_section(runs: Path = ROOT / "runs") -> str:
-    """Summary tables of the paper scenario from ``irp6 report``'s compare.json files."""
-    from irp6_mj.studies.tables import summary_table
+def results_section(runs: Path = ROOT / "runs" / "report") -> str:
+    """The README's one results table: the ``paper`` scenario with both parameter sets, RMS
+    tracking error of the arm (j1-3) and the wrist (j4-6), from ``irp6 report``'s
+    ``compare.json`` files (REPRODUCTION.md has the rest)."""
+    from irp6_mj.studies.tables import md_rows, rms_over
 
-    out = []
-    for scenario in ("paper", "limits"):
+    sets = {params: _load_compare(runs / f"paper-{params}" / "compare.json") for params in ("paper", "tuned")}
+    rows = []
+    for controller in sets["paper"]:
+        cells = [controller]
         for params in ("paper", "tuned"):
-            res = _load_compare(runs / f"{scenario}-{params}" / "compare.json")
-            out += [f"**Scenario `{scenario}`, parameter set `{params}`**", "", summary_table(res), ""]
-    return "\n".join(out).rstrip("\n")
+            m = sets[params].get(controller)
+            cells += (
+                ["-", "-"] if m is None else [f"{rms_over(m['rms_error_rad'], j):.3g}" for j in (range(3), range(3, 6))]
+            )
+        rows.append(tuple(cells))
+    header = ("controller", "`paper` set: RMS j1-3 [rad]", "j4-6 [rad]", "`tuned` set: RMS j1-3 [rad]", "j4-6 [rad]")
+    return md_rows(rows, header)
 
 
 def performance_section(path: Path = ROOT / "docs" / "bench_reference.json") -> str:
