@@ -8,8 +8,14 @@ the MPC's model and QP; writes docs/testing.md. Not part of CI (it takes minutes
 mutmut (configured in pyproject.toml, ``[tool.mutmut]``) changes one operator, constant or
 call at a time in the listed modules and runs the tests that cover the changed function.
 A mutant the tests do not notice "survives". Each survivor is either killed by a new
-test or explained as equivalent in ``docs/mutation_equivalents.toml`` (the mutant's name,
-then why no test can tell it from the original); the report lists the rest as open.
+test or explained as equivalent in ``docs/mutation_equivalents.toml``; the report lists
+the rest as open.
+
+An explanation is keyed by what survives edits elsewhere in the code: the module, the
+function (``Class.method`` or ``function``) and the mutated line's text (the mutant's
+changed lines, comments dropped and white space collapsed), not by mutmut's ordinal name
+(``...__mutmut_11``), which changes whenever the function gains or loses a mutation site.
+An explanation that matches no survivor any more is reported as stale.
 """
 
 from __future__ import annotations
@@ -40,10 +46,60 @@ def module_of(name: str) -> str:
     return head.rsplit(".", 1)[0]
 
 
-def diff_of(name: str) -> str:
-    lines = [
-        ln for ln in mutmut("show", name).splitlines() if ln.startswith(("-", "+")) and ln[:3] not in ("---", "+++")
-    ]
+def function_of(name: str) -> str:
+    """``...xǁCtcPdControllerǁ__init____mutmut_11`` -> ``CtcPdController.__init__``;
+    ``...x_compute_metrics__mutmut_3`` -> ``compute_metrics``."""
+    tail = name.split("__mutmut_")[0].rsplit(".", 1)[1]
+    if tail.startswith("xǁ"):
+        _, cls, method = tail.split("ǁ", 2)
+        return f"{cls}.{method}"
+    return tail[2:] if tail.startswith("x_") else tail
+
+
+def _code_only(line: str) -> str:
+    """``line`` without its comment, white space collapsed (a quote-aware cut at ``#``)."""
+    quote = None
+    for i, ch in enumerate(line):
+        if quote:
+            if ch == quote:
+                quote = None
+        elif ch in "'\"":
+            quote = ch
+        elif ch == "#":
+            line = line[:i]
+            break
+    return " ".join(line.split())
+
+
+def mutated_text(diff: str) -> str:
+    """The mutant's changed lines (the ``+`` side of ``mutmut show``'s diff), each without
+    its comment and with white space collapsed, joined by newlines ("" for a deletion)."""
+    lines = [ln[1:] for ln in diff.splitlines() if ln.startswith("+") and not ln.startswith("+++")]
+    return "\n".join(t for t in (_code_only(ln) for ln in lines) if t)
+
+
+def key_of(name: str, diff: str) -> tuple[str, str, str]:
+    """The key of mutant ``name`` whose diff is ``diff``: (module, function, mutated text)."""
+    return module_of(name), function_of(name), mutated_text(diff)
+
+
+def load_equivalents(path: Path = EQUIVALENTS) -> dict[tuple[str, str, str], str]:
+    """``docs/mutation_equivalents.toml``: ``[[equivalent]]`` tables of module, function,
+    mutated (the text :func:`mutated_text` gives) and why -> {key: why}."""
+    if not path.exists():
+        return {}
+    out = {}
+    for e in tomllib.loads(path.read_text()).get("equivalent", []):
+        key = (e["module"], e["function"], "\n".join(_code_only(ln) for ln in e["mutated"].splitlines()))
+        if key in out:
+            raise SystemExit(f"{path.name}: two explanations of {key}")
+        out[key] = e["why"]
+    return out
+
+
+def diff_cell(diff: str) -> str:
+    """A mutant's changed lines as one table cell."""
+    lines = [ln for ln in diff.splitlines() if ln.startswith(("-", "+")) and ln[:3] not in ("---", "+++")]
     return " / ".join(ln.strip() for ln in lines)[:240].replace("|", "\\|")  # inside a table cell
 
 
@@ -53,15 +109,19 @@ def report() -> str:
         m = re.match(r"\s*(\S+): (.+)$", line)
         if m:
             statuses[m.group(1)] = m.group(2).strip()
-    equivalents = tomllib.loads(EQUIVALENTS.read_text())["equivalent"] if EQUIVALENTS.exists() else {}
+    equivalents = load_equivalents()
     by_module: dict[str, Counter] = defaultdict(Counter)
     for name, status in statuses.items():
         by_module[module_of(name)][status] += 1
     survivors = [n for n, s in statuses.items() if s in ("survived", "no tests")]
+    diffs = {n: mutmut("show", n) for n in survivors}
+    why = {n: equivalents.get(key_of(n, diffs[n])) for n in survivors}
+    why = {n: w for n, w in why.items() if w is not None}
+    stale = sorted(set(equivalents) - {key_of(n, diffs[n]) for n in why})
     killed = sum(1 for s in statuses.values() if s in ("killed", "timeout"))
-    explained = [n for n in survivors if n in equivalents]
+    explained = [n for n in survivors if n in why]
     unchecked = sum(1 for s in statuses.values() if s == "not checked")
-    open_ = [n for n in survivors if n not in equivalents]
+    open_ = [n for n in survivors if n not in why]
     lines = [
         "# Testing",
         "",
@@ -96,16 +156,21 @@ def report() -> str:
         n = sum(c.values())
         surv = [s for s in survivors if module_of(s) == module]
         lines.append(f"| `{module}` | {n} | {c['killed']} | {c['timeout']} | {len(surv)} "
-                     f"| {sum(1 for s in surv if s in equivalents)} | {c['not checked']} |")  # fmt: skip
+                     f"| {sum(1 for s in surv if s in why)} | {c['not checked']} |")  # fmt: skip
     lines += ["", "## Survivors explained as equivalent", "", "| mutant | change | why no test can tell |",
               "|---|---|---|"]  # fmt: skip
     for name in sorted(explained):
-        lines.append(f"| `{name}` | `{diff_of(name)}` | {equivalents[name]} |")
+        lines.append(f"| `{name}` | `{diff_cell(diffs[name])}` | {why[name]} |")
     lines += ["", "## Open survivors", ""]
     if open_:
-        lines += ["| mutant | change |", "|---|---|"] + [f"| `{n}` | `{diff_of(n)}` |" for n in sorted(open_)]
+        lines += ["| mutant | change |", "|---|---|"] + [f"| `{n}` | `{diff_cell(diffs[n])}` |" for n in sorted(open_)]
     else:
         lines.append("None.")
+    if stale:
+        lines += ["", "## Stale explanations", "", "Entries of `docs/mutation_equivalents.toml` that match no "
+                  "survivor (the line was changed, or its mutant is now killed): remove or re-key them.", "",
+                  "| module | function | mutated |", "|---|---|---|"]  # fmt: skip
+        lines += [f"| `{m}` | `{f}` | `{t}` |".replace("\n", " / ") for m, f, t in stale]
     return "\n".join(lines) + "\n"
 
 

@@ -244,6 +244,8 @@ class ClosedLoop:
         m, d, buf = self.model, self.data, self._buf
         qpos, qvel, ctrl, force = d.qpos, d.qvel, d.ctrl, d.actuator_force
         badqacc = d.warning[_BADQACC]
+        mj_warned = self._mj_warnings
+        qpos_w, qvel_w, ctrl_w = mj_warned
         bq, bqd, btc, bt = buf["q"], buf["qd"], buf["tau_cmd"], buf["tau"]
         bct, bit = buf["compute_time"], buf["qp_iterations"]
         sensor, disturbance, n_sub, Ts = self.sensor, self.disturbance, self.n_sub, self.Ts
@@ -272,7 +274,13 @@ class ClosedLoop:
                 self._diverge(f"controller returned a non-finite torque at t = {k * Ts:.3f} s")
                 return
             ctrl[:] = tau_cmd if actuator is None else actuator(k, tau_cmd)
-            if self._bad_actuator_output():
+            if actuator is not None and not (isfinite(norm(ctrl)) or np.all(np.isfinite(ctrl))):
+                # Diverge before MuJoCo sees it: it would zero every actuator on NaN and clamp
+                # inf to the torque limit, and the run would report ok.
+                self._diverge(
+                    f"actuator model returned a non-finite torque at t = {k * Ts:.3f} s (step {k}); "
+                    "the plant was not stepped with it: make the actuator model return finite torques"
+                )
                 return
             if disturbance is not None:
                 d.qfrc_applied[:] = disturbance(k * Ts)
@@ -283,7 +291,14 @@ class ClosedLoop:
             bct[k] = elapsed
             bit[k] = its[-1] if len(its) > it0 else 0
             self.k = k = k + 1
-            if self._mujoco_warned():
+            if (qpos_w.number or qvel_w.number or ctrl_w.number) and not badqacc.number:
+                # MuJoCo reset the plant or zeroed the actuators (non-finite accelerations
+                # too are reported by the checks below).
+                _, name, found, did, remedy = _MJ_WARNINGS[next(i for i, w in enumerate(mj_warned) if w.number)]
+                self._diverge(
+                    f"MuJoCo found {found} and {did} ({name}) in step {k - 1}, ending at t = {k * Ts:.3f} s; "
+                    f"the run is void from there: {remedy}"
+                )
                 return
             if badqacc.number:
                 self._diverge(f"MuJoCo found non-finite accelerations at t = {k * Ts:.3f} s")
@@ -293,40 +308,6 @@ class ClosedLoop:
                 self._diverge(f"state became non-finite at t = {k * Ts:.3f} s")
             elif np.max(np.abs(qpos)) > MAX_ABS_Q or np.max(np.abs(qvel)) > MAX_ABS_QD:
                 self._diverge(f"state left |q| <= {MAX_ABS_Q} rad, |qd| <= {MAX_ABS_QD} rad/s at t = {k * Ts:.3f} s")
-
-    # The two checks below are called from _advance by statements without a mutable operator,
-    # constant or argument, so the mutants of _advance keep their numbers
-    # (docs/mutation_equivalents.toml names mutants by number).
-    def _bad_actuator_output(self) -> bool:
-        """Whether the actuator model's output, now in ``data.ctrl``, holds NaN or inf; if so the
-        run diverges at this step, before MuJoCo sees it (MuJoCo would zero every actuator on
-        NaN and clamp inf to the torque limit, and the run would report ok)."""
-        if self.actuator is None:  # the controller's command itself is checked already
-            return False
-        ctrl = self.data.ctrl
-        if math.isfinite(mujoco.mju_norm(ctrl)) or np.all(np.isfinite(ctrl)):
-            return False
-        k = self.k
-        self._diverge(
-            f"actuator model returned a non-finite torque at t = {k * self.Ts:.3f} s (step {k}); "
-            "the plant was not stepped with it: make the actuator model return finite torques"
-        )
-        return True
-
-    def _mujoco_warned(self) -> bool:
-        """Whether MuJoCo raised one of :data:`_MJ_WARNINGS` in the period just stepped; if so
-        the run diverges (a few integer reads per period when none was raised)."""
-        qpos_w, qvel_w, ctrl_w = self._mj_warnings
-        if not (qpos_w.number or qvel_w.number or ctrl_w.number) or self.data.warning[_BADQACC].number:
-            return False  # none, or non-finite accelerations too: _advance's own check reports those
-        k = self.k
-        first = next(i for i, w in enumerate(self._mj_warnings) if w.number)
-        _, name, found, did, remedy = _MJ_WARNINGS[first]
-        self._diverge(
-            f"MuJoCo found {found} and {did} ({name}) in step {k - 1}, ending at t = {k * self.Ts:.3f} s; "
-            f"the run is void from there: {remedy}"
-        )
-        return True
 
     def _diverge(self, reason: str) -> None:
         self.status = "diverged"
