@@ -27,9 +27,9 @@ def _show(original: str, mutant: str) -> str:
     return "\n".join(difflib.unified_diff(original.split("\n"), mutant.split("\n"), "m.py", "m.py", lineterm=""))
 
 
-SMALL = '''def gain(x, k):
+SMALL = """def gain(x, k):
     y = x * 2  # double it
-    return y + k'''
+    return y + k"""
 
 
 def test_function_names_from_mutmut_names():
