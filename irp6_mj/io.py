@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import json
 import os
+import stat
 import tempfile
 from collections.abc import Iterator
 from contextlib import contextmanager
@@ -57,6 +58,32 @@ MAX_INPUT_BYTES = 4 * 1024 * 1024
 """Largest TOML file a user may hand in [bytes] (a parameter file is a few hundred)."""
 
 
+def check_input_file(path: str | Path, what: str, max_bytes: int = MAX_INPUT_BYTES, kind: str = "a file") -> None:
+    """Check, with ``os.stat`` and without opening it, that ``path`` (a ``what`` the user
+    named, expected to be a ``kind``) is a regular file of at most ``max_bytes``.
+
+    Raises:
+        ParameterError: missing, a directory, not a regular file (FIFO, socket, device),
+            too large, or not resolvable (a symlink loop, a NUL byte).
+    """
+    from irp6_mj.errors import ParameterError
+
+    name = repr(str(path))
+    try:
+        st = os.stat(path)
+    except FileNotFoundError:
+        raise ParameterError(f"{what} {name} not found; expected {kind}") from None
+    except (OSError, ValueError) as exc:  # a symlink loop, a name too long, a NUL byte
+        why = getattr(exc, "strerror", None) or str(exc)
+        raise ParameterError(f"{what} {name} cannot be read ({why}); expected {kind} that can be read") from None
+    if stat.S_ISDIR(st.st_mode):
+        raise ParameterError(f"{what} {name} is a directory; expected {kind}")
+    if not stat.S_ISREG(st.st_mode):
+        raise ParameterError(f"{what} {name} is not a regular file (a FIFO, socket or device); expected {kind}")
+    if st.st_size > max_bytes:
+        raise ParameterError(f"{what} {name} is {st.st_size} bytes; expected {kind} of at most {max_bytes} bytes")
+
+
 def read_input_bytes(path: str | Path, what: str, max_bytes: int = MAX_INPUT_BYTES) -> bytes:
     """The bytes of the regular file ``path`` of at most ``max_bytes``, a ``what`` the user named.
 
@@ -67,24 +94,10 @@ def read_input_bytes(path: str | Path, what: str, max_bytes: int = MAX_INPUT_BYT
     Raises:
         ParameterError: if it is missing, not a regular file, too large or unreadable.
     """
-    import stat
-
     from irp6_mj.errors import ParameterError
 
     name = repr(str(path))
-    try:
-        st = os.stat(path)
-    except FileNotFoundError:
-        raise ParameterError(f"{what} {name} not found; expected a TOML file") from None
-    except (OSError, ValueError) as exc:  # a symlink loop, a name too long, a NUL byte
-        why = getattr(exc, "strerror", None) or str(exc)
-        raise ParameterError(f"{what} {name} cannot be read ({why}); expected a readable TOML file") from None
-    if stat.S_ISDIR(st.st_mode):
-        raise ParameterError(f"{what} {name} is a directory; expected a TOML file")
-    if not stat.S_ISREG(st.st_mode):
-        raise ParameterError(f"{what} {name} is not a regular file (a FIFO, socket or device); expected a TOML file")
-    if st.st_size > max_bytes:
-        raise ParameterError(f"{what} {name} is {st.st_size} bytes; expected a TOML file of at most {max_bytes} bytes")
+    check_input_file(path, what, max_bytes, "a TOML file")
     try:
         fd = os.open(path, os.O_RDONLY | os.O_NONBLOCK | getattr(os, "O_NOCTTY", 0))
     except OSError as exc:

@@ -48,6 +48,9 @@ CASES = [
     (["beyond", "--quick", "--out", "/"], "the file system's root"),
     (["tune", "--out", "/dev/null"], "must name a .json file"),
     (["report", "--out", "/proc/x"], "is under /proc"),
+    (["robustness", "--quick", "--seeds", "100000"], "seeds = 100000 is outside the allowed range"),
+    (["check-dynamics", "--model", "/dev/zero"], "--model '/dev/zero' is not a regular file"),
+    (["render", "--controller", "ctc-pd", "--duration", "0.01", "--out", "v.mp4"], "--duration 0.01 is outside"),
 ]
 
 
@@ -61,6 +64,14 @@ def test_bad_input_is_one_line_exit_2_before_any_work(args, message, tmp_path, c
     assert code == 2, err
     assert message in err and len(err.strip().splitlines()) == 1, err
     assert out == "" and not (tmp_path / "runs").exists()
+
+
+def test_an_output_path_through_a_symlink_loop_is_refused(tmp_path, capsys):
+    """``--out`` through a symlink loop: one line, exit 2, nothing written."""
+    (tmp_path / "loop").symlink_to(tmp_path / "loop")
+    code = main([*RUN, "--out", str(tmp_path / "loop" / "out")])
+    err = capsys.readouterr().err
+    assert code == 2 and "cannot be resolved" in err and len(err.strip().splitlines()) == 1, err
 
 
 def test_parameter_file_must_be_a_small_regular_file(tmp_path):

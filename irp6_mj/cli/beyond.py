@@ -10,9 +10,10 @@ def main(args: argparse.Namespace) -> int:
     """Run ``irp6 beyond`` with parsed ``args``; the exit status."""
     from irp6_mj.cli.outputs import output_folder
     from irp6_mj.io import write_json, write_text
-    from irp6_mj.studies.beyond import beyond_markdown, plot_pressure, run_beyond
 
     with output_folder(args.out, command="irp6 beyond") as tmp:
+        from irp6_mj.studies.beyond import beyond_markdown, plot_pressure, run_beyond
+
         data = run_beyond(quick=args.quick)
         plot_pressure(data, tmp / "beyond.png")
         write_text(tmp / "beyond.md", "\n".join(beyond_markdown(data, "beyond.png")) + "\n")

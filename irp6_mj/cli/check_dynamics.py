@@ -8,7 +8,11 @@ from typing import Any
 
 def main(args: argparse.Namespace) -> int:
     """Run ``irp6 check-dynamics`` with parsed ``args``; the exit status."""
+    from irp6_mj.io import check_input_file
     from irp6_mj.model.check import ABS_TOL, REL_TOL, cross_check
+
+    if args.model is not None:  # a FIFO or a device would hang MuJoCo's reader
+        check_input_file(args.model, "--model", 64 * 1024 * 1024, "an MJCF file")
 
     rows = cross_check(samples=args.samples, seed=args.seed, model_path=args.model)
     print(

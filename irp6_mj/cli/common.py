@@ -180,6 +180,10 @@ def scenario_from_args(args: argparse.Namespace, Ts: float | None = None) -> Any
     duration = getattr(args, "duration", None)
     if duration is None:
         return sc
+    if Ts is None and hasattr(args, "params"):  # a command that did not pass its Ts: the one its options give
+        from irp6_mj.cli.params import params_from_args
+
+        Ts = params_from_args(args)[0].Ts
     lo = MIN_CONTROL_STEPS * (Ts if Ts is not None else 0.0)
     if Ts is not None and not (lo <= duration <= MAX_DURATION_S):  # NaN fails both
         raise ParameterError(f"--duration {duration!r} is outside [{lo:g}, {MAX_DURATION_S:g}] s (at least "

@@ -12,9 +12,10 @@ def main(args: argparse.Namespace) -> int:
     from irp6_mj.cli.common import phase
     from irp6_mj.cli.outputs import output_folder
     from irp6_mj.io import write_json, write_text
-    from irp6_mj.studies.report import reproduction_markdown, run_reproduction
 
     with output_folder(args.out, command="irp6 report") as tmp:
+        from irp6_mj.studies.report import reproduction_markdown, run_reproduction
+
         data = run_reproduction(tmp, progress=phase)
         data["runs_dir"] = args.out  # the folder's name once it is in place, not the temporary one's
         write_json(tmp / "reproduction.json", data)

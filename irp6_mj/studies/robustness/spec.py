@@ -39,6 +39,17 @@ DEFAULT_FAULTS: dict[str, tuple[Fault, ...]] = {
 }
 """The study's fault cases, each run on the nominal plant (qp-failure: QP controllers only)."""
 
+MAX_SEEDS = 1000
+"""Most link-mass draws per spread level (each is a closed-loop run per controller)."""
+
+
+def _check_seeds(value: Any) -> int:
+    seeds = check_count(value, "seeds", 1)
+    if seeds > MAX_SEEDS:
+        raise ParameterError(f"seeds = {seeds} is outside the allowed range: an integer in [1, {MAX_SEEDS}]")
+    return seeds
+
+
 TOL_RMS_FACTOR = 2.0
 """A mismatch is tolerated if the run stays ok and its RMS error is at most this times nominal..."""
 TOL_RMS_ABS = 1e-3
@@ -111,7 +122,7 @@ class StudySpec:
             payload_kg=levels("payload_kg", check_payload),
             friction_scale=levels("friction_scale", check_friction_scale),
             mass_spread=levels("mass_spread", check_mass_spread),
-            seeds=check_count(self.seeds, "seeds", 1),
+            seeds=_check_seeds(self.seeds),
             seed=check_count(self.seed, "seed", 0),
             faults=faults,
         )
