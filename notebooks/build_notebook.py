@@ -32,7 +32,7 @@ frames come from `irp6_mj.visual.recording.FrameRecorder`, which draws a `Simula
   held over the period (zero-order hold), saturated to eq. 5.
 * Frames are rendered off-screen (`MUJOCO_GL=egl`, which also works on a CPU-only
   machine through Mesa's llvmpipe). The translucent arm is the **desired** pose $q_d$.
-* The reading of every gap in the paper is in the README's "Reading the paper" tables.
+* The reading of every gap in the paper is in `docs/model.md` and `docs/reading-the-paper.md`.
 
 Run it top to bottom; it takes well under two minutes on a laptop CPU.
 """)
@@ -60,8 +60,10 @@ independent analytic Newton-Euler model built from the paper's Tables 1 and 2.
 """)
 
 code(r"""
+import os
 import time
 
+os.environ.setdefault("MUJOCO_GL", "egl")  # off-screen rendering without a display; before mujoco loads
 NB_START = time.perf_counter()  # wall clock at the start [s]
 
 import imageio_ffmpeg
@@ -69,7 +71,7 @@ import matplotlib.pyplot as plt
 import mediapy
 import numpy as np
 
-from irp6_mj import (  # importing irp6_mj first selects MUJOCO_GL=egl before mujoco loads
+from irp6_mj import (
     CROSS_CHECK_ABS_TOL,
     CROSS_CHECK_REL_TOL,
     PAPER,

@@ -74,14 +74,19 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         with signals_raise():
             status = int(args.func(args) or 0)
-        signum = interrupted()
-        if signum is not None:  # a signal whose exception a library swallowed: no output was committed
-            raise KeyboardInterrupt if signum == signal.SIGINT else Terminated(signum)
+        if interrupted() is not None:  # a signal whose exception a library swallowed: no output was committed
+            return _stopped()
         return status
+    except (KeyboardInterrupt, Terminated):
+        return _stopped()
     except Irp6Error as exc:
+        if interrupted() is not None:  # e.g. a child process killed by the same Ctrl-C
+            return _stopped()
         print(f"irp6 {args.command}: error: {exc}", file=sys.stderr)
         return EXIT_BAD_INPUT
     except OSError as exc:  # a file system or resource error the checks could not foresee
+        if interrupted() is not None:  # ffmpeg or a worker killed by the same Ctrl-C: a broken pipe
+            return _stopped()
         where = f" {str(exc.filename)!r}" if exc.filename else ""
         print(f"irp6 {args.command}: error: cannot write{where}: {exc.strerror or exc}", file=sys.stderr)
         return EXIT_BAD_INPUT
@@ -89,9 +94,12 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(f"irp6 {args.command}: error: out of memory; expected smaller sizes (horizons, durations, frames)",
               file=sys.stderr)  # fmt: skip
         return EXIT_BAD_INPUT
-    except KeyboardInterrupt:
-        print("irp6: interrupted", file=sys.stderr)
-        return EXIT_INTERRUPTED
-    except Terminated:
+
+
+def _stopped() -> int:
+    """Report an interruption (Ctrl-C: 130) or termination (SIGTERM: 143); its exit status."""
+    if interrupted() == signal.SIGTERM:
         print("irp6: terminated", file=sys.stderr)
         return EXIT_TERMINATED
+    print("irp6: interrupted", file=sys.stderr)
+    return EXIT_INTERRUPTED
