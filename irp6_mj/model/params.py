@@ -6,7 +6,7 @@ model is written separately (``models/irp6.xml``); ``tests/test_model.py`` asser
 the two agree, so an edit to either side is caught.
 
 Where the paper is silent or physically impossible the reading taken is stated next to
-the value and in the README's parameter table.
+the value and in the parameter table of docs/model.md.
 """
 
 from __future__ import annotations
