@@ -208,3 +208,14 @@ def test_generators_leave_their_inputs_alone():
     paper_claims(res, SC)
     tables.summary_table(res)
     assert res == before
+
+
+def test_every_generated_section_has_its_markers_in_its_document():
+    """Each section of studies.docs.SECTIONS lives in exactly one document of DOCUMENTS,
+    and that document holds its BEGIN/END markers once (so update_docs can rewrite it)."""
+    homes = [n for names in docs.DOCUMENTS.values() for n in names]
+    assert sorted(homes) == sorted(docs.SECTIONS)
+    for document, names in docs.DOCUMENTS.items():
+        text = (docs.ROOT / document).read_text()
+        for n in names:
+            assert text.count(f"<!-- BEGIN {n} -->") == 1 and text.count(f"<!-- END {n} -->") == 1, (document, n)
