@@ -150,3 +150,17 @@ def test_ctrl_c_and_sigterm_while_rendering_leave_no_partial_video(tmp_path, cap
     delays = [rng.uniform(0.05, 0.9) for _ in range(6)]
     codes = _interrupted_runs(lambda i: base + (["--logs"] if i % 2 else []), [plain, logs], out, delays, capsys)
     assert {130, 143} & set(codes)
+
+
+def test_a_resumable_folder_is_held_but_written_in_place(tmp_path):
+    """held_folder (for resumable commands): what is there stays, a second holder is refused."""
+    from irp6_mj.cli.outputs import held_folder
+
+    out = tmp_path / "lb"
+    with held_folder(str(out)) as path:
+        (path / "saved.json").write_text("{}")
+        with pytest.raises(ParameterError, match="being written"), held_folder(str(out)):
+            pass
+    with held_folder(str(out)) as path:
+        assert (path / "saved.json").exists()
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["lb"]

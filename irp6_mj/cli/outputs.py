@@ -267,3 +267,30 @@ def output_file(text: str, option: str = "--out", suffix: str | None = None) -> 
             except OSError:
                 break
         raise
+
+
+@contextmanager
+def held_folder(text: str, option: str = "--out") -> Iterator[Path]:
+    """Check ``text`` (:func:`check_target`) and hold its lock for the block, writing in
+    place: for a command that resumes from what an interrupted run saved there (the
+    leaderboard's ``runs/``), where a temporary folder would lose that; each file it writes
+    must itself be atomic. Yields the resolved folder.
+
+    Raises:
+        ParameterError: a bad path, a file there, or a folder another command holds.
+    """
+    path = check_target(text, option)
+    if path.exists() and not path.is_dir():
+        raise ParameterError(f"{option} {text!r} is a file; expected a folder")
+    made = _made_parents(path)
+    try:
+        with _locked(path, text, option):
+            path.mkdir(exist_ok=True)
+            yield path
+    except BaseException:
+        for p in made:
+            try:
+                p.rmdir()
+            except OSError:
+                break
+        raise
