@@ -56,8 +56,11 @@ def main(args: argparse.Namespace) -> int:
         return _robot(args)
     if args.write_model or args.params_file:
         raise ParameterError("--write-model and --params-file go with --robot; expected --robot FILE|menagerie:NAME")
+    from irp6_mj.io import check_input_file
     from irp6_mj.model.check import cross_check
 
+    if args.model is not None:  # a FIFO or a device would hang MuJoCo's reader
+        check_input_file(args.model, "--model", 64 * 1024 * 1024, "an MJCF file")
     rows = cross_check(samples=args.samples, seed=args.seed, model_path=args.model)
     return _report(rows, "MuJoCo (mj_fullM, qfrc_bias, qfrc_passive) vs analytic Newton-Euler", args)
 
