@@ -1,4 +1,4 @@
-"""The compiled kernels of the varying-model engine, each against numpy at random inputs."""
+"""The compiled kernels of the time-varying engine, each against numpy at random inputs."""
 
 from __future__ import annotations
 
@@ -41,19 +41,23 @@ def _dense_theta(hz: SegmentedHorizon, T: np.ndarray) -> np.ndarray:
     return Th
 
 
-@pytest.mark.parametrize("seed", [0, 1])
-def test_hessian_and_gradient_are_the_dense_condensed_ones(seed):
-    """H = 2 Theta' Psi Theta + diag(lam2), f = 2 Theta' Psi vec(E)."""
-    _, hz, _, T, psi, lam2, E, _, G4 = _problem(seed)
+def _hessian_and_gradient(hz, T, psi, lam2, E):
+    """H = 2 Theta' Psi Theta + diag(lam2), f = 2 Theta' Psi vec(E), dense."""
     Th = _dense_theta(hz, T)
     Psi = np.diag(np.tile(psi, hz.Np))
-    H_ref = 2.0 * Th.T @ Psi @ Th + np.diag(lam2)
-    f_ref = 2.0 * Th.T @ Psi @ E.ravel()
+    return 2.0 * Th.T @ Psi @ Th + np.diag(lam2), 2.0 * Th.T @ Psi @ E.ravel()
+
+
+@pytest.mark.parametrize("seed", [0, 1])
+def test_segmented_gram_is_the_dense_one(seed):
+    """Theta_S' diag(Psi) Theta_S from the segments' structure equals the dense product."""
+    _, hz, _, T, psi, lam2, _, _, G4 = _problem(seed)
+    Th = _dense_theta(hz, T)
+    ref = Th.T @ np.diag(np.tile(psi, hz.Np)) @ Th
     nU = lam2.size
-    H, f = np.empty((nU, nU)), np.empty(nU)
-    kernels.hessian_and_gradient(T, psi, G4, lam2, np.ascontiguousarray(hz.Wq), E, H, f)
-    np.testing.assert_allclose(H, H_ref, rtol=1e-12, atol=1e-12 * np.abs(H_ref).max())
-    np.testing.assert_allclose(f, f_ref, rtol=1e-12, atol=1e-12 * np.abs(f_ref).max())
+    out = np.empty((nU, nU))
+    kernels.segmented_gram(T, psi, 0.5 * G4, out)
+    np.testing.assert_allclose(out, ref, rtol=1e-12, atol=1e-12 * np.abs(ref).max())
 
 
 def test_cholesky_solve_and_spd_inverse_against_numpy():
@@ -122,13 +126,12 @@ def test_feasible_is_every_dense_row_within_its_bounds(seed):
     dz = np.full(nU, 0.4)
     q_min, q_max = np.full(n, -1.0), np.full(n, 1.0)
     A, lo, hi = _rows_of(hz, T, y_free, ut, dz, q_min, q_max)
-    Wq = np.ascontiguousarray(hz.Wq)
     answers = set()
     for _ in range(40):
         z = rng.uniform(-0.1, 0.1, nU) * rng.choice([0.1, 1.0, 5.0])
         r = A @ z
         expected = bool(np.all(r <= hi + 1e-9) and np.all(r >= lo - 1e-9))
-        assert kernels.feasible(z, T, Wq, ut, y_free, dz, q_min, q_max, 1e-9) == expected
+        assert kernels.feasible(z, A[nU : 2 * nU], A[2 * nU :], lo, hi, 1e-9) == expected
         answers.add(expected)
     assert answers == {True, False}
 
@@ -139,9 +142,7 @@ def test_working_set_is_the_equality_constrained_optimum_and_its_kkt_check():
     solve; a wrong side, a missing row and no row are refused."""
     rng, hz, _, T, psi, lam2, E, y_free, G4 = _problem(7)
     n, nU = 3, 3 * hz.Nu
-    Wq = np.ascontiguousarray(hz.Wq)
-    H, f = np.empty((nU, nU)), np.empty(nU)
-    kernels.hessian_and_gradient(T, psi, G4, lam2, Wq, E, H, f)
+    H, f = _hessian_and_gradient(hz, T, psi, lam2, E)
     L = np.linalg.cholesky(H)
     z0 = np.linalg.solve(H, -f)
     ut = np.zeros(n)
@@ -162,15 +163,16 @@ def test_working_set_is_the_equality_constrained_optimum_and_its_kkt_check():
     sides = np.sign(ref.lam[rows])
     assert rows.size >= 2 and {1.0, -1.0} <= set(sides.tolist())
     z, lam = np.empty(nU), np.empty(nU)
-    args = (L, z0, T, Wq, ut, y_free, dz, q_min, q_max)
+    args = (L, z0, A[nU : 2 * nU], A[2 * nU :], lo, hi)
     assert kernels.try_working_set(*args, rows, sides, 1e-9, 1e-10, z, lam)
     np.testing.assert_allclose(z, ref.z, rtol=0, atol=1e-8)
     np.testing.assert_allclose(lam[: rows.size], ref.lam[rows], rtol=1e-6)
     assert not kernels.try_working_set(*args, rows, -sides, 1e-9, 1e-10, z, lam)  # wrong sides
     assert not kernels.try_working_set(*args, rows[1:], sides[1:], 1e-9, 1e-10, z, lam)  # a row missing
     assert not kernels.try_working_set(*args, np.empty(0, np.int64), np.empty(0), 1e-9, 1e-10, z, lam)
-    work = (np.empty((nU, nU)), np.empty((nU, nU)), np.empty(nU), z, lam, np.empty(nU))
-    code = kernels.plan_step(T, psi, G4, lam2, Wq, E, y_free, ut, dz, q_min, q_max, rows, sides, 1e-9, 1e-10, *work)
+    work = (np.empty((nU, nU)), np.empty(nU), z, lam)
+    blocks = (A[nU : 2 * nU], A[2 * nU :])
+    code = kernels.plan_step(H, f, *blocks, lo, hi, rows, sides, 1e-9, 1e-10, *work)
     assert code == kernels.PLAN_WORKING_SET
     np.testing.assert_allclose(z, ref.z, rtol=0, atol=1e-8)
     loose = (np.full(n, -100.0), np.full(n, 100.0))
@@ -178,13 +180,13 @@ def test_working_set_is_the_equality_constrained_optimum_and_its_kkt_check():
     z_small = np.linalg.solve(H, -2.0 * _dense_theta(hz, T).T @ np.diag(np.tile(psi, hz.Np)) @ small.ravel())
     A2, lo2, hi2 = _rows_of(hz, T, y_free, ut, dz, *loose)
     assert np.all(A2 @ z_small <= hi2) and np.all(A2 @ z_small >= lo2)
-    code = kernels.plan_step(T, psi, G4, lam2, Wq, small, y_free, ut, dz, *loose, rows, sides, 1e-9, 1e-10, *work)
+    f_small = _hessian_and_gradient(hz, T, psi, lam2, small)[1]
+    code = kernels.plan_step(H, f_small, A2[nU : 2 * nU], A2[2 * nU :], lo2, hi2, rows, sides, 1e-9, 1e-10, *work)
     assert code == kernels.PLAN_UNCONSTRAINED  # the stale working set is refused; z0 meets every row
     np.testing.assert_allclose(z, z_small, rtol=1e-9, atol=1e-12)
-    code = kernels.plan_step(T, psi, G4, lam2, Wq, E, y_free, ut, dz, q_min, q_max, np.empty(0, np.int64),
-                             np.empty(0), 1e-9, 1e-10, *work)  # fmt: skip
+    code = kernels.plan_step(H, f, *blocks, lo, hi, np.empty(0, np.int64), np.empty(0), 1e-9, 1e-10, *work)
     assert code == kernels.PLAN_NEEDS_SOLVER
-    np.testing.assert_allclose(work[2], z0, rtol=0, atol=1e-9 * (1.0 + np.abs(z0).max()))  # z0 for the solver
-    code = kernels.plan_step(T, psi, G4, -1e6 * np.abs(lam2) - 1e6, Wq, E, y_free, ut, dz, q_min, q_max,
-                             rows, sides, 1e-9, 1e-10, *work)  # fmt: skip
+    np.testing.assert_allclose(work[1], z0, rtol=0, atol=1e-9 * (1.0 + np.abs(z0).max()))  # z0 for the solver
+    code = kernels.plan_step(H - 1e6 * (np.abs(H).max() + 1.0) * np.eye(nU), f, *blocks, lo, hi, rows, sides, 1e-9,
+                             1e-10, *work)  # fmt: skip
     assert code == kernels.PLAN_NOT_DEFINITE  # H indefinite: no factor, no candidate

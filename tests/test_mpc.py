@@ -10,26 +10,31 @@ import pytest
 import scipy.linalg
 import scipy.optimize
 from conftest import short_scenario
+from mpc_reference import (
+    condensed_qp_by_hand,
+    increment_response,
+    prediction_matrices,
+    record_steps,
+    rollout,
+    step_qp_by_hand,
+    zoh,
+)
 
 from irp6_mj.control import QpController, make_controller
 from irp6_mj.control.mpc import (
     INJECTED_FAILURE,
     DaqpBackend,
-    FastMpc,
+    FixedModelMpc,
     MpcController,
     OsqpBackend,
-    PlainMpc,
-    VaryingMpc,
-    build_condensed_qp,
+    Prediction,
+    VaryingModelMpc,
+    default_problem,
     disturbance_update,
-    increment_response,
-    kkt_residuals,
-    prediction_matrices,
+    kernels,
     reference_trajectory,
-    rollout,
     smoothing_factor,
     solve_exact,
-    zoh,
 )
 from irp6_mj.control.mpc.model import SegmentedHorizon
 from irp6_mj.control.mpc.soft_limits import SLACK_TOL, VIOLATION_TOL, StageSolvers, solve_least_violation
@@ -198,8 +203,14 @@ def test_condensed_qp_is_eq_12_evaluated_by_simulation():
     psi, lam, tau = np.array([300.0, 700.0]), np.array([1e-4, 3e-4]), np.array([50.0, 20.0])
     q_ref = rng.standard_normal((Np, n))
     free = rollout(q0, qd0, Minv, u_prev - bias, Ts)
-    qp = build_condensed_qp(increment_response(Minv, Ts, Nu), free.q, q_ref, u_prev, psi=psi, lam=lam,
-                            tau_max=tau, du_max=0.5 * tau, q_min=-np.ones(n), q_max=np.ones(n))  # fmt: skip
+    problem = default_problem(psi=psi, lam=lam, du_max=0.5 * tau, q_min=-np.ones(n), q_max=np.ones(n),
+                              slack_penalty=1e5, slack_quadratic=1e3)  # fmt: skip
+    ThS = increment_response(Minv, Ts, Nu) * np.tile(tau, Nu)
+    qp = problem.qp(Prediction.evaluated(ThS, free.q, q_ref, u_prev, tau, Np, Nu))
+    by_hand = condensed_qp_by_hand(increment_response(Minv, Ts, Nu), free.q, q_ref, u_prev, psi=psi, lam=lam,
+                                   tau_max=tau, du_max=0.5 * tau, q_min=-np.ones(n), q_max=np.ones(n))  # fmt: skip
+    for a, b in zip(qp[:5], by_hand, strict=True):
+        np.testing.assert_allclose(a, b, rtol=1e-12, atol=1e-12 * np.abs(b).max())
 
     def eq12(z):
         du = z.reshape(Nu, n) * tau
@@ -246,7 +257,7 @@ def test_solution_satisfies_kkt_and_matches_independent_solves(dyn):
     cold = DaqpBackend(H, A, f, lo, hi).solve(f, lo, hi)
     assert cold.ok
     np.testing.assert_allclose(x, cold.x, atol=1e-9, rtol=0)
-    res = kkt_residuals(H, A, f, lo, hi, x, cold.lam)
+    res = cold._replace(x=x).residuals(qp)
     scale = np.abs(H).max()
     assert res["stationarity"] < 1e-9 * scale and res["primal"] < 1e-9
     assert res["dual"] == 0.0 and res["complementarity"] < 1e-9 * scale
@@ -310,7 +321,7 @@ def test_feasible_hard_qp_keeps_the_limits_at_any_weight(dyn):
     for psi in (1e3, 1e6, 1e9):
         ctrl = _planted_qp(dyn, PAPER.q_max[3] - 0.05, 0.5)
         ctrl.set_params(replace(ctrl.params, psi=(psi,) * 3))
-        ctrl.reset(ctrl._ref, np.r_[0, 0, 0, PAPER.q_max[3] - 0.05, 0, 0], np.zeros(6))
+        ctrl.reset(ctrl.ref, np.r_[0, 0, 0, PAPER.q_max[3] - 0.05, 0, 0], np.zeros(6))
         ctrl.compute(0, np.r_[0, 0, 0, PAPER.q_max[3] - 0.05, 0, 0], np.r_[0, 0, 0, 0.5, 0, 0])
         qp, sol = ctrl.mpc.step_qp(), ctrl.mpc.last_solution
         assert sol.stage == "hard", (psi, sol.stage)
@@ -361,7 +372,7 @@ def test_fast_engine_equals_the_plain_qp_at_every_step(model, dyn, controller, s
     cold solve of the plain QP of that step, and satisfies its KKT conditions."""
     ps = parameter_set("paper")
     ctrl = make_controller(controller, dyn, ps)
-    assert isinstance(ctrl.mpc, FastMpc)
+    assert isinstance(ctrl.mpc, FixedModelMpc)
     sc = get_scenario(scenario)
     loop = ClosedLoop(model, ctrl, sc.trajectory(), sc.duration)
     kinds = set()
@@ -373,8 +384,8 @@ def test_fast_engine_equals_the_plain_qp_at_every_step(model, dyn, controller, s
         kinds.add(sol.stage if sol.iterations else "skipped")
         if sol.stage == "hard":
             np.testing.assert_allclose(sol.z, ref.z, atol=1e-7, rtol=0, err_msg=f"step {loop.k - 1}")
-            lam = DaqpBackend(qp.H, qp.A, qp.f, qp.lower, qp.upper).solve(qp.f, qp.lower, qp.upper).lam
-            res = kkt_residuals(qp.H, qp.A, qp.f, qp.lower, qp.upper, sol.z, lam)
+            cold = DaqpBackend(qp.H, qp.A, qp.f, qp.lower, qp.upper).solve(qp.f, qp.lower, qp.upper)
+            res = cold._replace(x=sol.z).residuals(qp)
             assert res["primal"] < 1e-8 and res["stationarity"] < 1e-6 * np.abs(qp.H).max(), res
         else:  # the least violation: the same violation, the same cost, to the solver's accuracy
             np.testing.assert_allclose(sol.slack, ref.slack, atol=1e-6)
@@ -395,7 +406,8 @@ def test_varying_engine_equals_the_plain_qp_at_every_step(model, dyn, controller
     section = "mpc" if controller == "mpc" else "hybrid.mpc"
     ps = with_overrides(parameter_set("paper"), {f"{section}.linearisation": mode})
     ctrl = make_controller(controller, dyn, ps)
-    assert isinstance(ctrl.mpc, VaryingMpc)
+    assert isinstance(ctrl.mpc, VaryingModelMpc)
+    seen = record_steps(ctrl.mpc)
     sc = get_scenario(scenario)
     loop = ClosedLoop(model, ctrl, sc.trajectory(), sc.duration)
     kinds = set()
@@ -403,8 +415,8 @@ def test_varying_engine_equals_the_plain_qp_at_every_step(model, dyn, controller
         solves = ctrl.mpc.diagnostics.backend_solves
         loop.step()
         qp, sol = ctrl.mpc.step_qp(), ctrl.mpc.last_solution
-        plain_qp = PlainMpc._build_qp(ctrl.mpc)  # the plain engine's build of the same step
-        for a, b in zip(qp[:5], plain_qp[:5], strict=True):
+        by_hand = step_qp_by_hand(ctrl.mpc, seen[-1])  # the step's QP written out from eq. 8-12
+        for a, b in zip(qp[:5], by_hand, strict=True):
             np.testing.assert_allclose(a, b, rtol=1e-10, atol=1e-10 * np.abs(b).max())
         ref = solve_exact(qp)
         assert ref.ok and ref.stage == sol.stage
@@ -412,7 +424,7 @@ def test_varying_engine_equals_the_plain_qp_at_every_step(model, dyn, controller
         kinds.add(sol.stage if backend else ("active set" if sol.iterations else "skipped"))
         if sol.stage == "hard":
             np.testing.assert_allclose(sol.z, ref.z, atol=1e-7, rtol=0, err_msg=f"step {loop.k - 1}")
-            res = kkt_residuals(qp.H, qp.A, qp.f, qp.lower, qp.upper, sol.z, sol.lam)  # its own multipliers
+            res = sol.residuals(qp)  # its own multipliers
             scale = np.abs(qp.H).max()
             assert res["primal"] < 1e-8 and res["stationarity"] < 1e-7 * scale, res
             assert res["dual"] == 0.0 and res["complementarity"] < 1e-7 * scale, res
@@ -428,7 +440,7 @@ def test_varying_engine_rejects_a_stale_active_set(dyn):
     side, a row missing or a row too many is refused (the step then goes to the solver)."""
     p = MpcParams(Np=8, Nu=3, psi=(1000.0, 1000.0), lam=(1e-4, 1e-4), T_ref=0.0, linearisation="current")
     ctrl = MpcController(dyn, 0.01, p, joints=(3, 4))
-    assert isinstance(ctrl.mpc, VaryingMpc)
+    assert isinstance(ctrl.mpc, VaryingModelMpc)
     q0, qd0 = np.zeros(6), np.zeros(6)
     q0[3], qd0[3] = PAPER.q_max[3] - 0.05, 1.0
     goal = q0.copy()
@@ -441,30 +453,37 @@ def test_varying_engine_rejects_a_stale_active_set(dyn):
     rows = np.flatnonzero(sol.lam)
     sides = np.sign(sol.lam[rows])
     assert rows.size >= 3
-    model, _, free, _, u_prev = mpc._step_terms
-    args = (scipy.linalg.cholesky(qp.H), np.linalg.solve(qp.H, -qp.f), model.Minv_s * mpc.tau_max,
-            u_prev / mpc.tau_max, free.q)  # fmt: skip
-    good = mpc._try_active_set(*args, rows, sides)
-    assert good is not None and good.iterations == 1
-    np.testing.assert_allclose(good.z, sol.z, atol=1e-9)
-    np.testing.assert_allclose(good.lam, sol.lam, atol=1e-6 * np.abs(sol.lam).max())
-    assert mpc._try_active_set(*args, rows, -sides) is None  # wrong sides
-    assert mpc._try_active_set(*args, rows[1:], sides[1:]) is None  # a row missing: it is then violated
+    nU = mpc.nU
+
+    def try_set(rows, sides):  # the kernel's working-set step on the step's QP
+        z, lam = np.empty(nU), np.empty(nU)
+        ok = kernels.try_working_set(np.linalg.cholesky(qp.H), np.linalg.solve(qp.H, -qp.f), qp.A[:nU], qp.A[nU:],
+                                     qp.lower, qp.upper, np.asarray(rows, np.int64), np.asarray(sides, float), 1e-9,
+                                     1e-10, z, lam)  # fmt: skip
+        return (z, lam[: len(rows)]) if ok else None
+
+    good = try_set(rows, sides)
+    assert good is not None
+    np.testing.assert_allclose(good[0], sol.z, atol=1e-9)
+    np.testing.assert_allclose(good[1], sol.lam[rows], atol=1e-6 * np.abs(sol.lam).max())
+    assert try_set(rows, -sides) is None  # wrong sides
+    assert try_set(rows[1:], sides[1:]) is None  # a row missing: it is then violated
     inactive = np.setdiff1d(np.flatnonzero(np.abs(qp.violation(sol.z)) == 0.0), rows)
     extra = inactive[inactive >= 2 * mpc.nU][:1]  # an output row with room to spare
     both = np.sort(np.concatenate([rows, extra]))
     both_sides = np.where(np.isin(both, rows), 0.0, 1.0)
     both_sides[np.isin(both, rows)] = sides
-    assert mpc._try_active_set(*args, both, both_sides) is None  # a row too many: a multiplier of the wrong sign
+    assert try_set(both, both_sides) is None  # a row too many: a multiplier of the wrong sign
 
 
 @pytest.mark.parametrize("scenario", ["paper", "limits"])
-def test_plain_engine_with_the_fixed_model_equals_the_fast_engine(model, dyn, scenario):
+def test_the_varying_engine_on_the_fixed_model_equals_the_fixed_engine(model, dyn, scenario):
+    """Both engines, compiled from the same problem, give the same run on the fixed model."""
     ps = parameter_set("paper")
     fast = MpcController(dyn, ps.Ts, ps.mpc)
-    assert isinstance(fast.mpc, FastMpc)
+    assert isinstance(fast.mpc, FixedModelMpc)
     plain = MpcController(dyn, ps.Ts, ps.mpc)
-    plain.mpc = PlainMpc(dyn, ps.Ts, plain.params, range(6))
+    plain.mpc = VaryingModelMpc(dyn, ps.Ts, plain.params, range(6))
     sc = get_scenario(scenario)
     a = ClosedLoop(model, fast, sc.trajectory(), sc.duration).run()
     b = ClosedLoop(model, plain, sc.trajectory(), sc.duration).run()
@@ -763,7 +782,7 @@ def test_set_params_between_steps_keeps_the_state(model, dyn):
     loop.step(50)
     u, d = ctrl.mpc.u_prev, ctrl.mpc.d
     ctrl.set_params(replace(ps.mpc, psi=tuple(2 * np.asarray(ps.mpc.psi)), Nu=4, linearisation="current"))
-    assert ctrl.mpc.Nu == 4 and isinstance(ctrl.mpc, PlainMpc)
+    assert ctrl.mpc.Nu == 4 and isinstance(ctrl.mpc, VaryingModelMpc)
     np.testing.assert_array_equal(ctrl.mpc.u_prev, u)
     np.testing.assert_array_equal(ctrl.mpc.d, d)
     loop.run()
@@ -845,6 +864,6 @@ def test_reset_and_set_params_hand_the_engine_the_whole_reference(dyn):
     assert np.abs(ref.qd).max() > 0.1
     ctrl.reset(ref, ref.q[0], ref.qd[0])
     assert ctrl.ref is ref
-    np.testing.assert_array_equal(ctrl.mpc._ref.qd[:60], ref.qd)
+    np.testing.assert_array_equal(ctrl.mpc.reference.qd[:60], ref.qd)
     ctrl.set_params(replace(ctrl.params, Np=20))
-    np.testing.assert_array_equal(ctrl.mpc._ref.qd[:60], ref.qd)
+    np.testing.assert_array_equal(ctrl.mpc.reference.qd[:60], ref.qd)

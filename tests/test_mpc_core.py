@@ -10,12 +10,11 @@ import pytest
 
 from irp6_mj.control.base import ControllerStats
 from irp6_mj.control.mpc import (
-    FastMpc,
+    FixedModelMpc,
     Linearisation,
     LinearMpc,
     MpcController,
-    PlainMpc,
-    VaryingMpc,
+    VaryingModelMpc,
     build_mpc,
 )
 from irp6_mj.control.mpc.soft_limits import SoftSolution
@@ -46,7 +45,11 @@ def _state() -> tuple[np.ndarray, np.ndarray]:
 # ----------------------------------------------------------------------------- a fresh engine
 @pytest.mark.parametrize(
     ("kw", "engine"),
-    [({}, FastMpc), ({"linearisation": "current"}, VaryingMpc), ({"soft_limits": "penalty"}, PlainMpc)],
+    [
+        ({}, FixedModelMpc),
+        ({"linearisation": "current"}, VaryingModelMpc),
+        ({"soft_limits": "penalty"}, VaryingModelMpc),
+    ],
 )
 def test_fresh_engine_state_and_a_step_without_a_controller(dyn, kw: dict, engine: type):
     """Built by build_mpc, before any step: zero statistics and diagnostics of its own, no

@@ -213,22 +213,22 @@ def test_the_fixed_model_never_imports_the_compiled_kernels():
 
 @pytest.mark.parametrize(
     ("soft", "mode", "known", "engine"),
-    [("exact", "initial", False, "FastMpc"), ("exact", "initial", True, "VaryingMpc"),
-     ("exact", "current", False, "VaryingMpc"), ("exact", "predicted", True, "VaryingMpc"),
-     ("penalty", "initial", False, "PlainMpc"), ("penalty", "current", True, "PlainMpc")],
+    [("exact", "initial", False, "FixedModelMpc"), ("exact", "initial", True, "VaryingModelMpc"),
+     ("exact", "current", False, "VaryingModelMpc"), ("exact", "predicted", True, "VaryingModelMpc"),
+     ("penalty", "initial", False, "VaryingModelMpc"), ("penalty", "current", True, "VaryingModelMpc")],
 )  # fmt: skip
 def test_build_mpc_picks_the_engine_and_hands_it_the_set_up(model, soft, mode, known, engine):
     """build_mpc: the fixed-model engine for the paper's set-up, the varying-model one for a
     model evaluated every step or a known torque, the plain engine for the fixed penalty;
     each with the dynamics, period, parameters and joints it was given (and the default
     takes no known torque)."""
-    from irp6_mj.control.mpc import FastMpc, PlainMpc, VaryingMpc
+    from irp6_mj.control.mpc import FixedModelMpc, VaryingModelMpc
 
     dyn = MujocoDynamics(model)
     wrist = (3, 4, 5)
     p = replace(parameter_set("paper").hybrid.mpc, soft_limits=soft, linearisation=mode).validated(wrist, "hybrid.mpc")
     mpc = build_mpc(dyn, 0.02, p, wrist, known_torque=known) if known else build_mpc(dyn, 0.02, p, wrist)
-    assert type(mpc) is {"FastMpc": FastMpc, "VaryingMpc": VaryingMpc, "PlainMpc": PlainMpc}[engine]
+    assert type(mpc) is {"FixedModelMpc": FixedModelMpc, "VaryingModelMpc": VaryingModelMpc}[engine]
     assert mpc.Ts == 0.02 and mpc.params is p and mpc.joints.tolist() == [3, 4, 5] and mpc.nv == 6
     mpc.set_reference(np.zeros((3, 6)))
     u = mpc.step(0, np.zeros(6), np.zeros(6))
@@ -236,10 +236,10 @@ def test_build_mpc_picks_the_engine_and_hands_it_the_set_up(model, soft, mode, k
 
 
 def test_fast_engine_starts_the_stages_from_its_row_sets_sides(model, monkeypatch):
-    """FastMpc hands the least-violation stages the (side, joint) pairs its row sets had in
+    """FixedModelMpc hands the least-violation stages the (side, joint) pairs its row sets had in
     play, as a (2, n) mask: at the paper's start joint 4's lower side among them, not every
     side; the answer is the full stages' all the same."""
-    from irp6_mj.control.mpc import fast
+    from irp6_mj.control.mpc import fixed as fast
 
     seen = []
     real = fast.solve_least_violation
@@ -251,7 +251,7 @@ def test_fast_engine_starts_the_stages_from_its_row_sets_sides(model, monkeypatc
     monkeypatch.setattr(fast, "solve_least_violation", spy)
     ps = parameter_set("paper")
     mpc = build_mpc(MujocoDynamics(model), ps.Ts, ps.mpc, range(6))
-    assert isinstance(mpc, fast.FastMpc)
+    assert isinstance(mpc, fast.FixedModelMpc)
     sc = get_scenario("paper")
     ref = sc.trajectory()(ps.Ts * np.arange(60))
     mpc.set_reference(ref.q, ref.qd)

@@ -2,14 +2,13 @@
 
 from __future__ import annotations
 
-from typing import Any
-
 import numpy as np
 import pytest
+from mpc_reference import free_response_by_hand, record_steps, step_qp_by_hand
 
 from irp6_mj.control.coupling import CouplingPredictor
 from irp6_mj.control.hybrid import HybridController
-from irp6_mj.control.mpc import INJECTED_FAILURE, PlainMpc, VaryingMpc, build_mpc, kkt_residuals
+from irp6_mj.control.mpc import INJECTED_FAILURE, VaryingModelMpc, build_mpc
 from irp6_mj.control.mpc.condensed import CondensedQp
 from irp6_mj.control.mpc.model import SegmentedHorizon
 from irp6_mj.control.mpc.soft_limits import PRIMAL_TOL, solve_exact
@@ -28,11 +27,11 @@ def dyn(model) -> MujocoDynamics:
     return MujocoDynamics(model)
 
 
-def _engine(dyn: MujocoDynamics, mode: str = "current", known_torque: bool = False) -> VaryingMpc:
+def _engine(dyn: MujocoDynamics, mode: str = "current", known_torque: bool = False) -> VaryingModelMpc:
     """A freshly built engine on joints 4-5 (Np = 8, Nu = 3), no reset_state called."""
     p = MpcParams(Np=8, Nu=3, psi=(1000.0, 1000.0), lam=(1e-4, 1e-4), T_ref=0.0, linearisation=mode)
     mpc = build_mpc(dyn, TS, p.validated(tuple(J), "mpc"), J, known_torque=known_torque)
-    assert isinstance(mpc, VaryingMpc)
+    assert isinstance(mpc, VaryingModelMpc)
     return mpc
 
 
@@ -110,7 +109,7 @@ def test_working_set_steps_are_the_optimum_and_counted_as_solves(dyn: MujocoDyna
         ref = solve_exact(qp)
         assert ref.stage == sol.stage == "hard"
         np.testing.assert_allclose(sol.z, ref.z, atol=1e-6, rtol=0, err_msg=f"step {k}")  # near-degenerate steps
-        res = kkt_residuals(qp.H, qp.A, qp.f, qp.lower, qp.upper, sol.z, sol.lam)  # its own multipliers
+        res = sol.residuals(qp)  # its own multipliers
         scale = np.abs(qp.H).max()
         assert res["primal"] < 1e-8 and res["stationarity"] < 1e-7 * scale, (k, res)
         assert res["dual"] == 0.0 and res["complementarity"] < 1e-7 * scale, (k, res)
@@ -135,48 +134,28 @@ def test_skipped_steps_are_counted_optimal_and_leave_no_row_in_play(dyn: MujocoD
         np.testing.assert_allclose(sol.z, z0, atol=1e-12, rtol=0)
         assert sol.ok is True and mpc.last_status == "optimal" and sol.iterations == 0
         np.testing.assert_array_equal(sol.lam, np.zeros(2 * mpc.nU + mpc.nY))
-        assert not mpc._sticky.any()
     assert (mpc.stats.qp_skipped, mpc.stats.qp_solves) == (3, 0)
 
 
-def test_working_set_check_takes_integer_valued_rows_of_any_dtype(dyn: MujocoDynamics) -> None:
-    """The working-set check gives the same answer for float rows and integer sides."""
-    mpc = _engine(dyn)
-    q0, qd0, goal = _approach()
-    mpc.set_reference(np.tile(goal, (20, 1)))
-    mpc.reset_state(dyn.gravity(q0)[J])
-    mpc.step(0, q0, qd0)
-    qp, sol = mpc.step_qp(), mpc.last_solution
-    rows = np.flatnonzero(sol.lam)
-    sides = np.sign(sol.lam[rows])
-    model, _, free, _, u_prev = mpc._step_terms
-    args = (np.linalg.cholesky(qp.H).T, np.linalg.solve(qp.H, -qp.f), model.Minv_s * mpc.tau_max,
-            u_prev / mpc.tau_max, free.q)  # fmt: skip
-    a = mpc._try_active_set(*args, rows, sides)
-    b = mpc._try_active_set(*args, rows.astype(float), sides.astype(int))
-    assert a is not None and b is not None
-    np.testing.assert_array_equal(a.z, b.z)
-    np.testing.assert_array_equal(a.lam, b.lam)
-    np.testing.assert_allclose(a.z, sol.z, atol=1e-9, rtol=0)
-
-
 # ----------------------------------------------------------------------------- after an injected failure
-def _inject_second_step(dyn: MujocoDynamics, mpc: VaryingMpc) -> None:
+def _inject_second_step(dyn: MujocoDynamics, mpc: VaryingModelMpc) -> list:
     """A skipped step at rest (the reference held), then an injected failure away from it."""
     rest = np.array([0.0, 0.0, 0.0, 0.2, -0.1, 0.0])
     mpc.set_reference(np.tile(rest, (20, 1)))
     mpc.reset_state(dyn.gravity(rest)[J])
     mpc.inject = {1}
+    seen = record_steps(mpc)
     mpc.step(0, rest, np.zeros(6))
     assert mpc.stats.qp_skipped == 1
     q1, qd1 = rest.copy(), np.zeros(6)
     q1[3], q1[4], qd1[3] = 0.3, -0.3, 0.5
     mpc.step(1, q1, qd1)
     assert mpc.last_status == INJECTED_FAILURE
+    return seen
 
 
-def _assert_plain_build(mpc: VaryingMpc) -> None:
-    qp, plain = mpc.step_qp(), PlainMpc._build_qp(mpc)
+def _assert_plain_build(mpc: VaryingModelMpc, seen: list) -> None:
+    qp, plain = mpc.step_qp(), step_qp_by_hand(mpc, seen[-1])
     for name, a, b in zip(("H", "f", "A", "lower", "upper"), qp[:5], plain[:5], strict=True):
         np.testing.assert_allclose(a, b, rtol=1e-10, atol=1e-10 * np.abs(b).max(), err_msg=name)
 
@@ -184,15 +163,13 @@ def _assert_plain_build(mpc: VaryingMpc) -> None:
 def test_step_qp_after_an_injected_failure_is_the_plain_build(dyn: MujocoDynamics) -> None:
     """A step that did not plan (injected failure) reports its own QP, as the plain engine builds it."""
     mpc = _engine(dyn, "current")
-    _inject_second_step(dyn, mpc)
-    _assert_plain_build(mpc)
+    _assert_plain_build(mpc, _inject_second_step(dyn, mpc))
 
 
 def test_step_qp_after_an_injected_failure_with_the_fixed_model(dyn: MujocoDynamics) -> None:
     """As above for the fixed model with a known torque (the varying engine then runs it)."""
     mpc = _engine(dyn, "initial", known_torque=True)
-    _inject_second_step(dyn, mpc)
-    _assert_plain_build(mpc)
+    _assert_plain_build(mpc, _inject_second_step(dyn, mpc))
 
 
 def test_predicted_states_after_injected_failures(dyn: MujocoDynamics) -> None:
@@ -201,11 +178,12 @@ def test_predicted_states_after_injected_failures(dyn: MujocoDynamics) -> None:
     q, qd, goal = _approach()
     mpc.set_reference(np.tile(goal, (20, 1)))
     mpc.inject = {0, 2}
+    seen = record_steps(mpc)
     for k in range(3):
         tau = dyn.gravity(q)
         tau[J] = mpc.step(k, q, qd)
         if k in mpc.inject:
-            model, _, free, _, _ = mpc._step_terms
+            model, free = mpc.last_model, free_response_by_hand(mpc, seen[-1])
             hz = SegmentedHorizon(mpc.Np, mpc.Nu, TS, model.starts)
             dU = (mpc.tau_max * mpc.plan.reshape(mpc.Nu, 2)).ravel()
             pred = mpc.predicted_states
@@ -277,7 +255,7 @@ def test_hybrid_reset_records_the_reference(dyn: MujocoDynamics) -> None:
 
 
 def _standalone(dyn: MujocoDynamics, p: HybridParams, ref: TrajectoryPoint, u_prev: np.ndarray,
-                carried: bool) -> VaryingMpc:  # fmt: skip
+                carried: bool) -> VaryingModelMpc:  # fmt: skip
     """The wrist MPC built here from the same parameters, reference and input (``carried``: rebuilt once)."""
     mp = list(p.mpc_joints)
     mpc = build_mpc(dyn, TS, p.mpc, mp)
@@ -329,88 +307,3 @@ def test_hybrid_predicted_coupling_with_the_fixed_model(dyn: MujocoDynamics) -> 
         tau = ctrl.compute(k, q, qd)
         np.testing.assert_allclose(tau[mp], expected, rtol=0, atol=1e-9, err_msg=f"step {k}")
     assert np.abs(known.horizon).max() > 0.0
-
-
-def test_the_solver_path_starts_from_the_kernels_unconstrained_optimum(dyn: MujocoDynamics) -> None:
-    """A step that needs the solver hands the kernel's z0 (from the factor of the same H)
-    to the solve path: it is -H^-1 f of the step's QP to round-off, and it belongs to that
-    QP alone (another QP gets its own)."""
-    mpc = _engine(dyn)
-    q, qd, goal = _approach()
-    mpc.set_reference(np.tile(goal, (40, 1)))
-    tau = dyn.gravity(q)
-    mpc.reset_state(tau[J])
-    seen = []
-    orig = mpc._unconstrained
-
-    def spy(qp: CondensedQp) -> np.ndarray:
-        z0 = orig(qp)
-        seen.append((qp is mpc._z0_of, z0, np.linalg.solve(qp.H, -qp.f)))
-        return z0
-
-    mpc._unconstrained = spy  # type: ignore[method-assign]
-    for k in range(6):
-        tau[J] = mpc.step(k, q, qd)
-        q, qd = _plant(dyn, q, qd, tau)
-    assert seen and all(mine for mine, _, _ in seen)
-    for _, z0, ref in seen:
-        np.testing.assert_allclose(z0, ref, rtol=0, atol=1e-9 * (1.0 + np.abs(ref).max()))
-    other = mpc.step_qp()._replace(f=2.0 * mpc.step_qp().f)
-    np.testing.assert_allclose(orig(other), np.linalg.solve(other.H, -other.f), rtol=1e-12, atol=1e-12)
-
-
-def test_no_factor_leaves_the_solve_path_its_own_unconstrained_optimum(dyn: MujocoDynamics) -> None:
-    """A kernel that finds no factor of H (PLAN_NOT_DEFINITE, z0 undefined) hands the solve
-    path nothing: it computes -H^-1 f itself, and the plan is the one with the factor."""
-
-    class NoFactor:
-        """The engine's kernels, but plan_step reports no factor where it would need the solver."""
-
-        def __init__(self, real: Any) -> None:
-            self.real = real
-
-        def __getattr__(self, name: str) -> Any:  # every other kernel as it is
-            return getattr(self.real, name)
-
-        def plan_step(self, *args: Any) -> int:
-            code = self.real.plan_step(*args)
-            if code != self.real.PLAN_NEEDS_SOLVER:
-                return code
-            args[-4][:] = np.nan  # z0 undefined
-            return self.real.PLAN_NOT_DEFINITE
-
-    q, qd, goal = _approach()
-    plans = []
-    for broken in (False, True):
-        mpc = _engine(dyn)
-        mpc.set_reference(np.tile(goal, (40, 1)))
-        mpc.reset_state(dyn.gravity(q)[J])
-        if broken:
-            mpc._k = NoFactor(mpc._k)
-        mpc.step(0, q, qd)
-        assert mpc.diagnostics.backend_solves > 0  # the step went to the solver
-        if broken:
-            assert mpc._z0_of is None
-            qp = mpc.step_qp()
-            np.testing.assert_allclose(mpc._unconstrained(qp), np.linalg.solve(qp.H, -qp.f), rtol=1e-12, atol=0)
-        plans.append(mpc.plan.copy())
-    np.testing.assert_allclose(plans[1], plans[0], rtol=0, atol=1e-9)
-
-
-def test_the_kernels_z0_belongs_to_the_step_that_made_it(dyn: MujocoDynamics) -> None:
-    """_z0_of names the QP whose optimum the kernel left in _z0 only on the step that sent
-    that QP to the solver: a later step that plans without one, and reset_state, drop it."""
-    mpc = _engine(dyn)
-    q, qd, goal = _approach()
-    mpc.set_reference(np.tile(goal, (40, 1)))
-    mpc.reset_state(dyn.gravity(q)[J])
-    mpc.step(0, q, qd)
-    assert mpc._z0_of is mpc.step_qp()
-    mpc.reset_state(dyn.gravity(q)[J])
-    assert mpc._z0_of is None
-    far = MpcParams(Np=8, Nu=3, psi=(1e-6, 1e-6), lam=(1.0, 1.0), T_ref=1.0, linearisation="current")
-    calm = build_mpc(dyn, TS, far.validated(tuple(J), "mpc"), J)
-    calm.set_reference(np.zeros((5, 6)))
-    calm._z0_of = "stale"
-    calm.step(0, np.zeros(6), np.zeros(6))  # at rest, the goal where it stands: no solver
-    assert calm.stats.qp_skipped == 1 and calm._z0_of is None

@@ -26,7 +26,7 @@ from dataclasses import replace
 import numpy as np
 
 from irp6_mj.control.coupling import CouplingPredictor
-from irp6_mj.control.mpc import LinearMpc, MpcBackedController, build_mpc
+from irp6_mj.control.mpc import LinearMpc, MpcBackedController, ProblemSpec, build_mpc
 from irp6_mj.control.params import HybridParams, MpcParams, PdGains
 from irp6_mj.control.reference import TrajectoryPoint
 from irp6_mj.model.dynamics import MujocoDynamics
@@ -40,6 +40,8 @@ class HybridController(MpcBackedController):
         dynamics: the dynamics-terms function (read once, for M0, N0, G0, F0 at q0 = 0).
         Ts: control period [s].
         params: split, PD gains and MPC tuning (validated here).
+        problem: the MPC's problem, or a function of its default one
+            (:class:`~irp6_mj.control.mpc.core.LinearMpc`).
 
     Fault injection: :meth:`inject_qp_failure` (the MPC's solves only). Parameter changes
     between steps: :meth:`set_params`, :meth:`set_gains`, :meth:`set_mpc_params`.
@@ -47,8 +49,9 @@ class HybridController(MpcBackedController):
 
     name = "hybrid"
 
-    def __init__(self, dynamics: MujocoDynamics, Ts: float, params: HybridParams) -> None:
+    def __init__(self, dynamics: MujocoDynamics, Ts: float, params: HybridParams, problem: ProblemSpec = None) -> None:
         super().__init__(dynamics, Ts)
+        self.problem_of = problem
         lin = self.linearisation()
         self.M0 = lin.M
         self.bias0 = lin.N + lin.G + lin.F
@@ -77,7 +80,7 @@ class HybridController(MpcBackedController):
         pd = np.array(params.pd_joints, dtype=int)
         mp = np.array(params.mpc_joints, dtype=int)
         predicted = params.coupling == "predicted"
-        mpc = build_mpc(self.dynamics, self.Ts, params.mpc, mp, known_torque=predicted)
+        mpc = build_mpc(self.dynamics, self.Ts, params.mpc, mp, known_torque=predicted, problem=self.problem_of)
         if old_mpc is not None and old.pd_joints != params.pd_joints:
             # The MPC's joint set changes: its inputs start from the last total torque.
             u_full = self._tau.copy()

@@ -150,7 +150,9 @@ class MpcParams:
             if not isinstance(v, (int, float)) or isinstance(v, bool) or not (lo <= v <= hi) or not np.isfinite(v):
                 allowed = f"a finite number >= {lo:g}" if hi == np.inf else f"a number in [{lo:g}, {hi:g}]"
                 raise ParameterError(f"{prefix}.{key} must be {allowed}, got {v!r}")
-        for key, allowed in (("solver", ("active-set", "osqp")), ("linearisation", LINEARISATIONS),
+        from irp6_mj.control.mpc.backends import BACKENDS  # the solver registry (a leaf module)
+
+        for key, allowed in (("solver", tuple(BACKENDS)), ("linearisation", LINEARISATIONS),
                              ("soft_limits", SOFT_LIMITS)):  # fmt: skip
             v = getattr(self, key)
             if v not in allowed:

@@ -62,6 +62,11 @@ class QpSolution(NamedTuple):
     iterations: int
     lam: np.ndarray
 
+    def residuals(self, qp) -> dict[str, float]:
+        """KKT residuals of (x, lam) on ``qp`` (anything with H, f, A, lower, upper in the
+        module docstring's form): :func:`kkt_residuals`."""
+        return kkt_residuals(qp.H, qp.A, qp.f, qp.lower, qp.upper, self.x, self.lam)
+
 
 class QpBackend(ABC):
     """A warm-started solver for one fixed (H, A) with changing f and bounds.
@@ -74,6 +79,8 @@ class QpBackend(ABC):
     """
 
     name: str = "qp"
+    package: str = ""
+    """The Python package the backend needs (:func:`available_solvers`)."""
 
     def __init__(self, H: np.ndarray, A: np.ndarray, f: np.ndarray, lower: np.ndarray, upper: np.ndarray) -> None:
         self.n = H.shape[0]
@@ -100,6 +107,7 @@ class DaqpBackend(QpBackend):
     """
 
     name = "active-set (daqp)"
+    package = "daqp"
 
     def __init__(
         self,
@@ -165,6 +173,7 @@ class OsqpBackend(QpBackend):
     """
 
     name = "osqp"
+    package = "osqp"
 
     def __init__(
         self,
@@ -225,8 +234,21 @@ class OsqpBackend(QpBackend):
         return QpSolution(x, ok, str(info.status), int(info.iter), np.array(res.y))
 
 
-BACKENDS = {"active-set": DaqpBackend, "osqp": OsqpBackend}
-"""Backend class by :attr:`~irp6_mj.control.params.MpcParams.solver` value."""
+BACKENDS: dict[str, type[QpBackend]] = {"active-set": DaqpBackend, "osqp": OsqpBackend}
+"""The solver registry: the backend class by :attr:`~irp6_mj.control.params.MpcParams.solver`
+value (the one list of solvers; each class names the package it needs)."""
+
+
+def available_solvers() -> list[str]:
+    """The names of :data:`BACKENDS` whose package is installed."""
+    from importlib.util import find_spec
+
+    return [name for name, cls in BACKENDS.items() if find_spec(cls.package) is not None]
+
+
+def solver_label(solver: str) -> str:
+    """The backend's name as logs and tables show it (``"active-set (daqp)"``)."""
+    return BACKENDS[solver].name
 
 
 def make_backend(

@@ -7,31 +7,28 @@ from collections.abc import Iterable
 import numpy as np
 
 from irp6_mj.control.base import QpController
-from irp6_mj.control.mpc.core import LinearMpc, MpcDiagnostics
-from irp6_mj.control.mpc.fast import FastMpc
-from irp6_mj.control.mpc.plain import PlainMpc
-from irp6_mj.control.mpc.varying import VaryingMpc
+from irp6_mj.control.mpc.core import LinearMpc, MpcDiagnostics, ProblemSpec
+from irp6_mj.control.mpc.fixed import FixedModelMpc
+from irp6_mj.control.mpc.varying import VaryingModelMpc
 from irp6_mj.control.params import MpcParams
 from irp6_mj.control.reference import TrajectoryPoint
 from irp6_mj.model.dynamics import MujocoDynamics
 from irp6_mj.model.params import NJ
 
 
-def build_mpc(
-    dynamics: MujocoDynamics, Ts: float, params: MpcParams, joints: Iterable[int], known_torque: bool = False
-) -> LinearMpc:
+def build_mpc(dynamics: MujocoDynamics, Ts: float, params: MpcParams, joints: Iterable[int],
+              known_torque: bool = False, problem: ProblemSpec = None) -> LinearMpc:  # fmt: skip
     """The MPC engine for validated ``params`` on ``joints``.
 
-    With exact soft limits: :class:`~irp6_mj.control.mpc.fast.FastMpc` for the fixed
-    model (the paper's set-up), :class:`~irp6_mj.control.mpc.varying.VaryingMpc` for
-    a model evaluated every step or a step that takes a known torque (``known_torque``);
-    with the fixed penalty :class:`~irp6_mj.control.mpc.plain.PlainMpc`.
+    :class:`~irp6_mj.control.mpc.fixed.FixedModelMpc` for the fixed model (the paper's
+    set-up) with exact soft limits and no known torque;
+    :class:`~irp6_mj.control.mpc.varying.VaryingModelMpc` otherwise. Both solve
+    ``problem`` (:class:`~irp6_mj.control.mpc.core.LinearMpc`).
     """
-    if params.soft_limits == "exact":
-        if params.linearisation == "initial" and not known_torque:
-            return FastMpc(dynamics, Ts, params, joints)
-        return VaryingMpc(dynamics, Ts, params, joints)
-    return PlainMpc(dynamics, Ts, params, joints)
+    exact, fixed = params.soft_limits == "exact", params.linearisation == "initial"
+    if exact and fixed and not known_torque:
+        return FixedModelMpc(dynamics, Ts, params, joints, problem)
+    return VaryingModelMpc(dynamics, Ts, params, joints, problem)
 
 
 class MpcBackedController(QpController):
@@ -65,12 +62,19 @@ class MpcController(MpcBackedController):
         Ts: control period [s].
         params: MPC tuning (validated here for the joints).
         joints: controlled joints, 0-based (default all six); the others get zero torque.
+        problem: the problem to solve, or a function of the default one returning it
+            (:class:`~irp6_mj.control.mpc.core.LinearMpc`).
     """
 
     name = "mpc"
 
     def __init__(
-        self, dynamics: MujocoDynamics, Ts: float, params: MpcParams, joints: Iterable[int] | None = None
+        self,
+        dynamics: MujocoDynamics,
+        Ts: float,
+        params: MpcParams,
+        joints: Iterable[int] | None = None,
+        problem: ProblemSpec = None,
     ) -> None:
         super().__init__(dynamics, Ts)
         self.joints = tuple(range(NJ)) if joints is None else tuple(int(j) for j in joints)
@@ -78,6 +82,7 @@ class MpcController(MpcBackedController):
         self._full = self.joints == tuple(range(NJ))
         self.mpc: LinearMpc | None = None
         self._ref: TrajectoryPoint | None = None
+        self.problem_of = problem
         self.set_params(params)
 
     def set_params(self, params: MpcParams) -> None:
@@ -93,7 +98,7 @@ class MpcController(MpcBackedController):
             ParameterError: if a value is out of range (the controller is unchanged).
         """
         params = params.validated(self.joints, self.name)
-        new = build_mpc(self.dynamics, self.Ts, params, self.joints)
+        new = build_mpc(self.dynamics, self.Ts, params, self.joints, problem=self.problem_of)
         if self.mpc is not None:
             new.carry_state_from(self.mpc)
         if self._ref is not None:

@@ -22,22 +22,27 @@ treated as failed (status :data:`INJECTED_FAILURE`).
 
 from __future__ import annotations
 
-from collections.abc import Iterable
+from collections.abc import Callable, Iterable
 from dataclasses import dataclass, field
 
 import numpy as np
 
 from irp6_mj.control.base import ControllerStats
+from irp6_mj.control.mpc.backends import solver_label
 from irp6_mj.control.mpc.condensed import (
     CondensedQp,
     smoothing_factor,
 )
 from irp6_mj.control.mpc.linearisation import Linearisation
 from irp6_mj.control.mpc.model import KnownTorque
+from irp6_mj.control.mpc.problem import InputBounds, MpcProblem, default_problem
 from irp6_mj.control.mpc.soft_limits import SoftSolution, StageSolvers
 from irp6_mj.control.params import MpcParams
 from irp6_mj.model.dynamics import MujocoDynamics
 from irp6_mj.model.params import PAPER
+
+ProblemSpec = MpcProblem | Callable[[MpcProblem], MpcProblem] | None
+"""What an engine is asked to solve (:class:`LinearMpc`'s ``problem``)."""
 
 INJECTED_FAILURE = "injected failure"
 """Status text recorded for a solve failed on purpose (:attr:`LinearMpc.inject`)."""
@@ -68,9 +73,17 @@ class MpcDiagnostics:
 
 
 @dataclass
-class _Reference:
-    q: np.ndarray  # (T + Np + 1, 6) desired positions, last one held
-    qd: np.ndarray  # (T + Np + 1, 6) desired velocities
+class Reference:
+    """An MPC's reference of every joint (:attr:`LinearMpc.reference`).
+
+    Attributes:
+        q: desired positions at steps 0 .. T + Np [rad], (T + Np + 1, nv), the last one held.
+        qd: desired velocities [rad/s], (T + Np + 1, nv), zero beyond T.
+        T: samples given.
+    """
+
+    q: np.ndarray
+    qd: np.ndarray
     T: int = field(default=1)
 
 
@@ -81,10 +94,15 @@ class LinearMpc:
         dynamics: the dynamics-terms function (the controller's model).
         Ts: control period [s].
         params: tuning, validated for the joints.
-        joints: controlled joints (0-based) of the six.
+        joints: controlled joints (0-based) of the arm's.
+        problem: the problem solved (:class:`~irp6_mj.control.mpc.problem.MpcProblem`),
+            or a function of :meth:`default_problem` returning it (a term added or
+            changed); default: :meth:`default_problem`. Its terms, not the engines, say
+            what the QP is.
     """
 
-    def __init__(self, dynamics: MujocoDynamics, Ts: float, params: MpcParams, joints: Iterable[int]) -> None:
+    def __init__(self, dynamics: MujocoDynamics, Ts: float, params: MpcParams, joints: Iterable[int],
+                 problem: ProblemSpec = None) -> None:  # fmt: skip
         self.joints = np.array(list(joints), dtype=int)
         n = self.n = self.joints.size
         self.Np, self.Nu, self.Ts = params.Np, params.Nu, Ts
@@ -97,10 +115,13 @@ class LinearMpc:
         self.du_max = self.tau_max.copy() if params.du_max is None else np.array(params.du_max, dtype=float)
         self.psi = np.asarray(params.psi, float)
         self.lam = np.asarray(params.lam, float)
+        base = self.default_problem()
+        self.problem = base if problem is None else problem(base) if callable(problem) else problem
+        self.problem.term(InputBounds)  # every engine needs the three constraint terms
         self.alpha = smoothing_factor(Ts, params.T_ref)
         self.disturbance_gain = float(params.disturbance_gain)
         self.solver = params.solver
-        self.solver_name = {"active-set": "active-set (daqp)", "osqp": "osqp"}[params.solver]
+        self.solver_name = solver_label(params.solver)
         self.linearisation = Linearisation(dynamics, self.joints, params.Np, params.linearisation,
                                            params.linearisation_points)  # fmt: skip
         self.stats = ControllerStats()
@@ -111,10 +132,16 @@ class LinearMpc:
         """The last step's plan (None after a fallback or a skipped step)."""
         self.plan = np.zeros(self.nU)
         """Scaled increments z = dU / tau_max of the last step's plan (shifted after a fallback)."""
-        self._ref = _Reference(np.zeros((self.Np + 2, self.nv)), np.zeros((self.Np + 2, self.nv)))
+        self._ref = Reference(np.zeros((self.Np + 2, self.nv)), np.zeros((self.Np + 2, self.nv)))
         self._stages = StageSolvers(self.solver, fixed_matrices=params.linearisation == "initial")
         """The backends of the least-violation stages (and the plain engine's row sets), kept
         between steps, with the stages' starting sides (:attr:`StageSolvers.hints`)."""
+
+    def default_problem(self) -> MpcProblem:
+        """The problem of eq. 12 with this MPC's parameters and limits."""
+        p = self.params
+        return default_problem(psi=self.psi, lam=self.lam, du_max=self.du_max, q_min=self.q_min, q_max=self.q_max,
+                               slack_penalty=p.slack_penalty, slack_quadratic=p.slack_quadratic)  # fmt: skip
 
     # ------------------------------------------------------------------ reference
     def set_reference(self, q_d: np.ndarray, qd_d: np.ndarray | None = None) -> None:
@@ -123,12 +150,18 @@ class LinearMpc:
         q_d = np.asarray(q_d, dtype=float)
         qd_d = np.zeros_like(q_d) if qd_d is None else np.asarray(qd_d, dtype=float)
         pad = self.Np + 1
-        self._ref = _Reference(np.vstack([q_d, np.repeat(q_d[-1:], pad, axis=0)]),
+        self._ref = Reference(np.vstack([q_d, np.repeat(q_d[-1:], pad, axis=0)]),
                                np.vstack([qd_d, np.zeros((pad, q_d.shape[1]))]), q_d.shape[0])  # fmt: skip
         self._reference_changed()
 
     def _reference_changed(self) -> None:
         """Hook for engines that precompute reference terms."""
+
+    @property
+    def reference(self) -> Reference:
+        """The reference of all joints, (q, qd) at steps 0 .. T + Np, the last sample held
+        (read-only: :meth:`set_reference` replaces it)."""
+        return self._ref
 
     def desired_window(self, k: int) -> np.ndarray:
         """q_d of the controlled joints at steps k..k+Np [rad], (Np + 1, n)."""

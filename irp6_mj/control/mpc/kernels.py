@@ -1,8 +1,11 @@
 """Compiled kernels of the varying-model engine (:mod:`~irp6_mj.control.mpc.varying`).
 
-The engine's step is a few hundred small dense operations (n <= 6 joints, nU = n Nu <= 36
-increments, S segments); written as loops and compiled by numba they run without the
-per-call cost of numpy. Each kernel implements one formula of the engine's docstring;
+The engine's step is a few hundred small dense operations on the QP that
+:mod:`~irp6_mj.control.mpc.problem` builds (its H, f and rows are handed in); written as
+loops and compiled by numba they run without the per-call cost of numpy. The kernels of
+the prediction (:func:`scaled_theta`, :func:`segmented_gram`, :func:`free_response`,
+:func:`predicted_states`) evaluate the segmented horizon of
+:class:`~irp6_mj.control.mpc.model.SegmentedHorizon` from its weights;
 ``tests/test_kernels.py`` checks each against numpy at random inputs. Shapes:
 ``T`` (S, n, n) = M_s^-1 diag(tau_max), ``Wq`` (S, Np, Nu), ``z`` (nU,) ordered (l, joint),
 rows of [z; inputs; outputs] indexed as in :class:`~irp6_mj.control.mpc.condensed.CondensedQp`.
@@ -31,24 +34,12 @@ to the solve path, which computes its own unconstrained optimum."""
 
 
 @njit(cache=True)
-def hessian_and_gradient(
-    T: np.ndarray,
-    psi: np.ndarray,
-    G4: np.ndarray,
-    lam2: np.ndarray,
-    Wq: np.ndarray,
-    E: np.ndarray,
-    H: np.ndarray,
-    f: np.ndarray,
-) -> None:
-    """H = sum_{s,t} G4[:, :, s, t] kron (T_s' Psi T_t) + diag(lam2) and
-    f = 2 sum_s vec((W_s' E) Psi T_s), written into ``H`` (nU, nU) and ``f`` (nU,).
-
-    G4 (Nu, Nu, S, S) holds 2 W_s' W_t; E (Np, n) = y_free - q_ref; lam2 (nU,) the
-    diagonal 2 Lambda.
-    """
+def segmented_gram(T: np.ndarray, psi: np.ndarray, G4: np.ndarray, H: np.ndarray) -> None:
+    """Theta_S' diag(Psi) Theta_S (nU, nU) into ``H`` for Theta_S = sum_s W_s kron T_s and
+    Psi = psi (n,) at every step: block (l, m) = sum_{s,t} G4[l, m, s, t] T_s' diag(psi) T_t,
+    G4 (Nu, Nu, S, S) = W_s' W_t."""
     S, n = T.shape[0], T.shape[1]
-    Np, Nu = Wq.shape[1], Wq.shape[2]
+    Nu = G4.shape[0]
     nn = n * n
     B = np.zeros((S, S, nn))  # T_s' Psi T_t, each block flat (i, j) -> i n + j
     for s in range(S):
@@ -71,25 +62,6 @@ def hessian_and_gradient(
                 for j in range(n):
                     H[l * n + i, m * n + j] = blk[i * n + j]
                     H[m * n + j, l * n + i] = blk[i * n + j]
-    for r in range(Nu * n):
-        H[r, r] += lam2[r]
-    WE = np.zeros((S, Nu, n))  # W_s' E
-    for s in range(S):
-        for p in range(Np):
-            for l in range(Nu):
-                w = Wq[s, p, l]
-                if w != 0.0:
-                    for i in range(n):
-                        WE[s, l, i] += w * E[p, i]
-    for l in range(Nu):
-        for j in range(n):
-            f[l * n + j] = 0.0
-    for s in range(S):
-        for l in range(Nu):
-            for i in range(n):
-                a = 2.0 * WE[s, l, i] * psi[i]
-                for j in range(n):
-                    f[l * n + j] += a * T[s, i, j]
 
 
 @njit(cache=True)
@@ -117,104 +89,65 @@ def plan_outputs(T: np.ndarray, Wq: np.ndarray, z: np.ndarray, out: np.ndarray) 
 
 
 @njit(cache=True)
-def feasible(
-    z: np.ndarray,
-    T: np.ndarray,
-    Wq: np.ndarray,
-    ut: np.ndarray,
-    y_free: np.ndarray,
-    dz: np.ndarray,
-    q_min: np.ndarray,
-    q_max: np.ndarray,
-    tol: float,
-) -> bool:
-    """Every row of [z; inputs; outputs] within its bounds to ``tol``: |z| <= dz,
-    |ut + cumsum(Z)| <= 1, q_min <= y_free + sum_s W_s Z T_s' <= q_max."""
-    nU, n = z.size, T.shape[1]
-    Nu = nU // n
+def feasible(z: np.ndarray, A1: np.ndarray, A2: np.ndarray, lower: np.ndarray, upper: np.ndarray, tol: float) -> bool:
+    """Every row of [z; A1 z; A2 z] within [lower, upper] to ``tol``."""
+    nU, m1 = z.size, A1.shape[0]
     for r in range(nU):
-        if abs(z[r]) - dz[r] > tol:
+        if z[r] - upper[r] > tol or lower[r] - z[r] > tol:
             return False
-    for j in range(n):
-        u = ut[j]
-        for l in range(Nu):
-            u += z[l * n + j]
-            if abs(u) > 1.0 + tol:
-                return False
-    y = np.empty(y_free.shape)
-    plan_outputs(T, Wq, z, y)
-    for p in range(y.shape[0]):
-        for j in range(n):
-            v = y_free[p, j] + y[p, j]
-            if v - q_max[j] > tol or q_min[j] - v > tol:
-                return False
+    for k in range(m1 + A2.shape[0]):
+        acc = 0.0
+        if k < m1:
+            for c in range(nU):
+                acc += A1[k, c] * z[c]
+        else:
+            for c in range(nU):
+                acc += A2[k - m1, c] * z[c]
+        if acc - upper[nU + k] > tol or lower[nU + k] - acc > tol:
+            return False
     return True
 
 
 @njit(cache=True)
-def try_working_set(
-    L: np.ndarray,
-    z0: np.ndarray,
-    T: np.ndarray,
-    Wq: np.ndarray,
-    ut: np.ndarray,
-    y_free: np.ndarray,
-    dz: np.ndarray,
-    q_min: np.ndarray,
-    q_max: np.ndarray,
-    rows: np.ndarray,
-    sides: np.ndarray,
-    tol: float,
-    dual_tol: float,
-    z: np.ndarray,
-    lam: np.ndarray,
-) -> bool:
-    """The equality-constrained QP on ``rows`` held at their ``sides``' bounds (+1 upper,
-    -1 lower), accepted if it is the full QP's optimum (every row holds to ``tol``, every
-    multiplier has its side's sign to ``dual_tol``): z = z0 - H^-1 A' lam with
-    (A H^-1 A') lam = A z0 - b, H = L L'. Writes ``z`` (nU,) and ``lam[:m]``; False if
+def try_working_set(L: np.ndarray, z0: np.ndarray, A1: np.ndarray, A2: np.ndarray, lower: np.ndarray, upper: np.ndarray,
+                    rows: np.ndarray, sides: np.ndarray, tol: float, dual_tol: float, z: np.ndarray,
+                    lam: np.ndarray) -> bool:  # fmt: skip
+    """The equality-constrained QP on ``rows`` of [z; A1 z; A2 z] held at their ``sides``' bounds
+    (+1 upper, -1 lower), accepted if it is the full QP's optimum (every row holds to
+    ``tol``, every multiplier has its side's sign to ``dual_tol``): z = z0 - H^-1 C' mu with
+    (C H^-1 C') mu = C z0 - b, H = L L'. Writes ``z`` (nU,) and ``lam[:m]``; False if
     refused (or the rows are dependent)."""
-    nU, n, S = z0.size, T.shape[1], T.shape[0]
-    Nu = nU // n
+    nU, m1 = z0.size, A1.shape[0]
     m = rows.size
     if m == 0 or m > nU:
         return False
-    A = np.zeros((m, nU))
+    C = np.zeros((m, nU))
     b = np.empty(m)
     for k in range(m):
         r = rows[k]
-        up = sides[k] > 0
-        if r < nU:  # box row of z
-            A[k, r] = 1.0
-            b[k] = dz[r] if up else -dz[r]
-        elif r < 2 * nU:  # input row: ut + sum_{l' <= l} z[l', j]
-            l, j = (r - nU) // n, (r - nU) % n
-            for ll in range(l + 1):
-                A[k, ll * n + j] = 1.0
-            b[k] = (1.0 if up else -1.0) - ut[j]
-        else:  # output row (p, j)
-            p, j = (r - 2 * nU) // n, (r - 2 * nU) % n
-            for l in range(Nu):
-                for i in range(n):
-                    acc = 0.0
-                    for s in range(S):
-                        acc += Wq[s, p, l] * T[s, j, i]
-                    A[k, l * n + i] = acc
-            b[k] = (q_max[j] if up else q_min[j]) - y_free[p, j]
-    HA = np.empty((m, nU))  # rows: H^-1 a_k
+        if r < nU:
+            C[k, r] = 1.0
+        elif r < nU + m1:
+            C[k, :] = A1[r - nU]
+        else:
+            C[k, :] = A2[r - nU - m1]
+        b[k] = upper[r] if sides[k] > 0 else lower[r]
+        if not np.isfinite(b[k]):
+            return False
+    HC = np.empty((m, nU))  # rows: H^-1 c_k
     for k in range(m):
-        cholesky_solve(L, A[k], HA[k])
+        cholesky_solve(L, C[k], HC[k])
     Sm = np.empty((m, m))
     rhs = np.empty(m)
     for k in range(m):
         for q in range(m):
             acc = 0.0
             for r in range(nU):
-                acc += A[k, r] * HA[q, r]
+                acc += C[k, r] * HC[q, r]
             Sm[k, q] = acc
         acc = -b[k]
         for r in range(nU):
-            acc += A[k, r] * z0[r]
+            acc += C[k, r] * z0[r]
         rhs[k] = acc
     Ls = np.empty((m, m))
     if not cholesky(Sm, Ls):
@@ -227,35 +160,32 @@ def try_working_set(
     for r in range(nU):
         acc = z0[r]
         for k in range(m):
-            acc -= HA[k, r] * mu[k]
+            acc -= HC[k, r] * mu[k]
         z[r] = acc
-    if not feasible(z, T, Wq, ut, y_free, dz, q_min, q_max, tol):
+    if not feasible(z, A1, A2, lower, upper, tol):
         return False
     lam[:m] = mu
     return True
 
 
 @njit(cache=True)
-def plan_step(T: np.ndarray, psi: np.ndarray, G4: np.ndarray, lam2: np.ndarray, Wq: np.ndarray, E: np.ndarray,
-              y_free: np.ndarray, ut: np.ndarray, dz: np.ndarray, q_min: np.ndarray, q_max: np.ndarray,
-              rows: np.ndarray, sides: np.ndarray, tol: float, dual_tol: float, H: np.ndarray, L: np.ndarray,
-              z0: np.ndarray, z: np.ndarray, lam: np.ndarray, f: np.ndarray) -> int:  # fmt: skip
-    """One step of the engine short of the solver: H and f (into ``H``, ``f``), H's factor L, the
-    unconstrained optimum z0, then the working set ``rows`` (if any) and z0 as
-    candidates. Returns :data:`PLAN_WORKING_SET` (``z``, ``lam[:m]``),
-    :data:`PLAN_UNCONSTRAINED` (``z`` = z0), :data:`PLAN_NEEDS_SOLVER` or
-    :data:`PLAN_NOT_DEFINITE`."""
-    hessian_and_gradient(T, psi, G4, lam2, Wq, E, H, f)
+def plan_step(H: np.ndarray, f: np.ndarray, A1: np.ndarray, A2: np.ndarray, lower: np.ndarray, upper: np.ndarray,
+              rows: np.ndarray, sides: np.ndarray, tol: float, dual_tol: float, L: np.ndarray, z0: np.ndarray,
+              z: np.ndarray, lam: np.ndarray) -> int:  # fmt: skip
+    """One step short of the solver on the QP (H, f, rows [z; A1 z; A2 z] within [lower,
+    upper]), A = [A1; A2] in two blocks (the inputs' and the outputs'): H's factor L, the
+    unconstrained optimum z0, then the working set ``rows`` (if any) and z0 as candidates.
+    Returns :data:`PLAN_WORKING_SET` (``z``, ``lam[:m]``), :data:`PLAN_UNCONSTRAINED`
+    (``z`` = z0), :data:`PLAN_NEEDS_SOLVER` or :data:`PLAN_NOT_DEFINITE`."""
     if not cholesky(H, L):
         return PLAN_NOT_DEFINITE
     mf = np.empty(f.size)
     for r in range(f.size):
         mf[r] = -f[r]
     cholesky_solve(L, mf, z0)
-    if rows.size and try_working_set(L, z0, T, Wq, ut, y_free, dz, q_min, q_max, rows, sides, tol, dual_tol, z,
-                                     lam):  # fmt: skip
+    if rows.size and try_working_set(L, z0, A1, A2, lower, upper, rows, sides, tol, dual_tol, z, lam):
         return PLAN_WORKING_SET
-    if feasible(z0, T, Wq, ut, y_free, dz, q_min, q_max, tol):
+    if feasible(z0, A1, A2, lower, upper, tol):
         z[:] = z0
         return PLAN_UNCONSTRAINED
     return PLAN_NEEDS_SOLVER

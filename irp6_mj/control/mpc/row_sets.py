@@ -1,7 +1,13 @@
-"""The row-set QPs of the fast engine (:mod:`~irp6_mj.control.mpc.fast`): the hard QP in
-delta = z - z0 with the input rows and only the output rows of some (side, joint) pairs,
-its bounds gathered from the engine's work vector (:class:`WorkLayout`), the rows left
-out checked after the solve."""
+"""The hard QP on the input rows and only the output rows of some (side, joint) pairs,
+the rows left out checked after the solve and added if violated, so the answer is the
+full QP's: :func:`solve_on_sides` on a built QP (the time-varying engine), and
+:class:`RowSetQp` in delta = z - z0 with its bounds gathered from the fixed-model engine's
+work vector (:class:`WorkLayout`).
+
+The (side, joint) pairs are one type throughout the package: ``sides``, a (2, n) boolean
+array, row 0 the upper limits, row 1 the lower (:func:`~irp6_mj.control.mpc.slack_qps.in_play`);
+the fixed-model engine keys its row sets by the same pairs as bits ``side * n + joint``.
+"""
 
 from __future__ import annotations
 
@@ -10,6 +16,50 @@ from typing import NamedTuple
 import numpy as np
 
 from irp6_mj.control.mpc.backends import QpBackend, make_backend
+from irp6_mj.control.mpc.condensed import CondensedQp
+from irp6_mj.control.mpc.slack_qps import SlackQp
+from irp6_mj.control.mpc.soft_limits import PRIMAL_TOL, SoftSolution, StageSolvers
+
+
+def solve_on_sides(
+    qp: CondensedQp, sides: np.ndarray, stages: StageSolvers
+) -> tuple[SoftSolution | None, np.ndarray, int]:
+    """The hard QP on the input rows and the output rows of the joints with a side in
+    ``sides`` (2, n), grown until the plan meets every row left out.
+
+    Returns the plan (None if the restricted QP, hence the full one, is infeasible or the
+    solver failed) with the multipliers of every row of ``qp``, the sides active in it
+    (or, on failure, the sides in play), and the iterations spent.
+    """
+    n, Np, nU = qp.n, qp.Np, qp.n * qp.Nu
+    out = qp.output_rows
+    up, lo = qp.upper[out].reshape(Np, n), qp.lower[out].reshape(Np, n)
+    joint_of_row = np.tile(np.arange(n), Np)  # output row r = p n + j belongs to joint j
+    flags = np.array(sides, dtype=bool)
+    its = 0
+    while True:
+        sel = np.flatnonzero(flags.any(axis=0)[joint_of_row])  # output rows of flagged joints
+        js = joint_of_row[sel]
+        A = np.vstack([qp.A[:nU], qp.A[nU:][sel]])
+        # A joint flagged on one side only has the other side open (it is checked below).
+        lower = np.concatenate([qp.lower[: 2 * nU], np.where(flags[1, js], qp.lower[out][sel], -np.inf)])
+        upper = np.concatenate([qp.upper[: 2 * nU], np.where(flags[0, js], qp.upper[out][sel], np.inf)])
+        sol = stages.solve(("rows", *flags.ravel().tolist()), SlackQp(H=qp.H, f=qp.f, A=A, lower=lower, upper=upper))
+        its += sol.iterations
+        if not sol.ok:
+            return None, flags, its
+        y = (qp.A[nU:] @ sol.x).reshape(Np, n)
+        bad = np.stack([(y - up > PRIMAL_TOL).any(axis=0), (lo - y > PRIMAL_TOL).any(axis=0)]) & ~flags
+        if not bad.any():
+            lam = sol.lam[2 * nU :]
+            active = np.zeros((2, n), dtype=bool)
+            active[0, js[lam > 0]] = True
+            active[1, js[lam < 0]] = True
+            full = np.zeros(2 * nU + n * Np)  # the multipliers of every row of the QP
+            full[: 2 * nU] = sol.lam[: 2 * nU]
+            full[2 * nU + sel] = lam
+            return SoftSolution(sol.x, np.zeros(n), True, sol.status, its, "hard", full), active, its
+        flags = flags | bad
 
 
 class WorkLayout(NamedTuple):

@@ -53,7 +53,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from irp6_mj.control.mpc.backends import QpBackend, QpSolution, make_backend
+from irp6_mj.control.mpc.backends import QpBackend, QpSolution, kkt_residuals, make_backend
 from irp6_mj.control.mpc.condensed import CondensedQp
 from irp6_mj.control.mpc.slack_qps import (
     REGULARISATION,
@@ -109,6 +109,11 @@ class SoftSolution(NamedTuple):
     lam: np.ndarray
     least: np.ndarray | None = None
     sides: np.ndarray | None = None
+
+    def residuals(self, qp: CondensedQp) -> dict[str, float]:
+        """KKT residuals (:func:`~irp6_mj.control.mpc.backends.kkt_residuals`) of a hard
+        plan, (z, lam) on the hard QP ``qp`` whose rows ``lam`` holds."""
+        return kkt_residuals(qp.H, qp.A, qp.f, qp.lower, qp.upper, self.z, self.lam)
 
 
 class StageSolvers:

@@ -1,22 +1,13 @@
-"""The fast engine for a model that changes every step (``"current"``, ``"predicted"``).
+"""The engine of a model evaluated every step (``"current"``, ``"predicted"``; also the
+fixed model with a known torque, and either model with the fixed penalty).
 
-It gives the answers of :class:`~irp6_mj.control.mpc.plain.PlainMpc` (the tests check
-every step of both scenarios against a cold solve of the plain QP) without building the
-QP's dense matrices, from the structure of a model constant on S segments of the horizon
-(:class:`~irp6_mj.control.mpc.model.SegmentedHorizon`): every block of Theta is a
-sum over segments of a scalar weight W_s(p, l) times M_s^-1, so with
-T_s = M_s^-1 diag(tau_max)
-
-.. math::
-
-    H = 2 \\sum_{s,t} (W_s^T W_t) \\otimes (T_s^T \\Psi T_t) + 2 \\Lambda_S, \\qquad
-    f = 2 \\sum_s \\operatorname{vec}(W_s^T E \\Psi T_s), \\quad E = y_{free} - q_{ref},
-
-where the Nu x Nu products W_s^T W_t depend on the horizon alone (computed once), and
-the outputs of a plan are Y = y_free + sum_s W_s Z T_s^T (Z the plan as (Nu, n)). The
-arithmetic of steps 1-2 below is compiled (:mod:`~irp6_mj.control.mpc.kernels`).
-
-A step then tries, in order:
+Per step: the disturbance update (:mod:`~irp6_mj.control.mpc.estimator`), the model of
+the step (:mod:`~irp6_mj.control.mpc.linearisation`), constant on S segments of the
+horizon (:class:`~irp6_mj.control.mpc.model.SegmentedHorizon`), its free response and
+increment response, and the step's QP from the problem's terms
+(:meth:`~irp6_mj.control.mpc.problem.MpcProblem.qp`; the tracking term's Hessian from the
+segments' structure, :func:`~irp6_mj.control.mpc.kernels.segmented_gram`). With exact
+soft limits the step then tries, in order:
 
 1. the last step's active set (the working set an active-set solver would start from):
    the equality-constrained QP on those rows, one KKT solve, accepted if every row holds
@@ -24,9 +15,16 @@ A step then tries, in order:
    side's sign; these are the KKT conditions of the full QP, whose optimum is unique (H
    is positive definite), so the answer is the full QP's;
 2. the unconstrained optimum, accepted if it meets every row;
-3. otherwise the plain engine's path on the built QP (row sets with DAQP, and the
-   least-violation stages if the hard QP is infeasible); its active set seeds step 1 of
-   the next step.
+3. otherwise a solve on the input rows plus the output rows of the (side, joint) pairs
+   in play (violated at the unconstrained optimum or active at the last solve); rows left
+   out are checked at the solution and added if violated, so the answer is the full QP's.
+   A hard QP that is infeasible goes to the least-violation stages of
+   :mod:`~irp6_mj.control.mpc.soft_limits`. After a step that had to cross, the next
+   step runs those stages first: a least violation above
+   :data:`~irp6_mj.control.mpc.soft_limits.SLACK_TOL` proves the hard QP infeasible, so
+   its solve is skipped. A hard plan's active set seeds step 1 of the next step.
+
+Steps 1-2 run compiled (:mod:`~irp6_mj.control.mpc.kernels`) on the built QP.
 """
 
 from __future__ import annotations
@@ -35,11 +33,14 @@ from collections.abc import Iterable
 
 import numpy as np
 
-from irp6_mj.control.mpc.condensed import CondensedQp
+from irp6_mj.control.mpc.condensed import CondensedQp, reference_trajectory
+from irp6_mj.control.mpc.core import INJECTED_FAILURE, LinearMpc
+from irp6_mj.control.mpc.estimator import disturbance_update, rest_disturbance
 from irp6_mj.control.mpc.linearisation import HorizonModel
 from irp6_mj.control.mpc.model import KnownTorque, Rollout, SegmentedHorizon
-from irp6_mj.control.mpc.plain import PlainMpc
-from irp6_mj.control.mpc.soft_limits import PRIMAL_TOL, SoftSolution
+from irp6_mj.control.mpc.problem import MpcProblem, ParametricQp, Prediction
+from irp6_mj.control.mpc.row_sets import solve_on_sides
+from irp6_mj.control.mpc.soft_limits import PRIMAL_TOL, SLACK_TOL, SoftSolution, solve_least_violation, solve_penalty
 from irp6_mj.control.params import MpcParams
 from irp6_mj.model.dynamics import MujocoDynamics
 
@@ -47,150 +48,242 @@ DUAL_TOL = 1e-10
 """A multiplier of the wrong sign up to this size is round-off at a degenerate row."""
 
 
-class VaryingMpc(PlainMpc):
-    """:class:`~irp6_mj.control.mpc.plain.PlainMpc` on the structured matrices of the
-    module docstring (exact soft limits, a model evaluated every step)."""
+class VaryingModelMpc(LinearMpc):
+    """The MPC of :mod:`~irp6_mj.control.mpc.core` with the QP built every step (module
+    docstring). Args: as :class:`~irp6_mj.control.mpc.core.LinearMpc`."""
 
-    def __init__(self, dynamics: MujocoDynamics, Ts: float, params: MpcParams, joints: Iterable[int]) -> None:
-        super().__init__(dynamics, Ts, params, joints)
+    accepts_known_torque = True
+
+    def __init__(self, dynamics: MujocoDynamics, Ts: float, params: MpcParams, joints: Iterable[int],
+                 problem: MpcProblem | None = None) -> None:  # fmt: skip
+        super().__init__(dynamics, Ts, params, joints, problem)
         from irp6_mj.control.mpc import kernels  # numba, imported with the first engine that needs it
 
         self._k = kernels
-        Nu, nU = self.Nu, self.nU
-        hz = self._horizon if params.linearisation == "predicted" else self._single
-        S = hz.S
-        self._S = S
-        self._Wq = np.ascontiguousarray(hz.Wq)  # (S, Np, Nu)
-        self._Wv = np.ascontiguousarray(hz.Wv)
-        self._G4 = np.ascontiguousarray(2.0 * np.einsum("spl,tpm->lmst", hz.Wq, hz.Wq))  # (Nu, Nu, S, S): 2 W_s' W_t
-        self._lam2 = 2.0 * np.tile(self.lam * self.tau_max**2, Nu)  # (nU,): the diagonal 2 Lambda
-        self._dz = np.tile(self.du_max / self.tau_max, Nu)  # (nU,)
-        self._H = np.empty((nU, nU))
-        self._L = np.empty((nU, nU))
-        self._z0 = np.empty(nU)
-        self._f = np.empty(nU)
-        self._qp_terms_of: HorizonModel | None = None  # the model self._H, self._f were built for
-        self._builder_rows = (self._builder.L, np.tile(self.q_min, self.Np), np.tile(self.q_max, self.Np))
-        self._z = np.empty(nU)
-        self._lam_w = np.empty(nU)
+        n, Nu, nU = self.n, self.Nu, self.nU
+        hz = self._horizon = SegmentedHorizon(self.Np, Nu, Ts, self.linearisation.steps)
+        self._Wq, self._Wv = np.ascontiguousarray(hz.Wq), np.ascontiguousarray(hz.Wv)  # (S, Np, Nu)
+        self._G4 = np.ascontiguousarray(np.einsum("spl,tpm->lmst", hz.Wq, hz.Wq))  # (Nu, Nu, S, S): W_s' W_t
+        self._ThS_fixed = None  # the fixed model's increment response, if the model never changes
+        if self.linearisation.mode == "initial":
+            self._ThS_fixed = self._scaled_theta(self.linearisation.initial.Minv_s * self.tau_max)
+        self._L, self._z0, self._z, self._lam_w = np.empty((nU, nU)), np.empty(nU), np.empty(nU), np.empty(nU)
         self._no_rows = (np.empty(0, dtype=np.int64), np.empty(0))
-        self._active: tuple[np.ndarray, np.ndarray] | None = None  # rows and sides active in the last plan
-        self._z0_of: CondensedQp | None = None  # the QP whose unconstrained optimum self._z0 holds
-        self._T_of: tuple[HorizonModel | None, np.ndarray] = (None, np.empty(0))  # (model, its T) of the last plan
+        self._crossed = np.zeros((2, n), dtype=bool)  # the sides the last least-violation plan crossed
+        self._active = np.zeros((2, n), dtype=bool)  # the output sides active at the last hard solve
+        self.reset_state(np.zeros(n))
 
     def reset_state(self, u_prev: np.ndarray, qd_prev: np.ndarray | None = None, d: np.ndarray | None = None) -> None:
-        super().reset_state(u_prev, qd_prev, d)
-        self._active = None
-        self._z0_of = None
+        self._u_prev = np.array(u_prev, dtype=float)
+        b0 = self.linearisation.initial.bias_s[0]
+        self._d = rest_disturbance(b0, self._u_prev) if d is None else np.array(d, dtype=float)
+        self._rest_pending = d is None  # the first step's own model then sets the rest estimate
+        self._qd_prev = None if qd_prev is None else np.array(qd_prev, dtype=float)
+        self._model_prev: HorizonModel = self.linearisation.initial  # the model of the last step
+        self._predicted: np.ndarray | None = None  # (Np, 2, n): the last plan's states k+1..k+Np
+        self._working: tuple[np.ndarray, np.ndarray] | None = None  # rows and sides active in the last plan
+        self._active[:] = False
+        self._crossed[:] = False
+        self._stages.clear_hints()
+        self._step: ParametricQp | None = None  # the last step's QP (theta = [1])
+        self._qp: CondensedQp | None = None  # ... as a record, built from it on demand (step_qp)
+        self.last_solution = None
+        self.plan[:] = 0.0
+
+    def carry_state_from(self, old: LinearMpc) -> None:
+        super().carry_state_from(old)
+        if isinstance(old, VaryingModelMpc) and old.Np == self.Np and np.array_equal(old.joints, self.joints):
+            self._model_prev = old.last_model  # the model the last step predicted with
+            if np.array_equal(old.linearisation.steps, self.linearisation.steps):
+                self._predicted = old.predicted_states
+
+    @property
+    def u_prev(self) -> np.ndarray:
+        return self._u_prev.copy()
+
+    @property
+    def d(self) -> np.ndarray:
+        return self._d.copy()
+
+    @property
+    def qd_prev(self) -> np.ndarray | None:
+        return None if self._qd_prev is None else self._qd_prev.copy()
+
+    def step_qp(self) -> CondensedQp:
+        if self._step is None:
+            raise RuntimeError("step_qp() needs a step first: call step()")
+        if self._qp is None:
+            self._qp = self._step.at()
+        return self._qp
+
+    @property
+    def last_model(self) -> HorizonModel:
+        """The prediction model of the last step."""
+        return self._model_prev
+
+    @property
+    def predicted_states(self) -> np.ndarray | None:
+        """``"predicted"`` only: the last plan's states [q; qd] at k+1 .. k+Np, (Np, 2, n)."""
+        return None if self._predicted is None else self._predicted.copy()
+
+    # ------------------------------------------------------------------ the step
+    def _model_at(self, k: int, q: np.ndarray, qd: np.ndarray, known: KnownTorque | None) -> HorizonModel:
+        lin = self.linearisation
+        if lin.mode == "initial":
+            return lin.initial
+        steps = lin.steps  # steps[0] = 0: the measured state
+        states = np.empty((steps.size, 2, self.nv))
+        if self._predicted is None:
+            states[:] = q, qd
+        else:  # joints outside the MPC follow their desired trajectory
+            if self.n == self.nv:  # every joint is the MPC's
+                states[:] = self._predicted[steps]  # row r: step k + r of the last plan
+            else:
+                if known is not None and known.states is not None:  # the caller's prediction of the other joints
+                    states[:] = known.states[steps]
+                else:
+                    kk = np.minimum(k + steps, self._ref.q.shape[0] - 1)
+                    states[:, 0], states[:, 1] = self._ref.q[kk], self._ref.qd[kk]
+                states[:, :, self.joints] = self._predicted[steps]
+            states[0, 0], states[0, 1] = q, qd
+        return lin.at(states)
 
     def step(self, k: int, q: np.ndarray, qd: np.ndarray, known: KnownTorque | None = None) -> np.ndarray:
-        self._qp_terms_of = None  # this step's H and f are not built yet (an injected failure builds none)
-        return super().step(k, q, qd, known)
+        J, Np, n = self.joints, self.Np, self.n
+        qJ, qdJ = q[J], qd[J]
+        if self._qd_prev is not None:
+            mp = self._model_prev
+            u_acted = self._u_prev if known is None or known.previous is None else self._u_prev + known.previous
+            self._d = disturbance_update(self._d, qdJ, self._qd_prev[J], u_acted, mp.M_s[0], mp.bias_s[0],
+                                         self.Ts, self.disturbance_gain)  # fmt: skip
+        self._qd_prev = np.array(qd, dtype=float)
+        model = self._model_prev = self._model_at(k, q, qd, known)
+        u_prev = self._u_prev
+        if self._rest_pending:  # rest under the model of this first step, not the initial one
+            self._d = rest_disturbance(model.bias_s[0], u_prev)
+            self._rest_pending = False
+        w = u_prev - model.bias_s + self._d  # (S, n) net torque with u held at u(k-1)
+        free = Rollout(q=np.empty((Np, n)), qd=np.empty((Np, n)))
+        hz = self._horizon
+        self._k.free_response(qJ, qdJ, model.Minv_s, w, hz.Vq, hz.Vv, self.Ts, free.q, free.qd)
+        if known is not None:  # the known torque's response adds to the free response
+            if known.horizon.shape != (Np, n):
+                raise ValueError(f"known.horizon must be (Np, n) = {(Np, n)}, got {known.horizon.shape}")
+            extra = hz.known_response(model.Minv_s, known.horizon)
+            free = Rollout(q=free.q + extra.q, qd=free.qd + extra.qd)
+        q_ref = reference_trajectory(self.desired_window(k), qJ, self.alpha)
+        T = model.Minv_s * self.tau_max  # (S, n, n): M_s^-1 diag(tau_max)
+        ThS = self._ThS_fixed if self._ThS_fixed is not None else self._scaled_theta(T)
+        pred = Prediction.evaluated(
+            ThS, free.q, q_ref, u_prev, self.tau_max, Np, self.Nu, lambda psi: self._gram(T, psi)
+        )
+        self._step = self.problem.parametric(pred)  # this step's QP; built as a record on demand
+        self._qp = None
+        if k in self.inject:
+            u = self._fallback(INJECTED_FAILURE, 0, u_prev)
+        else:
+            u = self._plan(u_prev)
+        if self.linearisation.mode == "predicted":
+            out = np.empty((Np, 2, n))
+            self._k.predicted_states(T, self._Wq, self._Wv, self.plan, free.q, free.qd, out)
+            self._predicted = out
+        self._u_prev = u
+        return u.copy()
+
+    def _scaled_theta(self, T: np.ndarray) -> np.ndarray:
+        out = np.empty((self.nY, self.nU))
+        self._k.scaled_theta(T, self._Wq, out)
+        return out
+
+    def _gram(self, T: np.ndarray, psi: np.ndarray) -> np.ndarray:
+        out = np.empty((self.nU, self.nU))
+        self._k.segmented_gram(T, psi, self._G4, out)
+        return out
 
     # ------------------------------------------------------------------ the plan
-    def _plan(self, model: HorizonModel, horizon: SegmentedHorizon, free: Rollout, q_ref: np.ndarray,
-              u_prev: np.ndarray) -> np.ndarray:  # fmt: skip
-        self._step_terms = (model, horizon, free, q_ref, u_prev)
-        self._qp = None
-        self._z0_of = None  # set below if this step's QP goes to the solve path
-        n, nU = self.n, self.nU
-        T = model.Minv_s * self.tau_max  # (S, n, n): M_s^-1 diag(tau_max)
-        self._T_of = (model, T)  # for the prediction of this step
-        ut = u_prev / self.tau_max
-        rows, sides = self._no_rows if self._active is None else self._active
-        code = self._k.plan_step(T, self.psi, self._G4, self._lam2, self._Wq, free.q - q_ref, free.q, ut, self._dz,
-                                 self.q_min, self.q_max, rows, sides, PRIMAL_TOL, DUAL_TOL, self._H, self._L,
-                                 self._z0, self._z, self._lam_w, self._f)  # fmt: skip
-        self._qp_terms_of = model  # self._H and self._f are this step's
-        if code == self._k.PLAN_WORKING_SET:
-            return self._accept(self._working_set_solution(rows, sides, self._lam_w[: rows.size]), u_prev)
-        if code == self._k.PLAN_UNCONSTRAINED:
-            self.stats.qp_skipped += 1
-            self._active = None
-            self._sticky[:] = False
-            sol = SoftSolution(self._z.copy(), np.zeros(n), True, "optimal", 0, "hard", np.zeros(2 * nU + self.nY))
-            return self._accept(sol, u_prev)
-        # The plain engine's path on the built QP; its active set seeds the next step.
-        qp = self._qp = self._build_qp()
-        self._z0_of = qp if code == self._k.PLAN_NEEDS_SOLVER else None  # self._z0 is this QP's optimum
-        sol = self._solve(qp)
-        self._active = self._active_set_of(sol) if sol.ok and sol.stage == "hard" else None
+    def _plan(self, u_prev: np.ndarray) -> np.ndarray:
+        """The step's QP solved: the first input of its plan (or the fallback's)."""
+        stages, dg = self._stages, self.diagnostics
+        solves0, set_up0 = stages.solves, stages.set_up
+        sol = self._solve_penalty(self.step_qp()) if self.params.soft_limits == "penalty" else self._solve_exact()
+        dg.backend_solves += stages.solves - solves0
+        dg.row_sets += stages.set_up - set_up0
         return self._accept(sol, u_prev) if sol.ok else self._fallback(sol.status, sol.iterations, u_prev)
 
-    def _unconstrained(self, qp: CondensedQp) -> np.ndarray:
-        if qp is self._z0_of:  # the kernel's, from the factor of the same H
-            return self._z0.copy()
-        return super()._unconstrained(qp)
-
-    def _build_qp(self) -> CondensedQp:
-        """The step's QP as :class:`~irp6_mj.control.mpc.plain.PlainMpc` builds it, from
-        the structured H and f and the compiled increment response (the tests check the
-        two builds agree)."""
-        model, horizon, free, q_ref, u_prev = self._step_terms
-        n, Np, Nu, nU, nY = self.n, self.Np, self.Nu, self.nU, self.nY
-        T = model.Minv_s * self.tau_max
-        if self._qp_terms_of is not model:  # the step did not plan (an injected failure)
-            self._k.hessian_and_gradient(T, self.psi, self._G4, self._lam2, self._Wq, free.q - q_ref, self._H, self._f)
-            self._qp_terms_of = model
-        ThS = np.empty((nY, nU))
-        self._k.scaled_theta(T, self._Wq, ThS)
-        L, y_min, y_max = self._builder_rows
-        y_free = free.q.reshape(nY)
-        ut = np.tile(u_prev / self.tau_max, Nu)
-        lower = np.concatenate([-self._dz, -1.0 - ut, y_min - y_free])
-        upper = np.concatenate([self._dz, 1.0 - ut, y_max - y_free])
-        return CondensedQp(H=self._H.copy(), f=self._f.copy(), A=np.vstack([L, ThS]), lower=lower, upper=upper, n=n,
-                           Np=Np, Nu=Nu)  # fmt: skip
-
-    def _working_set_solution(self, rows: np.ndarray, sides: np.ndarray, lam_w: np.ndarray) -> SoftSolution:
-        """The accepted working-set plan in ``self._z`` as a solution: the multipliers of
-        every row, the output sides that were active (the plain path's row sets), and the
-        rows with nonzero multipliers as the next step's working set."""
-        n = self.n
+    def _solve_penalty(self, qp: CondensedQp) -> SoftSolution:
         self.stats.qp_solves += 1
-        lam, keep_rows, keep_sides = self._k.accepted_working_set(rows, sides, lam_w, self.nU, n,
-                                                                  2 * self.nU + self.nY, self._sticky)  # fmt: skip
-        self._active = (keep_rows, keep_sides)
-        return SoftSolution(self._z.copy(), np.zeros(n), True, "optimal", 1, "hard", lam)
+        slack = self.problem.slack
+        sol = solve_penalty(qp, slack.penalty, slack.quadratic, self.solver, self._stages)
+        if sol.ok:
+            n, Np, nU, nY = self.n, self.Np, self.nU, self.nY
+            lam = sol.lam[nU + n + nU :]  # output rows: [upper (nY); lower (nY)]
+            mult = np.abs(lam[:nY]).reshape(Np, n).sum(axis=0) + np.abs(lam[nY:]).reshape(Np, n).sum(axis=0)
+            ratio = np.where(sol.slack <= PRIMAL_TOL, mult / slack.penalty, 0.0)
+            np.maximum(self.diagnostics.max_multiplier_ratio, ratio, out=self.diagnostics.max_multiplier_ratio)
+        return sol
 
-    def _active_set_of(self, sol: SoftSolution) -> tuple[np.ndarray, np.ndarray]:
-        """The rows (index into [z; inputs; outputs]) and sides (+1 upper, -1 lower) on
-        which a hard plan of the plain path has nonzero multipliers."""
-        rows = np.flatnonzero(sol.lam)
-        return rows, np.sign(sol.lam[rows])
+    def _solve_exact(self) -> SoftSolution:
+        n, nU, nrows = self.n, self.nU, 2 * self.nU + self.nY
+        rows, sides = self._no_rows if self._working is None else self._working
+        k, step = self._k, self._step
+        lower, upper = step.bounds()
+        code = k.plan_step(step.H, step.linear(), step.rows[1].G, step.rows[2].G, lower, upper, rows, sides, PRIMAL_TOL,
+                           DUAL_TOL, self._L, self._z0, self._z, self._lam_w)  # fmt: skip
+        if code == k.PLAN_WORKING_SET:
+            self.stats.qp_solves += 1
+            lam, keep_rows, keep_sides = k.accepted_working_set(rows, sides, self._lam_w[: rows.size], nU, n, nrows,
+                                                                self._active)  # fmt: skip
+            self._working = (keep_rows, keep_sides)
+            return SoftSolution(self._z.copy(), np.zeros(n), True, "optimal", 1, "hard", lam)
+        if code == k.PLAN_UNCONSTRAINED:
+            self.stats.qp_skipped += 1
+            self._working = None
+            self._active[:] = False
+            return SoftSolution(self._z.copy(), np.zeros(n), True, "optimal", 0, "hard", np.zeros(nrows))
+        qp = self.step_qp()
+        z0 = self._z0.copy() if code == k.PLAN_NEEDS_SOLVER else np.linalg.solve(qp.H, -qp.f)
+        r = qp.rows(z0)
+        over, under = r - qp.upper, qp.lower - r
+        if max(over.max(), under.max()) <= 0.0:
+            self.stats.qp_skipped += 1
+            self._working = None
+            self._active[:] = False
+            return SoftSolution(z0, np.zeros(n), True, "optimal", 0, "hard", np.zeros(nrows))
+        self.stats.qp_solves += 1
+        sol = self._solve_hard_or_least(qp, over, under)
+        self._working = (np.flatnonzero(sol.lam), np.sign(sol.lam[np.flatnonzero(sol.lam)])) if (
+            sol.ok and sol.stage == "hard") else None  # fmt: skip
+        return sol
 
-    def _try_active_set(self, R: np.ndarray, z0: np.ndarray, T: np.ndarray, ut: np.ndarray, y_free: np.ndarray,
-                        rows: np.ndarray, sides: np.ndarray) -> SoftSolution | None:  # fmt: skip
-        """The equality-constrained QP on ``rows`` at their ``sides``' bounds, if it is the
-        full QP's optimum (module docstring, step 1); else None.
-
-        Args:
-            R: Cholesky factor of the Hessian, H = R' R, (nU, nU).
-            z0: the unconstrained optimum -H^-1 f, (nU,).
-            T: M_s^-1 diag(tau_max) of each segment, (S, n, n).
-            ut: u(k-1) / tau_max, (n,).
-            y_free: free response [rad], (Np, n).
-            rows: active rows, ascending indices into [z; inputs; outputs].
-            sides: +1 where the upper bound is active, -1 the lower, (len(rows),).
-        """
-        rows = np.asarray(rows, dtype=np.int64)
-        sides = np.asarray(sides, dtype=float)
-        ok = self._k.try_working_set(np.ascontiguousarray(R.T), np.asarray(z0, float), T, self._Wq, ut, y_free,
-                                     self._dz, self.q_min, self.q_max, rows, sides, PRIMAL_TOL, DUAL_TOL, self._z,
-                                     self._lam_w)  # fmt: skip
-        return self._working_set_solution(rows, sides, self._lam_w[: rows.size].copy()) if ok else None
-
-    def _free_response(self, horizon: SegmentedHorizon, q: np.ndarray, qd: np.ndarray, Minv_s: np.ndarray,
-                       w: np.ndarray) -> Rollout:  # fmt: skip
-        Np, n = self.Np, self.n
-        free = Rollout(q=np.empty((Np, n)), qd=np.empty((Np, n)))
-        self._k.free_response(q, qd, Minv_s, w, horizon.Vq, horizon.Vv, self.Ts, free.q, free.qd)
-        return free
-
-    def _predict(self, model: HorizonModel, horizon: SegmentedHorizon, free: Rollout) -> None:
-        out = np.empty((self.Np, 2, self.n))
-        of, T = self._T_of
-        if of is not model:  # the step did not plan (an injected failure)
-            T = model.Minv_s * self.tau_max
-        self._k.predicted_states(T, self._Wq, self._Wv, self.plan, free.q, free.qd, out)
-        self._predicted = out
+    def _solve_hard_or_least(self, qp: CondensedQp, over: np.ndarray, under: np.ndarray) -> SoftSolution:
+        """Step 3 of the module docstring, from the rows' excess over the upper bounds and
+        shortfall below the lower ones at the unconstrained optimum."""
+        out = qp.output_rows
+        shape = (self.Np, self.n)
+        violated = np.stack(
+            [(over[out] > 0.0).reshape(shape).any(axis=0), (under[out] > 0.0).reshape(shape).any(axis=0)]
+        )
+        tol, slack, its = self.params.violation_tol, self.problem.slack, 0
+        if self._crossed.any():
+            # The last step had to cross: the least violation first, whose stage 1 proves
+            # the hard QP infeasible (a violation above SLACK_TOL) or sends it to the hard path.
+            sol = solve_least_violation(qp, self.solver, 0, self._stages, penalty=slack.penalty,
+                                        quadratic=slack.quadratic, tolerance=tol, sides=violated | self._crossed,
+                                        stop_if_kept=True)  # fmt: skip
+            if sol.ok and sol.least is not None and sol.least.max() > SLACK_TOL:
+                self._active[:] = False
+                self._crossed = sol.sides > 0.0
+                return sol
+            its = sol.iterations
+        sol, sides, its_rows = solve_on_sides(qp, violated | self._active, self._stages)
+        if sol is not None:
+            self._active = sides
+            self._crossed[:] = False
+            return sol._replace(iterations=sol.iterations + its)
+        # The hard QP (restricted, hence also the full one) is infeasible, or the solver
+        # failed: the least violation, from the pairs in play and those that crossed last time.
+        self._active[:] = False
+        sol = solve_least_violation(qp, self.solver, its_rows, self._stages, penalty=slack.penalty,
+                                    quadratic=slack.quadratic, tolerance=tol, sides=sides | self._crossed)  # fmt: skip
+        self._crossed = sol.sides > 0.0
+        return sol

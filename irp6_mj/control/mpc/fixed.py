@@ -29,16 +29,18 @@ from collections.abc import Iterable
 
 import numpy as np
 
-from irp6_mj.control.mpc.condensed import CondensedQp, input_sum_matrix
+from irp6_mj.control.mpc.condensed import CondensedQp, reference_trajectory
 from irp6_mj.control.mpc.core import INJECTED_FAILURE, LinearMpc
-from irp6_mj.control.mpc.model import KnownTorque, prediction_matrices, zoh
+from irp6_mj.control.mpc.estimator import disturbance_update
+from irp6_mj.control.mpc.model import KnownTorque, SegmentedHorizon
+from irp6_mj.control.mpc.problem import MpcProblem, Prediction, linear_map
 from irp6_mj.control.mpc.row_sets import RowSetQp, WorkLayout
 from irp6_mj.control.mpc.soft_limits import PRIMAL_TOL, SoftSolution, solve_least_violation
 from irp6_mj.control.params import MpcParams
 from irp6_mj.model.dynamics import MujocoDynamics
 
 
-class FastMpc(LinearMpc):
+class FixedModelMpc(LinearMpc):
     """The MPC of :mod:`~irp6_mj.control.mpc.core` on precomputed matrices.
 
     Args: as :class:`~irp6_mj.control.mpc.core.LinearMpc`.
@@ -49,64 +51,59 @@ class FastMpc(LinearMpc):
     MAX_ROW_SETS = 256
     """Row-set QPs kept set up (the cache is emptied when full)."""
 
-    def __init__(self, dynamics: MujocoDynamics, Ts: float, params: MpcParams, joints: Iterable[int]) -> None:
-        super().__init__(dynamics, Ts, params, joints)
+    def __init__(self, dynamics: MujocoDynamics, Ts: float, params: MpcParams, joints: Iterable[int],
+                 problem: MpcProblem | None = None) -> None:  # fmt: skip
+        super().__init__(dynamics, Ts, params, joints, problem)
         n, Np, Nu, nU, nY, N = self.n, self.Np, self.Nu, self.nU, self.nY, self.nv
         init = self.linearisation.initial
         self.M0, self.bias0 = init.M[0].copy(), init.bias[0].copy()
         nc = 2 * nU + nY
         self.nc = nc
-        Ad, Bd = zoh(self.M0, Ts)
-        Phi, Gam, Theta = prediction_matrices(Ad, Bd, Np, Nu)
-        S = np.tile(self.tau_max, Nu)  # z = dU / S
-        self.ThS = ThS = Theta * S  # (nY, nU)
-        psi, lam = np.tile(self.psi, Np), np.tile(self.lam, Nu)
-        H = 2.0 * (ThS.T @ (psi[:, None] * ThS) + np.diag(lam * S**2))
-        self.H = H = 0.5 * (H + H.T)  # (nU, nU)
-        self.K = K = -np.linalg.solve(H, 2.0 * ThS.T * psi)  # z0 = K (y_free - q_ref)
-
-        # xi = [q (N); qd (N); u_prev (n); d - b0 (n); qd_prev (N)].
-        sel = np.zeros((n, N))
-        sel[np.arange(n), self.joints] = 1.0
+        # xi = [q (N); qd (N); u_prev (n); d - b0 (n); qd_prev (N)]; theta = [xi; q_d(k..k+Np)].
+        J = self.joints
         nxi = 3 * N + 2 * n
         iq, iqd, iu = slice(0, N), slice(N, 2 * N), slice(2 * N, 2 * N + n)
         idm, iqdp = slice(2 * N + n, 2 * N + 2 * n), slice(2 * N + 2 * n, nxi)
         self._iq, self._iqd, self._iu, self._idm, self._iqdp = iq, iqd, iu, idm, iqdp
-        Aal = np.kron((self.alpha ** np.arange(1, Np + 1))[:, None], np.eye(n))  # (nY, n)
-        Pxi = np.zeros((nY, nxi))  # y_free = Pxi xi (the held torque is u_prev - b0 + d)
-        Pxi[:, iq] = Phi[:, :n] @ sel
-        Pxi[:, iqd] = Phi[:, n:] @ sel
-        Pxi[:, iu] = Gam
-        Pxi[:, idm] = Gam
-        Vxi = Pxi.copy()  # y_free - q_ref = Vxi xi + (alpha terms of q_d(k)) - q_d(k+1..k+Np)
-        Vxi[:, iq] -= Aal @ sel
-        Kxi = K @ Vxi
-        self._KA = K @ Aal  # z0's q_d(k) term
-        self.L = input_sum_matrix(n, Nu)
-        dz = np.tile(self.du_max, Nu) / S
-        Cc = np.vstack([np.eye(nU), self.L, ThS])  # rows c = Cc z + Bxi xi in [lo_c, hi_c]
-        Bxi = np.zeros((nc, nxi))
-        Bxi[nU : 2 * nU, iu] = np.kron(np.ones((Nu, 1)), np.diag(1.0 / self.tau_max))
-        Bxi[2 * nU :] = Pxi
-        self.Cc = Cc
-        self.lo_c = np.concatenate([-dz, -np.ones(nU), np.tile(self.q_min, Np)])
-        self.hi_c = np.concatenate([dz, np.ones(nU), np.tile(self.q_max, Np)])
-        Cx = Cc @ Kxi + Bxi  # c(z0) = Cx xi + Cc zr_k
+        m = nxi + (Np + 1) * n
+        horizon = SegmentedHorizon(Np, Nu, Ts, np.array([0]))
+        Minv0 = init.Minv_s
+        # The maps from theta, taken from the functions the time-varying engine evaluates:
+        # the free response (the held torque u_prev - b0 + d = u_prev + (d - b0)), the
+        # reference trajectory, the previous input.
+        pred = Prediction(
+            ThS=horizon.theta(Minv0) * np.tile(self.tau_max, Nu),
+            y_free=linear_map(lambda t: horizon.free(t[iq][J], t[iqd][J], Minv0, (t[iu] + t[idm])[None]).q, m),
+            q_ref=linear_map(lambda t: reference_trajectory(t[nxi:].reshape(Np + 1, n), t[iq][J], self.alpha), m),
+            u_prev=linear_map(lambda t: t[iu], m), tau_max=self.tau_max, Np=Np, Nu=Nu,
+        )  # fmt: skip
+        pqp = self.problem.parametric(pred)
+        self.H = H = pqp.H  # (nU, nU)
+        self.ThS = pqp.G[2 * nU :]
+        self.L = pqp.G[nU : 2 * nU]
+        K = -np.linalg.solve(H, pqp.F)  # z0 = K theta + z0c
+        self._z0c = -np.linalg.solve(H, pqp.c)
+        Kxi, self._Kwin = K[:, :nxi], K[:, nxi:]
+        self.Cc = Cc = pqp.G  # rows c = Cc z + E theta in [lo_c, hi_c]
+        self._Ewin = pqp.E[:, nxi:]
+        self.lo_c, self.hi_c = pqp.lo, pqp.hi
+        Cx = Cc @ Kxi + pqp.E[:, :nxi]  # c(z0) = Cx xi + (the reference part)
         self._perm_lo = np.concatenate([np.arange(2 * nU, nc), np.arange(2 * nU)])
         Eu = np.zeros((n, nxi))
         Eu[:, iu] = np.eye(n)
         Edm = np.zeros((n, nxi))
         Edm[:, idm] = np.eye(n)
         W0 = np.vstack([Eu + self.tau_max[:, None] * Kxi[:n], Kxi, Cx, -Cx[self._perm_lo], Edm])
-        # The disturbance update dm += g (M0 (qd - qd_prev) / Ts - u_prev - dm), folded in:
-        # the product with xi (new q, qd; old u_prev, dm, qd_prev) sees the updated dm.
-        M0Ts = self.M0 / Ts
-        Dd = np.zeros((n, nxi))
-        Dd[:, iqd] = M0Ts @ sel
-        Dd[:, iqdp] = -M0Ts @ sel
-        Dd[:, iu] = -np.eye(n)
-        Dd[:, idm] = -np.eye(n)
-        update = np.eye(nxi) + Edm.T @ (self.disturbance_gain * Dd)
+        # The disturbance update of the estimator, folded in: the product with xi (new q, qd;
+        # old u_prev, d - b0, qd_prev) sees the updated d - b0 (the bias b0 cancels).
+        g = self.disturbance_gain
+
+        def updated(x: np.ndarray) -> np.ndarray:
+            out = x.copy()
+            out[idm] = disturbance_update(x[idm], x[iqd][J], x[iqdp][J], x[iu], self.M0, np.zeros(n), Ts, g)
+            return out
+
+        update = linear_map(updated, nxi)
         self._W0 = np.ascontiguousarray(W0)  # first step of a run: no previous velocity
         self._W = np.ascontiguousarray(W0 @ update)
         o_z = n
@@ -155,9 +152,9 @@ class FastMpc(LinearMpc):
         k0 = min(k0, k1 - 1)
         ks = np.arange(k0, k1)
         ref = self._ref.q[:, self.joints]
-        win = ref[ks[:, None] + np.arange(1, Np + 1)].reshape(ks.size, Np * n)
-        zr = ref[ks] @ self._KA.T - win @ self.K.T  # (m, nU): z0's reference term
-        cz = zr @ self.Cc.T
+        win = ref[ks[:, None] + np.arange(Np + 1)].reshape(ks.size, (Np + 1) * n)  # q_d(k..k+Np)
+        zr = win @ self._Kwin.T + self._z0c  # (m, nU): z0's reference term
+        cz = zr @ self.Cc.T + win @ self._Ewin.T
         self._pre = np.ascontiguousarray(np.hstack([
             self.tau_max * zr[:, :n], zr, cz - self.hi_c, (self.lo_c - cz)[:, self._perm_lo], np.zeros((ks.size, n)),
         ]))  # fmt: skip
@@ -254,8 +251,8 @@ class FastMpc(LinearMpc):
         self._sticky = 0
         stages, dg = self._stages, self.diagnostics
         solves0, set_up0 = stages.solves, stages.set_up
-        lv = solve_least_violation(self.step_qp(), self.solver, its, stages, penalty=self.params.slack_penalty,
-                                   quadratic=self.params.slack_quadratic, tolerance=self.params.violation_tol,
+        lv = solve_least_violation(self.step_qp(), self.solver, its, stages, penalty=self.problem.slack.penalty,
+                                   quadratic=self.problem.slack.quadratic, tolerance=self.params.violation_tol,
                                    sides=(mask & self._pow2 != 0).reshape(2, self.n))  # fmt: skip
         dg.backend_solves += stages.solves - solves0
         dg.row_sets += stages.set_up - set_up0

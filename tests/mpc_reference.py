@@ -1,0 +1,176 @@
+"""Written-out references for the MPC tests: the prediction of eq. 8-9, 13 in its general
+forms (the package keeps only the segmented horizon the engines run), the condensed QP
+of eq. 10-12 built by hand, each independent of the package's code, and a recorder of
+what an engine's steps saw, to rebuild their QPs by hand.
+
+Not a test module: the MPC's test modules import it.
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import numpy as np
+
+from irp6_mj.control.mpc import reference_trajectory
+
+
+def zoh(M: np.ndarray, Ts: float) -> tuple[np.ndarray, np.ndarray]:
+    """Exact ZOH discretisation of x = [q; qd], dx/dt = [[0, I], [0, 0]] x + [0; M^-1] u.
+
+    Args:
+        M: inertia block [kg m^2], (n, n).
+        Ts: control period [s].
+
+    Returns:
+        Ad (2n, 2n) and Bd (2n, n).
+    """
+    n = M.shape[0]
+    Minv = np.linalg.inv(M)
+    Ad = np.block([[np.eye(n), Ts * np.eye(n)], [np.zeros((n, n)), np.eye(n)]])
+    Bd = np.vstack([0.5 * Ts**2 * Minv, Ts * Minv])
+    return Ad, Bd
+
+
+def prediction_matrices(Ad: np.ndarray, Bd: np.ndarray, Np: int, Nu: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Time-invariant condensed prediction y(k+1..k+Np) = Phi x(k) + Gam u_c + Theta dU.
+
+    ``u_c`` is a torque held over the whole horizon (the previous input plus the
+    constant terms); du(k+l) is held from step k+l on (eq. 10-11).
+
+    Args:
+        Ad, Bd: the discrete model, (2n, 2n) and (2n, n).
+        Np: prediction horizon [steps].
+        Nu: control horizon [steps].
+
+    Returns:
+        Phi (n Np, 2n), Gam (n Np, n), Theta (n Np, n Nu).
+    """
+    n = Bd.shape[1]
+    C = np.hstack([np.eye(n), np.zeros((n, n))])
+    CA = [C]
+    for _ in range(Np):
+        CA.append(CA[-1] @ Ad)
+    # Gsum[m] = sum_{j < m} C Ad^j Bd: the output response m steps after a step input.
+    Gsum = [np.zeros((n, n))]
+    for j in range(Np):
+        Gsum.append(Gsum[-1] + CA[j] @ Bd)
+    Phi = np.vstack(CA[1:])
+    Gam = np.vstack(Gsum[1:])
+    Theta = np.zeros((n * Np, n * Nu))
+    for p in range(1, Np + 1):
+        for l in range(min(p, Nu)):
+            Theta[(p - 1) * n : p * n, l * n : (l + 1) * n] = Gsum[p - l]
+    return Phi, Gam, Theta
+
+
+class Rollout(NamedTuple):
+    """States predicted over a horizon.
+
+    Attributes:
+        q: positions at steps 1..Np [rad], (Np, n).
+        qd: velocities at steps 1..Np [rad/s], (Np, n).
+    """
+
+    q: np.ndarray
+    qd: np.ndarray
+
+
+def rollout(q0: np.ndarray, qd0: np.ndarray, Minv: np.ndarray, torque: np.ndarray, Ts: float) -> Rollout:
+    """Exact ZOH response of the time-varying double integrator.
+
+    Args:
+        q0, qd0: state at step 0, (n,).
+        Minv: inverse inertia of each step, (Np, n, n).
+        torque: net torque w_i held over step i (input - bias + disturbance), (Np, n).
+        Ts: control period [s].
+    """
+    a = np.einsum("pij,pj->pi", Minv, torque)  # (Np, n) accelerations
+    Np = a.shape[0]
+    p = np.arange(1, Np + 1)[:, None]
+    S0 = np.cumsum(a, axis=0)  # sum_{i<p} a_i, rows p = 1..Np
+    S1 = np.cumsum(np.arange(Np)[:, None] * a, axis=0)  # sum_{i<p} i a_i
+    qd = qd0 + Ts * S0
+    q = q0 + (p * Ts) * qd0 + Ts**2 * ((p - 0.5) * S0 - S1)
+    return Rollout(q=q, qd=qd)
+
+
+def increment_response(Minv: np.ndarray, Ts: float, Nu: int) -> np.ndarray:
+    """Theta of the time-varying model: response of y(k+1..k+Np) to dU (eq. 13).
+
+    Block (p, l) = Ts^2 sum_{i=l}^{p-1} (p - i - 1/2) M_i^{-1} for l < min(p, Nu), else 0.
+
+    Args:
+        Minv: inverse inertia of each step, (Np, n, n).
+        Ts: control period [s].
+        Nu: control horizon [steps].
+
+    Returns:
+        Theta (n Np, n Nu).
+    """
+    Np, n, _ = Minv.shape
+    zero = np.zeros((1, n, n))
+    S0 = np.concatenate([zero, np.cumsum(Minv, axis=0)])  # S0[m] = sum_{i<m} M_i^-1
+    S1 = np.concatenate([zero, np.cumsum(np.arange(Np)[:, None, None] * Minv, axis=0)])
+    p = np.arange(1, Np + 1)[:, None]  # (Np, 1)
+    l = np.arange(Nu)[None, :]  # (1, Nu)
+    lc = np.minimum(l, p)  # blocks with l >= p are zero: S[p] - S[p] = 0
+    blocks = (p - 0.5)[..., None, None] * (S0[p] - S0[lc]) - (S1[p] - S1[lc])  # (Np, Nu, n, n)
+    return (Ts**2 * blocks).transpose(0, 2, 1, 3).reshape(Np * n, Nu * n)
+
+
+def condensed_qp_by_hand(Theta, y_free, q_ref, u_prev, *, psi, lam, tau_max, du_max, q_min, q_max):
+    """(H, f, A, lower, upper) of eq. 10-12 in z = dU / tau_max, rows [z; inputs; outputs],
+    written out from the paper's cost and constraints."""
+    n = len(u_prev)
+    nY, nU = Theta.shape
+    Np, Nu = nY // n, nU // n
+    S = np.diag(np.tile(tau_max, Nu))
+    Psi = np.diag(np.tile(psi, Np))
+    Lam = np.diag(np.tile(lam, Nu))
+    ThS = Theta @ S
+    H = 2.0 * (ThS.T @ Psi @ ThS + S @ Lam @ S)
+    f = 2.0 * ThS.T @ Psi @ (np.ravel(y_free) - np.ravel(q_ref))
+    J = np.zeros((nU, nU))
+    for l in range(Nu):
+        for m in range(l + 1):
+            J[l * n : (l + 1) * n, m * n : (m + 1) * n] = np.eye(n)
+    A = np.vstack([J, ThS])
+    ut = np.tile(np.asarray(u_prev) / tau_max, Nu)
+    dz = np.tile(np.asarray(du_max) / tau_max, Nu)
+    lower = np.concatenate([-dz, -1.0 - ut, np.tile(q_min, Np) - np.ravel(y_free)])
+    upper = np.concatenate([dz, 1.0 - ut, np.tile(q_max, Np) - np.ravel(y_free)])
+    return H, f, A, lower, upper
+
+
+def record_steps(mpc):
+    """Wrap ``mpc.step`` to record what each step saw: (k, q, qd, u_prev) before it."""
+    seen, step = [], mpc.step
+
+    def recorded(k, q, qd, known=None):
+        seen.append((k, np.array(q), np.array(qd), mpc.u_prev))
+        return step(k, q, qd, known)
+
+    mpc.step = recorded
+    return seen
+
+
+def step_qp_by_hand(mpc, seen):
+    """The QP of the step ``seen`` (:func:`record_steps`) from the engine's public state
+    after it (its model, its disturbance estimate, its reference), by eq. 8-12 written out."""
+    k, q, qd, u_prev = seen
+    J, model = mpc.joints, mpc.last_model
+    Minv = model.Minv  # per horizon step
+    free = free_response_by_hand(mpc, seen)
+    q_ref = reference_trajectory(mpc.desired_window(k), q[J], mpc.alpha)
+    return condensed_qp_by_hand(increment_response(Minv, mpc.Ts, mpc.Nu), free.q, q_ref, u_prev, psi=mpc.psi,
+                                lam=mpc.lam, tau_max=mpc.tau_max, du_max=mpc.du_max, q_min=mpc.q_min,
+                                q_max=mpc.q_max)  # fmt: skip
+
+
+def free_response_by_hand(mpc, seen) -> Rollout:
+    """The free response of the step ``seen`` (u held at u(k-1)) from the engine's public
+    state after it, by the rollout written out above."""
+    _, q, qd, u_prev = seen
+    J, model = mpc.joints, mpc.last_model
+    return rollout(q[J], qd[J], model.Minv, u_prev - model.bias + mpc.d, mpc.Ts)

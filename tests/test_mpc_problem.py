@@ -1,0 +1,162 @@
+"""The MPC problem defined once (control/mpc/problem.py): each term against its equation,
+the builder's sum and its one-sided form, and a term added or rescaled through the public
+definition reaching every engine, both linearisations and the hybrid."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import pytest
+from conftest import short_scenario
+from mpc_reference import condensed_qp_by_hand
+
+from irp6_mj.control.hybrid import HybridController
+from irp6_mj.control.mpc import (
+    FixedModelMpc,
+    IncrementCost,
+    MpcController,
+    MpcProblem,
+    Part,
+    Prediction,
+    Tracking,
+    VaryingModelMpc,
+    default_problem,
+    solve_exact,
+)
+from irp6_mj.control.overrides import with_overrides
+from irp6_mj.control.sets import parameter_set
+from irp6_mj.model.dynamics import MujocoDynamics
+from irp6_mj.simulation.closed_loop import ClosedLoop
+
+
+@pytest.fixture(scope="module")
+def dyn(model):
+    return MujocoDynamics(model)
+
+
+def _random_step(seed: int, n: int = 2, Np: int = 5, Nu: int = 3):
+    rng = np.random.default_rng(seed)
+    Theta = rng.standard_normal((n * Np, n * Nu)) * 1e-3
+    y_free, q_ref = rng.standard_normal((Np, n)), rng.standard_normal((Np, n))
+    tau = rng.uniform(20.0, 80.0, n)
+    u_prev = rng.uniform(-0.5, 0.5, n) * tau
+    kw = dict(psi=rng.uniform(100, 900, n), lam=rng.uniform(1e-5, 1e-4, n), du_max=0.5 * tau, q_min=-np.ones(n),
+              q_max=np.ones(n))  # fmt: skip
+    return Theta, y_free, q_ref, u_prev, tau, kw, (n, Np, Nu)
+
+
+def test_the_builder_sums_the_terms_into_the_qp_of_eq_12():
+    """The default problem's QP equals eq. 10-12 written out by hand (cost and every row)."""
+    for seed in range(3):
+        Theta, y_free, q_ref, u_prev, tau, kw, (n, Np, Nu) = _random_step(seed)
+        problem = default_problem(**kw, slack_penalty=1e5, slack_quadratic=1e3)
+        qp = problem.qp(Prediction.evaluated(Theta * np.tile(tau, Nu), y_free, q_ref, u_prev, tau, Np, Nu))
+        for a, b in zip(qp[:5], condensed_qp_by_hand(Theta, y_free, q_ref, u_prev, tau_max=tau, **kw), strict=True):
+            np.testing.assert_allclose(a, b, rtol=1e-12, atol=1e-12 * np.abs(b).max())
+
+
+def test_the_parametric_qp_is_affine_in_theta_and_its_one_sided_form_the_same_rows():
+    """With the data linear in theta, the QP at theta is the QP of the evaluated data; and
+    G' z <= h + W theta holds exactly where lo <= G z + E theta <= hi does."""
+    rng = np.random.default_rng(7)
+    Theta, _, _, _, tau, kw, (n, Np, Nu) = _random_step(3)
+    m = 4
+    Y, R, U = (rng.standard_normal((n * Np, m)), rng.standard_normal((n * Np, m)), rng.standard_normal((n, m)))
+    problem = default_problem(**kw, slack_penalty=1e5, slack_quadratic=1e3)
+    ThS = Theta * np.tile(tau, Nu)
+    pqp = problem.parametric(Prediction(ThS, Y, R, U * 10.0, tau, Np, Nu))
+    G1, h1, W1 = pqp.one_sided()
+    for _ in range(5):
+        th = rng.standard_normal(m)
+        ev = problem.qp(Prediction.evaluated(ThS, Y @ th, R @ th, U @ th * 10.0, tau, Np, Nu))
+        at = pqp.at(th)
+        for a, b in zip(at[:5], ev[:5], strict=True):
+            np.testing.assert_allclose(a, b, rtol=1e-12, atol=1e-12)
+        z = rng.standard_normal(n * Nu) * 0.3
+        two_sided = np.all(at.rows(z) <= at.upper) and np.all(at.rows(z) >= at.lower)
+        assert two_sided == bool(np.all(G1 @ z <= h1 + W1 @ th))
+
+
+def test_a_problem_needs_each_constraint_once():
+    """A problem without the three constraint blocks, or with one twice, is refused."""
+    Theta, y_free, q_ref, u_prev, tau, kw, (n, Np, Nu) = _random_step(1)
+    base = default_problem(**kw, slack_penalty=1e5, slack_quadratic=1e3)
+    pred = Prediction.evaluated(Theta, y_free, q_ref, u_prev, tau, Np, Nu)
+    with pytest.raises(ValueError, match="needs the constraint rows"):
+        MpcProblem(base.terms[:2]).qp(pred)
+    with pytest.raises(ValueError, match="one each of"):
+        MpcProblem((*base.terms, base.terms[3])).qp(pred)
+
+
+@dataclass(frozen=True)
+class IncrementSize:
+    """A cost the package does not have: weight * ||z||^2 on the scaled increments."""
+
+    weight: float
+    reads = ()
+
+    def part(self, pred: Prediction) -> Part:
+        return Part(H=2.0 * self.weight * np.eye(pred.n * pred.Nu))
+
+
+def _rescaled(problem: MpcProblem) -> MpcProblem:
+    """Lambda x 10 and a new term, through the public definition."""
+    lam = problem.term(IncrementCost).lam
+    return problem.with_term(IncrementCost(10.0 * lam)).with_term(IncrementSize(50.0))
+
+
+@pytest.mark.parametrize(
+    ("controller", "mode", "engine"),
+    [("mpc", "initial", FixedModelMpc), ("mpc", "current", VaryingModelMpc), ("mpc", "predicted", VaryingModelMpc),
+     ("hybrid", "initial", FixedModelMpc), ("hybrid", "predicted", VaryingModelMpc)],
+)  # fmt: skip
+def test_a_term_changed_in_the_definition_moves_every_engine_to_the_new_optimum(model, dyn, controller, mode,
+                                                                                  engine):  # fmt: skip
+    """Every engine (both linearisations, the hybrid's too) solves the changed problem: its
+    step's QP carries the change (H grows by 2 x 9 Lambda_S + 2 x 50 I over the default's at
+    the first step, same state), every step is the cold solve of that QP, and the run moves."""
+    section = "mpc" if controller == "mpc" else "hybrid.mpc"
+    ps = with_overrides(parameter_set("paper"), {f"{section}.linearisation": mode})
+    sc = short_scenario("paper", 0.3)
+
+    def make(problem=None):
+        if controller == "mpc":
+            return MpcController(dyn, ps.Ts, ps.mpc, problem=problem)
+        return HybridController(dyn, ps.Ts, ps.hybrid, problem=problem)
+
+    runs = []
+    for problem in (None, _rescaled):
+        ctrl = make(problem)
+        assert isinstance(ctrl.mpc, engine)
+        loop = ClosedLoop(model, ctrl, sc.trajectory(), sc.duration)
+        first = None
+        while not loop.done:
+            loop.step()
+            qp, sol = ctrl.mpc.step_qp(), ctrl.mpc.last_solution
+            first = qp if first is None else first
+            ref = solve_exact(qp)
+            assert sol.ok and ref.ok and sol.stage == ref.stage
+            if sol.stage == "hard":
+                np.testing.assert_allclose(sol.z, ref.z, atol=1e-7, rtol=0)
+            else:
+                np.testing.assert_allclose(sol.slack, ref.slack, atol=1e-6)
+        runs.append((first, loop.log.tau_cmd.copy(), ctrl.mpc))
+    (qp0, tau0, mpc), (qp1, tau1, _) = runs
+    lam_s = np.tile(mpc.lam * mpc.tau_max**2, mpc.Nu)
+    np.testing.assert_allclose(
+        qp1.H - qp0.H, np.diag(2 * 9 * lam_s + 2 * 50.0), rtol=1e-9, atol=1e-9 * np.abs(qp0.H).max()
+    )
+    np.testing.assert_allclose(qp1.f, qp0.f, rtol=1e-12, atol=1e-12 * np.abs(qp0.f).max())
+    assert np.abs(tau1 - tau0).max() > 1e-3
+
+
+def test_tracking_weights_may_vary_along_the_horizon():
+    """psi given per step (Np, n) weights each step's error: the Hessian is 2 Theta_S' Psi Theta_S."""
+    Theta, y_free, q_ref, u_prev, tau, kw, (n, Np, Nu) = _random_step(5)
+    psi = np.random.default_rng(5).uniform(1.0, 10.0, (Np, n))
+    ThS = Theta * np.tile(tau, Nu)
+    part = Tracking(psi).part(Prediction.evaluated(ThS, y_free, q_ref, u_prev, tau, Np, Nu))
+    Psi = np.diag(psi.ravel())
+    np.testing.assert_allclose(part.H, 2 * ThS.T @ Psi @ ThS, rtol=1e-12)
+    np.testing.assert_allclose(part.F[:, 0], 2 * ThS.T @ Psi @ (y_free - q_ref).ravel(), rtol=1e-12)
