@@ -346,9 +346,10 @@ def test_infeasible_hard_qp_violates_least(dyn):
     assert cold.ok and qp.output_violation(cold.z)[0] <= least[0] + VIOLATION_TOL + SLACK_TOL
 
 
-def test_paper_start_outside_the_limits_takes_the_least_violation(dyn):
-    """The paper's start has q4 = -pi, outside [-pi/2, pi/2]: the least-violation stages run,
-    succeed, and push joint 4 back toward its range within eq. 5."""
+def test_paper_start_outside_the_limits_takes_the_relaxed_limits(dyn):
+    """The paper's start has q4 = -pi, outside [-pi/2, pi/2]: the hard QP is infeasible, the
+    relaxed QP is not; its plan keeps every other joint inside Table 1 and joint 4 no
+    further out than it is (its lower limit moved to where it stands), within eq. 5."""
     ps = parameter_set("paper")
     ctrl = MpcController(dyn, ps.Ts, ps.mpc)
     q0 = KEYFRAMES["q_int"]
@@ -358,10 +359,11 @@ def test_paper_start_outside_the_limits_takes_the_least_violation(dyn):
     ctrl.reset(ref, q0, np.zeros(6))
     tau = ctrl.compute(0, q0, np.zeros(6))
     sol = ctrl.mpc.last_solution
-    assert ctrl.stats.qp_fallbacks == 0 and sol.ok and sol.stage == "least violation"
-    assert sol.slack[3] > 1.5 and np.all(sol.slack[[0, 1, 2, 4, 5]] <= 2 * SLACK_TOL)
+    assert ctrl.stats.qp_fallbacks == 0 and sol.ok and sol.stage == "relaxed"
+    out = PAPER.q_min[3] - q0[3]
+    np.testing.assert_allclose(ctrl.mpc.last_relaxation[1], [0, 0, 0, out, 0, 0], rtol=0, atol=1e-15)
+    assert sol.slack[3] <= out + 1e-9 and np.all(sol.slack[[0, 1, 2, 4, 5]] <= 1e-9)
     assert np.all(np.abs(tau) <= PAPER.torque_limit)
-    assert tau[3] > 0
 
 
 # ----------------------------------------------------------------------------- engines
@@ -379,10 +381,12 @@ def test_fast_engine_equals_the_plain_qp_at_every_step(model, dyn, controller, s
     while not loop.done:
         loop.step()
         qp, sol = ctrl.mpc.step_qp(), ctrl.mpc.last_solution
-        ref = solve_exact(qp)
+        ref = solve_exact(qp, relax=ctrl.mpc.last_relaxation)
         assert ref.ok and ref.stage == sol.stage
         kinds.add(sol.stage if sol.iterations else "skipped")
-        if sol.stage == "hard":
+        if sol.stage == "relaxed":  # the relaxed QP: strictly convex, one optimum
+            np.testing.assert_allclose(sol.z, ref.z, atol=1e-7, rtol=0, err_msg=f"step {loop.k - 1}")
+        elif sol.stage == "hard":
             np.testing.assert_allclose(sol.z, ref.z, atol=1e-7, rtol=0, err_msg=f"step {loop.k - 1}")
             cold = DaqpBackend(qp.H, qp.A, qp.f, qp.lower, qp.upper).solve(qp.f, qp.lower, qp.upper)
             res = cold._replace(x=sol.z).residuals(qp)
@@ -392,7 +396,7 @@ def test_fast_engine_equals_the_plain_qp_at_every_step(model, dyn, controller, s
             assert abs(qp.cost(sol.z) - qp.cost(ref.z)) <= 1e-6 * (1 + abs(qp.cost(ref.z)))
     # The paper's start (q4 outside) needs the least-violation stages; on limits most
     # steps skip the solver.
-    assert "hard" in kinds and ("least violation" if scenario == "paper" else "skipped") in kinds, kinds
+    assert "hard" in kinds and ("relaxed" if scenario == "paper" else "skipped") in kinds, kinds
 
 
 @pytest.mark.parametrize(
@@ -418,11 +422,13 @@ def test_varying_engine_equals_the_plain_qp_at_every_step(model, dyn, controller
         by_hand = step_qp_by_hand(ctrl.mpc, seen[-1])  # the step's QP written out from eq. 8-12
         for a, b in zip(qp[:5], by_hand, strict=True):
             np.testing.assert_allclose(a, b, rtol=1e-10, atol=1e-10 * np.abs(b).max())
-        ref = solve_exact(qp)
+        ref = solve_exact(qp, relax=ctrl.mpc.last_relaxation)
         assert ref.ok and ref.stage == sol.stage
         backend = ctrl.mpc.diagnostics.backend_solves > solves
         kinds.add(sol.stage if backend else ("active set" if sol.iterations else "skipped"))
-        if sol.stage == "hard":
+        if sol.stage == "relaxed":
+            np.testing.assert_allclose(sol.z, ref.z, atol=1e-7, rtol=0, err_msg=f"step {loop.k - 1}")
+        elif sol.stage == "hard":
             np.testing.assert_allclose(sol.z, ref.z, atol=1e-7, rtol=0, err_msg=f"step {loop.k - 1}")
             res = sol.residuals(qp)  # its own multipliers
             scale = np.abs(qp.H).max()
@@ -432,7 +438,7 @@ def test_varying_engine_equals_the_plain_qp_at_every_step(model, dyn, controller
             np.testing.assert_allclose(sol.slack, ref.slack, atol=1e-6)
             assert abs(qp.cost(sol.z) - qp.cost(ref.z)) <= 1e-6 * (1 + abs(qp.cost(ref.z)))
     assert {"active set", "hard"} <= kinds, kinds  # the shortcut ran, and so did the solver
-    assert ("least violation" if scenario == "paper" else "skipped") in kinds, kinds
+    assert ("relaxed" if scenario == "paper" else "skipped") in kinds, kinds
 
 
 def test_varying_engine_rejects_a_stale_active_set(dyn):
@@ -798,14 +804,16 @@ def test_make_controller_builds_the_mpc(dyn):
     assert 1e5 < ctrl.mpc.cond_H < 1e8  # ill-conditioned, hence the active-set default
 
 
-def test_violation_tolerance_trades_the_start_back_to_tracking():
-    """At the paper's start (joint 4 far outside) the strict least violation takes every
-    torque that helps joint 4; a looser violation_tol lets the penalty weigh joint 2's
-    tracking again, at the price of a slower return of joint 4."""
+def test_the_start_outside_the_limits_costs_no_tracking():
+    """At the paper's start (joint 4 far outside) the relaxed limits, not a least violation,
+    decide the plan: violation_tol does not change the run, joint 2 tracks as well as with
+    the fixed penalty, and every joint stays within 1 mrad of its range after entry."""
     base = parameter_set("paper")
     strict = run("mpc", "paper", base).metrics
     loose = run("mpc", "paper", with_overrides(base, {"mpc.violation_tol": 1e-3})).metrics
-    assert loose["rms_error_rad"][1] < 0.5 * strict["rms_error_rad"][1]
+    penalty = run("mpc", "paper", with_overrides(base, {"mpc.soft_limits": "penalty"})).metrics
+    assert loose["rms_error_rad"] == strict["rms_error_rad"]
+    assert strict["rms_error_rad"][1] <= 1.1 * penalty["rms_error_rad"][1]
     for m in (strict, loose):
         assert m["qp_fallbacks"] == 0
         assert max(v for v in m["limit_violation_after_entry_rad"] if v is not None) <= 1e-3

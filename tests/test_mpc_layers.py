@@ -236,19 +236,19 @@ def test_build_mpc_picks_the_engine_and_hands_it_the_set_up(model, soft, mode, k
 
 
 def test_fast_engine_starts_the_stages_from_its_row_sets_sides(model, monkeypatch):
-    """FixedModelMpc hands the least-violation stages the (side, joint) pairs its row sets had in
-    play, as a (2, n) mask: at the paper's start joint 4's lower side among them, not every
-    side; the answer is the full stages' all the same."""
+    """FixedModelMpc hands the stages after an infeasible hard QP the (side, joint) pairs its
+    row sets had in play, as a (2, n) mask: at the paper's start joint 4's lower side among
+    them, not every side; the answer is the full stages' all the same."""
     from irp6_mj.control.mpc import fixed as fast
 
     seen = []
-    real = fast.solve_least_violation
+    real = fast.solve_relaxed
 
-    def spy(qp, *args, **kw):
+    def spy(qp, relax, *args, **kw):
         seen.append((qp, kw.get("sides")))
-        return real(qp, *args, **kw)
+        return real(qp, relax, *args, **kw)
 
-    monkeypatch.setattr(fast, "solve_least_violation", spy)
+    monkeypatch.setattr(fast, "solve_relaxed", spy)
     ps = parameter_set("paper")
     mpc = build_mpc(MujocoDynamics(model), ps.Ts, ps.mpc, range(6))
     assert isinstance(mpc, fast.FixedModelMpc)
@@ -257,8 +257,8 @@ def test_fast_engine_starts_the_stages_from_its_row_sets_sides(model, monkeypatc
     mpc.set_reference(ref.q, ref.qd)
     mpc.reset_state(MujocoDynamics(model).gravity(sc.q_start))
     mpc.step(0, sc.q_start, np.zeros(6))
-    assert seen, "the paper's start needs the least violation"
+    assert seen, "the paper's start needs the relaxed limits"
     qp, sides = seen[0]
     assert sides.shape == (2, 6) and sides.dtype == bool and sides[1, 3] and not sides.all()
-    full = real(qp)
+    full = real(qp, mpc.last_relaxation)
     np.testing.assert_allclose(mpc.last_solution.z, full.z, rtol=0, atol=1e-7)

@@ -135,9 +135,9 @@ def test_a_term_changed_in_the_definition_moves_every_engine_to_the_new_optimum(
             loop.step()
             qp, sol = ctrl.mpc.step_qp(), ctrl.mpc.last_solution
             first = qp if first is None else first
-            ref = solve_exact(qp)
+            ref = solve_exact(qp, relax=ctrl.mpc.last_relaxation)
             assert sol.ok and ref.ok and sol.stage == ref.stage
-            if sol.stage == "hard":
+            if sol.stage in ("hard", "relaxed"):
                 np.testing.assert_allclose(sol.z, ref.z, atol=1e-7, rtol=0)
             else:
                 np.testing.assert_allclose(sol.slack, ref.slack, atol=1e-6)

@@ -70,7 +70,7 @@ def test_a_freshly_built_engine_steps_from_zero_input(dyn: MujocoDynamics) -> No
     mpc.set_reference(np.tile(goal, (20, 1)))
     u = mpc.step(0, q0, qd0)
     qp, sol = mpc.step_qp(), mpc.last_solution
-    ref = solve_exact(qp)
+    ref = solve_exact(qp, relax=mpc.last_relaxation)
     assert ref.ok and ref.stage == "hard" == sol.stage
     np.testing.assert_allclose(sol.z, ref.z, atol=1e-8, rtol=0)
     np.testing.assert_allclose(u, np.clip(mpc.tau_max * ref.z[:2], -mpc.tau_max, mpc.tau_max), atol=1e-6, rtol=0)
@@ -106,7 +106,7 @@ def test_working_set_steps_are_the_optimum_and_counted_as_solves(dyn: MujocoDyna
             lam = np.zeros(qp.H.shape[0] + qp.A.shape[0])
             lam[prev[0]] = mu
             np.testing.assert_allclose(sol.lam, lam, atol=1e-6 * np.abs(mu).max(), rtol=0)
-        ref = solve_exact(qp)
+        ref = solve_exact(qp, relax=mpc.last_relaxation)
         assert ref.stage == sol.stage == "hard"
         np.testing.assert_allclose(sol.z, ref.z, atol=1e-6, rtol=0, err_msg=f"step {k}")  # near-degenerate steps
         res = sol.residuals(qp)  # its own multipliers

@@ -128,6 +128,10 @@ class LinearMpc:
         self.inject: set[int] = set()
         self.diagnostics = MpcDiagnostics(np.zeros(n), np.zeros(n))
         self.last_status = ""
+        self.last_relaxation = np.zeros((2, n))
+        """How far each joint lay outside its upper (row 0) and lower (row 1) limit at the
+        last step [rad], (2, n): what the relaxed stage allowed it
+        (:func:`~irp6_mj.control.mpc.soft_limits.solve_relaxed`)."""
         self.last_solution: SoftSolution | None = None
         """The last step's plan (None after a fallback or a skipped step)."""
         self.plan = np.zeros(self.nU)
@@ -254,7 +258,7 @@ class LinearMpc:
     def _record(self, sol: SoftSolution) -> None:
         dg = self.diagnostics
         np.maximum(dg.max_slack, sol.slack, out=dg.max_slack)
-        if sol.stage == "least violation":
+        if sol.stage in ("least violation", "relaxed"):
             dg.least_violation_steps += 1
         elif sol.stage == "hard":  # the limits hold again: the stages start afresh next time
             self._stages.clear_hints()

@@ -35,7 +35,7 @@ from irp6_mj.control.mpc.estimator import disturbance_update
 from irp6_mj.control.mpc.model import KnownTorque, SegmentedHorizon
 from irp6_mj.control.mpc.problem import MpcProblem, Prediction, linear_map
 from irp6_mj.control.mpc.row_sets import RowSetQp, WorkLayout
-from irp6_mj.control.mpc.soft_limits import PRIMAL_TOL, SoftSolution, solve_least_violation
+from irp6_mj.control.mpc.soft_limits import PRIMAL_TOL, SoftSolution, relaxation, solve_relaxed
 from irp6_mj.control.params import MpcParams
 from irp6_mj.model.dynamics import MujocoDynamics
 
@@ -190,6 +190,7 @@ class FixedModelMpc(LinearMpc):
             raise ValueError("the fixed-model engine takes no known torque: build the MPC with known_torque=True")
         xi = self._xi
         u_prev = xi[self._iu].copy()
+        self.last_relaxation = relaxation(q[self.joints], self.q_min, self.q_max)
         xi[self._iq] = q
         xi[self._iqd] = qd
         T = self._ref.T
@@ -251,9 +252,9 @@ class FixedModelMpc(LinearMpc):
         self._sticky = 0
         stages, dg = self._stages, self.diagnostics
         solves0, set_up0 = stages.solves, stages.set_up
-        lv = solve_least_violation(self.step_qp(), self.solver, its, stages, penalty=self.problem.slack.penalty,
-                                   quadratic=self.problem.slack.quadratic, tolerance=self.params.violation_tol,
-                                   sides=(mask & self._pow2 != 0).reshape(2, self.n))  # fmt: skip
+        lv = solve_relaxed(self.step_qp(), self.last_relaxation, self.solver, its, stages,
+                           penalty=self.problem.slack.penalty, quadratic=self.problem.slack.quadratic,
+                           tolerance=self.params.violation_tol, sides=(mask & self._pow2 != 0).reshape(2, self.n))  # fmt: skip
         dg.backend_solves += stages.solves - solves0
         dg.row_sets += stages.set_up - set_up0
         return self._accept(lv, u_prev) if lv.ok else self._fallback(lv.status, lv.iterations, u_prev)

@@ -157,13 +157,15 @@ class Tracking:
     def part(self, pred: Prediction) -> Part:
         psi = np.asarray(self.psi, float)
         w = _per_step(psi, pred.Np)
-        PT = pred.ThS.T * w  # (nU, nY)
+        F = pred.ThS.T @ (w[:, None] * (pred.y_free - pred.q_ref))
+        F *= 2.0
         if pred.gram is not None and psi.ndim == 1:
-            H = 2.0 * pred.gram(psi)
+            H = pred.gram(psi)
+            H *= 2.0
         else:
-            H = PT @ pred.ThS
+            H = pred.ThS.T @ (w[:, None] * pred.ThS)
             H = H + H.T  # 2 Theta_S' Psi Theta_S, symmetric to the last bit
-        return Part(H=H, F=2.0 * PT @ (pred.y_free - pred.q_ref))
+        return Part(H=H, F=F)
 
 
 @dataclass(frozen=True)
@@ -258,6 +260,8 @@ class ParametricQp(NamedTuple):
     F: np.ndarray
     c: np.ndarray
     rows: tuple[Rows, ...]
+    lo: np.ndarray
+    hi: np.ndarray
     n: int
     Np: int
     Nu: int
@@ -269,14 +273,6 @@ class ParametricQp(NamedTuple):
     @property
     def E(self) -> np.ndarray:
         return np.vstack([r.E for r in self.rows])
-
-    @property
-    def lo(self) -> np.ndarray:
-        return np.concatenate([r.lo for r in self.rows])
-
-    @property
-    def hi(self) -> np.ndarray:
-        return np.concatenate([r.hi for r in self.rows])
 
     def linear(self, theta: np.ndarray | None = None) -> np.ndarray:
         """f = F theta + c (theta default [1])."""
@@ -300,21 +296,23 @@ class ParametricQp(NamedTuple):
         return np.vstack([G[up], -G[dn]]), np.concatenate([hi[up], -lo[dn]]), np.vstack([-E[up], E[dn]])
 
 
-class _Sums(NamedTuple):
+class _Static(NamedTuple):
+    """The summed parts of the terms that read only the shapes, and the other terms."""
+
     H: np.ndarray
     F: np.ndarray
     c: np.ndarray
     rows: dict
+    dynamic: tuple
 
 
-def _add(sums: _Sums, p: Part) -> _Sums:
-    rows = sums.rows
-    if p.rows is not None:
-        if p.rows.name in rows or p.rows.name not in ROW_ORDER:
-            raise ValueError(f"constraint rows must be one each of {ROW_ORDER}, got {p.rows.name!r} again")
-        rows = {**rows, p.rows.name: p.rows}
-    return _Sums(sums.H if p.H is None else sums.H + p.H, sums.F if p.F is None else sums.F + p.F,
-                 sums.c if p.c is None else sums.c + p.c, rows)  # fmt: skip
+def _plus(a: np.ndarray, b: np.ndarray | None) -> np.ndarray:
+    return a if b is None else a + b
+
+
+def _check_rows(rows: dict, r: Rows) -> None:
+    if r.name in rows or r.name not in ROW_ORDER:
+        raise ValueError(f"constraint rows must be one each of {ROW_ORDER}, got {r.name!r} again")
 
 
 @dataclass(frozen=True)
@@ -331,32 +329,41 @@ class MpcProblem:
     """The summed parts of the terms that read nothing but the shapes, by shape: the
     problem's one cache (the problem is immutable, so nothing invalidates it)."""
 
-    def _static_sums(self, pred: Prediction) -> _Sums:
+    def _static_sums(self, pred: Prediction) -> _Static:
         key = (pred.Np, pred.Nu, pred.m, pred.tau_max.tobytes())
-        sums = self._static.get(key)
-        if sums is None:
+        st = self._static.get(key)
+        if st is None:
             nU = pred.n * pred.Nu
-            sums = _Sums(np.zeros((nU, nU)), np.zeros((nU, pred.m)), np.zeros(nU), {})
+            H, F, c, rows = np.zeros((nU, nU)), np.zeros((nU, pred.m)), np.zeros(nU), {}
             for t in self.terms:
                 if not t.reads:
-                    sums = _add(sums, t.part(pred))
-            for a in (sums.H, sums.F, sums.c):
+                    p = t.part(pred)
+                    H, F, c = _plus(H, p.H), _plus(F, p.F), _plus(c, p.c)
+                    if p.rows is not None:
+                        _check_rows(rows, p.rows)
+                        rows[p.rows.name] = p.rows
+            for a in (H, F, c):
                 a.flags.writeable = False  # shared by every step of this shape
             if len(self._static) >= 16:
                 self._static.clear()
-            self._static[key] = sums
-        return sums
+            st = self._static[key] = _Static(H, F, c, rows, tuple(t for t in self.terms if t.reads))
+        return st
 
     def parametric(self, pred: Prediction) -> ParametricQp:
         """The sum of the terms' parts for ``pred``."""
-        sums = self._static_sums(pred)
-        for t in self.terms:
-            if t.reads:
-                sums = _add(sums, t.part(pred))
-        if len(sums.rows) != len(ROW_ORDER):
-            raise ValueError(f"the problem needs the constraint rows {ROW_ORDER}, got {tuple(sums.rows)}")
-        return ParametricQp(H=sums.H, F=sums.F, c=sums.c, rows=tuple(sums.rows[k] for k in ROW_ORDER), n=pred.n,
-                            Np=pred.Np, Nu=pred.Nu)  # fmt: skip
+        st = self._static_sums(pred)
+        H, F, c, rows = st.H, st.F, st.c, dict(st.rows)
+        for t in st.dynamic:
+            p = t.part(pred)
+            H, F, c = _plus(H, p.H), _plus(F, p.F), _plus(c, p.c)
+            if p.rows is not None:
+                _check_rows(rows, p.rows)
+                rows[p.rows.name] = p.rows
+        if len(rows) != len(ROW_ORDER):
+            raise ValueError(f"the problem needs the constraint rows {ROW_ORDER}, got {tuple(rows)}")
+        blocks = tuple(rows[k] for k in ROW_ORDER)
+        return ParametricQp(H=H, F=F, c=c, rows=blocks, lo=np.concatenate([r.lo for r in blocks]),
+                            hi=np.concatenate([r.hi for r in blocks]), n=pred.n, Np=pred.Np, Nu=pred.Nu)  # fmt: skip
 
     def qp(self, pred: Prediction) -> CondensedQp:
         """The QP of one evaluated step (theta = [1], :meth:`Prediction.evaluated`)."""

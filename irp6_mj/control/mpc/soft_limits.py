@@ -263,6 +263,57 @@ def solve_least_violation(
     return SoftSolution(z, v.max(axis=0), second.ok, second.status, its, "least violation", second.lam, s_star, v)
 
 
+def relaxation(q: np.ndarray, q_min: np.ndarray, q_max: np.ndarray) -> np.ndarray:
+    """How far each joint lies outside its upper (row 0) and lower (row 1) limit at the
+    measured positions ``q`` [rad], (2, n), >= 0: what :func:`solve_relaxed` allows it."""
+    return np.stack([np.maximum(q - q_max, 0.0), np.maximum(q_min - q, 0.0)])
+
+
+def relaxed_qp(qp: CondensedQp, relax: np.ndarray) -> CondensedQp:
+    """``qp`` with each joint's output limits moved out by ``relax`` (2, n) [rad] over the
+    whole horizon: a joint outside its range may stay where it is, never go further out."""
+    out = qp.output_rows
+    upper, lower = qp.upper.copy(), qp.lower.copy()
+    upper[out] += np.tile(relax[0], qp.Np)
+    lower[out] -= np.tile(relax[1], qp.Np)
+    return qp._replace(lower=lower, upper=upper)
+
+
+def solve_relaxed(
+    qp: CondensedQp,
+    relax: np.ndarray,
+    solver: str = "active-set",
+    iterations: int = 0,
+    stages: StageSolvers | None = None,
+    *,
+    penalty: float = 1e5,
+    quadratic: float = 1e3,
+    tolerance: float = VIOLATION_TOL,
+    sides: np.ndarray | None = None,
+) -> SoftSolution:
+    """What follows an infeasible hard QP ``qp`` (the module docstring's priority):
+
+    1. the **relaxed QP** (:func:`relaxed_qp`), every row hard: the joints inside their
+       range keep their limits, those outside (``relax`` > 0, measured now) may come back
+       as fast as the tracking asks but not go further out; its plan is stage
+       ``"relaxed"``, its ``slack`` the planned violation of Table 1;
+    2. if that is infeasible too (a joint moving out faster than it can stop, inside or
+       not), the least-violation stages (:func:`solve_least_violation`) on the relaxed QP.
+    """
+    stages = stages or StageSolvers(solver)
+    its = iterations
+    if np.any(relax > 0.0):
+        moved = relaxed_qp(qp, relax)
+        sol = stages.solve("relaxed", moved)
+        its += sol.iterations
+        if sol.ok:
+            v = qp.side_violation(sol.x)  # the planned violation of Table 1, at most relax (to round-off)
+            return SoftSolution(sol.x, v.max(axis=0), True, sol.status, its, "relaxed", sol.lam, sides=v)
+        qp = moved
+    return solve_least_violation(qp, solver, its, stages, penalty=penalty, quadratic=quadratic, tolerance=tolerance,
+                                 sides=sides)  # fmt: skip
+
+
 def solve_exact(
     qp: CondensedQp,
     solver: str = "active-set",
@@ -271,8 +322,10 @@ def solve_exact(
     penalty: float = 1e5,
     quadratic: float = 1e3,
     tolerance: float = VIOLATION_TOL,
+    relax: np.ndarray | None = None,
 ) -> SoftSolution:
-    """The exact-soft solve of the module docstring: stage 0 on every row.
+    """The exact-soft solve of the module docstring: stage 0 on every row, then
+    :func:`solve_relaxed` with ``relax`` (default none: the least violation).
 
     With the default ``stages`` every solve is cold: the plain reference the MPC's
     engines are checked against.
@@ -281,8 +334,9 @@ def solve_exact(
     hard = stages.solve("0", qp)
     if hard.ok:
         return SoftSolution(hard.x, np.zeros(qp.n), True, hard.status, hard.iterations, "hard", hard.lam)
-    return solve_least_violation(qp, solver, hard.iterations, stages, penalty=penalty, quadratic=quadratic,
-                                 tolerance=tolerance)  # fmt: skip
+    relax = np.zeros((2, qp.n)) if relax is None else relax
+    return solve_relaxed(qp, relax, solver, hard.iterations, stages, penalty=penalty, quadratic=quadratic,
+                         tolerance=tolerance)  # fmt: skip
 
 
 def solve_penalty(
@@ -310,7 +364,10 @@ __all__ = [
     "penalty_qp",
     "side_rows",
     "sided_slack_qp",
+    "relaxation",
+    "relaxed_qp",
     "solve_exact",
     "solve_least_violation",
+    "solve_relaxed",
     "solve_penalty",
 ]

@@ -18,11 +18,9 @@ soft limits the step then tries, in order:
 3. otherwise a solve on the input rows plus the output rows of the (side, joint) pairs
    in play (violated at the unconstrained optimum or active at the last solve); rows left
    out are checked at the solution and added if violated, so the answer is the full QP's.
-   A hard QP that is infeasible goes to the least-violation stages of
-   :mod:`~irp6_mj.control.mpc.soft_limits`. After a step that had to cross, the next
-   step runs those stages first: a least violation above
-   :data:`~irp6_mj.control.mpc.soft_limits.SLACK_TOL` proves the hard QP infeasible, so
-   its solve is skipped. A hard plan's active set seeds step 1 of the next step.
+   A hard QP that is infeasible goes to the relaxed limits and, if need be, the
+   least-violation stages (:func:`~irp6_mj.control.mpc.soft_limits.solve_relaxed`).
+   A hard plan's active set seeds step 1 of the next step.
 
 Steps 1-2 run compiled (:mod:`~irp6_mj.control.mpc.kernels`) on the built QP.
 """
@@ -40,7 +38,7 @@ from irp6_mj.control.mpc.linearisation import HorizonModel
 from irp6_mj.control.mpc.model import KnownTorque, Rollout, SegmentedHorizon
 from irp6_mj.control.mpc.problem import MpcProblem, ParametricQp, Prediction
 from irp6_mj.control.mpc.row_sets import solve_on_sides
-from irp6_mj.control.mpc.soft_limits import PRIMAL_TOL, SLACK_TOL, SoftSolution, solve_least_violation, solve_penalty
+from irp6_mj.control.mpc.soft_limits import PRIMAL_TOL, SoftSolution, relaxation, solve_penalty, solve_relaxed
 from irp6_mj.control.params import MpcParams
 from irp6_mj.model.dynamics import MujocoDynamics
 
@@ -69,7 +67,6 @@ class VaryingModelMpc(LinearMpc):
             self._ThS_fixed = self._scaled_theta(self.linearisation.initial.Minv_s * self.tau_max)
         self._L, self._z0, self._z, self._lam_w = np.empty((nU, nU)), np.empty(nU), np.empty(nU), np.empty(nU)
         self._no_rows = (np.empty(0, dtype=np.int64), np.empty(0))
-        self._crossed = np.zeros((2, n), dtype=bool)  # the sides the last least-violation plan crossed
         self._active = np.zeros((2, n), dtype=bool)  # the output sides active at the last hard solve
         self.reset_state(np.zeros(n))
 
@@ -83,7 +80,6 @@ class VaryingModelMpc(LinearMpc):
         self._predicted: np.ndarray | None = None  # (Np, 2, n): the last plan's states k+1..k+Np
         self._working: tuple[np.ndarray, np.ndarray] | None = None  # rows and sides active in the last plan
         self._active[:] = False
-        self._crossed[:] = False
         self._stages.clear_hints()
         self._step: ParametricQp | None = None  # the last step's QP (theta = [1])
         self._qp: CondensedQp | None = None  # ... as a record, built from it on demand (step_qp)
@@ -151,6 +147,7 @@ class VaryingModelMpc(LinearMpc):
     def step(self, k: int, q: np.ndarray, qd: np.ndarray, known: KnownTorque | None = None) -> np.ndarray:
         J, Np, n = self.joints, self.Np, self.n
         qJ, qdJ = q[J], qd[J]
+        self.last_relaxation = relaxation(qJ, self.q_min, self.q_max)
         if self._qd_prev is not None:
             mp = self._model_prev
             u_acted = self._u_prev if known is None or known.previous is None else self._u_prev + known.previous
@@ -263,27 +260,14 @@ class VaryingModelMpc(LinearMpc):
         violated = np.stack(
             [(over[out] > 0.0).reshape(shape).any(axis=0), (under[out] > 0.0).reshape(shape).any(axis=0)]
         )
-        tol, slack, its = self.params.violation_tol, self.problem.slack, 0
-        if self._crossed.any():
-            # The last step had to cross: the least violation first, whose stage 1 proves
-            # the hard QP infeasible (a violation above SLACK_TOL) or sends it to the hard path.
-            sol = solve_least_violation(qp, self.solver, 0, self._stages, penalty=slack.penalty,
-                                        quadratic=slack.quadratic, tolerance=tol, sides=violated | self._crossed,
-                                        stop_if_kept=True)  # fmt: skip
-            if sol.ok and sol.least is not None and sol.least.max() > SLACK_TOL:
-                self._active[:] = False
-                self._crossed = sol.sides > 0.0
-                return sol
-            its = sol.iterations
-        sol, sides, its_rows = solve_on_sides(qp, violated | self._active, self._stages)
+        tol, slack = self.params.violation_tol, self.problem.slack
+        sol, sides, its = solve_on_sides(qp, violated | self._active, self._stages)
         if sol is not None:
             self._active = sides
-            self._crossed[:] = False
-            return sol._replace(iterations=sol.iterations + its)
+            return sol
         # The hard QP (restricted, hence also the full one) is infeasible, or the solver
-        # failed: the least violation, from the pairs in play and those that crossed last time.
+        # failed: the relaxed limits, then the least violation, from the pairs in play.
         self._active[:] = False
-        sol = solve_least_violation(qp, self.solver, its_rows, self._stages, penalty=slack.penalty,
-                                    quadratic=slack.quadratic, tolerance=tol, sides=sides | self._crossed)  # fmt: skip
-        self._crossed = sol.sides > 0.0
+        sol = solve_relaxed(qp, self.last_relaxation, self.solver, its, self._stages, penalty=slack.penalty,
+                            quadratic=slack.quadratic, tolerance=tol, sides=sides)  # fmt: skip
         return sol
