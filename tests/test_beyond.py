@@ -7,7 +7,7 @@ import pytest
 
 from irp6_mj.control.sets import parameter_set
 from irp6_mj.simulation.scenarios import get_scenario
-from irp6_mj.studies.acceptance import acceptance_grid, acceptance_markdown
+from irp6_mj.studies.acceptance import acceptance_cells, acceptance_grid, acceptance_markdown
 from irp6_mj.studies.beyond import (
     SWEEP_SOFT_LIMITS,
     VARIANTS,
@@ -110,34 +110,52 @@ def test_figure_is_written_atomically(planted, tmp_path):
 
 
 def test_acceptance_table_from_planted_rows():
-    """Per variant and (scenario, psi) column: the worst violation over T_ref, the failing
-    runs counted (above 1 mrad or with a fallback), and whether every run passes."""
+    """Per variant and (scenario, psi) column: the worst violation over T_ref and
+    violation_tol, the worst tracking ratio to the best fixed penalty, the failing cells
+    counted (above 1 mrad, a fallback, or tracking above 1.1x), and whether all pass."""
     rows = []
     for controller, lin, coupling in VARIANTS:
         for scenario in ("paper", "limits"):
             for scale in (1.0, 10.0):
                 for T in (0.0, 1.0):
+                    cell = {"scenario": scenario, "controller": controller, "linearisation": lin,
+                            "coupling": coupling, "T_ref": T, "psi_scale": scale}  # fmt: skip
                     bad = (controller, coupling, scenario, scale, T) == ("hybrid", "estimated", "limits", 10.0, 0.0)
-                    rows.append({"scenario": scenario, "controller": controller, "linearisation": lin,
-                                 "coupling": coupling, "T_ref": T, "psi_scale": scale,
-                                 "violation_after_entry_rad": 0.174 if bad else 2e-4 * T,
-                                 "qp_fallbacks": 1 if (controller, lin, T) == ("mpc", "current", 1.0) else 0})  # fmt: skip
-    lines = acceptance_markdown(rows)
-    text = "\n".join(lines)
-    assert "| controller | linearisation | `paper`, psi x1 [mrad] | `paper`, psi x10 [mrad] | `limits`, psi x1 [mrad] " \
-           "| `limits`, psi x10 [mrad] | all pass |" in text  # fmt: skip
-    assert "| mpc | initial | 0.2 | 0.2 | 0.2 | 0.2 | yes |" in text
-    assert "| mpc | current | 0.2, 1 fallbacks (1 of 2 fail) |" in text and text.count("| no |") == 4
-    assert "| hybrid | initial | 0.2 | 0.2 | 0.2 | 174 (1 of 2 fail) | no |" in text
-    assert "| hybrid (coupling predicted) | predicted | 0.2 | 0.2 | 0.2 | 0.2 | yes |" in text
+                    slow = (controller, lin, scenario, T) == ("mpc", "predicted", "paper", 1.0)
+                    for tol in (1e-6, 1e-3):
+                        rows.append({**cell, "form": "exact", "violation_tol": tol,
+                                     "violation_after_entry_rad": 0.174 if bad else 2e-4 * T,
+                                     "tracking_rad": 0.05 if slow else 0.0105,
+                                     "qp_fallbacks": 1 if (controller, lin, T, tol) == ("mpc", "current", 1.0, 1e-3)
+                                     else 0})  # fmt: skip
+                    for pen, track in ((1e5, 0.02), (1e6, 0.01)):
+                        rows.append({**cell, "form": "penalty", "slack_penalty": pen, "tracking_rad": track,
+                                     "violation_after_entry_rad": 0.01, "qp_fallbacks": 0})  # fmt: skip
+    text = "\n".join(acceptance_markdown(rows))
+    assert "| controller | linearisation | `paper`, psi x1 | `paper`, psi x10 | `limits`, psi x1 | `limits`, psi x10 " \
+           "| all pass |" in text  # fmt: skip
+    assert "| mpc | initial | 0.2; x1.05 | 0.2; x1.05 | 0.2; x1.05 | 0.2; x1.05 | yes |" in text
+    assert "| mpc | current | 0.2; x1.05, 1 fallbacks (1 of 2 fail) |" in text
+    assert "| mpc | predicted | 0.2; x5.00 (1 of 2 fail) |" in text
+    assert "| hybrid | initial | 0.2; x1.05 | 0.2; x1.05 | 0.2; x1.05 | 174; x1.05 (1 of 2 fail) | no |" in text
+    assert text.count("| no |") == 5
     assert acceptance_markdown([]) == []
+    cells = acceptance_cells(rows)
+    assert len(cells) == len(VARIANTS) * 2 * 2 * 2
+    c = next(c for c in cells if (c["controller"], c["linearisation"], c["T_ref"]) == ("mpc", "initial", 1.0))
+    assert c["best_penalty_tracking_rad"] == 0.01 and c["tracking_ratio"] == pytest.approx(1.05) and c["passes"]
 
 
 def test_acceptance_grid_runs_each_cell():
-    rows = acceptance_grid(scenarios=("limits",), t_refs=(1.0,), psi_scales=(1.0, 10.0),
-                           variants=(("mpc", "initial", None),))  # fmt: skip
-    assert [(r["psi_scale"], r["joints"]) for r in rows] == [(1.0, [1, 2, 3, 4, 5, 6]), (10.0, [1, 2, 3, 4, 5, 6])]
-    assert all(r["qp_fallbacks"] == 0 and r["violation_after_entry_rad"] <= 1e-3 for r in rows)
+    """One row per form and value in a cell: the exact form at each violation_tol, the
+    fixed penalty at each slack_penalty; the MPC's joints judged, with the tracking score."""
+    rows = acceptance_grid(scenarios=("limits",), t_refs=(1.0,), psi_scales=(1.0,), variants=(("mpc", "initial", None),),
+                           violation_tols=(1e-5,), penalties=(1e6,))  # fmt: skip
+    assert [(r["form"], r.get("violation_tol"), r.get("slack_penalty")) for r in rows] == [
+        ("exact", 1e-5, None), ("penalty", None, 1e6)]  # fmt: skip
+    assert all(r["qp_fallbacks"] == 0 for r in rows) and rows[0]["violation_after_entry_rad"] <= 1e-3
+    assert all(r["tracking_rad"] > 0 for r in rows)
+    assert acceptance_cells(rows)[0]["passes"]
 
 
 def test_variant_grid_rows_carry_the_variant_the_cell_and_the_judged_joints():

@@ -7,12 +7,12 @@ import pytest
 
 from irp6_mj.model.params import PAPER
 from irp6_mj.simulation.closed_loop import RunLog
-from irp6_mj.simulation.metrics import compute_metrics
+from irp6_mj.simulation.metrics import clipped_tracking, compute_metrics
 from irp6_mj.simulation.scenarios import Scenario
 
 TS = 0.4
 T_F = 0.8  # the samples at t = 0.8 and 1.2 s are after the move
-PER_JOINT = ("rms_error_rad", "max_error_rad", "final_error_rad", "overshoot_rad", "max_abs_torque_nm",
+PER_JOINT = ("rms_error_rad", "rms_error_clipped_rad", "max_error_rad", "final_error_rad", "overshoot_rad", "max_abs_torque_nm",
              "saturation_fraction", "limit_violation_max_rad", "limit_violation_time_s", "rms_torque_nm")  # fmt: skip
 
 
@@ -56,6 +56,26 @@ def test_tracking_errors():
     assert m["rms_error_rad"][1:] == [0.0] * 5 and m["max_error_rad"][3] == 0.0
     # Final error: q_d one step after the last sample (t = 1.6 s: the goal, held) minus q_final.
     assert m["final_error_rad"] == pytest.approx([0.1, 0.0, 0.0, 0.3, 0.0, np.pi + 0.1])
+
+
+def test_tracking_against_the_clipped_reference():
+    """The error against q_d clipped to Table 1: joint 1's reference lies inside (the same
+    RMS); with joint 4's reference moved beyond its upper limit pi/2, its error is measured
+    against the limit; the score is the RMS over joints, each at least 1 mrad."""
+    log = _log()
+    log.q_d[:, 3] = np.pi  # beyond q_max = pi/2: judged against pi/2
+    m = _metrics(log)
+    e1 = np.array([0.1, -0.2, 0.2, 0.1])
+    e4 = np.pi / 2 - log.q[:, 3]
+    assert m["rms_error_clipped_rad"][0] == pytest.approx(np.sqrt(np.mean(e1**2)))
+    assert m["rms_error_clipped_rad"][3] == pytest.approx(np.sqrt(np.mean(e4**2)))
+    assert m["rms_error_rad"][3] == pytest.approx(np.sqrt(np.mean((np.pi - log.q[:, 3]) ** 2)))
+    # joint 6 sits at pi + 0.1 beyond its limit pi, with q_d = q: clipped, 0.1 off.
+    assert m["rms_error_clipped_rad"][5] == pytest.approx(0.1)
+    per = np.maximum(np.array(m["rms_error_clipped_rad"]), 1e-3)
+    assert m["tracking_clipped_rad"] == pytest.approx(np.sqrt(np.mean(per**2)))
+    assert clipped_tracking([0.0] * 6) == pytest.approx(1e-3)
+    assert clipped_tracking([0.003, 0.004]) == pytest.approx(np.sqrt((9e-6 + 16e-6) / 2))
 
 
 def test_final_error_of_a_run_stopped_mid_move():

@@ -216,3 +216,18 @@ def test_fixed_model_is_the_rest_state_on_one_segment(dyn):
     np.testing.assert_allclose(cur.M_s[0], M[ix], rtol=1e-14)
     np.testing.assert_allclose(cur.bias_s[0], b[list(J)], rtol=1e-14, atol=1e-14)
     assert not np.allclose(cur.bias_s[0], m.bias_s[0])
+
+
+def test_mpc_params_split_into_problem_and_strategy():
+    """Every field of MpcParams is the problem's or the strategy's, never both, and the two
+    parts rebuild the record."""
+    from dataclasses import fields
+
+    from irp6_mj.control.params import MpcProblemParams, MpcStrategy
+
+    p = MpcParams(Np=12, Nu=3, psi=(1.0, 2.0), lam=(1e-4, 2e-4), T_ref=0.3, solver="osqp", linearisation="current")
+    a = {f.name for f in fields(MpcProblemParams)}
+    b = {f.name for f in fields(MpcStrategy)}
+    assert not a & b and a | b == {f.name for f in fields(MpcParams)}
+    assert p.problem.Np == 12 and p.strategy.solver == "osqp" and p.strategy.linearisation == "current"
+    assert MpcParams.of(p.problem, p.strategy) == p

@@ -67,8 +67,38 @@ MAX_HORIZON = 400
 
 
 @dataclass(frozen=True)
+class MpcProblemParams:
+    """What the MPC solves (:attr:`MpcParams.problem`): horizons, weights, the reference
+    filter, the increment bound and the soft rows' form and cost (the terms of
+    :mod:`irp6_mj.control.mpc.problem`). Fields as :class:`MpcParams`'s."""
+
+    Np: int
+    Nu: int
+    psi: Any
+    lam: Any
+    T_ref: float
+    du_max: Any
+    soft_limits: str
+    slack_penalty: float
+    slack_quadratic: float
+
+
+@dataclass(frozen=True)
+class MpcStrategy:
+    """How the MPC solves it (:attr:`MpcParams.strategy`): the model's linearisation, the
+    disturbance estimator, the solver and its tolerance. Fields as :class:`MpcParams`'s."""
+
+    linearisation: str
+    linearisation_points: int
+    disturbance_gain: float
+    violation_tol: float
+    solver: str
+
+
+@dataclass(frozen=True)
 class MpcParams:
-    """Linear MPC tuning (eq. 10-13).
+    """Linear MPC tuning (eq. 10-13): the problem (:attr:`problem`) and the strategy
+    (:attr:`strategy`), one flat record so a parameter file keeps one ``[mpc]`` section.
 
     Attributes:
         Np: prediction horizon [steps], 1 <= Np <= :data:`MAX_HORIZON`.
@@ -90,7 +120,8 @@ class MpcParams:
         slack_quadratic: quadratic penalty on the slacks [1/rad^2], >= 0 (as
             ``slack_penalty``).
         violation_tol: ``"exact"`` only: when no plan keeps the limits, how much more than
-            its least violation each joint that must cross them may take [rad], >= 0.
+            its least violation each joint that must cross them may take [rad], >= 1e-6 (the
+            least-violation stage's accuracy, :data:`~irp6_mj.control.mpc.slack_qps.SLACK_TOL`).
             Larger values let the penalty trade violation against tracking again.
         disturbance_gain: gain g of the input-disturbance estimator in [0, 1]: d += g x
             (one-step residual torque); 1 is dead-beat, 0 disables offset-free tracking.
@@ -119,6 +150,21 @@ class MpcParams:
     linearisation_points: int = 4
     solver: str = "active-set"
 
+    @property
+    def problem(self) -> MpcProblemParams:
+        """The fields that say what is solved."""
+        return MpcProblemParams(**{k: getattr(self, k) for k in MpcProblemParams.__dataclass_fields__})
+
+    @property
+    def strategy(self) -> MpcStrategy:
+        """The fields that say how it is solved."""
+        return MpcStrategy(**{k: getattr(self, k) for k in MpcStrategy.__dataclass_fields__})
+
+    @classmethod
+    def of(cls, problem: MpcProblemParams, strategy: MpcStrategy) -> MpcParams:
+        """The record of a problem and a strategy."""
+        return cls(**problem.__dict__, **strategy.__dict__)
+
     def validated(self, joints: tuple[int, ...], prefix: str = "mpc") -> MpcParams:
         n = len(joints)
         for key, hi in (("Np", MAX_HORIZON), ("Nu", MAX_HORIZON), ("linearisation_points", MAX_HORIZON)):
@@ -143,7 +189,7 @@ class MpcParams:
             ("T_ref", 0.0, np.inf),
             ("slack_penalty", 1e-12, np.inf),
             ("slack_quadratic", 0.0, np.inf),
-            ("violation_tol", 0.0, np.inf),
+            ("violation_tol", 1e-6, np.inf),
             ("disturbance_gain", 0.0, 1.0),
         ):
             v = getattr(self, key)

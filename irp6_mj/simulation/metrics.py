@@ -27,6 +27,22 @@ def _joint_list(x: np.ndarray) -> list[float]:
     return [float(v) for v in x]
 
 
+TRACKING_FLOOR_RAD = 1e-3
+"""A joint's clipped-reference RMS error below this counts as this in
+:func:`clipped_tracking` [rad] (a joint tracked to the solver's noise does not dominate)."""
+
+
+def clipped_tracking(rms_clipped: list[float] | np.ndarray) -> float:
+    """The tracking score of a run [rad]: the root mean square over joints of each joint's
+    RMS error against the reference clipped to Table 1 (``rms_error_clipped_rad``), each at
+    least :data:`TRACKING_FLOOR_RAD`.
+
+    .. math:: \\sqrt{\\tfrac1n \\sum_j \\max(e_j, e_{floor})^2}
+    """
+    e = np.maximum(np.asarray(rms_clipped, float), TRACKING_FLOOR_RAD)
+    return float(np.sqrt(np.mean(e**2)))
+
+
 def compute_metrics(
     log: RunLog,
     scenario: Scenario,
@@ -41,7 +57,9 @@ def compute_metrics(
 ) -> dict[str, Any]:
     """Summarise a run. Errors are measured against q_d, limits against Table 1.
 
-    Per-joint lists (six entries): ``rms_error_rad``, ``max_error_rad``, ``final_error_rad``
+    Per-joint lists (six entries): ``rms_error_rad``, ``rms_error_clipped_rad`` (against
+    q_d clipped to Table 1: a joint whose goal lies beyond its range is judged against its
+    limit), ``max_error_rad``, ``final_error_rad``
     (|q_d - q| after the last step), ``overshoot_rad`` (furthest travel past the goal in
     the direction of the move), ``max_abs_torque_nm`` and ``rms_torque_nm`` (applied),
     ``saturation_fraction`` (share of steps whose command exceeded eq. 5),
@@ -49,7 +67,8 @@ def compute_metrics(
     ``limit_violation_after_entry_rad`` (largest violation after the joint first lay inside
     its Table 1 range; ``None`` if it never did: what the controller does) and
     ``limit_violation_at_start_rad`` (the start pose's own violation at t = 0: what the
-    scenario brings).
+    scenario brings); and ``tracking_clipped_rad``, :func:`clipped_tracking` of
+    ``rms_error_clipped_rad``.
 
     Args:
         log: the run's samples.
@@ -69,13 +88,14 @@ def compute_metrics(
     if K == 0:
         zeros = [0.0] * 6
         per_joint = dict.fromkeys(
-            ("rms_error_rad", "max_error_rad", "final_error_rad", "overshoot_rad", "max_abs_torque_nm",
+            ("rms_error_rad", "rms_error_clipped_rad", "max_error_rad", "final_error_rad", "overshoot_rad", "max_abs_torque_nm",
              "saturation_fraction", "limit_violation_max_rad", "limit_violation_time_s", "rms_torque_nm",
              "limit_violation_at_start_rad"),
             zeros)  # fmt: skip
         per_joint["limit_violation_after_entry_rad"] = [None] * 6
     else:
         e = log.q_d - log.q  # (K, 6)
+        e_clipped = np.clip(log.q_d, q_min, q_max) - log.q
         delta = scenario.q_goal - scenario.q_start
         direction = np.where(delta >= 0, 1.0, -1.0)
         past_goal = direction * (log.q - scenario.q_goal)  # > 0: beyond the goal
@@ -94,6 +114,7 @@ def compute_metrics(
             after_entry.append(None if first is None else float(np.max(violation[first:, j])))
         per_joint = {
             "rms_error_rad": _joint_list(np.sqrt(np.mean(e**2, axis=0))),
+            "rms_error_clipped_rad": _joint_list(np.sqrt(np.mean(e_clipped**2, axis=0))),
             "max_error_rad": _joint_list(np.max(np.abs(e), axis=0)),
             "final_error_rad": _joint_list(np.abs(final_e)),
             "overshoot_rad": _joint_list(overshoot),
@@ -114,6 +135,7 @@ def compute_metrics(
         "status": status,
         "duration_s": float(K * Ts),
         **per_joint,
+        "tracking_clipped_rad": clipped_tracking(per_joint["rms_error_clipped_rad"]),
         "controller_time_us": _median_p99(ct_us),
         "controller_time_total_s": float(np.sum(log.compute_time)),
         "wall_time_s": float(wall_time_s),

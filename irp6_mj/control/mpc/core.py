@@ -1,16 +1,15 @@
 """The MPC of one joint subset: state, reference, fallback, diagnostics.
 
 :class:`LinearMpc` is what both controllers (``mpc`` and the hybrid's wrist) drive:
-``reset_state``, ``set_reference``, ``step``. Three engines implement its step:
+``reset_state``, ``set_reference``, ``step``. It holds the problem
+(:class:`~irp6_mj.control.mpc.problem.MpcProblem`, :attr:`LinearMpc.problem`); two engines
+solve it, each compiled from the problem's terms:
 
-* :class:`~irp6_mj.control.mpc.plain.PlainMpc` builds the condensed QP of eq. 10-13
-  every step from the model of :mod:`~irp6_mj.control.mpc.linearisation`, any mode,
-  and solves it with the soft limits of :mod:`~irp6_mj.control.mpc.soft_limits`;
-* :class:`~irp6_mj.control.mpc.fast.FastMpc`, for the fixed (``"initial"``) model
-  with exact soft limits: the same answers from precomputed matrices;
-* :class:`~irp6_mj.control.mpc.varying.VaryingMpc`, for ``"current"`` and
-  ``"predicted"`` with exact soft limits: the same answers from the structure of a
-  model constant on segments of the horizon.
+* :class:`~irp6_mj.control.mpc.fixed.FixedModelMpc`, the fixed (``"initial"``) model
+  with exact soft limits: precomputed from the problem's parametric QP;
+* :class:`~irp6_mj.control.mpc.varying.VaryingModelMpc`, a model evaluated every step
+  (``"current"``, ``"predicted"``), a known torque, or the fixed penalty: the problem's
+  QP built every step from the step's model.
 
 :func:`~irp6_mj.control.mpc.controller.build_mpc` picks the engine.
 
@@ -105,25 +104,25 @@ class LinearMpc:
                  problem: ProblemSpec = None) -> None:  # fmt: skip
         self.joints = np.array(list(joints), dtype=int)
         n = self.n = self.joints.size
-        self.Np, self.Nu, self.Ts = params.Np, params.Nu, Ts
-        self.nU, self.nY = n * params.Nu, n * params.Np
-        self.params = params
+        pr, st = params.problem, params.strategy  # what is solved, and how
+        self.Np, self.Nu, self.Ts = pr.Np, pr.Nu, Ts
+        self.nU, self.nY = n * pr.Nu, n * pr.Np
+        self.params, self.strategy = params, st
         self.nv = dynamics.model.nv
         self.tau_max = PAPER.torque_limit[self.joints].copy()
         self.q_min = PAPER.q_min[self.joints].copy()
         self.q_max = PAPER.q_max[self.joints].copy()
-        self.du_max = self.tau_max.copy() if params.du_max is None else np.array(params.du_max, dtype=float)
-        self.psi = np.asarray(params.psi, float)
-        self.lam = np.asarray(params.lam, float)
+        self.du_max = self.tau_max.copy() if pr.du_max is None else np.array(pr.du_max, dtype=float)
+        self.psi = np.asarray(pr.psi, float)
+        self.lam = np.asarray(pr.lam, float)
         base = self.default_problem()
         self.problem = base if problem is None else problem(base) if callable(problem) else problem
         self.problem.term(InputBounds)  # every engine needs the three constraint terms
-        self.alpha = smoothing_factor(Ts, params.T_ref)
-        self.disturbance_gain = float(params.disturbance_gain)
-        self.solver = params.solver
-        self.solver_name = solver_label(params.solver)
-        self.linearisation = Linearisation(dynamics, self.joints, params.Np, params.linearisation,
-                                           params.linearisation_points)  # fmt: skip
+        self.alpha = smoothing_factor(Ts, pr.T_ref)
+        self.disturbance_gain = float(st.disturbance_gain)
+        self.solver = st.solver
+        self.solver_name = solver_label(st.solver)
+        self.linearisation = Linearisation(dynamics, self.joints, pr.Np, st.linearisation, st.linearisation_points)
         self.stats = ControllerStats()
         self.inject: set[int] = set()
         self.diagnostics = MpcDiagnostics(np.zeros(n), np.zeros(n))
@@ -137,13 +136,13 @@ class LinearMpc:
         self.plan = np.zeros(self.nU)
         """Scaled increments z = dU / tau_max of the last step's plan (shifted after a fallback)."""
         self._ref = Reference(np.zeros((self.Np + 2, self.nv)), np.zeros((self.Np + 2, self.nv)))
-        self._stages = StageSolvers(self.solver, fixed_matrices=params.linearisation == "initial")
-        """The backends of the least-violation stages (and the plain engine's row sets), kept
+        self._stages = StageSolvers(self.solver, fixed_matrices=st.linearisation == "initial")
+        """The backends of the stages after an infeasible hard QP (and the time-varying engine's row sets), kept
         between steps, with the stages' starting sides (:attr:`StageSolvers.hints`)."""
 
     def default_problem(self) -> MpcProblem:
         """The problem of eq. 12 with this MPC's parameters and limits."""
-        p = self.params
+        p = self.params.problem
         return default_problem(psi=self.psi, lam=self.lam, du_max=self.du_max, q_min=self.q_min, q_max=self.q_max,
                                slack_penalty=p.slack_penalty, slack_quadratic=p.slack_quadratic)  # fmt: skip
 

@@ -1,20 +1,23 @@
-"""The fast engine for the fixed model (``linearisation = "initial"``, exact soft limits).
+"""The engine of the fixed model (``linearisation = "initial"``, exact soft limits).
 
-It gives the answers of :class:`~irp6_mj.control.mpc.plain.PlainMpc` (the tests check
-every step of both scenarios against a cold solve of the plain QP) from matrices built
-once per controller:
+Its matrices come from the problem's parametric QP
+(:meth:`~irp6_mj.control.mpc.problem.MpcProblem.parametric`) with theta the engine's
+state vector and reference window, the maps from theta taken from the functions the
+time-varying engine evaluates (:func:`~irp6_mj.control.mpc.problem.linear_map`); the
+tests check every step of both scenarios against a cold solve of the step's QP:
 
 * A step is affine in xi = [q; qd; u(k-1); d - b0; qd(k-1)] plus a reference term known
   at reset, so one matrix-vector product w = W xi + pre_k yields the unconstrained
   optimum z0, its input, the disturbance update and the violation of every row at z0
-  (``pre_k`` is precomputed for :attr:`FastMpc.CHUNK` steps at a time). If no row is
-  violated z0 is the QP's solution and no solver runs.
+  (``pre_k`` is precomputed for :attr:`FixedModelMpc.CHUNK` steps at a time). If no row
+  is violated z0 is the QP's solution and no solver runs.
 * Otherwise the hard QP is solved in the shifted variables delta = z - z0 (its linear
   term is then zero, only bounds change) with the output rows of the (joint, side)
   pairs in play; rows left out are checked at the solution and added if violated. Each
   row set keeps its own warm-started backend, set up on first use.
-* If the hard QP is infeasible the step goes to the least-violation stages of
-  :mod:`~irp6_mj.control.mpc.soft_limits` on the plain QP (:meth:`FastMpc.step_qp`).
+* If the hard QP is infeasible the step goes to the relaxed limits and, if need be, the
+  least-violation stages (:func:`~irp6_mj.control.mpc.soft_limits.solve_relaxed`) on the
+  step's QP (:meth:`FixedModelMpc.step_qp`).
 
 The work vector ``w`` holds, in this order (offsets in :class:`~irp6_mj.control.mpc.row_sets.WorkLayout`): the input if z0
 is the answer (n), z0 (nU), the violations ``c - hi`` of rows [box; inputs; outputs]
@@ -254,7 +257,7 @@ class FixedModelMpc(LinearMpc):
         solves0, set_up0 = stages.solves, stages.set_up
         lv = solve_relaxed(self.step_qp(), self.last_relaxation, self.solver, its, stages,
                            penalty=self.problem.slack.penalty, quadratic=self.problem.slack.quadratic,
-                           tolerance=self.params.violation_tol, sides=(mask & self._pow2 != 0).reshape(2, self.n))  # fmt: skip
+                           tolerance=self.strategy.violation_tol, sides=(mask & self._pow2 != 0).reshape(2, self.n))  # fmt: skip
         dg.backend_solves += stages.solves - solves0
         dg.row_sets += stages.set_up - set_up0
         return self._accept(lv, u_prev) if lv.ok else self._fallback(lv.status, lv.iterations, u_prev)

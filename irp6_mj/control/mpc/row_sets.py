@@ -63,7 +63,7 @@ def solve_on_sides(
 
 
 class WorkLayout(NamedTuple):
-    """Offsets of the sections of the fast engine's work vector (its module docstring)."""
+    """Offsets of the sections of the fixed-model engine's work vector (its module docstring)."""
 
     u: int
     z: int

@@ -1,4 +1,4 @@
-"""Output limits that are kept whenever they can be: a lexicographic (two-stage) solve.
+"""Output limits that are kept whenever they can be, and a priority where they cannot.
 
 The Table 1 limits on the predicted outputs are constraints of the MPC, but they cannot
 always hold: the paper's start has q4 outside its range, a disturbance can push a joint
@@ -6,44 +6,30 @@ out. A soft constraint with a fixed penalty (``soft_limits = "penalty"``, the cl
 exact-penalty form, slack s_j >= 0 per joint, cost rho sum(s)) keeps the limits only
 while rho exceeds the limit multipliers, which grow with the tracking weights; no single
 rho serves every weight. ``soft_limits = "exact"`` (the default) solves instead, in
-order of priority:
+order of priority (docs/reading-the-paper.md, Reading 24):
 
-0. the **hard QP** (:class:`~irp6_mj.control.mpc.condensed.CondensedQp`, every row
-   a hard constraint). If it is feasible its solution is the answer: the plan keeps
-   every limit over the horizon, at any weights.
-1. Only if it is infeasible, the **least violation**: one slack s_j >= 0 per joint, its
-   largest violation over the horizon (q_min - s <= Y <= q_max + s), and the smallest
-   sum of them subject to the increment and input bounds (the limit of the exact l1
-   penalty as its weight grows). The cost is linear in s: a quadratic one would be
-   flat near s = 0, and leave small violations in place at no cost.
+0. the **hard QP** (:class:`~irp6_mj.control.mpc.condensed.CondensedQp`, every row a
+   hard constraint). If it is feasible its solution is the answer: the plan keeps every
+   limit over the horizon, at any weights.
+R. Only if it is infeasible, the **relaxed QP** (:func:`relaxed_qp`, :func:`solve_relaxed`):
+   every joint inside its range keeps its limits (hard rows); a joint outside (measured
+   now) has its violated limit moved to where it stands, so its violation may contract
+   as fast as the tracking cost asks, never grow. A joint inside is never pushed out to
+   help one outside, and the plan is the tracking cost's own.
+1. Only if that is infeasible too (a joint moving out faster than it can stop), the
+   **least violation** on the relaxed limits: one slack s_j >= 0 per joint, its largest
+   violation over the horizon, and the smallest sum of them subject to the increment and
+   input bounds (the limit of the exact l1 penalty as its weight grows; linear in s, a
+   quadratic cost would leave small violations in place at no cost);
 2. then the **cost at that violation**: the soft QP of the fixed-penalty form (one slack
    per joint, cost ``slack_penalty`` sum(s) + ``slack_quadratic`` ||s||^2) with every
-   slack bounded above by the least violation that stage 1's plan realises, plus
-   ``MpcParams.violation_tol`` (:data:`VIOLATION_TOL`, the solver's accuracy): zero, to :data:`SLACK_TOL`, for each
-   joint that can keep its limits. Stage 1's plan is a feasible point of it; every
-   joint takes part again, and the penalty decides how the plan uses what little room
-   the tolerance leaves.
+   slack bounded above by the least violation of stage 1's plan plus
+   ``MpcParams.violation_tol`` (:data:`VIOLATION_TOL`, the solver's accuracy).
 
-So the result does not depend on the weights: whatever psi, T_ref or penalty, the joints
-cross their limits only by the least possible total (the sum over joints of each
-joint's largest violation over the horizon), plus ``violation_tol`` for each joint that
-must cross. That is a strict priority, and
-it can cost tracking: a joint far outside its range (the paper's start) reaches its
-least violation one step ahead only with every torque that helps it, other joints'
-included through the inertia coupling, and the plan takes them, where the fixed
-penalty would trade that last sliver of violation against the other joints' tracking.
-A looser bound (``MpcParams.violation_tol``) restores their tracking but lets the
-returning joint come back only as fast as the penalty asks; REPRODUCTION.md ("Beyond the
-paper") measures the strict form against the fixed penalty.
-
-Each stage may keep the output rows of some (joint, side) pairs only, upper or lower
-limit (:func:`solve_least_violation` with ``sides``). That is a relaxation of the full
-stage; a pair whose dropped rows the stage's plan breaks joins, and the stage runs
-again, so the answer is the full stage's. Stage 2 needs only the pairs its own plan
-presses on (those stage 1's plan crosses, and what it meets on the way), not all of stage
-1's: stage 1 has no tracking cost, and its plan swings the other joints to whatever
-helps the crossing joint, so it presses on more of them. The size of the problems handed
-to the solver follows the pairs kept.
+Each of stages 1-2 may keep the output rows of some (joint, side) pairs only
+(:func:`solve_least_violation` with ``sides``): a relaxation of the full stage; a pair
+whose dropped rows the stage's plan breaks joins, and the stage runs again, so the answer
+is the full stage's. Stage 2 needs only the pairs its own plan presses on.
 """
 
 from __future__ import annotations

@@ -202,7 +202,9 @@ class VaryingModelMpc(LinearMpc):
         """The step's QP solved: the first input of its plan (or the fallback's)."""
         stages, dg = self._stages, self.diagnostics
         solves0, set_up0 = stages.solves, stages.set_up
-        sol = self._solve_penalty(self.step_qp()) if self.params.soft_limits == "penalty" else self._solve_exact()
+        sol = (
+            self._solve_penalty(self.step_qp()) if self.params.problem.soft_limits == "penalty" else self._solve_exact()
+        )
         dg.backend_solves += stages.solves - solves0
         dg.row_sets += stages.set_up - set_up0
         return self._accept(sol, u_prev) if sol.ok else self._fallback(sol.status, sol.iterations, u_prev)
@@ -260,7 +262,7 @@ class VaryingModelMpc(LinearMpc):
         violated = np.stack(
             [(over[out] > 0.0).reshape(shape).any(axis=0), (under[out] > 0.0).reshape(shape).any(axis=0)]
         )
-        tol, slack = self.params.violation_tol, self.problem.slack
+        tol, slack = self.strategy.violation_tol, self.problem.slack
         sol, sides, its = solve_on_sides(qp, violated | self._active, self._stages)
         if sol is not None:
             self._active = sides
