@@ -147,7 +147,7 @@ def test_outside_joints_linearise_along_their_reference(dyn, with_velocity: bool
 
 # ----------------------------------------------------------------------------- accept, fallback
 def test_accepting_a_plan_records_it_and_clips_to_eq_5(dyn):
-    """_accept (the engines' shared acceptance): the first input u(k-1) + tau_max z_1 clipped
+    """accept_plan (the engines' shared acceptance): the first input u(k-1) + tau_max z_1 clipped
     to +-tau_max on both sides, the plan, status, solution and iterations kept; max_slack
     the running per-joint maximum, least_violation_steps a count of such plans."""
     mpc = LinearMpc(dyn, 0.01, _params(), J)
@@ -167,7 +167,7 @@ def test_accepting_a_plan_records_it_and_clips_to_eq_5(dyn):
         (plan([0.0, 0.0], [0.1, 0.2], "least violation", "optimal", 3), [-1.0, 2.0], [-1.0, 2.0], [0.3, 0.2], 2),
     ]  # fmt: skip
     for i, (sol, u_prev, u, max_slack, lv) in enumerate(cases):
-        got = mpc._accept(sol, np.array(u_prev))
+        got = mpc.accept_plan(sol, np.array(u_prev))
         np.testing.assert_allclose(got, u, rtol=1e-15, atol=1e-12)
         assert mpc.last_status == sol.status and mpc.last_solution is sol
         np.testing.assert_array_equal(mpc.plan, sol.z)

@@ -35,7 +35,7 @@ from irp6_mj.control.mpc.condensed import (
 from irp6_mj.control.mpc.linearisation import Linearisation
 from irp6_mj.control.mpc.model import KnownTorque
 from irp6_mj.control.mpc.problem import InputBounds, MpcProblem, default_problem
-from irp6_mj.control.mpc.soft_limits import SoftSolution, StageSolvers
+from irp6_mj.control.mpc.soft_limits import SoftSolution, StageSolvers, relaxation
 from irp6_mj.control.params import MpcParams
 from irp6_mj.model.dynamics import MujocoDynamics
 from irp6_mj.model.params import PAPER
@@ -127,10 +127,7 @@ class LinearMpc:
         self.inject: set[int] = set()
         self.diagnostics = MpcDiagnostics(np.zeros(n), np.zeros(n))
         self.last_status = ""
-        self.last_relaxation = np.zeros((2, n))
-        """How far each joint lay outside its upper (row 0) and lower (row 1) limit at the
-        last step [rad], (2, n): what the relaxed stage allowed it
-        (:func:`~irp6_mj.control.mpc.soft_limits.solve_relaxed`)."""
+        self._q_now = np.zeros(n)  # the controlled joints' positions at the last step [rad]
         self.last_solution: SoftSolution | None = None
         """The last step's plan (None after a fallback or a skipped step)."""
         self.plan = np.zeros(self.nU)
@@ -165,6 +162,13 @@ class LinearMpc:
         """The reference of all joints, (q, qd) at steps 0 .. T + Np, the last sample held
         (read-only: :meth:`set_reference` replaces it)."""
         return self._ref
+
+    @property
+    def last_relaxation(self) -> np.ndarray:
+        """How far each joint lay outside its upper (row 0) and lower (row 1) limit at the
+        last step [rad], (2, n): what the relaxed stage allowed it
+        (:func:`~irp6_mj.control.mpc.soft_limits.solve_relaxed`)."""
+        return relaxation(self._q_now, self.q_min, self.q_max)
 
     def desired_window(self, k: int) -> np.ndarray:
         """q_d of the controlled joints at steps k..k+Np [rad], (Np + 1, n)."""
@@ -262,7 +266,7 @@ class LinearMpc:
         elif sol.stage == "hard":  # the limits hold again: the stages start afresh next time
             self._stages.clear_hints()
 
-    def _accept(self, sol: SoftSolution, u_prev: np.ndarray) -> np.ndarray:
+    def accept_plan(self, sol: SoftSolution, u_prev: np.ndarray) -> np.ndarray:
         """Record an optimal plan and return its first input (within eq. 5)."""
         self.stats.qp_iterations.append(sol.iterations)
         self.last_status = sol.status

@@ -38,7 +38,7 @@ from irp6_mj.control.mpc.estimator import disturbance_update
 from irp6_mj.control.mpc.model import KnownTorque, SegmentedHorizon
 from irp6_mj.control.mpc.problem import MpcProblem, Prediction, linear_map
 from irp6_mj.control.mpc.row_sets import RowSetQp, WorkLayout
-from irp6_mj.control.mpc.soft_limits import PRIMAL_TOL, SoftSolution, relaxation, solve_relaxed
+from irp6_mj.control.mpc.soft_limits import PRIMAL_TOL, SoftSolution, solve_relaxed
 from irp6_mj.control.params import MpcParams
 from irp6_mj.model.dynamics import MujocoDynamics
 
@@ -193,7 +193,7 @@ class FixedModelMpc(LinearMpc):
             raise ValueError("the fixed-model engine takes no known torque: build the MPC with known_torque=True")
         xi = self._xi
         u_prev = xi[self._iu].copy()
-        self.last_relaxation = relaxation(q[self.joints], self.q_min, self.q_max)
+        self._q_now = q[self.joints]
         xi[self._iq] = q
         xi[self._iqd] = qd
         T = self._ref.T
@@ -260,7 +260,7 @@ class FixedModelMpc(LinearMpc):
                            tolerance=self.strategy.violation_tol, sides=(mask & self._pow2 != 0).reshape(2, self.n))  # fmt: skip
         dg.backend_solves += stages.solves - solves0
         dg.row_sets += stages.set_up - set_up0
-        return self._accept(lv, u_prev) if lv.ok else self._fallback(lv.status, lv.iterations, u_prev)
+        return self.accept_plan(lv, u_prev) if lv.ok else self._fallback(lv.status, lv.iterations, u_prev)
 
     def _accept_delta(self, rq: RowSetQp, lam: np.ndarray, delta: np.ndarray, status: str, its: int,
                       u_prev: np.ndarray) -> np.ndarray:  # fmt: skip
@@ -269,7 +269,9 @@ class FixedModelMpc(LinearMpc):
             self._sticky = int(rq.flag_bits @ (lam_out.reshape(rq.flag_bits.size, self.Np) != 0.0).any(axis=1))
         else:
             self._sticky = 0
-        return self._accept(SoftSolution(delta + self._wz, np.zeros(self.n), True, status, its, "hard", lam), u_prev)
+        return self.accept_plan(
+            SoftSolution(delta + self._wz, np.zeros(self.n), True, status, its, "hard", lam), u_prev
+        )
 
     def _row_qp(self, mask: int) -> RowSetQp:
         rq = self._rowqps.get(mask)

@@ -38,7 +38,7 @@ from irp6_mj.control.mpc.linearisation import HorizonModel
 from irp6_mj.control.mpc.model import KnownTorque, Rollout, SegmentedHorizon
 from irp6_mj.control.mpc.problem import MpcProblem, ParametricQp, Prediction
 from irp6_mj.control.mpc.row_sets import solve_on_sides
-from irp6_mj.control.mpc.soft_limits import PRIMAL_TOL, SoftSolution, relaxation, solve_penalty, solve_relaxed
+from irp6_mj.control.mpc.soft_limits import PRIMAL_TOL, SoftSolution, solve_penalty, solve_relaxed
 from irp6_mj.control.params import MpcParams
 from irp6_mj.model.dynamics import MujocoDynamics
 
@@ -147,7 +147,7 @@ class VaryingModelMpc(LinearMpc):
     def step(self, k: int, q: np.ndarray, qd: np.ndarray, known: KnownTorque | None = None) -> np.ndarray:
         J, Np, n = self.joints, self.Np, self.n
         qJ, qdJ = q[J], qd[J]
-        self.last_relaxation = relaxation(qJ, self.q_min, self.q_max)
+        self._q_now = qJ
         if self._qd_prev is not None:
             mp = self._model_prev
             u_acted = self._u_prev if known is None or known.previous is None else self._u_prev + known.previous
@@ -207,7 +207,7 @@ class VaryingModelMpc(LinearMpc):
         )
         dg.backend_solves += stages.solves - solves0
         dg.row_sets += stages.set_up - set_up0
-        return self._accept(sol, u_prev) if sol.ok else self._fallback(sol.status, sol.iterations, u_prev)
+        return self.accept_plan(sol, u_prev) if sol.ok else self._fallback(sol.status, sol.iterations, u_prev)
 
     def _solve_penalty(self, qp: CondensedQp) -> SoftSolution:
         self.stats.qp_solves += 1
