@@ -1,8 +1,9 @@
 """The constrained linear MPC of eq. 8-13, one concept per module.
 
-* :mod:`~irp6_mj.control.mpc.problem`: the problem, defined once: the terms of eq. 12
-  (tracking, increments, slack cost; increment, input and output bounds), each returning
-  its part of one parametric QP, and the builder that sums them (:class:`MpcProblem`);
+* :mod:`~irp6_mj.control.mpc.problem`: the problem, defined once: one parametric QP and
+  the builder that sums its terms (:class:`MpcProblem`); the terms of eq. 12 (tracking,
+  increments, slack cost; increment, input and output bounds) in
+  :mod:`~irp6_mj.control.mpc.terms`, each returning its part;
 * :mod:`~irp6_mj.control.mpc.model`: the prediction (eq. 8-9, 13) of a model constant
   on segments of the horizon;
 * :mod:`~irp6_mj.control.mpc.linearisation`: where the model is linearised
@@ -42,25 +43,21 @@ from irp6_mj.control.mpc.estimator import disturbance_update, rest_disturbance
 from irp6_mj.control.mpc.fixed import FixedModelMpc
 from irp6_mj.control.mpc.linearisation import LINEARISATIONS, HorizonModel, Linearisation
 from irp6_mj.control.mpc.model import KnownTorque, SegmentedHorizon
-from irp6_mj.control.mpc.problem import (
-    IncrementBounds,
-    IncrementCost,
-    InputBounds,
-    MpcProblem,
-    OutputBounds,
-    ParametricQp,
-    Part,
-    Prediction,
-    Rows,
-    SlackCost,
-    Tracking,
-    default_problem,
-)
+from irp6_mj.control.mpc.problem import MpcProblem, ParametricQp, Part, Prediction, Rows
 from irp6_mj.control.mpc.soft_limits import (
     SoftSolution,
     solve_exact,
     solve_least_violation,
     solve_penalty,
+)
+from irp6_mj.control.mpc.terms import (
+    IncrementBounds,
+    IncrementCost,
+    InputBounds,
+    OutputBounds,
+    SlackCost,
+    Tracking,
+    default_problem,
 )
 from irp6_mj.control.mpc.varying import VaryingModelMpc
 

@@ -34,8 +34,9 @@ from irp6_mj.control.mpc.condensed import (
 )
 from irp6_mj.control.mpc.linearisation import Linearisation
 from irp6_mj.control.mpc.model import KnownTorque
-from irp6_mj.control.mpc.problem import InputBounds, MpcProblem, default_problem
+from irp6_mj.control.mpc.problem import MpcProblem
 from irp6_mj.control.mpc.soft_limits import SoftSolution, StageSolvers, relaxation
+from irp6_mj.control.mpc.terms import InputBounds, SlackCost, default_problem
 from irp6_mj.control.params import MpcParams
 from irp6_mj.model.dynamics import MujocoDynamics
 from irp6_mj.model.params import PAPER
@@ -118,6 +119,8 @@ class LinearMpc:
         base = self.default_problem()
         self.problem = base if problem is None else problem(base) if callable(problem) else problem
         self.problem.term(InputBounds)  # every engine needs the three constraint terms
+        self.slack_cost: SlackCost = self.problem.term(SlackCost)
+        """The soft rows' slack cost (the problem's :class:`~irp6_mj.control.mpc.terms.SlackCost`)."""
         self.alpha = smoothing_factor(Ts, pr.T_ref)
         self.disturbance_gain = float(st.disturbance_gain)
         self.solver = st.solver

@@ -256,7 +256,7 @@ class FixedModelMpc(LinearMpc):
         stages, dg = self._stages, self.diagnostics
         solves0, set_up0 = stages.solves, stages.set_up
         lv = solve_relaxed(self.step_qp(), self.last_relaxation, self.solver, its, stages,
-                           penalty=self.problem.slack.penalty, quadratic=self.problem.slack.quadratic,
+                           penalty=self.slack_cost.penalty, quadratic=self.slack_cost.quadratic,
                            tolerance=self.strategy.violation_tol, sides=(mask & self._pow2 != 0).reshape(2, self.n))  # fmt: skip
         dg.backend_solves += stages.solves - solves0
         dg.row_sets += stages.set_up - set_up0

@@ -14,17 +14,7 @@ theta (m,) is the step's data; the terms never see it, only the linear maps from
 to what they read (:class:`Prediction`): the free response y_free (eq. 13, u held at
 u(k-1)), the reference trajectory q_ref and the previous input u(k-1). With Theta_S =
 Theta diag(tau_max) the increment response, the predicted outputs are
-Y = y_free + Theta_S z. The terms (eq. 12):
-
-* :class:`Tracking`: sum_p ||q_ref(k+p) - y(k+p)||^2_psi,
-  H = 2 Theta_S' Psi Theta_S, F = 2 Theta_S' Psi (Y_free - Q_ref);
-* :class:`IncrementCost`: sum_l ||du(k+l)||^2_lambda, H = 2 diag(lambda tau_max^2);
-* :class:`IncrementBounds`: -du_max <= du <= du_max (the simple bounds on z, first);
-* :class:`InputBounds` (eq. 5): -1 <= u(k-1) / tau_max + J z <= 1, J the lower
-  block-triangular ones;
-* :class:`OutputBounds` (Table 1): q_min <= y_free + Theta_S z <= q_max, soft or hard
-  (:mod:`~irp6_mj.control.mpc.soft_limits` says how soft rows give way), with the
-  slack cost of the soft form (:class:`SlackCost`).
+Y = y_free + Theta_S z. The terms of eq. 12 are in :mod:`~irp6_mj.control.mpc.terms`.
 
 :class:`MpcProblem` sums the terms. The fixed-model engine precomputes from its
 :class:`ParametricQp` with theta the engine's state vector; the time-varying engine asks
@@ -35,7 +25,6 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass, field, replace
-from functools import lru_cache
 from typing import NamedTuple, Protocol
 
 import numpy as np
@@ -77,10 +66,9 @@ class Prediction(NamedTuple):
     @classmethod
     def evaluated(cls, ThS: np.ndarray, y_free: np.ndarray, q_ref: np.ndarray, u_prev: np.ndarray,
                   tau_max: np.ndarray, Np: int, Nu: int, gram=None) -> Prediction:  # fmt: skip
-        """One step's data already evaluated (theta = [1])."""
+        """One step's data already evaluated (theta = [1]); arrays of floats."""
         nY = ThS.shape[0]
-        return cls(ThS, np.reshape(y_free, (nY, 1)), np.reshape(q_ref, (nY, 1)), np.reshape(u_prev, (-1, 1)),
-                   np.asarray(tau_max, float), Np, Nu, gram)  # fmt: skip
+        return cls(ThS, y_free.reshape(nY, 1), q_ref.reshape(nY, 1), u_prev.reshape(-1, 1), tau_max, Np, Nu, gram)
 
 
 def linear_map(fn: Callable[[np.ndarray], np.ndarray], m: int) -> np.ndarray:
@@ -133,117 +121,6 @@ class Term(Protocol):
     def part(self, pred: Prediction) -> Part: ...
 
 
-@lru_cache(maxsize=64)
-def _tile_index(n: int, reps: int) -> np.ndarray:
-    """Indices that repeat (n,) ``reps`` times: ``x[_tile_index(n, r)] == np.tile(x, r)``."""
-    out = np.tile(np.arange(n), reps)
-    out.flags.writeable = False
-    return out
-
-
-def _per_step(w: np.ndarray, Np: int) -> np.ndarray:
-    """Weights (n,) or (Np, n) as one per output row (nY,)."""
-    w = np.asarray(w, float)
-    return w[_tile_index(w.size, Np)] if w.ndim == 1 else w.reshape(-1)
-
-
-@dataclass(frozen=True)
-class Tracking:
-    """Eq. 12, first sum: psi (n,) or (Np, n) [1/rad^2] on y - q_ref."""
-
-    psi: np.ndarray
-    reads = ("ThS", "y_free", "q_ref")
-
-    def part(self, pred: Prediction) -> Part:
-        psi = np.asarray(self.psi, float)
-        w = _per_step(psi, pred.Np)
-        F = pred.ThS.T @ (w[:, None] * (pred.y_free - pred.q_ref))
-        F *= 2.0
-        if pred.gram is not None and psi.ndim == 1:
-            H = pred.gram(psi)
-            H *= 2.0
-        else:
-            H = pred.ThS.T @ (w[:, None] * pred.ThS)
-            H = H + H.T  # 2 Theta_S' Psi Theta_S, symmetric to the last bit
-        return Part(H=H, F=F)
-
-
-@dataclass(frozen=True)
-class IncrementCost:
-    """Eq. 12, second sum: lambda (n,) [1/(N m)^2] on du = tau_max z."""
-
-    lam: np.ndarray
-    reads = ()
-
-    def part(self, pred: Prediction) -> Part:
-        return Part(H=np.diag(2.0 * np.tile(np.asarray(self.lam, float) * pred.tau_max**2, pred.Nu)))
-
-
-@dataclass(frozen=True)
-class IncrementBounds:
-    """|du| <= du_max [N m] (n,): the simple bounds |z| <= du_max / tau_max (a torque-rate
-    limit times Ts is one)."""
-
-    du_max: np.ndarray
-    reads = ()
-
-    def part(self, pred: Prediction) -> Part:
-        nU = pred.n * pred.Nu
-        dz = np.tile(np.asarray(self.du_max, float) / pred.tau_max, pred.Nu)
-        return Part(rows=Rows("increments", np.eye(nU), np.zeros((nU, pred.m)), -dz, dz))
-
-
-@lru_cache(maxsize=64)
-def input_sum_matrix(n: int, Nu: int) -> np.ndarray:
-    """J of eq. 12: u(k+l) - u(k-1) = (J dU)_l, lower block-triangular identities, (nU, nU)
-    (read-only)."""
-    out = np.kron(np.tril(np.ones((Nu, Nu))), np.eye(n))
-    out.flags.writeable = False
-    return out
-
-
-@dataclass(frozen=True)
-class InputBounds:
-    """Eq. 5: |u(k+l)| <= tau_max, as -1 <= u(k-1) / tau_max + J z <= 1."""
-
-    reads = ("u_prev",)
-
-    def part(self, pred: Prediction) -> Part:
-        n, Nu = pred.n, pred.Nu
-        E = (pred.u_prev / pred.tau_max[:, None])[_tile_index(n, Nu)]
-        one = np.ones(n * Nu)
-        return Part(rows=Rows("inputs", input_sum_matrix(n, Nu), E, -one, one))
-
-
-@dataclass(frozen=True)
-class OutputBounds:
-    """Table 1: q_min <= y(k+p) <= q_max [rad] (n,), p = 1..Np."""
-
-    q_min: np.ndarray
-    q_max: np.ndarray
-    soft: bool = True
-    reads = ("ThS", "y_free")
-
-    def part(self, pred: Prediction) -> Part:
-        idx = _tile_index(pred.n, pred.Np)
-        lo, hi = np.asarray(self.q_min, float)[idx], np.asarray(self.q_max, float)[idx]
-        return Part(rows=Rows("outputs", pred.ThS, pred.y_free, lo, hi, self.soft))
-
-
-@dataclass(frozen=True)
-class SlackCost:
-    """The cost of a soft row's slack s >= 0 (one per joint, its largest violation over
-    the horizon): ``penalty`` sum(s) [1/rad] + ``quadratic`` ||s||^2 [1/rad^2]. It adds
-    nothing to the hard QP; :mod:`~irp6_mj.control.mpc.soft_limits` reads it."""
-
-    penalty: float
-    quadratic: float
-    reads = ()
-
-    def part(self, pred: Prediction) -> Part:
-        return Part()
-
-
 ROW_ORDER = ("increments", "inputs", "outputs")
 """The constraint rows every engine expects, in this order (the increments first: the
 simple bounds on z)."""
@@ -280,7 +157,11 @@ class ParametricQp(NamedTuple):
 
     def bounds(self, theta: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
         """lower, upper on [z; A z] at theta: lo - E theta, hi - E theta."""
-        Et = np.concatenate([r.E[:, 0] if theta is None else r.E @ theta for r in self.rows])
+        r = self.rows
+        if theta is None:
+            Et = np.concatenate((r[0].E[:, 0], r[1].E[:, 0], r[2].E[:, 0]))
+        else:
+            Et = np.concatenate([b.E @ theta for b in r])
         return self.lo - Et, self.hi - Et
 
     def at(self, theta: np.ndarray | None = None) -> CondensedQp:
@@ -361,9 +242,10 @@ class MpcProblem:
                 rows[p.rows.name] = p.rows
         if len(rows) != len(ROW_ORDER):
             raise ValueError(f"the problem needs the constraint rows {ROW_ORDER}, got {tuple(rows)}")
-        blocks = tuple(rows[k] for k in ROW_ORDER)
-        return ParametricQp(H=H, F=F, c=c, rows=blocks, lo=np.concatenate([r.lo for r in blocks]),
-                            hi=np.concatenate([r.hi for r in blocks]), n=pred.n, Np=pred.Np, Nu=pred.Nu)  # fmt: skip
+        blocks = (rows["increments"], rows["inputs"], rows["outputs"])  # ROW_ORDER
+        lo = np.concatenate((blocks[0].lo, blocks[1].lo, blocks[2].lo))
+        hi = np.concatenate((blocks[0].hi, blocks[1].hi, blocks[2].hi))
+        return ParametricQp(H, F, c, blocks, lo, hi, pred.n, pred.Np, pred.Nu)
 
     def qp(self, pred: Prediction) -> CondensedQp:
         """The QP of one evaluated step (theta = [1], :meth:`Prediction.evaluated`)."""
@@ -383,20 +265,3 @@ class MpcProblem:
             i = kinds.index(type(term))
             return replace(self, terms=self.terms[:i] + (term,) + self.terms[i + 1 :])
         return replace(self, terms=(*self.terms, term))
-
-    @property
-    def soft_outputs(self) -> bool:
-        return bool(self.term(OutputBounds).soft)
-
-    @property
-    def slack(self) -> SlackCost:
-        return self.term(SlackCost)
-
-
-def default_problem(*, psi: np.ndarray, lam: np.ndarray, du_max: np.ndarray, q_min: np.ndarray, q_max: np.ndarray,
-                    slack_penalty: float, slack_quadratic: float, soft: bool = True) -> MpcProblem:  # fmt: skip
-    """The problem of eq. 12 (``MpcParams.problem`` gives its values)."""
-    return MpcProblem((Tracking(np.asarray(psi, float)), IncrementCost(np.asarray(lam, float)),
-                       IncrementBounds(np.asarray(du_max, float)), InputBounds(),
-                       OutputBounds(np.asarray(q_min, float), np.asarray(q_max, float), soft),
-                       SlackCost(float(slack_penalty), float(slack_quadratic))))  # fmt: skip

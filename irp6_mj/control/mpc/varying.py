@@ -211,7 +211,7 @@ class VaryingModelMpc(LinearMpc):
 
     def _solve_penalty(self, qp: CondensedQp) -> SoftSolution:
         self.stats.qp_solves += 1
-        slack = self.problem.slack
+        slack = self.slack_cost
         sol = solve_penalty(qp, slack.penalty, slack.quadratic, self.solver, self._stages)
         if sol.ok:
             n, Np, nU, nY = self.n, self.Np, self.nU, self.nY
@@ -262,7 +262,7 @@ class VaryingModelMpc(LinearMpc):
         violated = np.stack(
             [(over[out] > 0.0).reshape(shape).any(axis=0), (under[out] > 0.0).reshape(shape).any(axis=0)]
         )
-        tol, slack = self.strategy.violation_tol, self.problem.slack
+        tol, slack = self.strategy.violation_tol, self.slack_cost
         sol, sides, its = solve_on_sides(qp, violated | self._active, self._stages)
         if sol is not None:
             self._active = sides
