@@ -19,11 +19,14 @@ from irp6_mj.control.mpc.soft_limits import (
     in_play,
     least_violation_qp,
     penalty_qp,
+    relaxation,
+    relaxed_qp,
     side_rows,
     sided_slack_qp,
     solve_exact,
     solve_least_violation,
     solve_penalty,
+    solve_relaxed,
 )
 from irp6_mj.control.params import MpcParams
 
@@ -499,3 +502,40 @@ def test_stop_if_kept_ends_after_stage_one_only_when_the_limits_can_be_kept():
     np.testing.assert_array_equal(sol.sides, bad.side_violation(sol.z))
     np.testing.assert_allclose(sol.sides, [[0.5], [0.0]], rtol=0, atol=1e-5)
     np.testing.assert_array_equal(sol.slack, sol.sides.max(axis=0))
+
+
+def test_relaxation_is_how_far_each_joint_lies_outside_now():
+    """(2, n): row 0 beyond the upper limit, row 1 below the lower one, zero inside."""
+    r = relaxation(np.array([2.5, -3.0, 0.0]), np.array([-1.0, -1.0, -1.0]), np.array([2.0, 1.0, 1.0]))
+    np.testing.assert_array_equal(r, [[0.5, 0.0, 0.0], [0.0, 2.0, 0.0]])
+
+
+def test_relaxed_qp_moves_only_the_output_limits_out():
+    """The output rows' upper bounds rise by relax[0], their lower bounds fall by relax[1],
+    at every step of the horizon; the increment and input rows stay."""
+    qp = _two_joints()
+    relax = np.array([[0.3, 0.0], [0.0, 0.2]])
+    r = relaxed_qp(qp, relax)
+    out = qp.output_rows
+    np.testing.assert_array_equal(r.upper[: out.start], qp.upper[: out.start])
+    np.testing.assert_array_equal(r.lower[: out.start], qp.lower[: out.start])
+    np.testing.assert_allclose(r.upper[out] - qp.upper[out], np.tile([0.3, 0.0], qp.Np))
+    np.testing.assert_allclose(qp.lower[out] - r.lower[out], np.tile([0.0, 0.2], qp.Np))
+
+
+def test_a_joint_outside_may_stay_but_not_go_further_out():
+    """_infeasible: the input row forces z >= 1 past the output limit 0.5. With the joint
+    measured 0.7 beyond its limit, the relaxed QP (limit 1.2) is feasible: the plan is its
+    optimum, the cost's own (z = 1.2 here, f pulling up), with slack its violation 0.7 of
+    the original limit; measured only 0.2 beyond (limit 0.7 < 1), no plan keeps it and the
+    least violation runs on the relaxed limit (0.3 beyond it)."""
+    qp = _infeasible(-10.0)  # the cost pulls z up: the optimum sits on the relaxed limit
+    sol = solve_relaxed(qp, np.array([[0.7], [0.0]]))
+    assert sol.ok and sol.stage == "relaxed"
+    np.testing.assert_allclose(sol.z, [1.2], atol=1e-9)
+    np.testing.assert_allclose(sol.slack, [0.7], atol=1e-9)
+    near = solve_relaxed(qp, np.array([[0.2], [0.0]]))
+    assert near.ok and near.stage == "least violation"
+    np.testing.assert_allclose(near.least, [0.3], atol=1e-6)
+    assert solve_exact(qp, relax=np.array([[0.7], [0.0]])).stage == "relaxed"
+    assert solve_exact(qp).stage == "least violation"  # nothing measured outside: the least violation
