@@ -231,3 +231,16 @@ def test_mpc_params_split_into_problem_and_strategy():
     assert not a & b and a | b == {f.name for f in fields(MpcParams)}
     assert p.problem.Np == 12 and p.strategy.solver == "osqp" and p.strategy.linearisation == "current"
     assert MpcParams.of(p.problem, p.strategy) == p
+
+
+def test_the_solver_registry_lists_what_is_installed_and_params_check_against_it():
+    """available_solvers names the registry's backends whose package imports (both are
+    dependencies here); MpcParams accepts exactly the registry's names."""
+    from irp6_mj.control.mpc import BACKENDS, available_solvers
+    from irp6_mj.errors import ParameterError
+
+    assert available_solvers() == list(BACKENDS) == ["active-set", "osqp"]
+    for name in BACKENDS:
+        assert MpcParams(solver=name).validated(tuple(range(6))).solver == name
+    with pytest.raises(ParameterError, match=r"mpc\.solver must be one of \['active-set', 'osqp'\]"):
+        MpcParams(solver="qpoases").validated(tuple(range(6)))

@@ -129,7 +129,7 @@ class FixedModelMpc(LinearMpc):
 
         self._no_lam = np.zeros(0)
         self._rowqps: dict[int, RowSetQp] = {}
-        self._sticky = 0
+        self._active_bits = 0
         self._xi = np.zeros(nxi)
         self._have_prev = False
         self._pre = np.zeros((1, nlin))
@@ -172,7 +172,7 @@ class FixedModelMpc(LinearMpc):
             xi[self._iqdp] = qd_prev
         self._have_prev = qd_prev is not None
         self.plan[:] = 0.0
-        self._sticky = 0
+        self._active_bits = 0
         self._stages.clear_hints()
 
     @property
@@ -218,7 +218,7 @@ class FixedModelMpc(LinearMpc):
             self.last_solution = SoftSolution(
                 self._wz.copy(), np.zeros(self.n), True, "optimal", 0, "hard", self._no_lam
             )
-            self._sticky = 0
+            self._active_bits = 0
             self._stages.clear_hints()
             self.plan[:] = self._wz
             u = self._wu.copy()
@@ -232,11 +232,11 @@ class FixedModelMpc(LinearMpc):
         """The hard QP on the row sets in play (module docstring), else the least violation."""
         w = self._w
         np.negative(self._wehi, out=self._wneg)
-        mask = int(self._pow2 @ (self._wout.max(axis=1) > 0.0).ravel()) | self._sticky
+        sides_bits = int(self._pow2 @ (self._wout.max(axis=1) > 0.0).ravel()) | self._active_bits
         full = (1 << 2 * self.n) - 1
         its = 0
         while True:
-            rq = self._rowqps.get(mask) or self._row_qp(mask)
+            rq = self._rowqps.get(sides_bits) or self._row_qp(sides_bits)
             w.take(rq.iu, out=rq.bu)
             w.take(rq.il, out=rq.bl)
             sol = rq.backend.solve(None, rq.bl, rq.bu)
@@ -249,15 +249,15 @@ class FixedModelMpc(LinearMpc):
                 return self._accept_delta(rq, sol.lam, delta, sol.status, its, u_prev)
             ev = rq.ver_M @ delta
             ev += w.take(rq.ver_idx, out=rq.ver_buf)
-            if ev.max() <= PRIMAL_TOL or mask == full:
+            if ev.max() <= PRIMAL_TOL or sides_bits == full:
                 return self._accept_delta(rq, sol.lam, delta, sol.status, its, u_prev)
-            mask |= int(np.bitwise_or.reduce(rq.ver_bits[ev > PRIMAL_TOL]))
-        self._sticky = 0
+            sides_bits |= int(np.bitwise_or.reduce(rq.ver_bits[ev > PRIMAL_TOL]))
+        self._active_bits = 0
         stages, dg = self._stages, self.diagnostics
         solves0, set_up0 = stages.solves, stages.set_up
         lv = solve_relaxed(self.step_qp(), self.last_relaxation, self.solver, its, stages,
                            penalty=self.slack_cost.penalty, quadratic=self.slack_cost.quadratic,
-                           tolerance=self.strategy.violation_tol, sides=(mask & self._pow2 != 0).reshape(2, self.n))  # fmt: skip
+                           tolerance=self.strategy.violation_tol, sides=(sides_bits & self._pow2 != 0).reshape(2, self.n))  # fmt: skip
         dg.backend_solves += stages.solves - solves0
         dg.row_sets += stages.set_up - set_up0
         return self.accept_plan(lv, u_prev) if lv.ok else self._fallback(lv.status, lv.iterations, u_prev)
@@ -266,20 +266,29 @@ class FixedModelMpc(LinearMpc):
                       u_prev: np.ndarray) -> np.ndarray:  # fmt: skip
         lam_out = lam[2 * self.nU :]
         if rq.flag_bits.size:
-            self._sticky = int(rq.flag_bits @ (lam_out.reshape(rq.flag_bits.size, self.Np) != 0.0).any(axis=1))
+            self._active_bits = int(rq.flag_bits @ (lam_out.reshape(rq.flag_bits.size, self.Np) != 0.0).any(axis=1))
         else:
-            self._sticky = 0
+            self._active_bits = 0
         return self.accept_plan(
             SoftSolution(delta + self._wz, np.zeros(self.n), True, status, its, "hard", lam), u_prev
         )
 
-    def _row_qp(self, mask: int) -> RowSetQp:
-        rq = self._rowqps.get(mask)
+    def _row_qp(self, sides_bits: int) -> RowSetQp:
+        rq = self._rowqps.get(sides_bits)
         if rq is None:
             if len(self._rowqps) >= self.MAX_ROW_SETS:
                 self._rowqps.clear()
-            rq = self._rowqps[mask] = RowSetQp(
-                mask, self._o, self._w, self.H, self.L, self.ThS, n=self.n, Np=self.Np, Nu=self.Nu, solver=self.solver
+            rq = self._rowqps[sides_bits] = RowSetQp(
+                sides_bits,
+                self._o,
+                self._w,
+                self.H,
+                self.L,
+                self.ThS,
+                n=self.n,
+                Np=self.Np,
+                Nu=self.Nu,
+                solver=self.solver,
             )
             self.diagnostics.row_sets += 1
         return rq

@@ -78,7 +78,7 @@ class WorkLayout(NamedTuple):
 
 class RowSetQp:
     """The hard QP in delta restricted to the output rows of the (side, joint) flags of
-    ``mask`` (bit ``side * n + joint``, side 0 the upper limits), with a warm-started
+    ``sides_bits`` (the sides (2, n) as bits ``side * n + joint``, side 0 the upper limits), with a warm-started
     backend set up once.
 
     Rows: [inputs; upper rows of the upper flags; lower rows of the lower flags]; bounds
@@ -87,7 +87,7 @@ class RowSetQp:
     names each row's flag; all None when every row is in).
 
     Args:
-        mask: the flags.
+        sides_bits: the sides in play, as bits.
         o: the work vector's layout.
         w: the work vector (read for which bounds are finite).
         H: the QP's Hessian, (nU, nU).
@@ -104,10 +104,10 @@ class RowSetQp:
     flag_bits: np.ndarray
     backend: QpBackend
 
-    def __init__(self, mask: int, o: WorkLayout, w: np.ndarray, H: np.ndarray, L: np.ndarray, ThS: np.ndarray, *,
+    def __init__(self, sides_bits: int, o: WorkLayout, w: np.ndarray, H: np.ndarray, L: np.ndarray, ThS: np.ndarray, *,
                  n: int, Np: int, Nu: int, solver: str) -> None:  # fmt: skip
         nU, nY = n * Nu, n * Np
-        bits = np.array([b for b in range(2 * n) if mask >> b & 1], dtype=np.int64)
+        bits = np.array([b for b in range(2 * n) if sides_bits >> b & 1], dtype=np.int64)
         side, jnt = np.divmod(bits, n)
         p = np.arange(Np)
         bits = np.concatenate([bits[side == 0], bits[side == 1]])
@@ -128,7 +128,7 @@ class RowSetQp:
         hi0 = np.where(np.isfinite(w[rq.iu]), 1.0, np.inf)
         rq.backend = make_backend(solver, H, A, np.zeros(nU), lo0, hi0)
         # Rows left out, checked after the solve: e + (+-ThS) delta <= tol.
-        out_bits = np.array([b for b in range(2 * n) if not mask >> b & 1], dtype=np.int64)
+        out_bits = np.array([b for b in range(2 * n) if not sides_bits >> b & 1], dtype=np.int64)
         if out_bits.size:
             o_side, o_j = np.divmod(out_bits, n)
             r = (o_j[:, None] + p[None, :] * n).ravel()
