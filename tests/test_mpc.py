@@ -14,9 +14,7 @@ from mpc_reference import (
     condensed_qp_by_hand,
     increment_response,
     prediction_matrices,
-    record_steps,
     rollout,
-    step_qp_by_hand,
     zoh,
 )
 
@@ -24,17 +22,14 @@ from irp6_mj.control import QpController, make_controller
 from irp6_mj.control.mpc import (
     INJECTED_FAILURE,
     DaqpBackend,
-    FixedModelMpc,
     MpcController,
     OsqpBackend,
     Prediction,
     VaryingModelMpc,
     default_problem,
     disturbance_update,
-    kernels,
     reference_trajectory,
     smoothing_factor,
-    solve_exact,
 )
 from irp6_mj.control.mpc.model import SegmentedHorizon
 from irp6_mj.control.mpc.soft_limits import SLACK_TOL, VIOLATION_TOL, StageSolvers, solve_least_violation
@@ -366,136 +361,7 @@ def test_paper_start_outside_the_limits_takes_the_relaxed_limits(dyn):
     assert np.all(np.abs(tau) <= PAPER.torque_limit)
 
 
-# ----------------------------------------------------------------------------- engines
-@pytest.mark.parametrize("controller", ["mpc", "hybrid"])
-@pytest.mark.parametrize("scenario", ["paper", "limits"])
-def test_fast_engine_equals_the_plain_qp_at_every_step(model, dyn, controller, scenario):
-    """Every step of the fast engine (skipped, row-set and least-violation steps alike) is a
-    cold solve of the plain QP of that step, and satisfies its KKT conditions."""
-    ps = parameter_set("paper")
-    ctrl = make_controller(controller, dyn, ps)
-    assert isinstance(ctrl.mpc, FixedModelMpc)
-    sc = get_scenario(scenario)
-    loop = ClosedLoop(model, ctrl, sc.trajectory(), sc.duration)
-    kinds = set()
-    while not loop.done:
-        loop.step()
-        qp, sol = ctrl.mpc.step_qp(), ctrl.mpc.last_solution
-        ref = solve_exact(qp, relax=ctrl.mpc.last_relaxation)
-        assert ref.ok and ref.stage == sol.stage
-        kinds.add(sol.stage if sol.iterations else "skipped")
-        if sol.stage == "relaxed":  # the relaxed QP: strictly convex, one optimum
-            np.testing.assert_allclose(sol.z, ref.z, atol=1e-7, rtol=0, err_msg=f"step {loop.k - 1}")
-        elif sol.stage == "hard":
-            np.testing.assert_allclose(sol.z, ref.z, atol=1e-7, rtol=0, err_msg=f"step {loop.k - 1}")
-            cold = DaqpBackend(qp.H, qp.A, qp.f, qp.lower, qp.upper).solve(qp.f, qp.lower, qp.upper)
-            res = cold._replace(x=sol.z).residuals(qp)
-            assert res["primal"] < 1e-8 and res["stationarity"] < 1e-6 * np.abs(qp.H).max(), res
-        else:  # the least violation: the same violation, the same cost, to the solver's accuracy
-            np.testing.assert_allclose(sol.slack, ref.slack, atol=1e-6)
-            assert abs(qp.cost(sol.z) - qp.cost(ref.z)) <= 1e-6 * (1 + abs(qp.cost(ref.z)))
-    # The paper's start (q4 outside) needs the least-violation stages; on limits most
-    # steps skip the solver.
-    assert "hard" in kinds and ("relaxed" if scenario == "paper" else "skipped") in kinds, kinds
-
-
-@pytest.mark.parametrize(
-    ("controller", "scenario", "mode"),
-    [("mpc", "paper", "predicted"), ("mpc", "limits", "current"), ("hybrid", "paper", "current"),
-     ("hybrid", "limits", "predicted")],
-)  # fmt: skip
-def test_varying_engine_equals_the_plain_qp_at_every_step(model, dyn, controller, scenario, mode):
-    """Every step of the varying-model engine (last active set, unconstrained, row-set and
-    least-violation steps alike) is a cold solve of the plain QP of that step."""
-    section = "mpc" if controller == "mpc" else "hybrid.mpc"
-    ps = with_overrides(parameter_set("paper"), {f"{section}.linearisation": mode})
-    ctrl = make_controller(controller, dyn, ps)
-    assert isinstance(ctrl.mpc, VaryingModelMpc)
-    seen = record_steps(ctrl.mpc)
-    sc = get_scenario(scenario)
-    loop = ClosedLoop(model, ctrl, sc.trajectory(), sc.duration)
-    kinds = set()
-    while not loop.done:
-        solves = ctrl.mpc.diagnostics.backend_solves
-        loop.step()
-        qp, sol = ctrl.mpc.step_qp(), ctrl.mpc.last_solution
-        by_hand = step_qp_by_hand(ctrl.mpc, seen[-1])  # the step's QP written out from eq. 8-12
-        for a, b in zip(qp[:5], by_hand, strict=True):
-            np.testing.assert_allclose(a, b, rtol=1e-10, atol=1e-10 * np.abs(b).max())
-        ref = solve_exact(qp, relax=ctrl.mpc.last_relaxation)
-        assert ref.ok and ref.stage == sol.stage
-        backend = ctrl.mpc.diagnostics.backend_solves > solves
-        kinds.add(sol.stage if backend else ("active set" if sol.iterations else "skipped"))
-        if sol.stage == "relaxed":
-            np.testing.assert_allclose(sol.z, ref.z, atol=1e-7, rtol=0, err_msg=f"step {loop.k - 1}")
-        elif sol.stage == "hard":
-            np.testing.assert_allclose(sol.z, ref.z, atol=1e-7, rtol=0, err_msg=f"step {loop.k - 1}")
-            res = sol.residuals(qp)  # its own multipliers
-            scale = np.abs(qp.H).max()
-            assert res["primal"] < 1e-8 and res["stationarity"] < 1e-7 * scale, res
-            assert res["dual"] == 0.0 and res["complementarity"] < 1e-7 * scale, res
-        else:
-            np.testing.assert_allclose(sol.slack, ref.slack, atol=1e-6)
-            assert abs(qp.cost(sol.z) - qp.cost(ref.z)) <= 1e-6 * (1 + abs(qp.cost(ref.z)))
-    assert {"active set", "hard"} <= kinds, kinds  # the shortcut ran, and so did the solver
-    assert ("relaxed" if scenario == "paper" else "skipped") in kinds, kinds
-
-
-def test_varying_engine_rejects_a_stale_active_set(dyn):
-    """The optimum's working set gives the optimum in one step; a working set with a wrong
-    side, a row missing or a row too many is refused (the step then goes to the solver)."""
-    p = MpcParams(Np=8, Nu=3, psi=(1000.0, 1000.0), lam=(1e-4, 1e-4), T_ref=0.0, linearisation="current")
-    ctrl = MpcController(dyn, 0.01, p, joints=(3, 4))
-    assert isinstance(ctrl.mpc, VaryingModelMpc)
-    q0, qd0 = np.zeros(6), np.zeros(6)
-    q0[3], qd0[3] = PAPER.q_max[3] - 0.05, 1.0
-    goal = q0.copy()
-    goal[3], goal[4] = PAPER.q_max[3] + 0.5, 1.0
-    T = 5 + ctrl.horizon + 1
-    ctrl.reset(TrajectoryPoint(np.tile(goal, (T, 1)), np.zeros((T, 6)), np.zeros((T, 6))), q0, np.zeros(6))
-    ctrl.compute(0, q0, qd0)  # a solver step (no working set yet)
-    mpc = ctrl.mpc
-    qp, sol = mpc.step_qp(), mpc.last_solution
-    rows = np.flatnonzero(sol.lam)
-    sides = np.sign(sol.lam[rows])
-    assert rows.size >= 3
-    nU = mpc.nU
-
-    def try_set(rows, sides):  # the kernel's working-set step on the step's QP
-        z, lam = np.empty(nU), np.empty(nU)
-        ok = kernels.try_working_set(np.linalg.cholesky(qp.H), np.linalg.solve(qp.H, -qp.f), qp.A[:nU], qp.A[nU:],
-                                     qp.lower, qp.upper, np.asarray(rows, np.int64), np.asarray(sides, float), 1e-9,
-                                     1e-10, z, lam)  # fmt: skip
-        return (z, lam[: len(rows)]) if ok else None
-
-    good = try_set(rows, sides)
-    assert good is not None
-    np.testing.assert_allclose(good[0], sol.z, atol=1e-9)
-    np.testing.assert_allclose(good[1], sol.lam[rows], atol=1e-6 * np.abs(sol.lam).max())
-    assert try_set(rows, -sides) is None  # wrong sides
-    assert try_set(rows[1:], sides[1:]) is None  # a row missing: it is then violated
-    inactive = np.setdiff1d(np.flatnonzero(np.abs(qp.violation(sol.z)) == 0.0), rows)
-    extra = inactive[inactive >= 2 * mpc.nU][:1]  # an output row with room to spare
-    both = np.sort(np.concatenate([rows, extra]))
-    both_sides = np.where(np.isin(both, rows), 0.0, 1.0)
-    both_sides[np.isin(both, rows)] = sides
-    assert try_set(both, both_sides) is None  # a row too many: a multiplier of the wrong sign
-
-
-@pytest.mark.parametrize("scenario", ["paper", "limits"])
-def test_the_varying_engine_on_the_fixed_model_equals_the_fixed_engine(model, dyn, scenario):
-    """Both engines, compiled from the same problem, give the same run on the fixed model."""
-    ps = parameter_set("paper")
-    fast = MpcController(dyn, ps.Ts, ps.mpc)
-    assert isinstance(fast.mpc, FixedModelMpc)
-    plain = MpcController(dyn, ps.Ts, ps.mpc)
-    plain.mpc = VaryingModelMpc(dyn, ps.Ts, plain.params, range(6))
-    sc = get_scenario(scenario)
-    a = ClosedLoop(model, fast, sc.trajectory(), sc.duration).run()
-    b = ClosedLoop(model, plain, sc.trajectory(), sc.duration).run()
-    np.testing.assert_allclose(a.tau_cmd, b.tau_cmd, atol=1e-5)
-
-
+# ----------------------------------------------------------------------------- engines (shared)
 @pytest.mark.parametrize("mode", ["initial", "current", "predicted"])
 def test_first_step_at_rest_holds_the_arm(dyn, mode):
     """At rest under the gravity hold with q_d = q, every linearisation's first torque is

@@ -1,30 +1,130 @@
-"""The varying-model engine's paths and records, the coupling prediction's inputs, the hybrid's wiring."""
+"""The time-varying engine (control/mpc/varying.py): every step against a cold solve of
+the step's QP, that QP against eq. 8-12 written out, its working-set shortcut, its paths
+and records."""
 
 from __future__ import annotations
 
 import numpy as np
 import pytest
-from mpc_reference import free_response_by_hand, record_steps, step_qp_by_hand
+from mpc_reference import (
+    free_response_by_hand,
+    record_steps,
+    step_qp_by_hand,
+)
 
-from irp6_mj.control.coupling import CouplingPredictor
-from irp6_mj.control.hybrid import HybridController
-from irp6_mj.control.mpc import INJECTED_FAILURE, VaryingModelMpc, build_mpc
+from irp6_mj.control import make_controller
+from irp6_mj.control.mpc import (
+    INJECTED_FAILURE,
+    MpcController,
+    VaryingModelMpc,
+    build_mpc,
+    kernels,
+    solve_exact,
+)
 from irp6_mj.control.mpc.condensed import CondensedQp
 from irp6_mj.control.mpc.model import SegmentedHorizon
-from irp6_mj.control.mpc.soft_limits import PRIMAL_TOL, solve_exact
+from irp6_mj.control.mpc.soft_limits import PRIMAL_TOL
 from irp6_mj.control.mpc.varying import DUAL_TOL
-from irp6_mj.control.params import HybridParams, MpcParams
+from irp6_mj.control.overrides import with_overrides
+from irp6_mj.control.params import MpcParams
 from irp6_mj.control.reference import TrajectoryPoint
+from irp6_mj.control.sets import parameter_set
 from irp6_mj.model.dynamics import MujocoDynamics
 from irp6_mj.model.params import PAPER
-
-J = [3, 4]  # wrist joints 4-5
-TS = 0.01
+from irp6_mj.simulation.closed_loop import ClosedLoop
+from irp6_mj.simulation.scenarios import get_scenario
 
 
 @pytest.fixture(scope="module")
-def dyn(model) -> MujocoDynamics:
+def dyn(model):
     return MujocoDynamics(model)
+
+
+@pytest.mark.parametrize(
+    ("controller", "scenario", "mode"),
+    [("mpc", "paper", "predicted"), ("mpc", "limits", "current"), ("hybrid", "paper", "current"),
+     ("hybrid", "limits", "predicted")],
+)  # fmt: skip
+def test_varying_engine_equals_the_plain_qp_at_every_step(model, dyn, controller, scenario, mode):
+    """Every step of the varying-model engine (last active set, unconstrained, row-set and
+    least-violation steps alike) is a cold solve of the plain QP of that step."""
+    section = "mpc" if controller == "mpc" else "hybrid.mpc"
+    ps = with_overrides(parameter_set("paper"), {f"{section}.linearisation": mode})
+    ctrl = make_controller(controller, dyn, ps)
+    assert isinstance(ctrl.mpc, VaryingModelMpc)
+    seen = record_steps(ctrl.mpc)
+    sc = get_scenario(scenario)
+    loop = ClosedLoop(model, ctrl, sc.trajectory(), sc.duration)
+    kinds = set()
+    while not loop.done:
+        solves = ctrl.mpc.diagnostics.backend_solves
+        loop.step()
+        qp, sol = ctrl.mpc.step_qp(), ctrl.mpc.last_solution
+        by_hand = step_qp_by_hand(ctrl.mpc, seen[-1])  # the step's QP written out from eq. 8-12
+        for a, b in zip(qp[:5], by_hand, strict=True):
+            np.testing.assert_allclose(a, b, rtol=1e-10, atol=1e-10 * np.abs(b).max())
+        ref = solve_exact(qp, relax=ctrl.mpc.last_relaxation)
+        assert ref.ok and ref.stage == sol.stage
+        backend = ctrl.mpc.diagnostics.backend_solves > solves
+        kinds.add(sol.stage if backend else ("active set" if sol.iterations else "skipped"))
+        if sol.stage == "relaxed":
+            np.testing.assert_allclose(sol.z, ref.z, atol=1e-7, rtol=0, err_msg=f"step {loop.k - 1}")
+        elif sol.stage == "hard":
+            np.testing.assert_allclose(sol.z, ref.z, atol=1e-7, rtol=0, err_msg=f"step {loop.k - 1}")
+            res = sol.residuals(qp)  # its own multipliers
+            scale = np.abs(qp.H).max()
+            assert res["primal"] < 1e-8 and res["stationarity"] < 1e-7 * scale, res
+            assert res["dual"] == 0.0 and res["complementarity"] < 1e-7 * scale, res
+        else:
+            np.testing.assert_allclose(sol.slack, ref.slack, atol=1e-6)
+            assert abs(qp.cost(sol.z) - qp.cost(ref.z)) <= 1e-6 * (1 + abs(qp.cost(ref.z)))
+    assert {"active set", "hard"} <= kinds, kinds  # the shortcut ran, and so did the solver
+    assert ("relaxed" if scenario == "paper" else "skipped") in kinds, kinds
+
+
+def test_varying_engine_rejects_a_stale_active_set(dyn):
+    """The optimum's working set gives the optimum in one step; a working set with a wrong
+    side, a row missing or a row too many is refused (the step then goes to the solver)."""
+    p = MpcParams(Np=8, Nu=3, psi=(1000.0, 1000.0), lam=(1e-4, 1e-4), T_ref=0.0, linearisation="current")
+    ctrl = MpcController(dyn, 0.01, p, joints=(3, 4))
+    assert isinstance(ctrl.mpc, VaryingModelMpc)
+    q0, qd0 = np.zeros(6), np.zeros(6)
+    q0[3], qd0[3] = PAPER.q_max[3] - 0.05, 1.0
+    goal = q0.copy()
+    goal[3], goal[4] = PAPER.q_max[3] + 0.5, 1.0
+    T = 5 + ctrl.horizon + 1
+    ctrl.reset(TrajectoryPoint(np.tile(goal, (T, 1)), np.zeros((T, 6)), np.zeros((T, 6))), q0, np.zeros(6))
+    ctrl.compute(0, q0, qd0)  # a solver step (no working set yet)
+    mpc = ctrl.mpc
+    qp, sol = mpc.step_qp(), mpc.last_solution
+    rows = np.flatnonzero(sol.lam)
+    sides = np.sign(sol.lam[rows])
+    assert rows.size >= 3
+    nU = mpc.nU
+
+    def try_set(rows, sides):  # the kernel's working-set step on the step's QP
+        z, lam = np.empty(nU), np.empty(nU)
+        ok = kernels.try_working_set(np.linalg.cholesky(qp.H), np.linalg.solve(qp.H, -qp.f), qp.A[:nU], qp.A[nU:],
+                                     qp.lower, qp.upper, np.asarray(rows, np.int64), np.asarray(sides, float), 1e-9,
+                                     1e-10, z, lam)  # fmt: skip
+        return (z, lam[: len(rows)]) if ok else None
+
+    good = try_set(rows, sides)
+    assert good is not None
+    np.testing.assert_allclose(good[0], sol.z, atol=1e-9)
+    np.testing.assert_allclose(good[1], sol.lam[rows], atol=1e-6 * np.abs(sol.lam).max())
+    assert try_set(rows, -sides) is None  # wrong sides
+    assert try_set(rows[1:], sides[1:]) is None  # a row missing: it is then violated
+    inactive = np.setdiff1d(np.flatnonzero(np.abs(qp.violation(sol.z)) == 0.0), rows)
+    extra = inactive[inactive >= 2 * mpc.nU][:1]  # an output row with room to spare
+    both = np.sort(np.concatenate([rows, extra]))
+    both_sides = np.where(np.isin(both, rows), 0.0, 1.0)
+    both_sides[np.isin(both, rows)] = sides
+    assert try_set(both, both_sides) is None  # a row too many: a multiplier of the wrong sign
+
+
+J = [3, 4]  # wrist joints 4-5
+TS = 0.01
 
 
 def _engine(dyn: MujocoDynamics, mode: str = "current", known_torque: bool = False) -> VaryingModelMpc:
@@ -193,117 +293,3 @@ def test_predicted_states_after_injected_failures(dyn: MujocoDynamics) -> None:
                                        rtol=0, atol=1e-10)  # fmt: skip
         q, qd = _plant(dyn, q, qd, tau)
     assert mpc.stats.qp_fallbacks == 2
-
-
-# ----------------------------------------------------------------------------- the coupling prediction
-def test_coupling_takes_indices_and_states_of_any_numeric_type(dyn: MujocoDynamics) -> None:
-    """Float or list joint indices and int-array states give the same prediction as int indices and floats."""
-
-    def law(k: int, q: np.ndarray, qd: np.ndarray) -> np.ndarray:
-        return np.array([10.0, -20.0, 5.0]) - 3.0 * q[:3] - 0.5 * qd[:3] + k
-
-    u = np.full((6, 3), 2.0)
-    a = CouplingPredictor(dyn, np.array([0, 1, 2]), np.array([3, 4, 5]), TS, 6, PAPER.torque_limit)
-    b = CouplingPredictor(dyn, np.array([0.0, 1.0, 2.0]), [3.0, 4.0, 5.0], TS, 6, list(PAPER.torque_limit))
-    ka = [a.predict(k, np.zeros(6), np.full(6, float(k)), law, u) for k in range(2)]
-    kb = [b.predict(k, np.zeros(6, dtype=int), np.full(6, k), law, u) for k in range(2)]
-    for x, y in zip(ka, kb, strict=True):
-        np.testing.assert_array_equal(x.horizon, y.horizon)
-        np.testing.assert_array_equal(x.states, y.states)
-    np.testing.assert_array_equal(ka[1].previous, kb[1].previous)
-    assert kb[1].states.dtype == float and np.abs(kb[1].horizon).max() > 0.0
-
-
-# ----------------------------------------------------------------------------- the hybrid
-def _hybrid_params(mode: str, coupling: str = "estimated") -> HybridParams:
-    p = HybridParams()
-    mpc = MpcParams(Np=8, Nu=3, psi=p.mpc.psi, lam=p.mpc.lam, linearisation=mode)
-    return HybridParams(pd_joints=p.pd_joints, gains=p.gains, mpc=mpc, coupling=coupling).validated()
-
-
-def _moving_reference(T: int = 20) -> TrajectoryPoint:
-    """The arm held at 0.3 rad on every joint, the PD joints' desired velocity 1 rad/s."""
-    q = np.full((T, 6), 0.3)
-    qd = np.zeros((T, 6))
-    qd[:, :3] = 1.0
-    return TrajectoryPoint(q, qd, np.zeros((T, 6)))
-
-
-def test_hybrid_before_a_run(dyn: MujocoDynamics) -> None:
-    """Before any reset: the PD torque is the bias hold of eq. 14, and a new split starts from zero input."""
-    ctrl = HybridController(dyn, TS, HybridParams())
-    t0 = dyn(np.zeros(6), np.zeros(6))
-    pd = [0, 1, 2]
-    kp, kv = np.asarray(ctrl.params.gains.kp), np.asarray(ctrl.params.gains.kv)
-    q, qd = np.linspace(-0.3, 0.3, 6), np.linspace(0.5, -0.5, 6)
-    M = t0.M[np.ix_(pd, pd)]
-    expected = (t0.N + t0.G + t0.F)[pd] - M @ (kp * q[pd] + kv * qd[pd])
-    np.testing.assert_allclose(ctrl.pd_torque(0, q, qd), expected, rtol=1e-12, atol=1e-9)
-    p = ctrl.params
-    ctrl.set_params(HybridParams(pd_joints=(0, 1), gains=type(p.gains)(kp=p.gains.kp[:2], kv=p.gains.kv[:2]),
-                                 mpc=MpcParams(psi=(800.0, 700.0, 1000.0, 900.0),
-                                               lam=(1e-4, 1e-4, 1e-4, 1e-4))))  # fmt: skip
-    np.testing.assert_array_equal(ctrl.mpc.u_prev, np.zeros(4))
-
-
-def test_hybrid_reset_records_the_reference(dyn: MujocoDynamics) -> None:
-    """reset keeps the run's reference (the controller interface's ``ref``)."""
-    ctrl = HybridController(dyn, TS, _hybrid_params("current"))
-    ref = _moving_reference()
-    ctrl.reset(ref, np.full(6, 0.3), np.zeros(6))
-    assert ctrl.ref is ref
-
-
-def _standalone(dyn: MujocoDynamics, p: HybridParams, ref: TrajectoryPoint, u_prev: np.ndarray,
-                carried: bool) -> VaryingModelMpc:  # fmt: skip
-    """The wrist MPC built here from the same parameters, reference and input (``carried``: rebuilt once)."""
-    mp = list(p.mpc_joints)
-    mpc = build_mpc(dyn, TS, p.mpc, mp)
-    mpc.reset_state(u_prev[mp])
-    if carried:
-        new = build_mpc(dyn, TS, p.mpc, mp)
-        new.carry_state_from(mpc)
-        mpc = new
-    mpc.set_reference(ref.q, ref.qd)
-    return mpc
-
-
-@pytest.mark.parametrize("rebuilt", [False, True])
-def test_hybrid_mpc_predicts_the_pd_joints_from_their_reference(dyn: MujocoDynamics, rebuilt: bool) -> None:
-    """With the predicted model, the wrist MPC's torques are a standalone engine's on the same reference."""
-    p = _hybrid_params("predicted")
-    ctrl = HybridController(dyn, TS, p)
-    ref = _moving_reference()
-    q, qd = np.full(6, 0.3), np.zeros(6)
-    ctrl.reset(ref, q, qd)
-    if rebuilt:
-        ctrl.set_mpc_params(ctrl.params.mpc)
-    u0 = dyn.gravity(q)
-    mine = _standalone(dyn, p, ref, u0, rebuilt)
-    still = _standalone(dyn, p, TrajectoryPoint(ref.q, np.zeros_like(ref.qd), ref.qdd), u0, rebuilt)
-    mp = list(p.mpc_joints)
-    for k in range(3):
-        tau = ctrl.compute(k, q, qd)
-        expected, at_rest = mine.step(k, q, qd), still.step(k, q, qd)
-        np.testing.assert_allclose(tau[mp], expected, rtol=0, atol=1e-9, err_msg=f"step {k}")
-    assert np.abs(expected - at_rest).max() > 1e-6  # the velocities matter
-
-
-def test_hybrid_predicted_coupling_with_the_fixed_model(dyn: MujocoDynamics) -> None:
-    """Predicted coupling with the fixed model: the wrist MPC takes the known torque, as a standalone engine."""
-    p = _hybrid_params("initial", coupling="predicted")
-    ctrl = HybridController(dyn, TS, p)
-    ref = _moving_reference()
-    q, qd = np.full(6, 0.3), np.full(6, 0.1)
-    ctrl.reset(ref, q, qd)
-    mp = list(p.mpc_joints)
-    mine = build_mpc(dyn, TS, p.mpc, mp, known_torque=True)
-    mine.reset_state(dyn.gravity(q)[mp])
-    mine.set_reference(ref.q, ref.qd)
-    pred = CouplingPredictor(dyn, np.array([0, 1, 2]), np.array(mp), TS, p.mpc.Np, PAPER.torque_limit)
-    for k in range(2):
-        known = pred.predict(k, q, qd, ctrl.pd_torque, mine.planned_inputs())
-        expected = mine.step(k, q, qd, known)
-        tau = ctrl.compute(k, q, qd)
-        np.testing.assert_allclose(tau[mp], expected, rtol=0, atol=1e-9, err_msg=f"step {k}")
-    assert np.abs(known.horizon).max() > 0.0
