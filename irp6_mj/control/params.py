@@ -120,8 +120,9 @@ class MpcParams:
         slack_quadratic: quadratic penalty on the slacks [1/rad^2], >= 0 (as
             ``slack_penalty``).
         violation_tol: ``"exact"`` only: when no plan keeps the limits, how much more than
-            its least violation each joint that must cross them may take [rad], >= 1e-6 (the
-            least-violation stage's accuracy, :data:`~irp6_mj.control.mpc.slack_qps.SLACK_TOL`).
+            its least violation each joint that must cross them may take [rad], >= 1e-5 (the
+            default: ten times the least-violation stage's accuracy; tighter bounds make
+            the stage infeasible from round-off).
             Larger values let the penalty trade violation against tracking again.
         disturbance_gain: gain g of the input-disturbance estimator in [0, 1]: d += g x
             (one-step residual torque); 1 is dead-beat, 0 disables offset-free tracking.
@@ -189,7 +190,7 @@ class MpcParams:
             ("T_ref", 0.0, np.inf),
             ("slack_penalty", 1e-12, np.inf),
             ("slack_quadratic", 0.0, np.inf),
-            ("violation_tol", 1e-6, np.inf),
+            ("violation_tol", DEFAULT_VIOLATION_TOL, np.inf),
             ("disturbance_gain", 0.0, 1.0),
         ):
             v = getattr(self, key)

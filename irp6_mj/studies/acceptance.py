@@ -33,9 +33,9 @@ ACCEPT_T_REFS = (0.0, 0.05, 0.2, 1.0)
 """Reference time constants of the grid [s]."""
 ACCEPT_PSI_SCALES = (1.0, 10.0, 100.0)
 """Factors on the parameter set's output weights psi."""
-ACCEPT_VIOLATION_TOLS = (1e-6, 1e-5, 1e-3)
-"""``violation_tol`` values every cell is run with (the smallest the parameters accept, the
-default, a loose one) [rad]."""
+ACCEPT_VIOLATION_TOLS = (1e-5, 1e-4, 1e-3)
+"""``violation_tol`` values every cell is run with (the smallest the parameters accept,
+which is the default, and two looser ones) [rad]."""
 ACCEPT_PENALTIES = (1e5, 1e6, 1e7, 1e8)
 """The fixed penalties (``soft_limits = "penalty"``) whose best tracking a cell is held to."""
 ACCEPT_LIMIT_RAD = 1e-3
