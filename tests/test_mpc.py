@@ -10,26 +10,26 @@ import pytest
 import scipy.linalg
 import scipy.optimize
 from conftest import short_scenario
+from mpc_reference import (
+    condensed_qp_by_hand,
+    increment_response,
+    prediction_matrices,
+    rollout,
+    zoh,
+)
 
 from irp6_mj.control import QpController, make_controller
 from irp6_mj.control.mpc import (
     INJECTED_FAILURE,
     DaqpBackend,
-    FastMpc,
     MpcController,
     OsqpBackend,
-    PlainMpc,
-    VaryingMpc,
-    build_condensed_qp,
+    Prediction,
+    VaryingModelMpc,
+    default_problem,
     disturbance_update,
-    increment_response,
-    kkt_residuals,
-    prediction_matrices,
     reference_trajectory,
-    rollout,
     smoothing_factor,
-    solve_exact,
-    zoh,
 )
 from irp6_mj.control.mpc.model import SegmentedHorizon
 from irp6_mj.control.mpc.soft_limits import SLACK_TOL, VIOLATION_TOL, StageSolvers, solve_least_violation
@@ -198,8 +198,14 @@ def test_condensed_qp_is_eq_12_evaluated_by_simulation():
     psi, lam, tau = np.array([300.0, 700.0]), np.array([1e-4, 3e-4]), np.array([50.0, 20.0])
     q_ref = rng.standard_normal((Np, n))
     free = rollout(q0, qd0, Minv, u_prev - bias, Ts)
-    qp = build_condensed_qp(increment_response(Minv, Ts, Nu), free.q, q_ref, u_prev, psi=psi, lam=lam,
-                            tau_max=tau, du_max=0.5 * tau, q_min=-np.ones(n), q_max=np.ones(n))  # fmt: skip
+    problem = default_problem(psi=psi, lam=lam, du_max=0.5 * tau, q_min=-np.ones(n), q_max=np.ones(n),
+                              slack_penalty=1e5, slack_quadratic=1e3)  # fmt: skip
+    ThS = increment_response(Minv, Ts, Nu) * np.tile(tau, Nu)
+    qp = problem.qp(Prediction.evaluated(ThS, free.q, q_ref, u_prev, tau, Np, Nu))
+    by_hand = condensed_qp_by_hand(increment_response(Minv, Ts, Nu), free.q, q_ref, u_prev, psi=psi, lam=lam,
+                                   tau_max=tau, du_max=0.5 * tau, q_min=-np.ones(n), q_max=np.ones(n))  # fmt: skip
+    for a, b in zip(qp[:5], by_hand, strict=True):
+        np.testing.assert_allclose(a, b, rtol=1e-12, atol=1e-12 * np.abs(b).max())
 
     def eq12(z):
         du = z.reshape(Nu, n) * tau
@@ -246,7 +252,7 @@ def test_solution_satisfies_kkt_and_matches_independent_solves(dyn):
     cold = DaqpBackend(H, A, f, lo, hi).solve(f, lo, hi)
     assert cold.ok
     np.testing.assert_allclose(x, cold.x, atol=1e-9, rtol=0)
-    res = kkt_residuals(H, A, f, lo, hi, x, cold.lam)
+    res = cold._replace(x=x).residuals(qp)
     scale = np.abs(H).max()
     assert res["stationarity"] < 1e-9 * scale and res["primal"] < 1e-9
     assert res["dual"] == 0.0 and res["complementarity"] < 1e-9 * scale
@@ -310,7 +316,7 @@ def test_feasible_hard_qp_keeps_the_limits_at_any_weight(dyn):
     for psi in (1e3, 1e6, 1e9):
         ctrl = _planted_qp(dyn, PAPER.q_max[3] - 0.05, 0.5)
         ctrl.set_params(replace(ctrl.params, psi=(psi,) * 3))
-        ctrl.reset(ctrl._ref, np.r_[0, 0, 0, PAPER.q_max[3] - 0.05, 0, 0], np.zeros(6))
+        ctrl.reset(ctrl.ref, np.r_[0, 0, 0, PAPER.q_max[3] - 0.05, 0, 0], np.zeros(6))
         ctrl.compute(0, np.r_[0, 0, 0, PAPER.q_max[3] - 0.05, 0, 0], np.r_[0, 0, 0, 0.5, 0, 0])
         qp, sol = ctrl.mpc.step_qp(), ctrl.mpc.last_solution
         assert sol.stage == "hard", (psi, sol.stage)
@@ -335,9 +341,10 @@ def test_infeasible_hard_qp_violates_least(dyn):
     assert cold.ok and qp.output_violation(cold.z)[0] <= least[0] + VIOLATION_TOL + SLACK_TOL
 
 
-def test_paper_start_outside_the_limits_takes_the_least_violation(dyn):
-    """The paper's start has q4 = -pi, outside [-pi/2, pi/2]: the least-violation stages run,
-    succeed, and push joint 4 back toward its range within eq. 5."""
+def test_paper_start_outside_the_limits_takes_the_relaxed_limits(dyn):
+    """The paper's start has q4 = -pi, outside [-pi/2, pi/2]: the hard QP is infeasible, the
+    relaxed QP is not; its plan keeps every other joint inside Table 1 and joint 4 no
+    further out than it is (its lower limit moved to where it stands), within eq. 5."""
     ps = parameter_set("paper")
     ctrl = MpcController(dyn, ps.Ts, ps.mpc)
     q0 = KEYFRAMES["q_int"]
@@ -347,130 +354,14 @@ def test_paper_start_outside_the_limits_takes_the_least_violation(dyn):
     ctrl.reset(ref, q0, np.zeros(6))
     tau = ctrl.compute(0, q0, np.zeros(6))
     sol = ctrl.mpc.last_solution
-    assert ctrl.stats.qp_fallbacks == 0 and sol.ok and sol.stage == "least violation"
-    assert sol.slack[3] > 1.5 and np.all(sol.slack[[0, 1, 2, 4, 5]] <= 2 * SLACK_TOL)
+    assert ctrl.stats.qp_fallbacks == 0 and sol.ok and sol.stage == "relaxed"
+    out = PAPER.q_min[3] - q0[3]
+    np.testing.assert_allclose(ctrl.mpc.last_relaxation[1], [0, 0, 0, out, 0, 0], rtol=0, atol=1e-15)
+    assert sol.slack[3] <= out + 1e-9 and np.all(sol.slack[[0, 1, 2, 4, 5]] <= 1e-9)
     assert np.all(np.abs(tau) <= PAPER.torque_limit)
-    assert tau[3] > 0
 
 
-# ----------------------------------------------------------------------------- engines
-@pytest.mark.parametrize("controller", ["mpc", "hybrid"])
-@pytest.mark.parametrize("scenario", ["paper", "limits"])
-def test_fast_engine_equals_the_plain_qp_at_every_step(model, dyn, controller, scenario):
-    """Every step of the fast engine (skipped, row-set and least-violation steps alike) is a
-    cold solve of the plain QP of that step, and satisfies its KKT conditions."""
-    ps = parameter_set("paper")
-    ctrl = make_controller(controller, dyn, ps)
-    assert isinstance(ctrl.mpc, FastMpc)
-    sc = get_scenario(scenario)
-    loop = ClosedLoop(model, ctrl, sc.trajectory(), sc.duration)
-    kinds = set()
-    while not loop.done:
-        loop.step()
-        qp, sol = ctrl.mpc.step_qp(), ctrl.mpc.last_solution
-        ref = solve_exact(qp)
-        assert ref.ok and ref.stage == sol.stage
-        kinds.add(sol.stage if sol.iterations else "skipped")
-        if sol.stage == "hard":
-            np.testing.assert_allclose(sol.z, ref.z, atol=1e-7, rtol=0, err_msg=f"step {loop.k - 1}")
-            lam = DaqpBackend(qp.H, qp.A, qp.f, qp.lower, qp.upper).solve(qp.f, qp.lower, qp.upper).lam
-            res = kkt_residuals(qp.H, qp.A, qp.f, qp.lower, qp.upper, sol.z, lam)
-            assert res["primal"] < 1e-8 and res["stationarity"] < 1e-6 * np.abs(qp.H).max(), res
-        else:  # the least violation: the same violation, the same cost, to the solver's accuracy
-            np.testing.assert_allclose(sol.slack, ref.slack, atol=1e-6)
-            assert abs(qp.cost(sol.z) - qp.cost(ref.z)) <= 1e-6 * (1 + abs(qp.cost(ref.z)))
-    # The paper's start (q4 outside) needs the least-violation stages; on limits most
-    # steps skip the solver.
-    assert "hard" in kinds and ("least violation" if scenario == "paper" else "skipped") in kinds, kinds
-
-
-@pytest.mark.parametrize(
-    ("controller", "scenario", "mode"),
-    [("mpc", "paper", "predicted"), ("mpc", "limits", "current"), ("hybrid", "paper", "current"),
-     ("hybrid", "limits", "predicted")],
-)  # fmt: skip
-def test_varying_engine_equals_the_plain_qp_at_every_step(model, dyn, controller, scenario, mode):
-    """Every step of the varying-model engine (last active set, unconstrained, row-set and
-    least-violation steps alike) is a cold solve of the plain QP of that step."""
-    section = "mpc" if controller == "mpc" else "hybrid.mpc"
-    ps = with_overrides(parameter_set("paper"), {f"{section}.linearisation": mode})
-    ctrl = make_controller(controller, dyn, ps)
-    assert isinstance(ctrl.mpc, VaryingMpc)
-    sc = get_scenario(scenario)
-    loop = ClosedLoop(model, ctrl, sc.trajectory(), sc.duration)
-    kinds = set()
-    while not loop.done:
-        solves = ctrl.mpc.diagnostics.backend_solves
-        loop.step()
-        qp, sol = ctrl.mpc.step_qp(), ctrl.mpc.last_solution
-        plain_qp = PlainMpc._build_qp(ctrl.mpc)  # the plain engine's build of the same step
-        for a, b in zip(qp[:5], plain_qp[:5], strict=True):
-            np.testing.assert_allclose(a, b, rtol=1e-10, atol=1e-10 * np.abs(b).max())
-        ref = solve_exact(qp)
-        assert ref.ok and ref.stage == sol.stage
-        backend = ctrl.mpc.diagnostics.backend_solves > solves
-        kinds.add(sol.stage if backend else ("active set" if sol.iterations else "skipped"))
-        if sol.stage == "hard":
-            np.testing.assert_allclose(sol.z, ref.z, atol=1e-7, rtol=0, err_msg=f"step {loop.k - 1}")
-            res = kkt_residuals(qp.H, qp.A, qp.f, qp.lower, qp.upper, sol.z, sol.lam)  # its own multipliers
-            scale = np.abs(qp.H).max()
-            assert res["primal"] < 1e-8 and res["stationarity"] < 1e-7 * scale, res
-            assert res["dual"] == 0.0 and res["complementarity"] < 1e-7 * scale, res
-        else:
-            np.testing.assert_allclose(sol.slack, ref.slack, atol=1e-6)
-            assert abs(qp.cost(sol.z) - qp.cost(ref.z)) <= 1e-6 * (1 + abs(qp.cost(ref.z)))
-    assert {"active set", "hard"} <= kinds, kinds  # the shortcut ran, and so did the solver
-    assert ("least violation" if scenario == "paper" else "skipped") in kinds, kinds
-
-
-def test_varying_engine_rejects_a_stale_active_set(dyn):
-    """The optimum's working set gives the optimum in one step; a working set with a wrong
-    side, a row missing or a row too many is refused (the step then goes to the solver)."""
-    p = MpcParams(Np=8, Nu=3, psi=(1000.0, 1000.0), lam=(1e-4, 1e-4), T_ref=0.0, linearisation="current")
-    ctrl = MpcController(dyn, 0.01, p, joints=(3, 4))
-    assert isinstance(ctrl.mpc, VaryingMpc)
-    q0, qd0 = np.zeros(6), np.zeros(6)
-    q0[3], qd0[3] = PAPER.q_max[3] - 0.05, 1.0
-    goal = q0.copy()
-    goal[3], goal[4] = PAPER.q_max[3] + 0.5, 1.0
-    T = 5 + ctrl.horizon + 1
-    ctrl.reset(TrajectoryPoint(np.tile(goal, (T, 1)), np.zeros((T, 6)), np.zeros((T, 6))), q0, np.zeros(6))
-    ctrl.compute(0, q0, qd0)  # a solver step (no working set yet)
-    mpc = ctrl.mpc
-    qp, sol = mpc.step_qp(), mpc.last_solution
-    rows = np.flatnonzero(sol.lam)
-    sides = np.sign(sol.lam[rows])
-    assert rows.size >= 3
-    model, _, free, _, u_prev = mpc._step_terms
-    args = (scipy.linalg.cholesky(qp.H), np.linalg.solve(qp.H, -qp.f), model.Minv_s * mpc.tau_max,
-            u_prev / mpc.tau_max, free.q)  # fmt: skip
-    good = mpc._try_active_set(*args, rows, sides)
-    assert good is not None and good.iterations == 1
-    np.testing.assert_allclose(good.z, sol.z, atol=1e-9)
-    np.testing.assert_allclose(good.lam, sol.lam, atol=1e-6 * np.abs(sol.lam).max())
-    assert mpc._try_active_set(*args, rows, -sides) is None  # wrong sides
-    assert mpc._try_active_set(*args, rows[1:], sides[1:]) is None  # a row missing: it is then violated
-    inactive = np.setdiff1d(np.flatnonzero(np.abs(qp.violation(sol.z)) == 0.0), rows)
-    extra = inactive[inactive >= 2 * mpc.nU][:1]  # an output row with room to spare
-    both = np.sort(np.concatenate([rows, extra]))
-    both_sides = np.where(np.isin(both, rows), 0.0, 1.0)
-    both_sides[np.isin(both, rows)] = sides
-    assert mpc._try_active_set(*args, both, both_sides) is None  # a row too many: a multiplier of the wrong sign
-
-
-@pytest.mark.parametrize("scenario", ["paper", "limits"])
-def test_plain_engine_with_the_fixed_model_equals_the_fast_engine(model, dyn, scenario):
-    ps = parameter_set("paper")
-    fast = MpcController(dyn, ps.Ts, ps.mpc)
-    assert isinstance(fast.mpc, FastMpc)
-    plain = MpcController(dyn, ps.Ts, ps.mpc)
-    plain.mpc = PlainMpc(dyn, ps.Ts, plain.params, range(6))
-    sc = get_scenario(scenario)
-    a = ClosedLoop(model, fast, sc.trajectory(), sc.duration).run()
-    b = ClosedLoop(model, plain, sc.trajectory(), sc.duration).run()
-    np.testing.assert_allclose(a.tau_cmd, b.tau_cmd, atol=1e-5)
-
-
+# ----------------------------------------------------------------------------- engines (shared)
 @pytest.mark.parametrize("mode", ["initial", "current", "predicted"])
 def test_first_step_at_rest_holds_the_arm(dyn, mode):
     """At rest under the gravity hold with q_d = q, every linearisation's first torque is
@@ -729,7 +620,8 @@ def test_matrices_refused_by_the_solver_fall_back(model, dyn, monkeypatch):
         ({"Np": 100000}, r"mpc\.Np must be an integer in \[1, 400\], got 100000"),
         ({"Np": 2.5}, r"mpc\.Np must be an integer in \[1, 400\]"),
         ({"T_ref": -1.0}, r"mpc\.T_ref must be a finite number >= 0, got -1.0"),
-        ({"violation_tol": float("inf")}, r"mpc\.violation_tol must be a finite number >= 0, got inf"),
+        ({"violation_tol": float("inf")}, r"mpc\.violation_tol must be a finite number >= 1e-05, got inf"),
+        ({"violation_tol": 0.0}, r"mpc\.violation_tol must be a finite number >= 1e-05, got 0.0"),
         ({"solver": "cvx"}, r"mpc\.solver must be one of \['active-set', 'osqp'\]"),
         ({"linearisation": "every"}, r"mpc\.linearisation must be one of \['initial', 'current', 'predicted'\]"),
         ({"soft_limits": "hard"}, r"mpc\.soft_limits must be one of \['exact', 'penalty'\]"),
@@ -763,7 +655,7 @@ def test_set_params_between_steps_keeps_the_state(model, dyn):
     loop.step(50)
     u, d = ctrl.mpc.u_prev, ctrl.mpc.d
     ctrl.set_params(replace(ps.mpc, psi=tuple(2 * np.asarray(ps.mpc.psi)), Nu=4, linearisation="current"))
-    assert ctrl.mpc.Nu == 4 and isinstance(ctrl.mpc, PlainMpc)
+    assert ctrl.mpc.Nu == 4 and isinstance(ctrl.mpc, VaryingModelMpc)
     np.testing.assert_array_equal(ctrl.mpc.u_prev, u)
     np.testing.assert_array_equal(ctrl.mpc.d, d)
     loop.run()
@@ -779,14 +671,16 @@ def test_make_controller_builds_the_mpc(dyn):
     assert 1e5 < ctrl.mpc.cond_H < 1e8  # ill-conditioned, hence the active-set default
 
 
-def test_violation_tolerance_trades_the_start_back_to_tracking():
-    """At the paper's start (joint 4 far outside) the strict least violation takes every
-    torque that helps joint 4; a looser violation_tol lets the penalty weigh joint 2's
-    tracking again, at the price of a slower return of joint 4."""
+def test_the_start_outside_the_limits_costs_no_tracking():
+    """At the paper's start (joint 4 far outside) the relaxed limits, not a least violation,
+    decide the plan: violation_tol does not change the run, joint 2 tracks as well as with
+    the fixed penalty, and every joint stays within 1 mrad of its range after entry."""
     base = parameter_set("paper")
     strict = run("mpc", "paper", base).metrics
     loose = run("mpc", "paper", with_overrides(base, {"mpc.violation_tol": 1e-3})).metrics
-    assert loose["rms_error_rad"][1] < 0.5 * strict["rms_error_rad"][1]
+    penalty = run("mpc", "paper", with_overrides(base, {"mpc.soft_limits": "penalty"})).metrics
+    assert loose["rms_error_rad"] == strict["rms_error_rad"]
+    assert strict["rms_error_rad"][1] <= 1.1 * penalty["rms_error_rad"][1]
     for m in (strict, loose):
         assert m["qp_fallbacks"] == 0
         assert max(v for v in m["limit_violation_after_entry_rad"] if v is not None) <= 1e-3
@@ -845,6 +739,6 @@ def test_reset_and_set_params_hand_the_engine_the_whole_reference(dyn):
     assert np.abs(ref.qd).max() > 0.1
     ctrl.reset(ref, ref.q[0], ref.qd[0])
     assert ctrl.ref is ref
-    np.testing.assert_array_equal(ctrl.mpc._ref.qd[:60], ref.qd)
+    np.testing.assert_array_equal(ctrl.mpc.reference.qd[:60], ref.qd)
     ctrl.set_params(replace(ctrl.params, Np=20))
-    np.testing.assert_array_equal(ctrl.mpc._ref.qd[:60], ref.qd)
+    np.testing.assert_array_equal(ctrl.mpc.reference.qd[:60], ref.qd)

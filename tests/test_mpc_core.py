@@ -10,12 +10,11 @@ import pytest
 
 from irp6_mj.control.base import ControllerStats
 from irp6_mj.control.mpc import (
-    FastMpc,
+    FixedModelMpc,
     Linearisation,
     LinearMpc,
     MpcController,
-    PlainMpc,
-    VaryingMpc,
+    VaryingModelMpc,
     build_mpc,
 )
 from irp6_mj.control.mpc.soft_limits import SoftSolution
@@ -46,7 +45,11 @@ def _state() -> tuple[np.ndarray, np.ndarray]:
 # ----------------------------------------------------------------------------- a fresh engine
 @pytest.mark.parametrize(
     ("kw", "engine"),
-    [({}, FastMpc), ({"linearisation": "current"}, VaryingMpc), ({"soft_limits": "penalty"}, PlainMpc)],
+    [
+        ({}, FixedModelMpc),
+        ({"linearisation": "current"}, VaryingModelMpc),
+        ({"soft_limits": "penalty"}, VaryingModelMpc),
+    ],
 )
 def test_fresh_engine_state_and_a_step_without_a_controller(dyn, kw: dict, engine: type):
     """Built by build_mpc, before any step: zero statistics and diagnostics of its own, no
@@ -144,7 +147,7 @@ def test_outside_joints_linearise_along_their_reference(dyn, with_velocity: bool
 
 # ----------------------------------------------------------------------------- accept, fallback
 def test_accepting_a_plan_records_it_and_clips_to_eq_5(dyn):
-    """_accept (the engines' shared acceptance): the first input u(k-1) + tau_max z_1 clipped
+    """accept_plan (the engines' shared acceptance): the first input u(k-1) + tau_max z_1 clipped
     to +-tau_max on both sides, the plan, status, solution and iterations kept; max_slack
     the running per-joint maximum, least_violation_steps a count of such plans."""
     mpc = LinearMpc(dyn, 0.01, _params(), J)
@@ -164,7 +167,7 @@ def test_accepting_a_plan_records_it_and_clips_to_eq_5(dyn):
         (plan([0.0, 0.0], [0.1, 0.2], "least violation", "optimal", 3), [-1.0, 2.0], [-1.0, 2.0], [0.3, 0.2], 2),
     ]  # fmt: skip
     for i, (sol, u_prev, u, max_slack, lv) in enumerate(cases):
-        got = mpc._accept(sol, np.array(u_prev))
+        got = mpc.accept_plan(sol, np.array(u_prev))
         np.testing.assert_allclose(got, u, rtol=1e-15, atol=1e-12)
         assert mpc.last_status == sol.status and mpc.last_solution is sol
         np.testing.assert_array_equal(mpc.plan, sol.z)
@@ -213,3 +216,31 @@ def test_fixed_model_is_the_rest_state_on_one_segment(dyn):
     np.testing.assert_allclose(cur.M_s[0], M[ix], rtol=1e-14)
     np.testing.assert_allclose(cur.bias_s[0], b[list(J)], rtol=1e-14, atol=1e-14)
     assert not np.allclose(cur.bias_s[0], m.bias_s[0])
+
+
+def test_mpc_params_split_into_problem_and_strategy():
+    """Every field of MpcParams is the problem's or the strategy's, never both, and the two
+    parts rebuild the record."""
+    from dataclasses import fields
+
+    from irp6_mj.control.params import MpcProblemParams, MpcStrategy
+
+    p = MpcParams(Np=12, Nu=3, psi=(1.0, 2.0), lam=(1e-4, 2e-4), T_ref=0.3, solver="osqp", linearisation="current")
+    a = {f.name for f in fields(MpcProblemParams)}
+    b = {f.name for f in fields(MpcStrategy)}
+    assert not a & b and a | b == {f.name for f in fields(MpcParams)}
+    assert p.problem.Np == 12 and p.strategy.solver == "osqp" and p.strategy.linearisation == "current"
+    assert MpcParams.of(p.problem, p.strategy) == p
+
+
+def test_the_solver_registry_lists_what_is_installed_and_params_check_against_it():
+    """available_solvers names the registry's backends whose package imports (both are
+    dependencies here); MpcParams accepts exactly the registry's names."""
+    from irp6_mj.control.mpc import BACKENDS, available_solvers
+    from irp6_mj.errors import ParameterError
+
+    assert available_solvers() == list(BACKENDS) == ["active-set", "osqp"]
+    for name in BACKENDS:
+        assert MpcParams(solver=name).validated(tuple(range(6))).solver == name
+    with pytest.raises(ParameterError, match=r"mpc\.solver must be one of \['active-set', 'osqp'\]"):
+        MpcParams(solver="qpoases").validated(tuple(range(6)))

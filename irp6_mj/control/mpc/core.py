@@ -1,16 +1,15 @@
 """The MPC of one joint subset: state, reference, fallback, diagnostics.
 
 :class:`LinearMpc` is what both controllers (``mpc`` and the hybrid's wrist) drive:
-``reset_state``, ``set_reference``, ``step``. Three engines implement its step:
+``reset_state``, ``set_reference``, ``step``. It holds the problem
+(:class:`~irp6_mj.control.mpc.problem.MpcProblem`, :attr:`LinearMpc.problem`); two engines
+solve it, each compiled from the problem's terms:
 
-* :class:`~irp6_mj.control.mpc.plain.PlainMpc` builds the condensed QP of eq. 10-13
-  every step from the model of :mod:`~irp6_mj.control.mpc.linearisation`, any mode,
-  and solves it with the soft limits of :mod:`~irp6_mj.control.mpc.soft_limits`;
-* :class:`~irp6_mj.control.mpc.fast.FastMpc`, for the fixed (``"initial"``) model
-  with exact soft limits: the same answers from precomputed matrices;
-* :class:`~irp6_mj.control.mpc.varying.VaryingMpc`, for ``"current"`` and
-  ``"predicted"`` with exact soft limits: the same answers from the structure of a
-  model constant on segments of the horizon.
+* :class:`~irp6_mj.control.mpc.fixed.FixedModelMpc`, the fixed (``"initial"``) model
+  with exact soft limits: precomputed from the problem's parametric QP;
+* :class:`~irp6_mj.control.mpc.varying.VaryingModelMpc`, a model evaluated every step
+  (``"current"``, ``"predicted"``), a known torque, or the fixed penalty: the problem's
+  QP built every step from the step's model.
 
 :func:`~irp6_mj.control.mpc.controller.build_mpc` picks the engine.
 
@@ -22,22 +21,28 @@ treated as failed (status :data:`INJECTED_FAILURE`).
 
 from __future__ import annotations
 
-from collections.abc import Iterable
+from collections.abc import Callable, Iterable
 from dataclasses import dataclass, field
 
 import numpy as np
 
 from irp6_mj.control.base import ControllerStats
+from irp6_mj.control.mpc.backends import solver_label
 from irp6_mj.control.mpc.condensed import (
     CondensedQp,
     smoothing_factor,
 )
 from irp6_mj.control.mpc.linearisation import Linearisation
 from irp6_mj.control.mpc.model import KnownTorque
-from irp6_mj.control.mpc.soft_limits import SoftSolution, StageSolvers
+from irp6_mj.control.mpc.problem import MpcProblem
+from irp6_mj.control.mpc.soft_limits import SoftSolution, StageSolvers, relaxation
+from irp6_mj.control.mpc.terms import InputBounds, SlackCost, default_problem
 from irp6_mj.control.params import MpcParams
 from irp6_mj.model.dynamics import MujocoDynamics
 from irp6_mj.model.params import PAPER
+
+ProblemSpec = MpcProblem | Callable[[MpcProblem], MpcProblem] | None
+"""What an engine is asked to solve (:class:`LinearMpc`'s ``problem``)."""
 
 INJECTED_FAILURE = "injected failure"
 """Status text recorded for a solve failed on purpose (:attr:`LinearMpc.inject`)."""
@@ -68,9 +73,17 @@ class MpcDiagnostics:
 
 
 @dataclass
-class _Reference:
-    q: np.ndarray  # (T + Np + 1, 6) desired positions, last one held
-    qd: np.ndarray  # (T + Np + 1, 6) desired velocities
+class Reference:
+    """An MPC's reference of every joint (:attr:`LinearMpc.reference`).
+
+    Attributes:
+        q: desired positions at steps 0 .. T + Np [rad], (T + Np + 1, nv), the last one held.
+        qd: desired velocities [rad/s], (T + Np + 1, nv), zero beyond T.
+        T: samples given.
+    """
+
+    q: np.ndarray
+    qd: np.ndarray
     T: int = field(default=1)
 
 
@@ -81,40 +94,57 @@ class LinearMpc:
         dynamics: the dynamics-terms function (the controller's model).
         Ts: control period [s].
         params: tuning, validated for the joints.
-        joints: controlled joints (0-based) of the six.
+        joints: controlled joints (0-based) of the arm's.
+        problem: the problem solved (:class:`~irp6_mj.control.mpc.problem.MpcProblem`),
+            or a function of :meth:`default_problem` returning it (a term added or
+            changed); default: :meth:`default_problem`. Its terms, not the engines, say
+            what the QP is.
     """
 
-    def __init__(self, dynamics: MujocoDynamics, Ts: float, params: MpcParams, joints: Iterable[int]) -> None:
+    def __init__(self, dynamics: MujocoDynamics, Ts: float, params: MpcParams, joints: Iterable[int],
+                 problem: ProblemSpec = None) -> None:  # fmt: skip
         self.joints = np.array(list(joints), dtype=int)
         n = self.n = self.joints.size
-        self.Np, self.Nu, self.Ts = params.Np, params.Nu, Ts
-        self.nU, self.nY = n * params.Nu, n * params.Np
-        self.params = params
+        pr, st = params.problem, params.strategy  # what is solved, and how
+        self.Np, self.Nu, self.Ts = pr.Np, pr.Nu, Ts
+        self.nU, self.nY = n * pr.Nu, n * pr.Np
+        self.params, self.strategy = params, st
         self.nv = dynamics.model.nv
         self.tau_max = PAPER.torque_limit[self.joints].copy()
         self.q_min = PAPER.q_min[self.joints].copy()
         self.q_max = PAPER.q_max[self.joints].copy()
-        self.du_max = self.tau_max.copy() if params.du_max is None else np.array(params.du_max, dtype=float)
-        self.psi = np.asarray(params.psi, float)
-        self.lam = np.asarray(params.lam, float)
-        self.alpha = smoothing_factor(Ts, params.T_ref)
-        self.disturbance_gain = float(params.disturbance_gain)
-        self.solver = params.solver
-        self.solver_name = {"active-set": "active-set (daqp)", "osqp": "osqp"}[params.solver]
-        self.linearisation = Linearisation(dynamics, self.joints, params.Np, params.linearisation,
-                                           params.linearisation_points)  # fmt: skip
+        self.du_max = self.tau_max.copy() if pr.du_max is None else np.array(pr.du_max, dtype=float)
+        self.psi = np.asarray(pr.psi, float)
+        self.lam = np.asarray(pr.lam, float)
+        base = self.default_problem()
+        self.problem = base if problem is None else problem(base) if callable(problem) else problem
+        self.problem.term(InputBounds)  # every engine needs the three constraint terms
+        self.slack_cost: SlackCost = self.problem.term(SlackCost)
+        """The soft rows' slack cost (the problem's :class:`~irp6_mj.control.mpc.terms.SlackCost`)."""
+        self.alpha = smoothing_factor(Ts, pr.T_ref)
+        self.disturbance_gain = float(st.disturbance_gain)
+        self.solver = st.solver
+        self.solver_name = solver_label(st.solver)
+        self.linearisation = Linearisation(dynamics, self.joints, pr.Np, st.linearisation, st.linearisation_points)
         self.stats = ControllerStats()
         self.inject: set[int] = set()
         self.diagnostics = MpcDiagnostics(np.zeros(n), np.zeros(n))
         self.last_status = ""
+        self._q_now = np.zeros(n)  # the controlled joints' positions at the last step [rad]
         self.last_solution: SoftSolution | None = None
         """The last step's plan (None after a fallback or a skipped step)."""
         self.plan = np.zeros(self.nU)
         """Scaled increments z = dU / tau_max of the last step's plan (shifted after a fallback)."""
-        self._ref = _Reference(np.zeros((self.Np + 2, self.nv)), np.zeros((self.Np + 2, self.nv)))
-        self._stages = StageSolvers(self.solver, fixed_matrices=params.linearisation == "initial")
-        """The backends of the least-violation stages (and the plain engine's row sets), kept
+        self._ref = Reference(np.zeros((self.Np + 2, self.nv)), np.zeros((self.Np + 2, self.nv)))
+        self._stages = StageSolvers(self.solver, fixed_matrices=st.linearisation == "initial")
+        """The backends of the stages after an infeasible hard QP (and the time-varying engine's row sets), kept
         between steps, with the stages' starting sides (:attr:`StageSolvers.hints`)."""
+
+    def default_problem(self) -> MpcProblem:
+        """The problem of eq. 12 with this MPC's parameters and limits."""
+        p = self.params.problem
+        return default_problem(psi=self.psi, lam=self.lam, du_max=self.du_max, q_min=self.q_min, q_max=self.q_max,
+                               slack_penalty=p.slack_penalty, slack_quadratic=p.slack_quadratic)  # fmt: skip
 
     # ------------------------------------------------------------------ reference
     def set_reference(self, q_d: np.ndarray, qd_d: np.ndarray | None = None) -> None:
@@ -123,12 +153,25 @@ class LinearMpc:
         q_d = np.asarray(q_d, dtype=float)
         qd_d = np.zeros_like(q_d) if qd_d is None else np.asarray(qd_d, dtype=float)
         pad = self.Np + 1
-        self._ref = _Reference(np.vstack([q_d, np.repeat(q_d[-1:], pad, axis=0)]),
+        self._ref = Reference(np.vstack([q_d, np.repeat(q_d[-1:], pad, axis=0)]),
                                np.vstack([qd_d, np.zeros((pad, q_d.shape[1]))]), q_d.shape[0])  # fmt: skip
         self._reference_changed()
 
     def _reference_changed(self) -> None:
         """Hook for engines that precompute reference terms."""
+
+    @property
+    def reference(self) -> Reference:
+        """The reference of all joints, (q, qd) at steps 0 .. T + Np, the last sample held
+        (read-only: :meth:`set_reference` replaces it)."""
+        return self._ref
+
+    @property
+    def last_relaxation(self) -> np.ndarray:
+        """How far each joint lay outside its upper (row 0) and lower (row 1) limit at the
+        last step [rad], (2, n): what the relaxed stage allowed it
+        (:func:`~irp6_mj.control.mpc.soft_limits.solve_relaxed`)."""
+        return relaxation(self._q_now, self.q_min, self.q_max)
 
     def desired_window(self, k: int) -> np.ndarray:
         """q_d of the controlled joints at steps k..k+Np [rad], (Np + 1, n)."""
@@ -221,12 +264,12 @@ class LinearMpc:
     def _record(self, sol: SoftSolution) -> None:
         dg = self.diagnostics
         np.maximum(dg.max_slack, sol.slack, out=dg.max_slack)
-        if sol.stage == "least violation":
+        if sol.stage in ("least violation", "relaxed"):
             dg.least_violation_steps += 1
         elif sol.stage == "hard":  # the limits hold again: the stages start afresh next time
             self._stages.clear_hints()
 
-    def _accept(self, sol: SoftSolution, u_prev: np.ndarray) -> np.ndarray:
+    def accept_plan(self, sol: SoftSolution, u_prev: np.ndarray) -> np.ndarray:
         """Record an optimal plan and return its first input (within eq. 5)."""
         self.stats.qp_iterations.append(sol.iterations)
         self.last_status = sol.status

@@ -1,4 +1,4 @@
-"""Output limits that are kept whenever they can be: a lexicographic (two-stage) solve.
+"""Output limits that are kept whenever they can be, and a priority where they cannot.
 
 The Table 1 limits on the predicted outputs are constraints of the MPC, but they cannot
 always hold: the paper's start has q4 outside its range, a disturbance can push a joint
@@ -6,44 +6,30 @@ out. A soft constraint with a fixed penalty (``soft_limits = "penalty"``, the cl
 exact-penalty form, slack s_j >= 0 per joint, cost rho sum(s)) keeps the limits only
 while rho exceeds the limit multipliers, which grow with the tracking weights; no single
 rho serves every weight. ``soft_limits = "exact"`` (the default) solves instead, in
-order of priority:
+order of priority (docs/reading-the-paper.md, Reading 24):
 
-0. the **hard QP** (:class:`~irp6_mj.control.mpc.condensed.CondensedQp`, every row
-   a hard constraint). If it is feasible its solution is the answer: the plan keeps
-   every limit over the horizon, at any weights.
-1. Only if it is infeasible, the **least violation**: one slack s_j >= 0 per joint, its
-   largest violation over the horizon (q_min - s <= Y <= q_max + s), and the smallest
-   sum of them subject to the increment and input bounds (the limit of the exact l1
-   penalty as its weight grows). The cost is linear in s: a quadratic one would be
-   flat near s = 0, and leave small violations in place at no cost.
+0. the **hard QP** (:class:`~irp6_mj.control.mpc.condensed.CondensedQp`, every row a
+   hard constraint). If it is feasible its solution is the answer: the plan keeps every
+   limit over the horizon, at any weights.
+R. Only if it is infeasible, the **relaxed QP** (:func:`relaxed_qp`, :func:`solve_relaxed`):
+   every joint inside its range keeps its limits (hard rows); a joint outside (measured
+   now) has its violated limit moved to where it stands, so its violation may contract
+   as fast as the tracking cost asks, never grow. A joint inside is never pushed out to
+   help one outside, and the plan is the tracking cost's own.
+1. Only if that is infeasible too (a joint moving out faster than it can stop), the
+   **least violation** on the relaxed limits: one slack s_j >= 0 per joint, its largest
+   violation over the horizon, and the smallest sum of them subject to the increment and
+   input bounds (the limit of the exact l1 penalty as its weight grows; linear in s, a
+   quadratic cost would leave small violations in place at no cost);
 2. then the **cost at that violation**: the soft QP of the fixed-penalty form (one slack
    per joint, cost ``slack_penalty`` sum(s) + ``slack_quadratic`` ||s||^2) with every
-   slack bounded above by the least violation that stage 1's plan realises, plus
-   ``MpcParams.violation_tol`` (:data:`VIOLATION_TOL`, the solver's accuracy): zero, to :data:`SLACK_TOL`, for each
-   joint that can keep its limits. Stage 1's plan is a feasible point of it; every
-   joint takes part again, and the penalty decides how the plan uses what little room
-   the tolerance leaves.
+   slack bounded above by the least violation of stage 1's plan plus
+   ``MpcParams.violation_tol`` (:data:`VIOLATION_TOL`, the solver's accuracy).
 
-So the result does not depend on the weights: whatever psi, T_ref or penalty, the joints
-cross their limits only by the least possible total (the sum over joints of each
-joint's largest violation over the horizon), plus ``violation_tol`` for each joint that
-must cross. That is a strict priority, and
-it can cost tracking: a joint far outside its range (the paper's start) reaches its
-least violation one step ahead only with every torque that helps it, other joints'
-included through the inertia coupling, and the plan takes them, where the fixed
-penalty would trade that last sliver of violation against the other joints' tracking.
-A looser bound (``MpcParams.violation_tol``) restores their tracking but lets the
-returning joint come back only as fast as the penalty asks; REPRODUCTION.md ("Beyond the
-paper") measures the strict form against the fixed penalty.
-
-Each stage may keep the output rows of some (joint, side) pairs only, upper or lower
-limit (:func:`solve_least_violation` with ``sides``). That is a relaxation of the full
-stage; a pair whose dropped rows the stage's plan breaks joins, and the stage runs
-again, so the answer is the full stage's. Stage 2 needs only the pairs its own plan
-presses on (those stage 1's plan crosses, and what it meets on the way), not all of stage
-1's: stage 1 has no tracking cost, and its plan swings the other joints to whatever
-helps the crossing joint, so it presses on more of them. The size of the problems handed
-to the solver follows the pairs kept.
+Each of stages 1-2 may keep the output rows of some (joint, side) pairs only
+(:func:`solve_least_violation` with ``sides``): a relaxation of the full stage; a pair
+whose dropped rows the stage's plan breaks joins, and the stage runs again, so the answer
+is the full stage's. Stage 2 needs only the pairs its own plan presses on.
 """
 
 from __future__ import annotations
@@ -53,7 +39,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from irp6_mj.control.mpc.backends import QpBackend, QpSolution, make_backend
+from irp6_mj.control.mpc.backends import QpBackend, QpSolution, kkt_residuals, make_backend
 from irp6_mj.control.mpc.condensed import CondensedQp
 from irp6_mj.control.mpc.slack_qps import (
     REGULARISATION,
@@ -109,6 +95,11 @@ class SoftSolution(NamedTuple):
     lam: np.ndarray
     least: np.ndarray | None = None
     sides: np.ndarray | None = None
+
+    def residuals(self, qp: CondensedQp) -> dict[str, float]:
+        """KKT residuals (:func:`~irp6_mj.control.mpc.backends.kkt_residuals`) of a hard
+        plan, (z, lam) on the hard QP ``qp`` whose rows ``lam`` holds."""
+        return kkt_residuals(qp.H, qp.A, qp.f, qp.lower, qp.upper, self.z, self.lam)
 
 
 class StageSolvers:
@@ -258,6 +249,57 @@ def solve_least_violation(
     return SoftSolution(z, v.max(axis=0), second.ok, second.status, its, "least violation", second.lam, s_star, v)
 
 
+def relaxation(q: np.ndarray, q_min: np.ndarray, q_max: np.ndarray) -> np.ndarray:
+    """How far each joint lies outside its upper (row 0) and lower (row 1) limit at the
+    measured positions ``q`` [rad], (2, n), >= 0: what :func:`solve_relaxed` allows it."""
+    return np.stack([np.maximum(q - q_max, 0.0), np.maximum(q_min - q, 0.0)])
+
+
+def relaxed_qp(qp: CondensedQp, relax: np.ndarray) -> CondensedQp:
+    """``qp`` with each joint's output limits moved out by ``relax`` (2, n) [rad] over the
+    whole horizon: a joint outside its range may stay where it is, never go further out."""
+    out = qp.output_rows
+    upper, lower = qp.upper.copy(), qp.lower.copy()
+    upper[out] += np.tile(relax[0], qp.Np)
+    lower[out] -= np.tile(relax[1], qp.Np)
+    return qp._replace(lower=lower, upper=upper)
+
+
+def solve_relaxed(
+    qp: CondensedQp,
+    relax: np.ndarray,
+    solver: str = "active-set",
+    iterations: int = 0,
+    stages: StageSolvers | None = None,
+    *,
+    penalty: float = 1e5,
+    quadratic: float = 1e3,
+    tolerance: float = VIOLATION_TOL,
+    sides: np.ndarray | None = None,
+) -> SoftSolution:
+    """What follows an infeasible hard QP ``qp`` (the module docstring's priority):
+
+    1. the **relaxed QP** (:func:`relaxed_qp`), every row hard: the joints inside their
+       range keep their limits, those outside (``relax`` > 0, measured now) may come back
+       as fast as the tracking asks but not go further out; its plan is stage
+       ``"relaxed"``, its ``slack`` the planned violation of Table 1;
+    2. if that is infeasible too (a joint moving out faster than it can stop, inside or
+       not), the least-violation stages (:func:`solve_least_violation`) on the relaxed QP.
+    """
+    stages = stages or StageSolvers(solver)
+    its = iterations
+    if np.any(relax > 0.0):
+        moved = relaxed_qp(qp, relax)
+        sol = stages.solve("relaxed", moved)
+        its += sol.iterations
+        if sol.ok:
+            v = qp.side_violation(sol.x)  # the planned violation of Table 1, at most relax (to round-off)
+            return SoftSolution(sol.x, v.max(axis=0), True, sol.status, its, "relaxed", sol.lam, sides=v)
+        qp = moved
+    return solve_least_violation(qp, solver, its, stages, penalty=penalty, quadratic=quadratic, tolerance=tolerance,
+                                 sides=sides)  # fmt: skip
+
+
 def solve_exact(
     qp: CondensedQp,
     solver: str = "active-set",
@@ -266,8 +308,10 @@ def solve_exact(
     penalty: float = 1e5,
     quadratic: float = 1e3,
     tolerance: float = VIOLATION_TOL,
+    relax: np.ndarray | None = None,
 ) -> SoftSolution:
-    """The exact-soft solve of the module docstring: stage 0 on every row.
+    """The exact-soft solve of the module docstring: stage 0 on every row, then
+    :func:`solve_relaxed` with ``relax`` (default none: the least violation).
 
     With the default ``stages`` every solve is cold: the plain reference the MPC's
     engines are checked against.
@@ -276,8 +320,9 @@ def solve_exact(
     hard = stages.solve("0", qp)
     if hard.ok:
         return SoftSolution(hard.x, np.zeros(qp.n), True, hard.status, hard.iterations, "hard", hard.lam)
-    return solve_least_violation(qp, solver, hard.iterations, stages, penalty=penalty, quadratic=quadratic,
-                                 tolerance=tolerance)  # fmt: skip
+    relax = np.zeros((2, qp.n)) if relax is None else relax
+    return solve_relaxed(qp, relax, solver, hard.iterations, stages, penalty=penalty, quadratic=quadratic,
+                         tolerance=tolerance)  # fmt: skip
 
 
 def solve_penalty(
@@ -305,7 +350,10 @@ __all__ = [
     "penalty_qp",
     "side_rows",
     "sided_slack_qp",
+    "relaxation",
+    "relaxed_qp",
     "solve_exact",
     "solve_least_violation",
+    "solve_relaxed",
     "solve_penalty",
 ]

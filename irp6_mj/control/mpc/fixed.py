@@ -1,20 +1,23 @@
-"""The fast engine for the fixed model (``linearisation = "initial"``, exact soft limits).
+"""The engine of the fixed model (``linearisation = "initial"``, exact soft limits).
 
-It gives the answers of :class:`~irp6_mj.control.mpc.plain.PlainMpc` (the tests check
-every step of both scenarios against a cold solve of the plain QP) from matrices built
-once per controller:
+Its matrices come from the problem's parametric QP
+(:meth:`~irp6_mj.control.mpc.problem.MpcProblem.parametric`) with theta the engine's
+state vector and reference window, the maps from theta taken from the functions the
+time-varying engine evaluates (:func:`~irp6_mj.control.mpc.problem.linear_map`); the
+tests check every step of both scenarios against a cold solve of the step's QP:
 
 * A step is affine in xi = [q; qd; u(k-1); d - b0; qd(k-1)] plus a reference term known
   at reset, so one matrix-vector product w = W xi + pre_k yields the unconstrained
   optimum z0, its input, the disturbance update and the violation of every row at z0
-  (``pre_k`` is precomputed for :attr:`FastMpc.CHUNK` steps at a time). If no row is
-  violated z0 is the QP's solution and no solver runs.
+  (``pre_k`` is precomputed for :attr:`FixedModelMpc.CHUNK` steps at a time). If no row
+  is violated z0 is the QP's solution and no solver runs.
 * Otherwise the hard QP is solved in the shifted variables delta = z - z0 (its linear
   term is then zero, only bounds change) with the output rows of the (joint, side)
   pairs in play; rows left out are checked at the solution and added if violated. Each
   row set keeps its own warm-started backend, set up on first use.
-* If the hard QP is infeasible the step goes to the least-violation stages of
-  :mod:`~irp6_mj.control.mpc.soft_limits` on the plain QP (:meth:`FastMpc.step_qp`).
+* If the hard QP is infeasible the step goes to the relaxed limits and, if need be, the
+  least-violation stages (:func:`~irp6_mj.control.mpc.soft_limits.solve_relaxed`) on the
+  step's QP (:meth:`FixedModelMpc.step_qp`).
 
 The work vector ``w`` holds, in this order (offsets in :class:`~irp6_mj.control.mpc.row_sets.WorkLayout`): the input if z0
 is the answer (n), z0 (nU), the violations ``c - hi`` of rows [box; inputs; outputs]
@@ -29,16 +32,18 @@ from collections.abc import Iterable
 
 import numpy as np
 
-from irp6_mj.control.mpc.condensed import CondensedQp, input_sum_matrix
+from irp6_mj.control.mpc.condensed import CondensedQp, reference_trajectory
 from irp6_mj.control.mpc.core import INJECTED_FAILURE, LinearMpc
-from irp6_mj.control.mpc.model import KnownTorque, prediction_matrices, zoh
+from irp6_mj.control.mpc.estimator import disturbance_update
+from irp6_mj.control.mpc.model import KnownTorque, SegmentedHorizon
+from irp6_mj.control.mpc.problem import MpcProblem, Prediction, linear_map
 from irp6_mj.control.mpc.row_sets import RowSetQp, WorkLayout
-from irp6_mj.control.mpc.soft_limits import PRIMAL_TOL, SoftSolution, solve_least_violation
+from irp6_mj.control.mpc.soft_limits import PRIMAL_TOL, SoftSolution, solve_relaxed
 from irp6_mj.control.params import MpcParams
 from irp6_mj.model.dynamics import MujocoDynamics
 
 
-class FastMpc(LinearMpc):
+class FixedModelMpc(LinearMpc):
     """The MPC of :mod:`~irp6_mj.control.mpc.core` on precomputed matrices.
 
     Args: as :class:`~irp6_mj.control.mpc.core.LinearMpc`.
@@ -49,64 +54,59 @@ class FastMpc(LinearMpc):
     MAX_ROW_SETS = 256
     """Row-set QPs kept set up (the cache is emptied when full)."""
 
-    def __init__(self, dynamics: MujocoDynamics, Ts: float, params: MpcParams, joints: Iterable[int]) -> None:
-        super().__init__(dynamics, Ts, params, joints)
+    def __init__(self, dynamics: MujocoDynamics, Ts: float, params: MpcParams, joints: Iterable[int],
+                 problem: MpcProblem | None = None) -> None:  # fmt: skip
+        super().__init__(dynamics, Ts, params, joints, problem)
         n, Np, Nu, nU, nY, N = self.n, self.Np, self.Nu, self.nU, self.nY, self.nv
         init = self.linearisation.initial
         self.M0, self.bias0 = init.M[0].copy(), init.bias[0].copy()
         nc = 2 * nU + nY
         self.nc = nc
-        Ad, Bd = zoh(self.M0, Ts)
-        Phi, Gam, Theta = prediction_matrices(Ad, Bd, Np, Nu)
-        S = np.tile(self.tau_max, Nu)  # z = dU / S
-        self.ThS = ThS = Theta * S  # (nY, nU)
-        psi, lam = np.tile(self.psi, Np), np.tile(self.lam, Nu)
-        H = 2.0 * (ThS.T @ (psi[:, None] * ThS) + np.diag(lam * S**2))
-        self.H = H = 0.5 * (H + H.T)  # (nU, nU)
-        self.K = K = -np.linalg.solve(H, 2.0 * ThS.T * psi)  # z0 = K (y_free - q_ref)
-
-        # xi = [q (N); qd (N); u_prev (n); d - b0 (n); qd_prev (N)].
-        sel = np.zeros((n, N))
-        sel[np.arange(n), self.joints] = 1.0
+        # xi = [q (N); qd (N); u_prev (n); d - b0 (n); qd_prev (N)]; theta = [xi; q_d(k..k+Np)].
+        J = self.joints
         nxi = 3 * N + 2 * n
         iq, iqd, iu = slice(0, N), slice(N, 2 * N), slice(2 * N, 2 * N + n)
         idm, iqdp = slice(2 * N + n, 2 * N + 2 * n), slice(2 * N + 2 * n, nxi)
         self._iq, self._iqd, self._iu, self._idm, self._iqdp = iq, iqd, iu, idm, iqdp
-        Aal = np.kron((self.alpha ** np.arange(1, Np + 1))[:, None], np.eye(n))  # (nY, n)
-        Pxi = np.zeros((nY, nxi))  # y_free = Pxi xi (the held torque is u_prev - b0 + d)
-        Pxi[:, iq] = Phi[:, :n] @ sel
-        Pxi[:, iqd] = Phi[:, n:] @ sel
-        Pxi[:, iu] = Gam
-        Pxi[:, idm] = Gam
-        Vxi = Pxi.copy()  # y_free - q_ref = Vxi xi + (alpha terms of q_d(k)) - q_d(k+1..k+Np)
-        Vxi[:, iq] -= Aal @ sel
-        Kxi = K @ Vxi
-        self._KA = K @ Aal  # z0's q_d(k) term
-        self.L = input_sum_matrix(n, Nu)
-        dz = np.tile(self.du_max, Nu) / S
-        Cc = np.vstack([np.eye(nU), self.L, ThS])  # rows c = Cc z + Bxi xi in [lo_c, hi_c]
-        Bxi = np.zeros((nc, nxi))
-        Bxi[nU : 2 * nU, iu] = np.kron(np.ones((Nu, 1)), np.diag(1.0 / self.tau_max))
-        Bxi[2 * nU :] = Pxi
-        self.Cc = Cc
-        self.lo_c = np.concatenate([-dz, -np.ones(nU), np.tile(self.q_min, Np)])
-        self.hi_c = np.concatenate([dz, np.ones(nU), np.tile(self.q_max, Np)])
-        Cx = Cc @ Kxi + Bxi  # c(z0) = Cx xi + Cc zr_k
+        m = nxi + (Np + 1) * n
+        horizon = SegmentedHorizon(Np, Nu, Ts, np.array([0]))
+        Minv0 = init.Minv_s
+        # The maps from theta, taken from the functions the time-varying engine evaluates:
+        # the free response (the held torque u_prev - b0 + d = u_prev + (d - b0)), the
+        # reference trajectory, the previous input.
+        pred = Prediction(
+            ThS=horizon.theta(Minv0) * np.tile(self.tau_max, Nu),
+            y_free=linear_map(lambda t: horizon.free(t[iq][J], t[iqd][J], Minv0, (t[iu] + t[idm])[None]).q, m),
+            q_ref=linear_map(lambda t: reference_trajectory(t[nxi:].reshape(Np + 1, n), t[iq][J], self.alpha), m),
+            u_prev=linear_map(lambda t: t[iu], m), tau_max=self.tau_max, Np=Np, Nu=Nu,
+        )  # fmt: skip
+        pqp = self.problem.parametric(pred)
+        self.H = H = pqp.H  # (nU, nU)
+        self.ThS = pqp.G[2 * nU :]
+        self.L = pqp.G[nU : 2 * nU]
+        K = -np.linalg.solve(H, pqp.F)  # z0 = K theta + z0c
+        self._z0c = -np.linalg.solve(H, pqp.c)
+        Kxi, self._Kwin = K[:, :nxi], K[:, nxi:]
+        self.Cc = Cc = pqp.G  # rows c = Cc z + E theta in [lo_c, hi_c]
+        self._Ewin = pqp.E[:, nxi:]
+        self.lo_c, self.hi_c = pqp.lo, pqp.hi
+        Cx = Cc @ Kxi + pqp.E[:, :nxi]  # c(z0) = Cx xi + (the reference part)
         self._perm_lo = np.concatenate([np.arange(2 * nU, nc), np.arange(2 * nU)])
         Eu = np.zeros((n, nxi))
         Eu[:, iu] = np.eye(n)
         Edm = np.zeros((n, nxi))
         Edm[:, idm] = np.eye(n)
         W0 = np.vstack([Eu + self.tau_max[:, None] * Kxi[:n], Kxi, Cx, -Cx[self._perm_lo], Edm])
-        # The disturbance update dm += g (M0 (qd - qd_prev) / Ts - u_prev - dm), folded in:
-        # the product with xi (new q, qd; old u_prev, dm, qd_prev) sees the updated dm.
-        M0Ts = self.M0 / Ts
-        Dd = np.zeros((n, nxi))
-        Dd[:, iqd] = M0Ts @ sel
-        Dd[:, iqdp] = -M0Ts @ sel
-        Dd[:, iu] = -np.eye(n)
-        Dd[:, idm] = -np.eye(n)
-        update = np.eye(nxi) + Edm.T @ (self.disturbance_gain * Dd)
+        # The disturbance update of the estimator, folded in: the product with xi (new q, qd;
+        # old u_prev, d - b0, qd_prev) sees the updated d - b0 (the bias b0 cancels).
+        g = self.disturbance_gain
+
+        def updated(x: np.ndarray) -> np.ndarray:
+            out = x.copy()
+            out[idm] = disturbance_update(x[idm], x[iqd][J], x[iqdp][J], x[iu], self.M0, np.zeros(n), Ts, g)
+            return out
+
+        update = linear_map(updated, nxi)
         self._W0 = np.ascontiguousarray(W0)  # first step of a run: no previous velocity
         self._W = np.ascontiguousarray(W0 @ update)
         o_z = n
@@ -129,7 +129,7 @@ class FastMpc(LinearMpc):
 
         self._no_lam = np.zeros(0)
         self._rowqps: dict[int, RowSetQp] = {}
-        self._sticky = 0
+        self._active_bits = 0
         self._xi = np.zeros(nxi)
         self._have_prev = False
         self._pre = np.zeros((1, nlin))
@@ -155,9 +155,9 @@ class FastMpc(LinearMpc):
         k0 = min(k0, k1 - 1)
         ks = np.arange(k0, k1)
         ref = self._ref.q[:, self.joints]
-        win = ref[ks[:, None] + np.arange(1, Np + 1)].reshape(ks.size, Np * n)
-        zr = ref[ks] @ self._KA.T - win @ self.K.T  # (m, nU): z0's reference term
-        cz = zr @ self.Cc.T
+        win = ref[ks[:, None] + np.arange(Np + 1)].reshape(ks.size, (Np + 1) * n)  # q_d(k..k+Np)
+        zr = win @ self._Kwin.T + self._z0c  # (m, nU): z0's reference term
+        cz = zr @ self.Cc.T + win @ self._Ewin.T
         self._pre = np.ascontiguousarray(np.hstack([
             self.tau_max * zr[:, :n], zr, cz - self.hi_c, (self.lo_c - cz)[:, self._perm_lo], np.zeros((ks.size, n)),
         ]))  # fmt: skip
@@ -172,7 +172,7 @@ class FastMpc(LinearMpc):
             xi[self._iqdp] = qd_prev
         self._have_prev = qd_prev is not None
         self.plan[:] = 0.0
-        self._sticky = 0
+        self._active_bits = 0
         self._stages.clear_hints()
 
     @property
@@ -193,6 +193,7 @@ class FastMpc(LinearMpc):
             raise ValueError("the fixed-model engine takes no known torque: build the MPC with known_torque=True")
         xi = self._xi
         u_prev = xi[self._iu].copy()
+        self._q_now = q[self.joints]
         xi[self._iq] = q
         xi[self._iqd] = qd
         T = self._ref.T
@@ -217,7 +218,7 @@ class FastMpc(LinearMpc):
             self.last_solution = SoftSolution(
                 self._wz.copy(), np.zeros(self.n), True, "optimal", 0, "hard", self._no_lam
             )
-            self._sticky = 0
+            self._active_bits = 0
             self._stages.clear_hints()
             self.plan[:] = self._wz
             u = self._wu.copy()
@@ -231,11 +232,11 @@ class FastMpc(LinearMpc):
         """The hard QP on the row sets in play (module docstring), else the least violation."""
         w = self._w
         np.negative(self._wehi, out=self._wneg)
-        mask = int(self._pow2 @ (self._wout.max(axis=1) > 0.0).ravel()) | self._sticky
+        sides_bits = int(self._pow2 @ (self._wout.max(axis=1) > 0.0).ravel()) | self._active_bits
         full = (1 << 2 * self.n) - 1
         its = 0
         while True:
-            rq = self._rowqps.get(mask) or self._row_qp(mask)
+            rq = self._rowqps.get(sides_bits) or self._row_qp(sides_bits)
             w.take(rq.iu, out=rq.bu)
             w.take(rq.il, out=rq.bl)
             sol = rq.backend.solve(None, rq.bl, rq.bu)
@@ -248,35 +249,46 @@ class FastMpc(LinearMpc):
                 return self._accept_delta(rq, sol.lam, delta, sol.status, its, u_prev)
             ev = rq.ver_M @ delta
             ev += w.take(rq.ver_idx, out=rq.ver_buf)
-            if ev.max() <= PRIMAL_TOL or mask == full:
+            if ev.max() <= PRIMAL_TOL or sides_bits == full:
                 return self._accept_delta(rq, sol.lam, delta, sol.status, its, u_prev)
-            mask |= int(np.bitwise_or.reduce(rq.ver_bits[ev > PRIMAL_TOL]))
-        self._sticky = 0
+            sides_bits |= int(np.bitwise_or.reduce(rq.ver_bits[ev > PRIMAL_TOL]))
+        self._active_bits = 0
         stages, dg = self._stages, self.diagnostics
         solves0, set_up0 = stages.solves, stages.set_up
-        lv = solve_least_violation(self.step_qp(), self.solver, its, stages, penalty=self.params.slack_penalty,
-                                   quadratic=self.params.slack_quadratic, tolerance=self.params.violation_tol,
-                                   sides=(mask & self._pow2 != 0).reshape(2, self.n))  # fmt: skip
+        lv = solve_relaxed(self.step_qp(), self.last_relaxation, self.solver, its, stages,
+                           penalty=self.slack_cost.penalty, quadratic=self.slack_cost.quadratic,
+                           tolerance=self.strategy.violation_tol, sides=(sides_bits & self._pow2 != 0).reshape(2, self.n))  # fmt: skip
         dg.backend_solves += stages.solves - solves0
         dg.row_sets += stages.set_up - set_up0
-        return self._accept(lv, u_prev) if lv.ok else self._fallback(lv.status, lv.iterations, u_prev)
+        return self.accept_plan(lv, u_prev) if lv.ok else self._fallback(lv.status, lv.iterations, u_prev)
 
     def _accept_delta(self, rq: RowSetQp, lam: np.ndarray, delta: np.ndarray, status: str, its: int,
                       u_prev: np.ndarray) -> np.ndarray:  # fmt: skip
         lam_out = lam[2 * self.nU :]
         if rq.flag_bits.size:
-            self._sticky = int(rq.flag_bits @ (lam_out.reshape(rq.flag_bits.size, self.Np) != 0.0).any(axis=1))
+            self._active_bits = int(rq.flag_bits @ (lam_out.reshape(rq.flag_bits.size, self.Np) != 0.0).any(axis=1))
         else:
-            self._sticky = 0
-        return self._accept(SoftSolution(delta + self._wz, np.zeros(self.n), True, status, its, "hard", lam), u_prev)
+            self._active_bits = 0
+        return self.accept_plan(
+            SoftSolution(delta + self._wz, np.zeros(self.n), True, status, its, "hard", lam), u_prev
+        )
 
-    def _row_qp(self, mask: int) -> RowSetQp:
-        rq = self._rowqps.get(mask)
+    def _row_qp(self, sides_bits: int) -> RowSetQp:
+        rq = self._rowqps.get(sides_bits)
         if rq is None:
             if len(self._rowqps) >= self.MAX_ROW_SETS:
                 self._rowqps.clear()
-            rq = self._rowqps[mask] = RowSetQp(
-                mask, self._o, self._w, self.H, self.L, self.ThS, n=self.n, Np=self.Np, Nu=self.Nu, solver=self.solver
+            rq = self._rowqps[sides_bits] = RowSetQp(
+                sides_bits,
+                self._o,
+                self._w,
+                self.H,
+                self.L,
+                self.ThS,
+                n=self.n,
+                Np=self.Np,
+                Nu=self.Nu,
+                solver=self.solver,
             )
             self.diagnostics.row_sets += 1
         return rq

@@ -1,0 +1,295 @@
+"""The time-varying engine (control/mpc/varying.py): every step against a cold solve of
+the step's QP, that QP against eq. 8-12 written out, its working-set shortcut, its paths
+and records."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from mpc_reference import (
+    free_response_by_hand,
+    record_steps,
+    step_qp_by_hand,
+)
+
+from irp6_mj.control import make_controller
+from irp6_mj.control.mpc import (
+    INJECTED_FAILURE,
+    MpcController,
+    VaryingModelMpc,
+    build_mpc,
+    kernels,
+    solve_exact,
+)
+from irp6_mj.control.mpc.condensed import CondensedQp
+from irp6_mj.control.mpc.model import SegmentedHorizon
+from irp6_mj.control.mpc.soft_limits import PRIMAL_TOL
+from irp6_mj.control.mpc.varying import DUAL_TOL
+from irp6_mj.control.overrides import with_overrides
+from irp6_mj.control.params import MpcParams
+from irp6_mj.control.reference import TrajectoryPoint
+from irp6_mj.control.sets import parameter_set
+from irp6_mj.model.dynamics import MujocoDynamics
+from irp6_mj.model.params import PAPER
+from irp6_mj.simulation.closed_loop import ClosedLoop
+from irp6_mj.simulation.scenarios import get_scenario
+
+
+@pytest.fixture(scope="module")
+def dyn(model):
+    return MujocoDynamics(model)
+
+
+@pytest.mark.parametrize(
+    ("controller", "scenario", "mode"),
+    [("mpc", "paper", "predicted"), ("mpc", "limits", "current"), ("hybrid", "paper", "current"),
+     ("hybrid", "limits", "predicted")],
+)  # fmt: skip
+def test_varying_engine_equals_the_plain_qp_at_every_step(model, dyn, controller, scenario, mode):
+    """Every step of the varying-model engine (last active set, unconstrained, row-set and
+    least-violation steps alike) is a cold solve of the plain QP of that step."""
+    section = "mpc" if controller == "mpc" else "hybrid.mpc"
+    ps = with_overrides(parameter_set("paper"), {f"{section}.linearisation": mode})
+    ctrl = make_controller(controller, dyn, ps)
+    assert isinstance(ctrl.mpc, VaryingModelMpc)
+    seen = record_steps(ctrl.mpc)
+    sc = get_scenario(scenario)
+    loop = ClosedLoop(model, ctrl, sc.trajectory(), sc.duration)
+    kinds = set()
+    while not loop.done:
+        solves = ctrl.mpc.diagnostics.backend_solves
+        loop.step()
+        qp, sol = ctrl.mpc.step_qp(), ctrl.mpc.last_solution
+        by_hand = step_qp_by_hand(ctrl.mpc, seen[-1])  # the step's QP written out from eq. 8-12
+        for a, b in zip(qp[:5], by_hand, strict=True):
+            np.testing.assert_allclose(a, b, rtol=1e-10, atol=1e-10 * np.abs(b).max())
+        ref = solve_exact(qp, relax=ctrl.mpc.last_relaxation)
+        assert ref.ok and ref.stage == sol.stage
+        backend = ctrl.mpc.diagnostics.backend_solves > solves
+        kinds.add(sol.stage if backend else ("active set" if sol.iterations else "skipped"))
+        if sol.stage == "relaxed":
+            np.testing.assert_allclose(sol.z, ref.z, atol=1e-7, rtol=0, err_msg=f"step {loop.k - 1}")
+        elif sol.stage == "hard":
+            np.testing.assert_allclose(sol.z, ref.z, atol=1e-7, rtol=0, err_msg=f"step {loop.k - 1}")
+            res = sol.residuals(qp)  # its own multipliers
+            scale = np.abs(qp.H).max()
+            assert res["primal"] < 1e-8 and res["stationarity"] < 1e-7 * scale, res
+            assert res["dual"] == 0.0 and res["complementarity"] < 1e-7 * scale, res
+        else:
+            np.testing.assert_allclose(sol.slack, ref.slack, atol=1e-6)
+            assert abs(qp.cost(sol.z) - qp.cost(ref.z)) <= 1e-6 * (1 + abs(qp.cost(ref.z)))
+    assert {"active set", "hard"} <= kinds, kinds  # the shortcut ran, and so did the solver
+    assert ("relaxed" if scenario == "paper" else "skipped") in kinds, kinds
+
+
+def test_varying_engine_rejects_a_stale_active_set(dyn):
+    """The optimum's working set gives the optimum in one step; a working set with a wrong
+    side, a row missing or a row too many is refused (the step then goes to the solver)."""
+    p = MpcParams(Np=8, Nu=3, psi=(1000.0, 1000.0), lam=(1e-4, 1e-4), T_ref=0.0, linearisation="current")
+    ctrl = MpcController(dyn, 0.01, p, joints=(3, 4))
+    assert isinstance(ctrl.mpc, VaryingModelMpc)
+    q0, qd0 = np.zeros(6), np.zeros(6)
+    q0[3], qd0[3] = PAPER.q_max[3] - 0.05, 1.0
+    goal = q0.copy()
+    goal[3], goal[4] = PAPER.q_max[3] + 0.5, 1.0
+    T = 5 + ctrl.horizon + 1
+    ctrl.reset(TrajectoryPoint(np.tile(goal, (T, 1)), np.zeros((T, 6)), np.zeros((T, 6))), q0, np.zeros(6))
+    ctrl.compute(0, q0, qd0)  # a solver step (no working set yet)
+    mpc = ctrl.mpc
+    qp, sol = mpc.step_qp(), mpc.last_solution
+    rows = np.flatnonzero(sol.lam)
+    sides = np.sign(sol.lam[rows])
+    assert rows.size >= 3
+    nU = mpc.nU
+
+    def try_set(rows, sides):  # the kernel's working-set step on the step's QP
+        z, lam = np.empty(nU), np.empty(nU)
+        ok = kernels.try_working_set(np.linalg.cholesky(qp.H), np.linalg.solve(qp.H, -qp.f), qp.A[:nU], qp.A[nU:],
+                                     qp.lower, qp.upper, np.asarray(rows, np.int64), np.asarray(sides, float), 1e-9,
+                                     1e-10, z, lam)  # fmt: skip
+        return (z, lam[: len(rows)]) if ok else None
+
+    good = try_set(rows, sides)
+    assert good is not None
+    np.testing.assert_allclose(good[0], sol.z, atol=1e-9)
+    np.testing.assert_allclose(good[1], sol.lam[rows], atol=1e-6 * np.abs(sol.lam).max())
+    assert try_set(rows, -sides) is None  # wrong sides
+    assert try_set(rows[1:], sides[1:]) is None  # a row missing: it is then violated
+    inactive = np.setdiff1d(np.flatnonzero(np.abs(qp.violation(sol.z)) == 0.0), rows)
+    extra = inactive[inactive >= 2 * mpc.nU][:1]  # an output row with room to spare
+    both = np.sort(np.concatenate([rows, extra]))
+    both_sides = np.where(np.isin(both, rows), 0.0, 1.0)
+    both_sides[np.isin(both, rows)] = sides
+    assert try_set(both, both_sides) is None  # a row too many: a multiplier of the wrong sign
+
+
+J = [3, 4]  # wrist joints 4-5
+TS = 0.01
+
+
+def _engine(dyn: MujocoDynamics, mode: str = "current", known_torque: bool = False) -> VaryingModelMpc:
+    """A freshly built engine on joints 4-5 (Np = 8, Nu = 3), no reset_state called."""
+    p = MpcParams(Np=8, Nu=3, psi=(1000.0, 1000.0), lam=(1e-4, 1e-4), T_ref=0.0, linearisation=mode)
+    mpc = build_mpc(dyn, TS, p.validated(tuple(J), "mpc"), J, known_torque=known_torque)
+    assert isinstance(mpc, VaryingModelMpc)
+    return mpc
+
+
+def _approach() -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Joint 4 0.05 rad below its upper limit, moving up at 1 rad/s, the goal beyond it: (q0, qd0, goal)."""
+    q0, qd0 = np.zeros(6), np.zeros(6)
+    q0[3], qd0[3] = PAPER.q_max[3] - 0.05, 1.0
+    goal = q0.copy()
+    goal[3], goal[4] = PAPER.q_max[3] + 0.5, 1.0
+    return q0, qd0, goal
+
+
+def _plant(dyn: MujocoDynamics, q: np.ndarray, qd: np.ndarray, tau: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """One period of the arm under tau held (the exact hold of the acceleration at k)."""
+    M, b = dyn.mass_and_bias(q, qd)
+    qdd = np.linalg.solve(M, tau - b)
+    return q + TS * qd + 0.5 * TS**2 * qdd, qd + TS * qdd
+
+
+def _working_set_kkt(qp: CondensedQp, rows: np.ndarray, sides: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The equality-constrained optimum on ``rows`` at their sides' bounds (KKT system): (z, mu)."""
+    nU = qp.H.shape[0]
+    C = np.vstack([np.eye(nU), qp.A])[rows]
+    b = np.where(sides > 0, qp.upper[rows], qp.lower[rows])
+    m = rows.size
+    K = np.block([[qp.H, C.T], [C, np.zeros((m, m))]])
+    x = np.linalg.solve(K, np.concatenate([-qp.f, b]))
+    return x[:nU], x[nU:]
+
+
+# ----------------------------------------------------------------------------- the engine's paths
+def test_a_freshly_built_engine_steps_from_zero_input(dyn: MujocoDynamics) -> None:
+    """A freshly built engine (no reset_state) plans from u(k-1) = 0: the cold solve of its step's QP."""
+    mpc = _engine(dyn)
+    q0, qd0, goal = _approach()
+    mpc.set_reference(np.tile(goal, (20, 1)))
+    u = mpc.step(0, q0, qd0)
+    qp, sol = mpc.step_qp(), mpc.last_solution
+    ref = solve_exact(qp, relax=mpc.last_relaxation)
+    assert ref.ok and ref.stage == "hard" == sol.stage
+    np.testing.assert_allclose(sol.z, ref.z, atol=1e-8, rtol=0)
+    np.testing.assert_allclose(u, np.clip(mpc.tau_max * ref.z[:2], -mpc.tau_max, mpc.tau_max), atol=1e-6, rtol=0)
+
+
+def test_working_set_steps_are_the_optimum_and_counted_as_solves(dyn: MujocoDynamics) -> None:
+    """A step takes the last active set exactly when its KKT check passes; then optimal, 1 iteration, 1 solve."""
+    mpc = _engine(dyn)
+    q, qd, goal = _approach()
+    mpc.set_reference(np.tile(goal, (40, 1)))
+    tau = dyn.gravity(q)
+    mpc.reset_state(tau[J])
+    prev = None  # (rows, sides) of the last hard plan's nonzero multipliers
+    taken, runs, steps = [], 0, 20
+    for k in range(steps):
+        backend, solves = mpc.diagnostics.backend_solves, mpc.stats.qp_solves
+        tau[J] = mpc.step(k, q, qd)
+        qp, sol = mpc.step_qp(), mpc.last_solution
+        expected = False
+        if prev is not None and prev[0].size:
+            z, mu = _working_set_kkt(qp, *prev)
+            viol = qp.violation(z).max()
+            assert not PRIMAL_TOL / 3 < viol < 3 * PRIMAL_TOL, f"step {k}: too close to call"
+            expected = viol <= PRIMAL_TOL and bool(np.all(mu * prev[1] >= -DUAL_TOL))
+        took = mpc.diagnostics.backend_solves == backend
+        assert took == expected, f"step {k}"
+        assert mpc.stats.qp_solves == solves + 1  # no step here is skipped
+        if took:
+            taken.append(k)
+            runs += bool(taken[:-1] and taken[-2] == k - 1)
+            assert sol.ok is True and mpc.last_status == "optimal" and sol.iterations == 1
+            assert mpc.stats.qp_iterations[-1] == 1
+            lam = np.zeros(qp.H.shape[0] + qp.A.shape[0])
+            lam[prev[0]] = mu
+            np.testing.assert_allclose(sol.lam, lam, atol=1e-6 * np.abs(mu).max(), rtol=0)
+        ref = solve_exact(qp, relax=mpc.last_relaxation)
+        assert ref.stage == sol.stage == "hard"
+        np.testing.assert_allclose(sol.z, ref.z, atol=1e-6, rtol=0, err_msg=f"step {k}")  # near-degenerate steps
+        res = sol.residuals(qp)  # its own multipliers
+        scale = np.abs(qp.H).max()
+        assert res["primal"] < 1e-8 and res["stationarity"] < 1e-7 * scale, (k, res)
+        assert res["dual"] == 0.0 and res["complementarity"] < 1e-7 * scale, (k, res)
+        rows = np.flatnonzero(sol.lam)
+        prev = (rows, np.sign(sol.lam[rows]))
+        q, qd = _plant(dyn, q, qd, tau)
+    assert len(taken) >= 3 and runs >= 2, taken  # taken, and taken again right after
+    assert mpc.stats.qp_solves == steps and mpc.stats.qp_skipped == 0
+
+
+def test_skipped_steps_are_counted_optimal_and_leave_no_row_in_play(dyn: MujocoDynamics) -> None:
+    """Steps whose unconstrained optimum meets every row are skipped: counted, optimal, no row left in play."""
+    mpc = _engine(dyn)
+    rest = np.zeros(6)
+    mpc.set_reference(np.tile(rest, (20, 1)))
+    mpc.reset_state(dyn.gravity(rest)[J])
+    for k in range(3):
+        mpc.step(k, rest, np.zeros(6))
+        qp, sol = mpc.step_qp(), mpc.last_solution
+        z0 = np.linalg.solve(qp.H, -qp.f)
+        assert qp.violation(z0).max() <= 0.0
+        np.testing.assert_allclose(sol.z, z0, atol=1e-12, rtol=0)
+        assert sol.ok is True and mpc.last_status == "optimal" and sol.iterations == 0
+        np.testing.assert_array_equal(sol.lam, np.zeros(2 * mpc.nU + mpc.nY))
+    assert (mpc.stats.qp_skipped, mpc.stats.qp_solves) == (3, 0)
+
+
+# ----------------------------------------------------------------------------- after an injected failure
+def _inject_second_step(dyn: MujocoDynamics, mpc: VaryingModelMpc) -> list:
+    """A skipped step at rest (the reference held), then an injected failure away from it."""
+    rest = np.array([0.0, 0.0, 0.0, 0.2, -0.1, 0.0])
+    mpc.set_reference(np.tile(rest, (20, 1)))
+    mpc.reset_state(dyn.gravity(rest)[J])
+    mpc.inject = {1}
+    seen = record_steps(mpc)
+    mpc.step(0, rest, np.zeros(6))
+    assert mpc.stats.qp_skipped == 1
+    q1, qd1 = rest.copy(), np.zeros(6)
+    q1[3], q1[4], qd1[3] = 0.3, -0.3, 0.5
+    mpc.step(1, q1, qd1)
+    assert mpc.last_status == INJECTED_FAILURE
+    return seen
+
+
+def _assert_plain_build(mpc: VaryingModelMpc, seen: list) -> None:
+    qp, plain = mpc.step_qp(), step_qp_by_hand(mpc, seen[-1])
+    for name, a, b in zip(("H", "f", "A", "lower", "upper"), qp[:5], plain[:5], strict=True):
+        np.testing.assert_allclose(a, b, rtol=1e-10, atol=1e-10 * np.abs(b).max(), err_msg=name)
+
+
+def test_step_qp_after_an_injected_failure_is_the_plain_build(dyn: MujocoDynamics) -> None:
+    """A step that did not plan (injected failure) reports its own QP, as the plain engine builds it."""
+    mpc = _engine(dyn, "current")
+    _assert_plain_build(mpc, _inject_second_step(dyn, mpc))
+
+
+def test_step_qp_after_an_injected_failure_with_the_fixed_model(dyn: MujocoDynamics) -> None:
+    """As above for the fixed model with a known torque (the varying engine then runs it)."""
+    mpc = _engine(dyn, "initial", known_torque=True)
+    _assert_plain_build(mpc, _inject_second_step(dyn, mpc))
+
+
+def test_predicted_states_after_injected_failures(dyn: MujocoDynamics) -> None:
+    """With the predicted model, an injected step predicts the shifted plan's response through its own model."""
+    mpc = _engine(dyn, "predicted")
+    q, qd, goal = _approach()
+    mpc.set_reference(np.tile(goal, (20, 1)))
+    mpc.inject = {0, 2}
+    seen = record_steps(mpc)
+    for k in range(3):
+        tau = dyn.gravity(q)
+        tau[J] = mpc.step(k, q, qd)
+        if k in mpc.inject:
+            model, free = mpc.last_model, free_response_by_hand(mpc, seen[-1])
+            hz = SegmentedHorizon(mpc.Np, mpc.Nu, TS, model.starts)
+            dU = (mpc.tau_max * mpc.plan.reshape(mpc.Nu, 2)).ravel()
+            pred = mpc.predicted_states
+            np.testing.assert_allclose(pred[:, 0], free.q + (hz.theta(model.Minv_s) @ dU).reshape(-1, 2),
+                                       rtol=0, atol=1e-12)  # fmt: skip
+            np.testing.assert_allclose(pred[:, 1], free.qd + (hz.theta(model.Minv_s, True) @ dU).reshape(-1, 2),
+                                       rtol=0, atol=1e-10)  # fmt: skip
+        q, qd = _plant(dyn, q, qd, tau)
+    assert mpc.stats.qp_fallbacks == 2
