@@ -1,10 +1,10 @@
 """The leaderboard's criteria, their levels, and :class:`Setup`, what one run perturbs.
 
 Every criterion perturbs one thing around the nominal closed loop and is swept from its
-nominal value to its stated maximum (the most severe level) in evenly spaced levels; a
-random criterion is run with several seeds per level. A :class:`Setup` holds every
-perturbation of one run; setups at a criterion's nominal level are the nominal setup,
-so all criteria share one nominal run per controller.
+first level off nominal to its stated maximum (the most severe level), geometrically
+spaced where it is multiplicative; a random criterion is run with several seeds per
+level. A :class:`Setup` holds every perturbation of one run; the nominal setup is run
+once per entry and task, and reported on its own, not inside any criterion.
 """
 
 from __future__ import annotations
@@ -37,14 +37,20 @@ PERTURBATION_WIDTH_S = 0.1
 class Criterion:
     """One robustness criterion.
 
+    Its levels leave nominal: the first is ``first`` (one step off nominal), the last
+    ``max`` (the most severe). ``spacing`` ``log`` spaces them geometrically (a
+    multiplicative criterion, or one whose tolerances span decades: equal ratios between
+    levels), ``linear`` evenly, ``integer`` evenly and rounded to integers.
+
     Attributes:
         name: key in the leaderboard's JSON.
         label: short column header.
         unit: unit of the levels.
-        nominal: the unperturbed level.
+        nominal: the unperturbed level (reported once, in the nominal table, not a level).
+        first: the first level off nominal.
         max: the most severe level swept to.
+        spacing: ``log``, ``linear`` or ``integer``.
         random: whether a level is run with several seeds.
-        integer: whether the levels are integers.
         description: what the criterion perturbs.
     """
 
@@ -52,44 +58,55 @@ class Criterion:
     label: str
     unit: str
     nominal: float
+    first: float
     max: float
+    spacing: str
     random: bool
-    integer: bool
     description: str
 
     def levels(self, n: int) -> tuple[float, ...]:
-        """``n`` evenly spaced levels from ``nominal`` to ``max`` (rounded for integer criteria)."""
-        x = np.linspace(self.nominal, self.max, n)
-        if self.integer:
+        """``n`` levels from ``first`` to ``max`` (fewer for an integer criterion with fewer integers).
+
+        .. math:: x_i = x_{first} (x_{max} / x_{first})^{i / (n - 1)} \\quad (log), \\qquad
+                  x_i = x_{first} + (x_{max} - x_{first}) \\, i / (n - 1) \\quad (linear)
+        """
+        if n == 1:
+            return (float(self.max),)
+        if self.spacing == "log":
+            x = np.geomspace(self.first, self.max, n)
+        else:
+            x = np.linspace(self.first, self.max, n)
+        if self.spacing == "integer":
             return tuple(float(v) for v in dict.fromkeys(np.round(x).astype(int).tolist()))
-        return tuple(float(round(v, 12)) for v in x)
+        return tuple(float(f"{v:.4g}") for v in x)
 
     def describe(self) -> dict[str, Any]:
-        return {"label": self.label, "unit": self.unit, "nominal": self.nominal, "max": self.max,
-                "random": self.random, "description": self.description}  # fmt: skip
+        return {"label": self.label, "unit": self.unit, "nominal": self.nominal, "first": self.first,
+                "max": self.max, "spacing": self.spacing, "random": self.random,
+                "description": self.description}  # fmt: skip
 
 
 CRITERIA: tuple[Criterion, ...] = (
-    Criterion("payload", "payload", "kg", 0.0, 20.0, False, False,
+    Criterion("payload", "payload", "kg", 0.0, 0.25, 20.0, "log", False,
               "a solid sphere of this mass welded at the flange (the controllers keep the nominal model)"),
-    Criterion("friction", "friction", "x", 1.0, 100.0, False, False,
+    Criterion("friction", "friction", "x", 1.0, 1.5, 100.0, "log", False,
               "every joint's viscous friction scaled by this factor"),
-    Criterion("mass", "link mass", "+-%", 0.0, 90.0, True, False,
+    Criterion("mass", "link mass", "+-%", 0.0, 2.0, 90.0, "log", True,
               "each link's mass (and inertia) times a seeded factor uniform in [1 - x, 1 + x]"),
-    Criterion("q_noise", "q noise", "mrad", 0.0, 20.0, True, False,
+    Criterion("q_noise", "q noise", "mrad", 0.0, 0.2, 20.0, "log", True,
               "Gaussian noise of this standard deviation on every measured joint position"),
-    Criterion("qd_noise", "qd noise", "rad/s", 0.0, 1.0, True, False,
+    Criterion("qd_noise", "qd noise", "rad/s", 0.0, 0.01, 1.0, "log", True,
               "Gaussian noise of this standard deviation on every measured joint velocity"),
-    Criterion("qd_noise_filtered", "qd noise + filter", "rad/s", 0.0, 1.0, True, False,
+    Criterion("qd_noise_filtered", "qd noise + filter", "rad/s", 0.0, 0.01, 1.0, "log", True,
               f"as qd_noise, the controller reading the velocities through a first-order low-pass filter "
               f"(time constant {FILTER_TIME_CONSTANT_S:g} s)"),
-    Criterion("torque_noise", "torque noise", "% limit", 0.0, 100.0, True, False,
+    Criterion("torque_noise", "torque noise", "% limit", 0.0, 1.0, 100.0, "log", True,
               "Gaussian noise on the applied torque, standard deviation this share of each joint's eq. 5 limit"),
-    Criterion("lag", "torque lag k", "-", 1.0, 0.1, False, False,
+    Criterion("lag", "torque lag k", "-", 1.0, 0.8, 0.05, "log", False,
               "actuator response tau_k = tau_{k-1} + k (tau_des_k - tau_{k-1}) per control step; k = 1: no lag"),
-    Criterion("delay", "delay", "steps", 0.0, 10.0, False, True,
+    Criterion("delay", "delay", "steps", 0.0, 1.0, 10.0, "integer", False,
               "the controller sees the measurement of this many control steps ago"),
-    Criterion("perturbation", "perturbations", "% limit", 0.0, 500.0, True, False,
+    Criterion("perturbation", "perturbations", "% limit", 0.0, 10.0, 500.0, "log", True,
               f"{PERTURBATION_COUNT} external torque pulses of {PERTURBATION_WIDTH_S:g} s at seeded times in the "
               "first half of the run on seeded joints, each this share of the joint's eq. 5 limit, seeded sign"),
 )  # fmt: skip
@@ -175,13 +192,15 @@ class Setup:
 def setup_for(criterion: str, level: float, seed: int) -> Setup:
     """The setup of ``criterion`` at ``level`` (in the criterion's unit) with ``seed``.
 
-    The nominal level gives the nominal setup whatever the seed, except for
-    ``qd_noise_filtered``, whose filter stays on at zero noise.
+    The nominal level gives the nominal setup whatever the seed (``seed`` is used only by
+    a random criterion).
     """
     c = BY_NAME[criterion]
-    if level == c.nominal and criterion != "qd_noise_filtered":
+    if level == c.nominal:
         return Setup()
     s = Setup()
+    if not c.random:
+        seed = 0
     if criterion == "payload":
         return replace(s, payload_kg=level)
     if criterion == "friction":
@@ -193,7 +212,7 @@ def setup_for(criterion: str, level: float, seed: int) -> Setup:
     if criterion == "qd_noise":
         return replace(s, qd_noise_rad_s=level, noise_seed=seed)
     if criterion == "qd_noise_filtered":
-        return replace(s, qd_noise_rad_s=level, noise_seed=seed if level else 0, qd_filter_s=FILTER_TIME_CONSTANT_S)
+        return replace(s, qd_noise_rad_s=level, noise_seed=seed, qd_filter_s=FILTER_TIME_CONSTANT_S)
     if criterion == "torque_noise":
         return replace(s, torque_noise=level / 100.0, torque_seed=seed)
     if criterion == "lag":

@@ -1,119 +1,158 @@
-"""A leaderboard's outputs, all rendered from its JSON document: the ranked markdown
-table, the figure (heat map and success against level) and ``leaderboard.json``."""
+"""A leaderboard's outputs, all rendered from its JSON document (and the per-run rows):
+``leaderboard.json``, ``leaderboard.md`` (:func:`markdown`; its body, :func:`readme_section`,
+is what the README shows), ``leaderboard.csv`` (one row per run) and the figures
+(:mod:`~irp6_mj.studies.leaderboard.figure`)."""
 
 from __future__ import annotations
 
+import csv
+import io
 from pathlib import Path
 from typing import Any
 
-import numpy as np
+from irp6_mj.studies.leaderboard.scoring import CSV_COLUMNS
 
 
-def _header(doc: dict[str, Any], c: str) -> str:
-    info = doc["criteria"][c]
-    return f"{info['label']} [%] (to {info['max']:g} {info['unit']})"
+def _interval(s: dict[str, float]) -> str:
+    return f"{s['score']:.0f}" if s["lo"] == s["hi"] == s["score"] else f"{s['score']:.0f} ({s['lo']:.0f}-{s['hi']:.0f})"
 
 
-def ranked_table(doc: dict[str, Any], key: str = "scores") -> str:
-    """Markdown table of ``doc[key]`` (``scores`` or ``tracking_scores``), best overall first.
+def _row_name(doc: dict[str, Any], row: str) -> str:
+    aliases = doc["rows"][row]["aliases"]
+    return f"{row} (= {', '.join(aliases)})" if aliases else row
 
-    Cells are the share of successful runs [%]; each criterion's header names its maximum.
-    """
+
+def _cell(doc: dict[str, Any], cell: dict[str, Any]) -> str:
+    tol = cell["tolerance"]
+    return f"{_interval(cell)} / {'-' if tol is None else f'{tol:g}'}"
+
+
+def ranked_table(doc: dict[str, Any], task: str) -> str:
+    """Markdown table of ``task``'s ranked rows: rank, overall score (95 % interval), the
+    rows it ties with, and per criterion ``score (interval) / tolerance``."""
     crits = list(doc["criteria"])
-    table = doc[key]
-    order = sorted(table, key=lambda e: (-table[e]["overall"], list(table).index(e)))
-    lines = ["| rank | controller/params | overall [%] | " + " | ".join(_header(doc, c) for c in crits) + " |",
-             "|---:|---|---:|" + "---:|" * len(crits)]  # fmt: skip
-    for i, e in enumerate(order, 1):
-        row = table[e]
-        lines.append(f"| {i} | {e} | {row['overall']:.1f} | " + " | ".join(f"{row[c]:.0f}" for c in crits) + " |")
+    head = [f"{doc['criteria'][c]['label']} [{doc['criteria'][c]['unit']}]" for c in crits]
+    lines = ["| rank | controller/params | overall [%] | ties with | " + " | ".join(head) + " |",
+             "|---:|---|---:|---|" + "---:|" * len(crits)]  # fmt: skip
+    for r in doc["ranking"][task]:
+        s = doc["scores"][task][r["name"]]
+        lines.append(f"| {r['rank']} | {_row_name(doc, r['name'])} | {_interval(s['overall'])} | "
+                     f"{', '.join(r['ties']) or '-'} | " + " | ".join(_cell(doc, s[c]) for c in crits) + " |")  # fmt: skip
+    return "\n".join(lines)
+
+
+_CLAUSE_VALUE = {"settled": ("settle_error_rad", "rad off the goal"), "limits": ("limit_violation_rad",
+                 "rad outside Table 1"), "qp_fallback": ("qp_fallbacks", "QP fallbacks")}  # fmt: skip
+
+
+def _verdict(n: dict[str, Any]) -> str:
+    if n["success"]:
+        return "passes"
+    parts = []
+    for clause in n["failed"]:
+        key, what = _CLAUSE_VALUE.get(clause, ("status", ""))
+        value = n["summary"].get(key)
+        parts.append(f"{clause} ({n['summary']['status']})" if clause == "status" else
+                     f"{clause} ({value:.3g} {what})" if value is not None else clause)  # fmt: skip
+    return "fails: " + ", ".join(parts)
+
+
+def nominal_table(doc: dict[str, Any]) -> str:
+    """Markdown table: each row's nominal run on every task, passed or the clauses it failed."""
+    tasks = list(doc["nominal"])
+    lines = ["| controller/params | " + " | ".join(tasks) + " |", "|---|" + "---|" * len(tasks)]
+    for row in doc["rows"]:
+        lines.append(f"| {_row_name(doc, row)} | " + " | ".join(_verdict(doc["nominal"][t][row]) for t in tasks) + " |")
+    return "\n".join(lines)
+
+
+def tasks_table(doc: dict[str, Any]) -> str:
+    """Markdown table of the tasks: arm, move time, duration, what each is."""
+    lines = ["| task | arm | t_f [s] | duration [s] | scored | what |", "|---|---|---:|---:|---|---|"]
+    for name, t in doc["leaderboard"]["tasks"].items():
+        kind = "on its own (limit keeping)" if t["limit_keeping"] else "robustness"
+        lines.append(f"| {name} | {t['arm']} | {t['t_f']:g} | {t['duration_s']:g} | {kind} | {t['description']} |")
     return "\n".join(lines)
 
 
 def criteria_table(doc: dict[str, Any]) -> str:
-    """Markdown table of the criteria: unit, nominal, maximum, levels, what each perturbs."""
-    lines = ["| criterion | unit | nominal | max | levels | seeds | perturbs |", "|---|---|---:|---:|---:|---:|---|"]
+    """Markdown table of the criteria: unit, nominal, the levels, seeds, what each perturbs."""
+    lines = ["| criterion | unit | nominal | levels | seeds | perturbs |", "|---|---|---:|---|---:|---|"]
     seeds = doc["leaderboard"]["seeds_per_random_level"]
     for c, info in doc["criteria"].items():
-        lines.append(f"| {c} | {info['unit']} | {info['nominal']:g} | {info['max']:g} | {len(doc['levels'][c])} "
+        levels = ", ".join(f"{x:g}" for x in doc["levels"][c])
+        lines.append(f"| {c} | {info['unit']} | {info['nominal']:g} | {levels} ({info['spacing']}) "
                      f"| {seeds if info['random'] else 1} | {info['description']} |")  # fmt: skip
     return "\n".join(lines)
 
 
-def markdown(doc: dict[str, Any], figure: str | None = "leaderboard.png") -> str:
-    """The whole ``leaderboard.md``: rules, ranked tables, criteria, and the figure."""
-    lb = doc["leaderboard"]
-    lines = [f"# Robustness leaderboard: scenario {lb['scenario']} ({lb['duration_s']:g} s)", "",
-             f"Score: share of successful runs [%] per criterion, swept from nominal to its maximum in "
-             f"{lb['levels_per_criterion']} levels ({lb['seeds_per_random_level']} seeds per level where random), "
-             f"one criterion at a time; overall: the mean over criteria. {doc['unique_runs']} distinct runs.", "",
-             f"Success rule: {doc['success_rule']}.", "", ranked_table(doc), "",
-             "## Tracking only", "", f"Rule: {doc['tracking_rule']}.", "", ranked_table(doc, "tracking_scores"), "",
-             "## Criteria", "", criteria_table(doc)]  # fmt: skip
+def readme_section(doc: dict[str, Any], figure: str | None = "leaderboard.png", heading: str = "###") -> str:
+    """The leaderboard as markdown: the rule, the nominal table, one ranked table per task,
+    the intervals' method, the tasks and criteria, and ``figure`` (a path or URL, or None).
+
+    This is the body of ``leaderboard.md`` and the README's leaderboard section.
+    """
+    lb, iv, fp = doc["leaderboard"], doc["interval"], doc["fingerprint"]
+    widest = iv["widest_mid_range_half_width"]
+    lines = [
+        f"`irp6 leaderboard`: {len(doc['rows'])} distinct controllers ({len(lb['entries'])} entries, identical ones "
+        f"merged by their results) on {len(lb['tasks'])} tasks; each criterion swept from its first level off "
+        f"nominal to its maximum in {lb['levels_per_criterion']} levels, {lb['seeds_per_random_level']} seeds per "
+        f"level where random ({doc['unique_runs']} distinct runs). Made by irp6-mj {fp['version']}, source "
+        f"{fp['source'][:12]}, model {fp['model'][:12]}.", "",
+        f"**Success rule** (every run, every controller, every task): {doc['success_rule']}.", "",
+        f"{heading} Nominal runs", "",
+        "A row that fails a task's nominal run is not ranked on that task.", "", nominal_table(doc), "",
+    ]  # fmt: skip
+    for task, t in lb["tasks"].items():
+        kind = "limit keeping, scored on its own" if t["limit_keeping"] else "robustness"
+        lines += [f"{heading} Task `{task}` ({kind})", "", ranked_table(doc, task), ""]
+    lines += [
+        f"Cells: the share of successful runs [%] over the levels off nominal (95 % interval) / the tolerance, the "
+        f"first level at which a run failed (- : none up to the maximum); overall: the mean over criteria. "
+        f"Intervals: percentile bootstrap, {iv['resamples']} resamples of the seeds within each level (seeded; "
+        f"a criterion without a random draw has one run per level and no spread). Rank: 1 + the rows whose "
+        f"interval lies wholly above; rows whose intervals overlap tie. Widest interval of a mid-range score "
+        f"({iv['mid_range'][0]:g}-{iv['mid_range'][1]:g} %): overall +-{widest['overall']:g}, "
+        f"one random criterion +-{widest['criterion']:g} points.", "",
+        f"{heading} Tasks", "", tasks_table(doc), "", f"{heading} Criteria", "", criteria_table(doc),
+    ]  # fmt: skip
     if figure:
-        lines += ["", f"![leaderboard]({figure})"]
-    return "\n".join(lines) + "\n"
+        lines += ["", f"![leaderboard: each row's overall score and interval per task]({figure})"]
+    return "\n".join(lines)
 
 
-def figure(doc: dict[str, Any], path: str | Path) -> None:
-    """Heat map entry x criterion of the scores, and success share against level per criterion."""
-    from matplotlib.backends.backend_agg import FigureCanvasAgg
-    from matplotlib.figure import Figure
-
-    from irp6_mj.io import atomic_path
-
-    crits = list(doc["criteria"])
-    scores = doc["scores"]
-    entries = sorted(scores, key=lambda e: (-scores[e]["overall"], list(scores).index(e)))
-    ncol = 5
-    nrow = 1 + int(np.ceil(len(crits) / ncol))
-    fig = Figure(figsize=(16, 3.2 * nrow + 1.5), layout="constrained")
-    FigureCanvasAgg(fig)
-    grid = fig.add_gridspec(nrow, ncol, height_ratios=[1.6] + [1] * (nrow - 1))
-    top = grid[0, :].subgridspec(1, 2)
-    for n, (key, title) in enumerate((("scores", "success rule"), ("tracking_scores", "tracking only"))):
-        ax = fig.add_subplot(top[0, n])
-        data = np.array([[doc[key][e][c] for c in crits + ["overall"]] for e in entries])
-        im = ax.imshow(data, cmap="RdYlGn", vmin=0, vmax=100, aspect="auto")
-        ax.set_xticks(range(len(crits) + 1), [doc["criteria"][c]["label"] for c in crits] + ["overall"],
-                      rotation=35, ha="right", fontsize=8)  # fmt: skip
-        ax.set_yticks(range(len(entries)), entries if n == 0 else [""] * len(entries), fontsize=8)
-        for i in range(data.shape[0]):
-            for j in range(data.shape[1]):
-                ax.text(j, i, f"{data[i, j]:.0f}", ha="center", va="center", fontsize=7)
-        ax.set_title(f"successful runs [%], {title} (rows ranked by the success rule)", fontsize=9)
-    fig.colorbar(im, ax=ax, label="successful runs [%]", shrink=0.9)
-    fig.suptitle(f"Robustness leaderboard, scenario {doc['leaderboard']['scenario']}", fontsize=11)
-    from matplotlib import colormaps
-
-    cmap = colormaps["tab20"]
-    for k, c in enumerate(crits):
-        a = fig.add_subplot(grid[1 + k // ncol, k % ncol])
-        info = doc["criteria"][c]
-        x = np.array(doc["levels"][c])
-        for n, e in enumerate(entries):
-            a.plot(x, doc["level_scores"][c][e], marker="o", ms=3, lw=1, label=e, color=cmap(n % 20))
-        a.set_xlabel(f"{info['label']} [{info['unit']}]")
-        a.set_ylim(-5, 105)
-        if info["max"] < info["nominal"]:
-            a.invert_xaxis()  # severity grows to the right
-        a.grid(True, alpha=0.3)
-        if k % ncol == 0:
-            a.set_ylabel("successful runs [%]")
-    handles, labels = fig.axes[-1].get_legend_handles_labels()
-    fig.legend(handles, labels, loc="outside lower center", ncol=min(6, len(labels)), fontsize=8)
-    with atomic_path(path) as tmp:
-        fig.savefig(tmp, dpi=100, format="png")
+def markdown(doc: dict[str, Any], figure: str | None = "leaderboard.png") -> str:
+    """The whole ``leaderboard.md``."""
+    return "# Robustness leaderboard\n\n" + readme_section(doc, figure, "##") + "\n"
 
 
-def write_outputs(doc: dict[str, Any], out: str | Path) -> dict[str, Path]:
-    """Write ``leaderboard.json``, ``leaderboard.md`` and ``leaderboard.png`` into ``out`` (each atomically)."""
+def csv_text(rows: list[dict[str, Any]]) -> str:
+    """``leaderboard.csv``: :data:`~irp6_mj.studies.leaderboard.scoring.CSV_COLUMNS`, one line per run
+    (empty cells for a missing value)."""
+    buf = io.StringIO()
+    w = csv.DictWriter(buf, fieldnames=CSV_COLUMNS, lineterminator="\n")
+    w.writeheader()
+    for r in rows:
+        w.writerow({k: "" if r[k] is None else r[k] for k in CSV_COLUMNS})
+    return buf.getvalue()
+
+
+def write_outputs(doc: dict[str, Any], rows: list[dict[str, Any]], out: str | Path) -> dict[str, Path]:
+    """Write ``leaderboard.json``, ``.md``, ``.csv``, ``.png`` and one ``leaderboard-<task>.png``
+    per task into ``out`` (each atomically)."""
     from irp6_mj.io import write_text
+    from irp6_mj.studies.leaderboard.figure import curves_figure, summary_figure
     from irp6_mj.studies.robustness.output import write_json_strict
 
     out = Path(out)
-    paths = {"json": out / "leaderboard.json", "table": out / "leaderboard.md", "figure": out / "leaderboard.png"}
-    figure(doc, paths["figure"])
+    paths = {"json": out / "leaderboard.json", "table": out / "leaderboard.md", "csv": out / "leaderboard.csv",
+             "figure": out / "leaderboard.png"}  # fmt: skip
+    summary_figure(doc, paths["figure"])
+    for task in doc["leaderboard"]["tasks"]:
+        paths[f"figure-{task}"] = out / f"leaderboard-{task}.png"
+        curves_figure(doc, task, paths[f"figure-{task}"])
+    write_text(paths["csv"], csv_text(rows))
     write_text(paths["table"], markdown(doc))
     write_json_strict(paths["json"], doc)
     return paths

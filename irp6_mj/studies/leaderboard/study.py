@@ -1,9 +1,8 @@
 """A whole leaderboard: :class:`LeaderboardSpec`, :func:`plan`, and :func:`run_leaderboard`
-(plan, skip the runs already saved in ``DIR/runs/``, execute the rest, score)."""
+(plan, keep the good records already saved in ``DIR/runs/``, run the rest, score)."""
 
 from __future__ import annotations
 
-import json
 import time
 from dataclasses import dataclass, replace
 from pathlib import Path
@@ -11,14 +10,15 @@ from typing import Any
 
 from irp6_mj.errors import ParameterError
 from irp6_mj.model.plant import check_count
-from irp6_mj.studies.leaderboard.criteria import BY_NAME, CRITERIA, setup_for
-from irp6_mj.studies.leaderboard.success import SUCCESS_RULE, TRACKING_RULE, judge, level_shares, scores
-from irp6_mj.studies.leaderboard.tasks import Entry, Task, default_entries, make_task
+from irp6_mj.studies.leaderboard.criteria import BY_NAME, CRITERIA, Setup, setup_for
+from irp6_mj.studies.leaderboard.tasks import IRP6_TASKS, Entry, Run, Task, default_entries, make_run
 
-FULL_LEVELS, FULL_SEEDS = 11, 5
+FULL_LEVELS, FULL_SEEDS = 8, 5
 QUICK_LEVELS, QUICK_SEEDS = 3, 2
 RUNS_DIR = "runs"
 """Sub-folder of the output folder holding one JSON record per finished run."""
+NOMINAL = "nominal"
+"""The ``criterion`` of a point that is the nominal run."""
 
 
 @dataclass(frozen=True)
@@ -26,31 +26,30 @@ class LeaderboardSpec:
     """What a leaderboard runs.
 
     Attributes:
-        scenario: scenario name.
-        levels: levels per criterion, integer >= 2 (nominal to max, evenly spaced).
+        tasks: the tasks (default :data:`~irp6_mj.studies.leaderboard.tasks.IRP6_TASKS`).
+        levels: levels per criterion off nominal, integer >= 1 (first level to max).
         seeds: seeds per level of a random criterion, integer >= 1 (seeds 0 .. seeds - 1).
         entries: the rows (default :func:`~irp6_mj.studies.leaderboard.tasks.default_entries`).
         criteria: criterion names (default all, in :data:`~irp6_mj.studies.leaderboard.criteria.CRITERIA` order).
     """
 
-    scenario: str = "paper"
+    tasks: tuple[Task, ...] | None = None
     levels: int = FULL_LEVELS
     seeds: int = FULL_SEEDS
     entries: tuple[Entry, ...] | None = None
     criteria: tuple[str, ...] | None = None
 
     @classmethod
-    def quick(cls, scenario: str = "paper") -> LeaderboardSpec:
-        return cls(scenario=scenario, levels=QUICK_LEVELS, seeds=QUICK_SEEDS)
+    def quick(cls) -> LeaderboardSpec:
+        return cls(levels=QUICK_LEVELS, seeds=QUICK_SEEDS)
 
     def validated(self) -> LeaderboardSpec:
-        from irp6_mj.simulation.scenarios import get_scenario
-
-        if not isinstance(self.scenario, str):
-            raise ParameterError(f"scenario must be a scenario name, got {self.scenario!r}")
-        get_scenario(self.scenario)
-        levels = check_count(self.levels, "levels", 2)
+        levels = check_count(self.levels, "levels", 1)
         seeds = check_count(self.seeds, "seeds", 1)
+        tasks = IRP6_TASKS if self.tasks is None else tuple(self.tasks)
+        if not tasks or len({t.name for t in tasks}) != len(tasks):
+            raise ParameterError(f"tasks must be distinct named tasks, got {[t.name for t in tasks]}")
+        tasks = tuple(t.validated() for t in tasks)
         criteria = tuple(c.name for c in CRITERIA) if self.criteria is None else tuple(self.criteria)
         for c in criteria:
             if c not in BY_NAME:
@@ -62,71 +61,50 @@ class LeaderboardSpec:
             raise ParameterError(f"entries must be distinct named rows, got {[e.name for e in entries]}")
         for e in entries:
             e.params()  # raises ParameterError on a bad set or override
-        return replace(self, levels=levels, seeds=seeds, criteria=criteria, entries=entries)
+        return replace(self, tasks=tasks, levels=levels, seeds=seeds, criteria=criteria, entries=entries)
 
     def describe(self) -> dict[str, Any]:
-        from irp6_mj.simulation.scenarios import get_scenario
-
-        return {"scenario": self.scenario, "duration_s": get_scenario(self.scenario).duration,
-                "levels_per_criterion": self.levels, "seeds_per_random_level": self.seeds,
+        return {"tasks": {t.name: t.to_dict() for t in self.tasks or ()}, "levels_per_criterion": self.levels,
+                "seeds_per_random_level": self.seeds,
                 "entries": {e.name: {"controller": e.controller, "params": e.params_name,
                                      "overrides": dict(e.overrides)} for e in self.entries or ()}}  # fmt: skip
 
 
-def plan(spec: LeaderboardSpec) -> tuple[list[Task], list[dict[str, Any]], dict[str, list[float]]]:
-    """The unique runs and, for every (entry, criterion, level, seed), which run it reads.
+def plan(spec: LeaderboardSpec) -> tuple[list[Run], list[dict[str, Any]], dict[str, list[float]]]:
+    """The distinct runs and, for every (task, entry, criterion, level, seed), which run it reads.
+
+    Every (task, entry) has one nominal point (criterion :data:`NOMINAL`), then each
+    criterion's levels off nominal (and seeds, where random).
 
     Returns:
-        ``(tasks, points, levels)``: equal runs (same controller, parameters and setup)
-        appear once; ``points[i]["task"]`` indexes ``tasks``; ``levels`` per criterion.
+        ``(runs, points, levels)``: equal runs (same content key) appear once;
+        ``points[i]["run"]`` indexes ``runs``; ``levels`` per criterion.
     """
-    from irp6_mj.simulation.scenarios import get_scenario
-
     spec = spec.validated()
-    duration = get_scenario(spec.scenario).duration
-    tasks: list[Task] = []
+    runs: list[Run] = []
     by_key: dict[str, int] = {}
     points: list[dict[str, Any]] = []
-    levels = {c: list(BY_NAME[c].levels(spec.levels)) for c in spec.criteria}
-    for entry in spec.entries:
-        params = entry.params()
-        for c in spec.criteria:
-            seeds = range(spec.seeds) if BY_NAME[c].random else (0,)
-            for level in levels[c]:
-                for seed in seeds:
-                    task = make_task(len(tasks), entry.controller, params, spec.scenario, duration,
-                                     setup_for(c, level, seed))  # fmt: skip
-                    if task.key not in by_key:
-                        by_key[task.key] = len(tasks)
-                        tasks.append(task)
-                    points.append({"entry": entry.name, "criterion": c, "level": level,
-                                   "seed": seed if BY_NAME[c].random else None, "task": by_key[task.key]})  # fmt: skip
-    return tasks, points, levels
+    levels = {c: list(BY_NAME[c].levels(spec.levels)) for c in spec.criteria or ()}
 
+    def add(point: dict[str, Any], run: Run) -> None:
+        if run.key not in by_key:
+            by_key[run.key] = len(runs)
+            runs.append(run)
+        points.append({**point, "run": by_key[run.key]})
 
-def load_saved(runs_dir: Path, tasks: list[Task]) -> dict[str, dict[str, Any]]:
-    """Records in ``runs_dir`` of planned runs whose identity matches (others are ignored)."""
-    out = {}
-    for t in tasks:
-        path = runs_dir / f"{t.key}.json"
-        if not path.is_file():
-            continue
-        try:
-            record = json.loads(path.read_text())
-        except (OSError, json.JSONDecodeError):
-            continue  # unreadable: run again
-        if isinstance(record, dict) and record.get("identity") == json.loads(json.dumps(t.identity)):
-            out[t.key] = record
-    return out
-
-
-def _save(runs_dir: Path):
-    from irp6_mj.io import write_json
-
-    def on_result(task: Task, record: dict[str, Any]) -> None:
-        write_json(runs_dir / f"{task.key}.json", record)
-
-    return on_result
+    for task in spec.tasks or ():
+        for entry in spec.entries or ():
+            params = entry.params()
+            base = {"task": task.name, "arm": task.arm, "entry": entry.name}
+            add({**base, "criterion": NOMINAL, "level": None, "seed": None},
+                make_run(entry.controller, params, task, Setup()))  # fmt: skip
+            for c in spec.criteria or ():
+                random = BY_NAME[c].random
+                for level in levels[c]:
+                    for seed in range(spec.seeds) if random else (0,):
+                        add({**base, "criterion": c, "level": level, "seed": seed if random else None},
+                            make_run(entry.controller, params, task, setup_for(c, level, seed)))  # fmt: skip
+    return runs, points, levels
 
 
 def run_leaderboard(
@@ -137,58 +115,41 @@ def run_leaderboard(
     workers: int | None = None,
     address: str | None = None,
     progress: bool | None = None,
-) -> tuple[dict[str, Any], dict[str, Any]]:
+) -> tuple[dict[str, Any], list[dict[str, Any]], dict[str, Any]]:
     """Run (or resume) the leaderboard into ``out``.
 
-    Every finished run is saved at once as ``out/runs/<key>.json``; runs already saved
-    there are not run again, so an interrupted leaderboard resumes where it stopped and
-    ends with the same document as an uninterrupted one.
+    Every finished run is saved at once, atomically, as ``out/runs/<key>.json``; good
+    records already there are not run again (bad ones are named on stderr and run again),
+    so an interrupted leaderboard resumes where it stopped and ends with the same
+    document as an uninterrupted one.
 
     Returns:
-        ``(document, execution)``: the JSON document (no wall times in it) and how it
-        ran (backend, workers, runs planned and run now, wall time [s]).
+        ``(document, rows, execution)``: the JSON document (no wall times in it), one row
+        per point (:func:`~irp6_mj.studies.leaderboard.scoring.run_rows`), and how it ran
+        (backend, workers, runs planned and run now, wall time [s]).
     """
-    import irp6_mj.studies.leaderboard.tasks as task_module
-    from irp6_mj.studies.robustness.backends import check_backend, execute
+    from irp6_mj.studies.leaderboard.pool import check_workers, run_all
+    from irp6_mj.studies.leaderboard.records import load_records, save_record
+    from irp6_mj.studies.leaderboard.scoring import document, run_rows
+    from irp6_mj.studies.robustness.backends import check_backend
 
     spec = spec.validated()
-    backend, workers, address = check_backend(backend, workers, address)
-    tasks, points, levels = plan(spec)
+    backend, _, address = check_backend(backend, None, address)
+    workers = check_workers(workers, backend, address)
+    runs, points, levels = plan(spec)
     runs_dir = Path(out) / RUNS_DIR
-    saved = load_saved(runs_dir, tasks)
-    todo = [t for t in tasks if t.key not in saved]
+    saved = load_records(runs_dir, {r.key: r.spec for r in runs})
+    todo = [r for r in runs if r.key not in saved]
     t0 = time.perf_counter()
-    if todo:
-        records = execute(todo, backend=backend, workers=workers, address=address, progress=progress,
-                          worker=task_module.execute_task, on_result=_save(runs_dir), desc="leaderboard")  # fmt: skip
-        saved.update({t.key: r for t, r in zip(todo, records, strict=True)})
+
+    def keep(record: dict[str, Any]) -> None:
+        save_record(runs_dir, record)
+        saved[record["key"]] = record
+
+    run_all(todo, keep, backend=backend, workers=workers, address=address, progress=progress)
     wall = time.perf_counter() - t0
-    execution = {"backend": backend, "workers": workers, "runs": len(tasks), "ran": len(todo), "wall_time_s": wall}
-    return document(spec, tasks, points, levels, saved), execution
-
-
-def document(spec: LeaderboardSpec, tasks: list[Task], points: list[dict[str, Any]],
-             levels: dict[str, list[float]], records: dict[str, dict[str, Any]]) -> dict[str, Any]:  # fmt: skip
-    """The leaderboard's JSON document from the runs' records (deterministic: no timings)."""
-    runs = []
-    for p in points:
-        task = tasks[p["task"]]
-        summary = records[task.key]["summary"]
-        runs.append({**{k: v for k, v in p.items() if k != "task"}, "run": task.key, "setup": task.setup.label(),
-                     **judge(summary), "summary": summary})  # fmt: skip
-    crits = tuple(spec.criteria or ())
-    main = scores(runs, crits)
-    ranked = sorted(main, key=lambda e: (-main[e]["overall"], list(main).index(e)))
-    return {
-        "leaderboard": spec.describe(),
-        "criteria": {c: BY_NAME[c].describe() for c in crits},
-        "levels": levels,
-        "success_rule": SUCCESS_RULE,
-        "tracking_rule": TRACKING_RULE,
-        "ranking": ranked,
-        "scores": main,
-        "tracking_scores": scores(runs, crits, "tracking_success"),
-        "level_scores": level_shares(runs),
-        "unique_runs": len(tasks),
-        "runs": runs,
-    }
+    execution = {"backend": backend, "workers": workers, "runs": len(runs), "ran": len(todo), "wall_time_s": wall,
+                 "run_time_s": sum(saved[r.key]["wall_time_s"] for r in todo)}  # fmt: skip
+    summaries = [saved[r.key]["summary"] for r in runs]
+    doc = document(spec, runs, points, levels, summaries)
+    return doc, run_rows(doc, runs, points, summaries), execution

@@ -1,10 +1,9 @@
-"""The leaderboard's entries and runs: :class:`Entry`, :class:`Task`, and
-:func:`execute_task` (one run, in whichever process) with its :func:`summarise_run`."""
+"""The leaderboard's entries, tasks and runs: :class:`Entry` (a row), :class:`Task` (a move
+on an arm), :class:`Run` (one simulation), and :func:`execute_task` (one run, in whichever
+process) with its :func:`summarise_run`."""
 
 from __future__ import annotations
 
-import hashlib
-import json
 import time
 from dataclasses import dataclass, field
 from functools import lru_cache
@@ -17,13 +16,15 @@ from irp6_mj.control.params import ControllerSet
 from irp6_mj.control.sets import parameter_set
 from irp6_mj.model.params import PAPER
 from irp6_mj.simulation.runner import controller_parameters, run
-from irp6_mj.simulation.scenarios import get_scenario
 from irp6_mj.studies.leaderboard.criteria import Setup
-from irp6_mj.studies.robustness.tasks import limit_excess
+from irp6_mj.errors import ParameterError
+from irp6_mj.model.params import limit_violation
+from irp6_mj.simulation.scenarios import Scenario
+from irp6_mj.studies.leaderboard.records import content_key, make_record
+from irp6_mj.studies.leaderboard.success import SETTLE_WINDOW_S
 
-RECORD_VERSION = 2
-"""Version of a run's summary (part of its identity, so records of another version are
-not resumed from)."""
+ARMS = ("irp6",)
+"""The arms a task can name (the any-arm controllers will add theirs)."""
 
 
 @dataclass(frozen=True)
@@ -61,37 +62,97 @@ def default_entries() -> tuple[Entry, ...]:
 
 @dataclass(frozen=True)
 class Task:
+    """A leaderboard task: a point-to-point move of an arm, start and goal inside its limits.
+
+    The reference is the scenario's quintic from ``q_start`` to ``q_goal`` in ``t_f``, then
+    the goal held until ``duration_s``, long enough for every controller to settle.
+
+    Attributes:
+        name: task name, e.g. ``reach``.
+        arm: the arm it runs on (one of :data:`ARMS`).
+        q_start: start pose [rad], at rest.
+        q_goal: goal pose [rad].
+        t_f: move duration [s].
+        duration_s: simulated time [s].
+        limit_keeping: whether it is the limit-keeping task (goals next to the limits,
+            scored on its own), not a robustness task.
+        description: one line for the tables.
+    """
+
+    name: str
+    arm: str
+    q_start: tuple[float, ...]
+    q_goal: tuple[float, ...]
+    t_f: float
+    duration_s: float
+    limit_keeping: bool = False
+    description: str = ""
+
+    def validated(self) -> Task:
+        if self.arm not in ARMS:
+            raise ParameterError(f"task {self.name!r}: arm = {self.arm!r}; expected one of {list(ARMS)}")
+        lo, hi = PAPER.q_min, PAPER.q_max
+        for what, q in (("q_start", self.q_start), ("q_goal", self.q_goal)):
+            q = np.asarray(q, float)
+            if q.shape != lo.shape or not np.all(np.isfinite(q)) or np.any(q < lo) or np.any(q > hi):
+                raise ParameterError(f"task {self.name!r}: {what} = {list(np.round(q, 4))}; expected "
+                                     f"{lo.size} joints inside Table 1")  # fmt: skip
+        if not (0.0 < self.t_f < self.duration_s - SETTLE_WINDOW_S):
+            raise ParameterError(f"task {self.name!r}: t_f = {self.t_f!r}, duration_s = {self.duration_s!r}; "
+                                 f"expected 0 < t_f < duration_s - {SETTLE_WINDOW_S:g} s")  # fmt: skip
+        return self
+
+    def scenario(self) -> Scenario:
+        """This move as a :class:`~irp6_mj.simulation.scenarios.Scenario`."""
+        return Scenario(self.name, np.array(self.q_start, float), np.array(self.q_goal, float), self.t_f,
+                        self.duration_s, description=self.description)  # fmt: skip
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"name": self.name, "arm": self.arm, "q_start": list(self.q_start), "q_goal": list(self.q_goal),
+                "t_f": self.t_f, "duration_s": self.duration_s, "limit_keeping": self.limit_keeping,
+                "description": self.description}  # fmt: skip
+
+
+_START = (0.0, -1.0, 0.2, -0.5, 0.0, 0.0)
+_GOAL = (0.8, -0.3, 0.4, 0.6, 1.0, 1.0)
+
+IRP6_TASKS: tuple[Task, ...] = (
+    Task("reach", "irp6", _START, _GOAL, 1.5, 5.0, False,
+         "every joint moves 0.2-1.1 rad in 1.5 s, well inside Table 1"),
+    Task("fast_reach", "irp6", _START, _GOAL, 0.6, 5.0, False, "the same move in 0.6 s"),
+    Task("limits", "irp6", (0.0, -1.5, 0.5, -1.3, 0.0, 0.0), (0.6, 0.8, -0.4, 1.5, 1.5, 1.5), 1.0, 6.0, True,
+         "joints 2-4 move in 1 s to goals 0.04-0.07 rad inside their Table 1 limits: overshoot leaves Table 1"),
+)  # fmt: skip
+"""The IRp-6's tasks: two robustness tasks (a reach and a fast reach) and the limit-keeping task."""
+
+
+@dataclass(frozen=True)
+class Run:
     """One simulation (picklable: runs in another process).
 
     Attributes:
-        index: position in the plan.
-        key: identity of the run (file name of its record in ``DIR/runs/``).
+        key: content key of the run (:func:`~irp6_mj.studies.leaderboard.records.content_key`),
+            the file name of its record in ``DIR/runs/``.
         controller: controller name.
         params: the validated parameter set.
-        scenario: scenario name.
-        duration_s: simulated time [s].
+        task: the task (the move, on its arm).
         setup: the run's perturbations.
-        identity: what the run depends on (controller, its parameters, scenario, setup), JSON-ready.
+        spec: the run's full specification, JSON-ready (what the key digests).
     """
 
-    index: int
     key: str
     controller: str
     params: ControllerSet
-    scenario: str
-    duration_s: float
+    task: Task
     setup: Setup
-    identity: dict[str, Any] = field(compare=False)
+    spec: dict[str, Any] = field(compare=False)
 
 
-def make_task(index: int, controller: str, params: ControllerSet, scenario: str, duration_s: float,
-              setup: Setup) -> Task:  # fmt: skip
-    """A task whose key is a digest of everything the run depends on (equal runs share a key)."""
-    identity = {"record": RECORD_VERSION, "controller": controller, "params": controller_parameters(params, controller),
-                "scenario": scenario, "duration_s": duration_s, "setup": setup.to_dict()}  # fmt: skip
-    digest = hashlib.sha256(json.dumps(identity, sort_keys=True).encode()).hexdigest()[:12]
-    return Task(index, f"{controller}-{setup.label()}-{digest}", controller, params, scenario, duration_s, setup,
-                identity)  # fmt: skip
+def make_run(controller: str, params: ControllerSet, task: Task, setup: Setup) -> Run:
+    """A run whose key digests everything it depends on (equal runs share a key)."""
+    spec = {"arm": task.arm, "task": task.to_dict(), "controller": controller,
+            "params": controller_parameters(params, controller), "setup": setup.to_dict()}  # fmt: skip
+    return Run(content_key(spec), controller, params, task, setup, spec)
 
 
 @lru_cache(maxsize=1)
@@ -101,60 +162,71 @@ def _nominal_model():
     return load_model()
 
 
-def summarise_run(metrics: dict[str, Any], q_final: np.ndarray, q_goal: np.ndarray, q: np.ndarray,
-                  q_d: np.ndarray) -> dict[str, Any]:  # fmt: skip
-    """The figures the success rule reads, from a run's metrics and final state.
+def summarise_run(metrics: dict[str, Any], t: np.ndarray, q: np.ndarray, q_goal: np.ndarray,
+                  duration_s: float) -> dict[str, Any]:  # fmt: skip
+    """The figures the success rule reads, from a run's metrics and logged positions.
+
+    Args:
+        metrics: the run's metrics (``status``, ``qp_fallbacks``, ``rms_error_rad``).
+        t: log times [s], (n,).
+        q: logged joint positions [rad], (n, 6).
+        q_goal: the goal [rad], (6,).
+        duration_s: the run's length [s].
 
     Returns:
-        ``status``, ``qp_fallbacks``, ``final_error_rad`` (largest |q_final - goal clipped to
-        Table 1| [rad]), ``final_error_unclipped_rad`` (to the goal itself [rad]),
-        ``violation_after_entry_rad`` (largest over joints [rad], a joint that never lay in
-        its range counting 0), ``limit_excess_rad`` (the largest Table 1 violation beyond the
-        reference's own, over joints and time [rad]), ``rms_error_rad`` (over joints and time [rad]), and
-        ``diverged_reason`` where the run diverged. An error that is not finite is ``None``.
+        ``status``, ``qp_fallbacks``, ``final_error_rad`` (largest |q - goal| of the last
+        sample [rad]), ``settle_error_rad`` (largest |q - goal| over joints and the samples
+        of the last :data:`~irp6_mj.studies.leaderboard.success.SETTLE_WINDOW_S` [rad]),
+        ``limit_violation_rad`` (largest Table 1 violation over joints and samples [rad]),
+        ``rms_error_rad`` (over joints and time [rad]), and ``diverged_reason`` where the run
+        diverged. An error that is not finite is ``None``; a run that logged no sample in
+        the window (it stopped early) has ``settle_error_rad`` ``None``.
     """
-    goal_in = np.clip(q_goal, PAPER.q_min, PAPER.q_max)
-    q_final = np.asarray(q_final, float)
+    q = np.asarray(q, float).reshape(-1, len(q_goal))
+    t = np.asarray(t, float)
+    err = np.abs(q - np.asarray(q_goal, float))
+    window = t >= duration_s - SETTLE_WINDOW_S - 1e-9
     out: dict[str, Any] = {
         "status": metrics["status"],
         "qp_fallbacks": int(metrics["qp_fallbacks"]),
-        "final_error_rad": float(np.max(np.abs(q_final - goal_in))),
-        "final_error_unclipped_rad": float(np.max(np.abs(q_final - q_goal))),
-        "violation_after_entry_rad": float(max(v or 0.0 for v in metrics["limit_violation_after_entry_rad"])),
-        "limit_excess_rad": limit_excess(np.asarray(q, float), np.asarray(q_d, float)),
+        "final_error_rad": float(np.max(err[-1])) if len(err) else None,
+        "settle_error_rad": float(np.max(err[window])) if np.any(window) else None,
+        "limit_violation_rad": float(np.max(limit_violation(q))) if len(q) else 0.0,
         "rms_error_rad": float(np.sqrt(np.mean(np.square(metrics["rms_error_rad"])))),
     }
-    for key in ("final_error_rad", "final_error_unclipped_rad", "limit_excess_rad", "rms_error_rad"):
-        if not np.isfinite(out[key]):
+    for key in ("final_error_rad", "settle_error_rad", "limit_violation_rad", "rms_error_rad"):
+        if out[key] is not None and not np.isfinite(out[key]):
             out[key] = None  # a non-finite end (JSON has no inf): fails the rule
     if metrics.get("diverged_reason"):
-        out["diverged_reason"] = metrics["diverged_reason"]
+        out["diverged_reason"] = str(metrics["diverged_reason"])
     return out
 
 
-def execute_task(task: Task) -> dict[str, Any]:
-    """Run one task and return its record: ``key``, ``identity``, ``summary`` and ``wall_time_s``.
+def execute_task(run_: Run) -> dict[str, Any]:
+    """Run one simulation and return its record (:func:`~irp6_mj.studies.leaderboard.records.make_record`).
 
     A run whose controller raises (a solver failure mid-run) is recorded with ``status``
     ``error`` and the exception's one-line message under ``error``; it fails the rule.
     """
-    from dataclasses import replace
-
     from irp6_mj.model.plant import perturbed_plant
+    from irp6_mj.simulation.runner import run
 
-    sc = replace(get_scenario(task.scenario), duration=task.duration_s)
+    sc = run_.task.scenario()
     # Pulses land in the first half of the run, so the second half shows the recovery.
-    plant_p, sensor, actuator, disturbance = task.setup.hooks(task.params.Ts, 0.5 * task.duration_s)
+    plant_p, sensor, actuator, disturbance = run_.setup.hooks(run_.params.Ts, 0.5 * run_.task.duration_s)
     nominal = _nominal_model()
     plant = nominal if plant_p.is_nominal else perturbed_plant(plant_p)
     t0 = time.perf_counter()
     try:
-        result = run(task.controller, sc, task.params, plant=plant, controller_model=nominal, sensor=sensor,
+        result = run(run_.controller, sc, run_.params, plant=plant, controller_model=nominal, sensor=sensor,
                      disturbance=disturbance, actuator=actuator)  # fmt: skip
     except Exception as exc:  # the controller failed mid-run (e.g. its QP solver raised): the run fails
-        summary = {"status": "error", "qp_fallbacks": 0, "final_error_rad": None, "final_error_unclipped_rad": None,
-                   "violation_after_entry_rad": None, "limit_excess_rad": None, "rms_error_rad": None,
+        summary = {"status": "error", "qp_fallbacks": 0, "final_error_rad": None, "settle_error_rad": None,
+                   "limit_violation_rad": None, "rms_error_rad": None,
                    "error": f"{type(exc).__name__}: {' '.join(str(exc).split())}"[:300]}  # fmt: skip
     else:
-        summary = summarise_run(result.metrics, result.log.q_final, sc.q_goal, result.log.q, result.log.q_d)
-    return {"key": task.key, "identity": task.identity, "summary": summary, "wall_time_s": time.perf_counter() - t0}
+        log = result.log  # the samples at each step's start, then the state after the last step
+        t = np.append(log.t, log.t[-1] + run_.params.Ts if len(log.t) else 0.0)
+        q = np.vstack([np.reshape(log.q, (-1, len(sc.q_goal))), log.q_final])
+        summary = summarise_run(result.metrics, t, q, sc.q_goal, run_.task.duration_s)
+    return make_record(run_.key, run_.spec, summary, time.perf_counter() - t0)
