@@ -15,24 +15,27 @@ from irp6_mj.model.params import NJ, PAPER
 from irp6_mj.simulation.faults import MeasurementNoise
 from irp6_mj.studies.leaderboard import (
     CRITERIA,
-    TOL_FINAL_RAD,
+    IRP6_TASKS,
     TOL_LIMIT_RAD,
+    TOL_SETTLE_RAD,
     ActuatorLag,
     Entry,
     LeaderboardSpec,
     MeasurementDelay,
     RandomPerturbations,
     Setup,
+    Task,
     TorqueNoise,
     VelocityFilter,
     judge,
     plan,
     run_leaderboard,
-    scores,
     setup_for,
+    summarise_run,
     write_outputs,
 )
 from irp6_mj.studies.leaderboard import tasks as lb_tasks
+from irp6_mj.studies.leaderboard.records import make_record
 
 
 # ---------------------------------------------------------------- perturbations
@@ -147,205 +150,176 @@ def test_actuator_hook_of_the_closed_loop():
 
 
 # ---------------------------------------------------------------- criteria and plan
-def test_criteria_levels_and_nominal_setups():
-    assert len(CRITERIA) >= 9
+def test_levels_leave_nominal_at_the_first_level_and_are_log_spaced_where_multiplicative():
+    """Every criterion's levels start at its first level off nominal and end at its maximum;
+    log-spaced ones have equal ratios, integer ones are distinct integers; none is nominal."""
     for c in CRITERIA:
-        full, quick = c.levels(11), c.levels(3)
-        assert len(full) == 11 and len(quick) == 3
-        assert full[0] == c.nominal and full[-1] == c.max and quick[1] in full
-        if c.name != "qd_noise_filtered":
-            assert setup_for(c.name, c.nominal, 4) == Setup()
+        levels = np.array(c.levels(8))
+        assert levels[0] == c.first and levels[-1] == c.max and c.nominal not in levels
+        assert c.levels(1) == (c.max,)
+        if c.spacing == "log":
+            ratios = levels[1:] / levels[:-1]
+            np.testing.assert_allclose(ratios, ratios[0], rtol=1e-3)
+        if c.spacing == "integer":
+            assert np.all(levels == np.round(levels)) and len(set(levels)) == len(levels)
+    assert {c.name for c in CRITERIA if c.spacing == "log"} >= {"friction", "mass", "q_noise", "qd_noise",
+                                                                 "torque_noise"}  # fmt: skip
     assert setup_for("delay", 3.0, 0).delay_steps == 3
-    assert setup_for("qd_noise_filtered", 0.0, 1) == setup_for("qd_noise_filtered", 0.0, 0) != Setup()
+    assert setup_for("payload", 2.0, 5) == setup_for("payload", 2.0, 0)  # a deterministic criterion ignores seeds
     assert setup_for("mass", 20.0, 1) != setup_for("mass", 20.0, 2)
+    assert setup_for("qd_noise_filtered", 0.1, 0).qd_filter_s > 0 and setup_for("q_noise", 0.0, 3) == Setup()
 
 
-def test_plan_shares_equal_runs():
+def test_irp6_tasks_start_and_end_inside_table_1_with_one_limit_keeping_task():
+    """The tasks' poses lie inside Table 1; two robustness tasks (a reach and a fast reach) and
+    one limit-keeping task; a task outside the limits or too short to settle is refused."""
+    assert [t.limit_keeping for t in IRP6_TASKS] == [False, False, True]
+    for t in IRP6_TASKS:
+        t.validated()
+        assert t.arm == "irp6"
+    reach, fast, _ = IRP6_TASKS
+    assert fast.t_f < reach.t_f and fast.q_goal == reach.q_goal
+    with pytest.raises(ParameterError, match="q_goal .* expected 6 joints inside Table 1"):
+        replace(reach, q_goal=(0.0, 0.0, -1.5, 0.0, 0.0, 0.0)).validated()
+    with pytest.raises(ParameterError, match="expected 0 < t_f < duration_s - 0.5 s"):
+        replace(reach, duration_s=1.8).validated()
+    with pytest.raises(ParameterError, match="arm = 'ur5'"):
+        replace(reach, arm="ur5").validated()
+
+
+def test_plan_shares_equal_runs_and_has_one_nominal_point_per_task_and_entry():
     spec = LeaderboardSpec(levels=3, seeds=2, entries=(Entry("ctc-pd/paper", "ctc-pd", "paper"),
                            Entry("mpc/paper", "mpc", "paper"), Entry("mpc/tuned", "mpc", "tuned")))  # fmt: skip
-    tasks, points, levels = plan(spec)
-    assert len(points) == 3 * sum(3 * (2 if c.random else 1) for c in CRITERIA)
-    # One nominal run per controller; mpc/tuned has the paper's MPC parameters: all its runs are shared.
-    nominal = {p["task"] for p in points if p["entry"] == "ctc-pd/paper" and p["level"] == levels[p["criterion"]][0]
-               and p["criterion"] != "qd_noise_filtered"}  # fmt: skip
-    assert len(nominal) == 1
-    mpc = [p["task"] for p in points if p["entry"] == "mpc/paper"]
-    assert mpc == [p["task"] for p in points if p["entry"] == "mpc/tuned"]
-    assert len({t.key for t in tasks}) == len(tasks)
+    runs, points, levels = plan(spec)
+    per = 1 + sum(3 * (2 if c.random else 1) for c in CRITERIA)
+    assert len(points) == len(IRP6_TASKS) * 3 * per
+    nominal = [p for p in points if p["criterion"] == "nominal"]
+    assert len(nominal) == len(IRP6_TASKS) * 3 and all(p["level"] is None for p in nominal)
+    # mpc/tuned has the paper's MPC parameters: all its runs are shared; tasks never share a run.
+    mpc = [p["run"] for p in points if p["entry"] == "mpc/paper"]
+    assert mpc == [p["run"] for p in points if p["entry"] == "mpc/tuned"]
+    assert len({r.key for r in runs}) == len(runs) == len(IRP6_TASKS) * 2 * per
+    assert all(r.spec["arm"] == "irp6" and r.spec["task"]["name"] == r.task.name for r in runs)
 
 
-# ---------------------------------------------------------------- success rule and scores
+# ---------------------------------------------------------------- success rule and summaries
 def _summary(**kw):
-    base = {"status": "ok", "qp_fallbacks": 0, "final_error_rad": 0.0, "final_error_unclipped_rad": 0.0,
-            "violation_after_entry_rad": 0.0, "limit_excess_rad": 0.0, "rms_error_rad": 0.1}  # fmt: skip
+    base = {"status": "ok", "qp_fallbacks": 0, "final_error_rad": 0.0, "settle_error_rad": 0.0,
+            "limit_violation_rad": 0.0, "rms_error_rad": 0.1}  # fmt: skip
     return {**base, **kw}
 
 
 def test_success_rule_on_both_sides_of_each_tolerance():
+    """Each clause passes at its tolerance and fails just beyond it, naming itself."""
     eps = 1e-9
-    assert judge(_summary())["success"]
-    assert judge(_summary(final_error_rad=TOL_FINAL_RAD))["success"]
-    both = {"final_error_rad": TOL_FINAL_RAD + eps, "final_error_unclipped_rad": TOL_FINAL_RAD + eps}
-    assert judge(_summary(**both))["failed"] == ["final_error"]
-    # The goal itself or its Table 1 clip: either end is a success.
-    assert judge(_summary(final_error_rad=1.0, final_error_unclipped_rad=TOL_FINAL_RAD))["success"]
-    assert judge(_summary(final_error_rad=TOL_FINAL_RAD, final_error_unclipped_rad=1.0))["success"]
-    assert judge(_summary(limit_excess_rad=TOL_LIMIT_RAD))["success"]
-    assert judge(_summary(limit_excess_rad=TOL_LIMIT_RAD + eps))["failed"] == ["limits"]
-    assert judge(_summary(limit_excess_rad=None))["failed"] == ["limits"]  # not finite
-    assert judge(_summary(violation_after_entry_rad=1.0))["success"]  # following a reference outside Table 1
+    assert judge(_summary()) == {"success": True, "failed": []}
+    assert judge(_summary(settle_error_rad=TOL_SETTLE_RAD))["success"]
+    assert judge(_summary(settle_error_rad=TOL_SETTLE_RAD + eps))["failed"] == ["settled"]
+    assert judge(_summary(settle_error_rad=None))["failed"] == ["settled"]  # not finite
+    assert judge(_summary(limit_violation_rad=TOL_LIMIT_RAD))["success"]
+    assert judge(_summary(limit_violation_rad=TOL_LIMIT_RAD + eps))["failed"] == ["limits"]
     assert judge(_summary(qp_fallbacks=1))["failed"] == ["qp_fallback"]
-    assert judge(_summary(status="diverged"))["failed"] == ["status"]
-    # Tracking: the goal itself or its Table-1 clip, no limit clause.
-    beyond = _summary(final_error_rad=1.0, final_error_unclipped_rad=TOL_FINAL_RAD, limit_excess_rad=1.0)
-    assert not judge(beyond)["success"] and judge(beyond)["tracking_success"]
-    assert not judge(_summary(final_error_rad=1.0, final_error_unclipped_rad=TOL_FINAL_RAD + eps))["tracking_success"]
-    assert not judge(_summary(qp_fallbacks=1))["tracking_success"]
+    assert judge(_summary(status="diverged", settle_error_rad=None))["failed"] == ["status", "settled"]
+    assert judge(_summary(final_error_rad=1.0))["success"]  # the settling window decides, not one sample
 
 
-def test_summarise_run_clips_the_goal_to_table_1():
-    goal = np.array([0.0, 0.0, -1.5, 0.0, 0.0, 0.0])  # joint 3 below its Table 1 minimum
-    q = goal.copy()
-    q[2] = PAPER.q_min[2]
-    metrics = {"status": "ok", "qp_fallbacks": 0, "limit_violation_after_entry_rad": [0.0, None, 0.003, 0, 0, 0],
-               "rms_error_rad": [0.1] * 6}  # fmt: skip
-    ref = np.zeros((3, 6))
-    ref[:, 2] = [-1.0, -1.5, -1.5]  # the reference leaves Table 1 (q_min(3) = -25 deg)
-    path = ref.copy()
-    path[:, 2] = [-1.0, -1.6, PAPER.q_min[2]]  # 0.1 rad beyond the reference at the second sample
-    s = lb_tasks.summarise_run(metrics, q, goal, path, ref)
-    assert s["final_error_rad"] == 0.0
-    assert s["final_error_unclipped_rad"] == pytest.approx(1.5 - abs(PAPER.q_min[2]))
-    assert s["violation_after_entry_rad"] == 0.003
-    assert s["limit_excess_rad"] == pytest.approx(0.1)
+def test_summarise_run_on_a_hand_made_log():
+    """Settle error: largest |q - goal| in the last 0.5 s; limit violation: largest Table 1
+    violation at any sample; final error: the last sample."""
+    t = np.arange(0.0, 2.01, 0.25)  # 0 .. 2 s; the window [1.5, 2] holds 3 samples
+    goal = np.zeros(NJ)
+    q = np.zeros((len(t), NJ))
+    q[1, 2] = PAPER.q_max[2] + 0.3  # joint 3 leaves Table 1 by 0.3 rad at t = 0.25 s
+    q[-3, 0] = 0.05  # t = 1.5 s, inside the window
+    q[-4, 1] = 0.5  # t = 1.25 s, before the window
+    q[-1, 4] = -0.01
+    metrics = {"status": "ok", "qp_fallbacks": 0, "rms_error_rad": [0.1, 0.1, 0.1, 0.1, 0.1, 0.1]}
+    s = summarise_run(metrics, t, q, goal, 2.0)
+    assert s["settle_error_rad"] == pytest.approx(0.05)
+    assert s["limit_violation_rad"] == pytest.approx(0.3)
+    assert s["final_error_rad"] == pytest.approx(0.01)
+    assert s["rms_error_rad"] == pytest.approx(0.1)
+    q[-1, 0] = np.nan
+    assert summarise_run(metrics, t, q, goal, 2.0)["final_error_rad"] is None
 
 
-def test_scores_are_shares_and_overall_is_their_mean():
-    pts = [{"entry": "a", "criterion": "x", "success": s} for s in (True, True, False, False)]
-    pts += [{"entry": "a", "criterion": "y", "success": True}]
-    assert scores(pts, ("x", "y")) == {"a": {"x": 50.0, "y": 100.0, "overall": 75.0}}
+@pytest.mark.slow  # a second of runs; CI runs it, -m 'not slow' skips it
+def test_every_entry_passes_the_reach_at_nominal_except_the_papers_hybrid():
+    """The robustness tasks are ones the controllers can do: at nominal every entry but the
+    hybrid with the paper's gains (which does not settle) passes the reach."""
+    from irp6_mj.studies.leaderboard import default_entries, execute_task
+    from irp6_mj.studies.leaderboard.tasks import make_run
+
+    failed = {e.name: judge(execute_task(make_run(e.controller, e.params(), IRP6_TASKS[0], Setup()))["summary"])
+              for e in default_entries()}  # fmt: skip
+    assert {n for n, v in failed.items() if not v["success"]} == {"hybrid/paper"}
+    assert failed["hybrid/paper"]["failed"] == ["settled"]
 
 
-# ---------------------------------------------------------------- execution, resume, outputs, CLI
-def fake_execute_task(task):
-    """A deterministic stand-in for a simulation (final error from a digest of the key)."""
-    h = int(hashlib.sha256(task.key.encode()).hexdigest()[:8], 16) / 0xFFFFFFFF
-    summary = {"status": "ok", "qp_fallbacks": 0, "final_error_rad": 0.04 * h, "final_error_unclipped_rad": 0.04 * h,
-               "violation_after_entry_rad": 0.0, "rms_error_rad": h}  # fmt: skip
-    return {"key": task.key, "identity": task.identity, "summary": summary, "wall_time_s": 0.0}
+def test_a_run_end_to_end_gives_a_record_that_checks():
+    """A task run end to end on a short move: its record checks and its summary is the rule's input."""
+    from irp6_mj.studies.leaderboard import check_record, execute_task
+    from irp6_mj.studies.leaderboard.tasks import make_run
+
+    task = Task("short", "irp6", IRP6_TASKS[0].q_start, IRP6_TASKS[0].q_start, 0.1, 0.7)
+    run = make_run("ctc-pd", Entry("c", "ctc-pd", "paper").params(), task, setup_for("delay", 1.0, 0))
+    record = execute_task(run)
+    assert check_record(record, run.key, run.spec) is None
+    assert judge(record["summary"])["success"]
 
 
-TINY = LeaderboardSpec(levels=2, seeds=2, entries=(Entry("ctc-pd/paper", "ctc-pd", "paper"),),
-                       criteria=("payload", "q_noise", "delay"))  # fmt: skip
+# ---------------------------------------------------------------- intervals, ties, merging
+def test_interval_of_a_known_bernoulli_sample_matches_the_binomial():
+    """200 seeds at one level, 100 successes: the bootstrap's 95 % interval is 50 +- 1.96
+    sqrt(0.25 / 200) = 50 +- 6.9 points (to within a point); 160 of 200: 80 +- 5.5."""
+    from irp6_mj.studies.leaderboard import interval
+
+    for k, half in ((100, 1.96 * np.sqrt(0.25 / 200)), (160, 1.96 * np.sqrt(0.8 * 0.2 / 200))):
+        sample = [True] * k + [False] * (200 - k)
+        s = interval({"c": [sample]}, f"bernoulli-{k}")
+        assert s["score"] == pytest.approx(100 * k / 200)
+        assert s["lo"] == pytest.approx(100 * k / 200 - 100 * half, abs=1.0)
+        assert s["hi"] == pytest.approx(100 * k / 200 + 100 * half, abs=1.0)
+        assert interval({"c": [sample]}, f"bernoulli-{k}") == s  # seeded: the same every time
 
 
-@pytest.mark.slow  # seconds of runs; CI runs it, -m 'not slow' skips it
-def test_pool_and_serial_give_the_same_leaderboard(tmp_path):
-    spec = replace(TINY, entries=(*TINY.entries, Entry("mpc/paper", "mpc", "paper")), criteria=("payload", "delay",
-                   "torque_noise"))  # fmt: skip
-    serial, ex1 = run_leaderboard(spec, tmp_path / "serial", workers=1, progress=False)
-    pooled, ex2 = run_leaderboard(spec, tmp_path / "pool", workers=2, progress=False)
-    assert ex1["ran"] == ex2["ran"] == 2 * 5  # per controller: nominal, 20 kg, 10 steps, two torque-noise seeds
-    assert serial == pooled
-    assert set(serial["scores"]["mpc/paper"]) == {"payload", "delay", "torque_noise", "overall"}
-    assert len({json.dumps(r["summary"]) for r in serial["runs"]}) > 2  # the runs differ
+def test_interval_resamples_seeds_within_levels_and_averages_criteria():
+    """Levels weigh the same; a level whose seeds agree adds no spread; one run per level
+    gives the score itself; overall is the mean of the criteria's scores."""
+    from irp6_mj.studies.leaderboard import interval
+
+    det = interval({"c": [[True], [True], [False], [False]]}, "det")
+    assert det == {"score": 50.0, "lo": 50.0, "hi": 50.0}
+    agree = interval({"c": [[True, True, True], [False, False, False]]}, "agree")
+    assert agree == {"score": 50.0, "lo": 50.0, "hi": 50.0}
+    mixed = interval({"c": [[True] * 10, [True] * 5 + [False] * 5]}, "mixed")  # (100 + 50) / 2
+    assert mixed["score"] == 75.0 and mixed["lo"] < 75.0 < mixed["hi"] and mixed["hi"] - mixed["lo"] < 35
+    both = interval({"a": [[True], [True]], "b": [[False], [True]]}, "both")
+    assert both["score"] == 75.0
+    with pytest.raises(ValueError, match="at least one outcome"):
+        interval({"c": [[]]}, "empty")
 
 
-@pytest.mark.slow  # seconds of runs; CI runs it, -m 'not slow' skips it
-def test_resume_gives_the_same_json_as_an_uninterrupted_run(tmp_path, monkeypatch, capsys):
-    monkeypatch.setattr(lb_tasks, "execute_task", fake_execute_task)
-    full = tmp_path / "full"
-    assert main(["leaderboard", "--quick", "--workers", "1", "--out", str(full)]) == 0
-    calls = []
+def test_rank_ties_entries_whose_intervals_overlap():
+    """Rank = 1 + entries wholly above; overlapping intervals tie and name each other."""
+    from irp6_mj.studies.leaderboard import rank
 
-    def interrupted(task):
-        if len(calls) == 40:
-            raise KeyboardInterrupt
-        calls.append(task.key)
-        return fake_execute_task(task)
-
-    part = tmp_path / "part"
-    monkeypatch.setattr(lb_tasks, "execute_task", interrupted)
-    assert main(["leaderboard", "--quick", "--workers", "1", "--out", str(part)]) == 130
-    assert not (part / "leaderboard.json").exists() and len(list((part / "runs").glob("*.json"))) == 40
-    assert not list(part.rglob("*.tmp*"))
-    rerun = []
-    monkeypatch.setattr(lb_tasks, "execute_task", lambda t: rerun.append(t.key) or fake_execute_task(t))
-    assert main(["leaderboard", "--quick", "--workers", "1", "--out", str(part)]) == 0
-    assert not set(rerun) & set(calls)  # the saved runs were not run again
-    assert (part / "leaderboard.json").read_text() == (full / "leaderboard.json").read_text()
-    assert (part / "leaderboard.md").read_text() == (full / "leaderboard.md").read_text()
-    capsys.readouterr()
+    scored = {"a": {"score": 80, "lo": 75, "hi": 85}, "b": {"score": 77, "lo": 70, "hi": 82},
+              "c": {"score": 60, "lo": 55, "hi": 72}, "d": {"score": 30, "lo": 28, "hi": 32}}  # fmt: skip
+    out = {r["name"]: r for r in rank(scored)}
+    assert [r["name"] for r in rank(scored)] == ["a", "b", "c", "d"]
+    assert out["a"]["rank"] == 1 and out["b"]["rank"] == 1  # a and b overlap
+    assert out["c"]["rank"] == 2 and out["c"]["ties"] == ["b"]  # a lies wholly above c, b does not
+    assert out["d"]["rank"] == 4 and out["d"]["ties"] == []
+    assert out["a"]["ties"] == ["b"] and out["b"]["ties"] == ["a", "c"]
 
 
-def test_outputs_json_markdown_and_figure(tmp_path, monkeypatch):
-    monkeypatch.setattr(lb_tasks, "execute_task", fake_execute_task)
-    doc, _ = run_leaderboard(LeaderboardSpec.quick(), tmp_path, workers=1, progress=False)
-    paths = write_outputs(doc, tmp_path)
-    data = json.loads(paths["json"].read_text())
-    assert {"criteria", "levels", "success_rule", "scores", "runs"} <= set(data)
-    for c, info in data["criteria"].items():
-        assert {"unit", "max", "description"} <= set(info) and len(data["levels"][c]) == 3
-    for row in data["scores"].values():
-        assert set(row) == set(data["criteria"]) | {"overall"}
-    assert len(data["runs"]) == sum(len(data["levels"][c]) * (2 if i["random"] else 1)
-                                    for c, i in data["criteria"].items()) * len(data["scores"])  # fmt: skip
-    md = paths["table"].read_text()
-    assert "payload [%] (to 20 kg)" in md and "| 1 |" in md
-    assert paths["figure"].read_bytes()[:4] == b"\x89PNG"
+def test_identical_entries_merge_by_their_results_not_their_names():
+    """Entries whose runs have equal summaries are one row (the first named, the rest aliases),
+    whatever their names or parameters; one differing run keeps them apart."""
+    from irp6_mj.studies.leaderboard import merge_entries
 
-
-@pytest.mark.parametrize(
-    "argv, message",
-    [
-        (["--workers", "-1"], "workers = -1 is outside"),
-        (["--workers", "0"], "workers = 0 is outside"),
-        (["--workers", "two"], "invalid int value"),
-        (["--scenario", "nope"], "invalid choice: 'nope'"),
-        (["--backend", "mpi"], "invalid choice"),
-        (["--address", "auto"], "only used with backend 'ray'"),
-        (["--out", "FILE"], "is a file; expected a folder"),
-        (["--out", "FILE/sub"], "is not a writable folder"),
-    ],
-)
-def test_bad_input_one_line_exit_2_nothing_written(argv, message, tmp_path, capsys, monkeypatch):
-    def must_not_run(task):
-        raise AssertionError("a simulation started")
-
-    monkeypatch.setattr(lb_tasks, "execute_task", must_not_run)
-    (tmp_path / "FILE").write_text("x")
-    argv = [str(tmp_path / a) if a.startswith("FILE") else a for a in argv]
-    out = [] if "--out" in argv else ["--out", str(tmp_path / "o")]
-    try:
-        rc = main(["leaderboard", "--quick", *argv, *out])
-    except SystemExit as exc:  # argparse's own errors (a non-integer, an unknown choice)
-        rc = exc.code
-    assert rc == 2
-    err = capsys.readouterr().err
-    assert err.count("\n") == 1 and message in err and "Traceback" not in err
-    assert sorted(p.name for p in tmp_path.iterdir()) == ["FILE"] and (tmp_path / "FILE").read_text() == "x"
-
-
-@pytest.mark.slow
-def test_ray_gives_the_same_leaderboard_as_the_pool(tmp_path):
-    ray = pytest.importorskip("ray", reason="ray is not installed (optional extra: pip install -e '.[ray]')")
-    on_ray, _ = run_leaderboard(TINY, tmp_path / "ray", backend="ray", workers=2, progress=False)
-    pooled, _ = run_leaderboard(TINY, tmp_path / "pool", workers=2, progress=False)
-    assert not ray.is_initialized()
-    assert on_ray == pooled
-
-
-def test_readme_section_is_rendered_from_the_json(tmp_path, monkeypatch):
-    from irp6_mj.studies.docs import SECTIONS, leaderboard_section, replace_section
-
-    monkeypatch.setattr(lb_tasks, "execute_task", fake_execute_task)
-    doc, _ = run_leaderboard(TINY, tmp_path, workers=1, progress=False)
-    (tmp_path / "leaderboard").mkdir()
-    (tmp_path / "leaderboard" / "leaderboard.json").write_text(json.dumps(doc))
-    text = leaderboard_section(tmp_path)
-    row = next(ln for ln in text.splitlines() if "| ctc-pd/paper |" in ln)
-    assert f"| {doc['scores']['ctc-pd/paper']['overall']:.1f} |" in row
-    assert "(videos/figures/leaderboard.png)" in text and doc["success_rule"] in text
-    assert SECTIONS["leaderboard"] is leaderboard_section
-    readme = "a\n<!-- BEGIN leaderboard -->\nold\n<!-- END leaderboard -->\nb\n"
-    assert "old" not in replace_section(readme, "leaderboard", text)
+    summaries = [_summary(rms_error_rad=0.1), _summary(rms_error_rad=0.2), _summary(rms_error_rad=0.1)]
+    points = [{"entry": "x", "run": 0}, {"entry": "x", "run": 1}, {"entry": "y", "run": 2},
+              {"entry": "y", "run": 1}, {"entry": "z", "run": 1}, {"entry": "z", "run": 1}]  # fmt: skip
+    assert merge_entries(points, summaries) == {"x": ["y"], "z": []}

@@ -174,35 +174,15 @@ def robustness_section(runs: Path = ROOT / "runs") -> str:
 
 
 def leaderboard_section(runs: Path = ROOT / "runs") -> str:
-    """The robustness leaderboard from ``irp6 leaderboard``'s JSON (``runs/leaderboard/leaderboard.json``):
-    rules, the ranked tables, the criteria and the figure (copied to ``videos/figures/leaderboard.png``)."""
+    """The robustness leaderboard from ``irp6 leaderboard``'s JSON (``runs/leaderboard/leaderboard.json``),
+    rendered by :func:`irp6_mj.studies.leaderboard.output.readme_section` (the figure copied to
+    ``videos/figures/leaderboard.png``)."""
     import json
 
-    from irp6_mj.studies.leaderboard.output import criteria_table, ranked_table
+    from irp6_mj.studies.leaderboard.output import readme_section
 
     doc = json.loads((runs / "leaderboard" / "leaderboard.json").read_text())
-    lb = doc["leaderboard"]
-    return "\n".join([
-        f"`irp6 leaderboard --scenario {lb['scenario']}`: each criterion swept from nominal to its maximum in "
-        f"{lb['levels_per_criterion']} levels, {lb['seeds_per_random_level']} seeds per level where random, one "
-        f"criterion at a time ({doc['unique_runs']} distinct runs of {lb['duration_s']:g} s). Score: the share of "
-        "successful runs [%]; overall: the mean over criteria.",
-        "",
-        f"**Success rule**: {doc['success_rule']}.",
-        "",
-        ranked_table(doc),
-        "",
-        f"**Tracking only** ({doc['tracking_rule']}):",
-        "",
-        ranked_table(doc, "tracking_scores"),
-        "",
-        "Criteria:",
-        "",
-        criteria_table(doc),
-        "",
-        "![robustness leaderboard: scores per controller and criterion, and success against level]"
-        "(videos/figures/leaderboard.png)",
-    ])  # fmt: skip
+    return readme_section(doc, "videos/figures/leaderboard.png", heading="####")
 
 
 def media_section(videos: Path = ROOT / "videos") -> str:

@@ -35,9 +35,9 @@ def row_styles(doc: dict[str, Any]) -> dict[str, dict[str, Any]]:
     return out
 
 
-def _label(doc: dict[str, Any], row: str) -> str:
+def _label(doc: dict[str, Any], row: str, sep: str = " ") -> str:
     aliases = doc["rows"][row]["aliases"]
-    return f"{row} (= {', '.join(aliases)})" if aliases else row
+    return f"{row}{sep}(= {', '.join(aliases)})" if aliases else row
 
 
 def _new_figure(size: tuple[float, float]):
@@ -77,10 +77,11 @@ def summary_figure(doc: dict[str, Any], path: str | Path) -> None:
         kind = " (limit keeping)" if doc["leaderboard"]["tasks"][task]["limit_keeping"] else ""
         ax.set_title(f"{task}{kind}", fontsize=11)
         ax.set_xlim(0, 100)
+        ax.set_ylim(-0.6, len(rows) - 0.4)
         ax.set_xlabel("overall: successful runs [%]", fontsize=10)
         ax.grid(True, axis="x", alpha=0.3)
         ax.tick_params(labelsize=9)
-    axes[0].set_yticks(y, [_label(doc, r) for r in rows], fontsize=9)
+    axes[0].set_yticks(y, [_label(doc, r, "\n") for r in rows], fontsize=9)
     fig.suptitle("Robustness leaderboard: overall score and 95 % interval (overlapping bars tie)", fontsize=11)
     _save(fig, path)
 

@@ -106,7 +106,8 @@ def readme_section(doc: dict[str, Any], figure: str | None = "leaderboard.png", 
     ]  # fmt: skip
     for task, t in lb["tasks"].items():
         kind = "limit keeping, scored on its own" if t["limit_keeping"] else "robustness"
-        lines += [f"{heading} Task `{task}` ({kind})", "", ranked_table(doc, task), ""]
+        table = ranked_table(doc, task) if doc["ranking"][task] else "No row passes this task's nominal run."
+        lines += [f"{heading} Task `{task}` ({kind})", "", table, ""]
     lines += [
         f"Cells: the share of successful runs [%] over the levels off nominal (95 % interval) / the tolerance, the "
         f"first level at which a run failed (- : none up to the maximum); overall: the mean over criteria. "

@@ -47,23 +47,26 @@ def _canonical(obj: Any) -> bytes:
     return json.dumps(obj, sort_keys=True, separators=(",", ":"), allow_nan=False).encode()
 
 
+def tree_digest(root: Path, patterns: tuple[str, ...]) -> str:
+    """SHA-256 (hex) of the files under ``root`` matching ``patterns`` (their relative paths
+    and contents, in sorted order; ``__pycache__`` left out)."""
+    h = hashlib.sha256()
+    files = sorted({p for pat in patterns for p in root.rglob(pat) if "__pycache__" not in p.parts})
+    for p in files:
+        h.update(str(p.relative_to(root)).encode() + b"\0" + p.read_bytes() + b"\0")
+    return h.hexdigest()
+
+
 @lru_cache(maxsize=1)
 def fingerprint() -> dict[str, str]:
-    """``{"version", "source", "model"}``: the package version, the SHA-256 of every source
-    file of the package (``*.py``, ``*.json``; path and contents) and of the model files."""
+    """``{"version", "source", "model"}``: the package version, :func:`tree_digest` of the
+    package's source (``*.py``, ``*.json``) and of the model files (``*.xml``)."""
     import irp6_mj
     from irp6_mj.model.mjcf import MODEL_DIR
 
-    def digest(root: Path, patterns: tuple[str, ...]) -> str:
-        h = hashlib.sha256()
-        files = sorted({p for pat in patterns for p in root.rglob(pat) if "__pycache__" not in p.parts})
-        for p in files:
-            h.update(str(p.relative_to(root)).encode() + b"\0" + p.read_bytes() + b"\0")
-        return h.hexdigest()
-
     package = Path(irp6_mj.__file__).resolve().parent
-    return {"version": irp6_mj.__version__, "source": digest(package, ("*.py", "*.json")),
-            "model": digest(MODEL_DIR, ("*.xml",))}  # fmt: skip
+    return {"version": irp6_mj.__version__, "source": tree_digest(package, ("*.py", "*.json")),
+            "model": tree_digest(MODEL_DIR, ("*.xml",))}  # fmt: skip
 
 
 def content_key(spec: dict[str, Any], prints: dict[str, str] | None = None) -> str:

@@ -19,7 +19,7 @@ import json
 from typing import Any
 
 from irp6_mj.studies.leaderboard.criteria import BY_NAME
-from irp6_mj.studies.leaderboard.records import fingerprint
+from irp6_mj.studies.leaderboard import records
 from irp6_mj.studies.leaderboard.stats import CONFIDENCE, RESAMPLES, interval, rank
 from irp6_mj.studies.leaderboard.success import CLAUSES, SUCCESS_RULE, judge
 
@@ -107,7 +107,7 @@ def document(spec: Any, runs: list[Any], points: list[dict[str, Any]], levels: d
         ranking[t] = rank({row: s["overall"] for row, s in scores[t].items()})
     return {
         "leaderboard": spec.describe(),
-        "fingerprint": fingerprint(),
+        "fingerprint": records.fingerprint(),
         "success_rule": SUCCESS_RULE,
         "clauses": list(CLAUSES),
         "criteria": {c: BY_NAME[c].describe() for c in crits},

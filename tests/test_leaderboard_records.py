@@ -1,0 +1,210 @@
+"""The leaderboard's runs and records: resume, records that cannot lie, the fingerprint,
+the pool that stops when asked, the outputs (JSON, markdown, CSV, figures) and the CLI."""
+
+from __future__ import annotations
+
+import csv
+import hashlib
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from dataclasses import replace
+from pathlib import Path
+
+import pytest
+
+from irp6_mj.cli import main
+from irp6_mj.studies.leaderboard import (
+    IRP6_TASKS,
+    Entry,
+    LeaderboardSpec,
+    Setup,
+    Task,
+    available_cores,
+    plan,
+    run_leaderboard,
+    write_outputs,
+)
+from irp6_mj.studies.leaderboard import records as lb_records
+from irp6_mj.studies.leaderboard import tasks as lb_tasks
+from irp6_mj.studies.leaderboard.records import make_record, tree_digest
+
+
+def fake_execute_task(run):
+    """A deterministic stand-in for a simulation (settle error from a digest of the key; the
+    hybrid never settles, so it fails every task at nominal)."""
+    h = int(hashlib.sha256(run.key.encode()).hexdigest()[:8], 16) / 0xFFFFFFFF
+    settle = 0.5 if run.controller == "hybrid" else (0.001 if run.setup == Setup() else 0.04 * h)
+    summary = {"status": "ok", "qp_fallbacks": 0, "final_error_rad": settle, "settle_error_rad": settle,
+               "limit_violation_rad": 0.0, "rms_error_rad": h}  # fmt: skip
+    return make_record(run.key, run.spec, summary, 0.0)
+
+
+TINY = LeaderboardSpec(levels=2, seeds=2, entries=(Entry("ctc-pd/paper", "ctc-pd", "paper"),
+                       Entry("ctc-pd/again", "ctc-pd", "paper"), Entry("hybrid/paper", "hybrid", "paper")),
+                       criteria=("payload", "q_noise", "delay"))  # fmt: skip
+
+
+@pytest.fixture
+def fake(monkeypatch):
+    calls = []
+
+    def counted(run):
+        calls.append(run.key)
+        return fake_execute_task(run)
+
+    monkeypatch.setattr(lb_tasks, "execute_task", counted)
+    return calls
+
+
+def _write(tmp, spec=TINY):
+    doc, rows, ex = run_leaderboard(spec, tmp, workers=1, progress=False)
+    write_outputs(doc, rows, tmp)
+    return doc, rows, ex
+
+
+# ---------------------------------------------------------------- outputs
+def test_outputs_nominal_once_merged_rows_csv_and_figures(tmp_path, fake):
+    """leaderboard.json records the fingerprint, merges identical entries, lists a row that
+    fails nominal with its clause and ranks it nowhere; the CSV has one row per run point."""
+    doc, rows, ex = _write(tmp_path)
+    data = json.loads((tmp_path / "leaderboard.json").read_text())
+    assert data == json.loads(json.dumps(doc))
+    assert data["fingerprint"] == lb_records.fingerprint() and set(data["fingerprint"]) == {"version", "source",
+                                                                                           "model"}  # fmt: skip
+    assert data["rows"]["ctc-pd/paper"]["aliases"] == ["ctc-pd/again"] and "ctc-pd/again" not in data["rows"]
+    for task in data["leaderboard"]["tasks"]:
+        assert data["nominal"][task]["hybrid/paper"]["failed"] == ["settled"]
+        assert set(data["scores"][task]) == {"ctc-pd/paper"}
+        cell = data["scores"][task]["ctc-pd/paper"]["payload"]
+        assert {"score", "lo", "hi", "tolerance"} <= set(cell)
+        assert [r["name"] for r in data["ranking"][task]] == ["ctc-pd/paper"]
+    md = (tmp_path / "leaderboard.md").read_text()
+    assert data["success_rule"] in md and "fails: settled (0.5 rad off the goal)" in md
+    assert "ctc-pd/paper (= ctc-pd/again)" in md and md.count("### ") == 0 and "## Task `reach`" in md
+    with open(tmp_path / "leaderboard.csv", newline="") as fh:
+        table = list(csv.DictReader(fh))
+    _, points, _ = plan(TINY)
+    assert len(table) == len(points) == len(rows)
+    assert {r["arm"] for r in table} == {"irp6"} and {r["criterion"] for r in table} == {"nominal", "payload",
+                                                                                       "q_noise", "delay"}  # fmt: skip
+    hyb = [r for r in table if r["entry"] == "hybrid/paper"]
+    assert {r["outcome"] for r in hyb} == {"settled"} and all(r["success"] == "False" for r in hyb)
+    assert {r["row"] for r in table if r["entry"] == "ctc-pd/again"} == {"ctc-pd/paper"}
+    q = [r for r in table if r["criterion"] == "q_noise"]
+    assert {r["seed"] for r in q} == {"0", "1"} and {r["seed"] for r in table if r["criterion"] == "payload"} == {""}
+    for name in ("leaderboard.png", *(f"leaderboard-{t.name}.png" for t in IRP6_TASKS)):
+        assert (tmp_path / name).read_bytes()[:4] == b"\x89PNG"
+
+
+def test_readme_section_is_rendered_from_the_json(tmp_path, fake):
+    from irp6_mj.studies.docs import SECTIONS, leaderboard_section, replace_section
+
+    doc, _, _ = run_leaderboard(TINY, tmp_path, workers=1, progress=False)
+    (tmp_path / "leaderboard").mkdir()
+    (tmp_path / "leaderboard" / "leaderboard.json").write_text(json.dumps(doc))
+    text = leaderboard_section(tmp_path)
+    row = next(ln for ln in text.splitlines() if ln.startswith("| 1 | ctc-pd/paper"))
+    assert f"| {doc['scores']['reach']['ctc-pd/paper']['overall']['score']:.0f}" in row
+    assert "(videos/figures/leaderboard.png)" in text and doc["success_rule"] in text
+    assert SECTIONS["leaderboard"] is leaderboard_section
+    readme = "a\n<!-- BEGIN leaderboard -->\nold\n<!-- END leaderboard -->\nb\n"
+    assert "old" not in replace_section(readme, "leaderboard", text)
+
+
+# ---------------------------------------------------------------- records that cannot lie
+def _plant_nan(r):
+    r["summary"]["rms_error_rad"] = float("nan")
+    return json.dumps(r)
+
+
+BAD_RECORDS = {
+    "truncated": (lambda r: json.dumps(r)[:-40], "unreadable or truncated JSON"),
+    "key": (lambda r: json.dumps({**r, "key": "0" * 32}), "key = '00000000"),
+    "schema": (lambda r: json.dumps({**r, "schema": 1}), "schema = 1: expected 3"),
+    "type": (lambda r: json.dumps({**r, "summary": {**r["summary"], "rms_error_rad": "garbage"}}),
+             "summary.rms_error_rad = 'garbage': expected a number"),
+    "status": (lambda r: json.dumps({**r, "summary": {**r["summary"], "status": 12345}}),
+               "summary.status = 12345: expected one of"),
+    "nan": (_plant_nan, "summary.rms_error_rad = nan: expected a finite number"),
+    "range": (lambda r: json.dumps({**r, "summary": {**r["summary"], "settle_error_rad": -1.0}}),
+              "summary.settle_error_rad = -1.0: expected a number in [0, inf]"),
+    "fields": (lambda r: json.dumps({**r, "summary": {k: v for k, v in r["summary"].items() if k != "status"}}),
+               "summary fields: missing ['status']"),
+    "edited": (lambda r: json.dumps({**r, "summary": {**r["summary"], "settle_error_rad": 0.0}}),
+               "digest does not match"),
+    "spec": (lambda r: json.dumps({**r, "spec": {**r["spec"], "controller": "mpc"}}), "spec does not give the key"),
+    "fingerprint": (lambda r: json.dumps({**r, "fingerprint": {**r["fingerprint"], "source": "x"}}),
+                    "fingerprint or version differ"),
+}  # fmt: skip
+
+
+@pytest.mark.parametrize("kind", sorted(BAD_RECORDS))
+def test_a_bad_record_is_named_on_stderr_and_run_again(kind, tmp_path, fake, capsys):
+    """A planted bad record of each kind is named with what is wrong, run again (never used),
+    and the leaderboard ends as if it had never been there."""
+    clean, _, _ = run_leaderboard(TINY, tmp_path, workers=1, progress=False)
+    runs, _, _ = plan(TINY)
+    victim = next(r for r in runs if r.controller == "ctc-pd" and r.setup != Setup())
+    path = tmp_path / "runs" / f"{victim.key}.json"
+    plant, message = BAD_RECORDS[kind]
+    path.write_text(plant(json.loads(path.read_text())))
+    fake.clear()
+    capsys.readouterr()
+    again, _, ex = run_leaderboard(TINY, tmp_path, workers=1, progress=False)
+    err = capsys.readouterr().err
+    assert fake == [victim.key] and ex["ran"] == 1
+    assert f"bad record {path}" in err and message in err and err.count("\n") == 1
+    assert again == clean
+    assert lb_records.check_record(json.loads(path.read_text()), victim.key, victim.spec) is None
+
+
+def test_a_fingerprint_change_reruns_every_run(tmp_path, fake, monkeypatch):
+    """Records of other code (another source fingerprint) are never used: every run is run
+    again, and leaderboard.json records the fingerprint it was made with."""
+    run_leaderboard(TINY, tmp_path, workers=1, progress=False)
+    n = len(fake)
+    other = {**lb_records.fingerprint(), "source": "f" * 64}
+    monkeypatch.setattr(lb_records, "fingerprint", lambda: other)
+    doc, _, ex = run_leaderboard(TINY, tmp_path, workers=1, progress=False)
+    assert ex["ran"] == ex["runs"] == n and len(fake) == 2 * n
+    assert doc["fingerprint"] == other
+
+
+def test_tree_digest_changes_with_any_source_file(tmp_path):
+    (tmp_path / "a.py").write_text("x = 1\n")
+    (tmp_path / "sub").mkdir()
+    (tmp_path / "sub" / "b.json").write_text("{}")
+    d0 = tree_digest(tmp_path, ("*.py", "*.json"))
+    assert tree_digest(tmp_path, ("*.py", "*.json")) == d0
+    (tmp_path / "sub" / "b.json").write_text("{ }")
+    d1 = tree_digest(tmp_path, ("*.py", "*.json"))
+    (tmp_path / "sub" / "b.json").rename(tmp_path / "b.json")
+    assert len({d0, d1, tree_digest(tmp_path, ("*.py", "*.json"))}) == 3
+    (tmp_path / "notes.txt").write_text("ignored")
+    assert tree_digest(tmp_path, ("*.py", "*.json")) == tree_digest(tmp_path, ("*.json", "*.py"))
+
+
+def test_an_interrupted_sweep_keeps_whole_records_and_resumes_to_the_same_document(tmp_path, monkeypatch):
+    monkeypatch.setattr(lb_tasks, "execute_task", fake_execute_task)
+    full, _, _ = run_leaderboard(TINY, tmp_path / "full", workers=1, progress=False)
+    calls = []
+
+    def interrupted(run):
+        if len(calls) == 7:
+            raise KeyboardInterrupt
+        calls.append(run.key)
+        return fake_execute_task(run)
+
+    monkeypatch.setattr(lb_tasks, "execute_task", interrupted)
+    with pytest.raises(KeyboardInterrupt):
+        run_leaderboard(TINY, tmp_path / "part", workers=1, progress=False)
+    saved = sorted(p.stem for p in (tmp_path / "part" / "runs").glob("*.json"))
+    assert saved == sorted(calls) and not list((tmp_path / "part").rglob("*.tmp*"))
+    rerun = []
+    monkeypatch.setattr(lb_tasks, "execute_task", lambda r: rerun.append(r.key) or fake_execute_task(r))
+    part, _, _ = run_leaderboard(TINY, tmp_path / "part", workers=1, progress=False)
+    assert not set(rerun) & set(calls) and part == full
