@@ -208,3 +208,116 @@ def test_an_interrupted_sweep_keeps_whole_records_and_resumes_to_the_same_docume
     monkeypatch.setattr(lb_tasks, "execute_task", lambda r: rerun.append(r.key) or fake_execute_task(r))
     part, _, _ = run_leaderboard(TINY, tmp_path / "part", workers=1, progress=False)
     assert not set(rerun) & set(calls) and part == full
+
+
+# ---------------------------------------------------------------- the CLI and the pool
+@pytest.mark.parametrize(
+    "argv, message",
+    [
+        (["--workers", "-1"], "workers = -1 is outside"),
+        (["--workers", "0"], "workers = 0 is outside"),
+        (["--workers", "1000"], f"workers = 1000 is more than this machine's {available_cores()} cores"),
+        (["--workers", "two"], "invalid int value"),
+        (["--backend", "mpi"], "invalid choice"),
+        (["--address", "auto"], "only used with backend 'ray'"),
+        (["--out", "FILE"], "is a file; expected a folder"),
+        (["--out", "FILE/sub"], "is not a writable folder"),
+    ],
+)
+def test_bad_input_one_line_exit_2_nothing_written(argv, message, tmp_path, capsys, monkeypatch):
+    def must_not_run(run):
+        raise AssertionError("a simulation started")
+
+    monkeypatch.setattr(lb_tasks, "execute_task", must_not_run)
+    (tmp_path / "FILE").write_text("x")
+    argv = [str(tmp_path / a) if a.startswith("FILE") else a for a in argv]
+    out = [] if "--out" in argv else ["--out", str(tmp_path / "o")]
+    try:
+        rc = main(["leaderboard", "--quick", *argv, *out])
+    except SystemExit as exc:  # argparse's own errors (a non-integer, an unknown choice)
+        rc = exc.code
+    assert rc == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and message in err and "Traceback" not in err
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["FILE"] and (tmp_path / "FILE").read_text() == "x"
+
+
+SHORT = Task("short", "irp6", IRP6_TASKS[0].q_start, IRP6_TASKS[0].q_goal, 0.3, 0.9)
+"""A move short enough for tests that run real simulations."""
+SMALL = replace(TINY, tasks=(SHORT,), entries=(Entry("ctc-pd/paper", "ctc-pd", "paper"),
+                Entry("mpc/paper", "mpc", "paper")), criteria=("payload", "delay", "torque_noise"))  # fmt: skip
+
+
+@pytest.mark.slow  # seconds of runs; CI runs it, -m 'not slow' skips it
+def test_pool_and_serial_give_the_same_leaderboard(tmp_path):
+    serial, rows1, ex1 = run_leaderboard(SMALL, tmp_path / "serial", workers=1, progress=False)
+    pooled, rows2, ex2 = run_leaderboard(SMALL, tmp_path / "pool", workers=2, progress=False)
+    assert ex1["ran"] == ex2["ran"] == 2 * 9  # per controller: nominal, 2 payloads, 2 delays, 2 x 2 noise seeds
+    assert serial == pooled and rows1 == rows2
+    assert len({json.dumps([r["rms_error_rad"] for r in rows1])}) == 1 and len({r["rms_error_rad"] for r in rows1}) > 2
+
+
+_SWEEP = """
+import sys
+from dataclasses import replace
+from irp6_mj.cli.common import sigterm_raises
+from irp6_mj.studies.leaderboard import IRP6_TASKS, LeaderboardSpec, Entry, Task, run_leaderboard
+task = Task("short", "irp6", IRP6_TASKS[0].q_start, IRP6_TASKS[0].q_goal, 0.3, 2.0)
+spec = LeaderboardSpec(tasks=(task,), levels=30, seeds=30, entries=(Entry("mpc/paper", "mpc", "paper"),),
+                       criteria=("q_noise",))
+with sigterm_raises():
+    run_leaderboard(spec, sys.argv[1], workers=2, progress=False)
+"""
+
+
+@pytest.mark.slow  # seconds: the workers start, run, and are stopped
+@pytest.mark.parametrize("how", ["sigterm", "ctrl-c"])
+def test_sigterm_or_ctrl_c_stops_the_pool_within_5_s_keeping_whole_records(how, tmp_path):
+    """SIGTERM to the sweep, or Ctrl-C (SIGINT to its whole process group, as a terminal sends
+    it) mid-sweep: it exits within 5 s, no worker is left, every record written is whole
+    and checks, and no temporary file remains."""
+    out = tmp_path / "lb"
+    proc = subprocess.Popen([sys.executable, "-c", _SWEEP, str(out)], stderr=subprocess.PIPE, text=True,
+                            start_new_session=True)  # fmt: skip
+    try:
+        deadline = time.monotonic() + 120
+        while len(list((out / "runs").glob("*.json"))) < 3:
+            assert proc.poll() is None and time.monotonic() < deadline, "the sweep never got going"
+            time.sleep(0.05)
+        t0 = time.monotonic()
+        if how == "sigterm":
+            proc.send_signal(signal.SIGTERM)
+        else:
+            os.killpg(proc.pid, signal.SIGINT)
+        proc.wait(timeout=10)
+        stopped = time.monotonic() - t0
+    finally:
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)
+    assert stopped < 5.0 and proc.returncode != 0
+    assert ("Terminated" if how == "sigterm" else "KeyboardInterrupt") in proc.stderr.read()
+    while time.monotonic() < t0 + 5.0:  # no worker of the sweep is left (a zombie is reaped by init)
+        try:
+            os.killpg(proc.pid, 0)
+        except ProcessLookupError:
+            break
+        time.sleep(0.05)
+    else:
+        raise AssertionError("a process of the sweep outlived it by 5 s")
+    runs, _, _ = plan(LeaderboardSpec(tasks=(replace(SHORT, duration_s=2.0),), levels=30, seeds=30,
+                                      entries=(Entry("mpc/paper", "mpc", "paper"),), criteria=("q_noise",)))  # fmt: skip
+    spec_of = {r.key: r.spec for r in runs}
+    files = list((out / "runs").iterdir())
+    assert 3 <= len(files) < len(runs) and not [f for f in files if f.suffix != ".json" or ".tmp" in f.name]
+    for f in files:
+        assert lb_records.check_record(json.loads(f.read_text()), f.stem, spec_of[f.stem]) is None
+
+
+@pytest.mark.slow
+def test_ray_gives_the_same_leaderboard_as_the_pool(tmp_path):
+    ray = pytest.importorskip("ray", reason="ray is not installed (optional extra: pip install -e '.[ray]')")
+    small = replace(SMALL, criteria=("payload",))
+    on_ray, _, _ = run_leaderboard(small, tmp_path / "ray", backend="ray", workers=2, progress=False)
+    pooled, _, _ = run_leaderboard(small, tmp_path / "pool", workers=2, progress=False)
+    assert not ray.is_initialized()
+    assert on_ray == pooled
