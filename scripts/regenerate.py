@@ -57,14 +57,12 @@ def make_gif(mp4: Path, gif: Path, width: int = 480, fps: float = 10.0) -> None:
 
 
 def leaderboard() -> None:
-    """The full leaderboard, run afresh into runs/leaderboard, figure to videos/figures/.
+    """The full leaderboard into runs/leaderboard, figure to videos/figures/.
 
-    The runs saved there by an earlier leaderboard are removed first: their keys name the
-    run, not the code that ran it, so resuming from them could publish an older version's
-    numbers (``irp6 leaderboard`` itself still resumes, for an interrupted sweep).
+    It resumes from the runs saved there only where their records check: a record's key
+    digests the package source and model files, so a run of other code is run again.
     """
-    shutil.rmtree(ROOT / "runs" / "leaderboard" / "runs", ignore_errors=True)
-    irp6("leaderboard", "--scenario", "paper", "--out", "runs/leaderboard")
+    irp6("leaderboard", "--out", "runs/leaderboard")
     figures = ROOT / "videos" / "figures"
     figures.mkdir(parents=True, exist_ok=True)
     shutil.copy(ROOT / "runs" / "leaderboard" / "leaderboard.png", figures / "leaderboard.png")

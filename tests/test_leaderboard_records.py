@@ -139,6 +139,7 @@ BAD_RECORDS = {
     "spec": (lambda r: json.dumps({**r, "spec": {**r["spec"], "controller": "mpc"}}), "spec does not give the key"),
     "fingerprint": (lambda r: json.dumps({**r, "fingerprint": {**r["fingerprint"], "source": "x"}}),
                     "fingerprint or version differ"),
+    "wall_time": (lambda r: json.dumps({**r, "wall_time_s": "slow"}), "wall_time_s = 'slow': expected"),
 }  # fmt: skip
 
 
@@ -162,7 +163,7 @@ def test_a_bad_record_is_named_on_stderr_and_run_again(kind, tmp_path, fake, cap
     assert lb_records.check_record(json.loads(path.read_text()), victim.key, victim.spec) is None
 
 
-def test_a_fingerprint_change_reruns_every_run(tmp_path, fake, monkeypatch):
+def test_a_fingerprint_change_reruns_every_run(tmp_path, fake, monkeypatch, capsys):
     """Records of other code (another source fingerprint) are never used: every run is run
     again, and leaderboard.json records the fingerprint it was made with."""
     run_leaderboard(TINY, tmp_path, workers=1, progress=False)
@@ -172,6 +173,7 @@ def test_a_fingerprint_change_reruns_every_run(tmp_path, fake, monkeypatch):
     doc, _, ex = run_leaderboard(TINY, tmp_path, workers=1, progress=False)
     assert ex["ran"] == ex["runs"] == n and len(fake) == 2 * n
     assert doc["fingerprint"] == other
+    assert f"{n} records in {tmp_path / 'runs'} belong to no planned run" in capsys.readouterr().err
 
 
 def test_tree_digest_changes_with_any_source_file(tmp_path):

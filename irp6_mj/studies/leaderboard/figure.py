@@ -20,6 +20,8 @@ import numpy as np
 
 FAMILY_COLOURS = {"ctc-pd": "#1f77b4", "computed-torque": "#2ca02c", "mpc": "#d62728", "hybrid": "#9467bd"}
 """Colour of each controller family."""
+CURVE_OFFSET = 1.5
+"""Vertical shift between successive rows' curves [points], so equal curves stay visible."""
 _STYLES = (("-", "o"), ("--", "s"), (":", "^"), ("-.", "D"), ((0, (5, 1, 1, 1)), "v"))
 
 
@@ -94,18 +96,20 @@ def curves_figure(doc: dict[str, Any], task: str, path: str | Path) -> None:
     nrow = int(np.ceil(len(crits) / ncol))
     fig = _new_figure((3.3 * ncol, 2.9 * nrow + 1.2))
     axes = fig.subplots(nrow, ncol, squeeze=False).ravel()
+    ranked = list(doc["scores"][task])
+    offset = {row: CURVE_OFFSET * (i - (len(ranked) - 1) / 2) for i, row in enumerate(ranked)}
     for a, c in zip(axes, crits, strict=False):
         info, x = doc["criteria"][c], np.array(doc["levels"][c], float)
         for row, shares in doc["level_scores"][task][c].items():
             st = styles[row]
-            a.plot(x, shares, color=st["color"], ls=st["linestyle"], marker=st["marker"], ms=4, lw=1.5,
-                   label=_label(doc, row))  # fmt: skip
+            a.plot(x, np.asarray(shares) + offset[row], color=st["color"], ls=st["linestyle"], marker=st["marker"],
+                   ms=4, lw=1.5, label=_label(doc, row), alpha=0.85)  # fmt: skip
         if info["spacing"] == "log":
             a.set_xscale("log")
         if info["max"] < info["first"]:
             a.invert_xaxis()  # severity grows to the right
         a.set_xlabel(f"{info['label']} [{info['unit']}]", fontsize=10)
-        a.set_ylim(-5, 105)
+        a.set_ylim(-8, 108)
         a.grid(True, alpha=0.3)
         a.tick_params(labelsize=8)
     for a in axes[len(crits):]:
@@ -115,5 +119,7 @@ def curves_figure(doc: dict[str, Any], task: str, path: str | Path) -> None:
     handles, labels = axes[0].get_legend_handles_labels()
     if handles:
         fig.legend(handles, labels, loc="outside lower center", ncol=min(4, len(labels)), fontsize=9)
-    fig.suptitle(f"Task {task}: success against level (rows that pass its nominal run)", fontsize=11)
+    spread = CURVE_OFFSET * (len(ranked) - 1) / 2
+    fig.suptitle(f"Task {task}: success against level, rows that pass its nominal run (curves shifted by up to "
+                 f"+-{spread:.1f} points so that equal ones stay visible)", fontsize=11)  # fmt: skip
     _save(fig, path)

@@ -141,6 +141,9 @@ def check_record(record: Any, key: str, spec: dict[str, Any]) -> str | None:
         return problem
     if record.get("digest") != summary_digest(key, record["summary"]):
         return "digest does not match the key and summary (edited after it was written)"
+    wall = record.get("wall_time_s")
+    if isinstance(wall, bool) or not isinstance(wall, (int, float)) or not (math.isfinite(wall) and wall >= 0):
+        return f"wall_time_s = {wall!r}: expected a finite number of seconds >= 0"
     return None
 
 
@@ -149,7 +152,8 @@ def load_records(runs_dir: Path, planned: dict[str, dict[str, Any]], warn=None) 
 
     Every bad record (unreadable or truncated JSON, or one :func:`check_record` rejects)
     is named on stderr (or passed to ``warn``) with what is wrong, and left out, so it is
-    run again; its file is overwritten when the run finishes.
+    run again; its file is overwritten when the run finishes. Records of runs not planned
+    (other code, whose keys differ) are counted in one line and left alone.
     """
 
     def say(line: str) -> None:
@@ -170,6 +174,11 @@ def load_records(runs_dir: Path, planned: dict[str, dict[str, Any]], warn=None) 
             say(f"leaderboard: bad record {path}: {problem}; running it again")
             continue
         out[key] = record
+    if runs_dir.is_dir():
+        other = sum(1 for p in runs_dir.glob("*.json") if p.stem not in planned)
+        if other:
+            say(f"leaderboard: {other} records in {runs_dir} belong to no planned run (other code, model or "
+                "specification); ignored")  # fmt: skip
     return out
 
 

@@ -13,8 +13,8 @@ from irp6_mj.model.plant import check_count
 from irp6_mj.studies.leaderboard.criteria import BY_NAME, CRITERIA, Setup, setup_for
 from irp6_mj.studies.leaderboard.tasks import IRP6_TASKS, Entry, Run, Task, default_entries, make_run
 
-FULL_LEVELS, FULL_SEEDS = 8, 5
-QUICK_LEVELS, QUICK_SEEDS = 3, 2
+FULL_LEVELS, FULL_SEEDS = 8, 6
+QUICK_LEVELS, QUICK_SEEDS = 2, 2
 RUNS_DIR = "runs"
 """Sub-folder of the output folder holding one JSON record per finished run."""
 NOMINAL = "nominal"
