@@ -259,13 +259,26 @@ def test_pool_and_serial_give_the_same_leaderboard(tmp_path):
     assert len({json.dumps([r["rms_error_rad"] for r in rows1])}) == 1 and len({r["rms_error_rad"] for r in rows1}) > 2
 
 
+def _live_members(pgid: int) -> list[int]:
+    """Processes of the group ``pgid`` that are not zombies (Linux's /proc)."""
+    out = []
+    for stat in Path("/proc").glob("[0-9]*/stat"):
+        try:
+            fields = stat.read_text().rsplit(")", 1)[1].split()
+        except OSError:
+            continue
+        if int(fields[2]) == pgid and fields[0] != "Z":
+            out.append(int(stat.parent.name))
+    return out
+
+
 _SWEEP = """
 import sys
 from dataclasses import replace
 from irp6_mj.cli.common import sigterm_raises
 from irp6_mj.studies.leaderboard import IRP6_TASKS, LeaderboardSpec, Entry, Task, run_leaderboard
 task = Task("short", "irp6", IRP6_TASKS[0].q_start, IRP6_TASKS[0].q_goal, 0.3, 2.0)
-spec = LeaderboardSpec(tasks=(task,), levels=30, seeds=30, entries=(Entry("mpc/paper", "mpc", "paper"),),
+spec = LeaderboardSpec(tasks=(task,), levels=30, seeds=30, entries=(Entry("ctc-pd/paper", "ctc-pd", "paper"),),
                        criteria=("q_noise",))
 with sigterm_raises():
     run_leaderboard(spec, sys.argv[1], workers=2, progress=False)
@@ -298,16 +311,9 @@ def test_sigterm_or_ctrl_c_stops_the_pool_within_5_s_keeping_whole_records(how, 
             os.killpg(proc.pid, signal.SIGKILL)
     assert stopped < 5.0 and proc.returncode != 0
     assert ("Terminated" if how == "sigterm" else "KeyboardInterrupt") in proc.stderr.read()
-    while time.monotonic() < t0 + 5.0:  # no worker of the sweep is left (a zombie is reaped by init)
-        try:
-            os.killpg(proc.pid, 0)
-        except ProcessLookupError:
-            break
-        time.sleep(0.05)
-    else:
-        raise AssertionError("a process of the sweep outlived it by 5 s")
+    assert _live_members(proc.pid) == []  # no worker of the sweep is left (a zombie waits for init)
     runs, _, _ = plan(LeaderboardSpec(tasks=(replace(SHORT, duration_s=2.0),), levels=30, seeds=30,
-                                      entries=(Entry("mpc/paper", "mpc", "paper"),), criteria=("q_noise",)))  # fmt: skip
+                                      entries=(Entry("ctc-pd/paper", "ctc-pd", "paper"),), criteria=("q_noise",)))  # fmt: skip
     spec_of = {r.key: r.spec for r in runs}
     files = list((out / "runs").iterdir())
     assert 3 <= len(files) < len(runs) and not [f for f in files if f.suffix != ".json" or ".tmp" in f.name]

@@ -37,6 +37,18 @@ def row_styles(doc: dict[str, Any]) -> dict[str, dict[str, Any]]:
     return out
 
 
+def family_order(doc: dict[str, Any]) -> list[str]:
+    """The rows grouped by family (in :data:`FAMILY_COLOURS` order), each group in entry order."""
+    families = list(FAMILY_COLOURS)
+    rows = list(doc["rows"])
+
+    def key(row: str) -> tuple[int, int]:
+        family = doc["rows"][row]["controller"]
+        return (families.index(family) if family in families else len(families), rows.index(row))
+
+    return sorted(rows, key=key)
+
+
 def _label(doc: dict[str, Any], row: str, sep: str = " ") -> str:
     aliases = doc["rows"][row]["aliases"]
     return f"{row}{sep}(= {', '.join(aliases)})" if aliases else row
@@ -60,7 +72,7 @@ def _save(fig: Any, path: str | Path) -> None:
 
 def summary_figure(doc: dict[str, Any], path: str | Path) -> None:
     """Each task's overall scores with 95 % intervals, one line per row (see the module)."""
-    tasks, rows = list(doc["leaderboard"]["tasks"]), list(doc["rows"])
+    tasks, rows = list(doc["leaderboard"]["tasks"]), family_order(doc)
     styles = row_styles(doc)
     fig = _new_figure((4.2 * len(tasks) + 2.6, 0.55 * len(rows) + 1.6))
     axes = fig.subplots(1, len(tasks), sharey=True, squeeze=False)[0]
@@ -96,16 +108,20 @@ def curves_figure(doc: dict[str, Any], task: str, path: str | Path) -> None:
     nrow = int(np.ceil(len(crits) / ncol))
     fig = _new_figure((3.3 * ncol, 2.9 * nrow + 1.2))
     axes = fig.subplots(nrow, ncol, squeeze=False).ravel()
-    ranked = list(doc["scores"][task])
+    ranked = [row for row in family_order(doc) if row in doc["scores"][task]]
     offset = {row: CURVE_OFFSET * (i - (len(ranked) - 1) / 2) for i, row in enumerate(ranked)}
     for a, c in zip(axes, crits, strict=False):
         info, x = doc["criteria"][c], np.array(doc["levels"][c], float)
-        for row, shares in doc["level_scores"][task][c].items():
-            st = styles[row]
+        for row in ranked:
+            shares, st = doc["level_scores"][task][c][row], styles[row]
             a.plot(x, np.asarray(shares) + offset[row], color=st["color"], ls=st["linestyle"], marker=st["marker"],
                    ms=4, lw=1.5, label=_label(doc, row), alpha=0.85)  # fmt: skip
         if info["spacing"] == "log":
+            from matplotlib.ticker import FormatStrFormatter, NullFormatter
+
             a.set_xscale("log")
+            a.xaxis.set_major_formatter(FormatStrFormatter("%g"))
+            a.xaxis.set_minor_formatter(NullFormatter())
         if info["max"] < info["first"]:
             a.invert_xaxis()  # severity grows to the right
         a.set_xlabel(f"{info['label']} [{info['unit']}]", fontsize=10)
