@@ -2,14 +2,11 @@
 
 from __future__ import annotations
 
-import hashlib
-import json
 from dataclasses import replace
 
 import numpy as np
 import pytest
 
-from irp6_mj.cli import main
 from irp6_mj.errors import ParameterError
 from irp6_mj.model.params import NJ, PAPER
 from irp6_mj.simulation.faults import MeasurementNoise
@@ -29,13 +26,9 @@ from irp6_mj.studies.leaderboard import (
     VelocityFilter,
     judge,
     plan,
-    run_leaderboard,
     setup_for,
     summarise_run,
-    write_outputs,
 )
-from irp6_mj.studies.leaderboard import tasks as lb_tasks
-from irp6_mj.studies.leaderboard.records import make_record
 
 
 # ---------------------------------------------------------------- perturbations

@@ -29,7 +29,9 @@ def main(args: argparse.Namespace) -> int:
     if not existing.is_dir() or not os.access(existing, os.W_OK | os.X_OK):
         raise ParameterError(f"--out {str(out)!r} cannot be created: {str(existing)!r} is not a writable folder")
     runs, points, _ = plan(spec)
-    where = f"ray ({address or 'local instance'})" if backend == "ray" else f"{workers or available_cores()} local workers"
+    where = (
+        f"ray ({address or 'local instance'})" if backend == "ray" else f"{workers or available_cores()} local workers"
+    )
     print(f"leaderboard: {len(points)} points, {len(runs)} distinct runs on {len(spec.tasks or ())} tasks, {where}",
           flush=True)  # fmt: skip
     doc, rows, execution = run_leaderboard(spec, out, backend=backend, workers=workers, address=address)

@@ -128,7 +128,7 @@ def curves_figure(doc: dict[str, Any], task: str, path: str | Path) -> None:
         a.set_ylim(-8, 108)
         a.grid(True, alpha=0.3)
         a.tick_params(labelsize=8)
-    for a in axes[len(crits):]:
+    for a in axes[len(crits) :]:
         a.set_visible(False)
     for a in axes[::ncol]:
         a.set_ylabel("successful runs [%]", fontsize=10)

@@ -14,7 +14,9 @@ from irp6_mj.studies.leaderboard.scoring import CSV_COLUMNS
 
 
 def _interval(s: dict[str, float]) -> str:
-    return f"{s['score']:.0f}" if s["lo"] == s["hi"] == s["score"] else f"{s['score']:.0f} ({s['lo']:.0f}-{s['hi']:.0f})"
+    return (
+        f"{s['score']:.0f}" if s["lo"] == s["hi"] == s["score"] else f"{s['score']:.0f} ({s['lo']:.0f}-{s['hi']:.0f})"
+    )
 
 
 def _row_name(doc: dict[str, Any], row: str) -> str:

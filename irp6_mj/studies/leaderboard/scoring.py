@@ -18,8 +18,8 @@ from __future__ import annotations
 import json
 from typing import Any
 
-from irp6_mj.studies.leaderboard.criteria import BY_NAME
 from irp6_mj.studies.leaderboard import records
+from irp6_mj.studies.leaderboard.criteria import BY_NAME
 from irp6_mj.studies.leaderboard.stats import CONFIDENCE, RESAMPLES, interval, rank
 from irp6_mj.studies.leaderboard.success import CLAUSES, SUCCESS_RULE, judge
 
@@ -117,8 +117,12 @@ def document(spec: Any, runs: list[Any], points: list[dict[str, Any]], levels: d
         "scores": scores,
         "ranking": ranking,
         "level_scores": level_scores,
-        "interval": {"confidence": CONFIDENCE, "resamples": RESAMPLES, "mid_range": list(MID_RANGE),
-                     "widest_mid_range_half_width": widest},  # fmt: skip
+        "interval": {
+            "confidence": CONFIDENCE,
+            "resamples": RESAMPLES,
+            "mid_range": list(MID_RANGE),
+            "widest_mid_range_half_width": widest,
+        },  # fmt: skip
         "unique_runs": len(runs),
         "points": len(points),
     }

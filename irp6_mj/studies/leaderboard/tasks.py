@@ -14,12 +14,11 @@ import numpy as np
 from irp6_mj.control.overrides import with_overrides
 from irp6_mj.control.params import ControllerSet
 from irp6_mj.control.sets import parameter_set
-from irp6_mj.model.params import PAPER
-from irp6_mj.simulation.runner import controller_parameters, run
-from irp6_mj.studies.leaderboard.criteria import Setup
 from irp6_mj.errors import ParameterError
-from irp6_mj.model.params import limit_violation
+from irp6_mj.model.params import PAPER, limit_violation
+from irp6_mj.simulation.runner import controller_parameters, run
 from irp6_mj.simulation.scenarios import Scenario
+from irp6_mj.studies.leaderboard.criteria import Setup
 from irp6_mj.studies.leaderboard.records import content_key, make_record
 from irp6_mj.studies.leaderboard.success import SETTLE_WINDOW_S
 
@@ -209,7 +208,6 @@ def execute_task(run_: Run) -> dict[str, Any]:
     ``error`` and the exception's one-line message under ``error``; it fails the rule.
     """
     from irp6_mj.model.plant import perturbed_plant
-    from irp6_mj.simulation.runner import run
 
     sc = run_.task.scenario()
     # Pulses land in the first half of the run, so the second half shows the recovery.
