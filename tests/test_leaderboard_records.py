@@ -321,6 +321,24 @@ def test_sigterm_or_ctrl_c_stops_the_pool_within_5_s_keeping_whole_records(how, 
         assert lb_records.check_record(json.loads(f.read_text()), f.stem, spec_of[f.stem]) is None
 
 
+class _DiesWhenUnpickled:
+    """A "run" that kills the worker process that unpickles it (exit status 3)."""
+
+    def __reduce__(self):
+        return (os._exit, (3,))
+
+
+@pytest.mark.slow  # a second: two workers start
+def test_a_worker_that_dies_stops_the_sweep_with_one_error_not_a_hang():
+    """A dead worker is noticed and named (its run would otherwise never come back)."""
+    from irp6_mj.studies.leaderboard.pool import WorkerError, run_all
+
+    t0 = time.monotonic()
+    with pytest.raises(WorkerError, match=r"a worker process died \(exit status 3\)"):
+        run_all([_DiesWhenUnpickled(), _DiesWhenUnpickled()], lambda record: None, workers=2, progress=False)
+    assert time.monotonic() - t0 < 30
+
+
 @pytest.mark.slow
 def test_ray_gives_the_same_leaderboard_as_the_pool(tmp_path):
     ray = pytest.importorskip("ray", reason="ray is not installed (optional extra: pip install -e '.[ray]')")

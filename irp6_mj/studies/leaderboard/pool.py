@@ -1,11 +1,13 @@
 """Running the leaderboard's runs: in this process, a local pool that stops when asked, or Ray.
 
-The local pool (:func:`run_all`) hands each finished record to ``on_result`` in this
-process (which saves it atomically), so an interrupted sweep keeps every finished record
-and leaves no partial one. Its workers ignore SIGINT (Ctrl-C reaches this process, not a
-worker mid-run); on Ctrl-C, SIGTERM (once the command line turns it into an exception) or
-any error, the pool's workers are terminated at once, so the sweep stops in well under
-a second whatever run is in flight.
+The local pool (:func:`run_all`: spawned worker processes fed by a queue) hands each
+finished record to ``on_result`` in this process (which saves it atomically), so an
+interrupted sweep keeps every finished record and leaves no partial one. Its workers
+ignore SIGINT (Ctrl-C reaches this process, not a worker mid-run); on Ctrl-C, SIGTERM
+(once the command line turns it into an exception) or any error, the workers are
+terminated at once, so the sweep stops in well under a second whatever run is in
+flight. A worker that dies (killed, out of memory) or a run that raises stops the sweep
+with a :class:`WorkerError`, never a hang.
 
 ``--workers`` is at most :func:`available_cores` (more is refused, in one line).
 """
@@ -18,8 +20,12 @@ import sys
 from collections.abc import Callable, Sequence
 from typing import Any
 
-from irp6_mj.errors import ParameterError
+from irp6_mj.errors import Irp6Error, ParameterError
 from irp6_mj.validation import check_count
+
+class WorkerError(Irp6Error):
+    """A worker process died, or a run raised in it (the finished records are kept)."""
+
 
 _THREAD_VARS = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")
 
@@ -105,26 +111,65 @@ def run_all(
                 on_result(_call(r))
                 bar.update()
             return
-        import multiprocessing as mp
+        _run_processes(runs, on_result, workers, bar)
 
-        # One BLAS thread per worker; the children read the environment when they import numpy.
-        saved = {v: os.environ.get(v) for v in _THREAD_VARS}
-        os.environ.update(dict.fromkeys(_THREAD_VARS, "1"))
+
+def _worker(todo: Any, done: Any) -> None:
+    """A worker process: run each ``(index, run)`` of ``todo`` until ``None``, put
+    ``(index, record, error)`` on ``done``."""
+    _ignore_sigint()
+    while (item := todo.get()) is not None:
+        i, run = item
         try:
-            pool = mp.get_context("spawn").Pool(workers, initializer=_ignore_sigint)
-        finally:
-            for v, old in saved.items():
-                if old is None:
-                    os.environ.pop(v, None)
-                else:
-                    os.environ[v] = old
-        try:
-            for record in pool.imap_unordered(_call, runs, chunksize=1):
-                on_result(record)
-                bar.update()
-        except BaseException:  # Ctrl-C, SIGTERM, a failed run: stop every worker now
-            pool.terminate()
-            pool.join()
-            raise
-        pool.close()
-        pool.join()
+            done.put((i, _call(run), None))
+        except Exception as exc:  # reported in the main process, which stops the sweep
+            done.put((i, None, f"{type(exc).__name__}: {' '.join(str(exc).split())}"[:300]))
+
+
+def _run_processes(runs: Sequence[Any], on_result: Callable[[dict[str, Any]], None], workers: int, bar: Any) -> None:
+    import multiprocessing as mp
+    import queue
+
+    ctx = mp.get_context("spawn")
+    todo, done = ctx.Queue(), ctx.Queue()
+    for item in enumerate(runs):
+        todo.put(item)
+    for _ in range(workers):
+        todo.put(None)
+    # One BLAS thread per worker; the children read the environment when they import numpy.
+    saved = {v: os.environ.get(v) for v in _THREAD_VARS}
+    os.environ.update(dict.fromkeys(_THREAD_VARS, "1"))
+    procs = [ctx.Process(target=_worker, args=(todo, done), daemon=True) for _ in range(workers)]
+    try:
+        for p in procs:
+            p.start()
+    finally:
+        for v, old in saved.items():
+            if old is None:
+                os.environ.pop(v, None)
+            else:
+                os.environ[v] = old
+    try:
+        for _ in range(len(runs)):
+            while True:
+                try:
+                    i, record, error = done.get(timeout=0.2)
+                    break
+                except queue.Empty:
+                    dead = [p.exitcode for p in procs if p.exitcode not in (None, 0)]
+                    if dead:
+                        raise WorkerError(f"a worker process died (exit status {dead[0]}); the records finished "
+                                          "so far are kept") from None  # fmt: skip
+            if error is not None:
+                raise WorkerError(f"run {runs[i].key} failed: {error}")
+            on_result(record)
+            bar.update()
+    finally:  # done, Ctrl-C, SIGTERM or a failure: no worker outlives the sweep
+        for p in procs:
+            if p.is_alive():
+                p.terminate()
+        for p in procs:
+            p.join(timeout=5.0)
+        for q in (todo, done):
+            q.cancel_join_thread()  # what is still queued is dropped, not flushed at exit
+            q.close()
