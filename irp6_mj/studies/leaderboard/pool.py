@@ -23,6 +23,7 @@ from typing import Any
 from irp6_mj.errors import Irp6Error, ParameterError
 from irp6_mj.validation import check_count
 
+
 class WorkerError(Irp6Error):
     """A worker process died, or a run raised in it (the finished records are kept)."""
 
