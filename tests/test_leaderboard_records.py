@@ -69,7 +69,8 @@ def _write(tmp, spec=TINY):
 # ---------------------------------------------------------------- outputs
 def test_outputs_nominal_once_merged_rows_csv_and_figures(tmp_path, fake):
     """leaderboard.json records the fingerprint, merges identical entries, lists a row that
-    fails nominal with its clause and ranks it nowhere; the CSV has one row per run point."""
+    fails nominal with its clause, ranks it nowhere and runs none of its perturbed runs;
+    the CSV has one row per run point."""
     doc, rows, ex = _write(tmp_path)
     data = json.loads((tmp_path / "leaderboard.json").read_text())
     assert data == json.loads(json.dumps(doc))
@@ -87,12 +88,15 @@ def test_outputs_nominal_once_merged_rows_csv_and_figures(tmp_path, fake):
     assert "ctc-pd/paper (= ctc-pd/again)" in md and md.count("### ") == 0 and "## Task `reach`" in md
     with open(tmp_path / "leaderboard.csv", newline="") as fh:
         table = list(csv.DictReader(fh))
-    _, points, _ = plan(TINY)
-    assert len(table) == len(points) == len(rows)
+    runs, points, _ = plan(TINY)
+    perturbed_hybrid = [p for p in points if p["entry"] == "hybrid/paper" and p["criterion"] != "nominal"]
+    assert len(table) == len(points) - len(perturbed_hybrid) == len(rows)
+    assert not {runs[p["run"]].key for p in perturbed_hybrid} & set(fake) and ex["ran"] == len(fake)
     assert {r["arm"] for r in table} == {"irp6"} and {r["criterion"] for r in table} == {"nominal", "payload",
                                                                                        "q_noise", "delay"}  # fmt: skip
     hyb = [r for r in table if r["entry"] == "hybrid/paper"]
     assert {r["outcome"] for r in hyb} == {"settled"} and all(r["success"] == "False" for r in hyb)
+    assert {r["criterion"] for r in hyb} == {"nominal"} and len(hyb) == len(IRP6_TASKS)
     assert {r["row"] for r in table if r["entry"] == "ctc-pd/again"} == {"ctc-pd/paper"}
     q = [r for r in table if r["criterion"] == "q_noise"]
     assert {r["seed"] for r in q} == {"0", "1"} and {r["seed"] for r in table if r["criterion"] == "payload"} == {""}
@@ -220,6 +224,8 @@ def test_an_interrupted_sweep_keeps_whole_records_and_resumes_to_the_same_docume
         (["--workers", "0"], "workers = 0 is outside"),
         (["--workers", "1000"], f"workers = 1000 is more than this machine's {available_cores()} cores"),
         (["--workers", "two"], "invalid int value"),
+        (["--seeds", "0"], "expected a positive integer, got '0'"),
+        (["--levels", "x"], "expected a positive integer, got 'x'"),
         (["--backend", "mpi"], "invalid choice"),
         (["--address", "auto"], "only used with backend 'ray'"),
         (["--out", "FILE"], "is a file; expected a folder"),

@@ -6,6 +6,7 @@ import argparse
 from pathlib import Path
 from typing import Any
 
+from irp6_mj.cli.common import positive_int
 from irp6_mj.errors import ParameterError
 from irp6_mj.studies.leaderboard.study import FULL_LEVELS, FULL_SEEDS, QUICK_LEVELS, QUICK_SEEDS, LeaderboardSpec
 
@@ -13,13 +14,15 @@ from irp6_mj.studies.leaderboard.study import FULL_LEVELS, FULL_SEEDS, QUICK_LEV
 def main(args: argparse.Namespace) -> int:
     """Run ``irp6 leaderboard`` with parsed ``args``; the exit status."""
     import os
+    from dataclasses import replace
 
     from irp6_mj.studies.leaderboard.output import ranked_table, write_outputs
     from irp6_mj.studies.leaderboard.pool import available_cores, check_workers
     from irp6_mj.studies.leaderboard.study import plan, run_leaderboard
     from irp6_mj.studies.robustness.backends import check_backend
 
-    spec = (LeaderboardSpec.quick() if args.quick else LeaderboardSpec()).validated()
+    spec = LeaderboardSpec.quick() if args.quick else LeaderboardSpec()
+    spec = replace(spec, levels=args.levels or spec.levels, seeds=args.seeds or spec.seeds).validated()
     backend, _, address = check_backend(args.backend, None, args.address)
     workers = check_workers(args.workers, backend, address)
     out = Path(args.out)
@@ -63,6 +66,10 @@ def add_parser(subparsers: Any) -> argparse.ArgumentParser:
                    "records already saved in its runs/ are not run again")  # fmt: skip
     p.add_argument("--quick", action="store_true", help=f"{QUICK_LEVELS} levels per criterion and {QUICK_SEEDS} "
                    f"seeds (default {FULL_LEVELS} levels, {FULL_SEEDS} seeds)")  # fmt: skip
+    p.add_argument("--levels", type=positive_int, help="levels per criterion off nominal (overrides the default "
+                   "or --quick's)")  # fmt: skip
+    p.add_argument("--seeds", type=positive_int, help="seeds per level of a random criterion (overrides the default "
+                   "or --quick's; more seeds narrow the intervals)")  # fmt: skip
     p.add_argument("--workers", type=int, help="parallel processes, at most this machine's cores (default: all; "
                    "1: in-process)")  # fmt: skip
     p.add_argument("--backend", default="local", choices=BACKENDS, help="local process pool (default) or a Ray cluster")

@@ -107,6 +107,24 @@ def plan(spec: LeaderboardSpec) -> tuple[list[Run], list[dict[str, Any]], dict[s
     return runs, points, levels
 
 
+def prune(runs: list[Run], points: list[dict[str, Any]],
+          failed: set[tuple[str, str]]) -> tuple[list[Run], list[dict[str, Any]]]:  # fmt: skip
+    """The plan without the perturbed points of the (task, entry) pairs in ``failed`` (those
+    that fail the task at nominal: they are not ranked there, so their runs are not needed);
+    the runs re-indexed, the unused ones left out."""
+    kept_runs: list[Run] = []
+    index: dict[int, int] = {}
+    kept = []
+    for p in points:
+        if p["criterion"] != NOMINAL and (p["task"], p["entry"]) in failed:
+            continue
+        if p["run"] not in index:
+            index[p["run"]] = len(kept_runs)
+            kept_runs.append(runs[p["run"]])
+        kept.append({**p, "run": index[p["run"]]})
+    return kept_runs, kept
+
+
 def run_leaderboard(
     spec: LeaderboardSpec,
     out: str | Path,
@@ -118,19 +136,22 @@ def run_leaderboard(
 ) -> tuple[dict[str, Any], list[dict[str, Any]], dict[str, Any]]:
     """Run (or resume) the leaderboard into ``out``.
 
-    Every finished run is saved at once, atomically, as ``out/runs/<key>.json``; good
-    records already there are not run again (bad ones are named on stderr and run again),
-    so an interrupted leaderboard resumes where it stopped and ends with the same
-    document as an uninterrupted one.
+    First every (task, entry)'s nominal run; then the perturbed runs of the pairs that
+    pass it (a pair that fails is listed with its clauses, not ranked, so its perturbed
+    runs would be wasted). Every finished run is saved at once, atomically, as
+    ``out/runs/<key>.json``; good records already there are not run again (bad ones are
+    named on stderr and run again), so an interrupted leaderboard resumes where it
+    stopped and ends with the same document as an uninterrupted one.
 
     Returns:
         ``(document, rows, execution)``: the JSON document (no wall times in it), one row
         per point (:func:`~irp6_mj.studies.leaderboard.scoring.run_rows`), and how it ran
-        (backend, workers, runs planned and run now, wall time [s]).
+        (backend, workers, runs needed and run now, wall time [s]).
     """
     from irp6_mj.studies.leaderboard.pool import check_workers, run_all
     from irp6_mj.studies.leaderboard.records import load_records, save_record
     from irp6_mj.studies.leaderboard.scoring import document, run_rows
+    from irp6_mj.studies.leaderboard.success import judge
     from irp6_mj.studies.robustness.backends import check_backend
 
     spec = spec.validated()
@@ -139,17 +160,26 @@ def run_leaderboard(
     runs, points, levels = plan(spec)
     runs_dir = Path(out) / RUNS_DIR
     saved = load_records(runs_dir, {r.key: r.spec for r in runs})
-    todo = [r for r in runs if r.key not in saved]
     t0 = time.perf_counter()
+    ran: list[Run] = []
 
     def keep(record: dict[str, Any]) -> None:
         save_record(runs_dir, record)
         saved[record["key"]] = record
 
-    run_all(todo, keep, backend=backend, workers=workers, address=address, progress=progress)
+    def run_missing(wanted: list[Run]) -> None:
+        todo = list({r.key: r for r in wanted if r.key not in saved}.values())
+        run_all(todo, keep, backend=backend, workers=workers, address=address, progress=progress)
+        ran.extend(todo)
+
+    nominal = [p for p in points if p["criterion"] == NOMINAL]
+    run_missing([runs[p["run"]] for p in nominal])
+    failed = {(p["task"], p["entry"]) for p in nominal if not judge(saved[runs[p["run"]].key]["summary"])["success"]}
+    runs, points = prune(runs, points, failed)
+    run_missing(runs)
     wall = time.perf_counter() - t0
-    execution = {"backend": backend, "workers": workers, "runs": len(runs), "ran": len(todo), "wall_time_s": wall,
-                 "run_time_s": sum(saved[r.key]["wall_time_s"] for r in todo)}  # fmt: skip
+    execution = {"backend": backend, "workers": workers, "runs": len(runs), "ran": len(ran), "wall_time_s": wall,
+                 "run_time_s": sum(saved[r.key]["wall_time_s"] for r in ran)}  # fmt: skip
     summaries = [saved[r.key]["summary"] for r in runs]
     doc = document(spec, runs, points, levels, summaries)
     return doc, run_rows(doc, runs, points, summaries), execution
