@@ -43,7 +43,7 @@ def fake_execute_task(run):
     return make_record(run.key, run.spec, summary, 0.0)
 
 
-TINY = LeaderboardSpec(levels=2, seeds=2, entries=(Entry("ctc-pd/paper", "ctc-pd", "paper"),
+TINY = LeaderboardSpec(levels=2, seeds=2, seeds_mixed=2, entries=(Entry("ctc-pd/paper", "ctc-pd", "paper"),
                        Entry("ctc-pd/again", "ctc-pd", "paper"), Entry("hybrid/paper", "hybrid", "paper")),
                        criteria=("payload", "q_noise", "delay"))  # fmt: skip
 
@@ -102,6 +102,30 @@ def test_outputs_nominal_once_merged_rows_csv_and_figures(tmp_path, fake):
     assert {r["seed"] for r in q} == {"0", "1"} and {r["seed"] for r in table if r["criterion"] == "payload"} == {""}
     for name in ("leaderboard.png", *(f"leaderboard-{t.name}.png" for t in IRP6_TASKS)):
         assert (tmp_path / name).read_bytes()[:4] == b"\x89PNG"
+
+
+def test_levels_whose_runs_disagree_get_the_extra_seeds(tmp_path, fake):
+    """A level of a random criterion whose first seeds disagree is run with seeds up to
+    seeds_mixed; a level whose seeds agree keeps its first seeds; the score is the mean
+    over levels of each level's share."""
+    spec = replace(TINY, levels=3, seeds=2, seeds_mixed=5, entries=TINY.entries[:1], criteria=("q_noise",))
+    doc, rows, _ = run_leaderboard(spec, tmp_path, workers=1, progress=False)
+    by_level = {}
+    for r in rows:
+        if r["criterion"] == "q_noise":
+            by_level.setdefault((r["task"], r["level"]), []).append((r["seed"], r["success"]))
+    sizes = set()
+    for (task, _), got in by_level.items():
+        first = [ok for seed, ok in got if seed < 2]
+        mixed = any(first) and not all(first)
+        assert sorted(seed for seed, _ in got) == list(range(5 if mixed else 2))
+        sizes.add(len(got))
+    assert sizes == {2, 5}  # the fake's digests give both kinds
+    for task in doc["scores"]:
+        shares = [
+            sum(ok for _, ok in by_level[(task, lv)]) / len(by_level[(task, lv)]) for lv in doc["levels"]["q_noise"]
+        ]
+        assert doc["scores"][task]["ctc-pd/paper"]["q_noise"]["score"] == pytest.approx(100 * sum(shares) / 3, abs=0.05)
 
 
 def test_readme_section_is_rendered_from_the_json(tmp_path, fake):

@@ -8,7 +8,15 @@ from typing import Any
 
 from irp6_mj.cli.common import positive_int
 from irp6_mj.errors import ParameterError
-from irp6_mj.studies.leaderboard.study import FULL_LEVELS, FULL_SEEDS, QUICK_LEVELS, QUICK_SEEDS, LeaderboardSpec
+from irp6_mj.studies.leaderboard.study import (
+    FULL_LEVELS,
+    FULL_SEEDS,
+    FULL_SEEDS_MIXED,
+    QUICK_LEVELS,
+    QUICK_SEEDS,
+    QUICK_SEEDS_MIXED,
+    LeaderboardSpec,
+)
 
 
 def main(args: argparse.Namespace) -> int:
@@ -22,7 +30,9 @@ def main(args: argparse.Namespace) -> int:
     from irp6_mj.studies.robustness.backends import check_backend
 
     spec = LeaderboardSpec.quick() if args.quick else LeaderboardSpec()
-    spec = replace(spec, levels=args.levels or spec.levels, seeds=args.seeds or spec.seeds).validated()
+    seeds = args.seeds or spec.seeds
+    mixed = args.seeds_mixed or max(seeds, spec.seeds_mixed)
+    spec = replace(spec, levels=args.levels or spec.levels, seeds=seeds, seeds_mixed=mixed).validated()
     backend, _, address = check_backend(args.backend, None, args.address)
     workers = check_workers(args.workers, backend, address)
     out = Path(args.out)
@@ -64,12 +74,15 @@ def add_parser(subparsers: Any) -> argparse.ArgumentParser:
 
     p.add_argument("--out", default="runs/leaderboard", help="output folder (default runs/leaderboard); good "
                    "records already saved in its runs/ are not run again")  # fmt: skip
-    p.add_argument("--quick", action="store_true", help=f"{QUICK_LEVELS} levels per criterion and {QUICK_SEEDS} "
-                   f"seeds (default {FULL_LEVELS} levels, {FULL_SEEDS} seeds)")  # fmt: skip
+    p.add_argument("--quick", action="store_true", help=f"{QUICK_LEVELS} levels per criterion, {QUICK_SEEDS} seeds, "
+                   f"{QUICK_SEEDS_MIXED} where they disagree (default {FULL_LEVELS} levels, {FULL_SEEDS} seeds, "
+                   f"{FULL_SEEDS_MIXED} where they disagree)")  # fmt: skip
     p.add_argument("--levels", type=positive_int, help="levels per criterion off nominal (overrides the default "
                    "or --quick's)")  # fmt: skip
     p.add_argument("--seeds", type=positive_int, help="seeds per level of a random criterion (overrides the default "
-                   "or --quick's; more seeds narrow the intervals)")  # fmt: skip
+                   "or --quick's)")  # fmt: skip
+    p.add_argument("--seeds-mixed", type=positive_int, help="seeds of a level whose first runs disagree, >= --seeds "
+                   "(more narrow the intervals)")  # fmt: skip
     p.add_argument("--workers", type=int, help="parallel processes, at most this machine's cores (default: all; "
                    "1: in-process)")  # fmt: skip
     p.add_argument("--backend", default="local", choices=BACKENDS, help="local process pool (default) or a Ray cluster")

@@ -79,8 +79,9 @@ def tasks_table(doc: dict[str, Any]) -> str:
 
 def criteria_table(doc: dict[str, Any]) -> str:
     """Markdown table of the criteria: unit, nominal, the levels, seeds, what each perturbs."""
-    lines = ["| criterion | unit | nominal | levels | seeds | perturbs |", "|---|---|---:|---|---:|---|"]
-    seeds = doc["leaderboard"]["seeds_per_random_level"]
+    lines = ["| criterion | unit | nominal | levels | seeds | perturbs |", "|---|---|---:|---|---|---|"]
+    lb = doc["leaderboard"]
+    seeds = f"{lb['seeds_per_random_level']} ({lb['seeds_per_mixed_level']} where they disagree)"
     for c, info in doc["criteria"].items():
         levels = ", ".join(f"{x:g}" for x in doc["levels"][c])
         lines.append(f"| {c} | {info['unit']} | {info['nominal']:g} | {levels} ({info['spacing']}) "
@@ -100,7 +101,8 @@ def readme_section(doc: dict[str, Any], figure: str | None = "leaderboard.png", 
         f"`irp6 leaderboard`: {len(doc['rows'])} distinct controllers ({len(lb['entries'])} entries, identical ones "
         f"merged by their results) on {len(lb['tasks'])} tasks; each criterion swept from its first level off "
         f"nominal to its maximum in {lb['levels_per_criterion']} levels, {lb['seeds_per_random_level']} seeds per "
-        f"level where random ({doc['unique_runs']} distinct runs). Made by irp6-mj {fp['version']}, source "
+        f"level where random, {lb['seeds_per_mixed_level']} at a level whose first runs disagree "
+        f"({doc['unique_runs']} distinct runs). Made by irp6-mj {fp['version']}, source "
         f"{fp['source'][:12]}, model {fp['model'][:12]}.", "",
         f"**Success rule** (every run, every controller, every task): {doc['success_rule']}.", "",
         f"{heading} Nominal runs", "",

@@ -13,8 +13,8 @@ from irp6_mj.model.plant import check_count
 from irp6_mj.studies.leaderboard.criteria import BY_NAME, CRITERIA, Setup, setup_for
 from irp6_mj.studies.leaderboard.tasks import IRP6_TASKS, Entry, Run, Task, default_entries, make_run
 
-FULL_LEVELS, FULL_SEEDS = 8, 6
-QUICK_LEVELS, QUICK_SEEDS = 2, 2
+FULL_LEVELS, FULL_SEEDS, FULL_SEEDS_MIXED = 8, 4, 16
+QUICK_LEVELS, QUICK_SEEDS, QUICK_SEEDS_MIXED = 2, 2, 4
 RUNS_DIR = "runs"
 """Sub-folder of the output folder holding one JSON record per finished run."""
 NOMINAL = "nominal"
@@ -29,6 +29,9 @@ class LeaderboardSpec:
         tasks: the tasks (default :data:`~irp6_mj.studies.leaderboard.tasks.IRP6_TASKS`).
         levels: levels per criterion off nominal, integer >= 1 (first level to max).
         seeds: seeds per level of a random criterion, integer >= 1 (seeds 0 .. seeds - 1).
+        seeds_mixed: seeds of a level whose first ``seeds`` runs disagree (some succeed,
+            some fail), integer >= ``seeds``: the levels that carry a score's uncertainty
+            get the runs (seeds ``seeds`` .. ``seeds_mixed - 1`` are added there).
         entries: the rows (default :func:`~irp6_mj.studies.leaderboard.tasks.default_entries`).
         criteria: criterion names (default all, in :data:`~irp6_mj.studies.leaderboard.criteria.CRITERIA` order).
     """
@@ -36,16 +39,22 @@ class LeaderboardSpec:
     tasks: tuple[Task, ...] | None = None
     levels: int = FULL_LEVELS
     seeds: int = FULL_SEEDS
+    seeds_mixed: int = FULL_SEEDS_MIXED
     entries: tuple[Entry, ...] | None = None
     criteria: tuple[str, ...] | None = None
 
     @classmethod
     def quick(cls) -> LeaderboardSpec:
-        return cls(levels=QUICK_LEVELS, seeds=QUICK_SEEDS)
+        return cls(levels=QUICK_LEVELS, seeds=QUICK_SEEDS, seeds_mixed=QUICK_SEEDS_MIXED)
 
     def validated(self) -> LeaderboardSpec:
         levels = check_count(self.levels, "levels", 1)
         seeds = check_count(self.seeds, "seeds", 1)
+        seeds_mixed = check_count(self.seeds_mixed, "seeds_mixed", 1)
+        if seeds_mixed < seeds:
+            raise ParameterError(
+                f"seeds_mixed = {seeds_mixed} is below seeds = {seeds}; expected an integer >= {seeds}"
+            )
         tasks = IRP6_TASKS if self.tasks is None else tuple(self.tasks)
         if not tasks or len({t.name for t in tasks}) != len(tasks):
             raise ParameterError(f"tasks must be distinct named tasks, got {[t.name for t in tasks]}")
@@ -61,11 +70,12 @@ class LeaderboardSpec:
             raise ParameterError(f"entries must be distinct named rows, got {[e.name for e in entries]}")
         for e in entries:
             e.params()  # raises ParameterError on a bad set or override
-        return replace(self, tasks=tasks, levels=levels, seeds=seeds, criteria=criteria, entries=entries)
+        return replace(self, tasks=tasks, levels=levels, seeds=seeds, seeds_mixed=seeds_mixed, criteria=criteria,
+                       entries=entries)  # fmt: skip
 
     def describe(self) -> dict[str, Any]:
         return {"tasks": {t.name: t.to_dict() for t in self.tasks or ()}, "levels_per_criterion": self.levels,
-                "seeds_per_random_level": self.seeds,
+                "seeds_per_random_level": self.seeds, "seeds_per_mixed_level": self.seeds_mixed,
                 "entries": {e.name: {"controller": e.controller, "params": e.params_name,
                                      "overrides": dict(e.overrides)} for e in self.entries or ()}}  # fmt: skip
 
@@ -125,6 +135,35 @@ def prune(runs: list[Run], points: list[dict[str, Any]],
     return kept_runs, kept
 
 
+def extend(spec: LeaderboardSpec, runs: list[Run], points: list[dict[str, Any]],
+           success: dict[str, bool]) -> tuple[list[Run], list[dict[str, Any]]]:  # fmt: skip
+    """The plan with seeds ``spec.seeds`` .. ``spec.seeds_mixed - 1`` added at every level of a
+    random criterion whose runs disagree (``success``: run key -> the rule's verdict)."""
+    spec = spec.validated()
+    groups: dict[tuple[str, str, str, float], list[bool]] = {}
+    for p in points:
+        if p["seed"] is not None:
+            groups.setdefault((p["task"], p["entry"], p["criterion"], p["level"]), []).append(
+                success[runs[p["run"]].key]
+            )
+    tasks = {t.name: t for t in spec.tasks or ()}
+    entries = {e.name: e for e in spec.entries or ()}
+    runs, points = list(runs), list(points)
+    by_key = {r.key: i for i, r in enumerate(runs)}
+    for (task, entry, c, level), flags in groups.items():
+        if all(flags) or not any(flags):
+            continue
+        e = entries[entry]
+        for seed in range(spec.seeds, spec.seeds_mixed):
+            run = make_run(e.controller, e.params(), tasks[task], setup_for(c, level, seed))
+            if run.key not in by_key:
+                by_key[run.key] = len(runs)
+                runs.append(run)
+            points.append({"task": task, "arm": tasks[task].arm, "entry": entry, "criterion": c, "level": level,
+                           "seed": seed, "run": by_key[run.key]})  # fmt: skip
+    return runs, points
+
+
 def run_leaderboard(
     spec: LeaderboardSpec,
     out: str | Path,
@@ -138,7 +177,8 @@ def run_leaderboard(
 
     First every (task, entry)'s nominal run; then the perturbed runs of the pairs that
     pass it (a pair that fails is listed with its clauses, not ranked, so its perturbed
-    runs would be wasted). Every finished run is saved at once, atomically, as
+    runs would be wasted); then the extra seeds of the levels whose runs disagree
+    (:func:`extend`). Every finished run is saved at once, atomically, as
     ``out/runs/<key>.json``; good records already there are not run again (bad ones are
     named on stderr and run again), so an interrupted leaderboard resumes where it
     stopped and ends with the same document as an uninterrupted one.
@@ -176,6 +216,8 @@ def run_leaderboard(
     run_missing([runs[p["run"]] for p in nominal])
     failed = {(p["task"], p["entry"]) for p in nominal if not judge(saved[runs[p["run"]].key]["summary"])["success"]}
     runs, points = prune(runs, points, failed)
+    run_missing(runs)
+    runs, points = extend(spec, runs, points, {r.key: judge(saved[r.key]["summary"])["success"] for r in runs})
     run_missing(runs)
     wall = time.perf_counter() - t0
     execution = {"backend": backend, "workers": workers, "runs": len(runs), "ran": len(ran), "wall_time_s": wall,
