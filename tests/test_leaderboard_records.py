@@ -115,7 +115,7 @@ def test_levels_whose_runs_disagree_get_the_extra_seeds(tmp_path, fake):
         if r["criterion"] == "q_noise":
             by_level.setdefault((r["task"], r["level"]), []).append((r["seed"], r["success"]))
     sizes = set()
-    for (task, _), got in by_level.items():
+    for got in by_level.values():
         first = [ok for seed, ok in got if seed < 2]
         mixed = any(first) and not all(first)
         assert sorted(seed for seed, _ in got) == list(range(5 if mixed else 2))
