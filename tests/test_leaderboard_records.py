@@ -34,9 +34,10 @@ from irp6_mj.studies.leaderboard.records import make_record, tree_digest
 
 
 def fake_execute_task(run):
-    """A deterministic stand-in for a simulation (settle error from a digest of the key; the
-    hybrid never settles, so it fails every task at nominal)."""
-    h = int(hashlib.sha256(run.key.encode()).hexdigest()[:8], 16) / 0xFFFFFFFF
+    """A deterministic stand-in for a simulation (settle error from a digest of the run's
+    specification, so the same whatever the code's fingerprint; the hybrid never settles,
+    so it fails every task at nominal)."""
+    h = int(hashlib.sha256(json.dumps(run.spec, sort_keys=True).encode()).hexdigest()[:8], 16) / 0xFFFFFFFF
     settle = 0.5 if run.controller == "hybrid" else (0.001 if run.setup == Setup() else 0.04 * h)
     summary = {"status": "ok", "qp_fallbacks": 0, "final_error_rad": settle, "settle_error_rad": settle,
                "limit_violation_rad": 0.0, "rms_error_rad": h}  # fmt: skip
@@ -274,8 +275,8 @@ def test_bad_input_one_line_exit_2_nothing_written(argv, message, tmp_path, caps
     assert sorted(p.name for p in tmp_path.iterdir()) == ["FILE"] and (tmp_path / "FILE").read_text() == "x"
 
 
-SHORT = Task("short", "irp6", IRP6_TASKS[0].q_start, IRP6_TASKS[0].q_goal, 0.3, 0.9)
-"""A move short enough for tests that run real simulations."""
+SHORT = Task("short", "irp6", IRP6_TASKS[0].q_start, tuple(x + 0.05 for x in IRP6_TASKS[0].q_start), 0.3, 1.2)
+"""A move small and short enough for tests that run real simulations (both controllers pass it at nominal)."""
 SMALL = replace(TINY, tasks=(SHORT,), entries=(Entry("ctc-pd/paper", "ctc-pd", "paper"),
                 Entry("mpc/paper", "mpc", "paper")), criteria=("payload", "delay", "torque_noise"))  # fmt: skip
 
@@ -307,8 +308,9 @@ import sys
 from dataclasses import replace
 from irp6_mj.cli.common import sigterm_raises
 from irp6_mj.studies.leaderboard import IRP6_TASKS, LeaderboardSpec, Entry, Task, run_leaderboard
-task = Task("short", "irp6", IRP6_TASKS[0].q_start, IRP6_TASKS[0].q_goal, 0.3, 2.0)
-spec = LeaderboardSpec(tasks=(task,), levels=30, seeds=30, entries=(Entry("ctc-pd/paper", "ctc-pd", "paper"),),
+start = IRP6_TASKS[0].q_start
+task = Task("short", "irp6", start, tuple(x + 0.05 for x in start), 0.3, 2.0)
+spec = LeaderboardSpec(tasks=(task,), levels=30, seeds=30, seeds_mixed=30, entries=(Entry("ctc-pd/paper", "ctc-pd", "paper"),),
                        criteria=("q_noise",))
 with sigterm_raises():
     run_leaderboard(spec, sys.argv[1], workers=2, progress=False)
@@ -342,7 +344,7 @@ def test_sigterm_or_ctrl_c_stops_the_pool_within_5_s_keeping_whole_records(how, 
     assert stopped < 5.0 and proc.returncode != 0
     assert ("Terminated" if how == "sigterm" else "KeyboardInterrupt") in proc.stderr.read()
     assert _live_members(proc.pid) == []  # no worker of the sweep is left (a zombie waits for init)
-    runs, _, _ = plan(LeaderboardSpec(tasks=(replace(SHORT, duration_s=2.0),), levels=30, seeds=30,
+    runs, _, _ = plan(LeaderboardSpec(tasks=(replace(SHORT, duration_s=2.0),), levels=30, seeds=30, seeds_mixed=30,
                                       entries=(Entry("ctc-pd/paper", "ctc-pd", "paper"),), criteria=("q_noise",)))  # fmt: skip
     spec_of = {r.key: r.spec for r in runs}
     files = list((out / "runs").iterdir())
