@@ -65,7 +65,8 @@ def leaderboard() -> None:
     irp6("leaderboard", "--out", "runs/leaderboard")
     figures = ROOT / "videos" / "figures"
     figures.mkdir(parents=True, exist_ok=True)
-    shutil.copy(ROOT / "runs" / "leaderboard" / "leaderboard.png", figures / "leaderboard.png")
+    for png in sorted((ROOT / "runs" / "leaderboard").glob("leaderboard*.png")):  # the summary and each task's curves
+        shutil.copy(png, figures / png.name)
 
 
 def bench() -> None:

@@ -139,6 +139,7 @@ def test_readme_section_is_rendered_from_the_json(tmp_path, fake):
     row = next(ln for ln in text.splitlines() if ln.startswith("| 1 | ctc-pd/paper"))
     assert f"| {doc['scores']['reach']['ctc-pd/paper']['overall']['score']:.0f}" in row
     assert "(videos/figures/leaderboard.png)" in text and doc["success_rule"] in text
+    assert "[fast_reach](videos/figures/leaderboard-fast_reach.png)" in text
     assert SECTIONS["leaderboard"] is leaderboard_section
     readme = "a\n<!-- BEGIN leaderboard -->\nold\n<!-- END leaderboard -->\nb\n"
     assert "old" not in replace_section(readme, "leaderboard", text)

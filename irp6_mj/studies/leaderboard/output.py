@@ -91,7 +91,8 @@ def criteria_table(doc: dict[str, Any]) -> str:
 
 def readme_section(doc: dict[str, Any], figure: str | None = "leaderboard.png", heading: str = "###") -> str:
     """The leaderboard as markdown: the rule, the nominal table, one ranked table per task,
-    the intervals' method, the tasks and criteria, and ``figure`` (a path or URL, or None).
+    the intervals' method, the tasks and criteria, and ``figure`` (a path or URL, or None)
+    with links to the per-task curves (``leaderboard-<task>.png`` in the same folder).
 
     This is the body of ``leaderboard.md`` and the README's leaderboard section.
     """
@@ -123,7 +124,10 @@ def readme_section(doc: dict[str, Any], figure: str | None = "leaderboard.png", 
         f"{heading} Tasks", "", tasks_table(doc), "", f"{heading} Criteria", "", criteria_table(doc),
     ]  # fmt: skip
     if figure:
-        lines += ["", f"![leaderboard: each row's overall score and interval per task]({figure})"]
+        folder = figure.rsplit("/", 1)[0] + "/" if "/" in figure else ""
+        curves = " · ".join(f"[{t}]({folder}leaderboard-{t}.png)" for t in lb["tasks"])
+        lines += ["", f"![leaderboard: each row's overall score and interval per task]({figure})", "",
+                  f"Success against level, per criterion and task: {curves}."]  # fmt: skip
     return "\n".join(lines)
 
 
