@@ -41,11 +41,12 @@ def main(args: argparse.Namespace) -> int:
     existing = next(p for p in (out.absolute(), *out.absolute().parents) if p.exists())
     if not existing.is_dir() or not os.access(existing, os.W_OK | os.X_OK):
         raise ParameterError(f"--out {str(out)!r} cannot be created: {str(existing)!r} is not a writable folder")
-    runs, points, _ = plan(spec)
+    runs, _, _ = plan(spec)
     where = (
         f"ray ({address or 'local instance'})" if backend == "ray" else f"{workers or available_cores()} local workers"
     )
-    print(f"leaderboard: {len(points)} points, {len(runs)} distinct runs on {len(spec.tasks or ())} tasks, {where}",
+    print(f"leaderboard: {len(spec.tasks or ())} tasks, {len(spec.entries or ())} entries, {len(runs)} distinct runs "
+          f"planned (fewer where an entry fails a task at nominal, more where a level's seeds disagree), {where}",
           flush=True)  # fmt: skip
     doc, rows, execution = run_leaderboard(spec, out, backend=backend, workers=workers, address=address)
     paths = write_outputs(doc, rows, out)
