@@ -78,15 +78,14 @@ def make_gif(mp4: Path, gif: Path, width: int = 480, fps: float = 10.0) -> None:
 
 
 def leaderboard() -> None:
-    """The full leaderboard, run afresh into runs/leaderboard, figure to videos/figures/.
+    """The full leaderboard into runs/leaderboard, figure to videos/figures/.
 
-    The runs saved there by an earlier leaderboard are removed first: their keys name the
-    run, not the code that ran it, so resuming from them could publish an older version's
-    numbers (``irp6 leaderboard`` itself still resumes, for an interrupted sweep).
+    It resumes from the runs saved there only where their records check: a record's key
+    digests the package source and model files, so a run of other code is run again.
     """
-    shutil.rmtree(ROOT / "runs" / "leaderboard" / "runs", ignore_errors=True)
-    irp6("leaderboard", "--scenario", "paper", "--out", "runs/leaderboard")
-    install(ROOT / "runs" / "leaderboard" / "leaderboard.png", ROOT / "videos" / "figures" / "leaderboard.png")
+    irp6("leaderboard", "--out", "runs/leaderboard")
+    for png in sorted((ROOT / "runs" / "leaderboard").glob("leaderboard*.png")):  # the summary and each task's curves
+        install(png, ROOT / "videos" / "figures" / png.name)
 
 
 def bench() -> None:
