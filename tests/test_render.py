@@ -18,7 +18,6 @@ from irp6_mj.model.params import KEYFRAMES, PAPER
 from irp6_mj.simulation.runner import run
 from irp6_mj.simulation.scenarios import Scenario
 from irp6_mj.studies.bench.render_speed import render_fps
-from irp6_mj.visual.camera import camera_axes, fit_camera, pose_spheres
 from irp6_mj.visual.gl import make_renderer
 from irp6_mj.visual.mp4 import write_mp4
 from irp6_mj.visual.overlay import TINT_TOL, outside_limits
@@ -73,32 +72,7 @@ def test_sample_log_hits_samples_and_final_state(log):
     np.testing.assert_allclose(mid[0], 0.5 * (log.q[3] + log.q[4]), atol=1e-12)
 
 
-# ------------------------------------------------------------------ camera
-def test_fitted_camera_keeps_every_pose_in_frame(model, log):
-    q, q_d = log.sample(frame_times(log.duration, 30))
-    poses = np.vstack([q, q_d])
-    cam = fit_camera(model, poses, width=W, height=H, top_reserve=0.2)
-    fwd, right, up = camera_axes(cam.azimuth, cam.elevation)
-    eye = np.asarray(cam.lookat) - cam.distance * fwd
-    centres, radii = pose_spheres(model, poses)
-    assert np.all(radii >= 0) and radii.max() > 0
-    pts = np.vstack([centres + s * radii[:, None] * axis for axis in (right, up) for s in (-1, 1)])
-    v = pts - eye
-    depth = v @ fwd
-    assert np.all(depth > 0)
-    tan_v = np.tan(np.deg2rad(model.vis.global_.fovy) / 2)
-    x, y = (v @ right) / depth / (tan_v * W / H), (v @ up) / depth / tan_v  # [-1, 1] is the image
-    assert np.all(np.abs(x) <= 1.0) and np.all(y >= -1.0)
-    assert np.all(y <= 1.0 - 2 * 0.2 + 1e-6)  # the overlay band stays free
-    assert max(x.max() - x.min(), (y.max() - y.min()) / (2 - 0.4) * 2) > 1.6  # and the arm fills the frame
-    # The fixed pedestal is in frame too, down to the rim of its foot on the floor; the eye is above the floor.
-    a = np.linspace(0, 2 * np.pi, 24, endpoint=False)
-    foot = np.column_stack([0.28 * np.cos(a), 0.28 * np.sin(a), np.zeros_like(a)]) - eye
-    d = foot @ fwd
-    assert np.all(np.abs((foot @ right) / d / (tan_v * W / H)) <= 1.0) and np.all((foot @ up) / d / tan_v >= -1.0)
-    assert eye[2] > 0.05
-
-
+# ------------------------------------------------------------------ camera (framing: tests/test_video_frames.py)
 def test_unknown_camera_and_tiny_image_are_rejected(model):
     with pytest.raises(ParameterError, match="unknown camera 'nope'"):
         FrameRenderer(model, W, H, camera="nope")

@@ -86,7 +86,7 @@ def test_side_by_side_frame_is_the_single_frames_side_by_side(model, logs, tmp_p
     times = clip_times(logs, 30)
     q, q_d = logs["mpc"].sample(times)
     with FrameRenderer(model, W, H, camera=scenario_camera(model, logs, width=W, height=H)) as fr:
-        fresh = fr.render(q[4], q_d[4], label=video.display_name("mpc"), t=float(times[4]))
+        fresh = fr.render(q[4], q_d[4], label=video.display_name("mpc"), t=float(times[4]), goal=logs["mpc"].q_d[-1])
     diff = np.abs(fresh.astype(int) - b[4])
     assert diff.max() <= 2 and (diff > 0).mean() < 1e-3
 

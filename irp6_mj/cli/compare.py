@@ -91,7 +91,7 @@ def write_videos(results: dict[str, Any], vdir: Path, width: int, height: int) -
 
     model = load_model()
     logs = {n: r.log for n, r in results.items()}
-    camera = scenario_camera(model, logs, width=width, height=height)
+    camera = scenario_camera(model, {n: logs[n] for n in SHOWN}, width=width, height=height)
     times = clip_times(logs, 30)
     for name, log in logs.items():
         check = check_floor(model, np.vstack(log.sample(times)))
@@ -103,7 +103,7 @@ def write_videos(results: dict[str, Any], vdir: Path, width: int, height: int) -
             )
     render_videos(
         model, {n: logs[n] for n in SHOWN}, {n: vdir / f"{n}.mp4" for n in SHOWN},
-        compare_path=vdir / "compare.mp4", width=width, height=height, camera=camera,
+        compare_path=vdir / "compare.mp4", width=width, height=height, camera=camera, progress=True,
     )  # fmt: skip
 
 
@@ -123,8 +123,8 @@ def add_parser(subparsers: Any) -> argparse.ArgumentParser:
     p.add_argument("--plots", action="store_true", help="write per-controller and comparison figures (PNG)")
     p.add_argument("--video", action="store_true", help="write ctc-pd, mpc, hybrid and side-by-side compare videos")
     p.add_argument("--video-dir", default="videos", help="folder for the videos (default videos/)")
-    p.add_argument("--width", type=int, default=640, help="video width [px] (default 640)")
-    p.add_argument("--height", type=int, default=480, help="video height [px] (default 480)")
+    p.add_argument("--width", type=int, default=480, help="width [px] of a video or panel (default 480)")
+    p.add_argument("--height", type=int, default=360, help="video height [px] (default 360)")
     add_params_options(p)
     p.set_defaults(func=main)
     return p

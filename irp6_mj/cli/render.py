@@ -23,7 +23,7 @@ def main(args: argparse.Namespace) -> int:
     scenario = scenario_from_args(args)
     result = run(args.controller, scenario, params, params_name=label)
     info = render_run(load_model(), result.log, out, label=args.controller, fps=args.fps,
-                      width=args.width, height=args.height)  # fmt: skip
+                      width=args.width, height=args.height, progress=True)  # fmt: skip
     print(f"wrote {info.path}: {info.n_frames} frames, {info.width}x{info.height}, {info.size_bytes / 1e6:.2f} MB")
     return report_divergence("render", result.metrics)
 
@@ -41,8 +41,8 @@ def add_parser(subparsers: Any) -> argparse.ArgumentParser:
     add_duration_option(p)
     p.add_argument("--out", required=True, help="output .mp4 file")
     p.add_argument("--fps", type=float, default=30.0, help="frames per second of simulated time (default 30)")
-    p.add_argument("--width", type=int, default=640, help="frame width [px] (default 640)")
-    p.add_argument("--height", type=int, default=480, help="frame height [px] (default 480)")
+    p.add_argument("--width", type=int, default=480, help="frame width [px] (default 480)")
+    p.add_argument("--height", type=int, default=360, help="frame height [px] (default 360)")
     add_params_options(p)
     p.set_defaults(func=main)
     return p

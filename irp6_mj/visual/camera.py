@@ -1,12 +1,13 @@
 """The camera of the off-screen frames: a free camera fitted to a set of poses.
 
 The default camera is fitted to the poses it must show: a free camera at a fixed
-elevation whose distance and look-at point keep the whole arm (the fixed pedestal and
-every moving link of every pose, actual and desired) in frame, so the arm is as large
-as the motion allows; the top of the image is kept free for the overlay
-(:data:`OVERLAY_TOP`). The videos fit one camera to every run of a scenario
-(:func:`irp6_mj.visual.video.scenario_camera`), so all of them share it; the camera
-is never placed below the floor. :func:`camera_record` describes a camera as plain data.
+elevation whose distance and look-at point keep every moving link of every pose (the
+links' swept volume, actual and desired) in frame, so the arm is as large as the motion
+allows; the fixed pedestal may be cropped. The overlay's header and footer bands
+(:func:`irp6_mj.visual.overlay.overlay_layout`) are kept free of the arm. The videos fit
+one camera to every run of a scenario (:func:`irp6_mj.visual.video.scenario_camera`), so
+all of them share it; the camera is never placed below the floor.
+:func:`camera_record` describes a camera as plain data.
 """
 
 from __future__ import annotations
@@ -16,15 +17,20 @@ import numpy as np
 
 from irp6_mj.errors import ParameterError
 from irp6_mj.visual.floor import floor_height, moving_geoms
+from irp6_mj.visual.joints import ArmJoints
+from irp6_mj.visual.overlay import overlay_layout
 
-OVERLAY_TOP = 0.2
-"""Fraction of the image height at the top that the fitted camera keeps free for the overlay."""
-DEFAULT_ELEVATION = -18.0
+DEFAULT_ELEVATION = -20.0
 """Elevation [deg] of the fitted camera (negative: looking down)."""
+MAX_RESERVE = 0.5
+"""Largest share of the image height [-] the default reserves take (tiny frames)."""
 EYE_CLEARANCE = 0.05
 """Least height [m] of the fitted camera's eye above the floor."""
-AZIMUTH_OFFSET = 125.0
-"""Fitted camera's azimuth [deg] relative to the arm's mean heading (joint 1 angle)."""
+AZIMUTH_OFFSET = 110.0
+"""Fitted camera's middle azimuth [deg] relative to the arm's mean heading (joint 1 angle)."""
+AZIMUTH_SEARCH = (-30.0, -15.0, 0.0, 15.0, 30.0)
+"""Azimuths [deg] about :data:`AZIMUTH_OFFSET` tried by :func:`fit_camera`; the one that
+shows the arm largest wins (the first of equals)."""
 
 CameraSpec = str | int | mujoco.MjvCamera | None
 """``None`` or ``"auto"``: camera fitted to the motion; a model camera's name or id; or
@@ -55,8 +61,9 @@ RIM_POINTS = 16
 def _geom_spheres(model: mujoco.MjModel, g: int) -> tuple[np.ndarray, np.ndarray]:
     """Spheres in the geom's own frame that cover geom ``g``: centres (N, 3) [m], radii (N,) [m].
 
-    Capsules and spheres are covered exactly (spheres along the axis, spaced by a
-    quarter radius), cylinders by points on their end circles, boxes by their corners,
+    Spheres are covered exactly, capsules by the spheres at the two ends of their axis
+    (exact for the camera's fit, whose conditions are linear along the axis, so the axis's
+    ends bind), cylinders by points on their end circles, boxes by their corners,
     anything else by its bounding box's corners.
     """
     size, kind = model.geom_size[g], model.geom_type[g]
@@ -65,8 +72,7 @@ def _geom_spheres(model: mujoco.MjModel, g: int) -> tuple[np.ndarray, np.ndarray
         return np.zeros((1, 3)), np.array([size[0]])
     if kind == mujoco.mjtGeom.mjGEOM_CAPSULE:
         r, h = size[0], size[1]
-        z = np.linspace(-h, h, max(2, int(np.ceil(8 * h / r)) + 1))
-        return np.column_stack([np.zeros_like(z), np.zeros_like(z), z]), np.full(z.size, r)
+        return np.array([[0.0, 0.0, -h], [0.0, 0.0, h]]), np.full(2, r)
     if kind == mujoco.mjtGeom.mjGEOM_CYLINDER:
         r, h = size[0], size[1]
         a = np.linspace(0, 2 * np.pi, RIM_POINTS, endpoint=False)
@@ -121,6 +127,49 @@ def pose_spheres(model: mujoco.MjModel, poses: np.ndarray, *, static: bool = Tru
     return np.vstack(centres), np.concatenate(radii)
 
 
+def _fit_view(
+    pts: np.ndarray, rad: np.ndarray, azimuth: float, elevation: float, window: tuple[float, float, float]
+) -> tuple[float, np.ndarray, float]:
+    """Look-at point and smallest distance that keep every sphere inside ``window``.
+
+    ``window`` = (half-width, bottom, top) in normalised image coordinates (x / depth,
+    y / depth), the top above and the bottom below the optical axis. A sphere of radius r
+    lies inside the window's edge plane of slope s when its distance to the plane,
+    (s depth - y) / sqrt(1 + s^2), is at least r; each such condition bounds the
+    distance D from below (depth = D + z). The look-at point is moved sideways until the
+    content is centred in the window, and the distance taken for the final look-at point,
+    so nothing is cut off.
+
+    Returns:
+        ``(azimuth, lookat (3,) [m], distance [m])``.
+    """
+    fwd, right, up = camera_axes(azimuth, elevation)
+    sh, s_lo, s_hi = window
+    k_h, k_lo, k_hi = (np.sqrt(1 + s * s) for s in (sh, s_lo, s_hi))
+    # Camera coordinates of the centres about the world origin (written out: a BLAS call
+    # on an (N, 3) array is many times slower).
+    px, py, pz = pts[:, 0], pts[:, 1], pts[:, 2]
+    cx, cy, cz = (px * a[0] + py * a[1] + pz * a[2] for a in (right, up, fwd))
+
+    def distance(lookat: np.ndarray) -> tuple[float, np.ndarray, np.ndarray, np.ndarray]:
+        x, y, z = cx - lookat @ right, cy - lookat @ up, cz - lookat @ fwd
+        need = max(
+            np.max((np.abs(x) + rad * k_h) / sh - z),
+            np.max((y + rad * k_hi) / s_hi - z),
+            np.max((rad * k_lo - y) / -s_lo - z),
+        )
+        return float(need), x, y, z
+
+    lookat = 0.5 * ((pts - rad[:, None]).min(axis=0) + (pts + rad[:, None]).max(axis=0))
+    for _ in range(6):  # centre the projected content in the window; a few passes converge
+        dist, x, y, z = distance(lookat)
+        depth = dist + z
+        u_mid = 0.5 * (np.min((x - rad) / depth) + np.max((x + rad) / depth))
+        w_mid = 0.5 * (np.min((y - rad) / depth) + np.max((y + rad) / depth))
+        lookat = lookat + right * u_mid * dist + up * (w_mid - 0.5 * (s_lo + s_hi)) * dist
+    return azimuth, lookat, distance(lookat)[0]
+
+
 def camera_record(cam: mujoco.MjvCamera) -> dict[str, object]:
     """A camera as plain data (JSON-ready): its type and, for a free camera, its placement.
 
@@ -142,65 +191,74 @@ def camera_record(cam: mujoco.MjvCamera) -> dict[str, object]:
     }
 
 
+def overlay_reserve(model: mujoco.MjModel, width: int, height: int) -> tuple[float, float]:
+    """Fractions of the image height [-] that the overlay's header and footer take on a
+    ``width`` x ``height`` [px] frame of ``model``'s arm (one gauge per joint)."""
+    lay = overlay_layout(width, height, ArmJoints.from_model(model).n)
+    return lay.top / height, lay.bottom / height
+
+
 def fit_camera(
     model: mujoco.MjModel,
     poses: np.ndarray,
     *,
-    width: int = 640,
-    height: int = 480,
+    width: int = 480,
+    height: int = 360,
     azimuth: float | None = None,
     elevation: float = DEFAULT_ELEVATION,
-    margin: float = 0.05,
-    top_reserve: float = OVERLAY_TOP,
+    margin: float = 0.03,
+    top_reserve: float | None = None,
+    bottom_reserve: float | None = None,
+    static: bool = False,
 ) -> mujoco.MjvCamera:
-    """A free camera that keeps the whole arm in frame for every pose in ``poses``.
+    """A free camera that keeps every moving link in frame for every pose in ``poses``.
 
     Args:
         model: the model (its ``vis.global_.fovy`` is the camera's vertical field of view).
-        poses: joint positions [rad] the view must hold, (P, 6): actual and desired.
+        poses: joint positions [rad] the view must hold, (P, n): actual and desired.
         width, height: image size [px] (the aspect ratio matters).
         azimuth: camera azimuth [deg]; default: :data:`AZIMUTH_OFFSET` from the circular
             mean of joint 1 over ``poses``, a three-quarter view of the arm's plane.
         elevation: camera elevation [deg], negative looks down.
-        margin: fraction of the half-image kept free at the edges [-].
-        top_reserve: fraction of the image height at the top kept free (for the overlay).
+        margin: fraction of the window kept free at its edges [-].
+        top_reserve, bottom_reserve: fractions of the image height at the top and the
+            bottom kept free of the arm; default the overlay's bands (:func:`overlay_reserve`).
+        static: hold the fixed geoms (the pedestal) in frame too.
 
     Returns:
         A ``mjCAMERA_FREE`` camera.
 
     Raises:
-        ParameterError: on a bad ``top_reserve``, or if the eye would lie less than
+        ParameterError: on bad reserves, or if the eye would lie less than
             :data:`EYE_CLEARANCE` above the floor (it would look from below it).
     """
     poses = np.atleast_2d(np.asarray(poses, float))
-    if azimuth is None:
-        heading = np.degrees(np.arctan2(np.mean(np.sin(poses[:, 0])), np.mean(np.cos(poses[:, 0]))))
-        azimuth = float(heading + AZIMUTH_OFFSET)
-    pts, rad = pose_spheres(model, poses)
-    fwd, right, up = camera_axes(azimuth, elevation)
-    if not 0 <= top_reserve < 0.8:
-        raise ParameterError(f"top_reserve must lie in [0, 0.8), got {top_reserve!r}")
+    poses = np.unique(poses, axis=0)  # the runs of a scenario share their reference; each pose counts once
+    band_top, band_bottom = overlay_reserve(model, width, height)
+    if band_top + band_bottom > MAX_RESERVE:  # a frame too small for legible bands: the arm comes first
+        band_top, band_bottom = (MAX_RESERVE * b / (band_top + band_bottom) for b in (band_top, band_bottom))
+    top = band_top if top_reserve is None else float(top_reserve)
+    bottom = band_bottom if bottom_reserve is None else float(bottom_reserve)
+    if not (0 <= top < 0.5 and 0 <= bottom < 0.5 and top + bottom < 0.8):
+        raise ParameterError(
+            f"top_reserve and bottom_reserve must lie in [0, 0.5) with a sum below 0.8, got {top!r} and {bottom!r}"
+        )
+    pts, rad = pose_spheres(model, poses, static=static)
+    if pts.shape[0] == 0:
+        raise ParameterError("the model has no visible geom to frame")
     tan_full = np.tan(np.deg2rad(model.vis.global_.fovy) / 2)
-    # Vertical window in normalised image coordinates: [-tan_full, tan_full - 2 tan_full top_reserve].
-    lo, hi = -tan_full, tan_full * (1 - 2 * top_reserve)
-    tan_v = 0.5 * (hi - lo) * (1 - margin)
-    tan_h = tan_full * width / height * (1 - margin)
-    centre_v = 0.5 * (hi + lo)
-    ch, cv = np.cos(np.arctan(tan_h)), np.cos(np.arctan(tan_v))
-    lookat = 0.5 * ((pts - rad[:, None]).min(axis=0) + (pts + rad[:, None]).max(axis=0))
-    dist = 1.0
-    for _ in range(5):  # centre the projected extent, then fit the distance; a few passes converge
-        v = pts - lookat
-        x, y, z = v @ right, v @ up, v @ fwd
-        # A sphere of radius r at depth D + z stays inside a frustum of half-angle a when
-        # |x| + r / cos(a) <= tan(a) (D + z); take the smallest D that holds for all.
-        dist = float(max(np.max((np.abs(x) + rad / ch) / tan_h - z), np.max((np.abs(y) + rad / cv) / tan_v - z)))
-        depth = dist + z
-        u_lo, u_hi = np.min((x - rad) / depth), np.max((x + rad) / depth)
-        w_lo, w_hi = np.min((y - rad) / depth), np.max((y + rad) / depth)
-        lookat = lookat + right * 0.5 * (u_lo + u_hi) * dist + up * 0.5 * (w_lo + w_hi) * dist
-    # Move the (centred) content into the window below the overlay band.
-    lookat = lookat - up * centre_v * dist
+    # The window between the footer and the header bands, in normalised image coordinates
+    # (x / depth, y / depth), shrunk by the margin about its centre.
+    lo, hi = tan_full * (2 * bottom - 1), tan_full * (1 - 2 * top)
+    half_v, centre_v = 0.5 * (hi - lo) * (1 - margin), 0.5 * (hi + lo)
+    window = (tan_full * width / height * (1 - margin), centre_v - half_v, centre_v + half_v)
+    if azimuth is None:
+        heading = float(np.degrees(np.arctan2(np.mean(np.sin(poses[:, 0])), np.mean(np.cos(poses[:, 0])))))
+        fits = [_fit_view(pts, rad, heading + AZIMUTH_OFFSET + da, elevation, window) for da in AZIMUTH_SEARCH]
+        azimuth, lookat, dist = min(fits, key=lambda f: f[2])
+    else:
+        azimuth, lookat, dist = _fit_view(pts, rad, float(azimuth), elevation, window)
+    fwd = camera_axes(azimuth, elevation)[0]
     floor = floor_height(model)
     eye_z = float(lookat[2] - dist * fwd[2])
     if floor is not None and eye_z < floor + EYE_CLEARANCE:

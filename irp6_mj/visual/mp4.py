@@ -84,11 +84,50 @@ def check_video_args(fps: float, width: int, height: int) -> None:
                                  f"got {v!r}")  # fmt: skip
 
 
-def progress_bar(total: int, desc: str, enabled: bool | None = None) -> tqdm:
-    """A tqdm bar on stderr, shown when ``enabled`` (default: when stderr is a terminal)."""
-    if enabled is None:
-        enabled = sys.stderr.isatty()
-    return tqdm(total=total, desc=desc, unit="frame", disable=not enabled, leave=False, file=sys.stderr)
+PROGRESS_STEP = 0.1
+"""Share of the frames [-] between two progress lines where stderr is not a terminal."""
+
+
+class ProgressLines:
+    """Progress as plain lines on stderr (a log or a pipe, where a bar would not show): one
+    line each :data:`PROGRESS_STEP` of ``total``, e.g. ``irp6: videos a.mp4: 54/180 frames (30 %)``.
+    Used as tqdm is: :meth:`update`, and as a context manager."""
+
+    def __init__(self, total: int, desc: str) -> None:
+        self.total, self.desc, self.n, self._next = int(total), desc, 0, PROGRESS_STEP
+
+    def update(self, n: int = 1) -> None:
+        self.n += n
+        if self.total > 0 and self.n / self.total >= self._next - 1e-9:
+            share = self.n / self.total
+            print(f"irp6: {self.desc}: {self.n}/{self.total} frames ({100 * share:.0f} %)", file=sys.stderr, flush=True)
+            while self._next <= share + 1e-9:
+                self._next += PROGRESS_STEP
+
+    def close(self) -> None:
+        pass
+
+    def __enter__(self) -> ProgressLines:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+
+def progress_bar(total: int, desc: str, enabled: bool | None = None) -> tqdm | ProgressLines:
+    """Progress on stderr: a tqdm bar on a terminal, :class:`ProgressLines` elsewhere.
+
+    Args:
+        total: frames to come.
+        desc: what is made.
+        enabled: True: always shown (a bar on a terminal, lines elsewhere); False: never;
+            None (default): a bar on a terminal, nothing elsewhere.
+    """
+    tty = sys.stderr.isatty()
+    if enabled and not tty:
+        return ProgressLines(total, desc)
+    return tqdm(total=total, desc=desc, unit="frame", disable=not (tty if enabled is None else enabled),
+                leave=False, file=sys.stderr)  # fmt: skip
 
 
 @contextmanager

@@ -1,11 +1,14 @@
 """Off-screen frames of the arm: actual pose, a translucent ghost of the desired pose,
-joints outside their Table 1 limits tinted red, and a text overlay.
+joints outside their range tinted red, and the overlay (header and per-joint gauges).
 
 The ghost is drawn in a second pass: the arm's moving geoms placed at q_d (only those
 whose placement differs from the actual one) are rendered alone, opaque and lit, and
 blended over the first image with :data:`GHOST_ALPHA`. It shows "through" the arm
 (X-ray style), so a ghost that nearly coincides with a link tints it evenly instead of
-z-fighting with it, and a ghost hidden behind the arm is still seen.
+z-fighting with it, and a ghost hidden behind the arm is still seen. The ghost pass has
+a context of its own without multisampling (:data:`GHOST_SAMPLES`): under a 45 % blend
+its edges' steps do not show, and on a CPU renderer multisampling costs most of a pass.
+The arm's joints (n, names and ranges) come from the model (:class:`~irp6_mj.visual.joints.ArmJoints`).
 
 The OpenGL context comes from :func:`irp6_mj.visual.gl.make_renderer`, the camera from
 :mod:`irp6_mj.visual.camera` and the text from :mod:`irp6_mj.visual.overlay`.
@@ -17,10 +20,10 @@ import mujoco
 import numpy as np
 
 from irp6_mj.errors import ParameterError
-from irp6_mj.model.params import NJ
 from irp6_mj.visual.camera import CameraSpec, fit_camera
 from irp6_mj.visual.gl import make_renderer
-from irp6_mj.visual.overlay import draw_overlay, outside_limits, overlay_lines
+from irp6_mj.visual.joints import ArmJoints
+from irp6_mj.visual.overlay import draw_overlay, frame_text, joint_status
 
 GHOST_RGB = (0.35, 0.8, 1.0)
 """Colour of the desired-pose ghost."""
@@ -29,7 +32,9 @@ GHOST_ALPHA = 0.45
 GHOST_RGBA = (*GHOST_RGB, GHOST_ALPHA)
 """Ghost colour and opacity as one RGBA tuple (for drawing a ghost in other scenes)."""
 LIMIT_RGBA = (0.95, 0.08, 0.05, 1.0)
-"""Tint of the links whose joint is outside its Table 1 limit."""
+"""Tint of the links whose joint is outside its range."""
+GHOST_SAMPLES = 0
+"""Multisampling of the ghost pass (the arm's pass keeps the model's ``offsamples``)."""
 GHOST_POS_TOL = 2e-3
 """Ghost copies are drawn for geoms whose desired position differs by more [m] ..."""
 GHOST_ROT_TOL = 5e-3
@@ -60,11 +65,20 @@ def blend_ghost(img: np.ndarray, ghost: np.ndarray, alpha: float = GHOST_ALPHA) 
     return out
 
 
+def joint_geoms(model: mujoco.MjModel) -> np.ndarray:
+    """Per geom, the index (in :class:`~irp6_mj.visual.joints.ArmJoints` order) of the joint
+    that moves its body directly, or -1 (the geoms tinted when that joint is off its range)."""
+    kinds = (int(mujoco.mjtJoint.mjJNT_HINGE), int(mujoco.mjtJoint.mjJNT_SLIDE))
+    ids = [j for j in range(model.njnt) if int(model.jnt_type[j]) in kinds]
+    body_joint = {int(model.jnt_bodyid[j]): k for k, j in reversed(list(enumerate(ids)))}
+    return np.array([body_joint.get(int(model.geom_bodyid[g]), -1) for g in range(model.ngeom)], int)
+
+
 class FrameRenderer:
     """Renders frames of the arm at a pose, with the desired-pose ghost and the overlay.
 
     Args:
-        model: the IRp-6 model (not modified: a copy is rendered, with an off-screen buffer
+        model: the arm's model (not modified: a copy is rendered, with an off-screen buffer
             large enough for the image and the chosen shadow-map size).
         width, height: image size [px].
         camera: see :data:`CameraSpec`; ``None``/``"auto"`` uses :meth:`fit` (or a fit to
@@ -73,6 +87,7 @@ class FrameRenderer:
             and 3x slower on a CPU renderer).
         reflection: draw the floor's reflection (doubles the geometry pass).
         shadowsize: shadow map size [px] when ``shadows``.
+        joints: the joints the overlay and the tint show; default from the model.
 
     Raises:
         RenderError: if no OpenGL context can be created.
@@ -82,13 +97,14 @@ class FrameRenderer:
     def __init__(
         self,
         model: mujoco.MjModel,
-        width: int = 640,
-        height: int = 480,
+        width: int = 480,
+        height: int = 360,
         *,
         camera: CameraSpec = None,
         shadows: bool = False,
         reflection: bool = False,
         shadowsize: int = 2048,
+        joints: ArmJoints | None = None,
     ) -> None:
         if int(width) < 8 or int(height) < 8:
             raise ParameterError(f"image size must be at least 8 x 8 px, got {width} x {height}")
@@ -98,19 +114,22 @@ class FrameRenderer:
         m.vis.global_.offheight = max(m.vis.global_.offheight, self.height)
         m.vis.quality.shadowsize = int(shadowsize)
         self.model = m
+        self.joints = (joints or ArmJoints.from_model(m)).validated()
         self.data = mujoco.MjData(m)
         self.ghost_data = mujoco.MjData(m)
         self.option = mujoco.MjvOption()
         self.shadows, self.reflection = shadows, reflection
-        # Link body of each joint (the geoms tinted when that joint is off its limit).
-        self._joint_body = np.array([m.jnt_bodyid[j] for j in range(m.njnt)])
-        self._geom_joint = np.full(m.ngeom, -1)
-        for g in range(m.ngeom):
-            hits = np.flatnonzero(self._joint_body == m.geom_bodyid[g])
-            if hits.size:
-                self._geom_joint[g] = int(hits[0])
+        self._geom_joint = joint_geoms(m)
         self.camera = self._resolve_camera(camera)
+        gm = m.__copy__()
+        gm.vis.quality.offsamples = GHOST_SAMPLES
+        self._ghost_model = gm
         self._renderer = make_renderer(m, self.width, self.height)
+        try:
+            self._ghost = make_renderer(gm, self.width, self.height)
+        except BaseException:
+            self._renderer.close()
+            raise
 
     # -- camera
     def _resolve_camera(self, camera: CameraSpec) -> mujoco.MjvCamera:
@@ -130,7 +149,7 @@ class FrameRenderer:
         return cam
 
     def fit(self, poses: np.ndarray, **kwargs: float | None) -> None:
-        """Fit the free camera to ``poses`` [rad] (P, 6); kwargs go to :func:`fit_camera`."""
+        """Fit the free camera to ``poses`` [rad] (P, n); kwargs go to :func:`fit_camera`."""
         self.camera = fit_camera(self.model, poses, width=self.width, height=self.height, **kwargs)
 
     # -- frames
@@ -142,6 +161,7 @@ class FrameRenderer:
         label: str | None = None,
         t: float | None = None,
         note: str | None = None,
+        goal: np.ndarray | None = None,
         ghost: bool = True,
         overlay: bool = True,
         highlight: bool = True,
@@ -149,14 +169,16 @@ class FrameRenderer:
         """Render the arm at ``q`` [rad] with a ghost at ``q_d`` [rad].
 
         Args:
-            q: actual joint positions [rad], (6,).
-            q_d: desired joint positions [rad], (6,); no ghost or error line when None.
+            q: actual joint positions [rad], (n,).
+            q_d: desired joint positions [rad], (n,); no ghost or error line when None.
             label: controller name for the overlay.
             t: simulation time [s] for the overlay.
-            note: an extra overlay line.
+            note: an extra overlay segment.
+            goal: where the run's reference ends, (n,): a joint whose goal lies beyond its
+                range is labelled as such (:func:`~irp6_mj.visual.overlay.limit_status`).
             ghost: draw the translucent desired pose.
-            overlay: draw the text overlay (needs ``label``).
-            highlight: tint the links of joints outside their Table 1 limit red.
+            overlay: draw the overlay (needs ``label``).
+            highlight: tint the links of joints outside their range red.
 
         Returns:
             RGB image (height, width, 3), uint8.
@@ -167,43 +189,47 @@ class FrameRenderer:
         self._renderer.update_scene(d, self.camera, self.option)
         scn.flags[mujoco.mjtRndFlag.mjRND_SHADOW] = self.shadows
         scn.flags[mujoco.mjtRndFlag.mjRND_REFLECTION] = self.reflection
-        n_actual = scn.ngeom
         if highlight:
-            bad = outside_limits(q)
+            bad = self.joints.outside(q)
             if bad.any():
-                for i in range(n_actual):
+                for i in range(scn.ngeom):
                     g = scn.geoms[i]
                     if g.objtype == mujoco.mjtObj.mjOBJ_GEOM and g.objid >= 0:
                         j = self._geom_joint[g.objid]
-                        if j >= 0 and j < NJ and bad[j]:
+                        if j >= 0 and bad[j]:
                             g.rgba[:] = LIMIT_RGBA
         img = self._renderer.render()
         if ghost and q_d is not None:
-            img = self._composite_ghost(img, q_d, n_actual)
+            img = self._composite_ghost(img, q_d)
         if overlay and label is not None:
-            swatch = tuple(int(255 * c) for c in GHOST_RGB) if ghost and q_d is not None else None
+            legend = tuple(int(255 * c) for c in GHOST_RGB) if ghost and q_d is not None else None
             img = draw_overlay(
                 img,
-                overlay_lines(label, t, q, q_d, note=note),
-                footer="translucent: desired pose q_d" if swatch else None,
-                footer_swatch=swatch,
+                frame_text(self.joints, label, t, q, q_d, goal=goal, note=note),
+                self.joints,
+                q,
+                q_d,
+                status=joint_status(self.joints, q, goal),
+                legend=legend,
             )
         return img
 
-    def _composite_ghost(self, img: np.ndarray, q_d: np.ndarray, n_actual: int) -> np.ndarray:
+    def _composite_ghost(self, img: np.ndarray, q_d: np.ndarray) -> np.ndarray:
         """Render the moving geoms at ``q_d`` alone and blend them over ``img``.
 
-        The scene still holds the actual geoms (camera and lights set); they are
-        compacted in place into ghost copies. A geom whose desired placement matches its
-        actual one (within :data:`GHOST_POS_TOL`, :data:`GHOST_ROT_TOL`) gets no copy,
-        so the ghost appears only where the poses differ.
+        The ghost context's scene is filled at q_d and compacted in place into the ghost
+        copies. A geom whose desired placement matches its actual one (within
+        :data:`GHOST_POS_TOL`, :data:`GHOST_ROT_TOL`) gets no copy, so the ghost appears
+        only where the poses differ.
         """
-        m, d, gd, scn = self.model, self.data, self.ghost_data, self._renderer.scene
+        m, d, gd = self._ghost_model, self.data, self.ghost_data
         gd.qpos[:] = q_d
         mujoco.mj_kinematics(m, gd)
+        self._ghost.update_scene(gd, self.camera, self.option)
+        scn = self._ghost.scene
         rgba = np.array([*GHOST_RGB, 1.0], dtype=np.float32)
         k = 0
-        for i in range(n_actual):
+        for i in range(scn.ngeom):
             g = scn.geoms[i]
             if g.objtype != mujoco.mjtObj.mjOBJ_GEOM or g.category != mujoco.mjtCatBit.mjCAT_DYNAMIC:
                 continue
@@ -229,18 +255,15 @@ class FrameRenderer:
         if k == 0:
             return img
         scn.ngeom = k
-        saved = scn.flags.copy()
         for f in (mujoco.mjtRndFlag.mjRND_SKYBOX, mujoco.mjtRndFlag.mjRND_SHADOW, mujoco.mjtRndFlag.mjRND_REFLECTION):
-            scn.flags[f] = False
-        try:
-            ghost = self._renderer.render()  # black background where no ghost geom is
-        finally:
-            scn.flags[:] = saved  # the flags outlive mjv_updateScene: restore the skybox
+            scn.flags[f] = False  # this context draws ghosts only
+        ghost = self._ghost.render()  # black background where no ghost geom is
         return blend_ghost(img, ghost)
 
     def close(self) -> None:
-        """Free the GL context."""
+        """Free the GL contexts."""
         self._renderer.close()
+        self._ghost.close()
 
     def __enter__(self) -> FrameRenderer:
         return self

@@ -37,6 +37,10 @@ DISPLAY_NAMES = {
     "hybrid": "Hybrid (CTC-PD j1-3, MPC j4-6)",
 }
 """Overlay names of the controllers; other labels are shown as given."""
+FRAME_WIDTH = 480
+"""Default width [px] of a video frame or side-by-side panel."""
+FRAME_HEIGHT = 360
+"""Default height [px] of a video frame or side-by-side panel."""
 SEPARATOR_PX = 2
 """Width [px] of the white line drawn over the left edge of every side-by-side panel but the first."""
 
@@ -74,17 +78,18 @@ def scenario_camera(
     logs: Mapping[str, RunLog],
     *,
     fps: float = 30,
-    width: int = 640,
-    height: int = 480,
+    width: int = FRAME_WIDTH,
+    height: int = FRAME_HEIGHT,
     duration: float | None = None,
 ) -> mujoco.MjvCamera:
     """One free camera for every video of a scenario, fitted to all of ``logs`` at once.
 
-    The camera holds the pedestal and, at every frame time, the actual and the desired
-    pose of every run, so each single video and every side-by-side panel can use it.
+    The camera holds, at every frame time, every moving link of the actual and the
+    desired pose of every run (the pedestal may be cropped), so each single video and
+    every side-by-side panel can use it.
 
     Args:
-        model: the IRp-6 model.
+        model: the arm's model.
         logs: the scenario's runs (one per controller).
         fps: frame rate [1/s] of the frame times sampled.
         width, height: size of one frame or panel [px].
@@ -124,12 +129,16 @@ def _note(log_end: float, t: float) -> str | None:
 def panel_frames(fr: FrameRenderer, logs: Mapping[str, RunLog], times: np.ndarray) -> Iterator[dict[str, np.ndarray]]:
     """Each run's frame at each of ``times`` [s], drawn once: ``{label: (H, W, 3) uint8}`` per time.
 
-    A run shorter than the clip holds its last pose, with a note in its overlay.
+    A run shorter than the clip holds its last pose, with a note in its overlay; each
+    run's goal is its reference's last sample.
     """
     samples = {name: log.sample(times) for name, log in logs.items()}
+    goals = {name: np.asarray(log.q_d[-1], float) for name, log in logs.items()}
     for i, t in enumerate(times):
         yield {
-            name: fr.render(q[i], q_d[i], label=display_name(name), t=float(t), note=_note(logs[name].duration, t))
+            name: fr.render(
+                q[i], q_d[i], label=display_name(name), t=float(t), note=_note(logs[name].duration, t), goal=goals[name]
+            )  # fmt: skip
             for name, (q, q_d) in samples.items()
         }
 
@@ -141,8 +150,8 @@ def render_videos(
     *,
     compare_path: str | Path | None = None,
     fps: float = 30,
-    width: int = 640,
-    height: int = 480,
+    width: int = FRAME_WIDTH,
+    height: int = FRAME_HEIGHT,
     camera: CameraSpec = None,
     progress: bool | None = None,
     duration: float | None = None,
@@ -166,7 +175,8 @@ def render_videos(
         width, height: size of one frame or panel [px], even.
         camera: ``None``/``"auto"``: :func:`scenario_camera` of ``logs``; else a model
             camera's name or id, or an :class:`mujoco.MjvCamera` (used as given).
-        progress: show a tqdm bar (default: when stderr is a terminal).
+        progress: show progress on stderr: True a bar on a terminal, else a line per
+            tenth of the frames; None (default) a bar on a terminal only; False none.
         duration: clip length [s]; default the longest log's duration.
         crf: x264 constant-rate factor.
         shadows: render shadows (slower).
@@ -212,8 +222,8 @@ def render_run(
     *,
     label: str,
     fps: float = 30,
-    width: int = 640,
-    height: int = 480,
+    width: int = FRAME_WIDTH,
+    height: int = FRAME_HEIGHT,
     camera: CameraSpec = None,
     progress: bool | None = None,
     duration: float | None = None,
@@ -257,8 +267,8 @@ def render_compare(
     path: str | Path,
     *,
     fps: float = 30,
-    width: int = 640,
-    height: int = 480,
+    width: int = FRAME_WIDTH,
+    height: int = FRAME_HEIGHT,
     camera: CameraSpec = None,
     progress: bool | None = None,
     duration: float | None = None,
