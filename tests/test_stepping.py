@@ -282,13 +282,13 @@ def test_viewer_loop_steps_in_real_time_and_holds_the_end():
     sim = Simulation.from_scenario("paper", "ctc-pd", duration=0.3)
     clock, handles = _FakeClock(), []
 
-    def launcher(model, data):
+    def launcher(model, data, **kwargs):
         assert data is sim.loop.data
         handles.append(_FakeViewer(model, frames=200))
         return handles[0]
 
     msgs: list[str] = []
-    run_viewer(sim, speed=2.0, launcher=launcher, clock=clock, sleep=clock.sleep, status=msgs.append)
+    run_viewer(sim, speed=2.0, hold=True, launcher=launcher, clock=clock, sleep=clock.sleep, status=msgs.append)
     viewer = handles[0]
     assert sim.loop.done and sim.loop.status == "ok" and viewer.closed
     assert viewer.user_scn.ngeom > 0, "ghost of q_d drawn"

@@ -65,6 +65,15 @@ def blend_ghost(img: np.ndarray, ghost: np.ndarray, alpha: float = GHOST_ALPHA) 
     return out
 
 
+def ghost_differs(data: mujoco.MjData, ghost_data: mujoco.MjData, geom: int) -> bool:
+    """Whether geom ``geom`` sits elsewhere at the ghost's pose than at the actual one (beyond
+    :data:`GHOST_POS_TOL` or :data:`GHOST_ROT_TOL`; kinematics done in both)."""
+    return bool(
+        np.linalg.norm(ghost_data.geom_xpos[geom] - data.geom_xpos[geom]) >= GHOST_POS_TOL
+        or np.max(np.abs(ghost_data.geom_xmat[geom] - data.geom_xmat[geom])) >= GHOST_ROT_TOL
+    )
+
+
 def joint_geoms(model: mujoco.MjModel) -> np.ndarray:
     """Per geom, the index (in :class:`~irp6_mj.visual.joints.ArmJoints` order) of the joint
     that moves its body directly, or -1 (the geoms tinted when that joint is off its range)."""
@@ -235,10 +244,7 @@ class FrameRenderer:
                 continue
             gid = g.objid
             pos, mat = gd.geom_xpos[gid], gd.geom_xmat[gid]
-            if (
-                np.linalg.norm(pos - d.geom_xpos[gid]) < GHOST_POS_TOL
-                and np.max(np.abs(mat - d.geom_xmat[gid])) < GHOST_ROT_TOL
-            ):
+            if not ghost_differs(d, gd, gid):
                 continue
             gtype, size, dataid = int(g.type), np.asarray(g.size, float).copy(), int(g.dataid)
             new = scn.geoms[k]  # k <= i: compacting in place never overwrites an unread geom
