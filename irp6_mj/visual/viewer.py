@@ -110,6 +110,9 @@ class ViewerSession:
     def set_images(self, images: Any) -> None:
         self.handle.set_images(images)
 
+    def set_texts(self, texts: Any) -> None:
+        self.handle.set_texts(texts)
+
     def close(self, timeout: float = 5.0) -> None:
         self.handle.close()
         for t in self.threads:
@@ -166,11 +169,19 @@ def launch_viewer(
     return ViewerSession(value, threads)
 
 
+KEY_HELP = ("space\nright arrow", "pause / resume\none frame, while paused")
+"""The keys' help, shown in the window's bottom-left corner."""
+
+
 def _show_card(handle: Any, img: np.ndarray) -> None:
-    """Show ``img`` in the top-left corner of the viewer's window (where the handle can)."""
+    """Show ``img`` in the top-left corner of the viewer's window and the keys' help in the
+    bottom-left one (where the handle can; MuJoCo's viewer draws images only with text)."""
     set_images = getattr(handle, "set_images", None)
     if set_images is None:
         return
+    set_texts = getattr(handle, "set_texts", None)
+    if set_texts is not None:
+        set_texts((None, mujoco.mjtGridPos.mjGRID_BOTTOMLEFT, *KEY_HELP))
     view = getattr(handle, "viewport", None)
     h, w = img.shape[:2]
     if view is not None and (view.width < w or view.height < h):
