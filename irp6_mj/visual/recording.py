@@ -21,6 +21,7 @@ from irp6_mj.errors import ParameterError
 from irp6_mj.simulation.stepping import Simulation
 from irp6_mj.visual.camera import CameraSpec
 from irp6_mj.visual.renderer import FrameRenderer
+from irp6_mj.visual.video import display_name
 
 FRAME_WIDTH = 320
 """Default width of :meth:`FrameRecorder.render` frames [px]."""
@@ -53,7 +54,7 @@ class FrameRecorder:
             fr = FrameRenderer(sim.plant, int(width), int(height), camera=camera, shadows=shadows)
             if camera is None or camera == "auto":
                 traj = sim.scenario.trajectory()
-                poses = traj(np.linspace(0.0, sim.scenario.t_f, 12)).q
+                poses = traj(np.linspace(0.0, sim.scenario.t_f, 30)).q
                 fr.fit(poses)
             self._renderer, self._renderer_key = fr, key
         return self._renderer
@@ -75,7 +76,7 @@ class FrameRecorder:
             camera: ``None``/``"auto"`` (fitted to the scenario's motion) or a model
                 camera (``"front"``, ``"side"``).
             ghost: draw the desired pose.
-            overlay: draw the controller name, time and largest error.
+            overlay: draw the overlay (name, time, error, limits, per-joint gauges).
             shadows: draw shadows (several times slower on a CPU renderer).
 
         Returns:
@@ -86,11 +87,13 @@ class FrameRecorder:
         """
         sim = self.sim
         fr = self._frame_renderer(width, height, camera, shadows)
+        goal = sim.scenario.trajectory()(np.array([sim.loop.duration])).q[0]
         return fr.render(
             sim.loop.data.qpos.copy(),
             sim.desired.q if ghost else None,
-            label=sim.controller_name,
+            label=display_name(sim.controller_name),
             t=sim.loop.time,
+            goal=goal,
             ghost=ghost,
             overlay=overlay,
             note=None if sim.loop.status == "ok" else "diverged",
