@@ -81,14 +81,13 @@ def test_side_by_side_frame_is_the_single_frames_side_by_side(model, logs, tmp_p
     assert np.all(c[:, :, W : W + SEPARATOR_PX] == 255)
     for k in range(len(c)):
         np.testing.assert_array_equal(c[k], compose_panels([a[k], b[k]]))
-    # The single frames are the frames a fresh renderer draws with the same camera (a new GL
-    # context may round a rare pixel differently by one level).
+    # The single frames are the frames a fresh renderer draws with the same camera, to the byte
+    # (a fresh context's first frame, which may round a pixel differently, is drawn and discarded).
     times = clip_times(logs, 30)
     q, q_d = logs["mpc"].sample(times)
     with FrameRenderer(model, W, H, camera=scenario_camera(model, logs, width=W, height=H)) as fr:
         fresh = fr.render(q[4], q_d[4], label=video.display_name("mpc"), t=float(times[4]), goal=logs["mpc"].q_d[-1])
-    diff = np.abs(fresh.astype(int) - b[4])
-    assert diff.max() <= 2 and (diff > 0).mean() < 1e-3
+    np.testing.assert_array_equal(fresh, b[4])
 
 
 def test_floor_is_opaque_and_the_arm_stays_above_it(model, logs):

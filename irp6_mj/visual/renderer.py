@@ -8,6 +8,8 @@ blended over the first image with :data:`GHOST_ALPHA`. It shows "through" the ar
 z-fighting with it, and a ghost hidden behind the arm is still seen. The ghost pass has
 a context of its own without multisampling (:data:`GHOST_SAMPLES`): under a 45 % blend
 its edges' steps do not show, and on a CPU renderer multisampling costs most of a pass.
+Under the overlay's opaque bands nothing is rendered: a frame with the overlay renders the
+window between them alone (:func:`window_frustum`), a third fewer pixels.
 The arm's joints (n, names and ranges) come from the model (:class:`~irp6_mj.visual.joints.ArmJoints`).
 
 The OpenGL context comes from :func:`irp6_mj.visual.gl.make_renderer`, the camera from
@@ -23,7 +25,7 @@ from irp6_mj.errors import ParameterError
 from irp6_mj.visual.camera import CameraSpec, fit_camera
 from irp6_mj.visual.gl import make_renderer
 from irp6_mj.visual.joints import ArmJoints
-from irp6_mj.visual.overlay import draw_overlay, frame_text, joint_status
+from irp6_mj.visual.overlay import draw_overlay, frame_text, joint_status, overlay_layout
 
 GHOST_RGB = (0.35, 0.8, 1.0)
 """Colour of the desired-pose ghost."""
@@ -33,6 +35,8 @@ GHOST_RGBA = (*GHOST_RGB, GHOST_ALPHA)
 """Ghost colour and opacity as one RGBA tuple (for drawing a ghost in other scenes)."""
 LIMIT_RGBA = (0.95, 0.08, 0.05, 1.0)
 """Tint of the links whose joint is outside its range."""
+BAND_RGB = (58, 60, 66)
+"""Colour of the overlay's bands before they are dimmed (nothing is rendered under them)."""
 GHOST_SAMPLES = 0
 """Multisampling of the ghost pass (the arm's pass keeps the model's ``offsamples``)."""
 GHOST_POS_TOL = 2e-3
@@ -72,6 +76,18 @@ def ghost_differs(data: mujoco.MjData, ghost_data: mujoco.MjData, geom: int) -> 
         np.linalg.norm(ghost_data.geom_xpos[geom] - data.geom_xpos[geom]) >= GHOST_POS_TOL
         or np.max(np.abs(ghost_data.geom_xmat[geom] - data.geom_xmat[geom])) >= GHOST_ROT_TOL
     )
+
+
+def window_frustum(scene: mujoco.MjvScene, rows: tuple[int, int], height: int) -> None:
+    """Narrow the scene's camera frustum to image rows ``rows`` = (first, end) of a frame
+    ``height`` [px] tall, so that a viewport of ``end - first`` rows renders exactly those rows
+    of the full frame (MuJoCo takes the frustum's width from the viewport's aspect)."""
+    r0, r1 = rows
+    for i in range(2):  # both eyes (the mono picture averages them)
+        cam = scene.camera[i]
+        top, bottom = float(cam.frustum_top), float(cam.frustum_bottom)
+        cam.frustum_top = top - (top - bottom) * r0 / height
+        cam.frustum_bottom = top - (top - bottom) * r1 / height
 
 
 def joint_geoms(model: mujoco.MjModel) -> np.ndarray:
@@ -133,12 +149,32 @@ class FrameRenderer:
         gm = m.__copy__()
         gm.vis.quality.offsamples = GHOST_SAMPLES
         self._ghost_model = gm
-        self._renderer = make_renderer(m, self.width, self.height)
+        lay = overlay_layout(self.width, self.height, self.joints.n)
+        top, end = lay.top, self.height - lay.bottom
+        self.window = (top, end) if end - top >= 8 else (0, self.height)
+        """Rows (first, end) [px] rendered under an overlay: those between its bands."""
+        self._contexts: dict[tuple[bool, int], mujoco.Renderer] = {}
+        self._context(False, self.window)
         try:
-            self._ghost = make_renderer(gm, self.width, self.height)
+            self._context(True, self.window)
         except BaseException:
-            self._renderer.close()
+            self.close()
             raise
+
+    def _context(self, ghost: bool, rows: tuple[int, int]) -> mujoco.Renderer:
+        """The (arm or ghost) context for ``rows`` of the frame, made on first use."""
+        key = (ghost, rows[1] - rows[0])
+        if key not in self._contexts:
+            model = self._ghost_model if ghost else self.model
+            ctx = make_renderer(model, self.width, key[1])
+            # A fresh context's first frame may round a pixel differently from every later one:
+            # draw one and discard it, so a frame is the same whichever context draws it when.
+            warm = mujoco.MjData(model)
+            mujoco.mj_kinematics(model, warm)
+            ctx.update_scene(warm, self.camera, self.option)
+            ctx.render()
+            self._contexts[key] = ctx
+        return self._contexts[key]
 
     # -- camera
     def _resolve_camera(self, camera: CameraSpec) -> mujoco.MjvCamera:
@@ -192,10 +228,16 @@ class FrameRenderer:
         Returns:
             RGB image (height, width, 3), uint8.
         """
-        m, d, scn = self.model, self.data, self._renderer.scene
+        m, d = self.model, self.data
+        with_overlay = overlay and label is not None
+        rows = self.window if with_overlay else (0, self.height)
+        arm = self._context(False, rows)
+        scn = arm.scene
         d.qpos[:] = q
         mujoco.mj_kinematics(m, d)
-        self._renderer.update_scene(d, self.camera, self.option)
+        arm.update_scene(d, self.camera, self.option)
+        if rows != (0, self.height):
+            window_frustum(scn, rows, self.height)
         scn.flags[mujoco.mjtRndFlag.mjRND_SHADOW] = self.shadows
         scn.flags[mujoco.mjtRndFlag.mjRND_REFLECTION] = self.reflection
         if highlight:
@@ -207,10 +249,15 @@ class FrameRenderer:
                         j = self._geom_joint[g.objid]
                         if j >= 0 and bad[j]:
                             g.rgba[:] = LIMIT_RGBA
-        img = self._renderer.render()
+        img = arm.render()
         if ghost and q_d is not None:
-            img = self._composite_ghost(img, q_d)
-        if overlay and label is not None:
+            img = self._composite_ghost(img, q_d, rows)
+        if rows != (0, self.height):
+            full = np.empty((self.height, self.width, 3), np.uint8)
+            full[:] = BAND_RGB
+            full[rows[0] : rows[1]] = img
+            img = full
+        if with_overlay:
             legend = tuple(int(255 * c) for c in GHOST_RGB) if ghost and q_d is not None else None
             img = draw_overlay(
                 img,
@@ -223,7 +270,7 @@ class FrameRenderer:
             )
         return img
 
-    def _composite_ghost(self, img: np.ndarray, q_d: np.ndarray) -> np.ndarray:
+    def _composite_ghost(self, img: np.ndarray, q_d: np.ndarray, rows: tuple[int, int]) -> np.ndarray:
         """Render the moving geoms at ``q_d`` alone and blend them over ``img``.
 
         The ghost context's scene is filled at q_d and compacted in place into the ghost
@@ -234,8 +281,11 @@ class FrameRenderer:
         m, d, gd = self._ghost_model, self.data, self.ghost_data
         gd.qpos[:] = q_d
         mujoco.mj_kinematics(m, gd)
-        self._ghost.update_scene(gd, self.camera, self.option)
-        scn = self._ghost.scene
+        ctx = self._context(True, rows)
+        ctx.update_scene(gd, self.camera, self.option)
+        scn = ctx.scene
+        if rows != (0, self.height):
+            window_frustum(scn, rows, self.height)
         rgba = np.array([*GHOST_RGB, 1.0], dtype=np.float32)
         k = 0
         for i in range(scn.ngeom):
@@ -263,13 +313,14 @@ class FrameRenderer:
         scn.ngeom = k
         for f in (mujoco.mjtRndFlag.mjRND_SKYBOX, mujoco.mjtRndFlag.mjRND_SHADOW, mujoco.mjtRndFlag.mjRND_REFLECTION):
             scn.flags[f] = False  # this context draws ghosts only
-        ghost = self._ghost.render()  # black background where no ghost geom is
+        ghost = ctx.render()  # black background where no ghost geom is
         return blend_ghost(img, ghost)
 
     def close(self) -> None:
         """Free the GL contexts."""
-        self._renderer.close()
-        self._ghost.close()
+        for ctx in self._contexts.values():
+            ctx.close()
+        self._contexts.clear()
 
     def __enter__(self) -> FrameRenderer:
         return self
