@@ -241,12 +241,13 @@ def test_window_between_the_bands_is_the_full_frames_rows(model):
     full frame's (the frustum narrowed, not the picture moved or scaled)."""
     q = np.clip(KEYFRAMES["q_g"], PAPER.q_min, PAPER.q_max)
     q_d = q + 0.3
-    with FrameRenderer(model, W, H) as fr:
+    w, h = 240, 180
+    with FrameRenderer(model, w, h) as fr:
         fr.fit(np.vstack([q, q_d]))
         full = fr.render(q, q_d, overlay=False).astype(int)
         framed = fr.render(q, q_d, label="mpc", t=0.0).astype(int)
         r0, r1 = fr.window
-    lay = overlay_layout(W, H, 6)
-    assert (r0, r1) == (lay.top, H - lay.bottom)
+    lay = overlay_layout(w, h, 6)
+    assert (r0, r1) == (lay.top, h - lay.bottom)
     diff = np.abs(framed[r0:r1] - full[r0:r1])
     assert diff.max() <= 2 and (diff > 0).mean() < 0.05  # the projection rounded once more

@@ -5,9 +5,8 @@ The ghost is drawn in a second pass: the arm's moving geoms placed at q_d (only 
 whose placement differs from the actual one) are rendered alone, opaque and lit, and
 blended over the first image with :data:`GHOST_ALPHA`. It shows "through" the arm
 (X-ray style), so a ghost that nearly coincides with a link tints it evenly instead of
-z-fighting with it, and a ghost hidden behind the arm is still seen. The ghost pass has
-a context of its own without multisampling (:data:`GHOST_SAMPLES`): under a 45 % blend
-its edges' steps do not show, and on a CPU renderer multisampling costs most of a pass.
+z-fighting with it, and a ghost hidden behind the arm is still seen. Both passes share one
+OpenGL context (making one costs more than a pass).
 Under the overlay's opaque bands nothing is rendered: a frame with the overlay renders the
 window between them alone (:func:`window_frustum`), a third fewer pixels.
 The arm's joints (n, names and ranges) come from the model (:class:`~irp6_mj.visual.joints.ArmJoints`).
@@ -37,8 +36,6 @@ LIMIT_RGBA = (0.95, 0.08, 0.05, 1.0)
 """Tint of the links whose joint is outside its range."""
 BAND_RGB = (58, 60, 66)
 """Colour of the overlay's bands before they are dimmed (nothing is rendered under them)."""
-GHOST_SAMPLES = 0
-"""Multisampling of the ghost pass (the arm's pass keeps the model's ``offsamples``)."""
 GHOST_POS_TOL = 2e-3
 """Ghost copies are drawn for geoms whose desired position differs by more [m] ..."""
 GHOST_ROT_TOL = 5e-3
@@ -146,27 +143,19 @@ class FrameRenderer:
         self.shadows, self.reflection = shadows, reflection
         self._geom_joint = joint_geoms(m)
         self.camera = self._resolve_camera(camera)
-        gm = m.__copy__()
-        gm.vis.quality.offsamples = GHOST_SAMPLES
-        self._ghost_model = gm
         lay = overlay_layout(self.width, self.height, self.joints.n)
         top, end = lay.top, self.height - lay.bottom
         self.window = (top, end) if end - top >= 8 else (0, self.height)
         """Rows (first, end) [px] rendered under an overlay: those between its bands."""
-        self._contexts: dict[tuple[bool, int], mujoco.Renderer] = {}
-        self._context(False, self.window)
-        try:
-            self._context(True, self.window)
-        except BaseException:
-            self.close()
-            raise
+        self._contexts: dict[int, mujoco.Renderer] = {}
+        self._context(self.window)
 
-    def _context(self, ghost: bool, rows: tuple[int, int]) -> mujoco.Renderer:
-        """The (arm or ghost) context for ``rows`` of the frame, made on first use."""
-        key = (ghost, rows[1] - rows[0])
+    def _context(self, rows: tuple[int, int]) -> mujoco.Renderer:
+        """The context that renders ``rows`` of the frame, made on first use."""
+        key = rows[1] - rows[0]
         if key not in self._contexts:
-            model = self._ghost_model if ghost else self.model
-            ctx = make_renderer(model, self.width, key[1])
+            model = self.model
+            ctx = make_renderer(model, self.width, key)
             # A fresh context's first frame may round a pixel differently from every later one:
             # draw one and discard it, so a frame is the same whichever context draws it when.
             warm = mujoco.MjData(model)
@@ -231,7 +220,7 @@ class FrameRenderer:
         m, d = self.model, self.data
         with_overlay = overlay and label is not None
         rows = self.window if with_overlay else (0, self.height)
-        arm = self._context(False, rows)
+        arm = self._context(rows)
         scn = arm.scene
         d.qpos[:] = q
         mujoco.mj_kinematics(m, d)
@@ -278,10 +267,10 @@ class FrameRenderer:
         :data:`GHOST_POS_TOL`, :data:`GHOST_ROT_TOL`) gets no copy, so the ghost appears
         only where the poses differ.
         """
-        m, d, gd = self._ghost_model, self.data, self.ghost_data
+        m, d, gd = self.model, self.data, self.ghost_data
         gd.qpos[:] = q_d
         mujoco.mj_kinematics(m, gd)
-        ctx = self._context(True, rows)
+        ctx = self._context(rows)
         ctx.update_scene(gd, self.camera, self.option)
         scn = ctx.scene
         if rows != (0, self.height):
@@ -311,9 +300,13 @@ class FrameRenderer:
         if k == 0:
             return img
         scn.ngeom = k
+        saved = scn.flags.copy()
         for f in (mujoco.mjtRndFlag.mjRND_SKYBOX, mujoco.mjtRndFlag.mjRND_SHADOW, mujoco.mjtRndFlag.mjRND_REFLECTION):
-            scn.flags[f] = False  # this context draws ghosts only
-        ghost = ctx.render()  # black background where no ghost geom is
+            scn.flags[f] = False
+        try:
+            ghost = ctx.render()  # black background where no ghost geom is
+        finally:
+            scn.flags[:] = saved  # the flags outlive mjv_updateScene: restore the skybox
         return blend_ghost(img, ghost)
 
     def close(self) -> None:
