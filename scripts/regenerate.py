@@ -55,7 +55,7 @@ def install(src: Path, dst: Path) -> None:
         tmp.unlink(missing_ok=True)
 
 
-def make_gif(mp4: Path, gif: Path, width: int = 480, fps: float = 10.0) -> None:
+def make_gif(mp4: Path, gif: Path, width: int = 720, fps: float = 10.0) -> None:
     """A small looping GIF of ``mp4`` (every n-th frame, downscaled) for the README."""
     import imageio.v3 as iio
     import numpy as np
