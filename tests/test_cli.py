@@ -146,7 +146,7 @@ def test_leaderboard_console_script_bad_input_exit_2_nothing_written(tmp_path):
      ("bytes", ["run", "--controller", "ctc-pd", "--params-file", "{b}", "--out", "{o}"], "not UTF-8 text"),
      ("none", ["run", "--controller", "ctc-pd", "--duration", "0", "--out", "{o}"], "--duration 0.0 is outside [0.05, 600] s"),
      ("none", ["compare", "--video", "--width", "15", "--out", "{o}", "--video-dir", "{o}/v"], "width must be"),
-     ("none", ["render", "--controller", "ctc-pd", "--height", "20000", "--out", "{o}/v.mp4"], "in [16, 4096]"),
+     ("none", ["render", "--controller", "ctc-pd", "--height", "20000", "--out", "{o}/v.mp4"], "in [64, 4096]"),
      ("file", ["report", "--out", "{f}/R"], "is a file, so no folder can be made below it"),
      ("file", ["beyond", "--quick", "--out", "{f}"], "is a file; expected a folder"),
      ("file", ["tune", "--out", "{f}/t.json"], "its folder"),

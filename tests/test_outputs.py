@@ -140,7 +140,7 @@ def test_ctrl_c_and_sigterm_while_rendering_leave_no_partial_video(tmp_path, cap
     rendering and encoding: the folder is the previous complete output or the new one, no
     temporary mp4 anywhere."""
     out = tmp_path / "out"
-    base = ["compare", "--duration", "0.1", "--video", "--width", "32", "--height", "32", "--out", str(out)]
+    base = ["compare", "--duration", "0.1", "--video", "--width", "64", "--height", "64", "--out", str(out)]
     assert main(base) == 0
     videos = [f"videos/{n}.mp4" for n in ("ctc-pd", "mpc", "hybrid", "compare")]
     plain = [MARKER, "compare.json", *videos]

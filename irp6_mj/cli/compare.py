@@ -31,10 +31,10 @@ def check_video_options(width: int, height: int, panels: int = len(SHOWN)) -> No
         ParameterError: a size outside what H.264 and the framebuffer allow.
     """
     from irp6_mj.errors import ParameterError
-    from irp6_mj.visual.mp4 import MAX_FRAME_SIZE, check_video_args
+    from irp6_mj.visual.mp4 import MAX_FRAME_SIZE, MIN_PANEL_SIZE, check_video_args
 
     try:
-        check_video_args(30.0, width, height)
+        check_video_args(30.0, width, height, minimum=MIN_PANEL_SIZE)
     except ParameterError as exc:
         raise ParameterError(f"--width {width} --height {height}: {exc}") from None
     if panels * width > MAX_FRAME_SIZE:

@@ -6,7 +6,7 @@ from __future__ import annotations
 import argparse
 from typing import Any
 
-from irp6_mj.cli.common import add_duration_option, check_out_file, report_divergence, scenario_from_args
+from irp6_mj.cli.common import add_duration_option, report_divergence, scenario_from_args
 from irp6_mj.cli.params import add_params_options, params_from_args
 
 
@@ -14,17 +14,19 @@ def main(args: argparse.Namespace) -> int:
     """Run ``irp6 render`` with parsed ``args``; the exit status."""
     from irp6_mj.model.mjcf import load_model
     from irp6_mj.simulation.runner import run
-    from irp6_mj.visual.mp4 import check_video_args
+    from irp6_mj.visual.mp4 import MIN_PANEL_SIZE, check_video_args
     from irp6_mj.visual.video import render_run
 
-    out = check_out_file(args.out, suffix=".mp4")
-    check_video_args(args.fps, args.width, args.height)
+    from irp6_mj.cli.outputs import output_file
+
+    check_video_args(args.fps, args.width, args.height, minimum=MIN_PANEL_SIZE)
     params, label = params_from_args(args)
     scenario = scenario_from_args(args)
-    result = run(args.controller, scenario, params, params_name=label)
-    info = render_run(load_model(), result.log, out, label=args.controller, fps=args.fps,
-                      width=args.width, height=args.height, progress=True)  # fmt: skip
-    print(f"wrote {info.path}: {info.n_frames} frames, {info.width}x{info.height}, {info.size_bytes / 1e6:.2f} MB")
+    with output_file(args.out, suffix=".mp4") as tmp:  # the video appears whole under --out, or not at all
+        result = run(args.controller, scenario, params, params_name=label)
+        info = render_run(load_model(), result.log, tmp, label=args.controller, fps=args.fps,
+                          width=args.width, height=args.height, progress=True)  # fmt: skip
+    print(f"wrote {args.out}: {info.n_frames} frames, {info.width}x{info.height}, {info.size_bytes / 1e6:.2f} MB")
     return report_divergence("render", result.metrics)
 
 

@@ -66,12 +66,18 @@ MAX_FRAME_SIZE = 4096
 """Largest frame width or height [px] (the off-screen framebuffer of a typical GL driver)."""
 
 
-def check_video_args(fps: float, width: int, height: int) -> None:
+MIN_PANEL_SIZE = 64
+"""Smallest width and height [px] of a rendered panel: room for the overlay's header and gauges."""
+
+
+def check_video_args(fps: float, width: int, height: int, minimum: int = 16) -> None:
     """Check a frame rate and a frame size for an H.264 (yuv420p) mp4.
 
     Args:
         fps: frame rate [1/s], in [1, 240].
-        width, height: frame size [px], even, in [16, :data:`MAX_FRAME_SIZE`].
+        width, height: frame size [px], even, in [``minimum``, :data:`MAX_FRAME_SIZE`].
+        minimum: smallest size [px]: 16 for H.264 itself, :data:`MIN_PANEL_SIZE` for a
+            rendered panel with its overlay.
 
     Raises:
         ParameterError: on a frame rate or size outside these bounds.
@@ -79,8 +85,8 @@ def check_video_args(fps: float, width: int, height: int) -> None:
     if not (np.isfinite(fps) and 1 <= fps <= 240):
         raise ParameterError(f"fps must be a number in [1, 240], got {fps!r}")
     for name, v in (("width", width), ("height", height)):
-        if int(v) != v or v < 16 or v % 2 or v > MAX_FRAME_SIZE:
-            raise ParameterError(f"{name} must be an even number of pixels in [16, {MAX_FRAME_SIZE}] (H.264 yuv420p), "
+        if int(v) != v or v < minimum or v % 2 or v > MAX_FRAME_SIZE:
+            raise ParameterError(f"{name} must be an even number of pixels in [{minimum}, {MAX_FRAME_SIZE}] (H.264 yuv420p), "
                                  f"got {v!r}")  # fmt: skip
 
 

@@ -27,7 +27,7 @@ import numpy as np
 from irp6_mj.errors import ParameterError
 from irp6_mj.simulation.closed_loop import RunLog
 from irp6_mj.visual.camera import CameraSpec, camera_record, fit_camera
-from irp6_mj.visual.mp4 import DEFAULT_CRF, VideoInfo, check_video_args, mp4_writer, progress_bar
+from irp6_mj.visual.mp4 import DEFAULT_CRF, MIN_PANEL_SIZE, VideoInfo, check_video_args, mp4_writer, progress_bar
 from irp6_mj.visual.renderer import FrameRenderer
 
 DISPLAY_NAMES = {
@@ -195,7 +195,7 @@ def render_videos(
     if not paths and compare_path is None:
         raise ParameterError("render_videos needs at least one output")
     times = clip_times(logs, fps, duration)
-    check_video_args(fps, width, height)
+    check_video_args(fps, width, height, minimum=MIN_PANEL_SIZE)
     if compare_path is not None:
         check_video_args(fps, width * len(logs), height)
     if camera is None or (isinstance(camera, str) and camera == "auto"):
