@@ -223,7 +223,7 @@ class MpcProblem:
                     if p.rows is not None:
                         _check_rows(rows, p.rows)
                         rows[p.rows.name] = p.rows
-            for a in (H, F, c):
+            for a in (H, F, c, *(b for r in rows.values() for b in (r.lo, r.hi))):
                 a.flags.writeable = False  # shared by every step of this shape
             if len(self._static) >= 16:
                 self._static.clear()
@@ -243,9 +243,23 @@ class MpcProblem:
         if len(rows) != len(ROW_ORDER):
             raise ValueError(f"the problem needs the constraint rows {ROW_ORDER}, got {tuple(rows)}")
         blocks = (rows["increments"], rows["inputs"], rows["outputs"])  # ROW_ORDER
-        lo = np.concatenate((blocks[0].lo, blocks[1].lo, blocks[2].lo))
-        hi = np.concatenate((blocks[0].hi, blocks[1].hi, blocks[2].hi))
+        lo, hi = self._stacked_bounds(blocks)
         return ParametricQp(H, F, c, blocks, lo, hi, pred.n, pred.Np, pred.Nu)
+
+    def _stacked_bounds(self, blocks: tuple[Rows, ...]) -> tuple[np.ndarray, np.ndarray]:
+        """lo, hi of the row blocks stacked; the last stacking is kept while the blocks hand
+        back the same read-only arrays (the terms' constant bounds), so a step whose terms'
+        bounds do not change stacks nothing."""
+        key = tuple(b for r in blocks for b in (r.lo, r.hi))
+        last = self._static.get("bounds")
+        if last is not None and len(last[0]) == len(key) and all(a is b for a, b in zip(last[0], key)):
+            return last[1], last[2]
+        lo = np.concatenate([r.lo for r in blocks])
+        hi = np.concatenate([r.hi for r in blocks])
+        if all(not b.flags.writeable for b in key):  # constant: keep (with the arrays, so no id is reused)
+            lo.flags.writeable = hi.flags.writeable = False
+            self._static["bounds"] = (key, lo, hi)
+        return lo, hi
 
     def qp(self, pred: Prediction) -> CondensedQp:
         """The QP of one evaluated step (theta = [1], :meth:`Prediction.evaluated`)."""

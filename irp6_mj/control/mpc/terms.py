@@ -15,7 +15,7 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from functools import lru_cache
 
 import numpy as np
@@ -51,19 +51,30 @@ class Tracking:
 
     psi: np.ndarray
     reads = ("ThS", "y_free", "q_ref")
+    _w: dict = field(default_factory=dict, init=False, repr=False, compare=False)
+    """psi as one weight per output row, by Np (the term is immutable: nothing invalidates it)."""
+
+    def _weights(self, Np: int) -> np.ndarray:
+        w = self._w.get(Np)
+        if w is None:
+            w = self._w[Np] = _per_step(self.psi, Np)[:, None]
+            w.flags.writeable = False
+        return w
 
     def part(self, pred: Prediction) -> Part:
-        psi = np.asarray(self.psi, float)
-        w = _per_step(psi, pred.Np)
-        F = pred.ThS.T @ (w[:, None] * (pred.y_free - pred.q_ref))
+        w = self._weights(pred.Np)
+        F = pred.ThS.T @ (w * (pred.y_free - pred.q_ref))
         F *= 2.0
-        if pred.gram is not None and psi.ndim == 1:
-            H = pred.gram(psi)
+        if pred.gram is not None and self.psi.ndim == 1:
+            H = pred.gram(self.psi)
             H *= 2.0
         else:
-            H = pred.ThS.T @ (w[:, None] * pred.ThS)
+            H = pred.ThS.T @ (w * pred.ThS)
             H = H + H.T  # 2 Theta_S' Psi Theta_S, symmetric to the last bit
         return Part(H=H, F=F)
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "psi", np.asarray(self.psi, float))
 
 
 @dataclass(frozen=True)
@@ -120,11 +131,17 @@ class OutputBounds:
     q_max: np.ndarray
     soft: bool = True
     reads = ("ThS", "y_free")
+    _lohi: dict = field(default_factory=dict, init=False, repr=False, compare=False)
+    """The bounds per output row, by Np (read-only; the term is immutable)."""
 
     def part(self, pred: Prediction) -> Part:
-        idx = _tile_index(pred.n, pred.Np)
-        lo, hi = np.asarray(self.q_min, float)[idx], np.asarray(self.q_max, float)[idx]
-        return Part(rows=Rows("outputs", pred.ThS, pred.y_free, lo, hi, self.soft))
+        lohi = self._lohi.get(pred.Np)
+        if lohi is None:
+            idx = _tile_index(pred.n, pred.Np)
+            lohi = self._lohi[pred.Np] = tuple(np.asarray(b, float)[idx] for b in (self.q_min, self.q_max))
+            for b in lohi:
+                b.flags.writeable = False
+        return Part(rows=Rows("outputs", pred.ThS, pred.y_free, lohi[0], lohi[1], self.soft))
 
 
 @dataclass(frozen=True)

@@ -66,6 +66,11 @@ class VaryingModelMpc(LinearMpc):
         if self.linearisation.mode == "initial":
             self._ThS_fixed = self._scaled_theta(self.linearisation.initial.Minv_s * self.tau_max)
         self._L, self._z0, self._z, self._lam_w = np.empty((nU, nU)), np.empty(nU), np.empty(nU), np.empty(nU)
+        # the step's buffers, written in place every step (the step's QP reads them until the next step)
+        self._ThS, self._gram_out = np.empty((self.nY, nU)), np.empty((nU, nU))
+        self._free = Rollout(q=np.empty((self.Np, n)), qd=np.empty((self.Np, n)))
+        self._penalty = params.problem.soft_limits == "penalty"
+        self._predicts = self.linearisation.mode == "predicted"
         self._no_rows = (np.empty(0, dtype=np.int64), np.empty(0))
         self._active = np.zeros((2, n), dtype=bool)  # the output sides active at the last hard solve
         self.reset_state(np.zeros(n))
@@ -160,7 +165,7 @@ class VaryingModelMpc(LinearMpc):
             self._d = rest_disturbance(model.bias_s[0], u_prev)
             self._rest_pending = False
         w = u_prev - model.bias_s + self._d  # (S, n) net torque with u held at u(k-1)
-        free = Rollout(q=np.empty((Np, n)), qd=np.empty((Np, n)))
+        free = self._free
         hz = self._horizon
         self._k.free_response(qJ, qdJ, model.Minv_s, w, hz.Vq, hz.Vv, self.Ts, free.q, free.qd)
         if known is not None:  # the known torque's response adds to the free response
@@ -169,18 +174,20 @@ class VaryingModelMpc(LinearMpc):
             extra = hz.known_response(model.Minv_s, known.horizon)
             free = Rollout(q=free.q + extra.q, qd=free.qd + extra.qd)
         q_ref = reference_trajectory(self.desired_window(k), qJ, self.alpha)
-        T = model.Minv_s * self.tau_max  # (S, n, n): M_s^-1 diag(tau_max)
-        ThS = self._ThS_fixed if self._ThS_fixed is not None else self._scaled_theta(T)
-        pred = Prediction.evaluated(
-            ThS, free.q, q_ref, u_prev, self.tau_max, Np, self.Nu, lambda psi: self._gram(T, psi)
-        )
+        T = self._T = model.Minv_s * self.tau_max  # (S, n, n): M_s^-1 diag(tau_max)
+        if self._ThS_fixed is not None:
+            ThS = self._ThS_fixed
+        else:
+            ThS = self._ThS
+            self._k.scaled_theta(T, self._Wq, ThS)
+        pred = Prediction.evaluated(ThS, free.q, q_ref, u_prev, self.tau_max, Np, self.Nu, self._gram)
         self._step = self.problem.parametric(pred)  # this step's QP; built as a record on demand
         self._qp = None
         if k in self.inject:
             u = self._fallback(INJECTED_FAILURE, 0, u_prev)
         else:
             u = self._plan(u_prev)
-        if self.linearisation.mode == "predicted":
+        if self._predicts:
             out = np.empty((Np, 2, n))
             self._k.predicted_states(T, self._Wq, self._Wv, self.plan, free.q, free.qd, out)
             self._predicted = out
@@ -192,9 +199,11 @@ class VaryingModelMpc(LinearMpc):
         self._k.scaled_theta(T, self._Wq, out)
         return out
 
-    def _gram(self, T: np.ndarray, psi: np.ndarray) -> np.ndarray:
-        out = np.empty((self.nU, self.nU))
-        self._k.segmented_gram(T, psi, self._G4, out)
+    def _gram(self, psi: np.ndarray) -> np.ndarray:
+        """Theta_S' diag(psi) Theta_S of this step's model (the engine's buffer, overwritten
+        by the next step)."""
+        out = self._gram_out
+        self._k.segmented_gram(self._T, psi, self._G4, out)
         return out
 
     # ------------------------------------------------------------------ the plan
@@ -203,7 +212,7 @@ class VaryingModelMpc(LinearMpc):
         stages, dg = self._stages, self.diagnostics
         solves0, set_up0 = stages.solves, stages.set_up
         sol = (
-            self._solve_penalty(self.step_qp()) if self.params.problem.soft_limits == "penalty" else self._solve_exact()
+            self._solve_penalty(self.step_qp()) if self._penalty else self._solve_exact()
         )
         dg.backend_solves += stages.solves - solves0
         dg.row_sets += stages.set_up - set_up0
