@@ -250,15 +250,16 @@ class MpcProblem:
         """lo, hi of the row blocks stacked; the last stacking is kept while the blocks hand
         back the same read-only arrays (the terms' constant bounds), so a step whose terms'
         bounds do not change stacks nothing."""
-        key = tuple(b for r in blocks for b in (r.lo, r.hi))
+        arrays = (blocks[0].lo, blocks[0].hi, blocks[1].lo, blocks[1].hi, blocks[2].lo, blocks[2].hi)
+        key = tuple(map(id, arrays))
         last = self._static.get("bounds")
-        if last is not None and len(last[0]) == len(key) and all(a is b for a, b in zip(last[0], key)):
-            return last[1], last[2]
-        lo = np.concatenate([r.lo for r in blocks])
-        hi = np.concatenate([r.hi for r in blocks])
-        if all(not b.flags.writeable for b in key):  # constant: keep (with the arrays, so no id is reused)
+        if last is not None and last[0] == key:
+            return last[2], last[3]
+        lo = np.concatenate(arrays[0::2])
+        hi = np.concatenate(arrays[1::2])
+        if not any(b.flags.writeable for b in arrays):  # constant: keep (with the arrays, so no id is reused)
             lo.flags.writeable = hi.flags.writeable = False
-            self._static["bounds"] = (key, lo, hi)
+            self._static["bounds"] = (key, arrays, lo, hi)
         return lo, hi
 
     def qp(self, pred: Prediction) -> CondensedQp:

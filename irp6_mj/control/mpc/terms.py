@@ -116,11 +116,17 @@ class InputBounds:
     """Eq. 5: |u(k+l)| <= tau_max, as -1 <= u(k-1) / tau_max + J z <= 1."""
 
     reads = ("u_prev",)
+    _shape: dict = field(default_factory=dict, init=False, repr=False, compare=False)
+    """What depends only on (n, Nu): the tiling, J and the bounds (read-only)."""
 
     def part(self, pred: Prediction) -> Part:
         n, Nu = pred.n, pred.Nu
-        E = (pred.u_prev / pred.tau_max[:, None])[_tile_index(n, Nu)]
-        return Part(rows=Rows("inputs", input_sum_matrix(n, Nu), E, _constant(n * Nu, -1.0), _constant(n * Nu, 1.0)))
+        c = self._shape.get((n, Nu))
+        if c is None:
+            c = self._shape[(n, Nu)] = (_tile_index(n, Nu), input_sum_matrix(n, Nu), _constant(n * Nu, -1.0),
+                                        _constant(n * Nu, 1.0))  # fmt: skip
+        E = (pred.u_prev / pred.tau_max[:, None])[c[0]]
+        return Part(rows=Rows("inputs", c[1], E, c[2], c[3]))
 
 
 @dataclass(frozen=True)
