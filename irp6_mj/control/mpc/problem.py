@@ -185,6 +185,8 @@ class _Static(NamedTuple):
     c: np.ndarray
     rows: dict
     dynamic: tuple
+    F_zero: bool
+    c_zero: bool
 
 
 def _plus(a: np.ndarray, b: np.ndarray | None) -> np.ndarray:
@@ -227,16 +229,23 @@ class MpcProblem:
                 a.flags.writeable = False  # shared by every step of this shape
             if len(self._static) >= 16:
                 self._static.clear()
-            st = self._static[key] = _Static(H, F, c, rows, tuple(t for t in self.terms if t.reads))
+            st = self._static[key] = _Static(H, F, c, rows, tuple(t for t in self.terms if t.reads),
+                                             not F.any(), not c.any())  # fmt: skip
         return st
 
     def parametric(self, pred: Prediction) -> ParametricQp:
         """The sum of the terms' parts for ``pred``."""
         st = self._static_sums(pred)
         H, F, c, rows = st.H, st.F, st.c, dict(st.rows)
-        for t in st.dynamic:
+        F_zero, c_zero = st.F_zero, st.c_zero  # the static sums add nothing: a part's own array is the sum
+        for t in st.dynamic:  # the hot path of the time-varying engine: no call beyond the terms'
             p = t.part(pred)
-            H, F, c = _plus(H, p.H), _plus(F, p.F), _plus(c, p.c)
+            if p.H is not None:
+                H = H + p.H
+            if p.F is not None:
+                F, F_zero = (p.F if F_zero else F + p.F), False
+            if p.c is not None:
+                c, c_zero = (p.c if c_zero else c + p.c), False
             if p.rows is not None:
                 _check_rows(rows, p.rows)
                 rows[p.rows.name] = p.rows
