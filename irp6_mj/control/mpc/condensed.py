@@ -8,6 +8,8 @@ inputs (eq. 5) and the outputs (Table 1), in that order.
 
 from __future__ import annotations
 
+from functools import lru_cache
+
 from typing import NamedTuple
 
 import numpy as np
@@ -85,5 +87,12 @@ def reference_trajectory(q_d: np.ndarray, q: np.ndarray, alpha: float) -> np.nda
     Returns:
         (Np, n).
     """
-    Np = q_d.shape[0] - 1
-    return q_d[1:] - (alpha ** np.arange(1, Np + 1))[:, None] * (q_d[0] - q)
+    return q_d[1:] - _powers(alpha, q_d.shape[0] - 1) * (q_d[0] - q)
+
+
+@lru_cache(maxsize=16)
+def _powers(alpha: float, Np: int) -> np.ndarray:
+    """alpha^p, p = 1..Np, as a column (Np, 1), read-only (the same every step)."""
+    out = (alpha ** np.arange(1, Np + 1))[:, None]
+    out.flags.writeable = False
+    return out
