@@ -9,7 +9,6 @@ inputs (eq. 5) and the outputs (Table 1), in that order.
 from __future__ import annotations
 
 from functools import lru_cache
-
 from typing import NamedTuple
 
 import numpy as np

@@ -35,11 +35,9 @@ is the full stage's. Stage 2 needs only the pairs its own plan presses on.
 from __future__ import annotations
 
 from collections.abc import Hashable, Iterable
-from typing import NamedTuple
 
 import numpy as np
 
-from irp6_mj.control.mpc.backends import QpBackend, QpSolution, kkt_residuals, make_backend
 from irp6_mj.control.mpc.condensed import CondensedQp
 from irp6_mj.control.mpc.slack_qps import (
     REGULARISATION,
@@ -54,109 +52,12 @@ from irp6_mj.control.mpc.slack_qps import (
     side_rows,
     sided_slack_qp,
 )
-
-PRIMAL_TOL = 1e-9
-"""Bound violation [rad, or torque / tau_max] allowed in an accepted solution."""
-
-ROW_TOL = PRIMAL_TOL
-"""A dropped output row (:func:`solve_least_violation` with ``joints`` or ``sides``)
-counts as met up to this violation [rad]."""
-
-
-class SoftSolution(NamedTuple):
-    """The MPC's plan at one step.
-
-    Attributes:
-        z: scaled increments dU / tau_max, (nU,).
-        slack: largest predicted violation of each joint's limits allowed by the plan
-            [rad], (n,); zero when the hard QP was feasible.
-        ok: every stage that ran reported an optimal solution.
-        status: the failing stage's solver status, or ``"optimal"``.
-        iterations: solver iterations of all stages.
-        stage: ``"hard"`` (limits kept), ``"least violation"`` (stages 1-2; stage 1
-            alone where :func:`solve_least_violation` stopped with ``stop_if_kept``) or
-            ``"penalty"``.
-        lam: multipliers of the rows the last stage solved with (backend convention;
-            a least-violation stage restricted to the sides in play has only their
-            output rows), for KKT checks; a hard plan of the plain and varying engines carries those
-            of every row of the hard QP, ``[z; A z]`` (zero where a row is inactive).
-        least: ``"least violation"`` only: stage 1's least violation of each joint [rad],
-            (n,); any entry above :data:`SLACK_TOL` proves the hard QP infeasible.
-        sides: ``"least violation"`` only: the plan's largest violation of each joint's
-            upper (row 0) and lower (row 1) limit [rad], (2, n); ``slack`` is its larger side.
-    """
-
-    z: np.ndarray
-    slack: np.ndarray
-    ok: bool
-    status: str
-    iterations: int
-    stage: str
-    lam: np.ndarray
-    least: np.ndarray | None = None
-    sides: np.ndarray | None = None
-
-    def residuals(self, qp: CondensedQp) -> dict[str, float]:
-        """KKT residuals (:func:`~irp6_mj.control.mpc.backends.kkt_residuals`) of a hard
-        plan, (z, lam) on the hard QP ``qp`` whose rows ``lam`` holds."""
-        return kkt_residuals(qp.H, qp.A, qp.f, qp.lower, qp.upper, self.z, self.lam)
-
-
-class StageSolvers:
-    """The backends of the stages, kept from step to step so each solve is warm-started.
-
-    Args:
-        solver: backend name (``MpcParams.solver``).
-        fixed_matrices: H and A are the same at every step (the fixed model): only
-            the linear term and the bounds are handed over.
-    """
-
-    MAX_KEPT = 64
-    """Backends kept (the cache is emptied when full)."""
-
-    def __init__(self, solver: str, *, fixed_matrices: bool = False) -> None:
-        self.solver = solver
-        self.fixed_matrices = fixed_matrices
-        self._kept: dict[Hashable, QpBackend] = {}
-        self.set_up = 0
-        """Backends set up so far."""
-        self.solves = 0
-        """Solves handed to the backends so far."""
-        self.hints: dict[str, np.ndarray] = {}
-        """Where :func:`solve_least_violation` starts its stages next time, output sides
-        (2, n): for stage 1 (``"1"``) every side its last solve needed, for stage 2
-        (``"2"``) those active in its last plan. The restricted stages give the full ones'
-        answers from any start; a good start saves solves. Stage 1's plan is one of many
-        with the least violation (its cost is nearly flat), so a side can be needed
-        without being active; its hint therefore only grows, until :meth:`clear_hints`."""
-
-    def clear_hints(self) -> None:
-        """Forget :attr:`hints` (the engines call this when a plan keeps every limit, and in
-        ``reset_state``)."""
-        self.hints.clear()
-
-    def solve(self, key: Hashable, problem: SlackQp | CondensedQp) -> QpSolution:
-        """Solve ``problem`` on the backend kept under ``key`` (set up on first use).
-
-        A backend that refuses the matrices (DAQP finds H not positive definite to its
-        accuracy, at a state far from any the model was meant for) is a failed solve,
-        not an error: the status says why, and the MPC falls back.
-        """
-        backend = self._kept.get(key)
-        try:
-            if backend is None:
-                if len(self._kept) >= self.MAX_KEPT:
-                    self._kept.clear()
-                backend = make_backend(self.solver, problem.H, problem.A, problem.f, problem.lower, problem.upper)
-                self._kept[key] = backend
-                self.set_up += 1
-            elif not self.fixed_matrices:
-                backend.replace_matrices(problem.H, problem.A)
-        except ValueError as exc:
-            self._kept.pop(key, None)  # set up afresh next time
-            return QpSolution(np.zeros(problem.H.shape[0]), False, f"setup failed: {exc}", 0, np.zeros(0))
-        self.solves += 1
-        return backend.solve(problem.f, problem.lower, problem.upper)
+from irp6_mj.control.mpc.stages import (  # noqa: F401 (ROW_TOL, StageSolvers: re-exported with the stages)
+    PRIMAL_TOL,
+    ROW_TOL,
+    SoftSolution,
+    StageSolvers,
+)
 
 
 def _stage_key(stage: str, sides: np.ndarray) -> Hashable:

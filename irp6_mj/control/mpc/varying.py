@@ -211,9 +211,7 @@ class VaryingModelMpc(LinearMpc):
         """The step's QP solved: the first input of its plan (or the fallback's)."""
         stages, dg = self._stages, self.diagnostics
         solves0, set_up0 = stages.solves, stages.set_up
-        sol = (
-            self._solve_penalty(self.step_qp()) if self._penalty else self._solve_exact()
-        )
+        sol = self._solve_penalty(self.step_qp()) if self._penalty else self._solve_exact()
         dg.backend_solves += stages.solves - solves0
         dg.row_sets += stages.set_up - set_up0
         return self.accept_plan(sol, u_prev) if sol.ok else self._fallback(sol.status, sol.iterations, u_prev)
