@@ -92,10 +92,7 @@ class FixedModelMpc(LinearMpc):
         self.lo_c, self.hi_c = pqp.lo, pqp.hi
         Cx = Cc @ Kxi + pqp.E[:, :nxi]  # c(z0) = Cx xi + (the reference part)
         self._perm_lo = np.concatenate([np.arange(2 * nU, nc), np.arange(2 * nU)])
-        Eu = np.zeros((n, nxi))
-        Eu[:, iu] = np.eye(n)
-        Edm = np.zeros((n, nxi))
-        Edm[:, idm] = np.eye(n)
+        Eu, Edm = np.eye(nxi)[iu], np.eye(nxi)[idm]  # the rows of xi that select u_prev, d - b0
         W0 = np.vstack([Eu + self.tau_max[:, None] * Kxi[:n], Kxi, Cx, -Cx[self._perm_lo], Edm])
         # The disturbance update of the estimator, folded in: the product with xi (new q, qd;
         # old u_prev, d - b0, qd_prev) sees the updated d - b0 (the bias b0 cancels).
@@ -109,14 +106,10 @@ class FixedModelMpc(LinearMpc):
         update = linear_map(updated, nxi)
         self._W0 = np.ascontiguousarray(W0)  # first step of a run: no previous velocity
         self._W = np.ascontiguousarray(W0 @ update)
-        o_z = n
-        o_e = o_z + nU
-        o_dm = o_e + 2 * nc
-        nlin = o_dm + n
-        o_0 = nlin + nc
-        self._o = o = WorkLayout(0, o_z, o_e, o_e + nc, o_dm, nlin, o_0, o_0 + 1, o_0 + 2)
-        self._w = np.zeros(o_0 + 3)
-        self._w[o_0:] = (0.0, np.inf, -np.inf)
+        self._o = o = WorkLayout.of(n, nU, nc)
+        nlin = o.hi_minus_c  # the part of w that the product with xi writes
+        self._w = np.zeros(o.size)
+        self._w[o.zero :] = (0.0, np.inf, -np.inf)
         self._wlin = self._w[:nlin]
         self._wu = self._w[o.u : o.u + n]
         self._wz = self._w[o.z : o.z + nU]

@@ -75,6 +75,20 @@ class WorkLayout(NamedTuple):
     inf: int
     neg_inf: int
 
+    @classmethod
+    def of(cls, n: int, nU: int, nc: int) -> WorkLayout:
+        """The layout for n joints, nU decision variables and nc rows: u (n), z0 (nU),
+        ``c - hi`` (nc), ``lo - c`` (nc), the disturbance (n), ``hi - c`` (nc), 0, +inf, -inf."""
+        o_e = n + nU
+        o_dm = o_e + 2 * nc
+        o_0 = o_dm + n + nc
+        return cls(0, n, o_e, o_e + nc, o_dm, o_dm + n, o_0, o_0 + 1, o_0 + 2)
+
+    @property
+    def size(self) -> int:
+        """Length of the work vector."""
+        return self.neg_inf + 1
+
 
 class RowSetQp:
     """The hard QP in delta restricted to the output rows of the (side, joint) flags of
