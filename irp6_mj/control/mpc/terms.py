@@ -63,18 +63,18 @@ class Tracking:
 
     def part(self, pred: Prediction) -> Part:
         w = self._weights(pred.Np)
+        if pred.gram is not None and self.psi.ndim == 1:
+            # 2 psi in place of 2 (...): a factor 2 is exact in floating point, one product less
+            return Part(H=pred.gram(self._psi2), F=pred.ThS.T @ ((2.0 * w) * (pred.y_free - pred.q_ref)))
         F = pred.ThS.T @ (w * (pred.y_free - pred.q_ref))
         F *= 2.0
-        if pred.gram is not None and self.psi.ndim == 1:
-            H = pred.gram(self.psi)
-            H *= 2.0
-        else:
-            H = pred.ThS.T @ (w * pred.ThS)
-            H = H + H.T  # 2 Theta_S' Psi Theta_S, symmetric to the last bit
-        return Part(H=H, F=F)
+        H = pred.ThS.T @ (w * pred.ThS)
+        return Part(H=H + H.T, F=F)  # 2 Theta_S' Psi Theta_S, symmetric to the last bit
 
     def __post_init__(self) -> None:
-        object.__setattr__(self, "psi", np.asarray(self.psi, float))
+        psi = np.asarray(self.psi, float)
+        object.__setattr__(self, "psi", psi)
+        object.__setattr__(self, "_psi2", 2.0 * psi)
 
 
 @dataclass(frozen=True)
