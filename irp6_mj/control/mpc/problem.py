@@ -185,6 +185,8 @@ class _Static(NamedTuple):
     c: np.ndarray
     rows: dict
     dynamic: tuple
+    F_zero: bool
+    c_zero: bool
 
 
 def _plus(a: np.ndarray, b: np.ndarray | None) -> np.ndarray:
@@ -223,29 +225,51 @@ class MpcProblem:
                     if p.rows is not None:
                         _check_rows(rows, p.rows)
                         rows[p.rows.name] = p.rows
-            for a in (H, F, c):
+            for a in (H, F, c, *(b for r in rows.values() for b in (r.lo, r.hi))):
                 a.flags.writeable = False  # shared by every step of this shape
             if len(self._static) >= 16:
                 self._static.clear()
-            st = self._static[key] = _Static(H, F, c, rows, tuple(t for t in self.terms if t.reads))
+            st = self._static[key] = _Static(H, F, c, rows, tuple(t for t in self.terms if t.reads),
+                                             not F.any(), not c.any())  # fmt: skip
         return st
 
     def parametric(self, pred: Prediction) -> ParametricQp:
         """The sum of the terms' parts for ``pred``."""
         st = self._static_sums(pred)
         H, F, c, rows = st.H, st.F, st.c, dict(st.rows)
-        for t in st.dynamic:
+        F_zero, c_zero = st.F_zero, st.c_zero  # the static sums add nothing: a part's own array is the sum
+        for t in st.dynamic:  # the hot path of the time-varying engine: no call beyond the terms'
             p = t.part(pred)
-            H, F, c = _plus(H, p.H), _plus(F, p.F), _plus(c, p.c)
+            if p.H is not None:
+                H = H + p.H
+            if p.F is not None:
+                F, F_zero = (p.F if F_zero else F + p.F), False
+            if p.c is not None:
+                c, c_zero = (p.c if c_zero else c + p.c), False
             if p.rows is not None:
                 _check_rows(rows, p.rows)
                 rows[p.rows.name] = p.rows
         if len(rows) != len(ROW_ORDER):
             raise ValueError(f"the problem needs the constraint rows {ROW_ORDER}, got {tuple(rows)}")
         blocks = (rows["increments"], rows["inputs"], rows["outputs"])  # ROW_ORDER
-        lo = np.concatenate((blocks[0].lo, blocks[1].lo, blocks[2].lo))
-        hi = np.concatenate((blocks[0].hi, blocks[1].hi, blocks[2].hi))
+        lo, hi = self._stacked_bounds(blocks)
         return ParametricQp(H, F, c, blocks, lo, hi, pred.n, pred.Np, pred.Nu)
+
+    def _stacked_bounds(self, blocks: tuple[Rows, ...]) -> tuple[np.ndarray, np.ndarray]:
+        """lo, hi of the row blocks stacked; the last stacking is kept while the blocks hand
+        back the same read-only arrays (the terms' constant bounds), so a step whose terms'
+        bounds do not change stacks nothing."""
+        arrays = (blocks[0].lo, blocks[0].hi, blocks[1].lo, blocks[1].hi, blocks[2].lo, blocks[2].hi)
+        key = tuple(map(id, arrays))
+        last = self._static.get("bounds")
+        if last is not None and last[0] == key:
+            return last[2], last[3]
+        lo = np.concatenate(arrays[0::2])
+        hi = np.concatenate(arrays[1::2])
+        if not any(b.flags.writeable for b in arrays):  # constant: keep (with the arrays, so no id is reused)
+            lo.flags.writeable = hi.flags.writeable = False
+            self._static["bounds"] = (key, arrays, lo, hi)
+        return lo, hi
 
     def qp(self, pred: Prediction) -> CondensedQp:
         """The QP of one evaluated step (theta = [1], :meth:`Prediction.evaluated`)."""
