@@ -307,13 +307,13 @@ def _live_members(pgid: int) -> list[int]:
 _SWEEP = """
 import sys
 from dataclasses import replace
-from irp6_mj.cli.common import sigterm_raises
+from irp6_mj.cli.common import signals_raise
 from irp6_mj.studies.leaderboard import IRP6_TASKS, LeaderboardSpec, Entry, Task, run_leaderboard
 start = IRP6_TASKS[0].q_start
 task = Task("short", "irp6", start, tuple(x + 0.05 for x in start), 0.3, 2.0)
 spec = LeaderboardSpec(tasks=(task,), levels=30, seeds=30, seeds_mixed=30, entries=(Entry("ctc-pd/paper", "ctc-pd", "paper"),),
                        criteria=("q_noise",))
-with sigterm_raises():
+with signals_raise():
     run_leaderboard(spec, sys.argv[1], workers=2, progress=False)
 """
 

@@ -48,8 +48,11 @@ def main(args: argparse.Namespace) -> int:
     print(f"leaderboard: {len(spec.tasks or ())} tasks, {len(spec.entries or ())} entries, {len(runs)} distinct runs "
           f"planned (fewer where an entry fails a task at nominal, more where a level's seeds disagree), {where}",
           flush=True)  # fmt: skip
-    doc, rows, execution = run_leaderboard(spec, out, backend=backend, workers=workers, address=address)
-    paths = write_outputs(doc, rows, out)
+    from irp6_mj.cli.outputs import held_folder
+
+    with held_folder(args.out) as out:  # checked and locked: a second leaderboard on it is refused
+        doc, rows, execution = run_leaderboard(spec, out, backend=backend, workers=workers, address=address)
+        paths = write_outputs(doc, rows, out)
     for task in doc["ranking"]:
         print(f"task {task}:\n{ranked_table(doc, task)}")
     print(f"ran {execution['ran']} of {execution['runs']} runs ({execution['runs'] - execution['ran']} resumed from "
