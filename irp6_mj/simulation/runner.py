@@ -3,7 +3,9 @@
 from __future__ import annotations
 
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
+from contextvars import ContextVar
 from dataclasses import asdict, dataclass
 from typing import Any
 
@@ -18,6 +20,25 @@ from irp6_mj.model.mjcf import load_model
 from irp6_mj.simulation.closed_loop import ActuatorModel, ClosedLoop, Disturbance, RunLog, SensorModel
 from irp6_mj.simulation.metrics import compute_metrics
 from irp6_mj.simulation.scenarios import Scenario, get_scenario
+from irp6_mj.validation import check_vector
+
+_Q0_OFFSET: ContextVar[np.ndarray | None] = ContextVar("irp6_q0_offset", default=None)
+
+
+@contextmanager
+def initial_state_offset(offset: np.ndarray | None) -> Iterator[None]:
+    """Within this block every :func:`run` in this thread starts its plant at the
+    scenario's start pose plus ``offset`` [rad], (6,) (the reference is unchanged; None:
+    no offset). Ensembles (:mod:`irp6_mj.studies.ensemble`) perturb every run of a study
+    this way, however deep the study builds its runs; blocks nest, the innermost wins."""
+    value = None if offset is None else np.array(offset, dtype=float)
+    if value is not None:
+        check_vector(value, "initial state offset", 6)
+    token = _Q0_OFFSET.set(value)
+    try:
+        yield
+    finally:
+        _Q0_OFFSET.reset(token)
 
 
 def software_versions() -> dict[str, str]:
@@ -97,8 +118,10 @@ def run(
     ctrl = make_controller(controller, dyn, params)
     if configure is not None:
         configure(ctrl)
+    offset = _Q0_OFFSET.get()
+    q0 = None if offset is None else sc.q_start + offset
     loop = ClosedLoop(plant, ctrl, sc.trajectory(), sc.duration, sensor=sensor, disturbance=disturbance,
-                      actuator=actuator)  # fmt: skip
+                      actuator=actuator, q0=q0)  # fmt: skip
     t0 = time.perf_counter()
     log = loop.run()
     wall = time.perf_counter() - t0
@@ -108,6 +131,8 @@ def run(
     more["controller_params"] = controller_parameters(params, controller)
     more["scenario_definition"] = sc.to_dict()
     more["versions"] = software_versions()
+    if offset is not None:
+        more["initial_state_offset_rad"] = offset.tolist()
     more.update(extra or {})
     metrics = compute_metrics(
         log,

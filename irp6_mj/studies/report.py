@@ -90,30 +90,47 @@ SCENARIOS = ("paper", "limits")
 PARAMETER_SETS = ("paper", "tuned")
 
 
-def run_reproduction(runs_dir: Path | None = None, progress: Callable[[str], None] | None = None) -> dict[str, Any]:
+def compare_all() -> dict[str, dict[str, dict[str, Any]]]:
+    """``compare`` of every controller on each of :data:`SCENARIOS` with each of
+    :data:`PARAMETER_SETS`: ``{"<scenario>-<params>": {controller: metrics}}``."""
+    from irp6_mj.simulation.runner import compare
+
+    return {f"{scenario}-{params}": {k: r.metrics for k, r in compare(scenario, params).items()}
+            for scenario in SCENARIOS for params in PARAMETER_SETS}  # fmt: skip
+
+
+ENSEMBLE_SECTIONS = ("results", "osqp", "sweep", "acceptance")
+"""The parts of the reproduction record re-run as ensembles (:func:`irp6_mj.studies.ensemble.ensemble`)
+when a run in them moves: the compare runs, the OSQP runs, the T_ref sweep, the acceptance
+grid. The robustness study (a process pool, runs of the MPC alone) and the torque q_d needs are single."""
+
+
+def run_reproduction(runs_dir: Path | None = None, progress: Callable[[str], None] | None = None,
+                     seeds: int | None = None) -> dict[str, Any]:  # fmt: skip
     """Everything REPRODUCTION.md shows, measured: ``compare`` on both scenarios with both
     parameter sets (each ``compare.json`` written under ``runs_dir``), the OSQP runs, the
-    torque q_d needs, M0(3,3) and the "Beyond the paper" study; also written as
+    torque q_d needs, M0(3,3), the "Beyond the paper" study and the acceptance grid; each
+    part of :data:`ENSEMBLE_SECTIONS` also as an ensemble of ``seeds`` (default
+    :data:`~irp6_mj.studies.ensemble.ENSEMBLE_SEEDS`) perturbed runs where it moves
+    (``ensembles``: the members per part, empty where nothing moved). Also written as
     ``runs_dir/reproduction.json``, from which :func:`reproduction_markdown` renders.
     ``progress`` is told each phase as it starts."""
     from irp6_mj.control.sets import parameter_set
     from irp6_mj.io import write_json
     from irp6_mj.model.dynamics import MujocoDynamics
     from irp6_mj.model.mjcf import load_model
-    from irp6_mj.simulation.runner import compare
     from irp6_mj.simulation.scenarios import get_scenario
     from irp6_mj.studies.acceptance import acceptance_grid
-    from irp6_mj.studies.beyond import plot_pressure, run_beyond
+    from irp6_mj.studies.beyond import plot_pressure, pressure_sweep, run_beyond
+    from irp6_mj.studies.ensemble import ENSEMBLE_SEEDS, ensemble
 
     runs_dir = Path("runs") if runs_dir is None else Path(runs_dir)
     say = progress or (lambda text: None)
-    results: dict[str, dict[str, dict[str, Any]]] = {}
-    for scenario in SCENARIOS:
-        for params in PARAMETER_SETS:
-            say(f"every controller on {scenario}, parameter set {params}")
-            metrics = {k: r.metrics for k, r in compare(scenario, params).items()}
-            write_json(runs_dir / f"{scenario}-{params}" / "compare.json", list(metrics.values()))
-            results[f"{scenario}-{params}"] = metrics
+    seeds = ENSEMBLE_SEEDS if seeds is None else seeds
+    say("every controller on both scenarios with both parameter sets")
+    results = compare_all()
+    for key, metrics in results.items():
+        write_json(runs_dir / key / "compare.json", list(metrics.values()))
     say("the MPC beyond the paper (T_ref sweep, robustness by linearisation)")
     beyond = run_beyond()
     write_json(runs_dir / "beyond" / "beyond.json", beyond)
@@ -122,17 +139,53 @@ def run_reproduction(runs_dir: Path | None = None, progress: Callable[[str], Non
     acceptance = acceptance_grid()
     write_json(runs_dir / "beyond" / "acceptance.json", acceptance)
     say("the OSQP backend, the torque q_d needs")
+    osqp = osqp_runs(parameter_set("paper"))
+    t_refs = tuple(beyond["t_refs"])
+    producers: dict[str, tuple[Callable[[], Any], Any]] = {
+        "results": (compare_all, results),
+        "osqp": (lambda: osqp_runs(parameter_set("paper")), osqp),
+        "sweep": (lambda: pressure_sweep(t_refs=t_refs), beyond["sweep"]),
+        "acceptance": (acceptance_grid, acceptance),
+    }
+    ensembles: dict[str, list[Any]] = {}
+    for name in ENSEMBLE_SECTIONS:
+        produce, nominal = producers[name]
+        say(f"round-off check of the {name} ({seeds} perturbed runs of each where it moves)")
+        ensembles[name] = list(ensemble(produce, seeds, nominal=nominal).members)
     data = {
         "runs_dir": str(runs_dir),
         "results": results,
-        "osqp": osqp_runs(parameter_set("paper")),
+        "osqp": osqp,
         "required_torque_nm": required_torque(get_scenario("paper")).tolist(),
         "M0_33": float(MujocoDynamics(load_model())(np.zeros(6), np.zeros(6)).M[2, 2]),
         "beyond": beyond,
         "acceptance": acceptance,
+        "ensembles": ensembles,
     }
     write_json(runs_dir / "reproduction.json", data)
     return data
+
+
+def ensemble_samples(data: dict[str, Any]) -> list[dict[str, Any]]:
+    """The reproduction record once per ensemble member (each part of :data:`ENSEMBLE_SECTIONS`
+    that moved replaced by that member's runs, the rest as run), or the record alone when
+    nothing moved (or it holds no ``ensembles``)."""
+    ens = data.get("ensembles") or {}
+    n = max((len(v) for v in ens.values()), default=0)
+    if n == 0:
+        return [data]
+    out = []
+    for i in range(n):
+        d = dict(data)
+        for name, members in ens.items():
+            if not members:
+                continue
+            if name == "sweep":
+                d["beyond"] = {**data["beyond"], "sweep": members[i]}
+            else:
+                d[name] = members[i]
+        out.append(d)
+    return out
 
 
 def write_reproduction(path: Path, runs_dir: Path | None = None, progress: Callable[[str], None] | None = None) -> Path:
@@ -145,7 +198,28 @@ def write_reproduction(path: Path, runs_dir: Path | None = None, progress: Calla
 
 
 def reproduction_markdown(data: dict[str, Any]) -> str:
-    """REPRODUCTION.md from the record of :func:`run_reproduction` (no simulation here)."""
+    """REPRODUCTION.md from the record of :func:`run_reproduction` (no simulation here): the
+    report rendered from each of :func:`ensemble_samples` and merged
+    (:func:`irp6_mj.studies.ensemble.merge_texts`), so a number that moves under round-off
+    prints as its ensemble's median and range and a verdict that moves names each reading."""
+    from irp6_mj.studies.ensemble import merge_texts
+
+    return merge_texts([_markdown_of(d) for d in ensemble_samples(data)])
+
+
+def _ensemble_line(data: dict[str, Any]) -> str:
+    from irp6_mj.studies.ensemble import ensemble_note
+
+    names = {"results": "the compare runs", "osqp": "the OSQP runs", "sweep": "the T_ref sweep",
+             "acceptance": "the acceptance grid"}  # fmt: skip
+    ens = data.get("ensembles")
+    if ens is None:
+        return "* Ensembles: not run (a record without them)."
+    return "* " + ensemble_note({names.get(k, k): len(v) for k, v in ens.items()})
+
+
+def _markdown_of(data: dict[str, Any]) -> str:
+    """REPRODUCTION.md from one sample of the record."""
     from irp6_mj.control.sets import TUNED_JSON, parameter_set
     from irp6_mj.model.params import PAPER
     from irp6_mj.simulation.scenarios import get_scenario
@@ -184,6 +258,7 @@ def reproduction_markdown(data: dict[str, Any]) -> str:
         f"* MPC QP backend: {results['paper-paper']['mpc'].get('qp_solver')}; hybrid: "
         f"{results['paper-paper']['hybrid'].get('qp_solver')}.",
         *osqp_lines(data["osqp"]),
+        _ensemble_line(data),
         "",
         "## The paper's results beside this project's",
         "",
@@ -236,3 +311,71 @@ def reproduction_markdown(data: dict[str, Any]) -> str:
         scenario, params = key.split("-", 1)
         lines += [f"### `{scenario}`, parameter set `{params}`", "", summary_table(res), "", per_joint_table(res), ""]
     return "\n".join(lines)
+
+
+def results_markdown(data: dict[str, Any]) -> str:
+    """The README's results: the summary table of every scenario and parameter set from
+    the record of :func:`run_reproduction`, each ensemble's numbers as median (range)."""
+    from irp6_mj.studies.ensemble import merge_texts
+    from irp6_mj.studies.tables import summary_table
+
+    def one(d: dict[str, Any]) -> str:
+        out = []
+        for key, res in d["results"].items():
+            scenario, params = key.split("-", 1)
+            out += [f"**Scenario `{scenario}`, parameter set `{params}`**", "", summary_table(res), ""]
+        return "\n".join(out).rstrip("\n")
+
+    return merge_texts([one(d) for d in ensemble_samples(data)])
+
+
+def readme_results(runs: Path) -> str:
+    """:func:`results_markdown` of ``runs/reproduction.json`` (written by ``irp6 report``)."""
+    import json
+
+    return results_markdown(json.loads((Path(runs) / "reproduction.json").read_text()))
+
+
+def moved_runs(data: dict[str, Any]) -> tuple[list[str], list[str]]:
+    """The compare runs of the record of :func:`run_reproduction` that are ensembles (their
+    members differ) and those that are single runs, each as ``"<controller> on <scenario>,
+    parameter set <params>"``."""
+    members = (data.get("ensembles") or {}).get("results") or []
+    moved, still = [], []
+    for key, res in data["results"].items():
+        scenario, params = key.split("-", 1)
+        for name, m in res.items():
+            label = f"{name} on `{scenario}`, parameter set `{params}`"
+            (moved if any(s[key][name] != m for s in members) else still).append(label)
+    return moved, still
+
+
+def numbers_markdown(data: dict[str, Any]) -> str:
+    """The README's "Which numbers hold on your machine" section from the record of
+    :func:`run_reproduction`: what is exact, what is an ensemble (the runs named from the
+    record), what depends on the machine."""
+    from irp6_mj.studies.ensemble import ENSEMBLE_SEEDS, MOVE_ATOL, MOVE_RTOL, PERTURBATION_RAD, ROUND_OFF_FLOOR
+
+    moved, still = moved_runs(data)
+    return "\n".join([
+        "Three kinds of numbers appear in this README and in REPRODUCTION.md:",
+        "",
+        "* **Exact** (the same on every machine to the digits printed): every run whose metrics move by less than "
+        f"{MOVE_RTOL:g} relative (plus {MOVE_ATOL:g} absolute) when its initial state is moved by "
+        f"{PERTURBATION_RAD:g} rad per joint ({'; '.join(still) or 'none'} among the compare runs), and the "
+        "parameter tables, the equilibria, the torque q_d needs. They are printed as single numbers. Values "
+        f"below {ROUND_OFF_FLOOR:g} print as `< {ROUND_OFF_FLOOR:g}`: such digits are round-off and differ "
+        "between BLAS kernels.",
+        f"* **Ensembles** (a distribution, not a number): runs that move by more than that ({'; '.join(moved) or 'none'} "
+        "among the compare runs; in the studies, the hybrid's cells). The hybrid with the paper's kp3 = 20000 is linearly unstable between its torque limits (Reading 19) and amplifies round-off, "
+        "so one run of it is one sample, and a different BLAS kernel (`OPENBLAS_CORETYPE`), CPU or compiler draws "
+        f"another. Such a run is shown as `median (low to high)` over {ENSEMBLE_SEEDS} runs, each started "
+        f"{PERTURBATION_RAD:g} rad off per joint (deterministic seeds), printed to the digits the range allows "
+        "(`irp6_mj.studies.ensemble.spread_text`); a verdict that differs between members names each reading, "
+        "marked `(varies with round-off)`. Your machine draws its own {0} samples: expect the same verdicts and "
+        "ranges that overlap, not the same digits.".format(ENSEMBLE_SEEDS),
+        "* **Timings** (controller time per step, whole-run times, `irp6 bench`): they depend on the CPU, its "
+        "load and the BLAS kernel. `irp6 bench` states its targets as ratios to yardsticks and peers it measures "
+        "in the same run (one `mj_step`, one dynamics-terms call, a Cholesky solve, DAQP called directly), so "
+        "they pass or fail alike on a faster or slower machine; its absolute microseconds are this machine's.",
+    ])

@@ -10,8 +10,11 @@ import numpy as np
 
 
 def fmt(x: float, digits: int = 4) -> str:
-    """``x`` to ``digits`` significant digits."""
-    return f"{x:.{digits}g}"
+    """``x`` to ``digits`` significant digits; a magnitude below the round-off floor as
+    ``< 1e-12`` (:func:`irp6_mj.studies.ensemble.below_floor_text`)."""
+    from irp6_mj.studies.ensemble import below_floor_text
+
+    return below_floor_text(x, digits)
 
 
 def rms_over(values: list[float], joints: range | list[int]) -> float:

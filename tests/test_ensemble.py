@@ -1,0 +1,172 @@
+"""Ensembles of runs under a round-off-level perturbation (irp6_mj.studies.ensemble): the
+rounding rule on hand-made ranges, the move test, the settling of runs that do not move,
+the merge of the members' texts, the perturbation reaching a run, and the affected rows
+rendered identically under two OpenBLAS kernels."""
+
+from __future__ import annotations
+
+import os
+import platform
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from irp6_mj.errors import ParameterError
+from irp6_mj.simulation.runner import initial_state_offset, run
+from irp6_mj.simulation.scenarios import get_scenario
+from irp6_mj.studies import ensemble as ens
+from irp6_mj.studies.report import ensemble_samples, numbers_markdown, results_markdown
+
+
+@pytest.mark.parametrize(
+    ("values", "text"),
+    [
+        # width 0.01: hundredths; median 0.0937 -> 0.09, range 0.0884 .. 0.0984 outwards -> 0.08 .. 0.10
+        ([0.0884, 0.0968, 0.0906, 0.0984], "0.09 (0.08 to 0.10)"),
+        # width 10: tens; median 56 -> 60 (round half to even of 5.6 is 6)
+        ([51, 61], "60 (50 to 70)"),
+        # width 1e-5 on a median of 1: never finer than 4 significant digits (r = 1e-3)
+        ([1.0, 1.00001], "1.000 (1.000 to 1.001)"),
+        # width 0.3 -> r = 0.1; median -0.25 -> -0.2 (half to even), range -0.4 .. -0.1
+        ([-0.4, -0.1], "-0.2 (-0.4 to -0.1)"),
+        ([0.5, 0.5, 0.5], "0.5"),
+    ],
+)
+def test_spread_text_prints_the_digits_the_range_allows(values, text):
+    """The median to the first digit in which the range is nonzero (at most 4 significant
+    digits), the range rounded outwards to that digit."""
+    assert ens.spread_text(values) == text
+
+
+def test_spread_text_refuses_nothing_and_non_finite():
+    """No values, or a NaN, is an error naming what it got."""
+    with pytest.raises(ParameterError, match="finite values"):
+        ens.spread_text([])
+    with pytest.raises(ParameterError, match="finite values"):
+        ens.spread_text([1.0, float("nan")])
+
+
+def test_largest_move_in_units_of_the_tolerance_and_skips_timings():
+    """A change is measured against MOVE_ATOL + MOVE_RTOL |x|; timings never count; a change
+    of structure or word is infinite."""
+    a = {"controller": "x", "v": [1.0, 0.0], "wall_time_s": 1.0}
+    b = {"controller": "x", "v": [1.0 + 2e-3, 0.0], "wall_time_s": 9.0}
+    assert ens.largest_move(a, b) == pytest.approx(2e-3 / (ens.MOVE_ATOL + ens.MOVE_RTOL * (1 + 2e-3)))
+    assert ens.largest_move(a, {**a, "wall_time_s": 5.0}) == 0.0
+    assert ens.largest_move(a, {**a, "v": [1.0, 1e-8]}) == pytest.approx(1e-8 / (ens.MOVE_ATOL + ens.MOVE_RTOL * 1e-8))
+    assert ens.largest_move(a, {**a, "v": [1.0]}) == float("inf")
+    assert ens.largest_move({"s": "ok"}, {"s": "diverged"}) == float("inf")
+
+
+def test_settled_keeps_the_nominal_runs_that_did_not_move_and_nominal_timings():
+    """A run record within tolerance prints as the nominal; a moved one keeps its metrics
+    but the nominal's timings."""
+    nominal = {"a": {"controller": "a", "v": 1.0, "wall_time_s": 1.0},
+               "b": {"controller": "b", "v": 1.0, "wall_time_s": 1.0}}  # fmt: skip
+    member = {"a": {"controller": "a", "v": 1.0 + 1e-9, "wall_time_s": 2.0},
+              "b": {"controller": "b", "v": 1.5, "wall_time_s": 2.0}}  # fmt: skip
+    out = ens.settled(nominal, member)
+    assert out["a"] is nominal["a"]
+    assert out["b"] == {"controller": "b", "v": 1.5, "wall_time_s": 1.0}
+
+
+def test_merge_texts_numbers_words_and_table_cells():
+    """Equal text stays; differing numbers become median (range); differing words list each
+    reading; table rows merge cell by cell."""
+    texts = ["RMS 0.0884 rad, run 3: reproduced", "RMS 0.0984 rad, run 3: differs", "RMS 0.0906 rad, run 3: differs"]
+    assert ens.merge_texts(texts) == "RMS 0.09 (0.08 to 0.10) rad, run 3: differs or reproduced (varies with round-off)"
+    assert ens.merge_texts(["0", "8.5 (1 of 4 fail)"]) == "0 or 8.5 (1 of 4 fail) (varies with round-off)"
+    table = ["| hybrid | 0.1 | yes |", "| hybrid | 0.3 | no |"]
+    assert ens.merge_texts(table) == "| hybrid | 0.2 (0.1 to 0.3) | no or yes (varies with round-off) |"
+    assert ens.merge_texts(["same\nj1-3 line"] * 3) == "same\nj1-3 line"
+    with pytest.raises(ParameterError, match="equal line counts"):
+        ens.merge_texts(["a", "a\nb"])
+
+
+def test_perturbation_is_deterministic_round_off_sized_and_reaches_the_run():
+    """Each seed gives the same +-1e-9 rad offset every time, seeds differ, and a run under
+    ``initial_state_offset`` starts the plant there (the reference does not move)."""
+    p3 = ens.perturbation(3)
+    assert np.array_equal(p3, ens.perturbation(3)) and not np.array_equal(p3, ens.perturbation(4))
+    assert np.allclose(np.abs(p3), ens.PERTURBATION_RAD)
+    sc = get_scenario("paper").with_duration(0.05)
+    with initial_state_offset(p3):
+        r = run("ctc-pd", sc, "paper")
+    assert np.array_equal(r.log.q[0], sc.q_start + p3) and np.array_equal(r.log.q_d[0], sc.q_start)
+    assert r.metrics["initial_state_offset_rad"] == p3.tolist()
+    with pytest.raises(ParameterError, match="integer >= 0"):
+        ens.perturbation(-1)
+
+
+def test_a_stable_run_is_a_single_number():
+    """CTC-PD does not move under the perturbation: no members, the nominal alone is shown."""
+    sc = get_scenario("paper").with_duration(0.3)
+    e = ens.ensemble(lambda: {"ctc-pd": run("ctc-pd", sc, "paper").metrics})
+    assert not e.moves and e.samples == (e.nominal,) and e.moved_by <= 1.0
+
+
+def _record(hybrid_rms: list[float]) -> dict:
+    def m(name, rms):
+        return {"controller": name, "status": "ok", "rms_error_rad": [rms] * 6, "saturation_fraction": [0.0] * 6,
+                "controller_time_us": {"median": 1.0, "p99": 2.0}, "qp_solver": None, "qp_iterations": None,
+                "qp_fallbacks": 0}  # fmt: skip
+
+    nominal = {"paper-paper": {"ctc-pd": m("ctc-pd", 0.01), "hybrid": m("hybrid", 0.09)}}
+    members = [{"paper-paper": {"ctc-pd": nominal["paper-paper"]["ctc-pd"], "hybrid": m("hybrid", v)}}
+               for v in hybrid_rms]  # fmt: skip
+    return {"results": nominal, "ensembles": {"results": members}}
+
+
+def test_readme_results_and_numbers_section_from_an_ensemble_record():
+    """The README's results print the moved run as median (range), the still one as a number,
+    and the numbers section names which run is which."""
+    data = _record([0.0884, 0.0984, 0.0906])
+    assert len(ensemble_samples(data)) == 3
+    text = results_markdown(data)
+    assert "| ctc-pd | ok | 0.01 | 0.01 |" in text
+    assert "| hybrid | ok | 0.09 (0.08 to 0.10) | 0.09 (0.08 to 0.10) |" in text
+    words = numbers_markdown(data)
+    assert "ensemble" in words.lower() and "(hybrid on `paper`, parameter set `paper` among" in words
+    assert "(ctc-pd on `paper`, parameter set `paper` among" in words
+
+
+_KERNEL_SCRIPT = """
+import sys
+from irp6_mj.simulation.runner import run
+from irp6_mj.simulation.scenarios import get_scenario
+from irp6_mj.studies.ensemble import ensemble, merge_texts
+from irp6_mj.studies.tables import summary_table
+sc = get_scenario("paper").with_duration(1.0)
+e = ensemble(lambda: {"hybrid": run("hybrid", sc, "paper").metrics})
+rows = [summary_table(s).splitlines()[-1].split(" | ") for s in e.samples]
+print(repr(e.nominal["hybrid"]["rms_error_rad"]))
+print(len(e.members), merge_texts([" | ".join(r[:5] + r[6:]) for r in rows]))
+"""
+
+
+@pytest.mark.skipif(platform.machine() not in ("x86_64", "AMD64"), reason="OPENBLAS_CORETYPE names x86 kernels")
+def test_ensemble_rows_identical_under_two_openblas_kernels():
+    """The hybrid with the paper's gains, 1 s of the paper scenario: its raw numbers differ
+    between OpenBLAS's Haswell and Prescott kernels, its ensemble row (timings left out)
+    does not."""
+    procs = {
+        k: subprocess.Popen(
+            [sys.executable, "-c", _KERNEL_SCRIPT],
+            stdout=subprocess.PIPE,
+            stderr=subprocess.PIPE,
+            text=True,
+            env={**os.environ, "OPENBLAS_CORETYPE": k},
+        )  # fmt: skip
+        for k in ("Haswell", "Prescott")
+    }
+    out = {}
+    for k, p in procs.items():
+        stdout, stderr = p.communicate(timeout=120)
+        assert p.returncode == 0, stderr
+        out[k] = stdout.splitlines()
+    raw, text = {k: v[0] for k, v in out.items()}, {k: v[1] for k, v in out.items()}
+    assert raw["Haswell"] != raw["Prescott"], "the two kernels gave the same arithmetic: the test shows nothing"
+    assert text["Haswell"] == text["Prescott"]
+    assert text["Haswell"].startswith(f"{ens.ENSEMBLE_SEEDS} | hybrid | ok | ") and " to " in text["Haswell"]
