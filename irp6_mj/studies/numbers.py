@@ -1,0 +1,79 @@
+"""What the README says of the reproduction's numbers (generated from the record of
+:func:`irp6_mj.studies.report.run_reproduction`): the results tables with each ensemble's
+median and range (:func:`results_markdown`, :func:`readme_results`), and which numbers are
+exact, which are ensembles and which depend on the machine (:func:`numbers_markdown`)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+from irp6_mj.studies.report import ensemble_samples
+
+
+def results_markdown(data: dict[str, Any]) -> str:
+    """The README's results: the summary table of every scenario and parameter set from
+    the record of :func:`run_reproduction`, each ensemble's numbers as median (range)."""
+    from irp6_mj.studies.ensemble import merge_texts
+    from irp6_mj.studies.tables import summary_table
+
+    def one(d: dict[str, Any]) -> str:
+        out = []
+        for key, res in d["results"].items():
+            scenario, params = key.split("-", 1)
+            out += [f"**Scenario `{scenario}`, parameter set `{params}`**", "", summary_table(res), ""]
+        return "\n".join(out).rstrip("\n")
+
+    return merge_texts([one(d) for d in ensemble_samples(data)])
+
+
+def readme_results(runs: Path) -> str:
+    """:func:`results_markdown` of ``runs/reproduction.json`` (written by ``irp6 report``)."""
+    import json
+
+    return results_markdown(json.loads((Path(runs) / "reproduction.json").read_text()))
+
+
+def moved_runs(data: dict[str, Any]) -> tuple[list[str], list[str]]:
+    """The compare runs of the record of :func:`run_reproduction` that are ensembles (their
+    members differ) and those that are single runs, each as ``"<controller> on <scenario>,
+    parameter set <params>"``."""
+    members = (data.get("ensembles") or {}).get("results") or []
+    moved, still = [], []
+    for key, res in data["results"].items():
+        scenario, params = key.split("-", 1)
+        for name, m in res.items():
+            label = f"{name} on `{scenario}`, parameter set `{params}`"
+            (moved if any(s[key][name] != m for s in members) else still).append(label)
+    return moved, still
+
+
+def numbers_markdown(data: dict[str, Any]) -> str:
+    """The README's "Which numbers hold on your machine" section from the record of
+    :func:`run_reproduction`: what is exact, what is an ensemble (the runs named from the
+    record), what depends on the machine."""
+    from irp6_mj.studies.ensemble import ENSEMBLE_SEEDS, MOVE_ATOL, MOVE_RTOL, PERTURBATION_RAD, ROUND_OFF_FLOOR
+
+    moved, still = moved_runs(data)
+    return "\n".join([
+        "Three kinds of numbers appear in this README and in REPRODUCTION.md:",
+        "",
+        "* **Exact** (the same on every machine to the digits printed): every run whose metrics move by less than "
+        f"{MOVE_RTOL:g} relative (plus {MOVE_ATOL:g} absolute) when its initial state is moved by "
+        f"{PERTURBATION_RAD:g} rad per joint ({'; '.join(still) or 'none'} among the compare runs), and the "
+        "parameter tables, the equilibria, the torque q_d needs. They are printed as single numbers. Values "
+        f"below {ROUND_OFF_FLOOR:g} print as `< {ROUND_OFF_FLOOR:g}`: such digits are round-off and differ "
+        "between BLAS kernels.",
+        f"* **Ensembles** (a distribution, not a number): runs that move by more than that ({'; '.join(moved) or 'none'} "
+        "among the compare runs; in the studies, the hybrid's cells). The hybrid with the paper's kp3 = 20000 is linearly unstable between its torque limits (Reading 19) and amplifies round-off, "
+        "so one run of it is one sample, and a different BLAS kernel (`OPENBLAS_CORETYPE`), CPU or compiler draws "
+        f"another. Such a run is shown as `median (low to high)` over {ENSEMBLE_SEEDS} runs, each started "
+        f"{PERTURBATION_RAD:g} rad off per joint (deterministic seeds), printed to the digits the range allows "
+        "(`irp6_mj.studies.ensemble.spread_text`); a verdict that differs between members names each reading, "
+        "marked `(varies with round-off)`. Your machine draws its own {0} samples: expect the same verdicts and "
+        "ranges that overlap, not the same digits.".format(ENSEMBLE_SEEDS),
+        "* **Timings** (controller time per step, whole-run times, `irp6 bench`): they depend on the CPU, its "
+        "load and the BLAS kernel. `irp6 bench` states its targets as ratios to yardsticks and peers it measures "
+        "in the same run (one `mj_step`, one dynamics-terms call, a Cholesky solve, DAQP called directly), so "
+        "they pass or fail alike on a faster or slower machine; its absolute microseconds are this machine's.",
+    ])
