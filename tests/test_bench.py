@@ -7,6 +7,7 @@ import argparse
 import copy
 import json
 
+import numpy as np
 import pytest
 
 from irp6_mj.cli import bench as bench_cli
@@ -15,8 +16,9 @@ from irp6_mj.studies import bench as B
 
 STEP_KEYS = ("ctc_pd_step_us", "computed_torque_step_us", "mpc_step_us", "hybrid_step_us")
 TOP_KEYS = (*STEP_KEYS, "qp_solve_us", "dynamics_terms_us", "analytic_rne_us", "realtime_factor", "render_fps",
-            "qp_iterations", "qp_fallbacks", "hybrid_over_mpc_controller_time", "machine", "targets")  # fmt: skip
-MACHINE_KEYS = ("cpu_model", "cpu_count", "python", "numpy", "mujoco", "osqp", "daqp", "mujoco_gl")
+            "qp_iterations", "qp_fallbacks", "hybrid_over_mpc_controller_time", "machine", "targets", "yardsticks_us",
+            "peers", "peers_skipped", "target_ratios", "mpc_sizes")  # fmt: skip
+MACHINE_KEYS = ("cpu_model", "cpu_count", "python", "numpy", "mujoco", "osqp", "daqp", "mujoco_gl", "peers")
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -48,6 +50,13 @@ def test_quick_json_has_every_field(quick):
     for key in (*STEP_KEYS, "qp_solve_us", "dynamics_terms_us", "analytic_rne_us"):
         assert set(b[key]) >= {"median", "p99"}, key
         assert b[key]["median"] is not None and b[key]["median"] > 0, key
+    for key in STEP_KEYS:
+        assert {"p50", "p99.9", "max", "deadline_misses", "longest_miss_run"} <= set(b[key]), key
+    assert set(b["yardsticks_us"]) == {"mj_step", "cholesky_solve", "matvec_W_xi", "matvec_rows"}
+    assert all(v["median"] > 0 for v in b["yardsticks_us"].values())
+    assert "daqp-warm" in b["peers"] and b["peers"]["daqp-warm"]["median"] > 0
+    assert b["target_ratios"]["fixed_step_over_daqp_warm"] > 0 and b["target_ratios"]["successive_over_fixed"] > 0
+    assert all(v.get("kernel") is not None for v in b["machine"]["blas"]["openblas"].values())
     for key in ("realtime_factor", "realtime_factor_cpu", "realtime_factor_end_to_end"):
         assert set(b[key]) == {"ctc-pd", "computed-torque", "mpc", "hybrid"}, key
         assert all(v > 0 for v in b[key].values()), key
@@ -96,22 +105,70 @@ def test_quick_bench_exit_status_agrees_with_its_output(quick, tmp_path, capsys,
     assert code == bench_cli.EXIT_TARGETS_MISSED and "targets not met" in err
 
 
+def _step(median: float, p999: float = 500.0, run: int = 0) -> dict:
+    return {"median": median, "p99": p999 / 2, "p99.9": p999, "longest_miss_run": run}
+
+
 def test_evaluate_targets_pass_fail_and_missing():
-    good = {"mpc_step_us": {"median": 10.0, "p99": 100.0}, "qp_fallbacks": 0, "hybrid_over_mpc_controller_time": 0.3,
-            "realtime_factor": {"mpc": 80.0, "ctc-pd": 500.0}, "dynamics_terms_us": {"median": 4.0},
-            "mpc_step_us_by_linearisation": {"initial": {"median": 30.0, "p99": 300.0},
-                                             "predicted": {"median": 90.0, "p99": 900.0}, "fallbacks": 0}}  # fmt: skip
+    """Each target judges its ratio or bound on both sides; a missing value is not judged."""
+    good = {"ctc_pd_step_us": _step(3.0), "computed_torque_step_us": _step(10.0), "mpc_step_us": _step(30.0),
+            "hybrid_step_us": _step(10.0), "qp_fallbacks": 0, "hybrid_over_mpc_controller_time": 0.3,
+            "peers": {"daqp-warm": {"median": 31.0}},
+            "mpc_step_us_by_linearisation": {"initial": _step(30.0), "current": _step(60.0),
+                                             "predicted": _step(75.0), "fallbacks": 0}}  # fmt: skip
+    good["target_ratios"] = B.target_ratios(good)
+    assert good["target_ratios"]["fixed_step_over_daqp_warm"] == pytest.approx(30.0 / 31.0)
+    assert good["target_ratios"]["successive_over_fixed"] == pytest.approx(2.5)
     t = B.evaluate_targets(good)
     assert t["all_pass"] and all(t[n]["pass"] for n, *_ in B.TARGETS)
     bad = copy.deepcopy(good)
-    bad["mpc_step_us"]["p99"] = 2000.0
+    bad["peers"]["daqp-warm"]["median"] = 29.0  # the MPC's whole step now slower than DAQP alone
+    bad["mpc_step_us_by_linearisation"]["predicted"]["median"] = 75.1
+    bad["hybrid_step_us"] = _step(10.0, p999=1000.0, run=20)  # p99.9 must stay under 1 ms, misses under 20
     bad["qp_fallbacks"] = 3
-    del bad["realtime_factor"]["ctc-pd"]
-    bad["mpc_step_us_by_linearisation"]["predicted"]["median"] = 101.0
+    del bad["hybrid_over_mpc_controller_time"]
+    bad["target_ratios"] = B.target_ratios(bad)
     t = B.evaluate_targets(bad)
-    assert t["mpc_step_p99"]["pass"] is False and t["mpc_qp_fallbacks"]["pass"] is False
-    assert t["mpc_predicted_median"]["pass"] is False and t["mpc_initial_median"]["pass"] is True
-    assert t["ctc_pd_realtime"]["pass"] is None and not t["all_pass"]
+    for name in ("fixed_over_daqp", "successive_over_fixed", "step_p999", "miss_run", "mpc_qp_fallbacks"):
+        assert t[name]["pass"] is False, name
+    assert t["hybrid_over_mpc"]["pass"] is None and t["mpc_by_linearisation_fallbacks"]["pass"] is True
+    assert not t["all_pass"]
+
+
+def test_step_summary_percentiles_and_deadline_misses():
+    """p50 / p99.9 per repeat (medians over repeats), misses over 1 ms counted over all
+    repeats, the longest run of them within one repeat."""
+    from irp6_mj.studies.bench.stats import DEADLINE_S, step_summary
+
+    a = np.full(1000, 10e-6)
+    a[[5, 6, 7, 500]] = 2 * DEADLINE_S  # a run of 3 misses and one alone
+    b = np.full(1000, 20e-6)
+    b[10:12] = 1.5 * DEADLINE_S
+    s = step_summary([a, b])
+    assert s["p50"] == pytest.approx(15.0) and s["max"] == pytest.approx(2000.0)
+    assert s["deadline_misses"] == 6 and s["longest_miss_run"] == 3 and s["samples"] == 2000
+    assert s["p99.9"] == pytest.approx(np.median([np.percentile(a, 99.9), np.percentile(b, 99.9)]) * 1e6)
+
+
+def test_every_installed_peer_solves_a_small_qp_to_its_known_answer():
+    """min 0.5 |z|^2 - [2, 1] z  s.t.  -1 <= z <= 1.4, z1 + z2 <= 2: KKT with the row and z1's
+    upper bound active gives z = (1.4, 0.6) (multipliers 0.4 and 0.2, both > 0); each
+    installed peer gets it, warm or cold, the others are named as skipped."""
+    from types import SimpleNamespace
+
+    from irp6_mj.studies.bench.peers import PEERS, installed_peers, solutions, time_peers
+
+    qp = SimpleNamespace(H=np.eye(2), f=np.array([-2.0, -1.0]), A=np.array([[1.0, 1.0]]), n=2,
+                         lower=np.array([-1.0, -1.0, -np.inf]), upper=np.array([1.4, 1.4, 2.0]))  # fmt: skip
+    have, skipped = installed_peers()
+    assert len(have) + len(skipped) == len(PEERS) and "daqp-warm" in have
+    res = time_peers([qp, qp], repeats=1, budget_s=5.0)
+    assert res["skipped"] == skipped
+    for name, r in res["peers"].items():
+        assert r["failed"] == 0 and r["disagree"] == 0 and r["qps"] == 2 and r["times"][0].size == 2, name
+    for name, xs in solutions([qp, qp]).items():
+        for x in xs:
+            assert x is not None and np.allclose(x, [1.4, 0.6], atol=1e-5), (name, x)
 
 
 @pytest.mark.slow  # the quick bench runs every controller and linearisation (CI runs it)

@@ -15,6 +15,9 @@ nbclient = pytest.importorskip("nbclient")
 NOTEBOOK = Path(__file__).resolve().parent.parent / "notebooks" / "irp6_stepping.ipynb"
 CELL_TIMEOUT = 300
 """Longest a single cell may run [s]."""
+SMALL = "FRAME_W, FRAME_H = 96, 72\nFPS = 8\nCHECK_SAMPLES = 8"
+"""Run here after the notebook's settings cell: smaller frames, fewer video frames and
+cross-check samples than a reader's run (the notebook's own values are for the eye)."""
 TOTAL_BUDGET = 180.0
 """Longest the whole notebook may take [s] (it runs in well under a minute on 2 CPU cores)."""
 
@@ -34,6 +37,10 @@ def test_notebook_executes_headless():
     # A first cell, added only here, reports the kernel's interpreter: it must be this one
     # (the venv's), which ``kernel_name="python3"`` resolves to through ipykernel.
     nb.cells.insert(0, nbformat.v4.new_code_cell("import sys; print(sys.executable, sys.prefix)"))
+    # ... and one after the notebook's settings shrinks what only costs time (frame size, frame
+    # rate, cross-check samples): every cell still runs, every figure, frame and video still shows.
+    first = next(i for i, c in enumerate(nb.cells) if c.cell_type == "code" and "FRAME_W" in c.source)
+    nb.cells.insert(first + 1, nbformat.v4.new_code_cell(SMALL))
     client = nbclient.NotebookClient(
         nb,
         timeout=CELL_TIMEOUT,

@@ -22,7 +22,11 @@ What is measured (all on the same machine, in one process, after a warm-up):
 * rendering throughput at 640 x 480 (:func:`irp6_mj.studies.bench.render_speed.render_fps`, the video
   pipeline with ghost and overlay, encoder excluded);
 * the hybrid's total controller time over the MPC's (and the other ratios the paper's
-  execution times allow, Reading 22).
+  execution times allow, Reading 22);
+* yardsticks of the machine and peers on the fixed-model MPC's own QPs, in the same run
+  (:mod:`~irp6_mj.studies.bench.yardsticks`, :mod:`~irp6_mj.studies.bench.peers`), so that
+  the targets are ratios that hold on a faster or slower machine; every step's p50, p99,
+  p99.9, max and its misses of a 1 ms deadline (count, longest run in a row).
 
 The controllers run round-robin, one run of each per repeat, so load from other
 processes falls on all of them alike; medians over repeats are reported with their
@@ -38,7 +42,12 @@ The package, one concept per module:
 * :mod:`~irp6_mj.studies.bench.timing`: the timed pieces (a whole run, the QP shim, single calls);
 * :mod:`~irp6_mj.studies.bench.measure`: :func:`run_bench`, the bench JSON object;
 * :mod:`~irp6_mj.studies.bench.stats`: medians, percentiles and spreads over repeats;
-* :mod:`~irp6_mj.studies.bench.targets`: :data:`TARGETS` and :func:`evaluate_targets`;
+* :mod:`~irp6_mj.studies.bench.yardsticks`: ``mj_step``, a Cholesky solve and the step's
+  matrix-vector products, timed in the same run;
+* :mod:`~irp6_mj.studies.bench.peers`: the fixed-model MPC's QPs, and DAQP (cold, warm),
+  quadprog, OSQP, Clarabel, ProxQP and PIQP timed on them (those installed);
+* :mod:`~irp6_mj.studies.bench.targets`: :data:`TARGETS` (ratios to those, and the 1 ms
+  deadline), :func:`target_ratios` and :func:`evaluate_targets`;
 * :mod:`~irp6_mj.studies.bench.report`: the markdown table and the README section.
 """
 
@@ -54,7 +63,7 @@ from irp6_mj.studies.bench.report import (
     performance_markdown,
 )
 from irp6_mj.studies.bench.settings import BENCH_CONTROLLERS, FULL, QUICK, RENDER_SIZE, SCENARIO
-from irp6_mj.studies.bench.targets import TARGETS, evaluate_targets
+from irp6_mj.studies.bench.targets import TARGETS, evaluate_targets, target_ratios
 from irp6_mj.studies.bench.timing import time_qp_solves
 
 __all__ = [
@@ -74,5 +83,6 @@ __all__ = [
     "machine_line",
     "performance_markdown",
     "run_bench",
+    "target_ratios",
     "time_qp_solves",
 ]

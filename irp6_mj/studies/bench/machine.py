@@ -65,6 +65,7 @@ def machine_info(*, gl: bool = True) -> dict[str, Any]:
         "mujoco": _version("mujoco"),
         "osqp": _version("osqp"),
         "daqp": _version("daqp"),
+        "peers": {d: _version(d) for d in ("quadprog", "clarabel", "proxsuite", "piqp", "numba")},
         "mujoco_gl": gl_backend(),
         "blas": blas_info(),
         "gl_renderer": None,
@@ -90,8 +91,9 @@ _OPENBLAS_SYMBOLS = (
 )
 
 
-def _openblas_libraries() -> list[tuple[str, Any, Any, str]]:
-    """The OpenBLAS builds bundled with numpy and SciPy: (file name, get, set, config)."""
+def _openblas_libraries() -> list[tuple[str, Any, Any, str, str]]:
+    """The OpenBLAS builds bundled with numpy and SciPy: (file name, get, set, config,
+    kernel: the core type it runs, which ``OPENBLAS_CORETYPE`` overrides)."""
     import ctypes
     import glob
 
@@ -116,7 +118,13 @@ def _openblas_libraries() -> list[tuple[str, Any, Any, str]]:
                         f = getattr(lib, cfg)
                         f.restype = ctypes.c_char_p
                         config = (f() or b"").decode(errors="replace").strip()
-                    found.append((Path(path).name, getattr(lib, get), getattr(lib, set_), config))
+                    kernel = ""
+                    core = get.replace("get_num_threads", "get_corename")
+                    if hasattr(lib, core):
+                        g = getattr(lib, core)
+                        g.restype = ctypes.c_char_p
+                        kernel = (g() or b"").decode(errors="replace").strip()
+                    found.append((Path(path).name, getattr(lib, get), getattr(lib, set_), config, kernel))
                     break
     return found
 
@@ -130,9 +138,9 @@ def blas_info() -> dict[str, Any]:
         info["numpy_blas"] = f"{blas.get('name')} {blas.get('version')}".strip()
     except Exception:  # an older numpy without mode="dicts": the name stays unknown
         pass
-    for name, get, _set, config in _openblas_libraries():
-        info["openblas"][name] = {"threads": int(get()), "config": config}
-    for var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
+    for name, get, _set, config, kernel in _openblas_libraries():
+        info["openblas"][name] = {"threads": int(get()), "config": config, "kernel": kernel}
+    for var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS", "OPENBLAS_CORETYPE"):
         info["env"][var] = os.environ.get(var)
     return info
 
@@ -144,7 +152,7 @@ def limit_blas_threads(n: int | None) -> Iterator[None]:
         yield
         return
     libs = _openblas_libraries()
-    before = [(get(), set_) for _name, get, set_, _cfg in libs]
+    before = [(get(), set_) for _name, get, set_, _cfg, _kernel in libs]
     for _old, set_ in before:
         set_(int(n))
     try:

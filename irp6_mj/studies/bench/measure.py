@@ -21,7 +21,7 @@ from irp6_mj.studies.bench.settings import (
     STEP_KEY,
 )
 from irp6_mj.studies.bench.stats import finite_median, finite_range, json_number, json_safe, step_summary
-from irp6_mj.studies.bench.targets import evaluate_targets
+from irp6_mj.studies.bench.targets import evaluate_targets, target_ratios
 from irp6_mj.studies.bench.timing import qp_run, time_calls, timed_run
 
 
@@ -70,6 +70,30 @@ def _by_linearisation(controller: str, plant: Any, params: Any, repeats: int) ->
         fallbacks = max([fallbacks] + [int(r["metrics"].get("qp_fallbacks") or 0) for r in runs])
     out["fallbacks"] = fallbacks
     return out
+
+
+def _yardsticks_and_peers(plant: Any, params: Any, sizes: dict[str, Any], R: int,
+                          say: Callable[[str], None]) -> dict[str, Any]:  # fmt: skip
+    """The yardsticks of :mod:`~irp6_mj.studies.bench.yardsticks` and the peers of
+    :mod:`~irp6_mj.studies.bench.peers` on the QPs of the fixed-model MPC's run."""
+    from irp6_mj.control.overrides import with_overrides
+    from irp6_mj.studies.bench.peers import capture_qps, time_peers
+    from irp6_mj.studies.bench.yardsticks import step_sizes, time_yardsticks
+
+    say("yardsticks and peers on the fixed-model MPC's QPs")
+    fixed = with_overrides(params, {"mpc.linearisation": "initial", "mpc.soft_limits": "exact"})
+    qps = capture_qps(plant, fixed, SCENARIO, steps=sizes["peer_steps"])
+    ys = [time_yardsticks(plant, qps[0], sizes["yardstick_calls"]) for _ in range(R)]
+    peers = time_peers(qps, R, sizes["peer_budget_s"])
+    return {
+        "yardsticks_us": {k: step_summary([y[k] for y in ys]) for k in ys[0]},
+        "mpc_sizes": step_sizes(qps[0]),
+        "peer_qps": len(qps),
+        "peers": {p: {**step_summary(v["times"]), "setup_ms": finite_median([1e3 * x for x in v["setup_s"]]),
+                      "qps_reached": v["qps"], "failed": v["failed"], "disagree": v["disagree"]}
+                  for p, v in peers["peers"].items()},
+        "peers_skipped": peers["skipped"],
+    }  # fmt: skip
 
 
 def _measure(
@@ -166,6 +190,7 @@ def _measure(
     an_t = [time_calls(an_dyn, states, sizes["rne_calls"]) for _ in range(R)]
     out["dynamics_terms_us"] = step_summary(mj_t)
     out["analytic_rne_us"] = step_summary(an_t)
+    out.update(_yardsticks_and_peers(plant, params, sizes, R, say))
 
     # ---- whole runs as real-time factors.
     rtf = {c: finite_median([duration / w for w in loop_wall[c]]) for c in BENCH_CONTROLLERS}
@@ -241,6 +266,7 @@ def _measure(
         "render_fps": finite_range(fps),
         "hybrid_over_mpc_controller_time": ratios["controller_time"]["hybrid/mpc"]["spread"],
     }
+    out["target_ratios"] = target_ratios(out)
     out["targets"] = evaluate_targets(out, judged=not quick)
     machine["load_average_end"] = load_average()
     out["machine"] = machine

@@ -108,6 +108,7 @@ def bench_table(bench: dict[str, Any]) -> str:
             bench, ("hybrid_step_us_by_linearisation", mode)) or {}  # fmt: skip
         lines.append(f"| {mode} | {_f(m_.get('median'))} | {_f(m_.get('p99'))} | {_f(h_.get('median'))} "
                      f"| {_f(h_.get('p99'))} |")  # fmt: skip
+    lines += _ratio_lines(bench)
     lines += [
         "",
         "| target | threshold | measured | result |",
@@ -126,6 +127,56 @@ def bench_table(bench: dict[str, Any]) -> str:
     return "\n".join(lines) + "\n"
 
 
+_YARDSTICKS = {"mj_step": "one `mj_step` of the plant", "cholesky_solve": "Cholesky factor and solve, MPC Hessian's size",
+               "matvec_W_xi": "the fixed-model step's product `W xi`", "matvec_rows": "the rows `[I; A] z`"}  # fmt: skip
+
+
+def _ratio_lines(bench: dict[str, Any]) -> list[str]:
+    """The deadline table of every controller's step, the yardsticks and the peers on the
+    fixed-model MPC's QPs (each as a time and as a ratio to DAQP warm), from ``bench``."""
+    lines = ["", "Every controller's step against a 1 ms deadline (all repeats):", "",
+             "| step | p50 [us] | p99 [us] | p99.9 [us] | max [us] | over 1 ms | longest run over 1 ms |",
+             "|---|---:|---:|---:|---:|---:|---:|"]  # fmt: skip
+    rows = [(LABEL[c], bench.get(STEP_KEY[c])) for c in BENCH_CONTROLLERS]
+    for key, who in (("mpc_step_us_by_linearisation", "MPC"), ("hybrid_step_us_by_linearisation", "hybrid")):
+        rows += [(f"{who}, {mode}", get_path(bench, (key, mode))) for mode in LINEARISATION_MODES]
+    for label, st in rows:
+        st = st or {}
+        lines.append(f"| {label} | {_f(st.get('p50', st.get('median')))} | {_f(st.get('p99'))} | {_f(st.get('p99.9'))} "
+                     f"| {_f(st.get('max'))} | {st.get('deadline_misses', '-')} | {st.get('longest_miss_run', '-')} |")  # fmt: skip
+    ys = bench.get("yardsticks_us") or {}
+    sizes = bench.get("mpc_sizes") or {}
+    if ys:
+        lines += ["", f"Yardsticks of this machine, timed in the same run (MPC sizes: {sizes.get('nU')} variables, "
+                  f"{sizes.get('nc')} rows; `W` is {sizes.get('W_rows')} x {sizes.get('W_cols')}):", "",
+                  "| yardstick | p50 [us] | p99 [us] |", "|---|---:|---:|"]  # fmt: skip
+        for k, label in _YARDSTICKS.items():
+            lines.append(f"| {label} | {_f(get_path(ys, (k, 'median')))} | {_f(get_path(ys, (k, 'p99')))} |")
+        dyn = bench.get("dynamics_terms_us") or {}
+        lines.append(f"| one MuJoCo dynamics-terms call | {_f(dyn.get('median'))} | {_f(dyn.get('p99'))} |")
+    peers = bench.get("peers") or {}
+    if peers:
+        ref = get_path(peers, ("daqp-warm", "median"))
+        fixed = get_path(bench, ("mpc_step_us_by_linearisation", "initial"))or {}
+        lines += ["", f"Peers on the fixed-model MPC's {bench.get('peer_qps')} QPs (the hard QP of every step, solved "
+                  "in order; warm peers set up once, set-up apart), against the MPC's whole step on the same run:", "",
+                  "| solver | p50 [us] | p99 [us] | max [us] | p50 / DAQP warm | set-up [ms] | QPs reached | "
+                  "failed | disagree |", "|---|---:|---:|---:|---:|---:|---:|---:|---:|"]  # fmt: skip
+        lines.append(f"| this project: fixed-model MPC, whole step | {_f(fixed.get('median'))} | {_f(fixed.get('p99'))} "
+                     f"| {_f(fixed.get('max'))} | {_f(fixed.get('median') / ref if fixed.get('median') and ref else None)} "
+                     "| | | | |")  # fmt: skip
+        for name, st in peers.items():
+            r = st.get("median") / ref if st.get("median") and ref else None
+            lines.append(f"| {name} | {_f(st.get('median'))} | {_f(st.get('p99'))} | {_f(st.get('max'))} | {_f(r)} "
+                         f"| {_f(st.get('setup_ms'))} | {st.get('qps_reached')} | {st.get('failed')} "
+                         f"| {st.get('disagree')} |")  # fmt: skip
+        skipped = bench.get("peers_skipped") or []
+        lines += ["", "Not installed, skipped: " + (", ".join(skipped) if skipped else "none") + ". Failed: the "
+                  "solver reports no solution (the hard QP is infeasible where the MPC crosses its soft limits); "
+                  "disagree: a solution more than 1e-4 from DAQP's."]  # fmt: skip
+    return lines
+
+
 def machine_line(bench: dict[str, Any]) -> str:
     """One sentence naming the machine and software of a bench JSON object."""
     m = bench.get("machine") or {}
@@ -134,13 +185,18 @@ def machine_line(bench: dict[str, Any]) -> str:
     text = (
         f"{m.get('cpu_model')}, {m.get('cpu_count')} cores ({m.get('cpu_usable')} usable), {m.get('platform')}; "
         f"Python {m.get('python')}, numpy {m.get('numpy')}, SciPy {m.get('scipy')}, MuJoCo {m.get('mujoco')}, "
-        f"OSQP {m.get('osqp')}, DAQP {m.get('daqp')}; MUJOCO_GL={m.get('mujoco_gl')}"
+        f"OSQP {m.get('osqp')}, DAQP {m.get('daqp')}"
+        + "".join(f", {k} {v}" for k, v in (m.get("peers") or {}).items() if v)
+        + f"; MUJOCO_GL={m.get('mujoco_gl')}"
     )
     if m.get("gl_renderer"):
         text += f" ({m['gl_renderer']})"
     blas = m.get("blas") or {}
     if blas.get("numpy_blas"):
         text += f"; numpy's BLAS {blas['numpy_blas']}"
+        kernels = sorted({v.get("kernel") for v in (blas.get("openblas") or {}).values() if v.get("kernel")})
+        if kernels:
+            text += f" (kernel {', '.join(kernels)})"
         n = _numpy_blas_threads(bench)
         if n is not None:
             text += f" with {n} thread{'s' if n != 1 else ''}"

@@ -9,10 +9,14 @@ SCENARIO = "paper"
 RENDER_SIZE = (640, 480)
 """Image size [px] of the rendering measurement."""
 
-FULL = {"repeats": 5, "dynamics_calls": 5000, "rne_calls": 100, "render_frames": 60}
+FULL = {"repeats": 5, "dynamics_calls": 5000, "rne_calls": 100, "render_frames": 60, "yardstick_calls": 2000,
+        "peer_steps": None, "peer_budget_s": 10.0}
 """Sizes of a full bench: repeats of everything, calls timed per repeat, frames per repeat."""
-QUICK = {"repeats": 2, "dynamics_calls": 1000, "rne_calls": 10, "render_frames": 10}
-"""Sizes of ``--quick`` (a smoke test of the bench, not a measurement to quote)."""
+QUICK = {"repeats": 2, "dynamics_calls": 1000, "rne_calls": 10, "render_frames": 10, "yardstick_calls": 100,
+         "peer_steps": 30, "peer_budget_s": 0.2}
+"""Sizes of ``--quick`` (a smoke test of the bench, not a measurement to quote). ``peer_steps``:
+the QPs of the first steps only (None: the whole run); ``peer_budget_s``: a peer's pass
+over them stops after this long [s]."""
 
 LINEARISATION_MODES = ("initial", "current", "predicted")
 """The MPC's linearisations timed by ``mpc_step_us_by_linearisation``."""

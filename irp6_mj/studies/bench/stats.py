@@ -28,17 +28,39 @@ def finite_median(values: list[float]) -> float | None:
     return float(np.median(v)) if v else None
 
 
+DEADLINE_S = 1e-3
+"""The control deadline a step is counted against [s] (a 1 kHz loop; Franka's interface
+aborts after 20 missed cycles in a row)."""
+
+
+def longest_run(flags: np.ndarray) -> int:
+    """The longest run of consecutive True entries of ``flags``."""
+    best = cur = 0
+    for f in np.asarray(flags, bool):
+        cur = cur + 1 if f else 0
+        best = max(best, cur)
+    return best
+
+
 def step_summary(per_repeat: list[np.ndarray]) -> dict[str, Any]:
-    """Median and p99 [us] of each repeat's samples [s]; the medians over repeats, with spreads."""
-    med = [float(np.median(x)) * 1e6 for x in per_repeat if x.size]
-    p99 = [float(np.percentile(x, 99)) * 1e6 for x in per_repeat if x.size]
-    mx = [float(np.max(x)) * 1e6 for x in per_repeat if x.size]
+    """Median (= p50), p99 and p99.9 [us] of each repeat's samples [s], the medians over
+    repeats with spreads; the largest sample, and the samples over :data:`DEADLINE_S`
+    (``deadline_misses``, all repeats) with the longest run of them in a row within a repeat."""
+    xs = [np.asarray(x, float) for x in per_repeat if np.size(x)]
+    med = [float(np.median(x)) * 1e6 for x in xs]
+    p99 = [float(np.percentile(x, 99)) * 1e6 for x in xs]
+    p999 = [float(np.percentile(x, 99.9)) * 1e6 for x in xs]
+    mx = [float(np.max(x)) * 1e6 for x in xs]
     return {
         "median": finite_median(med),
+        "p50": finite_median(med),
         "p99": finite_median(p99),
+        "p99.9": finite_median(p999),
         "max": max(mx) if mx else None,
-        "samples": int(sum(x.size for x in per_repeat)),
-        "spread": {"median": finite_range(med), "p99": finite_range(p99)},
+        "samples": int(sum(x.size for x in xs)),
+        "deadline_misses": int(sum(int(np.sum(x > DEADLINE_S)) for x in xs)),
+        "longest_miss_run": max((longest_run(x > DEADLINE_S) for x in xs), default=0),
+        "spread": {"median": finite_range(med), "p99": finite_range(p99), "p99.9": finite_range(p999)},
     }
 
 

@@ -6,30 +6,20 @@ from typing import Any
 
 from irp6_mj.studies.bench.stats import get_path
 
-# The targets of issue 6: (name, description, JSON path of the measured value, op, threshold, unit).
+# The targets (issue 23): ratios to what the same run measures, so that they pass or fail
+# alike on a faster or slower machine; the 1 ms deadline is the control period a robot's
+# interface gives. (name, description, JSON path of the measured value, op, threshold, unit).
 TARGETS: tuple[tuple[str, str, tuple[str, ...], str, float, str], ...] = (
-    ("mpc_step_median", "MPC step, median", ("mpc_step_us", "median"), "<=", 50.0, "us"),
-    ("mpc_step_p99", "MPC step, p99", ("mpc_step_us", "p99"), "<=", 1000.0, "us"),
-    ("mpc_qp_fallbacks", "MPC: every QP solved to tolerance (fallbacks)", ("qp_fallbacks",), "==", 0, ""),
+    ("fixed_over_daqp", "fixed-model MPC's whole step / DAQP alone, warm, on the same QPs (medians)",
+     ("target_ratios", "fixed_step_over_daqp_warm"), "<=", 1.0, "x"),
+    ("successive_over_fixed", "successive-linearisation MPC step / fixed-model step (medians)",
+     ("target_ratios", "successive_over_fixed"), "<=", 2.5, "x"),
     ("hybrid_over_mpc", "hybrid controller time / MPC's", ("hybrid_over_mpc_controller_time",), "<=", 0.5, "x"),
-    ("mpc_realtime", "whole paper run under MPC, real-time factor", ("realtime_factor", "mpc"), ">=", 50.0, "x"),
-    (
-        "ctc_pd_realtime",
-        "whole paper run under CTC-PD, real-time factor",
-        ("realtime_factor", "ctc-pd"),
-        ">=",
-        200.0,
-        "x",
-    ),  # fmt: skip
-    ("dynamics_terms", "MuJoCo dynamics terms, one call, median", ("dynamics_terms_us", "median"), "<=", 10.0, "us"),
-    ("mpc_initial_median", "MPC step, fixed model, exact soft limits, median",
-     ("mpc_step_us_by_linearisation", "initial", "median"), "<=", 50.0, "us"),
-    ("mpc_initial_p99", "MPC step, fixed model, exact soft limits, p99",
-     ("mpc_step_us_by_linearisation", "initial", "p99"), "<=", 1000.0, "us"),
-    ("mpc_predicted_median", "MPC step, successive linearisation, median",
-     ("mpc_step_us_by_linearisation", "predicted", "median"), "<=", 100.0, "us"),
-    ("mpc_predicted_p99", "MPC step, successive linearisation, p99",
-     ("mpc_step_us_by_linearisation", "predicted", "p99"), "<=", 1000.0, "us"),
+    ("step_p999", "every controller's step, p99.9 (worst of them)", ("target_ratios", "worst_step_p99.9_us"),
+     "<", 1000.0, "us"),
+    ("miss_run", "longest run of steps over 1 ms in a row, every controller", ("target_ratios", "longest_miss_run"),
+     "<", 20, "steps"),
+    ("mpc_qp_fallbacks", "MPC: every QP solved to tolerance (fallbacks)", ("qp_fallbacks",), "==", 0, ""),
     ("mpc_by_linearisation_fallbacks", "MPC, every linearisation: every QP solved (fallbacks)",
      ("mpc_step_us_by_linearisation", "fallbacks"), "==", 0, ""),
 )  # fmt: skip
@@ -37,11 +27,36 @@ TARGETS: tuple[tuple[str, str, tuple[str, ...], str, float, str], ...] = (
 threshold, unit."""
 
 
+def target_ratios(bench: dict[str, Any]) -> dict[str, Any]:
+    """The values the targets judge, from a bench JSON object's measurements (None where
+    one is missing): the fixed-model MPC's step median over DAQP warm's solve median on
+    the same QPs, the successive-linearisation step over the fixed one, the worst p99.9
+    and the longest run of deadline misses over every controller's step."""
+
+    def div(a: Any, b: Any) -> float | None:
+        return a / b if a is not None and b else None
+
+    lin = bench.get("mpc_step_us_by_linearisation") or {}
+    fixed = get_path(lin, ("initial", "median"))
+    steps = [bench.get(k) for k in ("ctc_pd_step_us", "computed_torque_step_us", "mpc_step_us", "hybrid_step_us")]
+    for key in ("mpc_step_us_by_linearisation", "hybrid_step_us_by_linearisation"):
+        steps += [v for k, v in (bench.get(key) or {}).items() if isinstance(v, dict)]
+    steps = [s for s in steps if s]
+    p999 = [s.get("p99.9") for s in steps if s.get("p99.9") is not None]
+    runs = [s.get("longest_miss_run") for s in steps if s.get("longest_miss_run") is not None]
+    return {
+        "fixed_step_over_daqp_warm": div(fixed, get_path(bench, ("peers", "daqp-warm", "median"))),
+        "successive_over_fixed": div(get_path(lin, ("predicted", "median")), fixed),
+        "worst_step_p99.9_us": max(p999) if p999 else None,
+        "longest_miss_run": max(runs) if runs else None,
+    }
+
+
 def evaluate_targets(bench: dict[str, Any], *, judged: bool = True) -> dict[str, Any]:
     """Each target of :data:`TARGETS` with its measured value and pass / fail (None: not
     measured, or not ``judged``: a ``--quick`` bench is a smoke test, its sizes too small
     for a verdict). ``all_pass`` is None when nothing was judged."""
-    ops = {"<=": lambda a, b: a <= b, ">=": lambda a, b: a >= b, "==": lambda a, b: a == b}
+    ops = {"<=": lambda a, b: a <= b, ">=": lambda a, b: a >= b, "==": lambda a, b: a == b, "<": lambda a, b: a < b}
     out: dict[str, Any] = {}
     for name, desc, path, op, threshold, unit in TARGETS:
         value = get_path(bench, path)
