@@ -117,7 +117,7 @@ def test_zero_torque_equilibria():
     from irp6_mj.model.equilibria import zero_torque_equilibria
     from irp6_mj.model.rne import AnalyticDynamics
 
-    eqs = zero_torque_equilibria()
+    eqs = zero_torque_equilibria(grid=2)  # 8 starts already reach all 8 (the README's table: the default grid)
     an = AnalyticDynamics()
     assert len(eqs) == 8
     for e in eqs:

@@ -65,15 +65,20 @@ def add_parser(subparsers: Any) -> argparse.ArgumentParser:
         "bench",
         help="time the controllers, QP, dynamics terms, whole runs and rendering; write JSON and a table",
         description="Measure per-step controller time (CTC-PD, computed torque, MPC, hybrid), the MPC's QP solve, "
-        "the dynamics terms, whole paper runs as real-time factors and rendering speed, on this machine, and "
-        "record the performance targets as pass / fail.",
+        "the dynamics terms, whole paper runs as real-time factors and rendering speed, on this machine; in the "
+        "same run yardsticks of the machine (one mj_step, a Cholesky solve, the step's matrix-vector products) "
+        "and peer QP solvers on the MPC's own QPs (those of the `bench` extra that are installed); record the "
+        "targets, ratios to those, as pass / fail.",
     )
+
     p.add_argument("--json", type=Path, default=Path("runs/bench.json"), help="output JSON (default runs/bench.json)")
     p.add_argument("--table", type=Path, default=Path("runs/bench.md"),
                    help="output markdown table (default runs/bench.md)")  # fmt: skip
     p.add_argument("--section", type=Path, default=None, help="also write the README Performance section here")
-    p.add_argument("--quick", action="store_true", help="small sizes, 2 repeats: a smoke test, not a measurement")
-    p.add_argument("--repeats", type=positive_int, default=None, help="repeats (default 5, --quick 2)")
+    p.add_argument("--quick", action="store_true",
+                   help="small sizes and fewer repeats (irp6_mj.studies.bench.QUICK): a smoke test, not a measurement")  # fmt: skip
+    p.add_argument("--repeats", type=positive_int, default=None,
+                   help="repeats (default: irp6_mj.studies.bench.FULL's, or QUICK's with --quick)")  # fmt: skip
     p.add_argument("--blas-threads", type=positive_int, default=None,
                    help="set numpy's OpenBLAS to this many threads for the bench (default: as found)")  # fmt: skip
     p.add_argument("--no-render", action="store_true", help="skip the rendering measurement (no OpenGL needed)")

@@ -144,7 +144,8 @@ def _make(peer: str, first: Any) -> Solver:
 
         model = proxqp.dense.QP(n, 0, C.shape[0])
         model.settings.max_iter = MAX_ITER
-        model.init(first.H, first.f, None, None, C, lo0, up0)
+        # Without its Ruiz preconditioner: with it, proxsuite 0.8's solve does not return on these QPs.
+        model.init(first.H, first.f, None, None, C, lo0, up0, compute_preconditioner=False)
 
         def solve(qp: Any) -> tuple[np.ndarray | None, bool]:
             model.update(g=qp.f, l=qp.lower, u=qp.upper)

@@ -12,8 +12,8 @@ RENDER_SIZE = (640, 480)
 FULL = {"repeats": 5, "dynamics_calls": 5000, "rne_calls": 100, "render_frames": 60, "yardstick_calls": 2000,
         "peer_steps": None, "peer_budget_s": 10.0}
 """Sizes of a full bench: repeats of everything, calls timed per repeat, frames per repeat."""
-QUICK = {"repeats": 2, "dynamics_calls": 1000, "rne_calls": 10, "render_frames": 10, "yardstick_calls": 100,
-         "peer_steps": 30, "peer_budget_s": 0.2}
+QUICK = {"repeats": 1, "dynamics_calls": 500, "rne_calls": 10, "render_frames": 5, "yardstick_calls": 100,
+         "peer_steps": 10, "peer_budget_s": 0.02}
 """Sizes of ``--quick`` (a smoke test of the bench, not a measurement to quote). ``peer_steps``:
 the QPs of the first steps only (None: the whole run); ``peer_budget_s``: a peer's pass
 over them stops after this long [s]."""
