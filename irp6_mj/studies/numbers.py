@@ -52,8 +52,10 @@ def numbers_markdown(data: dict[str, Any]) -> str:
     """The README's "Which numbers hold on your machine" section from the record of
     :func:`run_reproduction`: what is exact, what is an ensemble (the runs named from the
     record), what depends on the machine."""
+    from irp6_mj.control.sets import parameter_set
     from irp6_mj.studies.ensemble import ENSEMBLE_SEEDS, MOVE_ATOL, MOVE_RTOL, PERTURBATION_RAD, ROUND_OFF_FLOOR
 
+    kp3 = parameter_set("paper").hybrid.gains.kp[2]
     moved, still = moved_runs(data)
     return "\n".join([
         "Three kinds of numbers appear in this README and in REPRODUCTION.md:",
@@ -65,7 +67,8 @@ def numbers_markdown(data: dict[str, Any]) -> str:
         f"below {ROUND_OFF_FLOOR:g} print as `< {ROUND_OFF_FLOOR:g}`: such digits are round-off and differ "
         "between BLAS kernels.",
         f"* **Ensembles** (a distribution, not a number): runs that move by more than that ({'; '.join(moved) or 'none'} "
-        "among the compare runs; in the studies, the hybrid's cells). The hybrid with the paper's kp3 = 20000 is linearly unstable between its torque limits (Reading 19) and amplifies round-off, "
+        "among the compare runs; in the studies, the hybrid's cells). The hybrid with the paper's "
+        f"kp3 = {kp3:g} is linearly unstable between its torque limits (Reading 19) and amplifies round-off, "
         "so one run of it is one sample, and a different BLAS kernel (`OPENBLAS_CORETYPE`), CPU or compiler draws "
         f"another. Such a run is shown as `median (low to high)` over {ENSEMBLE_SEEDS} runs, each started "
         f"{PERTURBATION_RAD:g} rad off per joint (deterministic seeds), printed to the digits the range allows "
@@ -77,3 +80,10 @@ def numbers_markdown(data: dict[str, Any]) -> str:
         "in the same run (one `mj_step`, one dynamics-terms call, a Cholesky solve, DAQP called directly), so "
         "they pass or fail alike on a faster or slower machine; its absolute microseconds are this machine's.",
     ])
+
+
+def readme_numbers(runs: Path) -> str:
+    """:func:`numbers_markdown` of ``runs/reproduction.json`` (written by ``irp6 report``)."""
+    import json
+
+    return numbers_markdown(json.loads((Path(runs) / "reproduction.json").read_text()))
