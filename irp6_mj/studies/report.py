@@ -188,12 +188,13 @@ def ensemble_samples(data: dict[str, Any]) -> list[dict[str, Any]]:
     return out
 
 
-def write_reproduction(path: Path, runs_dir: Path | None = None, progress: Callable[[str], None] | None = None) -> Path:
+def write_reproduction(path: Path, runs_dir: Path | None = None, progress: Callable[[str], None] | None = None,
+                       seeds: int | None = None) -> Path:  # fmt: skip
     """:func:`run_reproduction`, then the report rendered from its record to ``path``."""
     from irp6_mj.io import write_text
 
     path = Path(path)
-    write_text(path, reproduction_markdown(run_reproduction(runs_dir, progress)))
+    write_text(path, reproduction_markdown(run_reproduction(runs_dir, progress, seeds)))
     return path
 
 
