@@ -171,9 +171,11 @@ def _ratio_lines(bench: dict[str, Any]) -> list[str]:
                          f"| {_f(st.get('setup_ms'))} | {st.get('qps_reached')} | {st.get('failed')} "
                          f"| {st.get('disagree')} |")  # fmt: skip
         skipped = bench.get("peers_skipped") or []
-        lines += ["", "Not installed, skipped: " + (", ".join(skipped) if skipped else "none") + ". Failed: the "
-                  "solver reports no solution (the hard QP is infeasible where the MPC crosses its soft limits); "
-                  "disagree: a solution more than 1e-4 from DAQP's."]  # fmt: skip
+        lines += ["", "Not installed, skipped: " + (", ".join(skipped) if skipped else "none") + ". QPs reached: a "
+                  "pass stops after its time budget, so a slow peer covers the first QPs only. Failed: the solver "
+                  "reports no solution (the hard QP is infeasible where the MPC's exact soft limits cross, and "
+                  "the MPC then solves its least-violation stages); disagree: a solution more than 1e-4 from "
+                  "DAQP warm's."]  # fmt: skip
     return lines
 
 
