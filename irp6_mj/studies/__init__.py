@@ -1,6 +1,6 @@
 """Studies built on runs: benchmarks (:mod:`~irp6_mj.studies.bench`), robustness
 (:mod:`~irp6_mj.studies.robustness`), the PD gain search (:mod:`~irp6_mj.studies.tuning`),
 the MPC beyond the paper (:mod:`~irp6_mj.studies.beyond`), and the generated documents:
-REPRODUCTION.md (:mod:`~irp6_mj.studies.report`) and the README's generated sections
+REPRODUCTION.md (:mod:`~irp6_mj.studies.report`, its ensembles of runs that move under round-off: :mod:`~irp6_mj.studies.ensemble`; what the README says of its numbers: :mod:`~irp6_mj.studies.numbers`) and the README's generated sections
 (:mod:`~irp6_mj.studies.docs`).
 """

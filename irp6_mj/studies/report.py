@@ -203,9 +203,14 @@ def reproduction_markdown(data: dict[str, Any]) -> str:
     report rendered from each of :func:`ensemble_samples` and merged
     (:func:`irp6_mj.studies.ensemble.merge_texts`), so a number that moves under round-off
     prints as its ensemble's median and range and a verdict that moves names each reading."""
+    from irp6_mj.errors import ParameterError
     from irp6_mj.studies.ensemble import merge_texts
 
-    return merge_texts([_markdown_of(d) for d in ensemble_samples(data)])
+    texts = [_markdown_of(d) for d in ensemble_samples(data)]
+    try:
+        return merge_texts(texts)
+    except ParameterError as exc:  # members whose reports differ in shape: the unperturbed one, said so
+        return _markdown_of(data) + f"\n\n(The ensemble's reports could not be merged line by line: {exc}.)\n"
 
 
 def _ensemble_line(data: dict[str, Any]) -> str:
