@@ -168,6 +168,7 @@ def test_ensemble_rows_identical_under_two_openblas_kernels():
         assert p.returncode == 0, stderr
         out[k] = stdout.splitlines()
     raw, text = {k: v[0] for k, v in out.items()}, {k: v[1] for k, v in out.items()}
-    assert raw["Haswell"] != raw["Prescott"], "the two kernels gave the same arithmetic: the test shows nothing"
+    if raw["Haswell"] == raw["Prescott"]:
+        pytest.skip("this numpy's BLAS gives the same arithmetic under both OPENBLAS_CORETYPE values")
     assert text["Haswell"] == text["Prescott"]
     assert text["Haswell"].startswith(f"{ens.ENSEMBLE_SEEDS} | hybrid | ok | ") and " to " in text["Haswell"]
