@@ -84,7 +84,7 @@ def _yardsticks_and_peers(plant: Any, params: Any, sizes: dict[str, Any], R: int
     fixed = with_overrides(params, {"mpc.linearisation": "initial", "mpc.soft_limits": "exact"})
     qps = capture_qps(plant, fixed, SCENARIO, steps=sizes["peer_steps"])
     ys = [time_yardsticks(plant, qps[0], sizes["yardstick_calls"]) for _ in range(R)]
-    peers = time_peers(qps, min(R, sizes["peer_repeats"]), sizes["peer_budget_s"])
+    peers = time_peers(qps, min(R, sizes["peer_repeats"]), sizes["peer_budget_s"], sizes["peer_max_iter"])
     return {
         "yardsticks_us": {k: step_summary([y[k] for y in ys]) for k in ys[0]},
         "mpc_sizes": step_sizes(qps[0]),

@@ -22,7 +22,8 @@ from typing import Any
 import numpy as np
 
 MAX_ITER = 1000
-"""Iteration limit of the iterative peers (ProxQP, Clarabel) on a QP that is infeasible."""
+"""Default iteration limit of the iterative peers (ProxQP, Clarabel), which is what an
+infeasible QP costs them."""
 AGREE_TOL = 1e-4
 """Largest |z - z_daqp| (scaled increments, ~1) a peer's solution may differ by and agree [-]."""
 PEERS = ("daqp-cold", "daqp-warm", "quadprog", "osqp", "clarabel", "proxqp", "piqp")
@@ -67,7 +68,7 @@ def _rows(qp: Any) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
 Solver = Callable[[Any], tuple[np.ndarray | None, bool]]
 
 
-def _make(peer: str, first: Any) -> Solver:
+def _make(peer: str, first: Any, max_iter: int = MAX_ITER) -> Solver:
     """A solver of one peer: QP -> (z or None, ok); the warm ones set up on ``first``."""
     C, lo0, up0 = _rows(first)
     n = first.H.shape[0]
@@ -128,7 +129,7 @@ def _make(peer: str, first: Any) -> Solver:
 
         settings = clarabel.DefaultSettings()
         settings.verbose = False
-        settings.max_iter = MAX_ITER
+        settings.max_iter = max_iter
         P = sparse.triu(sparse.csc_matrix(first.H), format="csc")
 
         def solve(qp: Any) -> tuple[np.ndarray | None, bool]:
@@ -143,7 +144,7 @@ def _make(peer: str, first: Any) -> Solver:
         from proxsuite import proxqp
 
         model = proxqp.dense.QP(n, 0, C.shape[0])
-        model.settings.max_iter = MAX_ITER
+        model.settings.max_iter = max_iter
         # Without its Ruiz preconditioner: with it, proxsuite 0.8's solve does not return on these QPs.
         model.init(first.H, first.f, None, None, C, lo0, up0, compute_preconditioner=False)
 
@@ -187,7 +188,7 @@ def solutions(qps: list[Any]) -> dict[str, list[np.ndarray | None]]:
     return out
 
 
-def time_peers(qps: list[Any], repeats: int, budget_s: float) -> dict[str, Any]:
+def time_peers(qps: list[Any], repeats: int, budget_s: float, max_iter: int = MAX_ITER) -> dict[str, Any]:
     """Per peer: each solve's seconds per repeat (``times``: list of arrays), the set-up
     seconds, how many QPs it reached (a pass stops once it has taken ``budget_s``), the
     solves it reported failed and those that disagree with DAQP warm; and the skipped
@@ -200,7 +201,7 @@ def time_peers(qps: list[Any], repeats: int, budget_s: float) -> dict[str, Any]:
     for _ in range(repeats):
         for p in have:
             t0 = clock()
-            solve = _make(p, qps[0])
+            solve = _make(p, qps[0], max_iter)
             out[p]["setup_s"].append(clock() - t0)
             t: list[float] = []
             xs: list[np.ndarray | None] = []

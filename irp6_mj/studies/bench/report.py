@@ -161,7 +161,7 @@ def _ratio_lines(bench: dict[str, Any]) -> list[str]:
         lines += ["", f"Peers on the fixed-model MPC's {bench.get('peer_qps')} QPs (the hard QP of every step, solved "
                   "in order; warm peers set up once, set-up apart), against the MPC's whole step on the same run:", "",
                   "| solver | p50 [us] | p99 [us] | max [us] | p50 / DAQP warm | set-up [ms] | QPs reached | "
-                  "failed | disagree |", "|---|---:|---:|---:|---:|---:|---:|---:|---:|"]  # fmt: skip
+                  "no solution | disagree |", "|---|---:|---:|---:|---:|---:|---:|---:|---:|"]  # fmt: skip
         lines.append(f"| this project: fixed-model MPC, whole step | {_f(fixed.get('median'))} | {_f(fixed.get('p99'))} "
                      f"| {_f(fixed.get('max'))} | {_f(fixed.get('median') / ref if fixed.get('median') and ref else None)} "
                      "| | | | |")  # fmt: skip
@@ -172,8 +172,8 @@ def _ratio_lines(bench: dict[str, Any]) -> list[str]:
                          f"| {st.get('disagree')} |")  # fmt: skip
         skipped = bench.get("peers_skipped") or []
         lines += ["", "Not installed, skipped: " + (", ".join(skipped) if skipped else "none") + ". QPs reached: a "
-                  "pass stops after its time budget, so a slow peer covers the first QPs only. Failed: the solver "
-                  "reports no solution (the hard QP is infeasible where the MPC's exact soft limits cross, and "
+                  "pass stops after its time budget, so a slow peer covers the first QPs only. No solution: the solver "
+                  "reports none (the hard QP is infeasible where the MPC's exact soft limits cross, and "
                   "the MPC then solves its least-violation stages); disagree: a solution more than 1e-4 from "
                   "DAQP warm's."]  # fmt: skip
     return lines
