@@ -273,8 +273,9 @@ def ensemble_note(counts: Counter[str] | dict[str, int]) -> str:
     """A sentence naming the studies that moved (``{study: members}``, 0 for those that did not)."""
     moved = [k for k, n in counts.items() if n]
     still = [k for k, n in counts.items() if not n]
+    members = max(counts.values(), default=0) or ENSEMBLE_SEEDS
     return (f"Ensembles: every run started once as the scenario says and once {PERTURBATION_RAD:g} rad off per "
             "joint; " + (f"{', '.join(moved)} moved (by more than {MOVE_RTOL:g} relative plus {MOVE_ATOL:g} "
-            f"absolute) and are shown as the median (range) of {ENSEMBLE_SEEDS} perturbed runs, to the digits the "
+            f"absolute) and are shown as the median (range) of {members} perturbed runs, to the digits the "
             "range allows; " if moved else "") + (f"{', '.join(still)} did not move: single runs. " if still else "")
             + f"Values below {ROUND_OFF_FLOOR:g} print as round-off.")  # fmt: skip
