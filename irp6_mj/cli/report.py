@@ -16,7 +16,7 @@ def main(args: argparse.Namespace) -> int:
     with output_folder(args.out, command="irp6 report") as tmp:
         from irp6_mj.studies.report import reproduction_markdown, run_reproduction
 
-        data = run_reproduction(tmp, progress=phase)
+        data = run_reproduction(tmp, progress=phase, seeds=args.seeds)
         data["runs_dir"] = args.out  # the folder's name once it is in place, not the temporary one's
         write_json(tmp / "reproduction.json", data)
         write_text(tmp / "REPRODUCTION.md", reproduction_markdown(data))
@@ -24,13 +24,28 @@ def main(args: argparse.Namespace) -> int:
     return 0
 
 
+def ensemble_seeds(text: str) -> int:
+    """``argparse`` type of ``--seeds``: an integer >= 2 (an ensemble needs two runs)."""
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected an integer >= 2, got {text!r}") from None
+    if value < 2:
+        raise argparse.ArgumentTypeError(f"expected an integer >= 2 (an ensemble needs two runs), got {text!r}")
+    return value
+
+
 def add_parser(subparsers: Any) -> argparse.ArgumentParser:
     """Add ``irp6 report`` to the sub-parsers of :func:`irp6_mj.cli.build_parser`."""
     p = subparsers.add_parser("report", help="REPRODUCTION.md from fresh runs of both scenarios",
                               description="Run every controller on both scenarios with both parameter sets, and the "
-                              "MPC study beyond the paper, and write REPRODUCTION.md with the runs' records (a few "
-                              "minutes). The repository's copy is updated by scripts/regenerate.py.")  # fmt: skip
+                              "MPC study beyond the paper, and write REPRODUCTION.md with the runs' records. Each part whose "
+                              "runs move under a 1e-9 rad perturbation of the initial state runs again once per seed "
+                              "and is shown as the ensemble's median and range. The repository's copy is updated by "
+                              "scripts/regenerate.py.")  # fmt: skip
     p.add_argument("--out", default="runs/report", help="output folder for REPRODUCTION.md and the runs' records, "
                    "replaced whole (default runs/report)")  # fmt: skip
+    p.add_argument("--seeds", type=ensemble_seeds, default=16,
+                   help="perturbed runs of each ensemble (default 16; >= 2)")  # fmt: skip
     p.set_defaults(func=main)
     return p

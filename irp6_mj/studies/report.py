@@ -90,30 +90,49 @@ SCENARIOS = ("paper", "limits")
 PARAMETER_SETS = ("paper", "tuned")
 
 
-def run_reproduction(runs_dir: Path | None = None, progress: Callable[[str], None] | None = None) -> dict[str, Any]:
+def compare_all() -> dict[str, dict[str, dict[str, Any]]]:
+    """``compare`` of every controller on each of :data:`SCENARIOS` with each of
+    :data:`PARAMETER_SETS`: ``{"<scenario>-<params>": {controller: metrics}}``."""
+    from irp6_mj.simulation.runner import compare
+
+    return {f"{scenario}-{params}": {k: r.metrics for k, r in compare(scenario, params).items()}
+            for scenario in SCENARIOS for params in PARAMETER_SETS}  # fmt: skip
+
+
+ENSEMBLE_SECTIONS = ("results", "osqp", "sweep")
+"""The parts of the reproduction record re-run as ensembles (:func:`irp6_mj.studies.ensemble.ensemble`)
+when a run in them moves: the compare runs, the OSQP runs, the T_ref sweep. The acceptance grid
+(1,512 runs) is single: 16 passes of it would take hours on 2 cores, so its cells are one run
+each and REPRODUCTION.md says so. The robustness study (a process pool, runs of the MPC alone)
+and the torque q_d needs are single."""
+
+
+def run_reproduction(runs_dir: Path | None = None, progress: Callable[[str], None] | None = None,
+                     seeds: int | None = None) -> dict[str, Any]:  # fmt: skip
     """Everything REPRODUCTION.md shows, measured: ``compare`` on both scenarios with both
     parameter sets (each ``compare.json`` written under ``runs_dir``), the OSQP runs, the
-    torque q_d needs, M0(3,3) and the "Beyond the paper" study; also written as
+    torque q_d needs, M0(3,3), the "Beyond the paper" study and the acceptance grid; each
+    part of :data:`ENSEMBLE_SECTIONS` also as an ensemble of ``seeds`` (default
+    :data:`~irp6_mj.studies.ensemble.ENSEMBLE_SEEDS`) perturbed runs where it moves
+    (``ensembles``: the members per part, empty where nothing moved). Also written as
     ``runs_dir/reproduction.json``, from which :func:`reproduction_markdown` renders.
     ``progress`` is told each phase as it starts."""
     from irp6_mj.control.sets import parameter_set
     from irp6_mj.io import write_json
     from irp6_mj.model.dynamics import MujocoDynamics
     from irp6_mj.model.mjcf import load_model
-    from irp6_mj.simulation.runner import compare
     from irp6_mj.simulation.scenarios import get_scenario
     from irp6_mj.studies.acceptance import acceptance_grid
-    from irp6_mj.studies.beyond import plot_pressure, run_beyond
+    from irp6_mj.studies.beyond import plot_pressure, pressure_sweep, run_beyond
+    from irp6_mj.studies.ensemble import ENSEMBLE_SEEDS, ensemble
 
     runs_dir = Path("runs") if runs_dir is None else Path(runs_dir)
     say = progress or (lambda text: None)
-    results: dict[str, dict[str, dict[str, Any]]] = {}
-    for scenario in SCENARIOS:
-        for params in PARAMETER_SETS:
-            say(f"every controller on {scenario}, parameter set {params}")
-            metrics = {k: r.metrics for k, r in compare(scenario, params).items()}
-            write_json(runs_dir / f"{scenario}-{params}" / "compare.json", list(metrics.values()))
-            results[f"{scenario}-{params}"] = metrics
+    seeds = ENSEMBLE_SEEDS if seeds is None else seeds
+    say("every controller on both scenarios with both parameter sets")
+    results = compare_all()
+    for key, metrics in results.items():
+        write_json(runs_dir / key / "compare.json", list(metrics.values()))
     say("the MPC beyond the paper (T_ref sweep, robustness by linearisation)")
     beyond = run_beyond()
     write_json(runs_dir / "beyond" / "beyond.json", beyond)
@@ -122,30 +141,92 @@ def run_reproduction(runs_dir: Path | None = None, progress: Callable[[str], Non
     acceptance = acceptance_grid()
     write_json(runs_dir / "beyond" / "acceptance.json", acceptance)
     say("the OSQP backend, the torque q_d needs")
+    osqp = osqp_runs(parameter_set("paper"))
+    t_refs = tuple(beyond["t_refs"])
+    producers: dict[str, tuple[Callable[[], Any], Any]] = {
+        "results": (compare_all, results),
+        "osqp": (lambda: osqp_runs(parameter_set("paper")), osqp),
+        "sweep": (lambda: pressure_sweep(t_refs=t_refs), beyond["sweep"]),
+    }
+    ensembles: dict[str, list[Any]] = {}
+    for name in ENSEMBLE_SECTIONS:
+        produce, nominal = producers[name]
+        say(f"round-off check of the {name} ({seeds} perturbed runs of each where it moves)")
+        ensembles[name] = list(ensemble(produce, seeds, nominal=nominal).members)
     data = {
         "runs_dir": str(runs_dir),
         "results": results,
-        "osqp": osqp_runs(parameter_set("paper")),
+        "osqp": osqp,
         "required_torque_nm": required_torque(get_scenario("paper")).tolist(),
         "M0_33": float(MujocoDynamics(load_model())(np.zeros(6), np.zeros(6)).M[2, 2]),
         "beyond": beyond,
         "acceptance": acceptance,
+        "ensembles": ensembles,
     }
     write_json(runs_dir / "reproduction.json", data)
     return data
 
 
-def write_reproduction(path: Path, runs_dir: Path | None = None, progress: Callable[[str], None] | None = None) -> Path:
+def ensemble_samples(data: dict[str, Any]) -> list[dict[str, Any]]:
+    """The reproduction record once per ensemble member (each part of :data:`ENSEMBLE_SECTIONS`
+    that moved replaced by that member's runs, the rest as run), or the record alone when
+    nothing moved (or it holds no ``ensembles``)."""
+    ens = data.get("ensembles") or {}
+    n = max((len(v) for v in ens.values()), default=0)
+    if n == 0:
+        return [data]
+    out = []
+    for i in range(n):
+        d = dict(data)
+        for name, members in ens.items():
+            if not members:
+                continue
+            if name == "sweep":
+                d["beyond"] = {**data["beyond"], "sweep": members[i]}
+            else:
+                d[name] = members[i]
+        out.append(d)
+    return out
+
+
+def write_reproduction(path: Path, runs_dir: Path | None = None, progress: Callable[[str], None] | None = None,
+                       seeds: int | None = None) -> Path:  # fmt: skip
     """:func:`run_reproduction`, then the report rendered from its record to ``path``."""
     from irp6_mj.io import write_text
 
     path = Path(path)
-    write_text(path, reproduction_markdown(run_reproduction(runs_dir, progress)))
+    write_text(path, reproduction_markdown(run_reproduction(runs_dir, progress, seeds)))
     return path
 
 
 def reproduction_markdown(data: dict[str, Any]) -> str:
-    """REPRODUCTION.md from the record of :func:`run_reproduction` (no simulation here)."""
+    """REPRODUCTION.md from the record of :func:`run_reproduction` (no simulation here): the
+    report rendered from each of :func:`ensemble_samples` and merged
+    (:func:`irp6_mj.studies.ensemble.merge_texts`), so a number that moves under round-off
+    prints as its ensemble's median and range and a verdict that moves names each reading."""
+    from irp6_mj.errors import ParameterError
+    from irp6_mj.studies.ensemble import merge_texts
+
+    texts = [_markdown_of(d) for d in ensemble_samples(data)]
+    try:
+        return merge_texts(texts)
+    except ParameterError as exc:  # members whose reports differ in shape: the unperturbed one, said so
+        return _markdown_of(data) + f"\n\n(The ensemble's reports could not be merged line by line: {exc}.)\n"
+
+
+def _ensemble_line(data: dict[str, Any]) -> str:
+    from irp6_mj.studies.ensemble import ensemble_note
+
+    names = {"results": "the compare runs", "osqp": "the OSQP runs", "sweep": "the T_ref sweep",
+             "acceptance": "the acceptance grid"}  # fmt: skip
+    ens = data.get("ensembles")
+    if ens is None:
+        return "* Ensembles: not run (a record without them)."
+    return "* " + ensemble_note({names.get(k, k): len(v) for k, v in ens.items()})
+
+
+def _markdown_of(data: dict[str, Any]) -> str:
+    """REPRODUCTION.md from one sample of the record."""
     from irp6_mj.control.sets import TUNED_JSON, parameter_set
     from irp6_mj.model.params import PAPER
     from irp6_mj.simulation.scenarios import get_scenario
@@ -184,6 +265,7 @@ def reproduction_markdown(data: dict[str, Any]) -> str:
         f"* MPC QP backend: {results['paper-paper']['mpc'].get('qp_solver')}; hybrid: "
         f"{results['paper-paper']['hybrid'].get('qp_solver')}.",
         *osqp_lines(data["osqp"]),
+        _ensemble_line(data),
         "",
         "## The paper's results beside this project's",
         "",
@@ -236,3 +318,4 @@ def reproduction_markdown(data: dict[str, Any]) -> str:
         scenario, params = key.split("-", 1)
         lines += [f"### `{scenario}`, parameter set `{params}`", "", summary_table(res), "", per_joint_table(res), ""]
     return "\n".join(lines)
+
