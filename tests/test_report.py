@@ -174,15 +174,24 @@ def test_readme_robustness_section_renders_from_the_json(tmp_path):
     assert "Rule: a planted rule." in text and "(`tuned`)" in text
 
 
-def test_readme_results_section_renders_from_compare_json(tmp_path):
-    """The README's one table: the paper scenario, both sets, RMS over j1-3 and j4-6 of each run."""
+def test_readme_results_section_renders_from_the_record_with_ensembles(tmp_path):
+    """The README's one table: the paper scenario, both sets, RMS over j1-3 and j4-6 of each
+    run, from reproduction.json; a run whose ensemble members differ prints as median (range),
+    a run that does not move as one number."""
+    results = {}
     for params in ("paper", "tuned"):
         rows = [_metrics(c) for c in ("ctc-pd", "mpc")]
         rows[1]["rms_error_rad"] = [0.5] * 3 + [0.2] * 3 if params == "tuned" else [0.01] * 6
-        (tmp_path / f"paper-{params}").mkdir()
-        (tmp_path / f"paper-{params}" / "compare.json").write_text(json.dumps(rows))
+        results[f"paper-{params}"] = {m["controller"]: m for m in rows}
+    members = []
+    for rms in (0.3, 0.1, 0.2):  # the paper set's ctc-pd moves: j1-3 RMS 0.1 to 0.3, median 0.2
+        member = deepcopy(results)
+        member["paper-paper"]["ctc-pd"]["rms_error_rad"] = [rms] * 3 + [0.04] * 3
+        members.append(member)
+    (tmp_path / "reproduction.json").write_text(json.dumps({"results": results, "ensembles": {"results": members}}))
     text = docs.results_section(tmp_path)
     assert "| mpc | 0.01 | 0.01 | 0.5 | 0.2 |" in text and text.count("\n| ctc-pd |") == 1
+    assert "| ctc-pd | 0.2 (0.1 to 0.3) | 0.04 |" in text, text
     assert text.splitlines()[0].startswith("| controller | `paper` set: RMS j1-3 [rad]")
 
 

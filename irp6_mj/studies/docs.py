@@ -119,7 +119,7 @@ def replace_section(text: str, name: str, body: str) -> str:
 
 
 DOCUMENTS: dict[str, tuple[str, ...]] = {
-    "README.md": ("media", "results"),
+    "README.md": ("media", "results", "numbers"),
     "docs/model.md": ("params", "equilibria"),
     "docs/robustness.md": ("robustness", "leaderboard"),
     "docs/performance.md": ("performance",),
@@ -178,22 +178,38 @@ def _load_compare(path: Path) -> dict[str, dict]:
 
 def results_section(runs: Path = ROOT / "runs" / "report") -> str:
     """The README's one results table: the ``paper`` scenario with both parameter sets, RMS
-    tracking error of the arm (j1-3) and the wrist (j4-6), from ``irp6 report``'s
-    ``compare.json`` files (REPRODUCTION.md has the rest)."""
+    tracking error of the arm (j1-3) and the wrist (j4-6), from ``irp6 report``'s record
+    (``reproduction.json``); a run that moves under round-off prints as its ensemble's
+    median and range (:mod:`irp6_mj.studies.ensemble`). REPRODUCTION.md has the rest."""
+    import json
+
+    from irp6_mj.studies.ensemble import merge_texts
+    from irp6_mj.studies.report import ensemble_samples
     from irp6_mj.studies.tables import md_rows, rms_over
 
-    sets = {params: _load_compare(runs / f"paper-{params}" / "compare.json") for params in ("paper", "tuned")}
-    rows = []
-    for controller in sets["paper"]:
-        cells = [controller]
-        for params in ("paper", "tuned"):
-            m = sets[params].get(controller)
-            cells += (
-                ["-", "-"] if m is None else [f"{rms_over(m['rms_error_rad'], j):.3g}" for j in (range(3), range(3, 6))]
-            )
-        rows.append(tuple(cells))
-    header = ("controller", "`paper` set: RMS j1-3 [rad]", "j4-6 [rad]", "`tuned` set: RMS j1-3 [rad]", "j4-6 [rad]")
-    return md_rows(rows, header)
+    def one(data: dict) -> str:
+        sets = {params: data["results"][f"paper-{params}"] for params in ("paper", "tuned")}
+        rows = []
+        for controller in sets["paper"]:
+            cells = [controller]
+            for params in ("paper", "tuned"):
+                m = sets[params].get(controller)
+                cells += (
+                    ["-", "-"] if m is None else [f"{rms_over(m['rms_error_rad'], j):.3g}" for j in (range(3), range(3, 6))]
+                )
+            rows.append(tuple(cells))
+        header = ("controller", "`paper` set: RMS j1-3 [rad]", "j4-6 [rad]", "`tuned` set: RMS j1-3 [rad]", "j4-6 [rad]")
+        return md_rows(rows, header)
+
+    data = json.loads((Path(runs) / "reproduction.json").read_text())
+    return merge_texts([one(d) for d in ensemble_samples(data)])
+
+
+def numbers_section(runs: Path = ROOT / "runs" / "report") -> str:
+    """The README's "which numbers hold on your machine" (:func:`irp6_mj.studies.numbers.readme_numbers`)."""
+    from irp6_mj.studies.numbers import readme_numbers
+
+    return readme_numbers(Path(runs))
 
 
 def performance_section(path: Path = ROOT / "docs" / "bench_reference.json") -> str:
@@ -259,6 +275,7 @@ SECTIONS.update(
     {
         "media": media_section,
         "results": results_section,
+        "numbers": numbers_section,
         "performance": performance_section,
         "robustness": robustness_section,
         "leaderboard": leaderboard_section,
