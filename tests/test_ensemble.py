@@ -172,3 +172,13 @@ def test_ensemble_rows_identical_under_two_openblas_kernels():
         pytest.skip("this numpy's BLAS gives the same arithmetic under both OPENBLAS_CORETYPE values")
     assert text["Haswell"] == text["Prescott"]
     assert text["Haswell"].startswith(f"{ens.ENSEMBLE_SEEDS} | hybrid | ok | ") and " to " in text["Haswell"]
+
+
+def test_a_number_that_ends_a_sentence_is_merged_as_a_number():
+    """A number in scientific notation before a full stop (``max 1.252e+03.``) merges as a
+    number, the full stop kept; a dotted version (``4.2.0``) is text, not a number."""
+    from irp6_mj.studies.ensemble import merge_piece
+
+    merged = merge_piece([f"max {x:.4g}." for x in (1252.0, 1345.0, 1490.0)])
+    assert merged == "max 1300 (1200 to 1500).", merged
+    assert merge_piece(["mujoco 4.2.0, 12.", "mujoco 4.2.0, 14."]) == "mujoco 4.2.0, 13 (12 to 14)."

@@ -199,7 +199,9 @@ def below_floor_text(x: float, digits: int = 4) -> str:
     return f"< {ROUND_OFF_FLOOR:g}" if 0 < abs(x) < ROUND_OFF_FLOOR else f"{x:.{digits}g}"
 
 
-_NUMBER = re.compile(r"(?<![\w.])[-+]?(?:\d+\.?\d*|\.\d+)(?:[eE][-+]?\d+)?(?![\w.])")
+_NUMBER = re.compile(r"(?<![\w.])[-+]?(?:\d+(?:\.\d+)?|\.\d+)(?:[eE][-+]?\d+)?(?![\w]|\.\w)")
+"""A number in a report's text: not part of a word or a dotted name (``4.2.0``), and one that
+ends a sentence (``max 1.252e+03.``) is a number, its full stop kept as text."""
 
 
 def _split(text: str) -> tuple[tuple[str, ...], tuple[str, ...]]:

@@ -67,7 +67,8 @@ def numbers_markdown(data: dict[str, Any]) -> str:
         f"below {ROUND_OFF_FLOOR:g} print as `< {ROUND_OFF_FLOOR:g}`: such digits are round-off and differ "
         "between BLAS kernels.",
         f"* **Ensembles** (a distribution, not a number): runs that move by more than that ({'; '.join(moved) or 'none'} "
-        "among the compare runs; in the studies, the hybrid's cells). The hybrid with the paper's "
+        "among the compare runs; in the T_ref sweep, the hybrid's cells; the acceptance grid's 1,512 cells are single "
+        "runs, since 16 passes of it would take hours, so a hybrid cell there is one sample). The hybrid with the paper's "
         f"kp3 = {kp3:g} is linearly unstable between its torque limits (Reading 19) and amplifies round-off, "
         "so one run of it is one sample, and a different BLAS kernel (`OPENBLAS_CORETYPE`), CPU or compiler draws "
         f"another. Such a run is shown as `median (low to high)` over {ENSEMBLE_SEEDS} runs, each started "
