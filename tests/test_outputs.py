@@ -85,10 +85,11 @@ def _interrupted_runs(args_of, expected_of, out, delays, capsys):
     lies beside it. Returns the exit statuses."""
     rng = random.Random(0)
     active = {"on": False}
+    outside = signal.getsignal(signal.SIGINT)  # pytest's (or a test worker's) handler, not main's
 
     def fire(signum, frame):
-        # Only while main's own handlers are installed (not after it restored pytest's).
-        if active["on"] and signal.getsignal(signal.SIGINT) is not signal.default_int_handler:
+        # Only while main's own handlers are installed (not after it restored the outside one).
+        if active["on"] and signal.getsignal(signal.SIGINT) is not outside:
             os.kill(os.getpid(), rng.choice([signal.SIGINT, signal.SIGTERM]))
 
     previous = signal.signal(signal.SIGALRM, fire)
