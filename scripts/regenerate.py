@@ -68,7 +68,8 @@ def make_gif(mp4: Path, gif: Path, width: int = 720, fps: float = 10.0) -> None:
     for f in frames[::step]:
         img = Image.fromarray(np.asarray(f))
         h = round(img.height * width / img.width)
-        images.append(img.resize((width, h), Image.LANCZOS).quantize(colors=128, method=Image.Quantize.MEDIANCUT))
+        # 256 colours by octree: the arm stays orange beside the red of a crossed limit
+        images.append(img.resize((width, h), Image.LANCZOS).quantize(colors=256, method=Image.Quantize.FASTOCTREE))
     tmp = gif.with_name(f".{gif.stem}.regenerate-tmp.gif")
     try:
         images[0].save(tmp, save_all=True, append_images=images[1:], duration=int(1000 * step / src_fps), loop=0)

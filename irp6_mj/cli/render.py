@@ -12,12 +12,11 @@ from irp6_mj.cli.params import add_params_options, params_from_args
 
 def main(args: argparse.Namespace) -> int:
     """Run ``irp6 render`` with parsed ``args``; the exit status."""
+    from irp6_mj.cli.outputs import output_file
     from irp6_mj.model.mjcf import load_model
     from irp6_mj.simulation.runner import run
     from irp6_mj.visual.mp4 import MIN_PANEL_SIZE, check_video_args
     from irp6_mj.visual.video import render_run
-
-    from irp6_mj.cli.outputs import output_file
 
     check_video_args(args.fps, args.width, args.height, minimum=MIN_PANEL_SIZE)
     params, label = params_from_args(args)

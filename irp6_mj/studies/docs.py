@@ -195,10 +195,18 @@ def results_section(runs: Path = ROOT / "runs" / "report") -> str:
             for params in ("paper", "tuned"):
                 m = sets[params].get(controller)
                 cells += (
-                    ["-", "-"] if m is None else [f"{rms_over(m['rms_error_rad'], j):.3g}" for j in (range(3), range(3, 6))]
+                    ["-", "-"]
+                    if m is None
+                    else [f"{rms_over(m['rms_error_rad'], j):.3g}" for j in (range(3), range(3, 6))]
                 )
             rows.append(tuple(cells))
-        header = ("controller", "`paper` set: RMS j1-3 [rad]", "j4-6 [rad]", "`tuned` set: RMS j1-3 [rad]", "j4-6 [rad]")
+        header = (
+            "controller",
+            "`paper` set: RMS j1-3 [rad]",
+            "j4-6 [rad]",
+            "`tuned` set: RMS j1-3 [rad]",
+            "j4-6 [rad]",
+        )
         return md_rows(rows, header)
 
     data = json.loads((Path(runs) / "reproduction.json").read_text())

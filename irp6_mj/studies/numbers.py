@@ -57,30 +57,32 @@ def numbers_markdown(data: dict[str, Any]) -> str:
 
     kp3 = parameter_set("paper").hybrid.gains.kp[2]
     moved, still = moved_runs(data)
-    return "\n".join([
-        "Three kinds of numbers appear in this README and in REPRODUCTION.md:",
-        "",
-        "* **Exact** (the same on every machine to the digits printed): every run whose metrics move by less than "
-        f"{MOVE_RTOL:g} relative (plus {MOVE_ATOL:g} absolute) when its initial state is moved by "
-        f"{PERTURBATION_RAD:g} rad per joint ({'; '.join(still) or 'none'} among the compare runs), and the "
-        "parameter tables, the equilibria, the torque q_d needs. They are printed as single numbers. Values "
-        f"below {ROUND_OFF_FLOOR:g} print as `< {ROUND_OFF_FLOOR:g}`: such digits are round-off and differ "
-        "between BLAS kernels.",
-        f"* **Ensembles** (a distribution, not a number): runs that move by more than that ({'; '.join(moved) or 'none'} "
-        "among the compare runs; in the T_ref sweep, the hybrid's cells; the acceptance grid's 1,512 cells are single "
-        "runs, since 16 passes of it would take hours, so a hybrid cell there is one sample). The hybrid with the paper's "
-        f"kp3 = {kp3:g} is linearly unstable between its torque limits (Reading 19) and amplifies round-off, "
-        "so one run of it is one sample, and a different BLAS kernel (`OPENBLAS_CORETYPE`), CPU or compiler draws "
-        f"another. Such a run is shown as `median (low to high)` over {ENSEMBLE_SEEDS} runs, each started "
-        f"{PERTURBATION_RAD:g} rad off per joint (deterministic seeds), printed to the digits the range allows "
-        "(`irp6_mj.studies.ensemble.spread_text`); a verdict that differs between members names each reading, "
-        "marked `(varies with round-off)`. Your machine draws its own {0} samples: expect the same verdicts and "
-        "ranges that overlap, not the same digits.".format(ENSEMBLE_SEEDS),
-        "* **Timings** (controller time per step, whole-run times, `irp6 bench`): they depend on the CPU, its "
-        "load and the BLAS kernel. `irp6 bench` states its targets as ratios to yardsticks and peers it measures "
-        "in the same run (one `mj_step`, one dynamics-terms call, a Cholesky solve, DAQP called directly), so "
-        "they pass or fail alike on a faster or slower machine; its absolute microseconds are this machine's.",
-    ])
+    return "\n".join(
+        [
+            "Three kinds of numbers appear in this README and in REPRODUCTION.md:",
+            "",
+            "* **Exact** (the same on every machine to the digits printed): every run whose metrics move by less than "
+            f"{MOVE_RTOL:g} relative (plus {MOVE_ATOL:g} absolute) when its initial state is moved by "
+            f"{PERTURBATION_RAD:g} rad per joint ({'; '.join(still) or 'none'} among the compare runs), and the "
+            "parameter tables, the equilibria, the torque q_d needs. They are printed as single numbers. Values "
+            f"below {ROUND_OFF_FLOOR:g} print as `< {ROUND_OFF_FLOOR:g}`: such digits are round-off and differ "
+            "between BLAS kernels.",
+            f"* **Ensembles** (a distribution, not a number): runs that move by more than that ({'; '.join(moved) or 'none'} "
+            "among the compare runs; in the T_ref sweep, the hybrid's cells; the acceptance grid's 1,512 cells are single "
+            "runs, since 16 passes of it would take hours, so a hybrid cell there is one sample). The hybrid with the paper's "
+            f"kp3 = {kp3:g} is linearly unstable between its torque limits (Reading 19) and amplifies round-off, "
+            "so one run of it is one sample, and a different BLAS kernel (`OPENBLAS_CORETYPE`), CPU or compiler draws "
+            f"another. Such a run is shown as `median (low to high)` over {ENSEMBLE_SEEDS} runs, each started "
+            f"{PERTURBATION_RAD:g} rad off per joint (deterministic seeds), printed to the digits the range allows "
+            "(`irp6_mj.studies.ensemble.spread_text`); a verdict that differs between members names each reading, "
+            "marked `(varies with round-off)`. Your machine draws its own {0} samples: expect the same verdicts and "
+            "ranges that overlap, not the same digits.".format(ENSEMBLE_SEEDS),
+            "* **Timings** (controller time per step, whole-run times, `irp6 bench`): they depend on the CPU, its "
+            "load and the BLAS kernel. `irp6 bench` states its targets as ratios to yardsticks and peers it measures "
+            "in the same run (one `mj_step`, one dynamics-terms call, a Cholesky solve, DAQP called directly), so "
+            "they pass or fail alike on a faster or slower machine; its absolute microseconds are this machine's.",
+        ]
+    )
 
 
 def readme_numbers(runs: Path) -> str:

@@ -318,4 +318,3 @@ def _markdown_of(data: dict[str, Any]) -> str:
         scenario, params = key.split("-", 1)
         lines += [f"### `{scenario}`, parameter set `{params}`", "", summary_table(res), "", per_joint_table(res), ""]
     return "\n".join(lines)
-

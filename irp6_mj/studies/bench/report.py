@@ -157,7 +157,7 @@ def _ratio_lines(bench: dict[str, Any]) -> list[str]:
     peers = bench.get("peers") or {}
     if peers:
         ref = get_path(peers, ("daqp-warm", "median"))
-        fixed = get_path(bench, ("mpc_step_us_by_linearisation", "initial"))or {}
+        fixed = get_path(bench, ("mpc_step_us_by_linearisation", "initial")) or {}
         lines += ["", f"Peers on the fixed-model MPC's {bench.get('peer_qps')} QPs (the hard QP of every step, solved "
                   "in order; warm peers set up once, set-up apart), against the MPC's whole step on the same run:", "",
                   "| solver | p50 [us] | p99 [us] | max [us] | p50 / DAQP warm | set-up [ms] | QPs reached | "

@@ -9,11 +9,29 @@ SCENARIO = "paper"
 RENDER_SIZE = (640, 480)
 """Image size [px] of the rendering measurement."""
 
-FULL = {"repeats": 5, "dynamics_calls": 5000, "rne_calls": 100, "render_frames": 60, "yardstick_calls": 2000,
-        "peer_steps": None, "peer_budget_s": 3.0, "peer_repeats": 2, "peer_max_iter": 1000}
+FULL = {
+    "repeats": 5,
+    "dynamics_calls": 5000,
+    "rne_calls": 100,
+    "render_frames": 60,
+    "yardstick_calls": 2000,
+    "peer_steps": None,
+    "peer_budget_s": 3.0,
+    "peer_repeats": 2,
+    "peer_max_iter": 1000,
+}
 """Sizes of a full bench: repeats of everything, calls timed per repeat, frames per repeat."""
-QUICK = {"repeats": 1, "dynamics_calls": 500, "rne_calls": 10, "render_frames": 5, "yardstick_calls": 100,
-         "peer_steps": 10, "peer_budget_s": 0.02, "peer_repeats": 1, "peer_max_iter": 30}
+QUICK = {
+    "repeats": 1,
+    "dynamics_calls": 500,
+    "rne_calls": 10,
+    "render_frames": 5,
+    "yardstick_calls": 100,
+    "peer_steps": 10,
+    "peer_budget_s": 0.02,
+    "peer_repeats": 1,
+    "peer_max_iter": 30,
+}
 """Sizes of ``--quick`` (a smoke test of the bench, not a measurement to quote). ``peer_steps``:
 the QPs of the first steps only (None: the whole run); ``peer_budget_s``: a peer's pass
 over them stops after this long [s] (the slow peers reach the first QPs only); ``peer_repeats``:
