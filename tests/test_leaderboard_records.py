@@ -344,7 +344,9 @@ def test_sigterm_or_ctrl_c_stops_the_pool_within_5_s_keeping_whole_records(how, 
             os.killpg(proc.pid, signal.SIGKILL)
     assert stopped < 5.0 and proc.returncode != 0
     assert ("Terminated" if how == "sigterm" else "KeyboardInterrupt") in proc.stderr.read()
-    assert _live_members(proc.pid) == []  # no worker of the sweep is left (a zombie waits for init)
+    while _live_members(proc.pid) and time.monotonic() - t0 < 5.0:  # a worker may still be on its way out
+        time.sleep(0.05)
+    assert _live_members(proc.pid) == []  # within 5 s no worker of the sweep is left (a zombie waits for init)
     runs, _, _ = plan(LeaderboardSpec(tasks=(replace(SHORT, duration_s=2.0),), levels=30, seeds=30, seeds_mixed=30,
                                       entries=(Entry("ctc-pd/paper", "ctc-pd", "paper"),), criteria=("q_noise",)))  # fmt: skip
     spec_of = {r.key: r.spec for r in runs}
