@@ -188,6 +188,15 @@ def _made_parents(path: Path) -> list[Path]:
     return made
 
 
+def _remove_made(made: list[Path]) -> None:
+    """Remove the folders :func:`_made_parents` listed (deepest first) while they are empty."""
+    for p in made:
+        try:
+            p.rmdir()
+        except OSError:
+            break
+
+
 @contextmanager
 def output_folder(text: str, option: str = "--out", command: str = "irp6") -> Iterator[Path]:
     """Check ``text`` (:func:`check_target`), lock it, and yield an empty temporary folder
@@ -219,11 +228,7 @@ def output_folder(text: str, option: str = "--out", command: str = "irp6") -> It
                 if tmp.exists():
                     shutil.rmtree(tmp, ignore_errors=True)
     except BaseException:
-        for p in made:  # deepest first
-            try:
-                p.rmdir()
-            except OSError:
-                break
+        _remove_made(made)
         raise
 
 
@@ -261,11 +266,7 @@ def output_file(text: str, option: str = "--out", suffix: str | None = None) -> 
             finally:
                 tmp.unlink(missing_ok=True)
     except BaseException:
-        for p in made:
-            try:
-                p.rmdir()
-            except OSError:
-                break
+        _remove_made(made)
         raise
 
 
@@ -288,9 +289,5 @@ def held_folder(text: str, option: str = "--out") -> Iterator[Path]:
             path.mkdir(exist_ok=True)
             yield path
     except BaseException:
-        for p in made:
-            try:
-                p.rmdir()
-            except OSError:
-                break
+        _remove_made(made)
         raise

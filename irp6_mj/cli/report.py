@@ -6,6 +6,8 @@ from __future__ import annotations
 import argparse
 from typing import Any
 
+from irp6_mj.cli.common import int_at_least
+
 
 def main(args: argparse.Namespace) -> int:
     """Run ``irp6 report`` with parsed ``args``; the exit status."""
@@ -24,17 +26,6 @@ def main(args: argparse.Namespace) -> int:
     return 0
 
 
-def ensemble_seeds(text: str) -> int:
-    """``argparse`` type of ``--seeds``: an integer >= 2 (an ensemble needs two runs)."""
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected an integer >= 2, got {text!r}") from None
-    if value < 2:
-        raise argparse.ArgumentTypeError(f"expected an integer >= 2 (an ensemble needs two runs), got {text!r}")
-    return value
-
-
 def add_parser(subparsers: Any) -> argparse.ArgumentParser:
     """Add ``irp6 report`` to the sub-parsers of :func:`irp6_mj.cli.build_parser`."""
     p = subparsers.add_parser("report", help="REPRODUCTION.md from fresh runs of both scenarios",
@@ -45,7 +36,7 @@ def add_parser(subparsers: Any) -> argparse.ArgumentParser:
                               "scripts/regenerate.py.")  # fmt: skip
     p.add_argument("--out", default="runs/report", help="output folder for REPRODUCTION.md and the runs' records, "
                    "replaced whole (default runs/report)")  # fmt: skip
-    p.add_argument("--seeds", type=ensemble_seeds, default=16,
+    p.add_argument("--seeds", type=int_at_least(2, " (an ensemble needs two runs)"), default=16,
                    help="perturbed runs of each ensemble (default 16; >= 2)")  # fmt: skip
     p.set_defaults(func=main)
     return p

@@ -21,14 +21,12 @@ from collections.abc import Callable, Sequence
 from typing import Any
 
 from irp6_mj.errors import Irp6Error, ParameterError
+from irp6_mj.studies.robustness.backends import one_blas_thread_for_children
 from irp6_mj.validation import check_count
 
 
 class WorkerError(Irp6Error):
     """A worker process died, or a run raised in it (the finished records are kept)."""
-
-
-_THREAD_VARS = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")
 
 
 def available_cores() -> int:
@@ -138,18 +136,10 @@ def _run_processes(runs: Sequence[Any], on_result: Callable[[dict[str, Any]], No
     for _ in range(workers):
         todo.put(None)
     # One BLAS thread per worker; the children read the environment when they import numpy.
-    saved = {v: os.environ.get(v) for v in _THREAD_VARS}
-    os.environ.update(dict.fromkeys(_THREAD_VARS, "1"))
     procs = [ctx.Process(target=_worker, args=(todo, done), daemon=True) for _ in range(workers)]
-    try:
+    with one_blas_thread_for_children():
         for p in procs:
             p.start()
-    finally:
-        for v, old in saved.items():
-            if old is None:
-                os.environ.pop(v, None)
-            else:
-                os.environ[v] = old
     try:
         for _ in range(len(runs)):
             while True:

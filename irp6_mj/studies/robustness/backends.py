@@ -7,7 +7,8 @@ from __future__ import annotations
 
 import os
 import sys
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
 from typing import Any
 
 from irp6_mj.errors import Irp6Error, ParameterError
@@ -35,6 +36,22 @@ def _worker_function() -> Callable[[Task], dict[str, Any]]:
 
 
 _THREAD_VARS = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")
+
+
+@contextmanager
+def one_blas_thread_for_children() -> Iterator[None]:
+    """Within the block, child processes started then get one BLAS thread each (they read
+    the environment when they import numpy); this process's environment is restored after."""
+    saved = {v: os.environ.get(v) for v in _THREAD_VARS}
+    os.environ.update(dict.fromkeys(_THREAD_VARS, "1"))
+    try:
+        yield
+    finally:
+        for v, old in saved.items():
+            if old is None:
+                os.environ.pop(v, None)
+            else:
+                os.environ[v] = old
 
 
 Worker = Callable[[Any], dict[str, Any]]
@@ -95,9 +112,7 @@ def _run_local(
 
         # One BLAS thread per worker (as Ray gives its workers), so both backends do the
         # same arithmetic; the children read the environment when they import numpy.
-        saved = {v: os.environ.get(v) for v in _THREAD_VARS}
-        os.environ.update(dict.fromkeys(_THREAD_VARS, "1"))
-        try:
+        with one_blas_thread_for_children():
             with ProcessPoolExecutor(max_workers=min(workers, len(tasks)), mp_context=mp.get_context("spawn")) as pool:
                 fn = worker or _worker_function()
                 futures = {pool.submit(fn, t): position[id(t)] for t in tasks}
@@ -107,12 +122,6 @@ def _run_local(
                     if on_result is not None:
                         on_result(tasks[i], results[i])
                     bar.update()
-        finally:
-            for v, old in saved.items():
-                if old is None:
-                    os.environ.pop(v, None)
-                else:
-                    os.environ[v] = old
     return results  # type: ignore[return-value]
 
 
