@@ -41,6 +41,8 @@ _EXPORTS: dict[str, str] = {
     "RobotOptions": "irp6_mj.model.arm_options",
     "robot_options": "irp6_mj.model.arm_options",
     "load_robot_options": "irp6_mj.model.arm_options",
+    "ArmLimits": "irp6_mj.model.limits",
+    "IRP6_LIMITS": "irp6_mj.model.limits",
     "TorqueArm": "irp6_mj.model.arm",
     "torque_arm": "irp6_mj.model.arm",
     "write_model": "irp6_mj.model.arm",

@@ -17,6 +17,7 @@ from irp6_mj.control.sets import parameter_set
 from irp6_mj.errors import ParameterError, StateError
 from irp6_mj.model.dynamics import MujocoDynamics
 from irp6_mj.model.mjcf import load_model
+from irp6_mj.model.limits import IRP6_LIMITS
 from irp6_mj.model.params import PAPER
 from irp6_mj.simulation.closed_loop import ClosedLoop
 from irp6_mj.simulation.runner import run
@@ -108,7 +109,7 @@ def test_divergence_stops_the_run_without_nan(model):
 
     unlimited = load_model()
     unlimited.actuator_ctrllimited[:] = 0
-    loop = ClosedLoop(unlimited, _Explode(MujocoDynamics(unlimited), 0.01), sc.trajectory(), 2.0)
+    loop = ClosedLoop(unlimited, _Explode(MujocoDynamics(unlimited, limits=IRP6_LIMITS), 0.01), sc.trajectory(), 2.0)
     log = loop.run()
     assert loop.status == "diverged"
     for field in ("q", "qd", "tau", "tau_cmd", "q_final", "qd_final"):
@@ -265,7 +266,7 @@ def test_attach_hands_over_the_last_torque_and_the_step_count(model):
 def test_divergence_reasons_and_the_last_good_state(kind, reason):
     unlimited = load_model()
     unlimited.actuator_ctrllimited[:] = 0
-    dyn = MujocoDynamics(unlimited)
+    dyn = MujocoDynamics(unlimited, limits=IRP6_LIMITS)
     ctrl = {"nan": lambda: _NanAfter(dyn, 0.01, 7), "inf": lambda: _NanAfter(dyn, 0.01, 7, np.inf),
             "fast": lambda: _Recorder(dyn, 0.01, tau=[0, 0, 0, 0, 0, 3000.0]),
             "huge": lambda: _Explode(dyn, 0.01)}[kind]()  # fmt: skip
@@ -521,7 +522,7 @@ def test_a_huge_command_to_unlimited_actuators_is_divergence() -> None:
     diverges after that period instead of reporting ok with tau = 0."""
     unlimited = load_model()
     unlimited.actuator_ctrllimited[:] = 0
-    ctrl = _Recorder(MujocoDynamics(unlimited), 0.01, tau=[0, 0, 0, 0, 0, 1e11])
+    ctrl = _Recorder(MujocoDynamics(unlimited, limits=IRP6_LIMITS), 0.01, tau=[0, 0, 0, 0, 0, 1e11])
     loop = ClosedLoop(unlimited, ctrl, get_scenario("paper").trajectory(), 0.1)
     log = loop.run()
     assert (loop.status, loop.k, log.t.size) == ("diverged", 1, 1)

@@ -393,7 +393,7 @@ class _ConstantTerms:
     then coincide)."""
 
     def __init__(self, dyn: MujocoDynamics) -> None:
-        self.model = dyn.model
+        self.model, self.limits = dyn.model, dyn.limits
         M, b = dyn.mass_and_bias(np.zeros(6), np.zeros(6))
         self._M, self._b = M, b
 

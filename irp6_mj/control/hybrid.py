@@ -30,7 +30,7 @@ from irp6_mj.control.mpc import LinearMpc, MpcBackedController, ProblemSpec, bui
 from irp6_mj.control.params import HybridParams, MpcParams, PdGains
 from irp6_mj.control.reference import TrajectoryPoint
 from irp6_mj.model.dynamics import MujocoDynamics
-from irp6_mj.model.params import NJ, PAPER
+from irp6_mj.model.params import NJ
 
 
 class HybridController(MpcBackedController):
@@ -91,7 +91,8 @@ class HybridController(MpcBackedController):
             mpc.carry_state_from(old_mpc)
         self._pd, self._mp = pd, mp
         self.mpc = mpc
-        self._coupling = (CouplingPredictor(self.dynamics, pd, mp, self.Ts, params.mpc.Np, PAPER.torque_limit)
+        self._coupling = (CouplingPredictor(self.dynamics, pd, mp, self.Ts, params.mpc.Np,
+                                              self.dynamics.limits.torque_limit)
                           if predicted else None)  # fmt: skip
         self.params = params
         if self._ref_q is not None:

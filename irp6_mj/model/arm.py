@@ -42,6 +42,7 @@ from irp6_mj.model.arm_edit import (
 )
 from irp6_mj.model.arm_limits import joint_ranges, start_qpos, torque_limits
 from irp6_mj.model.arm_options import RobotOptions
+from irp6_mj.model.limits import ArmLimits
 from irp6_mj.model.mjcf import load_spec
 from irp6_mj.model.robot import check_mjcf_file
 
@@ -92,6 +93,12 @@ class TorqueArm:
     def n(self) -> int:
         """Number of arm joints."""
         return len(self.joint_names)
+
+    @property
+    def limits(self) -> ArmLimits:
+        """The joints as the controllers see them: names, torque and rate limits, ranges."""
+        return ArmLimits(names=self.joint_names, torque_limit=self.torque_limit, q_min=self.lower,
+                         q_max=self.upper, torque_rate_limit=self.torque_rate_limit).validated()  # fmt: skip
 
     def validated(self) -> TorqueArm:
         """The record itself, after checking its fields agree.

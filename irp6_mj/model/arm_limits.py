@@ -68,9 +68,10 @@ def torque_limits(
 
 
 def joint_ranges(model: mujoco.MjModel, joints: tuple[int, ...]) -> tuple[np.ndarray, np.ndarray]:
-    """Lower and upper position limits [rad or m] from ``jnt_range``; +-inf where unlimited."""
-    limited = model.jnt_limited[list(joints)].astype(bool)
+    """Lower and upper position limits [rad or m] from ``jnt_range`` where the joint is
+    limited or its range is set (the rule of :mod:`~irp6_mj.model.limits`); +-inf elsewhere."""
     rng = model.jnt_range[list(joints)]
+    limited = model.jnt_limited[list(joints)].astype(bool) | (rng[:, 0] < rng[:, 1])
     return np.where(limited, rng[:, 0], -np.inf), np.where(limited, rng[:, 1], np.inf)
 
 

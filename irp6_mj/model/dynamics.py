@@ -10,6 +10,8 @@ from __future__ import annotations
 import mujoco
 import numpy as np
 
+from irp6_mj.errors import ModelError
+from irp6_mj.model.limits import ArmLimits
 from irp6_mj.model.terms import DynamicsTerms
 from irp6_mj.validation import check_vector
 
@@ -18,13 +20,20 @@ class MujocoDynamics:
     """Evaluates M, N, G, F of a compiled model at arbitrary states.
 
     Args:
-        model: the compiled IRp-6 model (``nv = 6``).
+        model: a compiled torque-driven model (the IRp-6's, or a converted arm's).
+        limits: its joints' names, torque limits and ranges, which the controllers read
+            from here (default :meth:`~irp6_mj.model.limits.ArmLimits.from_model`; for the
+            IRp-6 that is eq. 5 and Table 1).
         validate: check every state for length and finiteness (turn off only on a hot
             path whose inputs are already checked).
     """
 
-    def __init__(self, model: mujoco.MjModel, *, validate: bool = True) -> None:
+    def __init__(self, model: mujoco.MjModel, *, limits: ArmLimits | None = None, validate: bool = True) -> None:
         self.model = model
+        self.limits = (ArmLimits.from_model(model) if limits is None else limits).validated()
+        if self.limits.n != model.nv:
+            raise ModelError(f"limits name {self.limits.n} joints {list(self.limits.names)}; the model has "
+                             f"nv = {model.nv}; expected one entry per degree of freedom")  # fmt: skip
         self.validate = validate
         self._data = mujoco.MjData(model)
         d = self._data

@@ -39,7 +39,6 @@ from irp6_mj.control.mpc.soft_limits import SoftSolution, StageSolvers, relaxati
 from irp6_mj.control.mpc.terms import InputBounds, SlackCost, default_problem
 from irp6_mj.control.params import MpcParams
 from irp6_mj.model.dynamics import MujocoDynamics
-from irp6_mj.model.params import PAPER
 
 ProblemSpec = MpcProblem | Callable[[MpcProblem], MpcProblem] | None
 """What an engine is asked to solve (:class:`LinearMpc`'s ``problem``)."""
@@ -110,9 +109,10 @@ class LinearMpc:
         self.nU, self.nY = n * pr.Nu, n * pr.Np
         self.params, self.strategy = params, st
         self.nv = dynamics.model.nv
-        self.tau_max = PAPER.torque_limit[self.joints].copy()
-        self.q_min = PAPER.q_min[self.joints].copy()
-        self.q_max = PAPER.q_max[self.joints].copy()
+        limits = dynamics.limits  # the arm's: eq. 5 and Table 1 on the IRp-6
+        self.tau_max = limits.torque_limit[self.joints].copy()
+        self.q_min = limits.q_min[self.joints].copy()
+        self.q_max = limits.q_max[self.joints].copy()
         self.du_max = self.tau_max.copy() if pr.du_max is None else np.array(pr.du_max, dtype=float)
         self.psi = np.asarray(pr.psi, float)
         self.lam = np.asarray(pr.lam, float)

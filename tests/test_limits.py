@@ -1,0 +1,46 @@
+"""The arm-limits record the controllers read (irp6_mj.model.limits)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from irp6_mj import IRP6_LIMITS, PAPER, ArmLimits, ModelError, MujocoDynamics, load_model
+
+
+def test_the_irp6_model_carries_eq5_and_table1_exactly():
+    """Read from models/irp6.xml, the limits are eq. 5's and Table 1's to the last bit (the
+    joints are limited="false": Table 1 is the controllers' constraint, not a stop)."""
+    got = ArmLimits.from_model(load_model())
+    assert got.names == ("j1", "j2", "j3", "j4", "j5", "j6")
+    for key in ("torque_limit", "q_min", "q_max"):
+        assert np.array_equal(getattr(got, key), getattr(IRP6_LIMITS, key))
+    assert np.array_equal(IRP6_LIMITS.q_max, PAPER.q_max)
+    assert np.all(np.isinf(got.torque_rate_limit))
+
+
+def test_dynamics_hands_the_controllers_its_models_limits():
+    """MujocoDynamics reads the limits from its model unless given, and refuses a record whose
+    length is not the model's."""
+    dyn = MujocoDynamics(load_model())
+    assert np.array_equal(dyn.limits.torque_limit, PAPER.torque_limit)
+    short = ArmLimits(names=("a",), torque_limit=[1.0], q_min=[-1.0], q_max=[1.0], torque_rate_limit=[np.inf])
+    with pytest.raises(ModelError, match="nv = 6"):
+        MujocoDynamics(load_model(), limits=short)
+
+
+@pytest.mark.parametrize(
+    ("change", "match"),
+    [
+        ({"torque_limit": [0.0]}, "torque_limit"),
+        ({"q_min": [2.0]}, "q_min < q_max"),
+        ({"torque_rate_limit": [-1.0]}, "torque_rate_limit"),
+        ({"names": ("",)}, "names"),
+        ({"q_max": [1.0, 2.0]}, "shape"),
+    ],
+)
+def test_a_bad_record_is_refused_naming_the_field(change, match):
+    """Each field is checked by validated(), with the field's name in the message."""
+    base = {"names": ("a",), "torque_limit": [1.0], "q_min": [-1.0], "q_max": [1.0], "torque_rate_limit": [np.inf]}
+    with pytest.raises(ModelError, match=match):
+        ArmLimits(**{**base, **change}).validated()
