@@ -16,8 +16,8 @@ from irp6_mj.control.base import Controller
 from irp6_mj.control.sets import parameter_set
 from irp6_mj.errors import ParameterError, StateError
 from irp6_mj.model.dynamics import MujocoDynamics
-from irp6_mj.model.mjcf import load_model
 from irp6_mj.model.limits import IRP6_LIMITS
+from irp6_mj.model.mjcf import load_model
 from irp6_mj.model.params import PAPER
 from irp6_mj.simulation.closed_loop import ClosedLoop
 from irp6_mj.simulation.runner import run

@@ -44,3 +44,21 @@ def test_a_bad_record_is_refused_naming_the_field(change, match):
     base = {"names": ("a",), "torque_limit": [1.0], "q_min": [-1.0], "q_max": [1.0], "torque_rate_limit": [np.inf]}
     with pytest.raises(ModelError, match=match):
         ArmLimits(**{**base, **change}).validated()
+
+
+def test_load_robot_gives_the_irp6_by_default_and_any_arm_by_file(tmp_path):
+    """No --robot (or "irp6") is the project's model with Table 1 and q_int; an MJCF file is
+    converted, its limits the converted arm's; a [robot] table for the IRp-6 is refused."""
+    from arms import seven_joint_xml, write  # the test arms the project writes itself
+
+    from irp6_mj import KEYFRAMES, RobotOptions, load_robot
+
+    irp6 = load_robot()
+    assert irp6.is_irp6 and irp6.n == 6 and np.array_equal(irp6.start, KEYFRAMES["q_int"])
+    assert load_robot("irp6").limits is irp6.limits
+    with pytest.raises(Exception, match=r"\[robot\] table"):
+        load_robot(None, RobotOptions(torque_limit=10.0))
+    path = write(tmp_path, "seven.xml", seven_joint_xml())
+    arm = load_robot(str(path))
+    assert (arm.name, arm.n, arm.is_irp6) == ("seven", 7, False)
+    assert arm.plant.nu == 7 and arm.limits.names == arm.arm.joint_names
