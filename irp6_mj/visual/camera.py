@@ -170,6 +170,22 @@ def _fit_view(
     return azimuth, lookat, distance(lookat)[0]
 
 
+def arm_heading(model: mujoco.MjModel, poses: np.ndarray) -> float:
+    """The direction [deg] the arm faces over ``poses`` (P, n): the circular mean of joint 1
+    where it turns about the vertical (a base that swivels, as most arms'), its sign the
+    axis's; 0 for an arm whose first joint does not (a slide, a tilted or horizontal axis).
+    """
+    if model.njnt == 0 or int(model.jnt_type[0]) != int(mujoco.mjtJoint.mjJNT_HINGE):
+        return 0.0
+    data = mujoco.MjData(model)
+    mujoco.mj_kinematics(model, data)
+    axis_z = float(data.xaxis[0][2])
+    if abs(axis_z) < 0.999:
+        return 0.0
+    q1 = np.sign(axis_z) * poses[:, 0]
+    return float(np.degrees(np.arctan2(np.mean(np.sin(q1)), np.mean(np.cos(q1)))))
+
+
 def camera_record(cam: mujoco.MjvCamera) -> dict[str, object]:
     """A camera as plain data (JSON-ready): its type and, for a free camera, its placement.
 
@@ -217,8 +233,8 @@ def fit_camera(
         model: the model (its ``vis.global_.fovy`` is the camera's vertical field of view).
         poses: joint positions [rad] the view must hold, (P, n): actual and desired.
         width, height: image size [px] (the aspect ratio matters).
-        azimuth: camera azimuth [deg]; default: :data:`AZIMUTH_OFFSET` from the circular
-            mean of joint 1 over ``poses``, a three-quarter view of the arm's plane.
+        azimuth: camera azimuth [deg]; default: :data:`AZIMUTH_OFFSET` from the arm's
+            heading over ``poses`` (:func:`arm_heading`), a three-quarter view of its plane.
         elevation: camera elevation [deg], negative looks down.
         margin: fraction of the window kept free at its edges [-].
         top_reserve, bottom_reserve: fractions of the image height at the top and the
@@ -253,7 +269,7 @@ def fit_camera(
     half_v, centre_v = 0.5 * (hi - lo) * (1 - margin), 0.5 * (hi + lo)
     window = (tan_full * width / height * (1 - margin), centre_v - half_v, centre_v + half_v)
     if azimuth is None:
-        heading = float(np.degrees(np.arctan2(np.mean(np.sin(poses[:, 0])), np.mean(np.cos(poses[:, 0])))))
+        heading = arm_heading(model, poses)
         fits = [_fit_view(pts, rad, heading + AZIMUTH_OFFSET + da, elevation, window) for da in AZIMUTH_SEARCH]
         azimuth, lookat, dist = min(fits, key=lambda f: f[2])
     else:

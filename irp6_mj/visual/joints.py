@@ -3,10 +3,12 @@
 :class:`ArmJoints` is read from the compiled model (:meth:`ArmJoints.from_model`): one
 entry per hinge or slide joint, its name, and its range where the model gives one
 (``jnt_range``, whether or not the joint is ``limited``); a joint without a range has
-infinite bounds and is never outside it. The overlay (:mod:`irp6_mj.visual.overlay`) and
-the limit tint (:mod:`irp6_mj.visual.renderer`) take their n, names and ranges from it,
-so any arm is drawn the same way. Where the ranges are the paper's Table 1 (the IRp-6
-model), the overlay says so.
+infinite bounds and is never outside it. A run's pictures take their joints from the run
+itself (:meth:`ArmJoints.from_limits` of the log's
+:class:`~irp6_mj.model.limits.ArmLimits`, :func:`limits_of`), the model giving only which
+joints slide. The overlay (:mod:`irp6_mj.visual.overlay`) and the limit tint
+(:mod:`irp6_mj.visual.renderer`) take their n, names and ranges from it, so any arm is
+drawn the same way. Where the ranges are the IRp-6's Table 1, the overlay says so.
 """
 
 from __future__ import annotations
@@ -17,7 +19,8 @@ import mujoco
 import numpy as np
 
 from irp6_mj.errors import ParameterError
-from irp6_mj.model.params import PAPER, limit_violation
+from irp6_mj.model.limits import IRP6_LIMITS, ArmLimits
+from irp6_mj.model.params import limit_violation
 
 TINT_TOL = 1e-3
 """Excess over a joint's limit [rad] below which it does not count as outside (an MPC that
@@ -95,9 +98,26 @@ class ArmJoints:
         unset = rng[:, 0] >= rng[:, 1]  # MuJoCo's "no range": (0, 0)
         lower = np.where(unset, -np.inf, rng[:, 0])
         upper = np.where(unset, np.inf, rng[:, 1])
-        paper = len(ids) == PAPER.q_min.size and np.allclose(lower, PAPER.q_min) and np.allclose(upper, PAPER.q_max)
         angular = tuple(int(model.jnt_type[j]) == int(mujoco.mjtJoint.mjJNT_HINGE) for j in ids)
-        return cls(names, lower, upper, "Table 1" if paper else "", angular).validated()
+        return cls(names, lower, upper, _source(lower, upper), angular).validated()
+
+    @classmethod
+    def from_limits(cls, limits: ArmLimits, model: mujoco.MjModel | None = None) -> ArmJoints:
+        """The joints of ``limits`` (a run's arm): its names and ranges (+-inf where a joint
+        has none); a joint is shown sliding where ``model`` has a slide joint of its name.
+
+        The ranges are marked as Table 1 where they are the IRp-6's.
+        """
+        slide = int(mujoco.mjtJoint.mjJNT_SLIDE)
+        kinds = {} if model is None else {model.joint(j).name: int(model.jnt_type[j]) for j in range(model.njnt)}
+        angular = tuple(kinds.get(name) != slide for name in limits.names)
+        lower, upper = np.array(limits.q_min, float), np.array(limits.q_max, float)
+        return cls(tuple(limits.names), lower, upper, _source(lower, upper), angular).validated()
+
+    @property
+    def limited(self) -> np.ndarray:
+        """Per joint: whether it has a finite range (a limit line and a tint), (n,) bool."""
+        return np.isfinite(self.lower) & np.isfinite(self.upper)
 
     def violation(self, q: np.ndarray) -> np.ndarray:
         """How far each joint of ``q`` (..., n) lies outside its range, 0 inside (:func:`limit_violation`)."""
@@ -111,3 +131,19 @@ class ArmJoints:
         """Boolean mask (n,) of joints within ``tol`` of a limit, outside included."""
         q = np.asarray(q, float)
         return (q <= self.lower + tol) | (q >= self.upper - tol)
+
+
+def _source(lower: np.ndarray, upper: np.ndarray) -> str:
+    """``"Table 1"`` where the ranges are the IRp-6's, else ``""``."""
+    ref = IRP6_LIMITS
+    same = lower.shape == ref.q_min.shape and np.allclose(lower, ref.q_min) and np.allclose(upper, ref.q_max)
+    return "Table 1" if same else ""
+
+
+def limits_of(log: object, limits: ArmLimits | None = None) -> ArmLimits:
+    """The arm of a run: ``limits`` where given, else the log's own (``RunLog.limits``),
+    else the IRp-6's (a log saved before logs carried their arm)."""
+    if limits is not None:
+        return limits
+    own = getattr(log, "limits", None)
+    return own if isinstance(own, ArmLimits) else IRP6_LIMITS

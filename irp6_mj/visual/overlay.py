@@ -23,6 +23,7 @@ from pathlib import Path
 import numpy as np
 from PIL import Image, ImageDraw, ImageFont
 
+from irp6_mj.model.limits import IRP6_LIMITS, ArmLimits
 from irp6_mj.model.params import limit_violation
 from irp6_mj.visual.gauges import AMBER_RGB, HELD_RGB, OUT_RGB, draw_gauges, gauges_height
 from irp6_mj.visual.joints import TINT_TOL, ArmJoints
@@ -291,6 +292,7 @@ def overlay_card(
     return np.vstack([np.asarray(head), np.asarray(foot)])
 
 
-def outside_limits(q: np.ndarray, tol: float = TINT_TOL) -> np.ndarray:
-    """Boolean mask (6,) of the IRp-6's joints more than ``tol`` [rad] outside their Table 1 range."""
-    return limit_violation(q) > tol
+def outside_limits(q: np.ndarray, tol: float = TINT_TOL, limits: ArmLimits = IRP6_LIMITS) -> np.ndarray:
+    """Boolean mask (n,) of an arm's joints more than ``tol`` [rad] outside their range
+    (default the IRp-6's Table 1); a joint without a range is never outside."""
+    return limit_violation(q, limits.q_min, limits.q_max) > tol

@@ -9,7 +9,8 @@ z-fighting with it, and a ghost hidden behind the arm is still seen. Both passes
 OpenGL context (making one costs more than a pass).
 Under the overlay's opaque bands nothing is rendered: a frame with the overlay renders the
 window between them alone (:func:`window_frustum`), a third fewer pixels.
-The arm's joints (n, names and ranges) come from the model (:class:`~irp6_mj.visual.joints.ArmJoints`).
+The arm's joints (n, names and ranges) come from the run's limits, or the model
+(:class:`~irp6_mj.visual.joints.ArmJoints`).
 
 The OpenGL context comes from :func:`irp6_mj.visual.gl.make_renderer`, the camera from
 :mod:`irp6_mj.visual.camera` and the text from :mod:`irp6_mj.visual.overlay`.
@@ -87,12 +88,19 @@ def window_frustum(scene: mujoco.MjvScene, rows: tuple[int, int], height: int) -
         cam.frustum_bottom = top - (top - bottom) * r1 / height
 
 
-def joint_geoms(model: mujoco.MjModel) -> np.ndarray:
-    """Per geom, the index (in :class:`~irp6_mj.visual.joints.ArmJoints` order) of the joint
-    that moves its body directly, or -1 (the geoms tinted when that joint is off its range)."""
+def joint_geoms(model: mujoco.MjModel, names: tuple[str, ...] | None = None) -> np.ndarray:
+    """Per geom, the index of the joint that moves its body directly, or -1 (the geoms tinted
+    when that joint is off its range): the index in ``names`` (a run's joints, matched to
+    the model's by name, in order where the model leaves some unnamed), default in
+    :class:`~irp6_mj.visual.joints.ArmJoints` order."""
     kinds = (int(mujoco.mjtJoint.mjJNT_HINGE), int(mujoco.mjtJoint.mjJNT_SLIDE))
     ids = [j for j in range(model.njnt) if int(model.jnt_type[j]) in kinds]
-    body_joint = {int(model.jnt_bodyid[j]): k for k, j in reversed(list(enumerate(ids)))}
+    if names is not None:
+        index = {name: k for k, name in enumerate(names)}
+        pairs = [(index[model.joint(j).name], j) for j in ids if model.joint(j).name in index]
+    if names is None or (len(pairs) < len(names) and len(ids) == len(names)):  # unnamed joints: in order
+        pairs = list(enumerate(ids))
+    body_joint = {int(model.jnt_bodyid[j]): k for k, j in reversed(pairs)}
     return np.array([body_joint.get(int(model.geom_bodyid[g]), -1) for g in range(model.ngeom)], int)
 
 
@@ -109,7 +117,8 @@ class FrameRenderer:
             and 3x slower on a CPU renderer).
         reflection: draw the floor's reflection (doubles the geometry pass).
         shadowsize: shadow map size [px] when ``shadows``.
-        joints: the joints the overlay and the tint show; default from the model.
+        joints: the joints the overlay and the tint show (a run's: :meth:`ArmJoints.from_limits
+            <irp6_mj.visual.joints.ArmJoints.from_limits>`); default from the model.
 
     Raises:
         RenderError: if no OpenGL context can be created.
@@ -141,7 +150,7 @@ class FrameRenderer:
         self.ghost_data = mujoco.MjData(m)
         self.option = mujoco.MjvOption()
         self.shadows, self.reflection = shadows, reflection
-        self._geom_joint = joint_geoms(m)
+        self._geom_joint = joint_geoms(m, self.joints.names if joints is not None else None)
         self.camera = self._resolve_camera(camera)
         lay = overlay_layout(self.width, self.height, self.joints.n)
         top, end = lay.top, self.height - lay.bottom

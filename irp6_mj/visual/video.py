@@ -11,7 +11,9 @@ video and, as a panel, to the side-by-side video (:func:`compose_panels`); every
 encoder runs in its own ffmpeg process, fed through a pipe as the frames are drawn, so
 no clip is held in memory (a separate encoding thread gains nothing where rendering
 already keeps every core busy). All the videos share one camera (:func:`scenario_camera`), fitted to every
-run's actual and desired poses.
+run's actual and desired poses. The joints shown (names, ranges, the red tint of a joint
+outside its range) are the run's own (:func:`~irp6_mj.visual.joints.limits_of`), so a video
+of any arm has one gauge per joint and no limit where a joint has no range.
 """
 
 from __future__ import annotations
@@ -25,8 +27,10 @@ import mujoco
 import numpy as np
 
 from irp6_mj.errors import ParameterError
+from irp6_mj.model.limits import ArmLimits
 from irp6_mj.simulation.closed_loop import RunLog
 from irp6_mj.visual.camera import CameraSpec, camera_record, fit_camera
+from irp6_mj.visual.joints import ArmJoints, limits_of
 from irp6_mj.visual.mp4 import DEFAULT_CRF, MIN_PANEL_SIZE, VideoInfo, check_video_args, mp4_writer, progress_bar
 from irp6_mj.visual.renderer import FrameRenderer
 
@@ -157,6 +161,7 @@ def render_videos(
     duration: float | None = None,
     crf: int = DEFAULT_CRF,
     shadows: bool = False,
+    limits: ArmLimits | None = None,
 ) -> list[VideoInfo]:
     """Render every run once into its own video and, composed, into a side-by-side one.
 
@@ -165,7 +170,7 @@ def render_videos(
     the order of ``logs``). All videos share one clock and one camera.
 
     Args:
-        model: the IRp-6 model.
+        model: the arm's model (the IRp-6's, or a converted arm's ``Robot.plant``).
         logs: label (controller name, e.g. ``"ctc-pd"``) -> log, in panel order.
         paths: label -> output ``.mp4`` of that run alone (written atomically); may
             name only some of ``logs``, or none.
@@ -180,6 +185,7 @@ def render_videos(
         duration: clip length [s]; default the longest log's duration.
         crf: x264 constant-rate factor.
         shadows: render shadows (slower).
+        limits: the arm's joints (names, ranges); default the first log's (``RunLog.limits``).
 
     Returns:
         What was written: the single videos in the order of ``logs``, then the side-by-side.
@@ -204,7 +210,12 @@ def render_videos(
     if compare_path is not None:
         outputs.append((None, Path(compare_path), width * len(logs)))
     names = ", ".join(p.name for _, p, _ in outputs)
-    with FrameRenderer(model, width, height, camera=camera, shadows=shadows) as fr, ExitStack() as stack:
+    arm = limits_of(next(iter(logs.values())), limits)
+    if any(log.q.shape[1:] != (arm.n,) for log in logs.values()):
+        raise ParameterError(f"every log must have {arm.n} joints ({', '.join(arm.names)}), got "
+                             f"{sorted({log.q.shape[1:] for log in logs.values()})}")  # fmt: skip
+    joints = ArmJoints.from_limits(arm, model)
+    with FrameRenderer(model, width, height, camera=camera, shadows=shadows, joints=joints) as fr, ExitStack() as stack:
         record = camera_record(fr.camera)
         writers = [stack.enter_context(mp4_writer(p, w, height, fps, crf=crf)) for _, p, w in outputs]
         bar = stack.enter_context(progress_bar(len(times), f"videos {names}", progress))
@@ -229,11 +240,12 @@ def render_run(
     duration: float | None = None,
     crf: int = DEFAULT_CRF,
     shadows: bool = False,
+    limits: ArmLimits | None = None,
 ) -> VideoInfo:
     """Render one run as an mp4: the arm, the desired-pose ghost, limits and an overlay.
 
     Args:
-        model: the IRp-6 model (e.g. :func:`irp6_mj.model.mjcf.load_model`).
+        model: the arm's model (e.g. :func:`irp6_mj.model.mjcf.load_model`, or ``Robot.plant``).
         log: the run's log (:class:`irp6_mj.simulation.closed_loop.RunLog`).
         path: output ``.mp4`` file (written atomically).
         label: controller name for the overlay (``"ctc-pd"`` etc. get their display names).
@@ -246,6 +258,7 @@ def render_run(
         duration: clip length [s]; default the log's duration (K samples at Ts).
         crf: x264 constant-rate factor.
         shadows: render shadows (slower).
+        limits: the arm's joints; default the log's (``RunLog.limits``).
 
     Returns:
         What was written.
@@ -256,7 +269,7 @@ def render_run(
     """
     (info,) = render_videos(
         model, {label: log}, {label: path}, fps=fps, width=width, height=height, camera=camera,
-        progress=progress, duration=duration, crf=crf, shadows=shadows,
+        progress=progress, duration=duration, crf=crf, shadows=shadows, limits=limits,
     )  # fmt: skip
     return info
 
@@ -274,6 +287,7 @@ def render_compare(
     duration: float | None = None,
     crf: int = DEFAULT_CRF,
     shadows: bool = False,
+    limits: ArmLimits | None = None,
 ) -> VideoInfo:
     """Render several runs side by side (one labelled panel each) on one time base.
 
@@ -283,7 +297,7 @@ def render_compare(
     :func:`render_videos`.
 
     Args:
-        model: the IRp-6 model.
+        model: the arm's model (the IRp-6's, or a converted arm's ``Robot.plant``).
         logs: panel label (controller name, e.g. ``"ctc-pd"``, ``"mpc"``, ``"hybrid"``)
             -> log, in panel order, left to right.
         path: output ``.mp4`` file (written atomically).
@@ -295,6 +309,7 @@ def render_compare(
         duration: clip length [s]; default the longest log's duration.
         crf: x264 constant-rate factor.
         shadows: render shadows (slower).
+        limits: the arm's joints; default the log's (``RunLog.limits``).
 
     Returns:
         What was written.
@@ -307,6 +322,6 @@ def render_compare(
         raise ParameterError("render_compare needs at least one log")
     (info,) = render_videos(
         model, logs, {}, compare_path=path, fps=fps, width=width, height=height, camera=camera,
-        progress=progress, duration=duration, crf=crf, shadows=shadows,
+        progress=progress, duration=duration, crf=crf, shadows=shadows, limits=limits,
     )  # fmt: skip
     return info
