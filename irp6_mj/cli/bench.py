@@ -8,6 +8,7 @@ from pathlib import Path
 from typing import Any
 
 from irp6_mj.cli.common import positive_int
+from irp6_mj.studies.bench.arm import arm_lines
 from irp6_mj.studies.bench.measure import run_bench
 from irp6_mj.studies.bench.report import bench_table, machine_line, performance_markdown
 
@@ -25,14 +26,27 @@ def main(args: argparse.Namespace) -> int:
         check_out_file(str(args.table), "--table")
     if args.section:
         check_out_file(str(args.section), "--section")
+    robot = None
+    if args.robot is not None:  # converted before anything is timed: a bad arm is one line, exit 2
+        from irp6_mj.model.arm_options import load_robot_options
+        from irp6_mj.model.robots import load_robot
+
+        robot = load_robot(args.robot, load_robot_options(args.params_file) if args.params_file else None)
+    elif args.params_file:
+        from irp6_mj.errors import ParameterError
+
+        raise ParameterError(
+            "--params-file goes with --robot (its [robot] table); expected --robot FILE|menagerie:NAME"
+        )
     bench = run_bench(
         quick=args.quick,
         repeats=args.repeats,
         render=not args.no_render,
         blas_threads=args.blas_threads,
         progress=lambda msg: print(f"bench: {msg}", file=sys.stderr, flush=True),
+        robot=robot,
     )
-    table = bench_table(bench)
+    table = bench_table(bench) + arm_lines(bench)
     write_json(args.json, bench)
     written = [str(args.json)]
     if args.table:
@@ -82,5 +96,8 @@ def add_parser(subparsers: Any) -> argparse.ArgumentParser:
     p.add_argument("--blas-threads", type=positive_int, default=None,
                    help="set numpy's OpenBLAS to this many threads for the bench (default: as found)")  # fmt: skip
     p.add_argument("--no-render", action="store_true", help="skip the rendering measurement (no OpenGL needed)")
+    p.add_argument("--robot", help="also time every controller on this arm (an MJCF file or menagerie:NAME), and "
+                   "its fixed-model MPC step against the IRp-6's in the same run (docs/your-own-arm.md)")  # fmt: skip
+    p.add_argument("--params-file", help="TOML file whose [robot] table completes the arm's model; with --robot")
     p.set_defaults(func=main)
     return p

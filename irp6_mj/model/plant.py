@@ -80,12 +80,13 @@ class PlantPerturbation:
     def is_nominal(self) -> bool:
         return self.payload_kg == 0.0 and self.friction_scale == 1.0 and self.mass_spread == 0.0
 
-    def mass_factors(self) -> np.ndarray:
-        """The six links' mass factors (all 1 when ``mass_spread`` is 0)."""
+    def mass_factors(self, links: int = len(LINK_BODIES)) -> np.ndarray:
+        """The mass factors of ``links`` links (the IRp-6's six by default; all 1 when
+        ``mass_spread`` is 0)."""
         if self.mass_spread == 0.0:
-            return np.ones(len(LINK_BODIES))
+            return np.ones(links)
         rng = np.random.default_rng(self.mass_seed)
-        return 1.0 + self.mass_spread * rng.uniform(-1.0, 1.0, len(LINK_BODIES))
+        return 1.0 + self.mass_spread * rng.uniform(-1.0, 1.0, links)
 
     def to_dict(self) -> dict[str, Any]:
         out = asdict(self)

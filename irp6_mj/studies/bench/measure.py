@@ -10,6 +10,8 @@ from typing import Any
 import numpy as np
 
 from irp6_mj.errors import ParameterError
+from irp6_mj.model.robots import Robot
+from irp6_mj.studies.bench.arm import add_arm
 from irp6_mj.studies.bench.machine import limit_blas_threads, load_average, machine_info
 from irp6_mj.studies.bench.settings import (
     BENCH_CONTROLLERS,
@@ -32,6 +34,7 @@ def run_bench(
     render: bool = True,
     blas_threads: int | None = None,
     progress: Callable[[str], None] | None = None,
+    robot: Robot | None = None,
 ) -> dict[str, Any]:
     """Measure everything listed in :mod:`irp6_mj.studies.bench` and return the bench JSON object.
 
@@ -42,6 +45,8 @@ def run_bench(
         blas_threads: run with numpy's (and SciPy's) OpenBLAS set to this many threads
             (default: as found, recorded in ``machine.blas``).
         progress: called with one line per stage (e.g. ``print``).
+        robot: also time the controllers on this arm beside the IRp-6
+            (:func:`~irp6_mj.studies.bench.arm.add_arm`, the ``arm`` section and its targets).
 
     Raises:
         ParameterError: if ``repeats`` or ``blas_threads`` is not a positive integer.
@@ -51,6 +56,8 @@ def run_bench(
             raise ParameterError(f"{name} must be a positive integer, got {value!r}")
     with limit_blas_threads(blas_threads):
         out = _measure(quick=quick, repeats=repeats, render=render, progress=progress)
+        if robot is not None:
+            add_arm(out, robot, say=progress)
     out["settings"]["blas_threads"] = blas_threads
     return out
 

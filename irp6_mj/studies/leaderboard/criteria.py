@@ -101,14 +101,14 @@ CRITERIA: tuple[Criterion, ...] = (
               f"as qd_noise, the controller reading the velocities through a first-order low-pass filter "
               f"(time constant {FILTER_TIME_CONSTANT_S:g} s)"),
     Criterion("torque_noise", "torque noise", "% limit", 0.0, 1.0, 100.0, "log", True,
-              "Gaussian noise on the applied torque, standard deviation this share of each joint's eq. 5 limit"),
+              "Gaussian noise on the applied torque, standard deviation this share of each joint's torque limit (eq. 5 on the IRp-6)"),
     Criterion("lag", "torque lag k", "-", 1.0, 0.8, 0.05, "log", False,
               "actuator response tau_k = tau_{k-1} + k (tau_des_k - tau_{k-1}) per control step; k = 1: no lag"),
     Criterion("delay", "delay", "steps", 0.0, 1.0, 10.0, "integer", False,
               "the controller sees the measurement of this many control steps ago"),
     Criterion("perturbation", "perturbations", "% limit", 0.0, 10.0, 500.0, "log", True,
               f"{PERTURBATION_COUNT} external torque pulses of {PERTURBATION_WIDTH_S:g} s at seeded times in the "
-              "first half of the run on seeded joints, each this share of the joint's eq. 5 limit, seeded sign"),
+              "first half of the run on seeded joints, each this share of the joint's torque limit, seeded sign"),
 )  # fmt: skip
 """The criteria, in the leaderboard's column order."""
 
@@ -162,12 +162,14 @@ class Setup:
     def to_dict(self) -> dict[str, Any]:
         return asdict(self)
 
-    def hooks(self, Ts: float, horizon_s: float):
+    def hooks(self, Ts: float, horizon_s: float, torque_limit: tuple[float, ...] | None = None):
         """``(plant perturbation, sensor, actuator, disturbance)`` of one run (fresh state).
 
         Args:
             Ts: control period [s].
             horizon_s: simulated time [s] (the span of the perturbation pulses).
+            torque_limit: the arm's torque limits [N m] that scale torque noise and pulses
+                (None: the IRp-6's, eq. 5).
         """
         plant = PlantPerturbation(self.payload_kg, self.friction_scale, self.mass_spread, self.mass_seed).validated()
         sensors = []
@@ -181,11 +183,11 @@ class Setup:
         if self.lag_k != 1.0:
             actuators.append(ActuatorLag(self.lag_k).validated().build())
         if self.torque_noise:
-            actuators.append(TorqueNoise(self.torque_noise, self.torque_seed).validated().build())
+            actuators.append(TorqueNoise(self.torque_noise, self.torque_seed, torque_limit).validated().build())
         disturbance = None
         if self.perturbation:
             disturbance = RandomPerturbations(self.perturbation, self.perturbation_seed, PERTURBATION_COUNT,
-                                              PERTURBATION_WIDTH_S, horizon_s).validated().build()  # fmt: skip
+                                              PERTURBATION_WIDTH_S, horizon_s, torque_limit).validated().build()  # fmt: skip
         return plant, chain_sensors(sensors), chain_actuators(actuators), disturbance
 
 

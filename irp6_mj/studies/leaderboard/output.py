@@ -44,7 +44,7 @@ def ranked_table(doc: dict[str, Any], task: str) -> str:
 
 
 _CLAUSE_VALUE = {"settled": ("settle_error_rad", "rad off the goal"), "limits": ("limit_violation_rad",
-                 "rad outside Table 1"), "qp_fallback": ("qp_fallbacks", "QP fallbacks")}  # fmt: skip
+                 "rad outside the ranges"), "qp_fallback": ("qp_fallbacks", "QP fallbacks")}  # fmt: skip
 
 
 def _verdict(n: dict[str, Any]) -> str:
@@ -123,6 +123,10 @@ def readme_section(doc: dict[str, Any], figure: str | None = "leaderboard.png", 
         f"one random criterion +-{widest['criterion']:g} points.", "",
         f"{heading} Tasks", "", tasks_table(doc), "", f"{heading} Criteria", "", criteria_table(doc),
     ]  # fmt: skip
+    skipped = doc.get("not_applicable") or {}
+    if skipped:
+        lines += ["", f"Not applied on {lb.get('arm', 'this arm')}: "
+                  + "; ".join(f"{c} ({why})" for c, why in skipped.items()) + "."]  # fmt: skip
     if figure:
         folder = figure.rsplit("/", 1)[0] + "/" if "/" in figure else ""
         curves = " · ".join(f"[{t}]({folder}leaderboard-{t}.png)" for t in lb["tasks"])

@@ -26,7 +26,7 @@ from typing import Any
 import numpy as np
 
 from irp6_mj.errors import ParameterError
-from irp6_mj.model.params import NJ, PAPER
+from irp6_mj.model.params import PAPER
 from irp6_mj.validation import check_count
 
 Sensor = Callable[[int, np.ndarray, np.ndarray], tuple[np.ndarray, np.ndarray]]
@@ -157,30 +157,34 @@ class ActuatorLag:
 
 @dataclass(frozen=True)
 class TorqueNoise:
-    """Zero-mean Gaussian noise on the applied torque, per joint a share of its eq. 5 limit.
+    """Zero-mean Gaussian noise on the applied torque, per joint a share of its torque limit.
 
     The noise of step k is drawn from a generator seeded with ``(seed, k)``.
 
     Attributes:
         std_fraction: standard deviation as a fraction of each joint's torque limit [-], in [0, 1].
         seed: noise seed, integer >= 0.
+        torque_limit: the arm's torque limits [N m] (None: the IRp-6's, eq. 5).
     """
 
     std_fraction: float = 0.0
     seed: int = 0
+    torque_limit: tuple[float, ...] | None = None
 
     def validated(self) -> TorqueNoise:
         return TorqueNoise(
             std_fraction=check_real("torque_noise.std_fraction", self.std_fraction, 0.0, 1.0, "[0, 1] (of the limit)"),
             seed=check_count(self.seed, "torque_noise.seed", 0),
+            torque_limit=self.torque_limit,
         )
 
     def build(self) -> Actuator:
-        std = self.std_fraction * PAPER.torque_limit
-        seed = self.seed
+        limit = PAPER.torque_limit if self.torque_limit is None else np.asarray(self.torque_limit, float)
+        std = self.std_fraction * limit
+        seed, n = self.seed, len(limit)
 
         def actuator(k: int, tau_des: np.ndarray) -> np.ndarray:
-            return np.asarray(tau_des, float) + std * np.random.default_rng((seed, k)).standard_normal(NJ)
+            return np.asarray(tau_des, float) + std * np.random.default_rng((seed, k)).standard_normal(n)
 
         return actuator
 

@@ -4,11 +4,11 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
-from irp6_mj.model.params import NJ, PAPER
+from irp6_mj.model.params import PAPER
 from irp6_mj.model.plant import check_count
 from irp6_mj.simulation.faults import TorquePulse
 from irp6_mj.studies.leaderboard.perturbations import check_real
@@ -18,8 +18,8 @@ from irp6_mj.studies.leaderboard.perturbations import check_real
 class RandomPerturbations:
     """``count`` rectangular external torque pulses at seeded random times and joints.
 
-    Pulse i acts on joint j_i (uniform in 1..6) from t_i (uniform in [0, horizon_s -
-    width_s]) for ``width_s``, with torque +-fraction x the joint's eq. 5 limit (sign
+    Pulse i acts on joint j_i (uniform in 1..n) from t_i (uniform in [0, horizon_s -
+    width_s]) for ``width_s``, with torque +-fraction x the joint's torque limit (sign
     uniform); pulses add where they overlap.
 
     Attributes:
@@ -28,6 +28,7 @@ class RandomPerturbations:
         count: number of pulses, integer >= 1.
         width_s: length of each pulse [s], > 0.
         horizon_s: the pulses start within [0, horizon_s - width_s] [s], >= width_s.
+        torque_limit: the arm's torque limits [N m], one per joint (None: the IRp-6's, eq. 5).
     """
 
     fraction: float = 0.0
@@ -35,6 +36,7 @@ class RandomPerturbations:
     count: int = 3
     width_s: float = 0.1
     horizon_s: float = 6.0
+    torque_limit: tuple[float, ...] | None = None
 
     def validated(self) -> RandomPerturbations:
         width = check_real("perturbations.width_s", self.width_s, 0.0, math.inf, "(0, inf) s", open_lo=True)
@@ -44,18 +46,20 @@ class RandomPerturbations:
             count=check_count(self.count, "perturbations.count", 1),
             width_s=width,
             horizon_s=check_real("perturbations.horizon_s", self.horizon_s, width, math.inf, f"[{width:g}, inf) s"),
+            torque_limit=self.torque_limit,
         )
 
     def pulses(self) -> tuple[TorquePulse, ...]:
         """The pulses this record stands for."""
         rng = np.random.default_rng(self.seed)
         starts = rng.uniform(0.0, self.horizon_s - self.width_s, self.count)
-        joints = rng.integers(1, NJ + 1, self.count)
+        limit = PAPER.torque_limit if self.torque_limit is None else np.asarray(self.torque_limit, float)
+        joints = rng.integers(1, len(limit) + 1, self.count)
         signs = rng.choice((-1.0, 1.0), self.count)
         return tuple(
             TorquePulse(
                 joint=int(j),
-                magnitude_nm=float(s * self.fraction * PAPER.torque_limit[j - 1]),
+                magnitude_nm=float(s * self.fraction * limit[j - 1]),
                 t_start_s=float(t),
                 duration_s=self.width_s,
             )  # fmt: skip
@@ -64,8 +68,20 @@ class RandomPerturbations:
 
     def build(self) -> Callable[[float], np.ndarray]:
         pulses = self.pulses()
+        if self.torque_limit is None:  # the IRp-6: each pulse its joint's (6,) torque
 
-        def disturbance(t: float) -> np.ndarray:
-            return np.sum([p(t) for p in pulses], axis=0)
+            def disturbance(t: float) -> np.ndarray:
+                return np.sum([p(t) for p in pulses], axis=0)
 
-        return disturbance
+            return disturbance
+        # Any arm: each pulse's window law on joint 1 (TorquePulse's), placed on its own joint of n.
+        n = len(self.torque_limit)
+        placed = [(p.joint - 1, replace(p, joint=1)) for p in pulses]
+
+        def arm_disturbance(t: float) -> np.ndarray:
+            tau = np.zeros(n)
+            for j, unit in placed:
+                tau[j] += unit(t)[0]
+            return tau
+
+        return arm_disturbance

@@ -10,6 +10,8 @@ from typing import Any
 
 from irp6_mj.errors import ParameterError
 from irp6_mj.model.plant import check_count
+from irp6_mj.studies.leaderboard.arm_tasks import arm_spec_fields
+from irp6_mj.studies.leaderboard.arms import ArmRef, arm_robot, not_applicable
 from irp6_mj.studies.leaderboard.criteria import BY_NAME, CRITERIA, Setup, setup_for
 from irp6_mj.studies.leaderboard.tasks import IRP6_TASKS, Entry, Run, Task, default_entries, make_run
 
@@ -34,6 +36,8 @@ class LeaderboardSpec:
             get the runs (seeds ``seeds`` .. ``seeds_mixed - 1`` are added there).
         entries: the rows (default :func:`~irp6_mj.studies.leaderboard.tasks.default_entries`).
         criteria: criterion names (default all, in :data:`~irp6_mj.studies.leaderboard.criteria.CRITERIA` order).
+        arm: the arm (None: the IRp-6); another arm's tasks, entries and criteria default to
+            its own (:func:`~irp6_mj.studies.leaderboard.arm_tasks.arm_spec_fields`).
     """
 
     tasks: tuple[Task, ...] | None = None
@@ -42,6 +46,7 @@ class LeaderboardSpec:
     seeds_mixed: int = FULL_SEEDS_MIXED
     entries: tuple[Entry, ...] | None = None
     criteria: tuple[str, ...] | None = None
+    arm: ArmRef | None = None
 
     @classmethod
     def quick(cls) -> LeaderboardSpec:
@@ -55,6 +60,9 @@ class LeaderboardSpec:
             raise ParameterError(
                 f"seeds_mixed = {seeds_mixed} is below seeds = {seeds}; expected an integer >= {seeds}"
             )
+        own = arm_spec_fields(self.arm) if self.arm is not None else {}
+        if own:
+            self = replace(self, **{k: v for k, v in own.items() if getattr(self, k) is None})
         tasks = IRP6_TASKS if self.tasks is None else tuple(self.tasks)
         if not tasks or len({t.name for t in tasks}) != len(tasks):
             raise ParameterError(f"tasks must be distinct named tasks, got {[t.name for t in tasks]}")
@@ -74,7 +82,9 @@ class LeaderboardSpec:
                        entries=entries)  # fmt: skip
 
     def describe(self) -> dict[str, Any]:
-        return {"tasks": {t.name: t.to_dict() for t in self.tasks or ()}, "levels_per_criterion": self.levels,
+        arm = "irp6" if self.arm is None or self.arm.is_irp6 else self.arm.name
+        return {"arm": arm, "tasks": {t.name: t.to_dict() for t in self.tasks or ()},
+                "levels_per_criterion": self.levels,
                 "seeds_per_random_level": self.seeds, "seeds_per_mixed_level": self.seeds_mixed,
                 "entries": {e.name: {"controller": e.controller, "params": e.params_name,
                                      "overrides": dict(e.overrides)} for e in self.entries or ()}}  # fmt: skip
@@ -224,4 +234,5 @@ def run_leaderboard(
                  "run_time_s": sum(saved[r.key]["wall_time_s"] for r in ran)}  # fmt: skip
     summaries = [saved[r.key]["summary"] for r in runs]
     doc = document(spec, runs, points, levels, summaries)
+    doc["not_applicable"] = not_applicable(arm_robot(spec.arm)) if spec.arm is not None else {}
     return doc, run_rows(doc, runs, points, summaries), execution

@@ -7,10 +7,11 @@ A run succeeds when every clause holds:
   QP failure, so a fallback is the controller's own);
 * ``settled``: over the last :data:`SETTLE_WINDOW_S` of the run every joint lies within
   :data:`TOL_SETTLE_RAD` of its goal (``settle_error_rad``; every task's goal lies inside
-  Table 1);
-* ``limits``: no joint leaves Table 1 by more than :data:`TOL_LIMIT_RAD` at any time
-  (``limit_violation_rad``; every task's start, goal and reference lie inside Table 1, so
-  any violation is the controller's).
+  the arm's ranges);
+* ``limits``: no joint leaves its range (Table 1 on the IRp-6) by more than
+  :data:`TOL_LIMIT_RAD` at any time (``limit_violation_rad``; every task's start, goal and
+  reference lie inside the ranges, so any violation is the controller's; a joint without
+  a range cannot violate one).
 
 :data:`SUCCESS_RULE` is this rule in one sentence, as ``leaderboard.md`` shows it.
 """
@@ -32,7 +33,7 @@ CLAUSES = ("status", "qp_fallback", "settled", "limits")
 SUCCESS_RULE = (
     f"the run ends with status ok (no divergence, no controller error) and no QP fallback, every joint stays "
     f"within {TOL_SETTLE_RAD:g} rad of its goal over the last {SETTLE_WINDOW_S:g} s (settled), and no joint "
-    f"leaves Table 1 by more than {TOL_LIMIT_RAD:g} rad at any time (limits)"
+    f"leaves its range (Table 1 on the IRp-6) by more than {TOL_LIMIT_RAD:g} rad at any time (limits)"
 )
 
 
