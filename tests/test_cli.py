@@ -83,7 +83,10 @@ BAD = [
     (["run", "--controller", "hybrid", "--set", "hybrid.gains.kv=[1, 2]"], "hybrid.gains.kv must have 3 entries"),
     (["run", "--controller", "mpc", "--set", "mpc.nope=1"], "unknown parameter 'mpc.nope'"),
     (["run", "--controller", "nope"], "invalid choice: 'nope'"),
-    (["run", "--controller", "mpc", "--scenario", "nope"], "invalid choice: 'nope'"),
+    (
+        ["run", "--controller", "mpc", "--scenario", "nope"],
+        "unknown scenario 'nope'; expected one of ['limits', 'paper']",
+    ),
     (["run", "--controller", "mpc", "--params", "nope"], "invalid choice: 'nope'"),
     (["check-dynamics", "--samples", "0"], "samples must be an integer >= 1"),
     (["check-dynamics", "--model", "/nonexistent.xml"], "not found; expected an MJCF file"),

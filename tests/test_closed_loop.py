@@ -235,7 +235,11 @@ def test_log_records_commands_iterations_and_compute_time(model, tmp_path):
     log.save(str(tmp_path / "log.npz"))
     saved = np.load(tmp_path / "log.npz")
     for name, value in log.__dict__.items():
-        np.testing.assert_array_equal(saved[name], value, err_msg=name)
+        if name != "limits":
+            np.testing.assert_array_equal(saved[name], value, err_msg=name)
+    assert saved["joint_names"].tolist() == list(log.limits.names) == [f"j{i}" for i in range(1, 7)]
+    for name in ("torque_limit", "q_min", "q_max", "torque_rate_limit"):
+        np.testing.assert_array_equal(saved[name], getattr(log.limits, name), err_msg=name)
 
 
 def test_attach_hands_over_the_last_torque_and_the_step_count(model):

@@ -86,7 +86,9 @@ def test_endpoints_are_stored_as_float_vectors():
     assert isinstance(tr.q_goal, np.ndarray) and tr.q_goal.dtype == float
     from irp6_mj.errors import StateError
 
-    with pytest.raises(StateError, match="q_start must have shape"):
+    with pytest.raises(StateError, match=r"q_goal must have shape \(5,\)"):  # one entry per joint of the start
         JointTrajectory(np.zeros(5), QG, 1.0)
+    with pytest.raises(StateError, match=r"q_start must have shape \(2,\)"):
+        JointTrajectory(np.zeros((2, 2)), QG, 1.0)
     with pytest.raises(StateError, match="q_goal must be finite"):
         JointTrajectory(Q0, np.full(6, np.nan), 1.0)

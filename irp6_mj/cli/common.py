@@ -136,16 +136,16 @@ def removed_on_failure(*paths: Path, folders: tuple[Path, ...] = ()) -> Iterator
         raise
 
 
-def write_run(out: Path, result: Any, params: Any) -> None:
+def write_run(out: Path, result: Any, params: Any, robot_toml: str = "") -> None:
     """Write a run's ``log.npz``, ``metrics.json`` and ``params.toml`` (the resolved
-    parameter set, Ts included: ``--params-file out/params.toml`` repeats the run) into
-    ``out``."""
+    parameter set, Ts included, and ``robot_toml``, the ``[robot]`` table of an arm that
+    is not the IRp-6: ``--params-file out/params.toml`` repeats the run) into ``out``."""
     from irp6_mj.control.overrides import to_toml
     from irp6_mj.io import write_json, write_text
 
     out.mkdir(parents=True, exist_ok=True)
     result.log.save(str(out / "log.npz"))  # atomic
-    write_text(out / "params.toml", to_toml(params))
+    write_text(out / "params.toml", to_toml(params) + robot_toml)
     write_json(out / "metrics.json", result.metrics)
 
 
@@ -163,6 +163,17 @@ def phase(text: str) -> None:
     print(f"irp6: {text}", file=sys.stderr, flush=True)
 
 
+def add_scenario_options(p: argparse.ArgumentParser) -> None:
+    """``--scenario NAME`` (the robot's, checked when the robot is known) and
+    ``--scenario-file FILE.toml`` (:func:`scenario_from_args` reads them)."""
+    p.add_argument("--scenario", default=None, metavar="NAME",
+                   help="scenario: paper or limits on the IRp-6 (default paper), reach or limits on another arm "
+                   "(default reach)")  # fmt: skip
+    p.add_argument("--scenario-file", default=None, metavar="FILE.toml",
+                   help="your own move: TOML with goal and optional start (keyframe name or pose), move_time [s], "
+                   "duration [s], profile (cubic, quintic, septic), name")  # fmt: skip
+
+
 def add_duration_option(p: argparse.ArgumentParser) -> None:
     """``--duration``: the simulated time, in place of the scenario's."""
     from irp6_mj.simulation.scenarios import MAX_DURATION_S
@@ -176,16 +187,25 @@ MIN_CONTROL_STEPS = 5
 """Shortest ``--duration`` in control steps: a shorter run has no metrics worth the name."""
 
 
-def scenario_from_args(args: argparse.Namespace, Ts: float | None = None) -> Any:
-    """The scenario the options name, with ``--duration`` applied (validated: at least
-    :data:`MIN_CONTROL_STEPS` control periods ``Ts`` [s] when ``Ts`` is given).
+def scenario_from_args(args: argparse.Namespace, Ts: float | None = None, robot: Any = None) -> Any:
+    """The scenario the options name for ``robot`` (None: the IRp-6): ``--scenario`` (by
+    default ``paper`` on the IRp-6, ``reach`` on another arm) or ``--scenario-file``, with
+    ``--duration`` applied (validated: at least :data:`MIN_CONTROL_STEPS` control periods
+    ``Ts`` [s] when ``Ts`` is given).
 
     Raises:
-        ParameterError: naming ``--duration``, its value and the allowed range.
+        ParameterError: naming the option, its value and what is allowed.
     """
-    from irp6_mj.simulation.scenarios import MAX_DURATION_S, get_scenario
+    from irp6_mj.simulation.scenarios import MAX_DURATION_S, get_scenario, load_scenario_file
 
-    sc = get_scenario(args.scenario)
+    file = getattr(args, "scenario_file", None)
+    if file is not None:
+        if args.scenario is not None:
+            raise ParameterError("--scenario and --scenario-file name two scenarios; expected one of them")
+        sc = load_scenario_file(file, robot)
+    else:
+        irp6 = robot is None or robot.is_irp6
+        sc = get_scenario(args.scenario or ("paper" if irp6 else "reach"), robot)
     duration = getattr(args, "duration", None)
     if duration is None:
         return sc

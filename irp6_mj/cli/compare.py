@@ -1,5 +1,6 @@
-"""``irp6 compare``: every controller on one scenario; the comparison table, and on request
-each run's files, the figures and the videos."""
+"""``irp6 compare``: every controller on one scenario of the IRp-6 or of any arm
+(``--robot``); the comparison table, and on request each run's files, the figures and the
+videos."""
 
 from __future__ import annotations
 
@@ -10,6 +11,7 @@ from typing import Any
 
 from irp6_mj.cli.common import (
     add_duration_option,
+    add_scenario_options,
     phase,
     print_table,
     report_divergence,
@@ -17,7 +19,7 @@ from irp6_mj.cli.common import (
     write_run,
 )
 from irp6_mj.cli.outputs import output_folder
-from irp6_mj.cli.params import add_params_options, params_from_args
+from irp6_mj.cli.params import add_params_options, add_robot_option, params_from_args, robot_from_args, robot_toml
 
 SHOWN = ("ctc-pd", "mpc", "hybrid")
 """The controllers of the videos (the paper's three)."""
@@ -57,8 +59,9 @@ def main(args: argparse.Namespace) -> int:
 
     if args.video:
         check_video_options(args.width, args.height)
-    params, label = params_from_args(args)
-    scenario = scenario_from_args(args, params.Ts)
+    robot = robot_from_args(args)
+    params, label = params_from_args(args, robot)
+    scenario = scenario_from_args(args, params.Ts, robot)
     with ExitStack() as stack:
         out = stack.enter_context(output_folder(args.out, command="irp6 compare"))
         vdir = None
@@ -66,19 +69,19 @@ def main(args: argparse.Namespace) -> int:
             vdir = (out / "videos" if args.video_dir is None
                     else stack.enter_context(output_folder(args.video_dir, "--video-dir", "irp6 compare")))  # fmt: skip
         phase(f"running {', '.join(CONTROLLERS)} on {scenario.name} ({scenario.duration:g} s)")
-        results = compare(scenario, params, params_name=label)
+        results = compare(scenario, params, params_name=label, robot=robot)
         rows = [r.metrics for r in results.values()]
         if args.logs:
             for name, result in results.items():
-                write_run(out / name, result, params)
+                write_run(out / name, result, params, robot_toml(args, robot))
         write_json(out / "compare.json", rows)
         if args.plots:
             phase("writing figures")
-            write_figures(results, out, f"{args.scenario} ({label})")
+            write_figures(results, out, f"{scenario.name} ({label})")
         if vdir is not None:
             phase("rendering videos")
             vdir.mkdir(exist_ok=True)
-            write_videos(results, vdir, args.width, args.height)
+            write_videos(results, vdir, args.width, args.height, robot.plant)
     print_table(rows)
     print(f"wrote {args.out}/compare.json" + (", the logs" if args.logs else "") + (", the figures" if args.plots else "")
           + (f" and the videos in {args.video_dir or args.out + '/videos'}" if args.video else ""))  # fmt: skip
@@ -94,8 +97,9 @@ def write_figures(results: dict[str, Any], out: Path, caption: str) -> None:
     plot_compare({n: r.log for n, r in results.items()}, out / "compare.png")
 
 
-def write_videos(results: dict[str, Any], vdir: Path, width: int, height: int) -> None:
-    """One video per controller of :data:`SHOWN` and the side-by-side ``compare.mp4``.
+def write_videos(results: dict[str, Any], vdir: Path, width: int, height: int, model: Any = None) -> None:
+    """One video per controller of :data:`SHOWN` and the side-by-side ``compare.mp4``, of
+    ``model`` (the runs' plant; default the IRp-6's ``models/scene.xml``).
 
     Each controller's frames are drawn once, for its own video and its panel; every
     video uses one camera fitted to the runs of all the controllers in ``results``.
@@ -107,7 +111,7 @@ def write_videos(results: dict[str, Any], vdir: Path, width: int, height: int) -
     from irp6_mj.visual.floor import check_floor
     from irp6_mj.visual.video import clip_times, render_videos, scenario_camera
 
-    model = load_model()
+    model = load_model() if model is None else model
     logs = {n: r.log for n, r in results.items()}
     camera = scenario_camera(model, {n: logs[n] for n in SHOWN}, width=width, height=height)
     times = clip_times(logs, 30)
@@ -127,12 +131,13 @@ def write_videos(results: dict[str, Any], vdir: Path, width: int, height: int) -
 
 def add_parser(subparsers: Any) -> argparse.ArgumentParser:
     """Add ``irp6 compare`` to the sub-parsers of :func:`irp6_mj.cli.build_parser`."""
-    from irp6_mj.simulation.scenarios import SCENARIOS, scenario_help
+    from irp6_mj.simulation.scenarios import scenario_help
 
     p = subparsers.add_parser("compare", help="run every controller on one scenario and compare",
                               description="Run every controller on one scenario and compare them. Scenarios: "
                               + scenario_help() + ".")  # fmt: skip
-    p.add_argument("--scenario", default="paper", choices=sorted(SCENARIOS), help="scenario (default paper)")
+    add_robot_option(p)
+    add_scenario_options(p)
     add_duration_option(p)
     p.add_argument("--out", default="runs/compare", help="output folder for compare.json, the logs, figures and "
                    "videos, replaced whole (default runs/compare)")  # fmt: skip

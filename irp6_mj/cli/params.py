@@ -1,4 +1,5 @@
-"""The parameter options every simulating sub-command shares: --params, --params-file, --set."""
+"""The parameter and robot options every simulating sub-command shares: --robot, --params,
+--params-file (its ``[robot]`` table completes the robot's model) and --set."""
 
 from __future__ import annotations
 
@@ -9,26 +10,96 @@ from irp6_mj.control.overrides import load_overrides, parse_assignment, with_ove
 from irp6_mj.control.params import ControllerSet
 from irp6_mj.control.sets import PARAMETER_SET_NAMES, parameter_set
 
+ROBOT_TABLE = "robot"
+"""The parameter file's table read by :func:`robot_from_args`, not a controller parameter."""
+
+
+def add_robot_option(p: argparse.ArgumentParser) -> None:
+    """Add ``--robot`` to a sub-command's parser."""
+    p.add_argument("--robot", default=None, metavar="FILE|menagerie:NAME",
+                   help="the arm: an MJCF file or menagerie:NAME[/ENTRY], converted to torque motors "
+                   "(docs/your-own-arm.md); --params-file's [robot] table completes it (default: the IRp-6)")  # fmt: skip
+
 
 def add_params_options(p: argparse.ArgumentParser) -> None:
     """Add ``--params``, ``--params-file`` and ``--set`` to a sub-command's parser."""
-    p.add_argument("--params", default="paper", choices=PARAMETER_SET_NAMES, help="parameter set (default: paper)")
-    p.add_argument("--params-file", help="TOML file of overrides: tables [ctc-pd], [computed-torque], [mpc], [hybrid]")
+    p.add_argument("--params", default=None, choices=PARAMETER_SET_NAMES,
+                   help="the IRp-6's parameter set (default: paper; another arm runs with the defaults derived "
+                   "from its model)")  # fmt: skip
+    p.add_argument("--params-file", help="TOML file of overrides: key joints, tables [ctc-pd], [computed-torque], "
+                   "[mpc], [hybrid], and [robot] (torque_limit, torque_rate_limit, joints, start) with --robot")  # fmt: skip
     p.add_argument("--set", action="append", metavar="KEY=VALUE", help="override one parameter, e.g. mpc.Np=20")
 
 
-def params_from_args(args: argparse.Namespace) -> tuple[ControllerSet, str]:
-    """The validated parameter set the options name, and its label for the metrics.
+def _file(args: argparse.Namespace) -> dict[str, Any]:
+    return load_overrides(args.params_file) if getattr(args, "params_file", None) else {}
+
+
+def robot_from_args(args: argparse.Namespace) -> Any:
+    """The :class:`~irp6_mj.model.robots.Robot` that ``--robot`` names (the IRp-6 without
+    it), completed by the ``[robot]`` table of ``--params-file``.
+
+    Raises:
+        ModelError: a model that cannot be found or converted (one line naming it).
+        ParameterError: a ``[robot]`` table that does not fit, or one given for the IRp-6.
+    """
+    from irp6_mj.model.arm_options import robot_options
+    from irp6_mj.model.robots import load_robot
+
+    options = robot_options(_file(args).get(ROBOT_TABLE))
+    return load_robot(getattr(args, "robot", None), options)
+
+
+def params_from_args(args: argparse.Namespace, robot: Any = None) -> tuple[ControllerSet, str]:
+    """The validated parameter set the options name for ``robot`` (None or the IRp-6: the
+    named set, ``paper`` by default; any other arm: the defaults derived from its model,
+    :func:`~irp6_mj.control.defaults.default_parameters`), and its label for the metrics.
 
     Raises:
         ParameterError: naming the key, the value and what is allowed.
     """
-    base = parameter_set(args.params)
-    overrides: dict[str, Any] = {}
-    if args.params_file:
-        overrides.update(load_overrides(args.params_file))
+    from irp6_mj.errors import ParameterError
+
+    irp6 = robot is None or robot.is_irp6
+    if irp6:
+        name = args.params or "paper"
+        base = parameter_set(name)
+    else:
+        if args.params is not None:
+            raise ParameterError(f"--params {args.params} is a parameter set of the IRp-6; {robot.name!r} runs with "
+                                 "the defaults derived from its model (change them with --params-file or --set)")  # fmt: skip
+        from irp6_mj.control.defaults import default_parameters
+
+        name, base = "defaults", default_parameters(robot)
+    overrides = {k: v for k, v in _file(args).items() if k != ROBOT_TABLE}
     for text in args.set or []:
         key, value = parse_assignment(text)
+        if key == ROBOT_TABLE or key.startswith(ROBOT_TABLE + "."):
+            raise ParameterError(f"--set {text!r}: the robot's options go in --params-file's [robot] table")
         overrides[key] = value
-    label = args.params + ("+overrides" if overrides else "")
-    return (with_overrides(base, overrides) if overrides else base), label
+    label = name + ("+overrides" if overrides else "")
+    params = with_overrides(base, overrides) if overrides else base
+    if params.joints != base.joints:
+        raise ParameterError(f"joints = {list(params.joints)} in the parameters; the robot "
+                             f"{robot.name if robot is not None else 'irp6'!r} has joints {list(base.joints)}")  # fmt: skip
+    return params, label
+
+
+def robot_toml(args: argparse.Namespace, robot: Any) -> str:
+    """The lines a run's ``params.toml`` gets for ``robot``: for an arm that is not the
+    IRp-6, a comment naming ``--robot`` and the ``[robot]`` table ``--params-file`` gave
+    (each key it set), so ``--robot ... --params-file params.toml`` repeats the run."""
+    from dataclasses import fields
+
+    from irp6_mj.control.overrides import toml_value
+    from irp6_mj.model.arm_options import robot_options
+
+    if robot is None or robot.is_irp6:
+        return ""
+    options = robot_options(_file(args).get(ROBOT_TABLE))
+    lines = ["", f"# the robot: --robot {robot.source}", f"[{ROBOT_TABLE}]"]
+    for f in fields(options):
+        value = getattr(options, f.name)
+        if value is not None:
+            lines.append(f"{f.name} = {toml_value(value)}")
+    return "\n".join(lines) + "\n"

@@ -12,7 +12,6 @@ import numpy as np
 from irp6_mj.control.params import PdGains
 from irp6_mj.control.reference import TrajectoryPoint
 from irp6_mj.model.dynamics import MujocoDynamics
-from irp6_mj.model.params import NJ
 from irp6_mj.model.terms import DynamicsTerms
 
 
@@ -125,12 +124,12 @@ class QpController(Controller):
 
 
 class JointPdController(Controller):
-    """A controller with diagonal PD gains on all six joints (CTC-PD, computed torque).
+    """A controller with diagonal PD gains on every joint of the arm (CTC-PD, computed torque).
 
     Args:
         dynamics: the dynamics-terms function.
         Ts: control period [s].
-        gains: diagonal gains Kp [1/s^2] and Kv [1/s], six each.
+        gains: diagonal gains Kp [1/s^2] and Kv [1/s], one per joint each.
     """
 
     def __init__(self, dynamics: MujocoDynamics, Ts: float, gains: PdGains) -> None:
@@ -138,7 +137,8 @@ class JointPdController(Controller):
         self.set_gains(gains)
 
     def set_gains(self, gains: PdGains) -> None:
-        """Replace Kp, Kv (validated: six non-negative entries each)."""
-        self.gains = gains.validated(NJ, self.name)
+        """Replace Kp, Kv (validated: one non-negative entry per joint of
+        ``dynamics.limits`` each)."""
+        self.gains = gains.validated(self.dynamics.limits.n, self.name)
         self._kp = np.asarray(self.gains.kp)
         self._kv = np.asarray(self.gains.kv)

@@ -30,7 +30,6 @@ from irp6_mj.control.mpc import LinearMpc, MpcBackedController, ProblemSpec, bui
 from irp6_mj.control.params import HybridParams, MpcParams, PdGains
 from irp6_mj.control.reference import TrajectoryPoint
 from irp6_mj.model.dynamics import MujocoDynamics
-from irp6_mj.model.params import NJ
 
 
 class HybridController(MpcBackedController):
@@ -59,7 +58,8 @@ class HybridController(MpcBackedController):
         self.params: HybridParams | None = None
         self._ref_q: np.ndarray | None = None
         self._ref_qd: np.ndarray | None = None
-        self._tau = np.zeros(NJ)
+        self._n = dynamics.limits.n
+        self._tau = np.zeros(self._n)
         self._coupling: CouplingPredictor | None = None
         self.set_params(params)
 
@@ -75,7 +75,7 @@ class HybridController(MpcBackedController):
         Raises:
             ParameterError: if a value is out of range (the controller is unchanged).
         """
-        params = params.validated()
+        params = params.validated(self.dynamics.limits.names)
         old, old_mpc = self.params, self.mpc
         pd = np.array(params.pd_joints, dtype=int)
         mp = np.array(params.mpc_joints, dtype=int)
@@ -101,7 +101,7 @@ class HybridController(MpcBackedController):
 
     def set_gains(self, gains: PdGains) -> None:
         """Replace the PD gains (validated: one non-negative kp, kv per PD joint)."""
-        self.params = replace(self.params, gains=gains).validated()
+        self.params = replace(self.params, gains=gains).validated(self.dynamics.limits.names)
         self._set_gains(self.params.gains)
 
     def set_mpc_params(self, mpc: MpcParams) -> None:
@@ -114,9 +114,9 @@ class HybridController(MpcBackedController):
         M0pd = self.M0[np.ix_(pd, pd)]
         self._kp, self._kv, self._M0pd = kp, kv, M0pd
         # u_pd = uff_k - Kq q - Kqd qd,  uff_k = M0pd (kp q_d + kv qd_d) + bias0_pd.
-        self._Kq = np.zeros((pd.size, NJ))
+        self._Kq = np.zeros((pd.size, self._n))
         self._Kq[:, pd] = M0pd * kp
-        self._Kqd = np.zeros((pd.size, NJ))
+        self._Kqd = np.zeros((pd.size, self._n))
         self._Kqd[:, pd] = M0pd * kv
         self._bias_pd = self.bias0[pd]
         self._load_feedforward()
@@ -153,7 +153,7 @@ class HybridController(MpcBackedController):
         return uff[k if k < uff.shape[0] else -1] - self._Kq @ q - self._Kqd @ qd
 
     def compute(self, k: int, q: np.ndarray, qd: np.ndarray) -> np.ndarray:
-        tau = np.empty(NJ)
+        tau = np.empty(self._n)
         if self._coupling is None:
             tau[self._mp] = self.mpc.step(k, q, qd)
         else:

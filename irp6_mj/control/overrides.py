@@ -56,7 +56,9 @@ def with_overrides(base: ControllerSet, overrides: dict[str, Any]) -> Controller
 
 
 def load_overrides(path: str | Path) -> dict[str, Any]:
-    """Read a TOML parameter file (tables ``[ctc-pd]``, ``[mpc]``, ``[hybrid]``, key ``Ts``)."""
+    """Read a TOML parameter file (tables ``[ctc-pd]``, ``[mpc]``, ``[hybrid]``, keys ``Ts``
+    and ``joints``; a ``[robot]`` table is the robot's, read by
+    :func:`irp6_mj.model.arm_options.load_robot_options`)."""
     from irp6_mj.io import read_toml
 
     return read_toml(path, "parameter file")
@@ -74,7 +76,8 @@ def parse_assignment(text: str) -> tuple[str, Any]:
     return key.strip(), value
 
 
-def _toml_value(value: Any) -> str:
+def toml_value(value: Any) -> str:
+    """``value`` (a bool, number, string or flat sequence) as a TOML value that reads back exactly."""
     if isinstance(value, bool):
         return "true" if value else "false"
     if isinstance(value, (int, np.integer)):
@@ -84,7 +87,7 @@ def _toml_value(value: Any) -> str:
     if isinstance(value, str):
         return json.dumps(value)  # a TOML basic string
     if isinstance(value, (list, tuple, np.ndarray)):
-        return "[" + ", ".join(_toml_value(v) for v in value) + "]"
+        return "[" + ", ".join(toml_value(v) for v in value) + "]"
     raise TypeError(f"cannot write {value!r} as TOML")
 
 
@@ -93,7 +96,7 @@ def to_toml(params: ControllerSet) -> str:
     back, and :func:`with_overrides` of it on any named set gives ``params`` exactly (a
     value that is None, the default, is left out)."""
     lines = ["# Parameter set of a run, every value resolved (irp6 ... --params-file this file).",
-             f"Ts = {_toml_value(params.Ts)}"]  # fmt: skip
+             f"Ts = {toml_value(params.Ts)}", f"joints = {toml_value(params.joints)}"]  # fmt: skip
 
     def table(name: str, record: Any) -> None:
         lines.extend(["", f"[{name}]"])
@@ -105,7 +108,7 @@ def to_toml(params: ControllerSet) -> str:
             if hasattr(value, "__dataclass_fields__"):
                 nested.append((f"{name}.{f.name}", value))
             else:
-                lines.append(f"{f.name} = {_toml_value(value)}")
+                lines.append(f"{f.name} = {toml_value(value)}")
         for sub, value in nested:
             table(sub, value)
 

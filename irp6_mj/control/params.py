@@ -13,8 +13,11 @@ from typing import Any
 import numpy as np
 
 from irp6_mj.errors import ParameterError
-from irp6_mj.model.params import NJ
+from irp6_mj.model.limits import IRP6_LIMITS
 from irp6_mj.validation import WEIGHT_MAX, WEIGHT_WHY, check_real, parameter_vector
+
+IRP6_JOINTS: tuple[str, ...] = IRP6_LIMITS.names
+"""The IRp-6's joint names, j1..j6: the joints of :class:`ControllerSet`'s default."""
 
 TS_MIN, TS_MAX = 1e-3, 20e-3
 """Allowed control period [s] (the paper's c2d range, Reading 14)."""
@@ -102,7 +105,8 @@ class MpcParams:
         T_ref: reference-trajectory time constant [s], >= 0 (0: track q_d directly).
         du_max: input-increment bound per step [N m], > 0, one per MPC joint (not in
             the paper; default ``None``: the torque limits of eq. 5, so a full reversal
-            takes two steps).
+            takes two steps). The MPC uses ``min(du_max, torque_rate_limit x Ts)`` with
+            the arm's torque-rate limit (``dynamics.limits``; none on the IRp-6).
         soft_limits: ``"exact"`` (default): the Table 1 limits hold in the plan whenever
             a plan can keep them, otherwise the joints cross them by the least possible
             total (:mod:`irp6_mj.control.mpc.soft_limits`); ``"penalty"``: the classic
@@ -206,7 +210,8 @@ class HybridParams:
     """Hybrid controller of eq. 14 (Reading 19).
 
     Attributes:
-        pd_joints: joints (0-based) under CTC-PD; the others are under MPC.
+        pd_joints: joints under CTC-PD, 0-based indices or joint names (a validated
+            record holds sorted indices); the others are under MPC.
         gains: PD gains of the CTC-PD joints.
         mpc: MPC tuning for the remaining joints.
         coupling: how the MPC sees the torque the PD joints' motion exerts on its joints
@@ -216,35 +221,50 @@ class HybridParams:
             :mod:`~irp6_mj.control.coupling`).
     """
 
-    pd_joints: tuple[int, ...] = (0, 1, 2)
+    pd_joints: tuple[int | str, ...] = (0, 1, 2)
     gains: PdGains = field(default_factory=lambda: PdGains(kp=(1700.0, 1700.0, 20000.0), kv=(48.0, 48.0, 56.0)))
     mpc: MpcParams = field(default_factory=lambda: MpcParams(psi=(800.0, 700.0, 1000.0), lam=(100e-6, 200e-6, 500e-6)))
     coupling: str = "estimated"
 
     @property
     def mpc_joints(self) -> tuple[int, ...]:
-        return tuple(j for j in range(NJ) if j not in self.pd_joints)
+        """The joints under the MPC: those not in :attr:`pd_joints`, of the arm the record
+        was validated for (:meth:`validated`); of the IRp-6's six on a record not validated."""
+        n = self.__dict__.get("_n", len(IRP6_JOINTS))
+        return tuple(j for j in range(n) if j not in self.pd_joints)
 
-    def validated(self) -> HybridParams:
+    def validated(self, joints: tuple[str, ...] | int = IRP6_JOINTS) -> HybridParams:
+        """A checked copy for the arm whose joints are ``joints`` (names, root to tip, or
+        their number): ``pd_joints`` may name joints or give 0-based indices; the copy
+        holds sorted indices, and :attr:`mpc_joints` the rest.
+
+        Raises:
+            ParameterError: naming the key, the value and what is allowed.
+        """
+        names = tuple(f"joint {i}" for i in range(joints)) if isinstance(joints, int) else tuple(joints)
+        n = len(names)
+        expected = (f"distinct joint indices 0..{n - 1} or names {list(names)}, leaving at least one joint to "
+                    "each controller")  # fmt: skip
+        items = [self.pd_joints] if isinstance(self.pd_joints, (str, int)) else self.pd_joints
         try:
-            pd = tuple(sorted(int(j) for j in self.pd_joints))
+            pd = tuple(sorted(names.index(j) if isinstance(j, str) else int(j) for j in items))
         except (TypeError, ValueError):
-            raise ParameterError(
-                f"hybrid.pd_joints must be a list of joint indices 0..5, got {self.pd_joints!r}"
-            ) from None
-        if len(set(pd)) != len(pd) or any(j < 0 or j >= NJ for j in pd) or not (0 < len(pd) < NJ):
-            raise ParameterError(
-                f"hybrid.pd_joints must be distinct joint indices in 0..5 leaving at least one joint "
-                f"to each controller, got {self.pd_joints!r}"
-            )
+            raise ParameterError(f"hybrid.pd_joints must be {expected}, got {self.pd_joints!r}") from None
+        if any(isinstance(j, bool) for j in items):
+            raise ParameterError(f"hybrid.pd_joints must be {expected}, got {self.pd_joints!r}")
+        if len(set(pd)) != len(pd) or any(j < 0 or j >= n for j in pd) or not (0 < len(pd) < n):
+            raise ParameterError(f"hybrid.pd_joints must be {expected}, got {self.pd_joints!r}")
         if self.coupling not in COUPLINGS:
             raise ParameterError(f"hybrid.coupling must be one of {list(COUPLINGS)}, got {self.coupling!r}")
         out = replace(self, pd_joints=pd)
-        return replace(
+        object.__setattr__(out, "_n", n)
+        out = replace(
             out,
             gains=self.gains.validated(len(pd), "hybrid.gains"),
             mpc=self.mpc.validated(out.mpc_joints, "hybrid.mpc"),
         )
+        object.__setattr__(out, "_n", n)
+        return out
 
 
 PAPER_CTC_GAINS = PdGains(kp=(1300.0, 1350.0, 1550.0, 1100.0, 1100.0, 1300.0), kv=(27.0, 24.0, 25.0, 22.0, 24.0, 25.0))
@@ -260,12 +280,18 @@ parameter file and of a ``--set`` key)."""
 class ControllerSet:
     """One parameter set for every controller, plus the control period.
 
+    The default is the paper's set for the IRp-6; the set of any other arm comes from
+    :func:`irp6_mj.control.defaults.default_parameters`.
+
     Attributes:
         Ts: control period [s] in [0.001, 0.02].
         ctc_pd: gains of eq. 7.
         computed_torque: gains of the full computed-torque baseline.
         mpc: linear MPC tuning.
         hybrid: hybrid tuning.
+        joints: the names of the arm's joints, root to tip (default the IRp-6's j1..j6):
+            every per-joint vector of the set has one entry per joint (the MPC's and the
+            hybrid's per MPC or PD joint), and the hybrid's split may name them.
     """
 
     Ts: float = 0.01
@@ -273,16 +299,34 @@ class ControllerSet:
     computed_torque: PdGains = PAPER_CTC_GAINS
     mpc: MpcParams = field(default_factory=MpcParams)
     hybrid: HybridParams = field(default_factory=HybridParams)
+    joints: tuple[str, ...] = IRP6_JOINTS
+
+    @property
+    def n(self) -> int:
+        """Number of joints."""
+        return len(self.joints)
 
     def section(self, controller: str) -> PdGains | MpcParams | HybridParams:
         """The parameters of ``controller`` (a name of :data:`CONTROLLER_SECTIONS`)."""
         return getattr(self, CONTROLLER_SECTIONS[controller])
 
     def validated(self) -> ControllerSet:
+        """A checked copy, every vector sized by :attr:`joints`.
+
+        Raises:
+            ParameterError: naming the key, the value and what is allowed.
+        """
+        joints = self.joints
+        if (isinstance(joints, str) or not isinstance(joints, (list, tuple)) or not joints
+                or not all(isinstance(j, str) and j for j in joints) or len(set(joints)) != len(joints)):  # fmt: skip
+            raise ParameterError(f"joints must be a list of distinct joint names, got {joints!r}")
+        joints = tuple(joints)
+        n = len(joints)
         return ControllerSet(
             Ts=check_ts(self.Ts),
-            ctc_pd=self.ctc_pd.validated(NJ, "ctc-pd"),
-            computed_torque=self.computed_torque.validated(NJ, "computed-torque"),
-            mpc=self.mpc.validated(tuple(range(NJ)), "mpc"),
-            hybrid=self.hybrid.validated(),
+            ctc_pd=self.ctc_pd.validated(n, "ctc-pd"),
+            computed_torque=self.computed_torque.validated(n, "computed-torque"),
+            mpc=self.mpc.validated(tuple(range(n)), "mpc"),
+            hybrid=self.hybrid.validated(joints),
+            joints=joints,
         )

@@ -4,8 +4,10 @@ The model's ``opt.timestep`` (``models/irp6.xml``: 5 ms, RK4) is the largest phy
 step; each control period Ts is split into ``ceil(Ts / timestep)`` equal sub-steps (the
 loop steps its own copy of the plant model with ``opt.timestep`` set to that sub-step). The choice is checked by the
 convergence test ``tests/test_closed_loop.py::test_physics_timestep_converged``. The
-controller's command is written to ``data.ctrl``; the actuators clamp it to eq. 5, and
-a request beyond the limit is logged as saturation. All sub-steps of one control period
+controller's command is written to ``data.ctrl``; the actuators clamp it to eq. 5 (the
+arm's torque limits), and a request beyond the limit is logged as saturation. An arm with
+a torque-rate limit (``limits.torque_rate_limit``) has its torque's change per step
+bounded as well (:mod:`~irp6_mj.simulation.rate_limit`), for every controller. All sub-steps of one control period
 advance in a single ``mj_step(..., nstep)`` call.
 
 The run stops as diverged (:attr:`ClosedLoop.status`, :attr:`ClosedLoop.diverged_reason`)
@@ -29,6 +31,8 @@ import numpy as np
 from irp6_mj.control.base import Controller
 from irp6_mj.control.reference import TrajectoryPoint
 from irp6_mj.errors import ParameterError, StateError
+from irp6_mj.model.limits import IRP6_LIMITS, ArmLimits
+from irp6_mj.simulation.rate_limit import TorqueRateLimiter, rate_limited
 from irp6_mj.simulation.trajectory import JointTrajectory
 from irp6_mj.validation import check_vector
 
@@ -54,7 +58,7 @@ its own check in the loop."""
 SensorModel = Callable[[int, np.ndarray, np.ndarray], tuple[np.ndarray, np.ndarray]]
 """(k, q, qd) -> measured (q, qd): noise or faults on the controller's measurements."""
 Disturbance = Callable[[float], np.ndarray]
-"""t -> external joint torque [N m] (6,) added to the plant as ``qfrc_applied``."""
+"""t -> external joint torque [N m] (n,) added to the plant as ``qfrc_applied``."""
 ActuatorModel = Callable[[int, np.ndarray], np.ndarray]
 """(k, commanded torque [N m]) -> torque [N m] written to the actuators (lag, noise); the
 log keeps the controller's command as ``tau_cmd`` and the applied torque as ``tau``."""
@@ -66,13 +70,15 @@ class RunLog:
 
     Attributes:
         t: times [s], (K,).
-        q, qd: measured joint positions [rad] and velocities [rad/s], (K, 6).
-        q_d, qd_d: desired positions and velocities, (K, 6).
-        tau_cmd: commanded torque [N m], (K, 6).
-        tau: applied (saturated) torque [N m], (K, 6).
+        q, qd: measured joint positions [rad] and velocities [rad/s], (K, n).
+        q_d, qd_d: desired positions and velocities, (K, n).
+        tau_cmd: commanded torque [N m], (K, n).
+        tau: applied (saturated, rate-limited) torque [N m], (K, n).
         compute_time: controller wall time per step [s], (K,).
         qp_iterations: QP solver iterations per step (0: no solve), (K,).
-        q_final, qd_final: state after the last step, (6,).
+        q_final, qd_final: state after the last step, (n,).
+        limits: the arm's joints (names, torque and rate limits, ranges); the IRp-6's by
+            default. Metrics, plots and videos read them from here.
     """
 
     t: np.ndarray
@@ -86,6 +92,7 @@ class RunLog:
     qp_iterations: np.ndarray
     q_final: np.ndarray
     qd_final: np.ndarray
+    limits: ArmLimits = IRP6_LIMITS
 
     @property
     def duration(self) -> float:
@@ -111,7 +118,7 @@ class RunLog:
             times: sample times [s], (N,).
 
         Returns:
-            ``(q, q_d)``, each of shape ``(N, 6)``.
+            ``(q, q_d)``, each of shape ``(N, n)``.
         """
         t = np.asarray(self.t, float)
         t_ext = np.append(t, self.duration)
@@ -122,19 +129,25 @@ class RunLog:
         return q, q_d
 
     def save(self, path: str) -> None:
-        """Write the log as ``.npz`` (to a temporary name, then renamed)."""
+        """Write the log as ``.npz`` (to a temporary name, then renamed): every array, and
+        the limits as ``joint_names``, ``torque_limit``, ``torque_rate_limit``, ``q_min``
+        and ``q_max``."""
         from irp6_mj.io import atomic_path
 
+        arrays = {k: v for k, v in self.__dict__.items() if k != "limits"}
+        lim = self.limits
+        arrays.update(joint_names=np.array(lim.names), torque_limit=lim.torque_limit, q_min=lim.q_min,
+                      q_max=lim.q_max, torque_rate_limit=lim.torque_rate_limit)  # fmt: skip
         with atomic_path(path) as tmp:
             with open(tmp, "wb") as fh:
-                np.savez(fh, **self.__dict__)
+                np.savez(fh, **arrays)
 
 
 class ClosedLoop:
     """Steppable simulation of one controller on one trajectory.
 
     Args:
-        model: compiled IRp-6 model (the plant).
+        model: compiled torque-driven model (the plant: the IRp-6's or any arm's).
         controller: the controller (its dynamics may come from another model).
         trajectory: the desired move.
         duration: simulated time [s].
@@ -142,6 +155,8 @@ class ClosedLoop:
         sensor: optional measurement model (noise, faults).
         disturbance: optional external torque on the plant.
         actuator: optional actuator model between the controller and the plant.
+        limits: the plant's joints (default the controller's ``dynamics.limits``); a
+            finite ``torque_rate_limit`` bounds the applied torque's change per step.
 
     Raises:
         ParameterError: if ``duration`` is not a positive number.
@@ -160,6 +175,7 @@ class ClosedLoop:
         sensor: SensorModel | None = None,
         disturbance: Disturbance | None = None,
         actuator: ActuatorModel | None = None,
+        limits: ArmLimits | None = None,
     ) -> None:
         if not (np.isfinite(duration) and duration > 0):
             raise ParameterError(f"duration must be a positive number of seconds, got {duration!r}")
@@ -177,6 +193,10 @@ class ClosedLoop:
         self.sensor = sensor
         self.disturbance = disturbance
         self.actuator = actuator
+        self.limits = controller.dynamics.limits if limits is None else limits.validated()
+        if self.limits.n != model.nv:
+            raise ParameterError(f"limits name {self.limits.n} joints; the plant has nv = {model.nv}")
+        self._rate: TorqueRateLimiter | None = None
         # MuJoCo would reset a non-finite start to the model's home pose without a word.
         check_vector(self.q0, "q0", model.nv)
         check_vector(self.qd0, "qd0", model.nv)
@@ -197,6 +217,9 @@ class ClosedLoop:
         self.data.qpos[:] = self.q0
         self.data.qvel[:] = self.qd0
         mujoco.mj_forward(self.model, self.data)
+        if rate_limited(self.limits):  # before the first step the plant held the start pose
+            tau0 = self.controller.dynamics.gravity(self.q0)
+            self._rate = TorqueRateLimiter(self.limits, self.Ts, tau0)
         self.k = 0
         self.status = "ok"
         self.diverged_reason = ""
@@ -249,7 +272,9 @@ class ClosedLoop:
         bq, bqd, btc, bt = buf["q"], buf["qd"], buf["tau_cmd"], buf["tau"]
         bct, bit = buf["compute_time"], buf["qp_iterations"]
         sensor, disturbance, n_sub, Ts = self.sensor, self.disturbance, self.n_sub, self.Ts
-        actuator = self.actuator
+        actuator, rate = self.actuator, self._rate
+        if rate is not None:  # the plant's rate limit after any actuator model
+            actuator = rate if actuator is None else (lambda k, tau, a=actuator: rate(k, a(k, tau)))
         clock, norm, isfinite, mj_step = time.perf_counter, mujoco.mju_norm, math.isfinite, mujoco.mj_step
         for _ in range(n):
             k = self.k
@@ -342,6 +367,7 @@ class ClosedLoop:
             qp_iterations=self._buf["qp_iterations"][:K].copy(),
             q_final=q_final,
             qd_final=qd_final,
+            limits=self.limits,
         )
 
 

@@ -6,7 +6,9 @@ from typing import Any
 
 import numpy as np
 
-from irp6_mj.model.params import PAPER, limit_violation
+from irp6_mj.errors import ParameterError
+from irp6_mj.model.params import limit_violation
+from irp6_mj.model.robots import IRP6
 from irp6_mj.simulation.closed_loop import RunLog
 from irp6_mj.simulation.scenarios import Scenario
 
@@ -53,11 +55,18 @@ def compute_metrics(
     qp_fallbacks: int = 0,
     qp_solver: str | None = None,
     params: str = "paper",
+    robot: str = IRP6,
     extra: dict[str, Any] | None = None,
 ) -> dict[str, Any]:
-    """Summarise a run. Errors are measured against q_d, limits against Table 1.
+    """Summarise a run. Errors are measured against q_d, limits against the arm's
+    (``log.limits``: eq. 5 and Table 1 on the IRp-6; a joint without a range is never in
+    violation).
 
-    Per-joint lists (six entries): ``rms_error_rad``, ``rms_error_clipped_rad`` (against
+    The run's arm: ``robot`` (its name), ``joint_names`` and ``torque_limit_nm`` (its
+    joints' torque limits, eq. 5 on the IRp-6).
+
+    Per-joint lists (one entry per joint of ``log.limits``, named in ``joint_names``):
+    ``rms_error_rad``, ``rms_error_clipped_rad`` (against
     q_d clipped to Table 1: a joint whose goal lies beyond its range is judged against its
     limit), ``max_error_rad``, ``final_error_rad``
     (|q_d - q| after the last step), ``overshoot_rad`` (furthest travel past the goal in
@@ -79,22 +88,29 @@ def compute_metrics(
         qp_fallbacks: QP solves that fell back to a safe input.
         qp_solver: QP backend used (``None`` for controllers without a QP).
         params: parameter-set name.
+        robot: the arm's name (:attr:`~irp6_mj.model.robots.Robot.name`).
         extra: further keys to merge in.
+
+    Raises:
+        ParameterError: if the log's samples and its limits name different numbers of joints.
     """
-    limit = PAPER.torque_limit
-    q_min, q_max = PAPER.q_min, PAPER.q_max
+    lim = log.limits
+    limit, q_min, q_max, n = lim.torque_limit, lim.q_min, lim.q_max, lim.n
+    if np.shape(log.q)[1:] != (n,):
+        raise ParameterError(f"the log has samples of shape {np.shape(log.q)} but limits of {n} joints "
+                             f"{list(lim.names)}; expected (K, {n})")  # fmt: skip
     K = log.t.size
     Ts = float(log.t[1] - log.t[0]) if K > 1 else 0.0
     if K == 0:
-        zeros = [0.0] * 6
+        zeros = [0.0] * n
         per_joint = dict.fromkeys(
             ("rms_error_rad", "rms_error_clipped_rad", "max_error_rad", "final_error_rad", "overshoot_rad", "max_abs_torque_nm",
              "saturation_fraction", "limit_violation_max_rad", "limit_violation_time_s", "rms_torque_nm",
              "limit_violation_at_start_rad"),
             zeros)  # fmt: skip
-        per_joint["limit_violation_after_entry_rad"] = [None] * 6
+        per_joint["limit_violation_after_entry_rad"] = [None] * n
     else:
-        e = log.q_d - log.q  # (K, 6)
+        e = log.q_d - log.q  # (K, n)
         e_clipped = np.clip(log.q_d, q_min, q_max) - log.q
         delta = scenario.q_goal - scenario.q_start
         direction = np.where(delta >= 0, 1.0, -1.0)
@@ -109,7 +125,7 @@ def compute_metrics(
         final_e = scenario.trajectory()(log.t[-1] + Ts).q - log.q_final
         inside = violation == 0.0
         after_entry: list[float | None] = []
-        for j in range(6):
+        for j in range(n):
             first = int(np.argmax(inside[:, j])) if np.any(inside[:, j]) else None
             after_entry.append(None if first is None else float(np.max(violation[first:, j])))
         per_joint = {
@@ -131,6 +147,9 @@ def compute_metrics(
     out: dict[str, Any] = {
         "controller": controller,
         "scenario": scenario.name,
+        "robot": robot,
+        "joint_names": list(lim.names),
+        "torque_limit_nm": _joint_list(limit),
         "params": params,
         "status": status,
         "duration_s": float(K * Ts),

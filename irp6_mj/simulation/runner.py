@@ -1,4 +1,5 @@
-"""Run one controller on one scenario and summarise it: the engine behind ``irp6 run``."""
+"""Run one controller on one scenario and summarise it: the engine behind ``irp6 run``,
+on the IRp-6 (the default) or any arm (``robot=``, a :class:`~irp6_mj.model.robots.Robot`)."""
 
 from __future__ import annotations
 
@@ -15,8 +16,10 @@ import numpy as np
 from irp6_mj.control import Controller, QpController, make_controller
 from irp6_mj.control.params import ControllerSet
 from irp6_mj.control.sets import resolve_parameter_set
+from irp6_mj.errors import ParameterError
 from irp6_mj.model.dynamics import MujocoDynamics
 from irp6_mj.model.mjcf import load_model
+from irp6_mj.model.robots import Robot
 from irp6_mj.simulation.closed_loop import ActuatorModel, ClosedLoop, Disturbance, RunLog, SensorModel
 from irp6_mj.simulation.metrics import compute_metrics
 from irp6_mj.simulation.scenarios import Scenario, get_scenario
@@ -28,12 +31,12 @@ _Q0_OFFSET: ContextVar[np.ndarray | None] = ContextVar("irp6_q0_offset", default
 @contextmanager
 def initial_state_offset(offset: np.ndarray | None) -> Iterator[None]:
     """Within this block every :func:`run` in this thread starts its plant at the
-    scenario's start pose plus ``offset`` [rad], (6,) (the reference is unchanged; None:
+    scenario's start pose plus ``offset`` [rad], (n,) (the reference is unchanged; None:
     no offset). Ensembles (:mod:`irp6_mj.studies.ensemble`) perturb every run of a study
     this way, however deep the study builds its runs; blocks nest, the innermost wins."""
     value = None if offset is None else np.array(offset, dtype=float)
     if value is not None:
-        check_vector(value, "initial state offset", 6)
+        check_vector(value, "initial state offset", value.size)
     token = _Q0_OFFSET.set(value)
     try:
         yield
@@ -79,11 +82,42 @@ class RunResult:
     controller: Controller | None = None
 
 
+def robot_parameters(robot: Robot | None, params: ControllerSet | str | None) -> tuple[ControllerSet, str | None]:
+    """The validated parameter set a run of ``robot`` (None: the IRp-6) uses, and its
+    label: ``None`` is the robot's default set (the paper's for the IRp-6,
+    :func:`~irp6_mj.control.defaults.default_parameters` for any other arm, ``"defaults"``);
+    a name (``paper``, ``tuned``) is the IRp-6's; a record must name the robot's joints.
+
+    Raises:
+        ParameterError: a named IRp-6 set for another arm, or a set for other joints.
+    """
+    irp6 = robot is None or robot.is_irp6
+    if params is None:
+        if irp6:
+            return resolve_parameter_set("paper"), "paper"
+        from irp6_mj.control.defaults import default_parameters
+
+        return default_parameters(robot), "defaults"
+    if isinstance(params, str):
+        if not irp6:
+            raise ParameterError(f"parameter set {params!r} is the IRp-6's; {robot.name!r} runs with the defaults "
+                                 "derived from its model (leave --params out; docs/your-own-arm.md)")  # fmt: skip
+        return resolve_parameter_set(params), params
+    params = params.validated()
+    names = (robot.limits.names if not irp6 else None) or resolve_parameter_set("paper").joints
+    if params.joints != tuple(names):
+        raise ParameterError(f"the parameter set is for joints {list(params.joints)}; the robot "
+                             f"{robot.name if robot else 'irp6'!r} has {list(names)} (its params.toml, or "
+                             "the defaults of its model, fit it)")  # fmt: skip
+    return params, None
+
+
 def run(
     controller: str,
-    scenario: str | Scenario = "paper",
-    params: ControllerSet | str = "paper",
+    scenario: str | Scenario | None = None,
+    params: ControllerSet | str | None = None,
     *,
+    robot: Robot | None = None,
     plant: mujoco.MjModel | None = None,
     controller_model: mujoco.MjModel | None = None,
     sensor: SensorModel | None = None,
@@ -97,9 +131,13 @@ def run(
 
     Args:
         controller: one of :data:`irp6_mj.control.CONTROLLERS`.
-        scenario: scenario name or object.
-        params: parameter set or its name (``paper``, ``tuned``).
-        plant: the simulated model (default ``models/scene.xml``).
+        scenario: scenario name (of ``robot``'s, :func:`~irp6_mj.simulation.scenarios.scenarios_for`)
+            or object; None: the robot's first (``paper`` for the IRp-6, ``reach`` for another arm).
+        params: parameter set or its name (``paper``, ``tuned``: the IRp-6's); None: the
+            robot's default set (:func:`robot_parameters`).
+        robot: the arm (default None: the IRp-6); its plant, limits (torque, rate and
+            ranges: the actuators' and the controllers') and scenarios.
+        plant: the simulated model (default the robot's, ``models/scene.xml`` for the IRp-6).
         controller_model: the model the controller's dynamics terms read (default: the
             plant's nominal model); differs from ``plant`` in robustness studies.
         sensor: measurement model (noise, faults).
@@ -109,19 +147,22 @@ def run(
         configure: called with the built controller before the run (e.g. fault injection).
         extra: further keys merged into the metrics.
     """
-    sc = get_scenario(scenario) if isinstance(scenario, str) else scenario
-    if isinstance(params, str):
-        params_name = params_name or params
-    params = resolve_parameter_set(params)
-    plant = plant if plant is not None else load_model()
-    dyn = MujocoDynamics(controller_model if controller_model is not None else plant, validate=False)
+    if scenario is None:
+        scenario = "paper" if robot is None or robot.is_irp6 else "reach"
+    sc = get_scenario(scenario, robot) if isinstance(scenario, str) else scenario
+    params, label = robot_parameters(robot, params)
+    params_name = params_name or label
+    if plant is None:
+        plant = robot.plant if robot is not None else load_model()
+    limits = robot.limits if robot is not None else None
+    dyn = MujocoDynamics(controller_model if controller_model is not None else plant, limits=limits, validate=False)
     ctrl = make_controller(controller, dyn, params)
     if configure is not None:
         configure(ctrl)
     offset = _Q0_OFFSET.get()
     q0 = None if offset is None else sc.q_start + offset
     loop = ClosedLoop(plant, ctrl, sc.trajectory(), sc.duration, sensor=sensor, disturbance=disturbance,
-                      actuator=actuator, q0=q0)  # fmt: skip
+                      actuator=actuator, q0=q0, limits=dyn.limits)  # fmt: skip
     t0 = time.perf_counter()
     log = loop.run()
     wall = time.perf_counter() - t0
@@ -143,21 +184,25 @@ def run(
         qp_fallbacks=ctrl.stats.qp_fallbacks,
         qp_solver=ctrl.solver_name if isinstance(ctrl, QpController) else None,
         params=params_name or "custom",
+        robot=robot.name if robot is not None else "irp6",
         extra=more,
     )
     return RunResult(metrics=metrics, log=log, controller=ctrl)
 
 
 def compare(
-    scenario: str | Scenario = "paper",
-    params: ControllerSet | str = "paper",
+    scenario: str | Scenario | None = None,
+    params: ControllerSet | str | None = None,
     controllers: tuple[str, ...] | None = None,
     params_name: str | None = None,
+    robot: Robot | None = None,
 ) -> dict[str, RunResult]:
-    """Run every controller (default :data:`~irp6_mj.control.CONTROLLERS`) on one scenario."""
+    """Run every controller (default :data:`~irp6_mj.control.CONTROLLERS`) on one scenario
+    of ``robot`` (None: the IRp-6), each as :func:`run`."""
     from irp6_mj.control import CONTROLLERS
 
-    plant = load_model()
+    plant = robot.plant if robot is not None else load_model()
     return {
-        name: run(name, scenario, params, plant=plant, params_name=params_name) for name in (controllers or CONTROLLERS)
+        name: run(name, scenario, params, robot=robot, plant=plant, params_name=params_name)
+        for name in (controllers or CONTROLLERS)
     }

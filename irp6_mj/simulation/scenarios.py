@@ -1,16 +1,24 @@
-"""Named scenarios: start pose, goal pose, move time and total simulated time."""
+"""Named scenarios: start pose, goal pose, move time and total simulated time.
+
+The IRp-6 has the paper's ``paper`` and ``limits`` (:data:`SCENARIOS`); any other arm
+gets ``reach`` and ``limits`` derived from its model (:mod:`~irp6_mj.simulation.arm_scenarios`),
+:func:`scenarios_for` either; a user's own move comes from a scenario file
+(:func:`~irp6_mj.simulation.arm_scenarios.load_scenario_file`)."""
 
 from __future__ import annotations
 
 import math
 from dataclasses import dataclass, replace
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from irp6_mj.errors import ParameterError
 from irp6_mj.model.params import KEYFRAMES
 from irp6_mj.simulation.trajectory import JointTrajectory
+
+if TYPE_CHECKING:
+    from irp6_mj.model.robots import Robot
 
 
 @dataclass(frozen=True)
@@ -19,8 +27,8 @@ class Scenario:
 
     Attributes:
         name: scenario name.
-        q_start: start pose [rad], (6,); the robot starts there at rest.
-        q_goal: goal pose [rad], (6,).
+        q_start: start pose [rad or m], (n,); the robot starts there at rest.
+        q_goal: goal pose [rad or m], (n,).
         t_f: move duration [s].
         duration: total simulated time [s] (>= t_f; the goal is held after t_f).
         kind: trajectory polynomial (``quintic`` default).
@@ -90,17 +98,60 @@ SCENARIOS: dict[str, Scenario] = {
 }
 
 
-def get_scenario(name: str) -> Scenario:
-    """Return a named scenario.
+ARM_SCENARIOS = ("reach", "limits")
+"""The scenarios of an arm that is not the IRp-6 (``limits`` where a joint has a range)."""
+
+
+def scenarios_for(robot: Robot | None = None) -> dict[str, Scenario]:
+    """The named scenarios of ``robot`` (None: the IRp-6): :data:`SCENARIOS` for the
+    IRp-6, ``reach`` and ``limits`` for any other arm (derived from its model)."""
+    if robot is None or robot.is_irp6:
+        return dict(SCENARIOS)
+    from irp6_mj.simulation.arm_scenarios import arm_scenarios
+
+    return {name: Scenario(**fields) for name, fields in arm_scenarios(robot).items()}
+
+
+def get_scenario(name: str, robot: Robot | None = None) -> Scenario:
+    """Return a named scenario of ``robot`` (None: the IRp-6).
 
     Raises:
         ParameterError: if the name is unknown.
     """
-    if name not in SCENARIOS:
-        raise ParameterError(f"unknown scenario {name!r}; expected one of {sorted(SCENARIOS)}")
-    return SCENARIOS[name]
+    if robot is None or robot.is_irp6:
+        if name not in SCENARIOS:
+            raise ParameterError(f"unknown scenario {name!r}; expected one of {sorted(SCENARIOS)}")
+        return SCENARIOS[name]
+    if name not in ARM_SCENARIOS:
+        raise ParameterError(f"unknown scenario {name!r} for {robot.name!r}; expected one of {list(ARM_SCENARIOS)} "
+                             "(paper is the IRp-6's), or --scenario-file FILE.toml")  # fmt: skip
+    if name == "limits":
+        from irp6_mj.simulation.arm_scenarios import limits_goal
+
+        limits_goal(robot)  # raises if no joint has a range
+    return scenarios_for(robot)[name]
+
+
+def load_scenario_file(path: str, robot: Robot | None = None) -> Scenario:
+    """The scenario of a TOML scenario file for ``robot`` (None: the IRp-6); its keys:
+    :func:`irp6_mj.simulation.arm_scenarios.scenario_file_fields`.
+
+    Raises:
+        ParameterError: one line naming the key, the value and what is expected.
+    """
+    from irp6_mj.model.robots import irp6_robot
+    from irp6_mj.simulation.arm_scenarios import scenario_file_fields
+
+    return Scenario(**scenario_file_fields(path, robot if robot is not None else irp6_robot(), MAX_DURATION_S))
 
 
 def scenario_help() -> str:
-    """One line per scenario for ``--help``: its start, goal, move time and duration."""
-    return "; ".join(f"{s.name}: {s.description} ({s.duration:g} s simulated)" for s in SCENARIOS.values())
+    """The scenarios for ``--help``: the IRp-6's, one line each (start, goal, move time and
+    duration), then those of any other arm and the scenario file."""
+    irp6 = "; ".join(f"{s.name}: {s.description} ({s.duration:g} s simulated)" for s in SCENARIOS.values())
+    return (
+        f"IRp-6: {irp6}. Any other arm (--robot): reach: the start pose to a goal well inside every range "
+        "(0.5 rad per joint), the move time from the torque limits; limits: as reach, but the joint nearest a "
+        "limit is sent 0.2 rad past it. Or --scenario-file FILE.toml (start, goal, move_time, duration, "
+        "profile = cubic, quintic or septic)"
+    )

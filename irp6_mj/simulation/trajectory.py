@@ -13,7 +13,6 @@ import numpy as np
 
 from irp6_mj.control.reference import TrajectoryPoint
 from irp6_mj.errors import ParameterError
-from irp6_mj.model.params import NJ
 from irp6_mj.validation import check_vector
 
 # Normalised blend s(tau), tau in [0, 1], as polynomial coefficients (highest power first).
@@ -30,8 +29,8 @@ class JointTrajectory:
     """Polynomial point-to-point move.
 
     Args:
-        q_start: start pose q_int [rad], (6,).
-        q_goal: goal pose q_g [rad], (6,).
+        q_start: start pose q_int [rad], (n,), any number n >= 1 of joints.
+        q_goal: goal pose q_g [rad], (n,).
         t_f: duration of the move [s], > 0.
         kind: ``"cubic"``, ``"quintic"`` (default) or ``"septic"``.
     """
@@ -42,8 +41,11 @@ class JointTrajectory:
     kind: str = "quintic"
 
     def __post_init__(self) -> None:
-        object.__setattr__(self, "q_start", check_vector(self.q_start, "q_start", NJ))
-        object.__setattr__(self, "q_goal", check_vector(self.q_goal, "q_goal", NJ))
+        n = len(self.q_start) if np.ndim(self.q_start) >= 1 else 1  # one entry per joint
+        if n < 1:
+            raise ParameterError("q_start must hold one position per joint, got none")
+        object.__setattr__(self, "q_start", check_vector(self.q_start, "q_start", n))
+        object.__setattr__(self, "q_goal", check_vector(self.q_goal, "q_goal", n))
         if not (np.isfinite(self.t_f) and self.t_f > 0):
             raise ParameterError(f"t_f must be a positive duration in seconds, got {self.t_f!r}")
         if self.kind not in _BLENDS:
@@ -60,7 +62,7 @@ class JointTrajectory:
         s = np.polyval(c, tau)
         sd = np.where(moving, np.polyval(dc, tau) / self.t_f, 0.0)
         sdd = np.where(moving, np.polyval(ddc, tau) / self.t_f**2, 0.0)
-        delta = self.q_goal - self.q_start  # (6,)
+        delta = self.q_goal - self.q_start  # (n,)
         q = self.q_start + np.multiply.outer(s, delta)
         qd = np.multiply.outer(sd, delta)
         qdd = np.multiply.outer(sdd, delta)

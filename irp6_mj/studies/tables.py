@@ -26,14 +26,19 @@ def rms_over(values: list[float], joints: range | list[int]) -> float:
 def comparison_table(rows: list[dict[str, Any]]) -> str:
     """A plain-text table of the main metrics, one row per run (units in the header).
 
-    The limit column is the largest violation of Table 1 after each joint first lies
-    inside its range (what the controller does, not what the start pose brings); ``-``
-    where no joint entered.
+    The limit column is the largest violation of Table 1 (the arm's ranges) after each
+    joint first lies inside its range (what the controller does, not what the start pose
+    brings); ``-`` where no joint entered. The two RMS columns split the joints as the
+    hybrid's default does: all but the last min(3, n - 1), and those (j1-3, j4-6 on the
+    IRp-6); the torque column divides by each run's ``torque_limit_nm`` (eq. 5 where a
+    record has none).
     """
     from irp6_mj.model.params import PAPER
 
+    n = len(rows[0]["rms_error_rad"]) if rows else 6
+    split = n - min(3, n - 1)
     head = (
-        f"{'controller':<16}{'status':<9}{'RMS err j1-3':>14}{'RMS err j4-6':>14}{'max|tau|/lim':>13}"
+        f"{'controller':<16}{'status':<9}{f'RMS err j1-{split}':>14}{f'RMS err j{split + 1}-{n}':>14}{'max|tau|/lim':>13}"
         f"{'sat':>7}{'viol after entry':>18}{'ctrl median':>13}{'p99':>10}{'QP fb':>6}"
     )
     units = (
@@ -42,13 +47,13 @@ def comparison_table(rows: list[dict[str, Any]]) -> str:
     lines = [head, units, "-" * len(head)]
     for m in rows:
         rms = np.array(m["rms_error_rad"])
-        tau = np.max(np.array(m["max_abs_torque_nm"]) / PAPER.torque_limit)
+        tau = np.max(np.array(m["max_abs_torque_nm"]) / np.asarray(m.get("torque_limit_nm", PAPER.torque_limit)))
         sat = 100 * float(np.mean(m["saturation_fraction"]))
         entered = [v for v in m["limit_violation_after_entry_rad"] if v is not None]
         viol = f"{max(entered):.4g}" if entered else "-"
         lines.append(
-            f"{m['controller']:<16}{m['status']:<9}{np.sqrt(np.mean(rms[:3] ** 2)):>14.4g}"
-            f"{np.sqrt(np.mean(rms[3:] ** 2)):>14.4g}{tau:>13.3f}{sat:>7.1f}{viol:>18}"
+            f"{m['controller']:<16}{m['status']:<9}{np.sqrt(np.mean(rms[:split] ** 2)):>14.4g}"
+            f"{np.sqrt(np.mean(rms[split:] ** 2)):>14.4g}{tau:>13.3f}{sat:>7.1f}{viol:>18}"
             f"{m['controller_time_us']['median']:>13.1f}{m['controller_time_us']['p99']:>10.1f}{m['qp_fallbacks']:>6d}"
         )
     return "\n".join(lines)

@@ -13,7 +13,6 @@ from irp6_mj.control.mpc.varying import VaryingModelMpc
 from irp6_mj.control.params import MpcParams
 from irp6_mj.control.reference import TrajectoryPoint
 from irp6_mj.model.dynamics import MujocoDynamics
-from irp6_mj.model.params import NJ
 
 
 def build_mpc(dynamics: MujocoDynamics, Ts: float, params: MpcParams, joints: Iterable[int],
@@ -61,7 +60,7 @@ class MpcController(MpcBackedController):
         dynamics: the dynamics-terms function (the controller's model).
         Ts: control period [s].
         params: MPC tuning (validated here for the joints).
-        joints: controlled joints, 0-based (default all six); the others get zero torque.
+        joints: controlled joints, 0-based (default all the arm's); the others get zero torque.
         problem: the problem to solve, or a function of the default one returning it
             (:class:`~irp6_mj.control.mpc.core.LinearMpc`).
     """
@@ -77,9 +76,10 @@ class MpcController(MpcBackedController):
         problem: ProblemSpec = None,
     ) -> None:
         super().__init__(dynamics, Ts)
-        self.joints = tuple(range(NJ)) if joints is None else tuple(int(j) for j in joints)
+        n = self._n = dynamics.limits.n
+        self.joints = tuple(range(n)) if joints is None else tuple(int(j) for j in joints)
         self._idx = np.array(self.joints)
-        self._full = self.joints == tuple(range(NJ))
+        self._full = self.joints == tuple(range(n))
         self.mpc: LinearMpc | None = None
         self._ref: TrajectoryPoint | None = None
         self.problem_of = problem
@@ -119,6 +119,6 @@ class MpcController(MpcBackedController):
         u = self.mpc.step(k, q, qd)
         if self._full:
             return u
-        tau = np.zeros(NJ)
+        tau = np.zeros(self._n)
         tau[self._idx] = u
         return tau

@@ -113,7 +113,9 @@ class LinearMpc:
         self.tau_max = limits.torque_limit[self.joints].copy()
         self.q_min = limits.q_min[self.joints].copy()
         self.q_max = limits.q_max[self.joints].copy()
-        self.du_max = self.tau_max.copy() if pr.du_max is None else np.array(pr.du_max, dtype=float)
+        du_max = self.tau_max.copy() if pr.du_max is None else np.array(pr.du_max, dtype=float)
+        # The actuators' rate limit bounds every increment too: |du| <= rate x Ts.
+        self.du_max = np.minimum(du_max, limits.torque_rate_limit[self.joints] * Ts)
         self.psi = np.asarray(pr.psi, float)
         self.lam = np.asarray(pr.lam, float)
         base = self.default_problem()
