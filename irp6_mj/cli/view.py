@@ -1,33 +1,46 @@
-"""``irp6 view``: MuJoCo's interactive viewer with a controller stepping in real time.
+"""``irp6 view``: MuJoCo's interactive viewer with a controller stepping in real time, on
+the IRp-6 or any arm (``--robot``).
 
-Bad parameters are refused first, then a missing display (exit status 2), before
-anything is built."""
+Bad input (the arm, its parameters, the scenario) is refused first, then a missing display
+(exit status 2), before anything is built. The stepping simulation reads the arm's limits
+from its torque-driven model, so a ``[robot] torque_rate_limit`` is not applied here (one
+line says so; ``irp6 run`` and ``irp6 render`` apply it)."""
 
 from __future__ import annotations
 
 import argparse
 from typing import Any
 
-from irp6_mj.cli.params import add_params_options, params_from_args
+from irp6_mj.cli.common import add_scenario_options, scenario_from_args
+from irp6_mj.cli.params import add_params_options, add_robot_option, params_from_args, robot_from_args
 from irp6_mj.simulation.stepping import Simulation
 from irp6_mj.visual.viewer import DisplayUnavailable, display_problem, run_viewer
 
 
 def main(args: argparse.Namespace) -> int:
     """Run ``irp6 view`` with parsed ``args``; the exit status."""
-    params = params_from_args(args)[0]  # bad parameters first, whatever the display
+    import sys
+
+    import numpy as np
+
+    robot = robot_from_args(args)  # bad input first, whatever the display
+    params = params_from_args(args, robot)[0]
+    scenario = scenario_from_args(args, params.Ts, robot)
     problem = display_problem()  # say so before building anything
     if problem:
         raise DisplayUnavailable(f"cannot open the MuJoCo viewer: {problem} (run it on a desktop session)")
-    sim = Simulation.from_scenario(args.scenario, args.controller, params, duration=args.duration)
+    if np.any(np.isfinite(robot.limits.torque_rate_limit)):
+        print("irp6 view: the viewer steps without the arm's torque_rate_limit (irp6 run and render apply it)",
+              file=sys.stderr)  # fmt: skip
+    sim = Simulation.from_scenario(scenario, args.controller, params, plant=robot.plant)
     run_viewer(sim, speed=args.speed, repeat=args.repeat, hold=args.hold, ghost=not args.no_ghost)
     return 0
 
 
 def add_parser(subparsers: Any) -> argparse.ArgumentParser:
     """Add ``irp6 view`` to the sub-parsers of :func:`irp6_mj.cli.build_parser`."""
+    from irp6_mj.cli.common import add_duration_option
     from irp6_mj.control import CONTROLLERS
-    from irp6_mj.simulation.scenarios import SCENARIOS
 
     p = subparsers.add_parser(
         "view",
@@ -38,8 +51,9 @@ def add_parser(subparsers: Any) -> argparse.ArgumentParser:
         "run ends unless --hold. Exits with status 2 where no display is available.",
     )
     p.add_argument("--controller", default="ctc-pd", choices=CONTROLLERS, help="controller (default ctc-pd)")
-    p.add_argument("--scenario", default="paper", choices=sorted(SCENARIOS), help="scenario (default paper)")
-    p.add_argument("--duration", type=float, default=None, help="simulated time [s] (default: the scenario's)")
+    add_robot_option(p)
+    add_scenario_options(p)
+    add_duration_option(p)
     p.add_argument("--speed", type=float, default=1.0, help="simulated seconds per wall-clock second (default 1)")
     p.add_argument("--repeat", action="store_true", help="start again at the end")
     p.add_argument("--hold", action="store_true", help="hold the final pose until the window is closed")

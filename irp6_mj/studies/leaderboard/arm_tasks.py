@@ -10,8 +10,9 @@ goal well inside every range, the move time from its torque limits):
 * ``fast_reach``: the same move in :data:`FAST_SHARE` of the time;
 * ``limits`` (the limit-keeping task, scored on its own): every joint with a range moves
   the way the reach moves it, to a goal :func:`limit_margin` inside the limit on that
-  side, so overshoot leaves the range; joints without one move as in the reach. An arm
-  none of whose joints has a range has no such task.
+  side, so overshoot leaves the range; joints without one move as in the reach; the move
+  time from the torque limits (:func:`irp6_mj.simulation.arm_scenarios.move_time`). An
+  arm none of whose joints has a range has no such task.
 
 Entries are every controller under the arm's ``default`` set
 (:func:`~irp6_mj.studies.leaderboard.tasks.default_entries`), and the criteria those the
@@ -41,10 +42,15 @@ def limit_margin(lo: float, hi: float) -> float:
     return min(LIMIT_MARGIN_RAD, 0.1 * (hi - lo))
 
 
+def _pose(q: np.ndarray) -> tuple[float, ...]:
+    return tuple(float(x) for x in q)
+
+
 def arm_tasks(ref: ArmRef) -> tuple[Task, ...]:
     """The arm's tasks (the IRp-6's :data:`~irp6_mj.studies.leaderboard.tasks.IRP6_TASKS` for the IRp-6)."""
     if ref.is_irp6:
         return IRP6_TASKS
+    from irp6_mj.simulation.arm_scenarios import move_time
     from irp6_mj.simulation.scenarios import scenarios_for
 
     robot = arm_robot(ref)
@@ -53,9 +59,9 @@ def arm_tasks(ref: ArmRef) -> tuple[Task, ...]:
     t_f = float(reach.t_f)
     name = robot.name
     tasks = [
-        Task("reach", name, tuple(start), tuple(goal), t_f, t_f + SETTLE_HOLD_S, False,
+        Task("reach", name, _pose(start), _pose(goal), t_f, t_f + SETTLE_HOLD_S, False,
              f"the arm's reach scenario in {t_f:.3g} s, the goal held {SETTLE_HOLD_S:g} s", ref),
-        Task("fast_reach", name, tuple(start), tuple(goal), round(FAST_SHARE * t_f, 4), t_f + SETTLE_HOLD_S, False,
+        Task("fast_reach", name, _pose(start), _pose(goal), round(FAST_SHARE * t_f, 4), t_f + SETTLE_HOLD_S, False,
              f"the same move in {FAST_SHARE * t_f:.3g} s", ref),
     ]  # fmt: skip
     lim = robot.limits
@@ -67,8 +73,9 @@ def arm_tasks(ref: ArmRef) -> tuple[Task, ...]:
             m = limit_margin(lo, hi)
             edge[j] = hi - m if goal[j] >= start[j] else lo + m
         names = ", ".join(lim.names[j] for j in ranged)
-        tasks.append(Task("limits", name, tuple(start), tuple(edge), t_f, t_f + SETTLE_HOLD_S, True,
-                          f"{names} move in {t_f:.3g} s to goals {LIMIT_MARGIN_RAD:g} (or a tenth of the range) "
+        t_lim = round(float(move_time(robot, start, edge)), 4)
+        tasks.append(Task("limits", name, _pose(start), _pose(edge), t_lim, t_lim + SETTLE_HOLD_S, True,
+                          f"{names} move in {t_lim:.3g} s to goals {LIMIT_MARGIN_RAD:g} (or a tenth of the range) "
                           "inside their limits: overshoot leaves the range", ref))  # fmt: skip
     return tuple(tasks)
 
