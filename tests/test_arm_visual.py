@@ -183,3 +183,11 @@ def test_heading_from_a_vertical_base_joint_only(arm):
     assert arm_heading(tilted, poses) == 0.0
     cam = fit_camera(model, _move())
     assert np.isfinite(cam.distance) and cam.distance > 0
+
+
+def test_hybrid_is_named_without_the_irp6_split_on_another_arm():
+    """The overlay's hybrid name carries the IRp-6's split (j1-3, j4-6) on the IRp-6 only."""
+    from irp6_mj.visual.video import DISPLAY_NAMES, display_name
+
+    assert display_name("hybrid") == DISPLAY_NAMES["hybrid"] and "j1-3" in display_name("hybrid")
+    assert display_name("hybrid", irp6=False) == "Hybrid" and display_name("mpc", irp6=False) == "Linear MPC"

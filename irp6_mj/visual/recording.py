@@ -91,7 +91,7 @@ class FrameRecorder:
         return fr.render(
             sim.loop.data.qpos.copy(),
             sim.desired.q if ghost else None,
-            label=display_name(sim.controller_name),
+            label=display_name(sim.controller_name, fr.joints.source == "Table 1"),
             t=sim.loop.time,
             goal=goal,
             ghost=ghost,

@@ -40,7 +40,8 @@ DISPLAY_NAMES = {
     "mpc": "Linear MPC",
     "hybrid": "Hybrid (CTC-PD j1-3, MPC j4-6)",
 }
-"""Overlay names of the controllers; other labels are shown as given."""
+"""Overlay names of the controllers; other labels are shown as given. The hybrid's split
+is the IRp-6's (j1-3 and j4-6); on another arm it is named ``Hybrid`` alone."""
 FRAME_WIDTH = 480
 """Default width [px] of a video frame or side-by-side panel."""
 FRAME_HEIGHT = 360
@@ -49,8 +50,11 @@ SEPARATOR_PX = 2
 """Width [px] of the white line drawn over the left edge of every side-by-side panel but the first."""
 
 
-def display_name(label: str) -> str:
-    """Overlay name of a controller (``"ctc-pd"`` -> ``"CTC-PD"``); unknown labels unchanged."""
+def display_name(label: str, irp6: bool = True) -> str:
+    """Overlay name of a controller (``"ctc-pd"`` -> ``"CTC-PD"``); unknown labels unchanged;
+    ``irp6`` False: the name on another arm (the hybrid without the IRp-6's split)."""
+    if label == "hybrid" and not irp6:
+        return "Hybrid"
     return DISPLAY_NAMES.get(label, label)
 
 
@@ -137,11 +141,17 @@ def panel_frames(fr: FrameRenderer, logs: Mapping[str, RunLog], times: np.ndarra
     run's goal is its reference's last sample.
     """
     samples = {name: log.sample(times) for name, log in logs.items()}
+    irp6 = fr.joints.source == "Table 1"
     goals = {name: np.asarray(log.q_d[-1], float) for name, log in logs.items()}
     for i, t in enumerate(times):
         yield {
             name: fr.render(
-                q[i], q_d[i], label=display_name(name), t=float(t), note=_note(logs[name].duration, t), goal=goals[name]
+                q[i],
+                q_d[i],
+                label=display_name(name, irp6),
+                t=float(t),
+                note=_note(logs[name].duration, t),
+                goal=goals[name],
             )  # fmt: skip
             for name, (q, q_d) in samples.items()
         }

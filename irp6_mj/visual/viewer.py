@@ -259,7 +259,7 @@ def run_viewer(
                 tint.apply(q)
         if overlay:
             if card is None or clock() - last_card >= CARD_PERIOD:
-                card = viewer_card(joints, display_name(sim.controller_name), sim.loop.time, q,
+                card = viewer_card(joints, display_name(sim.controller_name, joints.source == "Table 1"), sim.loop.time, q,
                                    q_d if ghost else None, goal=goal, note=note)  # fmt: skip
                 last_card = clock()
             _show_card(handle, card)  # each sync shows the images set since the last one
