@@ -90,7 +90,7 @@ def pose_spheres(model: mujoco.MjModel, poses: np.ndarray, *, static: bool = Tru
 
     Args:
         model: the model.
-        poses: joint positions [rad], (P, 6).
+        poses: joint positions [rad or m], (P, n).
         static: include (once) the visible geoms that do not move, the pedestal; planes
             (the floor) never count.
 

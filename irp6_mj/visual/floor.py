@@ -94,7 +94,7 @@ def check_floor(model: mujoco.MjModel, poses: np.ndarray) -> FloorCheck | None:
 
     Args:
         model: the model (with its floor plane, e.g. ``models/scene.xml``).
-        poses: joint positions [rad], (P, 6).
+        poses: joint positions [rad or m], (P, n).
 
     Returns:
         The check, or None when the model has no floor or ``poses`` is empty.

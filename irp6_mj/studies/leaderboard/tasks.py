@@ -194,8 +194,8 @@ def summarise_run(metrics: dict[str, Any], t: np.ndarray, q: np.ndarray, q_goal:
     Args:
         metrics: the run's metrics (``status``, ``qp_fallbacks``, ``rms_error_rad``).
         t: log times [s], (n,).
-        q: logged joint positions [rad], (n, 6).
-        q_goal: the goal [rad], (6,).
+        q: logged joint positions [rad], (K, n).
+        q_goal: the goal [rad], (n,).
         duration_s: the run's length [s].
         limits: the arm's range ``(q_min, q_max)`` [rad or m] (None: Table 1).
 
