@@ -150,6 +150,8 @@ def test_robots_gives_one_leaderboard_per_arm_and_a_table_across(two, tmp_path, 
     across = json.loads((out / "arms.json").read_text())
     assert list(across["arms"]) == ["irp6", "two"]
     assert "friction" in across["arms"]["two"]["not_applicable"]
+    two_doc = json.loads((out / "two" / "leaderboard.json").read_text())
+    assert two_doc["arm_identity"]["name"] == "two" and len(two_doc["arm_identity"]["model_sha256"]) == 64
     md = (out / "arms.md").read_text()
     assert "| family | irp6 | two |" in md and "| hybrid | fails at nominal (settled)" in md
     assert "two: friction:" in md and md in text

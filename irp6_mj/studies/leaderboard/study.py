@@ -235,4 +235,5 @@ def run_leaderboard(
     summaries = [saved[r.key]["summary"] for r in runs]
     doc = document(spec, runs, points, levels, summaries)
     doc["not_applicable"] = not_applicable(arm_robot(spec.arm)) if spec.arm is not None else {}
+    doc["arm_identity"] = spec.arm.identity() if spec.arm is not None else "irp6"  # what each run's key holds of it
     return doc, run_rows(doc, runs, points, summaries), execution
