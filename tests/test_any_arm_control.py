@@ -160,9 +160,10 @@ def test_torque_rate_limit_bounds_the_plant_and_the_mpc(two_link):
 
 def test_reach_and_limits_scenarios_of_an_arm(seven):
     """``reach`` moves every joint 0.5 rad (less where its range ends first), keeping 20 %
-    of each span free at both ends; its move time keeps M_jj(q0) times the quintic's peak
-    acceleration within what half of every torque limit leaves beside gravity (at least a
-    tenth of the limit), rounded up to 0.1 s."""
+    of each span free at both ends; its move time is the shortest (to 0.1 s) in which the
+    torque of the quintic's peak acceleration (M(q0) a) plus the viscous friction at its peak
+    velocity stays within what half of every torque limit leaves beside gravity (at least a
+    tenth of the limit)."""
     sc = scenarios_for(seven)
     assert sorted(sc) == ["limits", "reach"] and sorted(scenarios_for(irp6_robot())) == ["limits", "paper"]
     reach, lim = sc["reach"], seven.limits
@@ -173,12 +174,14 @@ def test_reach_and_limits_scenarios_of_an_arm(seven):
     assert np.all(goal >= lo + 0.2 * (hi - lo) - 1e-12) and np.all(goal <= hi - 0.2 * (hi - lo) + 1e-12)
     assert np.all(np.abs(reach.q_goal - reach.q_start) <= 0.5 + 1e-12)
     dyn = MujocoDynamics(seven.plant, limits=lim)
-    M = np.diag(dyn(reach.q_start, np.zeros(7)).M)
-    peak = 10 / math.sqrt(3) * np.abs(reach.q_goal - reach.q_start)  # the quintic's peak of s'' times Delta q
+    delta = reach.q_goal - reach.q_start
+    A = np.abs(dyn(reach.q_start, np.zeros(7)).M @ (10 / math.sqrt(3) * delta))  # quintic: s''_max = 10 / sqrt(3)
+    B = np.abs(seven.plant.dof_damping * 1.875 * delta)  # s'_max = 15 / 8
     G = np.maximum(np.abs(dyn.gravity(reach.q_start)), np.abs(dyn.gravity(reach.q_goal)))
     budget = np.maximum(0.5 * lim.torque_limit - G, 0.1 * lim.torque_limit)
-    assert np.all(M * peak / reach.t_f**2 <= budget + 1e-9)
-    assert reach.t_f == 0.5 or np.any(M * peak / (reach.t_f - 0.1) ** 2 > budget)
+    assert np.all(A / reach.t_f**2 + B / reach.t_f <= budget + 1e-9)
+    t = reach.t_f - 0.1
+    assert reach.t_f == 0.5 or np.any(A / t**2 + B / t > budget)
     assert reach.duration == reach.t_f + 3.0
     with pytest.raises(ParameterError, match=r"unknown scenario 'paper' for 'seven'; expected one of \['reach'"):
         get_scenario("paper", seven)

@@ -20,10 +20,10 @@ An arm that is not the IRp-6 gets nothing copied from the paper's per-joint numb
 
   (:data:`LAMBDA_SHARE`, from the paper's MPC and eq. 5). Horizons, T_ref, the
   disturbance gain, the soft limits and the solver are the paper's MPC's (they are not
-  per joint). The linearisation is :data:`LINEARISATION`, ``"predicted"``: the paper's
+  per joint). The linearisation is :data:`LINEARISATION`, ``"current"``: the paper's
   ``"initial"`` takes M, N, G, F once at q = 0, a pose that means nothing on another arm
-  (it lies outside the Panda's joint 4 range); along the predicted trajectory the model
-  holds wherever the arm goes.
+  (it lies outside the Panda's joint 4 range); taken at the measured state each step, the
+  model holds wherever the arm goes.
 * **Hybrid split**: the last min(3, n - 1) joints (the wrist, as in the paper) under the
   MPC, CTC-PD on the rest; set ``hybrid.pd_joints`` by names or indices to change it.
 * Ts = 10 ms, the paper's.
@@ -47,7 +47,7 @@ OMEGA_N = 20.0
 """Natural frequency of the derived PD gains [rad/s]."""
 ZETA = 1.0
 """Damping ratio of the derived PD gains."""
-LINEARISATION = "predicted"
+LINEARISATION = "current"
 """The derived MPC's (and the hybrid's MPC's) linearisation."""
 WRIST_JOINTS = 3
 """Joints at the tip the hybrid's default split puts under the MPC (at most n - 1)."""

@@ -9,17 +9,21 @@ step up). ``limits`` is the same move, except that the limited joint whose start
 nearest a limit is sent :data:`BEYOND` past that limit (0.2 rad, or 0.02 m): a constrained
 controller must stop at the limit.
 
-The move time comes from the torque limits (:func:`move_time`): the polynomial's peak
-acceleration times the diagonal of M at the start pose, plus the larger of the gravity
-torques at the start and the goal, within :data:`TORQUE_SHARE` of each joint's limit:
+The move time comes from the torque limits (:func:`move_time`): the torque M(q0) a that the
+polynomial's peak acceleration needs at the start pose (every joint peaks at the same
+instant, a = s''_max Delta q / t_f^2) and the viscous friction F(q0, v) at its peak
+velocity (v = s'_max Delta q / t_f), beside the larger of the gravity torques at the start
+and the goal, within :data:`TORQUE_SHARE` of each joint's limit:
 
 .. math::
 
-    t_f = \\max_j \\sqrt{\\frac{M_{jj}(q_0)\\, a_j}{\\max(s\\,\\tau_{max,j} - |G_j|,\\; 0.1\\,\\tau_{max,j})}}
+    \\frac{|(M(q_0)\\, a_1)_j|}{t_f^2} + \\frac{|F_j(q_0, v_1)|}{t_f}
+    \\le \\max(s\\,\\tau_{max,j} - |G_j|,\\; 0.1\\,\\tau_{max,j})
 
-with a_j the peak acceleration of the unit-time move (5.77 |Delta q_j| for the quintic) and
-s = :data:`TORQUE_SHARE`, rounded up to 0.1 s and at least :data:`MIN_MOVE_S`; the goal is
-held :data:`HOLD_S` after it.
+for every joint j, with a_1, v_1 the peak acceleration and velocity of the unit-time move
+(s''_max = 5.77, s'_max = 1.875 for the quintic) and s = :data:`TORQUE_SHARE`: the
+smallest such t_f, rounded up to 0.1 s and at least :data:`MIN_MOVE_S`; the goal is held
+:data:`HOLD_S` after it.
 """
 
 from __future__ import annotations
@@ -95,12 +99,20 @@ def limits_goal(robot: Robot) -> tuple[np.ndarray, int]:
 def move_time(robot: Robot, q_start: np.ndarray, q_goal: np.ndarray, kind: str = "quintic") -> float:
     """The move time [s] of the module's rule for ``q_start -> q_goal``."""
     dyn = MujocoDynamics(robot.plant, limits=robot.limits)
-    peak = np.max(np.abs(JointTrajectory(q_start, q_goal, 1.0, kind)(np.linspace(0.0, 1.0, 2001)).qdd), axis=0)
+    unit = JointTrajectory(q_start, q_goal, 1.0, kind)(np.linspace(0.0, 1.0, 2001))  # (T, n), unit time
+    peak = unit.qdd[int(np.argmax(np.max(np.abs(unit.qdd), axis=1)))]  # every joint peaks at the same instant
+    v1 = unit.qd[int(np.argmax(np.max(np.abs(unit.qd), axis=1)))]
     M = dyn(q_start, np.zeros(robot.n)).M
+    A = np.abs(M @ peak)  # [N m s^2]
+    B = np.abs(dyn(q_start, v1).F)  # [N m s], viscous: linear in the velocity
     gravity = np.maximum(np.abs(dyn.gravity(q_start)), np.abs(dyn.gravity(q_goal)))
     tau = robot.limits.torque_limit
     budget = np.maximum(TORQUE_SHARE * tau - gravity, 0.1 * tau)
-    t_f = math.sqrt(float(np.max(np.diag(M) * peak / budget)))
+    # A x^2 + B x <= budget with x = 1 / t_f: the largest x per joint (inf for a joint that
+    # does not move), the smallest over the joints.
+    with np.errstate(divide="ignore", invalid="ignore"):
+        x = np.where(A > 0, (np.sqrt(B**2 + 4.0 * A * budget) - B) / (2.0 * A), np.where(B > 0, budget / B, np.inf))
+    t_f = 1.0 / float(np.min(x))
     return max(MIN_MOVE_S, math.ceil(t_f * 10.0 - 1e-9) / 10.0)
 
 
