@@ -16,7 +16,7 @@ from conftest import TIMING_KEYS, load_json_strict
 from irp6_mj.cli import main
 from irp6_mj.control.computed_torque import ComputedTorqueController
 from irp6_mj.control.ctc_pd import CtcPdController
-from irp6_mj.control.defaults import OMEGA_N, ZETA, default_parameters
+from irp6_mj.control.defaults import OMEGA_N, PSI, ZETA, default_parameters
 from irp6_mj.control.mpc import MpcController
 from irp6_mj.control.overrides import to_toml
 from irp6_mj.control.params import ControllerSet, MpcParams, PdGains
@@ -115,7 +115,8 @@ def test_mpc_does_not_cross_the_limit_the_scenario_aims_past(seven):
 def test_default_parameters_derive_from_the_model(seven):
     """The IRp-6's default set is the paper's; another arm's has kp = wn^2, kv = 2 zeta wn
     on every joint, uniform psi, lam_j tau_j^2 / psi the paper's geometric mean of the same
-    ratio, and the hybrid's MPC on the last three joints; the split can name joints."""
+    ratio, and the hybrid's MPC on the last three joints; another split (by names or
+    indices) gets the same derived values for its joints."""
     assert to_toml(default_parameters(irp6_robot())) == to_toml(ControllerSet().validated())
     p = default_parameters(seven)
     assert p.joints == seven.limits.names and p.Ts == 0.01
@@ -128,9 +129,11 @@ def test_default_parameters_derive_from_the_model(seven):
     np.testing.assert_allclose(np.array(p.mpc.lam) * tau**2 / np.array(p.mpc.psi), c, rtol=1e-12)
     assert p.hybrid.pd_joints == (0, 1, 2, 3) and p.hybrid.mpc_joints == (4, 5, 6)
     np.testing.assert_allclose(np.array(p.hybrid.mpc.lam) * tau[4:] ** 2 / np.array(p.hybrid.mpc.psi), c, rtol=1e-12)
-    named = replace(p, hybrid=replace(p.hybrid, pd_joints=("j1", "j2"), gains=PdGains(kp=(1.0, 2.0), kv=(3.0, 4.0)),
-                                      mpc=replace(p.hybrid.mpc, psi=1.0, lam=0.0))).validated()  # fmt: skip
+    named = default_parameters(seven, ["j1", "j2"])  # another split, by names: its joints' derived values
     assert named.hybrid.pd_joints == (0, 1) and named.hybrid.mpc_joints == (2, 3, 4, 5, 6)
+    np.testing.assert_array_equal(named.hybrid.gains.kp, [OMEGA_N**2] * 2)
+    np.testing.assert_allclose(np.array(named.hybrid.mpc.lam) * tau[2:] ** 2 / PSI, c, rtol=1e-12)
+    assert default_parameters(seven, [5, 6]).hybrid.mpc_joints == (0, 1, 2, 3, 4)
     with pytest.raises(ParameterError, match="hybrid.pd_joints must be distinct joint indices 0..6 or names"):
         replace(p, hybrid=replace(p.hybrid, pd_joints=("j1", "wrist"))).validated()
 

@@ -68,15 +68,19 @@ def params_from_args(args: argparse.Namespace, robot: Any = None) -> tuple[Contr
         if args.params is not None:
             raise ParameterError(f"--params {args.params} is a parameter set of the IRp-6; {robot.name!r} runs with "
                                  "the defaults derived from its model (change them with --params-file or --set)")  # fmt: skip
-        from irp6_mj.control.defaults import default_parameters
-
-        name, base = "defaults", default_parameters(robot)
+        name = "defaults"
     overrides = {k: v for k, v in _file(args).items() if k != ROBOT_TABLE}
     for text in args.set or []:
         key, value = parse_assignment(text)
         if key == ROBOT_TABLE or key.startswith(ROBOT_TABLE + "."):
             raise ParameterError(f"--set {text!r}: the robot's options go in --params-file's [robot] table")
         overrides[key] = value
+    if not irp6:  # another split gets the derived gains and weights of its joints
+        from irp6_mj.control.defaults import default_parameters
+
+        table = overrides.get("hybrid")
+        split = overrides.get("hybrid.pd_joints", table.get("pd_joints") if isinstance(table, dict) else None)
+        base = default_parameters(robot, split)
     label = name + ("+overrides" if overrides else "")
     params = with_overrides(base, overrides) if overrides else base
     if params.joints != base.joints:

@@ -25,7 +25,8 @@ An arm that is not the IRp-6 gets nothing copied from the paper's per-joint numb
   (it lies outside the Panda's joint 4 range); taken at the measured state each step, the
   model holds wherever the arm goes.
 * **Hybrid split**: the last min(3, n - 1) joints (the wrist, as in the paper) under the
-  MPC, CTC-PD on the rest; set ``hybrid.pd_joints`` by names or indices to change it.
+  MPC, CTC-PD on the rest; ``pd_joints`` (names or indices) gives another split, with the
+  gains and weights above for its joints (what ``--set hybrid.pd_joints=...`` builds on).
 * Ts = 10 ms, the paper's.
 
 The set is written whole into every run's ``params.toml``, so a run repeats from its folder.
@@ -34,6 +35,7 @@ The set is written whole into every run's ``params.toml``, so a run repeats from
 from __future__ import annotations
 
 from dataclasses import replace
+from typing import Any
 
 import numpy as np
 
@@ -96,17 +98,23 @@ def default_split(n: int) -> tuple[int, ...]:
     return tuple(range(n - min(WRIST_JOINTS, n - 1)))
 
 
-def default_parameters(arm: Robot | MujocoDynamics | ArmLimits) -> ControllerSet:
-    """The validated default set of ``arm``: the paper's for the IRp-6, else the module's.
+def default_parameters(arm: Robot | MujocoDynamics | ArmLimits, pd_joints: Any = None) -> ControllerSet:
+    """The validated default set of ``arm``: the paper's for the IRp-6, else the module's,
+    with the hybrid's CTC-PD joints ``pd_joints`` (names or 0-based indices; None: the
+    default split). On the IRp-6 ``pd_joints`` is ignored (the paper's split and gains).
 
     Raises:
-        ParameterError: for an arm of one joint (the hybrid needs two).
+        ParameterError: for an arm of one joint (the hybrid needs two), or a bad split.
     """
     if is_irp6(arm):
         return ControllerSet().validated()
     lim = _limits_of(arm)
     n = lim.n
-    pd = default_split(n)
+    if pd_joints is None:
+        pd = default_split(n)
+    else:  # the split checked and made indices, with placeholder gains of every size
+        probe = HybridParams(pd_joints=pd_joints, gains=PdGains(kp=0.0, kv=0.0), mpc=MpcParams(psi=1.0, lam=0.0))
+        pd = probe.validated(lim.names).pd_joints
     wrist = [j for j in range(n) if j not in pd]
     paper_hybrid = HybridParams()
     hybrid = HybridParams(pd_joints=pd, gains=pd_gains(len(pd)),
