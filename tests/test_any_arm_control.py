@@ -261,3 +261,20 @@ def test_irp6_refuses_a_robot_table_and_help_lists_scenarios(tmp_path, capsys):
     text = " ".join(capsys.readouterr().out.split())
     for word in ("paper:", "limits:", "reach:", "--scenario-file", "--robot"):
         assert word in text
+
+
+def test_simulation_steps_an_arm(seven):
+    """A stepped :class:`Simulation` of another arm runs its ``reach`` with its defaults,
+    its limits in the log, and takes a new hybrid split between steps."""
+    from irp6_mj.simulation.stepping import Simulation
+
+    sim = Simulation("hybrid", robot=seven, duration=0.2)
+    assert sim.scenario.name == "reach" and sim.params.joints == seven.limits.names
+    sim.step(5)
+    sim.set_params({"hybrid.pd_joints": [0, 1, 2], "hybrid.gains.kp": 400.0, "hybrid.gains.kv": 40.0,
+                    "hybrid.mpc.psi": 900.0, "hybrid.mpc.lam": 1e-6})  # fmt: skip
+    assert sim.loop.controller.params.mpc_joints == (3, 4, 5, 6)
+    sim.run()
+    m = sim.metrics()
+    assert m["status"] == "ok" and m["robot"] == "seven" and len(m["final_error_rad"]) == 7
+    assert sim.loop.log.limits.names == seven.limits.names

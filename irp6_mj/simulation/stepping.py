@@ -25,7 +25,7 @@ from __future__ import annotations
 import time
 from collections.abc import Mapping
 from dataclasses import replace
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import mujoco
 import numpy as np
@@ -35,13 +35,15 @@ from irp6_mj.control.base import JointPdController
 from irp6_mj.control.overrides import with_overrides
 from irp6_mj.control.params import ControllerSet
 from irp6_mj.control.reference import TrajectoryPoint
-from irp6_mj.control.sets import resolve_parameter_set
 from irp6_mj.errors import ParameterError
 from irp6_mj.model.dynamics import MujocoDynamics
 from irp6_mj.model.mjcf import load_model
 from irp6_mj.simulation.closed_loop import ClosedLoop, Disturbance, RunLog, SensorModel
 from irp6_mj.simulation.metrics import compute_metrics
 from irp6_mj.simulation.scenarios import Scenario, get_scenario
+
+if TYPE_CHECKING:
+    from irp6_mj.model.robots import Robot
 from irp6_mj.simulation.snapshot import Event, JointState, Snapshot, describe_value, same_parameters
 
 
@@ -51,10 +53,14 @@ class Simulation:
 
     Args:
         controller: one of :data:`irp6_mj.control.CONTROLLERS`.
-        scenario: scenario name or object (:mod:`irp6_mj.simulation.scenarios`).
-        params: parameter set or its name (``"paper"``, ``"tuned"``); validated.
+        scenario: scenario name or object (:mod:`irp6_mj.simulation.scenarios`; the
+            robot's, :func:`~irp6_mj.simulation.scenarios.scenarios_for`); None: ``paper``
+            on the IRp-6, ``reach`` on another arm.
+        params: parameter set or its name (``"paper"``, ``"tuned"``: the IRp-6's); validated;
+            None: the robot's default set (:func:`~irp6_mj.simulation.runner.robot_parameters`).
         duration: simulated time [s]; default the scenario's.
-        plant: the simulated model (default ``models/scene.xml``).
+        robot: the arm (default None: the IRp-6): its plant, limits and scenarios.
+        plant: the simulated model (default the robot's, ``models/scene.xml`` for the IRp-6).
         controller_model: the model the controllers' dynamics terms read (default the
             plant).
         sensor: measurement model (noise, faults).
@@ -68,30 +74,38 @@ class Simulation:
     def __init__(
         self,
         controller: str = "ctc-pd",
-        scenario: str | Scenario = "paper",
-        params: ControllerSet | str = "paper",
+        scenario: str | Scenario | None = None,
+        params: ControllerSet | str | None = None,
         *,
         duration: float | None = None,
+        robot: Robot | None = None,
         plant: mujoco.MjModel | None = None,
         controller_model: mujoco.MjModel | None = None,
         sensor: SensorModel | None = None,
         disturbance: Disturbance | None = None,
     ) -> None:
-        self.scenario = get_scenario(scenario) if isinstance(scenario, str) else scenario
+        from irp6_mj.simulation.runner import robot_parameters
+
+        if scenario is None:
+            scenario = "paper" if robot is None or robot.is_irp6 else "reach"
+        self.scenario = get_scenario(scenario, robot) if isinstance(scenario, str) else scenario
+        self.robot = robot
         if duration is not None:
             try:
                 duration = float(duration)
             except (TypeError, ValueError):
                 raise ParameterError(f"duration must be a number of seconds, got {duration!r}") from None
             self.scenario = replace(self.scenario, duration=duration)
-        self._params = resolve_parameter_set(params)
-        self.plant = plant if plant is not None else load_model()
-        self._dyn = MujocoDynamics(controller_model if controller_model is not None else self.plant, validate=False)
+        self._params = robot_parameters(robot, params)[0]
+        self.plant = plant if plant is not None else robot.plant if robot is not None else load_model()
+        model = controller_model if controller_model is not None else self.plant
+        self._dyn = MujocoDynamics(model, limits=robot.limits if robot is not None else None, validate=False)
         self._name = self._check_name(controller)
         ctrl = make_controller(self._name, self._dyn, self._params)
         self._loop = ClosedLoop(
-            self.plant, ctrl, self.scenario.trajectory(), self.scenario.duration, sensor=sensor, disturbance=disturbance
-        )
+            self.plant, ctrl, self.scenario.trajectory(), self.scenario.duration, sensor=sensor, disturbance=disturbance,
+            limits=self._dyn.limits,
+        )  # fmt: skip
         self._initial = (self._name, self._params)
         self._events: list[Event] = []
         self._history: list[str] = [self._name]
@@ -101,9 +115,9 @@ class Simulation:
     @classmethod
     def from_scenario(
         cls,
-        scenario: str | Scenario = "paper",
+        scenario: str | Scenario | None = None,
         controller: str = "ctc-pd",
-        params: ControllerSet | str = "paper",
+        params: ControllerSet | str | None = None,
         **kwargs: Any,
     ) -> Simulation:
         """Build a simulation of ``controller`` on ``scenario``; kwargs as in the constructor."""
@@ -336,6 +350,7 @@ class Simulation:
             qp_fallbacks=self._fallbacks_before + self._loop.controller.stats.qp_fallbacks,
             qp_solver=self._loop.controller.solver_name if isinstance(self._loop.controller, QpController) else None,
             params="custom" if self._events else "initial",
+            robot=self.robot.name if self.robot is not None else "irp6",
             extra=extra,
         )
 
