@@ -117,7 +117,9 @@ def test_default_parameters_derive_from_the_model(seven):
     on every joint, uniform psi, lam_j tau_j^2 / psi the paper's geometric mean of the same
     ratio, and the hybrid's MPC on the last three joints; another split (by names or
     indices) gets the same derived values for its joints."""
-    assert to_toml(default_parameters(irp6_robot())) == to_toml(ControllerSet().validated())
+    irp6 = irp6_robot()
+    assert to_toml(default_parameters(irp6)) == to_toml(ControllerSet().validated())
+    assert ControllerSet().joints == irp6.limits.names == MujocoDynamics(irp6.plant).limits.names
     p = default_parameters(seven)
     assert p.joints == seven.limits.names and p.Ts == 0.01
     np.testing.assert_array_equal(p.ctc_pd.kp, np.full(7, OMEGA_N**2))

@@ -13,11 +13,13 @@ from typing import Any
 import numpy as np
 
 from irp6_mj.errors import ParameterError
-from irp6_mj.model.limits import IRP6_LIMITS
+from irp6_mj.model.params import PAPER
 from irp6_mj.validation import WEIGHT_MAX, WEIGHT_WHY, check_real, parameter_vector
 
-IRP6_JOINTS: tuple[str, ...] = IRP6_LIMITS.names
-"""The IRp-6's joint names, j1..j6: the joints of :class:`ControllerSet`'s default."""
+IRP6_JOINTS: tuple[str, ...] = tuple(f"j{i + 1}" for i in range(len(PAPER.torque_limit)))
+"""The IRp-6's joint names, j1..j6 (those of ``models/irp6.xml`` and
+:data:`~irp6_mj.model.limits.IRP6_LIMITS`): the joints of :class:`ControllerSet`'s default.
+Spelled here so that parsing a command line does not load MuJoCo."""
 
 TS_MIN, TS_MAX = 1e-3, 20e-3
 """Allowed control period [s] (the paper's c2d range, Reading 14)."""
