@@ -280,3 +280,19 @@ def test_simulation_steps_an_arm(seven):
     m = sim.metrics()
     assert m["status"] == "ok" and m["robot"] == "seven" and len(m["final_error_rad"]) == 7
     assert sim.loop.log.limits.names == seven.limits.names
+
+
+def test_faults_on_an_arm(seven):
+    """A torque pulse on joint 7 of the seven-joint arm pushes that joint alone (the fault
+    is validated against the arm's joints: joint 8 is refused)."""
+    from irp6_mj.simulation.faults import TorquePulse, run_with_faults
+
+    sc = get_scenario("reach", seven).with_duration(0.3)
+    pulse = TorquePulse(joint=7, magnitude_nm=5.0, t_start_s=0.1, duration_s=0.05)
+    np.testing.assert_array_equal(pulse(0.12, 7), [0, 0, 0, 0, 0, 0, 5.0])
+    hit = run_with_faults("computed-torque", sc, None, [pulse], robot=seven)
+    calm = run("computed-torque", sc, robot=seven)
+    moved = np.max(np.abs(hit.log.q - calm.log.q), axis=0)
+    assert moved[6] > 1e-3 and hit.metrics["faults"][0]["joint"] == 7
+    with pytest.raises(ParameterError, match="pulse.joint"):
+        run_with_faults("ctc-pd", sc, None, [replace(pulse, joint=8)], robot=seven)

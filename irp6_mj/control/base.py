@@ -67,10 +67,10 @@ class Controller(ABC):
 
         Args:
             ref: desired trajectory sampled at every control step k = 0..K-1+horizon,
-                arrays (K + horizon, 6).
-            q: measured joint positions at k = 0 [rad], (6,).
-            qd: measured joint velocities at k = 0 [rad/s], (6,).
-            u_prev: torque applied before k = 0 [N m], (6,); default gravity hold G(q).
+                arrays (K + horizon, n).
+            q: measured joint positions at k = 0 [rad], (n,).
+            qd: measured joint velocities at k = 0 [rad/s], (n,).
+            u_prev: torque applied before k = 0 [N m], (n,); default gravity hold G(q).
         """
         self.ref = ref
         self.stats = ControllerStats()
@@ -82,7 +82,7 @@ class Controller(ABC):
 
     @abstractmethod
     def compute(self, k: int, q: np.ndarray, qd: np.ndarray) -> np.ndarray:
-        """Commanded joint torque [N m], (6,), for control step ``k`` at state (q, qd).
+        """Commanded joint torque [N m], (n,), for control step ``k`` at state (q, qd).
 
         The command may exceed the actuator limits; the plant saturates it and the
         closed loop records that.

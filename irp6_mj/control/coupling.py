@@ -46,7 +46,7 @@ class CouplingPredictor:
         mpc_joints: joints under the MPC, (nw,).
         Ts: control period [s].
         Np: the MPC's prediction horizon [steps].
-        tau_max: torque limit of every joint (eq. 5) [N m], (6,).
+        tau_max: torque limit of every joint (eq. 5 on the IRp-6) [N m], (n,).
     """
 
     def __init__(self, dynamics: MujocoDynamics, pd_joints: np.ndarray, mpc_joints: np.ndarray, Ts: float,
@@ -72,7 +72,7 @@ class CouplingPredictor:
 
         Args:
             k: control step.
-            q, qd: measured state of the six joints [rad, rad/s], (6,).
+            q, qd: measured state of the n joints [rad, rad/s], (n,).
             pd_law: the PD joints' control law.
             u_mpc: inputs of the MPC joints at steps k .. k+Np-1 [N m], (Np, nw).
         """
@@ -97,7 +97,7 @@ class CouplingPredictor:
             tau[mp] = u_mpc[i]
             tau -= b
             if self._cholesky(M, L):
-                self._cholesky_solve(L, tau, qdd)  # qdd = M^-1 (tau - b), (6,)
+                self._cholesky_solve(L, tau, qdd)  # qdd = M^-1 (tau - b), (n,)
             else:  # an inertia that is not positive definite to round-off: LU
                 qdd[:] = np.linalg.solve(M, tau)
             c[i] = -M[self._wa] @ qdd[pd]

@@ -25,8 +25,8 @@ class CtcPdController(JointPdController):
     def __init__(self, dynamics: MujocoDynamics, Ts: float, gains: PdGains) -> None:
         super().__init__(dynamics, Ts, gains)
         lin = self.linearisation()
-        self.M0 = lin.M  # (6, 6)
-        self.bias0 = lin.N + lin.F + lin.G  # (6,)
+        self.M0 = lin.M  # (n, n)
+        self.bias0 = lin.N + lin.F + lin.G  # (n,)
 
     def compute(self, k: int, q: np.ndarray, qd: np.ndarray) -> np.ndarray:
         e = self.ref.q[k] - q

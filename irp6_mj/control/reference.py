@@ -12,8 +12,8 @@ import numpy as np
 
 
 class TrajectoryPoint(NamedTuple):
-    """Desired joint state at one time: q_d [rad], qd_d [rad/s], qdd_d [rad/s^2], each (6,)
-    (or (T, 6) when evaluated at T times)."""
+    """Desired joint state at one time: q_d [rad], qd_d [rad/s], qdd_d [rad/s^2], each (n,)
+    (or (T, n) when evaluated at T times)."""
 
     q: np.ndarray
     qd: np.ndarray

@@ -26,11 +26,10 @@ import numpy as np
 
 from irp6_mj.control.base import Controller, QpController
 from irp6_mj.control.params import ControllerSet
-from irp6_mj.control.sets import resolve_parameter_set
 from irp6_mj.errors import ParameterError
-from irp6_mj.model.params import NJ
+from irp6_mj.model.robots import Robot
 from irp6_mj.simulation.closed_loop import SensorModel
-from irp6_mj.simulation.runner import RunResult, run
+from irp6_mj.simulation.runner import RunResult, robot_parameters, run
 from irp6_mj.simulation.scenarios import Scenario
 from irp6_mj.validation import check_int, check_real
 
@@ -46,7 +45,7 @@ class TorquePulse:
     """A rectangular external torque on one joint.
 
     Attributes:
-        joint: joint number 1..6.
+        joint: joint number 1..n (n = 6 on the IRp-6).
         magnitude_nm: torque [N m], |value| <= 1e6.
         t_start_s: start time [s], >= 0.
         duration_s: length of the pulse [s], > 0.
@@ -58,9 +57,10 @@ class TorquePulse:
     duration_s: float = 0.1
     kind = "torque_pulse"
 
-    def validated(self) -> TorquePulse:
+    def validated(self, n: int = 6) -> TorquePulse:
+        """A checked copy for an arm of ``n`` joints (the IRp-6's six by default)."""
         return TorquePulse(
-            joint=check_int("pulse.joint", self.joint, 1, NJ),
+            joint=check_int("pulse.joint", self.joint, 1, n),
             magnitude_nm=check_real(
                 "pulse.magnitude_nm",
                 self.magnitude_nm,
@@ -72,8 +72,9 @@ class TorquePulse:
             duration_s=check_real("pulse.duration_s", self.duration_s, 0.0, math.inf, "(0, inf) s", open_lo=True),
         )
 
-    def __call__(self, t: float) -> np.ndarray:
-        tau = np.zeros(NJ)
+    def __call__(self, t: float, n: int = 6) -> np.ndarray:
+        """The external torque [N m], (n,), at time ``t`` [s] on an arm of ``n`` joints."""
+        tau = np.zeros(n)
         if self.t_start_s <= t < self.t_start_s + self.duration_s:
             tau[self.joint - 1] = self.magnitude_nm
         return tau
@@ -150,14 +151,14 @@ def _inject_qp_failure(ctrl: Controller, steps: Sequence[int]) -> None:
     ctrl.inject_qp_failure(steps)
 
 
-def _combine_disturbances(pulses: list[TorquePulse]):
+def _combine_disturbances(pulses: list[TorquePulse], n: int = 6):
     if not pulses:
         return None
-    if len(pulses) == 1:
+    if len(pulses) == 1 and n == 6:
         return pulses[0]
 
     def disturbance(t: float) -> np.ndarray:
-        return np.sum([p(t) for p in pulses], axis=0)
+        return np.sum([p(t, n) for p in pulses], axis=0)
 
     return disturbance
 
@@ -177,22 +178,23 @@ def chain_sensors(sensors: Sequence[SensorModel]) -> SensorModel | None:
     return sensor
 
 
-def validate_faults(faults: Sequence[Fault]) -> tuple[Fault, ...]:
-    """Validate every fault (raises :class:`~irp6_mj.errors.ParameterError`)."""
+def validate_faults(faults: Sequence[Fault], n: int = 6) -> tuple[Fault, ...]:
+    """Validate every fault for an arm of ``n`` joints (raises :class:`~irp6_mj.errors.ParameterError`)."""
     out = []
     for f in faults:
         if not isinstance(f, (TorquePulse, MeasurementNoise, QpFailure)):
             raise ParameterError(f"unknown fault {f!r}; expected TorquePulse, MeasurementNoise or QpFailure")
-        out.append(f.validated())
+        out.append(f.validated(n) if isinstance(f, TorquePulse) else f.validated())
     return tuple(out)
 
 
 def run_with_faults(
     controller: str,
     scenario: str | Scenario = "paper",
-    params: ControllerSet | str = "paper",
+    params: ControllerSet | str | None = "paper",
     faults: Sequence[Fault] = (),
     *,
+    robot: Robot | None = None,
     plant: mujoco.MjModel | None = None,
     controller_model: mujoco.MjModel | None = None,
     params_name: str | None = None,
@@ -205,15 +207,16 @@ def run_with_faults(
         scenario: scenario name or object.
         params: parameter set or its name.
         faults: the faults to inject (validated here).
-        plant: simulated model (default ``models/scene.xml``).
+        robot: the arm (default None: the IRp-6), as :func:`~irp6_mj.simulation.runner.run`'s.
+        plant: simulated model (default the robot's, ``models/scene.xml`` for the IRp-6).
         controller_model: the model the controller reads (default: the plant).
         params_name: label of the parameter set in the metrics.
         extra: further metric keys.
     """
-    faults = validate_faults(faults)
-    if isinstance(params, str):
-        params_name = params_name or params
-    params = resolve_parameter_set(params)
+    n = robot.n if robot is not None else 6
+    faults = validate_faults(faults, n)
+    params, label = robot_parameters(robot, params)
+    params_name = params_name or label
     pulses = [f for f in faults if isinstance(f, TorquePulse)]
     noises = [f for f in faults if isinstance(f, MeasurementNoise)]
     failing: set[int] = set()
@@ -225,10 +228,11 @@ def run_with_faults(
         controller,
         scenario,
         params,
+        robot=robot,
         plant=plant,
         controller_model=controller_model,
         sensor=chain_sensors(noises),
-        disturbance=_combine_disturbances(pulses),
+        disturbance=_combine_disturbances(pulses, n),
         params_name=params_name,
         configure=(lambda ctrl: _inject_qp_failure(ctrl, sorted(failing))) if failing else None,
         extra=extra,

@@ -14,8 +14,8 @@ class JointState:
     """A joint state.
 
     Attributes:
-        q: joint positions [rad], (6,).
-        qd: joint velocities [rad/s], (6,).
+        q: joint positions [rad], (n,).
+        qd: joint velocities [rad/s], (n,).
     """
 
     q: np.ndarray
@@ -29,11 +29,11 @@ class Snapshot:
     Attributes:
         k: control step [-] (0 at the start; ``n_steps`` at the end).
         t: simulation time k Ts [s].
-        q, qd: plant state [rad], [rad/s], (6,).
-        q_d, qd_d: desired state at step k [rad], [rad/s], (6,).
-        error: q_d - q [rad], (6,).
-        tau_cmd: torque commanded in the last step [N m], (6,); None before the first step.
-        tau: torque applied (saturated to eq. 5) in the last step [N m], (6,); None
+        q, qd: plant state [rad], [rad/s], (n,).
+        q_d, qd_d: desired state at step k [rad], [rad/s], (n,).
+        error: q_d - q [rad], (n,).
+        tau_cmd: torque commanded in the last step [N m], (n,); None before the first step.
+        tau: torque applied (saturated to eq. 5) in the last step [N m], (n,); None
             before the first step.
         controller: name of the controller in charge.
         status: ``"ok"`` or ``"diverged"``.

@@ -155,23 +155,23 @@ class Simulation:
 
     @property
     def desired(self) -> TrajectoryPoint:
-        """Desired q_d [rad], qd_d [rad/s], qdd_d [rad/s^2] at the current step, each (6,)."""
+        """Desired q_d [rad], qd_d [rad/s], qdd_d [rad/s^2] at the current step, each (n,)."""
         ref, k = self._loop.ref, self._loop.k
         return TrajectoryPoint(q=ref.q[k].copy(), qd=ref.qd[k].copy(), qdd=ref.qdd[k].copy())
 
     @property
     def error(self) -> np.ndarray:
-        """Tracking error q_d - q [rad] at the current step, (6,)."""
+        """Tracking error q_d - q [rad] at the current step, (n,)."""
         return self.desired.q - self._loop.data.qpos
 
     @property
     def tau_cmd(self) -> np.ndarray | None:
-        """Torque commanded in the last step [N m], (6,); None before the first step."""
+        """Torque commanded in the last step [N m], (n,); None before the first step."""
         return self._loop.data.ctrl.copy() if self._loop.k else None
 
     @property
     def tau(self) -> np.ndarray | None:
-        """Torque applied (saturated to eq. 5) in the last step [N m], (6,); None before the first."""
+        """Torque applied (saturated to eq. 5) in the last step [N m], (n,); None before the first."""
         return self._loop.data.actuator_force.copy() if self._loop.k else None
 
     @property
