@@ -191,3 +191,60 @@ def test_hybrid_is_named_without_the_irp6_split_on_another_arm():
 
     assert display_name("hybrid") == DISPLAY_NAMES["hybrid"] and "j1-3" in display_name("hybrid")
     assert display_name("hybrid", irp6=False) == "Hybrid" and display_name("mpc", irp6=False) == "Linear MPC"
+
+
+def test_viewer_card_of_another_arm_has_its_joints(arm):
+    """The viewer on another arm (a stand-in handle, no display) shows the videos' card of
+    that arm's joints: one gauge per joint, the hybrid without the IRp-6's split."""
+    import contextlib
+
+    from irp6_mj.model.robots import load_robot
+    from irp6_mj.simulation.stepping import Simulation
+    from irp6_mj.visual.video import display_name
+    from irp6_mj.visual.viewer import run_viewer
+    from irp6_mj.visual.viewer_scene import viewer_card
+
+    class Handle:
+        def __init__(self, model, key_callback):
+            self.user_scn, self.viewport = mujoco.MjvScene(model, 500), mujoco.MjrRect(0, 0, 640, 400)
+            self.syncs, self.images = 0, []
+
+        def is_running(self):
+            return self.syncs < 30
+
+        @contextlib.contextmanager
+        def lock(self):
+            yield
+
+        def set_images(self, images):
+            self.images.append(images)
+
+        def sync(self):
+            self.syncs += 1
+
+        def close(self):
+            pass
+
+    import tempfile
+    from pathlib import Path
+
+    with tempfile.TemporaryDirectory() as tmp:
+        path = Path(tmp) / "three.xml"
+        path.write_text(THREE_JOINT_XML)
+        robot = load_robot(str(path))
+    sim = Simulation.from_scenario(None, "hybrid", robot=robot, duration=0.1)
+    made = []
+    now = [0.0]
+
+    def sleep(dt):
+        now[0] += max(dt, 1e-3)
+
+    run_viewer(sim, launcher=lambda m, d, key_callback: made.append(Handle(m, key_callback)) or made[0],
+               clock=lambda: now[0], sleep=sleep, status=None)  # fmt: skip
+    _, img = made[0].images[-1]
+    q = sim.loop.data.qpos.copy()
+    goal = sim.scenario.trajectory()(np.array([sim.loop.duration])).q[0]
+    joints = ArmJoints.from_limits(robot.limits, robot.plant)
+    expect = viewer_card(joints, display_name("hybrid", irp6=False), sim.loop.time, q, sim.desired.q, goal=goal,
+                         note="run ended")  # fmt: skip
+    np.testing.assert_array_equal(img, expect)

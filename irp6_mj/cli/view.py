@@ -2,9 +2,7 @@
 the IRp-6 or any arm (``--robot``).
 
 Bad input (the arm, its parameters, the scenario) is refused first, then a missing display
-(exit status 2), before anything is built. The stepping simulation reads the arm's limits
-from its torque-driven model, so a ``[robot] torque_rate_limit`` is not applied here (one
-line says so; ``irp6 run`` and ``irp6 render`` apply it)."""
+(exit status 2), before anything is built."""
 
 from __future__ import annotations
 
@@ -19,20 +17,13 @@ from irp6_mj.visual.viewer import DisplayUnavailable, display_problem, run_viewe
 
 def main(args: argparse.Namespace) -> int:
     """Run ``irp6 view`` with parsed ``args``; the exit status."""
-    import sys
-
-    import numpy as np
-
     robot = robot_from_args(args)  # bad input first, whatever the display
     params = params_from_args(args, robot)[0]
     scenario = scenario_from_args(args, params.Ts, robot)
     problem = display_problem()  # say so before building anything
     if problem:
         raise DisplayUnavailable(f"cannot open the MuJoCo viewer: {problem} (run it on a desktop session)")
-    if np.any(np.isfinite(robot.limits.torque_rate_limit)):
-        print("irp6 view: the viewer steps without the arm's torque_rate_limit (irp6 run and render apply it)",
-              file=sys.stderr)  # fmt: skip
-    sim = Simulation.from_scenario(scenario, args.controller, params, plant=robot.plant)
+    sim = Simulation.from_scenario(scenario, args.controller, params, robot=robot)
     run_viewer(sim, speed=args.speed, repeat=args.repeat, hold=args.hold, ghost=not args.no_ghost)
     return 0
 

@@ -20,6 +20,7 @@ import numpy as np
 from irp6_mj.errors import ParameterError
 from irp6_mj.simulation.stepping import Simulation
 from irp6_mj.visual.camera import CameraSpec
+from irp6_mj.visual.joints import ArmJoints
 from irp6_mj.visual.renderer import FrameRenderer
 from irp6_mj.visual.video import display_name
 
@@ -51,7 +52,9 @@ class FrameRecorder:
         key = (int(width), int(height), camera if isinstance(camera, (str, int, type(None))) else id(camera), shadows)
         if self._renderer is None or self._renderer_key != key:
             self.close()
-            fr = FrameRenderer(sim.plant, int(width), int(height), camera=camera, shadows=shadows)
+            robot = sim.robot
+            joints = ArmJoints.from_limits(robot.limits, sim.plant) if robot is not None else None
+            fr = FrameRenderer(sim.plant, int(width), int(height), camera=camera, shadows=shadows, joints=joints)
             if camera is None or camera == "auto":
                 traj = sim.scenario.trajectory()
                 poses = traj(np.linspace(0.0, sim.scenario.t_f, 30)).q

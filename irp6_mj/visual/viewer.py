@@ -240,7 +240,8 @@ def run_viewer(
             cam.type = mujoco.mjtCamera.mjCAMERA_FREE
             cam.lookat[:] = fitted.lookat
             cam.distance, cam.azimuth, cam.elevation = fitted.distance, fitted.azimuth, fitted.elevation
-    joints = ArmJoints.from_model(plant)
+    robot = sim.robot
+    joints = ArmJoints.from_limits(robot.limits, plant) if robot is not None else ArmJoints.from_model(plant)
     goal = traj(np.array([sim.loop.duration])).q[0]
     drawer = ViewerGhost(plant) if ghost else None
     tint = ViewerTint(view_model, joints) if overlay else None
