@@ -7,7 +7,7 @@ import sys
 
 import imageio.v3 as iio
 import pytest
-from arms import write
+from arms import seven_joint_xml, write
 from test_arm_visual import THREE_JOINT_XML
 
 from irp6_mj.cli import main
@@ -54,18 +54,23 @@ def _no_display(monkeypatch):
             ["render", "--controller", "mpc", "--robot", "{arm}", "--params", "tuned", "--out", "{t}/v.mp4"],
             "is a parameter set of the IRp-6",
         ),
+        (
+            ["render", "--controller", "mpc", "--robot", "{bare}", "--out", "{t}/v.mp4"],
+            "has no visible geom on its moving links",
+        ),
         (["view", "--robot", "{t}/missing.xml"], "missing.xml"),
         (["view", "--robot", "{arm}", "--scenario", "paper"], "unknown scenario 'paper'"),
         (["view", "--robot", "{arm}", "--set", "ctc-pd.kp=[1, 2]"], "ctc-pd.kp must have 3 entries"),
         (["view", "--robot", "{arm}"], "DISPLAY"),
     ],
 )
-def test_bad_arm_input_one_line_exit_2(argv, message, arm_file, tmp_path, capsys, monkeypatch):
+def test_bad_arm_input_one_line_exit_2(argv, message, arm_file, tmp_path, tmp_path_factory, capsys, monkeypatch):
     """Bad input on another arm is one line, exit 2, nothing written; ``view`` checks the arm,
     its scenario and parameters before it looks for a display (the last case: all good,
     no display)."""
     _no_display(monkeypatch)
-    argv = [a.format(t=tmp_path, arm=arm_file) for a in argv]
+    bare = write(tmp_path_factory.mktemp("bare"), "seven.xml", seven_joint_xml())  # inertials only: nothing to film
+    argv = [a.format(t=tmp_path, arm=arm_file, bare=bare) for a in argv]
     rc, _, err = _cli(argv, capsys)
     assert rc == 2 and err.count("\n") == 1 and message in err and "Traceback" not in err, err
     assert sorted(p.name for p in tmp_path.iterdir()) == ["three.xml"]

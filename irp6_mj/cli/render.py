@@ -20,6 +20,9 @@ def main(args: argparse.Namespace) -> int:
 
     check_video_args(args.fps, args.width, args.height, minimum=MIN_PANEL_SIZE)
     robot = robot_from_args(args)
+    from irp6_mj.visual.camera import check_visible
+
+    check_visible(robot.plant, f"--robot {robot.source}")
     params, label = params_from_args(args, robot)
     scenario = scenario_from_args(args, params.Ts, robot)
     with output_file(args.out, suffix=".mp4") as tmp:  # the video appears whole under --out, or not at all

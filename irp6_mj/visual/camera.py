@@ -186,6 +186,17 @@ def arm_heading(model: mujoco.MjModel, poses: np.ndarray) -> float:
     return float(np.degrees(np.arctan2(np.mean(np.sin(q1)), np.mean(np.cos(q1)))))
 
 
+def check_visible(model: mujoco.MjModel, what: str = "the arm") -> None:
+    """Refuse a model with nothing to film: no visible geom (groups 0-2) on a moving body.
+
+    Raises:
+        ParameterError: naming ``what`` (checked before a run, so a video fails before any work).
+    """
+    if not moving_geoms(model):
+        raise ParameterError(f"{what} has no visible geom on its moving links (only inertials?); expected geoms in "
+                             "groups 0-2 to film")  # fmt: skip
+
+
 def camera_record(cam: mujoco.MjvCamera) -> dict[str, object]:
     """A camera as plain data (JSON-ready): its type and, for a free camera, its placement.
 
