@@ -133,10 +133,11 @@ def test_plot_has_one_named_row_per_joint_and_limits_only_where_ranged(arm, tmp_
     red = _row_red(path, 3)
     assert red[0] > 1e-3 and red[2] > 1e-3, red
     assert red[1] < 1e-4, red
-    plot_compare({"a": log, "b": log}, tmp_path / "cmp.png", limits=limits)
     with pytest.raises(ParameterError, match=r"expected \(6,\)"):
         plot_run(log, tmp_path / "bad.png", limits=IRP6_LIMITS)
-    assert sorted(p.name for p in tmp_path.iterdir()) == ["cmp.png", "run.png"]
+    with pytest.raises(ParameterError, match=r"log 'b' has joint vectors of shape \(3,\); expected \(6,\)"):
+        plot_compare({"b": log}, tmp_path / "bad.png", limits=IRP6_LIMITS)
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["run.png"]
 
 
 def test_tint_follows_the_runs_ranges(arm):
