@@ -82,7 +82,8 @@ def add_parser(subparsers: Any) -> argparse.ArgumentParser:
         "the dynamics terms, whole paper runs as real-time factors and rendering speed, on this machine; in the "
         "same run yardsticks of the machine (one mj_step, a Cholesky solve, the step's matrix-vector products) "
         "and peer QP solvers on the MPC's own QPs (those of the `bench` extra that are installed); record the "
-        "targets, ratios to those, as pass / fail.",
+        "targets, ratios to those, as pass / fail. With --robot, also every controller on that arm and its "
+        "fixed-model MPC step against the IRp-6's in the same run.",
     )
 
     p.add_argument("--json", type=Path, default=Path("runs/bench.json"), help="output JSON (default runs/bench.json)")

@@ -124,7 +124,9 @@ def add_parser(subparsers: Any) -> argparse.ArgumentParser:
         "each task, once at nominal and against payload, friction, link mass, position and velocity noise (with "
         "and without a filter), torque noise, torque lag, measurement delay and random perturbation torques, one "
         "at a time; score: the share of successful runs, with a 95 % bootstrap interval. Writes "
-        "leaderboard.{json,md,csv,png}; finished runs are kept in OUT/runs and reused when they check.",
+        "leaderboard.{json,md,csv,png}; finished runs are kept in OUT/runs and reused when they check. With --robot, "
+        "the leaderboard of that arm (its own tasks and default parameters); with --robots A,B,..., one per arm in "
+        "OUT/<arm>/ and the table across arms in OUT/arms.md.",
     )
     from irp6_mj.studies.robustness.backends import BACKENDS
 

@@ -22,6 +22,10 @@ The package, one concept per module:
 * :mod:`~irp6_mj.studies.leaderboard.criteria`: the criteria, their levels, :class:`Setup` (one run's perturbations);
 * :mod:`~irp6_mj.studies.leaderboard.success`: the success rule;
 * :mod:`~irp6_mj.studies.leaderboard.tasks`: entries, tasks (a move on an arm) and one run executed;
+* :mod:`~irp6_mj.studies.leaderboard.arms`: the arm a leaderboard runs on (:class:`ArmRef`, its
+  identity in the run keys) and its perturbed plants;
+* :mod:`~irp6_mj.studies.leaderboard.arm_tasks`: the tasks, rows and criteria of any arm (``--robot``);
+* :mod:`~irp6_mj.studies.leaderboard.across`: the table across arms (``--robots``);
 * :mod:`~irp6_mj.studies.leaderboard.records`: content keys, the fingerprint, records checked on resume;
 * :mod:`~irp6_mj.studies.leaderboard.stats`: bootstrap intervals and the ranking with ties;
 * :mod:`~irp6_mj.studies.leaderboard.scoring`: merging, nominal table, scores, the per-run rows;
@@ -33,6 +37,9 @@ The package, one concept per module:
 
 from __future__ import annotations
 
+from irp6_mj.studies.leaderboard.across import across_document, across_markdown
+from irp6_mj.studies.leaderboard.arm_tasks import arm_tasks
+from irp6_mj.studies.leaderboard.arms import ArmRef, arm_robot, not_applicable, perturbed_arm
 from irp6_mj.studies.leaderboard.criteria import CRITERIA, CRITERION_NAMES, Criterion, Setup, setup_for
 from irp6_mj.studies.leaderboard.output import csv_text, markdown, ranked_table, readme_section, write_outputs
 from irp6_mj.studies.leaderboard.perturbations import (
@@ -60,6 +67,7 @@ __all__ = [
     "TOL_LIMIT_RAD",
     "TOL_SETTLE_RAD",
     "ActuatorLag",
+    "ArmRef",
     "Criterion",
     "Entry",
     "LeaderboardSpec",
@@ -70,6 +78,10 @@ __all__ = [
     "Task",
     "TorqueNoise",
     "VelocityFilter",
+    "across_document",
+    "across_markdown",
+    "arm_robot",
+    "arm_tasks",
     "available_cores",
     "check_record",
     "check_workers",
@@ -84,6 +96,8 @@ __all__ = [
     "load_records",
     "markdown",
     "merge_entries",
+    "not_applicable",
+    "perturbed_arm",
     "plan",
     "rank",
     "ranked_table",
