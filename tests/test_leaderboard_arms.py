@@ -178,6 +178,11 @@ def test_across_table_on_a_hand_made_document():
     assert cells["ctc-pd"]["reach"] == {"absent": True}
     md = across_markdown(table)
     assert "| mpc | 70 (60-80) |" in md and "| hybrid | fails at nominal (limits) |" in md
+    flat = json.loads(json.dumps(doc))  # a second arm: no limit-keeping task, a score without spread
+    flat["leaderboard"]["tasks"].pop("limits")
+    flat["scores"]["reach"]["a/y"]["overall"] = {"score": 55.0, "lo": 55.0, "hi": 55.0}
+    md = across_markdown(across_document({"arm": doc, "flat": flat}))
+    assert "| mpc | 70 (60-80) | 55 |" in md and "| mpc | keeps them | no such task |" in md
 
 
 @pytest.mark.parametrize(

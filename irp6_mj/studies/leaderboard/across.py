@@ -48,6 +48,8 @@ def _text(cell: dict[str, Any]) -> str:
         return f"fails at nominal ({', '.join(cell['fails'])})"
     if cell.get("passes"):
         return "keeps them"
+    if cell["lo"] == cell["hi"] == cell["score"]:  # no spread: one run per level
+        return f"{cell['score']:.0f}"
     return f"{cell['score']:.0f} ({cell['lo']:.0f}-{cell['hi']:.0f})"
 
 
@@ -68,8 +70,9 @@ def across_document(docs: dict[str, dict[str, Any]]) -> dict[str, Any]:
 
 
 def across_markdown(across: dict[str, Any]) -> str:
-    """Markdown: one table per task kind (each robustness task, then limit keeping), a row
-    per family and a column per arm, and the criteria each arm could not be perturbed by."""
+    """Markdown: one table per task (each robustness task, then limit keeping), a row per
+    family and a column per arm ("no such task" where an arm has none, e.g. limit keeping on
+    an arm without ranges), and the criteria each arm could not be perturbed by."""
     arms = list(across["arms"])
     tasks = list(dict.fromkeys(t for a in arms for t in across["arms"][a]["tasks"]))
     lines = ["# Leaderboard across arms", "",
@@ -79,7 +82,8 @@ def across_markdown(across: dict[str, Any]) -> str:
     for task in tasks:
         lines += [f"## {task}", "", "| family | " + " | ".join(arms) + " |", "|---|" + "---|" * len(arms)]
         for f in across["families"]:
-            cells = [_text(across["arms"][a]["cells"][f].get(task, {"absent": True})) for a in arms]
+            cells = [_text(across["arms"][a]["cells"][f][task]) if task in across["arms"][a]["tasks"]
+                     else "no such task" for a in arms]  # fmt: skip
             lines.append(f"| {f} | " + " | ".join(cells) + " |")
         lines.append("")
     notes = [(a, c, why) for a in arms for c, why in across["arms"][a]["not_applicable"].items()]
