@@ -249,3 +249,20 @@ def test_viewer_card_of_another_arm_has_its_joints(arm):
     expect = viewer_card(joints, display_name("hybrid", irp6=False), sim.loop.time, q, sim.desired.q, goal=goal,
                          note="run ended")  # fmt: skip
     np.testing.assert_array_equal(img, expect)
+
+
+@pytest.mark.parametrize(
+    "names, short",
+    [
+        (("shoulder_pan_joint", "shoulder_lift_joint", "elbow_joint"), ("shoulder_pan", "shoulder_lift", "elbow")),
+        (("joint_1", "joint_2", "joint_3"), ("1", "2", "3")),
+        (("joint1", "joint2"), ("joint1", "joint2")),  # no separator: kept
+        (("j1", "j2", "j3", "j4", "j5", "j6"), ("j1", "j2", "j3", "j4", "j5", "j6")),
+        (("a_b", "a_c_b"), ("a_b", "a_c_b")),  # a name would be left empty: kept
+    ],
+)
+def test_short_names_drop_what_every_name_shares(names, short):
+    """The gauges' short names drop the prefix and suffix all names share, cut at a separator,
+    and keep the names where that would leave one empty."""
+    n = len(names)
+    assert ArmJoints(names, np.zeros(n), np.ones(n)).short_names == short

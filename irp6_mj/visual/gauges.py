@@ -51,6 +51,18 @@ def _fit(font: ImageFont.FreeTypeFont, text: str, width: float) -> str:
     return text + "\u2026"
 
 
+def _label(font: ImageFont.FreeTypeFont, joints: ArmJoints, j: int, value: float, width: float) -> str:
+    """Gauge ``j``'s label fitted to ``width`` [px]: ``name value``, else the short name
+    (:attr:`~irp6_mj.visual.joints.ArmJoints.short_names`) with the value, else the short
+    name alone, else that cut with an ellipsis."""
+    v = joint_value(joints, j, value)
+    short = joints.short_names[j]
+    for text in (f"{joints.names[j]} {v}", f"{short} {v}", short):
+        if font.getlength(text) <= width:
+            return text
+    return _fit(font, short, width)
+
+
 def joint_value(joints: ArmJoints, j: int, value: float) -> str:
     """A joint position as text: degrees for a hinge, millimetres for a slide."""
     return f"{round(np.degrees(value)) + 0:d}\u00b0" if joints.angular[j] else f"{round(1e3 * value) + 0:d} mm"
@@ -97,7 +109,7 @@ def draw_gauges(
         cx0, cy0 = x0 + c * cw, y0 + r * rh
         m = max(3.0, 0.09 * cw)
         bx0, bx1 = cx0 + m, cx0 + cw - m
-        text = _fit(label_font, f"{joints.names[j]} {joint_value(joints, j, float(q[j]))}", bx1 - bx0)
+        text = _label(label_font, joints, j, float(q[j]), bx1 - bx0)
         draw.text((bx0, cy0), text, fill=colours[int(status[j])], font=label_font)
         by0 = cy0 + round(1.2 * fs) + tick
         by1 = by0 + bar_h

@@ -13,6 +13,7 @@ drawn the same way. Where the ranges are the IRp-6's Table 1, the overlay says s
 
 from __future__ import annotations
 
+import os
 from dataclasses import dataclass
 
 import mujoco
@@ -25,6 +26,8 @@ from irp6_mj.model.params import limit_violation
 TINT_TOL = 1e-3
 """Excess over a joint's limit [rad] below which it does not count as outside (an MPC that
 keeps its limits to the solver's accuracy rests on them)."""
+SEPARATORS = "_-. "
+"""Characters at which :attr:`ArmJoints.short_names` cuts a shared prefix or suffix."""
 AT_LIMIT_TOL = np.deg2rad(1.0)
 """Distance [rad] from a limit within which a joint counts as held at it."""
 
@@ -113,6 +116,23 @@ class ArmJoints:
         angular = tuple(kinds.get(name) != slide for name in limits.names)
         lower, upper = np.array(limits.q_min, float), np.array(limits.q_max, float)
         return cls(tuple(limits.names), lower, upper, _source(lower, upper), angular).validated()
+
+    @property
+    def short_names(self) -> tuple[str, ...]:
+        """The names without the prefix and suffix they all share (``shoulder_pan_joint``,
+        ``elbow_joint`` -> ``shoulder_pan``, ``elbow``; ``joint_1``... -> ``1``...), cut at a
+        separator (:data:`SEPARATORS`); the names themselves where nothing is shared or a
+        name would be left empty. The gauges use them where a full name does not fit."""
+        names = self.names
+        if len(names) < 2:
+            return names
+        pre = os.path.commonprefix(list(names))
+        suf = os.path.commonprefix([x[::-1] for x in names])[::-1]
+        pre = pre[: max((i + 1 for i, ch in enumerate(pre) if ch in SEPARATORS), default=0)]
+        cut = [i for i, ch in enumerate(suf) if ch in SEPARATORS]
+        suf = suf[cut[0] :] if cut else ""
+        out = tuple(x[len(pre) : len(x) - len(suf)] for x in names)
+        return out if all(out) and len(set(out)) == len(out) else names
 
     @property
     def limited(self) -> np.ndarray:
