@@ -296,3 +296,18 @@ def test_faults_on_an_arm(seven):
     assert moved[6] > 1e-3 and hit.metrics["faults"][0]["joint"] == 7
     with pytest.raises(ParameterError, match="pulse.joint"):
         run_with_faults("ctc-pd", sc, None, [replace(pulse, joint=8)], robot=seven)
+
+
+def test_compare_robot_writes_every_controllers_run(seven, tmp_path, capsys):
+    """``irp6 compare --robot`` runs the four controllers on the arm's ``reach``; with
+    ``--logs`` each run's params.toml holds the derived set of the arm's seven joints."""
+    out = tmp_path / "cmp"
+    assert main(["compare", "--robot", seven.source, "--duration", "0.2", "--logs", "--out", str(out)]) == 0
+    rows = load_json_strict(out / "compare.json")
+    assert [r["controller"] for r in rows] == ["ctc-pd", "computed-torque", "mpc", "hybrid"]
+    assert {(r["robot"], r["scenario"], r["params"], r["status"]) for r in rows} == {
+        ("seven", "reach", "defaults", "ok")
+    }
+    text = (out / "mpc" / "params.toml").read_text()
+    assert 'joints = ["j1", "j2", "j3", "j4", "j5", "j6", "j7"]' in text and "[robot]" not in text
+    assert "RMS err j1-4" in capsys.readouterr().out

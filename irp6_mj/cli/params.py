@@ -92,7 +92,7 @@ def params_from_args(args: argparse.Namespace, robot: Any = None) -> tuple[Contr
 def robot_toml(args: argparse.Namespace, robot: Any) -> str:
     """The lines a run's ``params.toml`` gets for ``robot``: for an arm that is not the
     IRp-6, a comment naming ``--robot`` and the ``[robot]`` table ``--params-file`` gave
-    (each key it set), so ``--robot ... --params-file params.toml`` repeats the run."""
+    (each key it set; none where it set none), so ``--robot ... --params-file params.toml`` repeats the run."""
     from dataclasses import fields
 
     from irp6_mj.control.overrides import toml_value
@@ -101,9 +101,7 @@ def robot_toml(args: argparse.Namespace, robot: Any) -> str:
     if robot is None or robot.is_irp6:
         return ""
     options = robot_options(_file(args).get(ROBOT_TABLE))
-    lines = ["", f"# the robot: --robot {robot.source}", f"[{ROBOT_TABLE}]"]
-    for f in fields(options):
-        value = getattr(options, f.name)
-        if value is not None:
-            lines.append(f"{f.name} = {toml_value(value)}")
+    keys = [f"{f.name} = {toml_value(getattr(options, f.name))}" for f in fields(options)
+            if getattr(options, f.name) is not None]  # fmt: skip
+    lines = ["", f"# the robot: --robot {robot.source}", *([f"[{ROBOT_TABLE}]", *keys] if keys else [])]
     return "\n".join(lines) + "\n"
