@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -68,20 +68,9 @@ class RandomPerturbations:
 
     def build(self) -> Callable[[float], np.ndarray]:
         pulses = self.pulses()
-        if self.torque_limit is None:  # the IRp-6: each pulse its joint's (6,) torque
+        n = len(PAPER.torque_limit) if self.torque_limit is None else len(self.torque_limit)
 
-            def disturbance(t: float) -> np.ndarray:
-                return np.sum([p(t) for p in pulses], axis=0)
+        def disturbance(t: float) -> np.ndarray:
+            return np.sum([p(t, n) for p in pulses], axis=0)
 
-            return disturbance
-        # Any arm: each pulse's window law on joint 1 (TorquePulse's), placed on its own joint of n.
-        n = len(self.torque_limit)
-        placed = [(p.joint - 1, replace(p, joint=1)) for p in pulses]
-
-        def arm_disturbance(t: float) -> np.ndarray:
-            tau = np.zeros(n)
-            for j, unit in placed:
-                tau[j] += unit(t)[0]
-            return tau
-
-        return arm_disturbance
+        return disturbance
