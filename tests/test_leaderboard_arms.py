@@ -206,3 +206,27 @@ def test_bad_arms_one_line_exit_2_before_any_run(argv, message, two, tmp_path, m
     rc, _, err = _lb([*argv, "--out", str(tmp_path / "o")], capsys)
     assert rc == 2 and err.count("\n") == 1 and message in err and "Traceback" not in err
     assert not (tmp_path / "o").exists()
+
+
+def test_torque_noise_and_pulses_are_sized_by_the_arms_own_limits():
+    """On a seven-joint arm, torque noise and the perturbation pulses are n-vectors, each
+    pulse its joint's share of that joint's own torque limit; with the IRp-6's limits the
+    draws are the IRp-6's."""
+    from irp6_mj.model.params import PAPER
+    from irp6_mj.studies.leaderboard import RandomPerturbations, TorqueNoise
+
+    limit = (87.0, 87.0, 87.0, 87.0, 12.0, 12.0, 9.0)
+    noise = TorqueNoise(0.1, 3, limit).validated().build()
+    assert noise(5, np.zeros(7)).shape == (7,)
+    rp = RandomPerturbations(0.5, 11, 40, 0.1, 6.0, limit).validated()
+    pulses = rp.pulses()
+    assert {p.joint for p in pulses} == set(range(1, 8))  # 40 draws reach every joint, the 7th included
+    for p in pulses:
+        assert abs(p.magnitude_nm) == pytest.approx(0.5 * limit[p.joint - 1])
+        mid = p.t_start_s + 0.5 * p.duration_s
+        alone = [o for o in pulses if o.t_start_s <= mid < o.t_start_s + o.duration_s]
+        if len(alone) == 1:
+            tau = rp.build()(mid)
+            assert tau.shape == (7,) and tau[p.joint - 1] == p.magnitude_nm and np.count_nonzero(tau) == 1
+    same = RandomPerturbations(0.5, 11, 3, 0.1, 6.0, tuple(PAPER.torque_limit)).validated().pulses()
+    assert same == RandomPerturbations(0.5, 11, 3, 0.1, 6.0).validated().pulses()
