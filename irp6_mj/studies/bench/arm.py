@@ -183,10 +183,14 @@ def _us(x: float | None) -> str:
 def add_arm(bench: dict[str, Any], robot: Robot, *, say: Callable[[str], None] | None = None) -> None:
     """Measure ``robot`` (:func:`measure_arm`, the bench's repeats) into ``bench["arm"]`` and
     add its targets to ``bench["targets"]`` (judged unless the bench is ``--quick``)."""
+    import time
+
     from irp6_mj.studies.bench.stats import json_safe
 
     settings = bench["settings"]
+    t0 = time.perf_counter()
     bench["arm"] = json_safe(measure_arm(robot, int(settings["repeats"]), say))
+    bench["bench_wall_s"] = bench.get("bench_wall_s", 0.0) + time.perf_counter() - t0
     judged = not settings["quick"]
     targets = bench["targets"]
     targets.update(arm_targets(bench, judged=judged))
