@@ -230,3 +230,20 @@ def test_torque_noise_and_pulses_are_sized_by_the_arms_own_limits():
             assert tau.shape == (7,) and tau[p.joint - 1] == p.magnitude_nm and np.count_nonzero(tau) == 1
     same = RandomPerturbations(0.5, 11, 3, 0.1, 6.0, tuple(PAPER.torque_limit)).validated().pulses()
     assert same == RandomPerturbations(0.5, 11, 3, 0.1, 6.0).validated().pulses()
+
+
+def test_robot_gives_that_arms_leaderboard_in_out(two, tmp_path, monkeypatch, capsys):
+    """``--robot FILE``: the arm's leaderboard in OUT itself (its tasks and rows, the arm named
+    in the document and the CSV), no table across arms."""
+    from irp6_mj.studies.leaderboard import figure
+
+    monkeypatch.setattr(lb_tasks, "execute_task", fake_execute_task)
+    for name in ("curves_figure", "summary_figure"):
+        monkeypatch.setattr(figure, name, lambda doc, *args: args[-1].write_bytes(b"png"))
+    rc, text, err = _lb(["--robot", two.source, "--out", str(tmp_path / "lb")], capsys)
+    assert rc == 0, err
+    doc = json.loads((tmp_path / "lb" / "leaderboard.json").read_text())
+    assert doc["leaderboard"]["arm"] == "two" and list(doc["leaderboard"]["tasks"]) == ["reach", "fast_reach"]
+    assert "Not applied on two: friction" in (tmp_path / "lb" / "leaderboard.md").read_text()
+    rows = (tmp_path / "lb" / "leaderboard.csv").read_text().splitlines()
+    assert all(",two," in r for r in rows[1:]) and not (tmp_path / "lb" / "arms.md").exists()
