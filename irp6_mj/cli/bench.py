@@ -97,7 +97,7 @@ def add_parser(subparsers: Any) -> argparse.ArgumentParser:
     p.add_argument("--blas-threads", type=positive_int, default=None,
                    help="set numpy's OpenBLAS to this many threads for the bench (default: as found)")  # fmt: skip
     p.add_argument("--no-render", action="store_true", help="skip the rendering measurement (no OpenGL needed)")
-    p.add_argument("--robot", help="also time every controller on this arm (an MJCF file or menagerie:NAME), and "
+    p.add_argument("--robot", metavar="FILE|menagerie:NAME", help="also time every controller on this arm (an MJCF file or menagerie:NAME), and "
                    "its fixed-model MPC step against the IRp-6's in the same run (docs/your-own-arm.md)")  # fmt: skip
     p.add_argument("--params-file", help="TOML file whose [robot] table completes the arm's model; with --robot")
     p.set_defaults(func=main)
