@@ -58,6 +58,7 @@ def _no_display(monkeypatch):
             ["render", "--controller", "mpc", "--robot", "{bare}", "--out", "{t}/v.mp4"],
             "has no visible geom on its moving links",
         ),
+        (["compare", "--robot", "{bare}", "--video", "--out", "{t}/c"], "has no visible geom on its moving links"),
         (["view", "--robot", "{t}/missing.xml"], "missing.xml"),
         (["view", "--robot", "{arm}", "--scenario", "paper"], "unknown scenario 'paper'"),
         (["view", "--robot", "{arm}", "--set", "ctc-pd.kp=[1, 2]"], "ctc-pd.kp must have 3 entries"),

@@ -60,6 +60,10 @@ def main(args: argparse.Namespace) -> int:
     if args.video:
         check_video_options(args.width, args.height)
     robot = robot_from_args(args)
+    if args.video:
+        from irp6_mj.visual.camera import check_visible
+
+        check_visible(robot.plant, f"--robot {robot.source}")  # before the runs, not after them
     params, label = params_from_args(args, robot)
     scenario = scenario_from_args(args, params.Ts, robot)
     with ExitStack() as stack:
