@@ -214,3 +214,18 @@ def test_a_pseudo_file_system_is_refused_before_any_work(tmp_path, capsys):
     code, out, err = _run_cli(["render", "--controller", "ctc-pd", "--duration", "0.05", "--out", "/proc/x.mp4"],
                               capsys)  # fmt: skip
     assert code == 2 and "'/proc/x.mp4'" in err and "under /proc" in err and ".tmp" not in err and out == "", err
+
+
+def test_every_help_page_prints(capsys):
+    """``irp6 --help`` and every command's ``--help`` print and exit 0 (argparse formats help
+    strings with %: a stray one, such as "95 % intervals", breaks the page)."""
+    with pytest.raises(SystemExit):
+        main(["--help"])
+    usage = " ".join(capsys.readouterr().out.split())
+    commands = usage[usage.index("{") + 1 : usage.index("}")].split(",")  # usage: irp6 [-h] ... {run,compare,...}
+    assert "leaderboard" in commands and "run" in commands
+    for argv in [["--help"], *([name, "--help"] for name in commands)]:
+        with pytest.raises(SystemExit) as stop:
+            main(argv)
+        assert stop.value.code == 0, argv
+        assert "usage: irp6" in capsys.readouterr().out, argv

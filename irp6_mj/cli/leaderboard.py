@@ -119,7 +119,7 @@ def add_parser(subparsers: Any) -> argparse.ArgumentParser:
     p = subparsers.add_parser(
         "leaderboard",
         help="robustness leaderboard: every controller on a reach, a fast reach and a limit-keeping task against "
-        "ten perturbation criteria, scored by success share with 95 % intervals",
+        "ten perturbation criteria, scored by success share with 95 %% intervals",
         description="Every controller (paper and tuned sets, the MPC's linearisations; identical ones merged) on "
         "each task, once at nominal and against payload, friction, link mass, position and velocity noise (with "
         "and without a filter), torque noise, torque lag, measurement delay and random perturbation torques, one "
