@@ -39,6 +39,7 @@ from irp6_mj.control.mpc.model import KnownTorque, SegmentedHorizon
 from irp6_mj.control.mpc.problem import MpcProblem, Prediction, linear_map
 from irp6_mj.control.mpc.row_sets import RowSetQp, WorkLayout
 from irp6_mj.control.mpc.soft_limits import PRIMAL_TOL, SoftSolution, solve_relaxed
+from irp6_mj.control.mpc.stages import DUAL_TOL
 from irp6_mj.control.params import MpcParams
 from irp6_mj.model.dynamics import MujocoDynamics
 
@@ -119,6 +120,11 @@ class FixedModelMpc(LinearMpc):
         self._wdm = self._w[o.dm : o.dm + n]
         self._wout = self._w[o.e_hi + 2 * nU : o.e_lo + nY].reshape(2, Np, n)  # out rows [hi; lo]
         self._pow2 = 1 << np.arange(2 * n, dtype=np.int64)  # flag bit side * n + joint, side 0: upper
+        from irp6_mj.control.mpc.active_set import WorkingSet  # numba, imported with the engine
+
+        dw = np.vstack([self.tau_max[:, None] * np.eye(nU)[:n], np.eye(nU), Cc, -Cc[self._perm_lo]])  # d w / d delta
+        self._ws = WorkingSet(H, Cc, dw, o.e_hi, self._perm_lo)
+        self._bits_of_ws = False  # the last plan's active sides are the working set's (not yet as bits)
 
         self._no_lam = np.zeros(0)
         self._rowqps: dict[int, RowSetQp] = {}
@@ -166,6 +172,8 @@ class FixedModelMpc(LinearMpc):
         self._have_prev = qd_prev is not None
         self.plan[:] = 0.0
         self._active_bits = 0
+        self._bits_of_ws = False
+        self._ws.clear(valid=True)
         self._stages.clear_hints()
 
     @property
@@ -212,12 +220,22 @@ class FixedModelMpc(LinearMpc):
                 self._wz.copy(), np.zeros(self.n), True, "optimal", 0, "hard", self._no_lam
             )
             self._active_bits = 0
+            self._bits_of_ws = False
+            self._ws.clear(valid=True)
             self._stages.clear_hints()
             self.plan[:] = self._wz
             u = self._wu.copy()
         else:
             self.stats.qp_solves += 1
-            u = self._solve(u_prev)
+            its = self._ws.plan(self._w, PRIMAL_TOL, DUAL_TOL)
+            if its > 0:  # the working set, from the last plan's, gives the optimum: no solver
+                ws, o = self._ws, self._o
+                self._bits_of_ws = True
+                sol = SoftSolution(ws.buf[o.z : o.z + self.nU].copy(), np.zeros(self.n), True, "optimal", its, "hard",
+                                   ws.multipliers(self.nc))  # fmt: skip
+                u = self.accept_plan(sol, u_prev)
+            else:
+                u = self._solve(u_prev)
         xi[self._iu] = u
         return u
 
@@ -225,6 +243,9 @@ class FixedModelMpc(LinearMpc):
         """The hard QP on the row sets in play (module docstring), else the least violation."""
         w = self._w
         np.negative(self._wehi, out=self._wneg)
+        if self._bits_of_ws:
+            self._active_bits = self._bits(self._ws.multipliers(self.nc))
+            self._bits_of_ws = False
         sides_bits = int(self._pow2 @ (self._wout.max(axis=1) > 0.0).ravel()) | self._active_bits
         full = (1 << 2 * self.n) - 1
         its = 0
@@ -246,6 +267,7 @@ class FixedModelMpc(LinearMpc):
                 return self._accept_delta(rq, sol.lam, delta, sol.status, its, u_prev)
             sides_bits |= int(np.bitwise_or.reduce(rq.ver_bits[ev > PRIMAL_TOL]))
         self._active_bits = 0
+        self._ws.clear(valid=False)
         stages, dg = self._stages, self.diagnostics
         solves0, set_up0 = stages.solves, stages.set_up
         lv = solve_relaxed(self.step_qp(), self.last_relaxation, self.solver, its, stages,
@@ -257,14 +279,19 @@ class FixedModelMpc(LinearMpc):
 
     def _accept_delta(self, rq: RowSetQp, lam: np.ndarray, delta: np.ndarray, status: str, its: int,
                       u_prev: np.ndarray) -> np.ndarray:  # fmt: skip
-        lam_out = lam[2 * self.nU :]
-        if rq.flag_bits.size:
-            self._active_bits = int(rq.flag_bits @ (lam_out.reshape(rq.flag_bits.size, self.Np) != 0.0).any(axis=1))
-        else:
-            self._active_bits = 0
+        full = np.zeros(self.nc)  # the multipliers of every row of [z; A z]
+        full[rq.full_rows] = lam
+        self._active_bits = self._bits(full)
+        self._ws.keep(full)
         return self.accept_plan(
-            SoftSolution(delta + self._wz, np.zeros(self.n), True, status, its, "hard", lam), u_prev
+            SoftSolution(delta + self._wz, np.zeros(self.n), True, status, its, "hard", full), u_prev
         )
+
+    def _bits(self, lam: np.ndarray) -> int:
+        """The output sides with a nonzero multiplier in ``lam`` (every row), as bits."""
+        r = np.flatnonzero(lam[2 * self.nU :])
+        side = (lam[2 * self.nU + r] < 0.0).astype(np.int64)
+        return int(np.bitwise_or.reduce(self._pow2[side * self.n + r % self.n], initial=0))
 
     def _row_qp(self, sides_bits: int) -> RowSetQp:
         rq = self._rowqps.get(sides_bits)

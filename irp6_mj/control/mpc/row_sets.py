@@ -113,7 +113,7 @@ class RowSetQp:
         solver: ``MpcParams.solver``.
     """
 
-    __slots__ = ("flag_bits", "backend", "iu", "il", "bu", "bl", "ver_M", "ver_idx", "ver_bits", "ver_buf")
+    __slots__ = ("flag_bits", "backend", "iu", "il", "bu", "bl", "ver_M", "ver_idx", "ver_bits", "ver_buf", "full_rows")
 
     flag_bits: np.ndarray
     backend: QpBackend
@@ -130,6 +130,7 @@ class RowSetQp:
         r_lo = (p[None, :] * n + jnt[side == 1][:, None]).ravel()
         A = np.vstack([L, ThS[r_up], ThS[r_lo]])
         a = np.arange(nU)
+        self.full_rows = np.concatenate([a, nU + a, 2 * nU + r_up, 2 * nU + r_lo])  # each row's index in [z; A z]
         c = o.hi_minus_c  # hi - c, rows [box, inputs, outputs]
         e_lo = o.e_lo  # lo - c, rows [outputs, box, inputs]
         iu = np.concatenate([c + a, c + nU + a, c + 2 * nU + r_up, np.full(r_lo.size, o.inf)])

@@ -17,6 +17,10 @@ from irp6_mj.control.mpc.slack_qps import SlackQp
 PRIMAL_TOL = 1e-9
 """Bound violation [rad, or torque / tau_max] allowed in an accepted solution."""
 
+DUAL_TOL = 1e-10
+"""A multiplier of the wrong sign up to this size is round-off at a degenerate row (the
+engines' working-set steps)."""
+
 ROW_TOL = PRIMAL_TOL
 """A dropped output row (:func:`solve_least_violation` with ``joints`` or ``sides``)
 counts as met up to this violation [rad]."""

@@ -39,11 +39,11 @@ from irp6_mj.control.mpc.model import KnownTorque, Rollout, SegmentedHorizon
 from irp6_mj.control.mpc.problem import MpcProblem, ParametricQp, Prediction
 from irp6_mj.control.mpc.row_sets import solve_on_sides
 from irp6_mj.control.mpc.soft_limits import PRIMAL_TOL, SoftSolution, solve_penalty, solve_relaxed
+from irp6_mj.control.mpc.stages import DUAL_TOL
 from irp6_mj.control.params import MpcParams
 from irp6_mj.model.dynamics import MujocoDynamics
 
-DUAL_TOL = 1e-10
-"""A multiplier of the wrong sign up to this size is round-off at a degenerate row."""
+__all__ = ["DUAL_TOL", "VaryingModelMpc"]
 
 
 class VaryingModelMpc(LinearMpc):
