@@ -45,14 +45,14 @@ def test_a_plan_found_is_the_optimum_and_the_optimum_s_set_takes_one_solve(seed)
     H, C, z0, lo, hi, perm, w, dw = _qp(seed)
     nU = H.shape[0]
     ref = _optimum(H, C, z0, lo, hi)
-    ws = WorkingSet(H, C, dw, nU, perm, changes=2 * nU)
+    ws = WorkingSet(H, C, dw, nU, perm, 1e-9, 1e-10, changes=2 * nU)
     ws.clear(valid=True)
-    its = ws.plan(w, 1e-9, 1e-10)
+    its = ws.plan(w)
     if its > 0:
         np.testing.assert_allclose(ws.buf[:nU], ref.x, atol=1e-8)
-        np.testing.assert_allclose(ws.multipliers(C.shape[0]), ref.lam, atol=1e-7)
+        np.testing.assert_allclose(ws.multipliers(), ref.lam, atol=1e-7)
     ws.keep(ref.lam)
-    assert ws.plan(w, 1e-9, 1e-10) == 1
+    assert ws.plan(w) == 1
     np.testing.assert_allclose(ws.buf[:nU], ref.x, atol=1e-8)
     assert ws.buf[nU:].max() <= 1e-9  # every row holds: the excesses at the plan
 
@@ -62,17 +62,17 @@ def test_a_wrong_set_is_repaired_or_refused(seed):
     """A working set with one row too many (the optimum's plus an inactive one, or another
     side) is repaired to the optimum or refused; never a plan that is not the optimum."""
     H, C, z0, lo, hi, perm, w, dw = _qp(seed)
-    nU, nc = H.shape[0], C.shape[0]
+    nU = H.shape[0]
     ref = _optimum(H, C, z0, lo, hi)
     lam = ref.lam.copy()
     inactive = np.flatnonzero(lam == 0.0)
     if inactive.size and np.count_nonzero(lam) < nU:
         lam[inactive[0]] = 1.0  # held at its upper bound, though the optimum leaves it free
-    ws = WorkingSet(H, C, dw, nU, perm, changes=4)
+    ws = WorkingSet(H, C, dw, nU, perm, 1e-9, 1e-10, changes=4)
     ws.keep(lam)
-    its = ws.plan(w, 1e-9, 1e-10)
+    its = ws.plan(w)
     if its > 0:
         np.testing.assert_allclose(ws.buf[:nU], ref.x, atol=1e-8)
-        np.testing.assert_allclose(ws.multipliers(nc), ref.lam, atol=1e-7)
+        np.testing.assert_allclose(ws.multipliers(), ref.lam, atol=1e-7)
     else:
-        assert ws.plan(w, 1e-9, 1e-10) == -1  # refused: not tried again until a plan is kept
+        assert ws.plan(w) == -1  # refused: not tried again until a plan is kept

@@ -20,6 +20,13 @@ is unique, H being positive definite). :func:`plan_on_working_set` starts from t
 step's working set, drops the row of the most negative multiplier or adds the most
 violated row until both hold, and gives up after a few changes (the engine then solves
 the QP with its backend, which is exact wherever this is not tried or does not finish).
+:func:`fixed_step` is the engine's whole step short of the solver in one call: the work
+vector's product, the unconstrained optimum's check, then the working set.
+
+The arrays are packed, fewer arguments for the compiled call (:class:`WorkingSet` names
+them): ``SG`` = [S, G] with G (nc, nd) the work vector's response to each row's unit
+multiplier; ``ip`` = [perm; pos]; ``iv`` = [e0, working rows m, most changes, valid,
+rows (nU)]; ``fv`` = [signs (nU), multipliers (nU), g (nU), w(z) (nd), tol, dual tol].
 """
 
 from __future__ import annotations
@@ -31,42 +38,36 @@ from irp6_mj.control.mpc.cholesky import cholesky, cholesky_solve
 
 
 @njit(cache=True)
-def plan_on_working_set(S: np.ndarray, GwT: np.ndarray, w: np.ndarray, perm: np.ndarray, pos: np.ndarray,
-                        rows: np.ndarray, vec: np.ndarray, mats: np.ndarray, buf: np.ndarray, iv: np.ndarray,
-                        tol: float, dual_tol: float) -> int:  # fmt: skip
-    """The module docstring's steps from the working set ``rows[:iv[1]]``, ``vec[0]`` its
-    signs.
-
-    Args:
-        S: C H^-1 C', (nc, nc).
-        GwT: (dw / d delta) H^-1 C' transposed, (nc, nd): row r is the response of
-            ``w[:nd]`` to a unit multiplier of row r.
-        w: the work vector (read), its excess sections at ``iv[0]``: ``c - hi`` of every
-            row (nc), then ``lo - c`` of row ``perm[i]`` at i (nc).
-        perm, pos: the lower section's rows, and each row's place in it, (nc,).
-        rows: the working rows (capacity nU), updated.
-        vec: (3, nU): signs (updated), multipliers lam (out), scratch.
-        mats: (2, nU, nU) scratch.
-        buf: ``w[:nd]`` at the plan (out), nd = iv[0] + 2 nc.
-        iv: [offset of the excess sections, working rows (updated), most changes].
-        tol: a row may exceed its bound by this much.
-        dual_tol: a multiplier may have the wrong sign by this much.
+def plan_on_working_set(SG: np.ndarray, w: np.ndarray, ip: np.ndarray, iv: np.ndarray, fv: np.ndarray,
+                        mats: np.ndarray) -> int:  # fmt: skip
+    """The module docstring's steps from the working set ``iv[4 : 4 + iv[1]]`` on the work
+    vector ``w`` (its excess sections at ``iv[0]``: ``c - hi`` of every row, then ``lo - c``
+    of row ``ip[0, i]`` at i).
 
     Returns:
         the number of equality-constrained solves (>= 1) if the plan is the QP's optimum
-        (``rows[:iv[1]]``, ``vec[0]``, ``vec[1]`` its working set, signs and multipliers;
-        ``buf`` the work vector there), -1 if not found.
+        (the packed arrays then hold its working set, signs, multipliers and the work
+        vector there, and ``iv[3]`` = 1), else -1 (``iv[3]`` = 0: not tried again until a
+        plan is kept); -1 at once if ``iv[3]`` is 0.
     """
+    if iv[3] == 0:
+        return -1
     e0, m, changes = iv[0], iv[1], iv[2]
-    nc, nd, cap = S.shape[0], buf.size, rows.size
-    signs, lam, g = vec[0], vec[1], vec[2]
+    nc = SG.shape[0]
+    nd = e0 + 2 * nc
+    rows = iv[4:]
+    cap = rows.size
+    signs, lam, g, buf = fv[:cap], fv[cap : 2 * cap], fv[2 * cap : 3 * cap], fv[3 * cap : 3 * cap + nd]
+    tol, dual_tol = fv[3 * cap + nd], fv[3 * cap + nd + 1]
+    pos = ip[1]
     Sm, Lf = mats[0], mats[1]
+    iv[3] = 0
     for it in range(changes + 1):
         for k in range(m):  # g = C_A z0 - b_A
             r = rows[k]
             g[k] = w[e0 + r] if signs[k] > 0.0 else -w[e0 + nc + pos[r]]
             for j in range(k + 1):
-                Sm[k, j] = S[r, rows[j]]
+                Sm[k, j] = SG[r, rows[j]]
         if m > 0:
             if not cholesky(Sm[:m, :m], Lf[:m, :m]):
                 return -1
@@ -82,7 +83,7 @@ def plan_on_working_set(S: np.ndarray, GwT: np.ndarray, w: np.ndarray, perm: np.
         for i in range(nd):
             buf[i] = w[i]
         for k in range(m):
-            a, row = lam[k], GwT[rows[k]]
+            a, row = lam[k], SG[rows[k], nc:]
             for i in range(nd):
                 buf[i] -= a * row[i]
         worst, iw = tol, -1
@@ -90,12 +91,12 @@ def plan_on_working_set(S: np.ndarray, GwT: np.ndarray, w: np.ndarray, perm: np.
             if buf[i] > worst:
                 worst, iw = buf[i], i
         if iw < 0:
-            iv[1] = m
+            iv[1], iv[3] = m, 1
             return it + 1
         if m == cap or it == changes:
             return -1
         j = iw - e0
-        new, side = (j, 1.0) if j < nc else (perm[j - nc], -1.0)
+        new, side = (j, 1.0) if j < nc else (ip[0, j - nc], -1.0)
         for k in range(m):
             if rows[k] == new:  # the row violates its other side: not this way
                 return -1
@@ -104,8 +105,39 @@ def plan_on_working_set(S: np.ndarray, GwT: np.ndarray, w: np.ndarray, perm: np.
     return -1
 
 
+@njit(cache=True)
+def fixed_step(W: np.ndarray, xi: np.ndarray, pre: np.ndarray, w: np.ndarray, SG: np.ndarray, ip: np.ndarray,
+               iv: np.ndarray, fv: np.ndarray, mats: np.ndarray) -> int:  # fmt: skip
+    """The fixed-model engine's step short of the solver: ``w[:len(pre)] = W xi + pre``, the
+    ``lo - c`` section taken from the ``c - hi`` one (row i of it is minus row ``ip[0, i]``'s
+    linear part), then 0 if the unconstrained optimum meets every row, else
+    :func:`plan_on_working_set`'s answer."""
+    e0, nc = iv[0], SG.shape[0]
+    lo0, nd = e0 + nc, e0 + 2 * nc
+    nx = xi.size
+    for i in range(W.shape[0]):
+        if lo0 <= i < nd:
+            continue
+        acc = 0.0
+        for c in range(nx):
+            acc += W[i, c] * xi[c]
+        w[i] = acc
+    perm = ip[0]
+    for i in range(nc):
+        w[lo0 + i] = pre[lo0 + i] - w[e0 + perm[i]]
+    worst = -np.inf
+    for i in range(W.shape[0]):
+        if not lo0 <= i < nd:
+            w[i] += pre[i]
+        if e0 <= i < nd and w[i] > worst:
+            worst = w[i]
+    if worst <= 0.0:
+        return 0
+    return plan_on_working_set(SG, w, ip, iv, fv, mats)
+
+
 class WorkingSet:
-    """The fixed-model engine's working set and what :func:`plan_on_working_set` needs.
+    """The fixed-model engine's working set and the packed arrays of :func:`fixed_step`.
 
     Args:
         H: the QP's Hessian, (nU, nU).
@@ -113,61 +145,62 @@ class WorkingSet:
         dw: the response of the work vector's first ``nd`` entries to delta, (nd, nU).
         e0: offset of the excess sections in the work vector.
         perm: the rows of the ``lo - c`` section, in its order, (nc,).
+        tol: a row may exceed its bound by this much in a plan.
+        dual_tol: a multiplier may have the wrong sign by this much.
         changes: most working rows added or dropped in one step.
     """
 
-    def __init__(self, H: np.ndarray, C: np.ndarray, dw: np.ndarray, e0: int, perm: np.ndarray,
-                 changes: int = 3) -> None:  # fmt: skip
-        nU = H.shape[0]
+    def __init__(self, H: np.ndarray, C: np.ndarray, dw: np.ndarray, e0: int, perm: np.ndarray, tol: float,
+                 dual_tol: float, changes: int = 3) -> None:  # fmt: skip
+        nU, nc, nd = H.shape[0], C.shape[0], dw.shape[0]
         HiC = np.linalg.solve(H, C.T)  # H^-1 C'
-        self.S = np.ascontiguousarray(C @ HiC)
-        self.GwT = np.ascontiguousarray((dw @ HiC).T)
-        self.perm = np.ascontiguousarray(perm, dtype=np.int64)
-        self.pos = np.argsort(self.perm).astype(np.int64)
-        self.rows = np.zeros(nU, dtype=np.int64)
-        self.vec = np.zeros((3, nU))
+        self.SG = np.ascontiguousarray(np.hstack([C @ HiC, (dw @ HiC).T]))
+        perm = np.asarray(perm, dtype=np.int64)
+        self.ip = np.ascontiguousarray(np.vstack([perm, np.argsort(perm)]))
+        self.iv = np.zeros(4 + nU, dtype=np.int64)
+        self.iv[[0, 2]] = e0, changes
+        self.fv = np.zeros(3 * nU + nd + 2)
+        self.fv[-2:] = tol, dual_tol
+        self.rows, self.signs, self.lam = self.iv[4:], self.fv[:nU], self.fv[nU : 2 * nU]
+        self.buf = self.fv[3 * nU : 3 * nU + nd]
+        """The work vector at the last plan found."""
         self.mats = np.zeros((2, nU, nU))
-        self.buf = np.zeros(dw.shape[0])
-        self.iv = np.array([e0, 0, changes], dtype=np.int64)
-        self.valid = False
-        """Whether :attr:`rows` holds the last plan's working set (else the next
-        :meth:`plan` is not tried)."""
+        self.nc = nc
 
     @property
     def size(self) -> int:
         """Rows in the working set."""
         return int(self.iv[1])
 
-    def plan(self, w: np.ndarray, tol: float, dual_tol: float) -> int:
-        """:func:`plan_on_working_set` from the kept working set on the work vector ``w``
-        (-1 without trying if it is not :attr:`valid`); the set is kept if found."""
-        if not self.valid:
-            return -1
-        its = plan_on_working_set(self.S, self.GwT, w, self.perm, self.pos, self.rows, self.vec, self.mats, self.buf,
-                                  self.iv, tol, dual_tol)  # fmt: skip
-        self.valid = its > 0  # a failed try leaves a partial set: the solver's plan replaces it
-        return its
+    @property
+    def valid(self) -> bool:
+        """Whether the working set is tried at the next step."""
+        return bool(self.iv[3])
 
-    def multipliers(self, nc: int) -> np.ndarray:
+    def plan(self, w: np.ndarray) -> int:
+        """:func:`plan_on_working_set` on the work vector ``w``."""
+        return plan_on_working_set(self.SG, w, self.ip, self.iv, self.fv, self.mats)
+
+    def multipliers(self) -> np.ndarray:
         """The multipliers of every row of [z; A z] (zero off the working set), (nc,)."""
-        lam = np.zeros(nc)
-        m = self.size
-        lam[self.rows[:m]] = self.vec[1, :m]
+        lam = np.zeros(self.nc)
+        m = self.iv[1]
+        lam[self.rows[:m]] = self.lam[:m]
         return lam
 
     def keep(self, lam: np.ndarray) -> None:
         """Take the working set of a plan's multipliers ``lam`` of every row (nonzero:
         held, at the side of its sign)."""
         rows = np.flatnonzero(lam)
-        self.valid = rows.size <= self.rows.size
-        if self.valid:
-            m = rows.size
-            self.rows[:m] = rows
-            self.vec[0, :m] = np.where(lam[rows] > 0.0, 1.0, -1.0)
-            self.iv[1] = m
+        m = rows.size
+        if m > self.rows.size:
+            self.clear(valid=False)
+            return
+        self.rows[:m] = rows
+        self.signs[:m] = np.where(lam[rows] > 0.0, 1.0, -1.0)
+        self.iv[1], self.iv[3] = m, 1
 
     def clear(self, valid: bool) -> None:
         """An empty working set; tried next time if ``valid`` (the unconstrained optimum
         was the plan), else not (the hard QP was infeasible)."""
-        self.valid = valid
-        self.iv[1] = 0
+        self.iv[1], self.iv[3] = 0, int(valid)

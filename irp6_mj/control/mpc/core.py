@@ -111,6 +111,7 @@ class LinearMpc:
         self.nv = dynamics.model.nv
         limits = dynamics.limits  # the arm's: eq. 5 and Table 1 on the IRp-6
         self.tau_max = limits.torque_limit[self.joints].copy()
+        self._neg_tau = -self.tau_max
         self.q_min = limits.q_min[self.joints].copy()
         self.q_max = limits.q_max[self.joints].copy()
         self.du_max = self.tau_max.copy() if pr.du_max is None else np.array(pr.du_max, dtype=float)
@@ -262,12 +263,13 @@ class LinearMpc:
         return u
 
     def _record(self, sol: SoftSolution) -> None:
+        if sol.stage == "hard":  # the limits hold again (no slack): the stages start afresh next time
+            self._stages.clear_hints()
+            return
         dg = self.diagnostics
         np.maximum(dg.max_slack, sol.slack, out=dg.max_slack)
         if sol.stage in ("least violation", "relaxed"):
             dg.least_violation_steps += 1
-        elif sol.stage == "hard":  # the limits hold again: the stages start afresh next time
-            self._stages.clear_hints()
 
     def accept_plan(self, sol: SoftSolution, u_prev: np.ndarray) -> np.ndarray:
         """Record an optimal plan and return its first input (within eq. 5)."""
@@ -276,5 +278,7 @@ class LinearMpc:
         self.last_solution = sol
         self._record(sol)
         self.plan[:] = sol.z
-        u = u_prev + self.tau_max * sol.z[: self.n]
-        return np.minimum(np.maximum(u, -self.tau_max), self.tau_max)  # round-off: the solver meets |u| <= tau to 1e-9
+        u = self.tau_max * sol.z[: self.n]
+        u += u_prev
+        np.maximum(u, self._neg_tau, out=u)  # round-off: the solver meets |u| <= tau to 1e-9
+        return np.minimum(u, self.tau_max, out=u)

@@ -111,20 +111,21 @@ class FixedModelMpc(LinearMpc):
         nlin = o.hi_minus_c  # the part of w that the product with xi writes
         self._w = np.zeros(o.size)
         self._w[o.zero :] = (0.0, np.inf, -np.inf)
-        self._wlin = self._w[:nlin]
         self._wu = self._w[o.u : o.u + n]
         self._wz = self._w[o.z : o.z + nU]
-        self._we = self._w[o.e_hi : o.e_hi + 2 * nc]
         self._wehi = self._w[o.e_hi : o.e_hi + nc]
         self._wneg = self._w[o.hi_minus_c : o.hi_minus_c + nc]
         self._wdm = self._w[o.dm : o.dm + n]
         self._wout = self._w[o.e_hi + 2 * nU : o.e_lo + nY].reshape(2, Np, n)  # out rows [hi; lo]
         self._pow2 = 1 << np.arange(2 * n, dtype=np.int64)  # flag bit side * n + joint, side 0: upper
-        from irp6_mj.control.mpc.active_set import WorkingSet  # numba, imported with the engine
+        from irp6_mj.control.mpc.active_set import WorkingSet, fixed_step  # numba, imported with the engine
 
         dw = np.vstack([self.tau_max[:, None] * np.eye(nU)[:n], np.eye(nU), Cc, -Cc[self._perm_lo]])  # d w / d delta
-        self._ws = WorkingSet(H, Cc, dw, o.e_hi, self._perm_lo)
+        self._ws = WorkingSet(H, Cc, dw, o.e_hi, self._perm_lo, PRIMAL_TOL, DUAL_TOL)
+        self._fixed_step = fixed_step
         self._bits_of_ws = False  # the last plan's active sides are the working set's (not yet as bits)
+        self._no_slack = np.zeros(n)
+        self._no_slack.flags.writeable = False
 
         self._no_lam = np.zeros(0)
         self._rowqps: dict[int, RowSetQp] = {}
@@ -202,15 +203,15 @@ class FixedModelMpc(LinearMpc):
         if not 0 <= j < self._pre.shape[0]:
             self._load_chunk(min(k, T - 1))
             j = 0
-        wlin = self._wlin
-        np.dot(self._W if self._have_prev else self._W0, xi, out=wlin)
-        wlin += self._pre[j]
+        ws = self._ws
+        code = self._fixed_step(self._W if self._have_prev else self._W0, xi, self._pre[j], self._w, ws.SG, ws.ip, ws.iv,
+                                ws.fv, ws.mats)  # fmt: skip
         xi[self._idm] = self._wdm
         xi[self._iqdp] = qd
         self._have_prev = True
         if k in self.inject:
             u = self._fallback(INJECTED_FAILURE, 0, u_prev)
-        elif self._we.max() <= 0.0:
+        elif code == 0:
             # The unconstrained optimum satisfies every row: it is the QP's solution.
             stats = self.stats
             stats.qp_skipped += 1
@@ -227,12 +228,11 @@ class FixedModelMpc(LinearMpc):
             u = self._wu.copy()
         else:
             self.stats.qp_solves += 1
-            its = self._ws.plan(self._w, PRIMAL_TOL, DUAL_TOL)
-            if its > 0:  # the working set, from the last plan's, gives the optimum: no solver
-                ws, o = self._ws, self._o
+            if code > 0:  # the working set, from the last plan's, gives the optimum: no solver
+                o = self._o
                 self._bits_of_ws = True
-                sol = SoftSolution(ws.buf[o.z : o.z + self.nU].copy(), np.zeros(self.n), True, "optimal", its, "hard",
-                                   ws.multipliers(self.nc))  # fmt: skip
+                sol = SoftSolution(ws.buf[o.z : o.z + self.nU].copy(), self._no_slack, True, "optimal", code, "hard",
+                                   ws.multipliers())  # fmt: skip
                 u = self.accept_plan(sol, u_prev)
             else:
                 u = self._solve(u_prev)
@@ -244,7 +244,7 @@ class FixedModelMpc(LinearMpc):
         w = self._w
         np.negative(self._wehi, out=self._wneg)
         if self._bits_of_ws:
-            self._active_bits = self._bits(self._ws.multipliers(self.nc))
+            self._active_bits = self._bits(self._ws.multipliers())
             self._bits_of_ws = False
         sides_bits = int(self._pow2 @ (self._wout.max(axis=1) > 0.0).ravel()) | self._active_bits
         full = (1 << 2 * self.n) - 1
