@@ -23,6 +23,11 @@ the QP with its backend, which is exact wherever this is not tried or does not f
 :func:`fixed_step` is the engine's whole step short of the solver in one call: the work
 vector's product, the unconstrained optimum's check, then the working set.
 
+The time-varying engine's QP changes every step, so nothing is precomputed there:
+:func:`repair_working_set` takes the same steps on the built QP (each an
+:func:`~irp6_mj.control.mpc.kernels.equality_plan` from H's factor), where the last
+working set alone did not give the optimum.
+
 The arrays are packed, fewer arguments for the compiled call (:class:`WorkingSet` names
 them): ``SG`` = [S, G] with G (nc, nd) the work vector's response to each row's unit
 multiplier; ``ip`` = [perm; pos]; ``iv`` = [e0, working rows m, most changes, valid,
@@ -35,6 +40,7 @@ import numpy as np
 from numba import njit
 
 from irp6_mj.control.mpc.cholesky import cholesky, cholesky_solve
+from irp6_mj.control.mpc.kernels import equality_plan
 
 
 @njit(cache=True)
@@ -134,6 +140,59 @@ def fixed_step(W: np.ndarray, xi: np.ndarray, pre: np.ndarray, w: np.ndarray, SG
     if worst <= 0.0:
         return 0
     return plan_on_working_set(SG, w, ip, iv, fv, mats)
+
+
+@njit(cache=True)
+def repair_working_set(L: np.ndarray, z0: np.ndarray, A1: np.ndarray, A2: np.ndarray, lower: np.ndarray,
+                       upper: np.ndarray, rows: np.ndarray, sides: np.ndarray, iv: np.ndarray, tol: float,
+                       dual_tol: float, z: np.ndarray, lam: np.ndarray) -> int:  # fmt: skip
+    """The module docstring's steps on the QP (H = L L', unconstrained optimum z0, rows
+    [z; A1 z; A2 z] within [lower, upper]) from the working set ``rows[:iv[0]]`` at
+    ``sides`` (+1 upper, -1 lower; capacity nU), at most ``iv[1]`` rows added or dropped.
+
+    Returns:
+        the number of equality-constrained solves (>= 1) if the plan ``z`` is the QP's
+        optimum (``rows[:iv[0]]``, ``sides``, ``lam`` its working set and multipliers),
+        else -1.
+    """
+    nU, m1 = z0.size, A1.shape[0]
+    m, changes = iv[0], iv[1]
+    cap = rows.size
+    for it in range(changes + 1):
+        if not equality_plan(L, z0, A1, A2, lower, upper, rows[:m], sides[:m], z, lam):
+            return -1
+        worst, kw = -dual_tol, -1
+        for k in range(m):
+            if sides[k] * lam[k] < worst:
+                worst, kw = sides[k] * lam[k], k
+        if kw >= 0:  # the row of the most negative multiplier leaves
+            m -= 1
+            rows[kw], sides[kw] = rows[m], sides[m]
+            continue
+        worst, iw, side = tol, -1, 0.0
+        for r in range(nU + m1 + A2.shape[0]):
+            if r < nU:
+                v = z[r]
+            else:
+                v = 0.0
+                a = A1[r - nU] if r < nU + m1 else A2[r - nU - m1]
+                for c in range(nU):
+                    v += a[c] * z[c]
+            if v - upper[r] > worst:
+                worst, iw, side = v - upper[r], r, 1.0
+            if lower[r] - v > worst:
+                worst, iw, side = lower[r] - v, r, -1.0
+        if iw < 0:
+            iv[0] = m
+            return it + 1
+        if m == cap or it == changes:
+            return -1
+        for k in range(m):
+            if rows[k] == iw:  # the row violates its other side: not this way
+                return -1
+        rows[m], sides[m] = iw, side
+        m += 1
+    return -1
 
 
 class WorkingSet:

@@ -109,17 +109,15 @@ def feasible(z: np.ndarray, A1: np.ndarray, A2: np.ndarray, lower: np.ndarray, u
 
 
 @njit(cache=True)
-def try_working_set(L: np.ndarray, z0: np.ndarray, A1: np.ndarray, A2: np.ndarray, lower: np.ndarray, upper: np.ndarray,
-                    rows: np.ndarray, sides: np.ndarray, tol: float, dual_tol: float, z: np.ndarray,
-                    lam: np.ndarray) -> bool:  # fmt: skip
-    """The equality-constrained QP on ``rows`` of [z; A1 z; A2 z] held at their ``sides``' bounds
-    (+1 upper, -1 lower), accepted if it is the full QP's optimum (every row holds to
-    ``tol``, every multiplier has its side's sign to ``dual_tol``): z = z0 - H^-1 C' mu with
-    (C H^-1 C') mu = C z0 - b, H = L L'. Writes ``z`` (nU,) and ``lam[:m]``; False if
-    refused (or the rows are dependent)."""
+def equality_plan(L: np.ndarray, z0: np.ndarray, A1: np.ndarray, A2: np.ndarray, lower: np.ndarray, upper: np.ndarray,
+                  rows: np.ndarray, sides: np.ndarray, z: np.ndarray, lam: np.ndarray) -> bool:  # fmt: skip
+    """The equality-constrained QP on ``rows`` of [z; A1 z; A2 z] held at their ``sides``'
+    bounds (+1 upper, -1 lower): z = z0 - H^-1 C' mu with (C H^-1 C') mu = C z0 - b, H = L L'.
+    Writes ``z`` (nU,) and ``lam[:m]`` = mu; False if the rows are dependent, too many or
+    held at an infinite bound."""
     nU, m1 = z0.size, A1.shape[0]
     m = rows.size
-    if m == 0 or m > nU:
+    if m > nU:
         return False
     C = np.zeros((m, nU))
     b = np.empty(m)
@@ -150,22 +148,33 @@ def try_working_set(L: np.ndarray, z0: np.ndarray, A1: np.ndarray, A2: np.ndarra
             acc += C[k, r] * z0[r]
         rhs[k] = acc
     Ls = np.empty((m, m))
-    if not cholesky(Sm, Ls):
+    if m and not cholesky(Sm, Ls):
         return False
     mu = np.empty(m)
     cholesky_solve(Ls, rhs, mu)
-    for k in range(m):
-        if mu[k] * sides[k] < -dual_tol:
-            return False
     for r in range(nU):
         acc = z0[r]
         for k in range(m):
             acc -= HC[k, r] * mu[k]
         z[r] = acc
-    if not feasible(z, A1, A2, lower, upper, tol):
-        return False
     lam[:m] = mu
     return True
+
+
+@njit(cache=True)
+def try_working_set(L: np.ndarray, z0: np.ndarray, A1: np.ndarray, A2: np.ndarray, lower: np.ndarray, upper: np.ndarray,
+                    rows: np.ndarray, sides: np.ndarray, tol: float, dual_tol: float, z: np.ndarray,
+                    lam: np.ndarray) -> bool:  # fmt: skip
+    """:func:`equality_plan` on ``rows``, accepted if it is the full QP's optimum (every row
+    holds to ``tol``, every multiplier has its side's sign to ``dual_tol``). Writes ``z``
+    (nU,) and ``lam[:m]``; False if refused (or the rows are dependent, or none)."""
+    m = rows.size
+    if m == 0 or not equality_plan(L, z0, A1, A2, lower, upper, rows, sides, z, lam):
+        return False
+    for k in range(m):
+        if lam[k] * sides[k] < -dual_tol:
+            return False
+    return feasible(z, A1, A2, lower, upper, tol)
 
 
 @njit(cache=True)

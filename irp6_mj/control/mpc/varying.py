@@ -73,6 +73,11 @@ class VaryingModelMpc(LinearMpc):
         self._predicts = self.linearisation.mode == "predicted"
         self._no_rows = (np.empty(0, dtype=np.int64), np.empty(0))
         self._active = np.zeros((2, n), dtype=bool)  # the output sides active at the last hard solve
+        from irp6_mj.control.mpc.active_set import repair_working_set
+
+        self._repair = repair_working_set
+        self._rows_w, self._sides_w = np.zeros(nU, dtype=np.int64), np.zeros(nU)  # the working set repaired
+        self._iv = np.array([0, 3], dtype=np.int64)  # its size, most rows added or dropped in one step
         self.reset_state(np.zeros(n))
 
     def reset_state(self, u_prev: np.ndarray, qd_prev: np.ndarray | None = None, d: np.ndarray | None = None) -> None:
@@ -84,6 +89,7 @@ class VaryingModelMpc(LinearMpc):
         self._model_prev: HorizonModel = self.linearisation.initial  # the model of the last step
         self._predicted: np.ndarray | None = None  # (Np, 2, n): the last plan's states k+1..k+Np
         self._working: tuple[np.ndarray, np.ndarray] | None = None  # rows and sides active in the last plan
+        self._hard = True  # the last plan kept every limit (a working set is worth repairing)
         self._active[:] = False
         self._stages.clear_hints()
         self._step: ParametricQp | None = None  # the last step's QP (theta = [1])
@@ -235,15 +241,23 @@ class VaryingModelMpc(LinearMpc):
         lower, upper = step.bounds()
         code = k.plan_step(step.H, step.linear(), step.rows[1].G, step.rows[2].G, lower, upper, rows, sides, PRIMAL_TOL,
                            DUAL_TOL, self._L, self._z0, self._z, self._lam_w)  # fmt: skip
+        its = 1
+        if code == k.PLAN_NEEDS_SOLVER and self._hard:  # the working set, rows added or dropped (active_set)
+            m = rows.size
+            self._rows_w[:m], self._sides_w[:m], self._iv[0] = rows, sides, m
+            its = self._repair(self._L, self._z0, step.rows[1].G, step.rows[2].G, lower, upper, self._rows_w,
+                               self._sides_w, self._iv, PRIMAL_TOL, DUAL_TOL, self._z, self._lam_w)  # fmt: skip
+            if its > 0:
+                code, rows, sides = k.PLAN_WORKING_SET, self._rows_w[: self._iv[0]], self._sides_w[: self._iv[0]]
         if code == k.PLAN_WORKING_SET:
             self.stats.qp_solves += 1
             lam, keep_rows, keep_sides = k.accepted_working_set(rows, sides, self._lam_w[: rows.size], nU, n, nrows,
                                                                 self._active)  # fmt: skip
-            self._working = (keep_rows, keep_sides)
-            return SoftSolution(self._z.copy(), np.zeros(n), True, "optimal", 1, "hard", lam)
+            self._working, self._hard = (keep_rows, keep_sides), True
+            return SoftSolution(self._z.copy(), np.zeros(n), True, "optimal", its, "hard", lam)
         if code == k.PLAN_UNCONSTRAINED:
             self.stats.qp_skipped += 1
-            self._working = None
+            self._working, self._hard = None, True
             self._active[:] = False
             return SoftSolution(self._z.copy(), np.zeros(n), True, "optimal", 0, "hard", np.zeros(nrows))
         qp = self.step_qp()
@@ -252,13 +266,13 @@ class VaryingModelMpc(LinearMpc):
         over, under = r - qp.upper, qp.lower - r
         if max(over.max(), under.max()) <= 0.0:
             self.stats.qp_skipped += 1
-            self._working = None
+            self._working, self._hard = None, True
             self._active[:] = False
             return SoftSolution(z0, np.zeros(n), True, "optimal", 0, "hard", np.zeros(nrows))
         self.stats.qp_solves += 1
         sol = self._solve_hard_or_least(qp, over, under)
-        self._working = (np.flatnonzero(sol.lam), np.sign(sol.lam[np.flatnonzero(sol.lam)])) if (
-            sol.ok and sol.stage == "hard") else None  # fmt: skip
+        self._hard = sol.ok and sol.stage == "hard"
+        self._working = (np.flatnonzero(sol.lam), np.sign(sol.lam[np.flatnonzero(sol.lam)])) if self._hard else None
         return sol
 
     def _solve_hard_or_least(self, qp: CondensedQp, over: np.ndarray, under: np.ndarray) -> SoftSolution:
