@@ -11,7 +11,10 @@ tests check every step of both scenarios against a cold solve of the step's QP:
   optimum z0, its input, the disturbance update and the violation of every row at z0
   (``pre_k`` is precomputed for :attr:`FixedModelMpc.CHUNK` steps at a time). If no row
   is violated z0 is the QP's solution and no solver runs.
-* Otherwise the hard QP is solved in the shifted variables delta = z - z0 (its linear
+* Otherwise the last plan's working set, with up to three rows added or dropped, in one
+  compiled call with the product above (:func:`~irp6_mj.control.mpc.active_set.fixed_step`,
+  S = C H^-1 C' precomputed), accepted where the full QP's KKT conditions hold.
+* Where that does not finish, the hard QP is solved in the shifted variables delta = z - z0 (its linear
   term is then zero, only bounds change) with the output rows of the (joint, side)
   pairs in play; rows left out are checked at the solution and added if violated. Each
   row set keeps its own warm-started backend, set up on first use.
@@ -298,18 +301,8 @@ class FixedModelMpc(LinearMpc):
         if rq is None:
             if len(self._rowqps) >= self.MAX_ROW_SETS:
                 self._rowqps.clear()
-            rq = self._rowqps[sides_bits] = RowSetQp(
-                sides_bits,
-                self._o,
-                self._w,
-                self.H,
-                self.L,
-                self.ThS,
-                n=self.n,
-                Np=self.Np,
-                Nu=self.Nu,
-                solver=self.solver,
-            )
+            rq = self._rowqps[sides_bits] = RowSetQp(sides_bits, self._o, self._w, self.H, self.L, self.ThS, n=self.n,
+                                                     Np=self.Np, Nu=self.Nu, solver=self.solver)  # fmt: skip
             self.diagnostics.row_sets += 1
         return rq
 

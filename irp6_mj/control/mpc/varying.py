@@ -14,7 +14,9 @@ soft limits the step then tries, in order:
    to :data:`~irp6_mj.control.mpc.soft_limits.PRIMAL_TOL` and every multiplier has its
    side's sign; these are the KKT conditions of the full QP, whose optimum is unique (H
    is positive definite), so the answer is the full QP's;
-2. the unconstrained optimum, accepted if it meets every row;
+2. the unconstrained optimum, accepted if it meets every row; then the last active set
+   with up to three rows added or dropped
+   (:func:`~irp6_mj.control.mpc.active_set.repair_working_set`), accepted as in 1;
 3. otherwise a solve on the input rows plus the output rows of the (side, joint) pairs
    in play (violated at the unconstrained optimum or active at the last solve); rows left
    out are checked at the solution and added if violated, so the answer is the full QP's.
