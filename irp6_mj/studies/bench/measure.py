@@ -57,18 +57,24 @@ def run_bench(
 
 def _by_linearisation(controller: str, plant: Any, params: Any, repeats: int) -> dict[str, Any]:
     """Step times [us] of ``controller`` on the bench scenario under each linearisation:
-    ``{"initial": {"median", "p99", ...}, "current": ..., "predicted": ..., "fallbacks": n}``."""
+    ``{"initial": {"median", "p99", ...}, "current": ..., "predicted": ..., "fallbacks": n}``.
+
+    The linearisations run round-robin, one run of each per repeat after a warm-up round,
+    so that their ratios compare runs made under the same load of the machine."""
     from irp6_mj.control.overrides import with_overrides
 
     section = "mpc" if controller == "mpc" else "hybrid.mpc"
-    out: dict[str, Any] = {}
-    fallbacks = 0
-    for mode in LINEARISATION_MODES:
-        p = with_overrides(params, {f"{section}.linearisation": mode})
-        runs = [timed_run(controller, plant, p) for _ in range(repeats + 1)][1:]  # the first: warm-up
-        out[mode] = step_summary([np.asarray(r["log"].compute_time, float) for r in runs])
-        fallbacks = max([fallbacks] + [int(r["metrics"].get("qp_fallbacks") or 0) for r in runs])
-    out["fallbacks"] = fallbacks
+    ps = {mode: with_overrides(params, {f"{section}.linearisation": mode}) for mode in LINEARISATION_MODES}
+    runs: dict[str, list[dict[str, Any]]] = {mode: [] for mode in LINEARISATION_MODES}
+    for r in range(repeats + 1):  # round 0: the warm-up
+        for mode in LINEARISATION_MODES:
+            res = timed_run(controller, plant, ps[mode])
+            if r:
+                runs[mode].append(res)
+    out: dict[str, Any] = {
+        mode: step_summary([np.asarray(x["log"].compute_time, float) for x in rs]) for mode, rs in runs.items()
+    }
+    out["fallbacks"] = max(int(x["metrics"].get("qp_fallbacks") or 0) for rs in runs.values() for x in rs)
     return out
 
 
