@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from irp6_mj.control.mpc import DaqpBackend
-from irp6_mj.control.mpc.active_set import WorkingSet
+from irp6_mj.control.mpc.active_set import WorkingSet, repair_working_set
 
 
 def _qp(seed: int, nU: int = 8, m: int = 12):
@@ -76,3 +76,34 @@ def test_a_wrong_set_is_repaired_or_refused(seed):
         np.testing.assert_allclose(ws.multipliers(), ref.lam, atol=1e-7)
     else:
         assert ws.plan(w) == -1  # refused: not tried again until a plan is kept
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_repairing_a_working_set_on_a_built_qp_finds_the_optimum_or_says_not(seed):
+    """The time-varying engine's repair (rows [z; A1 z; A2 z] of a QP built that step, H's
+    factor): from the empty set or the optimum's set with a row too many it returns the
+    cold solve's plan and multipliers, or -1; from the optimum's own set it takes one solve."""
+    H, C, z0, lo, hi, perm, w, dw = _qp(seed)
+    nU, nc = H.shape[0], C.shape[0]
+    ref = _optimum(H, C, z0, lo, hi)
+    L = np.linalg.cholesky(H)
+    A1, A2 = C[nU : nU + 4], C[nU + 4 :]
+    opt = np.flatnonzero(ref.lam)
+    starts = [np.empty(0, np.int64), opt]
+    inactive = np.flatnonzero(ref.lam == 0.0)
+    if inactive.size and opt.size < nU:
+        starts.append(np.append(opt, inactive[0]))
+    for start in starts:
+        rows, sides = np.zeros(nU, np.int64), np.zeros(nU)
+        rows[: start.size] = start
+        sides[: start.size] = np.where(ref.lam[start] < 0.0, -1.0, 1.0)
+        iv = np.array([start.size, 2 * nU], dtype=np.int64)
+        z, lam = np.empty(nU), np.empty(nU)
+        its = repair_working_set(L, z0, A1, A2, lo, hi, rows, sides, iv, 1e-9, 1e-10, z, lam)
+        if start is opt:
+            assert its == 1
+        if its > 0:
+            full = np.zeros(nc)
+            full[rows[: iv[0]]] = lam[: iv[0]]
+            np.testing.assert_allclose(z, ref.x, atol=1e-8)
+            np.testing.assert_allclose(full, ref.lam, atol=1e-7)
