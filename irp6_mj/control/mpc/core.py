@@ -111,7 +111,6 @@ class LinearMpc:
         self.nv = dynamics.model.nv
         limits = dynamics.limits  # the arm's: eq. 5 and Table 1 on the IRp-6
         self.tau_max = limits.torque_limit[self.joints].copy()
-        self._neg_tau = -self.tau_max
         self.q_min = limits.q_min[self.joints].copy()
         self.q_max = limits.q_max[self.joints].copy()
         self.du_max = self.tau_max.copy() if pr.du_max is None else np.array(pr.du_max, dtype=float)
@@ -136,6 +135,7 @@ class LinearMpc:
         """The last step's plan (None after a fallback or a skipped step)."""
         self.plan = np.zeros(self.nU)
         """Scaled increments z = dU / tau_max of the last step's plan (shifted after a fallback)."""
+        self._neg_tau = -self.tau_max  # the lower input bound, for accept_plan
         self._ref = Reference(np.zeros((self.Np + 2, self.nv)), np.zeros((self.Np + 2, self.nv)))
         self._stages = StageSolvers(self.solver, fixed_matrices=st.linearisation == "initial")
         """The backends of the stages after an infeasible hard QP (and the time-varying engine's row sets), kept
