@@ -41,8 +41,9 @@ class SoftSolution(NamedTuple):
             ``"penalty"``.
         lam: multipliers of the rows the last stage solved with (backend convention;
             a least-violation stage restricted to the sides in play has only their
-            output rows), for KKT checks; a hard plan of the plain and varying engines carries those
-            of every row of the hard QP, ``[z; A z]`` (zero where a row is inactive).
+            output rows), for KKT checks; a hard plan carries those of every row of the hard QP,
+            ``[z; A z]`` (zero where a row is inactive; none for the fixed-model engine's
+            unconstrained optimum).
         least: ``"least violation"`` only: stage 1's least violation of each joint [rad],
             (n,); any entry above :data:`SLACK_TOL` proves the hard QP infeasible.
         sides: ``"least violation"`` only: the plan's largest violation of each joint's
