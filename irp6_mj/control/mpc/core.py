@@ -137,6 +137,7 @@ class LinearMpc:
         """The last step's plan (None after a fallback or a skipped step)."""
         self.plan = np.zeros(self.nU)
         """Scaled increments z = dU / tau_max of the last step's plan (shifted after a fallback)."""
+        self._neg_tau = -self.tau_max  # the lower input bound, for accept_plan
         self._ref = Reference(np.zeros((self.Np + 2, self.nv)), np.zeros((self.Np + 2, self.nv)))
         self._stages = StageSolvers(self.solver, fixed_matrices=st.linearisation == "initial")
         """The backends of the stages after an infeasible hard QP (and the time-varying engine's row sets), kept
@@ -264,12 +265,13 @@ class LinearMpc:
         return u
 
     def _record(self, sol: SoftSolution) -> None:
+        if sol.stage == "hard":  # the limits hold again (no slack): the stages start afresh next time
+            self._stages.clear_hints()
+            return
         dg = self.diagnostics
         np.maximum(dg.max_slack, sol.slack, out=dg.max_slack)
         if sol.stage in ("least violation", "relaxed"):
             dg.least_violation_steps += 1
-        elif sol.stage == "hard":  # the limits hold again: the stages start afresh next time
-            self._stages.clear_hints()
 
     def accept_plan(self, sol: SoftSolution, u_prev: np.ndarray) -> np.ndarray:
         """Record an optimal plan and return its first input (within eq. 5)."""
@@ -278,5 +280,7 @@ class LinearMpc:
         self.last_solution = sol
         self._record(sol)
         self.plan[:] = sol.z
-        u = u_prev + self.tau_max * sol.z[: self.n]
-        return np.minimum(np.maximum(u, -self.tau_max), self.tau_max)  # round-off: the solver meets |u| <= tau to 1e-9
+        u = self.tau_max * sol.z[: self.n]
+        u += u_prev
+        np.maximum(u, self._neg_tau, out=u)  # round-off: the solver meets |u| <= tau to 1e-9
+        return np.minimum(u, self.tau_max, out=u)

@@ -11,7 +11,10 @@ tests check every step of both scenarios against a cold solve of the step's QP:
   optimum z0, its input, the disturbance update and the violation of every row at z0
   (``pre_k`` is precomputed for :attr:`FixedModelMpc.CHUNK` steps at a time). If no row
   is violated z0 is the QP's solution and no solver runs.
-* Otherwise the hard QP is solved in the shifted variables delta = z - z0 (its linear
+* Otherwise the last plan's working set, with up to three rows added or dropped, in one
+  compiled call with the product above (:func:`~irp6_mj.control.mpc.active_set.fixed_step`,
+  S = C H^-1 C' precomputed), accepted where the full QP's KKT conditions hold.
+* Where that does not finish, the hard QP is solved in the shifted variables delta = z - z0 (its linear
   term is then zero, only bounds change) with the output rows of the (joint, side)
   pairs in play; rows left out are checked at the solution and added if violated. Each
   row set keeps its own warm-started backend, set up on first use.
@@ -39,6 +42,7 @@ from irp6_mj.control.mpc.model import KnownTorque, SegmentedHorizon
 from irp6_mj.control.mpc.problem import MpcProblem, Prediction, linear_map
 from irp6_mj.control.mpc.row_sets import RowSetQp, WorkLayout
 from irp6_mj.control.mpc.soft_limits import PRIMAL_TOL, SoftSolution, solve_relaxed
+from irp6_mj.control.mpc.stages import DUAL_TOL
 from irp6_mj.control.params import MpcParams
 from irp6_mj.model.dynamics import MujocoDynamics
 
@@ -110,15 +114,21 @@ class FixedModelMpc(LinearMpc):
         nlin = o.hi_minus_c  # the part of w that the product with xi writes
         self._w = np.zeros(o.size)
         self._w[o.zero :] = (0.0, np.inf, -np.inf)
-        self._wlin = self._w[:nlin]
         self._wu = self._w[o.u : o.u + n]
         self._wz = self._w[o.z : o.z + nU]
-        self._we = self._w[o.e_hi : o.e_hi + 2 * nc]
         self._wehi = self._w[o.e_hi : o.e_hi + nc]
         self._wneg = self._w[o.hi_minus_c : o.hi_minus_c + nc]
         self._wdm = self._w[o.dm : o.dm + n]
         self._wout = self._w[o.e_hi + 2 * nU : o.e_lo + nY].reshape(2, Np, n)  # out rows [hi; lo]
         self._pow2 = 1 << np.arange(2 * n, dtype=np.int64)  # flag bit side * n + joint, side 0: upper
+        from irp6_mj.control.mpc.active_set import WorkingSet, fixed_step  # numba, imported with the engine
+
+        dw = np.vstack([self.tau_max[:, None] * np.eye(nU)[:n], np.eye(nU), Cc, -Cc[self._perm_lo]])  # d w / d delta
+        self._ws = WorkingSet(H, Cc, dw, o.e_hi, self._perm_lo, PRIMAL_TOL, DUAL_TOL)
+        self._fixed_step = fixed_step
+        self._bits_of_ws = False  # the last plan's active sides are the working set's (not yet as bits)
+        self._no_slack = np.zeros(n)
+        self._no_slack.flags.writeable = False
 
         self._no_lam = np.zeros(0)
         self._rowqps: dict[int, RowSetQp] = {}
@@ -166,6 +176,8 @@ class FixedModelMpc(LinearMpc):
         self._have_prev = qd_prev is not None
         self.plan[:] = 0.0
         self._active_bits = 0
+        self._bits_of_ws = False
+        self._ws.clear(valid=True)
         self._stages.clear_hints()
 
     @property
@@ -194,15 +206,15 @@ class FixedModelMpc(LinearMpc):
         if not 0 <= j < self._pre.shape[0]:
             self._load_chunk(min(k, T - 1))
             j = 0
-        wlin = self._wlin
-        np.dot(self._W if self._have_prev else self._W0, xi, out=wlin)
-        wlin += self._pre[j]
+        ws = self._ws
+        code = self._fixed_step(self._W if self._have_prev else self._W0, xi, self._pre[j], self._w, ws.SG, ws.ip, ws.iv,
+                                ws.fv, ws.mats)  # fmt: skip
         xi[self._idm] = self._wdm
         xi[self._iqdp] = qd
         self._have_prev = True
         if k in self.inject:
             u = self._fallback(INJECTED_FAILURE, 0, u_prev)
-        elif self._we.max() <= 0.0:
+        elif code == 0:
             # The unconstrained optimum satisfies every row: it is the QP's solution.
             stats = self.stats
             stats.qp_skipped += 1
@@ -212,12 +224,21 @@ class FixedModelMpc(LinearMpc):
                 self._wz.copy(), np.zeros(self.n), True, "optimal", 0, "hard", self._no_lam
             )
             self._active_bits = 0
+            self._bits_of_ws = False
+            self._ws.clear(valid=True)
             self._stages.clear_hints()
             self.plan[:] = self._wz
             u = self._wu.copy()
         else:
             self.stats.qp_solves += 1
-            u = self._solve(u_prev)
+            if code > 0:  # the working set, from the last plan's, gives the optimum: no solver
+                o = self._o
+                self._bits_of_ws = True
+                sol = SoftSolution(ws.buf[o.z : o.z + self.nU].copy(), self._no_slack, True, "optimal", code, "hard",
+                                   ws.multipliers())  # fmt: skip
+                u = self.accept_plan(sol, u_prev)
+            else:
+                u = self._solve(u_prev)
         xi[self._iu] = u
         return u
 
@@ -225,6 +246,9 @@ class FixedModelMpc(LinearMpc):
         """The hard QP on the row sets in play (module docstring), else the least violation."""
         w = self._w
         np.negative(self._wehi, out=self._wneg)
+        if self._bits_of_ws:
+            self._active_bits = self._bits(self._ws.multipliers())
+            self._bits_of_ws = False
         sides_bits = int(self._pow2 @ (self._wout.max(axis=1) > 0.0).ravel()) | self._active_bits
         full = (1 << 2 * self.n) - 1
         its = 0
@@ -246,6 +270,7 @@ class FixedModelMpc(LinearMpc):
                 return self._accept_delta(rq, sol.lam, delta, sol.status, its, u_prev)
             sides_bits |= int(np.bitwise_or.reduce(rq.ver_bits[ev > PRIMAL_TOL]))
         self._active_bits = 0
+        self._ws.clear(valid=False)
         stages, dg = self._stages, self.diagnostics
         solves0, set_up0 = stages.solves, stages.set_up
         lv = solve_relaxed(self.step_qp(), self.last_relaxation, self.solver, its, stages,
@@ -257,32 +282,27 @@ class FixedModelMpc(LinearMpc):
 
     def _accept_delta(self, rq: RowSetQp, lam: np.ndarray, delta: np.ndarray, status: str, its: int,
                       u_prev: np.ndarray) -> np.ndarray:  # fmt: skip
-        lam_out = lam[2 * self.nU :]
-        if rq.flag_bits.size:
-            self._active_bits = int(rq.flag_bits @ (lam_out.reshape(rq.flag_bits.size, self.Np) != 0.0).any(axis=1))
-        else:
-            self._active_bits = 0
+        full = np.zeros(self.nc)  # the multipliers of every row of [z; A z]
+        full[rq.full_rows] = lam
+        self._active_bits = self._bits(full)
+        self._ws.keep(full)
         return self.accept_plan(
-            SoftSolution(delta + self._wz, np.zeros(self.n), True, status, its, "hard", lam), u_prev
+            SoftSolution(delta + self._wz, np.zeros(self.n), True, status, its, "hard", full), u_prev
         )
+
+    def _bits(self, lam: np.ndarray) -> int:
+        """The output sides with a nonzero multiplier in ``lam`` (every row), as bits."""
+        r = np.flatnonzero(lam[2 * self.nU :])
+        side = (lam[2 * self.nU + r] < 0.0).astype(np.int64)
+        return int(np.bitwise_or.reduce(self._pow2[side * self.n + r % self.n], initial=0))
 
     def _row_qp(self, sides_bits: int) -> RowSetQp:
         rq = self._rowqps.get(sides_bits)
         if rq is None:
             if len(self._rowqps) >= self.MAX_ROW_SETS:
                 self._rowqps.clear()
-            rq = self._rowqps[sides_bits] = RowSetQp(
-                sides_bits,
-                self._o,
-                self._w,
-                self.H,
-                self.L,
-                self.ThS,
-                n=self.n,
-                Np=self.Np,
-                Nu=self.Nu,
-                solver=self.solver,
-            )
+            rq = self._rowqps[sides_bits] = RowSetQp(sides_bits, self._o, self._w, self.H, self.L, self.ThS, n=self.n,
+                                                     Np=self.Np, Nu=self.Nu, solver=self.solver)  # fmt: skip
             self.diagnostics.row_sets += 1
         return rq
 

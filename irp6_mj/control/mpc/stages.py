@@ -17,6 +17,10 @@ from irp6_mj.control.mpc.slack_qps import SlackQp
 PRIMAL_TOL = 1e-9
 """Bound violation [rad, or torque / tau_max] allowed in an accepted solution."""
 
+DUAL_TOL = 1e-10
+"""A multiplier of the wrong sign up to this size is round-off at a degenerate row (the
+engines' working-set steps)."""
+
 ROW_TOL = PRIMAL_TOL
 """A dropped output row (:func:`solve_least_violation` with ``joints`` or ``sides``)
 counts as met up to this violation [rad]."""
@@ -37,8 +41,9 @@ class SoftSolution(NamedTuple):
             ``"penalty"``.
         lam: multipliers of the rows the last stage solved with (backend convention;
             a least-violation stage restricted to the sides in play has only their
-            output rows), for KKT checks; a hard plan of the plain and varying engines carries those
-            of every row of the hard QP, ``[z; A z]`` (zero where a row is inactive).
+            output rows), for KKT checks; a hard plan carries those of every row of the hard QP,
+            ``[z; A z]`` (zero where a row is inactive; none for the fixed-model engine's
+            unconstrained optimum).
         least: ``"least violation"`` only: stage 1's least violation of each joint [rad],
             (n,); any entry above :data:`SLACK_TOL` proves the hard QP infeasible.
         sides: ``"least violation"`` only: the plan's largest violation of each joint's
