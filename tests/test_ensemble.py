@@ -134,44 +134,56 @@ def test_readme_results_and_numbers_section_from_an_ensemble_record():
 
 
 _KERNEL_SCRIPT = """
-import sys
-from irp6_mj.simulation.runner import run
-from irp6_mj.simulation.scenarios import get_scenario
-from irp6_mj.studies.ensemble import ensemble, merge_texts
-from irp6_mj.studies.tables import summary_table
-sc = get_scenario("paper").with_duration(1.0)
-e = ensemble(lambda: {"hybrid": run("hybrid", sc, "paper").metrics})
-rows = [summary_table(s).splitlines()[-1].split(" | ") for s in e.samples]
-print(repr(e.nominal["hybrid"]["rms_error_rad"]))
-print(len(e.members), merge_texts([" | ".join(r[:5] + r[6:]) for r in rows]))
+from irp6_mj.studies.kernel import call_pinned
+
+
+def hybrid_metrics():
+    from irp6_mj.simulation.runner import run
+    from irp6_mj.simulation.scenarios import get_scenario
+
+    return {"hybrid": run("hybrid", get_scenario("paper").with_duration(0.8), "paper").metrics}
+
+
+def rows():
+    from irp6_mj.studies.ensemble import ensemble, merge_texts
+    from irp6_mj.studies.tables import summary_table
+
+    e = ensemble(hybrid_metrics, 4)
+    cells = [summary_table(s).splitlines()[-1].split(" | ") for s in e.samples]
+    raw = [s["hybrid"]["rms_error_rad"] for s in e.samples]
+    return repr(raw), len(e.members), merge_texts([" | ".join(c[:5] + c[6:]) for c in cells])
+
+
+if __name__ == "__main__":
+    print(repr((repr(hybrid_metrics()["hybrid"]["rms_error_rad"]), call_pinned(rows))))
 """
 
 
 @pytest.mark.skipif(platform.machine() not in ("x86_64", "AMD64"), reason="OPENBLAS_CORETYPE names x86 kernels")
-def test_ensemble_rows_identical_under_two_openblas_kernels():
-    """The hybrid with the paper's gains, 1 s of the paper scenario: its raw numbers differ
-    between OpenBLAS's Haswell and Prescott kernels, its ensemble row (timings left out)
-    does not."""
+def test_ensemble_rows_identical_under_two_openblas_kernels(tmp_path):
+    """The hybrid with the paper's gains (0.8 s of the paper scenario, an ensemble of 4):
+    run directly, its numbers differ between OpenBLAS's Haswell and Sandybridge kernels; run
+    through the report's ``call_pinned``, its ensemble's raw numbers and its rendered row
+    (timings left out) are the same under both."""
+    import ast
+
+    script = tmp_path / "kernel_rows.py"
+    script.write_text(_KERNEL_SCRIPT)
     procs = {
-        k: subprocess.Popen(
-            [sys.executable, "-c", _KERNEL_SCRIPT],
-            stdout=subprocess.PIPE,
-            stderr=subprocess.PIPE,
-            text=True,
-            env={**os.environ, "OPENBLAS_CORETYPE": k},
-        )  # fmt: skip
-        for k in ("Haswell", "Prescott")
+        k: subprocess.Popen([sys.executable, str(script)], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                            text=True, env={**os.environ, "OPENBLAS_CORETYPE": k})  # fmt: skip
+        for k in ("Haswell", "Sandybridge")
     }
     out = {}
     for k, p in procs.items():
         stdout, stderr = p.communicate(timeout=120)
         assert p.returncode == 0, stderr
-        out[k] = stdout.splitlines()
-    raw, text = {k: v[0] for k, v in out.items()}, {k: v[1] for k, v in out.items()}
-    if raw["Haswell"] == raw["Prescott"]:
+        out[k] = ast.literal_eval(stdout.strip().splitlines()[-1])
+    if out["Haswell"][0] == out["Sandybridge"][0]:
         pytest.skip("this numpy's BLAS gives the same arithmetic under both OPENBLAS_CORETYPE values")
-    assert text["Haswell"] == text["Prescott"]
-    assert text["Haswell"].startswith(f"{ens.ENSEMBLE_SEEDS} | hybrid | ok | ") and " to " in text["Haswell"]
+    assert out["Haswell"][1] == out["Sandybridge"][1]
+    members, text = out["Haswell"][1][1:]
+    assert members == 4 and text.startswith("| hybrid | ok | ") and " to " in text, text
 
 
 def test_a_number_that_ends_a_sentence_is_merged_as_a_number():

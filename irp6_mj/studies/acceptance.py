@@ -61,19 +61,69 @@ def acceptance_grid(
     [rad] and the fallbacks. :func:`acceptance_cells` judges them."""
 
     def cells(base: ControllerSet, controller: str, lin: str, coupling: str | None) -> Iterator[Cell]:
-        section = mpc_section(controller)
-        psi0 = np.asarray(base.mpc.psi if controller == "mpc" else base.hybrid.mpc.psi, float)
         for T_ref in t_refs:
             for scale in psi_scales:
-                at = {"T_ref": float(T_ref), "psi_scale": float(scale)}
                 for soft, key, values in (("exact", "violation_tol", violation_tols),
                                           ("penalty", "slack_penalty", penalties)):  # fmt: skip
                     for v in values:
-                        p = variant_params(base, controller, lin, soft, T_ref, coupling)
-                        p = with_overrides(p, {f"{section}.psi": (scale * psi0).tolist(), f"{section}.{key}": v})
-                        yield {**at, "form": soft, key: float(v)}, p
+                        fields = {"T_ref": float(T_ref), "psi_scale": float(scale), "form": soft, key: float(v)}
+                        yield fields, _cell_params(base, controller, lin, coupling, fields)
 
     return variant_grid(cells, _row, scenarios, variants, params)
+
+
+def _cell_params(base: ControllerSet, controller: str, lin: str, coupling: str | None,
+                 fields: dict[str, Any]) -> ControllerSet:  # fmt: skip
+    """``base`` set to one run of the grid (``fields``: T_ref, psi_scale, form and its value)."""
+    section = mpc_section(controller)
+    psi0 = np.asarray(base.mpc.psi if controller == "mpc" else base.hybrid.mpc.psi, float)
+    soft = fields["form"]
+    key = "violation_tol" if soft == "exact" else "slack_penalty"
+    p = variant_params(base, controller, lin, soft, fields["T_ref"], coupling)
+    return with_overrides(p, {f"{section}.psi": (fields["psi_scale"] * psi0).tolist(), f"{section}.{key}": fields[key]})
+
+
+def rerun_rows(rows: list[dict[str, Any]], params: str = "paper") -> list[dict[str, Any]]:
+    """Each row of :func:`acceptance_grid` run again as its fields say (under whatever
+    :func:`~irp6_mj.simulation.runner.initial_state_offset` is active): the same row with
+    its measured fields replaced."""
+    from irp6_mj.control.sets import parameter_set
+    from irp6_mj.model.mjcf import load_model
+    from irp6_mj.simulation.runner import run
+    from irp6_mj.simulation.scenarios import get_scenario
+
+    base, plant = parameter_set(params), load_model()
+    out = []
+    for r in rows:
+        p = _cell_params(base, r["controller"], r["linearisation"], r["coupling"], r)
+        out.append({**r, **_row(run(r["controller"], get_scenario(r["scenario"]), p, plant=plant).metrics, None)})
+    return out
+
+
+def acceptance_ensemble(rows: list[dict[str, Any]], seeds: int, params: str = "paper") -> list[list[dict[str, Any]]]:
+    """The grid's ensemble (:mod:`irp6_mj.studies.ensemble`): every row of
+    :func:`acceptance_grid` (``rows``, unperturbed) run once with seed 0's perturbation; if
+    none moves (:func:`~irp6_mj.studies.ensemble.largest_move` <= 1), no members. Else one
+    member per seed 0 .. ``seeds`` - 1: the rows that moved under seed 0 run with that seed's
+    perturbation, the others as unperturbed (running only the moved rows keeps the 16 passes
+    of the 1,512 runs to the chaotic few)."""
+    from irp6_mj.simulation.runner import initial_state_offset
+    from irp6_mj.studies.ensemble import largest_move, perturbation, settled
+
+    with initial_state_offset(perturbation(0)):
+        first = rerun_rows(rows, params)
+    moved = [i for i, (a, b) in enumerate(zip(rows, first, strict=True)) if largest_move(a, b) > 1.0]
+    if not moved:
+        return []
+    members = [settled(rows, first)]
+    for seed in range(1, seeds):
+        with initial_state_offset(perturbation(seed)):
+            again = rerun_rows([rows[i] for i in moved], params)
+        member = list(rows)
+        for i, r in zip(moved, again, strict=True):
+            member[i] = settled(rows[i], r)
+        members.append(member)
+    return members
 
 
 def _row(metrics: dict[str, Any], joints: np.ndarray) -> dict[str, Any]:
@@ -111,22 +161,52 @@ def acceptance_cells(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
     return out
 
 
-def _cell(cells: list[dict[str, Any]]) -> str:
-    viol = max(c["violation_after_entry_rad"] for c in cells)
-    ratio = max(c["tracking_ratio"] for c in cells)
-    fb = sum(c["qp_fallbacks"] for c in cells)
-    bad = sum(1 for c in cells if not c["passes"])
-    text = ("0" if viol == 0 else f"{1e3 * viol:.3g}") + (f"; x{ratio:.2f}" if np.isfinite(ratio) else "")
-    return text + (f", {fb} fallbacks" if fb else "") + (f" ({bad} of {len(cells)} fail)" if bad else "")
+def _table_cell(samples: list[list[dict[str, Any]]]) -> str:
+    """One table cell from its judged cells (over T_ref) in each ensemble sample: the worst
+    violation [mrad], the worst tracking ratio, the fallbacks and how many T_ref cells fail,
+    each as one number where the samples agree and as the ensemble's median (range) where
+    they do not; a failure count that differs says in how many samples the cell fails."""
+    from irp6_mj.studies.ensemble import spread_text
+
+    viol = [1e3 * max(c["violation_after_entry_rad"] for c in s) for s in samples]
+    ratio = [max(c["tracking_ratio"] for c in s) for s in samples]
+    fb = [sum(c["qp_fallbacks"] for c in s) for s in samples]
+    bad = [sum(1 for c in s if not c["passes"]) for s in samples]
+    n = len(samples[0])
+
+    def num(v: list[float], single: str) -> str:
+        return single.format(v[0]) if len(set(v)) == 1 else spread_text(v)
+
+    text = ("0" if set(viol) == {0.0} else num(viol, "{:.3g}")) + (
+        f"; x{num(ratio, '{:.2f}')}" if all(np.isfinite(ratio)) else "")  # fmt: skip
+    text += f", {num(fb, '{:d}')} fallbacks" if any(fb) else ""
+    if len(set(bad)) == 1:
+        return text + (f" ({bad[0]} of {n} fail)" if bad[0] else "")
+    failing = sum(1 for b in bad if b)
+    return text + f" ({min(bad)} to {max(bad)} of {n} fail; fails in {failing} of {len(samples)} runs of the ensemble)"
 
 
-def acceptance_markdown(rows: list[dict[str, Any]]) -> list[str]:
+def _verdict(samples: list[list[dict[str, Any]]]) -> str:
+    """The "all pass" column over the ensemble's samples."""
+    failing = sum(1 for s in samples if not all(c["passes"] for c in s))
+    if failing in (0, len(samples)):
+        return "no" if failing else "yes"
+    return f"no in {failing} of {len(samples)}"
+
+
+def acceptance_markdown(rows: list[dict[str, Any]], members: list[list[dict[str, Any]]] | None = None) -> list[str]:
     """The acceptance table: one row per variant, one column per (scenario, psi scale),
     each cell the worst violation after entry over T_ref and ``violation_tol`` [mrad], the
-    worst tracking ratio to the best fixed penalty, and how many T_ref cells fail."""
+    worst tracking ratio to the best fixed penalty, and how many T_ref cells fail; judged on
+    each of the ensemble's ``members`` (:func:`acceptance_ensemble`) where there are any,
+    each number that differs between them as median (range), each verdict as the count of
+    members it fails in."""
     if not rows:
         return []
+    from irp6_mj.studies.ensemble import PERTURBATION_RAD
+
     cells = acceptance_cells(rows)
+    samples = [acceptance_cells(m) for m in members] if members else [cells]
     cols = sorted({(c["scenario"], c["psi_scale"]) for c in cells}, key=lambda c: (SCENARIOS.index(c[0]), c[1]))
     t_refs = sorted({c["T_ref"] for c in cells})
     tols = sorted({r["violation_tol"] for r in rows if r["form"] == "exact"})
@@ -142,17 +222,24 @@ def acceptance_markdown(rows: list[dict[str, Any]]) -> list[str]:
         "Table 1, at least 1 mrad each) to the best fixed penalty's in {" + ", ".join(f"{p:g}" for p in pens) + "}. "
         f"A cell fails above {1e3 * ACCEPT_LIMIT_RAD:g} mrad, with a QP fallback, or above x{ACCEPT_TRACKING_RATIO:g}. "
         "The hybrid's closed loop, with joints 2-3 switching between their torque limits, amplifies differences of "
-        "round-off size (docs/reading-the-paper.md, Reading 25): read its cells near a threshold as single samples.",
+        "round-off size (docs/reading-the-paper.md, Reading 25)" + (
+            f": every run that moves under the {PERTURBATION_RAD:g} rad perturbation of the initial state is an "
+            f"ensemble of {len(samples)} perturbed runs, its numbers the median (range) and its failures counted over "
+            "the runs of the ensemble." if members else ": read its cells near a threshold as single samples."),
         "",
         "| controller | linearisation | " + " | ".join(f"`{s}`, psi x{k:g}" for s, k in cols) + " | all pass |",
         "|---|---|" + "---:|" * len(cols) + "---|",
     ]
+
+    def mine(sample: list[dict[str, Any]], variant: tuple, col: tuple | None = None) -> list[dict[str, Any]]:
+        return [c for c in sample if (c["controller"], c["linearisation"], c["coupling"]) == variant
+                and (col is None or (c["scenario"], c["psi_scale"]) == col)]  # fmt: skip
+
     for controller, lin, coupling in VARIANTS:
-        mine = [c for c in cells if (c["controller"], c["linearisation"], c["coupling"]) == (controller, lin, coupling)]
-        if not mine:
+        variant = (controller, lin, coupling)
+        if not mine(cells, variant):
             continue
-        texts = [_cell([c for c in mine if (c["scenario"], c["psi_scale"]) == col]) for col in cols]
-        ok = all(c["passes"] for c in mine)
+        texts = [_table_cell([mine(s, variant, col) for s in samples]) for col in cols]
         lines.append(f"| {variant_label(controller, coupling)} | {lin} | " + " | ".join(texts)
-                     + f" | {'yes' if ok else 'no'} |")  # fmt: skip
+                     + f" | {_verdict([mine(s, variant) for s in samples])} |")  # fmt: skip
     return lines + [""]

@@ -99,12 +99,12 @@ def compare_all() -> dict[str, dict[str, dict[str, Any]]]:
             for scenario in SCENARIOS for params in PARAMETER_SETS}  # fmt: skip
 
 
-ENSEMBLE_SECTIONS = ("results", "osqp", "sweep")
+ENSEMBLE_SECTIONS = ("results", "osqp", "sweep", "acceptance")
 """The parts of the reproduction record re-run as ensembles (:func:`irp6_mj.studies.ensemble.ensemble`)
-when a run in them moves: the compare runs, the OSQP runs, the T_ref sweep. The acceptance grid
-(1,512 runs) is single: 16 passes of it would take hours on 2 cores, so its cells are one run
-each and REPRODUCTION.md says so. The robustness study (a process pool, runs of the MPC alone)
-and the torque q_d needs are single."""
+when a run in them moves: the compare runs, the OSQP runs, the T_ref sweep, and the acceptance
+grid (:func:`irp6_mj.studies.acceptance.acceptance_ensemble`: of its 1,512 runs only those that
+moved run once per seed). The robustness study (a process pool, runs of the MPC alone) and the
+torque q_d needs are single."""
 
 
 def run_reproduction(runs_dir: Path | None = None, progress: Callable[[str], None] | None = None,
@@ -116,13 +116,23 @@ def run_reproduction(runs_dir: Path | None = None, progress: Callable[[str], Non
     :data:`~irp6_mj.studies.ensemble.ENSEMBLE_SEEDS`) perturbed runs where it moves
     (``ensembles``: the members per part, empty where nothing moved). Also written as
     ``runs_dir/reproduction.json``, from which :func:`reproduction_markdown` renders.
-    ``progress`` is told each phase as it starts."""
+    ``progress`` is told each phase as it starts. Computed under one BLAS kernel
+    (:func:`irp6_mj.studies.kernel.call_pinned`, in a child process on x86-64, so ``progress``
+    must pickle: a module-level function), so the record is the same on any x86-64 machine."""
+    from irp6_mj.studies.kernel import call_pinned
+
+    return call_pinned(_reproduce, runs_dir, progress, seeds)
+
+
+def _reproduce(runs_dir: Path | None, progress: Callable[[str], None] | None, seeds: int | None) -> dict[str, Any]:
+    """:func:`run_reproduction` in this process, under whatever BLAS kernel it runs."""
     from irp6_mj.control.sets import parameter_set
     from irp6_mj.io import write_json
     from irp6_mj.model.dynamics import MujocoDynamics
     from irp6_mj.model.mjcf import load_model
     from irp6_mj.simulation.scenarios import get_scenario
-    from irp6_mj.studies.acceptance import acceptance_grid
+    from irp6_mj.studies.acceptance import acceptance_ensemble, acceptance_grid
+    from irp6_mj.studies.bench.machine import blas_info
     from irp6_mj.studies.beyond import plot_pressure, pressure_sweep, run_beyond
     from irp6_mj.studies.ensemble import ENSEMBLE_SEEDS, ensemble
 
@@ -149,10 +159,12 @@ def run_reproduction(runs_dir: Path | None = None, progress: Callable[[str], Non
         "sweep": (lambda: pressure_sweep(t_refs=t_refs), beyond["sweep"]),
     }
     ensembles: dict[str, list[Any]] = {}
-    for name in ENSEMBLE_SECTIONS:
+    for name in ENSEMBLE_SECTIONS[:-1]:
         produce, nominal = producers[name]
         say(f"round-off check of the {name} ({seeds} perturbed runs of each where it moves)")
         ensembles[name] = list(ensemble(produce, seeds, nominal=nominal).members)
+    say(f"round-off check of the acceptance grid ({seeds} perturbed runs of each run that moves)")
+    ensembles["acceptance"] = acceptance_ensemble(acceptance, seeds)
     data = {
         "runs_dir": str(runs_dir),
         "results": results,
@@ -162,6 +174,7 @@ def run_reproduction(runs_dir: Path | None = None, progress: Callable[[str], Non
         "beyond": beyond,
         "acceptance": acceptance,
         "ensembles": ensembles,
+        "blas": {name: lib["kernel"] for name, lib in blas_info()["openblas"].items()},
     }
     write_json(runs_dir / "reproduction.json", data)
     return data
@@ -169,8 +182,9 @@ def run_reproduction(runs_dir: Path | None = None, progress: Callable[[str], Non
 
 def ensemble_samples(data: dict[str, Any]) -> list[dict[str, Any]]:
     """The reproduction record once per ensemble member (each part of :data:`ENSEMBLE_SECTIONS`
-    that moved replaced by that member's runs, the rest as run), or the record alone when
-    nothing moved (or it holds no ``ensembles``)."""
+    that moved replaced by that member's runs, the rest as run; the acceptance grid stays, since
+    :func:`~irp6_mj.studies.acceptance.acceptance_markdown` judges it on all its members at
+    once), or the record alone when nothing moved (or it holds no ``ensembles``)."""
     ens = data.get("ensembles") or {}
     n = max((len(v) for v in ens.values()), default=0)
     if n == 0:
@@ -179,7 +193,7 @@ def ensemble_samples(data: dict[str, Any]) -> list[dict[str, Any]]:
     for i in range(n):
         d = dict(data)
         for name, members in ens.items():
-            if not members:
+            if not members or name == "acceptance":  # judged on its members by acceptance_markdown
                 continue
             if name == "sweep":
                 d["beyond"] = {**data["beyond"], "sweep": members[i]}
@@ -225,6 +239,17 @@ def _ensemble_line(data: dict[str, Any]) -> str:
     return "* " + ensemble_note({names.get(k, k): len(v) for k, v in ens.items()})
 
 
+def _blas_line(data: dict[str, Any]) -> list[str]:
+    from irp6_mj.studies.kernel import PINNED_KERNEL
+
+    kernels = sorted(set((data.get("blas") or {}).values()))
+    if not kernels:
+        return []
+    return [f"* Arithmetic: numpy's OpenBLAS ran its {', '.join(kernels)} kernel (`OPENBLAS_CORETYPE={PINNED_KERNEL}`, set "
+            "for the report's runs on x86-64, whatever kernel this CPU would pick), so any x86-64 machine with the "
+            "same numpy computes the same bits."]  # fmt: skip
+
+
 def _markdown_of(data: dict[str, Any]) -> str:
     """REPRODUCTION.md from one sample of the record."""
     from irp6_mj.control.sets import TUNED_JSON, parameter_set
@@ -266,6 +291,7 @@ def _markdown_of(data: dict[str, Any]) -> str:
         f"{results['paper-paper']['hybrid'].get('qp_solver')}.",
         *osqp_lines(data["osqp"]),
         _ensemble_line(data),
+        *_blas_line(data),
         "",
         "## The paper's results beside this project's",
         "",
@@ -312,7 +338,7 @@ def _markdown_of(data: dict[str, Any]) -> str:
         lines += [md_rows(limits_claims(results[f"limits-{params}"]), ("controller", "design goal", "measured",
                                                                        "verdict")), ""]  # fmt: skip
     lines += [*beyond_markdown(data["beyond"], BEYOND_FIGURE), ""]
-    lines += acceptance_markdown(data.get("acceptance", []))
+    lines += acceptance_markdown(data.get("acceptance", []), (data.get("ensembles") or {}).get("acceptance"))
     lines += ["## All runs", ""]
     for key, res in results.items():
         scenario, params = key.split("-", 1)

@@ -1,0 +1,107 @@
+"""One BLAS kernel for the reproduction's arithmetic, on every x86-64 machine.
+
+numpy's bundled OpenBLAS picks its kernel (the code of its dot products and matrix
+products) from the CPU at load time: SkylakeX, Haswell, Zen, Sandybridge, ... Each kernel
+rounds differently (fused multiply-adds, summation order), and a closed loop that amplifies
+round-off (the hybrid with the paper's gains, Reading 19) turns those last bits into
+different runs; even stable runs differ in their 12th digit. :func:`call_pinned` runs a
+function in a child process whose OpenBLAS runs :data:`PINNED_KERNEL`, the baseline every
+x86-64 CPU accepts (OpenBLAS's ``OPENBLAS_CORETYPE``, the analogue of MKL's conditional
+numerical reproducibility): the report's runs, ensembles included, are then the same bits on
+any x86-64 CPU with the same numpy, whatever kernel the machine would pick. Elsewhere
+(ARM, a numpy without OpenBLAS) there is nothing to pin and the function runs here; its
+ensembles' digits may then differ within their ranges.
+"""
+
+from __future__ import annotations
+
+import os
+import platform
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
+from typing import Any, TypeVar
+
+from irp6_mj.errors import Irp6Error
+
+T = TypeVar("T")
+
+PINNED_KERNEL = "Prescott"
+"""The ``OPENBLAS_CORETYPE`` of the reproduction's arithmetic: OpenBLAS's baseline x86-64
+kernel (SSE2/SSE3, no FMA), which every x86-64 CPU runs."""
+_VAR = "OPENBLAS_CORETYPE"
+
+
+def pinning_applies() -> bool:
+    """Whether this machine has OpenBLAS kernels to pin (x86-64)."""
+    return platform.machine().lower() in ("x86_64", "amd64")
+
+
+def runs_pinned() -> bool:
+    """Whether this process already computes as :func:`call_pinned`'s child does: its
+    ``OPENBLAS_CORETYPE`` is :data:`PINNED_KERNEL`, or there is nothing to pin."""
+    return not pinning_applies() or os.environ.get(_VAR) == PINNED_KERNEL
+
+
+@contextmanager
+def _pinned_environment() -> Iterator[None]:
+    """Within the block, child processes started then load OpenBLAS with :data:`PINNED_KERNEL`
+    (they read the environment when they import numpy); this process's is restored after."""
+    old = os.environ.get(_VAR)
+    os.environ[_VAR] = PINNED_KERNEL
+    try:
+        yield
+    finally:
+        if old is None:
+            os.environ.pop(_VAR, None)
+        else:
+            os.environ[_VAR] = old
+
+
+def _child(conn: Any, fn: Callable[..., Any], args: tuple, kwargs: dict) -> None:
+    try:
+        result: tuple[bool, Any] = (True, fn(*args, **kwargs))
+    except BaseException as exc:  # sent to the parent, which raises it (Ctrl-C included)
+        result = (False, exc)
+    try:
+        conn.send(result)
+    except Exception as exc:  # a result or exception that does not pickle: said in one line
+        conn.send((False, Irp6Error(f"the pinned child's result could not be sent back: {exc}")))
+    finally:
+        conn.close()
+
+
+def call_pinned(fn: Callable[..., T], *args: Any, **kwargs: Any) -> T:
+    """``fn(*args, **kwargs)`` computed under :data:`PINNED_KERNEL`: in a spawned child
+    process (``fn`` and its arguments must pickle; ``fn`` by name, a module-level function),
+    or here when :func:`runs_pinned`. The child's exception is raised here; an interrupt or
+    failure here ends the child first.
+
+    Raises:
+        Irp6Error: if the child exits without a result.
+    """
+    if runs_pinned():
+        return fn(*args, **kwargs)
+    import multiprocessing as mp
+
+    ctx = mp.get_context("spawn")
+    receive, send = ctx.Pipe(duplex=False)
+    with _pinned_environment():
+        child = ctx.Process(target=_child, args=(send, fn, args, kwargs), name="irp6-pinned-blas")
+        child.start()
+    send.close()
+    try:
+        try:
+            ok, value = receive.recv()
+        except EOFError:
+            child.join()
+            raise Irp6Error(f"the child computing under OPENBLAS_CORETYPE={PINNED_KERNEL} exited with "
+                            f"status {child.exitcode} and no result") from None  # fmt: skip
+        child.join()
+    finally:
+        if child.is_alive():
+            child.terminate()
+            child.join()
+        receive.close()
+    if not ok:
+        raise value
+    return value
