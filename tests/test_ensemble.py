@@ -170,8 +170,13 @@ def test_ensemble_rows_identical_under_two_openblas_kernels(tmp_path):
     script = tmp_path / "kernel_rows.py"
     script.write_text(_KERNEL_SCRIPT)
     procs = {
-        k: subprocess.Popen([sys.executable, str(script)], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-                            text=True, env={**os.environ, "OPENBLAS_CORETYPE": k})  # fmt: skip
+        k: subprocess.Popen(
+            [sys.executable, str(script)],
+            stdout=subprocess.PIPE,
+            stderr=subprocess.PIPE,
+            text=True,
+            env={**os.environ, "OPENBLAS_CORETYPE": k},
+        )  # fmt: skip
         for k in ("Haswell", "Sandybridge")
     }
     out = {}
@@ -194,3 +199,49 @@ def test_a_number_that_ends_a_sentence_is_merged_as_a_number():
     merged = merge_piece([f"max {x:.4g}." for x in (1252.0, 1345.0, 1490.0)])
     assert merged == "max 1300 (1200 to 1500).", merged
     assert merge_piece(["mujoco 4.2.0, 12.", "mujoco 4.2.0, 14."]) == "mujoco 4.2.0, 13 (12 to 14)."
+
+
+def _acceptance_rows(hybrid_violation: float) -> list[dict]:
+    """One hybrid cell on `limits` (two T_ref, each an exact run and a penalty run)."""
+    rows = []
+    for T in (0.0, 1.0):
+        cell = {"scenario": "limits", "controller": "hybrid", "linearisation": "initial", "coupling": "estimated",
+                "T_ref": T, "psi_scale": 1.0}  # fmt: skip
+        rows += [{**cell, "form": "exact", "violation_tol": 1e-5, "tracking_rad": 0.0105, "qp_fallbacks": 0,
+                  "violation_after_entry_rad": hybrid_violation if T == 0.0 else 0.0},
+                 {**cell, "form": "penalty", "slack_penalty": 1e6, "tracking_rad": 0.01, "qp_fallbacks": 0,
+                  "violation_after_entry_rad": 0.0}]  # fmt: skip
+    return rows
+
+
+def test_acceptance_table_judged_on_the_ensemble():
+    """A cell whose members differ prints each number as median (range) and counts the
+    members it fails in; the verdict column says in how many of them the variant fails; a
+    cell whose members agree prints as the single run does."""
+    from irp6_mj.studies.acceptance import acceptance_markdown
+
+    members = [_acceptance_rows(v) for v in (0.5e-3, 0.8e-3, 2e-3, 4e-3)]
+    row = next(ln for ln in acceptance_markdown(members[0], members) if ln.startswith("| hybrid"))
+    # violations 0.5, 0.8, 2, 4 mrad: width 3.5 -> units; median 1.4 -> 1, range 0 to 4
+    assert row == ("| hybrid | initial | 1 (0 to 4); x1.05 (0 to 1 of 2 fail; fails in 2 of 4 runs of the "
+                   "ensemble) | no in 2 of 4 |"), row  # fmt: skip
+    agree = [_acceptance_rows(2e-3)] * 3
+    same = [ln for ln in acceptance_markdown(agree[0], agree) if ln.startswith("| hybrid")]
+    assert same == ["| hybrid | initial | 2; x1.05 (1 of 2 fail) | no |"], same
+
+
+def test_call_pinned_runs_in_a_child_under_the_pinned_kernel(monkeypatch):
+    """Where this process runs another kernel, the function runs in a child whose
+    OPENBLAS_CORETYPE is the pinned one and its result comes back; the child's exception is
+    raised here; this process's environment is unchanged; in a pinned process it runs here."""
+    from irp6_mj.studies import kernel
+
+    if not kernel.pinning_applies():
+        pytest.skip("nothing to pin off x86-64")
+    monkeypatch.setenv("OPENBLAS_CORETYPE", "Haswell")
+    assert kernel.call_pinned(os.getenv, "OPENBLAS_CORETYPE") == kernel.PINNED_KERNEL
+    assert os.environ["OPENBLAS_CORETYPE"] == "Haswell"
+    with pytest.raises(ValueError, match="invalid literal"):
+        kernel.call_pinned(int, "not a number")
+    monkeypatch.setenv("OPENBLAS_CORETYPE", kernel.PINNED_KERNEL)
+    assert kernel.call_pinned(os.getpid) == os.getpid()

@@ -100,25 +100,53 @@ def rerun_rows(rows: list[dict[str, Any]], params: str = "paper") -> list[dict[s
     return out
 
 
-def acceptance_ensemble(rows: list[dict[str, Any]], seeds: int, params: str = "paper") -> list[list[dict[str, Any]]]:
+ENSEMBLE_CHUNK = 24
+"""Runs per task of the ensemble's process pool."""
+
+
+def _perturbed_task(task: tuple[int, list[dict[str, Any]], str]) -> dict[str, Any]:
+    """One task of :func:`acceptance_ensemble`'s pool: (seed, rows, params) rerun with that
+    seed's perturbation."""
+    from irp6_mj.simulation.runner import initial_state_offset
+    from irp6_mj.studies.ensemble import perturbation
+
+    seed, rows, params = task
+    with initial_state_offset(perturbation(seed)):
+        return {"rows": rerun_rows(rows, params)}
+
+
+def _perturbed(
+    rows: list[dict[str, Any]], seeds: range, params: str, workers: int | None
+) -> list[list[dict[str, Any]]]:
+    """``rows`` rerun under each seed's perturbation, one list per seed, on ``workers``
+    processes (default all CPUs; 1: this process), each run the same as in this process."""
+    from irp6_mj.studies.robustness.backends import execute
+
+    tasks = [(s, rows[i : i + ENSEMBLE_CHUNK], params) for s in seeds for i in range(0, len(rows), ENSEMBLE_CHUNK)]
+    done = execute(tasks, workers=workers, worker=_perturbed_task, desc="acceptance ensemble")  # type: ignore[arg-type]
+    per_seed: dict[int, list[dict[str, Any]]] = {s: [] for s in seeds}
+    for (s, _, _), d in zip(tasks, done, strict=True):
+        per_seed[s] += d["rows"]
+    return [per_seed[s] for s in seeds]
+
+
+def acceptance_ensemble(rows: list[dict[str, Any]], seeds: int, params: str = "paper",
+                        workers: int | None = None) -> list[list[dict[str, Any]]]:  # fmt: skip
     """The grid's ensemble (:mod:`irp6_mj.studies.ensemble`): every row of
     :func:`acceptance_grid` (``rows``, unperturbed) run once with seed 0's perturbation; if
     none moves (:func:`~irp6_mj.studies.ensemble.largest_move` <= 1), no members. Else one
     member per seed 0 .. ``seeds`` - 1: the rows that moved under seed 0 run with that seed's
     perturbation, the others as unperturbed (running only the moved rows keeps the 16 passes
-    of the 1,512 runs to the chaotic few)."""
-    from irp6_mj.simulation.runner import initial_state_offset
-    from irp6_mj.studies.ensemble import largest_move, perturbation, settled
+    of the 1,512 runs to the chaotic ones). The runs share ``workers`` processes (default
+    all CPUs; 1: this process); the members do not depend on how many."""
+    from irp6_mj.studies.ensemble import largest_move, settled
 
-    with initial_state_offset(perturbation(0)):
-        first = rerun_rows(rows, params)
+    (first,) = _perturbed(rows, range(1), params, workers)
     moved = [i for i, (a, b) in enumerate(zip(rows, first, strict=True)) if largest_move(a, b) > 1.0]
     if not moved:
         return []
     members = [settled(rows, first)]
-    for seed in range(1, seeds):
-        with initial_state_offset(perturbation(seed)):
-            again = rerun_rows([rows[i] for i in moved], params)
+    for again in _perturbed([rows[i] for i in moved], range(1, seeds), params, workers):
         member = list(rows)
         for i, r in zip(moved, again, strict=True):
             member[i] = settled(rows[i], r)
@@ -222,10 +250,14 @@ def acceptance_markdown(rows: list[dict[str, Any]], members: list[list[dict[str,
         "Table 1, at least 1 mrad each) to the best fixed penalty's in {" + ", ".join(f"{p:g}" for p in pens) + "}. "
         f"A cell fails above {1e3 * ACCEPT_LIMIT_RAD:g} mrad, with a QP fallback, or above x{ACCEPT_TRACKING_RATIO:g}. "
         "The hybrid's closed loop, with joints 2-3 switching between their torque limits, amplifies differences of "
-        "round-off size (docs/reading-the-paper.md, Reading 25)" + (
+        "round-off size (docs/reading-the-paper.md, Reading 25)"
+        + (
             f": every run that moves under the {PERTURBATION_RAD:g} rad perturbation of the initial state is an "
             f"ensemble of {len(samples)} perturbed runs, its numbers the median (range) and its failures counted over "
-            "the runs of the ensemble." if members else ": read its cells near a threshold as single samples."),
+            "the runs of the ensemble."
+            if members
+            else ": read its cells near a threshold as single samples."
+        ),
         "",
         "| controller | linearisation | " + " | ".join(f"`{s}`, psi x{k:g}" for s, k in cols) + " | all pass |",
         "|---|---|" + "---:|" * len(cols) + "---|",

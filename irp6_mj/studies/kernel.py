@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import os
 import platform
+import signal
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from typing import Any, TypeVar
@@ -98,9 +99,12 @@ def call_pinned(fn: Callable[..., T], *args: Any, **kwargs: Any) -> T:
                             f"status {child.exitcode} and no result") from None  # fmt: skip
         child.join()
     finally:
-        if child.is_alive():
-            child.terminate()
-            child.join()
+        if child.is_alive():  # interrupted here: the child unwinds as from Ctrl-C (its own pools too), else ends
+            os.kill(child.pid, signal.SIGINT)
+            child.join(5.0)
+            if child.is_alive():
+                child.terminate()
+                child.join()
         receive.close()
     if not ok:
         raise value
