@@ -245,3 +245,13 @@ def test_call_pinned_runs_in_a_child_under_the_pinned_kernel(monkeypatch):
         kernel.call_pinned(int, "not a number")
     monkeypatch.setenv("OPENBLAS_CORETYPE", kernel.PINNED_KERNEL)
     assert kernel.call_pinned(os.getpid) == os.getpid()
+
+
+def test_numbers_section_names_the_acceptance_runs_that_are_ensembles():
+    """The README's numbers section counts the acceptance grid's runs whose members differ
+    and names their variants; a record without members names none."""
+    rows = _acceptance_rows(2e-3)
+    members = [_acceptance_rows(v) for v in (2e-3, 3e-3)]
+    data = {**_record([0.09, 0.1]), "acceptance": rows, "ensembles": {"acceptance": members}}
+    assert "in the acceptance grid, 1 of its 4 runs, of hybrid initial on `limits`)" in numbers_markdown(data)
+    assert "in the acceptance grid, none)" in numbers_markdown({**data, "ensembles": {"acceptance": []}})

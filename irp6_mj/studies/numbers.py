@@ -48,15 +48,30 @@ def moved_runs(data: dict[str, Any]) -> tuple[list[str], list[str]]:
     return moved, still
 
 
+def moved_acceptance(data: dict[str, Any]) -> tuple[list[str], int]:
+    """The acceptance grid's runs that are ensembles (the variants they belong to, as
+    ``"<controller> <linearisation> on <scenario>"``, and how many runs) in the record of
+    :func:`run_reproduction`."""
+    rows = data.get("acceptance") or []
+    members = (data.get("ensembles") or {}).get("acceptance") or []
+    moved = [r for i, r in enumerate(rows) if any(m[i] != r for m in members)]
+    labels = sorted({f"{r['controller']}{' (coupling predicted)' if r.get('coupling') == 'predicted' else ''} "
+                     f"{r['linearisation']} on `{r['scenario']}`" for r in moved})  # fmt: skip
+    return labels, len(moved)
+
+
 def numbers_markdown(data: dict[str, Any]) -> str:
     """The README's "Which numbers hold on your machine" section from the record of
     :func:`run_reproduction`: what is exact, what is an ensemble (the runs named from the
-    record), what depends on the machine."""
+    record), where a reader's machine differs, what depends on the machine."""
     from irp6_mj.control.sets import parameter_set
     from irp6_mj.studies.ensemble import ENSEMBLE_SEEDS, MOVE_ATOL, MOVE_RTOL, PERTURBATION_RAD, ROUND_OFF_FLOOR
+    from irp6_mj.studies.kernel import PINNED_KERNEL
 
     kp3 = parameter_set("paper").hybrid.gains.kp[2]
     moved, still = moved_runs(data)
+    grid, n_grid = moved_acceptance(data)
+    kernels = sorted(set((data.get("blas") or {}).values()))
     return "\n".join(
         [
             "Three kinds of numbers appear in this README and in REPRODUCTION.md:",
@@ -68,15 +83,24 @@ def numbers_markdown(data: dict[str, Any]) -> str:
             f"below {ROUND_OFF_FLOOR:g} print as `< {ROUND_OFF_FLOOR:g}`: such digits are round-off and differ "
             "between BLAS kernels.",
             f"* **Ensembles** (a distribution, not a number): runs that move by more than that ({'; '.join(moved) or 'none'} "
-            "among the compare runs; in the T_ref sweep, the hybrid's cells; the acceptance grid's 1,512 cells are single "
-            "runs, since 16 passes of it would take hours, so a hybrid cell there is one sample). The hybrid with the paper's "
+            "among the compare runs; in the T_ref sweep, the hybrid's cells; in the acceptance grid, "
+            + (f"{n_grid} of its {len(data.get('acceptance') or [])} runs, of {', '.join(grid)}" if n_grid else "none")
+            + "). The hybrid with the paper's "
             f"kp3 = {kp3:g} is linearly unstable between its torque limits (Reading 19) and amplifies round-off, "
-            "so one run of it is one sample, and a different BLAS kernel (`OPENBLAS_CORETYPE`), CPU or compiler draws "
-            f"another. Such a run is shown as `median (low to high)` over {ENSEMBLE_SEEDS} runs, each started "
-            f"{PERTURBATION_RAD:g} rad off per joint (deterministic seeds), printed to the digits the range allows "
+            "so one run of it is one sample, and a different BLAS kernel, CPU or compiler draws another. Such a run is "
+            f"shown as `median (low to high)` over {ENSEMBLE_SEEDS} runs, each started {PERTURBATION_RAD:g} rad off "
+            "per joint (deterministic seeds), printed to the digits the range allows "
             "(`irp6_mj.studies.ensemble.spread_text`); a verdict that differs between members names each reading, "
-            "marked `(varies with round-off)`. Your machine draws its own {0} samples: expect the same verdicts and "
-            "ranges that overlap, not the same digits.".format(ENSEMBLE_SEEDS),
+            "marked `(varies with round-off)`, and the acceptance grid counts the runs of the ensemble in which a "
+            "cell fails.",
+            "* **Where your machine differs.** `irp6 report` computes under one OpenBLAS kernel, "
+            f"`OPENBLAS_CORETYPE={PINNED_KERNEL}`, the baseline every x86-64 CPU runs (`irp6_mj.studies.kernel`"
+            + (f"; the committed record ran numpy's OpenBLAS {', '.join(kernels)} kernel" if kernels else "")
+            + "): on any x86-64 machine with the same numpy and MuJoCo, REPRODUCTION.md and the tables here come out "
+            "the same but for timings, ensembles included. On another architecture (an ARM laptop) or with a numpy "
+            "built on another BLAS, and in `irp6 run` and `irp6 compare`, which use the kernel your CPU picks (as do "
+            "the robustness studies and the leaderboard in docs/), exact numbers stay, while an ensemble draws its own "
+            f"{ENSEMBLE_SEEDS} samples: expect the same verdicts and ranges that overlap, not the same digits.",
             "* **Timings** (controller time per step, whole-run times, `irp6 bench`): they depend on the CPU, its "
             "load and the BLAS kernel. `irp6 bench` states its targets as ratios to yardsticks and peers it measures "
             "in the same run (one `mj_step`, one dynamics-terms call, a Cholesky solve, DAQP called directly), so "
