@@ -51,22 +51,23 @@ def test_overrides_from_file_and_set(tmp_path, capsys):
 
 def test_linearisation_on_every_run_command(tmp_path, capsys):
     """--set mpc.linearisation / hybrid.mpc.linearisation reach run, compare and render."""
+    short = ["--duration", "1.2"]  # the move (1 s) and a little hold: the linearisations differ there already
     code, _, _ = _run_cli(["run", "--controller", "mpc", "--scenario", "limits", "--out", str(tmp_path / "r"),
-                           "--set", "mpc.linearisation=predicted"], capsys)  # fmt: skip
+                           "--set", "mpc.linearisation=predicted", *short], capsys)  # fmt: skip
     assert code == 0
     predicted = load_json_strict(tmp_path / "r" / "metrics.json")
-    _run_cli(["run", "--controller", "mpc", "--scenario", "limits", "--out", str(tmp_path / "i")], capsys)
+    _run_cli(["run", "--controller", "mpc", "--scenario", "limits", "--out", str(tmp_path / "i"), *short], capsys)
     initial = load_json_strict(tmp_path / "i" / "metrics.json")
     assert predicted["qp_fallbacks"] == 0 and predicted["rms_error_rad"] != initial["rms_error_rad"]
     # The run can be repeated from its own output: the parameters it ran with are recorded.
     assert predicted["controller_params"]["linearisation"] == "predicted"
     assert initial["controller_params"]["linearisation"] == "initial" and initial["controller_params"]["Ts"] == 0.01
     code, _, _ = _run_cli(["compare", "--scenario", "limits", "--out", str(tmp_path / "c"), "--set",
-                           "hybrid.mpc.linearisation=current"], capsys)  # fmt: skip
+                           "hybrid.mpc.linearisation=current", *short], capsys)  # fmt: skip
     assert code == 0
     code, out, _ = _run_cli(["render", "--controller", "hybrid", "--scenario", "limits", "--out",
                              str(tmp_path / "v.mp4"), "--width", "96", "--height", "64", "--fps", "5", "--set",
-                             "hybrid.mpc.linearisation=predicted"], capsys)  # fmt: skip
+                             "hybrid.mpc.linearisation=predicted", *short], capsys)  # fmt: skip
     assert code == 0 and (tmp_path / "v.mp4").stat().st_size > 0
 
 
