@@ -48,18 +48,14 @@ def test_plot_run_writes_png(logs, tmp_path):
     assert [p.name for p in path.parent.iterdir()] == ["ctc-pd.png"]  # no temporary left
 
 
-def test_plot_compare_writes_png(logs, tmp_path):
+def test_plot_compare_writes_png_over_an_old_file(logs, tmp_path):
+    """plot_compare writes a valid PNG of the layout, replacing a file already there (the
+    writer plot_run shares), with no temporary left."""
     path = tmp_path / "compare.png"
+    path.write_bytes(b"old")
     plot_compare(logs, path)
     _check_png(path)
     assert [p.name for p in tmp_path.iterdir()] == ["compare.png"]
-
-
-def test_plot_overwrites_atomically(logs, tmp_path):
-    path = tmp_path / "run.png"
-    path.write_bytes(b"old")
-    plot_run(logs["ctc-pd"], path)
-    assert path.read_bytes()[:8] == PNG_MAGIC
 
 
 def test_bad_inputs_raise_and_write_nothing(logs, tmp_path):
