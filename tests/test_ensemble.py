@@ -253,5 +253,5 @@ def test_numbers_section_names_the_acceptance_runs_that_are_ensembles():
     rows = _acceptance_rows(2e-3)
     members = [_acceptance_rows(v) for v in (2e-3, 3e-3)]
     data = {**_record([0.09, 0.1]), "acceptance": rows, "ensembles": {"acceptance": members}}
-    assert "in the acceptance grid, 1 of its 4 runs, of hybrid initial on `limits`)" in numbers_markdown(data)
+    assert "in the acceptance grid, 1 of its 4 runs, of hybrid on `limits`)" in numbers_markdown(data)
     assert "in the acceptance grid, none)" in numbers_markdown({**data, "ensembles": {"acceptance": []}})

@@ -279,5 +279,5 @@ def ensemble_note(counts: Counter[str] | dict[str, int]) -> str:
     return (f"Ensembles: every run started once as the scenario says and once {PERTURBATION_RAD:g} rad off per "
             "joint; " + (f"{', '.join(moved)} moved (by more than {MOVE_RTOL:g} relative plus {MOVE_ATOL:g} "
             f"absolute) and are shown as the median (range) of {members} perturbed runs, to the digits the "
-            "range allows; " if moved else "") + (f"{', '.join(still)} did not move: single runs. " if still else "")
+            "range allows. " if moved else "") + (f"{', '.join(still)} did not move: single runs. " if still else "")
             + f"Values below {ROUND_OFF_FLOOR:g} print as round-off.")  # fmt: skip

@@ -49,14 +49,16 @@ def moved_runs(data: dict[str, Any]) -> tuple[list[str], list[str]]:
 
 
 def moved_acceptance(data: dict[str, Any]) -> tuple[list[str], int]:
-    """The acceptance grid's runs that are ensembles (the variants they belong to, as
-    ``"<controller> <linearisation> on <scenario>"``, and how many runs) in the record of
-    :func:`run_reproduction`."""
+    """The acceptance grid's runs that are ensembles in the record of :func:`run_reproduction`:
+    the variants they belong to (``"<controller> on <scenarios>"``) and how many runs."""
     rows = data.get("acceptance") or []
     members = (data.get("ensembles") or {}).get("acceptance") or []
     moved = [r for i, r in enumerate(rows) if any(m[i] != r for m in members)]
-    labels = sorted({f"{r['controller']}{' (coupling predicted)' if r.get('coupling') == 'predicted' else ''} "
-                     f"{r['linearisation']} on `{r['scenario']}`" for r in moved})  # fmt: skip
+    where: dict[str, set[str]] = {}
+    for r in moved:
+        variant = f"{r['controller']}{' (coupling predicted)' if r.get('coupling') == 'predicted' else ''}"
+        where.setdefault(variant, set()).add(f"`{r['scenario']}`")
+    labels = [f"{v} on {' and '.join(sorted(s))}" for v, s in sorted(where.items())]
     return labels, len(moved)
 
 
