@@ -255,3 +255,13 @@ def test_numbers_section_names_the_acceptance_runs_that_are_ensembles():
     data = {**_record([0.09, 0.1]), "acceptance": rows, "ensembles": {"acceptance": members}}
     assert "in the acceptance grid, 1 of its 4 runs, of hybrid on `limits`)" in numbers_markdown(data)
     assert "in the acceptance grid, none)" in numbers_markdown({**data, "ensembles": {"acceptance": []}})
+
+
+def test_acceptance_rows_rerun_as_the_grid_ran_them():
+    """A row of the acceptance grid run again from its own fields is the same run, bit for
+    bit (the ensemble's perturbed runs are the grid's runs, only perturbed)."""
+    from irp6_mj.studies.acceptance import acceptance_grid, rerun_rows
+
+    rows = acceptance_grid(scenarios=("limits",), t_refs=(1.0,), psi_scales=(1.0,), variants=(("mpc", "initial", None),),
+                           violation_tols=(1e-4,), penalties=())  # fmt: skip
+    assert len(rows) == 1 and rerun_rows(rows) == rows
