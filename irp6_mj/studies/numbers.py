@@ -74,6 +74,7 @@ def numbers_markdown(data: dict[str, Any]) -> str:
     moved, still = moved_runs(data)
     grid, n_grid = moved_acceptance(data)
     kernels = sorted(set((data.get("blas") or {}).values()))
+    seeds = int(data.get("seeds") or ENSEMBLE_SEEDS)  # the record's ensembles, or the default for an older record
     return "\n".join(
         [
             "Three kinds of numbers appear in this README and in REPRODUCTION.md:",
@@ -90,7 +91,7 @@ def numbers_markdown(data: dict[str, Any]) -> str:
             + "). The hybrid with the paper's "
             f"kp3 = {kp3:g} is linearly unstable between its torque limits (Reading 19) and amplifies round-off, "
             "so one run of it is one sample, and a different BLAS kernel, CPU or compiler draws another. Such a run is "
-            f"shown as `median (low to high)` over {ENSEMBLE_SEEDS} runs, each started {PERTURBATION_RAD:g} rad off "
+            f"shown as `median (low to high)` over {seeds} runs, each started {PERTURBATION_RAD:g} rad off "
             "per joint (deterministic seeds), printed to the digits the range allows "
             "(`irp6_mj.studies.ensemble.spread_text`); a verdict that differs between members names each reading, "
             "marked `(varies with round-off)`, and the acceptance grid counts the runs of the ensemble in which a "
@@ -102,7 +103,7 @@ def numbers_markdown(data: dict[str, Any]) -> str:
             "the same but for timings, ensembles included. On another architecture (an ARM laptop) or with a numpy "
             "built on another BLAS, and in `irp6 run` and `irp6 compare`, which use the kernel your CPU picks (as do "
             "the robustness studies and the leaderboard in docs/), exact numbers stay, while an ensemble draws its own "
-            f"{ENSEMBLE_SEEDS} samples: expect the same verdicts and ranges that overlap, not the same digits.",
+            f"{seeds} samples: expect the same verdicts and ranges that overlap, not the same digits.",
             "* **Timings** (controller time per step, whole-run times, `irp6 bench`): they depend on the CPU, its "
             "load and the BLAS kernel. `irp6 bench` states its targets as ratios to yardsticks and peers it measures "
             "in the same run (one `mj_step`, one dynamics-terms call, a Cholesky solve, DAQP called directly), so "

@@ -174,6 +174,7 @@ def _reproduce(runs_dir: Path | None, progress: Callable[[str], None] | None, se
         "beyond": beyond,
         "acceptance": acceptance,
         "ensembles": ensembles,
+        "seeds": seeds,
         "blas": {name: lib["kernel"] for name, lib in blas_info()["openblas"].items()},
     }
     write_json(runs_dir / "reproduction.json", data)
