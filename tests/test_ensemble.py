@@ -231,19 +231,23 @@ def test_acceptance_table_judged_on_the_ensemble():
 
 
 def test_call_pinned_runs_in_a_child_under_the_pinned_kernel(monkeypatch):
-    """Where this process runs another kernel, the function runs in a child whose
-    OPENBLAS_CORETYPE is the pinned one and its result comes back; the child's exception is
-    raised here; this process's environment is unchanged; in a pinned process it runs here."""
+    """Where this process computes otherwise (another kernel, here), the function runs in a
+    child whose environment is the pinned one (the kernel, one BLAS thread) and its result
+    comes back; the child's exception is raised here; this process's environment is
+    unchanged; in a process already pinned it runs here."""
     from irp6_mj.studies import kernel
 
     if not kernel.pinning_applies():
         pytest.skip("nothing to pin off x86-64")
     monkeypatch.setenv("OPENBLAS_CORETYPE", "Haswell")
+    monkeypatch.setenv("OPENBLAS_NUM_THREADS", "4")
     assert kernel.call_pinned(os.getenv, "OPENBLAS_CORETYPE") == kernel.PINNED_KERNEL
-    assert os.environ["OPENBLAS_CORETYPE"] == "Haswell"
+    assert kernel.call_pinned(os.getenv, "OPENBLAS_NUM_THREADS") == "1"
+    assert os.environ["OPENBLAS_CORETYPE"] == "Haswell" and os.environ["OPENBLAS_NUM_THREADS"] == "4"
     with pytest.raises(ValueError, match="invalid literal"):
         kernel.call_pinned(int, "not a number")
-    monkeypatch.setenv("OPENBLAS_CORETYPE", kernel.PINNED_KERNEL)
+    for k, v in kernel.pinned_environment().items():
+        monkeypatch.setenv(k, v)
     assert kernel.call_pinned(os.getpid) == os.getpid()
 
 

@@ -32,7 +32,7 @@ def add_parser(subparsers: Any) -> argparse.ArgumentParser:
                               description="Run every controller on both scenarios with both parameter sets, and the "
                               "MPC study beyond the paper, and write REPRODUCTION.md with the runs' records. Each part whose "
                               "runs move under a 1e-9 rad perturbation of the initial state runs again once per seed "
-                              "and is shown as the ensemble's median and range. On x86-64 the runs compute under OpenBLAS's "
+                              "and is shown as the ensemble's median and range. The runs compute on one BLAS thread and, on x86-64, under OpenBLAS's "
                               "baseline kernel (OPENBLAS_CORETYPE=Prescott, in a child process), so the report is the "
                               "same on any x86-64 machine but for timings. The repository's copy is updated by "
                               "scripts/regenerate.py.")  # fmt: skip

@@ -140,27 +140,38 @@ class Ensemble(Generic[T]):
         return self.members or (self.nominal,)
 
 
-def ensemble(produce: Callable[[], T], seeds: int = ENSEMBLE_SEEDS, nominal: T | None = None) -> Ensemble[T]:
+def _member(task: tuple[Callable[[], Any], int]) -> dict[str, Any]:
+    """One member of :func:`ensemble` in a worker process: (produce, seed) -> its record."""
+    from irp6_mj.simulation.runner import initial_state_offset
+
+    produce, seed = task
+    with initial_state_offset(perturbation(seed)):
+        return {"record": produce()}
+
+
+def ensemble(produce: Callable[[], T], seeds: int = ENSEMBLE_SEEDS, nominal: T | None = None,
+             workers: int | None = 1) -> Ensemble[T]:  # fmt: skip
     """``produce()`` (a study built from :func:`~irp6_mj.simulation.runner.run`, returning a
     JSON-like record) unperturbed (or ``nominal``, if already run), then with seed 0's
     :func:`perturbation`; if the two differ (:func:`largest_move` > 1), once more for each
-    seed up to ``seeds``."""
-    from irp6_mj.simulation.runner import initial_state_offset
+    seed up to ``seeds``: in this process (``workers=1``, the default) or on a process pool
+    of ``workers`` (None: all CPUs; ``produce`` must then pickle, e.g. a module-level
+    function or a :func:`functools.partial` of one), the members the same either way."""
+    from irp6_mj.studies.robustness.backends import execute
 
     if not isinstance(seeds, int) or seeds < 2:
         raise ParameterError(f"ensemble seeds must be an integer >= 2, got {seeds!r}")
     base = produce() if nominal is None else nominal
-
-    def member(seed: int) -> T:
-        with initial_state_offset(perturbation(seed)):
-            return produce()
-
-    first = member(0)
+    first = _member((produce, 0))["record"]
     moved = largest_move(base, first)
     if moved <= 1.0:
         return Ensemble(base, (), moved).validated()
-    members = (first, *(member(s) for s in range(1, seeds)))
-    return Ensemble(base, tuple(settled(base, m) for m in members), moved).validated()
+    tasks = [(produce, s) for s in range(1, seeds)]
+    if workers == 1:
+        rest = [_member(t)["record"] for t in tasks]
+    else:
+        rest = [d["record"] for d in execute(tasks, workers=workers, worker=_member, desc="ensemble")]  # type: ignore[arg-type]
+    return Ensemble(base, tuple(settled(base, m) for m in (first, *rest)), moved).validated()
 
 
 # ----------------------------------------------------------------------------- rendering

@@ -4,13 +4,14 @@ numpy's bundled OpenBLAS picks its kernel (the code of its dot products and matr
 products) from the CPU at load time: SkylakeX, Haswell, Zen, Sandybridge, ... Each kernel
 rounds differently (fused multiply-adds, summation order), and a closed loop that amplifies
 round-off (the hybrid with the paper's gains, Reading 19) turns those last bits into
-different runs; even stable runs differ in their 12th digit. :func:`call_pinned` runs a
-function in a child process whose OpenBLAS runs :data:`PINNED_KERNEL`, the baseline every
-x86-64 CPU accepts (OpenBLAS's ``OPENBLAS_CORETYPE``, the analogue of MKL's conditional
-numerical reproducibility): the report's runs, ensembles included, are then the same bits on
-any x86-64 CPU with the same numpy, whatever kernel the machine would pick. Elsewhere
-(ARM, a numpy without OpenBLAS) there is nothing to pin and the function runs here; its
-ensembles' digits may then differ within their ranges.
+different runs; even stable runs differ in their 12th digit. So does the number of BLAS
+threads. :func:`call_pinned` runs a function in a child process with one BLAS thread whose
+OpenBLAS runs :data:`PINNED_KERNEL`, the baseline every x86-64 CPU accepts (OpenBLAS's
+``OPENBLAS_CORETYPE``, the analogue of MKL's conditional numerical reproducibility): the
+report's runs, ensembles included, are then the same bits on any x86-64 CPU with the same
+numpy, whatever kernel and core count the machine has. Elsewhere (ARM, a numpy without
+OpenBLAS) only the thread count is pinned; its ensembles' digits may differ within their
+ranges.
 """
 
 from __future__ import annotations
@@ -29,7 +30,10 @@ T = TypeVar("T")
 PINNED_KERNEL = "Prescott"
 """The ``OPENBLAS_CORETYPE`` of the reproduction's arithmetic: OpenBLAS's baseline x86-64
 kernel (SSE2/SSE3, no FMA), which every x86-64 CPU runs."""
-_VAR = "OPENBLAS_CORETYPE"
+PINNED_THREADS = ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS")
+"""The BLAS thread counts pinned to 1: a product split over threads sums in another order
+(with 2 threads the hybrid's ensemble members already differ from 1 thread's), and the
+default count is the machine's core count."""
 
 
 def pinning_applies() -> bool:
@@ -37,25 +41,37 @@ def pinning_applies() -> bool:
     return platform.machine().lower() in ("x86_64", "amd64")
 
 
+def pinned_environment() -> dict[str, str]:
+    """The environment variables :func:`call_pinned`'s child computes under: one BLAS
+    thread, and on x86-64 ``OPENBLAS_CORETYPE`` = :data:`PINNED_KERNEL`."""
+    env = dict.fromkeys(PINNED_THREADS, "1")
+    if pinning_applies():
+        env["OPENBLAS_CORETYPE"] = PINNED_KERNEL
+    return env
+
+
 def runs_pinned() -> bool:
-    """Whether this process already computes as :func:`call_pinned`'s child does: its
-    ``OPENBLAS_CORETYPE`` is :data:`PINNED_KERNEL`, or there is nothing to pin."""
-    return not pinning_applies() or os.environ.get(_VAR) == PINNED_KERNEL
+    """Whether this process already computes as :func:`call_pinned`'s child does (its
+    environment holds :func:`pinned_environment`, read when numpy was imported)."""
+    return all(os.environ.get(k) == v for k, v in pinned_environment().items())
 
 
 @contextmanager
 def _pinned_environment() -> Iterator[None]:
-    """Within the block, child processes started then load OpenBLAS with :data:`PINNED_KERNEL`
-    (they read the environment when they import numpy); this process's is restored after."""
-    old = os.environ.get(_VAR)
-    os.environ[_VAR] = PINNED_KERNEL
+    """Within the block, child processes started then load OpenBLAS as
+    :func:`pinned_environment` says (they read the environment when they import numpy);
+    this process's environment is restored after."""
+    pinned = pinned_environment()
+    old = {k: os.environ.get(k) for k in pinned}
+    os.environ.update(pinned)
     try:
         yield
     finally:
-        if old is None:
-            os.environ.pop(_VAR, None)
-        else:
-            os.environ[_VAR] = old
+        for k, v in old.items():
+            if v is None:
+                os.environ.pop(k, None)
+            else:
+                os.environ[k] = v
 
 
 def _child(conn: Any, fn: Callable[..., Any], args: tuple, kwargs: dict) -> None:
@@ -72,7 +88,7 @@ def _child(conn: Any, fn: Callable[..., Any], args: tuple, kwargs: dict) -> None
 
 
 def call_pinned(fn: Callable[..., T], *args: Any, **kwargs: Any) -> T:
-    """``fn(*args, **kwargs)`` computed under :data:`PINNED_KERNEL`: in a spawned child
+    """``fn(*args, **kwargs)`` computed under :func:`pinned_environment`: in a spawned child
     process (``fn`` and its arguments must pickle; ``fn`` by name, a module-level function),
     or here when :func:`runs_pinned`. The child's exception is raised here; an interrupt or
     failure here ends the child first.

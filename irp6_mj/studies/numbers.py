@@ -96,8 +96,8 @@ def numbers_markdown(data: dict[str, Any]) -> str:
             "(`irp6_mj.studies.ensemble.spread_text`); a verdict that differs between members names each reading, "
             "marked `(varies with round-off)`, and the acceptance grid counts the runs of the ensemble in which a "
             "cell fails.",
-            "* **Where your machine differs.** `irp6 report` computes under one OpenBLAS kernel, "
-            f"`OPENBLAS_CORETYPE={PINNED_KERNEL}`, the baseline every x86-64 CPU runs (`irp6_mj.studies.kernel`"
+            "* **Where your machine differs.** `irp6 report` computes with one BLAS thread under one OpenBLAS "
+            f"kernel, `OPENBLAS_CORETYPE={PINNED_KERNEL}`, the baseline every x86-64 CPU runs (`irp6_mj.studies.kernel`"
             + (f"; the committed record ran numpy's OpenBLAS {', '.join(kernels)} kernel" if kernels else "")
             + "): on any x86-64 machine with the same numpy and MuJoCo, REPRODUCTION.md and the tables here come out "
             "the same but for timings, ensembles included. On another architecture (an ARM laptop) or with a numpy "

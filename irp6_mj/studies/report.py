@@ -126,6 +126,8 @@ def run_reproduction(runs_dir: Path | None = None, progress: Callable[[str], Non
 
 def _reproduce(runs_dir: Path | None, progress: Callable[[str], None] | None, seeds: int | None) -> dict[str, Any]:
     """:func:`run_reproduction` in this process, under whatever BLAS kernel it runs."""
+    from functools import partial
+
     from irp6_mj.control.sets import parameter_set
     from irp6_mj.io import write_json
     from irp6_mj.model.dynamics import MujocoDynamics
@@ -153,16 +155,16 @@ def _reproduce(runs_dir: Path | None, progress: Callable[[str], None] | None, se
     say("the OSQP backend, the torque q_d needs")
     osqp = osqp_runs(parameter_set("paper"))
     t_refs = tuple(beyond["t_refs"])
-    producers: dict[str, tuple[Callable[[], Any], Any]] = {
+    producers: dict[str, tuple[Callable[[], Any], Any]] = {  # picklable: the members run on a process pool
         "results": (compare_all, results),
-        "osqp": (lambda: osqp_runs(parameter_set("paper")), osqp),
-        "sweep": (lambda: pressure_sweep(t_refs=t_refs), beyond["sweep"]),
+        "osqp": (partial(osqp_runs, parameter_set("paper")), osqp),
+        "sweep": (partial(pressure_sweep, t_refs=t_refs), beyond["sweep"]),
     }
     ensembles: dict[str, list[Any]] = {}
     for name in ENSEMBLE_SECTIONS[:-1]:
         produce, nominal = producers[name]
         say(f"round-off check of the {name} ({seeds} perturbed runs of each where it moves)")
-        ensembles[name] = list(ensemble(produce, seeds, nominal=nominal).members)
+        ensembles[name] = list(ensemble(produce, seeds, nominal=nominal, workers=None).members)
     say(f"round-off check of the acceptance grid ({seeds} perturbed runs of each run that moves)")
     ensembles["acceptance"] = acceptance_ensemble(acceptance, seeds)
     data = {
@@ -246,9 +248,9 @@ def _blas_line(data: dict[str, Any]) -> list[str]:
     kernels = sorted(set((data.get("blas") or {}).values()))
     if not kernels:
         return []
-    return [f"* Arithmetic: numpy's OpenBLAS ran its {', '.join(kernels)} kernel (`OPENBLAS_CORETYPE={PINNED_KERNEL}`, set "
-            "for the report's runs on x86-64, whatever kernel this CPU would pick), so any x86-64 machine with the "
-            "same numpy computes the same bits."]  # fmt: skip
+    return [f"* Arithmetic: numpy's OpenBLAS ran its {', '.join(kernels)} kernel on one thread "
+            f"(`OPENBLAS_CORETYPE={PINNED_KERNEL}`, set for the report's runs on x86-64, whatever kernel and core "
+            "count this CPU has), so any x86-64 machine with the same numpy computes the same bits."]  # fmt: skip
 
 
 def _markdown_of(data: dict[str, Any]) -> str:
