@@ -269,3 +269,11 @@ def test_acceptance_rows_rerun_as_the_grid_ran_them():
     rows = acceptance_grid(scenarios=("limits",), t_refs=(1.0,), psi_scales=(1.0,), variants=(("mpc", "initial", None),),
                            violation_tols=(1e-4,), penalties=())  # fmt: skip
     assert len(rows) == 1 and rerun_rows(rows) == rows
+
+
+def test_a_sweep_row_whose_timing_alone_differs_has_not_moved():
+    """The T_ref sweep's rows carry the controller's median step time: a timing, so two
+    rows that differ only there have not moved and the nominal's is kept."""
+    row = {"controller": "hybrid", "rms_error_rad": 0.02, "step_us_median": 300.0}
+    later = {**row, "step_us_median": 400.0}
+    assert ens.largest_move(row, later) == 0.0 and ens.settled(row, later) is row

@@ -44,7 +44,7 @@ ROUND_OFF_FLOOR = 1e-12
 """Magnitude below which a printed metric is round-off [rad, N m]: shown as ``< 1e-12``
 (:func:`below_floor_text`); such digits differ between BLAS kernels even in stable runs."""
 TIMING_KEYS = frozenset({"controller_time_us", "controller_time_total_s", "wall_time_s", "versions",
-                         "initial_state_offset_rad"})  # fmt: skip
+                         "initial_state_offset_rad", "step_us_median"})  # fmt: skip
 """Keys of a run record never compared between members, and always taken from the
 unperturbed run (timings vary with the machine, not with the perturbation)."""
 
