@@ -134,44 +134,61 @@ def test_readme_results_and_numbers_section_from_an_ensemble_record():
 
 
 _KERNEL_SCRIPT = """
-import sys
-from irp6_mj.simulation.runner import run
-from irp6_mj.simulation.scenarios import get_scenario
-from irp6_mj.studies.ensemble import ensemble, merge_texts
-from irp6_mj.studies.tables import summary_table
-sc = get_scenario("paper").with_duration(1.0)
-e = ensemble(lambda: {"hybrid": run("hybrid", sc, "paper").metrics})
-rows = [summary_table(s).splitlines()[-1].split(" | ") for s in e.samples]
-print(repr(e.nominal["hybrid"]["rms_error_rad"]))
-print(len(e.members), merge_texts([" | ".join(r[:5] + r[6:]) for r in rows]))
+from irp6_mj.studies.kernel import call_pinned
+
+
+def hybrid_metrics():
+    from irp6_mj.simulation.runner import run
+    from irp6_mj.simulation.scenarios import get_scenario
+
+    return {"hybrid": run("hybrid", get_scenario("paper").with_duration(0.8), "paper").metrics}
+
+
+def rows():
+    from irp6_mj.studies.ensemble import ensemble, merge_texts
+    from irp6_mj.studies.tables import summary_table
+
+    e = ensemble(hybrid_metrics, 4)
+    cells = [summary_table(s).splitlines()[-1].split(" | ") for s in e.samples]
+    raw = [s["hybrid"]["rms_error_rad"] for s in e.samples]
+    return repr(raw), len(e.members), merge_texts([" | ".join(c[:5] + c[6:]) for c in cells])
+
+
+if __name__ == "__main__":
+    print(repr((repr(hybrid_metrics()["hybrid"]["rms_error_rad"]), call_pinned(rows))))
 """
 
 
 @pytest.mark.skipif(platform.machine() not in ("x86_64", "AMD64"), reason="OPENBLAS_CORETYPE names x86 kernels")
-def test_ensemble_rows_identical_under_two_openblas_kernels():
-    """The hybrid with the paper's gains, 1 s of the paper scenario: its raw numbers differ
-    between OpenBLAS's Haswell and Prescott kernels, its ensemble row (timings left out)
-    does not."""
+def test_ensemble_rows_identical_under_two_openblas_kernels(tmp_path):
+    """The hybrid with the paper's gains (0.8 s of the paper scenario, an ensemble of 4):
+    run directly, its numbers differ between OpenBLAS's Haswell and Sandybridge kernels; run
+    through the report's ``call_pinned``, its ensemble's raw numbers and its rendered row
+    (timings left out) are the same under both."""
+    import ast
+
+    script = tmp_path / "kernel_rows.py"
+    script.write_text(_KERNEL_SCRIPT)
     procs = {
         k: subprocess.Popen(
-            [sys.executable, "-c", _KERNEL_SCRIPT],
+            [sys.executable, str(script)],
             stdout=subprocess.PIPE,
             stderr=subprocess.PIPE,
             text=True,
             env={**os.environ, "OPENBLAS_CORETYPE": k},
         )  # fmt: skip
-        for k in ("Haswell", "Prescott")
+        for k in ("Haswell", "Sandybridge")
     }
     out = {}
     for k, p in procs.items():
         stdout, stderr = p.communicate(timeout=120)
         assert p.returncode == 0, stderr
-        out[k] = stdout.splitlines()
-    raw, text = {k: v[0] for k, v in out.items()}, {k: v[1] for k, v in out.items()}
-    if raw["Haswell"] == raw["Prescott"]:
+        out[k] = ast.literal_eval(stdout.strip().splitlines()[-1])
+    if out["Haswell"][0] == out["Sandybridge"][0]:
         pytest.skip("this numpy's BLAS gives the same arithmetic under both OPENBLAS_CORETYPE values")
-    assert text["Haswell"] == text["Prescott"]
-    assert text["Haswell"].startswith(f"{ens.ENSEMBLE_SEEDS} | hybrid | ok | ") and " to " in text["Haswell"]
+    assert out["Haswell"][1] == out["Sandybridge"][1]
+    members, text = out["Haswell"][1][1:]
+    assert members == 4 and text.startswith("| hybrid | ok | ") and " to " in text, text
 
 
 def test_a_number_that_ends_a_sentence_is_merged_as_a_number():
@@ -182,3 +199,81 @@ def test_a_number_that_ends_a_sentence_is_merged_as_a_number():
     merged = merge_piece([f"max {x:.4g}." for x in (1252.0, 1345.0, 1490.0)])
     assert merged == "max 1300 (1200 to 1500).", merged
     assert merge_piece(["mujoco 4.2.0, 12.", "mujoco 4.2.0, 14."]) == "mujoco 4.2.0, 13 (12 to 14)."
+
+
+def _acceptance_rows(hybrid_violation: float) -> list[dict]:
+    """One hybrid cell on `limits` (two T_ref, each an exact run and a penalty run)."""
+    rows = []
+    for T in (0.0, 1.0):
+        cell = {"scenario": "limits", "controller": "hybrid", "linearisation": "initial", "coupling": "estimated",
+                "T_ref": T, "psi_scale": 1.0}  # fmt: skip
+        rows += [{**cell, "form": "exact", "violation_tol": 1e-5, "tracking_rad": 0.0105, "qp_fallbacks": 0,
+                  "violation_after_entry_rad": hybrid_violation if T == 0.0 else 0.0},
+                 {**cell, "form": "penalty", "slack_penalty": 1e6, "tracking_rad": 0.01, "qp_fallbacks": 0,
+                  "violation_after_entry_rad": 0.0}]  # fmt: skip
+    return rows
+
+
+def test_acceptance_table_judged_on_the_ensemble():
+    """A cell whose members differ prints each number as median (range) and counts the
+    members it fails in; the verdict column says in how many of them the variant fails; a
+    cell whose members agree prints as the single run does."""
+    from irp6_mj.studies.acceptance import acceptance_markdown
+
+    members = [_acceptance_rows(v) for v in (0.5e-3, 0.8e-3, 2e-3, 4e-3)]
+    row = next(ln for ln in acceptance_markdown(members[0], members) if ln.startswith("| hybrid"))
+    # violations 0.5, 0.8, 2, 4 mrad: width 3.5 -> units; median 1.4 -> 1, range 0 to 4
+    assert row == ("| hybrid | initial | 1 (0 to 4); x1.05 (0 to 1 of 2 fail; fails in 2 of 4 runs of the "
+                   "ensemble) | no in 2 of 4 |"), row  # fmt: skip
+    agree = [_acceptance_rows(2e-3)] * 3
+    same = [ln for ln in acceptance_markdown(agree[0], agree) if ln.startswith("| hybrid")]
+    assert same == ["| hybrid | initial | 2; x1.05 (1 of 2 fail) | no |"], same
+
+
+def test_call_pinned_runs_in_a_child_under_the_pinned_kernel(monkeypatch):
+    """Where this process computes otherwise (another kernel, here), the function runs in a
+    child whose environment is the pinned one (the kernel, one BLAS thread) and its result
+    comes back; the child's exception is raised here; this process's environment is
+    unchanged; in a process already pinned it runs here."""
+    from irp6_mj.studies import kernel
+
+    if not kernel.pinning_applies():
+        pytest.skip("nothing to pin off x86-64")
+    monkeypatch.setenv("OPENBLAS_CORETYPE", "Haswell")
+    monkeypatch.setenv("OPENBLAS_NUM_THREADS", "4")
+    assert kernel.call_pinned(os.getenv, "OPENBLAS_CORETYPE") == kernel.PINNED_KERNEL
+    assert kernel.call_pinned(os.getenv, "OPENBLAS_NUM_THREADS") == "1"
+    assert os.environ["OPENBLAS_CORETYPE"] == "Haswell" and os.environ["OPENBLAS_NUM_THREADS"] == "4"
+    with pytest.raises(ValueError, match="invalid literal"):
+        kernel.call_pinned(int, "not a number")
+    for k, v in kernel.pinned_environment().items():
+        monkeypatch.setenv(k, v)
+    assert kernel.call_pinned(os.getpid) == os.getpid()
+
+
+def test_numbers_section_names_the_acceptance_runs_that_are_ensembles():
+    """The README's numbers section counts the acceptance grid's runs whose members differ
+    and names their variants; a record without members names none."""
+    rows = _acceptance_rows(2e-3)
+    members = [_acceptance_rows(v) for v in (2e-3, 3e-3)]
+    data = {**_record([0.09, 0.1]), "acceptance": rows, "ensembles": {"acceptance": members}}
+    assert "in the acceptance grid, 1 of its 4 runs, of hybrid on `limits`)" in numbers_markdown(data)
+    assert "in the acceptance grid, none)" in numbers_markdown({**data, "ensembles": {"acceptance": []}})
+
+
+def test_acceptance_rows_rerun_as_the_grid_ran_them():
+    """A row of the acceptance grid run again from its own fields is the same run, bit for
+    bit (the ensemble's perturbed runs are the grid's runs, only perturbed)."""
+    from irp6_mj.studies.acceptance import acceptance_grid, rerun_rows
+
+    rows = acceptance_grid(scenarios=("limits",), t_refs=(1.0,), psi_scales=(1.0,), variants=(("mpc", "initial", None),),
+                           violation_tols=(1e-4,), penalties=())  # fmt: skip
+    assert len(rows) == 1 and rerun_rows(rows) == rows
+
+
+def test_a_sweep_row_whose_timing_alone_differs_has_not_moved():
+    """The T_ref sweep's rows carry the controller's median step time: a timing, so two
+    rows that differ only there have not moved and the nominal's is kept."""
+    row = {"controller": "hybrid", "rms_error_rad": 0.02, "step_us_median": 300.0}
+    later = {**row, "step_us_median": 400.0}
+    assert ens.largest_move(row, later) == 0.0 and ens.settled(row, later) is row

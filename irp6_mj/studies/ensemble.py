@@ -44,7 +44,7 @@ ROUND_OFF_FLOOR = 1e-12
 """Magnitude below which a printed metric is round-off [rad, N m]: shown as ``< 1e-12``
 (:func:`below_floor_text`); such digits differ between BLAS kernels even in stable runs."""
 TIMING_KEYS = frozenset({"controller_time_us", "controller_time_total_s", "wall_time_s", "versions",
-                         "initial_state_offset_rad"})  # fmt: skip
+                         "initial_state_offset_rad", "step_us_median"})  # fmt: skip
 """Keys of a run record never compared between members, and always taken from the
 unperturbed run (timings vary with the machine, not with the perturbation)."""
 
@@ -140,27 +140,38 @@ class Ensemble(Generic[T]):
         return self.members or (self.nominal,)
 
 
-def ensemble(produce: Callable[[], T], seeds: int = ENSEMBLE_SEEDS, nominal: T | None = None) -> Ensemble[T]:
+def _member(task: tuple[Callable[[], Any], int]) -> dict[str, Any]:
+    """One member of :func:`ensemble` in a worker process: (produce, seed) -> its record."""
+    from irp6_mj.simulation.runner import initial_state_offset
+
+    produce, seed = task
+    with initial_state_offset(perturbation(seed)):
+        return {"record": produce()}
+
+
+def ensemble(produce: Callable[[], T], seeds: int = ENSEMBLE_SEEDS, nominal: T | None = None,
+             workers: int | None = 1) -> Ensemble[T]:  # fmt: skip
     """``produce()`` (a study built from :func:`~irp6_mj.simulation.runner.run`, returning a
     JSON-like record) unperturbed (or ``nominal``, if already run), then with seed 0's
     :func:`perturbation`; if the two differ (:func:`largest_move` > 1), once more for each
-    seed up to ``seeds``."""
-    from irp6_mj.simulation.runner import initial_state_offset
+    seed up to ``seeds``: in this process (``workers=1``, the default) or on a process pool
+    of ``workers`` (None: all CPUs; ``produce`` must then pickle, e.g. a module-level
+    function or a :func:`functools.partial` of one), the members the same either way."""
+    from irp6_mj.studies.robustness.backends import execute
 
     if not isinstance(seeds, int) or seeds < 2:
         raise ParameterError(f"ensemble seeds must be an integer >= 2, got {seeds!r}")
     base = produce() if nominal is None else nominal
-
-    def member(seed: int) -> T:
-        with initial_state_offset(perturbation(seed)):
-            return produce()
-
-    first = member(0)
+    first = _member((produce, 0))["record"]
     moved = largest_move(base, first)
     if moved <= 1.0:
         return Ensemble(base, (), moved).validated()
-    members = (first, *(member(s) for s in range(1, seeds)))
-    return Ensemble(base, tuple(settled(base, m) for m in members), moved).validated()
+    tasks = [(produce, s) for s in range(1, seeds)]
+    if workers == 1:
+        rest = [_member(t)["record"] for t in tasks]
+    else:
+        rest = [d["record"] for d in execute(tasks, workers=workers, worker=_member, desc="ensemble")]  # type: ignore[arg-type]
+    return Ensemble(base, tuple(settled(base, m) for m in (first, *rest)), moved).validated()
 
 
 # ----------------------------------------------------------------------------- rendering
@@ -279,5 +290,5 @@ def ensemble_note(counts: Counter[str] | dict[str, int]) -> str:
     return (f"Ensembles: every run started once as the scenario says and once {PERTURBATION_RAD:g} rad off per "
             "joint; " + (f"{', '.join(moved)} moved (by more than {MOVE_RTOL:g} relative plus {MOVE_ATOL:g} "
             f"absolute) and are shown as the median (range) of {members} perturbed runs, to the digits the "
-            "range allows; " if moved else "") + (f"{', '.join(still)} did not move: single runs. " if still else "")
+            "range allows. " if moved else "") + (f"{', '.join(still)} did not move: single runs. " if still else "")
             + f"Values below {ROUND_OFF_FLOOR:g} print as round-off.")  # fmt: skip
