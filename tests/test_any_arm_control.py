@@ -129,13 +129,13 @@ def test_default_parameters_derive_from_the_model(seven):
     tau = seven.limits.torque_limit
     assert np.ptp(p.mpc.psi) == 0.0
     np.testing.assert_allclose(np.array(p.mpc.lam) * tau**2 / np.array(p.mpc.psi), c, rtol=1e-12)
-    assert p.hybrid.pd_joints == (0, 1, 2, 3) and p.hybrid.mpc_joints == (4, 5, 6)
+    assert p.hybrid.pd_joints == (0, 1, 2, 3) and p.hybrid.mpc_joints(7) == (4, 5, 6)
     np.testing.assert_allclose(np.array(p.hybrid.mpc.lam) * tau[4:] ** 2 / np.array(p.hybrid.mpc.psi), c, rtol=1e-12)
     named = default_parameters(seven, ["j1", "j2"])  # another split, by names: its joints' derived values
-    assert named.hybrid.pd_joints == (0, 1) and named.hybrid.mpc_joints == (2, 3, 4, 5, 6)
+    assert named.hybrid.pd_joints == (0, 1) and named.hybrid.mpc_joints(7) == (2, 3, 4, 5, 6)
     np.testing.assert_array_equal(named.hybrid.gains.kp, [OMEGA_N**2] * 2)
     np.testing.assert_allclose(np.array(named.hybrid.mpc.lam) * tau[2:] ** 2 / PSI, c, rtol=1e-12)
-    assert default_parameters(seven, [5, 6]).hybrid.mpc_joints == (0, 1, 2, 3, 4)
+    assert default_parameters(seven, [5, 6]).hybrid.mpc_joints(7) == (0, 1, 2, 3, 4)
     with pytest.raises(ParameterError, match="hybrid.pd_joints must be distinct joint indices 0..6 or names"):
         replace(p, hybrid=replace(p.hybrid, pd_joints=("j1", "wrist"))).validated()
 
@@ -275,7 +275,7 @@ def test_simulation_steps_an_arm(seven):
     sim.step(5)
     sim.set_params({"hybrid.pd_joints": [0, 1, 2], "hybrid.gains.kp": 400.0, "hybrid.gains.kv": 40.0,
                     "hybrid.mpc.psi": 900.0, "hybrid.mpc.lam": 1e-6})  # fmt: skip
-    assert sim.loop.controller.params.mpc_joints == (3, 4, 5, 6)
+    assert sim.loop.controller.params.mpc_joints(7) == (3, 4, 5, 6)
     sim.run()
     m = sim.metrics()
     assert m["status"] == "ok" and m["robot"] == "seven" and len(m["final_error_rad"]) == 7

@@ -39,7 +39,7 @@ def _after_entry(q: np.ndarray) -> np.ndarray:
 
 def test_defaults_are_the_papers():
     hp = parameter_set("paper").hybrid
-    assert hp.pd_joints == (0, 1, 2) and hp.mpc_joints == (3, 4, 5)
+    assert hp.pd_joints == (0, 1, 2) and hp.mpc_joints() == (3, 4, 5)
     np.testing.assert_array_equal(hp.gains.kp, [1700.0, 1700.0, 20000.0])
     np.testing.assert_array_equal(hp.gains.kv, [48.0, 48.0, 56.0])
     np.testing.assert_array_equal(hp.mpc.psi, [800.0, 700.0, 1000.0])

@@ -84,7 +84,7 @@ def test_hybrid_reset_records_the_reference(dyn: MujocoDynamics) -> None:
 def _standalone(dyn: MujocoDynamics, p: HybridParams, ref: TrajectoryPoint, u_prev: np.ndarray,
                 carried: bool) -> VaryingModelMpc:  # fmt: skip
     """The wrist MPC built here from the same parameters, reference and input (``carried``: rebuilt once)."""
-    mp = list(p.mpc_joints)
+    mp = list(p.mpc_joints())
     mpc = build_mpc(dyn, TS, p.mpc, mp)
     mpc.reset_state(u_prev[mp])
     if carried:
@@ -108,7 +108,7 @@ def test_hybrid_mpc_predicts_the_pd_joints_from_their_reference(dyn: MujocoDynam
     u0 = dyn.gravity(q)
     mine = _standalone(dyn, p, ref, u0, rebuilt)
     still = _standalone(dyn, p, TrajectoryPoint(ref.q, np.zeros_like(ref.qd), ref.qdd), u0, rebuilt)
-    mp = list(p.mpc_joints)
+    mp = list(p.mpc_joints())
     for k in range(3):
         tau = ctrl.compute(k, q, qd)
         expected, at_rest = mine.step(k, q, qd), still.step(k, q, qd)
@@ -123,7 +123,7 @@ def test_hybrid_predicted_coupling_with_the_fixed_model(dyn: MujocoDynamics) -> 
     ref = _moving_reference()
     q, qd = np.full(6, 0.3), np.full(6, 0.1)
     ctrl.reset(ref, q, qd)
-    mp = list(p.mpc_joints)
+    mp = list(p.mpc_joints())
     mine = build_mpc(dyn, TS, p.mpc, mp, known_torque=True)
     mine.reset_state(dyn.gravity(q)[mp])
     mine.set_reference(ref.q, ref.qd)

@@ -62,3 +62,19 @@ def test_load_robot_gives_the_irp6_by_default_and_any_arm_by_file(tmp_path):
     arm = load_robot(str(path))
     assert (arm.name, arm.n, arm.is_irp6) == ("seven", 7, False)
     assert arm.plant.nu == 7 and arm.limits.names == arm.arm.joint_names
+
+
+def test_from_model_refuses_motors_whose_ctrl_is_not_the_joint_torque():
+    """The closed loop writes dof d's torque into ctrl[d]: a motor with gear 2 (ctrl would be
+    half the torque) or actuators out of joint order are refused in one line naming the
+    actuator, pointing to torque_arm."""
+    from irp6_mj import load_spec
+
+    spec = load_spec()
+    spec.actuators[2].gear[0] = 2.0
+    with pytest.raises(ModelError, match=r"actuator 'a3' .* not a torque motor in joint order .*torque_arm"):
+        ArmLimits.from_model(spec.compile())
+    spec = load_spec()
+    spec.actuators[0].target, spec.actuators[1].target = "j2", "j1"
+    with pytest.raises(ModelError, match=r"index 1\) on joint 'j1' \(dof 0\)"):
+        ArmLimits.from_model(spec.compile())

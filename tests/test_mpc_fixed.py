@@ -30,13 +30,14 @@ def dyn(model):
 @pytest.mark.parametrize("scenario", ["paper", "limits"])
 def test_fast_engine_equals_the_plain_qp_at_every_step(model, dyn, controller, scenario):
     """Every step of the fast engine (skipped, row-set and least-violation steps alike) is a
-    cold solve of the plain QP of that step, and satisfies its KKT conditions."""
+    cold solve of the plain QP of that step, and satisfies its KKT conditions; a hard plan's
+    multipliers are those of the full QP (with both sides of a joint in play, too)."""
     ps = parameter_set("paper")
     ctrl = make_controller(controller, dyn, ps)
     assert isinstance(ctrl.mpc, FixedModelMpc)
     sc = get_scenario(scenario)
     loop = ClosedLoop(model, ctrl, sc.trajectory(), sc.duration)
-    kinds = set()
+    kinds, solved_with_lam = set(), 0
     while not loop.done:
         loop.step()
         qp, sol = ctrl.mpc.step_qp(), ctrl.mpc.last_solution
@@ -50,12 +51,17 @@ def test_fast_engine_equals_the_plain_qp_at_every_step(model, dyn, controller, s
             cold = DaqpBackend(qp.H, qp.A, qp.f, qp.lower, qp.upper).solve(qp.f, qp.lower, qp.upper)
             res = cold._replace(x=sol.z).residuals(qp)
             assert res["primal"] < 1e-8 and res["stationarity"] < 1e-6 * np.abs(qp.H).max(), res
+            if sol.lam.size:  # a solved step's own multipliers, every row of [z; A z]: a KKT pair
+                own = sol.residuals(qp)
+                assert own["stationarity"] < 1e-6 * np.abs(qp.H).max() and own["dual"] < 1e-8, (loop.k - 1, own)
+                solved_with_lam += 1
         else:  # the least violation: the same violation, the same cost, to the solver's accuracy
             np.testing.assert_allclose(sol.slack, ref.slack, atol=1e-6)
             assert abs(qp.cost(sol.z) - qp.cost(ref.z)) <= 1e-6 * (1 + abs(qp.cost(ref.z)))
     # The paper's start (q4 outside) needs the least-violation stages; on limits most
     # steps skip the solver.
     assert "hard" in kinds and ("relaxed" if scenario == "paper" else "skipped") in kinds, kinds
+    assert solved_with_lam > 0
 
 
 @pytest.mark.parametrize("scenario", ["paper", "limits"])

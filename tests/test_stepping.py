@@ -191,7 +191,7 @@ def test_hybrid_gains_and_split_change_in_place():
     sim.set_params({"hybrid.pd_joints": [0, 1, 2, 3], "hybrid.gains.kp": [1700.0] * 4, "hybrid.gains.kv": [48.0] * 4,
                     "hybrid.mpc.psi": [1000.0] * 2, "hybrid.mpc.lam": [1e-4] * 2,
                     "hybrid.mpc.du_max": [67.0] * 2})  # fmt: skip
-    assert sim.loop.controller is ctrl and ctrl.params.pd_joints == (0, 1, 2, 3) and ctrl.params.mpc_joints == (4, 5)
+    assert sim.loop.controller is ctrl and ctrl.params.pd_joints == (0, 1, 2, 3) and ctrl.params.mpc_joints() == (4, 5)
     sim.set_params(mpc__Np=80)  # longer than the sampled reference: rebuilt
     assert sim.loop.controller is not ctrl and sim.loop.controller.horizon == 80
     sim.run()

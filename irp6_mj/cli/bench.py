@@ -31,6 +31,14 @@ def main(args: argparse.Namespace) -> int:
         from irp6_mj.model.arm_options import load_robot_options
         from irp6_mj.model.robots import load_robot
 
+        if args.params_file:
+            from irp6_mj.errors import ParameterError
+            from irp6_mj.io import read_toml
+
+            other = sorted(set(read_toml(args.params_file, "parameter file")) - {"robot"})
+            if other:
+                raise ParameterError(f"--params-file {args.params_file}: bench reads only its [robot] table; the "
+                                     f"controllers run with the arm's defaults (remove {other})")  # fmt: skip
         robot = load_robot(args.robot, load_robot_options(args.params_file) if args.params_file else None)
     elif args.params_file:
         from irp6_mj.errors import ParameterError

@@ -35,6 +35,18 @@ def _file(args: argparse.Namespace) -> dict[str, Any]:
     return load_overrides(args.params_file) if getattr(args, "params_file", None) else {}
 
 
+def check_named_set_for_arm(name: str, arm: str) -> None:
+    """Refuse ``--params NAME`` (an IRp-6 set) for the arm ``arm``.
+
+    Raises:
+        ParameterError: always, in one line saying what the arm runs with.
+    """
+    from irp6_mj.errors import ParameterError
+
+    raise ParameterError(f"--params {name} is a parameter set of the IRp-6; {arm!r} runs with the defaults "
+                         "derived from its model (change them with --params-file or --set)")  # fmt: skip
+
+
 def robot_from_args(args: argparse.Namespace) -> Any:
     """The :class:`~irp6_mj.model.robots.Robot` that ``--robot`` names (the IRp-6 without
     it), completed by the ``[robot]`` table of ``--params-file``.
@@ -46,8 +58,11 @@ def robot_from_args(args: argparse.Namespace) -> Any:
     from irp6_mj.model.arm_options import robot_options
     from irp6_mj.model.robots import load_robot
 
+    robot = getattr(args, "robot", None)
+    if robot not in (None, "irp6") and getattr(args, "params", None) is not None:
+        check_named_set_for_arm(args.params, robot)  # before the model is converted
     options = robot_options(_file(args).get(ROBOT_TABLE))
-    return load_robot(getattr(args, "robot", None), options)
+    return load_robot(robot, options)
 
 
 def params_from_args(args: argparse.Namespace, robot: Any = None) -> tuple[ControllerSet, str]:
@@ -66,8 +81,7 @@ def params_from_args(args: argparse.Namespace, robot: Any = None) -> tuple[Contr
         base = parameter_set(name)
     else:
         if args.params is not None:
-            raise ParameterError(f"--params {args.params} is a parameter set of the IRp-6; {robot.name!r} runs with "
-                                 "the defaults derived from its model (change them with --params-file or --set)")  # fmt: skip
+            check_named_set_for_arm(args.params, robot.name)
         name = "defaults"
     overrides = {k: v for k, v in _file(args).items() if k != ROBOT_TABLE}
     for text in args.set or []:

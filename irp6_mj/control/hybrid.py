@@ -78,7 +78,7 @@ class HybridController(MpcBackedController):
         params = params.validated(self.dynamics.limits.names)
         old, old_mpc = self.params, self.mpc
         pd = np.array(params.pd_joints, dtype=int)
-        mp = np.array(params.mpc_joints, dtype=int)
+        mp = np.array(params.mpc_joints(self._n), dtype=int)
         predicted = params.coupling == "predicted"
         mpc = build_mpc(self.dynamics, self.Ts, params.mpc, mp, known_torque=predicted, problem=self.problem_of)
         if old_mpc is not None and old.pd_joints != params.pd_joints:

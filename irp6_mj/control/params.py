@@ -13,10 +13,10 @@ from typing import Any
 import numpy as np
 
 from irp6_mj.errors import ParameterError
-from irp6_mj.model.params import PAPER
+from irp6_mj.model.params import JOINT_NAMES
 from irp6_mj.validation import WEIGHT_MAX, WEIGHT_WHY, check_real, parameter_vector
 
-IRP6_JOINTS: tuple[str, ...] = tuple(f"j{i + 1}" for i in range(len(PAPER.torque_limit)))
+IRP6_JOINTS: tuple[str, ...] = JOINT_NAMES
 """The IRp-6's joint names, j1..j6 (those of ``models/irp6.xml`` and
 :data:`~irp6_mj.model.limits.IRP6_LIMITS`): the joints of :class:`ControllerSet`'s default.
 Spelled here so that parsing a command line does not load MuJoCo."""
@@ -228,17 +228,15 @@ class HybridParams:
     mpc: MpcParams = field(default_factory=lambda: MpcParams(psi=(800.0, 700.0, 1000.0), lam=(100e-6, 200e-6, 500e-6)))
     coupling: str = "estimated"
 
-    @property
-    def mpc_joints(self) -> tuple[int, ...]:
-        """The joints under the MPC: those not in :attr:`pd_joints`, of the arm the record
-        was validated for (:meth:`validated`); of the IRp-6's six on a record not validated."""
-        n = self.__dict__.get("_n", len(IRP6_JOINTS))
+    def mpc_joints(self, n: int = len(IRP6_JOINTS)) -> tuple[int, ...]:
+        """The joints under the MPC on an arm of ``n`` joints (default the IRp-6's six): those
+        not in :attr:`pd_joints` (indices, as :meth:`validated` leaves them)."""
         return tuple(j for j in range(n) if j not in self.pd_joints)
 
     def validated(self, joints: tuple[str, ...] | int = IRP6_JOINTS) -> HybridParams:
         """A checked copy for the arm whose joints are ``joints`` (names, root to tip, or
         their number): ``pd_joints`` may name joints or give 0-based indices; the copy
-        holds sorted indices, and :attr:`mpc_joints` the rest.
+        holds sorted indices, and :meth:`mpc_joints` the rest.
 
         Raises:
             ParameterError: naming the key, the value and what is allowed.
@@ -259,14 +257,11 @@ class HybridParams:
         if self.coupling not in COUPLINGS:
             raise ParameterError(f"hybrid.coupling must be one of {list(COUPLINGS)}, got {self.coupling!r}")
         out = replace(self, pd_joints=pd)
-        object.__setattr__(out, "_n", n)
-        out = replace(
+        return replace(
             out,
             gains=self.gains.validated(len(pd), "hybrid.gains"),
-            mpc=self.mpc.validated(out.mpc_joints, "hybrid.mpc"),
+            mpc=self.mpc.validated(out.mpc_joints(n), "hybrid.mpc"),
         )
-        object.__setattr__(out, "_n", n)
-        return out
 
 
 PAPER_CTC_GAINS = PdGains(kp=(1300.0, 1350.0, 1550.0, 1100.0, 1100.0, 1300.0), kv=(27.0, 24.0, 25.0, 22.0, 24.0, 25.0))

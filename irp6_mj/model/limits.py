@@ -21,7 +21,7 @@ import mujoco
 import numpy as np
 
 from irp6_mj.errors import ModelError
-from irp6_mj.model.params import PAPER, RobotParameters
+from irp6_mj.model.params import JOINT_NAMES, PAPER, RobotParameters
 
 
 def _frozen(x: object) -> np.ndarray:
@@ -89,7 +89,7 @@ class ArmLimits:
         """The IRp-6's limits from a parameter record: eq. 5 and Table 1, no rate limit."""
         n = len(params.torque_limit)
         return cls(
-            names=names or tuple(f"j{i + 1}" for i in range(n)),
+            names=names or JOINT_NAMES[:n],
             torque_limit=params.torque_limit,
             q_min=params.q_min,
             q_max=params.q_max,
@@ -98,13 +98,13 @@ class ArmLimits:
 
     @classmethod
     def from_model(cls, model: mujoco.MjModel) -> ArmLimits:
-        """The limits of a torque-driven model (``nu = nv``, one motor per joint, each joint
-        with one degree of freedom): the motors' ``ctrlrange`` x gear, and ``jnt_range``
-        as the module says; no rate limit (the model has none).
+        """The limits of a torque-driven model (``nu = nv``, actuator d a motor of gain and
+        gear 1 on dof d, each joint with one degree of freedom): the motors' ``ctrlrange``,
+        and ``jnt_range`` as the module says; no rate limit (the model has none).
 
         Raises:
-            ModelError: if the model is not one motor per hinge or slide joint, or a motor
-                has no symmetric ``ctrlrange``.
+            ModelError: if the model is not one such motor per hinge or slide joint in joint
+                order, or a motor has no symmetric ``ctrlrange``.
         """
         if model.nu != model.nv or model.nq != model.nv:
             raise ModelError(f"the model has nq={model.nq}, nv={model.nv}, nu={model.nu}; expected a torque-driven "
@@ -118,15 +118,26 @@ class ArmLimits:
             acts = np.flatnonzero(
                 (model.actuator_trntype == mujoco.mjtTrn.mjTRN_JOINT) & (model.actuator_trnid[:, 0] == j)
             )
-            if acts.size != 1 or not model.actuator_ctrllimited[acts[0]]:
-                raise ModelError(f"joint {name!r} has {acts.size} actuators; expected one motor with a ctrlrange "
-                                 "(its torque limit)")  # fmt: skip
+            convert = "; convert the model with irp6_mj.torque_arm (irp6 ... --robot FILE)"
+            if acts.size != 1:
+                raise ModelError(f"joint {name!r} has {acts.size} actuators; expected one torque motor{convert}")
             a = int(acts[0])
+            an = model.actuator(a).name or f"actuator{a}"
+            motor = (model.actuator_gaintype[a] == mujoco.mjtGain.mjGAIN_FIXED and model.actuator_gainprm[a, 0] == 1.0
+                     and model.actuator_biastype[a] == mujoco.mjtBias.mjBIAS_NONE
+                     and model.actuator_dyntype[a] == mujoco.mjtDyn.mjDYN_NONE
+                     and abs(float(model.actuator_gear[a, 0])) == 1.0)  # fmt: skip
+            # The closed loop writes the torque of dof d into ctrl[d]: ctrl must be that torque.
+            if a != d or not motor:
+                raise ModelError(f"actuator {an!r} (index {a}) on joint {name!r} (dof {d}) is not a torque motor in "
+                                 f"joint order (gain 1, gear 1, no bias or dynamics, index {d}){convert}")  # fmt: skip
+            if not model.actuator_ctrllimited[a]:
+                raise ModelError(f"actuator {an!r} has no ctrlrange; expected its torque limit -limit..limit [N m]")
             c_lo, c_hi = model.actuator_ctrlrange[a]
             if not (c_lo < 0 < c_hi) or c_lo != -c_hi:
                 raise ModelError(f"actuator {model.actuator(a).name!r} ctrlrange [{c_lo:g}, {c_hi:g}]; expected "
                                  "a symmetric range -limit..limit [N m]")  # fmt: skip
-            tau[d] = c_hi * abs(float(model.actuator_gear[a, 0]))
+            tau[d] = c_hi
             r_lo, r_hi = model.jnt_range[j]
             if model.jnt_limited[j] or r_lo < r_hi:
                 lo[d], hi[d] = r_lo, r_hi

@@ -104,6 +104,9 @@ PAPER = RobotParameters()
 MOTOR_CURRENT_MAX = _arr(27, 15, 15, 5, 5, 5)
 TORQUE_CONSTANT = 0.105
 
+JOINT_NAMES: tuple[str, ...] = tuple(f"j{i + 1}" for i in range(NJ))
+"""The IRp-6's joint names, j1..j6, as ``models/irp6.xml`` names them."""
+
 KEYFRAMES: dict[str, np.ndarray] = {
     "zero": _arr(0, 0, 0, 0, 0, 0),
     "q_int": _arr(0, -np.pi / 4, 0, -np.pi, -np.pi / 2, -np.pi / 2),

@@ -190,8 +190,8 @@ def validate_faults(faults: Sequence[Fault], n: int = 6) -> tuple[Fault, ...]:
 
 def run_with_faults(
     controller: str,
-    scenario: str | Scenario = "paper",
-    params: ControllerSet | str | None = "paper",
+    scenario: str | Scenario | None = None,
+    params: ControllerSet | str | None = None,
     faults: Sequence[Fault] = (),
     *,
     robot: Robot | None = None,
@@ -204,8 +204,9 @@ def run_with_faults(
 
     Args:
         controller: controller name.
-        scenario: scenario name or object.
-        params: parameter set or its name.
+        scenario: scenario name or object (default as :func:`~irp6_mj.simulation.runner.run`:
+            the IRp-6's ``paper``, another arm's ``reach``).
+        params: parameter set or its name (default: the robot's, the paper set on the IRp-6).
         faults: the faults to inject (validated here).
         robot: the arm (default None: the IRp-6), as :func:`~irp6_mj.simulation.runner.run`'s.
         plant: simulated model (default the robot's, ``models/scene.xml`` for the IRp-6).

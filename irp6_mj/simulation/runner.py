@@ -160,6 +160,9 @@ def run(
     if configure is not None:
         configure(ctrl)
     offset = _Q0_OFFSET.get()
+    if offset is not None and offset.shape != sc.q_start.shape:
+        raise ParameterError(f"the initial state offset has {offset.size} entries; expected {sc.q_start.size}, "
+                             f"one per joint of the scenario {sc.name!r}")  # fmt: skip
     q0 = None if offset is None else sc.q_start + offset
     loop = ClosedLoop(plant, ctrl, sc.trajectory(), sc.duration, sensor=sensor, disturbance=disturbance,
                       actuator=actuator, q0=q0, limits=dyn.limits)  # fmt: skip

@@ -79,6 +79,9 @@ def _child(conn: Any, fn: Callable[..., Any], args: tuple, kwargs: dict) -> None
         result: tuple[bool, Any] = (True, fn(*args, **kwargs))
     except BaseException as exc:  # sent to the parent, which raises it (Ctrl-C included)
         result = (False, exc)
+    # The result is ready: a second Ctrl-C (the parent's, after the terminal's) must not
+    # interrupt sending it and print a traceback from multiprocessing.
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
     try:
         conn.send(result)
     except Exception as exc:  # a result or exception that does not pickle: said in one line
@@ -102,10 +105,15 @@ def call_pinned(fn: Callable[..., T], *args: Any, **kwargs: Any) -> T:
 
     ctx = mp.get_context("spawn")
     receive, send = ctx.Pipe(duplex=False)
-    with _pinned_environment():
-        child = ctx.Process(target=_child, args=(send, fn, args, kwargs), name="irp6-pinned-blas")
-        child.start()
-    send.close()
+    try:
+        with _pinned_environment():
+            child = ctx.Process(target=_child, args=(send, fn, args, kwargs), name="irp6-pinned-blas")
+            child.start()
+    except Exception as exc:  # e.g. an argument that does not pickle
+        receive.close()
+        raise Irp6Error(f"the child computing under OPENBLAS_CORETYPE={PINNED_KERNEL} did not start: {exc}") from None
+    finally:
+        send.close()
     try:
         try:
             ok, value = receive.recv()
@@ -116,6 +124,8 @@ def call_pinned(fn: Callable[..., T], *args: Any, **kwargs: Any) -> T:
         child.join()
     finally:
         if child.is_alive():  # interrupted here: the child unwinds as from Ctrl-C (its own pools too), else ends
+            child.join(1.0)  # a terminal's Ctrl-C reached it too: let it unwind before a second one
+        if child.is_alive():
             os.kill(child.pid, signal.SIGINT)
             child.join(5.0)
             if child.is_alive():

@@ -283,7 +283,9 @@ class FixedModelMpc(LinearMpc):
     def _accept_delta(self, rq: RowSetQp, lam: np.ndarray, delta: np.ndarray, status: str, its: int,
                       u_prev: np.ndarray) -> np.ndarray:  # fmt: skip
         full = np.zeros(self.nc)  # the multipliers of every row of [z; A z]
-        full[rq.full_rows] = lam
+        # Both sides of a joint in play list its output rows twice (an upper and a lower row):
+        # the sum keeps the active side's multiplier (the other side's is 0).
+        np.add.at(full, rq.full_rows, lam)
         self._active_bits = self._bits(full)
         self._ws.keep(full)
         return self.accept_plan(

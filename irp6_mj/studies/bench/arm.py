@@ -195,4 +195,5 @@ def add_arm(bench: dict[str, Any], robot: Robot, *, say: Callable[[str], None] |
     targets = bench["targets"]
     targets.update(arm_targets(bench, judged=judged))
     rows = [t for t in targets.values() if isinstance(t, dict)]
-    targets["all_pass"] = all(t["pass"] for t in rows) if judged else None
+    # A target not judged (pass None: e.g. the ratio on an arm of more than seven joints) is recorded only.
+    targets["all_pass"] = all(t["pass"] for t in rows if t["pass"] is not None) if judged else None
