@@ -62,3 +62,23 @@ def test_load_robot_gives_the_irp6_by_default_and_any_arm_by_file(tmp_path):
     arm = load_robot(str(path))
     assert (arm.name, arm.n, arm.is_irp6) == ("seven", 7, False)
     assert arm.plant.nu == 7 and arm.limits.names == arm.arm.joint_names
+
+
+def test_of_parameters_reads_eq5_and_table1_from_the_record_it_is_given():
+    """ArmLimits.of_parameters takes the torque limits and ranges of the record it is handed
+    (not the paper's), names the joints j1..jn unless given names, sets no rate limit and
+    returns a validated (read-only) record."""
+    import dataclasses
+
+    params = dataclasses.replace(
+        PAPER, torque_limit=PAPER.torque_limit * 2.0, q_min=PAPER.q_min - 0.1, q_max=PAPER.q_max + 0.2
+    )
+    got = ArmLimits.of_parameters(params)
+    assert got.names == ("j1", "j2", "j3", "j4", "j5", "j6")
+    np.testing.assert_array_equal(got.torque_limit, PAPER.torque_limit * 2.0)
+    np.testing.assert_array_equal(got.q_min, PAPER.q_min - 0.1)
+    np.testing.assert_array_equal(got.q_max, PAPER.q_max + 0.2)
+    assert got.torque_rate_limit.shape == (6,) and np.all(got.torque_rate_limit == np.inf)
+    assert not got.torque_limit.flags.writeable
+    names = ("a", "b", "c", "d", "e", "f")
+    assert ArmLimits.of_parameters(params, names).names == names

@@ -160,3 +160,25 @@ def test_tracking_weights_may_vary_along_the_horizon():
     Psi = np.diag(psi.ravel())
     np.testing.assert_allclose(part.H, 2 * ThS.T @ Psi @ ThS, rtol=1e-12)
     np.testing.assert_allclose(part.F[:, 0], 2 * ThS.T @ Psi @ (y_free - q_ref).ravel(), rtol=1e-12)
+
+
+def test_the_one_sided_form_measures_each_finite_side_as_the_two_sided_rows_do():
+    """Each row of G' z - h - W theta is one finite side of the two-sided QP at theta:
+    row - upper for an upper side, lower - row for a lower side (so each sign of a
+    violation, not only whether z is feasible, is the same in both forms)."""
+    rng = np.random.default_rng(11)
+    Theta, _, _, _, tau, kw, (n, Np, Nu) = _random_step(4)
+    m = 3
+    Y, R, U = (rng.standard_normal((n * Np, m)), rng.standard_normal((n * Np, m)), rng.standard_normal((n, m)))
+    problem = default_problem(**kw, slack_penalty=1e5, slack_quadratic=1e3)
+    pqp = problem.parametric(Prediction(Theta * np.tile(tau, Nu), Y, R, U * 10.0, tau, Np, Nu))
+    G1, h1, W1 = pqp.one_sided()
+    for _ in range(3):
+        th, z = rng.standard_normal(m), rng.standard_normal(n * Nu)
+        at = pqp.at(th)
+        rows = at.rows(z)
+        up, dn = np.isfinite(at.upper), np.isfinite(at.lower)
+        expected = np.concatenate([rows[up] - at.upper[up], at.lower[dn] - rows[dn]])
+        got = G1 @ z - h1 - W1 @ th
+        assert got.shape == expected.shape
+        np.testing.assert_allclose(np.sort(got), np.sort(expected), rtol=1e-10, atol=1e-10)

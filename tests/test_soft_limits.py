@@ -539,3 +539,31 @@ def test_a_joint_outside_may_stay_but_not_go_further_out():
     np.testing.assert_allclose(near.least, [0.3], atol=1e-6)
     assert solve_exact(qp, relax=np.array([[0.7], [0.0]])).stage == "relaxed"
     assert solve_exact(qp).stage == "least violation"  # nothing measured outside: the least violation
+
+
+def test_least_violation_starts_from_the_sides_it_is_given_and_counts_its_iterations():
+    """solve_least_violation(sides=S) hands the backend stage 1's QP on the sides S alone
+    first (the rows least_violation_qp builds for S), and a plan returned after stage 1
+    (stop_if_kept) counts the iterations it was given plus that stage's own."""
+
+    class Problems(StageSolvers):
+        def __init__(self) -> None:
+            super().__init__("active-set")
+            self.problems: list[tuple[SlackQp | CondensedQp, QpSolution]] = []
+
+        def solve(self, key: Hashable, problem: SlackQp | CondensedQp) -> QpSolution:
+            sol = super().solve(key, problem)
+            self.problems.append((problem, sol))
+            return sol
+
+    qp = _two_joints()
+    S = np.array([[True, False], [False, False]])  # joint 1's upper side alone
+    st = Problems()
+    solve_least_violation(qp, stages=st, sides=S)
+    first, expected = st.problems[0][0], least_violation_qp(qp, sides=S)
+    assert first.A.shape == expected.A.shape != least_violation_qp(qp).A.shape
+    np.testing.assert_array_equal(first.A, expected.A)
+    st = Problems()
+    sol = solve_least_violation(_feasible(), iterations=7, stages=st, stop_if_kept=True)
+    assert len(st.problems) == 1 and sol.stage == "least violation"
+    assert sol.iterations == 7 + st.problems[0][1].iterations
