@@ -293,3 +293,32 @@ def test_predicted_states_after_injected_failures(dyn: MujocoDynamics) -> None:
                                        rtol=0, atol=1e-10)  # fmt: skip
         q, qd = _plant(dyn, q, qd, tau)
     assert mpc.stats.qp_fallbacks == 2
+
+
+def test_penalty_steps_are_counted_kept_warm_and_their_multipliers_read_at_either_limit(dyn: MujocoDynamics) -> None:
+    """``soft_limits = "penalty"`` on the varying engine: every step is one QP solve on one
+    backend kept from step to step (set up once), and a joint held at its LOWER limit
+    (zero slack) shows a positive limit-multiplier ratio below 1, as one at its upper limit does."""
+    ratios = {}
+    for side in ("upper", "lower"):
+        p = MpcParams(Np=8, Nu=3, psi=(1000.0, 1000.0), lam=(1e-4, 1e-4), T_ref=0.0, linearisation="current",
+                      soft_limits="penalty")  # fmt: skip
+        mpc = build_mpc(dyn, TS, p.validated(tuple(J), "mpc"), J)
+        assert isinstance(mpc, VaryingModelMpc)
+        q, qd = np.zeros(6), np.zeros(6)
+        goal = q.copy()
+        if side == "upper":
+            q[3], qd[3], goal[3] = PAPER.q_max[3] - 0.05, 0.5, PAPER.q_max[3] + 0.5
+        else:
+            q[3], qd[3], goal[3] = PAPER.q_min[3] + 0.05, -0.5, PAPER.q_min[3] - 0.5
+        mpc.set_reference(np.tile(goal, (40, 1)))
+        tau = dyn.gravity(q)
+        mpc.reset_state(tau[J])
+        steps = 12
+        for k in range(steps):
+            tau[J] = mpc.step(k, q, qd)
+            q, qd = _plant(dyn, q, qd, tau)
+        assert mpc.stats.qp_solves == steps and mpc.stats.qp_fallbacks == 0
+        assert mpc.diagnostics.backend_solves == steps and mpc.diagnostics.row_sets == 1
+        ratios[side] = mpc.diagnostics.max_multiplier_ratio[0]
+    assert 0.0 < ratios["upper"] < 1.0 and 0.0 < ratios["lower"] < 1.0, ratios
