@@ -160,3 +160,15 @@ def test_a_run_without_steps():
     assert m["limit_violation_at_start_rad"] == [0.0] * 6
     assert m["controller_time_us"] == {"median": 0.0, "p99": 0.0}
     assert set(m) == set(_metrics()), "an empty run has the keys of any other"
+
+
+def test_a_reference_below_the_lower_limit_is_judged_against_that_limit():
+    """rms_error_clipped_rad clips q_d to Table 1 on both sides: with joint 4's reference
+    moved below its lower limit -pi/2, its error is measured against -pi/2 (the plain RMS
+    error still against the reference)."""
+    log = _log()
+    log.q_d[:, 3] = -np.pi  # below q_min = -pi/2
+    m = _metrics(log)
+    e4 = -np.pi / 2 - log.q[:, 3]
+    assert m["rms_error_clipped_rad"][3] == pytest.approx(np.sqrt(np.mean(e4**2)))
+    assert m["rms_error_rad"][3] == pytest.approx(np.sqrt(np.mean((-np.pi - log.q[:, 3]) ** 2)))
