@@ -70,3 +70,36 @@ def test_the_varying_engine_on_the_fixed_model_equals_the_fixed_engine(model, dy
     a = ClosedLoop(model, fast, sc.trajectory(), sc.duration).run()
     b = ClosedLoop(model, plain, sc.trajectory(), sc.duration).run()
     np.testing.assert_allclose(a.tau_cmd, b.tau_cmd, atol=1e-5)
+
+
+def test_steps_that_only_meet_torque_limits_stay_on_the_row_set_without_output_rows(dyn):
+    """Far from every position limit, with the torque limits active at every step, the
+    fixed-model engine's plan is a cold solve of the step's QP, it carries multipliers
+    (nonzero: the torque rows are active), and no row set with output rows is set up after
+    the first step: no output side is in play that neither z0 violates nor the last plan
+    had active."""
+    from irp6_mj.control.mpc import build_mpc
+    from irp6_mj.control.params import MpcParams
+
+    J, Ts = [3, 4], 0.01
+    p = MpcParams(Np=8, Nu=3, psi=(1000.0, 1000.0), lam=(1e-6, 1e-6), T_ref=0.0, linearisation="initial")
+    mpc = build_mpc(dyn, Ts, p.validated(tuple(J), "mpc"), J)
+    assert isinstance(mpc, FixedModelMpc)
+    q, qd = np.zeros(6), np.zeros(6)
+    goal = q.copy()
+    goal[3], goal[4] = 1.0, -1.0
+    mpc.set_reference(np.tile(goal, (40, 1)))
+    tau = dyn.gravity(q)
+    mpc.reset_state(tau[J])
+    for k in range(6):
+        tau[J] = mpc.step(k, q, qd)
+        if k == 0:
+            row_sets = mpc.diagnostics.row_sets
+        sol = mpc.last_solution
+        assert sol.stage == "hard" and np.allclose(np.abs(tau[J]), mpc.tau_max)
+        assert sol.lam is not None and np.count_nonzero(sol.lam) > 0
+        np.testing.assert_allclose(sol.z, solve_exact(mpc.step_qp()).z, atol=1e-8, rtol=0)
+        M, b = dyn.mass_and_bias(q, qd)
+        qdd = np.linalg.solve(M, tau - b)
+        q, qd = q + Ts * qd + 0.5 * Ts**2 * qdd, qd + Ts * qdd
+    assert mpc.diagnostics.row_sets == row_sets
