@@ -103,3 +103,36 @@ def test_steps_that_only_meet_torque_limits_stay_on_the_row_set_without_output_r
         qdd = np.linalg.solve(M, tau - b)
         q, qd = q + Ts * qd + 0.5 * Ts**2 * qdd, qd + Ts * qdd
     assert mpc.diagnostics.row_sets == row_sets
+
+
+def test_near_a_limit_each_step_solves_once_on_the_sides_its_free_response_crosses(dyn):
+    """Joint 4 approaching its upper limit with the goal beyond: the fixed-model engine
+    puts the output sides that the unconstrained optimum z0 crosses (and those the last
+    plan held active) in play from the start, so each step is one backend solve, and its
+    plan is a cold solve of the step's QP."""
+    from irp6_mj.control.mpc import build_mpc
+    from irp6_mj.control.params import MpcParams
+    from irp6_mj.model.params import PAPER
+
+    J, Ts = [3, 4], 0.01
+    p = MpcParams(Np=8, Nu=3, psi=(1000.0, 1000.0), lam=(1e-4, 1e-4), T_ref=0.0, linearisation="initial")
+    mpc = build_mpc(dyn, Ts, p.validated(tuple(J), "mpc"), J)
+    assert isinstance(mpc, FixedModelMpc)
+    q, qd = np.zeros(6), np.zeros(6)
+    q[3], qd[3] = PAPER.q_max[3] - 0.05, 0.5
+    goal = q.copy()
+    goal[3], goal[4] = PAPER.q_max[3] + 0.5, 0.3
+    mpc.set_reference(np.tile(goal, (40, 1)))
+    tau = dyn.gravity(q)
+    mpc.reset_state(tau[J])
+    for k in range(12):
+        solves = mpc.diagnostics.backend_solves
+        tau[J] = mpc.step(k, q, qd)
+        assert mpc.diagnostics.backend_solves == solves + 1, f"step {k}"
+        sol = mpc.last_solution
+        assert sol.stage == "hard"
+        np.testing.assert_allclose(sol.z, solve_exact(mpc.step_qp()).z, atol=1e-7, rtol=0, err_msg=f"step {k}")
+        M, b = dyn.mass_and_bias(q, qd)
+        qdd = np.linalg.solve(M, tau - b)
+        q, qd = q + Ts * qd + 0.5 * Ts**2 * qdd, qd + Ts * qdd
+    assert q[3] > PAPER.q_max[3] - 1e-3  # it reached the limit
