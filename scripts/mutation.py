@@ -1,5 +1,8 @@
-"""Mutation testing of the control laws, the dynamics terms, the trajectory, the metrics and
-the MPC's model and QP; writes docs/testing.md. Not part of CI (it takes minutes).
+"""Mutation testing of the control laws, dynamics, arm limits, trajectory, metrics and MPC; writes docs/testing.md.
+
+The modules (``[tool.mutmut] source_paths``): the control laws, the dynamics terms and the
+arm's limits, the trajectory, the metrics, the closed loop, and the MPC's problem, terms,
+engines (their Python logic) and QP backends. Not part of CI (it takes hours on two cores).
 
     pip install -e ".[dev,mutation]"
     python scripts/mutation.py            # mutmut run, then the report
@@ -134,8 +137,8 @@ def report() -> str:
         "operator, constant or call in the modules below, and the tests that cover the changed function "
         "must fail. The compiled kernels of the varying-model engine (`irp6_mj/control/mpc/kernels.py` and `cholesky.py`, numba) "
         "are not mutated (mutmut rewrites Python functions, and numba compiles them before a mutant could run); "
-        "`tests/test_kernels.py` checks each kernel against numpy at random inputs, and every step of the engine "
-        "is checked against a cold solve of the plain QP (`tests/test_mpc.py`).",
+        "`tests/test_kernels.py` checks each kernel against numpy at random inputs, and every step of both engines "
+        "is checked against a cold solve of the step's QP (`tests/test_mpc_fixed.py`, `tests/test_mpc_varying.py`).",
         "",
         f"Mutants: {len(statuses)}; killed {killed} ({100.0 * killed / max(len(statuses), 1):.1f} % of all, "
         f"{100.0 * killed / max(len(statuses) - unchecked, 1):.1f} % of those checked; timeouts counted as killed); survived {len(survivors)}, of which {len(explained)} are explained as equivalent "
