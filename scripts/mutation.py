@@ -120,7 +120,12 @@ def report() -> str:
     diffs = {n: mutmut("show", n) for n in survivors}
     why = {n: equivalents.get(key_of(n, diffs[n])) for n in survivors}
     why = {n: w for n, w in why.items() if w is not None}
-    stale = sorted(set(equivalents) - {key_of(n, diffs[n]) for n in why})
+    # An explanation of a module the last run did not finish may match a mutant not yet run:
+    # stale only where every mutant of its module was checked.
+    unfinished = {module_of(n) for n, st in statuses.items() if st == "not checked"}
+    unmatched = set(equivalents) - {key_of(n, diffs[n]) for n in why}
+    stale = sorted(k for k in unmatched if k[0] not in unfinished)
+    pending = len(unmatched) - len(stale)
     killed = sum(1 for s in statuses.values() if s in ("killed", "timeout"))
     explained = [n for n in survivors if n in why]
     unchecked = sum(1 for s in statuses.values() if s == "not checked")
@@ -169,6 +174,9 @@ def report() -> str:
         lines += ["| mutant | change |", "|---|---|"] + [f"| `{n}` | `{diff_cell(diffs[n])}` |" for n in sorted(open_)]
     else:
         lines.append("None.")
+    if pending:
+        lines += ["", f"{pending} entries of `docs/mutation_equivalents.toml` match no survivor yet: their modules "
+                  "have mutants the last run did not check."]  # fmt: skip
     if stale:
         lines += ["", "## Stale explanations", "", "Entries of `docs/mutation_equivalents.toml` that match no "
                   "survivor (the line was changed, or its mutant is now killed): remove or re-key them.", "",
