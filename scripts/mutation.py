@@ -1,5 +1,8 @@
-"""Mutation testing of the control laws, the dynamics terms, the trajectory, the metrics and
-the MPC's model and QP; writes docs/testing.md. Not part of CI (it takes minutes).
+"""Mutation testing of the control laws, dynamics, arm limits, trajectory, metrics and MPC; writes docs/testing.md.
+
+The modules (``[tool.mutmut] source_paths``): the control laws, the dynamics terms and the
+arm's limits, the trajectory, the metrics, the closed loop, and the MPC's problem, terms,
+engines (their Python logic) and QP backends. Not part of CI (it takes hours on two cores).
 
     pip install -e ".[dev,mutation]"
     python scripts/mutation.py            # mutmut run, then the report
@@ -117,7 +120,12 @@ def report() -> str:
     diffs = {n: mutmut("show", n) for n in survivors}
     why = {n: equivalents.get(key_of(n, diffs[n])) for n in survivors}
     why = {n: w for n, w in why.items() if w is not None}
-    stale = sorted(set(equivalents) - {key_of(n, diffs[n]) for n in why})
+    # An explanation of a module the last run did not finish may match a mutant not yet run:
+    # stale only where every mutant of its module was checked.
+    unfinished = {module_of(n) for n, st in statuses.items() if st == "not checked"}
+    unmatched = set(equivalents) - {key_of(n, diffs[n]) for n in why}
+    stale = sorted(k for k in unmatched if k[0] not in unfinished)
+    pending = len(unmatched) - len(stale)
     killed = sum(1 for s in statuses.values() if s in ("killed", "timeout"))
     explained = [n for n in survivors if n in why]
     unchecked = sum(1 for s in statuses.values() if s == "not checked")
@@ -134,8 +142,8 @@ def report() -> str:
         "operator, constant or call in the modules below, and the tests that cover the changed function "
         "must fail. The compiled kernels of the varying-model engine (`irp6_mj/control/mpc/kernels.py` and `cholesky.py`, numba) "
         "are not mutated (mutmut rewrites Python functions, and numba compiles them before a mutant could run); "
-        "`tests/test_kernels.py` checks each kernel against numpy at random inputs, and every step of the engine "
-        "is checked against a cold solve of the plain QP (`tests/test_mpc.py`).",
+        "`tests/test_kernels.py` checks each kernel against numpy at random inputs, and every step of both engines "
+        "is checked against a cold solve of the step's QP (`tests/test_mpc_fixed.py`, `tests/test_mpc_varying.py`).",
         "",
         f"Mutants: {len(statuses)}; killed {killed} ({100.0 * killed / max(len(statuses), 1):.1f} % of all, "
         f"{100.0 * killed / max(len(statuses) - unchecked, 1):.1f} % of those checked; timeouts counted as killed); survived {len(survivors)}, of which {len(explained)} are explained as equivalent "
@@ -166,6 +174,9 @@ def report() -> str:
         lines += ["| mutant | change |", "|---|---|"] + [f"| `{n}` | `{diff_cell(diffs[n])}` |" for n in sorted(open_)]
     else:
         lines.append("None.")
+    if pending:
+        lines += ["", f"{pending} entries of `docs/mutation_equivalents.toml` match no survivor yet: their modules "
+                  "have mutants the last run did not check."]  # fmt: skip
     if stale:
         lines += ["", "## Stale explanations", "", "Entries of `docs/mutation_equivalents.toml` that match no "
                   "survivor (the line was changed, or its mutant is now killed): remove or re-key them.", "",
