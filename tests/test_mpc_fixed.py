@@ -114,8 +114,9 @@ def test_steps_that_only_meet_torque_limits_stay_on_the_row_set_without_output_r
 def test_near_a_limit_each_step_solves_once_on_the_sides_its_free_response_crosses(dyn):
     """Joint 4 approaching its upper limit with the goal beyond: the fixed-model engine
     puts the output sides that the unconstrained optimum z0 crosses (and those the last
-    plan held active) in play from the start, so each step is one backend solve, and its
-    plan is a cold solve of the step's QP."""
+    plan held active) in play from the start, so each step is at most one backend solve (none
+    where the last plan's working set already gives the optimum), and its plan is a cold
+    solve of the step's QP."""
     from irp6_mj.control.mpc import build_mpc
     from irp6_mj.control.params import MpcParams
     from irp6_mj.model.params import PAPER
@@ -134,7 +135,7 @@ def test_near_a_limit_each_step_solves_once_on_the_sides_its_free_response_cross
     for k in range(12):
         solves = mpc.diagnostics.backend_solves
         tau[J] = mpc.step(k, q, qd)
-        assert mpc.diagnostics.backend_solves == solves + 1, f"step {k}"
+        assert mpc.diagnostics.backend_solves <= solves + 1, f"step {k}"
         sol = mpc.last_solution
         assert sol.stage == "hard"
         np.testing.assert_allclose(sol.z, solve_exact(mpc.step_qp()).z, atol=1e-7, rtol=0, err_msg=f"step {k}")
