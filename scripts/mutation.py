@@ -190,7 +190,7 @@ def main() -> int:
     parser.add_argument("--report", action="store_true", help="only write the report of the last run")
     args = parser.parse_args()
     if not args.report:
-        print("+ mutmut run (a few minutes)", flush=True)
+        print("+ mutmut run (hours: it resumes where a run stopped)", flush=True)
         subprocess.run([sys.executable, "-m", "mutmut", "run"], cwd=ROOT, check=False)
     text = report()
     tmp = REPORT.with_suffix(".md.tmp")
