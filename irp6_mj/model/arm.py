@@ -42,15 +42,9 @@ from irp6_mj.model.arm_edit import (
 )
 from irp6_mj.model.arm_limits import joint_ranges, start_qpos, torque_limits
 from irp6_mj.model.arm_options import RobotOptions
-from irp6_mj.model.limits import ArmLimits
+from irp6_mj.model.limits import ArmLimits, frozen_array
 from irp6_mj.model.mjcf import load_spec
 from irp6_mj.model.robot import check_mjcf_file
-
-
-def _frozen(x: np.ndarray) -> np.ndarray:
-    x = np.array(x, dtype=float)
-    x.setflags(write=False)
-    return x
 
 
 @dataclass(frozen=True, eq=False)
@@ -187,12 +181,12 @@ def torque_arm(robot: str | Path | mujoco.MjSpec, options: RobotOptions | None =
         qpos_adr=tuple(int(converted.jnt_qposadr[j]) for j in ids),
         dof_adr=tuple(int(converted.jnt_dofadr[j]) for j in ids),
         actuator_ids=tuple(int(np.flatnonzero(converted.actuator_trnid[:, 0] == j)[0]) for j in ids),
-        torque_limit=_frozen(limit),
+        torque_limit=frozen_array(limit),
         torque_limit_source=limit_source,
-        torque_rate_limit=_frozen(rate),
-        lower=_frozen(lower),
-        upper=_frozen(upper),
-        start=_frozen(qpos[model.jnt_qposadr[list(chain.joints)]]),
+        torque_rate_limit=frozen_array(rate),
+        lower=frozen_array(lower),
+        upper=frozen_array(upper),
+        start=frozen_array(qpos[model.jnt_qposadr[list(chain.joints)]]),
         held=tuple(name_of(model, "joint", j) for j in chain.held),
         model=converted,
         xml=xml,

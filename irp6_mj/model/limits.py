@@ -24,7 +24,8 @@ from irp6_mj.errors import ModelError
 from irp6_mj.model.params import JOINT_NAMES, PAPER, RobotParameters
 
 
-def _frozen(x: object) -> np.ndarray:
+def frozen_array(x: object) -> np.ndarray:
+    """``x`` as a new read-only float array (the arrays of the frozen arm records)."""
     a = np.array(x, dtype=float)
     a.setflags(write=False)
     return a
@@ -73,7 +74,7 @@ class ArmLimits:
             v = np.array(getattr(self, key), dtype=float)
             if v.shape != (n,):
                 raise ModelError(f"limits.{key} has shape {v.shape}; expected ({n},), one per joint {list(self.names)}")
-            out[key] = _frozen(v)
+            out[key] = frozen_array(v)
         tau, rate = out["torque_limit"], out["torque_rate_limit"]
         if not (np.all(np.isfinite(tau)) and np.all(tau > 0)):
             raise ModelError(f"limits.torque_limit = {tau.tolist()}; expected finite values > 0 [N m]")

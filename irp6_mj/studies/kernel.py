@@ -57,13 +57,12 @@ def runs_pinned() -> bool:
 
 
 @contextmanager
-def _pinned_environment() -> Iterator[None]:
-    """Within the block, child processes started then load OpenBLAS as
-    :func:`pinned_environment` says (they read the environment when they import numpy);
-    this process's environment is restored after."""
-    pinned = pinned_environment()
-    old = {k: os.environ.get(k) for k in pinned}
-    os.environ.update(pinned)
+def child_environment(values: dict[str, str]) -> Iterator[None]:
+    """Within the block, the environment holds ``values`` (child processes started then
+    read them, e.g. OpenBLAS's settings when they import numpy); this process's
+    environment is restored after."""
+    old = {k: os.environ.get(k) for k in values}
+    os.environ.update(values)
     try:
         yield
     finally:
@@ -106,7 +105,7 @@ def call_pinned(fn: Callable[..., T], *args: Any, **kwargs: Any) -> T:
     ctx = mp.get_context("spawn")
     receive, send = ctx.Pipe(duplex=False)
     try:
-        with _pinned_environment():
+        with child_environment(pinned_environment()):
             child = ctx.Process(target=_child, args=(send, fn, args, kwargs), name="irp6-pinned-blas")
             child.start()
     except Exception as exc:  # e.g. an argument that does not pickle

@@ -12,6 +12,7 @@ from contextlib import contextmanager
 from typing import Any
 
 from irp6_mj.errors import Irp6Error, ParameterError
+from irp6_mj.studies.kernel import child_environment
 from irp6_mj.studies.robustness.tasks import Task
 from irp6_mj.validation import check_count
 
@@ -42,16 +43,8 @@ _THREAD_VARS = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")
 def one_blas_thread_for_children() -> Iterator[None]:
     """Within the block, child processes started then get one BLAS thread each (they read
     the environment when they import numpy); this process's environment is restored after."""
-    saved = {v: os.environ.get(v) for v in _THREAD_VARS}
-    os.environ.update(dict.fromkeys(_THREAD_VARS, "1"))
-    try:
+    with child_environment(dict.fromkeys(_THREAD_VARS, "1")):
         yield
-    finally:
-        for v, old in saved.items():
-            if old is None:
-                os.environ.pop(v, None)
-            else:
-                os.environ[v] = old
 
 
 Worker = Callable[[Any], dict[str, Any]]
