@@ -1,5 +1,7 @@
-"""Linear MPC (eq. 8-13): the model, the condensed QP, the estimator, the exact soft
-limits, the engines against the plain QP, closed-loop limits, fallbacks, parameters."""
+"""The ``mpc`` controller (eq. 8-13) as a whole: its QP's solutions, the exact soft limits,
+the linearisations, closed-loop limits, fallbacks, parameters. The model, the reference
+trajectory, the terms and the estimator have their own modules (test_mpc_model.py,
+test_mpc_condensed.py, test_mpc_terms.py, test_mpc_estimator.py)."""
 
 from __future__ import annotations
 
@@ -10,13 +12,6 @@ import pytest
 import scipy.linalg
 import scipy.optimize
 from conftest import short_scenario
-from mpc_reference import (
-    condensed_qp_by_hand,
-    increment_response,
-    prediction_matrices,
-    rollout,
-    zoh,
-)
 
 from irp6_mj.control import QpController, make_controller
 from irp6_mj.control.mpc import (
@@ -24,14 +19,8 @@ from irp6_mj.control.mpc import (
     DaqpBackend,
     MpcController,
     OsqpBackend,
-    Prediction,
     VaryingModelMpc,
-    default_problem,
-    disturbance_update,
-    reference_trajectory,
-    smoothing_factor,
 )
-from irp6_mj.control.mpc.model import SegmentedHorizon
 from irp6_mj.control.mpc.soft_limits import SLACK_TOL, VIOLATION_TOL, StageSolvers, solve_least_violation
 from irp6_mj.control.overrides import with_overrides
 from irp6_mj.control.params import ControllerSet, MpcParams
@@ -68,11 +57,6 @@ def _after_entry(q: np.ndarray) -> np.ndarray:
     return out
 
 
-def _random_spd(rng: np.random.Generator, n: int) -> np.ndarray:
-    R = rng.standard_normal((n, n))
-    return R @ R.T + n * np.eye(n)
-
-
 def _small_case(dyn, solver: str = "active-set"):
     """Wrist joints 4-5, Np = 8, Nu = 3; joint 4 starts 0.05 rad below its upper limit moving
     up at 1 rad/s toward a goal beyond it: output, increment and input bounds are active."""
@@ -89,151 +73,6 @@ def _small_case(dyn, solver: str = "active-set"):
     ctrl.reset(ref, q0, np.zeros(6))
     tau = ctrl.compute(0, q0, qd0)
     return ctrl, tau
-
-
-# ----------------------------------------------------------------------------- model (eq. 8-9, 13)
-def test_zoh_closed_form_equals_the_matrix_exponential():
-    rng = np.random.default_rng(0)
-    n, Ts = 3, 0.01
-    M = _random_spd(rng, n)
-    Ad, Bd = zoh(M, Ts)
-    aug = np.zeros((3 * n, 3 * n))  # expm of [[A, B], [0, 0]] (Van Loan)
-    aug[:n, n : 2 * n] = np.eye(n)
-    aug[n : 2 * n, 2 * n :] = np.linalg.inv(M)
-    E = scipy.linalg.expm(aug * Ts)
-    np.testing.assert_allclose(Ad, E[: 2 * n, : 2 * n], rtol=0, atol=1e-14)
-    np.testing.assert_allclose(Bd, E[: 2 * n, 2 * n :], rtol=1e-12, atol=1e-16)
-
-
-def _simulate(q0, qd0, Minv_steps, torques, Ts):
-    """Step-by-step exact ZOH of the double integrator with a model per step."""
-    q, qd, out = q0.copy(), qd0.copy(), []
-    for Minv, w in zip(Minv_steps, torques, strict=True):
-        a = Minv @ w
-        q = q + Ts * qd + 0.5 * Ts**2 * a
-        qd = qd + Ts * a
-        out.append((q.copy(), qd.copy()))
-    return np.array([o[0] for o in out]), np.array([o[1] for o in out])
-
-
-def test_time_varying_prediction_matches_a_forward_simulation():
-    """rollout and increment_response against the linearised models stepped one by one."""
-    rng = np.random.default_rng(1)
-    n, Np, Nu, Ts = 3, 9, 4, 0.01
-    Minv = np.array([np.linalg.inv(_random_spd(rng, n)) for _ in range(Np)])
-    q0, qd0 = rng.standard_normal(n), rng.standard_normal(n)
-    w = rng.standard_normal((Np, n))
-    r = rollout(q0, qd0, Minv, w, Ts)
-    q_ref, qd_ref = _simulate(q0, qd0, Minv, w, Ts)
-    np.testing.assert_allclose(r.q, q_ref, rtol=1e-12, atol=1e-14)
-    np.testing.assert_allclose(r.qd, qd_ref, rtol=1e-12, atol=1e-14)
-    # Theta: the response to increments du(0..Nu-1), each held from its step on.
-    du = rng.standard_normal((Nu, n))
-    held = np.cumsum(np.vstack([du, np.zeros((Np - Nu, n))]), axis=0)
-    q_du, _ = _simulate(np.zeros(n), np.zeros(n), Minv, held, Ts)
-    Theta = increment_response(Minv, Ts, Nu)
-    np.testing.assert_allclose(Theta @ du.ravel(), q_du.ravel(), rtol=1e-12, atol=1e-15)
-
-
-def test_time_varying_prediction_reduces_to_the_time_invariant_one():
-    rng = np.random.default_rng(2)
-    n, Np, Nu, Ts = 3, 7, 3, 0.01
-    M = _random_spd(rng, n)
-    Ad, Bd = zoh(M, Ts)
-    _, _, Theta = prediction_matrices(Ad, Bd, Np, Nu)
-    Minv = np.broadcast_to(np.linalg.inv(M), (Np, n, n))
-    np.testing.assert_allclose(increment_response(Minv, Ts, Nu), Theta, rtol=1e-12, atol=1e-16)
-
-
-# ----------------------------------------------------------------------------- QP (eq. 10-13)
-def test_segmented_horizon_equals_the_general_prediction():
-    """The fast piecewise-constant form against increment_response / rollout, positions and
-    velocities, on random segment layouts."""
-    rng = np.random.default_rng(11)
-    for n, Np, Nu, starts in ((3, 12, 4, [0, 3, 7]), (2, 9, 9, [0]), (1, 10, 2, [0, 1, 2, 3, 9])):
-        sh = SegmentedHorizon(Np, Nu, 0.02, np.array(starts))
-        Ms = np.array([np.linalg.inv(_random_spd(rng, n)) for _ in starts])
-        seg = np.searchsorted(starts, np.arange(Np), side="right") - 1
-        np.testing.assert_allclose(sh.theta(Ms), increment_response(Ms[seg], 0.02, Nu), rtol=1e-12, atol=1e-16)
-        w, q0, qd0 = rng.standard_normal((len(starts), n)), rng.standard_normal(n), rng.standard_normal(n)
-        r, f = rollout(q0, qd0, Ms[seg], w[seg], 0.02), sh.free(q0, qd0, Ms, w)
-        np.testing.assert_allclose(f.q, r.q, rtol=1e-12, atol=1e-14)
-        np.testing.assert_allclose(f.qd, r.qd, rtol=1e-12, atol=1e-14)
-        du = rng.standard_normal((Nu, n))
-        held = np.cumsum(np.vstack([du, np.zeros((Np - Nu, n))]), axis=0)
-        rv = rollout(np.zeros(n), np.zeros(n), Ms[seg], held, 0.02)
-        np.testing.assert_allclose(sh.theta(Ms, velocity=True) @ du.ravel(), rv.qd.ravel(), rtol=1e-12, atol=1e-14)
-
-
-@pytest.mark.parametrize("starts", [[], [1, 4], [0, 4, 4], [0, 6, 3], [0, 12]])
-def test_segmented_horizon_rejects_bad_segments(starts):
-    with pytest.raises(ValueError, match="segment starts must rise from 0 below Np = 12"):
-        SegmentedHorizon(12, 3, 0.01, np.array(starts, dtype=int))
-
-
-def test_smoothing_factor():
-    assert smoothing_factor(0.01, 0.0) == 0.0
-    assert smoothing_factor(0.01, 0.2) == pytest.approx(np.exp(-0.05), rel=1e-15)
-    assert smoothing_factor(0.02, 2.0) == pytest.approx(np.exp(-0.01), rel=1e-15)
-
-
-def test_reference_trajectory_formula():
-    rng = np.random.default_rng(3)
-    q_d, q = rng.standard_normal((6, 2)), rng.standard_normal(2)
-    alpha = 0.7
-    q_ref = reference_trajectory(q_d, q, alpha)
-    for p in range(1, 6):
-        np.testing.assert_allclose(q_ref[p - 1], q_d[p] - alpha**p * (q_d[0] - q), rtol=1e-14)
-    np.testing.assert_array_equal(reference_trajectory(q_d, q, 0.0), q_d[1:])
-
-
-def test_condensed_qp_is_eq_12_evaluated_by_simulation():
-    """0.5 z'Hz + f'z differs from the cost of eq. 12, computed by rolling the plan out, by
-    a constant; the rows are the inputs, increments and outputs of that rollout."""
-    rng = np.random.default_rng(4)
-    n, Np, Nu, Ts = 2, 6, 3, 0.01
-    Minv = np.array([np.linalg.inv(_random_spd(rng, n)) for _ in range(Np)])
-    q0, qd0, u_prev = rng.standard_normal(n), rng.standard_normal(n), rng.uniform(-5, 5, n)
-    bias = rng.standard_normal((Np, n))
-    psi, lam, tau = np.array([300.0, 700.0]), np.array([1e-4, 3e-4]), np.array([50.0, 20.0])
-    q_ref = rng.standard_normal((Np, n))
-    free = rollout(q0, qd0, Minv, u_prev - bias, Ts)
-    problem = default_problem(psi=psi, lam=lam, du_max=0.5 * tau, q_min=-np.ones(n), q_max=np.ones(n),
-                              slack_penalty=1e5, slack_quadratic=1e3)  # fmt: skip
-    ThS = increment_response(Minv, Ts, Nu) * np.tile(tau, Nu)
-    qp = problem.qp(Prediction.evaluated(ThS, free.q, q_ref, u_prev, tau, Np, Nu))
-    by_hand = condensed_qp_by_hand(increment_response(Minv, Ts, Nu), free.q, q_ref, u_prev, psi=psi, lam=lam,
-                                   tau_max=tau, du_max=0.5 * tau, q_min=-np.ones(n), q_max=np.ones(n))  # fmt: skip
-    for a, b in zip(qp[:5], by_hand, strict=True):
-        np.testing.assert_allclose(a, b, rtol=1e-12, atol=1e-12 * np.abs(b).max())
-
-    def eq12(z):
-        du = z.reshape(Nu, n) * tau
-        u = u_prev + np.cumsum(np.vstack([du, np.zeros((Np - Nu, n))]), axis=0)
-        y = rollout(q0, qd0, Minv, u - bias, Ts).q
-        return float(np.sum(psi * (q_ref - y) ** 2) + np.sum(lam * du**2)), u, y
-
-    zs = rng.standard_normal((4, n * Nu))
-    consts = [eq12(z)[0] - qp.cost(z) for z in zs]
-    np.testing.assert_allclose(consts, consts[0], rtol=1e-9)
-    _, u, y = eq12(zs[0])
-    rows = qp.rows(zs[0])
-    nU = n * Nu
-    np.testing.assert_allclose(rows[nU : 2 * nU] + np.tile(u_prev / tau, Nu), (u[:Nu] / tau).ravel(), atol=1e-12)
-    np.testing.assert_allclose(rows[qp.output_rows] + free.q.ravel(), y.ravel(), atol=1e-12)
-    np.testing.assert_allclose(qp.upper[:nU], np.tile(0.5, nU))
-
-
-def test_disturbance_update_formula():
-    rng = np.random.default_rng(5)
-    n, Ts, g = 3, 0.01, 0.4
-    d, qd, qd_prev, u, b = (rng.standard_normal(n) for _ in range(5))
-    M = _random_spd(rng, n)
-    expected = d + g * (M @ (qd - qd_prev) / Ts - (u - b + d))
-    np.testing.assert_allclose(disturbance_update(d, qd, qd_prev, u, M, b, Ts, g), expected, rtol=1e-14)
-    # Dead-beat (g = 1): the new estimate alone explains the measured velocity change.
-    d1 = disturbance_update(d, qd, qd_prev, u, M, b, Ts, 1.0)
-    np.testing.assert_allclose(qd_prev + Ts * np.linalg.solve(M, u - b + d1), qd, rtol=1e-12)
 
 
 # ----------------------------------------------------------------------------- QP solutions

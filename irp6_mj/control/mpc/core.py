@@ -104,6 +104,9 @@ class LinearMpc:
                  problem: ProblemSpec = None) -> None:  # fmt: skip
         self.joints = np.array(list(joints), dtype=int)
         n = self.n = self.joints.size
+        j0 = int(self.joints[0]) if n else 0
+        # the joints' columns as a slice where they are contiguous (a view, not a gather)
+        self._cols = slice(j0, j0 + n) if np.array_equal(self.joints, np.arange(j0, j0 + n)) else self.joints
         pr, st = params.problem, params.strategy  # what is solved, and how
         self.Np, self.Nu, self.Ts = pr.Np, pr.Nu, Ts
         self.nU, self.nY = n * pr.Nu, n * pr.Np
@@ -177,9 +180,14 @@ class LinearMpc:
         return relaxation(self._q_now, self.q_min, self.q_max)
 
     def desired_window(self, k: int) -> np.ndarray:
-        """q_d of the controlled joints at steps k..k+Np [rad], (Np + 1, n)."""
-        k = min(k, self._ref.T - 1)
-        return self._ref.q[k : k + self.Np + 1, self.joints]
+        """q_d of the controlled joints at steps k..k+Np [rad], (Np + 1, n), read-only (a
+        view of the reference where the joints are contiguous)."""
+        ref = self._ref
+        if k >= ref.T:
+            k = ref.T - 1
+        out = ref.q[k : k + self.Np + 1, self._cols]
+        out.flags.writeable = False
+        return out
 
     # ------------------------------------------------------------------ state
     def reset_state(self, u_prev: np.ndarray, qd_prev: np.ndarray | None = None, d: np.ndarray | None = None) -> None:

@@ -1,0 +1,51 @@
+"""The terms of :mod:`irp6_mj.control.mpc.terms` summed by the problem: the QP is eq. 12
+evaluated by rolling a plan out."""
+
+from __future__ import annotations
+
+import numpy as np
+from mpc_reference import condensed_qp_by_hand, increment_response, rollout
+
+from irp6_mj.control.mpc import Prediction, default_problem
+
+
+def _random_spd(rng: np.random.Generator, n: int) -> np.ndarray:
+    R = rng.standard_normal((n, n))
+    return R @ R.T + n * np.eye(n)
+
+
+def test_condensed_qp_is_eq_12_evaluated_by_simulation():
+    """0.5 z'Hz + f'z differs from the cost of eq. 12, computed by rolling the plan out, by
+    a constant; the rows are the inputs, increments and outputs of that rollout."""
+    rng = np.random.default_rng(4)
+    n, Np, Nu, Ts = 2, 6, 3, 0.01
+    Minv = np.array([np.linalg.inv(_random_spd(rng, n)) for _ in range(Np)])
+    q0, qd0, u_prev = rng.standard_normal(n), rng.standard_normal(n), rng.uniform(-5, 5, n)
+    bias = rng.standard_normal((Np, n))
+    psi, lam, tau = np.array([300.0, 700.0]), np.array([1e-4, 3e-4]), np.array([50.0, 20.0])
+    q_ref = rng.standard_normal((Np, n))
+    free = rollout(q0, qd0, Minv, u_prev - bias, Ts)
+    problem = default_problem(psi=psi, lam=lam, du_max=0.5 * tau, q_min=-np.ones(n), q_max=np.ones(n),
+                              slack_penalty=1e5, slack_quadratic=1e3)  # fmt: skip
+    ThS = increment_response(Minv, Ts, Nu) * np.tile(tau, Nu)
+    qp = problem.qp(Prediction.evaluated(ThS, free.q, q_ref, u_prev, tau, Np, Nu))
+    by_hand = condensed_qp_by_hand(increment_response(Minv, Ts, Nu), free.q, q_ref, u_prev, psi=psi, lam=lam,
+                                   tau_max=tau, du_max=0.5 * tau, q_min=-np.ones(n), q_max=np.ones(n))  # fmt: skip
+    for a, b in zip(qp[:5], by_hand, strict=True):
+        np.testing.assert_allclose(a, b, rtol=1e-12, atol=1e-12 * np.abs(b).max())
+
+    def eq12(z):
+        du = z.reshape(Nu, n) * tau
+        u = u_prev + np.cumsum(np.vstack([du, np.zeros((Np - Nu, n))]), axis=0)
+        y = rollout(q0, qd0, Minv, u - bias, Ts).q
+        return float(np.sum(psi * (q_ref - y) ** 2) + np.sum(lam * du**2)), u, y
+
+    zs = rng.standard_normal((4, n * Nu))
+    consts = [eq12(z)[0] - qp.cost(z) for z in zs]
+    np.testing.assert_allclose(consts, consts[0], rtol=1e-9)
+    _, u, y = eq12(zs[0])
+    rows = qp.rows(zs[0])
+    nU = n * Nu
+    np.testing.assert_allclose(rows[nU : 2 * nU] + np.tile(u_prev / tau, Nu), (u[:Nu] / tau).ravel(), atol=1e-12)
+    np.testing.assert_allclose(rows[qp.output_rows] + free.q.ravel(), y.ravel(), atol=1e-12)
+    np.testing.assert_allclose(qp.upper[:nU], np.tile(0.5, nU))
