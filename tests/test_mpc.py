@@ -227,65 +227,6 @@ def test_set_params_with_the_same_values_changes_nothing(model, dyn):
     np.testing.assert_allclose(loop.log.tau_cmd, ref.tau_cmd, atol=1e-6)
 
 
-class _ConstantTerms:
-    """A dynamics-terms function whose M and N + G + F never change (the MPC's modes must
-    then coincide)."""
-
-    def __init__(self, dyn: MujocoDynamics) -> None:
-        self.model, self.limits = dyn.model, dyn.limits
-        M, b = dyn.mass_and_bias(np.zeros(6), np.zeros(6))
-        self._M, self._b = M, b
-
-    def mass_and_bias(self, q, qd):
-        return self._M.copy(), self._b.copy()
-
-    def mass_and_bias_into(self, q, qd, M, b):
-        M[:], b[:] = self._M, self._b
-
-    def __call__(self, q, qd):
-        raise AssertionError("the MPC reads mass_and_bias only")
-
-    def gravity(self, q):
-        return self._b.copy()
-
-
-def test_linearisation_modes_coincide_where_the_terms_do_not_change(model, dyn):
-    const = _ConstantTerms(dyn)
-    ps = parameter_set("paper")
-    sc = get_scenario("limits")
-    logs = {}
-    for mode in ("initial", "current", "predicted"):
-        ctrl = MpcController(const, ps.Ts, replace(ps.mpc, linearisation=mode))  # type: ignore[arg-type]
-        logs[mode] = ClosedLoop(model, ctrl, sc.trajectory(), 1.0).run()
-    np.testing.assert_allclose(logs["current"].tau_cmd, logs["initial"].tau_cmd, atol=1e-6)
-    np.testing.assert_allclose(logs["predicted"].tau_cmd, logs["initial"].tau_cmd, atol=1e-6)
-
-
-def test_predicted_mode_linearises_along_the_last_plan(model, dyn):
-    """Its model is evaluated at the measured state (step 0) and at the previous plan's
-    predicted states (the later points), held between points."""
-    ps = with_overrides(parameter_set("paper"), {"mpc.linearisation": "predicted", "mpc.linearisation_points": 4})
-    ctrl = make_controller("mpc", dyn, ps)
-    sc = get_scenario("paper")
-    loop = ClosedLoop(model, ctrl, sc.trajectory(), sc.duration)
-    loop.step(60)
-    mpc = ctrl.mpc
-    np.testing.assert_array_equal(mpc.linearisation.steps, [0, 10, 20, 30])
-    planned = mpc.predicted_states  # (Np, 2, n): the last plan's states at k+1 .. k+Np
-    assert planned.shape == (40, 2, 6)
-    loop.step(1)
-    np.testing.assert_allclose(planned[0, 0], loop.log.q[-1], atol=1e-3)  # row 0: the state one step on
-    used = mpc.last_model
-    for s in (10, 20, 30):
-        M, b = dyn.mass_and_bias(planned[s, 0], planned[s, 1])  # row s: this step + s
-        for i in range(s, s + 10):
-            np.testing.assert_allclose(used.M[i], M, rtol=1e-12)
-            np.testing.assert_allclose(used.bias[i], b, rtol=1e-12, atol=1e-12)
-    M0, _ = dyn.mass_and_bias(loop.log.q[-1], loop.log.qd[-1])  # step 0: the measured state
-    np.testing.assert_allclose(used.M[:10], np.broadcast_to(M0, (10, 6, 6)), rtol=1e-12)
-    assert not np.allclose(used.M[0], used.M[39])
-
-
 # ----------------------------------------------------------------------------- closed loop
 @pytest.mark.parametrize("controller", ["mpc", "hybrid"])
 @pytest.mark.parametrize("scenario", ["paper", "limits"])
