@@ -213,7 +213,7 @@ def test_a_new_split_mid_run_keeps_the_velocity_estimate(model, dyn):
     loop.step(10)
     qd_prev = hyb.mpc.qd_prev
     np.testing.assert_array_equal(qd_prev, loop.log.qd[-1])  # the last measurement
-    tau = hyb._tau.copy()
+    tau = loop.log.tau_cmd[-1].copy()  # the last torque the controller commanded
     hyb.set_params(_two_pd_joints(ps))
     np.testing.assert_array_equal(hyb.mpc.qd_prev, qd_prev)
     np.testing.assert_array_equal(hyb.mpc.u_prev[0], tau[2])  # joint 3 joins from its last PD torque
