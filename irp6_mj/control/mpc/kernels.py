@@ -65,11 +65,10 @@ def segmented_gram(T: np.ndarray, psi: np.ndarray, G4: np.ndarray, H: np.ndarray
 
 
 @njit(cache=True)
-def plan_outputs(T: np.ndarray, Wq: np.ndarray, z: np.ndarray, out: np.ndarray) -> None:
-    """The plan's response sum_s W_s Z T_s' (Np, n) into ``out``, Z = z as (Nu, n)."""
+def _increments_through(T: np.ndarray, z: np.ndarray, Nu: int) -> np.ndarray:
+    """Z T_s' of every segment, (S, Nu, n)."""
     S, n = T.shape[0], T.shape[1]
-    Np, Nu = Wq.shape[1], Wq.shape[2]
-    V = np.empty((S, Nu, n))  # Z T_s'
+    V = np.empty((S, Nu, n))
     for s in range(S):
         for l in range(Nu):
             for j in range(n):
@@ -77,15 +76,30 @@ def plan_outputs(T: np.ndarray, Wq: np.ndarray, z: np.ndarray, out: np.ndarray) 
                 for i in range(n):
                     acc += z[l * n + i] * T[s, j, i]
                 V[s, l, j] = acc
-    for p in range(Np):
+    return V
+
+
+@njit(cache=True)
+def _weighted_sum(V: np.ndarray, W: np.ndarray, base: np.ndarray, out: np.ndarray, scale: float) -> None:
+    """out[p] = scale base[p] + sum_{s, l} W[s, p, l] V[s, l], each sum from 0 over the
+    nonzero weights in (s, l) order (``out`` (Np, n), may be a view)."""
+    S, Nu, n = V.shape[0], V.shape[1], V.shape[2]
+    y = np.empty(n)
+    for p in range(W.shape[1]):
         for j in range(n):
-            out[p, j] = 0.0
+            y[j] = 0.0
         for s in range(S):
             for l in range(Nu):
-                w = Wq[s, p, l]
+                w = W[s, p, l]
                 if w != 0.0:  # segment s lies after step p, or l > p
                     for j in range(n):
-                        out[p, j] += w * V[s, l, j]
+                        y[j] += w * V[s, l, j]
+        if scale == 0.0:
+            for j in range(n):
+                out[p, j] = y[j]
+        else:
+            for j in range(n):
+                out[p, j] = base[p, j] + y[j]
 
 
 @njit(cache=True)
@@ -247,16 +261,9 @@ def predicted_states(
 ) -> None:
     """The states the plan ``z`` predicts at k+1 .. k+Np into ``out`` (Np, 2, n):
     [q_free + sum_s Wq_s Z T_s'; qd_free + sum_s Wv_s Z T_s']."""
-    Np, n = q_free.shape[0], q_free.shape[1]
-    y = np.empty((Np, n))
-    plan_outputs(T, Wq, z, y)
-    for p in range(Np):
-        for j in range(n):
-            out[p, 0, j] = q_free[p, j] + y[p, j]
-    plan_outputs(T, Wv, z, y)
-    for p in range(Np):
-        for j in range(n):
-            out[p, 1, j] = qd_free[p, j] + y[p, j]
+    V = _increments_through(T, z, Wq.shape[2])
+    _weighted_sum(V, Wq, q_free, out[:, 0], 1.0)
+    _weighted_sum(V, Wv, qd_free, out[:, 1], 1.0)
 
 
 @njit(cache=True)
@@ -289,15 +296,20 @@ def accepted_working_set(
 
 @njit(cache=True)
 def scaled_theta(T: np.ndarray, Wq: np.ndarray, out: np.ndarray) -> None:
-    """Theta diag(tau_max) (Np n, Nu n) into ``out``: block (p, l) = sum_s Wq[s, p, l] T_s."""
+    """Theta diag(tau_max) (Np n, Nu n) into ``out``: block (p, l) = sum_s Wq[s, p, l] T_s
+    (summed from 0 in s order over the nonzero weights, one block at a time)."""
     S, n = T.shape[0], T.shape[1]
     Np, Nu = Wq.shape[1], Wq.shape[2]
-    out[:, :] = 0.0
-    for s in range(S):
-        for p in range(Np):
-            for l in range(Nu):
+    blk = np.empty((n, n))
+    for p in range(Np):
+        for l in range(Nu):
+            blk[:, :] = 0.0
+            for s in range(S):
                 w = Wq[s, p, l]
                 if w != 0.0:
                     for j in range(n):
                         for i in range(n):
-                            out[p * n + j, l * n + i] += w * T[s, j, i]
+                            blk[j, i] += w * T[s, j, i]
+            for j in range(n):
+                for i in range(n):
+                    out[p * n + j, l * n + i] = blk[j, i]
