@@ -6,6 +6,8 @@ engines (their Python logic) and QP backends. Not part of CI (it takes hours on 
 
     pip install -e ".[dev,mutation]"
     python scripts/mutation.py            # mutmut run, then the report
+    python scripts/mutation.py --modules irp6_mj.control.ctc_pd irp6_mj.simulation.rate_limit
+                                          # only these modules' mutants, then the report
     python scripts/mutation.py --report   # the report from the last run only
 
 mutmut (configured in pyproject.toml, ``[tool.mutmut]``) changes one operator, constant or
@@ -19,11 +21,19 @@ function (``Class.method`` or ``function``) and the mutated line's text (the mut
 changed lines, comments dropped and white space collapsed), not by mutmut's ordinal name
 (``...__mutmut_11``), which changes whenever the function gains or loses a mutation site.
 An explanation that matches no survivor any more is reported as stale.
+
+The results of each module are kept in ``docs/mutation_record.json`` (its mutants'
+counts by status, its survivors' diffs and the SHA-256 of the module's source they were
+found on), so a run of some modules (``--modules``) replaces their results and keeps the
+others'. The report marks a module whose source changed after its results were recorded,
+and a module with no results as not run.
 """
 
 from __future__ import annotations
 
 import argparse
+import hashlib
+import json
 import re
 import subprocess
 import sys
@@ -34,6 +44,9 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parent.parent
 EQUIVALENTS = ROOT / "docs" / "mutation_equivalents.toml"
 REPORT = ROOT / "docs" / "testing.md"
+RECORD = ROOT / "docs" / "mutation_record.json"
+KILLED = ("killed", "timeout")
+SURVIVED = ("survived", "no tests")
 
 
 def mutmut(*args: str) -> str:
@@ -106,34 +119,82 @@ def diff_cell(diff: str) -> str:
     return " / ".join(ln.strip() for ln in lines)[:240].replace("|", "\\|")  # inside a table cell
 
 
-def report() -> str:
+def source_paths() -> dict[str, Path]:
+    """The mutated modules (``[tool.mutmut] source_paths``): {dotted module name: source path}."""
+    paths = tomllib.loads((ROOT / "pyproject.toml").read_text())["tool"]["mutmut"]["source_paths"]
+    return {p.removesuffix(".py").removesuffix("/__init__").replace("/", "."): ROOT / p for p in paths}
+
+
+def source_sha(path: Path) -> str:
+    return hashlib.sha256(path.read_bytes()).hexdigest()
+
+
+def load_record(path: Path = RECORD) -> dict[str, dict]:
+    """``docs/mutation_record.json``: {module: {"source_sha256", "counts": {status: n},
+    "survivors": {mutant name: diff}}}."""
+    return json.loads(path.read_text())["modules"] if path.exists() else {}
+
+
+def merged(record: dict[str, dict], statuses: dict[str, str], diffs: dict[str, str], shas: dict[str, str],
+           modules: set[str] | None = None) -> dict[str, dict]:  # fmt: skip
+    """``record`` with the results of the last run (mutant -> status, survivor -> diff) in
+    place of the recorded ones of each module the run checked any mutant of (of ``modules``
+    only, where given); the other modules' results are kept as recorded."""
+    by_module: dict[str, dict[str, str]] = defaultdict(dict)
+    for name, status in statuses.items():
+        by_module[module_of(name)][name] = status
+    out = dict(record)
+    for module, st in by_module.items():
+        if (modules is not None and module not in modules) or all(s == "not checked" for s in st.values()):
+            continue
+        out[module] = {"source_sha256": shas[module], "counts": dict(sorted(Counter(st.values()).items())),
+                       "survivors": {n: diffs[n] for n in sorted(st) if st[n] in SURVIVED}}  # fmt: skip
+    return dict(sorted(out.items()))
+
+
+def last_run() -> tuple[dict[str, str], dict[str, str]]:
+    """mutmut's results of the last run: mutant -> status, and each survivor's diff."""
     statuses: dict[str, str] = {}
     for line in mutmut("results", "--all", "true").splitlines():
         m = re.match(r"\s*(\S+): (.+)$", line)
         if m:
             statuses[m.group(1)] = m.group(2).strip()
+    return statuses, {n: _diff_only(mutmut("show", n)) for n, s in statuses.items() if s in SURVIVED}
+
+
+def _diff_only(shown: str) -> str:
+    """``mutmut show``'s text without its first line (the mutant's name and status)."""
+    return shown.split("\n", 1)[1] if shown.startswith("# ") else shown
+
+
+def report(record: dict[str, dict], shas: dict[str, str]) -> str:
+    """docs/testing.md from the record, for the modules ``shas`` names (module -> the
+    SHA-256 of its current source)."""
     equivalents = load_equivalents()
-    by_module: dict[str, Counter] = defaultdict(Counter)
-    for name, status in statuses.items():
-        by_module[module_of(name)][status] += 1
-    survivors = [n for n, s in statuses.items() if s in ("survived", "no tests")]
-    diffs = {n: mutmut("show", n) for n in survivors}
-    why = {n: equivalents.get(key_of(n, diffs[n])) for n in survivors}
+    run = {m: record[m] for m in shas if m in record}
+    never = sorted(m for m in shas if m not in record)
+    edited = sorted(m for m in run if run[m]["source_sha256"] != shas[m])
+    diffs = {n: d for m in run for n, d in run[m]["survivors"].items()}
+    why = {n: equivalents.get(key_of(n, d)) for n, d in diffs.items()}
     why = {n: w for n, w in why.items() if w is not None}
-    # An explanation of a module the last run did not finish may match a mutant not yet run:
-    # stale only where every mutant of its module was checked.
-    unfinished = {module_of(n) for n, st in statuses.items() if st == "not checked"}
-    unmatched = set(equivalents) - {key_of(n, diffs[n]) for n in why}
-    stale = sorted(k for k in unmatched if k[0] not in unfinished)
-    pending = len(unmatched) - len(stale)
-    killed = sum(1 for s in statuses.values() if s in ("killed", "timeout"))
+    counts = {m: Counter(run[m]["counts"]) for m in run}
+    total = sum(sum(c.values()) for c in counts.values())
+    killed = sum(c[s] for c in counts.values() for s in KILLED)
+    unchecked = sum(c["not checked"] for c in counts.values())
+    survivors = sorted(diffs)
     explained = [n for n in survivors if n in why]
-    unchecked = sum(1 for s in statuses.values() if s == "not checked")
     open_ = [n for n in survivors if n not in why]
+    # An explanation of a module not run, not finished or edited since may match a mutant
+    # not yet run: stale only where every mutant of the module's current source was checked.
+    current = {m for m in run if m not in edited and counts[m]["not checked"] == 0}
+    unmatched = set(equivalents) - {key_of(n, diffs[n]) for n in why}
+    stale = sorted(k for k in unmatched if k[0] in current)
+    pending = len(unmatched) - len(stale)
     lines = [
         "# Testing",
         "",
-        "Generated by `python scripts/mutation.py` (mutmut, configured in `pyproject.toml`); do not edit by hand.",
+        "Generated by `python scripts/mutation.py` (mutmut, configured in `pyproject.toml`; each module's results "
+        "kept in `docs/mutation_record.json`); do not edit by hand.",
         "",
         "The suite (`python -m pytest -q`) checks every control law against its equation at random states "
         "(`tests/test_control_laws.py`, `tests/test_mpc.py`, `tests/test_hybrid.py`), every metric on a "
@@ -145,26 +206,38 @@ def report() -> str:
         "`tests/test_kernels.py` checks each kernel against numpy at random inputs, and every step of both engines "
         "is checked against a cold solve of the step's QP (`tests/test_mpc_fixed.py`, `tests/test_mpc_varying.py`).",
         "",
-        f"Mutants: {len(statuses)}; killed {killed} ({100.0 * killed / max(len(statuses), 1):.1f} % of all, "
-        f"{100.0 * killed / max(len(statuses) - unchecked, 1):.1f} % of those checked; timeouts counted as killed); survived {len(survivors)}, of which {len(explained)} are explained as equivalent "
-        f"and {len(open_)} are open; not checked {unchecked}.",
+        f"Mutants of the {len(run)} modules with results: {total}; killed {killed} "
+        f"({100.0 * killed / max(total, 1):.1f} % of all, "
+        f"{100.0 * killed / max(total - unchecked, 1):.1f} % of those checked; timeouts counted as killed); survived "
+        f"{len(survivors)}, of which {len(explained)} are explained as equivalent and {len(open_)} are open; "
+        f"not checked {unchecked}.",
         "",
     ]
+    if never:
+        lines += [f"{len(never)} modules have no results (never run): " + ", ".join(f"`{m}`" for m in never)
+                  + "; `python scripts/mutation.py --modules ...` runs them.", ""]  # fmt: skip
+    if edited:
+        lines += [f"{len(edited)} modules were edited after their results were recorded (their rows are the "
+                  "results of the earlier source, marked *edited since*; a survivor's name may now denote "
+                  "another mutant): " + ", ".join(f"`{m}`" for m in edited) + ".", ""]  # fmt: skip
     if unchecked:
-        mods = sorted({module_of(n) for n, st in statuses.items() if st == "not checked"})
-        lines += [f"{unchecked} mutants are not checked: the last run was stopped before them ("
+        mods = sorted(m for m in run if counts[m]["not checked"])
+        lines += [f"{unchecked} mutants are not checked: the run of their module was stopped before them ("
                   + ", ".join(f"`{m}`" for m in mods) + "; each of their mutants runs most of the closed-loop "
-                  "tests); `python scripts/mutation.py` resumes it where it stopped.", ""]  # fmt: skip
+                  "tests); `python scripts/mutation.py --modules ...` resumes it where it stopped.", ""]  # fmt: skip
     lines += [
-        "| module | mutants | killed | timeout | survived | explained | not checked |",
-        "|---|---:|---:|---:|---:|---:|---:|",
+        "| module | mutants | killed | timeout | survived | explained | not checked | results |",
+        "|---|---:|---:|---:|---:|---:|---:|---|",
     ]
-    for module in sorted(by_module):
-        c = by_module[module]
-        n = sum(c.values())
+    for module in sorted(shas):
+        if module in never:
+            lines.append(f"| `{module}` | | | | | | | not run |")
+            continue
+        c = counts[module]
         surv = [s for s in survivors if module_of(s) == module]
-        lines.append(f"| `{module}` | {n} | {c['killed']} | {c['timeout']} | {len(surv)} "
-                     f"| {sum(1 for s in surv if s in why)} | {c['not checked']} |")  # fmt: skip
+        state = "edited since" if module in edited else "current"
+        lines.append(f"| `{module}` | {sum(c.values())} | {c['killed']} | {c['timeout']} | {len(surv)} "
+                     f"| {sum(1 for s in surv if s in why)} | {c['not checked']} | {state} |")  # fmt: skip
     lines += ["", "## Survivors explained as equivalent", "", "| mutant | change | why no test can tell |",
               "|---|---|---|"]  # fmt: skip
     for name in sorted(explained):
@@ -176,7 +249,7 @@ def report() -> str:
         lines.append("None.")
     if pending:
         lines += ["", f"{pending} entries of `docs/mutation_equivalents.toml` match no survivor yet: their modules "
-                  "have mutants the last run did not check."]  # fmt: skip
+                  "were not run, not finished or edited since."]  # fmt: skip
     if stale:
         lines += ["", "## Stale explanations", "", "Entries of `docs/mutation_equivalents.toml` that match no "
                   "survivor (the line was changed, or its mutant is now killed): remove or re-key them.", "",
@@ -185,18 +258,34 @@ def report() -> str:
     return "\n".join(lines) + "\n"
 
 
+def _write(path: Path, text: str) -> None:
+    tmp = path.with_suffix(path.suffix + ".tmp")
+    tmp.write_text(text)
+    tmp.replace(path)
+
+
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--report", action="store_true", help="only write the report of the last run")
+    parser.add_argument("--report", action="store_true", help="only record the last run and write the report")
+    parser.add_argument("--modules", nargs="+", metavar="MODULE",
+                        help="run only these modules' mutants (dotted names of [tool.mutmut] source_paths)")  # fmt: skip
     args = parser.parse_args()
+    paths = source_paths()
+    unknown = sorted(set(args.modules or ()) - set(paths))
+    if unknown:
+        print(f"--modules: {unknown} are not mutated; expected names from [tool.mutmut] source_paths: {list(paths)}",
+              file=sys.stderr)  # fmt: skip
+        return 2
     if not args.report:
+        globs = [f"{m}.x*" for m in args.modules or ()]  # mutmut's names: module.x_function or module.xǁClassǁ...
         print("+ mutmut run (hours: it resumes where a run stopped)", flush=True)
-        subprocess.run([sys.executable, "-m", "mutmut", "run"], cwd=ROOT, check=False)
-    text = report()
-    tmp = REPORT.with_suffix(".md.tmp")
-    tmp.write_text(text)
-    tmp.replace(REPORT)
-    print(f"wrote {REPORT.relative_to(ROOT)}")
+        subprocess.run([sys.executable, "-m", "mutmut", "run", *globs], cwd=ROOT, check=False)
+    shas = {m: source_sha(p) for m, p in paths.items()}
+    statuses, diffs = last_run()
+    record = merged(load_record(), statuses, diffs, shas, set(args.modules) if args.modules else None)
+    _write(RECORD, json.dumps({"modules": record}, indent=1, ensure_ascii=False) + "\n")
+    _write(REPORT, report(record, shas))
+    print(f"wrote {RECORD.relative_to(ROOT)}, {REPORT.relative_to(ROOT)}")
     return 0
 
 

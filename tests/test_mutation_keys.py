@@ -73,3 +73,22 @@ def test_the_committed_record_is_keyed_by_text_within_the_mutated_modules():
     mutated |= {m.removesuffix(".__init__") for m in mutated}
     assert explained and all(m in mutated and f and t and w for (m, f, t), w in explained.items())
     assert "__mutmut_" not in (ROOT / "docs" / "mutation_equivalents.toml").read_text()
+
+
+def test_a_run_of_some_modules_replaces_their_results_and_keeps_the_others():
+    """The record keeps each module's results: a run that checked mutants of one module
+    replaces that module's counts, survivors and source hash; a module the run did not
+    check (every mutant "not checked") or did not name keeps its recorded results."""
+    record = {"pkg.a": {"source_sha256": "old", "counts": {"killed": 5}, "survivors": {}},
+              "pkg.b": {"source_sha256": "b0", "counts": {"killed": 2, "survived": 1},
+                        "survivors": {"pkg.b.x_f__mutmut_1": "+    y = 1"}}}  # fmt: skip
+    statuses = {"pkg.a.x_f__mutmut_1": "killed", "pkg.a.x_f__mutmut_2": "survived", "pkg.a.x_f__mutmut_3": "timeout",
+                "pkg.b.x_f__mutmut_1": "not checked", "pkg.c.x_g__mutmut_1": "killed"}  # fmt: skip
+    diffs = {"pkg.a.x_f__mutmut_2": "+    y = 2"}
+    shas = {"pkg.a": "new", "pkg.b": "b1", "pkg.c": "c1"}
+    out = M.merged(record, statuses, diffs, shas)
+    assert out["pkg.a"] == {"source_sha256": "new", "counts": {"killed": 1, "survived": 1, "timeout": 1},
+                            "survivors": {"pkg.a.x_f__mutmut_2": "+    y = 2"}}  # fmt: skip
+    assert out["pkg.b"] == record["pkg.b"] and out["pkg.c"]["counts"] == {"killed": 1}
+    only_c = M.merged(record, statuses, diffs, shas, modules={"pkg.c"})
+    assert only_c["pkg.a"] == record["pkg.a"] and "pkg.c" in only_c
