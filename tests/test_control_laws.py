@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from arms import two_link_xml, write
 
 from irp6_mj.control.computed_torque import ComputedTorqueController
 from irp6_mj.control.ctc_pd import CtcPdController
@@ -13,6 +14,7 @@ from irp6_mj.control.reference import TrajectoryPoint
 from irp6_mj.control.sets import parameter_set
 from irp6_mj.model.dynamics import MujocoDynamics
 from irp6_mj.model.rne import AnalyticDynamics
+from irp6_mj.model.robots import load_robot
 
 
 @pytest.fixture()
@@ -77,3 +79,32 @@ def test_computed_torque_inverts_the_dynamics(dyn, analytic):
         tau = ctrl.compute(k, ref.q[k], ref.qd[k])
         np.testing.assert_allclose(tau, analytic.inverse_dynamics(ref.q[k], ref.qd[k], ref.qdd[k]), rtol=1e-9,
                                    atol=1e-8)  # fmt: skip
+
+
+def test_the_f_term_of_both_laws_is_the_joint_springs_torque(tmp_path):
+    """On an arm with joint springs F(q, 0) = k (q - q_ref) is not zero at rest: eq. 7 adds
+    F(q0 = 0, 0) = -k q_ref, computed torque F(q, qd) = k (q - q_ref), each with its sign
+    (the two-link arm with and without springs on both joints: M, N, G cancel out)."""
+    k, ref_deg = np.array([30.0, 12.0]), np.array([20.0, -35.0])  # MJCF angles in degrees
+    sprung = two_link_xml()
+    for joint, kj, rj in zip(("shoulder", "elbow"), k, ref_deg, strict=True):
+        sprung = sprung.replace(f'<joint name="{joint}" axis="0 -1 0"/>',
+                                f'<joint name="{joint}" axis="0 -1 0" stiffness="{kj}" springref="{rj}"/>')  # fmt: skip
+    assert sprung.count("springref") == 2
+    q_ref = np.radians(ref_deg)
+    q, qd = np.array([0.4, -0.9]), np.array([0.7, -1.3])
+    point = TrajectoryPoint(q=np.array([[0.5, -0.6]]), qd=np.array([[0.2, 0.1]]), qdd=np.array([[1.5, -2.0]]))
+    gains = PdGains(kp=(90.0, 160.0), kv=(19.0, 25.0))
+    tau = {}
+    for name, xml in (("plain", two_link_xml()), ("sprung", sprung)):
+        robot = load_robot(str(write(tmp_path, f"{name}.xml", xml)))
+        dyn = MujocoDynamics(robot.plant, limits=robot.limits)
+        for cls in (CtcPdController, ComputedTorqueController):
+            ctrl = cls(dyn, 0.01, gains)
+            ctrl.reset(point, q, qd)
+            tau[name, cls] = ctrl.compute(0, q, qd)
+    assert np.abs(k * q_ref).max() > 10.0  # N m at rest: the term matters
+    np.testing.assert_allclose(tau["sprung", CtcPdController] - tau["plain", CtcPdController], k * (0.0 - q_ref),
+                               rtol=1e-9, atol=1e-9)  # fmt: skip
+    np.testing.assert_allclose(tau["sprung", ComputedTorqueController] - tau["plain", ComputedTorqueController],
+                               k * (q - q_ref), rtol=1e-9, atol=1e-9)  # fmt: skip

@@ -37,3 +37,15 @@ def test_a_falling_command_below_the_limit_is_remembered_at_the_limit():
     lim = TorqueRateLimiter(_limits([1e4]), 0.01, np.array([-9.5]))  # r Ts = 100 N m: no rate clamp here
     assert lim(0, np.array([-50.0]))[0] == -50.0  # passed on; the plant saturates it
     assert lim(1, np.array([200.0]))[0] == -10.0 + 100.0  # from the saturated -10, up by r Ts
+
+
+def test_a_torque_beyond_plus_tau_max_is_remembered_at_plus_tau_max():
+    """The rising mirror of the case above: a start torque above +tau_max starts the clamp
+    at +tau_max, and a step the plant saturates at +tau_max is remembered there, so a
+    command held above the limit gets tau_max + r Ts each step, not one more r Ts each step."""
+    lim = TorqueRateLimiter(_limits([100.0]), 0.01, np.array([25.0]))  # r Ts = 1 N m; beyond +10: starts at +10
+    prev = 10.0
+    for k in range(3):
+        expected = np.clip(30.0, prev - 1.0, prev + 1.0)
+        assert lim(k, np.array([30.0]))[0] == expected == 11.0, f"step {k}"
+        prev = min(expected, 10.0)
