@@ -26,7 +26,7 @@ The results of each module are kept in ``docs/mutation_record.json`` (its mutant
 counts by status, its survivors' diffs and the SHA-256 of the module's source they were
 found on), so a run of some modules (``--modules``) replaces their results and keeps the
 others'. The report marks a module whose source changed after its results were recorded,
-and a module with no results as not run.
+and a module with no results.
 """
 
 from __future__ import annotations
@@ -214,7 +214,8 @@ def report(record: dict[str, dict], shas: dict[str, str]) -> str:
         "",
     ]
     if never:
-        lines += [f"{len(never)} modules have no results (never run): " + ", ".join(f"`{m}`" for m in never)
+        lines += [f"{len(never)} modules have no results (no mutant of theirs checked yet): "
+                  + ", ".join(f"`{m}`" for m in never)
                   + "; `python scripts/mutation.py --modules ...` runs them.", ""]  # fmt: skip
     if edited:
         lines += [f"{len(edited)} modules were edited after their results were recorded (their rows are the "
@@ -231,7 +232,7 @@ def report(record: dict[str, dict], shas: dict[str, str]) -> str:
     ]
     for module in sorted(shas):
         if module in never:
-            lines.append(f"| `{module}` | | | | | | | not run |")
+            lines.append(f"| `{module}` | | | | | | | none |")
             continue
         c = counts[module]
         surv = [s for s in survivors if module_of(s) == module]

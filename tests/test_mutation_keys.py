@@ -75,6 +75,18 @@ def test_the_committed_record_is_keyed_by_text_within_the_mutated_modules():
     assert "__mutmut_" not in (ROOT / "docs" / "mutation_equivalents.toml").read_text()
 
 
+def test_the_committed_record_holds_mutated_modules_with_consistent_counts():
+    """Every module of docs/mutation_record.json is one mutmut mutates; its survivors are
+    as many as its counts of survived and untested mutants, each named inside the module."""
+    paths = M.source_paths()
+    record = M.load_record()
+    assert record and set(record) <= set(paths)
+    for module, r in record.items():
+        c = r["counts"]
+        assert len(r["survivors"]) == c.get("survived", 0) + c.get("no tests", 0), module
+        assert all(M.module_of(n) == module for n in r["survivors"]) and len(r["source_sha256"]) == 64
+
+
 def test_a_run_of_some_modules_replaces_their_results_and_keeps_the_others():
     """The record keeps each module's results: a run that checked mutants of one module
     replaces that module's counts, survivors and source hash; a module the run did not
