@@ -220,3 +220,31 @@ def test_a_new_split_mid_run_keeps_the_velocity_estimate(model, dyn):
     np.testing.assert_array_equal(hyb.mpc.u_prev[1:], tau[3:])
     loop.run()
     assert loop.status == "ok"
+
+
+def test_the_pd_joints_bias_carries_the_joint_springs_torque(tmp_path):
+    """The hybrid's PD joints add eq. 7's N0 + G0 + F0 at q0 = 0: on an arm with joint springs
+    F(0, 0) = -k q_ref, so the PD joint's torque on the sprung arm exceeds the plain arm's by
+    exactly -k q_ref (the two-link arm, CTC-PD on the shoulder, the MPC on the elbow)."""
+    from arms import two_link_xml, write
+
+    from irp6_mj.control.defaults import default_parameters
+    from irp6_mj.control.reference import TrajectoryPoint
+    from irp6_mj.model.robots import load_robot
+
+    k, ref_deg = 30.0, 20.0  # N m/rad, degrees (MJCF)
+    sprung = two_link_xml().replace('<joint name="shoulder" axis="0 -1 0"/>',
+                                    f'<joint name="shoulder" axis="0 -1 0" stiffness="{k}" springref="{ref_deg}"/>')  # fmt: skip
+    assert "springref" in sprung
+    q, qd = np.array([0.4, -0.9]), np.array([0.7, -1.3])
+    point = TrajectoryPoint(q=np.tile([0.5, -0.6], (60, 1)), qd=np.zeros((60, 2)), qdd=np.zeros((60, 2)))
+    tau = {}
+    for name, xml in (("plain", two_link_xml()), ("sprung", sprung)):
+        robot = load_robot(str(write(tmp_path, f"{name}.xml", xml)))
+        dyn = MujocoDynamics(robot.plant, limits=robot.limits)
+        ps = default_parameters(robot)
+        hyb = HybridController(dyn, ps.Ts, ps.hybrid)
+        assert list(ps.hybrid.mpc_joints(2)) == [1]  # CTC-PD on the shoulder alone
+        hyb.reset(point, q, qd)
+        tau[name] = hyb.compute(0, q, qd)
+    np.testing.assert_allclose(tau["sprung"][0] - tau["plain"][0], -k * np.radians(ref_deg), rtol=1e-9, atol=1e-9)

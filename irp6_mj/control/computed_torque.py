@@ -13,7 +13,7 @@ class ComputedTorqueController(JointPdController):
     Args:
         dynamics: the dynamics-terms function, evaluated at the measured state each step.
         Ts: control period [s].
-        gains: diagonal gains Kp [1/s^2] and Kv [1/s], six each.
+        gains: diagonal gains Kp [1/s^2] and Kv [1/s], one per joint of the arm.
     """
 
     name = "computed-torque"

@@ -17,7 +17,7 @@ class CtcPdController(JointPdController):
     Args:
         dynamics: the dynamics-terms function.
         Ts: control period [s].
-        gains: diagonal gains Kp [1/s^2] and Kv [1/s], six each.
+        gains: diagonal gains Kp [1/s^2] and Kv [1/s], one per joint of the arm.
     """
 
     name = "ctc-pd"
