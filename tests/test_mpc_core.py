@@ -244,3 +244,38 @@ def test_the_solver_registry_lists_what_is_installed_and_params_check_against_it
         assert MpcParams(solver=name).validated(tuple(range(6))).solver == name
     with pytest.raises(ParameterError, match=r"mpc\.solver must be one of \['active-set', 'osqp'\]"):
         MpcParams(solver="qpoases").validated(tuple(range(6)))
+
+
+# ----------------------------------------------------------------------------- the clipped reference
+@pytest.mark.parametrize("linearisation", ["initial", "current", "predicted"])
+def test_a_clipped_reference_is_the_desired_reference_projected_onto_table_1(dyn, linearisation: str):
+    """With reference = "clipped" an engine given a reference beyond its joints' ranges
+    plans exactly as the same engine with reference = "desired" given that reference
+    clipped to Table 1; the unclipped reference plans
+    differently (the property is not vacuous)."""
+    q, qd = _state()
+    q[3], q[4], qd[3:5] = PAPER.q_max[3] - 0.01, PAPER.q_min[4] + 0.01, 0.0  # near the limits, at rest
+    T = 12
+    q_d = np.tile(q, (T, 1))
+    q_d[:, 3] = np.linspace(q[3], PAPER.q_max[3] + 0.02, T)  # joint 4's reference leaves its range
+    q_d[:, 4] = np.linspace(q[4], PAPER.q_min[4] - 0.02, T)  # joint 5's, below its range
+    q_d[:, 0] = 9.0  # a joint the engine does not drive is not clipped (it enters the model only)
+    qd_d = np.full((T, 6), 0.7)
+    inside = np.clip(q_d, PAPER.q_min, PAPER.q_max)
+    inside[:, 0] = q_d[:, 0]
+    plans = []
+    for reference, (ref_q, ref_qd) in (("clipped", (q_d, qd_d)), ("desired", (inside, qd_d)),
+                                       ("desired", (q_d, qd_d))):  # fmt: skip
+        mpc = build_mpc(dyn, 0.01, _params(linearisation=linearisation, reference=reference), J)
+        mpc.set_reference(ref_q, ref_qd)
+        mpc.reset_state(np.zeros(2))
+        plans.append([mpc.step(k, q, qd).copy() for k in range(3)])
+    np.testing.assert_allclose(plans[0], plans[1], rtol=0, atol=1e-9)
+    assert np.abs(np.subtract(plans[0], plans[2])).max() > 1e-3
+
+
+def test_the_reference_field_names_its_choices():
+    """MpcParams.reference accepts "desired" and "clipped" and refuses anything else in one line naming the key."""
+    assert _params(reference="clipped").reference == "clipped"
+    with pytest.raises(Exception, match=r"mpc\.reference must be one of \['desired', 'clipped'\]"):
+        _params(reference="projected")

@@ -54,6 +54,9 @@ LINEARISATIONS = ("initial", "current", "predicted")
 
 SOFT_LIMITS = ("exact", "penalty")
 """How the MPC treats its output limits (:mod:`irp6_mj.control.mpc.soft_limits`)."""
+REFERENCES = ("desired", "clipped")
+"""What the MPC's tracking cost follows (``MpcParams.reference``): ``"desired"``, q_d as the
+trajectory gives it (the paper's); ``"clipped"``, q_d projected onto Table 1."""
 COUPLINGS = ("estimated", "predicted")
 """How the hybrid's MPC sees its coupling to the PD joints (:class:`HybridParams`)."""
 
@@ -80,6 +83,7 @@ class MpcProblemParams:
     soft_limits: str
     slack_penalty: float
     slack_quadratic: float
+    reference: str
 
 
 @dataclass(frozen=True)
@@ -124,6 +128,11 @@ class MpcParams:
             default: ten times the least-violation stage's accuracy; tighter bounds make
             the stage infeasible from round-off).
             Larger values let the penalty trade violation against tracking again.
+        reference: what the tracking cost follows (:data:`REFERENCES`): ``"desired"``
+            (default, the paper's) q_d as given; ``"clipped"`` each MPC joint's q_d projected
+            onto its Table 1 range, so a goal
+            beyond the range does not press the plan against the limit rows
+            (docs/reading-the-paper.md, Reading 24).
         disturbance_gain: gain g of the input-disturbance estimator in [0, 1]: d += g x
             (one-step residual torque); 1 is dead-beat, 0 disables offset-free tracking.
         linearisation: where M, N, G, F of the prediction model are taken: ``"initial"``
@@ -146,6 +155,7 @@ class MpcParams:
     slack_penalty: float = 1e5
     slack_quadratic: float = 1e3
     violation_tol: float = DEFAULT_VIOLATION_TOL
+    reference: str = "desired"
     disturbance_gain: float = 1.0
     linearisation: str = "initial"
     linearisation_points: int = 4
@@ -200,7 +210,7 @@ class MpcParams:
         from irp6_mj.control.mpc.backends import BACKENDS  # the solver registry (a leaf module)
 
         for key, allowed in (("solver", tuple(BACKENDS)), ("linearisation", LINEARISATIONS),
-                             ("soft_limits", SOFT_LIMITS)):  # fmt: skip
+                             ("soft_limits", SOFT_LIMITS), ("reference", REFERENCES)):  # fmt: skip
             v = getattr(self, key)
             if v not in allowed:
                 raise ParameterError(f"{prefix}.{key} must be one of {list(allowed)}, got {v!r}")

@@ -152,9 +152,21 @@ class LinearMpc:
     # ------------------------------------------------------------------ reference
     def set_reference(self, q_d: np.ndarray, qd_d: np.ndarray | None = None) -> None:
         """Desired positions (and velocities) of all six joints at steps 0, 1, ... (T, 6);
-        the last sample is held beyond T."""
-        q_d = np.asarray(q_d, dtype=float)
+        the last sample is held beyond T.
+
+        With ``MpcParams.reference = "clipped"`` the controlled joints' desired positions
+        are projected onto their Table 1 ranges (the velocities stay as given: the engines
+        read desired velocities only of the joints they do not drive). The cost then tracks
+        the nearest reference the output limits allow, so a goal beyond a joint's range
+        does not press the plan against the limit rows (docs/reading-the-paper.md,
+        Reading 24).
+
+        .. math:: q_d^{MPC}(k) = \\min(\\max(q_d(k), q_{min}), q_{max})
+        """
+        q_d = np.array(q_d, dtype=float)
         qd_d = np.zeros_like(q_d) if qd_d is None else np.asarray(qd_d, dtype=float)
+        if self.params.problem.reference == "clipped":
+            q_d[:, self.joints] = np.clip(q_d[:, self.joints], self.q_min, self.q_max)
         pad = self.Np + 1
         self._ref = Reference(np.vstack([q_d, np.repeat(q_d[-1:], pad, axis=0)]),
                                np.vstack([qd_d, np.zeros((pad, q_d.shape[1]))]), q_d.shape[0])  # fmt: skip
