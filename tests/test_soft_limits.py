@@ -13,6 +13,7 @@ from irp6_mj.control.mpc.backends import DaqpBackend, QpSolution, kkt_residuals
 from irp6_mj.control.mpc.condensed import CondensedQp
 from irp6_mj.control.mpc.soft_limits import (
     SLACK_TOL,
+    VIOLATION_TOL,
     SlackQp,
     StageSolvers,
     bounded_penalty_qp,
@@ -583,3 +584,19 @@ def test_kkt_residuals_measure_a_violated_upper_bound_as_a_lower_one():
     assert res["stationarity"] == pytest.approx(np.abs(stat).max())
     res = kkt_residuals(H, A, f, lower, upper, -x, lam)
     assert res["primal"] == pytest.approx(1.0)
+
+
+@pytest.mark.parametrize("tolerance", [VIOLATION_TOL, 1e-3, 0.1])
+def test_the_tolerance_is_granted_only_to_a_joint_outside_its_range(tolerance: float):
+    """_infeasible with the soft optimum planted at s = 0.8 (the tracking would cross by
+    0.8): a joint measured inside its range that must cross (least violation 0.5) is held
+    to 0.5 plus at most VIOLATION_TOL at every tolerance; a joint measured 0.2 outside
+    (relaxed limit 0.7, least violation 0.3 beyond it, at z = 1) takes the whole
+    tolerance on top (its optimum lies further out, at z = 1.47)."""
+    qp = _infeasible(_f_for_slack(0.8, 50.0, 5.0))
+    inside = solve_relaxed(qp, np.zeros((2, 1)), penalty=50.0, quadratic=5.0, tolerance=tolerance)
+    assert inside.ok and inside.stage == "least violation"
+    np.testing.assert_allclose(inside.z, [1.0 + min(tolerance, VIOLATION_TOL)], atol=1e-9)
+    outside = solve_relaxed(qp, np.array([[0.2], [0.0]]), penalty=50.0, quadratic=5.0, tolerance=tolerance)
+    assert outside.ok and outside.stage == "least violation"
+    np.testing.assert_allclose(outside.z, [1.0 + tolerance], atol=1e-9)

@@ -124,10 +124,10 @@ class MpcParams:
         slack_quadratic: quadratic penalty on the slacks [1/rad^2], >= 0 (as
             ``slack_penalty``).
         violation_tol: ``"exact"`` only: when no plan keeps the limits, how much more than
-            its least violation each joint that must cross them may take [rad], >= 1e-5 (the
-            default: ten times the least-violation stage's accuracy; tighter bounds make
-            the stage infeasible from round-off).
-            Larger values let the penalty trade violation against tracking again.
+            its least violation each joint that lies outside its range now may take [rad],
+            >= 1e-5 (the default: ten times the least-violation stage's accuracy). A joint
+            inside its range that must cross gets at most the default: a larger tolerance
+            there is a budget for crossing that the tracking spends in full.
         reference: what the tracking cost follows (:data:`REFERENCES`): ``"desired"``
             (default, the paper's) q_d as given; ``"clipped"`` each MPC joint's q_d projected
             onto its Table 1 range, so a goal

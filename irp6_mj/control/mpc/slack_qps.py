@@ -192,13 +192,13 @@ def bounded_penalty_qp(
     s_star: np.ndarray,
     penalty: float,
     quadratic: float,
-    tolerance: float = VIOLATION_TOL,
+    tolerance: float | np.ndarray = VIOLATION_TOL,
     joints: Iterable[int] | None = None,
     sides: np.ndarray | None = None,
 ) -> SlackQp:
     """Stage 2: :func:`penalty_qp` with each slack bounded by its joint's least violation
-    ``s_star`` (one per joint with a slack, ascending) plus ``tolerance`` [rad] (module
-    docstring of :mod:`~irp6_mj.control.mpc.soft_limits`)."""
+    ``s_star`` (one per joint with a slack, ascending) plus ``tolerance`` [rad] (one
+    number, or one per slack) (module docstring of :mod:`~irp6_mj.control.mpc.soft_limits`)."""
     problem = penalty_qp(qp, penalty, quadratic, joints, sides)
     nU, m = qp.n * qp.Nu, len(s_star)
     upper = problem.upper.copy()

@@ -23,8 +23,12 @@ R. Only if it is infeasible, the **relaxed QP** (:func:`relaxed_qp`, :func:`solv
    quadratic cost would leave small violations in place at no cost);
 2. then the **cost at that violation**: the soft QP of the fixed-penalty form (one slack
    per joint, cost ``slack_penalty`` sum(s) + ``slack_quadratic`` ||s||^2) with every
-   slack bounded above by the least violation of stage 1's plan plus
-   ``MpcParams.violation_tol`` (:data:`VIOLATION_TOL`, the solver's accuracy).
+   slack bounded above by the least violation of stage 1's plan plus, for a joint that
+   lies outside its range now, ``MpcParams.violation_tol``; a joint inside is held to its
+   least violation plus at most :data:`VIOLATION_TOL` (the default tolerance, ten times
+   the stage's accuracy). A tolerance on a joint inside would be a budget for crossing that the
+   tracking spends in full, and the plant adds its model error on top (1 mrad of
+   tolerance gave 1.3-3.2 mrad after entry in the acceptance grid).
 
 Each of stages 1-2 may keep the output rows of some (joint, side) pairs only
 (:func:`solve_least_violation` with ``sides``): a relaxation of the full stage; a pair
@@ -87,6 +91,7 @@ def solve_least_violation(
     joints: Iterable[int] | None = None,
     sides: np.ndarray | None = None,
     stop_if_kept: bool = False,
+    outside: np.ndarray | None = None,
 ) -> SoftSolution:
     """Stages 1 and 2 of the module docstring on ``qp``.
 
@@ -104,13 +109,16 @@ def solve_least_violation(
         stages: backends kept between steps (default: cold solves).
         penalty, quadratic: the slacks' cost in stage 2 (``MpcParams.slack_penalty``,
             ``slack_quadratic``).
-        tolerance: what stage 2 may add to the least violation [rad]
-            (``MpcParams.violation_tol``).
+        tolerance: what stage 2 may add to the least violation of a joint in ``outside``
+            [rad] (``MpcParams.violation_tol``); the others get at most
+            :data:`VIOLATION_TOL` (the default, the smallest stage 2 solves reliably).
         joints: the joints whose output rows start in play (default every joint).
         sides: the output sides that start in play, (2, n) (instead of ``joints``).
         stop_if_kept: return after stage 1 if its least violation is at most
             :data:`SLACK_TOL` for every joint (stage 1's plan then; the caller solves the
             hard QP, which is feasible to that accuracy).
+        outside: the joints that lie outside their range now, (n,) bool (default every
+            joint: the tolerance for all).
     """
     stages = stages or StageSolvers(solver)
     n, nU = qp.n, qp.n * qp.Nu
@@ -134,10 +142,11 @@ def solve_least_violation(
         return SoftSolution(first.x[:nU], s_star.copy(), True, first.status, its, "least violation", first.lam, s_star,
                             v)  # fmt: skip
     S = start | crossed | stages.hints.get("2", False)
+    tol = np.where(np.ones(n, bool) if outside is None else outside, tolerance, min(tolerance, VIOLATION_TOL))
     while True:  # stage 2, grown the same way
         rows = side_rows(n, qp.Np, S)
         second = stages.solve(_stage_key("2", S), bounded_penalty_qp(qp, s_star[rows.joints], penalty, quadratic,
-                                                                     tolerance, sides=S))  # fmt: skip
+                                                                     tol[rows.joints], sides=S))  # fmt: skip
         its += second.iterations
         z = second.x[:nU]
         v = qp.side_violation(z)
@@ -185,7 +194,8 @@ def solve_relaxed(
        as fast as the tracking asks but not go further out; its plan is stage
        ``"relaxed"``, its ``slack`` the planned violation of Table 1;
     2. if that is infeasible too (a joint moving out faster than it can stop, inside or
-       not), the least-violation stages (:func:`solve_least_violation`) on the relaxed QP.
+       not), the least-violation stages (:func:`solve_least_violation`) on the relaxed QP,
+       the tolerance for the joints outside (``relax`` > 0) only.
     """
     stages = stages or StageSolvers(solver)
     its = iterations
@@ -198,7 +208,7 @@ def solve_relaxed(
             return SoftSolution(sol.x, v.max(axis=0), True, sol.status, its, "relaxed", sol.lam, sides=v)
         qp = moved
     return solve_least_violation(qp, solver, its, stages, penalty=penalty, quadratic=quadratic, tolerance=tolerance,
-                                 sides=sides)  # fmt: skip
+                                 sides=sides, outside=relax.max(axis=0) > 0.0)  # fmt: skip
 
 
 def solve_exact(
@@ -212,7 +222,8 @@ def solve_exact(
     relax: np.ndarray | None = None,
 ) -> SoftSolution:
     """The exact-soft solve of the module docstring: stage 0 on every row, then
-    :func:`solve_relaxed` with ``relax`` (default none: the least violation).
+    :func:`solve_relaxed` with ``relax`` (default none measured: the least violation, its
+    tolerance granted to every joint).
 
     With the default ``stages`` every solve is cold: the plain reference the MPC's
     engines are checked against.
@@ -221,7 +232,9 @@ def solve_exact(
     hard = stages.solve("0", qp)
     if hard.ok:
         return SoftSolution(hard.x, np.zeros(qp.n), True, hard.status, hard.iterations, "hard", hard.lam)
-    relax = np.zeros((2, qp.n)) if relax is None else relax
+    if relax is None:  # nothing measured: the least violation, the tolerance for every joint
+        return solve_least_violation(qp, solver, hard.iterations, stages, penalty=penalty, quadratic=quadratic,
+                                     tolerance=tolerance)  # fmt: skip
     return solve_relaxed(qp, relax, solver, hard.iterations, stages, penalty=penalty, quadratic=quadratic,
                          tolerance=tolerance)  # fmt: skip
 
