@@ -1,0 +1,14 @@
+import sys, numpy as np
+from irp6_mj.control.sets import parameter_set
+from irp6_mj.control.overrides import with_overrides
+from irp6_mj.model.mjcf import load_model
+from irp6_mj.simulation.runner import run
+from irp6_mj.simulation.scenarios import get_scenario
+from irp6_mj.studies.acceptance import _cell_params, _row
+base = parameter_set("paper"); plant = load_model()
+for sc, lin, cp, T, s in [("paper","initial","estimated",0.0,1.0), ("paper","current","predicted",0.2,10.0), ("limits","predicted","predicted",0.05,1.0), ("limits","current","estimated",1.0,100.0)]:
+    for ref in ("desired", "clipped"):
+        f = {"T_ref": T, "psi_scale": s, "form": "exact", "violation_tol": 1e-5}
+        p = with_overrides(_cell_params(base, "hybrid", lin, cp, f), {"hybrid.mpc.reference": ref})
+        r = _row(run("hybrid", get_scenario(sc), p, plant=plant).metrics, None)
+        print(sc, lin, cp, T, s, ref, f"viol {r['violation_after_entry_rad']*1e3:.3f} mrad track {r['tracking_rad']:.4f} fb {r['qp_fallbacks']}", flush=True)
