@@ -79,3 +79,26 @@ if os.environ.get("TOLCAP"):
         kw["tolerance"] = min(kw.get("tolerance", 1e-5), cap)
         return orig_lv(qp, solver, iterations, stages, **kw)
     sl.solve_least_violation = solve_least_violation
+
+if os.environ.get("CONTRACT_SMALL"):
+    gam, thr = (float(x) for x in os.environ["CONTRACT_SMALL"].split(","))
+    base_relaxed = sl.solve_relaxed
+    def solve_relaxed(qp, relax, solver="active-set", iterations=0, stages=None, **kw):
+        stages = stages or sl.StageSolvers(solver)
+        small = (relax > 0) & (relax.max(axis=0) < thr)[None, :]
+        if small.any():
+            out = qp.output_rows
+            f = gam ** np.arange(1, qp.Np + 1)
+            r = np.where(small, 0.0, relax)  # small ones contract, large ones stay relaxed
+            upper, lower = qp.upper.copy(), qp.lower.copy()
+            upper[out] += (np.tile(r[0], qp.Np) + (f[:, None] * np.where(small, relax, 0)[0][None, :]).ravel())
+            lower[out] -= (np.tile(r[1], qp.Np) + (f[:, None] * np.where(small, relax, 0)[1][None, :]).ravel())
+            sol = stages.solve("relaxed-small", qp._replace(lower=lower, upper=upper))
+            iterations += sol.iterations
+            if sol.ok:
+                v = qp.side_violation(sol.x)
+                return sl.SoftSolution(sol.x, v.max(axis=0), True, sol.status, iterations, "relaxed", sol.lam, sides=v)
+        return base_relaxed(qp, relax, solver, iterations, stages, **kw)
+    sl.solve_relaxed = solve_relaxed
+    import irp6_mj.control.mpc.varying as va, irp6_mj.control.mpc.fixed as fx
+    va.solve_relaxed = solve_relaxed; fx.solve_relaxed = solve_relaxed
