@@ -116,6 +116,21 @@ def _check_replaceable(path: Path, text: str, option: str) -> None:
 def _locked(path: Path, text: str, option: str) -> Iterator[None]:
     """Hold ``.NAME.irp6-lock`` beside ``path`` (``flock``, non-blocking) for the block."""
     lock = path.parent / f".{path.name}.irp6-lock"
+    fd = -1
+    try:
+        with _signals_held():  # a signal between creating the lock and holding it would leave it behind
+            fd = _acquire(lock, text, option)
+        yield
+    finally:
+        if fd >= 0:
+            try:
+                os.unlink(lock)
+            finally:
+                os.close(fd)
+
+
+def _acquire(lock: Path, text: str, option: str) -> int:
+    """Create and ``flock`` ``lock``; its open descriptor."""
     while True:
         try:
             fd = os.open(lock, os.O_RDWR | os.O_CREAT, 0o644)
@@ -134,15 +149,8 @@ def _locked(path: Path, text: str, option: str) -> Iterator[None]:
         except FileNotFoundError:
             same = False
         if same:
-            break
+            return fd
         os.close(fd)
-    try:
-        yield
-    finally:
-        try:
-            os.unlink(lock)
-        finally:
-            os.close(fd)
 
 
 @contextmanager
@@ -162,14 +170,14 @@ def _signals_held() -> Iterator[None]:
 
 
 def _commit(tmp: Path, path: Path) -> None:
-    old = None
-    with _signals_held():
+    with _signals_held():  # the earlier folder's removal too: a signal there would leave it half removed
         if path.exists():
             old = Path(tempfile.mkdtemp(prefix=f".{path.name}.irp6-old-", dir=path.parent))
             os.rename(path, old / path.name)
-        os.rename(tmp, path)
-    if old is not None:
-        shutil.rmtree(old, ignore_errors=True)
+            os.rename(tmp, path)
+            shutil.rmtree(old, ignore_errors=True)
+        else:
+            os.rename(tmp, path)
 
 
 def _umask() -> int:
@@ -215,8 +223,10 @@ def output_folder(text: str, option: str = "--out", command: str = "irp6") -> It
     try:
         with _locked(path, text, option):
             _check_replaceable(path, text, option)  # again, now that no other command writes it
-            tmp = Path(tempfile.mkdtemp(prefix=f".{path.name}.irp6-tmp-", dir=path.parent))
+            tmp = None
             try:
+                with _signals_held():  # a signal between making the folder and naming it would leave it behind
+                    tmp = Path(tempfile.mkdtemp(prefix=f".{path.name}.irp6-tmp-", dir=path.parent))
                 os.chmod(tmp, 0o777 & ~_umask())  # mkdtemp makes it owner-only; use the usual mode
                 (tmp / MARKER).write_text(f"{command}\n")
                 yield tmp
@@ -225,7 +235,7 @@ def output_folder(text: str, option: str = "--out", command: str = "irp6") -> It
                     raise KeyboardInterrupt if signum == signal.SIGINT else Terminated(signum)
                 _commit(tmp, path)
             finally:
-                if tmp.exists():
+                if tmp is not None and tmp.exists():
                     shutil.rmtree(tmp, ignore_errors=True)
     except BaseException:
         _remove_made(made)
@@ -253,10 +263,12 @@ def output_file(text: str, option: str = "--out", suffix: str | None = None) -> 
     made = _made_parents(path)
     try:
         with _locked(path, text, option):
-            fd, name = tempfile.mkstemp(prefix=f".{path.stem}.irp6-tmp-", suffix=path.suffix, dir=path.parent)
-            os.close(fd)
-            tmp = Path(name)
+            tmp = None
             try:
+                with _signals_held():  # as in output_folder: no window where the file is made but not named
+                    fd, name = tempfile.mkstemp(prefix=f".{path.stem}.irp6-tmp-", suffix=path.suffix, dir=path.parent)
+                    os.close(fd)
+                    tmp = Path(name)
                 yield tmp
                 signum = interrupted()
                 if signum is not None:
@@ -264,7 +276,8 @@ def output_file(text: str, option: str = "--out", suffix: str | None = None) -> 
                 os.chmod(tmp, 0o666 & ~_umask())
                 os.replace(tmp, path)
             finally:
-                tmp.unlink(missing_ok=True)
+                if tmp is not None:
+                    tmp.unlink(missing_ok=True)
     except BaseException:
         _remove_made(made)
         raise

@@ -21,6 +21,7 @@ from pathlib import Path
 import numpy as np
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
+from matplotlib.layout_engine import TightLayoutEngine
 
 from irp6_mj.errors import ParameterError
 from irp6_mj.io import atomic_path
@@ -116,6 +117,13 @@ def _limits(axes: np.ndarray, t0: float, t1: float, limits: ArmLimits) -> None:
 
 
 def _save(fig: Figure, path: str | Path) -> Path:
+    """Lay ``fig`` out tightly and write it as a PNG, atomically.
+
+    The tight layout is computed once, by a :class:`~matplotlib.layout_engine.TightLayoutEngine`
+    executed here rather than installed (``Figure.tight_layout`` leaves a place-holder engine
+    behind, which makes ``savefig`` draw the whole figure once more before the real draw).
+    """
+    TightLayoutEngine().execute(fig)
     path = Path(path)
     with atomic_path(path) as tmp:
         fig.savefig(tmp, format="png", dpi=DPI)
@@ -159,7 +167,6 @@ def plot_run(log: RunLog, path: str | Path, *, title: str | None = None, limits:
     for j in range(arm.n):
         if clipped[j] or j == 0:
             axes[j, 1].legend(fontsize=7, loc="best")
-    fig.tight_layout()
     return _save(fig, path)
 
 
@@ -206,5 +213,4 @@ def plot_compare(logs: Mapping[str, RunLog], path: str | Path, *, title: str | N
     _limits(axes, t0, t1, arm)
     axes[0, 0].legend(fontsize=7, loc="best")
     axes[0, 2].legend(fontsize=7, loc="best")
-    fig.tight_layout()
     return _save(fig, path)
