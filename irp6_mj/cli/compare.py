@@ -9,6 +9,7 @@ import sys
 from pathlib import Path
 from typing import Any
 
+from irp6_mj.cli.background import in_background
 from irp6_mj.cli.common import (
     add_duration_option,
     add_scenario_options,
@@ -79,13 +80,21 @@ def main(args: argparse.Namespace) -> int:
             for name, result in results.items():
                 write_run(out / name, result, params, robot_toml(args, robot))
         write_json(out / "compare.json", rows)
-        if args.plots:
+        caption = f"{scenario.name} ({label})"
+        if args.plots and vdir is None:
             phase("writing figures")
-            write_figures(results, out, f"{scenario.name} ({label})")
+            write_figures(results, out, caption)
         if vdir is not None:
+            figures = None
+            if args.plots:  # on the second core, while the videos render
+                phase("writing figures (in a second process)")
+                logs = {name: r.log for name, r in results.items()}
+                figures = stack.enter_context(in_background(write_log_figures, logs, out, caption))
             phase("rendering videos")
             vdir.mkdir(exist_ok=True)
             write_videos(results, vdir, args.width, args.height, robot.plant)
+            if figures is not None:
+                figures()
     print_table(rows)
     print(f"wrote {args.out}/compare.json" + (", the logs" if args.logs else "") + (", the figures" if args.plots else "")
           + (f" and the videos in {args.video_dir or args.out + '/videos'}" if args.video else ""))  # fmt: skip
@@ -94,11 +103,17 @@ def main(args: argparse.Namespace) -> int:
 
 def write_figures(results: dict[str, Any], out: Path, caption: str) -> None:
     """Each controller's three panels and the comparison figure, as PNG in ``out``."""
+    write_log_figures({n: r.log for n, r in results.items()}, out, caption)
+
+
+def write_log_figures(logs: dict[str, Any], out: Path, caption: str) -> None:
+    """:func:`write_figures` of the runs' logs (``{name: RunLog}``, which pickle: a child
+    process can draw them)."""
     from irp6_mj.visual.plots import plot_compare, plot_run
 
-    for name, r in results.items():
-        plot_run(r.log, out / f"{name}.png", title=f"{name} on {caption}")
-    plot_compare({n: r.log for n, r in results.items()}, out / "compare.png")
+    for name, log in logs.items():
+        plot_run(log, out / f"{name}.png", title=f"{name} on {caption}")
+    plot_compare(logs, out / "compare.png")
 
 
 def write_videos(results: dict[str, Any], vdir: Path, width: int, height: int, model: Any = None) -> None:

@@ -109,7 +109,7 @@ class FrameRenderer:
 
     Args:
         model: the arm's model (not modified: a copy is rendered, with an off-screen buffer
-            large enough for the image and the chosen shadow-map size).
+            of the image's size and the chosen shadow-map size).
         width, height: image size [px].
         camera: see :data:`CameraSpec`; ``None``/``"auto"`` uses :meth:`fit` (or a fit to
             the model's rest pose until :meth:`fit` is called).
@@ -141,8 +141,10 @@ class FrameRenderer:
             raise ParameterError(f"image size must be at least 8 x 8 px, got {width} x {height}")
         self.width, self.height = int(width), int(height)
         m = model.__copy__()
-        m.vis.global_.offwidth = max(m.vis.global_.offwidth, self.width)
-        m.vis.global_.offheight = max(m.vis.global_.offheight, self.height)
+        # The off-screen buffer is the image's size, not the model's (1920 x 1080 for the IRp-6's
+        # scene): each pass clears the whole multisampled buffer, so a larger one costs a sixth
+        # more per frame on a CPU renderer and changes no pixel of the image.
+        m.vis.global_.offwidth, m.vis.global_.offheight = self.width, self.height
         m.vis.quality.shadowsize = int(shadowsize)
         self.model = m
         self.joints = (joints or ArmJoints.from_model(m)).validated()
