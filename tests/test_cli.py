@@ -51,7 +51,7 @@ def test_overrides_from_file_and_set(tmp_path, capsys):
 
 def test_linearisation_on_every_run_command(tmp_path, capsys):
     """--set mpc.linearisation / hybrid.mpc.linearisation reach run, compare and render."""
-    short = ["--duration", "1.2"]  # the move (1 s) and a little hold: the linearisations differ there already
+    short = ["--duration", "0.3"]  # 30 steps into the move: the linearisations differ there already
     code, _, _ = _run_cli(["run", "--controller", "mpc", "--scenario", "limits", "--out", str(tmp_path / "r"),
                            "--set", "mpc.linearisation=predicted", *short], capsys)  # fmt: skip
     assert code == 0

@@ -276,7 +276,7 @@ def test_bad_input_one_line_exit_2_nothing_written(argv, message, tmp_path, caps
     assert sorted(p.name for p in tmp_path.iterdir()) == ["FILE"] and (tmp_path / "FILE").read_text() == "x"
 
 
-SHORT = Task("short", "irp6", IRP6_TASKS[0].q_start, tuple(x + 0.05 for x in IRP6_TASKS[0].q_start), 0.3, 1.2)
+SHORT = Task("short", "irp6", IRP6_TASKS[0].q_start, tuple(x + 0.05 for x in IRP6_TASKS[0].q_start), 0.3, 0.9)
 """A move small and short enough for tests that run real simulations (both controllers pass it at nominal)."""
 SMALL = replace(TINY, tasks=(SHORT,), entries=(Entry("ctc-pd/paper", "ctc-pd", "paper"),
                 Entry("mpc/paper", "mpc", "paper")), criteria=("payload", "delay", "torque_noise"))  # fmt: skip

@@ -18,7 +18,10 @@ from typing import Any
 
 
 def _ignore_interrupts() -> None:
+    # The child inherits the signal mask of the moment it was started (SIGINT and SIGTERM held
+    # back): let SIGTERM through again, so that the parent can stop it, and ignore SIGINT.
     signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGINT, signal.SIGTERM})
 
 
 @contextmanager
@@ -32,11 +35,17 @@ def in_background(fn: Callable[..., Any], *args: Any) -> Iterator[Callable[[], A
     """
     import multiprocessing
 
-    pool = multiprocessing.get_context("spawn").Pool(1, initializer=_ignore_interrupts)
+    pool = None
     try:
+        held = {signal.SIGINT, signal.SIGTERM}
+        old = signal.pthread_sigmask(signal.SIG_BLOCK, held)  # no signal while the child starts but is not yet ours
+        try:
+            pool = multiprocessing.get_context("spawn").Pool(1, initializer=_ignore_interrupts)
+        finally:
+            signal.pthread_sigmask(signal.SIG_SETMASK, old)
         result = pool.apply_async(fn, args)
         yield result.get
-        pool.close()
     finally:
-        pool.terminate()  # stops a child still at work; returns once it is reaped
-        pool.join()
+        if pool is not None:
+            pool.terminate()  # stops a child still at work
+            pool.join()  # and reaps it
