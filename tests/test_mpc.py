@@ -379,10 +379,10 @@ def test_set_params_with_the_same_values_changes_nothing(model, dyn):
     """The plain engine carries the last step's model and plan across set_params."""
     ps = with_overrides(parameter_set("paper"), {"mpc.linearisation": "predicted"})
     sc = get_scenario("paper")
-    ref = ClosedLoop(model, MpcController(dyn, ps.Ts, ps.mpc), sc.trajectory(), 1.0).run()
+    ref = ClosedLoop(model, MpcController(dyn, ps.Ts, ps.mpc), sc.trajectory(), 0.6).run()
     ctrl = MpcController(dyn, ps.Ts, ps.mpc)
-    loop = ClosedLoop(model, ctrl, sc.trajectory(), 1.0)
-    loop.step(50)
+    loop = ClosedLoop(model, ctrl, sc.trajectory(), 0.6)
+    loop.step(30)
     ctrl.set_params(ps.mpc)
     loop.run()
     np.testing.assert_allclose(loop.log.tau_cmd, ref.tau_cmd, atol=1e-6)

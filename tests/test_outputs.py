@@ -4,6 +4,7 @@ time, never left half-written by Ctrl-C or SIGTERM, whenever it comes."""
 from __future__ import annotations
 
 import json
+import multiprocessing
 import os
 import random
 import signal
@@ -138,8 +139,9 @@ def test_ctrl_c_and_sigterm_during_a_run_leave_one_complete_result(tmp_path, cap
 @pytest.mark.filterwarnings("ignore::pytest.PytestUnraisableExceptionWarning")
 def test_ctrl_c_and_sigterm_while_rendering_leave_no_partial_video(tmp_path, capsys):
     """``irp6 compare --video`` (tiny frames) interrupted at random moments of simulating,
-    rendering and encoding: the folder is the previous complete output or the new one, no
-    temporary mp4 anywhere."""
+    rendering and encoding (once with ``--plots``: the figures' second process at work): the
+    folder is the previous complete output or the new one, no temporary mp4 anywhere, no
+    child process left."""
     out = tmp_path / "out"
     base = ["compare", "--duration", "0.1", "--video", "--width", "64", "--height", "64", "--out", str(out)]
     assert main(base) == 0
@@ -149,8 +151,10 @@ def test_ctrl_c_and_sigterm_while_rendering_leave_no_partial_video(tmp_path, cap
                     for f in ("metrics.json", "log.npz", "params.toml")]  # fmt: skip
     rng = random.Random(2)
     delays = [rng.uniform(0.05, 0.9) for _ in range(6)]
-    codes = _interrupted_runs(lambda i: base + (["--logs"] if i % 2 else []), [plain, logs], out, delays, capsys)
-    assert {130, 143} & set(codes)
+    figures = [f"{c}.png" for c in ("ctc-pd", "computed-torque", "mpc", "hybrid", "compare")]
+    codes = _interrupted_runs(lambda i: base + (["--logs"] if i % 2 else []) + (["--plots"] if i == 3 else []),
+                              [plain, logs, logs + figures], out, delays, capsys)  # fmt: skip
+    assert {130, 143} & set(codes) and multiprocessing.active_children() == []
 
 
 def test_a_resumable_folder_is_held_but_written_in_place(tmp_path):
