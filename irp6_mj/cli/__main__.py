@@ -4,4 +4,5 @@ import sys
 
 from irp6_mj.cli import main
 
-sys.exit(main())
+if __name__ == "__main__":  # not when a spawned child process (the figures of compare) imports it
+    sys.exit(main())
