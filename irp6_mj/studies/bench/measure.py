@@ -62,7 +62,8 @@ def run_bench(
     return out
 
 
-def _by_linearisation(controller: str, plant: Any, params: Any, repeats: int) -> dict[str, Any]:
+def _by_linearisation(controller: str, plant: Any, params: Any, repeats: int,
+                      duration: float | None = None) -> dict[str, Any]:  # fmt: skip
     """Step times [us] of ``controller`` on the bench scenario under each linearisation:
     ``{"initial": {"median", "p99", ...}, "current": ..., "predicted": ..., "fallbacks": n}``.
 
@@ -75,7 +76,7 @@ def _by_linearisation(controller: str, plant: Any, params: Any, repeats: int) ->
     runs: dict[str, list[dict[str, Any]]] = {mode: [] for mode in LINEARISATION_MODES}
     for r in range(repeats + 1):  # round 0: the warm-up
         for mode in LINEARISATION_MODES:
-            res = timed_run(controller, plant, ps[mode])
+            res = timed_run(controller, plant, ps[mode], duration)
             if r:
                 runs[mode].append(res)
     out: dict[str, Any] = {
@@ -139,7 +140,7 @@ def _measure(
     for r in range(R + 1):
         say("warm-up round" if r == 0 else f"controller runs, repeat {r}/{R}")
         for c in BENCH_CONTROLLERS:
-            res = timed_run(c, plant, params)
+            res = timed_run(c, plant, params, sizes["duration_s"])
             if r == 0:
                 continue
             m = res["metrics"]
@@ -188,8 +189,8 @@ def _measure(
 
     # ---- the MPC's step under each linearisation (mpc and the hybrid's wrist MPC).
     say("MPC step by linearisation")
-    out["mpc_step_us_by_linearisation"] = _by_linearisation("mpc", plant, params, R)
-    out["hybrid_step_us_by_linearisation"] = _by_linearisation("hybrid", plant, params, R)
+    out["mpc_step_us_by_linearisation"] = _by_linearisation("mpc", plant, params, R, sizes["duration_s"])
+    out["hybrid_step_us_by_linearisation"] = _by_linearisation("hybrid", plant, params, R, sizes["duration_s"])
 
     # ---- dynamics terms, one call each.
     say("dynamics terms timing")

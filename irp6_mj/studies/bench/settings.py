@@ -19,6 +19,7 @@ FULL = {
     "peer_budget_s": 3.0,
     "peer_repeats": 2,
     "peer_max_iter": 1000,
+    "duration_s": None,
 }
 """Sizes of a full bench: repeats of everything, calls timed per repeat, frames per repeat."""
 QUICK = {
@@ -31,11 +32,14 @@ QUICK = {
     "peer_budget_s": 0.02,
     "peer_repeats": 1,
     "peer_max_iter": 30,
+    "duration_s": 1.5,
 }
 """Sizes of ``--quick`` (a smoke test of the bench, not a measurement to quote). ``peer_steps``:
 the QPs of the first steps only (None: the whole run); ``peer_budget_s``: a peer's pass
 over them stops after this long [s] (the slow peers reach the first QPs only); ``peer_repeats``:
-passes of each peer; ``peer_max_iter``: iteration limit of ProxQP and Clarabel."""
+passes of each peer; ``peer_max_iter``: iteration limit of ProxQP and Clarabel;
+``duration_s``: the runs stop after this long [s] (None: the scenario's whole duration; the
+quick bench's 1.5 s hold the move and the limit phase)."""
 
 LINEARISATION_MODES = ("initial", "current", "predicted")
 """The MPC's linearisations timed by ``mpc_step_us_by_linearisation``."""

@@ -95,8 +95,9 @@ def qp_run(name: str, plant: Any, params: Any) -> dict[str, Any]:
     }
 
 
-def timed_run(name: str, plant: Any, params: Any) -> dict[str, Any]:
-    """One whole run of ``name``, built exactly as :func:`irp6_mj.simulation.runner.run` builds it.
+def timed_run(name: str, plant: Any, params: Any, duration: float | None = None) -> dict[str, Any]:
+    """One whole run of ``name``, built exactly as :func:`irp6_mj.simulation.runner.run` builds it
+    (its first ``duration`` seconds if given [s]).
 
     Times :meth:`ClosedLoop.run` by the wall clock (the runner's ``wall_time_s``) and by
     this thread's CPU time (which time slices lost to other processes do not inflate),
@@ -112,7 +113,7 @@ def timed_run(name: str, plant: Any, params: Any) -> dict[str, Any]:
     gc.collect()
     t_setup = time.perf_counter()
     ctrl = make_controller(name, MujocoDynamics(plant, validate=False), params)
-    loop = ClosedLoop(plant, ctrl, sc.trajectory(), sc.duration)
+    loop = ClosedLoop(plant, ctrl, sc.trajectory(), sc.duration if duration is None else min(duration, sc.duration))
     t0, c0 = time.perf_counter(), time.thread_time()
     log = loop.run()
     c1, t1 = time.thread_time(), time.perf_counter()
