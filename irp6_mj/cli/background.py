@@ -46,6 +46,10 @@ def in_background(fn: Callable[..., Any], *args: Any) -> Iterator[Callable[[], A
         result = pool.apply_async(fn, args)
         yield result.get
     finally:
-        if pool is not None:
-            pool.terminate()  # stops a child still at work
-            pool.join()  # and reaps it
+        if pool is not None:  # signals held: a Ctrl-C or SIGTERM now waits until the child is reaped
+            old = signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT, signal.SIGTERM})
+            try:
+                pool.terminate()  # stops a child still at work
+                pool.join()  # and reaps it
+            finally:
+                signal.pthread_sigmask(signal.SIG_SETMASK, old)
