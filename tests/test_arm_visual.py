@@ -197,37 +197,16 @@ def test_hybrid_is_named_without_the_irp6_split_on_another_arm():
 def test_viewer_card_of_another_arm_has_its_joints(arm):
     """The viewer on another arm (a stand-in handle, no display) shows the videos' card of
     that arm's joints: one gauge per joint, the hybrid without the IRp-6's split."""
-    import contextlib
+    import tempfile
+    from pathlib import Path
+
+    from viewer_handle import ViewerHandle
 
     from irp6_mj.model.robots import load_robot
     from irp6_mj.simulation.stepping import Simulation
     from irp6_mj.visual.video import display_name
     from irp6_mj.visual.viewer import run_viewer
     from irp6_mj.visual.viewer_scene import viewer_card
-
-    class Handle:
-        def __init__(self, model, key_callback):
-            self.user_scn, self.viewport = mujoco.MjvScene(model, 500), mujoco.MjrRect(0, 0, 640, 400)
-            self.syncs, self.images = 0, []
-
-        def is_running(self):
-            return self.syncs < 30
-
-        @contextlib.contextmanager
-        def lock(self):
-            yield
-
-        def set_images(self, images):
-            self.images.append(images)
-
-        def sync(self):
-            self.syncs += 1
-
-        def close(self):
-            pass
-
-    import tempfile
-    from pathlib import Path
 
     with tempfile.TemporaryDirectory() as tmp:
         path = Path(tmp) / "three.xml"
@@ -240,7 +219,7 @@ def test_viewer_card_of_another_arm_has_its_joints(arm):
     def sleep(dt):
         now[0] += max(dt, 1e-3)
 
-    run_viewer(sim, launcher=lambda m, d, key_callback: made.append(Handle(m, key_callback)) or made[0],
+    run_viewer(sim, launcher=lambda m, d, key_callback: made.append(ViewerHandle(m, key_callback, 30, maxgeom=500, viewport=(640, 400))) or made[0],
                clock=lambda: now[0], sleep=sleep, status=None)  # fmt: skip
     _, img = made[0].images[-1]
     q = sim.loop.data.qpos.copy()

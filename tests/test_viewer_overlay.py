@@ -4,11 +4,9 @@ stand-in for MuJoCo's passive viewer handle (no display needed)."""
 
 from __future__ import annotations
 
-import contextlib
-
-import mujoco
 import numpy as np
 import pytest
+from viewer_handle import ViewerHandle
 
 from irp6_mj.simulation.stepping import Simulation
 from irp6_mj.visual.joints import ArmJoints
@@ -16,39 +14,6 @@ from irp6_mj.visual.renderer import LIMIT_RGBA, joint_geoms
 from irp6_mj.visual.video import display_name
 from irp6_mj.visual.viewer import END_PAUSE, run_viewer
 from irp6_mj.visual.viewer_scene import KEY_RIGHT, KEY_SPACE, STEP_S, viewer_card
-
-
-class _Handle:
-    """Stands in for mujoco.viewer's passive Handle: records the images it is given, presses
-    ``keys[i]`` after sync i, and closes itself after ``frames`` syncs."""
-
-    def __init__(self, model, key_callback, frames, keys=None):
-        self.model, self.key_callback = model, key_callback
-        self.user_scn = mujoco.MjvScene(model, 2000)
-        self.viewport = mujoco.MjrRect(0, 0, 853, 533)
-        self.frames, self.syncs, self.closed, self.keys = frames, 0, False, dict(keys or {})
-        self.images: list = []
-        self.times: list[float] = []
-        self.sim: Simulation | None = None
-
-    def is_running(self):
-        return self.syncs < self.frames
-
-    @contextlib.contextmanager
-    def lock(self):
-        yield
-
-    def set_images(self, images):
-        self.images.append(images)
-
-    def sync(self):
-        self.syncs += 1
-        self.times.append(self.sim.loop.time)
-        if self.syncs in self.keys:
-            self.key_callback(self.keys[self.syncs])
-
-    def close(self):
-        self.closed = True
 
 
 class _Clock:
@@ -68,7 +33,7 @@ def _view(duration, frames, keys=None, **kwargs):
 
     def launcher(model, data, key_callback):
         assert data is sim.loop.data and model is not sim.loop.model
-        made.append(_Handle(model, key_callback, frames, keys))
+        made.append(ViewerHandle(model, key_callback, frames, keys))
         made[0].sim = sim
         return made[0]
 

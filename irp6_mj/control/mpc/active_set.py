@@ -44,6 +44,20 @@ from irp6_mj.control.mpc.kernels import equality_plan
 
 
 @njit(cache=True)
+def _drop_wrong_sign(rows: np.ndarray, signs: np.ndarray, lam: np.ndarray, m: int, dual_tol: float) -> bool:
+    """Drop from the first ``m`` working rows the one whose multiplier has the most negative
+    sign-adjusted value below ``-dual_tol`` (the last row takes its place); False if none."""
+    worst, kw = -dual_tol, -1
+    for k in range(m):
+        if signs[k] * lam[k] < worst:
+            worst, kw = signs[k] * lam[k], k
+    if kw < 0:
+        return False
+    rows[kw], signs[kw] = rows[m - 1], signs[m - 1]
+    return True
+
+
+@njit(cache=True)
 def plan_on_working_set(SG: np.ndarray, w: np.ndarray, ip: np.ndarray, iv: np.ndarray, fv: np.ndarray,
                         mats: np.ndarray) -> int:  # fmt: skip
     """The module docstring's steps from the working set ``iv[4 : 4 + iv[1]]`` on the work
@@ -78,13 +92,8 @@ def plan_on_working_set(SG: np.ndarray, w: np.ndarray, ip: np.ndarray, iv: np.nd
             if not cholesky(Sm[:m, :m], Lf[:m, :m]):
                 return -1
             cholesky_solve(Lf[:m, :m], g[:m], lam[:m])
-        worst, kw = -dual_tol, -1
-        for k in range(m):
-            if signs[k] * lam[k] < worst:
-                worst, kw = signs[k] * lam[k], k
-        if kw >= 0:  # the row of the most negative multiplier leaves
+        if _drop_wrong_sign(rows, signs, lam, m, dual_tol):
             m -= 1
-            rows[kw], signs[kw] = rows[m], signs[m]
             continue
         for i in range(nd):
             buf[i] = w[i]
@@ -161,13 +170,8 @@ def repair_working_set(L: np.ndarray, z0: np.ndarray, A1: np.ndarray, A2: np.nda
     for it in range(changes + 1):
         if not equality_plan(L, z0, A1, A2, lower, upper, rows[:m], sides[:m], z, lam):
             return -1
-        worst, kw = -dual_tol, -1
-        for k in range(m):
-            if sides[k] * lam[k] < worst:
-                worst, kw = sides[k] * lam[k], k
-        if kw >= 0:  # the row of the most negative multiplier leaves
+        if _drop_wrong_sign(rows, sides, lam, m, dual_tol):
             m -= 1
-            rows[kw], sides[kw] = rows[m], sides[m]
             continue
         worst, iw, side = tol, -1, 0.0
         for r in range(nU + m1 + A2.shape[0]):

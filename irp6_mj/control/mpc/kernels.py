@@ -80,9 +80,9 @@ def _increments_through(T: np.ndarray, z: np.ndarray, Nu: int) -> np.ndarray:
 
 
 @njit(cache=True)
-def _weighted_sum(V: np.ndarray, W: np.ndarray, base: np.ndarray, out: np.ndarray, scale: float) -> None:
-    """out[p] = scale base[p] + sum_{s, l} W[s, p, l] V[s, l], each sum from 0 over the
-    nonzero weights in (s, l) order (``out`` (Np, n), may be a view)."""
+def _weighted_sum(V: np.ndarray, W: np.ndarray, base: np.ndarray, out: np.ndarray) -> None:
+    """out[p] = base[p] + sum_{s, l} W[s, p, l] V[s, l], each sum from 0 over the nonzero
+    weights in (s, l) order (``out`` (Np, n), may be a view)."""
     S, Nu, n = V.shape[0], V.shape[1], V.shape[2]
     y = np.empty(n)
     for p in range(W.shape[1]):
@@ -94,12 +94,8 @@ def _weighted_sum(V: np.ndarray, W: np.ndarray, base: np.ndarray, out: np.ndarra
                 if w != 0.0:  # segment s lies after step p, or l > p
                     for j in range(n):
                         y[j] += w * V[s, l, j]
-        if scale == 0.0:
-            for j in range(n):
-                out[p, j] = y[j]
-        else:
-            for j in range(n):
-                out[p, j] = base[p, j] + y[j]
+        for j in range(n):
+            out[p, j] = base[p, j] + y[j]
 
 
 @njit(cache=True)
@@ -262,8 +258,8 @@ def predicted_states(
     """The states the plan ``z`` predicts at k+1 .. k+Np into ``out`` (Np, 2, n):
     [q_free + sum_s Wq_s Z T_s'; qd_free + sum_s Wv_s Z T_s']."""
     V = _increments_through(T, z, Wq.shape[2])
-    _weighted_sum(V, Wq, q_free, out[:, 0], 1.0)
-    _weighted_sum(V, Wv, qd_free, out[:, 1], 1.0)
+    _weighted_sum(V, Wq, q_free, out[:, 0])
+    _weighted_sum(V, Wv, qd_free, out[:, 1])
 
 
 @njit(cache=True)
