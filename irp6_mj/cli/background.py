@@ -24,6 +24,17 @@ def _ignore_interrupts() -> None:
     signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGINT, signal.SIGTERM})
 
 
+def _child(conn: Any, fn: Callable[..., Any], args: tuple) -> None:
+    """The child's body: ``fn(*args)``'s result, or the exception it raised, sent back."""
+    _ignore_interrupts()
+    try:
+        conn.send((True, fn(*args)))
+    except Exception as exc:  # noqa: BLE001 (handed to the parent, which raises it)
+        conn.send((False, exc))
+    finally:
+        conn.close()
+
+
 @contextmanager
 def in_background(fn: Callable[..., Any], *args: Any) -> Iterator[Callable[[], Any]]:
     """Run ``fn(*args)`` in a spawned child process during the block.
@@ -31,25 +42,41 @@ def in_background(fn: Callable[..., Any], *args: Any) -> Iterator[Callable[[], A
     ``fn`` and ``args`` must pickle (``fn`` a module-level function). Yields ``wait()``,
     which blocks until the child has finished and returns ``fn``'s result, or raises the
     exception ``fn`` raised. Leaving the block without having waited, or by an exception,
-    terminates the child and waits for it to end.
+    terminates the child and waits for it to end (one process, no pool: nothing is
+    started again behind the parent's back).
     """
     import multiprocessing
 
-    pool = None
+    ctx = multiprocessing.get_context("spawn")
+    held = {signal.SIGINT, signal.SIGTERM}
+    recv, send = ctx.Pipe(duplex=False)
+    proc = None
     try:
-        held = {signal.SIGINT, signal.SIGTERM}
         old = signal.pthread_sigmask(signal.SIG_BLOCK, held)  # no signal while the child starts but is not yet ours
         try:
-            pool = multiprocessing.get_context("spawn").Pool(1, initializer=_ignore_interrupts)
+            proc = ctx.Process(target=_child, args=(send, fn, args), daemon=True)
+            proc.start()
         finally:
             signal.pthread_sigmask(signal.SIG_SETMASK, old)
-        result = pool.apply_async(fn, args)
-        yield result.get
-    finally:
-        if pool is not None:  # signals held: a Ctrl-C or SIGTERM now waits until the child is reaped
-            old = signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT, signal.SIGTERM})
+        send.close()
+
+        def wait() -> Any:
             try:
-                pool.terminate()  # stops a child still at work
-                pool.join()  # and reaps it
-            finally:
-                signal.pthread_sigmask(signal.SIG_SETMASK, old)
+                ok, value = recv.recv()
+            except EOFError:
+                raise RuntimeError(f"the second process ended without a result (exit code {proc.exitcode})") from None
+            if not ok:
+                raise value
+            return value
+
+        yield wait
+    finally:  # signals held: a Ctrl-C or SIGTERM now waits until the child is reaped
+        old = signal.pthread_sigmask(signal.SIG_BLOCK, held)
+        try:
+            if proc is not None:
+                proc.terminate()  # stops a child still at work (a finished one is unaffected)
+                proc.join()  # and reaps it
+            send.close()
+            recv.close()
+        finally:
+            signal.pthread_sigmask(signal.SIG_SETMASK, old)
