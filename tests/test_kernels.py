@@ -190,3 +190,17 @@ def test_working_set_is_the_equality_constrained_optimum_and_its_kkt_check():
     code = kernels.plan_step(H - 1e6 * (np.abs(H).max() + 1.0) * np.eye(nU), f, *blocks, lo, hi, rows, sides, 1e-9,
                              1e-10, *work)  # fmt: skip
     assert code == kernels.PLAN_NOT_DEFINITE  # H indefinite: no factor, no candidate
+
+
+def test_first_input_is_the_previous_input_plus_the_first_increment_within_the_torque_limit():
+    """u(k) = u(k-1) + diag(tau_max) z_0, clipped to |u| <= tau_max (eq. 5), bit for bit the
+    numpy expression, where the sum lies inside the limits and beyond each side."""
+    rng = np.random.default_rng(7)
+    tau = rng.uniform(10.0, 200.0, 6)
+    u_prev = np.array([0.0, 0.5, -0.5, 0.9, -0.9, 0.2]) * tau
+    z = np.concatenate([[0.05, 0.6, -0.6, -0.02, 0.01, 0.0], rng.standard_normal(30)])
+    u = kernels.first_input(tau, z, u_prev)
+    expected = np.clip(u_prev + tau * z[:6], -tau, tau)
+    np.testing.assert_array_equal(u, expected)
+    assert u[1] == tau[1] and u[2] == -tau[2]  # the clipped sides
+    assert u[0] == u_prev[0] + tau[0] * z[0]  # inside: the plain sum

@@ -121,31 +121,45 @@ def plan_on_working_set(SG: np.ndarray, w: np.ndarray, ip: np.ndarray, iv: np.nd
 
 
 @njit(cache=True)
-def fixed_step(W: np.ndarray, xi: np.ndarray, pre: np.ndarray, w: np.ndarray, SG: np.ndarray, ip: np.ndarray,
-               iv: np.ndarray, fv: np.ndarray, mats: np.ndarray) -> int:  # fmt: skip
-    """The fixed-model engine's step short of the solver: ``w[:len(pre)] = W xi + pre``, the
-    ``lo - c`` section taken from the ``c - hi`` one (row i of it is minus row ``ip[0, i]``'s
-    linear part), then 0 if the unconstrained optimum meets every row, else
+def fixed_step(WT: np.ndarray, q: np.ndarray, qd: np.ndarray, xi: np.ndarray, pre: np.ndarray, w: np.ndarray,
+               SG: np.ndarray, ip: np.ndarray, iv: np.ndarray, fv: np.ndarray, mats: np.ndarray) -> int:  # fmt: skip
+    """The fixed-model engine's step short of the solver. The state vector
+    ``xi`` = [q (N); qd (N); u(k-1) (n); d - b0 (n); qd(k-1) (N)] takes the measured ``q``,
+    ``qd``; then ``w[:len(pre)] = W xi + pre`` (``WT`` = W', so that the product runs down
+    W's columns; each row still sums its terms in the order of xi), the ``lo - c`` section
+    taken from the ``c - hi`` one (row i of it is minus row ``ip[0, i]``'s linear part);
+    ``xi`` takes the updated disturbance (w's section after ``lo - c``) and ``qd`` as the
+    previous velocity. Returns 0 if the unconstrained optimum meets every row, else
     :func:`plan_on_working_set`'s answer."""
     e0, nc = iv[0], SG.shape[0]
     lo0, nd = e0 + nc, e0 + 2 * nc
-    nx = xi.size
-    for i in range(W.shape[0]):
-        if lo0 <= i < nd:
-            continue
-        acc = 0.0
-        for c in range(nx):
-            acc += W[i, c] * xi[c]
-        w[i] = acc
+    nw = WT.shape[1]
+    N = q.size
+    n = (xi.size - 3 * N) // 2
+    for i in range(N):
+        xi[i] = q[i]
+        xi[N + i] = qd[i]
+    for i in range(nw):
+        w[i] = 0.0
+    for c in range(xi.size):
+        x, col = xi[c], WT[c]
+        for i in range(lo0):
+            w[i] += col[i] * x
+        for i in range(nd, nw):
+            w[i] += col[i] * x
     perm = ip[0]
     for i in range(nc):
         w[lo0 + i] = pre[lo0 + i] - w[e0 + perm[i]]
     worst = -np.inf
-    for i in range(W.shape[0]):
+    for i in range(nw):
         if not lo0 <= i < nd:
             w[i] += pre[i]
         if e0 <= i < nd and w[i] > worst:
             worst = w[i]
+    for i in range(n):
+        xi[2 * N + n + i] = w[nd + i]
+    for i in range(N):
+        xi[2 * N + 2 * n + i] = qd[i]
     if worst <= 0.0:
         return 0
     return plan_on_working_set(SG, w, ip, iv, fv, mats)

@@ -140,7 +140,9 @@ class LinearMpc:
         """The last step's plan (None after a fallback or a skipped step)."""
         self.plan = np.zeros(self.nU)
         """Scaled increments z = dU / tau_max of the last step's plan (shifted after a fallback)."""
-        self._neg_tau = -self.tau_max  # the lower input bound, for accept_plan
+        from irp6_mj.control.mpc.kernels import first_input  # numba, imported with an engine
+
+        self._first_input = first_input
         self._ref = Reference(np.zeros((self.Np + 2, self.nv)), np.zeros((self.Np + 2, self.nv)))
         self._stages = StageSolvers(self.solver, fixed_matrices=st.linearisation == "initial")
         """The backends of the stages after an infeasible hard QP (and the time-varying engine's row sets), kept
@@ -300,7 +302,4 @@ class LinearMpc:
         self.last_solution = sol
         self._record(sol)
         self.plan[:] = sol.z
-        u = self.tau_max * sol.z[: self.n]
-        u += u_prev
-        np.maximum(u, self._neg_tau, out=u)  # round-off: the solver meets |u| <= tau to 1e-9
-        return np.minimum(u, self.tau_max, out=u)
+        return self._first_input(self.tau_max, sol.z, u_prev)

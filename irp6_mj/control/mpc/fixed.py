@@ -71,7 +71,7 @@ class FixedModelMpc(LinearMpc):
         nxi = 3 * N + 2 * n
         iq, iqd, iu = slice(0, N), slice(N, 2 * N), slice(2 * N, 2 * N + n)
         idm, iqdp = slice(2 * N + n, 2 * N + 2 * n), slice(2 * N + 2 * n, nxi)
-        self._iq, self._iqd, self._iu, self._idm, self._iqdp = iq, iqd, iu, idm, iqdp
+        self._iu, self._idm, self._iqdp = iu, idm, iqdp
         m = nxi + (Np + 1) * n
         horizon = SegmentedHorizon(Np, Nu, Ts, np.array([0]))
         Minv0 = init.Minv_s
@@ -108,8 +108,8 @@ class FixedModelMpc(LinearMpc):
             return out
 
         update = linear_map(updated, nxi)
-        self._W0 = np.ascontiguousarray(W0)  # first step of a run: no previous velocity
-        self._W = np.ascontiguousarray(W0 @ update)
+        self._W0T = np.ascontiguousarray(W0.T)  # first step of a run: no previous velocity
+        self._WT = np.ascontiguousarray((W0 @ update).T)  # transposed for the compiled product
         self._o = o = WorkLayout.of(n, nU, nc)
         nlin = o.hi_minus_c  # the part of w that the product with xi writes
         self._w = np.zeros(o.size)
@@ -118,7 +118,6 @@ class FixedModelMpc(LinearMpc):
         self._wz = self._w[o.z : o.z + nU]
         self._wehi = self._w[o.e_hi : o.e_hi + nc]
         self._wneg = self._w[o.hi_minus_c : o.hi_minus_c + nc]
-        self._wdm = self._w[o.dm : o.dm + n]
         self._wout = self._w[o.e_hi + 2 * nU : o.e_lo + nY].reshape(2, Np, n)  # out rows [hi; lo]
         self._pow2 = 1 << np.arange(2 * n, dtype=np.int64)  # flag bit side * n + joint, side 0: upper
         from irp6_mj.control.mpc.active_set import WorkingSet, fixed_step  # numba, imported with the engine
@@ -126,6 +125,7 @@ class FixedModelMpc(LinearMpc):
         dw = np.vstack([self.tau_max[:, None] * np.eye(nU)[:n], np.eye(nU), Cc, -Cc[self._perm_lo]])  # d w / d delta
         self._ws = WorkingSet(H, Cc, dw, o.e_hi, self._perm_lo, PRIMAL_TOL, DUAL_TOL)
         self._fixed_step = fixed_step
+        self._ws_z = self._ws.buf[o.z : o.z + nU]  # the plan in the working set's work vector
         self._bits_of_ws = False  # the last plan's active sides are the working set's (not yet as bits)
         self._no_slack = np.zeros(n)
         self._no_slack.flags.writeable = False
@@ -199,18 +199,15 @@ class FixedModelMpc(LinearMpc):
         xi = self._xi
         u_prev = xi[self._iu].copy()
         self._q_now = q[self.joints]
-        xi[self._iq] = q
-        xi[self._iqd] = qd
         T = self._ref.T
         j = (k if k < T else T - 1) - self._chunk0
         if not 0 <= j < self._pre.shape[0]:
             self._load_chunk(min(k, T - 1))
             j = 0
         ws = self._ws
-        code = self._fixed_step(self._W if self._have_prev else self._W0, xi, self._pre[j], self._w, ws.SG, ws.ip, ws.iv,
-                                ws.fv, ws.mats)  # fmt: skip
-        xi[self._idm] = self._wdm
-        xi[self._iqdp] = qd
+        # xi takes q, qd, then the updated disturbance and qd as the previous velocity
+        code = self._fixed_step(self._WT if self._have_prev else self._W0T, q, qd, xi, self._pre[j], self._w, ws.SG,
+                                ws.ip, ws.iv, ws.fv, ws.mats)  # fmt: skip
         self._have_prev = True
         if k in self.inject:
             u = self._fallback(INJECTED_FAILURE, 0, u_prev)
@@ -232,10 +229,8 @@ class FixedModelMpc(LinearMpc):
         else:
             self.stats.qp_solves += 1
             if code > 0:  # the working set, from the last plan's, gives the optimum: no solver
-                o = self._o
                 self._bits_of_ws = True
-                sol = SoftSolution(ws.buf[o.z : o.z + self.nU].copy(), self._no_slack, True, "optimal", code, "hard",
-                                   ws.multipliers())  # fmt: skip
+                sol = SoftSolution(self._ws_z.copy(), self._no_slack, True, "optimal", code, "hard", ws.multipliers())
                 u = self.accept_plan(sol, u_prev)
             else:
                 u = self._solve(u_prev)

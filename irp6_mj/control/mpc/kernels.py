@@ -99,6 +99,24 @@ def _weighted_sum(V: np.ndarray, W: np.ndarray, base: np.ndarray, out: np.ndarra
 
 
 @njit(cache=True)
+def first_input(tau: np.ndarray, z: np.ndarray, u_prev: np.ndarray) -> np.ndarray:
+    """The plan's first input, u(k) = u(k-1) + diag(tau_max) z_0 [N m], held within eq. 5's
+    |u| <= tau_max (the solvers meet the input rows to round-off): ``z`` the plan's scaled
+    increments (its first n entries are step 0's), ``tau`` tau_max, (n,)."""
+    n = tau.size
+    u = np.empty(n)
+    for j in range(n):
+        v = tau[j] * z[j]
+        v += u_prev[j]
+        if v < -tau[j]:
+            v = -tau[j]
+        if v > tau[j]:
+            v = tau[j]
+        u[j] = v
+    return u
+
+
+@njit(cache=True)
 def feasible(z: np.ndarray, A1: np.ndarray, A2: np.ndarray, lower: np.ndarray, upper: np.ndarray, tol: float) -> bool:
     """Every row of [z; A1 z; A2 z] within [lower, upper] to ``tol``."""
     nU, m1 = z.size, A1.shape[0]
