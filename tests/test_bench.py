@@ -135,6 +135,25 @@ def test_evaluate_targets_pass_fail_and_missing():
     assert not t["all_pass"]
 
 
+def test_step_ratios_are_taken_round_by_round():
+    """With rounds recorded, each step target is the median over rounds of the round's
+    ratio (so a machine whose speed drifts between rounds moves both sides of a ratio
+    alike), with its range over rounds; without them, the ratio of the medians."""
+    lin = {"initial": _step(20.0), "current": _step(50.0), "predicted": _step(60.0), "fallbacks": 0,
+           "rounds": {"initial": [10.0, 20.0, 40.0], "predicted": [25.0, 40.0, 120.0],
+                      "daqp-warm": [12.5, 20.0, 32.0]}}  # fmt: skip
+    bench = {"mpc_step_us_by_linearisation": lin, "peers": {"daqp-warm": {"median": 10.0}}}
+    r = B.target_ratios(bench)
+    assert r["fixed_step_over_daqp_warm"] == pytest.approx(1.0)  # rounds 0.8, 1.0, 1.25
+    assert r["fixed_step_over_daqp_warm_range"] == pytest.approx([0.8, 1.25])
+    assert r["successive_over_fixed"] == pytest.approx(2.5)  # rounds 2.5, 2.0, 3.0
+    assert r["successive_over_fixed_range"] == pytest.approx([2.0, 3.0])
+    del lin["rounds"]
+    r = B.target_ratios(bench)
+    assert r["fixed_step_over_daqp_warm"] == pytest.approx(2.0) and r["successive_over_fixed"] == pytest.approx(3.0)
+    assert r["successive_over_fixed_range"] == [None, None]
+
+
 def test_step_summary_percentiles_and_deadline_misses():
     """p50 / p99.9 per repeat (medians over repeats), misses over 1 ms counted over all
     repeats, the longest run of them within one repeat."""

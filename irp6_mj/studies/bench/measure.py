@@ -16,7 +16,6 @@ from irp6_mj.studies.bench.machine import limit_blas_threads, load_average, mach
 from irp6_mj.studies.bench.settings import (
     BENCH_CONTROLLERS,
     FULL,
-    LINEARISATION_MODES,
     QUICK,
     RENDER_SIZE,
     SCENARIO,
@@ -24,7 +23,7 @@ from irp6_mj.studies.bench.settings import (
 )
 from irp6_mj.studies.bench.stats import finite_median, finite_range, json_number, json_safe, step_summary
 from irp6_mj.studies.bench.targets import evaluate_targets, target_ratios
-from irp6_mj.studies.bench.timing import qp_run, time_calls, timed_run
+from irp6_mj.studies.bench.timing import by_linearisation, qp_run, time_calls, timed_run
 
 
 def run_bench(
@@ -62,41 +61,23 @@ def run_bench(
     return out
 
 
-def _by_linearisation(controller: str, plant: Any, params: Any, repeats: int,
-                      duration: float | None = None) -> dict[str, Any]:  # fmt: skip
-    """Step times [us] of ``controller`` on the bench scenario under each linearisation:
-    ``{"initial": {"median", "p99", ...}, "current": ..., "predicted": ..., "fallbacks": n}``.
-
-    The linearisations run round-robin, one run of each per repeat after a warm-up round,
-    so that their ratios compare runs made under the same load of the machine."""
+def _fixed_model_qps(plant: Any, params: Any, sizes: dict[str, Any]) -> list[Any]:
+    """The hard QP of every step of the fixed-model MPC's run (the first ``peer_steps``)."""
     from irp6_mj.control.overrides import with_overrides
+    from irp6_mj.studies.bench.peers import capture_qps
 
-    section = "mpc" if controller == "mpc" else "hybrid.mpc"
-    ps = {mode: with_overrides(params, {f"{section}.linearisation": mode}) for mode in LINEARISATION_MODES}
-    runs: dict[str, list[dict[str, Any]]] = {mode: [] for mode in LINEARISATION_MODES}
-    for r in range(repeats + 1):  # round 0: the warm-up
-        for mode in LINEARISATION_MODES:
-            res = timed_run(controller, plant, ps[mode], duration)
-            if r:
-                runs[mode].append(res)
-    out: dict[str, Any] = {
-        mode: step_summary([np.asarray(x["log"].compute_time, float) for x in rs]) for mode, rs in runs.items()
-    }
-    out["fallbacks"] = max(int(x["metrics"].get("qp_fallbacks") or 0) for rs in runs.values() for x in rs)
-    return out
+    fixed = with_overrides(params, {"mpc.linearisation": "initial", "mpc.soft_limits": "exact"})
+    return capture_qps(plant, fixed, SCENARIO, steps=sizes["peer_steps"])
 
 
-def _yardsticks_and_peers(plant: Any, params: Any, sizes: dict[str, Any], R: int,
+def _yardsticks_and_peers(plant: Any, qps: list[Any], sizes: dict[str, Any], R: int,
                           say: Callable[[str], None]) -> dict[str, Any]:  # fmt: skip
     """The yardsticks of :mod:`~irp6_mj.studies.bench.yardsticks` and the peers of
-    :mod:`~irp6_mj.studies.bench.peers` on the QPs of the fixed-model MPC's run."""
-    from irp6_mj.control.overrides import with_overrides
-    from irp6_mj.studies.bench.peers import capture_qps, time_peers
+    :mod:`~irp6_mj.studies.bench.peers` on ``qps``, the fixed-model MPC's run's."""
+    from irp6_mj.studies.bench.peers import time_peers
     from irp6_mj.studies.bench.yardsticks import step_sizes, time_yardsticks
 
     say("yardsticks and peers on the fixed-model MPC's QPs")
-    fixed = with_overrides(params, {"mpc.linearisation": "initial", "mpc.soft_limits": "exact"})
-    qps = capture_qps(plant, fixed, SCENARIO, steps=sizes["peer_steps"])
     ys = [time_yardsticks(plant, qps[0], sizes["yardstick_calls"]) for _ in range(R)]
     peers = time_peers(qps, min(R, sizes["peer_repeats"]), sizes["peer_budget_s"], sizes["peer_max_iter"])
     return {
@@ -188,9 +169,11 @@ def _measure(
     out["qp"] = qp
 
     # ---- the MPC's step under each linearisation (mpc and the hybrid's wrist MPC).
-    say("MPC step by linearisation")
-    out["mpc_step_us_by_linearisation"] = _by_linearisation("mpc", plant, params, R, sizes["duration_s"])
-    out["hybrid_step_us_by_linearisation"] = _by_linearisation("hybrid", plant, params, R, sizes["duration_s"])
+    say("MPC step by linearisation, and DAQP warm on the same QPs")
+    qps = _fixed_model_qps(plant, params, sizes)
+    out["mpc_step_us_by_linearisation"] = by_linearisation("mpc", plant, params, R, sizes["duration_s"], paired=qps,
+                                                            budget_s=sizes["peer_budget_s"])  # fmt: skip
+    out["hybrid_step_us_by_linearisation"] = by_linearisation("hybrid", plant, params, R, sizes["duration_s"])
 
     # ---- dynamics terms, one call each.
     say("dynamics terms timing")
@@ -204,7 +187,7 @@ def _measure(
     an_t = [time_calls(an_dyn, states, sizes["rne_calls"]) for _ in range(R)]
     out["dynamics_terms_us"] = step_summary(mj_t)
     out["analytic_rne_us"] = step_summary(an_t)
-    out.update(_yardsticks_and_peers(plant, params, sizes, R, say))
+    out.update(_yardsticks_and_peers(plant, qps, sizes, R, say))
 
     # ---- whole runs as real-time factors.
     rtf = {c: finite_median([duration / w for w in loop_wall[c]]) for c in BENCH_CONTROLLERS}

@@ -188,33 +188,43 @@ def solutions(qps: list[Any]) -> dict[str, list[np.ndarray | None]]:
     return out
 
 
+def solve_pass(peer: str, qps: list[Any], budget_s: float, max_iter: int = MAX_ITER
+               ) -> tuple[np.ndarray, list[np.ndarray | None], float]:  # fmt: skip
+    """One pass of ``peer`` over ``qps`` in order: each solve's seconds (the pass stops once
+    it has taken ``budget_s``), each solution (None where the peer reports failure) and the
+    set-up's seconds."""
+    clock = time.perf_counter
+    t0 = clock()
+    solve = _make(peer, qps[0], max_iter)
+    setup = clock() - t0
+    t: list[float] = []
+    xs: list[np.ndarray | None] = []
+    gc.collect()
+    start = clock()
+    for qp in qps:
+        t0 = clock()
+        x, ok = solve(qp)
+        t.append(clock() - t0)
+        xs.append(x if ok else None)
+        if t0 - start > budget_s:
+            break
+    return np.array(t), xs, setup
+
+
 def time_peers(qps: list[Any], repeats: int, budget_s: float, max_iter: int = MAX_ITER) -> dict[str, Any]:
     """Per peer: each solve's seconds per repeat (``times``: list of arrays), the set-up
     seconds, how many QPs it reached (a pass stops once it has taken ``budget_s``), the
     solves it reported failed and those that disagree with DAQP warm; and the skipped
-    peers. Peers run round-robin, one pass over ``qps`` each per repeat."""
+    peers. Peers run round-robin, one pass (:func:`solve_pass`) over ``qps`` each per repeat."""
     have, skipped = installed_peers()
-    clock = time.perf_counter
     out: dict[str, Any] = {p: {"times": [], "setup_s": [], "failed": 0, "disagree": 0, "qps": len(qps)}
                            for p in have}  # fmt: skip
     ref: list[np.ndarray | None] = [None] * len(qps)
     for _ in range(repeats):
         for p in have:
-            t0 = clock()
-            solve = _make(p, qps[0], max_iter)
-            out[p]["setup_s"].append(clock() - t0)
-            t: list[float] = []
-            xs: list[np.ndarray | None] = []
-            gc.collect()
-            start = clock()
-            for qp in qps:
-                t0 = clock()
-                x, ok = solve(qp)
-                t.append(clock() - t0)
-                xs.append(x if ok else None)
-                if t0 - start > budget_s:
-                    break
-            out[p]["times"].append(np.array(t))
+            t, xs, setup = solve_pass(p, qps, budget_s, max_iter)
+            out[p]["setup_s"].append(setup)
+            out[p]["times"].append(t)
             out[p]["qps"] = min(out[p]["qps"], len(t))
             out[p]["failed"] = sum(x is None for x in xs)
             if p == "daqp-warm":

@@ -124,6 +124,13 @@ def bench_table(bench: dict[str, Any]) -> str:
         ]
         lines.append(f"| {t.get('description', name)} | {t['op']} {_f(t['threshold'])}{unit} "
                      f"| {_f(t.get('measured'))}{unit} | {res} |")  # fmt: skip
+    tr = bench.get("target_ratios") or {}
+    spans = {w: tr.get(f"{k}_range") or [None] for w, k in (("fixed / DAQP warm", "fixed_step_over_daqp_warm"),
+                                                              ("successive / fixed", "successive_over_fixed"))}  # fmt: skip
+    if all(r[0] is not None for r in spans.values()):
+        lines += ["", "Each round of the linearisation runs also solves the fixed-model MPC's QPs with DAQP warm; "
+                  "a step target's value is the median over rounds of the round's ratio of medians (range over "
+                  "rounds: " + "; ".join(f"{w} {_f(r[0])}-{_f(r[1])}" for w, r in spans.items()) + ")."]  # fmt: skip
     return "\n".join(lines) + "\n"
 
 

@@ -4,15 +4,15 @@ from __future__ import annotations
 
 from typing import Any
 
-from irp6_mj.studies.bench.stats import get_path
+from irp6_mj.studies.bench.stats import finite_median, finite_range, get_path
 
 # The targets (issue 23): ratios to what the same run measures, so that they pass or fail
 # alike on a faster or slower machine; the 1 ms deadline is the control period a robot's
 # interface gives. (name, description, JSON path of the measured value, op, threshold, unit).
 TARGETS: tuple[tuple[str, str, tuple[str, ...], str, float, str], ...] = (
-    ("fixed_over_daqp", "fixed-model MPC's whole step / DAQP alone, warm, on the same QPs (medians)",
+    ("fixed_over_daqp", "fixed-model MPC's whole step / DAQP alone, warm, on the same QPs (medians, round by round)",
      ("target_ratios", "fixed_step_over_daqp_warm"), "<=", 1.0, "x"),
-    ("successive_over_fixed", "successive-linearisation MPC step / fixed-model step (medians)",
+    ("successive_over_fixed", "successive-linearisation MPC step / fixed-model step (medians, round by round)",
      ("target_ratios", "successive_over_fixed"), "<=", 2.5, "x"),
     ("hybrid_over_mpc", "hybrid controller time / MPC's", ("hybrid_over_mpc_controller_time",), "<=", 0.5, "x"),
     ("step_p999", "every controller's step, p99.9 (worst of them)", ("target_ratios", "worst_step_p99.9_us"),
@@ -29,24 +29,36 @@ threshold, unit."""
 
 def target_ratios(bench: dict[str, Any]) -> dict[str, Any]:
     """The values the targets judge, from a bench JSON object's measurements (None where
-    one is missing): the fixed-model MPC's step median over DAQP warm's solve median on
-    the same QPs, the successive-linearisation step over the fixed one, the worst p99.9
-    and the longest run of deadline misses over every controller's step."""
+    one is missing): the fixed-model MPC's step over DAQP warm's solve on the same QPs, the
+    successive-linearisation step over the fixed one (each the median over the rounds of
+    ``mpc_step_us_by_linearisation`` of the round's ratio of medians, its range over rounds
+    beside; a bench without rounds: the ratio of the medians over every repeat), the worst
+    p99.9 and the longest run of deadline misses over every controller's step."""
 
     def div(a: Any, b: Any) -> float | None:
         return a / b if a is not None and b else None
 
     lin = bench.get("mpc_step_us_by_linearisation") or {}
+    rounds = lin.get("rounds") or {}
+
+    def per_round(a: str, b: str, whole: float | None) -> tuple[float | None, list[float | None]]:
+        pairs = [x / y for x, y in zip(rounds.get(a) or [], rounds.get(b) or [], strict=False) if x and y]
+        return (finite_median(pairs), finite_range(pairs)) if pairs else (whole, [None, None])
+
     fixed = get_path(lin, ("initial", "median"))
+    over_daqp = per_round("initial", "daqp-warm", div(fixed, get_path(bench, ("peers", "daqp-warm", "median"))))
+    successive = per_round("predicted", "initial", div(get_path(lin, ("predicted", "median")), fixed))
     steps = [bench.get(k) for k in ("ctc_pd_step_us", "computed_torque_step_us", "mpc_step_us", "hybrid_step_us")]
     for key in ("mpc_step_us_by_linearisation", "hybrid_step_us_by_linearisation"):
-        steps += [v for k, v in (bench.get(key) or {}).items() if isinstance(v, dict)]
+        steps += [v for k, v in (bench.get(key) or {}).items() if isinstance(v, dict) and k != "rounds"]
     steps = [s for s in steps if s]
     p999 = [s.get("p99.9") for s in steps if s.get("p99.9") is not None]
     runs = [s.get("longest_miss_run") for s in steps if s.get("longest_miss_run") is not None]
     return {
-        "fixed_step_over_daqp_warm": div(fixed, get_path(bench, ("peers", "daqp-warm", "median"))),
-        "successive_over_fixed": div(get_path(lin, ("predicted", "median")), fixed),
+        "fixed_step_over_daqp_warm": over_daqp[0],
+        "fixed_step_over_daqp_warm_range": over_daqp[1],
+        "successive_over_fixed": successive[0],
+        "successive_over_fixed_range": successive[1],
         "worst_step_p99.9_us": max(p999) if p999 else None,
         "longest_miss_run": max(runs) if runs else None,
     }

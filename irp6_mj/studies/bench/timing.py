@@ -11,7 +11,8 @@ from typing import Any
 
 import numpy as np
 
-from irp6_mj.studies.bench.settings import SCENARIO
+from irp6_mj.studies.bench.settings import LINEARISATION_MODES, SCENARIO
+from irp6_mj.studies.bench.stats import step_summary
 
 
 @contextmanager
@@ -134,4 +135,42 @@ def time_calls(f: Callable[[np.ndarray, np.ndarray], Any], states: np.ndarray, n
         t0 = clock()
         f(q, qd)
         out[i] = clock() - t0
+    return out
+
+
+def by_linearisation(controller: str, plant: Any, params: Any, repeats: int, duration: float | None = None,
+                      paired: list[Any] | None = None, budget_s: float = 3.0) -> dict[str, Any]:  # fmt: skip
+    """Step times [us] of ``controller`` on the bench scenario under each linearisation:
+    ``{"initial": {"median", "p99", ...}, "current": ..., "predicted": ..., "fallbacks": n,
+    "rounds": {mode: [each round's median], ...}}``.
+
+    The linearisations run round-robin, one run of each per repeat after a warm-up round,
+    so that their ratios compare runs made under the same load of the machine. With
+    ``paired`` (the fixed-model MPC's QPs of the same run), each round also solves them
+    with DAQP warm-started (one pass, :func:`~irp6_mj.studies.bench.peers.solve_pass`), its
+    median in ``rounds["daqp-warm"]``: the targets' ratios are taken round by round."""
+    from irp6_mj.control.overrides import with_overrides
+    from irp6_mj.studies.bench.peers import solve_pass
+
+    section = "mpc" if controller == "mpc" else "hybrid.mpc"
+    ps = {mode: with_overrides(params, {f"{section}.linearisation": mode}) for mode in LINEARISATION_MODES}
+    runs: dict[str, list[dict[str, Any]]] = {mode: [] for mode in LINEARISATION_MODES}
+    rounds: dict[str, list[float]] = {mode: [] for mode in LINEARISATION_MODES}
+    if paired:
+        rounds["daqp-warm"] = []
+    for r in range(repeats + 1):  # round 0: the warm-up
+        for mode in LINEARISATION_MODES:
+            res = timed_run(controller, plant, ps[mode], duration)
+            if r:
+                runs[mode].append(res)
+                rounds[mode].append(1e6 * float(np.median(res["log"].compute_time)))
+        if paired:
+            t = solve_pass("daqp-warm", paired, budget_s)[0]
+            if r:
+                rounds["daqp-warm"].append(1e6 * float(np.median(t)))
+    out: dict[str, Any] = {
+        mode: step_summary([np.asarray(x["log"].compute_time, float) for x in rs]) for mode, rs in runs.items()
+    }
+    out["fallbacks"] = max(int(x["metrics"].get("qp_fallbacks") or 0) for rs in runs.values() for x in rs)
+    out["rounds"] = rounds
     return out
