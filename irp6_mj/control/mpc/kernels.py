@@ -311,19 +311,19 @@ def accepted_working_set(
 @njit(cache=True)
 def scaled_theta(T: np.ndarray, Wq: np.ndarray, out: np.ndarray) -> None:
     """Theta diag(tau_max) (Np n, Nu n) into ``out``: block (p, l) = sum_s Wq[s, p, l] T_s
-    (summed from 0 in s order over the nonzero weights, one block at a time)."""
+    (summed from 0 in s order over the nonzero weights, in place in ``out``)."""
     S, n = T.shape[0], T.shape[1]
     Np, Nu = Wq.shape[1], Wq.shape[2]
-    blk = np.empty((n, n))
     for p in range(Np):
         for l in range(Nu):
-            blk[:, :] = 0.0
+            r0, c0 = p * n, l * n
+            for j in range(n):
+                for i in range(n):
+                    out[r0 + j, c0 + i] = 0.0
             for s in range(S):
                 w = Wq[s, p, l]
                 if w != 0.0:
                     for j in range(n):
+                        row, Tj = out[r0 + j], T[s, j]
                         for i in range(n):
-                            blk[j, i] += w * T[s, j, i]
-            for j in range(n):
-                for i in range(n):
-                    out[p * n + j, l * n + i] = blk[j, i]
+                            row[c0 + i] += w * Tj[i]
