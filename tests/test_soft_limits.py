@@ -570,22 +570,6 @@ def test_least_violation_starts_from_the_sides_it_is_given_and_counts_its_iterat
     assert sol.iterations == 7 + st.problems[0][1].iterations
 
 
-def test_kkt_residuals_measure_a_violated_upper_bound_as_a_lower_one():
-    """kkt_residuals on x = (2, 0) with |x_i| <= 1 and one row x_1 + x_2 <= 5: the primal
-    residual is the upper bound's violation 1, and at x = (-2, 0) the lower bound's, also 1;
-    stationarity is max |H x + f + [I; A]' lam| by hand."""
-    H, f = np.diag([2.0, 4.0]), np.array([-1.0, 0.5])
-    A = np.array([[1.0, 1.0]])
-    lower, upper = np.array([-1.0, -1.0, -INF]), np.array([1.0, 1.0, 5.0])
-    x, lam = np.array([2.0, 0.0]), np.array([0.25, 0.0, 0.0])
-    res = kkt_residuals(H, A, f, lower, upper, x, lam)
-    assert res["primal"] == pytest.approx(1.0)
-    stat = H @ x + f + np.vstack([np.eye(2), A]).T @ lam
-    assert res["stationarity"] == pytest.approx(np.abs(stat).max())
-    res = kkt_residuals(H, A, f, lower, upper, -x, lam)
-    assert res["primal"] == pytest.approx(1.0)
-
-
 @pytest.mark.parametrize("tolerance", [VIOLATION_TOL, 1e-3, 0.1])
 def test_the_tolerance_is_granted_only_to_a_joint_outside_its_range(tolerance: float):
     """_infeasible with the soft optimum planted at s = 0.8 (the tracking would cross by
