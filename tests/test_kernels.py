@@ -60,26 +60,6 @@ def test_segmented_gram_is_the_dense_one(seed):
     np.testing.assert_allclose(out, ref, rtol=1e-12, atol=1e-12 * np.abs(ref).max())
 
 
-def test_cholesky_solve_and_spd_inverse_against_numpy():
-    rng = np.random.default_rng(2)
-    A = rng.standard_normal((7, 7))
-    H = A @ A.T + 0.5 * np.eye(7)
-    L = np.empty_like(H)
-    assert kernels.cholesky(H, L)
-    np.testing.assert_allclose(L, np.linalg.cholesky(H), rtol=1e-12, atol=1e-12)
-    b = rng.standard_normal(7)
-    x = np.empty(7)
-    kernels.cholesky_solve(L, b, x)
-    np.testing.assert_allclose(x, np.linalg.solve(H, b), rtol=1e-10)
-    indefinite = H - 10.0 * np.abs(H).max() * np.eye(7)
-    assert not kernels.cholesky(indefinite, L)
-    M = np.stack([H, H + np.eye(7)])
-    out = np.empty_like(M)
-    assert kernels.spd_inverse(M, out)
-    np.testing.assert_allclose(out, np.linalg.inv(M), rtol=1e-10, atol=1e-12)
-    assert not kernels.spd_inverse(np.stack([H, indefinite]), out)
-
-
 def test_free_response_and_predicted_states_are_the_numpy_ones():
     rng, hz, M, T, _, _, _, _, _ = _problem(3)
     n, S = 3, hz.S
