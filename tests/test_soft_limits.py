@@ -1,6 +1,7 @@
-"""The soft limits' QP layer (:mod:`irp6_mj.control.mpc.soft_limits`) on planted QPs small
-enough to solve by hand: the slack QPs' blocks, the stages' answers, multipliers and
-statuses, and the kept backends of :class:`StageSolvers` (counts, cache, failures)."""
+"""The soft limits' stages (:mod:`irp6_mj.control.mpc.soft_limits`) on planted QPs small
+enough to solve by hand: the stages' answers, multipliers, statuses and hints, and the
+relaxed limits. The slack QPs' blocks are pinned in ``tests/test_mpc_slack_qps.py``, the
+kept backends of :class:`StageSolvers` in ``tests/test_mpc_stages.py``."""
 
 from __future__ import annotations
 
@@ -9,7 +10,7 @@ from collections.abc import Hashable
 import numpy as np
 import pytest
 
-from irp6_mj.control.mpc.backends import DaqpBackend, QpSolution, kkt_residuals
+from irp6_mj.control.mpc.backends import QpSolution, kkt_residuals
 from irp6_mj.control.mpc.condensed import CondensedQp
 from irp6_mj.control.mpc.soft_limits import (
     SLACK_TOL,
@@ -19,19 +20,14 @@ from irp6_mj.control.mpc.soft_limits import (
     bounded_penalty_qp,
     in_play,
     least_violation_qp,
-    penalty_qp,
     relaxation,
     relaxed_qp,
-    side_rows,
-    sided_slack_qp,
     solve_exact,
     solve_least_violation,
     solve_penalty,
     solve_relaxed,
 )
 from irp6_mj.control.params import MpcParams
-
-INF = np.inf
 
 
 class _Recording(StageSolvers):
@@ -83,58 +79,7 @@ def _two_joints() -> CondensedQp:
     return CondensedQp(H=H, f=rng.standard_normal(2), A=A, lower=lower, upper=upper, n=2, Np=2, Nu=1)
 
 
-# ----------------------------------------------------------------------------- the slack QPs
-def slack_qp(qp: CondensedQp, E: np.ndarray, H_s: np.ndarray, f_s: np.ndarray, H_z: np.ndarray) -> SlackQp:
-    """The reference slack QP on every output row, written out here: ``Y - E s <= q_max``
-    and ``Y + E s >= q_min`` (E (nY, m) of zeros and ones; a zero row keeps that row hard)."""
-    nU, nY = qp.n * qp.Nu, qp.n * qp.Np
-    m = E.shape[1]
-    H = np.zeros((nU + m, nU + m))  # blockdiag(H_z, H_s)
-    H[:nU, :nU] = H_z
-    H[nU:, nU:] = H_s
-    A = np.zeros((nU + 2 * nY, nU + m))  # [[inputs, 0], [outputs, -E], [outputs, E]]
-    A[:nU, :nU] = qp.A[:nU]
-    A[nU : nU + nY, :nU] = A[nU + nY :, :nU] = qp.A[nU:]
-    A[nU : nU + nY, nU:] = -E
-    A[nU + nY :, nU:] = E
-    inf = np.full(nY, np.inf)
-    lower = np.concatenate([qp.lower[:nU], np.zeros(m), qp.lower[nU : 2 * nU], -inf, qp.lower[2 * nU :]])
-    upper = np.concatenate([qp.upper[:nU], np.full(m, np.inf), qp.upper[nU : 2 * nU], qp.upper[2 * nU :], inf])
-    return SlackQp(H=H, f=np.concatenate([qp.f, f_s]), A=A, lower=lower, upper=upper)
-
-
-def per_joint(qp: CondensedQp) -> np.ndarray:
-    """E of one slack per joint, on every output row of that joint, (nY, n)."""
-    return np.kron(np.ones((qp.Np, 1)), np.eye(qp.n))
-
-
-def test_slack_qp_blocks_written_out():
-    """The reference slack_qp: x = [z; s]; H = diag(H_z, H_s); rows [inputs; Y - E s <= q_max; Y + E s
-    >= q_min], s >= 0 without an upper bound; a float array of bounds."""
-    qp = _two_joints()
-    E = np.array([[1.0, 0.0], [0.0, 0.0], [0.0, 1.0], [1.0, 0.0]])  # row 1 stays hard
-    Hs, fs, Hz = np.array([[3.0, 0.0], [0.0, 5.0]]), np.array([7.0, 8.0]), np.eye(2)
-    p = slack_qp(qp, E, Hs, fs, Hz)
-    Ain, Aout = qp.A[:2], qp.A[2:]
-    H = np.zeros((4, 4))
-    H[:2, :2], H[2:, 2:] = Hz, Hs
-    A = np.zeros((2 + 8, 4))
-    A[:2, :2] = Ain
-    for r in range(4):
-        A[2 + r, :2] = A[6 + r, :2] = Aout[r]
-        A[2 + r, 2:], A[6 + r, 2:] = -E[r], E[r]
-    lz, lin, lout = qp.lower[:2], qp.lower[2:4], qp.lower[4:]
-    uz, uin, uout = qp.upper[:2], qp.upper[2:4], qp.upper[4:]
-    lower = np.r_[lz, 0.0, 0.0, lin, [-INF] * 4, lout]
-    upper = np.r_[uz, INF, INF, uin, uout, [INF] * 4]
-    np.testing.assert_array_equal(p.H, H)
-    np.testing.assert_array_equal(p.f, np.r_[qp.f, fs])
-    np.testing.assert_array_equal(p.A, A)
-    assert p.lower.dtype == p.upper.dtype == np.float64
-    np.testing.assert_array_equal(p.lower, lower)
-    np.testing.assert_array_equal(p.upper, upper)
-
-
+# ----------------------------------------------------------------------------- sides and hints
 def test_side_violation_written_out():
     """side_violation: per joint the largest y - q_max (row 0) and q_min - y (row 1) over
     the horizon, floored at 0; output_violation is its larger side."""
@@ -152,79 +97,6 @@ def test_side_violation_written_out():
     big = 5.0 * z / np.abs(qp.A[2:] @ z).max() * 3.0  # far outside on some sides
     np.testing.assert_allclose(qp.side_violation(big).max(axis=0), qp.output_violation(big), rtol=0, atol=1e-15)
     assert qp.side_violation(np.zeros(2)).max() == 0.0  # the bounds straddle zero
-
-
-def test_in_play_forms():
-    """in_play: every side by default, both sides of ``joints``, or ``sides`` as given
-    (a copy, of shape (2, n) only)."""
-    np.testing.assert_array_equal(in_play(3), np.ones((2, 3), dtype=bool))
-    np.testing.assert_array_equal(in_play(3, [2]), [[False, False, True], [False, False, True]])
-    np.testing.assert_array_equal(in_play(3, []), np.zeros((2, 3), dtype=bool))
-    mask = np.array([[True, False, False], [False, False, True]])
-    got = in_play(3, [0, 1], mask)
-    np.testing.assert_array_equal(got, mask)
-    got[0, 0] = False
-    assert mask[0, 0]
-    with pytest.raises(ValueError, match=r"sides must be \(2, n\) = \(2, 3\)"):
-        in_play(3, None, np.ones(6, dtype=bool))
-    assert in_play(3, None, [[1, 0, 0], [0, 0, 2]]).dtype == bool  # any truth values, as booleans
-
-
-def test_slack_qps_of_joints_are_those_of_both_their_sides():
-    """``joints`` (without ``sides``) keeps both sides of those joints, in every builder."""
-    qp = _two_joints()
-    both = in_play(2, [1])
-    for a, b in (
-        (least_violation_qp(qp, [1]), least_violation_qp(qp, sides=both)),
-        (penalty_qp(qp, 7.0, 2.0, [1]), penalty_qp(qp, 7.0, 2.0, sides=both)),
-        (bounded_penalty_qp(qp, np.array([0.3]), 7.0, 2.0, 0.01, [1]),
-         bounded_penalty_qp(qp, np.array([0.3]), 7.0, 2.0, 0.01, sides=both)),
-    ):  # fmt: skip
-        assert a.H.shape == (2 + 1, 2 + 1) and a.A.shape == (2 + 2 * 2, 2 + 1)  # one slack, 2 rows each side
-        for x, y in zip(a, b, strict=True):
-            np.testing.assert_array_equal(x, y)
-
-
-def test_sided_slack_qp_of_every_side_is_slack_qp_of_per_joint():
-    qp = _two_joints()
-    Hs, fs = np.array([[3.0, 0.5], [0.5, 5.0]]), np.array([7.0, 8.0])
-    a = sided_slack_qp(qp, np.ones((2, 2), dtype=bool), Hs, fs, qp.H)
-    b = slack_qp(qp, per_joint(qp), Hs, fs, qp.H)
-    for x, y in zip(a, b, strict=True):
-        np.testing.assert_array_equal(x, y)
-
-
-def test_sided_slack_qp_blocks_written_out():
-    """Joint 0's lower side and joint 1's upper side only (flat sides 1 and 2 of (2, 2)):
-    x = [z (2); s_0; s_1]; rows [inputs (2); y(p, 1) - s_1 <= q_max (p = 0, 1); y(p, 0)
-    + s_0 >= q_min (p = 0, 1)]; and with joint 1 alone, one slack."""
-    qp = _two_joints()
-    S = np.array([[False, True], [True, False]])
-    Hs, fs = np.array([[3.0, 0.0], [0.0, 5.0]]), np.array([7.0, 8.0])
-    p = sided_slack_qp(qp, S, Hs, fs, np.eye(2))
-    Aout = qp.A[2:]  # rows (p, j) = 2 p + j
-    A = np.zeros((2 + 4, 4))
-    A[:2, :2] = qp.A[:2]
-    A[2, :2], A[3, :2] = Aout[1], Aout[3]  # upper rows of joint 1
-    A[4, :2], A[5, :2] = Aout[0], Aout[2]  # lower rows of joint 0
-    A[2, 3] = A[3, 3] = -1.0
-    A[4, 2] = A[5, 2] = 1.0
-    np.testing.assert_array_equal(p.A, A)
-    np.testing.assert_array_equal(p.H, np.block([[np.eye(2), np.zeros((2, 2))], [np.zeros((2, 2)), Hs]]))
-    np.testing.assert_array_equal(p.f, np.r_[qp.f, fs])
-    lo, hi = qp.lower, qp.upper
-    np.testing.assert_array_equal(p.lower, np.r_[lo[:2], 0.0, 0.0, lo[2:4], -INF, -INF, lo[4], lo[6]])
-    np.testing.assert_array_equal(p.upper, np.r_[hi[:2], INF, INF, hi[2:4], hi[5], hi[7], INF, INF])
-    r = side_rows(2, 2, S)
-    np.testing.assert_array_equal(r.joints, [0, 1])
-    np.testing.assert_array_equal(r.slack_of, [0, 1])
-    one = sided_slack_qp(qp, np.array([[False, True], [False, False]]), np.eye(1), np.ones(1), np.eye(2))
-    assert one.H.shape == (3, 3) and one.A.shape == (2 + 2, 3)
-    np.testing.assert_array_equal(one.A[2:, 2], [-1.0, -1.0])
-    np.testing.assert_array_equal(side_rows(2, 2, np.array([[False, True], [False, False]])).slack_of, [-1, 0])
-    lv = least_violation_qp(qp, sides=S)
-    np.testing.assert_array_equal(lv.A, A)
-    np.testing.assert_array_equal(lv.f, [0.0, 0.0, 1.0, 1.0])
 
 
 def test_stage_hints_grow_for_stage_one_until_cleared():
@@ -251,35 +123,6 @@ def _key_sides(key: Hashable) -> np.ndarray:
     out = np.zeros(4, dtype=bool)
     out[list(key[1:]) if isinstance(key, tuple) else slice(None)] = True
     return out.reshape(2, 2)
-
-
-@pytest.mark.parametrize(
-    ("quadratic", "hs"),
-    [(3.0, 6.0), (0.5, 1.0), (0.0, 4e-9), (-1.0, 4e-9)],  # q <= 0: 1e-9 mean(diag H) = 4e-9
-)
-def test_penalty_qp_slack_cost(quadratic: float, hs: float):
-    """penalty_qp: slack Hessian 2 quadratic I (so 0.5 s' H_s s = quadratic ||s||^2), or
-    1e-9 mean(diag H) I where quadratic <= 0 (positive definite still); linear cost penalty
-    per joint; one slack per joint on every output row; the z block is the QP's own."""
-    qp = _two_joints()
-    p = penalty_qp(qp, 123.0, quadratic)
-    np.testing.assert_allclose(p.H[2:, 2:], hs * np.eye(2), rtol=1e-12, atol=0)
-    np.testing.assert_array_equal(p.H[:2, :2], qp.H)
-    np.testing.assert_array_equal(p.f, np.r_[qp.f, 123.0, 123.0])
-    np.testing.assert_array_equal(p.A, slack_qp(qp, per_joint(qp), np.eye(2), np.zeros(2), qp.H).A)
-
-
-def test_bounded_penalty_qp_slack_bounds():
-    """Stage 2 bounds each slack by its least violation + tolerance where that violation
-    exceeds SLACK_TOL, by SLACK_TOL where it does not (at SLACK_TOL exactly: kept)."""
-    qp = CondensedQp(H=np.eye(4), f=np.zeros(4), A=np.zeros((4 + 4, 4)), lower=-np.ones(12), upper=np.ones(12),
-                     n=4, Np=1, Nu=1)  # fmt: skip
-    s_star = np.array([0.0, SLACK_TOL, 2 * SLACK_TOL, 0.3])
-    p = bounded_penalty_qp(qp, s_star, 10.0, 1.0, tolerance=0.01)
-    np.testing.assert_array_equal(p.upper[4:8], [SLACK_TOL, SLACK_TOL, 2 * SLACK_TOL + 0.01, 0.31])
-    ref = penalty_qp(qp, 10.0, 1.0)
-    np.testing.assert_array_equal(np.delete(p.upper, np.s_[4:8]), np.delete(ref.upper, np.s_[4:8]))
-    np.testing.assert_array_equal(p.lower, ref.lower)
 
 
 # ----------------------------------------------------------------------------- the stages
@@ -397,88 +240,7 @@ def test_solve_penalty_is_the_fixed_penalty_optimum():
     assert sol.ok and sol.iterations >= 1
 
 
-# ----------------------------------------------------------------------------- StageSolvers
-def test_stage_solvers_count_set_ups_and_solves():
-    """set_up counts backends built, solves every solve handed over; both start at zero."""
-    st = StageSolvers("active-set")
-    assert (st.set_up, st.solves) == (0, 0)
-    qp = _feasible()
-    for key, counts in (("a", (1, 1)), ("a", (1, 2)), ("b", (2, 3)), ("a", (2, 4))):
-        sol = st.solve(key, qp)
-        assert sol.ok and (st.set_up, st.solves) == counts
-
-
-def test_stage_solvers_replace_matrices_unless_fixed(monkeypatch):
-    """By default a kept backend gets the new H and A (the answer is the new problem's); with
-    fixed_matrices it gets only f and the bounds."""
-    calls: list[int] = []
-    real = DaqpBackend.replace_matrices
-
-    def counting(self, H, A):
-        calls.append(1)
-        real(self, H, A)
-
-    monkeypatch.setattr(DaqpBackend, "replace_matrices", counting)
-    other = _one_joint(8.0, -4.0, (-2.0, 2.0), (-2.0, 2.0), 1.0)  # min 4 z^2 - 4 z: z = 0.5 inside
-    st = StageSolvers("active-set")
-    assert st.solve("k", _feasible()).ok
-    sol = st.solve("k", other)
-    np.testing.assert_allclose(sol.x, [0.5], atol=1e-12)
-    assert len(calls) == 1
-    fixed = StageSolvers("active-set", fixed_matrices=True)
-    fixed.solve("k", _feasible())
-    sol = fixed.solve("k", _feasible()._replace(f=np.array([-1.0])))  # min z^2 - z: z = 0.5
-    np.testing.assert_allclose(sol.x, [0.5], atol=1e-12)
-    assert len(calls) == 1
-
-
-def test_stage_solvers_refused_matrices_are_a_failed_solve():
-    """A backend that refuses H (not positive definite) on set-up or on replacement: a failed
-    solve (zero x of H's size, not ok, "setup failed: ..." status, no iterations, no
-    multipliers), nothing kept; the next solve of that key sets up afresh."""
-    bad = _feasible()._replace(H=np.array([[-2.0]]))
-    st = StageSolvers("active-set")
-    for key, why in (("new", "DAQP setup failed"), ("kept", "DAQP update failed")):
-        if key == "kept":
-            assert st.solve(key, _feasible()).ok
-        set_up = st.set_up
-        sol = st.solve(key, bad)
-        np.testing.assert_array_equal(sol.x, np.zeros(1))
-        assert sol.ok is False and sol.status.startswith(f"setup failed: {why}")
-        assert sol.iterations == 0 and sol.lam.shape == (0,)
-        assert st.set_up == set_up
-        sol = st.solve(key, _feasible())
-        assert sol.ok and st.set_up == set_up + 1
-        np.testing.assert_allclose(sol.x, [1.0], atol=1e-12)
-    assert st.solves == 3
-
-
-def test_stage_solvers_empty_the_cache_when_full():
-    """MAX_KEPT backends are kept; the next new key empties the cache first, so a key from
-    before must be set up again."""
-    st = StageSolvers("active-set")
-    qp = _feasible()
-    N = StageSolvers.MAX_KEPT
-    for i in range(N):
-        st.solve(i, qp)
-    st.solve(0, qp)
-    assert st.set_up == N  # all still kept
-    st.solve(N, qp)
-    assert st.set_up == N + 1
-    st.solve(0, qp)
-    assert st.set_up == N + 2
-    st.solve(N, qp)
-    assert st.set_up == N + 2  # kept after the clear
-
-
-def test_stage_solvers_osqp_backend():
-    """The "osqp" backend is set up with the problem's f and solves the planted QP."""
-    st = StageSolvers("osqp")
-    sol = st.solve("k", _feasible())
-    assert sol.ok, sol.status
-    np.testing.assert_allclose(sol.x, [1.0], atol=1e-5)
-
-
+# ----------------------------------------------------------------------------- stop, relax, tolerate
 def test_stop_if_kept_ends_after_stage_one_only_when_the_limits_can_be_kept():
     """stop_if_kept: a QP whose limits can be kept ends after stage 1 (one solve), its plan
     and least violation 0; an infeasible one runs both stages as without it. Either way
