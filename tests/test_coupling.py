@@ -103,10 +103,37 @@ def test_planned_inputs_are_the_last_plan_from_the_next_step(dyn):
     np.testing.assert_allclose(mpc.planned_inputs(), expected, rtol=0, atol=1e-9)
 
 
-def test_coupling_rollout_is_the_whole_arm_under_the_pd_law(dyn):
+def _rollout(inertia_and_bias, law, q, qd, u_w, Ts: float, Np: int):
+    """The whole arm's rollout written out: the PD law clipped to eq. 5, the wrist inputs
+    given, qdd = M^-1 (tau - b) by numpy's solve, its ZOH, c_i = -M_wa(x_i) qdd_a(i)."""
+    x, v = q.copy(), qd.copy()
+    horizon, states = np.empty((Np, 3)), np.empty((Np, 2, 6))
+    for i in range(Np):
+        M, b = inertia_and_bias(x, v)
+        tau = np.zeros(6)
+        tau[ARM] = np.clip(law(i, x, v), -PAPER.torque_limit[ARM], PAPER.torque_limit[ARM])
+        tau[WRIST] = u_w[i]
+        qdd = np.linalg.solve(M, tau - b)
+        horizon[i], states[i] = -M[np.ix_(WRIST, ARM)] @ qdd[ARM], [x, v]
+        x, v = x + Ts * v + 0.5 * Ts**2 * qdd, v + Ts * qdd
+    return horizon, states
+
+
+class IndefiniteInertia(MujocoDynamics):
+    """The arm's model with the last joint's diagonal inertia negated: M is then not
+    positive definite (it has no Cholesky factor) but still invertible."""
+
+    def mass_and_bias_into(self, q: np.ndarray, qd: np.ndarray, M: np.ndarray, b: np.ndarray) -> None:
+        super().mass_and_bias_into(q, qd, M, b)
+        M[-1, -1] = -M[-1, -1]
+
+
+def test_coupling_rollout_is_the_whole_arm_under_the_pd_law(dyn, model):
     """Against the rollout written out here from the dynamics terms M, N + G + F: the PD law
     clipped to eq. 5, the wrist inputs given, the ZOH of qdd = M^-1 (tau - b), and
-    c_i = -M_wa(x_i) qdd_a(i); the previous period's c from the measured velocities."""
+    c_i = -M_wa(x_i) qdd_a(i); the previous period's c from the measured velocities. A
+    model whose inertia has no Cholesky factor is solved all the same (by LU): the rollout
+    written out with that inertia."""
     Ts, Np = 0.01, 12
     pred = CouplingPredictor(dyn, ARM, WRIST, Ts, Np, PAPER.torque_limit)
     rng = np.random.default_rng(6)
@@ -115,32 +142,38 @@ def test_coupling_rollout_is_the_whole_arm_under_the_pd_law(dyn):
     def law(k: int, q: np.ndarray, qd: np.ndarray) -> np.ndarray:
         return K @ np.concatenate([q, qd]) + 5.0 * k
 
+    def terms(x: np.ndarray, v: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        t = dyn(x, v)
+        return t.M, t.N + t.G + t.F
+
     q = 0.3 * rng.standard_normal(6)
     qd = 0.5 * rng.standard_normal(6)
     u_w = 30.0 * rng.standard_normal((Np, 3))
     first = pred.predict(0, q, qd, law, u_w)
     assert first.previous is None
-    x, v = q.copy(), qd.copy()
-    for i in range(Np):
-        t = dyn(x, v)
-        tau = np.zeros(6)
-        tau[ARM] = np.clip(law(i, x, v), -PAPER.torque_limit[ARM], PAPER.torque_limit[ARM])
-        tau[WRIST] = u_w[i]
-        qdd = np.linalg.solve(t.M, tau - (t.N + t.G + t.F))
-        np.testing.assert_allclose(first.horizon[i], -t.M[np.ix_(WRIST, ARM)] @ qdd[ARM], rtol=1e-9, atol=1e-9)
-        np.testing.assert_allclose(first.states[i], [x, v], rtol=0, atol=1e-12)
-        x, v = x + Ts * v + 0.5 * Ts**2 * qdd, v + Ts * qdd
+    horizon, states = _rollout(terms, law, q, qd, u_w, Ts, Np)
+    np.testing.assert_allclose(first.horizon, horizon, rtol=1e-9, atol=1e-9)
+    np.testing.assert_allclose(first.states, states, rtol=0, atol=1e-12)
     qd2 = qd + 0.1 * rng.standard_normal(6)
     second = pred.predict(1, q, qd2, law, u_w)
     M = dyn(q, qd).M
     np.testing.assert_allclose(second.previous, -M[np.ix_(WRIST, ARM)] @ (qd2[ARM] - qd[ARM]) / Ts, rtol=1e-12)
     pred.reset()
     assert pred.predict(0, q, qd, law, u_w).previous is None
-    lu = CouplingPredictor(dyn, ARM, WRIST, Ts, Np, PAPER.torque_limit)
-    lu._cholesky = lambda M, L: False  # an inertia without a factor: the LU solve, the same rollout
+
+    def indefinite_terms(x: np.ndarray, v: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        M, b = terms(x, v)
+        M = M.copy()
+        M[-1, -1] = -M[-1, -1]
+        return M, b
+
+    with pytest.raises(np.linalg.LinAlgError):
+        np.linalg.cholesky(indefinite_terms(q, qd)[0])  # no factor: the predictor must take the LU solve
+    lu = CouplingPredictor(IndefiniteInertia(model), ARM, WRIST, Ts, Np, PAPER.torque_limit)
     again = lu.predict(0, q, qd, law, u_w)
-    np.testing.assert_allclose(again.horizon, first.horizon, rtol=1e-9, atol=1e-9)
-    np.testing.assert_allclose(again.states, first.states, rtol=0, atol=1e-12)
+    horizon, states = _rollout(indefinite_terms, law, q, qd, u_w, Ts, Np)
+    np.testing.assert_allclose(again.horizon, horizon, rtol=1e-9, atol=1e-9)
+    np.testing.assert_allclose(again.states, states, rtol=0, atol=1e-12)
 
 
 def test_hybrid_hands_the_mpc_the_predicted_coupling(dyn):
