@@ -203,7 +203,7 @@ def report(record: dict[str, dict], shas: dict[str, str]) -> str:
         "operator, constant or call in the modules below, and the tests that cover the changed function "
         "must fail. The compiled kernels of the varying-model engine (`irp6_mj/control/mpc/kernels.py` and `cholesky.py`, numba) "
         "are not mutated (mutmut rewrites Python functions, and numba compiles them before a mutant could run); "
-        "`tests/test_kernels.py` checks each kernel against numpy at random inputs, and every step of both engines "
+        "`tests/test_kernels.py` and `tests/test_mpc_cholesky.py` check each kernel against numpy at random inputs, and every step of both engines "
         "is checked against a cold solve of the step's QP (`tests/test_mpc_fixed.py`, `tests/test_mpc_varying.py`).",
         "",
         f"Mutants of the {len(run)} modules with results: {total}; killed {killed} "

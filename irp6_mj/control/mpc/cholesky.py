@@ -1,7 +1,7 @@
 """Compiled dense linear algebra for the MPC's kernels (:mod:`~irp6_mj.control.mpc.kernels`)
 and the hybrid's coupling rollout (:mod:`~irp6_mj.control.coupling`): the Cholesky factor of a symmetric positive definite matrix, solves with it, and inverses of
 stacked SPD blocks, as loops numba compiles (``cache=True``; ``NUMBA_DISABLE_JIT=1`` runs
-them as Python). ``tests/test_kernels.py`` checks each against numpy.
+them as Python). ``tests/test_mpc_cholesky.py`` checks each by hand and against numpy.
 """
 
 from __future__ import annotations
