@@ -12,7 +12,7 @@ import pytest
 
 from irp6_mj.control.mpc.backends import QpSolution
 from irp6_mj.control.mpc.condensed import CondensedQp
-from irp6_mj.control.mpc.row_sets import RowSetQp, WorkLayout, solve_on_sides
+from irp6_mj.control.mpc.row_sets import FlagRows, RowSetQp, WorkLayout, solve_on_sides
 from irp6_mj.control.mpc.slack_qps import SlackQp
 from irp6_mj.control.mpc.stages import PRIMAL_TOL, StageSolvers
 
@@ -201,3 +201,23 @@ def test_solve_on_sides_infeasible_returns_no_plan_and_the_sides_in_play():
     sol, sides, its = solve_on_sides(qp, np.zeros((2, 2), dtype=bool), st)
     assert sol is None and len(st.keys) == 2 and its == sum(st.iterations)
     np.testing.assert_array_equal(sides, [[True, False], [False, False]])
+
+
+def test_row_sets_from_shared_flag_rows_are_the_ones_built_alone():
+    """The engine builds each flag's rows once (FlagRows) and hands them to every row set:
+    for every set of sides, the row set's indices, check rows and flags are those of the row
+    set that builds its own, to the bit."""
+    H, L, ThS, R, lo, hi, c = _row_set_problem()
+    o = WorkLayout.of(N, NUU, NC)
+    w = _work_vector(o, lo, hi, c)
+    shared = FlagRows(o, ThS, n=N, Np=NP, Nu=NU)
+    for sides_bits in range(1 << 2 * N):
+        alone = RowSetQp(sides_bits, o, w, H, L, ThS, n=N, Np=NP, Nu=NU, solver="active-set")
+        with_shared = RowSetQp(sides_bits, o, w, H, L, ThS, n=N, Np=NP, Nu=NU, solver="active-set", flags=shared)
+        for name in ("flag_bits", "iu", "il", "full_rows", "ver_M", "ver_idx", "ver_bits"):
+            a, b = getattr(alone, name), getattr(with_shared, name)
+            assert (a is None and b is None) or np.array_equal(a, b), (sides_bits, name)
+        expected_out = [(b // N, b % N) for b in range(2 * N) if not sides_bits >> b & 1]
+        if expected_out:  # the check rows: +-ThS rows of each flag left out, upper sides +, lower -
+            rows = [s_ * ThS[p * N + j] for side, j in expected_out for p in range(NP) for s_ in ((1.0, -1.0)[side],)]
+            np.testing.assert_array_equal(with_shared.ver_M, np.array(rows))

@@ -40,7 +40,7 @@ from irp6_mj.control.mpc.core import INJECTED_FAILURE, LinearMpc
 from irp6_mj.control.mpc.estimator import disturbance_update
 from irp6_mj.control.mpc.model import KnownTorque, SegmentedHorizon
 from irp6_mj.control.mpc.problem import MpcProblem, Prediction, linear_map
-from irp6_mj.control.mpc.row_sets import RowSetQp, WorkLayout
+from irp6_mj.control.mpc.row_sets import FlagRows, RowSetQp, WorkLayout
 from irp6_mj.control.mpc.soft_limits import PRIMAL_TOL, SoftSolution, solve_relaxed
 from irp6_mj.control.mpc.stages import DUAL_TOL
 from irp6_mj.control.params import MpcParams
@@ -132,6 +132,7 @@ class FixedModelMpc(LinearMpc):
 
         self._no_lam = np.zeros(0)
         self._rowqps: dict[int, RowSetQp] = {}
+        self._flags = FlagRows(o, self.ThS, n=n, Np=Np, Nu=Nu)  # each flag's rows, for the row sets
         self._active_bits = 0
         self._xi = np.zeros(nxi)
         self._have_prev = False
@@ -299,7 +300,7 @@ class FixedModelMpc(LinearMpc):
             if len(self._rowqps) >= self.MAX_ROW_SETS:
                 self._rowqps.clear()
             rq = self._rowqps[sides_bits] = RowSetQp(sides_bits, self._o, self._w, self.H, self.L, self.ThS, n=self.n,
-                                                     Np=self.Np, Nu=self.Nu, solver=self.solver)  # fmt: skip
+                                                     Np=self.Np, Nu=self.Nu, solver=self.solver, flags=self._flags)  # fmt: skip
             self.diagnostics.row_sets += 1
         return rq
 

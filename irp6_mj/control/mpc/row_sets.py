@@ -90,6 +90,38 @@ class WorkLayout(NamedTuple):
         return self.neg_inf + 1
 
 
+class FlagRows:
+    """Each (side, joint) flag's pieces of a :class:`RowSetQp`, computed once per engine
+    (flag ``b`` = ``side * n + joint``; its output rows r = p n + joint, p = 0..Np-1): the
+    rows ``ThS[r]``, their indices in [z; A z], where the work vector holds their bounds
+    (``iu``, ``il``; the constant +-inf where the flag leaves a side open) and, for a flag
+    left out of a row set, its check ``ver_M`` = +-ThS[r] (sign of the side) at ``ver_idx``.
+
+    Args: as :class:`RowSetQp`.
+    """
+
+    __slots__ = ("A", "full", "iu", "il", "ver_M", "ver_idx", "ver_bits", "head_full", "head_iu", "head_il")
+
+    def __init__(self, o: WorkLayout, ThS: np.ndarray, *, n: int, Np: int, Nu: int) -> None:
+        nU, nY = n * Nu, n * Np
+        a, p = np.arange(nU), np.arange(Np)
+        c, e_lo = o.hi_minus_c, o.e_lo  # hi - c, rows [box, inputs, outputs]; lo - c, rows [outputs, box, inputs]
+        self.head_full = np.concatenate([a, nU + a])
+        self.head_iu = np.concatenate([c + a, c + nU + a])
+        self.head_il = np.concatenate([e_lo + nY + a, e_lo + nY + nU + a])
+        self.A, self.full, self.iu, self.il, self.ver_M, self.ver_idx, self.ver_bits = [], [], [], [], [], [], []
+        for b in range(2 * n):
+            side, jnt = divmod(b, n)
+            r = p * n + jnt
+            self.A.append(ThS[r])
+            self.full.append(2 * nU + r)
+            self.iu.append(c + 2 * nU + r if side == 0 else np.full(Np, o.inf))
+            self.il.append(np.full(Np, o.neg_inf) if side == 0 else e_lo + r)
+            self.ver_M.append(ThS[r] * (1.0 if side == 0 else -1.0))
+            self.ver_idx.append(o.e_hi + 2 * nU + r if side == 0 else e_lo + r)
+            self.ver_bits.append(np.full(Np, 1 << b, dtype=np.int64))
+
+
 class RowSetQp:
     """The hard QP in delta restricted to the output rows of the (side, joint) flags of
     ``sides_bits`` (the sides (2, n) as bits ``side * n + joint``, side 0 the upper limits), with a warm-started
@@ -111,6 +143,7 @@ class RowSetQp:
         Np: prediction horizon [steps].
         Nu: control horizon [steps].
         solver: ``MpcParams.solver``.
+        flags: the engine's :class:`FlagRows` (built here if not given).
     """
 
     __slots__ = ("flag_bits", "backend", "iu", "il", "bu", "bl", "ver_M", "ver_idx", "ver_bits", "ver_buf", "full_rows")
@@ -119,38 +152,26 @@ class RowSetQp:
     backend: QpBackend
 
     def __init__(self, sides_bits: int, o: WorkLayout, w: np.ndarray, H: np.ndarray, L: np.ndarray, ThS: np.ndarray, *,
-                 n: int, Np: int, Nu: int, solver: str) -> None:  # fmt: skip
-        nU, nY = n * Nu, n * Np
-        bits = np.array([b for b in range(2 * n) if sides_bits >> b & 1], dtype=np.int64)
-        side, jnt = np.divmod(bits, n)
-        p = np.arange(Np)
-        bits = np.concatenate([bits[side == 0], bits[side == 1]])
-        # Output rows (p, j) of each flag, flag-major: index r = p n + j into the nY rows.
-        r_up = (p[None, :] * n + jnt[side == 0][:, None]).ravel()
-        r_lo = (p[None, :] * n + jnt[side == 1][:, None]).ravel()
-        A = np.vstack([L, ThS[r_up], ThS[r_lo]])
-        a = np.arange(nU)
-        self.full_rows = np.concatenate([a, nU + a, 2 * nU + r_up, 2 * nU + r_lo])  # each row's index in [z; A z]
-        c = o.hi_minus_c  # hi - c, rows [box, inputs, outputs]
-        e_lo = o.e_lo  # lo - c, rows [outputs, box, inputs]
-        iu = np.concatenate([c + a, c + nU + a, c + 2 * nU + r_up, np.full(r_lo.size, o.inf)])
-        il = np.concatenate([e_lo + nY + a, e_lo + nY + nU + a, np.full(r_up.size, o.neg_inf), e_lo + r_lo])
+                 n: int, Np: int, Nu: int, solver: str, flags: FlagRows | None = None) -> None:  # fmt: skip
+        t = FlagRows(o, ThS, n=n, Np=Np, Nu=Nu) if flags is None else flags
+        # Flags in bit order: the upper sides by joint, then the lower ones (flag-major rows).
+        ins = [b for b in range(2 * n) if sides_bits >> b & 1]
+        outs = [b for b in range(2 * n) if not sides_bits >> b & 1]
+        A = np.vstack([L, *(t.A[b] for b in ins)])
+        self.full_rows = np.concatenate([t.head_full, *(t.full[b] for b in ins)])  # each row's index in [z; A z]
         rq = self
-        rq.flag_bits = 1 << bits
-        rq.iu, rq.il = iu.astype(np.intp), il.astype(np.intp)
-        rq.bu, rq.bl = np.zeros(iu.size), np.zeros(il.size)
+        rq.flag_bits = np.array([1 << b for b in ins], dtype=np.int64)
+        rq.iu = np.concatenate([t.head_iu, *(t.iu[b] for b in ins)]).astype(np.intp)
+        rq.il = np.concatenate([t.head_il, *(t.il[b] for b in ins)]).astype(np.intp)
+        rq.bu, rq.bl = np.zeros(rq.iu.size), np.zeros(rq.il.size)
         lo0 = np.where(np.isfinite(w[rq.il]), -1.0, -np.inf)
         hi0 = np.where(np.isfinite(w[rq.iu]), 1.0, np.inf)
-        rq.backend = make_backend(solver, H, A, np.zeros(nU), lo0, hi0)
+        rq.backend = make_backend(solver, H, A, np.zeros(n * Nu), lo0, hi0)
         # Rows left out, checked after the solve: e + (+-ThS) delta <= tol.
-        out_bits = np.array([b for b in range(2 * n) if not sides_bits >> b & 1], dtype=np.int64)
-        if out_bits.size:
-            o_side, o_j = np.divmod(out_bits, n)
-            r = (o_j[:, None] + p[None, :] * n).ravel()
-            s_r = np.repeat(o_side, Np)
-            rq.ver_M = np.ascontiguousarray(ThS[r] * np.where(s_r == 0, 1.0, -1.0)[:, None])
-            rq.ver_idx = np.where(s_r == 0, o.e_hi + 2 * nU + r, e_lo + r).astype(np.intp)
-            rq.ver_bits = np.repeat(1 << out_bits, Np)
-            rq.ver_buf = np.zeros(r.size)
+        if outs:
+            rq.ver_M = np.vstack([t.ver_M[b] for b in outs])
+            rq.ver_idx = np.concatenate([t.ver_idx[b] for b in outs]).astype(np.intp)
+            rq.ver_bits = np.concatenate([t.ver_bits[b] for b in outs])
+            rq.ver_buf = np.zeros(rq.ver_idx.size)
         else:
             rq.ver_M = rq.ver_idx = rq.ver_bits = rq.ver_buf = None
