@@ -56,6 +56,11 @@ def test_quick_json_has_every_field(quick):
     assert all(v["median"] > 0 for v in b["yardsticks_us"].values())
     assert "daqp-warm" in b["peers"] and b["peers"]["daqp-warm"]["median"] > 0
     assert b["target_ratios"]["fixed_step_over_daqp_warm"] > 0 and b["target_ratios"]["successive_over_fixed"] > 0
+    rounds = b["mpc_step_us_by_linearisation"]["rounds"]  # one median per round and mode, DAQP warm beside
+    assert set(rounds) == {"initial", "current", "predicted", "daqp-warm"}
+    assert all(len(v) == b["settings"]["repeats"] and all(x > 0 for x in v) for v in rounds.values())
+    assert b["target_ratios"]["fixed_step_over_daqp_warm_range"][0] > 0
+    assert b["target_ratios"]["successive_over_fixed_range"][0] > 0
     assert all(v.get("kernel") is not None for v in b["machine"]["blas"]["openblas"].values())
     for key in ("realtime_factor", "realtime_factor_cpu", "realtime_factor_end_to_end"):
         assert set(b[key]) == {"ctc-pd", "computed-torque", "mpc", "hybrid"}, key

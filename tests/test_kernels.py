@@ -184,3 +184,6 @@ def test_first_input_is_the_previous_input_plus_the_first_increment_within_the_t
     np.testing.assert_array_equal(u, expected)
     assert u[1] == tau[1] and u[2] == -tau[2]  # the clipped sides
     assert u[0] == u_prev[0] + tau[0] * z[0]  # inside: the plain sum
+    # NaN stays NaN (as np.maximum / np.minimum keep it); a sum of -0.0 and -0.0 stays -0.0
+    u = kernels.first_input(tau[:2], np.array([np.nan, -0.0]), np.array([0.0, -0.0]))
+    assert np.isnan(u[0]) and u[1] == 0.0 and np.signbit(u[1])

@@ -143,3 +143,26 @@ def test_near_a_limit_each_step_solves_once_on_the_sides_its_free_response_cross
         qdd = np.linalg.solve(M, tau - b)
         q, qd = q + Ts * qd + 0.5 * Ts**2 * qdd, qd + Ts * qdd
     assert q[3] > PAPER.q_max[3] - 1e-3  # it reached the limit
+
+
+def test_a_state_of_the_wrong_length_is_refused_before_the_step_reads_it(dyn):
+    """The compiled step reads q and qd by the state vector's layout: a velocity of another
+    length than the position (or a position of another length than the model's) is an
+    error (IndexError where a controlled joint's index lies beyond the position, else
+    ValueError), and the engine's state is left as it was."""
+    from irp6_mj.control.mpc import build_mpc
+    from irp6_mj.control.params import MpcParams
+
+    J, Ts = [3, 4, 5], 0.01
+    p = MpcParams(Np=8, Nu=3, psi=(1000.0,) * 3, lam=(1e-6,) * 3, T_ref=0.0, linearisation="initial")
+    mpc = build_mpc(dyn, Ts, p.validated(tuple(J), "mpc"), J)
+    mpc.set_reference(np.zeros((40, 6)))
+    mpc.reset_state(dyn.gravity(np.zeros(6))[J])
+    before = (mpc.u_prev, mpc.d)
+    for q, qd in ((np.zeros(6), np.zeros(5)), (np.zeros(5), np.zeros(5)), (np.zeros(7), np.zeros(7))):
+        with pytest.raises((ValueError, IndexError)):
+            mpc.step(0, q, qd)
+        np.testing.assert_array_equal(mpc.u_prev, before[0])
+        np.testing.assert_array_equal(mpc.d, before[1])
+    u = mpc.step(0, np.zeros(6), np.zeros(6))  # the right lengths still step
+    assert u.shape == (3,) and np.all(np.isfinite(u))

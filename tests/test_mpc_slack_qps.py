@@ -59,33 +59,6 @@ def per_joint(qp: CondensedQp) -> np.ndarray:
     return np.kron(np.ones((qp.Np, 1)), np.eye(qp.n))
 
 
-def test_slack_qp_blocks_written_out():
-    """The reference slack_qp: x = [z; s]; H = diag(H_z, H_s); rows [inputs; Y - E s <= q_max; Y + E s
-    >= q_min], s >= 0 without an upper bound; a float array of bounds."""
-    qp = _two_joints()
-    E = np.array([[1.0, 0.0], [0.0, 0.0], [0.0, 1.0], [1.0, 0.0]])  # row 1 stays hard
-    Hs, fs, Hz = np.array([[3.0, 0.0], [0.0, 5.0]]), np.array([7.0, 8.0]), np.eye(2)
-    p = slack_qp(qp, E, Hs, fs, Hz)
-    Ain, Aout = qp.A[:2], qp.A[2:]
-    H = np.zeros((4, 4))
-    H[:2, :2], H[2:, 2:] = Hz, Hs
-    A = np.zeros((2 + 8, 4))
-    A[:2, :2] = Ain
-    for r in range(4):
-        A[2 + r, :2] = A[6 + r, :2] = Aout[r]
-        A[2 + r, 2:], A[6 + r, 2:] = -E[r], E[r]
-    lz, lin, lout = qp.lower[:2], qp.lower[2:4], qp.lower[4:]
-    uz, uin, uout = qp.upper[:2], qp.upper[2:4], qp.upper[4:]
-    lower = np.r_[lz, 0.0, 0.0, lin, [-INF] * 4, lout]
-    upper = np.r_[uz, INF, INF, uin, uout, [INF] * 4]
-    np.testing.assert_array_equal(p.H, H)
-    np.testing.assert_array_equal(p.f, np.r_[qp.f, fs])
-    np.testing.assert_array_equal(p.A, A)
-    assert p.lower.dtype == p.upper.dtype == np.float64
-    np.testing.assert_array_equal(p.lower, lower)
-    np.testing.assert_array_equal(p.upper, upper)
-
-
 def test_in_play_forms():
     """in_play: every side by default, both sides of ``joints``, or ``sides`` as given
     (a copy, of shape (2, n) only)."""

@@ -20,8 +20,9 @@ is unique, H being positive definite). :func:`plan_on_working_set` starts from t
 step's working set, drops the row of the most negative multiplier or adds the most
 violated row until both hold, and gives up after a few changes (the engine then solves
 the QP with its backend, which is exact wherever this is not tried or does not finish).
-:func:`fixed_step` is the engine's whole step short of the solver in one call: the work
-vector's product, the unconstrained optimum's check, then the working set.
+:func:`fixed_step` is the engine's whole step short of the solver in one call: the state
+vector's update, the work vector's product, the unconstrained optimum's check, then the
+working set.
 
 The time-varying engine's QP changes every step, so nothing is precomputed there:
 :func:`repair_working_set` takes the same steps on the built QP (each an
@@ -136,6 +137,8 @@ def fixed_step(WT: np.ndarray, q: np.ndarray, qd: np.ndarray, xi: np.ndarray, pr
     nw = WT.shape[1]
     N = q.size
     n = (xi.size - 3 * N) // 2
+    if qd.size != N or n < 0 or 3 * N + 2 * n != xi.size or WT.shape[0] != xi.size or pre.size < nw or w.size < nw:
+        raise ValueError("fixed_step: q, qd (N,), xi (3 N + 2 n,), W' (xi.size, len(w)) do not fit together")
     for i in range(N):
         xi[i] = q[i]
         xi[N + i] = qd[i]

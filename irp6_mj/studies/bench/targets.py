@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from typing import Any
 
 from irp6_mj.studies.bench.stats import finite_median, finite_range, get_path
@@ -27,6 +28,10 @@ TARGETS: tuple[tuple[str, str, tuple[str, ...], str, float, str], ...] = (
 threshold, unit."""
 
 
+def _positive(x: Any) -> bool:
+    return isinstance(x, (int, float)) and math.isfinite(x) and x > 0
+
+
 def target_ratios(bench: dict[str, Any]) -> dict[str, Any]:
     """The values the targets judge, from a bench JSON object's measurements (None where
     one is missing): the fixed-model MPC's step over DAQP warm's solve on the same QPs, the
@@ -42,7 +47,9 @@ def target_ratios(bench: dict[str, Any]) -> dict[str, Any]:
     rounds = lin.get("rounds") or {}
 
     def per_round(a: str, b: str, whole: float | None) -> tuple[float | None, list[float | None]]:
-        pairs = [x / y for x, y in zip(rounds.get(a) or [], rounds.get(b) or [], strict=False) if x and y]
+        xs, ys = rounds.get(a) or [], rounds.get(b) or []
+        ok = len(xs) == len(ys)  # one median of each per round
+        pairs = [x / y for x, y in zip(xs, ys, strict=False) if ok and _positive(x) and _positive(y)]
         return (finite_median(pairs), finite_range(pairs)) if pairs else (whole, [None, None])
 
     fixed = get_path(lin, ("initial", "median"))

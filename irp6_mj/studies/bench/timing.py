@@ -138,8 +138,8 @@ def time_calls(f: Callable[[np.ndarray, np.ndarray], Any], states: np.ndarray, n
     return out
 
 
-def by_linearisation(controller: str, plant: Any, params: Any, repeats: int, duration: float | None = None,
-                      paired: list[Any] | None = None, budget_s: float = 3.0) -> dict[str, Any]:  # fmt: skip
+def by_linearisation(controller: str, plant: Any, params: Any, repeats: int, duration: float | None,
+                     paired: list[Any] | None = None, budget_s: float | None = None) -> dict[str, Any]:  # fmt: skip
     """Step times [us] of ``controller`` on the bench scenario under each linearisation:
     ``{"initial": {"median", "p99", ...}, "current": ..., "predicted": ..., "fallbacks": n,
     "rounds": {mode: [each round's median], ...}}``.
@@ -157,6 +157,8 @@ def by_linearisation(controller: str, plant: Any, params: Any, repeats: int, dur
     runs: dict[str, list[dict[str, Any]]] = {mode: [] for mode in LINEARISATION_MODES}
     rounds: dict[str, list[float]] = {mode: [] for mode in LINEARISATION_MODES}
     if paired:
+        if budget_s is None:
+            raise ValueError("by_linearisation: paired QPs need budget_s, the DAQP pass's time budget [s]")
         rounds["daqp-warm"] = []
     for r in range(repeats + 1):  # round 0: the warm-up
         for mode in LINEARISATION_MODES:
