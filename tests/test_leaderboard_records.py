@@ -329,7 +329,7 @@ def test_sigterm_or_ctrl_c_stops_the_pool_within_5_s_keeping_whole_records(how, 
                             start_new_session=True)  # fmt: skip
     try:
         deadline = time.monotonic() + 120
-        while len(list((out / "runs").glob("*.json"))) < 3:
+        while len([f for f in (out / "runs").glob("*.json") if not f.name.startswith(".")]) < 3:  # not a temporary
             assert proc.poll() is None and time.monotonic() < deadline, "the sweep never got going"
             time.sleep(0.05)
         t0 = time.monotonic()
