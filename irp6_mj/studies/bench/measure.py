@@ -23,7 +23,7 @@ from irp6_mj.studies.bench.settings import (
 )
 from irp6_mj.studies.bench.stats import finite_median, finite_range, json_number, json_safe, step_summary
 from irp6_mj.studies.bench.targets import evaluate_targets, target_ratios
-from irp6_mj.studies.bench.timing import by_linearisation, qp_run, time_calls, timed_run
+from irp6_mj.studies.bench.timing import by_linearisation, lockstep_rounds, qp_run, time_calls, timed_run
 
 
 def run_bench(
@@ -169,10 +169,10 @@ def _measure(
     out["qp"] = qp
 
     # ---- the MPC's step under each linearisation (mpc and the hybrid's wrist MPC).
-    say("MPC step by linearisation, and DAQP warm on the same QPs")
+    say("MPC step by linearisation, and the linearisations and DAQP in lockstep")
     qps = _fixed_model_qps(plant, params, sizes)
-    out["mpc_step_us_by_linearisation"] = by_linearisation("mpc", plant, params, R, sizes["duration_s"], paired=qps,
-                                                            budget_s=sizes["peer_budget_s"])  # fmt: skip
+    out["mpc_step_us_by_linearisation"] = by_linearisation("mpc", plant, params, R, sizes["duration_s"])
+    out["mpc_step_us_by_linearisation"]["rounds"] = lockstep_rounds(plant, params, R, sizes["duration_s"], qps)
     out["hybrid_step_us_by_linearisation"] = by_linearisation("hybrid", plant, params, R, sizes["duration_s"])
 
     # ---- dynamics terms, one call each.

@@ -68,7 +68,7 @@ def _rows(qp: Any) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
 Solver = Callable[[Any], tuple[np.ndarray | None, bool]]
 
 
-def _make(peer: str, first: Any, max_iter: int = MAX_ITER) -> Solver:
+def make_solver(peer: str, first: Any, max_iter: int = MAX_ITER) -> Solver:
     """A solver of one peer: QP -> (z or None, ok); the warm ones set up on ``first``."""
     C, lo0, up0 = _rows(first)
     n = first.H.shape[0]
@@ -183,7 +183,7 @@ def solutions(qps: list[Any]) -> dict[str, list[np.ndarray | None]]:
     """Each installed peer's solution of each of ``qps`` in order (None where it reports failure)."""
     out = {}
     for p in installed_peers()[0]:
-        solve = _make(p, qps[0])
+        solve = make_solver(p, qps[0])
         out[p] = [x if ok else None for x, ok in map(solve, qps)]
     return out
 
@@ -195,7 +195,7 @@ def solve_pass(peer: str, qps: list[Any], budget_s: float, max_iter: int = MAX_I
     set-up's seconds."""
     clock = time.perf_counter
     t0 = clock()
-    solve = _make(peer, qps[0], max_iter)
+    solve = make_solver(peer, qps[0], max_iter)
     setup = clock() - t0
     t: list[float] = []
     xs: list[np.ndarray | None] = []

@@ -9,6 +9,7 @@ from irp6_mj.studies.bench.settings import (
     BENCH_CONTROLLERS,
     LABEL,
     LINEARISATION_MODES,
+    LOCKSTEP_CHUNK,
     RENDER_SIZE,
     SCENARIO,
     STEP_KEY,
@@ -128,8 +129,9 @@ def bench_table(bench: dict[str, Any]) -> str:
     spans = {w: tr.get(f"{k}_range") or [None] for w, k in (("fixed / DAQP warm", "fixed_step_over_daqp_warm"),
                                                               ("successive / fixed", "successive_over_fixed"))}  # fmt: skip
     if all(r[0] is not None for r in spans.values()):
-        lines += ["", "Each round of the linearisation runs also solves the fixed-model MPC's QPs with DAQP warm; "
-                  "a step target's value is the median over rounds of the round's ratio of medians (range over "
+        lines += ["", "The step targets are taken in lockstep: each round runs one loop per linearisation, in turn "
+                  f"{LOCKSTEP_CHUNK} control steps each, and DAQP warm on the fixed-model loop's QPs after each of its "
+                  "chunks; a target's value is the median over rounds of the round's ratio of medians (range over "
                   "rounds: " + "; ".join(f"{w} {_f(r[0])}-{_f(r[1])}" for w, r in spans.items()) + ")."]  # fmt: skip
     return "\n".join(lines) + "\n"
 
@@ -172,7 +174,7 @@ def _ratio_lines(bench: dict[str, Any]) -> list[str]:
         paired = get_path(bench, ("target_ratios", "fixed_step_over_daqp_warm_range"))  # the rounds' ratio, if any
         r0 = get_path(bench, ("target_ratios", "fixed_step_over_daqp_warm")) if paired and paired[0] else None
         ratio = fixed.get("median") / ref if fixed.get("median") and ref else None
-        r0_text = f"{_f(r0)} (round by round)" if r0 else _f(ratio)
+        r0_text = f"{_f(r0)} (in lockstep)" if r0 else _f(ratio)
         lines.append(f"| this project: fixed-model MPC, whole step | {_f(fixed.get('median'))} | {_f(fixed.get('p99'))} "
                      f"| {_f(fixed.get('max'))} | {r0_text} | | | | |")  # fmt: skip
         for name, st in peers.items():

@@ -47,3 +47,8 @@ LINEARISATION_MODES = ("initial", "current", "predicted")
 STEP_KEY = {"ctc-pd": "ctc_pd_step_us", "computed-torque": "computed_torque_step_us", "mpc": "mpc_step_us",
         "hybrid": "hybrid_step_us"}  # fmt: skip
 LABEL = {"ctc-pd": "CTC-PD", "computed-torque": "computed torque", "mpc": "MPC", "hybrid": "hybrid"}
+
+LOCKSTEP_CHUNK = 50
+"""Control steps a loop of :func:`~irp6_mj.studies.bench.timing.lockstep_rounds` runs before the next one takes over: short
+enough that the loops' samples lie milliseconds apart, long enough that each runs on its own
+warm caches but for its first few steps."""

@@ -11,9 +11,9 @@ from irp6_mj.studies.bench.stats import finite_median, finite_range, get_path
 # alike on a faster or slower machine; the 1 ms deadline is the control period a robot's
 # interface gives. (name, description, JSON path of the measured value, op, threshold, unit).
 TARGETS: tuple[tuple[str, str, tuple[str, ...], str, float, str], ...] = (
-    ("fixed_over_daqp", "fixed-model MPC's whole step / DAQP alone, warm, on the same QPs (medians, round by round)",
+    ("fixed_over_daqp", "fixed-model MPC's whole step / DAQP alone, warm, on the same QPs (medians, in lockstep)",
      ("target_ratios", "fixed_step_over_daqp_warm"), "<=", 1.0, "x"),
-    ("successive_over_fixed", "successive-linearisation MPC step / fixed-model step (medians, round by round)",
+    ("successive_over_fixed", "successive-linearisation MPC step / fixed-model step (medians, in lockstep)",
      ("target_ratios", "successive_over_fixed"), "<=", 2.5, "x"),
     ("hybrid_over_mpc", "hybrid controller time / MPC's", ("hybrid_over_mpc_controller_time",), "<=", 0.5, "x"),
     ("step_p999", "every controller's step, p99.9 (worst of them)", ("target_ratios", "worst_step_p99.9_us"),

@@ -11,7 +11,7 @@ from typing import Any
 
 import numpy as np
 
-from irp6_mj.studies.bench.settings import LINEARISATION_MODES, SCENARIO
+from irp6_mj.studies.bench.settings import LINEARISATION_MODES, LOCKSTEP_CHUNK, SCENARIO
 from irp6_mj.studies.bench.stats import step_summary
 
 
@@ -138,41 +138,69 @@ def time_calls(f: Callable[[np.ndarray, np.ndarray], Any], states: np.ndarray, n
     return out
 
 
-def by_linearisation(controller: str, plant: Any, params: Any, repeats: int, duration: float | None,
-                     paired: list[Any] | None = None, budget_s: float | None = None) -> dict[str, Any]:  # fmt: skip
+def by_linearisation(controller: str, plant: Any, params: Any, repeats: int, duration: float | None) -> dict[str, Any]:
     """Step times [us] of ``controller`` on the bench scenario under each linearisation:
-    ``{"initial": {"median", "p99", ...}, "current": ..., "predicted": ..., "fallbacks": n,
-    "rounds": {mode: [each round's median], ...}}``.
+    ``{"initial": {"median", "p99", ...}, "current": ..., "predicted": ..., "fallbacks": n}``.
 
     The linearisations run round-robin, one run of each per repeat after a warm-up round,
-    so that their ratios compare runs made under the same load of the machine. With
-    ``paired`` (the fixed-model MPC's QPs of the same run), each round also solves them
-    with DAQP warm-started (one pass, :func:`~irp6_mj.studies.bench.peers.solve_pass`), its
-    median in ``rounds["daqp-warm"]``: the targets' ratios are taken round by round."""
+    so that load from other processes falls on them alike."""
     from irp6_mj.control.overrides import with_overrides
-    from irp6_mj.studies.bench.peers import solve_pass
 
     section = "mpc" if controller == "mpc" else "hybrid.mpc"
     ps = {mode: with_overrides(params, {f"{section}.linearisation": mode}) for mode in LINEARISATION_MODES}
     runs: dict[str, list[dict[str, Any]]] = {mode: [] for mode in LINEARISATION_MODES}
-    rounds: dict[str, list[float]] = {mode: [] for mode in LINEARISATION_MODES}
-    if paired:
-        if budget_s is None:
-            raise ValueError("by_linearisation: paired QPs need budget_s, the DAQP pass's time budget [s]")
-        rounds["daqp-warm"] = []
     for r in range(repeats + 1):  # round 0: the warm-up
         for mode in LINEARISATION_MODES:
             res = timed_run(controller, plant, ps[mode], duration)
             if r:
                 runs[mode].append(res)
-                rounds[mode].append(1e6 * float(np.median(res["log"].compute_time)))
-        if paired:
-            t = solve_pass("daqp-warm", paired, budget_s)[0]
-            if r:
-                rounds["daqp-warm"].append(1e6 * float(np.median(t)))
     out: dict[str, Any] = {
         mode: step_summary([np.asarray(x["log"].compute_time, float) for x in rs]) for mode, rs in runs.items()
     }
     out["fallbacks"] = max(int(x["metrics"].get("qp_fallbacks") or 0) for rs in runs.values() for x in rs)
-    out["rounds"] = rounds
+    return out
+
+
+def lockstep_rounds(plant: Any, params: Any, repeats: int, duration: float | None,
+                    qps: list[Any]) -> dict[str, list[float]]:  # fmt: skip
+    """Each round's median step time [us] of the MPC under each linearisation and of DAQP
+    alone on the fixed-model MPC's QPs, the four taken in lockstep: one closed loop per
+    linearisation on the bench scenario, each in turn for :data:`LOCKSTEP_CHUNK` control
+    steps, and after each chunk of the fixed-model loop DAQP warm-started on the QPs of the
+    same steps (``qps``, the hard QP of every step of the fixed-model run, captured by an
+    earlier run: the runs are deterministic, so they are this loop's). The samples of a
+    ratio are then taken milliseconds apart, so a machine whose speed drifts from one
+    second to the next (a shared or throttled core) moves both sides alike, while each loop
+    keeps its own warm caches but for a chunk's first steps. Round 0 is a warm-up; returns
+    ``{mode: [median per round], ..., "daqp-warm": [...]}``."""
+    from irp6_mj.control import make_controller
+    from irp6_mj.control.overrides import with_overrides
+    from irp6_mj.model.dynamics import MujocoDynamics
+    from irp6_mj.simulation.closed_loop import ClosedLoop
+    from irp6_mj.simulation.scenarios import get_scenario
+    from irp6_mj.studies.bench.peers import make_solver
+
+    sc = get_scenario(SCENARIO)
+    T = sc.duration if duration is None else min(duration, sc.duration)
+    clock = time.perf_counter
+    out: dict[str, list[float]] = {mode: [] for mode in (*LINEARISATION_MODES, "daqp-warm")}
+    for r in range(repeats + 1):
+        loops = [(mode, ClosedLoop(plant, make_controller("mpc", MujocoDynamics(plant, validate=False),
+                                                          with_overrides(params, {"mpc.linearisation": mode})),
+                                   sc.trajectory(), T)) for mode in LINEARISATION_MODES]  # fmt: skip
+        solve, daqp_t = make_solver("daqp-warm", qps[0]), []
+        gc.collect()
+        while not all(loop.done for _, loop in loops):
+            for mode, loop in loops:
+                k0 = loop.k
+                loop.step(LOCKSTEP_CHUNK)
+                if mode == "initial":
+                    for qp in qps[k0 : loop.k]:
+                        t0 = clock()
+                        solve(qp)
+                        daqp_t.append(clock() - t0)
+        if r:
+            for mode, loop in loops:
+                out[mode].append(1e6 * float(np.median(loop.log.compute_time)))
+            out["daqp-warm"].append(1e6 * float(np.median(daqp_t)) if daqp_t else float("nan"))
     return out
