@@ -171,10 +171,10 @@ def _ratio_lines(bench: dict[str, Any]) -> list[str]:
                   "in order; warm peers set up once, set-up apart), against the MPC's whole step on the same run:", "",
                   "| solver | p50 [us] | p99 [us] | max [us] | p50 / DAQP warm | set-up [ms] | QPs reached | "
                   "no solution | disagree |", "|---|---:|---:|---:|---:|---:|---:|---:|---:|"]  # fmt: skip
-        paired = get_path(bench, ("target_ratios", "fixed_step_over_daqp_warm_range"))  # the rounds' ratio, if any
-        r0 = get_path(bench, ("target_ratios", "fixed_step_over_daqp_warm")) if paired and paired[0] else None
-        ratio = fixed.get("median") / ref if fixed.get("median") and ref else None
-        r0_text = f"{_f(r0)} (in lockstep)" if r0 else _f(ratio)
+        tr = bench.get("target_ratios") or {}  # the lockstep ratio where measured, else that of the medians
+        lockstep = (tr.get("fixed_step_over_daqp_warm_range") or [None])[0] is not None
+        r0_text = f"{_f(tr['fixed_step_over_daqp_warm'])} (in lockstep)" if lockstep else _f(
+            fixed.get("median") / ref if fixed.get("median") and ref else None)  # fmt: skip
         lines.append(f"| this project: fixed-model MPC, whole step | {_f(fixed.get('median'))} | {_f(fixed.get('p99'))} "
                      f"| {_f(fixed.get('max'))} | {r0_text} | | | | |")  # fmt: skip
         for name, st in peers.items():
