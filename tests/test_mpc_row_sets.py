@@ -221,3 +221,20 @@ def test_row_sets_from_shared_flag_rows_are_the_ones_built_alone():
         if expected_out:  # the check rows: +-ThS rows of each flag left out, upper sides +, lower -
             rows = [s_ * ThS[p * N + j] for side, j in expected_out for p in range(NP) for s_ in ((1.0, -1.0)[side],)]
             np.testing.assert_array_equal(with_shared.ver_M, np.array(rows))
+
+
+def test_solve_on_sides_names_the_active_sides_by_the_signs_of_their_multipliers():
+    """min |z - (0.8, -0.9)|^2 with joint 0's output z0 <= 0.5 and joint 1's z1 >= -0.5, both
+    sides in play: z = (0.5, -0.5), multipliers 2 (0.8 - 0.5) = 0.6 on joint 0's row (upper
+    side, positive, below 1) and -2 (0.9 - 0.5) = -0.8 on joint 1's (lower side, negative);
+    the active sides are exactly joint 0's upper and joint 1's lower, the plan's slack zero."""
+    eye = np.eye(2)
+    qp = CondensedQp(H=2.0 * eye, f=np.array([-1.6, 1.8]), A=np.vstack([eye, eye]),
+                     lower=np.array([-5.0, -5.0, -5.0, -5.0, -10.0, -0.5]),
+                     upper=np.array([5.0, 5.0, 5.0, 5.0, 0.5, 10.0]), n=2, Np=1, Nu=1)  # fmt: skip
+    sol, active, _ = solve_on_sides(qp, np.ones((2, 2), dtype=bool), _Keys())
+    np.testing.assert_allclose(sol.z, [0.5, -0.5], rtol=0, atol=1e-12)
+    np.testing.assert_allclose(sol.lam[4:], [0.6, -0.8], rtol=0, atol=1e-12)
+    np.testing.assert_array_equal(active, [[True, False], [False, True]])
+    assert active.dtype == bool
+    np.testing.assert_array_equal(sol.slack, np.zeros(2))
