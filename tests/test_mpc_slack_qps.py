@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from qp_cases import two_joints
 
 from irp6_mj.control.mpc.backends import DaqpBackend
 from irp6_mj.control.mpc.condensed import CondensedQp
@@ -22,16 +23,6 @@ from irp6_mj.control.mpc.slack_qps import (
 )
 
 INF = np.inf
-
-
-def _two_joints() -> CondensedQp:
-    """n = 2, Np = 2, Nu = 1, arbitrary numbers (diag H = (2, 6), mean 4)."""
-    rng = np.random.default_rng(11)
-    H = np.array([[2.0, 0.5], [0.5, 6.0]])
-    A = rng.standard_normal((2 + 4, 2))
-    lower = -1.0 - rng.random(8)
-    upper = 1.0 + rng.random(8)
-    return CondensedQp(H=H, f=rng.standard_normal(2), A=A, lower=lower, upper=upper, n=2, Np=2, Nu=1)
 
 
 # ----------------------------------------------------------------------------- the blocks
@@ -77,7 +68,7 @@ def test_in_play_forms():
 
 def test_slack_qps_of_joints_are_those_of_both_their_sides():
     """``joints`` (without ``sides``) keeps both sides of those joints, in every builder."""
-    qp = _two_joints()
+    qp = two_joints()
     both = in_play(2, [1])
     for a, b in (
         (least_violation_qp(qp, [1]), least_violation_qp(qp, sides=both)),
@@ -93,7 +84,7 @@ def test_slack_qps_of_joints_are_those_of_both_their_sides():
 def test_sided_slack_qp_of_every_side_is_slack_qp_of_per_joint():
     """With every side in play the sided QP is the reference one of one slack per joint on
     every output row, block for block."""
-    qp = _two_joints()
+    qp = two_joints()
     Hs, fs = np.array([[3.0, 0.5], [0.5, 5.0]]), np.array([7.0, 8.0])
     a = sided_slack_qp(qp, np.ones((2, 2), dtype=bool), Hs, fs, qp.H)
     b = slack_qp(qp, per_joint(qp), Hs, fs, qp.H)
@@ -105,7 +96,7 @@ def test_sided_slack_qp_blocks_written_out():
     """Joint 0's lower side and joint 1's upper side only (flat sides 1 and 2 of (2, 2)):
     x = [z (2); s_0; s_1]; rows [inputs (2); y(p, 1) - s_1 <= q_max (p = 0, 1); y(p, 0)
     + s_0 >= q_min (p = 0, 1)]; and with joint 1 alone, one slack."""
-    qp = _two_joints()
+    qp = two_joints()
     S = np.array([[False, True], [True, False]])
     Hs, fs = np.array([[3.0, 0.0], [0.0, 5.0]]), np.array([7.0, 8.0])
     p = sided_slack_qp(qp, S, Hs, fs, np.eye(2))
@@ -142,7 +133,7 @@ def test_penalty_qp_slack_cost(quadratic: float, hs: float):
     """penalty_qp: slack Hessian 2 quadratic I (so 0.5 s' H_s s = quadratic ||s||^2), or
     1e-9 mean(diag H) I where quadratic <= 0 (positive definite still); linear cost penalty
     per joint; one slack per joint on every output row; the z block is the QP's own."""
-    qp = _two_joints()
+    qp = two_joints()
     p = penalty_qp(qp, 123.0, quadratic)
     np.testing.assert_allclose(p.H[2:, 2:], hs * np.eye(2), rtol=1e-12, atol=0)
     np.testing.assert_array_equal(p.H[:2, :2], qp.H)
@@ -166,7 +157,7 @@ def test_bounded_penalty_qp_slack_bounds():
 def test_no_side_in_play_leaves_the_hard_qp_on_the_input_rows():
     """With no side in play there is no slack: x = z, H = H_z, f the QP's, and the rows are
     the inputs alone with their bounds (the box and input rows of the hard QP)."""
-    qp = _two_joints()
+    qp = two_joints()
     p = sided_slack_qp(qp, in_play(2, []), np.zeros((0, 0)), np.zeros(0), qp.H)
     np.testing.assert_array_equal(p.H, qp.H)
     np.testing.assert_array_equal(p.f, qp.f)

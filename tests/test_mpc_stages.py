@@ -7,24 +7,10 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from qp_cases import feasible, one_joint
 
 from irp6_mj.control.mpc.backends import DaqpBackend
-from irp6_mj.control.mpc.condensed import CondensedQp
 from irp6_mj.control.mpc.stages import SoftSolution, StageSolvers
-
-
-def _one_joint(h: float, f: float, z: tuple[float, float], u: tuple[float, float], y_max: float) -> CondensedQp:
-    """n = Np = Nu = 1, A = [1; 1]: min 0.5 h z^2 + f z over z in ``z``, the input row z in
-    ``u``, the output row -10 <= z <= ``y_max``."""
-    return CondensedQp(H=np.array([[h]]), f=np.array([f]), A=np.array([[1.0], [1.0]]),
-                       lower=np.array([z[0], u[0], -10.0]), upper=np.array([z[1], u[1], y_max]),
-                       n=1, Np=1, Nu=1)  # fmt: skip
-
-
-def _feasible() -> CondensedQp:
-    """min z^2 - 4 z, |z| <= 2, z <= 1: z = 1 on the output bound, its multiplier
-    -(H z + f) = 2, every other row inactive."""
-    return _one_joint(2.0, -4.0, (-2.0, 2.0), (-2.0, 2.0), 1.0)
 
 
 # ----------------------------------------------------------------------------- SoftSolution
@@ -43,7 +29,7 @@ def test_a_hard_plans_residuals_are_those_of_the_hard_qp(z: float, lam: float, e
     output row: stationarity, primal, dual and complementarity as worked out by hand."""
     plan = SoftSolution(np.array([z]), np.zeros(1), True, "optimal", 1, "hard", np.array([0.0, 0.0, lam]))
     want = dict(zip(("stationarity", "primal", "dual", "complementarity"), expected, strict=True))
-    assert plan.residuals(_feasible()) == pytest.approx(want, abs=1e-15)
+    assert plan.residuals(feasible()) == pytest.approx(want, abs=1e-15)
 
 
 # ----------------------------------------------------------------------------- StageSolvers
@@ -52,8 +38,8 @@ def test_a_kept_backend_starts_from_its_last_working_set():
     (min z^2 - 4.2 z, z <= 1: z = 1, multiplier 2.2), costs one iteration where a backend
     set up for it takes more; a new key gets a backend of its own, cold."""
     st = StageSolvers("active-set")
-    first = st.solve("k", _feasible())
-    moved = _feasible()._replace(f=np.array([-4.2]))
+    first = st.solve("k", feasible())
+    moved = feasible()._replace(f=np.array([-4.2]))
     again = st.solve("k", moved)
     assert first.iterations > 1 and again.iterations == 1
     np.testing.assert_allclose(again.x, [1.0], rtol=0, atol=1e-12)
@@ -65,7 +51,7 @@ def test_stage_solvers_count_set_ups_and_solves():
     """set_up counts backends built, solves every solve handed over; both start at zero."""
     st = StageSolvers("active-set")
     assert (st.set_up, st.solves) == (0, 0)
-    qp = _feasible()
+    qp = feasible()
     for key, counts in (("a", (1, 1)), ("a", (1, 2)), ("b", (2, 3)), ("a", (2, 4))):
         sol = st.solve(key, qp)
         assert sol.ok and (st.set_up, st.solves) == counts
@@ -82,15 +68,15 @@ def test_stage_solvers_replace_matrices_unless_fixed(monkeypatch):
         real(self, H, A)
 
     monkeypatch.setattr(DaqpBackend, "replace_matrices", counting)
-    other = _one_joint(8.0, -4.0, (-2.0, 2.0), (-2.0, 2.0), 1.0)  # min 4 z^2 - 4 z: z = 0.5 inside
+    other = one_joint(8.0, -4.0, (-2.0, 2.0), (-2.0, 2.0), 1.0)  # min 4 z^2 - 4 z: z = 0.5 inside
     st = StageSolvers("active-set")
-    assert st.solve("k", _feasible()).ok
+    assert st.solve("k", feasible()).ok
     sol = st.solve("k", other)
     np.testing.assert_allclose(sol.x, [0.5], atol=1e-12)
     assert len(calls) == 1
     fixed = StageSolvers("active-set", fixed_matrices=True)
-    fixed.solve("k", _feasible())
-    sol = fixed.solve("k", _feasible()._replace(f=np.array([-1.0])))  # min z^2 - z: z = 0.5
+    fixed.solve("k", feasible())
+    sol = fixed.solve("k", feasible()._replace(f=np.array([-1.0])))  # min z^2 - z: z = 0.5
     np.testing.assert_allclose(sol.x, [0.5], atol=1e-12)
     assert len(calls) == 1
 
@@ -99,18 +85,18 @@ def test_stage_solvers_refused_matrices_are_a_failed_solve():
     """A backend that refuses H (not positive definite) on set-up or on replacement: a failed
     solve (zero x of H's size, not ok, "setup failed: ..." status, no iterations, no
     multipliers), nothing kept; the next solve of that key sets up afresh."""
-    bad = _feasible()._replace(H=np.array([[-2.0]]))
+    bad = feasible()._replace(H=np.array([[-2.0]]))
     st = StageSolvers("active-set")
     for key, why in (("new", "DAQP setup failed"), ("kept", "DAQP update failed")):
         if key == "kept":
-            assert st.solve(key, _feasible()).ok
+            assert st.solve(key, feasible()).ok
         set_up = st.set_up
         sol = st.solve(key, bad)
         np.testing.assert_array_equal(sol.x, np.zeros(1))
         assert sol.ok is False and sol.status.startswith(f"setup failed: {why}")
         assert sol.iterations == 0 and sol.lam.shape == (0,)
         assert st.set_up == set_up
-        sol = st.solve(key, _feasible())
+        sol = st.solve(key, feasible())
         assert sol.ok and st.set_up == set_up + 1
         np.testing.assert_allclose(sol.x, [1.0], atol=1e-12)
     assert st.solves == 3
@@ -120,7 +106,7 @@ def test_stage_solvers_empty_the_cache_when_full():
     """MAX_KEPT backends are kept; the next new key empties the cache first, so a key from
     before must be set up again."""
     st = StageSolvers("active-set")
-    qp = _feasible()
+    qp = feasible()
     N = StageSolvers.MAX_KEPT
     for i in range(N):
         st.solve(i, qp)
@@ -137,6 +123,6 @@ def test_stage_solvers_empty_the_cache_when_full():
 def test_stage_solvers_osqp_backend():
     """The "osqp" backend is set up with the problem's f and solves the planted QP."""
     st = StageSolvers("osqp")
-    sol = st.solve("k", _feasible())
+    sol = st.solve("k", feasible())
     assert sol.ok, sol.status
     np.testing.assert_allclose(sol.x, [1.0], atol=1e-5)

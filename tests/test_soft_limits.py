@@ -9,6 +9,7 @@ from collections.abc import Hashable
 
 import numpy as np
 import pytest
+from qp_cases import feasible, one_joint, two_joints
 
 from irp6_mj.control.mpc.backends import QpSolution, kkt_residuals
 from irp6_mj.control.mpc.condensed import CondensedQp
@@ -43,25 +44,11 @@ class _Recording(StageSolvers):
         return sol
 
 
-def _one_joint(h: float, f: float, z: tuple[float, float], u: tuple[float, float], y_max: float) -> CondensedQp:
-    """n = Np = Nu = 1, A = [1; 1]: min 0.5 h z^2 + f z over z in ``z``, the input row z in
-    ``u``, the output row -10 <= z <= ``y_max``."""
-    return CondensedQp(H=np.array([[h]]), f=np.array([f]), A=np.array([[1.0], [1.0]]),
-                       lower=np.array([z[0], u[0], -10.0]), upper=np.array([z[1], u[1], y_max]),
-                       n=1, Np=1, Nu=1)  # fmt: skip
-
-
-def _feasible() -> CondensedQp:
-    """min z^2 - 4 z, |z| <= 2, z <= 1: z = 1 on the output bound, its multiplier
-    -(H z + f) = 2, every other row inactive."""
-    return _one_joint(2.0, -4.0, (-2.0, 2.0), (-2.0, 2.0), 1.0)
-
-
 def _infeasible(f: float) -> CondensedQp:
     """z >= 1 by the input row but the output z <= 0.5: the least violation is s* = 0.5 (at
     z = 1). With the output row active (z = 0.5 + s) the cost at slack s is 0.5 h (0.5 +
     s)^2 + f (0.5 + s) + p s + q s^2, least at s = -(0.5 h + f + p) / (h + 2 q)."""
-    return _one_joint(2.0, f, (-2.0, 2.0), (1.0, 2.0), 0.5)
+    return one_joint(2.0, f, (-2.0, 2.0), (1.0, 2.0), 0.5)
 
 
 def _f_for_slack(s: float, penalty: float, quadratic: float, h: float = 2.0) -> float:
@@ -69,21 +56,11 @@ def _f_for_slack(s: float, penalty: float, quadratic: float, h: float = 2.0) -> 
     return -(penalty + (h + 2.0 * quadratic) * s + 0.5 * h)
 
 
-def _two_joints() -> CondensedQp:
-    """n = 2, Np = 2, Nu = 1, arbitrary numbers (diag H = (2, 6), mean 4)."""
-    rng = np.random.default_rng(11)
-    H = np.array([[2.0, 0.5], [0.5, 6.0]])
-    A = rng.standard_normal((2 + 4, 2))
-    lower = -1.0 - rng.random(8)
-    upper = 1.0 + rng.random(8)
-    return CondensedQp(H=H, f=rng.standard_normal(2), A=A, lower=lower, upper=upper, n=2, Np=2, Nu=1)
-
-
 # ----------------------------------------------------------------------------- sides and hints
 def test_side_violation_written_out():
     """side_violation: per joint the largest y - q_max (row 0) and q_min - y (row 1) over
     the horizon, floored at 0; output_violation is its larger side."""
-    qp = _two_joints()
+    qp = two_joints()
     z = np.array([0.7, -1.3])
     y = qp.A[2:] @ z  # (4,) rows (p, j) p-major
     lo, hi = qp.lower[4:], qp.upper[4:]
@@ -102,7 +79,7 @@ def test_side_violation_written_out():
 def test_stage_hints_grow_for_stage_one_until_cleared():
     """StageSolvers.hints: stage 1 starts from what it needed last time (the start's sides
     and the hint), stage 2 from its last active sides; clear_hints forgets both."""
-    qp = _two_joints()
+    qp = two_joints()
     st = _Recording()
     first = solve_least_violation(qp, stages=st, joints=[0])
     ones = [k for k, _ in st.log if (k if isinstance(k, str) else k[0]) == "1"]
@@ -129,7 +106,7 @@ def _key_sides(key: Hashable) -> np.ndarray:
 def test_solve_exact_feasible_is_the_hard_solution():
     """A feasible hard QP: the hand solution z = 1, zero slack per joint, the backend's
     status, its iterations and multipliers [0, 0, 2] (KKT holds)."""
-    qp = _feasible()
+    qp = feasible()
     rec = _Recording()
     sol = solve_exact(qp, stages=rec)
     assert [k for k, _ in rec.log] == ["0"]
@@ -208,7 +185,7 @@ def test_failed_stage_one_reports_its_own_solve():
     """Input rows no plan meets (|z| <= 1, z >= 2): stage 1 is infeasible; the answer is
     stage 1's iterate, zero slack, not ok, its status and multipliers, stage "least
     violation", the iterations of both solves that ran."""
-    qp = _one_joint(2.0, -4.0, (-1.0, 1.0), (2.0, 3.0), 0.5)
+    qp = one_joint(2.0, -4.0, (-1.0, 1.0), (2.0, 3.0), 0.5)
     rec = _Recording()
     sol = solve_exact(qp, stages=rec)
     assert [k for k, _ in rec.log] == ["0", "1"]
@@ -246,7 +223,7 @@ def test_stop_if_kept_ends_after_stage_one_only_when_the_limits_can_be_kept():
     and least violation 0; an infeasible one runs both stages as without it. Either way
     ``sides`` is the plan's side_violation and ``slack`` its larger side."""
     st = _Recording()
-    qp = _feasible()
+    qp = feasible()
     sol = solve_least_violation(qp, stages=st, stop_if_kept=True)
     assert [k for k, _ in st.log] == ["1"] and sol.ok and sol.stage == "least violation"
     assert sol.status == "optimal" and sol.lam is st.log[0][1].lam  # stage 1's own
@@ -276,7 +253,7 @@ def test_relaxation_is_how_far_each_joint_lies_outside_now():
 def test_relaxed_qp_moves_only_the_output_limits_out():
     """The output rows' upper bounds rise by relax[0], their lower bounds fall by relax[1],
     at every step of the horizon; the increment and input rows stay."""
-    qp = _two_joints()
+    qp = two_joints()
     relax = np.array([[0.3, 0.0], [0.0, 0.2]])
     r = relaxed_qp(qp, relax)
     out = qp.output_rows
@@ -319,7 +296,7 @@ def test_least_violation_starts_from_the_sides_it_is_given_and_counts_its_iterat
             self.problems.append((problem, sol))
             return sol
 
-    qp = _two_joints()
+    qp = two_joints()
     S = np.array([[True, False], [False, False]])  # joint 1's upper side alone
     st = Problems()
     solve_least_violation(qp, stages=st, sides=S)
@@ -327,7 +304,7 @@ def test_least_violation_starts_from_the_sides_it_is_given_and_counts_its_iterat
     assert first.A.shape == expected.A.shape != least_violation_qp(qp).A.shape
     np.testing.assert_array_equal(first.A, expected.A)
     st = Problems()
-    sol = solve_least_violation(_feasible(), iterations=7, stages=st, stop_if_kept=True)
+    sol = solve_least_violation(feasible(), iterations=7, stages=st, stop_if_kept=True)
     assert len(st.problems) == 1 and sol.stage == "least violation"
     assert sol.iterations == 7 + st.problems[0][1].iterations
 
