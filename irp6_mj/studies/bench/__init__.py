@@ -44,7 +44,8 @@ The package, one concept per module:
 
 * :mod:`~irp6_mj.studies.bench.settings`: the controllers, scenario and sizes of a bench;
 * :mod:`~irp6_mj.studies.bench.machine`: the machine, its BLAS and its thread count;
-* :mod:`~irp6_mj.studies.bench.timing`: the timed pieces (a whole run, the QP shim, single calls);
+* :mod:`~irp6_mj.studies.bench.loop`: the closed loop every timed run steps;
+* :mod:`~irp6_mj.studies.bench.timing`: the timed pieces (a whole run, the QP shim, single calls, the lockstep rounds);
 * :mod:`~irp6_mj.studies.bench.measure`: :func:`run_bench`, the bench JSON object;
 * :mod:`~irp6_mj.studies.bench.stats`: medians, percentiles and spreads over repeats;
 * :mod:`~irp6_mj.studies.bench.yardsticks`: ``mj_step``, a Cholesky solve and the step's

@@ -36,12 +36,10 @@ def capture_qps(plant: Any, params: Any, scenario: str, steps: int | None = None
     """The hard condensed QP (:class:`~irp6_mj.control.mpc.condensed.CondensedQp`) of every
     step of one ``mpc`` run on ``scenario`` (the engine's ``step_qp`` after each step; the
     first ``steps`` steps only, if given)."""
-    from irp6_mj.control import make_controller
-    from irp6_mj.model.dynamics import MujocoDynamics
-    from irp6_mj.simulation.closed_loop import ClosedLoop
-    from irp6_mj.simulation.scenarios import get_scenario
+    from irp6_mj.studies.bench.loop import bench_loop
 
-    ctrl = make_controller("mpc", MujocoDynamics(plant, validate=False), params)
+    loop = bench_loop("mpc", plant, params, scenario=scenario)
+    ctrl = loop.controller
     qps: list[Any] = []
     compute = ctrl.compute
 
@@ -51,8 +49,6 @@ def capture_qps(plant: Any, params: Any, scenario: str, steps: int | None = None
         return u
 
     ctrl.compute = capture  # type: ignore[method-assign]  # this run only
-    sc = get_scenario(scenario)
-    loop = ClosedLoop(plant, ctrl, sc.trajectory(), sc.duration)
     if steps is None:
         loop.run()
     else:

@@ -11,6 +11,7 @@ from typing import Any
 
 import numpy as np
 
+from irp6_mj.studies.bench.loop import bench_loop
 from irp6_mj.studies.bench.settings import LINEARISATION_MODES, LOCKSTEP_CHUNK, SCENARIO
 from irp6_mj.studies.bench.stats import step_summary
 
@@ -57,13 +58,10 @@ def time_qp_solves(record: list[tuple[int, float]], step: list[int]) -> Iterator
 # --------------------------------------------------------------------------- measurements
 def qp_run(name: str, plant: Any, params: Any) -> dict[str, Any]:
     """One run of ``name`` with the QP backends timed; per-call and per-step QP times."""
-    from irp6_mj.control import QpController, make_controller
-    from irp6_mj.model.dynamics import MujocoDynamics
-    from irp6_mj.simulation.closed_loop import ClosedLoop
-    from irp6_mj.simulation.scenarios import get_scenario
+    from irp6_mj.control import QpController
 
-    sc = get_scenario(SCENARIO)
-    ctrl = make_controller(name, MujocoDynamics(plant, validate=False), params)
+    loop = bench_loop(name, plant, params)
+    ctrl = loop.controller
     record: list[tuple[int, float]] = []
     step = [0]
     compute = ctrl.compute
@@ -73,7 +71,6 @@ def qp_run(name: str, plant: Any, params: Any) -> dict[str, Any]:
         return compute(k, q, qd)
 
     ctrl.compute = tagged  # type: ignore[method-assign]  # instance attribute: this run only
-    loop = ClosedLoop(plant, ctrl, sc.trajectory(), sc.duration)
     gc.collect()
     with time_qp_solves(record, step) as wrapped:
         log = loop.run()
@@ -97,28 +94,24 @@ def qp_run(name: str, plant: Any, params: Any) -> dict[str, Any]:
 
 
 def timed_run(name: str, plant: Any, params: Any, duration: float | None = None) -> dict[str, Any]:
-    """One whole run of ``name``, built exactly as :func:`irp6_mj.simulation.runner.run` builds it
-    (its first ``duration`` seconds if given [s]).
+    """One whole run of ``name`` (:func:`bench_loop`).
 
     Times :meth:`ClosedLoop.run` by the wall clock (the runner's ``wall_time_s``) and by
     this thread's CPU time (which time slices lost to other processes do not inflate),
     and the construction of controller and loop by the wall clock.
     """
-    from irp6_mj.control import QpController, make_controller
-    from irp6_mj.model.dynamics import MujocoDynamics
-    from irp6_mj.simulation.closed_loop import ClosedLoop
+    from irp6_mj.control import QpController
     from irp6_mj.simulation.metrics import compute_metrics
     from irp6_mj.simulation.scenarios import get_scenario
 
-    sc = get_scenario(SCENARIO)
     gc.collect()
     t_setup = time.perf_counter()
-    ctrl = make_controller(name, MujocoDynamics(plant, validate=False), params)
-    loop = ClosedLoop(plant, ctrl, sc.trajectory(), sc.duration if duration is None else min(duration, sc.duration))
+    loop = bench_loop(name, plant, params, duration)
+    ctrl = loop.controller
     t0, c0 = time.perf_counter(), time.thread_time()
     log = loop.run()
     c1, t1 = time.thread_time(), time.perf_counter()
-    metrics = compute_metrics(log, sc, name, status=loop.status, wall_time_s=t1 - t0,
+    metrics = compute_metrics(log, get_scenario(SCENARIO), name, status=loop.status, wall_time_s=t1 - t0,
                               qp_fallbacks=ctrl.stats.qp_fallbacks, qp_solver=ctrl.solver_name if isinstance(ctrl, QpController) else None,
                               params="paper")  # fmt: skip
     return {"metrics": metrics, "log": log, "wall": t1 - t0, "cpu": c1 - c0, "setup": t0 - t_setup}
@@ -173,21 +166,14 @@ def lockstep_rounds(plant: Any, params: Any, repeats: int, duration: float | Non
     second to the next (a shared or throttled core) moves both sides alike, while each loop
     keeps its own warm caches but for a chunk's first steps. Round 0 is a warm-up; returns
     ``{mode: [median per round], ..., "daqp-warm": [...]}``."""
-    from irp6_mj.control import make_controller
     from irp6_mj.control.overrides import with_overrides
-    from irp6_mj.model.dynamics import MujocoDynamics
-    from irp6_mj.simulation.closed_loop import ClosedLoop
-    from irp6_mj.simulation.scenarios import get_scenario
     from irp6_mj.studies.bench.peers import make_solver
 
-    sc = get_scenario(SCENARIO)
-    T = sc.duration if duration is None else min(duration, sc.duration)
     clock = time.perf_counter
     out: dict[str, list[float]] = {mode: [] for mode in (*LINEARISATION_MODES, "daqp-warm")}
     for r in range(repeats + 1):
-        loops = [(mode, ClosedLoop(plant, make_controller("mpc", MujocoDynamics(plant, validate=False),
-                                                          with_overrides(params, {"mpc.linearisation": mode})),
-                                   sc.trajectory(), T)) for mode in LINEARISATION_MODES]  # fmt: skip
+        loops = [(mode, bench_loop("mpc", plant, with_overrides(params, {"mpc.linearisation": mode}), duration))
+                 for mode in LINEARISATION_MODES]  # fmt: skip
         solve, daqp_t = make_solver("daqp-warm", qps[0]), []
         gc.collect()
         while not all(loop.done for _, loop in loops):
