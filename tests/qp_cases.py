@@ -1,5 +1,6 @@
 """Small condensed QPs the MPC's solver tests share (tests/test_soft_limits.py,
-tests/test_mpc_stages.py, tests/test_mpc_slack_qps.py)."""
+tests/test_mpc_stages.py, tests/test_mpc_slack_qps.py), and the input rows as the engines
+hand them to the compiled kernels (tests/test_kernels.py, tests/test_active_set.py)."""
 
 from __future__ import annotations
 
@@ -30,3 +31,13 @@ def two_joints() -> CondensedQp:
     lower = -1.0 - rng.random(8)
     upper = 1.0 + rng.random(8)
     return CondensedQp(H=H, f=rng.standard_normal(2), A=A, lower=lower, upper=upper, n=2, Np=2, Nu=1)
+
+
+def input_rows(A1: np.ndarray) -> np.ndarray:
+    """The input rows ``A1`` as the time-varying engine passes them to the kernels: a
+    read-only C-contiguous copy (the problem shares them between steps). numba compiles a
+    kernel once per argument type, so with a writable ``A1`` a test would compile, and
+    check, a second machine code the engine never runs (and cost its worker seconds)."""
+    out = np.ascontiguousarray(A1, dtype=float).copy()
+    out.flags.writeable = False
+    return out

@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from qp_cases import input_rows
 
 from irp6_mj.control.mpc import DaqpBackend
 from irp6_mj.control.mpc.active_set import WorkingSet, repair_working_set
@@ -87,7 +88,7 @@ def test_repairing_a_working_set_on_a_built_qp_finds_the_optimum_or_says_not(see
     nU, nc = H.shape[0], C.shape[0]
     ref = _optimum(H, C, z0, lo, hi)
     L = np.linalg.cholesky(H)
-    A1, A2 = C[nU : nU + 4], C[nU + 4 :]
+    A1, A2 = input_rows(C[nU : nU + 4]), C[nU + 4 :]
     opt = np.flatnonzero(ref.lam)
     starts = [np.empty(0, np.int64), opt]
     inactive = np.flatnonzero(ref.lam == 0.0)

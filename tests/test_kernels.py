@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from qp_cases import input_rows
 
 from irp6_mj.control.mpc import kernels
 from irp6_mj.control.mpc.condensed import CondensedQp
@@ -26,7 +27,7 @@ def _problem(seed: int, n: int = 3, Np: int = 10, Nu: int = 4, starts: tuple[int
     lam2 = rng.uniform(1.0, 10.0, n * Nu)
     E = 0.1 * rng.standard_normal((Np, n))
     y_free = 0.5 * rng.standard_normal((Np, n))
-    G4 = 2.0 * np.einsum("spl,tpm->lmst", hz.Wq, hz.Wq)
+    G4 = np.ascontiguousarray(2.0 * np.einsum("spl,tpm->lmst", hz.Wq, hz.Wq))  # C order, as the engine's
     return rng, hz, M, T, psi, lam2, E, y_free, G4
 
 
@@ -106,12 +107,13 @@ def test_feasible_is_every_dense_row_within_its_bounds(seed):
     dz = np.full(nU, 0.4)
     q_min, q_max = np.full(n, -1.0), np.full(n, 1.0)
     A, lo, hi = _rows_of(hz, T, y_free, ut, dz, q_min, q_max)
+    A1 = input_rows(A[nU : 2 * nU])
     answers = set()
     for _ in range(40):
         z = rng.uniform(-0.1, 0.1, nU) * rng.choice([0.1, 1.0, 5.0])
         r = A @ z
         expected = bool(np.all(r <= hi + 1e-9) and np.all(r >= lo - 1e-9))
-        assert kernels.feasible(z, A[nU : 2 * nU], A[2 * nU :], lo, hi, 1e-9) == expected
+        assert kernels.feasible(z, A1, A[2 * nU :], lo, hi, 1e-9) == expected
         answers.add(expected)
     assert answers == {True, False}
 
@@ -143,7 +145,7 @@ def test_working_set_is_the_equality_constrained_optimum_and_its_kkt_check():
     sides = np.sign(ref.lam[rows])
     assert rows.size >= 2 and {1.0, -1.0} <= set(sides.tolist())
     z, lam = np.empty(nU), np.empty(nU)
-    args = (L, z0, A[nU : 2 * nU], A[2 * nU :], lo, hi)
+    args = (L, z0, input_rows(A[nU : 2 * nU]), A[2 * nU :], lo, hi)
     assert kernels.try_working_set(*args, rows, sides, 1e-9, 1e-10, z, lam)
     np.testing.assert_allclose(z, ref.z, rtol=0, atol=1e-8)
     np.testing.assert_allclose(lam[: rows.size], ref.lam[rows], rtol=1e-6)
@@ -151,7 +153,7 @@ def test_working_set_is_the_equality_constrained_optimum_and_its_kkt_check():
     assert not kernels.try_working_set(*args, rows[1:], sides[1:], 1e-9, 1e-10, z, lam)  # a row missing
     assert not kernels.try_working_set(*args, np.empty(0, np.int64), np.empty(0), 1e-9, 1e-10, z, lam)
     work = (np.empty((nU, nU)), np.empty(nU), z, lam)
-    blocks = (A[nU : 2 * nU], A[2 * nU :])
+    blocks = args[2:4]
     code = kernels.plan_step(H, f, *blocks, lo, hi, rows, sides, 1e-9, 1e-10, *work)
     assert code == kernels.PLAN_WORKING_SET
     np.testing.assert_allclose(z, ref.z, rtol=0, atol=1e-8)
@@ -161,7 +163,9 @@ def test_working_set_is_the_equality_constrained_optimum_and_its_kkt_check():
     A2, lo2, hi2 = _rows_of(hz, T, y_free, ut, dz, *loose)
     assert np.all(A2 @ z_small <= hi2) and np.all(A2 @ z_small >= lo2)
     f_small = _hessian_and_gradient(hz, T, psi, lam2, small)[1]
-    code = kernels.plan_step(H, f_small, A2[nU : 2 * nU], A2[2 * nU :], lo2, hi2, rows, sides, 1e-9, 1e-10, *work)
+    code = kernels.plan_step(
+        H, f_small, input_rows(A2[nU : 2 * nU]), A2[2 * nU :], lo2, hi2, rows, sides, 1e-9, 1e-10, *work
+    )
     assert code == kernels.PLAN_UNCONSTRAINED  # the stale working set is refused; z0 meets every row
     np.testing.assert_allclose(z, z_small, rtol=1e-9, atol=1e-12)
     code = kernels.plan_step(H, f, *blocks, lo, hi, np.empty(0, np.int64), np.empty(0), 1e-9, 1e-10, *work)

@@ -11,6 +11,7 @@ from mpc_reference import (
     record_steps,
     step_qp_by_hand,
 )
+from qp_cases import input_rows
 
 from irp6_mj.control import make_controller
 from irp6_mj.control.mpc import (
@@ -104,7 +105,7 @@ def test_varying_engine_rejects_a_stale_active_set(dyn):
 
     def try_set(rows, sides):  # the kernel's working-set step on the step's QP
         z, lam = np.empty(nU), np.empty(nU)
-        ok = kernels.try_working_set(np.linalg.cholesky(qp.H), np.linalg.solve(qp.H, -qp.f), qp.A[:nU], qp.A[nU:],
+        ok = kernels.try_working_set(np.linalg.cholesky(qp.H), np.linalg.solve(qp.H, -qp.f), input_rows(qp.A[:nU]), qp.A[nU:],
                                      qp.lower, qp.upper, np.asarray(rows, np.int64), np.asarray(sides, float), 1e-9,
                                      1e-10, z, lam)  # fmt: skip
         return (z, lam[: len(rows)]) if ok else None

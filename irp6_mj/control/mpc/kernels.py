@@ -154,9 +154,11 @@ def equality_plan(L: np.ndarray, z0: np.ndarray, A1: np.ndarray, A2: np.ndarray,
         if r < nU:
             C[k, r] = 1.0
         elif r < nU + m1:
-            C[k, :] = A1[r - nU]
+            for c in range(nU):  # element by element: a slice copy compiles numba's shape-error path
+                C[k, c] = A1[r - nU, c]
         else:
-            C[k, :] = A2[r - nU - m1]
+            for c in range(nU):
+                C[k, c] = A2[r - nU - m1, c]
         b[k] = upper[r] if sides[k] > 0 else lower[r]
         if not np.isfinite(b[k]):
             return False
@@ -185,7 +187,8 @@ def equality_plan(L: np.ndarray, z0: np.ndarray, A1: np.ndarray, A2: np.ndarray,
         for k in range(m):
             acc -= HC[k, r] * mu[k]
         z[r] = acc
-    lam[:m] = mu
+    for k in range(m):
+        lam[k] = mu[k]
     return True
 
 
@@ -223,7 +226,8 @@ def plan_step(H: np.ndarray, f: np.ndarray, A1: np.ndarray, A2: np.ndarray, lowe
     if rows.size and try_working_set(L, z0, A1, A2, lower, upper, rows, sides, tol, dual_tol, z, lam):
         return PLAN_WORKING_SET
     if feasible(z0, A1, A2, lower, upper, tol):
-        z[:] = z0
+        for r in range(z0.size):
+            z[r] = z0[r]
         return PLAN_UNCONSTRAINED
     return PLAN_NEEDS_SOLVER
 

@@ -12,6 +12,7 @@ import numpy as np
 from irp6_mj.errors import ParameterError
 from irp6_mj.model.robots import Robot
 from irp6_mj.studies.bench.arm import add_arm
+from irp6_mj.studies.bench.heap import frozen_heap
 from irp6_mj.studies.bench.machine import limit_blas_threads, load_average, machine_info
 from irp6_mj.studies.bench.settings import (
     BENCH_CONTROLLERS,
@@ -53,7 +54,7 @@ def run_bench(
     for name, value in (("repeats", repeats), ("blas_threads", blas_threads)):
         if value is not None and (isinstance(value, bool) or not isinstance(value, int) or value < 1):
             raise ParameterError(f"{name} must be a positive integer, got {value!r}")
-    with limit_blas_threads(blas_threads):
+    with limit_blas_threads(blas_threads), frozen_heap():
         out = _measure(quick=quick, repeats=repeats, render=render, progress=progress)
         if robot is not None:
             add_arm(out, robot, say=progress)

@@ -13,13 +13,14 @@ set-up excluded (recorded apart). Agreement with DAQP warm (max |z - z_daqp| wit
 
 from __future__ import annotations
 
-import gc
 import importlib.util
 import time
 from collections.abc import Callable
 from typing import Any
 
 import numpy as np
+
+from irp6_mj.studies.bench.heap import settle_heap
 
 MAX_ITER = 1000
 """Default iteration limit of the iterative peers (ProxQP, Clarabel), which is what an
@@ -195,7 +196,7 @@ def solve_pass(peer: str, qps: list[Any], budget_s: float, max_iter: int = MAX_I
     setup = clock() - t0
     t: list[float] = []
     xs: list[np.ndarray | None] = []
-    gc.collect()
+    settle_heap()
     start = clock()
     for qp in qps:
         t0 = clock()

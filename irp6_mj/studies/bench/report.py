@@ -133,6 +133,8 @@ def bench_table(bench: dict[str, Any]) -> str:
                   f"{LOCKSTEP_CHUNK} control steps each, and DAQP warm on the fixed-model loop's QPs after each of its "
                   "chunks; a target's value is the median over rounds of the round's ratio of medians (range over "
                   "rounds: " + "; ".join(f"{w} {_f(r[0])}-{_f(r[1])}" for w, r in spans.items()) + ")."]  # fmt: skip
+    lines += ["", "Garbage is collected before each timed piece, and what survives stays out of later collections "
+              "while the bench runs (`gc.freeze`, as a real-time Python loop would be set up)."]  # fmt: skip
     return "\n".join(lines) + "\n"
 
 

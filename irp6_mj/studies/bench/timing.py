@@ -3,7 +3,6 @@
 
 from __future__ import annotations
 
-import gc
 import time
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
@@ -11,6 +10,7 @@ from typing import Any
 
 import numpy as np
 
+from irp6_mj.studies.bench.heap import settle_heap
 from irp6_mj.studies.bench.loop import bench_loop
 from irp6_mj.studies.bench.settings import LINEARISATION_MODES, LOCKSTEP_CHUNK, SCENARIO
 from irp6_mj.studies.bench.stats import step_summary
@@ -71,7 +71,7 @@ def qp_run(name: str, plant: Any, params: Any) -> dict[str, Any]:
         return compute(k, q, qd)
 
     ctrl.compute = tagged  # type: ignore[method-assign]  # instance attribute: this run only
-    gc.collect()
+    settle_heap()
     with time_qp_solves(record, step) as wrapped:
         log = loop.run()
     calls = np.array([dt for _, dt in record])
@@ -104,7 +104,7 @@ def timed_run(name: str, plant: Any, params: Any, duration: float | None = None)
     from irp6_mj.simulation.metrics import compute_metrics
     from irp6_mj.simulation.scenarios import get_scenario
 
-    gc.collect()
+    settle_heap()
     t_setup = time.perf_counter()
     loop = bench_loop(name, plant, params, duration)
     ctrl = loop.controller
@@ -122,7 +122,7 @@ def time_calls(f: Callable[[np.ndarray, np.ndarray], Any], states: np.ndarray, n
     clock = time.perf_counter
     out = np.empty(n)
     S = len(states)
-    gc.collect()
+    settle_heap()
     for i in range(n):
         q, qd = states[i % S]
         t0 = clock()
@@ -175,7 +175,7 @@ def lockstep_rounds(plant: Any, params: Any, repeats: int, duration: float | Non
         loops = [(mode, bench_loop("mpc", plant, with_overrides(params, {"mpc.linearisation": mode}), duration))
                  for mode in LINEARISATION_MODES]  # fmt: skip
         solve, daqp_t = make_solver("daqp-warm", qps[0]), []
-        gc.collect()
+        settle_heap()
         while not all(loop.done for _, loop in loops):
             for mode, loop in loops:
                 k0 = loop.k

@@ -8,19 +8,20 @@ differs between machines (clock, memory, BLAS kernel)."""
 
 from __future__ import annotations
 
-import gc
 import time
 from collections.abc import Callable
 from typing import Any
 
 import numpy as np
 
+from irp6_mj.studies.bench.heap import settle_heap
+
 
 def _time(f: Callable[[], Any], n: int) -> np.ndarray:
     """Seconds of each of ``n`` calls of ``f``."""
     clock = time.perf_counter
     out = np.empty(n)
-    gc.collect()
+    settle_heap()
     for i in range(n):
         t0 = clock()
         f()
