@@ -61,6 +61,11 @@ def test_quick_json_has_every_field(quick):
     assert all(len(v) == b["settings"]["repeats"] and all(x > 0 for x in v) for v in rounds.values())
     assert b["target_ratios"]["fixed_step_over_daqp_warm_range"][0] > 0
     assert b["target_ratios"]["successive_over_fixed_range"][0] > 0
+    totals = b["controller_time_ms_rounds"]  # one whole run's controller time per round, MPC and hybrid in lockstep
+    assert set(totals) == {"mpc", "hybrid"} and all(len(v) == b["settings"]["repeats"] for v in totals.values())
+    assert b["target_ratios"]["hybrid_over_mpc_controller_time"] == pytest.approx(
+        totals["hybrid"][0] / totals["mpc"][0]
+    )
     assert all(v.get("kernel") is not None for v in b["machine"]["blas"]["openblas"].values())
     for key in ("realtime_factor", "realtime_factor_cpu", "realtime_factor_end_to_end"):
         assert set(b[key]) == {"ctc-pd", "computed-torque", "mpc", "hybrid"}, key
@@ -141,20 +146,25 @@ def test_evaluate_targets_pass_fail_and_missing():
 
 
 def test_step_ratios_are_taken_round_by_round():
-    """With rounds recorded, each step target is the median over rounds of the round's
+    """With rounds recorded, each ratio target is the median over rounds of the round's
     ratio (so a machine whose speed drifts between rounds moves both sides of a ratio
     alike), with its range over rounds; without them, the ratio of the medians."""
     lin = {"initial": _step(20.0), "current": _step(50.0), "predicted": _step(60.0), "fallbacks": 0,
            "rounds": {"initial": [10.0, 20.0, 40.0], "predicted": [25.0, 40.0, 120.0],
                       "daqp-warm": [12.5, 20.0, 32.0]}}  # fmt: skip
-    bench = {"mpc_step_us_by_linearisation": lin, "peers": {"daqp-warm": {"median": 10.0}}}
+    bench = {"mpc_step_us_by_linearisation": lin, "peers": {"daqp-warm": {"median": 10.0}},
+             "controller_time_ms_rounds": {"mpc": [20.0, 40.0, 10.0], "hybrid": [8.0, 24.0, 6.0]},
+             "hybrid_over_mpc_controller_time": 0.9}  # fmt: skip
     r = B.target_ratios(bench)
+    assert r["hybrid_over_mpc_controller_time"] == pytest.approx(0.6)  # rounds 0.4, 0.6, 0.6 (not 0.9, the repeats')
+    assert r["hybrid_over_mpc_controller_time_range"] == pytest.approx([0.4, 0.6])
     assert r["fixed_step_over_daqp_warm"] == pytest.approx(1.0)  # rounds 0.8, 1.0, 1.25
     assert r["fixed_step_over_daqp_warm_range"] == pytest.approx([0.8, 1.25])
     assert r["successive_over_fixed"] == pytest.approx(2.5)  # rounds 2.5, 2.0, 3.0
     assert r["successive_over_fixed_range"] == pytest.approx([2.0, 3.0])
-    del lin["rounds"]
+    del lin["rounds"], bench["controller_time_ms_rounds"]
     r = B.target_ratios(bench)
+    assert r["hybrid_over_mpc_controller_time"] == 0.9
     assert r["fixed_step_over_daqp_warm"] == pytest.approx(2.0) and r["successive_over_fixed"] == pytest.approx(3.0)
     assert r["successive_over_fixed_range"] == [None, None]
 

@@ -107,8 +107,8 @@ def numbers_markdown(data: dict[str, Any]) -> str:
             "* **Timings** (controller time per step, whole-run times, `irp6 bench`): they depend on the CPU, its "
             "load and the BLAS kernel. `irp6 bench` states its targets as ratios to yardsticks and peers it measures "
             "in the same run (one `mj_step`, one dynamics-terms call, a Cholesky solve, DAQP called directly), the "
-            "step ratios in lockstep (the MPC's linearisations and DAQP on the same QPs take turns every few dozen "
-            "control steps, so a machine whose speed drifts moves both sides of a ratio alike), so they pass or "
+            "ratios in lockstep (the MPC's linearisations and DAQP on the same QPs, and the MPC and the hybrid, take "
+            "turns every few dozen control steps, so a machine whose speed drifts moves both sides of a ratio alike), so they pass or "
             "fail alike on a faster or slower machine; its absolute microseconds are this machine's.",
         ]
     )

@@ -24,7 +24,14 @@ from irp6_mj.studies.bench.settings import (
 )
 from irp6_mj.studies.bench.stats import finite_median, finite_range, json_number, json_safe, step_summary
 from irp6_mj.studies.bench.targets import evaluate_targets, target_ratios
-from irp6_mj.studies.bench.timing import by_linearisation, lockstep_rounds, qp_run, time_calls, timed_run
+from irp6_mj.studies.bench.timing import (
+    by_linearisation,
+    lockstep_rounds,
+    lockstep_totals,
+    qp_run,
+    time_calls,
+    timed_run,
+)
 
 
 def run_bench(
@@ -175,6 +182,8 @@ def _measure(
     out["mpc_step_us_by_linearisation"] = by_linearisation("mpc", plant, params, R, sizes["duration_s"])
     out["mpc_step_us_by_linearisation"]["rounds"] = lockstep_rounds(plant, params, R, sizes["duration_s"], qps)
     out["hybrid_step_us_by_linearisation"] = by_linearisation("hybrid", plant, params, R, sizes["duration_s"])
+    say("MPC and hybrid controller time in lockstep")
+    out["controller_time_ms_rounds"] = lockstep_totals(("mpc", "hybrid"), plant, params, R, sizes["duration_s"])
 
     # ---- dynamics terms, one call each.
     say("dynamics terms timing")

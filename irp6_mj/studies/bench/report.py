@@ -127,12 +127,13 @@ def bench_table(bench: dict[str, Any]) -> str:
                      f"| {_f(t.get('measured'))}{unit} | {res} |")  # fmt: skip
     tr = bench.get("target_ratios") or {}
     spans = {w: tr.get(f"{k}_range") or [None] for w, k in (("fixed / DAQP warm", "fixed_step_over_daqp_warm"),
-                                                              ("successive / fixed", "successive_over_fixed"))}  # fmt: skip
+             ("successive / fixed", "successive_over_fixed"), ("hybrid / MPC", "hybrid_over_mpc_controller_time"))}  # fmt: skip
     if all(r[0] is not None for r in spans.values()):
-        lines += ["", "The step targets are taken in lockstep: each round runs one loop per linearisation, in turn "
+        lines += ["", "The ratio targets are taken in lockstep: each round runs one loop per linearisation, in turn "
                   f"{LOCKSTEP_CHUNK} control steps each, and DAQP warm on the fixed-model loop's QPs after each of its "
-                  "chunks; a target's value is the median over rounds of the round's ratio of medians (range over "
-                  "rounds: " + "; ".join(f"{w} {_f(r[0])}-{_f(r[1])}" for w, r in spans.items()) + ")."]  # fmt: skip
+                  "chunks, then an MPC and a hybrid loop the same way; a target's value is the median over rounds of "
+                  "the round's ratio of medians (of controller times for hybrid / MPC; range over rounds: "
+                  + "; ".join(f"{w} {_f(r[0])}-{_f(r[1])}" for w, r in spans.items()) + ")."]  # fmt: skip
     lines += ["", "Garbage is collected before each timed piece, and what survives stays out of later collections "
               "while the bench runs (`gc.freeze`, as a real-time Python loop would be set up)."]  # fmt: skip
     return "\n".join(lines) + "\n"

@@ -15,7 +15,8 @@ TARGETS: tuple[tuple[str, str, tuple[str, ...], str, float, str], ...] = (
      ("target_ratios", "fixed_step_over_daqp_warm"), "<=", 1.0, "x"),
     ("successive_over_fixed", "successive-linearisation MPC step / fixed-model step (medians, in lockstep)",
      ("target_ratios", "successive_over_fixed"), "<=", 2.5, "x"),
-    ("hybrid_over_mpc", "hybrid controller time / MPC's", ("hybrid_over_mpc_controller_time",), "<=", 0.5, "x"),
+    ("hybrid_over_mpc", "hybrid controller time / MPC's (whole runs, in lockstep)",
+     ("target_ratios", "hybrid_over_mpc_controller_time"), "<=", 0.5, "x"),
     ("step_p999", "every controller's step, p99.9 (worst of them)", ("target_ratios", "worst_step_p99.9_us"),
      "<", 1000.0, "us"),
     ("miss_run", "longest run of steps over 1 ms in a row, every controller", ("target_ratios", "longest_miss_run"),
@@ -37,8 +38,10 @@ def target_ratios(bench: dict[str, Any]) -> dict[str, Any]:
     one is missing): the fixed-model MPC's step over DAQP warm's solve on the same QPs, the
     successive-linearisation step over the fixed one (each the median over the rounds of
     ``mpc_step_us_by_linearisation`` of the round's ratio of medians, its range over rounds
-    beside; a bench without rounds: the ratio of the medians over every repeat), the worst
-    p99.9 and the longest run of deadline misses over every controller's step."""
+    beside; a bench without rounds: the ratio of the medians over every repeat), the
+    hybrid's controller time over the MPC's (the median over the rounds of
+    ``controller_time_ms_rounds`` of the round's ratio; without them, that of the repeats),
+    the worst p99.9 and the longest run of deadline misses over every controller's step."""
 
     def div(a: Any, b: Any) -> float | None:
         return a / b if a is not None and b else None
@@ -52,6 +55,11 @@ def target_ratios(bench: dict[str, Any]) -> dict[str, Any]:
         pairs = [x / y for x, y in zip(xs, ys, strict=False) if ok and _positive(x) and _positive(y)]
         return (finite_median(pairs), finite_range(pairs)) if pairs else (whole, [None, None])
 
+    totals = bench.get("controller_time_ms_rounds") or {}
+    xs, ys = totals.get("hybrid") or [], totals.get("mpc") or []
+    pairs = [x / y for x, y in zip(xs, ys, strict=False) if len(xs) == len(ys) and _positive(x) and _positive(y)]
+    hybrid = (finite_median(pairs), finite_range(pairs)) if pairs else (
+        bench.get("hybrid_over_mpc_controller_time"), [None, None])  # fmt: skip
     fixed = get_path(lin, ("initial", "median"))
     over_daqp = per_round("initial", "daqp-warm", div(fixed, get_path(bench, ("peers", "daqp-warm", "median"))))
     successive = per_round("predicted", "initial", div(get_path(lin, ("predicted", "median")), fixed))
@@ -66,6 +74,8 @@ def target_ratios(bench: dict[str, Any]) -> dict[str, Any]:
         "fixed_step_over_daqp_warm_range": over_daqp[1],
         "successive_over_fixed": successive[0],
         "successive_over_fixed_range": successive[1],
+        "hybrid_over_mpc_controller_time": hybrid[0],
+        "hybrid_over_mpc_controller_time_range": hybrid[1],
         "worst_step_p99.9_us": max(p999) if p999 else None,
         "longest_miss_run": max(runs) if runs else None,
     }

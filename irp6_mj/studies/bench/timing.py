@@ -190,3 +190,23 @@ def lockstep_rounds(plant: Any, params: Any, repeats: int, duration: float | Non
                 out[mode].append(1e6 * float(np.median(loop.log.compute_time)))
             out["daqp-warm"].append(1e6 * float(np.median(daqp_t)) if daqp_t else float("nan"))
     return out
+
+
+def lockstep_totals(names: tuple[str, ...], plant: Any, params: Any, repeats: int,
+                    duration: float | None) -> dict[str, list[float]]:  # fmt: skip
+    """Each round's controller time [ms] (the sum over a whole run of the controller's
+    step) of each controller of ``names`` on the bench scenario, the runs taken in lockstep
+    as in :func:`lockstep_rounds`: one closed loop per controller, each in turn for
+    :data:`LOCKSTEP_CHUNK` control steps, so that a drift of the machine's speed moves
+    every controller's total alike. Round 0 is a warm-up; returns ``{name: [total per round]}``."""
+    out: dict[str, list[float]] = {name: [] for name in names}
+    for r in range(repeats + 1):
+        loops = [(name, bench_loop(name, plant, params, duration)) for name in names]
+        settle_heap()
+        while not all(loop.done for _, loop in loops):
+            for _, loop in loops:
+                loop.step(LOCKSTEP_CHUNK)
+        if r:
+            for name, loop in loops:
+                out[name].append(1e3 * float(np.sum(loop.log.compute_time)))
+    return out
