@@ -264,3 +264,24 @@ def test_blas_thread_limit_is_restored():
     with B.limit_blas_threads(1):
         assert all(v["threads"] == 1 for v in B.blas_info()["openblas"].values())
     assert B.blas_info()["openblas"] == before
+
+
+def test_frozen_heap_gives_the_objects_back_to_the_collector_even_when_the_block_raises():
+    """While the bench runs, what survives a collection is frozen (each timed piece's
+    collection then scans only newer objects); on exit, raised or not, nothing stays frozen,
+    and outside the block settle_heap only collects."""
+    import gc
+
+    from irp6_mj.studies.bench.heap import frozen_heap, settle_heap
+
+    assert gc.get_freeze_count() == 0
+    with pytest.raises(KeyboardInterrupt), frozen_heap():
+        frozen = gc.get_freeze_count()
+        assert frozen > 0
+        kept = [[i] for i in range(1000)]  # made after the freeze: tracked until settle_heap
+        settle_heap()
+        assert gc.get_freeze_count() >= frozen + len(kept)
+        raise KeyboardInterrupt
+    assert gc.get_freeze_count() == 0
+    settle_heap()
+    assert gc.get_freeze_count() == 0
