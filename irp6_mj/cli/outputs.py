@@ -25,6 +25,7 @@ from contextlib import contextmanager
 from pathlib import Path
 
 from irp6_mj.errors import ParameterError
+from irp6_mj.io import signals_held
 
 MARKER = ".irp6-output"
 """The file that marks a folder as an ``irp6`` command's output (its command line inside)."""
@@ -118,7 +119,7 @@ def _locked(path: Path, text: str, option: str) -> Iterator[None]:
     lock = path.parent / f".{path.name}.irp6-lock"
     fd = -1
     try:
-        with _signals_held():  # a signal between creating the lock and holding it would leave it behind
+        with signals_held():  # a signal between creating the lock and holding it would leave it behind
             fd = _acquire(lock, text, option)
         yield
     finally:
@@ -153,24 +154,8 @@ def _acquire(lock: Path, text: str, option: str) -> int:
         os.close(fd)
 
 
-@contextmanager
-def _signals_held() -> Iterator[None]:
-    """SIGINT and SIGTERM held back (delivered after the block): the renames of a commit
-    happen both or neither."""
-    sigs = {signal.SIGINT, signal.SIGTERM}
-    try:
-        old = signal.pthread_sigmask(signal.SIG_BLOCK, sigs)
-    except (AttributeError, OSError):  # pragma: no cover - not POSIX
-        yield
-        return
-    try:
-        yield
-    finally:
-        signal.pthread_sigmask(signal.SIG_SETMASK, old)
-
-
 def _commit(tmp: Path, path: Path) -> None:
-    with _signals_held():  # the earlier folder's removal too: a signal there would leave it half removed
+    with signals_held():  # the earlier folder's removal too: a signal there would leave it half removed
         if path.exists():
             old = Path(tempfile.mkdtemp(prefix=f".{path.name}.irp6-old-", dir=path.parent))
             os.rename(path, old / path.name)
@@ -225,7 +210,7 @@ def output_folder(text: str, option: str = "--out", command: str = "irp6") -> It
             _check_replaceable(path, text, option)  # again, now that no other command writes it
             tmp = None
             try:
-                with _signals_held():  # a signal between making the folder and naming it would leave it behind
+                with signals_held():  # a signal between making the folder and naming it would leave it behind
                     tmp = Path(tempfile.mkdtemp(prefix=f".{path.name}.irp6-tmp-", dir=path.parent))
                 os.chmod(tmp, 0o777 & ~_umask())  # mkdtemp makes it owner-only; use the usual mode
                 (tmp / MARKER).write_text(f"{command}\n")
@@ -265,7 +250,7 @@ def output_file(text: str, option: str = "--out", suffix: str | None = None) -> 
         with _locked(path, text, option):
             tmp = None
             try:
-                with _signals_held():  # as in output_folder: no window where the file is made but not named
+                with signals_held():  # as in output_folder: no window where the file is made but not named
                     fd, name = tempfile.mkstemp(prefix=f".{path.stem}.irp6-tmp-", suffix=path.suffix, dir=path.parent)
                     os.close(fd)
                     tmp = Path(name)
