@@ -9,6 +9,7 @@ import os
 import signal
 import stat
 import tempfile
+import threading
 from collections.abc import Iterator
 from contextlib import contextmanager
 from pathlib import Path
@@ -17,19 +18,47 @@ from typing import Any
 
 @contextmanager
 def signals_held() -> Iterator[None]:
-    """SIGINT and SIGTERM held back while the block runs and delivered after it (POSIX; a
-    no-op elsewhere): for steps that must happen both or neither, such as making a
-    temporary file and taking note of its name."""
-    sigs = {signal.SIGINT, signal.SIGTERM}
-    try:
-        old = signal.pthread_sigmask(signal.SIG_BLOCK, sigs)
-    except (AttributeError, OSError):  # pragma: no cover - not POSIX
+    """SIGINT and SIGTERM held back while the block runs and delivered after it: for steps
+    that must happen both or neither, such as making a temporary file and taking note of
+    its name, or two renames.
+
+    Python runs signal handlers in the main thread only, whichever thread the signal
+    reaches (a process with a queue's feeder thread gets them there too), so the main
+    thread's handlers are swapped for one that notes the signal, and the noted signals go
+    to the handlers they were meant for when the block ends. Outside the main thread no
+    handler can interrupt the block; where a handler was installed outside Python, the
+    signals are blocked for this thread instead (POSIX).
+    """
+    sigs = (signal.SIGINT, signal.SIGTERM)
+    if threading.current_thread() is not threading.main_thread():
         yield
         return
+    before = {s: signal.getsignal(s) for s in sigs}
+    if any(h is None for h in before.values()):  # pragma: no cover - a handler from C code
+        try:
+            mask = signal.pthread_sigmask(signal.SIG_BLOCK, set(sigs))
+        except (AttributeError, OSError):
+            yield
+            return
+        try:
+            yield
+        finally:
+            signal.pthread_sigmask(signal.SIG_SETMASK, mask)
+        return
+    noted: list[int] = []
+    for s in sigs:
+        signal.signal(s, lambda signum, frame: noted.append(signum))
     try:
         yield
     finally:
-        signal.pthread_sigmask(signal.SIG_SETMASK, old)
+        for s in sigs:
+            signal.signal(s, before[s])
+        for signum in dict.fromkeys(noted):  # each signal once, in the order it came
+            handler = before[signum]
+            if handler is signal.SIG_DFL:
+                os.kill(os.getpid(), signum)  # what the signal would have done: Ctrl-C raises, SIGTERM ends
+            elif callable(handler):
+                handler(signum, None)
 
 
 @contextmanager
