@@ -16,6 +16,8 @@ from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from typing import Any
 
+from irp6_mj.io import signals_held
+
 
 def _ignore_interrupts() -> None:
     # The child inherits the signal mask of the moment it was started (SIGINT and SIGTERM held
@@ -52,12 +54,13 @@ def in_background(fn: Callable[..., Any], *args: Any) -> Iterator[Callable[[], A
     recv, send = ctx.Pipe(duplex=False)
     proc = None
     try:
-        old = signal.pthread_sigmask(signal.SIG_BLOCK, held)  # no signal while the child starts but is not yet ours
-        try:
-            proc = ctx.Process(target=_child, args=(send, fn, args), daemon=True)
-            proc.start()
-        finally:
-            signal.pthread_sigmask(signal.SIG_SETMASK, old)
+        with signals_held():  # no signal while the child starts but is not yet ours (delivered after)
+            old = signal.pthread_sigmask(signal.SIG_BLOCK, held)  # and the child starts with them blocked
+            try:
+                proc = ctx.Process(target=_child, args=(send, fn, args), daemon=True)
+                proc.start()
+            finally:
+                signal.pthread_sigmask(signal.SIG_SETMASK, old)
         send.close()
 
         def wait() -> Any:
@@ -71,12 +74,9 @@ def in_background(fn: Callable[..., Any], *args: Any) -> Iterator[Callable[[], A
 
         yield wait
     finally:  # signals held: a Ctrl-C or SIGTERM now waits until the child is reaped
-        old = signal.pthread_sigmask(signal.SIG_BLOCK, held)
-        try:
-            if proc is not None:
+        with signals_held():
+            if proc is not None and proc.pid is not None:  # started (a failed start leaves no process)
                 proc.terminate()  # stops a child still at work (a finished one is unaffected)
                 proc.join()  # and reaps it
             send.close()
             recv.close()
-        finally:
-            signal.pthread_sigmask(signal.SIG_SETMASK, old)
