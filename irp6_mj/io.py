@@ -25,9 +25,11 @@ def signals_held() -> Iterator[None]:
     Python runs signal handlers in the main thread only, whichever thread the signal
     reaches (a process with a queue's feeder thread gets them there too), so the main
     thread's handlers are swapped for one that notes the signal, and the noted signals go
-    to the handlers they were meant for when the block ends. Outside the main thread no
-    handler can interrupt the block; where a handler was installed outside Python, the
-    signals are blocked for this thread instead (POSIX).
+    to the handlers they were meant for when the block ends (one whose default action ends
+    the process first). Every handler is put back even if a signal comes while they are
+    swapped; an exception a handler raised then goes on once all are back. Outside the main
+    thread no handler can interrupt the block; where a handler was installed outside Python,
+    the signals are blocked for this thread instead (POSIX).
     """
     sigs = (signal.SIGINT, signal.SIGTERM)
     if threading.current_thread() is not threading.main_thread():
@@ -46,19 +48,35 @@ def signals_held() -> Iterator[None]:
             signal.pthread_sigmask(signal.SIG_SETMASK, mask)
         return
     noted: list[int] = []
-    for s in sigs:
-        signal.signal(s, lambda signum, frame: noted.append(signum))
+
+    def note(signum: int, frame: object) -> None:
+        noted.append(signum)
+
     try:
+        for s in sigs:
+            signal.signal(s, note)  # a signal between two swaps reaches its own handler: the block does not run
         yield
     finally:
-        for s in sigs:
-            signal.signal(s, before[s])
-        for signum in dict.fromkeys(noted):  # each signal once, in the order it came
+        raised: BaseException | None = None
+        for s in sigs:  # signal.signal runs the handlers of pending signals first: retry until it is back
+            while True:
+                try:
+                    signal.signal(s, before[s])
+                    break
+                except BaseException as exc:  # noqa: BLE001 (raised again below, once every handler is back)
+                    raised = raised or exc
+        order = sorted(dict.fromkeys(noted), key=lambda signum: before[signum] is not signal.SIG_DFL)
+        for signum in order:  # each signal once; the ones that end the process first
             handler = before[signum]
-            if handler is signal.SIG_DFL:
-                os.kill(os.getpid(), signum)  # what the signal would have done: Ctrl-C raises, SIGTERM ends
-            elif callable(handler):
-                handler(signum, None)
+            try:
+                if handler is signal.SIG_DFL:
+                    signal.raise_signal(signum)  # what it would have done (SIGTERM's default ends the process)
+                elif callable(handler):
+                    handler(signum, None)
+            except BaseException as exc:  # noqa: BLE001 (the first goes on; each handler still ran)
+                raised = raised or exc
+        if raised is not None:
+            raise raised
 
 
 @contextmanager

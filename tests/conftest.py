@@ -4,21 +4,12 @@ JSON loader, metrics without their timings."""
 from __future__ import annotations
 
 import json
-import os
-import sys
 from pathlib import Path
 from typing import Any
 
 import pytest
 
-# The suite's processes (the xdist workers, the CLI and pool subprocesses, the notebook's kernel) each
-# import the package afresh: where PYTHONDONTWRITEBYTECODE is set (some sandboxes set it), every one of
-# them compiled every module from source again. This run and its children cache the bytecode beside
-# the sources (git ignores __pycache__), as numba caches its kernels there.
-sys.dont_write_bytecode = False
-os.environ.pop("PYTHONDONTWRITEBYTECODE", None)
-
-from irp6_mj.cli.setup import process_settings  # noqa: E402  (after the bytecode setting)
+from irp6_mj.cli.setup import process_settings
 
 process_settings()  # what the irp6 command sets (MUJOCO_GL=egl, one BLAS thread), before mujoco loads
 

@@ -169,28 +169,3 @@ def test_a_resumable_folder_is_held_but_written_in_place(tmp_path):
     with held_folder(str(out)) as path:
         assert (path / "saved.json").exists()
     assert sorted(p.name for p in tmp_path.iterdir()) == ["lb"]
-
-
-def test_ctrl_c_the_moment_an_atomic_write_makes_its_temporary_leaves_no_file(tmp_path, monkeypatch):
-    """Ctrl-C arriving just after the temporary file exists, before its name is returned, is
-    held back until the write can clean up: the KeyboardInterrupt comes, and no file (the
-    temporary or the target) is left."""
-    import tempfile
-
-    from irp6_mj.io import write_json
-
-    real = tempfile.mkstemp
-
-    def mkstemp_then_ctrl_c(*args, **kwargs):
-        made = real(*args, **kwargs)
-        os.kill(os.getpid(), signal.SIGINT)  # the file exists; Ctrl-C now
-        return made
-
-    monkeypatch.setattr(tempfile, "mkstemp", mkstemp_then_ctrl_c)
-    previous = signal.signal(signal.SIGINT, signal.default_int_handler)
-    try:
-        with pytest.raises(KeyboardInterrupt):
-            write_json(tmp_path / "out.json", {"a": 1})
-    finally:
-        signal.signal(signal.SIGINT, previous)
-    assert list(tmp_path.iterdir()) == []

@@ -7,6 +7,9 @@ import gc
 from collections.abc import Iterator
 from contextlib import contextmanager
 
+_freezing = [False]
+"""Whether a :func:`frozen_heap` block froze the heap (and will give it back)."""
+
 
 @contextmanager
 def frozen_heap() -> Iterator[None]:
@@ -14,20 +17,28 @@ def frozen_heap() -> Iterator[None]:
     runs (:func:`gc.freeze`), so that each timed piece's :func:`settle_heap` scans only what
     was made since the last one (a full collection with numba's kernels loaded takes
     40-60 ms, more than a whole quick run of a controller); the objects go back to the
-    collector on exit (:func:`gc.unfreeze`), whatever the block raised.
+    collector on exit (:func:`gc.unfreeze`), whatever the block raised. Objects that become
+    cyclic garbage after they were frozen are freed only then. Where the process had frozen
+    objects of its own (or within another such block) the collector is left as it is: each
+    timed piece then runs a full collection.
     """
-    gc.collect()
-    gc.freeze()
+    owner = not _freezing[0] and gc.get_freeze_count() == 0
+    if owner:
+        gc.collect()
+        gc.freeze()
+        _freezing[0] = True
     try:
         yield
     finally:
-        gc.unfreeze()
+        if owner:
+            _freezing[0] = False
+            gc.unfreeze()
 
 
 def settle_heap() -> None:
     """Collect garbage before a timed piece, so that no collection of earlier garbage falls
-    inside it; within :func:`frozen_heap`, also freeze what survives (the next call scans
-    only newer objects)."""
+    inside it; within a :func:`frozen_heap` block that froze the heap, also freeze what
+    survives (the next call scans only newer objects)."""
     gc.collect()
-    if gc.get_freeze_count() > 0:
+    if _freezing[0]:
         gc.freeze()
