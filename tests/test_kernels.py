@@ -191,3 +191,14 @@ def test_first_input_is_the_previous_input_plus_the_first_increment_within_the_t
     # NaN stays NaN (as np.maximum / np.minimum keep it); a sum of -0.0 and -0.0 stays -0.0
     u = kernels.first_input(tau[:2], np.array([np.nan, -0.0]), np.array([0.0, -0.0]))
     assert np.isnan(u[0]) and u[1] == 0.0 and np.signbit(u[1])
+
+
+def test_rows_of_another_width_than_z_are_refused():
+    """The working-set plan copies the rows element by element: rows with fewer or more
+    columns than z has entries raise instead of being read past their end."""
+    L, z0 = np.eye(3), np.zeros(3)
+    lo, hi = -np.ones(3 + 3 + 4), np.ones(3 + 3 + 4)
+    work = (np.empty(3), np.empty(3))
+    for A1, A2 in ((np.ones((3, 2)), np.ones((4, 3))), (np.ones((3, 3)), np.ones((4, 4)))):
+        with pytest.raises(ValueError, match="one column per entry of z0"):
+            kernels.equality_plan(L, z0, input_rows(A1), A2, lo, hi, np.array([3]), np.array([1.0]), *work)

@@ -144,6 +144,8 @@ def equality_plan(L: np.ndarray, z0: np.ndarray, A1: np.ndarray, A2: np.ndarray,
     Writes ``z`` (nU,) and ``lam[:m]`` = mu; False if the rows are dependent, too many or
     held at an infinite bound."""
     nU, m1 = z0.size, A1.shape[0]
+    if A1.shape[1] != nU or A2.shape[1] != nU:  # the rows are copied element by element: no shape check below
+        raise ValueError("equality_plan: A1 and A2 need one column per entry of z0")
     m = rows.size
     if m > nU:
         return False
