@@ -68,7 +68,7 @@ class _NumbaNotice:
             def on_start(self, ev: Any) -> None:
                 if not notice.said:
                     notice.said = True
-                    print("irp6: numba is compiling the MPC kernels (once: about 15 s, then cached)",
+                    print("irp6: numba is compiling the MPC kernels (once, then cached: about 5 s, 15 s with a time-varying model)",
                           file=sys.stderr, flush=True)  # fmt: skip
 
             def on_end(self, ev: Any) -> None:
