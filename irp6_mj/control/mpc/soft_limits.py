@@ -170,8 +170,8 @@ def relaxed_qp(qp: CondensedQp, relax: np.ndarray) -> CondensedQp:
     whole horizon: a joint outside its range may stay where it is, never go further out."""
     out = qp.output_rows
     upper, lower = qp.upper.copy(), qp.lower.copy()
-    upper[out] += np.tile(relax[0], qp.Np)
-    lower[out] -= np.tile(relax[1], qp.Np)
+    upper[out].reshape(qp.Np, qp.n)[:] += relax[0]  # in place through a view: each step p, each joint
+    lower[out].reshape(qp.Np, qp.n)[:] -= relax[1]
     return qp._replace(lower=lower, upper=upper)
 
 
