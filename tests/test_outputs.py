@@ -123,7 +123,10 @@ def test_ctrl_c_and_sigterm_during_a_run_leave_one_complete_result(tmp_path, cap
     the folder holds the previous run's files, whole; a run not interrupted replaced it."""
     out = tmp_path / "out"
     base = ["run", "--duration", "0.1", "--out", str(out)]
-    assert main([*base, "--controller", "ctc-pd"]) == 0
+    # The MPC first, whole: its kernels are compiled (or loaded) in this process before any
+    # interrupt, since a signal inside numba's compiler leaves that compilation unusable in the
+    # process (a command then ends anyway; this test's process goes on).
+    assert main([*base, "--controller", "mpc"]) == 0
     run_files = [MARKER, "metrics.json", "log.npz", "params.toml"]
     delays = [random.Random(1).uniform(0.0005, 0.08) for _ in range(12)]
     codes = _interrupted_runs(lambda i: [*base, "--controller", ("mpc", "ctc-pd")[i % 2]], [run_files], out, delays,
