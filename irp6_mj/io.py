@@ -16,6 +16,26 @@ from pathlib import Path
 from typing import Any
 
 
+def set_handlers(handlers: dict[int, Any]) -> None:
+    """Install each ``{signal: handler}``, all of them even if a signal comes meanwhile:
+    ``signal.signal`` first runs the handlers of pending signals, and one of them may raise
+    (Ctrl-C); the first such exception is raised once every handler is in place."""
+    raised: BaseException | None = None
+    for s, handler in handlers.items():
+        if handler is None:  # installed outside Python: it cannot be put back from here
+            continue
+        for attempt in range(3):  # a pending signal's handler runs once; a second signal, once more
+            try:
+                signal.signal(s, handler)
+                break
+            except BaseException as exc:  # noqa: BLE001 (raised again below, once every handler is in place)
+                raised = raised or exc
+                if isinstance(exc, (TypeError, ValueError)) or attempt == 2:  # a bad handler, not a signal
+                    raise
+    if raised is not None:
+        raise raised
+
+
 @contextmanager
 def signals_held() -> Iterator[None]:
     """SIGINT and SIGTERM held back while the block runs and delivered after it: for steps
@@ -57,14 +77,11 @@ def signals_held() -> Iterator[None]:
             signal.signal(s, note)  # a signal between two swaps reaches its own handler: the block does not run
         yield
     finally:
-        raised: BaseException | None = None
-        for s in sigs:  # signal.signal runs the handlers of pending signals first: retry until it is back
-            while True:
-                try:
-                    signal.signal(s, before[s])
-                    break
-                except BaseException as exc:  # noqa: BLE001 (raised again below, once every handler is back)
-                    raised = raised or exc
+        try:
+            set_handlers(before)
+            raised: BaseException | None = None
+        except BaseException as exc:  # noqa: BLE001 (raised again below, once the noted signals are delivered)
+            raised = exc
         order = sorted(dict.fromkeys(noted), key=lambda signum: before[signum] is not signal.SIG_DFL)
         for signum in order:  # each signal once; the ones that end the process first
             handler = before[signum]

@@ -93,3 +93,32 @@ def test_ctrl_c_the_moment_an_atomic_write_makes_its_temporary_leaves_no_file(tm
     finally:
         signal.signal(signal.SIGINT, previous)
     assert list(tmp_path.iterdir()) == []
+
+
+def test_set_handlers_puts_every_handler_in_place_though_a_pending_signal_raises(monkeypatch):
+    """signal.signal first runs the handlers of pending signals: one raising (Ctrl-C) on the
+    first install does not leave the other handlers out; the KeyboardInterrupt goes on
+    after. A bad handler is an error at once, not retried."""
+    from irp6_mj.io import set_handlers
+
+    saved = {s: signal.getsignal(s) for s in (signal.SIGINT, signal.SIGTERM)}
+    real, calls = signal.signal, []
+
+    def pending_ctrl_c_first(signum, handler):
+        calls.append(signum)
+        if len(calls) == 1:
+            raise KeyboardInterrupt  # what a pending Ctrl-C's handler does, before anything is changed
+        return real(signum, handler)
+
+    marks = {signal.SIGINT: lambda signum, frame: None, signal.SIGTERM: lambda signum, frame: None}
+    monkeypatch.setattr(signal, "signal", pending_ctrl_c_first)
+    try:
+        with pytest.raises(KeyboardInterrupt):
+            set_handlers(marks)
+        assert {s: signal.getsignal(s) for s in marks} == marks  # both in place
+        with pytest.raises(TypeError):
+            set_handlers({signal.SIGTERM: "not a handler"})
+    finally:
+        monkeypatch.setattr(signal, "signal", real)
+        set_handlers(saved)
+    assert {s: signal.getsignal(s) for s in saved} == saved

@@ -8,6 +8,7 @@ from __future__ import annotations
 import argparse
 import signal
 import sys
+import threading
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from pathlib import Path
@@ -15,6 +16,7 @@ from typing import Any
 
 from irp6_mj.cli.outputs import Terminated, check_target, clear_signals, note_signal
 from irp6_mj.errors import ParameterError
+from irp6_mj.io import set_handlers
 
 EXIT_BAD_INPUT = 2
 """Exit status of bad input (one line on stderr, no traceback)."""
@@ -41,16 +43,15 @@ def signals_raise() -> Iterator[None]:
     The previous handlers are restored after; outside the main thread the block runs unchanged.
     """
     clear_signals()
-    try:
-        previous = {s: signal.signal(s, _on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
-    except ValueError:  # not the main thread
+    if threading.current_thread() is not threading.main_thread():  # signal.signal works in the main thread only
         yield
         return
+    previous = {s: signal.getsignal(s) for s in (signal.SIGINT, signal.SIGTERM)}
     try:
+        set_handlers(dict.fromkeys(previous, _on_signal))  # a signal meanwhile raises here, inside the try
         yield
     finally:
-        for s, handler in previous.items():
-            signal.signal(s, handler)
+        set_handlers(previous)  # every one back, even if a signal comes while they are restored
 
 
 class Parser(argparse.ArgumentParser):
