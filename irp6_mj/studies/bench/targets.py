@@ -49,17 +49,14 @@ def target_ratios(bench: dict[str, Any]) -> dict[str, Any]:
     lin = bench.get("mpc_step_us_by_linearisation") or {}
     rounds = lin.get("rounds") or {}
 
-    def per_round(a: str, b: str, whole: float | None) -> tuple[float | None, list[float | None]]:
-        xs, ys = rounds.get(a) or [], rounds.get(b) or []
+    def per_round(a: str, b: str, whole: float | None, table: dict = rounds) -> tuple[float | None, list[float | None]]:
+        xs, ys = table.get(a) or [], table.get(b) or []
         ok = len(xs) == len(ys)  # one median of each per round
         pairs = [x / y for x, y in zip(xs, ys, strict=False) if ok and _positive(x) and _positive(y)]
         return (finite_median(pairs), finite_range(pairs)) if pairs else (whole, [None, None])
 
-    totals = bench.get("controller_time_ms_rounds") or {}
-    xs, ys = totals.get("hybrid") or [], totals.get("mpc") or []
-    pairs = [x / y for x, y in zip(xs, ys, strict=False) if len(xs) == len(ys) and _positive(x) and _positive(y)]
-    hybrid = (finite_median(pairs), finite_range(pairs)) if pairs else (
-        bench.get("hybrid_over_mpc_controller_time"), [None, None])  # fmt: skip
+    hybrid = per_round("hybrid", "mpc", bench.get("hybrid_over_mpc_controller_time"),
+                       bench.get("controller_time_ms_rounds") or {})  # fmt: skip
     fixed = get_path(lin, ("initial", "median"))
     over_daqp = per_round("initial", "daqp-warm", div(fixed, get_path(bench, ("peers", "daqp-warm", "median"))))
     successive = per_round("predicted", "initial", div(get_path(lin, ("predicted", "median")), fixed))

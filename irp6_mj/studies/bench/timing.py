@@ -154,6 +154,19 @@ def by_linearisation(controller: str, plant: Any, params: Any, repeats: int, dur
     return out
 
 
+def take_turns(loops: list[tuple[str, Any]], after: Callable[[str, int, int], None] | None = None) -> None:
+    """Step the ``(name, loop)`` closed loops in turn, :data:`LOCKSTEP_CHUNK` control steps
+    each, until every one is done; ``after(name, k0, k1)`` runs after each chunk (steps k0
+    to k1 of that loop). The heap is settled once before (:func:`settle_heap`)."""
+    settle_heap()
+    while not all(loop.done for _, loop in loops):
+        for name, loop in loops:
+            k0 = loop.k
+            loop.step(LOCKSTEP_CHUNK)
+            if after is not None:
+                after(name, k0, loop.k)
+
+
 def lockstep_rounds(plant: Any, params: Any, repeats: int, duration: float | None,
                     qps: list[Any]) -> dict[str, list[float]]:  # fmt: skip
     """Each round's median step time [us] of the MPC under each linearisation and of DAQP
@@ -175,16 +188,15 @@ def lockstep_rounds(plant: Any, params: Any, repeats: int, duration: float | Non
         loops = [(mode, bench_loop("mpc", plant, with_overrides(params, {"mpc.linearisation": mode}), duration))
                  for mode in LINEARISATION_MODES]  # fmt: skip
         solve, daqp_t = make_solver("daqp-warm", qps[0]), []
-        settle_heap()
-        while not all(loop.done for _, loop in loops):
-            for mode, loop in loops:
-                k0 = loop.k
-                loop.step(LOCKSTEP_CHUNK)
-                if mode == "initial":
-                    for qp in qps[k0 : loop.k]:
-                        t0 = clock()
-                        solve(qp)
-                        daqp_t.append(clock() - t0)
+
+        def daqp_after_fixed(mode: str, k0: int, k1: int, solve: Any = solve, daqp_t: list = daqp_t) -> None:
+            if mode == "initial":
+                for qp in qps[k0:k1]:
+                    t0 = clock()
+                    solve(qp)
+                    daqp_t.append(clock() - t0)
+
+        take_turns(loops, daqp_after_fixed)
         if r:
             for mode, loop in loops:
                 out[mode].append(1e6 * float(np.median(loop.log.compute_time)))
@@ -202,10 +214,7 @@ def lockstep_totals(names: tuple[str, ...], plant: Any, params: Any, repeats: in
     out: dict[str, list[float]] = {name: [] for name in names}
     for r in range(repeats + 1):
         loops = [(name, bench_loop(name, plant, params, duration)) for name in names]
-        settle_heap()
-        while not all(loop.done for _, loop in loops):
-            for _, loop in loops:
-                loop.step(LOCKSTEP_CHUNK)
+        take_turns(loops)
         if r:
             for name, loop in loops:
                 out[name].append(1e3 * float(np.sum(loop.log.compute_time)))
