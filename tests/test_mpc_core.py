@@ -279,3 +279,37 @@ def test_the_reference_field_names_its_choices():
     assert _params(reference="clipped").reference == "clipped"
     with pytest.raises(Exception, match=r"mpc\.reference must be one of \['desired', 'clipped'\]"):
         _params(reference="projected")
+
+
+def test_a_relaxed_plan_counts_as_a_step_whose_limits_could_not_all_be_kept(dyn):
+    """accept_plan counts a plan of the relaxed stage (the hard QP infeasible) in
+    least_violation_steps, as it counts a least-violation plan; a hard plan it does not."""
+    mpc = LinearMpc(dyn, 0.01, _params(), J)
+    for stage, counted in (("relaxed", 1), ("hard", 1), ("least violation", 2)):
+        sol = SoftSolution(np.zeros(6), np.zeros(2), True, "optimal", 1, stage, np.zeros(0))
+        mpc.accept_plan(sol, np.zeros(2))
+        assert mpc.diagnostics.least_violation_steps == counted, stage
+
+
+def test_the_desired_window_is_read_only(dyn):
+    """desired_window hands out the reference's q_d of steps k..k+Np, read-only (a caller
+    cannot change the reference through it)."""
+    mpc = LinearMpc(dyn, 0.01, _params(), J)
+    q_d = np.tile(np.arange(6.0), (20, 1))
+    mpc.set_reference(q_d)
+    w = mpc.desired_window(2)
+    np.testing.assert_array_equal(w, q_d[2:11, list(J)])
+    assert not w.flags.writeable
+    with pytest.raises(ValueError):
+        w[0, 0] = 1.0
+
+
+def test_last_relaxation_is_zero_before_any_step(dyn):
+    """Before its first step an engine has measured no joint outside its range."""
+    np.testing.assert_array_equal(build_mpc(dyn, 0.01, _params(), J).last_relaxation, np.zeros((2, 2)))
+
+
+def test_a_problem_handed_over_as_itself_is_the_one_solved(dyn):
+    """problem= takes an MpcProblem as it is (a function of the default problem is called)."""
+    own = LinearMpc(dyn, 0.01, _params(), J).default_problem()
+    assert LinearMpc(dyn, 0.01, _params(), J, problem=own).problem is own
