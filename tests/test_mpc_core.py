@@ -313,3 +313,13 @@ def test_a_problem_handed_over_as_itself_is_the_one_solved(dyn):
     """problem= takes an MpcProblem as it is (a function of the default problem is called)."""
     own = LinearMpc(dyn, 0.01, _params(), J).default_problem()
     assert LinearMpc(dyn, 0.01, _params(), J, problem=own).problem is own
+
+
+def test_the_desired_window_takes_joints_that_are_not_side_by_side(dyn):
+    """An MPC of joints 2 and 4 (the hybrid's pd_joints need not be the first ones): its
+    window holds those two joints' q_d, not a run of neighbouring columns."""
+    mpc = LinearMpc(dyn, 0.01, MpcParams(Np=8, Nu=3, psi=(1000.0, 1000.0), lam=(1e-4, 1e-4), T_ref=0.0).validated((1, 3)),
+                    (1, 3))  # fmt: skip
+    q_d = np.tile(np.arange(6.0), (20, 1))
+    mpc.set_reference(q_d)
+    np.testing.assert_array_equal(mpc.desired_window(0), q_d[0:9, [1, 3]])
