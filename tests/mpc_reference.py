@@ -162,7 +162,10 @@ def step_qp_by_hand(mpc, seen):
     J, model = mpc.joints, mpc.last_model
     Minv = model.Minv  # per horizon step
     free = free_response_by_hand(mpc, seen)
-    q_ref = reference_trajectory(mpc.desired_window(k), q[J], mpc.alpha)
+    start = q[J]  # the filter's start: the measured position, projected onto Table 1 by default
+    if mpc.params.problem.reference == "clipped":
+        start = np.minimum(np.maximum(start, mpc.q_min), mpc.q_max)
+    q_ref = reference_trajectory(mpc.desired_window(k), start, mpc.alpha)
     return condensed_qp_by_hand(increment_response(Minv, mpc.Ts, mpc.Nu), free.q, q_ref, u_prev, psi=mpc.psi,
                                 lam=mpc.lam, tau_max=mpc.tau_max, du_max=mpc.du_max, q_min=mpc.q_min,
                                 q_max=mpc.q_max)  # fmt: skip

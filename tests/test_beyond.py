@@ -146,6 +146,34 @@ def test_acceptance_table_from_planted_rows():
     assert c["best_penalty_tracking_rad"] == 0.01 and c["tracking_ratio"] == pytest.approx(1.05) and c["passes"]
 
 
+def test_acceptance_holds_the_exact_form_to_the_best_penalty_that_keeps_the_limits():
+    """(b) against the best fixed penalty that itself meets (a) (within 1 mrad after entry,
+    no fallback): the penalty that tracks best by crossing 50 mrad is not the comparison
+    (its ratio is kept as tracking_ratio_all and printed beside); where no penalty keeps the
+    limits, the best of all is."""
+    cell = {"scenario": "paper", "controller": "mpc", "linearisation": "initial", "coupling": None, "T_ref": 0.0,
+            "psi_scale": 10.0}  # fmt: skip
+    exact = {**cell, "form": "exact", "violation_tol": 1e-5, "violation_after_entry_rad": 3e-4, "tracking_rad": 0.105,
+             "qp_fallbacks": 0}  # fmt: skip
+
+    def penalty(pen: float, track: float, viol: float, fb: int = 0) -> dict:
+        return {**cell, "form": "penalty", "slack_penalty": pen, "tracking_rad": track, "violation_after_entry_rad": viol,
+                "qp_fallbacks": fb}  # fmt: skip
+
+    rows = [exact, penalty(1e5, 0.07, 0.05), penalty(1e6, 0.08, 2e-4, fb=1), penalty(1e7, 0.1, 9e-4),
+            penalty(1e8, 0.12, 1e-4)]  # fmt: skip
+    (c,) = acceptance_cells(rows)
+    assert c["best_penalty_tracking_rad"] == 0.07 and c["limit_keeping_penalty_tracking_rad"] == 0.1
+    assert c["tracking_ratio"] == pytest.approx(1.05) and c["tracking_ratio_all"] == pytest.approx(1.5)
+    assert c["passes"]
+    assert "| mpc | initial | 0.3; x1.05 (x1.50 to all penalties) | yes |" in "\n".join(acceptance_markdown(rows))
+    crossing = [exact] + [penalty(p, 0.1, 0.05) for p in (1e5, 1e6)]  # no penalty keeps (a): the best of all
+    (c,) = acceptance_cells(crossing)
+    assert np.isnan(c["limit_keeping_penalty_tracking_rad"]) and c["tracking_ratio"] == pytest.approx(1.05)
+    (c,) = acceptance_cells([exact, penalty(1e7, 0.09, 0.0)])  # x1.17 against a limit-keeping penalty: fails
+    assert not c["passes"] and c["tracking_ratio"] == c["tracking_ratio_all"] == pytest.approx(0.105 / 0.09)
+
+
 def test_acceptance_grid_runs_each_cell():
     """One row per form and value in a cell: the exact form at each violation_tol, the
     fixed penalty at each slack_penalty; the MPC's joints judged, with the tracking score."""

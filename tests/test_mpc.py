@@ -248,15 +248,16 @@ def test_mpc_respects_torque_and_increment_bounds():
 
 
 def test_offset_free_tracking_ends_at_the_goal():
-    """With the disturbance estimate the MPC settles on every goal inside Table 1 (the
-    paper's q_g(3) = -pi/2 lies outside: joint 3 stays at its limit instead)."""
+    """With the disturbance estimate the MPC settles on every goal projected onto Table 1
+    (the reference it tracks by default): on the goal itself where it lies inside, on the
+    limit for the paper's q_g(3) = -pi/2, which lies outside."""
     sc = replace(get_scenario("paper"), name="paper-long", duration=8.0)
     res = run("mpc", sc)
     inside = (sc.q_goal >= PAPER.q_min) & (sc.q_goal <= PAPER.q_max)
     np.testing.assert_array_equal(inside, [True, True, False, True, True, True])
-    final = np.abs(sc.q_goal - res.log.q_final)
-    assert np.all(final[inside] < 1e-3), final
-    np.testing.assert_allclose(res.log.q_final[2], PAPER.q_min[2], atol=1e-4)
+    final = np.abs(np.clip(sc.q_goal, PAPER.q_min, PAPER.q_max) - res.log.q_final)
+    assert np.all(final < 1e-3), final
+    assert res.log.q_final[2] >= PAPER.q_min[2] - 1e-4  # at its limit from inside
     off = run("mpc", sc, ControllerSet(mpc=MpcParams(disturbance_gain=0.0)))
     assert np.max(np.abs(sc.q_goal - off.log.q_final)[inside]) > 10 * np.max(final[inside])
 
@@ -278,11 +279,12 @@ def test_limits_hold_after_entry_at_any_tracking_pressure(scenario):
 
 
 def test_fixed_penalty_crosses_limits_the_exact_form_keeps():
-    """The classic soft limits (slack_penalty 1e5) at T_ref = 0: joint 2 leaves its range
-    after entry by centimetres; the exact form keeps it to round-off."""
+    """The classic soft limits (slack_penalty 1e5) at T_ref = 0 and psi x10: joint 2 leaves
+    its range after entry by centimetres; the exact form keeps it to round-off."""
     base = parameter_set("paper")
-    pen = run("mpc", "paper", with_overrides(base, {"mpc.T_ref": 0.0, "mpc.soft_limits": "penalty"}))
-    exact = run("mpc", "paper", with_overrides(base, {"mpc.T_ref": 0.0}))
+    psi = (10.0 * np.asarray(base.mpc.psi)).tolist()
+    pen = run("mpc", "paper", with_overrides(base, {"mpc.T_ref": 0.0, "mpc.psi": psi, "mpc.soft_limits": "penalty"}))
+    exact = run("mpc", "paper", with_overrides(base, {"mpc.T_ref": 0.0, "mpc.psi": psi}))
     assert _after_entry(pen.log.q)[1] > 0.05
     assert _after_entry(exact.log.q)[1] < 1e-3
 
@@ -336,8 +338,8 @@ def test_fallback_is_the_shifted_plan_clipped_to_both_bounds(dyn, engine):
 
 
 def test_reference_is_padded_with_its_last_sample(dyn):
-    ps = with_overrides(parameter_set("paper"), {"mpc.linearisation": "predicted"})
-    mpc = MpcController(dyn, ps.Ts, ps.mpc).mpc
+    ps = with_overrides(parameter_set("paper"), {"mpc.linearisation": "predicted", "mpc.reference": "desired"})
+    mpc = MpcController(dyn, ps.Ts, ps.mpc).mpc  # q_d as given (the random one leaves Table 1)
     rng = np.random.default_rng(3)
     q_d, qd_d = rng.standard_normal((7, 6)), rng.standard_normal((7, 6))
     mpc.set_reference(q_d, qd_d)

@@ -274,6 +274,59 @@ def test_a_clipped_reference_is_the_desired_reference_projected_onto_table_1(dyn
     assert np.abs(np.subtract(plans[0], plans[2])).max() > 1e-3
 
 
+@pytest.mark.parametrize("linearisation", ["initial", "current", "predicted"])
+def test_a_clipped_reference_starts_its_filter_from_the_measured_position_projected_onto_table_1(dyn, linearisation):
+    """q_ref(k+p) = q_d(k+p) - alpha^p (q_d(k) - clip(q(k))) with reference = "clipped"
+    (T_ref > 0, joint 4 outside its range, joint 5 inside): the same first plan as the
+    "desired" engine given the clipped q_d with q_d(k) moved by q - clip(q), which makes
+    its filter read clip(q); and another plan than the filter started at q (not vacuous)."""
+    q, qd = _state()
+    q[3], q[4], qd[3:5] = PAPER.q_max[3] + 0.002, 0.2, 0.0  # joint 4 just outside above, at rest
+    T = 12
+    q_d = np.tile(q, (T, 1))
+    q_d[:, 3] = np.linspace(PAPER.q_max[3] - 0.002, PAPER.q_max[3] - 0.001, T)
+    q_d[:, 4] = 0.2
+    J_ = list(J)
+    start = np.clip(q[J_], PAPER.q_min[J_], PAPER.q_max[J_])
+    np.testing.assert_array_equal(start, [PAPER.q_max[3], 0.2])
+    moved = q_d.copy()
+    moved[0, J_] += q[J_] - start  # the "desired" filter then reads q_d(k) - q = q_d(k) - clip(q)
+    plans = []
+    for reference, ref_q in (("clipped", q_d), ("desired", moved), ("desired", q_d)):
+        mpc = build_mpc(dyn, 0.01, _params(linearisation=linearisation, reference=reference, T_ref=0.05), J)
+        mpc.set_reference(ref_q, np.zeros((T, 6)))
+        mpc.reset_state(np.zeros(2))
+        mpc.step(0, q, qd)
+        plans.append(mpc.plan.copy())  # the whole plan (its first input may sit on eq. 5)
+        if reference == "clipped":
+            np.testing.assert_array_equal(mpc.filter_start(q[J_]), start)
+    np.testing.assert_allclose(plans[0], plans[1], rtol=0, atol=1e-9)
+    assert np.abs(plans[0] - plans[2]).max() > 1e-3, np.abs(plans[0] - plans[2]).max()
+
+
+@pytest.mark.parametrize("linearisation", ["initial", "current"])
+def test_the_tolerance_goes_only_to_a_joint_that_has_not_been_inside_its_range(dyn, linearisation):
+    """tolerance_joints: outside now and not inside since the run began. Joint 4 starts
+    outside (granted), enters, then lies outside again (not granted); joint 5 is inside
+    throughout (never granted); reset_state starts a new run (granted again)."""
+    q, qd = _state()
+    mpc = build_mpc(dyn, 0.01, _params(linearisation=linearisation), J)
+    T = 12
+    mpc.set_reference(np.tile(q, (T, 1)), np.zeros((T, 6)))
+    mpc.reset_state(np.zeros(2))
+    out, inside = PAPER.q_max[3] + 0.01, PAPER.q_max[3] - 0.01
+    seen = []
+    for k, q4 in enumerate((out, out, inside, out)):
+        q[3] = q4
+        mpc.step(k, q, qd)
+        seen.append(mpc.tolerance_joints.tolist())
+    assert seen == [[True, False], [True, False], [False, False], [False, False]]
+    mpc.reset_state(np.zeros(2))
+    q[3] = out
+    mpc.step(0, q, qd)
+    assert mpc.tolerance_joints.tolist() == [True, False]
+
+
 def test_the_reference_field_names_its_choices():
     """MpcParams.reference accepts "desired" and "clipped" and refuses anything else in one line naming the key."""
     assert _params(reference="clipped").reference == "clipped"
@@ -294,7 +347,7 @@ def test_a_relaxed_plan_counts_as_a_step_whose_limits_could_not_all_be_kept(dyn)
 def test_the_desired_window_is_read_only(dyn):
     """desired_window hands out the reference's q_d of steps k..k+Np, read-only (a caller
     cannot change the reference through it)."""
-    mpc = LinearMpc(dyn, 0.01, _params(), J)
+    mpc = LinearMpc(dyn, 0.01, _params(reference="desired"), J)  # q_d as given (beyond Table 1 here)
     q_d = np.tile(np.arange(6.0), (20, 1))
     mpc.set_reference(q_d)
     w = mpc.desired_window(2)
@@ -318,8 +371,8 @@ def test_a_problem_handed_over_as_itself_is_the_one_solved(dyn):
 def test_the_desired_window_takes_joints_that_are_not_side_by_side(dyn):
     """An MPC of joints 2 and 4 (the hybrid's pd_joints need not be the first ones): its
     window holds those two joints' q_d, not a run of neighbouring columns."""
-    mpc = LinearMpc(dyn, 0.01, MpcParams(Np=8, Nu=3, psi=(1000.0, 1000.0), lam=(1e-4, 1e-4), T_ref=0.0).validated((1, 3)),
-                    (1, 3))  # fmt: skip
+    p = MpcParams(Np=8, Nu=3, psi=(1000.0, 1000.0), lam=(1e-4, 1e-4), T_ref=0.0, reference="desired")  # q_d as given
+    mpc = LinearMpc(dyn, 0.01, p.validated((1, 3)), (1, 3))
     q_d = np.tile(np.arange(6.0), (20, 1))
     mpc.set_reference(q_d)
     np.testing.assert_array_equal(mpc.desired_window(0), q_d[0:9, [1, 3]])

@@ -129,8 +129,10 @@ TS = 0.01
 
 
 def _engine(dyn: MujocoDynamics, mode: str = "current", known_torque: bool = False) -> VaryingModelMpc:
-    """A freshly built engine on joints 4-5 (Np = 8, Nu = 3), no reset_state called."""
-    p = MpcParams(Np=8, Nu=3, psi=(1000.0, 1000.0), lam=(1e-4, 1e-4), T_ref=0.0, linearisation=mode)
+    """A freshly built engine on joints 4-5 (Np = 8, Nu = 3), no reset_state called, that
+    tracks q_d as given (the goals here lie beyond the range, to press on the limit rows)."""
+    p = MpcParams(Np=8, Nu=3, psi=(1000.0, 1000.0), lam=(1e-4, 1e-4), T_ref=0.0, linearisation=mode,
+                  reference="desired")  # fmt: skip
     mpc = build_mpc(dyn, TS, p.validated(tuple(J), "mpc"), J, known_torque=known_torque)
     assert isinstance(mpc, VaryingModelMpc)
     return mpc

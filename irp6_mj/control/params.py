@@ -55,8 +55,10 @@ LINEARISATIONS = ("initial", "current", "predicted")
 SOFT_LIMITS = ("exact", "penalty")
 """How the MPC treats its output limits (:mod:`irp6_mj.control.mpc.soft_limits`)."""
 REFERENCES = ("desired", "clipped")
-"""What the MPC's tracking cost follows (``MpcParams.reference``): ``"desired"``, q_d as the
-trajectory gives it (the paper's); ``"clipped"``, q_d projected onto Table 1."""
+"""What the MPC's tracking cost follows (``MpcParams.reference``): ``"clipped"`` (the
+default), q_d projected onto Table 1 and the reference trajectory started from the
+measured positions projected onto it; ``"desired"``, q_d as the trajectory gives it and
+the reference trajectory started where the joints stand (the paper's)."""
 COUPLINGS = ("estimated", "predicted")
 """How the hybrid's MPC sees its coupling to the PD joints (:class:`HybridParams`)."""
 
@@ -128,11 +130,13 @@ class MpcParams:
             >= 1e-5 (the default: ten times the least-violation stage's accuracy). A joint
             inside its range that must cross gets at most the default: a larger tolerance
             there is a budget for crossing that the tracking spends in full.
-        reference: what the tracking cost follows (:data:`REFERENCES`): ``"desired"``
-            (default, the paper's) q_d as given; ``"clipped"`` each MPC joint's q_d projected
-            onto its Table 1 range, so a goal
-            beyond the range does not press the plan against the limit rows
-            (docs/reading-the-paper.md, Reading 24).
+        reference: what the tracking cost follows (:data:`REFERENCES`): ``"clipped"``
+            (default) each MPC joint's q_d projected onto its Table 1 range and the
+            reference trajectory started from its measured position projected onto it,
+            so a goal beyond the range does not press the plan against the limit rows
+            and a joint outside is led back from its limit; ``"desired"`` (the paper's)
+            q_d as given, started where the joint stands (docs/reading-the-paper.md,
+            Reading 24).
         disturbance_gain: gain g of the input-disturbance estimator in [0, 1]: d += g x
             (one-step residual torque); 1 is dead-beat, 0 disables offset-free tracking.
         linearisation: where M, N, G, F of the prediction model are taken: ``"initial"``
@@ -155,7 +159,7 @@ class MpcParams:
     slack_penalty: float = 1e5
     slack_quadratic: float = 1e3
     violation_tol: float = DEFAULT_VIOLATION_TOL
-    reference: str = "desired"
+    reference: str = "clipped"
     disturbance_gain: float = 1.0
     linearisation: str = "initial"
     linearisation_points: int = 4

@@ -13,7 +13,10 @@ predicted), a cell passes when, for every ``violation_tol`` of :data:`ACCEPT_VIO
 (b) the tracking score (metrics.json's ``tracking_clipped_rad``,
     :func:`~irp6_mj.simulation.metrics.clipped_tracking`) is at most
     :data:`ACCEPT_TRACKING_RATIO` times the best of the fixed penalties
-    :data:`ACCEPT_PENALTIES` in that cell.
+    :data:`ACCEPT_PENALTIES` in that cell that themselves meet (a) (the best of all of
+    them where none does): a penalty that buys its tracking by leaving a joint outside its
+    range does not track at the same limits (docs/reading-the-paper.md, Reading 24). The
+    ratio to the best of all of them is kept beside it (``tracking_ratio_all``).
 
 :func:`acceptance_grid` runs it, :func:`acceptance_markdown` renders it for REPRODUCTION.md.
 """
@@ -163,11 +166,17 @@ def _row(metrics: dict[str, Any], joints: np.ndarray) -> dict[str, Any]:
             "status": metrics["status"]}  # fmt: skip
 
 
+def _keeps_limits(runs: list[dict[str, Any]]) -> bool:
+    """(a) of the module docstring over ``runs``: no fallback, and every joint within
+    :data:`ACCEPT_LIMIT_RAD` of its range after its first entry."""
+    return all(r["violation_after_entry_rad"] <= ACCEPT_LIMIT_RAD and r["qp_fallbacks"] == 0 for r in runs)
+
+
 def acceptance_cells(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
     """The rows of :func:`acceptance_grid` judged per cell (scenario, variant, T_ref, psi
     scale): the exact form's worst violation, fallbacks and tracking over its
-    ``violation_tol`` runs, the best fixed penalty's tracking, and whether (a) and (b) of
-    the module docstring hold."""
+    ``violation_tol`` runs, the best fixed penalty's tracking (of all, and of those that
+    keep (a)), the ratios to them, and whether (a) and (b) of the module docstring hold."""
     keys: dict[tuple, dict[str, Any]] = {}
     for r in rows:
         k = (r["scenario"], r["controller"], r["linearisation"], r.get("coupling"), r["T_ref"], r["psi_scale"])
@@ -179,13 +188,16 @@ def acceptance_cells(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
         fb = sum(r["qp_fallbacks"] for r in exact)
         track = max((r["tracking_rad"] for r in exact), default=float("nan"))
         best = min((r["tracking_rad"] for r in penalty), default=float("nan"))
-        ratio = track / best if penalty else float("nan")
-        limits_ok = viol <= ACCEPT_LIMIT_RAD and fb == 0
+        kept = [r["tracking_rad"] for r in penalty if _keeps_limits([r])]
+        held_to = min(kept) if kept else best  # (b)'s comparison: the best penalty that keeps (a)
+        ratio = track / held_to if penalty else float("nan")
         tracking_ok = bool(ratio <= ACCEPT_TRACKING_RATIO) if penalty else True
         out.append({"scenario": scenario, "controller": controller, "linearisation": lin, "coupling": coupling,
                     "T_ref": T_ref, "psi_scale": scale, "violation_after_entry_rad": viol, "qp_fallbacks": fb,
-                    "tracking_rad": track, "best_penalty_tracking_rad": best, "tracking_ratio": ratio,
-                    "passes": limits_ok and tracking_ok})  # fmt: skip
+                    "tracking_rad": track, "best_penalty_tracking_rad": best,
+                    "limit_keeping_penalty_tracking_rad": min(kept) if kept else float("nan"), "tracking_ratio": ratio,
+                    "tracking_ratio_all": track / best if penalty else float("nan"),
+                    "passes": _keeps_limits(exact) and tracking_ok})  # fmt: skip
     return out
 
 
@@ -198,6 +210,7 @@ def _table_cell(samples: list[list[dict[str, Any]]]) -> str:
 
     viol = [1e3 * max(c["violation_after_entry_rad"] for c in s) for s in samples]
     ratio = [max(c["tracking_ratio"] for c in s) for s in samples]
+    ratio_all = [max(c["tracking_ratio_all"] for c in s) for s in samples]
     fb = [sum(c["qp_fallbacks"] for c in s) for s in samples]
     bad = [sum(1 for c in s if not c["passes"]) for s in samples]
     n = len(samples[0])
@@ -207,6 +220,8 @@ def _table_cell(samples: list[list[dict[str, Any]]]) -> str:
 
     text = ("0" if set(viol) == {0.0} else num(viol, "{:.3g}")) + (
         f"; x{num(ratio, '{:.2f}')}" if all(np.isfinite(ratio)) else "")  # fmt: skip
+    if all(np.isfinite(ratio_all)) and num(ratio_all, "{:.2f}") != num(ratio, "{:.2f}"):
+        text += f" (x{num(ratio_all, '{:.2f}')} to all penalties)"
     text += f", {num(fb, '{:d}')} fallbacks" if any(fb) else ""
     if len(set(bad)) == 1:
         return text + (f" ({bad[0]} of {n} fail)" if bad[0] else "")
@@ -247,7 +262,10 @@ def acceptance_markdown(rows: list[dict[str, Any]], members: list[list[dict[str,
         "largest violation of Table 1 after first entry over those runs and every joint the MPC controls (goals "
         "beyond the range included), in mrad; then the largest ratio of the tracking score (metrics.json's "
         "`tracking_clipped_rad`: the RMS over joints of each joint's RMS error against the reference clipped to "
-        "Table 1, at least 1 mrad each) to the best fixed penalty's in {" + ", ".join(f"{p:g}" for p in pens) + "}. "
+        "Table 1, at least 1 mrad each) to the best fixed penalty's in {" + ", ".join(f"{p:g}" for p in pens) + "} "
+        f"that itself stays within {1e3 * ACCEPT_LIMIT_RAD:g} mrad after entry with no fallback (the best of all four "
+        "where none does; the ratio to the best of all four in parentheses where it differs: the lowest penalties buy "
+        "their tracking at high weights by leaving a joint outside its range, docs/reading-the-paper.md, Reading 24). "
         f"A cell fails above {1e3 * ACCEPT_LIMIT_RAD:g} mrad, with a QP fallback, or above x{ACCEPT_TRACKING_RATIO:g}. "
         "The hybrid's closed loop, with joints 2-3 switching between their torque limits, amplifies differences of "
         "round-off size (docs/reading-the-paper.md, Reading 25)"

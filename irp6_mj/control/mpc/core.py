@@ -136,6 +136,8 @@ class LinearMpc:
         self.diagnostics = MpcDiagnostics(np.zeros(n), np.zeros(n))
         self.last_status = ""
         self._q_now = np.zeros(n)  # the controlled joints' positions at the last step [rad]
+        self._entry_pending = np.ones(n, dtype=bool)  # not inside their range since the run began
+        self._entering = True  # some joint's entry is pending
         self.last_solution: SoftSolution | None = None
         """The last step's plan (None after a fallback or a skipped step)."""
         self.plan = np.zeros(self.nU)
@@ -159,12 +161,13 @@ class LinearMpc:
         """Desired positions (and velocities) of all six joints at steps 0, 1, ... (T, 6);
         the last sample is held beyond T.
 
-        With ``MpcParams.reference = "clipped"`` the controlled joints' desired positions
-        are projected onto their Table 1 ranges (the velocities stay as given: the engines
-        read desired velocities only of the joints they do not drive). The cost then tracks
-        the nearest reference the output limits allow, so a goal beyond a joint's range
-        does not press the plan against the limit rows (docs/reading-the-paper.md,
-        Reading 24).
+        With ``MpcParams.reference = "clipped"`` (the default) the controlled joints'
+        desired positions are projected onto their Table 1 ranges (the velocities stay as
+        given: the engines read desired velocities only of the joints they do not drive),
+        and the reference trajectory starts from the measured positions projected the same
+        way (:meth:`filter_start`). The cost then tracks the nearest reference the output
+        limits allow, so a goal beyond a joint's range does not press the plan against the
+        limit rows (docs/reading-the-paper.md, Reading 24).
 
         .. math:: q_d^{MPC}(k) = \\min(\\max(q_d(k), q_{min}), q_{max})
         """
@@ -193,6 +196,42 @@ class LinearMpc:
         (:func:`~irp6_mj.control.mpc.soft_limits.solve_relaxed`)."""
         return relaxation(self._q_now, self.q_min, self.q_max)
 
+    def filter_start(self, q: np.ndarray) -> np.ndarray:
+        """Where the reference trajectory starts (the q of
+        :func:`~irp6_mj.control.mpc.condensed.reference_trajectory`) for the controlled
+        joints' measured positions ``q`` [rad], (n,): ``q`` itself, or with
+        ``MpcParams.reference = "clipped"`` its projection onto Table 1, so that a joint
+        outside its range is led back to it from its limit rather than from where it
+        stands (docs/reading-the-paper.md, Reading 24).
+
+        .. math:: q_{start}(k) = \\min(\\max(q(k), q_{min}), q_{max})
+        """
+        if self.params.problem.reference == "clipped":
+            return np.clip(q, self.q_min, self.q_max)
+        return q
+
+    @property
+    def tolerance_joints(self) -> np.ndarray:
+        """The joints ``MpcParams.violation_tol`` is granted to in the least-violation
+        stages (:func:`~irp6_mj.control.mpc.soft_limits.solve_relaxed`), (n,) bool: those
+        outside their range at the last step that have not been inside it since the run
+        began. A joint that has entered its range and crossed again is held to its least
+        violation (docs/reading-the-paper.md, Reading 24)."""
+        return (self.last_relaxation.max(axis=0) > 0.0) & self._entry_pending
+
+    def _measured(self, q: np.ndarray) -> None:
+        """Take the controlled joints' measured positions ``q`` [rad], (n,), of this step."""
+        self._q_now = q
+        if self._entering:  # a joint inside its range now has entered it
+            pending = self._entry_pending
+            pending &= (q > self.q_max) | (q < self.q_min)
+            self._entering = bool(pending.any())
+
+    def _restart_entry(self) -> None:
+        """A new run: no joint has been inside its range yet (:attr:`tolerance_joints`)."""
+        self._entry_pending[:] = True
+        self._entering = True
+
     def desired_window(self, k: int) -> np.ndarray:
         """q_d of the controlled joints at steps k..k+Np [rad], (Np + 1, n), read-only (a
         view of the reference where the joints are contiguous)."""
@@ -220,6 +259,8 @@ class LinearMpc:
         ``old`` (and, between engines that keep them, the last step's model and plan)."""
         self.reset_state(old.u_prev, old.qd_prev, old.d)
         self.stats, self.inject, self.diagnostics = old.stats, old.inject, old.diagnostics
+        self._entry_pending[:] = old._entry_pending
+        self._entering = bool(self._entry_pending.any())
 
     def reset_diagnostics(self) -> None:
         """Start a new :class:`MpcDiagnostics` record (a new run)."""

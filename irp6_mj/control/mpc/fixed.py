@@ -138,6 +138,13 @@ class FixedModelMpc(LinearMpc):
         self._have_prev = False
         self._pre = np.zeros((1, nlin))
         self._chunk0 = 0
+        # A filter start other than q (MpcParams.reference = "clipped", LinearMpc.filter_start) is q_d(k) moved
+        # by q - q_start in the window (the reference trajectory reads q_d(k) - q_start): its terms of w, per
+        # unit of q - q_start, from the same map as the window's.
+        self._moves_start = params.problem.reference == "clipped"
+        nw1 = (Np + 1) * n
+        unit = np.eye(n, nw1)  # window row 0, joint by joint
+        self._start_terms = np.ascontiguousarray(self._window_terms(unit, constant=False).T)
         self._reference_changed()
         self.reset_state(np.zeros(n))
         self._row_qp(0)  # the backends for the input rows alone, and for every row
@@ -160,14 +167,21 @@ class FixedModelMpc(LinearMpc):
         ks = np.arange(k0, k1)
         ref = self._ref.q[:, self.joints]
         win = ref[ks[:, None] + np.arange(Np + 1)].reshape(ks.size, (Np + 1) * n)  # q_d(k..k+Np)
-        zr = win @ self._Kwin.T + self._z0c  # (m, nU): z0's reference term
-        cz = zr @ self.Cc.T + win @ self._Ewin.T
-        self._pre = np.ascontiguousarray(np.hstack([
-            self.tau_max * zr[:, :n], zr, cz - self.hi_c, (self.lo_c - cz)[:, self._perm_lo], np.zeros((ks.size, n)),
-        ]))  # fmt: skip
+        self._pre = np.ascontiguousarray(self._window_terms(win))
         self._chunk0 = k0
 
+    def _window_terms(self, win: np.ndarray, constant: bool = True) -> np.ndarray:
+        """The reference terms of w for desired windows ``win`` (K, (Np + 1) n), (K, len(pre));
+        without ``constant``, their part linear in ``win`` alone."""
+        zr = win @ self._Kwin.T + (self._z0c if constant else 0.0)  # (K, nU): z0's reference term
+        cz = zr @ self.Cc.T + win @ self._Ewin.T
+        hi, lo = (self.hi_c, self.lo_c) if constant else (0.0, 0.0)
+        return np.hstack([
+            self.tau_max * zr[:, :self.n], zr, cz - hi, (lo - cz)[:, self._perm_lo], np.zeros((win.shape[0], self.n)),
+        ])  # fmt: skip
+
     def reset_state(self, u_prev: np.ndarray, qd_prev: np.ndarray | None = None, d: np.ndarray | None = None) -> None:
+        self._restart_entry()
         xi = self._xi
         u_prev = np.array(u_prev, dtype=float)
         xi[self._iu] = u_prev
@@ -199,15 +213,20 @@ class FixedModelMpc(LinearMpc):
             raise ValueError("the fixed-model engine takes no known torque: build the MPC with known_torque=True")
         xi = self._xi
         u_prev = xi[self._iu].copy()
-        self._q_now = q[self.joints]
+        self._measured(q[self.joints])
         T = self._ref.T
         j = (k if k < T else T - 1) - self._chunk0
         if not 0 <= j < self._pre.shape[0]:
             self._load_chunk(min(k, T - 1))
             j = 0
         ws = self._ws
+        pre = self._pre[j]
+        if self._moves_start:
+            moved = self._q_now - self.filter_start(self._q_now)
+            if moved.any():
+                pre = pre + self._start_terms @ moved
         # xi takes q, qd, then the updated disturbance and qd as the previous velocity
-        code = self._fixed_step(self._WT if self._have_prev else self._W0T, q, qd, xi, self._pre[j], self._w, ws.SG,
+        code = self._fixed_step(self._WT if self._have_prev else self._W0T, q, qd, xi, pre, self._w, ws.SG,
                                 ws.ip, ws.iv, ws.fv, ws.mats)  # fmt: skip
         self._have_prev = True
         if k in self.inject:
@@ -271,7 +290,8 @@ class FixedModelMpc(LinearMpc):
         solves0, set_up0 = stages.solves, stages.set_up
         lv = solve_relaxed(self.step_qp(), self.last_relaxation, self.solver, its, stages,
                            penalty=self.slack_cost.penalty, quadratic=self.slack_cost.quadratic,
-                           tolerance=self.strategy.violation_tol, sides=(sides_bits & self._pow2 != 0).reshape(2, self.n))  # fmt: skip
+                           tolerance=self.strategy.violation_tol, sides=(sides_bits & self._pow2 != 0).reshape(2, self.n),
+                           granted=self.tolerance_joints)  # fmt: skip
         dg.backend_solves += stages.solves - solves0
         dg.row_sets += stages.set_up - set_up0
         return self.accept_plan(lv, u_prev) if lv.ok else self._fallback(lv.status, lv.iterations, u_prev)

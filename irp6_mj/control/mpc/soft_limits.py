@@ -24,9 +24,10 @@ R. Only if it is infeasible, the **relaxed QP** (:func:`relaxed_qp`, :func:`solv
 2. then the **cost at that violation**: the soft QP of the fixed-penalty form (one slack
    per joint, cost ``slack_penalty`` sum(s) + ``slack_quadratic`` ||s||^2) with every
    slack bounded above by the least violation of stage 1's plan plus, for a joint that
-   lies outside its range now, ``MpcParams.violation_tol``; a joint inside is held to its
-   least violation plus at most :data:`VIOLATION_TOL` (the default tolerance, ten times
-   the stage's accuracy). A tolerance on a joint inside would be a budget for crossing that the
+   lies outside its range now and has not been inside it since the run began (the start
+   outside Table 1 of the paper's q4), ``MpcParams.violation_tol``; any other joint is
+   held to its least violation plus at most :data:`VIOLATION_TOL` (the default tolerance,
+   ten times the stage's accuracy). A tolerance on a joint inside would be a budget for crossing that the
    tracking spends in full, and the plant adds its model error on top (1 mrad of
    tolerance gave 1.3-3.2 mrad after entry in the acceptance grid).
 
@@ -186,6 +187,7 @@ def solve_relaxed(
     quadratic: float = 1e3,
     tolerance: float = VIOLATION_TOL,
     sides: np.ndarray | None = None,
+    granted: np.ndarray | None = None,
 ) -> SoftSolution:
     """What follows an infeasible hard QP ``qp`` (the module docstring's priority):
 
@@ -195,7 +197,9 @@ def solve_relaxed(
        ``"relaxed"``, its ``slack`` the planned violation of Table 1;
     2. if that is infeasible too (a joint moving out faster than it can stop, inside or
        not), the least-violation stages (:func:`solve_least_violation`) on the relaxed QP,
-       the tolerance for the joints outside (``relax`` > 0) only.
+       the tolerance for the joints ``granted`` (n,) bool only (default: those outside,
+       ``relax`` > 0; the engines grant it to those outside that have not been inside
+       since the run began, :attr:`~irp6_mj.control.mpc.core.LinearMpc.tolerance_joints`).
     """
     stages = stages or StageSolvers(solver)
     its = iterations
@@ -208,7 +212,7 @@ def solve_relaxed(
             return SoftSolution(sol.x, v.max(axis=0), True, sol.status, its, "relaxed", sol.lam, sides=v)
         qp = moved
     return solve_least_violation(qp, solver, its, stages, penalty=penalty, quadratic=quadratic, tolerance=tolerance,
-                                 sides=sides, outside=relax.max(axis=0) > 0.0)  # fmt: skip
+                                 sides=sides, outside=relax.max(axis=0) > 0.0 if granted is None else granted)  # fmt: skip
 
 
 def solve_exact(
@@ -220,10 +224,11 @@ def solve_exact(
     quadratic: float = 1e3,
     tolerance: float = VIOLATION_TOL,
     relax: np.ndarray | None = None,
+    granted: np.ndarray | None = None,
 ) -> SoftSolution:
     """The exact-soft solve of the module docstring: stage 0 on every row, then
-    :func:`solve_relaxed` with ``relax`` (default none measured: the least violation, its
-    tolerance granted to every joint).
+    :func:`solve_relaxed` with ``relax`` and ``granted`` (default none measured: the least
+    violation, its tolerance granted to every joint).
 
     With the default ``stages`` every solve is cold: the plain reference the MPC's
     engines are checked against.
@@ -236,7 +241,7 @@ def solve_exact(
         return solve_least_violation(qp, solver, hard.iterations, stages, penalty=penalty, quadratic=quadratic,
                                      tolerance=tolerance)  # fmt: skip
     return solve_relaxed(qp, relax, solver, hard.iterations, stages, penalty=penalty, quadratic=quadratic,
-                         tolerance=tolerance)  # fmt: skip
+                         tolerance=tolerance, granted=granted)  # fmt: skip
 
 
 def solve_penalty(

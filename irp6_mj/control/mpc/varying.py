@@ -83,6 +83,7 @@ class VaryingModelMpc(LinearMpc):
         self.reset_state(np.zeros(n))
 
     def reset_state(self, u_prev: np.ndarray, qd_prev: np.ndarray | None = None, d: np.ndarray | None = None) -> None:
+        self._restart_entry()
         self._u_prev = np.array(u_prev, dtype=float)
         b0 = self.linearisation.initial.bias_s[0]
         self._d = rest_disturbance(b0, self._u_prev) if d is None else np.array(d, dtype=float)
@@ -160,7 +161,7 @@ class VaryingModelMpc(LinearMpc):
     def step(self, k: int, q: np.ndarray, qd: np.ndarray, known: KnownTorque | None = None) -> np.ndarray:
         J, Np, n = self.joints, self.Np, self.n
         qJ, qdJ = q[J], qd[J]
-        self._q_now = qJ
+        self._measured(qJ)
         if self._qd_prev is not None:
             mp = self._model_prev
             u_acted = self._u_prev if known is None or known.previous is None else self._u_prev + known.previous
@@ -181,7 +182,7 @@ class VaryingModelMpc(LinearMpc):
                 raise ValueError(f"known.horizon must be (Np, n) = {(Np, n)}, got {known.horizon.shape}")
             extra = hz.known_response(model.Minv_s, known.horizon)
             free = Rollout(q=free.q + extra.q, qd=free.qd + extra.qd)
-        q_ref = reference_trajectory(self.desired_window(k), qJ, self.alpha)
+        q_ref = reference_trajectory(self.desired_window(k), self.filter_start(qJ), self.alpha)
         T = self._T = model.Minv_s * self.tau_max  # (S, n, n): M_s^-1 diag(tau_max)
         if self._ThS_fixed is not None:
             ThS = self._ThS_fixed
@@ -294,5 +295,6 @@ class VaryingModelMpc(LinearMpc):
         # failed: the relaxed limits, then the least violation, from the pairs in play.
         self._active[:] = False
         sol = solve_relaxed(qp, self.last_relaxation, self.solver, its, self._stages, penalty=slack.penalty,
-                            quadratic=slack.quadratic, tolerance=tol, sides=sides)  # fmt: skip
+                            quadratic=slack.quadratic, tolerance=tol, sides=sides,
+                            granted=self.tolerance_joints)  # fmt: skip
         return sol
