@@ -137,6 +137,7 @@ def _reproduce(runs_dir: Path | None, progress: Callable[[str], None] | None, se
     from irp6_mj.studies.bench.machine import blas_info
     from irp6_mj.studies.beyond import plot_pressure, pressure_sweep, run_beyond
     from irp6_mj.studies.ensemble import ENSEMBLE_SEEDS, ensemble
+    from irp6_mj.studies.reference_choice import reference_runs
 
     runs_dir = Path("runs") if runs_dir is None else Path(runs_dir)
     say = progress or (lambda text: None)
@@ -152,6 +153,8 @@ def _reproduce(runs_dir: Path | None, progress: Callable[[str], None] | None, se
     say("the exact soft limits at any tracking pressure (T_ref x psi grid)")
     acceptance = acceptance_grid()
     write_json(runs_dir / "beyond" / "acceptance.json", acceptance)
+    say("the MPC under both references")
+    reference = reference_runs()
     say("the OSQP backend, the torque q_d needs")
     osqp = osqp_runs(parameter_set("paper"))
     t_refs = tuple(beyond["t_refs"])
@@ -175,6 +178,7 @@ def _reproduce(runs_dir: Path | None, progress: Callable[[str], None] | None, se
         "M0_33": float(MujocoDynamics(load_model())(np.zeros(6), np.zeros(6)).M[2, 2]),
         "beyond": beyond,
         "acceptance": acceptance,
+        "reference": reference,
         "ensembles": ensembles,
         "seeds": seeds,
         "blas": {name: lib["kernel"] for name, lib in blas_info()["openblas"].items()},
@@ -260,6 +264,7 @@ def _markdown_of(data: dict[str, Any]) -> str:
     from irp6_mj.simulation.scenarios import get_scenario
     from irp6_mj.studies.acceptance import acceptance_markdown
     from irp6_mj.studies.beyond import beyond_markdown
+    from irp6_mj.studies.reference_choice import reference_markdown
 
     results, runs_dir = data["results"], data["runs_dir"]
     sc = get_scenario("paper")
@@ -341,6 +346,7 @@ def _markdown_of(data: dict[str, Any]) -> str:
         lines += [md_rows(limits_claims(results[f"limits-{params}"]), ("controller", "design goal", "measured",
                                                                        "verdict")), ""]  # fmt: skip
     lines += [*beyond_markdown(data["beyond"], BEYOND_FIGURE), ""]
+    lines += reference_markdown(data.get("reference", []), ps.mpc.problem.reference)
     lines += acceptance_markdown(data.get("acceptance", []), (data.get("ensembles") or {}).get("acceptance"))
     lines += ["## All runs", ""]
     for key, res in results.items():

@@ -1,0 +1,75 @@
+"""Where the default reference departs from the paper's: the MPC under both references.
+
+The MPC tracks, by default, a reference inside Table 1 (``MpcParams.reference =
+"clipped"``: q_d projected onto the ranges and the reference filter started from the
+measured position projected; docs/reading-the-paper.md, Reading 24). The paper's
+reading, ``"desired"``, tracks q_d as given and starts the filter where the joints stand.
+The two differ only where a reference leaves Table 1: on ``paper``, the goal of joint 3
+and the start of joint 4; on ``limits``, while a joint stands beyond its limit. :func:`reference_runs` runs the MPC of the ``paper`` parameter
+set under both on both scenarios; :func:`reference_markdown` renders REPRODUCTION.md's
+table of them. The MPC's runs do not move under a round-off perturbation (the ensemble
+check of the report), so each is one number.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+from irp6_mj.control.params import REFERENCES
+
+REFERENCE_SCENARIOS = ("paper", "limits")
+"""Scenarios of the comparison."""
+
+
+def reference_runs(params: str = "paper") -> list[dict[str, Any]]:
+    """The MPC of parameter set ``params`` on each scenario under each reference: one row
+    each with the per-joint RMS error against q_d [rad], the clipped tracking score [rad],
+    the largest violation of Table 1 after entry [rad] and the QP fallbacks."""
+    from irp6_mj.control.overrides import with_overrides
+    from irp6_mj.control.sets import parameter_set
+    from irp6_mj.model.mjcf import load_model
+    from irp6_mj.simulation.runner import run
+    from irp6_mj.simulation.scenarios import get_scenario
+
+    base, plant = parameter_set(params), load_model()
+    rows = []
+    for scenario in REFERENCE_SCENARIOS:
+        for reference in REFERENCES:
+            m = run(
+                "mpc", get_scenario(scenario), with_overrides(base, {"mpc.reference": reference}), plant=plant
+            ).metrics
+            after = [v for v in m["limit_violation_after_entry_rad"] if v is not None]
+            rows.append({"scenario": scenario, "reference": reference, "rms_error_rad": list(m["rms_error_rad"]),
+                         "tracking_clipped_rad": float(m["tracking_clipped_rad"]),
+                         "violation_after_entry_rad": float(max(after, default=0.0)),
+                         "qp_fallbacks": int(m["qp_fallbacks"])})  # fmt: skip
+    return rows
+
+
+def reference_markdown(rows: list[dict[str, Any]], default: str) -> list[str]:
+    """REPRODUCTION.md's section on the two references (``default``: the parameters'
+    default reference, marked in the table)."""
+    if not rows:
+        return []
+    lines = [
+        "### The reference the MPC tracks",
+        "",
+        "The MPC of the `paper` parameter set under each `mpc.reference` (docs/reading-the-paper.md, Reading 24): "
+        "`clipped` tracks q_d projected onto Table 1 and starts the reference filter from the measured position "
+        "projected the same way; `desired` (the paper's reading) tracks q_d as given from where the joints stand. "
+        "They differ where a reference leaves Table 1 (on `paper`, joint 3's goal and joint 4's start; on `limits` "
+        "only while a joint stands a fraction of a mrad beyond its limit). RMS error "
+        "against q_d as given, per joint; the tracking score against q_d clipped to Table 1; the largest "
+        "violation of Table 1 after first entry over the joints.",
+        "",
+        "| scenario | reference | RMS error j1-j6 [rad] | tracking score [rad] | violation after entry [mrad] "
+        "| fallbacks |",
+        "|---|---|---|---:|---:|---:|",
+    ]
+    for r in rows:
+        name = f"`{r['reference']}`" + (" (default)" if r["reference"] == default else "")
+        viol = 1e3 * r["violation_after_entry_rad"]
+        lines.append(f"| `{r['scenario']}` | {name} | " + ", ".join(f"{v:.3g}" for v in r["rms_error_rad"])
+                     + f" | {r['tracking_clipped_rad']:.4g} | {'0' if viol == 0 else f'{viol:.3g}'} | "
+                     f"{r['qp_fallbacks']} |")  # fmt: skip
+    return lines + [""]
