@@ -16,6 +16,7 @@ from irp6_mj.control.mpc import (
     MpcController,
     VaryingModelMpc,
     build_mpc,
+    solve_exact,
 )
 from irp6_mj.control.mpc.soft_limits import SoftSolution
 from irp6_mj.control.params import MpcParams
@@ -325,6 +326,34 @@ def test_the_tolerance_goes_only_to_a_joint_that_has_not_been_inside_its_range(d
     q[3] = out
     mpc.step(0, q, qd)
     assert mpc.tolerance_joints.tolist() == [True, False]
+
+
+@pytest.mark.parametrize("linearisation", ["initial", "current"])
+def test_an_engine_holds_a_joint_that_entered_its_range_to_its_least_violation(dyn, linearisation):
+    """violation_tol = 1e-3, q_d beyond joint 4's upper limit (reference = "desired", so the
+    tracking spends any tolerance, at psi 1e5): joint 4 inside at step 0, then 1 mrad outside
+    and moving out at 0.3 rad/s, faster than it can stop (hard and relaxed QPs infeasible). Its plan is
+    the least violation without the tolerance (the engine's tolerance_joints), and differs
+    from the plan that grants it (the property is not vacuous)."""
+    p = _params(linearisation=linearisation, reference="desired", violation_tol=1e-3, psi=(1e5, 1e3))
+    q, qd = _state()
+    T = 12
+    goal = q.copy()
+    goal[3] = PAPER.q_max[3] + 0.5
+    mpc = build_mpc(dyn, 0.01, p, J)
+    mpc.set_reference(np.tile(goal, (T, 1)), np.zeros((T, 6)))
+    mpc.reset_state(np.zeros(2))
+    q[3], qd[3] = PAPER.q_max[3] - 0.2, 0.0
+    mpc.step(0, q, qd)
+    q[3], qd[3] = PAPER.q_max[3] + 1e-3, 0.3
+    mpc.step(1, q, qd)
+    sol, qp = mpc.last_solution, mpc.step_qp()
+    assert sol.stage == "least violation" and mpc.tolerance_joints.tolist() == [False, False]
+    kw = {"penalty": mpc.slack_cost.penalty, "quadratic": mpc.slack_cost.quadratic, "tolerance": 1e-3}
+    held = solve_exact(qp, relax=mpc.last_relaxation, granted=mpc.tolerance_joints, **kw)
+    granted = solve_exact(qp, relax=mpc.last_relaxation, granted=np.array([True, False]), **kw)
+    np.testing.assert_allclose(sol.slack, held.slack, atol=1e-7)
+    assert granted.slack[0] > held.slack[0] + 5e-4
 
 
 def test_the_reference_field_names_its_choices():

@@ -315,7 +315,9 @@ def test_the_tolerance_is_granted_only_to_a_joint_outside_its_range(tolerance: f
     0.8): a joint measured inside its range that must cross (least violation 0.5) is held
     to 0.5 plus at most VIOLATION_TOL at every tolerance; a joint measured 0.2 outside
     (relaxed limit 0.7, least violation 0.3 beyond it, at z = 1) takes the whole
-    tolerance on top (its optimum lies further out, at z = 1.47)."""
+    tolerance on top (its optimum lies further out, at z = 1.47), unless it is not among
+    the joints ``granted`` the tolerance (it has been inside its range before): then it is
+    held as the joint inside."""
     qp = _infeasible(_f_for_slack(0.8, 50.0, 5.0))
     inside = solve_relaxed(qp, np.zeros((2, 1)), penalty=50.0, quadratic=5.0, tolerance=tolerance)
     assert inside.ok and inside.stage == "least violation"
@@ -323,3 +325,8 @@ def test_the_tolerance_is_granted_only_to_a_joint_outside_its_range(tolerance: f
     outside = solve_relaxed(qp, np.array([[0.2], [0.0]]), penalty=50.0, quadratic=5.0, tolerance=tolerance)
     assert outside.ok and outside.stage == "least violation"
     np.testing.assert_allclose(outside.z, [1.0 + tolerance], atol=1e-9)
+    # granted = False (the engines' tolerance_joints: outside, but inside its range before): held as a joint inside
+    held = solve_relaxed(qp, np.array([[0.2], [0.0]]), penalty=50.0, quadratic=5.0, tolerance=tolerance,
+                         granted=np.array([False]))  # fmt: skip
+    assert held.ok and held.stage == "least violation"
+    np.testing.assert_allclose(held.z, [1.0 + min(tolerance, VIOLATION_TOL)], atol=1e-9)
