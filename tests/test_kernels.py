@@ -118,6 +118,21 @@ def test_feasible_is_every_dense_row_within_its_bounds(seed):
     assert answers == {True, False}
 
 
+def test_out_of_reach_is_an_output_row_no_z_in_the_increment_box_meets():
+    """Two increments within [-1, 1] x [0, 2] and one output row a'z within [lo, hi]: its
+    reach over the box is a'c -+ |a|'r (the corners' extremes, here checked against all four
+    corners); out of reach exactly when [lo, hi] lies beyond it by more than tol, and then
+    no z of the box meets the row (a certificate of infeasibility)."""
+    lower, upper = np.array([-1.0, 0.0, 0.0]), np.array([1.0, 2.0, 0.0])
+    a = np.array([[2.0, -3.0]])  # over the box: 2 z1 - 3 z2 in [-8, 2]
+    corners = [a[0] @ np.array([x, y]) for x in (-1.0, 1.0) for y in (0.0, 2.0)]
+    assert (min(corners), max(corners)) == (-8.0, 2.0)
+    for lo, hi, out in ((2.5, 3.0, True), (1.5, 3.0, False), (-9.0, -8.5, True), (-9.0, -7.5, False),
+                        (2.0 + 5e-10, 3.0, False), (-3.0, 0.0, False)):  # fmt: skip
+        lower[2], upper[2] = lo, hi
+        assert kernels.out_of_reach(a, lower, upper, 2, 1e-9) is out, (lo, hi)
+
+
 def test_working_set_is_the_equality_constrained_optimum_and_its_kkt_check():
     """On a planted QP whose limits cut the unconstrained plan: the working set of the
     optimum (DAQP's, on the dense rows) gives the optimum and its multipliers in one

@@ -83,6 +83,25 @@ def test_varying_engine_equals_the_plain_qp_at_every_step(model, dyn, controller
     assert ("relaxed" if scenario == "paper" else "skipped") in kinds, kinds
 
 
+def test_a_hard_qp_out_of_reach_goes_to_the_relaxed_limits_without_its_solve(model, dyn):
+    """The paper's start (joint 4 at -pi, 1.57 rad below its range, which no increment
+    brings back within a step): each of the first steps is a relaxed plan from one backend
+    solve, the relaxed QP's (the hard QP's infeasibility is certain, kernels.out_of_reach),
+    and it is the cold solve of the step's relaxed QP."""
+    ps = with_overrides(parameter_set("paper"), {"mpc.linearisation": "current"})
+    ctrl = make_controller("mpc", dyn, ps)
+    sc = get_scenario("paper")
+    loop = ClosedLoop(model, ctrl, sc.trajectory(), sc.duration)
+    for _ in range(5):
+        solves = ctrl.mpc.diagnostics.backend_solves
+        loop.step()
+        sol, qp = ctrl.mpc.last_solution, ctrl.mpc.step_qp()
+        assert sol.stage == "relaxed" and ctrl.mpc.diagnostics.backend_solves == solves + 1
+        ref = solve_exact(qp, relax=ctrl.mpc.last_relaxation)
+        assert ref.stage == "relaxed"
+        np.testing.assert_allclose(sol.z, ref.z, atol=1e-7, rtol=0)
+
+
 def test_varying_engine_rejects_a_stale_active_set(dyn):
     """The optimum's working set gives the optimum in one step; a working set with a wrong
     side, a row missing or a row too many is refused (the step then goes to the solver)."""

@@ -137,6 +137,25 @@ def feasible(z: np.ndarray, A1: np.ndarray, A2: np.ndarray, lower: np.ndarray, u
 
 
 @njit(cache=True)
+def out_of_reach(A2: np.ndarray, lower: np.ndarray, upper: np.ndarray, nU: int, tol: float) -> bool:
+    """Whether some output row ``A2 z`` (rows ``nU + m1 ..`` of [z; A1 z; A2 z], the last
+    ``A2.shape[0]``) misses [lower, upper] by more than ``tol`` for every z within the
+    increment bounds (rows ``0 .. nU``): its interval over that box,
+    a' c -+ |a|' r with c, r the box's centre and half-widths, lies beyond a bound. Then no
+    z meets every row: the QP is infeasible (a certificate; False says nothing)."""
+    off = lower.size - A2.shape[0]
+    for k in range(A2.shape[0]):
+        mid, rad = 0.0, 0.0
+        for c in range(nU):
+            a = A2[k, c]
+            mid += a * (0.5 * (upper[c] + lower[c]))
+            rad += abs(a) * (0.5 * (upper[c] - lower[c]))
+        if mid - rad - upper[off + k] > tol or lower[off + k] - (mid + rad) > tol:
+            return True
+    return False
+
+
+@njit(cache=True)
 def equality_plan(L: np.ndarray, z0: np.ndarray, A1: np.ndarray, A2: np.ndarray, lower: np.ndarray, upper: np.ndarray,
                   rows: np.ndarray, sides: np.ndarray, z: np.ndarray, lam: np.ndarray) -> bool:  # fmt: skip
     """The equality-constrained QP on ``rows`` of [z; A1 z; A2 z] held at their ``sides``'

@@ -21,7 +21,10 @@ soft limits the step then tries, in order:
    in play (violated at the unconstrained optimum or active at the last solve); rows left
    out are checked at the solution and added if violated, so the answer is the full QP's.
    A hard QP that is infeasible goes to the relaxed limits and, if need be, the
-   least-violation stages (:func:`~irp6_mj.control.mpc.soft_limits.solve_relaxed`).
+   least-violation stages (:func:`~irp6_mj.control.mpc.soft_limits.solve_relaxed`); one
+   whose infeasibility is certain before any solve (a joint outside its range and an
+   output row out of reach of every increment within its bounds,
+   :func:`~irp6_mj.control.mpc.kernels.out_of_reach`) goes there unsolved.
    A hard plan's active set seeds step 1 of the next step.
 
 Steps 1-2 run compiled (:mod:`~irp6_mj.control.mpc.kernels`) on the built QP.
@@ -287,14 +290,19 @@ class VaryingModelMpc(LinearMpc):
             [(over[out] > 0.0).reshape(shape).any(axis=0), (under[out] > 0.0).reshape(shape).any(axis=0)]
         )
         tol, slack = self.strategy.violation_tol, self.slack_cost
-        sol, sides, its = solve_on_sides(qp, violated | self._active, self._stages)
-        if sol is not None:
-            self._active = sides
-            return sol
+        relax = self.last_relaxation
+        sides, its = violated | self._active, 0
+        # A joint outside its range and an output row out of reach of every increment within its bounds: the hard
+        # QP is infeasible (kernels.out_of_reach), and the step goes to the relaxed limits without solving it.
+        if not (relax.any() and self._k.out_of_reach(qp.A[self.nU :], qp.lower, qp.upper, self.nU, PRIMAL_TOL)):
+            sol, sides, its = solve_on_sides(qp, sides, self._stages)
+            if sol is not None:
+                self._active = sides
+                return sol
         # The hard QP (restricted, hence also the full one) is infeasible, or the solver
         # failed: the relaxed limits, then the least violation, from the pairs in play.
         self._active[:] = False
-        sol = solve_relaxed(qp, self.last_relaxation, self.solver, its, self._stages, penalty=slack.penalty,
+        sol = solve_relaxed(qp, relax, self.solver, its, self._stages, penalty=slack.penalty,
                             quadratic=slack.quadratic, tolerance=tol, sides=sides,
                             granted=self.tolerance_joints)  # fmt: skip
         return sol
