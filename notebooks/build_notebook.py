@@ -218,7 +218,9 @@ increments), $U$ the torque limits of eq. 5 and $q_{min}, q_{max}$ Table 1's joi
 limits (kept whenever a plan can keep them; when none can, as the paper's start with
 $q_4 = -\pi$, violated by the least possible amount). The reference trajectory
 $q_{ref}(k+p) = q_d(k+p) - \alpha^p (q_d(k) - q(k))$, $\alpha = e^{-T_s/T_{ref}}$,
-$T_{ref} = 1$ s (Reading 16), and the paper's tuning is $N_p = 40$, $N_u = 6$,
+$T_{ref} = 1$ s (Reading 16); by default (`mpc.reference = "clipped"`, Reading 24) $q_d$
+and the start $q(k)$ are first projected onto Table 1, so the cost never asks for a
+position beyond a limit. The paper's tuning is $N_p = 40$, $N_u = 6$,
 $\psi = [600, 600, 700, 1000, 1000, 2000]$ 1/rad$^2$,
 $\lambda = [1, 10, 30, 200, 100, 100] \cdot 10^{-6}$ 1/(N m)$^2$ (Reading 18).
 Only the first increment is applied; the problem is solved again at the next step.

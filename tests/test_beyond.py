@@ -123,13 +123,13 @@ def test_acceptance_table_from_planted_rows():
                     bad = (controller, coupling, scenario, scale, T) == ("hybrid", "estimated", "limits", 10.0, 0.0)
                     slow = (controller, lin, scenario, T) == ("mpc", "predicted", "paper", 1.0)
                     for tol in (1e-6, 1e-3):
-                        rows.append({**cell, "form": "exact", "violation_tol": tol,
+                        rows.append({**cell, "form": "exact", "violation_tol": tol, "never_inside": [],
                                      "violation_after_entry_rad": 0.174 if bad else 2e-4 * T,
                                      "tracking_rad": 0.05 if slow else 0.0105,
                                      "qp_fallbacks": 1 if (controller, lin, T, tol) == ("mpc", "current", 1.0, 1e-3)
                                      else 0})  # fmt: skip
                     for pen, track in ((1e5, 0.02), (1e6, 0.01)):
-                        rows.append({**cell, "form": "penalty", "slack_penalty": pen, "tracking_rad": track,
+                        rows.append({**cell, "form": "penalty", "slack_penalty": pen, "tracking_rad": track, "never_inside": [],
                                      "violation_after_entry_rad": 0.01, "qp_fallbacks": 0})  # fmt: skip
     text = "\n".join(acceptance_markdown(rows))
     assert "| controller | linearisation | `paper`, psi x1 | `paper`, psi x10 | `limits`, psi x1 | `limits`, psi x10 " \
@@ -148,20 +148,21 @@ def test_acceptance_table_from_planted_rows():
 
 def test_acceptance_holds_the_exact_form_to_the_best_penalty_that_keeps_the_limits():
     """(b) against the best fixed penalty that itself meets (a) (within 1 mrad after entry,
-    no fallback): the penalty that tracks best by crossing 50 mrad is not the comparison
+    no fallback, every joint entered): neither the penalty that tracks best by crossing
+    50 mrad nor the one that leaves joint 4 outside throughout is the comparison
     (its ratio is kept as tracking_ratio_all and printed beside); where no penalty keeps the
     limits, the best of all is."""
     cell = {"scenario": "paper", "controller": "mpc", "linearisation": "initial", "coupling": None, "T_ref": 0.0,
             "psi_scale": 10.0}  # fmt: skip
     exact = {**cell, "form": "exact", "violation_tol": 1e-5, "violation_after_entry_rad": 3e-4, "tracking_rad": 0.105,
-             "qp_fallbacks": 0}  # fmt: skip
+             "qp_fallbacks": 0, "never_inside": []}  # fmt: skip
 
-    def penalty(pen: float, track: float, viol: float, fb: int = 0) -> dict:
+    def penalty(pen: float, track: float, viol: float, fb: int = 0, never: tuple = ()) -> dict:
         return {**cell, "form": "penalty", "slack_penalty": pen, "tracking_rad": track, "violation_after_entry_rad": viol,
-                "qp_fallbacks": fb}  # fmt: skip
+                "qp_fallbacks": fb, "never_inside": list(never)}  # fmt: skip
 
     rows = [exact, penalty(1e5, 0.07, 0.05), penalty(1e6, 0.08, 2e-4, fb=1), penalty(1e7, 0.1, 9e-4),
-            penalty(1e8, 0.12, 1e-4)]  # fmt: skip
+            penalty(1e8, 0.12, 1e-4), penalty(2e8, 0.09, 0.0, never=(4,))]  # fmt: skip
     (c,) = acceptance_cells(rows)
     assert c["best_penalty_tracking_rad"] == 0.07 and c["limit_keeping_penalty_tracking_rad"] == 0.1
     assert c["tracking_ratio"] == pytest.approx(1.05) and c["tracking_ratio_all"] == pytest.approx(1.5)

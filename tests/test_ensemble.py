@@ -208,9 +208,9 @@ def _acceptance_rows(hybrid_violation: float) -> list[dict]:
         cell = {"scenario": "limits", "controller": "hybrid", "linearisation": "initial", "coupling": "estimated",
                 "T_ref": T, "psi_scale": 1.0}  # fmt: skip
         rows += [{**cell, "form": "exact", "violation_tol": 1e-5, "tracking_rad": 0.0105, "qp_fallbacks": 0,
-                  "violation_after_entry_rad": hybrid_violation if T == 0.0 else 0.0},
+                  "violation_after_entry_rad": hybrid_violation if T == 0.0 else 0.0, "never_inside": []},
                  {**cell, "form": "penalty", "slack_penalty": 1e6, "tracking_rad": 0.01, "qp_fallbacks": 0,
-                  "violation_after_entry_rad": 0.0}]  # fmt: skip
+                  "violation_after_entry_rad": 0.0, "never_inside": []}]  # fmt: skip
     return rows
 
 

@@ -133,6 +133,30 @@ def test_out_of_reach_is_an_output_row_no_z_in_the_increment_box_meets():
         assert kernels.out_of_reach(a, lower, upper, 2, 1e-9) is out, (lo, hi)
 
 
+@pytest.mark.parametrize("seed", [7, 8, 9])
+def test_out_of_reach_reads_the_output_rows_after_the_input_rows_and_matches_the_box_corners(seed):
+    """Rows [z; A1 z; A2 z] with 3 increments, 3 input rows whose bounds no z meets (read
+    in their place, they never decide) and 4 output rows: out of reach exactly when some
+    output row's bounds miss the extremes of a'z over the box's 8 corners (a linear
+    function's extremes over a box)."""
+    rng = np.random.default_rng(seed)
+    nU, m1, m2 = 3, 3, 4
+    answers = set()
+    for _ in range(60):
+        lo_z = rng.uniform(-1.0, 0.0, nU)
+        hi_z = lo_z + rng.uniform(0.0, 1.5, nU)
+        A2 = rng.normal(size=(m2, nU))
+        corners = np.array([[(lo_z, hi_z)[b >> i & 1][i] for i in range(nU)] for b in range(8)]) @ A2.T  # (8, m2)
+        lo_y = rng.uniform(-3.0, 2.0, m2)
+        hi_y = lo_y + rng.uniform(0.0, 1.0, m2)
+        lower = np.concatenate([lo_z, np.full(m1, 50.0), lo_y])
+        upper = np.concatenate([hi_z, np.full(m1, 60.0), hi_y])
+        expected = bool(np.any(corners.min(axis=0) > hi_y + 1e-9) or np.any(corners.max(axis=0) < lo_y - 1e-9))
+        assert kernels.out_of_reach(A2, lower, upper, nU, 1e-9) is expected
+        answers.add(expected)
+    assert answers == {True, False}
+
+
 def test_working_set_is_the_equality_constrained_optimum_and_its_kkt_check():
     """On a planted QP whose limits cut the unconstrained plan: the working set of the
     optimum (DAQP's, on the dense rows) gives the optimum and its multipliers in one

@@ -5,10 +5,13 @@ records, the fallback's increment, and the fixed model at rest."""
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 import pytest
 
 from irp6_mj.control.base import ControllerStats
+from irp6_mj.control.hybrid import HybridController
 from irp6_mj.control.mpc import (
     FixedModelMpc,
     Linearisation,
@@ -19,7 +22,7 @@ from irp6_mj.control.mpc import (
     solve_exact,
 )
 from irp6_mj.control.mpc.soft_limits import SoftSolution
-from irp6_mj.control.params import MpcParams
+from irp6_mj.control.params import HybridParams, MpcParams, PdGains
 from irp6_mj.control.reference import TrajectoryPoint
 from irp6_mj.model.dynamics import MujocoDynamics
 from irp6_mj.model.params import PAPER
@@ -354,6 +357,41 @@ def test_an_engine_holds_a_joint_that_entered_its_range_to_its_least_violation(d
     granted = solve_exact(qp, relax=mpc.last_relaxation, granted=np.array([True, False]), **kw)
     np.testing.assert_allclose(sol.slack, held.slack, atol=1e-7)
     assert granted.slack[0] > held.slack[0] + 5e-4
+
+
+def test_the_record_of_entering_a_range_survives_an_engine_switch_and_a_change_of_the_hybrids_split(dyn):
+    """Joint 4 enters its range, then lies outside again: it is not granted the tolerance,
+    also after MpcController.set_params switches the engine (initial -> current) and after
+    the hybrid's split hands joint 3 to its MPC (pd_joints (0, 1, 2) -> (0, 1)); joint 3,
+    new to that MPC and outside its range since the start, is granted it."""
+    q, qd = np.zeros(6), np.zeros(6)
+    T = 12
+    goal = np.tile(q, (T, 1))
+    out, inside = PAPER.q_max[3] + 0.01, PAPER.q_max[3] - 0.01
+    ctrl = MpcController(dyn, 0.01, _params(), joints=J)
+    ctrl.reset(TrajectoryPoint(goal, np.zeros((T, 6)), np.zeros((T, 6))), q, qd)
+    for k, q4 in enumerate((out, inside)):
+        q[3] = q4
+        ctrl.compute(k, q, qd)
+    ctrl.set_params(_params(linearisation="current"))
+    assert isinstance(ctrl.mpc, VaryingModelMpc)
+    q[3] = out
+    ctrl.compute(2, q, qd)
+    assert ctrl.mpc.tolerance_joints.tolist() == [False, False]
+
+    hyb = HybridController(dyn, 0.01, HybridParams())
+    q, qd = np.zeros(6), np.zeros(6)
+    q[2] = PAPER.q_min[2] - 0.01  # joint 3 outside from the start (under PD at first)
+    hyb.reset(TrajectoryPoint(goal, np.zeros((T, 6)), np.zeros((T, 6))), q, qd)
+    for k, q4 in enumerate((out, inside)):
+        q[3] = q4
+        hyb.compute(k, q, qd)
+    hyb.set_params(replace(HybridParams(), pd_joints=(0, 1), gains=PdGains(kp=(1700.0, 1700.0), kv=(48.0, 48.0)),
+                           mpc=MpcParams(psi=(700.0, 800.0, 700.0, 1000.0), lam=(30e-6, 100e-6, 200e-6, 500e-6))))  # fmt: skip
+    assert hyb.mpc.joints.tolist() == [2, 3, 4, 5]
+    q[3] = out
+    hyb.compute(2, q, qd)
+    assert hyb.mpc.tolerance_joints.tolist() == [True, False, False, False]
 
 
 def test_the_reference_field_names_its_choices():

@@ -87,6 +87,7 @@ class HybridController(MpcBackedController):
             u_full[old_mpc.joints] = old_mpc.u_prev
             mpc.reset_state(u_full[mp], old_mpc.qd_prev)
             mpc.stats, mpc.inject = old_mpc.stats, old_mpc.inject
+            mpc.take_entry_from(old_mpc)  # the joints it kept keep their record of entering their range
         elif old_mpc is not None:
             mpc.carry_state_from(old_mpc)
         self._pd, self._mp = pd, mp

@@ -126,7 +126,8 @@ class MpcParams:
         slack_quadratic: quadratic penalty on the slacks [1/rad^2], >= 0 (as
             ``slack_penalty``).
         violation_tol: ``"exact"`` only: when no plan keeps the limits, how much more than
-            its least violation each joint that lies outside its range now may take [rad],
+            its least violation each joint that lies outside its range now and has not been
+            inside it since the run began may take [rad],
             >= 1e-5 (the default: ten times the least-violation stage's accuracy). A joint
             inside its range that must cross gets at most the default: a larger tolerance
             there is a budget for crossing that the tracking spends in full.

@@ -8,8 +8,9 @@ scenarios, T_ref in :data:`ACCEPT_T_REFS`, psi scaled by :data:`ACCEPT_PSI_SCALE
 variant (the MPC under each linearisation, the hybrid with its coupling estimated and
 predicted), a cell passes when, for every ``violation_tol`` of :data:`ACCEPT_VIOLATION_TOLS`:
 
-(a) no QP fallback, and every joint the MPC controls, after its first entry into its
-    range, stays within :data:`ACCEPT_LIMIT_RAD` of it (goals beyond the range included);
+(a) no QP fallback, and every joint the MPC controls enters its range and, after its
+    first entry, stays within :data:`ACCEPT_LIMIT_RAD` of it (goals beyond the range
+    included);
 (b) the tracking score (metrics.json's ``tracking_clipped_rad``,
     :func:`~irp6_mj.simulation.metrics.clipped_tracking`) is at most
     :data:`ACCEPT_TRACKING_RATIO` times the best of the fixed penalties
@@ -167,9 +168,10 @@ def _row(metrics: dict[str, Any], joints: np.ndarray) -> dict[str, Any]:
 
 
 def _keeps_limits(runs: list[dict[str, Any]]) -> bool:
-    """(a) of the module docstring over ``runs``: no fallback, and every joint within
-    :data:`ACCEPT_LIMIT_RAD` of its range after its first entry."""
-    return all(r["violation_after_entry_rad"] <= ACCEPT_LIMIT_RAD and r["qp_fallbacks"] == 0 for r in runs)
+    """(a) of the module docstring over ``runs``: no fallback, every joint inside its range
+    at some step and within :data:`ACCEPT_LIMIT_RAD` of it after its first entry."""
+    return all(r["violation_after_entry_rad"] <= ACCEPT_LIMIT_RAD and r["qp_fallbacks"] == 0 and not r["never_inside"]
+               for r in runs)  # fmt: skip
 
 
 def acceptance_cells(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
@@ -263,9 +265,10 @@ def acceptance_markdown(rows: list[dict[str, Any]], members: list[list[dict[str,
         "beyond the range included), in mrad; then the largest ratio of the tracking score (metrics.json's "
         "`tracking_clipped_rad`: the RMS over joints of each joint's RMS error against the reference clipped to "
         "Table 1, at least 1 mrad each) to the best fixed penalty's in {" + ", ".join(f"{p:g}" for p in pens) + "} "
-        f"that itself stays within {1e3 * ACCEPT_LIMIT_RAD:g} mrad after entry with no fallback (the best of all four "
-        "where none does; the ratio to the best of all four in parentheses where it differs: the lowest penalties buy "
-        "their tracking at high weights by leaving a joint outside its range, docs/reading-the-paper.md, Reading 24). "
+        f"that itself enters Table 1 and stays within {1e3 * ACCEPT_LIMIT_RAD:g} mrad after entry with no fallback "
+        f"(the best of all {len(pens)} where none does; the ratio to the best of all {len(pens)} in parentheses where it "
+        "differs: a low penalty can buy its tracking at high weights by leaving a joint outside its range, "
+        "docs/reading-the-paper.md, Reading 24). "
         f"A cell fails above {1e3 * ACCEPT_LIMIT_RAD:g} mrad, with a QP fallback, or above x{ACCEPT_TRACKING_RATIO:g}. "
         "The hybrid's closed loop, with joints 2-3 switching between their torque limits, amplifies differences of "
         "round-off size (docs/reading-the-paper.md, Reading 25)"

@@ -4,21 +4,37 @@ The MPC tracks, by default, a reference inside Table 1 (``MpcParams.reference =
 "clipped"``: q_d projected onto the ranges and the reference filter started from the
 measured position projected; docs/reading-the-paper.md, Reading 24). The paper's
 reading, ``"desired"``, tracks q_d as given and starts the filter where the joints stand.
-The two differ only where a reference leaves Table 1: on ``paper``, the goal of joint 3
-and the start of joint 4; on ``limits``, while a joint stands beyond its limit. :func:`reference_runs` runs the MPC of the ``paper`` parameter
-set under both on both scenarios; :func:`reference_markdown` renders REPRODUCTION.md's
-table of them. The MPC's runs do not move under a round-off perturbation (the ensemble
-check of the report), so each is one number.
+The two differ only where a reference leaves Table 1: where a scenario's goal or start
+lies outside it, and while a joint stands beyond its limit. :func:`reference_runs` runs
+the MPC of the ``paper`` parameter set under both on both scenarios;
+:func:`reference_markdown` renders REPRODUCTION.md's table of them.
 """
 
 from __future__ import annotations
 
 from typing import Any
 
+import numpy as np
+
 from irp6_mj.control.params import REFERENCES
+from irp6_mj.model.limits import ArmLimits
 
 REFERENCE_SCENARIOS = ("paper", "limits")
 """Scenarios of the comparison."""
+
+
+def _where(outside: dict[str, list[int]]) -> str:
+    """ "goal of joint(s) 3, start of joint(s) 4" (or "none") from a row's ``outside``."""
+    parts = [f"{what} of joint(s) " + ", ".join(map(str, js)) for what, js in outside.items() if js]
+    return ", ".join(parts) if parts else "none"
+
+
+def _outsides(rows: list[dict[str, Any]]) -> list[tuple[str, dict[str, list[int]]]]:
+    """Each scenario of ``rows`` once, with its joints outside Table 1 at the goal and start."""
+    seen: dict[str, dict[str, list[int]]] = {}
+    for r in rows:
+        seen.setdefault(r["scenario"], r["outside"])
+    return list(seen.items())
 
 
 def reference_runs(params: str = "paper") -> list[dict[str, Any]]:
@@ -32,17 +48,19 @@ def reference_runs(params: str = "paper") -> list[dict[str, Any]]:
     from irp6_mj.simulation.scenarios import get_scenario
 
     base, plant = parameter_set(params), load_model()
+    lim = ArmLimits.from_model(plant)
     rows = []
     for scenario in REFERENCE_SCENARIOS:
+        sc = get_scenario(scenario)
+        outside = {what: [int(j) + 1 for j in np.flatnonzero((q < lim.q_min) | (q > lim.q_max))]
+                   for what, q in (("goal", sc.q_goal), ("start", sc.q_start))}  # fmt: skip
         for reference in REFERENCES:
-            m = run(
-                "mpc", get_scenario(scenario), with_overrides(base, {"mpc.reference": reference}), plant=plant
-            ).metrics
+            m = run("mpc", sc, with_overrides(base, {"mpc.reference": reference}), plant=plant).metrics
             after = [v for v in m["limit_violation_after_entry_rad"] if v is not None]
             rows.append({"scenario": scenario, "reference": reference, "rms_error_rad": list(m["rms_error_rad"]),
                          "tracking_clipped_rad": float(m["tracking_clipped_rad"]),
                          "violation_after_entry_rad": float(max(after, default=0.0)),
-                         "qp_fallbacks": int(m["qp_fallbacks"])})  # fmt: skip
+                         "qp_fallbacks": int(m["qp_fallbacks"]), "outside": outside})  # fmt: skip
     return rows
 
 
@@ -57,8 +75,9 @@ def reference_markdown(rows: list[dict[str, Any]], default: str) -> list[str]:
         "The MPC of the `paper` parameter set under each `mpc.reference` (docs/reading-the-paper.md, Reading 24): "
         "`clipped` tracks q_d projected onto Table 1 and starts the reference filter from the measured position "
         "projected the same way; `desired` (the paper's reading) tracks q_d as given from where the joints stand. "
-        "They differ where a reference leaves Table 1 (on `paper`, joint 3's goal and joint 4's start; on `limits` "
-        "only while a joint stands a fraction of a mrad beyond its limit). RMS error "
+        "They differ where a reference leaves Table 1: where a goal or a start lies outside it ("
+        + "; ".join(f"`{s}`: " + _where(o) for s, o in _outsides(rows))
+        + "), and while a joint stands beyond its limit. RMS error "
         "against q_d as given, per joint; the tracking score against q_d clipped to Table 1; the largest "
         "violation of Table 1 after first entry over the joints.",
         "",

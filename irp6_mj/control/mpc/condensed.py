@@ -80,7 +80,8 @@ def reference_trajectory(q_d: np.ndarray, q: np.ndarray, alpha: float) -> np.nda
 
     Args:
         q_d: desired positions at steps k..k+Np, (Np + 1, n).
-        q: measured positions at step k, (n,).
+        q: where the reference starts at step k, (n,): the measured positions, or their
+            projection onto Table 1 (:meth:`~irp6_mj.control.mpc.core.LinearMpc.filter_start`).
         alpha: smoothing factor in [0, 1) (:func:`smoothing_factor`).
 
     Returns:

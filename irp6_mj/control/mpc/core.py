@@ -35,6 +35,7 @@ from irp6_mj.control.mpc.condensed import (
 from irp6_mj.control.mpc.linearisation import Linearisation
 from irp6_mj.control.mpc.model import KnownTorque
 from irp6_mj.control.mpc.problem import MpcProblem
+from irp6_mj.control.mpc.ranges import JointRanges
 from irp6_mj.control.mpc.soft_limits import SoftSolution, StageSolvers, relaxation
 from irp6_mj.control.mpc.terms import InputBounds, SlackCost, default_problem
 from irp6_mj.control.params import MpcParams
@@ -136,8 +137,8 @@ class LinearMpc:
         self.diagnostics = MpcDiagnostics(np.zeros(n), np.zeros(n))
         self.last_status = ""
         self._q_now = np.zeros(n)  # the controlled joints' positions at the last step [rad]
-        self._entry_pending = np.ones(n, dtype=bool)  # not inside their range since the run began
-        self._entering = True  # some joint's entry is pending
+        self.ranges = JointRanges(self.q_min, self.q_max)
+        """The joints' Table 1 ranges: the projection onto them, and which joints have entered them."""
         self.last_solution: SoftSolution | None = None
         """The last step's plan (None after a fallback or a skipped step)."""
         self.plan = np.zeros(self.nU)
@@ -169,12 +170,14 @@ class LinearMpc:
         limits allow, so a goal beyond a joint's range does not press the plan against the
         limit rows (docs/reading-the-paper.md, Reading 24).
 
-        .. math:: q_d^{MPC}(k) = \\min(\\max(q_d(k), q_{min}), q_{max})
+        .. math:: q_d^{MPC}(k) = P(q_d(k))
+
+        with P the projection (:meth:`~irp6_mj.control.mpc.ranges.JointRanges.project`).
         """
         q_d = np.array(q_d, dtype=float)
         qd_d = np.zeros_like(q_d) if qd_d is None else np.asarray(qd_d, dtype=float)
         if self.params.problem.reference == "clipped":
-            q_d[:, self.joints] = np.clip(q_d[:, self.joints], self.q_min, self.q_max)
+            q_d[:, self.joints] = self.ranges.project(q_d[:, self.joints])
         pad = self.Np + 1
         self._ref = Reference(np.vstack([q_d, np.repeat(q_d[-1:], pad, axis=0)]),
                                np.vstack([qd_d, np.zeros((pad, q_d.shape[1]))]), q_d.shape[0])  # fmt: skip
@@ -204,10 +207,10 @@ class LinearMpc:
         outside its range is led back to it from its limit rather than from where it
         stands (docs/reading-the-paper.md, Reading 24).
 
-        .. math:: q_{start}(k) = \\min(\\max(q(k), q_{min}), q_{max})
+        .. math:: q_{start}(k) = P(q(k))
         """
         if self.params.problem.reference == "clipped":
-            return np.clip(q, self.q_min, self.q_max)
+            return self.ranges.project(q)
         return q
 
     @property
@@ -215,22 +218,21 @@ class LinearMpc:
         """The joints ``MpcParams.violation_tol`` is granted to in the least-violation
         stages (:func:`~irp6_mj.control.mpc.soft_limits.solve_relaxed`), (n,) bool: those
         outside their range at the last step that have not been inside it since the run
-        began. A joint that has entered its range and crossed again is held to its least
-        violation (docs/reading-the-paper.md, Reading 24)."""
-        return (self.last_relaxation.max(axis=0) > 0.0) & self._entry_pending
+        began (``reset_state``; an engine switch and a change of the hybrid's split carry
+        the record over, joint by joint: :meth:`take_entry_from`). A joint that has entered
+        its range and crossed again is held to its least violation
+        (docs/reading-the-paper.md, Reading 24)."""
+        return (self.last_relaxation.max(axis=0) > 0.0) & self.ranges.pending
+
+    def take_entry_from(self, old: LinearMpc) -> None:
+        """Take over from ``old`` which of this MPC's joints have entered their range (a
+        joint ``old`` did not control keeps this MPC's record)."""
+        self.ranges.take_from(old.ranges, self.joints, old.joints)
 
     def _measured(self, q: np.ndarray) -> None:
         """Take the controlled joints' measured positions ``q`` [rad], (n,), of this step."""
         self._q_now = q
-        if self._entering:  # a joint inside its range now has entered it
-            pending = self._entry_pending
-            pending &= (q > self.q_max) | (q < self.q_min)
-            self._entering = bool(pending.any())
-
-    def _restart_entry(self) -> None:
-        """A new run: no joint has been inside its range yet (:attr:`tolerance_joints`)."""
-        self._entry_pending[:] = True
-        self._entering = True
+        self.ranges.note(q)
 
     def desired_window(self, k: int) -> np.ndarray:
         """q_d of the controlled joints at steps k..k+Np [rad], (Np + 1, n), read-only (a
@@ -259,8 +261,7 @@ class LinearMpc:
         ``old`` (and, between engines that keep them, the last step's model and plan)."""
         self.reset_state(old.u_prev, old.qd_prev, old.d)
         self.stats, self.inject, self.diagnostics = old.stats, old.inject, old.diagnostics
-        self._entry_pending[:] = old._entry_pending
-        self._entering = bool(self._entry_pending.any())
+        self.take_entry_from(old)
 
     def reset_diagnostics(self) -> None:
         """Start a new :class:`MpcDiagnostics` record (a new run)."""

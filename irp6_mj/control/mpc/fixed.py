@@ -181,7 +181,7 @@ class FixedModelMpc(LinearMpc):
         ])  # fmt: skip
 
     def reset_state(self, u_prev: np.ndarray, qd_prev: np.ndarray | None = None, d: np.ndarray | None = None) -> None:
-        self._restart_entry()
+        self.ranges.restart()
         xi = self._xi
         u_prev = np.array(u_prev, dtype=float)
         xi[self._iu] = u_prev

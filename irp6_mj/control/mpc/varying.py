@@ -24,7 +24,9 @@ soft limits the step then tries, in order:
    least-violation stages (:func:`~irp6_mj.control.mpc.soft_limits.solve_relaxed`); one
    whose infeasibility is certain before any solve (a joint outside its range and an
    output row out of reach of every increment within its bounds,
-   :func:`~irp6_mj.control.mpc.kernels.out_of_reach`) goes there unsolved.
+   :func:`~irp6_mj.control.mpc.kernels.out_of_reach`) goes there unsolved (the
+   fixed-model engine solves it: its backends keep their factorisation from step to
+   step, so the attempt costs it a warm solve, not a new factorisation).
    A hard plan's active set seeds step 1 of the next step.
 
 Steps 1-2 run compiled (:mod:`~irp6_mj.control.mpc.kernels`) on the built QP.
@@ -86,7 +88,7 @@ class VaryingModelMpc(LinearMpc):
         self.reset_state(np.zeros(n))
 
     def reset_state(self, u_prev: np.ndarray, qd_prev: np.ndarray | None = None, d: np.ndarray | None = None) -> None:
-        self._restart_entry()
+        self.ranges.restart()
         self._u_prev = np.array(u_prev, dtype=float)
         b0 = self.linearisation.initial.bias_s[0]
         self._d = rest_disturbance(b0, self._u_prev) if d is None else np.array(d, dtype=float)
