@@ -118,6 +118,45 @@ def test_feasible_is_every_dense_row_within_its_bounds(seed):
     assert answers == {True, False}
 
 
+def test_out_of_reach_is_an_output_row_no_z_in_the_increment_box_meets():
+    """Two increments within [-1, 1] x [0, 2] and one output row a'z within [lo, hi]: its
+    reach over the box is a'c -+ |a|'r (the corners' extremes, here checked against all four
+    corners); out of reach exactly when [lo, hi] lies beyond it by more than tol, and then
+    no z of the box meets the row (a certificate of infeasibility)."""
+    lower, upper = np.array([-1.0, 0.0, 0.0]), np.array([1.0, 2.0, 0.0])
+    a = np.array([[2.0, -3.0]])  # over the box: 2 z1 - 3 z2 in [-8, 2]
+    corners = [a[0] @ np.array([x, y]) for x in (-1.0, 1.0) for y in (0.0, 2.0)]
+    assert (min(corners), max(corners)) == (-8.0, 2.0)
+    for lo, hi, out in ((2.5, 3.0, True), (1.5, 3.0, False), (-9.0, -8.5, True), (-9.0, -7.5, False),
+                        (2.0 + 5e-10, 3.0, False), (-3.0, 0.0, False)):  # fmt: skip
+        lower[2], upper[2] = lo, hi
+        assert kernels.out_of_reach(a, lower, upper, 2, 1e-9) is out, (lo, hi)
+
+
+@pytest.mark.parametrize("seed", [7, 8, 9])
+def test_out_of_reach_reads_the_output_rows_after_the_input_rows_and_matches_the_box_corners(seed):
+    """Rows [z; A1 z; A2 z] with 3 increments, 3 input rows whose bounds no z meets (read
+    in their place, they never decide) and 4 output rows: out of reach exactly when some
+    output row's bounds miss the extremes of a'z over the box's 8 corners (a linear
+    function's extremes over a box)."""
+    rng = np.random.default_rng(seed)
+    nU, m1, m2 = 3, 3, 4
+    answers = set()
+    for _ in range(60):
+        lo_z = rng.uniform(-1.0, 0.0, nU)
+        hi_z = lo_z + rng.uniform(0.0, 1.5, nU)
+        A2 = rng.normal(size=(m2, nU))
+        corners = np.array([[(lo_z, hi_z)[b >> i & 1][i] for i in range(nU)] for b in range(8)]) @ A2.T  # (8, m2)
+        lo_y = rng.uniform(-3.0, 2.0, m2)
+        hi_y = lo_y + rng.uniform(0.0, 1.0, m2)
+        lower = np.concatenate([lo_z, np.full(m1, 50.0), lo_y])
+        upper = np.concatenate([hi_z, np.full(m1, 60.0), hi_y])
+        expected = bool(np.any(corners.min(axis=0) > hi_y + 1e-9) or np.any(corners.max(axis=0) < lo_y - 1e-9))
+        assert kernels.out_of_reach(A2, lower, upper, nU, 1e-9) is expected
+        answers.add(expected)
+    assert answers == {True, False}
+
+
 def test_working_set_is_the_equality_constrained_optimum_and_its_kkt_check():
     """On a planted QP whose limits cut the unconstrained plan: the working set of the
     optimum (DAQP's, on the dense rows) gives the optimum and its multipliers in one
