@@ -112,6 +112,7 @@ class LinearMpc:
         self.Np, self.Nu, self.Ts = pr.Np, pr.Nu, Ts
         self.nU, self.nY = n * pr.Nu, n * pr.Np
         self.params, self.strategy = params, st
+        self._clipped_reference = pr.reference == "clipped"  # read every step (params.problem builds a record)
         self.nv = dynamics.model.nv
         limits = dynamics.limits  # the arm's: eq. 5 and Table 1 on the IRp-6
         self.tau_max = limits.torque_limit[self.joints].copy()
@@ -176,7 +177,7 @@ class LinearMpc:
         """
         q_d = np.array(q_d, dtype=float)
         qd_d = np.zeros_like(q_d) if qd_d is None else np.asarray(qd_d, dtype=float)
-        if self.params.problem.reference == "clipped":
+        if self._clipped_reference:
             q_d[:, self.joints] = self.ranges.project(q_d[:, self.joints])
         pad = self.Np + 1
         self._ref = Reference(np.vstack([q_d, np.repeat(q_d[-1:], pad, axis=0)]),
@@ -209,9 +210,7 @@ class LinearMpc:
 
         .. math:: q_{start}(k) = P(q(k))
         """
-        if self.params.problem.reference == "clipped":
-            return self.ranges.project(q)
-        return q
+        return self.ranges.project(q) if self._clipped_reference else q
 
     @property
     def tolerance_joints(self) -> np.ndarray:
