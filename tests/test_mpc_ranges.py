@@ -39,6 +39,8 @@ def test_a_joint_has_entered_once_it_is_inside_at_a_step_until_the_run_restarts(
     assert r.pending.tolist() == [True, True]
     r.note(np.array([5.0, 0.0]))
     assert r.pending.tolist() == [True, False]
+    r.note(np.array([-1.0, 0.0]))  # joint 1 on its lower bound: inside
+    assert r.pending.tolist() == [False, False]
 
 
 def test_the_record_is_taken_over_joint_by_joint():
