@@ -16,6 +16,7 @@ from typing import Any
 
 import numpy as np
 
+from irp6_mj.control.mpc.ranges import JointRanges
 from irp6_mj.control.params import REFERENCES
 from irp6_mj.model.limits import ArmLimits
 
@@ -49,10 +50,11 @@ def reference_runs(params: str = "paper") -> list[dict[str, Any]]:
 
     base, plant = parameter_set(params), load_model()
     lim = ArmLimits.from_model(plant)
+    ranges = JointRanges(lim.q_min, lim.q_max)
     rows = []
     for scenario in REFERENCE_SCENARIOS:
         sc = get_scenario(scenario)
-        outside = {what: [int(j) + 1 for j in np.flatnonzero((q < lim.q_min) | (q > lim.q_max))]
+        outside = {what: [int(j) + 1 for j in np.flatnonzero(ranges.outside(q))]
                    for what, q in (("goal", sc.q_goal), ("start", sc.q_start))}  # fmt: skip
         for reference in REFERENCES:
             m = run("mpc", sc, with_overrides(base, {"mpc.reference": reference}), plant=plant).metrics

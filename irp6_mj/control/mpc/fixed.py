@@ -141,7 +141,6 @@ class FixedModelMpc(LinearMpc):
         # A filter start other than q (MpcParams.reference = "clipped", LinearMpc.filter_start) is q_d(k) moved
         # by q - q_start in the window (the reference trajectory reads q_d(k) - q_start): its terms of w, per
         # unit of q - q_start, from the same map as the window's.
-        self._moves_start = self._clipped_reference
         nw1 = (Np + 1) * n
         unit = np.eye(n, nw1)  # window row 0, joint by joint
         self._start_terms = np.ascontiguousarray(self._window_terms(unit, constant=False).T)
@@ -221,7 +220,7 @@ class FixedModelMpc(LinearMpc):
             j = 0
         ws = self._ws
         pre = self._pre[j]
-        if self._moves_start:
+        if self._clipped_reference:
             moved = self._q_now - self.filter_start(self._q_now)
             if np.count_nonzero(moved):
                 pre = pre + self._start_terms @ moved

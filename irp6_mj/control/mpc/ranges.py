@@ -25,6 +25,10 @@ class JointRanges:
         """
         return np.minimum(np.maximum(q, self.q_min), self.q_max)  # np.clip's values, a third of its time
 
+    def outside(self, q: np.ndarray) -> np.ndarray:
+        """Which joints of ``q`` [rad], (n,), lie outside their range (the bounds inside), (n,) bool."""
+        return (q > self.q_max) | (q < self.q_min)
+
     def restart(self) -> None:
         """A new run: no joint has been inside its range yet."""
         self.pending[:] = True
@@ -34,7 +38,7 @@ class JointRanges:
         """The joints' positions ``q`` [rad], (n,), at a step: a joint inside its range has
         entered it."""
         if self._any:
-            self.pending &= (q > self.q_max) | (q < self.q_min)
+            self.pending &= self.outside(q)
             self._any = bool(self.pending.any())
 
     def take_from(self, old: JointRanges, joints: np.ndarray, old_joints: np.ndarray) -> None:
