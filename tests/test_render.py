@@ -226,19 +226,25 @@ def test_gl_failure_becomes_one_line_render_error(model, monkeypatch):
         FrameRenderer(model, 64, 48)
 
 
-def test_real_backend_failure_is_reported_without_traceback():
+def test_real_backend_failure_is_reported_without_traceback_and_a_second_try_does_not_abort():
+    """Without a display GLFW cannot make a context: one line naming the backends, and a
+    second attempt in the same process (which GLFW answers by aborting the process) is
+    the same error, saying it failed before, and the process goes on."""
     env = {k: v for k, v in os.environ.items() if k not in ("DISPLAY", "WAYLAND_DISPLAY", "PYOPENGL_PLATFORM")}
     env["MUJOCO_GL"] = "glfw"  # no display here: GLFW cannot make a context
     code = (
         "from irp6_mj.errors import RenderError\n"
         "from irp6_mj.visual.gl import check_gl\n"
-        "try:\n    print('OK', check_gl())\n"
-        "except RenderError as e:\n    print('ERR', e)\n"
+        "for _ in range(2):\n"
+        "    try:\n        print('OK', check_gl())\n"
+        "    except RenderError as e:\n        print('ERR', e)\n"
+        "print('END')\n"
     )
     out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, timeout=60)
     if out.stdout.startswith("OK"):
         pytest.skip("GLFW found a display here")
     assert out.returncode == 0, out.stderr
-    assert out.stdout.startswith("ERR ") and "MUJOCO_GL=glfw" in out.stdout
-    assert "MUJOCO_GL=egl" in out.stdout and out.stdout.count("\n") == 1
+    first, second, end = out.stdout.splitlines()
+    assert first.startswith("ERR ") and "MUJOCO_GL=glfw" in first and "MUJOCO_GL=egl" in first
+    assert second.startswith(first) and "failed earlier in this process" in second and end == "END"
     assert "Traceback" not in out.stderr

@@ -18,6 +18,14 @@ from irp6_mj.errors import ParameterError, RenderError
 GL_HINT = "try MUJOCO_GL=egl (GPU, or Mesa's llvmpipe on a CPU) or MUJOCO_GL=osmesa (needs libOSMesa)"
 """The backends a :class:`~irp6_mj.errors.RenderError` suggests."""
 
+_NO_RETRY = ("default", "glfw")
+"""The backends that cannot be tried twice: a second attempt after a failed GLFW
+initialisation (GLFW is the default) aborts the whole process inside the GL library
+(``libc++abi: __cxa_guard_acquire detected recursive initialization``)."""
+_FAILED: dict[str, str] = {}
+"""The first context failure in this process of each backend of :data:`_NO_RETRY`, by
+``MUJOCO_GL`` value; such a backend is not tried again."""
+
 
 def gl_backend() -> str:
     """The OpenGL backend MuJoCo uses here (the ``MUJOCO_GL`` value, ``"default"`` if unset)."""
@@ -33,7 +41,8 @@ def make_renderer(model: mujoco.MjModel, width: int, height: int) -> mujoco.Rend
         width, height: image size [px].
 
     Raises:
-        RenderError: if no OpenGL context can be created (one line, naming the backends).
+        RenderError: if no OpenGL context can be created (one line, naming the backends), or
+            if GLFW (the default backend) could not make one earlier in this process.
         ParameterError: if the image is larger than the model's off-screen buffer.
     """
     buf = (model.vis.global_.offwidth, model.vis.global_.offheight)
@@ -42,6 +51,10 @@ def make_renderer(model: mujoco.MjModel, width: int, height: int) -> mujoco.Rend
             f"image {width} x {height} px exceeds the model's off-screen buffer {buf[0]} x {buf[1]} px; "
             "use FrameRenderer (it enlarges the buffer) or set <visual><global offwidth/offheight>"
         )
+    backend = gl_backend()
+    if backend in _FAILED:  # trying again would abort the process (_NO_RETRY)
+        raise RenderError(f"{_FAILED[backend]} (failed earlier in this process, which cannot retry it: start a new "
+                          "process with another MUJOCO_GL)")  # fmt: skip
     try:
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")  # glfw reports its failures as warnings first
@@ -49,10 +62,11 @@ def make_renderer(model: mujoco.MjModel, width: int, height: int) -> mujoco.Rend
     except Exception as exc:  # FatalError, ImportError, RuntimeError, EGL/OSMesa errors ...
         text = str(exc).strip()
         first = text.splitlines()[0] if text else type(exc).__name__
-        raise RenderError(
-            f"cannot create an OpenGL context for off-screen rendering with MUJOCO_GL={gl_backend()} "
-            f"({type(exc).__name__}: {first}); {GL_HINT}"
-        ) from None
+        text = (f"cannot create an OpenGL context for off-screen rendering with MUJOCO_GL={backend} "
+                f"({type(exc).__name__}: {first}); {GL_HINT}")  # fmt: skip
+        if backend in _NO_RETRY:
+            _FAILED[backend] = text
+        raise RenderError(text) from None
 
 
 def check_gl(model: mujoco.MjModel | None = None) -> str:
