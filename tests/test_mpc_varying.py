@@ -24,7 +24,7 @@ from irp6_mj.control.mpc import (
 )
 from irp6_mj.control.mpc.condensed import CondensedQp
 from irp6_mj.control.mpc.model import SegmentedHorizon
-from irp6_mj.control.mpc.soft_limits import PRIMAL_TOL
+from irp6_mj.control.mpc.soft_limits import PRIMAL_TOL, StageSolvers, solve_relaxed
 from irp6_mj.control.mpc.varying import DUAL_TOL
 from irp6_mj.control.overrides import with_overrides
 from irp6_mj.control.params import MpcParams
@@ -87,19 +87,27 @@ def test_a_hard_qp_out_of_reach_goes_to_the_relaxed_limits_without_its_solve(mod
     """The paper's start (joint 4 at -pi, 1.57 rad below its range, which no increment
     brings back within a step): each of the first steps is a relaxed plan from one backend
     solve, the relaxed QP's (the hard QP's infeasibility is certain, kernels.out_of_reach),
-    and it is the cold solve of the step's relaxed QP."""
+    and it is the cold solve of the step's relaxed QP. The iterations it reports (its plan's
+    and the run's record) are that solve's alone: those of the same relaxed QPs solved in
+    turn on stages of our own, warm-started from step to step as the engine's are."""
     ps = with_overrides(parameter_set("paper"), {"mpc.linearisation": "current"})
     ctrl = make_controller("mpc", dyn, ps)
     sc = get_scenario("paper")
     loop = ClosedLoop(model, ctrl, sc.trajectory(), sc.duration)
+    ours = StageSolvers(ctrl.mpc.solver)  # H and A change every step, as the varying engine's stages know
+    nU = ctrl.mpc.nU
     for _ in range(5):
         solves = ctrl.mpc.diagnostics.backend_solves
         loop.step()
         sol, qp = ctrl.mpc.last_solution, ctrl.mpc.step_qp()
         assert sol.stage == "relaxed" and ctrl.mpc.diagnostics.backend_solves == solves + 1
+        assert kernels.out_of_reach(qp.A[nU:], qp.lower, qp.upper, nU, PRIMAL_TOL)  # certified: no hard solve
         ref = solve_exact(qp, relax=ctrl.mpc.last_relaxation)
         assert ref.stage == "relaxed"
         np.testing.assert_allclose(sol.z, ref.z, atol=1e-7, rtol=0)
+        warm = solve_relaxed(qp, ctrl.mpc.last_relaxation, stages=ours)
+        assert warm.stage == "relaxed" and warm.iterations >= 1
+        assert sol.iterations == warm.iterations == ctrl.mpc.stats.qp_iterations[-1]
 
 
 def test_varying_engine_rejects_a_stale_active_set(dyn):
@@ -344,3 +352,50 @@ def test_penalty_steps_are_counted_kept_warm_and_their_multipliers_read_at_eithe
         assert mpc.diagnostics.backend_solves == steps and mpc.diagnostics.row_sets == 1
         ratios[side] = mpc.diagnostics.max_multiplier_ratio[0]
     assert 0.0 < ratios["upper"] < 1.0 and 0.0 < ratios["lower"] < 1.0, ratios
+
+
+SLACK_COST = {"penalty": 3e5, "quadratic": 1e8, "tolerance": 1e-3}
+"""MpcParams' slack_penalty, slack_quadratic and violation_tol away from their defaults,
+where the stage-2 slack of the case below lies strictly inside its bounds."""
+
+
+@pytest.mark.parametrize("mode", ["current", "predicted"])
+def test_least_violation_steps_at_a_non_default_slack_cost_are_cold_solves(dyn: MujocoDynamics, mode: str) -> None:
+    """Joint 4 1 mrad above its range from the start and moving out at 0.3 rad/s, faster
+    than it can stop (hard and relaxed QPs infeasible), q_d beyond it tracked at psi 1e5:
+    with slack_penalty 3e5, slack_quadratic 1e8 and violation_tol 1e-3, every step is the
+    cold solve of its own QP at that slack cost and tolerance (the relaxation and the
+    joints granted the tolerance as the engine reports them), the first a least-violation
+    step. Each of the three at its default (1e5, 1e3, 1e-5) moves that step's slack by more
+    than 1e-4 (the step is not blind to any of them)."""
+    p = MpcParams(Np=8, Nu=3, psi=(1e5, 1e3), lam=(1e-4, 1e-4), T_ref=0.0, linearisation=mode, reference="desired",
+                  slack_penalty=SLACK_COST["penalty"], slack_quadratic=SLACK_COST["quadratic"],
+                  violation_tol=SLACK_COST["tolerance"])  # fmt: skip
+    mpc = build_mpc(dyn, TS, p.validated(tuple(J), "mpc"), J)
+    assert isinstance(mpc, VaryingModelMpc)
+    q, qd = np.zeros(6), np.zeros(6)
+    q[3], qd[3] = PAPER.q_max[3] + 1e-3, 0.3
+    goal = q.copy()
+    goal[3] = PAPER.q_max[3] + 0.5
+    mpc.set_reference(np.tile(goal, (20, 1)))
+    tau = dyn.gravity(q)
+    mpc.reset_state(tau[J])
+    defaults = {"penalty": MpcParams.slack_penalty, "quadratic": MpcParams.slack_quadratic,
+                "tolerance": MpcParams.violation_tol}  # fmt: skip
+    stages = []
+    for k in range(3):
+        tau[J] = mpc.step(k, q, qd)
+        qp, sol = mpc.step_qp(), mpc.last_solution
+        cold = {"relax": mpc.last_relaxation, "granted": mpc.tolerance_joints}
+        ref = solve_exact(qp, **SLACK_COST, **cold)
+        assert sol.ok and ref.ok and sol.stage == ref.stage, k
+        stages.append(sol.stage)
+        np.testing.assert_allclose(sol.z, ref.z, atol=1e-7, rtol=0, err_msg=f"step {k}")
+        if sol.stage == "least violation":
+            assert mpc.tolerance_joints.tolist() == [True, False]  # outside since the start
+            np.testing.assert_allclose(sol.slack, ref.slack, atol=1e-8, rtol=0, err_msg=f"step {k}")
+            for name, value in defaults.items():
+                other = solve_exact(qp, **{**SLACK_COST, name: value}, **cold)
+                assert np.abs(other.slack - ref.slack).max() > 1e-4, (k, name)
+        q, qd = _plant(dyn, q, qd, tau)
+    assert stages[0] == "least violation", stages

@@ -330,3 +330,21 @@ def test_the_tolerance_is_granted_only_to_a_joint_outside_its_range(tolerance: f
                          granted=np.array([False]))  # fmt: skip
     assert held.ok and held.stage == "least violation"
     np.testing.assert_allclose(held.z, [1.0 + min(tolerance, VIOLATION_TOL)], atol=1e-9)
+
+
+def test_the_default_grant_is_the_joints_outside_not_the_sides():
+    """Two uncoupled copies of _infeasible (each z_j >= 1 past its output limit 0.5, the
+    soft optimum planted at slack 0.8): joint 0 inside its range, joint 1 0.2 above its
+    upper limit (relax = [[0, 0.2], [0, 0]]: its second column, not its first row, is the
+    one outside). Without ``granted`` the tolerance 0.1 goes to joint 1 alone: joint 0 is
+    held to its least violation 0.5 plus VIOLATION_TOL (z0 = 1 + VIOLATION_TOL); joint 1,
+    least violation 0.3 past its relaxed limit 0.7, takes the whole tolerance (its soft
+    optimum, slack (60.6 - 50 - 1.4) / 12 = 0.77 past 0.7, lies beyond it): z1 = 1.1."""
+    f = _f_for_slack(0.8, 50.0, 5.0)
+    qp = CondensedQp(H=2.0 * np.eye(2), f=np.array([f, f]), A=np.vstack([np.eye(2), np.eye(2)]),
+                     lower=np.array([-2.0, -2.0, 1.0, 1.0, -10.0, -10.0]),
+                     upper=np.array([2.0, 2.0, 2.0, 2.0, 0.5, 0.5]), n=2, Np=1, Nu=1)  # fmt: skip
+    sol = solve_relaxed(qp, np.array([[0.0, 0.2], [0.0, 0.0]]), penalty=50.0, quadratic=5.0, tolerance=0.1)
+    assert sol.ok and sol.stage == "least violation"
+    np.testing.assert_allclose(sol.least, [0.5, 0.3], rtol=0, atol=1e-7)
+    np.testing.assert_allclose(sol.z, [1.0 + VIOLATION_TOL, 1.1], rtol=0, atol=1e-9)
