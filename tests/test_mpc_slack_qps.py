@@ -12,6 +12,7 @@ from irp6_mj.control.mpc.backends import DaqpBackend
 from irp6_mj.control.mpc.condensed import CondensedQp
 from irp6_mj.control.mpc.slack_qps import (
     REGULARISATION,
+    SLACK_CURVATURE,
     SLACK_TOL,
     SlackQp,
     bounded_penalty_qp,
@@ -127,12 +128,14 @@ def test_sided_slack_qp_blocks_written_out():
 
 @pytest.mark.parametrize(
     ("quadratic", "hs"),
-    [(3.0, 6.0), (0.5, 1.0), (0.0, 4e-9), (-1.0, 4e-9)],  # q <= 0: 1e-9 mean(diag H) = 4e-9
+    [(3.0, 6.0), (0.5, 1.0), (1e-6, 4e-5), (0.0, 4e-5), (-1.0, 4e-5)],  # floor: 1e-5 mean(diag H) = 4e-5
 )
 def test_penalty_qp_slack_cost(quadratic: float, hs: float):
-    """penalty_qp: slack Hessian 2 quadratic I (so 0.5 s' H_s s = quadratic ||s||^2), or
-    1e-9 mean(diag H) I where quadratic <= 0 (positive definite still); linear cost penalty
-    per joint; one slack per joint on every output row; the z block is the QP's own."""
+    """penalty_qp: slack Hessian 2 quadratic I (so 0.5 s' H_s s = quadratic ||s||^2), and
+    at least SLACK_CURVATURE = 1e-5 times mean(diag H) (here 4), so that it stays solvable
+    for a quadratic of 0 or near it; linear cost penalty per joint; one slack per joint on
+    every output row; the z block is the QP's own."""
+    assert SLACK_CURVATURE == 1e-5
     qp = two_joints()
     p = penalty_qp(qp, 123.0, quadratic)
     np.testing.assert_allclose(p.H[2:, 2:], hs * np.eye(2), rtol=1e-12, atol=0)

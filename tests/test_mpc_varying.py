@@ -359,18 +359,13 @@ SLACK_COST = {"penalty": 3e5, "quadratic": 1e8, "tolerance": 1e-3}
 where the stage-2 slack of the case below lies strictly inside its bounds."""
 
 
-@pytest.mark.parametrize("mode", ["current", "predicted"])
-def test_least_violation_steps_at_a_non_default_slack_cost_are_cold_solves(dyn: MujocoDynamics, mode: str) -> None:
-    """Joint 4 1 mrad above its range from the start and moving out at 0.3 rad/s, faster
-    than it can stop (hard and relaxed QPs infeasible), q_d beyond it tracked at psi 1e5:
-    with slack_penalty 3e5, slack_quadratic 1e8 and violation_tol 1e-3, every step is the
-    cold solve of its own QP at that slack cost and tolerance (the relaxation and the
-    joints granted the tolerance as the engine reports them), the first a least-violation
-    step. Each of the three at its default (1e5, 1e3, 1e-5) moves that step's slack by more
-    than 1e-4 (the step is not blind to any of them)."""
+def _moving_out(dyn: MujocoDynamics, mode: str, cost: dict[str, float]) -> tuple[VaryingModelMpc, list[np.ndarray]]:
+    """Joint 4 1 mrad above its range and moving out at 0.3 rad/s, faster than it can stop
+    (hard and relaxed QPs infeasible), q_d beyond it tracked at psi 1e5, with ``cost``'s
+    slack_penalty, slack_quadratic and violation_tol: the engine and [q, qd, tau] at step 0."""
     p = MpcParams(Np=8, Nu=3, psi=(1e5, 1e3), lam=(1e-4, 1e-4), T_ref=0.0, linearisation=mode, reference="desired",
-                  slack_penalty=SLACK_COST["penalty"], slack_quadratic=SLACK_COST["quadratic"],
-                  violation_tol=SLACK_COST["tolerance"])  # fmt: skip
+                  slack_penalty=cost["penalty"], slack_quadratic=cost["quadratic"],
+                  violation_tol=cost["tolerance"])  # fmt: skip
     mpc = build_mpc(dyn, TS, p.validated(tuple(J), "mpc"), J)
     assert isinstance(mpc, VaryingModelMpc)
     q, qd = np.zeros(6), np.zeros(6)
@@ -380,6 +375,17 @@ def test_least_violation_steps_at_a_non_default_slack_cost_are_cold_solves(dyn: 
     mpc.set_reference(np.tile(goal, (20, 1)))
     tau = dyn.gravity(q)
     mpc.reset_state(tau[J])
+    return mpc, [q, qd, tau]
+
+
+@pytest.mark.parametrize("mode", ["current", "predicted"])
+def test_least_violation_steps_at_a_non_default_slack_cost_are_cold_solves(dyn: MujocoDynamics, mode: str) -> None:
+    """The case of :func:`_moving_out` with slack_penalty 3e5, slack_quadratic 1e8 and
+    violation_tol 1e-3: every step is the cold solve of its own QP at that slack cost and
+    tolerance (the relaxation and the joints granted the tolerance as the engine reports
+    them), the first a least-violation step. Each of the three at its default (1e5, 1e3,
+    1e-5) moves that step's slack by more than 1e-4 (the step is not blind to any of them)."""
+    mpc, (q, qd, tau) = _moving_out(dyn, mode, SLACK_COST)
     defaults = {"penalty": MpcParams.slack_penalty, "quadratic": MpcParams.slack_quadratic,
                 "tolerance": MpcParams.violation_tol}  # fmt: skip
     stages = []
@@ -399,3 +405,21 @@ def test_least_violation_steps_at_a_non_default_slack_cost_are_cold_solves(dyn: 
                 assert np.abs(other.slack - ref.slack).max() > 1e-4, (k, name)
         q, qd = _plant(dyn, q, qd, tau)
     assert stages[0] == "least violation", stages
+
+
+@pytest.mark.parametrize("quadratic", [0.0, 1e-5])
+def test_every_accepted_slack_quadratic_solves_the_least_violation(dyn: MujocoDynamics, quadratic: float) -> None:
+    """slack_quadratic 0 (accepted: >= 0) or near it, on the case of :func:`_moving_out`:
+    the least-violation step is solved, no fallback (a slack cost this flat once made the
+    dual solver report stage 2 infeasible), and its plan is within 1e-6 of the plan at
+    slack_quadratic 1 (a quadratic of 1 per rad^2 on a slack of a few mrad weighs nothing
+    against the penalty's 1e5 per rad)."""
+    plans = []
+    for quad in (quadratic, 1.0):
+        mpc, (q, qd, _) = _moving_out(dyn, "current", {"penalty": 1e5, "quadratic": quad, "tolerance": 1e-3})
+        mpc.step(0, q, qd)
+        sol = mpc.last_solution
+        assert sol is not None and sol.ok and sol.stage == "least violation", mpc.last_status
+        assert mpc.stats.qp_fallbacks == 0
+        plans.append(sol.z)
+    np.testing.assert_allclose(plans[0], plans[1], atol=1e-6, rtol=0)

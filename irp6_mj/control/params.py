@@ -124,7 +124,9 @@ class MpcParams:
             [1/rad], > 0; with ``"exact"`` it only shapes the plan within the least
             violation, when no plan keeps the limits.
         slack_quadratic: quadratic penalty on the slacks [1/rad^2], >= 0 (as
-            ``slack_penalty``).
+            ``slack_penalty``); the QP uses at least
+            :data:`~irp6_mj.control.mpc.slack_qps.SLACK_CURVATURE` times the tracking
+            Hessian's mean diagonal (half of it), so that 0 solves too.
         violation_tol: ``"exact"`` only: when no plan keeps the limits, how much more than
             its least violation each joint that lies outside its range now and has not been
             inside it since the run began may take [rad],

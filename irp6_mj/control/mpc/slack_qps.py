@@ -31,6 +31,14 @@ REGULARISATION = 1e-8
 slacks (1 per rad, with z of order one): it makes the stage strictly convex, one dense
 solve, where a semidefinite Hessian would need the solver's proximal iterations."""
 
+SLACK_CURVATURE = 1e-5
+"""Least curvature of the slack cost in :func:`penalty_qp` (and so stage 2), relative to
+the mean of the tracking Hessian's diagonal: 2 ``quadratic`` is raised to this times
+mean(diag H). Below about 4e-7 of it the dual active-set solver (DAQP) reports a feasible
+QP primal infeasible (measured on the paper's MPC at psi x1 and x100, and on a two-joint
+case at 2.5e-7), so an accepted ``slack_quadratic`` (0 included) would end in the fallback;
+the default (1e3) lies far above it, where the floor changes nothing."""
+
 
 class SlackQp(NamedTuple):
     """A QP in x = [z (nU); s (m)], in the backend convention ``lower <= [x; A x] <= upper``.
@@ -166,12 +174,12 @@ def sided_slack_qp(qp: CondensedQp, sides: np.ndarray, H_s: np.ndarray, f_s: np.
 
 def penalty_qp(qp: CondensedQp, penalty: float, quadratic: float, joints: Iterable[int] | None = None,
                sides: np.ndarray | None = None) -> SlackQp:  # fmt: skip
-    """The fixed-penalty soft QP: cost + penalty sum(s) + quadratic ||s||^2 (``"penalty"``),
-    one slack per joint (restricted to ``joints``, or to the output ``sides`` in play, by
-    :func:`sided_slack_qp`)."""
+    """The fixed-penalty soft QP: cost + penalty sum(s) + quadratic ||s||^2 (``"penalty"``;
+    2 quadratic at least :data:`SLACK_CURVATURE` mean(diag H)), one slack per joint
+    (restricted to ``joints``, or to the output ``sides`` in play, by :func:`sided_slack_qp`)."""
     S = in_play(qp.n, joints, sides)
     m = int(S.any(axis=0).sum())
-    hs = 2.0 * quadratic if quadratic > 0 else 1e-9 * float(np.mean(np.diag(qp.H)))
+    hs = max(2.0 * quadratic, SLACK_CURVATURE * float(np.mean(np.diag(qp.H))))  # SLACK_CURVATURE: solvable
     return sided_slack_qp(qp, S, hs * np.eye(m), np.full(m, float(penalty)), qp.H)
 
 
