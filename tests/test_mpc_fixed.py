@@ -78,6 +78,21 @@ def test_the_varying_engine_on_the_fixed_model_equals_the_fixed_engine(model, dy
     np.testing.assert_allclose(a.tau_cmd, b.tau_cmd, atol=1e-5)
 
 
+@pytest.mark.parametrize("controller", ["mpc", "hybrid"])
+def test_the_first_relaxed_step_sets_up_no_stage_backend(model, dyn, controller):
+    """The paper's start (joint 4 outside Table 1): the first step is a relaxed plan, and
+    the relaxed QP's backend (the hard QP's matrices, fixed) was set up with the engine,
+    so the step builds its row set only (one set-up where it took two)."""
+    ctrl = make_controller(controller, dyn, parameter_set("paper"))
+    assert isinstance(ctrl.mpc, FixedModelMpc)
+    sc = get_scenario("paper")
+    loop = ClosedLoop(model, ctrl, sc.trajectory(), sc.duration)
+    before = ctrl.mpc.diagnostics.row_sets
+    loop.step()
+    assert ctrl.mpc.last_solution.stage == "relaxed"
+    assert ctrl.mpc.diagnostics.row_sets - before == 1
+
+
 def test_steps_that_only_meet_torque_limits_stay_on_the_row_set_without_output_rows(dyn):
     """Far from every position limit, with the torque limits active at every step, the
     fixed-model engine's plan is a cold solve of the step's QP, it carries multipliers

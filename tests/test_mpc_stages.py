@@ -126,3 +126,23 @@ def test_stage_solvers_osqp_backend():
     sol = st.solve("k", feasible())
     assert sol.ok, sol.status
     np.testing.assert_allclose(sol.x, [1.0], atol=1e-5)
+
+
+def test_a_prepared_backend_solves_as_one_set_up_at_its_first_solve():
+    """prepare sets up the backend of a key from H and A alone (counted in set_up, no
+    solve): the first solve under it gives the same plan, multipliers and iterations as a
+    backend set up by that solve (z = 1 on its bound, multiplier 2, by hand), and solves on
+    it stay warm; preparing a key already kept leaves its backend (and its warm start)."""
+    qp = feasible()
+    prepared, fresh = StageSolvers("active-set"), StageSolvers("active-set")
+    prepared.prepare("k", qp.H, qp.A)
+    assert (prepared.set_up, prepared.solves) == (1, 0)
+    a, b = prepared.solve("k", qp), fresh.solve("k", qp)
+    assert (prepared.set_up, prepared.solves) == (1, 1)
+    np.testing.assert_array_equal(a.x, b.x)
+    np.testing.assert_array_equal(a.lam, b.lam)
+    assert a.iterations == b.iterations > 1 and a.ok
+    np.testing.assert_allclose(a.x, [1.0], rtol=0, atol=1e-12)
+    np.testing.assert_allclose(a.lam, [0.0, 0.0, 2.0], rtol=0, atol=1e-12)
+    prepared.prepare("k", qp.H, qp.A)
+    assert prepared.set_up == 1 and prepared.solve("k", qp).iterations == 1  # the same backend, warm

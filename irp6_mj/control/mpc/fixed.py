@@ -20,7 +20,8 @@ tests check every step of both scenarios against a cold solve of the step's QP:
   row set keeps its own warm-started backend, set up on first use.
 * If the hard QP is infeasible the step goes to the relaxed limits and, if need be, the
   least-violation stages (:func:`~irp6_mj.control.mpc.soft_limits.solve_relaxed`) on the
-  step's QP (:meth:`FixedModelMpc.step_qp`).
+  step's QP (:meth:`FixedModelMpc.step_qp`); the relaxed QP's backend (the hard QP's
+  matrices) is set up with the engine, so no step in the loop pays for it.
 
 The work vector ``w`` holds, in this order (offsets in :class:`~irp6_mj.control.mpc.row_sets.WorkLayout`): the input if z0
 is the answer (n), z0 (nU), the violations ``c - hi`` of rows [box; inputs; outputs]
@@ -133,6 +134,9 @@ class FixedModelMpc(LinearMpc):
         self._no_lam = np.zeros(0)
         self._rowqps: dict[int, RowSetQp] = {}
         self._flags = FlagRows(o, self.ThS, n=n, Np=Np, Nu=Nu)  # each flag's rows, for the row sets
+        # The relaxed QP (soft_limits.solve_relaxed) has the hard QP's matrices, fixed: its backend is set up here,
+        # so that the first step with a joint outside its range (the paper's start) pays no set-up in the loop.
+        self._stages.prepare("relaxed", H, Cc[nU:])
         self._active_bits = 0
         self._xi = np.zeros(nxi)
         self._have_prev = False

@@ -99,6 +99,17 @@ class StageSolvers:
         ``reset_state``)."""
         self.hints.clear()
 
+    def prepare(self, key: Hashable, H: np.ndarray, A: np.ndarray) -> None:
+        """Set up the backend of ``key`` for a QP with Hessian ``H`` (n, n) and rows ``A``
+        (m, n) before its first :meth:`solve` (each solve hands over the linear term and
+        the bounds), so that the step which first needs it pays no set-up: the fixed
+        model's engine knows its relaxed QP's matrices when it is built. A backend
+        already kept stays as it is."""
+        if key not in self._kept:
+            n, m = H.shape[0], A.shape[0]
+            self._kept[key] = make_backend(self.solver, H, A, np.zeros(n), -np.ones(n + m), np.ones(n + m))
+            self.set_up += 1
+
     def solve(self, key: Hashable, problem: SlackQp | CondensedQp) -> QpSolution:
         """Solve ``problem`` on the backend kept under ``key`` (set up on first use).
 
