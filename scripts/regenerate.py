@@ -17,7 +17,7 @@ atomic). Steps, each through the project's own commands:
 3. ``irp6 robustness --scenario paper`` with both parameter sets: runs/robustness*/;
 4. ``irp6 leaderboard`` (the full sweep): runs/leaderboard/, its figure copied to
    videos/figures/leaderboard.png (``--leaderboard-only``: this step and its section alone);
-5. ``irp6 bench``: docs/bench_reference.json (the committed reference run);
+5. ``irp6 bench``: runs/bench_reference.json, copied to docs/ (the committed reference run);
 6. the generated sections of README.md and docs/*.md (:func:`irp6_mj.studies.docs.update_docs`).
 
 ``--tune`` runs ``irp6 tune --out runs/tune/tuned.json`` and copies it over the package's
@@ -90,8 +90,10 @@ def leaderboard() -> None:
 
 
 def bench() -> None:
-    """The benchmark reference run into docs/bench_reference.json (exit 1, a target missed, is recorded, not fatal)."""
-    irp6("bench", "--json", "docs/bench_reference.json", "--table", "runs/bench.md", ok=(0, 1))
+    """The benchmark reference run into runs/, copied to docs/bench_reference.json (exit 1, a target missed, is
+    recorded, not fatal)."""
+    irp6("bench", "--json", "runs/bench_reference.json", "--table", "runs/bench.md", ok=(0, 1))
+    install(ROOT / "runs" / "bench_reference.json", ROOT / "docs" / "bench_reference.json")
 
 
 def tune() -> None:

@@ -12,7 +12,7 @@ import signal
 import pytest
 
 from irp6_mj.cli import main
-from irp6_mj.cli.outputs import MARKER, output_file, output_folder
+from irp6_mj.cli.outputs import CHECKOUT, MARKER, output_file, output_folder
 from irp6_mj.errors import ParameterError
 
 
@@ -50,6 +50,49 @@ def test_a_folder_irp6_did_not_write_is_refused(tmp_path):
     with pytest.raises(ParameterError, match="holds files irp6 did not write"), output_folder(str(tmp_path)):
         pass
     assert (tmp_path / "mine.txt").read_text() == "keep"
+
+
+@pytest.mark.skipif(CHECKOUT is None, reason="the package does not run from a source checkout")
+@pytest.mark.parametrize(
+    ("args", "target"),
+    [
+        (["render", "--controller", "ctc-pd", "--duration", "0.1", "--out", "{}"], "videos/mpc.mp4"),
+        (["bench", "--quick", "--no-render", "--json", "{}"], "docs/bench_reference.json"),
+        (["bench", "--quick", "--no-render", "--json", "{tmp}/b.json", "--table", "{}"], "README.md"),
+        (["check-dynamics", "--robot", "{}", "--samples", "2", "--write-model", "{}"], "models/irp6.xml"),
+        (["tune", "--out", "{}"], "irp6_mj/control/tuned.json"),
+    ],
+)
+def test_a_file_of_the_checkout_is_never_replaced(tmp_path, capsys, args, target):
+    """An output file naming a file of the source checkout (the model, a committed video,
+    the README, the bench reference) is refused before any work: exit 2, one line naming
+    the file and where to write instead, the file unchanged and nothing written."""
+    path = CHECKOUT / target
+    before = path.read_bytes()
+    argv = [a.format(str(path), tmp=tmp_path) for a in args]
+    code = main(argv)
+    captured = capsys.readouterr()
+    assert code == 2 and captured.out == "", captured
+    assert captured.err.count("\n") == 1 and f"would replace {target!r}, a file of the irp6-mj checkout" in captured.err
+    assert path.read_bytes() == before and list(tmp_path.iterdir()) == []
+
+
+def test_a_new_file_in_the_checkout_and_any_file_under_runs_may_be_written(tmp_path):
+    """The checkout's rule covers files it holds: a new file beside them, and a file under
+    runs/ (the checkout's outputs), are the user's to write and replace."""
+    if CHECKOUT is None:
+        pytest.skip("the package does not run from a source checkout")
+    from irp6_mj.cli.outputs import check_not_checkout_file
+
+    check_not_checkout_file(str(CHECKOUT / "docs" / "not-a-file-of-the-checkout.json"))
+    runs = CHECKOUT / "runs"
+    with output_file(str(runs / f"test-outputs-{os.getpid()}.json")) as tmp:
+        tmp.write_text("1")
+    written = runs / f"test-outputs-{os.getpid()}.json"
+    try:
+        check_not_checkout_file(str(written))  # an earlier output under runs/: replaceable
+    finally:
+        written.unlink()
 
 
 def test_a_second_command_on_the_same_folder_is_refused_while_the_first_holds_it(tmp_path):

@@ -25,7 +25,7 @@ def main(args: argparse.Namespace) -> int:
     if args.table:
         check_out_file(str(args.table), "--table")
     if args.section:
-        check_out_file(str(args.section), "--section")
+        check_out_file(str(args.section), "--section", edits=True)
     robot = None
     if args.robot is not None:  # converted before anything is timed: a bad arm is one line, exit 2
         from irp6_mj.model.arm_options import load_robot_options

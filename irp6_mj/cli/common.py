@@ -14,7 +14,7 @@ from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
-from irp6_mj.cli.outputs import Terminated, check_target, clear_signals, note_signal
+from irp6_mj.cli.outputs import Terminated, check_not_checkout_file, check_target, clear_signals, note_signal
 from irp6_mj.errors import ParameterError
 from irp6_mj.io import set_handlers
 
@@ -103,9 +103,12 @@ def check_out_dir(text: str, option: str = "--out") -> Path:
     return path
 
 
-def check_out_file(text: str, option: str = "--out", suffix: str | None = None) -> Path:
+def check_out_file(text: str, option: str = "--out", suffix: str | None = None, *, edits: bool = False) -> Path:
     """An output file whose folder exists or can be created and written, and which is not
-    a folder itself (``suffix``: the extension it must have, e.g. ``.mp4``).
+    a folder itself (``suffix``: the extension it must have, e.g. ``.mp4``), nor a file of
+    the source checkout it would replace (:func:`~irp6_mj.cli.outputs.check_not_checkout_file`;
+    ``edits``: the command rewrites one generated section of an existing document, which
+    it may).
 
     Raises:
         ParameterError: naming the option, the path and what is wrong with it.
@@ -115,6 +118,8 @@ def check_out_file(text: str, option: str = "--out", suffix: str | None = None) 
         raise ParameterError(f"{option} must name a {suffix} file, got {text!r}")
     if path.is_dir():
         raise ParameterError(f"{option} {text!r} is a folder; expected a file name")
+    if not edits:
+        check_not_checkout_file(text, option)
     check_out_dir(str(path.parent), option=f"{option} {text!r}: its folder")
     return path
 

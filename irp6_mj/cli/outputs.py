@@ -36,6 +36,14 @@ FORBIDDEN_ROOTS = ("/proc", "/sys", "/dev")
 PACKAGE = Path(__file__).resolve().parents[1]
 """The installed package's folder (no command writes into it)."""
 
+CHECKOUT = PACKAGE.parent if (PACKAGE.parent / "pyproject.toml").is_file() else None
+"""The source checkout the package runs from (an editable install), or None: no command
+replaces a file of it but under :data:`CHECKOUT_OUTPUTS` (its models, docs, videos and
+README are what ``scripts/regenerate.py`` installs, from runs/)."""
+
+CHECKOUT_OUTPUTS = ("runs", "out")
+"""The checkout's folders for outputs (ignored by git)."""
+
 
 class Terminated(BaseException):
     """Raised in the main thread on SIGTERM, so that ``finally`` blocks and the atomic
@@ -99,6 +107,24 @@ def check_target(text: str, option: str = "--out") -> Path:
     if not os.access(base, os.W_OK | os.X_OK):
         raise ParameterError(f"{option} {text!r}: {str(base)!r} is not writable; expected a folder you can write")
     return path
+
+
+def check_not_checkout_file(text: str, option: str = "--out") -> None:
+    """Refuse an output file that would replace a file of the source checkout
+    (:data:`CHECKOUT`: ``models/irp6.xml``, ``README.md``, a committed video) outside its
+    output folders; a new file there, or any file elsewhere, is the user's to name.
+
+    Raises:
+        ParameterError: naming the option, the path and where to write instead.
+    """
+    path = _resolved(text, option)
+    if CHECKOUT is None or not path.is_file() or CHECKOUT not in path.parents:
+        return
+    if any(CHECKOUT / d in (path, *path.parents) for d in CHECKOUT_OUTPUTS):
+        return
+    rel = path.relative_to(CHECKOUT)
+    raise ParameterError(f"{option} {text!r} would replace {str(rel)!r}, a file of the irp6-mj checkout; expected a "
+                         "path under runs/ or outside the checkout")  # fmt: skip
 
 
 def _check_replaceable(path: Path, text: str, option: str) -> None:
@@ -242,6 +268,7 @@ def output_file(text: str, option: str = "--out", suffix: str | None = None) -> 
     path = _resolved(text, option)
     if path.is_dir():
         raise ParameterError(f"{option} {text!r} is a folder; expected a file name")
+    check_not_checkout_file(text, option)
     if path.parent.exists() and not path.parent.is_dir():
         raise ParameterError(f"{option} {text!r}: its folder {str(path.parent)!r} is a file; expected a folder")
     check_target(str(path.parent), f"{option} {text!r}: its folder")
