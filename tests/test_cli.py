@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import contextlib
+import re
 import subprocess
 import sys
 
@@ -89,7 +90,9 @@ BAD = [
         "unknown scenario 'nope'; expected one of ['limits', 'paper']",
     ),
     (["run", "--controller", "mpc", "--params", "nope"], "invalid choice: 'nope'"),
-    (["check-dynamics", "--samples", "0"], "samples must be an integer >= 1"),
+    (["check-dynamics", "--samples", "0"], "samples must be an integer in 1 .. 10000, got 0"),
+    (["check-dynamics", "--samples", "10001"], "samples must be an integer in 1 .. 10000, got 10001"),
+    (["check-dynamics", "--seed", "-1"], "seed must be an integer >= 0, got -1"),
     (["check-dynamics", "--model", "/nonexistent.xml"], "not found; expected an MJCF file"),
 ]
 
@@ -106,6 +109,25 @@ def test_bad_input_one_line_exit_2(args, message, tmp_path, capsys):
         err = capsys.readouterr().err
         assert message in err and err.count("\n") == 1, err
     assert not (tmp_path / "out").exists(), "a failed run writes nothing"
+
+
+def test_check_dynamics_refuses_a_model_that_is_not_the_irp6(tmp_path, capsys):
+    """``check-dynamics --model`` compares with the IRp-6's own Newton-Euler, so another
+    six-hinge, six-motor arm (here the IRp-6's MJCF with its links renamed) is refused in
+    one line, pointing at --robot, before any state is drawn; the IRp-6's model itself is
+    accepted."""
+    from irp6_mj.model.mjcf import ROBOT_XML
+
+    xml = ROBOT_XML.read_text()
+    renamed = re.sub(r'<body name="link(\d)"', r'<body name="segment\1"', xml)
+    assert renamed.count('<body name="segment') == 6
+    path = tmp_path / "six_hinges.xml"
+    path.write_text(renamed)
+    code, out, err = _run_cli(["check-dynamics", "--samples", "2", "--model", str(path)], capsys)
+    assert code == 2 and out == "" and err.count("\n") == 1, err
+    assert "is not the IRp-6" in err and "--robot" in err
+    code, out, _ = _run_cli(["check-dynamics", "--samples", "2"], capsys)
+    assert code == 0 and "agree to 1e-09" in out
 
 
 def test_malformed_parameter_file(tmp_path, capsys):

@@ -49,7 +49,9 @@ def _report(rows: list[Any], title: str, args: argparse.Namespace) -> int:
 def main(args: argparse.Namespace) -> int:
     """Run ``irp6 check-dynamics`` with parsed ``args``; the exit status."""
     from irp6_mj.errors import ParameterError
+    from irp6_mj.model.check import check_sampling
 
+    check_sampling(args.samples, args.seed)  # before any model is read
     if args.robot is not None:
         if args.model is not None:
             raise ParameterError("--model and --robot name two models; expected one of them")

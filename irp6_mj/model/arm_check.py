@@ -6,9 +6,9 @@ from __future__ import annotations
 import mujoco
 import numpy as np
 
-from irp6_mj.errors import ModelError, ParameterError
+from irp6_mj.errors import ModelError
 from irp6_mj.model.arm import TorqueArm
-from irp6_mj.model.check import ABS_TOL, MAX_SPEED, REL_TOL, TermAgreement
+from irp6_mj.model.check import ABS_TOL, MAX_SPEED, REL_TOL, TermAgreement, check_sampling
 from irp6_mj.model.dynamics import MujocoDynamics
 from irp6_mj.model.rne_tree import ChainDynamics, ChainInertia
 
@@ -96,10 +96,10 @@ def cross_check_arm(arm: TorqueArm, samples: int = 200, seed: int = 0) -> list[T
     term's magnitude (at least 1), or :data:`~irp6_mj.model.check.ABS_TOL` absolute.
 
     Raises:
-        ParameterError: if ``samples`` is not an integer >= 1.
+        ParameterError: ``samples`` or ``seed`` out of range
+            (:func:`~irp6_mj.model.check.check_sampling`).
     """
-    if isinstance(samples, bool) or not isinstance(samples, (int, np.integer)) or samples < 1:
-        raise ParameterError(f"samples must be an integer >= 1, got {samples!r}")
+    check_sampling(samples, seed)
     if arm.model.nv != arm.n:
         raise ModelError(f"arm.model has nv={arm.model.nv}; expected the torque-driven model with nv={arm.n}")
     rng = np.random.default_rng(seed)

@@ -4,9 +4,10 @@ from __future__ import annotations
 
 from typing import NamedTuple
 
+import mujoco
 import numpy as np
 
-from irp6_mj.errors import ParameterError
+from irp6_mj.errors import ModelError, ParameterError
 from irp6_mj.model.dynamics import MujocoDynamics
 from irp6_mj.model.mjcf import load_model
 from irp6_mj.model.params import NJ
@@ -37,6 +38,24 @@ class TermAgreement(NamedTuple):
     ok: bool
 
 
+MAX_SAMPLES = 10_000
+"""Most random states a cross-check draws (the numpy Newton-Euler takes some 7 ms a state:
+about a minute)."""
+
+
+def check_sampling(samples: int, seed: int) -> None:
+    """``samples`` an integer in 1 .. :data:`MAX_SAMPLES` and ``seed`` one >= 0 (numpy's
+    generators take no negative seed).
+
+    Raises:
+        ParameterError: naming the value and its range.
+    """
+    if isinstance(samples, bool) or not isinstance(samples, (int, np.integer)) or not 1 <= samples <= MAX_SAMPLES:
+        raise ParameterError(f"samples must be an integer in 1 .. {MAX_SAMPLES}, got {samples!r}")
+    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
+        raise ParameterError(f"seed must be an integer >= 0, got {seed!r}")
+
+
 def cross_check(samples: int = 200, seed: int = 0, model_path: str | None = None) -> list[TermAgreement]:
     """Evaluate both dynamics at random states and compare term by term.
 
@@ -44,14 +63,21 @@ def cross_check(samples: int = 200, seed: int = 0, model_path: str | None = None
     :data:`MAX_SPEED`.
 
     Args:
-        samples: number of random states (>= 1).
-        seed: seed of the random generator.
-        model_path: MJCF file (default ``models/scene.xml``).
+        samples: number of random states (1 .. :data:`MAX_SAMPLES`).
+        seed: seed of the random generator (>= 0).
+        model_path: MJCF file of the IRp-6 (default ``models/scene.xml``).
+
+    Raises:
+        ParameterError: ``samples`` or ``seed`` out of range (:func:`check_sampling`).
+        ModelError: the model is not the IRp-6's (not six hinges on bodies ``link1`` ..
+            ``link6``): the analytic side is the IRp-6's alone; another arm goes through
+            :func:`~irp6_mj.model.arm_check.cross_check_arm`.
     """
-    if isinstance(samples, bool) or not isinstance(samples, (int, np.integer)) or samples < 1:
-        raise ParameterError(f"samples must be an integer >= 1, got {samples!r}")
+    check_sampling(samples, seed)
     rng = np.random.default_rng(seed)
-    mj = MujocoDynamics(load_model(model_path))
+    model = load_model(model_path)
+    _check_irp6(model, model_path)
+    mj = MujocoDynamics(model)
     an = AnalyticDynamics()
     worst = {t: [0.0, 0.0] for t in DynamicsTerms._fields}
     ok = dict.fromkeys(DynamicsTerms._fields, True)
@@ -66,3 +92,13 @@ def cross_check(samples: int = 200, seed: int = 0, model_path: str | None = None
             worst[name][1] = max(worst[name][1], diff / scale)
             ok[name] &= diff <= ABS_TOL or diff <= REL_TOL * scale
     return [TermAgreement(t, worst[t][0], worst[t][1], ok[t]) for t in DynamicsTerms._fields]
+
+
+def _check_irp6(model: mujoco.MjModel, model_path: str | None) -> None:
+    """The IRp-6's structure: six hinge joints, on bodies ``link1`` .. ``link6``."""
+    names = {model.body(i).name for i in range(model.nbody)}
+    links = [f"link{i}" for i in range(1, NJ + 1)]
+    hinges = model.njnt == NJ and all(int(t) == int(mujoco.mjtJoint.mjJNT_HINGE) for t in model.jnt_type)
+    if not (hinges and all(link in names for link in links)):
+        raise ModelError(f"the model {model_path!r} is not the IRp-6 (expected {NJ} hinge joints on bodies "
+                         f"{links[0]} .. {links[-1]}); another arm is checked with --robot FILE (cross_check_arm)")  # fmt: skip
