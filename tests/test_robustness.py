@@ -284,6 +284,21 @@ def test_bad_parameter_file(tmp_path, capsys):
     assert not (tmp_path / "o").exists()
 
 
+def test_a_robot_table_is_refused_not_ignored(tmp_path, capsys):
+    """The study runs the IRp-6 (no --robot): a parameter file with a [robot] table, which
+    ``irp6 run`` refuses, is refused here too in one line before any run, not ignored; its
+    --help says the file takes no [robot] table."""
+    params = tmp_path / "p.toml"
+    params.write_text("[robot]\ntorque_limit = [320, 320, 176, 176, 110, 40]\n")
+    rc = main(["robustness", "--quick", "--params-file", str(params), "--out", str(tmp_path / "o")])
+    err = capsys.readouterr().err
+    assert rc == 2 and "a [robot] table goes with --robot" in err and err.count("\n") == 1, err
+    assert not (tmp_path / "o").exists()
+    with pytest.raises(SystemExit):
+        main(["robustness", "--help"])
+    assert "no [robot] table" in " ".join(capsys.readouterr().out.split())
+
+
 def test_out_is_a_file(tmp_path, capsys):
     f = tmp_path / "file"
     f.write_text("x")

@@ -21,13 +21,21 @@ def add_robot_option(p: argparse.ArgumentParser) -> None:
                    "(docs/your-own-arm.md); --params-file's [robot] table completes it (default: the IRp-6)")  # fmt: skip
 
 
-def add_params_options(p: argparse.ArgumentParser) -> None:
-    """Add ``--params``, ``--params-file`` and ``--set`` to a sub-command's parser."""
-    p.add_argument("--params", default=None, choices=PARAMETER_SET_NAMES,
-                   help="the IRp-6's parameter set (default: paper; another arm runs with the defaults derived "
-                   "from its model)")  # fmt: skip
-    p.add_argument("--params-file", help="TOML file of overrides: key joints, tables [ctc-pd], [computed-torque], "
-                   "[mpc], [hybrid], and [robot] (torque_limit, torque_rate_limit, joints, start) with --robot")  # fmt: skip
+def add_params_options(p: argparse.ArgumentParser, *, robot: bool = True) -> None:
+    """Add ``--params``, ``--params-file`` and ``--set`` to a sub-command's parser
+    (``robot``: the command also takes ``--robot``, :func:`add_robot_option`)."""
+    if robot:
+        p.add_argument("--params", default=None, choices=PARAMETER_SET_NAMES,
+                       help="the IRp-6's parameter set (default: paper; another arm runs with the defaults derived "
+                       "from its model)")  # fmt: skip
+        p.add_argument("--params-file", help="TOML file of overrides: key joints, tables [ctc-pd], [computed-torque], "
+                       "[mpc], [hybrid], and [robot] (torque_limit, torque_rate_limit, joints, start) with --robot")  # fmt: skip
+    else:
+        p.add_argument(
+            "--params", default=None, choices=PARAMETER_SET_NAMES, help="the IRp-6's parameter set (default: paper)"
+        )
+        p.add_argument("--params-file", help="TOML file of overrides: key joints, tables [ctc-pd], [computed-torque], "
+                       "[mpc], [hybrid] (this command runs the IRp-6: no [robot] table)")  # fmt: skip
     p.add_argument("--set", action="append", metavar="KEY=VALUE", help="override one parameter, e.g. mpc.Np=20")
 
 
@@ -83,7 +91,11 @@ def params_from_args(args: argparse.Namespace, robot: Any = None) -> tuple[Contr
         if args.params is not None:
             check_named_set_for_arm(args.params, robot.name)
         name = "defaults"
-    overrides = {k: v for k, v in _file(args).items() if k != ROBOT_TABLE}
+    given = _file(args)
+    if irp6 and given.get(ROBOT_TABLE):  # a command without --robot never reads it (robot_from_args would refuse it)
+        raise ParameterError(f"--params-file {args.params_file!r}: a [robot] table goes with --robot "
+                             "FILE|menagerie:NAME; the IRp-6's limits are the paper's (eq. 5, Table 1)")  # fmt: skip
+    overrides = {k: v for k, v in given.items() if k != ROBOT_TABLE}
     for text in args.set or []:
         key, value = parse_assignment(text)
         if key == ROBOT_TABLE or key.startswith(ROBOT_TABLE + "."):

@@ -143,6 +143,6 @@ def add_parser(subparsers: Any) -> argparse.ArgumentParser:
     p.add_argument("--workers", type=int, help="parallel processes / local Ray CPUs (default: all CPUs; 1: in-process)")
     p.add_argument("--backend", default="local", choices=BACKENDS, help="local process pool (default) or a Ray cluster")
     p.add_argument("--address", help="Ray cluster address (with --backend ray), e.g. auto or ray://host:10001")
-    add_params_options(p)
+    add_params_options(p, robot=False)
     p.set_defaults(func=main)
     return p
