@@ -94,6 +94,10 @@ BAD = [
     (["check-dynamics", "--samples", "10001"], "samples must be an integer in 1 .. 10000, got 10001"),
     (["check-dynamics", "--seed", "-1"], "seed must be an integer >= 0, got -1"),
     (["check-dynamics", "--model", "/nonexistent.xml"], "not found; expected an MJCF file"),
+    (
+        ["compare", "--video-dir", "/tmp/irp6-test-never-written"],
+        "--video-dir '/tmp/irp6-test-never-written' goes with --video",
+    ),
 ]
 
 

@@ -95,6 +95,23 @@ def test_a_new_file_in_the_checkout_and_any_file_under_runs_may_be_written(tmp_p
         written.unlink()
 
 
+def test_what_a_killed_command_left_is_removed_by_the_next_one(tmp_path):
+    """SIGKILL runs no clean-up: a temporary folder (and a replaced one) of the output's
+    name left beside it is removed by the next command that holds the output, folder or
+    file; another name's are left alone."""
+    for name in ("out", "v.mp4"):
+        (tmp_path / f".{name}.irp6-tmp-dead1").mkdir()
+        (tmp_path / f".{name}.irp6-tmp-dead1" / "compare.json").write_text("{}")
+        (tmp_path / f".{name}.irp6-old-dead2").mkdir()
+    (tmp_path / ".other.irp6-tmp-live").mkdir()
+    with output_folder(str(tmp_path / "out")) as tmp:
+        (tmp / "a.txt").write_text("1")
+    with output_file(str(tmp_path / "v.mp4"), suffix=".mp4") as tmp:
+        assert tmp.name == "v.mp4"  # the final name, in a temporary folder
+        tmp.write_bytes(b"x")
+    assert _siblings(tmp_path, "") == [".other.irp6-tmp-live", "out", "v.mp4"]
+
+
 def test_a_second_command_on_the_same_folder_is_refused_while_the_first_holds_it(tmp_path):
     """While one command holds a folder (or a file), a second is refused in one line and the
     first finishes unharmed; once released, the folder can be taken again."""

@@ -58,6 +58,10 @@ def main(args: argparse.Namespace) -> int:
     from irp6_mj.io import write_json
     from irp6_mj.simulation.runner import compare
 
+    if args.video_dir is not None and not args.video:
+        from irp6_mj.errors import ParameterError
+
+        raise ParameterError(f"--video-dir {args.video_dir!r} goes with --video (no video is rendered without it)")
     if args.video:
         check_video_options(args.width, args.height)
     robot = robot_from_args(args)
@@ -97,7 +101,8 @@ def main(args: argparse.Namespace) -> int:
                 figures()
     print_table(rows)
     print(f"wrote {args.out}/compare.json" + (", the logs" if args.logs else "") + (", the figures" if args.plots else "")
-          + (f" and the videos in {args.video_dir or args.out + '/videos'}" if args.video else ""))  # fmt: skip
+          + (f" in {args.out}/" if args.logs or args.plots else "")
+          + (f"; the videos in {args.video_dir or args.out + '/videos'}" if args.video else ""))  # fmt: skip
     return max(report_divergence("compare", m) for m in rows)
 
 
@@ -139,7 +144,8 @@ def write_videos(results: dict[str, Any], vdir: Path, width: int, height: int, m
         if check is not None and check.through_floor:
             print(
                 f"irp6 compare: warning: {name} puts {check.geom} {-check.clearance:.3f} m below the floor "
-                f"at t = {times[check.pose_index % len(times)]:.2f} s",
+                f"at t = {times[check.pose_index % len(times)]:.2f} s (the floor is only drawn, the model has no "
+                "contact with it: its video shows the link through it)",
                 file=sys.stderr,
             )
     render_videos(

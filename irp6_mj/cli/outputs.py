@@ -6,7 +6,8 @@ renamed into place only when everything in it is written; an earlier output fold
 is replaced in the same step (two renames with the signals held back between them), so an
 interrupted or failed run leaves the previous results untouched and no temporary file
 anywhere. While a command holds a folder, a lock (``flock`` on ``.NAME.irp6-lock`` beside
-it) makes a second command on the same folder fail in one line before it starts work.
+it) makes a second command on the same folder fail in one line before it starts work; the
+next command on it removes what a killed one (``SIGKILL``, which runs no clean-up) left.
 
 A folder is only replaced if it is empty or was written by ``irp6`` (it holds
 :data:`MARKER`): ``--out ~/Documents`` is refused instead of emptied.
@@ -180,6 +181,18 @@ def _acquire(lock: Path, text: str, option: str) -> int:
         os.close(fd)
 
 
+def _sweep_stale(path: Path) -> None:
+    """Remove what a killed command left beside ``path`` (``SIGKILL`` runs no clean-up):
+    the temporary and replaced folders of ``path``'s name. Called with ``path``'s lock held,
+    so no live command is writing them."""
+    for pattern in (f".{path.name}.irp6-tmp-*", f".{path.name}.irp6-old-*"):
+        for stale in path.parent.glob(pattern):
+            if stale.is_dir() and not stale.is_symlink():
+                shutil.rmtree(stale, ignore_errors=True)
+            else:
+                stale.unlink(missing_ok=True)
+
+
 def _commit(tmp: Path, path: Path) -> None:
     with signals_held():  # the earlier folder's removal too: a signal there would leave it half removed
         if path.exists():
@@ -234,6 +247,7 @@ def output_folder(text: str, option: str = "--out", command: str = "irp6") -> It
     try:
         with _locked(path, text, option):
             _check_replaceable(path, text, option)  # again, now that no other command writes it
+            _sweep_stale(path)
             tmp = None
             try:
                 with signals_held():  # a signal between making the folder and naming it would leave it behind
@@ -255,8 +269,9 @@ def output_folder(text: str, option: str = "--out", command: str = "irp6") -> It
 
 @contextmanager
 def output_file(text: str, option: str = "--out", suffix: str | None = None) -> Iterator[Path]:
-    """Check and lock the output file ``text``; yield a temporary path beside it that is
-    renamed onto ``text`` on success (removed otherwise, ``text`` unchanged).
+    """Check and lock the output file ``text``; yield a temporary path, of the same name in
+    a temporary folder beside it (so that what reports the file's name names the final
+    one), that is renamed onto ``text`` on success (removed otherwise, ``text`` unchanged).
 
     Raises:
         ParameterError: a bad path or suffix, a folder, or a file another command holds.
@@ -275,12 +290,13 @@ def output_file(text: str, option: str = "--out", suffix: str | None = None) -> 
     made = _made_parents(path)
     try:
         with _locked(path, text, option):
-            tmp = None
+            _sweep_stale(path)
+            folder = None
             try:
                 with signals_held():  # as in output_folder: no window where the file is made but not named
-                    fd, name = tempfile.mkstemp(prefix=f".{path.stem}.irp6-tmp-", suffix=path.suffix, dir=path.parent)
-                    os.close(fd)
-                    tmp = Path(name)
+                    folder = Path(tempfile.mkdtemp(prefix=f".{path.name}.irp6-tmp-", dir=path.parent))
+                    tmp = folder / path.name
+                    tmp.touch()
                 yield tmp
                 signum = interrupted()
                 if signum is not None:
@@ -288,8 +304,8 @@ def output_file(text: str, option: str = "--out", suffix: str | None = None) -> 
                 os.chmod(tmp, 0o666 & ~_umask())
                 os.replace(tmp, path)
             finally:
-                if tmp is not None:
-                    tmp.unlink(missing_ok=True)
+                if folder is not None:
+                    shutil.rmtree(folder, ignore_errors=True)
     except BaseException:
         _remove_made(made)
         raise

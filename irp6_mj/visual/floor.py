@@ -70,7 +70,7 @@ class FloorCheck:
         floor: floor height [m].
         lowest: lowest point of any moving link [m].
         pose_index: index of the pose that reached ``lowest``.
-        geom: name of the geom that reached it (its id and body when unnamed).
+        geom: name of the geom that reached it (its body and id when unnamed).
     """
 
     floor: float
@@ -117,5 +117,5 @@ def check_floor(model: mujoco.MjModel, poses: np.ndarray) -> FloorCheck | None:
     name = mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_GEOM, g)
     if not name:
         body = mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_BODY, model.geom_bodyid[g]) or "?"
-        name = f"geom {g} of {body}"
+        name = f"{body} (geom {g})"
     return FloorCheck(floor=floor, lowest=best[0], pose_index=best[1], geom=name)
