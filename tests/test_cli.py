@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import contextlib
+import os
 import re
 import subprocess
 import sys
@@ -134,6 +135,17 @@ def test_check_dynamics_refuses_a_model_that_is_not_the_irp6(tmp_path, capsys):
     assert code == 0 and "agree to 1e-09" in out
 
 
+@pytest.mark.parametrize("command", [["run", "--controller", "ctc-pd"], ["robustness"], ["bench"]])
+def test_an_unknown_option_is_named_by_its_sub_command(command, capsys):
+    """An option the sub-command does not take: one line from that sub-command
+    ("irp6 run: error: ..."), exit 2, as every other bad input of it."""
+    with pytest.raises(SystemExit) as exc:
+        main([*command, "--no-such-option", "3"])
+    command = command[0]
+    err = capsys.readouterr().err
+    assert exc.value.code == 2 and err == f"irp6 {command}: error: unrecognized arguments: --no-such-option 3\n"
+
+
 def test_malformed_parameter_file(tmp_path, capsys):
     f = tmp_path / "bad.toml"
     f.write_text("[mpc\nNp = ")
@@ -183,14 +195,18 @@ def test_leaderboard_console_script_bad_input_exit_2_nothing_written(tmp_path):
      ("file", ["bench", "--quick", "--json", "{f}/b.json"], "its folder"),
      ("dir", ["check-dynamics", "--model", "{d}"], "is a directory; expected an MJCF file"),
      ("dir", ["robustness", "--quick", "--grid", "{d}", "--out", "{o}"], "grid file"),
-     ("none", ["run", "--controller", "ctc-pd", "--set", "nope.kp=1", "--out", "{o}"], "'ctc-pd', 'hybrid'")],
+     ("none", ["run", "--controller", "ctc-pd", "--set", "nope.kp=1", "--out", "{o}"], "'ctc-pd', 'hybrid'"),
+     ("fifo", ["run", "--controller", "ctc-pd", "--out", "{p}"], "is a FIFO; expected a folder"),
+     ("fifo", ["robustness", "--quick", "--out", "{p}"], "is a FIFO; expected a folder")],
 )  # fmt: skip
 def test_output_and_file_errors_are_one_line_before_any_run(make, args, message, tmp_path, capsys):
     f, d, b, o = tmp_path / "afile", tmp_path / "adir.mp4", tmp_path / "bytes.toml", tmp_path / "out"
+    p = tmp_path / "apipe"
     f.write_text("x")
     (tmp_path / "adir.mp4").mkdir()
     b.write_bytes(bytes(range(128, 256)))
-    args = [a.format(f=f, d=d, b=b, o=o) for a in args]
+    os.mkfifo(p)
+    args = [a.format(f=f, d=d, b=b, o=o, p=p) for a in args]
     code, out, err = _run_cli(args, capsys)
     assert code == 2 and message in err and len(err.strip().splitlines()) == 1, err
     assert not o.exists()  # nothing of its own written

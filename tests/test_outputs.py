@@ -204,11 +204,11 @@ def test_ctrl_c_and_sigterm_while_rendering_leave_no_partial_video(tmp_path, cap
     """``irp6 compare --video`` (tiny frames) interrupted at random moments of simulating,
     rendering and encoding (once with ``--plots``: the figures' second process at work): the
     folder is the previous complete output or the new one, no temporary mp4 anywhere, no
-    child process left."""
+    child process left. Its videos/ is marked as irp6's (a later --video-dir may name it)."""
     out = tmp_path / "out"
     base = ["compare", "--duration", "0.1", "--video", "--width", "64", "--height", "64", "--out", str(out)]
     assert main(base) == 0
-    videos = [f"videos/{n}.mp4" for n in ("ctc-pd", "mpc", "hybrid", "compare")]
+    videos = [f"videos/{n}.mp4" for n in ("ctc-pd", "mpc", "hybrid", "compare")] + [f"videos/{MARKER}"]
     plain = [MARKER, "compare.json", *videos]
     logs = plain + [f"{c}/{f}" for c in ("ctc-pd", "computed-torque", "mpc", "hybrid")
                     for f in ("metrics.json", "log.npz", "params.toml")]  # fmt: skip

@@ -41,6 +41,7 @@ def build_parser() -> Parser:
     parser = Parser(prog="irp6", description=DESCRIPTION)
     parser.add_argument("--version", action="version", version=f"irp6 {__version__}")
     sub = parser.add_subparsers(dest="command", required=True, parser_class=Parser)
+    parser.set_defaults(_commands=sub.choices)  # each sub-command's parser, for its own errors (main)
     for command in (
         check_dynamics,
         equilibria,
@@ -70,7 +71,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     process_settings()  # before the sub-commands import numpy and mujoco
     announce_numba_compilation()
     parser = build_parser()
-    args = parser.parse_args(argv)
+    args, unknown = parser.parse_known_args(argv)
+    if unknown:  # said by the sub-command's parser: "irp6 run: error: ...", its usage above
+        args._commands[args.command].error(f"unrecognized arguments: {' '.join(unknown)}")
     try:
         with signals_raise():
             status = int(args.func(args) or 0)

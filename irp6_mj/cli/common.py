@@ -14,7 +14,7 @@ from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
-from irp6_mj.cli.outputs import Terminated, check_not_checkout_file, check_target, clear_signals, note_signal
+from irp6_mj.cli.outputs import Terminated, check_not_checkout_file, check_target, clear_signals, kind_of, note_signal
 from irp6_mj.errors import ParameterError
 from irp6_mj.io import set_handlers
 
@@ -98,7 +98,7 @@ def check_out_dir(text: str, option: str = "--out") -> Path:
     """
     path = Path(text)
     if path.exists() and not path.is_dir():
-        raise ParameterError(f"{option} {text!r} is a file; expected a folder (existing or to be created)")
+        raise ParameterError(f"{option} {text!r} is {kind_of(path)}; expected a folder (existing or to be created)")
     check_target(text, option)
     return path
 

@@ -19,7 +19,7 @@ from irp6_mj.cli.common import (
     scenario_from_args,
     write_run,
 )
-from irp6_mj.cli.outputs import output_folder
+from irp6_mj.cli.outputs import MARKER, output_folder
 from irp6_mj.cli.params import add_params_options, add_robot_option, params_from_args, robot_from_args, robot_toml
 
 SHOWN = ("ctc-pd", "mpc", "hybrid")
@@ -95,7 +95,9 @@ def main(args: argparse.Namespace) -> int:
                 logs = {name: r.log for name, r in results.items()}
                 figures = stack.enter_context(in_background(write_log_figures, logs, out, caption))
             phase("rendering videos")
-            vdir.mkdir(exist_ok=True)
+            if args.video_dir is None:  # videos/ in the output: marked as irp6's, so --video-dir may name it later
+                vdir.mkdir(exist_ok=True)
+                (vdir / MARKER).write_text("irp6 compare\n")
             write_videos(results, vdir, args.width, args.height, robot.plant)
             if figures is not None:
                 figures()

@@ -128,11 +128,25 @@ def check_not_checkout_file(text: str, option: str = "--out") -> None:
                          "path under runs/ or outside the checkout")  # fmt: skip
 
 
+def kind_of(path: Path) -> str:
+    """What ``path`` is, for a message: "a folder", "a FIFO", "a device", "a socket" or "a file"."""
+    if path.is_dir():
+        return "a folder"
+    if path.is_fifo():
+        return "a FIFO"
+    if path.is_char_device() or path.is_block_device():
+        return "a device"
+    if path.is_socket():
+        return "a socket"
+    return "a file"
+
+
 def _check_replaceable(path: Path, text: str, option: str) -> None:
     if not path.exists():
         return
     if not path.is_dir():
-        raise ParameterError(f"{option} {text!r} is a file; expected a folder (new, empty or an earlier irp6 output)")
+        raise ParameterError(f"{option} {text!r} is {kind_of(path)}; expected a folder (new, empty or an earlier "
+                             "irp6 output)")  # fmt: skip
     if (path / MARKER).is_file():
         return
     if any(path.iterdir()):
