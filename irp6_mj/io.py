@@ -207,7 +207,8 @@ def read_input_bytes(path: str | Path, what: str, max_bytes: int = MAX_INPUT_BYT
 
 def read_toml(path: str | Path, what: str) -> dict[str, Any]:
     """The TOML file ``path``, a ``what`` (e.g. "parameter file") the user named
-    (read by :func:`read_input_bytes`: a regular file of at most :data:`MAX_INPUT_BYTES`).
+    (read by :func:`read_input_bytes`: a regular file of at most :data:`MAX_INPUT_BYTES`;
+    UTF-8, a byte-order mark before it allowed).
 
     Raises:
         ParameterError: if it is missing, not a regular file, too large, unreadable, not
@@ -220,7 +221,7 @@ def read_toml(path: str | Path, what: str) -> dict[str, Any]:
     name = repr(str(path))
     data = read_input_bytes(path, what)
     try:
-        text = data.decode("utf-8")
+        text = data.decode("utf-8-sig")  # a leading byte-order mark (Windows editors write one) is not TOML's
     except UnicodeDecodeError:
         raise ParameterError(f"{what} {name} is not UTF-8 text; expected a TOML file") from None
     if "\x00" in text:

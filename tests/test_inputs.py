@@ -109,6 +109,17 @@ def test_a_regular_small_file_still_reads():
         os.unlink(fh.name)
 
 
+def test_a_byte_order_mark_before_the_toml_is_read_past(tmp_path):
+    """A parameter file saved with a UTF-8 byte-order mark (as some Windows editors do)
+    reads as the same file without it; a BOM in the middle is still not TOML."""
+    text = "[mpc]\nNp = 20\n"
+    (tmp_path / "bom.toml").write_bytes(b"\xef\xbb\xbf" + text.encode())
+    assert read_toml(tmp_path / "bom.toml", "parameter file") == {"mpc": {"Np": 20}}
+    (tmp_path / "mid.toml").write_bytes(text.encode() + b"\xef\xbb\xbf")
+    with pytest.raises(ParameterError, match="not valid TOML"):
+        read_toml(tmp_path / "mid.toml", "parameter file")
+
+
 def test_weights_up_to_the_bound_are_accepted():
     """The weight bound is the solver's, not a tuning: WEIGHT_MAX itself is allowed."""
     p = with_overrides(parameter_set("paper"), {"mpc.psi": [WEIGHT_MAX] * 6, "mpc.lam": WEIGHT_MAX})
