@@ -191,6 +191,7 @@ def test_across_table_on_a_hand_made_document():
         (["--robot", "{t}/missing.xml"], "missing.xml"),
         (["--robot", "{two}", "--robots", "irp6"], "--robot and --robots both name arms"),
         (["--robots", "irp6,irp6"], "expected distinct arms"),
+        (["--robots", "irp6,{t}/missing.xml"], "--robots item '"),
         (["--params-file", "{t}/p.toml"], "goes with --robot"),
     ],
 )

@@ -7,7 +7,7 @@ from pathlib import Path
 from typing import Any
 
 from irp6_mj.cli.common import positive_int
-from irp6_mj.errors import ParameterError
+from irp6_mj.errors import Irp6Error, ParameterError
 from irp6_mj.studies.leaderboard.study import (
     FULL_LEVELS,
     FULL_SEEDS,
@@ -41,7 +41,13 @@ def _arms(args: argparse.Namespace) -> list[Any]:
     options = load_robot_options(args.params_file) if args.params_file else None
     refs = [ArmRef(src, options if src != IRP6 else None) for src in sources]
     for ref in refs:
-        arm_robot(ref)  # raises ModelError / ParameterError in one line
+        try:
+            arm_robot(ref)  # raises ModelError / ParameterError in one line
+        except Irp6Error as exc:
+            text = str(exc)
+            if args.robots is not None and text.startswith("--robot "):  # the item of --robots, not an option
+                raise type(exc)("--robots item " + text[len("--robot ") :]) from None
+            raise
     names = [ref.name for ref in refs]
     if len(set(names)) != len(names):
         raise ParameterError(f"--robots names two arms with one label ({names}); expected distinct arms")
