@@ -1,7 +1,8 @@
 """Written-out references for the MPC tests: the prediction of eq. 8-9, 13 in its general
 forms (the package keeps only the segmented horizon the engines run), the condensed QP
-of eq. 10-12 built by hand, each independent of the package's code, and a recorder of
-what an engine's steps saw, to rebuild their QPs by hand.
+of eq. 10-12 built by hand, each independent of the package's code, a recorder of
+what an engine's steps saw, to rebuild their QPs by hand, and a case whose steps reach the
+least-violation stages at a slack cost of our choosing, checked against cold solves.
 
 Not a test module: the MPC's test modules import it.
 """
@@ -177,3 +178,67 @@ def free_response_by_hand(mpc, seen) -> Rollout:
     _, q, qd, u_prev = seen
     J, model = mpc.joints, mpc.last_model
     return rollout(q[J], qd[J], model.Minv, u_prev - model.bias + mpc.d, mpc.Ts)
+
+
+SLACK_COST = {"penalty": 3e5, "quadratic": 1e8, "tolerance": 1e-3}
+"""MpcParams' slack_penalty, slack_quadratic and violation_tol away from their defaults,
+where the stage-2 slack of :func:`moving_out` lies strictly inside its bounds."""
+
+
+def moving_out(dyn, mode: str, cost: dict[str, float], Ts: float = 0.01):
+    """Joints 4-5 under an MPC (``linearisation = mode``), joint 4 1 mrad above its range
+    and moving out at 0.3 rad/s, faster than it can stop (hard and relaxed QPs
+    infeasible), q_d beyond it tracked at psi 1e5, with ``cost``'s slack_penalty,
+    slack_quadratic and violation_tol: the engine and [q, qd, tau] at step 0."""
+    from irp6_mj.control.mpc import build_mpc
+    from irp6_mj.control.params import MpcParams
+    from irp6_mj.model.params import PAPER
+
+    J = [3, 4]
+    p = MpcParams(Np=8, Nu=3, psi=(1e5, 1e3), lam=(1e-4, 1e-4), T_ref=0.0, linearisation=mode, reference="desired",
+                  slack_penalty=cost["penalty"], slack_quadratic=cost["quadratic"],
+                  violation_tol=cost["tolerance"])  # fmt: skip
+    mpc = build_mpc(dyn, Ts, p.validated(tuple(J), "mpc"), J)
+    q, qd = np.zeros(6), np.zeros(6)
+    q[3], qd[3] = PAPER.q_max[3] + 1e-3, 0.3
+    goal = q.copy()
+    goal[3] = PAPER.q_max[3] + 0.5
+    mpc.set_reference(np.tile(goal, (20, 1)))
+    tau = dyn.gravity(q)
+    mpc.reset_state(tau[J])
+    return mpc, [q, qd, tau]
+
+
+def check_steps_at_slack_cost(dyn, mpc, state, steps: int = 3, Ts: float = 0.01) -> list[str]:
+    """Step the case of :func:`moving_out` (built with :data:`SLACK_COST`): every step is the
+    cold solve (``solve_exact``) of its own QP at that slack cost and tolerance, the
+    relaxation and the joints granted the tolerance as the engine reports them; at a
+    least-violation step the slack is the cold one's, the tolerance goes to joint 4 alone
+    (outside since the start), and each of the three at its default (1e5, 1e3, 1e-5) moves
+    the slack by more than 1e-4 (the step is not blind to any). The plant is the arm under
+    the held torque (exact hold of the acceleration). Returns each step's stage."""
+    from irp6_mj.control.mpc import solve_exact
+    from irp6_mj.control.params import MpcParams
+
+    q, qd, tau = state
+    defaults = {"penalty": MpcParams.slack_penalty, "quadratic": MpcParams.slack_quadratic,
+                "tolerance": MpcParams.violation_tol}  # fmt: skip
+    stages = []
+    for k in range(steps):
+        tau[mpc.joints] = mpc.step(k, q, qd)
+        qp, sol = mpc.step_qp(), mpc.last_solution
+        cold = {"relax": mpc.last_relaxation, "granted": mpc.tolerance_joints}
+        ref = solve_exact(qp, **SLACK_COST, **cold)
+        assert sol.ok and ref.ok and sol.stage == ref.stage, k
+        stages.append(sol.stage)
+        np.testing.assert_allclose(sol.z, ref.z, atol=1e-7, rtol=0, err_msg=f"step {k}")
+        if sol.stage == "least violation":
+            assert mpc.tolerance_joints.tolist() == [True, False]
+            np.testing.assert_allclose(sol.slack, ref.slack, atol=1e-8, rtol=0, err_msg=f"step {k}")
+            for name, value in defaults.items():
+                other = solve_exact(qp, **{**SLACK_COST, name: value}, **cold)
+                assert np.abs(other.slack - ref.slack).max() > 1e-4, (k, name)
+        M, b = dyn.mass_and_bias(q, qd)
+        qdd = np.linalg.solve(M, tau - b)
+        q, qd = q + Ts * qd + 0.5 * Ts**2 * qdd, qd + Ts * qdd
+    return stages

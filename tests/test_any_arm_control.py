@@ -57,6 +57,28 @@ def _one_point(q_d, qd_d, qdd_d):
     return TrajectoryPoint(q=np.array([q_d]), qd=np.array([qd_d]), qdd=np.array([qdd_d]))
 
 
+def test_the_slack_floor_lies_below_the_default_slack_cost(two_link, seven):
+    """penalty_qp raises the slack's curvature 2 slack_quadratic to SLACK_CURVATURE times
+    the tracking Hessian's mean diagonal (so 0 solves); with the default slack_quadratic it
+    must change nothing: on the IRp-6 (psi x1 and x100, the acceptance grid's largest) and
+    on the test arms, 2 x the default stays above the floor at the first step's QP."""
+    from irp6_mj.control.mpc.slack_qps import SLACK_CURVATURE
+    from irp6_mj.control.overrides import with_overrides
+    from irp6_mj.control.sets import parameter_set
+
+    paper = parameter_set("paper")
+    cases = [(irp6_robot(), with_overrides(paper, {"mpc.psi": (s * np.asarray(paper.mpc.psi)).tolist()}))
+             for s in (1.0, 100.0)]  # fmt: skip
+    cases += [(arm, default_parameters(arm)) for arm in (two_link, seven)]
+    for robot, params in cases:
+        ctrl = MpcController(MujocoDynamics(robot.plant, limits=robot.limits), params.Ts, params.mpc)
+        sc = next(iter(scenarios_for(robot).values()))
+        loop = ClosedLoop(robot.plant, ctrl, sc.trajectory(), sc.duration)
+        loop.step()
+        floor = SLACK_CURVATURE * float(np.mean(np.diag(ctrl.mpc.step_qp().H)))
+        assert 2.0 * MpcParams.slack_quadratic > 10.0 * floor, (robot.name, floor)
+
+
 def test_two_link_laws_equal_the_closed_form(two_link):
     """CTC-PD (eq. 7: M, N, G at q = qd = 0) and computed torque (M, N, G at the state) on
     the two-link arm give the torques of the laws written with M, C, G in closed form."""

@@ -146,6 +146,14 @@ def test_an_unknown_option_is_named_by_its_sub_command(command, capsys):
     assert exc.value.code == 2 and err == f"irp6 {command}: error: unrecognized arguments: --no-such-option 3\n"
 
 
+def test_an_unknown_option_before_the_sub_command_is_the_main_parsers(capsys):
+    """``irp6 --bogus run ...``: the option sits in irp6's own part of the line, so irp6
+    names it (exit 2, one line), not the sub-command."""
+    with pytest.raises(SystemExit) as exc:
+        main(["--bogus", "run", "--controller", "ctc-pd"])
+    assert exc.value.code == 2 and capsys.readouterr().err == "irp6: error: unrecognized arguments: --bogus\n"
+
+
 def test_malformed_parameter_file(tmp_path, capsys):
     f = tmp_path / "bad.toml"
     f.write_text("[mpc\nNp = ")

@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from mpc_reference import SLACK_COST, check_steps_at_slack_cost, moving_out
 
 from irp6_mj.control import make_controller
 from irp6_mj.control.mpc import (
@@ -184,49 +185,11 @@ def test_a_state_of_the_wrong_length_is_refused_before_the_step_reads_it(dyn):
 
 
 def test_least_violation_steps_at_a_non_default_slack_cost_are_cold_solves(dyn):
-    """Joint 4 1 mrad above its range from the start and moving out at 0.3 rad/s, faster
-    than it can stop (hard and relaxed QPs infeasible), q_d beyond it tracked at psi 1e5:
-    with slack_penalty 3e5, slack_quadratic 1e8 and violation_tol 1e-3 the fixed-model
-    engine's every step is the cold solve of its own QP at that slack cost and tolerance
-    (the relaxation and the joints granted the tolerance as the engine reports them), the
-    first a least-violation step. Each of the three at its default (1e5, 1e3, 1e-5) moves
-    that step's slack by more than 1e-4 (the step is not blind to any of them)."""
-    from irp6_mj.control.mpc import build_mpc
-    from irp6_mj.control.params import MpcParams
-    from irp6_mj.model.params import PAPER
-
-    J, Ts = [3, 4], 0.01
-    cost = {"penalty": 3e5, "quadratic": 1e8, "tolerance": 1e-3}
-    p = MpcParams(Np=8, Nu=3, psi=(1e5, 1e3), lam=(1e-4, 1e-4), T_ref=0.0, linearisation="initial",
-                  reference="desired", slack_penalty=cost["penalty"], slack_quadratic=cost["quadratic"],
-                  violation_tol=cost["tolerance"])  # fmt: skip
-    mpc = build_mpc(dyn, Ts, p.validated(tuple(J), "mpc"), J)
+    """The case of :func:`mpc_reference.moving_out` at slack_penalty 3e5, slack_quadratic
+    1e8 and violation_tol 1e-3, on the fixed-model engine: every step the cold solve of its
+    own QP at that slack cost and tolerance, the first a least-violation step, blind to
+    none of the three (:func:`mpc_reference.check_steps_at_slack_cost`)."""
+    mpc, state = moving_out(dyn, "initial", SLACK_COST)
     assert isinstance(mpc, FixedModelMpc)
-    q, qd = np.zeros(6), np.zeros(6)
-    q[3], qd[3] = PAPER.q_max[3] + 1e-3, 0.3
-    goal = q.copy()
-    goal[3] = PAPER.q_max[3] + 0.5
-    mpc.set_reference(np.tile(goal, (20, 1)))
-    tau = dyn.gravity(q)
-    mpc.reset_state(tau[J])
-    defaults = {"penalty": MpcParams.slack_penalty, "quadratic": MpcParams.slack_quadratic,
-                "tolerance": MpcParams.violation_tol}  # fmt: skip
-    stages = []
-    for k in range(3):
-        tau[J] = mpc.step(k, q, qd)
-        qp, sol = mpc.step_qp(), mpc.last_solution
-        cold = {"relax": mpc.last_relaxation, "granted": mpc.tolerance_joints}
-        ref = solve_exact(qp, **cost, **cold)
-        assert sol.ok and ref.ok and sol.stage == ref.stage, k
-        stages.append(sol.stage)
-        np.testing.assert_allclose(sol.z, ref.z, atol=1e-7, rtol=0, err_msg=f"step {k}")
-        if sol.stage == "least violation":
-            assert mpc.tolerance_joints.tolist() == [True, False]  # outside since the start
-            np.testing.assert_allclose(sol.slack, ref.slack, atol=1e-8, rtol=0, err_msg=f"step {k}")
-            for name, value in defaults.items():
-                other = solve_exact(qp, **{**cost, name: value}, **cold)
-                assert np.abs(other.slack - ref.slack).max() > 1e-4, (k, name)
-        M, b = dyn.mass_and_bias(q, qd)
-        qdd = np.linalg.solve(M, tau - b)
-        q, qd = q + Ts * qd + 0.5 * Ts**2 * qdd, qd + Ts * qdd
+    stages = check_steps_at_slack_cost(dyn, mpc, state)
     assert stages[0] == "least violation", stages

@@ -128,14 +128,14 @@ def test_sided_slack_qp_blocks_written_out():
 
 @pytest.mark.parametrize(
     ("quadratic", "hs"),
-    [(3.0, 6.0), (0.5, 1.0), (1e-6, 4e-5), (0.0, 4e-5), (-1.0, 4e-5)],  # floor: 1e-5 mean(diag H) = 4e-5
+    [(3.0, 6.0), (0.5, 1.0), (1e-6, 8e-6), (0.0, 8e-6), (-1.0, 8e-6)],  # floor: 2e-6 mean(diag H) = 8e-6
 )
 def test_penalty_qp_slack_cost(quadratic: float, hs: float):
     """penalty_qp: slack Hessian 2 quadratic I (so 0.5 s' H_s s = quadratic ||s||^2), and
-    at least SLACK_CURVATURE = 1e-5 times mean(diag H) (here 4), so that it stays solvable
+    at least SLACK_CURVATURE = 2e-6 times mean(diag H) (here 4), so that it stays solvable
     for a quadratic of 0 or near it; linear cost penalty per joint; one slack per joint on
     every output row; the z block is the QP's own."""
-    assert SLACK_CURVATURE == 1e-5
+    assert SLACK_CURVATURE == 2e-6
     qp = two_joints()
     p = penalty_qp(qp, 123.0, quadratic)
     np.testing.assert_allclose(p.H[2:, 2:], hs * np.eye(2), rtol=1e-12, atol=0)

@@ -135,7 +135,7 @@ def test_a_prepared_backend_solves_as_one_set_up_at_its_first_solve():
     it stay warm; preparing a key already kept leaves its backend (and its warm start)."""
     qp = feasible()
     prepared, fresh = StageSolvers("active-set"), StageSolvers("active-set")
-    prepared.prepare("k", qp.H, qp.A)
+    assert prepared.prepare("k", qp.H, qp.A) is True
     assert (prepared.set_up, prepared.solves) == (1, 0)
     a, b = prepared.solve("k", qp), fresh.solve("k", qp)
     assert (prepared.set_up, prepared.solves) == (1, 1)
@@ -144,5 +144,20 @@ def test_a_prepared_backend_solves_as_one_set_up_at_its_first_solve():
     assert a.iterations == b.iterations > 1 and a.ok
     np.testing.assert_allclose(a.x, [1.0], rtol=0, atol=1e-12)
     np.testing.assert_allclose(a.lam, [0.0, 0.0, 2.0], rtol=0, atol=1e-12)
-    prepared.prepare("k", qp.H, qp.A)
+    assert prepared.prepare("k", qp.H, qp.A) is False
     assert prepared.set_up == 1 and prepared.solve("k", qp).iterations == 1  # the same backend, warm
+
+
+def test_a_backend_whose_set_up_reads_the_data_is_not_prepared():
+    """OSQP's set-up reads the bounds (its scaling and first iterate), so a backend set up
+    from placeholder data would solve differently: prepare leaves such a key to its first
+    solve (nothing set up), whose answer is then a fresh set-up's, to the bit."""
+    pytest.importorskip("osqp")
+    qp = feasible()
+    prepared, fresh = StageSolvers("osqp"), StageSolvers("osqp")
+    assert prepared.prepare("k", qp.H, qp.A) is False and prepared.set_up == 0
+    a, b = prepared.solve("k", qp), fresh.solve("k", qp)
+    assert a.ok and prepared.set_up == 1
+    np.testing.assert_array_equal(a.x, b.x)
+    assert a.iterations == b.iterations
+    np.testing.assert_allclose(a.x, [1.0], atol=1e-4)

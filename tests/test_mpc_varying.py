@@ -7,7 +7,10 @@ from __future__ import annotations
 import numpy as np
 import pytest
 from mpc_reference import (
+    SLACK_COST,
+    check_steps_at_slack_cost,
     free_response_by_hand,
+    moving_out,
     record_steps,
     step_qp_by_hand,
 )
@@ -354,69 +357,28 @@ def test_penalty_steps_are_counted_kept_warm_and_their_multipliers_read_at_eithe
     assert 0.0 < ratios["upper"] < 1.0 and 0.0 < ratios["lower"] < 1.0, ratios
 
 
-SLACK_COST = {"penalty": 3e5, "quadratic": 1e8, "tolerance": 1e-3}
-"""MpcParams' slack_penalty, slack_quadratic and violation_tol away from their defaults,
-where the stage-2 slack of the case below lies strictly inside its bounds."""
-
-
-def _moving_out(dyn: MujocoDynamics, mode: str, cost: dict[str, float]) -> tuple[VaryingModelMpc, list[np.ndarray]]:
-    """Joint 4 1 mrad above its range and moving out at 0.3 rad/s, faster than it can stop
-    (hard and relaxed QPs infeasible), q_d beyond it tracked at psi 1e5, with ``cost``'s
-    slack_penalty, slack_quadratic and violation_tol: the engine and [q, qd, tau] at step 0."""
-    p = MpcParams(Np=8, Nu=3, psi=(1e5, 1e3), lam=(1e-4, 1e-4), T_ref=0.0, linearisation=mode, reference="desired",
-                  slack_penalty=cost["penalty"], slack_quadratic=cost["quadratic"],
-                  violation_tol=cost["tolerance"])  # fmt: skip
-    mpc = build_mpc(dyn, TS, p.validated(tuple(J), "mpc"), J)
-    assert isinstance(mpc, VaryingModelMpc)
-    q, qd = np.zeros(6), np.zeros(6)
-    q[3], qd[3] = PAPER.q_max[3] + 1e-3, 0.3
-    goal = q.copy()
-    goal[3] = PAPER.q_max[3] + 0.5
-    mpc.set_reference(np.tile(goal, (20, 1)))
-    tau = dyn.gravity(q)
-    mpc.reset_state(tau[J])
-    return mpc, [q, qd, tau]
-
-
 @pytest.mark.parametrize("mode", ["current", "predicted"])
 def test_least_violation_steps_at_a_non_default_slack_cost_are_cold_solves(dyn: MujocoDynamics, mode: str) -> None:
-    """The case of :func:`_moving_out` with slack_penalty 3e5, slack_quadratic 1e8 and
-    violation_tol 1e-3: every step is the cold solve of its own QP at that slack cost and
-    tolerance (the relaxation and the joints granted the tolerance as the engine reports
-    them), the first a least-violation step. Each of the three at its default (1e5, 1e3,
-    1e-5) moves that step's slack by more than 1e-4 (the step is not blind to any of them)."""
-    mpc, (q, qd, tau) = _moving_out(dyn, mode, SLACK_COST)
-    defaults = {"penalty": MpcParams.slack_penalty, "quadratic": MpcParams.slack_quadratic,
-                "tolerance": MpcParams.violation_tol}  # fmt: skip
-    stages = []
-    for k in range(3):
-        tau[J] = mpc.step(k, q, qd)
-        qp, sol = mpc.step_qp(), mpc.last_solution
-        cold = {"relax": mpc.last_relaxation, "granted": mpc.tolerance_joints}
-        ref = solve_exact(qp, **SLACK_COST, **cold)
-        assert sol.ok and ref.ok and sol.stage == ref.stage, k
-        stages.append(sol.stage)
-        np.testing.assert_allclose(sol.z, ref.z, atol=1e-7, rtol=0, err_msg=f"step {k}")
-        if sol.stage == "least violation":
-            assert mpc.tolerance_joints.tolist() == [True, False]  # outside since the start
-            np.testing.assert_allclose(sol.slack, ref.slack, atol=1e-8, rtol=0, err_msg=f"step {k}")
-            for name, value in defaults.items():
-                other = solve_exact(qp, **{**SLACK_COST, name: value}, **cold)
-                assert np.abs(other.slack - ref.slack).max() > 1e-4, (k, name)
-        q, qd = _plant(dyn, q, qd, tau)
+    """The case of :func:`mpc_reference.moving_out` at slack_penalty 3e5, slack_quadratic
+    1e8 and violation_tol 1e-3, on the time-varying engine: every step the cold solve of
+    its own QP at that slack cost and tolerance, the first a least-violation step, blind to
+    none of the three (:func:`mpc_reference.check_steps_at_slack_cost`)."""
+    mpc, state = moving_out(dyn, mode, SLACK_COST)
+    assert isinstance(mpc, VaryingModelMpc)
+    stages = check_steps_at_slack_cost(dyn, mpc, state)
     assert stages[0] == "least violation", stages
 
 
 @pytest.mark.parametrize("quadratic", [0.0, 1e-5])
 def test_every_accepted_slack_quadratic_solves_the_least_violation(dyn: MujocoDynamics, quadratic: float) -> None:
-    """slack_quadratic 0 (accepted: >= 0) or near it, on the case of :func:`_moving_out`:
+    """slack_quadratic 0 (accepted: >= 0) or near it, on the case of :func:`mpc_reference.moving_out`:
     the least-violation step is solved, no fallback (a slack cost this flat once made the
     dual solver report stage 2 infeasible), and its plan is within 1e-6 of the plan at
     slack_quadratic 1 (a quadratic of 1 per rad^2 on a slack of a few mrad weighs nothing
     against the penalty's 1e5 per rad)."""
     plans = []
     for quad in (quadratic, 1.0):
-        mpc, (q, qd, _) = _moving_out(dyn, "current", {"penalty": 1e5, "quadratic": quad, "tolerance": 1e-3})
+        mpc, (q, qd, _) = moving_out(dyn, "current", {"penalty": 1e5, "quadratic": quad, "tolerance": 1e-3})
         mpc.step(0, q, qd)
         sol = mpc.last_solution
         assert sol is not None and sol.ok and sol.stage == "least violation", mpc.last_status

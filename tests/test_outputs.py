@@ -12,7 +12,8 @@ import signal
 import pytest
 
 from irp6_mj.cli import main
-from irp6_mj.cli.outputs import CHECKOUT, MARKER, output_file, output_folder
+from irp6_mj.cli.outputs import MARKER, output_file, output_folder
+from irp6_mj.cli.targets import CHECKOUT
 from irp6_mj.errors import ParameterError
 
 
@@ -77,22 +78,35 @@ def test_a_file_of_the_checkout_is_never_replaced(tmp_path, capsys, args, target
     assert path.read_bytes() == before and list(tmp_path.iterdir()) == []
 
 
-def test_a_new_file_in_the_checkout_and_any_file_under_runs_may_be_written(tmp_path):
-    """The checkout's rule covers files it holds: a new file beside them, and a file under
-    runs/ (the checkout's outputs), are the user's to write and replace."""
-    if CHECKOUT is None:
-        pytest.skip("the package does not run from a source checkout")
-    from irp6_mj.cli.outputs import check_not_checkout_file
+def test_only_the_checkouts_tracked_files_are_protected(tmp_path, monkeypatch):
+    """In a checkout (here a git repository of our own): a file git tracks is refused, an
+    untracked one (an earlier --write-model into the checkout) and any file under runs/
+    are the user's to replace; where git cannot tell (no .git) every existing file there
+    is protected."""
+    import shutil
+    import subprocess
 
-    check_not_checkout_file(str(CHECKOUT / "docs" / "not-a-file-of-the-checkout.json"))
-    runs = CHECKOUT / "runs"
-    with output_file(str(runs / f"test-outputs-{os.getpid()}.json")) as tmp:
-        tmp.write_text("1")
-    written = runs / f"test-outputs-{os.getpid()}.json"
-    try:
-        check_not_checkout_file(str(written))  # an earlier output under runs/: replaceable
-    finally:
-        written.unlink()
+    from irp6_mj.cli import targets
+
+    if shutil.which("git") is None:
+        pytest.skip("no git here")
+    repo = tmp_path / "checkout"
+    (repo / "models").mkdir(parents=True)
+    (repo / "runs").mkdir()
+    for name in ("models/arm.xml", "mine.xml", "runs/old.json"):
+        (repo / name).write_text("x")
+    subprocess.run(["git", "init", "-q", str(repo)], check=True)
+    subprocess.run(["git", "-C", str(repo), "add", "models/arm.xml"], check=True)
+    monkeypatch.setattr(targets, "CHECKOUT", repo.resolve())
+    with pytest.raises(ParameterError, match="would replace 'models/arm.xml', a file of the irp6-mj checkout"):
+        targets.check_not_checkout_file(str(repo / "models" / "arm.xml"))
+    targets.check_not_checkout_file(str(repo / "mine.xml"))
+    targets.check_not_checkout_file(str(repo / "runs" / "old.json"))
+    targets.check_not_checkout_file(str(repo / "models" / "new.xml"))  # no file there yet
+    shutil.rmtree(repo / ".git")
+    with pytest.raises(ParameterError, match="would replace 'mine.xml'"):
+        targets.check_not_checkout_file(str(repo / "mine.xml"))
+    targets.check_not_checkout_file(str(repo / "runs" / "old.json"))
 
 
 def test_what_a_killed_command_left_is_removed_by_the_next_one(tmp_path):
@@ -110,6 +124,26 @@ def test_what_a_killed_command_left_is_removed_by_the_next_one(tmp_path):
         assert tmp.name == "v.mp4"  # the final name, in a temporary folder
         tmp.write_bytes(b"x")
     assert _siblings(tmp_path, "") == [".other.irp6-tmp-live", "out", "v.mp4"]
+
+
+def test_the_sweep_touches_its_own_name_only_and_puts_back_an_output_moved_aside(tmp_path):
+    """Names are compared as text, not as patterns: the output ``r*`` leaves the temporary
+    folder of ``r1`` (a live command's) alone. A kill between the two renames of a
+    replacement leaves the earlier output only in the replaced folder: the next command
+    puts it back before anything else, so a failure of that command still leaves it."""
+    live = tmp_path / ".r1.irp6-tmp-live"
+    live.mkdir()
+    with output_folder(str(tmp_path / "r*")) as tmp:
+        (tmp / "a.txt").write_text("1")
+    assert live.is_dir()
+    aside = tmp_path / ".out.irp6-old-dead" / "out"
+    aside.mkdir(parents=True)
+    (aside / MARKER).write_text("irp6\n")
+    (aside / "earlier.txt").write_text("keep")
+    with pytest.raises(RuntimeError), output_folder(str(tmp_path / "out")):
+        raise RuntimeError("the command fails")
+    assert (tmp_path / "out" / "earlier.txt").read_text() == "keep"
+    assert not (tmp_path / ".out.irp6-old-dead").exists()
 
 
 def test_a_second_command_on_the_same_folder_is_refused_while_the_first_holds_it(tmp_path):

@@ -228,16 +228,19 @@ def test_gl_failure_becomes_one_line_render_error(model, monkeypatch):
 
 def test_real_backend_failure_is_reported_without_traceback_and_a_second_try_does_not_abort():
     """Without a display GLFW cannot make a context: one line naming the backends, and a
-    second attempt in the same process (which GLFW answers by aborting the process) is
-    the same error, saying it failed before, and the process goes on."""
+    second attempt in the same process (which GLFW answers by aborting the process), even
+    after MUJOCO_GL is set to the hint's egl, is the same error, saying it failed before,
+    and the process goes on."""
     env = {k: v for k, v in os.environ.items() if k not in ("DISPLAY", "WAYLAND_DISPLAY", "PYOPENGL_PLATFORM")}
     env["MUJOCO_GL"] = "glfw"  # no display here: GLFW cannot make a context
     code = (
         "from irp6_mj.errors import RenderError\n"
         "from irp6_mj.visual.gl import check_gl\n"
-        "for _ in range(2):\n"
+        "import os\n"
+        "for backend in ('glfw', 'egl'):  # the second after the hint: MuJoCo keeps its first backend\n"
         "    try:\n        print('OK', check_gl())\n"
         "    except RenderError as e:\n        print('ERR', e)\n"
+        "    os.environ['MUJOCO_GL'] = 'egl'\n"
         "print('END')\n"
     )
     out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, timeout=60)

@@ -292,7 +292,8 @@ def test_a_robot_table_is_refused_not_ignored(tmp_path, capsys):
     params.write_text("[robot]\ntorque_limit = [320, 320, 176, 176, 110, 40]\n")
     rc = main(["robustness", "--quick", "--params-file", str(params), "--out", str(tmp_path / "o")])
     err = capsys.readouterr().err
-    assert rc == 2 and "a [robot] table goes with --robot" in err and err.count("\n") == 1, err
+    assert rc == 2 and "this command runs the IRp-6 only, which takes no [robot] table" in err, err
+    assert err.count("\n") == 1 and "--robot" not in err
     assert not (tmp_path / "o").exists()
     with pytest.raises(SystemExit):
         main(["robustness", "--help"])

@@ -151,7 +151,7 @@ def test_solve_exact_passes_its_slack_cost_and_tolerance_on(penalty: float, quad
     qp = _infeasible(_f_for_slack(0.8, penalty, quadratic))
     rec = _Recording()
     sol = solve_exact(qp, stages=rec, penalty=penalty, quadratic=quadratic, tolerance=0.6)
-    hs = max(2.0 * quadratic, 1e-5 * 2.0)  # penalty_qp's slack curvature: at least 1e-5 mean(diag H), H = 2
+    hs = max(2.0 * quadratic, 2e-6 * 2.0)  # penalty_qp's slack curvature: at least 2e-6 mean(diag H), H = 2
     s = -(1.0 + qp.f[0] + penalty) / (2.0 + hs)  # the optimum with the Hessian penalty_qp uses
     _check_least_violation(sol, qp, s, penalty, hs / 2.0, 0.6)
     np.testing.assert_allclose(s, 0.8, atol=1e-5)

@@ -71,9 +71,12 @@ def main(argv: Sequence[str] | None = None) -> int:
     process_settings()  # before the sub-commands import numpy and mujoco
     announce_numba_compilation()
     parser = build_parser()
-    args, unknown = parser.parse_known_args(argv)
-    if unknown:  # said by the sub-command's parser: "irp6 run: error: ...", its usage above
-        args._commands[args.command].error(f"unrecognized arguments: {' '.join(unknown)}")
+    words = list(sys.argv[1:] if argv is None else argv)
+    args, unknown = parser.parse_known_args(words)
+    if unknown:  # said by the parser whose part of the line holds them: "irp6 run: error: ..." after the command
+        before = words[: words.index(args.command)] if args.command in words else words
+        owner = parser if any(u in before for u in unknown) else args._commands[args.command]
+        owner.error(f"unrecognized arguments: {' '.join(unknown)}")
     try:
         with signals_raise():
             status = int(args.func(args) or 0)

@@ -9,15 +9,12 @@ from typing import Any
 
 def _robot(args: argparse.Namespace) -> int:
     from irp6_mj.cli.common import check_out_file
-    from irp6_mj.errors import ParameterError
     from irp6_mj.model.arm import torque_arm, write_model
     from irp6_mj.model.arm_check import cross_check_arm
     from irp6_mj.model.arm_options import load_robot_options, robot_options
     from irp6_mj.model.robot import resolve_robot
 
-    if args.samples < 1:  # checked before the model is read and converted
-        raise ParameterError(f"samples must be an integer >= 1, got {args.samples!r}")
-    path = resolve_robot(args.robot)
+    path = resolve_robot(args.robot)  # samples and seed were checked by main, before any model is read
     options = load_robot_options(args.params_file) if args.params_file else robot_options(None)
     out = check_out_file(args.write_model, "--write-model", suffix=".xml") if args.write_model else None
     arm = torque_arm(path, options)

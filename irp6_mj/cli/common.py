@@ -14,7 +14,8 @@ from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
-from irp6_mj.cli.outputs import Terminated, check_not_checkout_file, check_target, clear_signals, kind_of, note_signal
+from irp6_mj.cli.outputs import Terminated, clear_signals, note_signal
+from irp6_mj.cli.targets import check_not_checkout_file, check_target, kind_of
 from irp6_mj.errors import ParameterError
 from irp6_mj.io import set_handlers
 
@@ -90,7 +91,7 @@ def print_table(rows: list[dict[str, Any]]) -> None:
 
 def check_out_dir(text: str, option: str = "--out") -> Path:
     """An output folder that exists or can be created, and can be written (the rules of
-    :func:`irp6_mj.cli.outputs.check_target`: not ``/``, empty, a pseudo file system or
+    :func:`irp6_mj.cli.targets.check_target`: not ``/``, empty, a pseudo file system or
     the package).
 
     Raises:
@@ -106,7 +107,7 @@ def check_out_dir(text: str, option: str = "--out") -> Path:
 def check_out_file(text: str, option: str = "--out", suffix: str | None = None, *, edits: bool = False) -> Path:
     """An output file whose folder exists or can be created and written, and which is not
     a folder itself (``suffix``: the extension it must have, e.g. ``.mp4``), nor a file of
-    the source checkout it would replace (:func:`~irp6_mj.cli.outputs.check_not_checkout_file`;
+    the source checkout it would replace (:func:`~irp6_mj.cli.targets.check_not_checkout_file`;
     ``edits``: the command rewrites one generated section of an existing document, which
     it may).
 

@@ -7,6 +7,7 @@ from pathlib import Path
 from typing import Any
 
 from irp6_mj.cli.common import positive_int
+from irp6_mj.cli.targets import kind_of
 from irp6_mj.errors import Irp6Error, ParameterError
 from irp6_mj.studies.leaderboard.study import (
     FULL_LEVELS,
@@ -75,7 +76,7 @@ def main(args: argparse.Namespace) -> int:
     workers = check_workers(args.workers, backend, address)
     out = Path(args.out)
     if out.exists() and not out.is_dir():
-        raise ParameterError(f"--out {str(out)!r} is a file; expected a folder for the leaderboard's outputs")
+        raise ParameterError(f"--out {str(out)!r} is {kind_of(out)}; expected a folder for the leaderboard's outputs")
     existing = next(p for p in (out.absolute(), *out.absolute().parents) if p.exists())
     if not existing.is_dir() or not os.access(existing, os.W_OK | os.X_OK):
         raise ParameterError(f"--out {str(out)!r} cannot be created: {str(existing)!r} is not a writable folder")

@@ -25,25 +25,12 @@ from collections.abc import Iterator
 from contextlib import contextmanager
 from pathlib import Path
 
+from irp6_mj.cli.targets import check_not_checkout_file, check_target, kind_of, resolved_target
 from irp6_mj.errors import ParameterError
 from irp6_mj.io import signals_held
 
 MARKER = ".irp6-output"
 """The file that marks a folder as an ``irp6`` command's output (its command line inside)."""
-
-FORBIDDEN_ROOTS = ("/proc", "/sys", "/dev")
-"""Pseudo file systems no command writes into."""
-
-PACKAGE = Path(__file__).resolve().parents[1]
-"""The installed package's folder (no command writes into it)."""
-
-CHECKOUT = PACKAGE.parent if (PACKAGE.parent / "pyproject.toml").is_file() else None
-"""The source checkout the package runs from (an editable install), or None: no command
-replaces a file of it but under :data:`CHECKOUT_OUTPUTS` (its models, docs, videos and
-README are what ``scripts/regenerate.py`` installs, from runs/)."""
-
-CHECKOUT_OUTPUTS = ("runs", "out")
-"""The checkout's folders for outputs (ignored by git)."""
 
 
 class Terminated(BaseException):
@@ -70,75 +57,6 @@ def note_signal(signum: int) -> None:
 def clear_signals() -> None:
     """Forget the recorded signals (the start of a command; tests that call ``main`` twice)."""
     _pending.clear()
-
-
-def _resolved(text: str, option: str) -> Path:
-    if not text or not text.strip():
-        raise ParameterError(f"{option} is empty; expected a folder path such as runs/x")
-    if "\x00" in text:
-        raise ParameterError(f"{option} {text!r} holds a NUL byte; expected a path")
-    try:
-        return Path(text).expanduser().resolve()
-    except (OSError, RuntimeError) as exc:  # RuntimeError: a symlink loop on Python 3.11/3.12
-        raise ParameterError(f"{option} {text!r} cannot be resolved ({exc}); expected a folder path") from None
-
-
-def check_target(text: str, option: str = "--out") -> Path:
-    """An output path the command may create or replace: not ``/``, not empty, not under
-    /proc, /sys or /dev, not in the package, and its nearest existing parent a folder the
-    user can write. Returns the resolved path.
-
-    Raises:
-        ParameterError: naming the option, the path and what is wrong with it.
-    """
-    path = _resolved(text, option)
-    if path == Path(path.anchor):
-        raise ParameterError(f"{option} {text!r} is the file system's root; expected a folder below it such as runs/x")
-    for root in FORBIDDEN_ROOTS:
-        if path == Path(root) or Path(root) in path.parents:
-            raise ParameterError(f"{option} {text!r} is under {root}, a pseudo file system; expected a folder on disk")
-    if path == PACKAGE or PACKAGE in path.parents:
-        raise ParameterError(f"{option} {text!r} is inside the installed package {str(PACKAGE)!r}; expected a folder "
-                             "outside it such as runs/x")  # fmt: skip
-    base = path if path.is_dir() or not path.exists() else path.parent  # a file there: the caller's to judge
-    while not base.exists() and base != base.parent:
-        base = base.parent
-    if not base.is_dir():
-        raise ParameterError(f"{option} {text!r}: {str(base)!r} is a file, so no folder can be made below it")
-    if not os.access(base, os.W_OK | os.X_OK):
-        raise ParameterError(f"{option} {text!r}: {str(base)!r} is not writable; expected a folder you can write")
-    return path
-
-
-def check_not_checkout_file(text: str, option: str = "--out") -> None:
-    """Refuse an output file that would replace a file of the source checkout
-    (:data:`CHECKOUT`: ``models/irp6.xml``, ``README.md``, a committed video) outside its
-    output folders; a new file there, or any file elsewhere, is the user's to name.
-
-    Raises:
-        ParameterError: naming the option, the path and where to write instead.
-    """
-    path = _resolved(text, option)
-    if CHECKOUT is None or not path.is_file() or CHECKOUT not in path.parents:
-        return
-    if any(CHECKOUT / d in (path, *path.parents) for d in CHECKOUT_OUTPUTS):
-        return
-    rel = path.relative_to(CHECKOUT)
-    raise ParameterError(f"{option} {text!r} would replace {str(rel)!r}, a file of the irp6-mj checkout; expected a "
-                         "path under runs/ or outside the checkout")  # fmt: skip
-
-
-def kind_of(path: Path) -> str:
-    """What ``path`` is, for a message: "a folder", "a FIFO", "a device", "a socket" or "a file"."""
-    if path.is_dir():
-        return "a folder"
-    if path.is_fifo():
-        return "a FIFO"
-    if path.is_char_device() or path.is_block_device():
-        return "a device"
-    if path.is_socket():
-        return "a socket"
-    return "a file"
 
 
 def _check_replaceable(path: Path, text: str, option: str) -> None:
@@ -196,15 +114,22 @@ def _acquire(lock: Path, text: str, option: str) -> int:
 
 
 def _sweep_stale(path: Path) -> None:
-    """Remove what a killed command left beside ``path`` (``SIGKILL`` runs no clean-up):
-    the temporary and replaced folders of ``path``'s name. Called with ``path``'s lock held,
-    so no live command is writing them."""
-    for pattern in (f".{path.name}.irp6-tmp-*", f".{path.name}.irp6-old-*"):
-        for stale in path.parent.glob(pattern):
-            if stale.is_dir() and not stale.is_symlink():
-                shutil.rmtree(stale, ignore_errors=True)
-            else:
-                stale.unlink(missing_ok=True)
+    """Clear what a killed command left beside ``path`` (``SIGKILL`` runs no clean-up): its
+    temporary folders, and its replaced folder, whose earlier output is put back first if
+    the kill came between :func:`_commit`'s two renames (``path`` gone, the output only
+    there). Called with ``path``'s lock held, so no live command is writing them; only
+    names that begin with ``path``'s own name and the two markers are touched."""
+    mine = (f".{path.name}.irp6-tmp-", f".{path.name}.irp6-old-")
+    for stale in sorted(path.parent.iterdir()) if path.parent.is_dir() else ():
+        if not stale.name.startswith(mine):
+            continue
+        kept = stale / path.name
+        if stale.name.startswith(mine[1]) and not path.exists() and kept.exists() and not stale.is_symlink():
+            os.rename(kept, path)  # the earlier output, which the killed command had moved aside
+        if stale.is_dir() and not stale.is_symlink():
+            shutil.rmtree(stale, ignore_errors=True)
+        else:
+            stale.unlink(missing_ok=True)
 
 
 def _commit(tmp: Path, path: Path) -> None:
@@ -294,12 +219,13 @@ def output_file(text: str, option: str = "--out", suffix: str | None = None) -> 
         raise ParameterError(f"{option} must name a {suffix} file, got {text!r}")
     if not text or not text.strip():
         raise ParameterError(f"{option} is empty; expected a file name")
-    path = _resolved(text, option)
+    path = resolved_target(text, option)
     if path.is_dir():
         raise ParameterError(f"{option} {text!r} is a folder; expected a file name")
     check_not_checkout_file(text, option)
     if path.parent.exists() and not path.parent.is_dir():
-        raise ParameterError(f"{option} {text!r}: its folder {str(path.parent)!r} is a file; expected a folder")
+        raise ParameterError(f"{option} {text!r}: its folder {str(path.parent)!r} is {kind_of(path.parent)}; expected "
+                             "a folder")  # fmt: skip
     check_target(str(path.parent), f"{option} {text!r}: its folder")
     made = _made_parents(path)
     try:
@@ -337,7 +263,7 @@ def held_folder(text: str, option: str = "--out") -> Iterator[Path]:
     """
     path = check_target(text, option)
     if path.exists() and not path.is_dir():
-        raise ParameterError(f"{option} {text!r} is a file; expected a folder")
+        raise ParameterError(f"{option} {text!r} is {kind_of(path)}; expected a folder")
     made = _made_parents(path)
     try:
         with _locked(path, text, option):

@@ -93,8 +93,10 @@ def params_from_args(args: argparse.Namespace, robot: Any = None) -> tuple[Contr
         name = "defaults"
     given = _file(args)
     if irp6 and given.get(ROBOT_TABLE):  # a command without --robot never reads it (robot_from_args would refuse it)
-        raise ParameterError(f"--params-file {args.params_file!r}: a [robot] table goes with --robot "
-                             "FILE|menagerie:NAME; the IRp-6's limits are the paper's (eq. 5, Table 1)")  # fmt: skip
+        where = ("a [robot] table goes with --robot FILE|menagerie:NAME" if hasattr(args, "robot")
+                 else "this command runs the IRp-6 only, which takes no [robot] table")  # fmt: skip
+        raise ParameterError(f"--params-file {args.params_file!r}: {where}; the IRp-6's limits are the paper's (eq. 5, "
+                             "Table 1): expected a file without [robot]")  # fmt: skip
     overrides = {k: v for k, v in given.items() if k != ROBOT_TABLE}
     for text in args.set or []:
         key, value = parse_assignment(text)

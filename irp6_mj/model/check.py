@@ -101,4 +101,4 @@ def _check_irp6(model: mujoco.MjModel, model_path: str | None) -> None:
     hinges = model.njnt == NJ and all(int(t) == int(mujoco.mjtJoint.mjJNT_HINGE) for t in model.jnt_type)
     if not (hinges and all(link in names for link in links)):
         raise ModelError(f"the model {model_path!r} is not the IRp-6 (expected {NJ} hinge joints on bodies "
-                         f"{links[0]} .. {links[-1]}); another arm is checked with --robot FILE (cross_check_arm)")  # fmt: skip
+                         f"{links[0]} .. {links[-1]}); another arm is checked with --robot FILE")  # fmt: skip

@@ -21,10 +21,11 @@ GL_HINT = "try MUJOCO_GL=egl (GPU, or Mesa's llvmpipe on a CPU) or MUJOCO_GL=osm
 _NO_RETRY = ("default", "glfw")
 """The backends that cannot be tried twice: a second attempt after a failed GLFW
 initialisation (GLFW is the default) aborts the whole process inside the GL library
-(``libc++abi: __cxa_guard_acquire detected recursive initialization``)."""
-_FAILED: dict[str, str] = {}
-"""The first context failure in this process of each backend of :data:`_NO_RETRY`, by
-``MUJOCO_GL`` value; such a backend is not tried again."""
+(``libc++abi: __cxa_guard_acquire detected recursive initialization``), whatever
+``MUJOCO_GL`` says by then (MuJoCo reads it once, when it makes its first context)."""
+_FAILED: list[str] = []
+"""The first context failure in this process of a backend of :data:`_NO_RETRY`: once it
+is there, no context is tried again in this process."""
 
 
 def gl_backend() -> str:
@@ -42,7 +43,8 @@ def make_renderer(model: mujoco.MjModel, width: int, height: int) -> mujoco.Rend
 
     Raises:
         RenderError: if no OpenGL context can be created (one line, naming the backends), or
-            if GLFW (the default backend) could not make one earlier in this process.
+            if GLFW (the default backend) could not make one earlier in this process (with
+            any ``MUJOCO_GL`` since).
         ParameterError: if the image is larger than the model's off-screen buffer.
     """
     buf = (model.vis.global_.offwidth, model.vis.global_.offheight)
@@ -51,10 +53,10 @@ def make_renderer(model: mujoco.MjModel, width: int, height: int) -> mujoco.Rend
             f"image {width} x {height} px exceeds the model's off-screen buffer {buf[0]} x {buf[1]} px; "
             "use FrameRenderer (it enlarges the buffer) or set <visual><global offwidth/offheight>"
         )
-    backend = gl_backend()
-    if backend in _FAILED:  # trying again would abort the process (_NO_RETRY)
-        raise RenderError(f"{_FAILED[backend]} (failed earlier in this process, which cannot retry it: start a new "
+    if _FAILED:  # trying again would abort the process (_NO_RETRY), whatever MUJOCO_GL is now
+        raise RenderError(f"{_FAILED[0]} (failed earlier in this process, which cannot retry it: start a new "
                           "process with another MUJOCO_GL)")  # fmt: skip
+    backend = gl_backend()
     try:
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")  # glfw reports its failures as warnings first
@@ -65,7 +67,8 @@ def make_renderer(model: mujoco.MjModel, width: int, height: int) -> mujoco.Rend
         text = (f"cannot create an OpenGL context for off-screen rendering with MUJOCO_GL={backend} "
                 f"({type(exc).__name__}: {first}); {GL_HINT}")  # fmt: skip
         if backend in _NO_RETRY:
-            _FAILED[backend] = text
+            text += ", set before Python starts (this process cannot make a context any more)"
+            _FAILED.append(text)
         raise RenderError(text) from None
 
 

@@ -81,6 +81,10 @@ class QpBackend(ABC):
     name: str = "qp"
     package: str = ""
     """The Python package the backend needs (:func:`available_solvers`)."""
+    setup_without_data: bool = False
+    """Whether a backend set up from its matrices alone (any linear term and bounds, each
+    solve handing over its own) solves exactly as one set up with the first solve's data
+    (:meth:`~irp6_mj.control.mpc.stages.StageSolvers.prepare`)."""
 
     def __init__(self, H: np.ndarray, A: np.ndarray, f: np.ndarray, lower: np.ndarray, upper: np.ndarray) -> None:
         self.n = H.shape[0]
@@ -108,6 +112,7 @@ class DaqpBackend(QpBackend):
 
     name = "active-set (daqp)"
     package = "daqp"
+    setup_without_data = True  # the set-up factors H and A only; a solve starts from an empty working set
 
     def __init__(
         self,
@@ -251,6 +256,14 @@ def solver_label(solver: str) -> str:
     return BACKENDS[solver].name
 
 
+def backend_class(solver: str) -> type[QpBackend]:
+    """The backend class named by ``MpcParams.solver``."""
+    try:
+        return BACKENDS[solver]
+    except KeyError:
+        raise ValueError(f"unknown QP solver {solver!r}; expected one of {sorted(BACKENDS)}") from None
+
+
 def make_backend(
     solver: str,
     H: np.ndarray,
@@ -260,11 +273,7 @@ def make_backend(
     upper: np.ndarray,
 ) -> QpBackend:
     """Build the backend named by ``MpcParams.solver``."""
-    try:
-        cls = BACKENDS[solver]
-    except KeyError:
-        raise ValueError(f"unknown QP solver {solver!r}; expected one of {sorted(BACKENDS)}") from None
-    return cls(H, A, f, lower, upper)
+    return backend_class(solver)(H, A, f, lower, upper)
 
 
 def kkt_residuals(

@@ -31,13 +31,15 @@ REGULARISATION = 1e-8
 slacks (1 per rad, with z of order one): it makes the stage strictly convex, one dense
 solve, where a semidefinite Hessian would need the solver's proximal iterations."""
 
-SLACK_CURVATURE = 1e-5
+SLACK_CURVATURE = 2e-6
 """Least curvature of the slack cost in :func:`penalty_qp` (and so stage 2), relative to
 the mean of the tracking Hessian's diagonal: 2 ``quadratic`` is raised to this times
-mean(diag H). Below about 4e-7 of it the dual active-set solver (DAQP) reports a feasible
-QP primal infeasible (measured on the paper's MPC at psi x1 and x100, and on a two-joint
-case at 2.5e-7), so an accepted ``slack_quadratic`` (0 included) would end in the fallback;
-the default (1e3) lies far above it, where the floor changes nothing."""
+mean(diag H). At 3e-7 of it the dual active-set solver (DAQP) reported a feasible QP
+primal infeasible, so an accepted ``slack_quadratic`` of 0 ended in the fallback
+(measured on the paper's MPC at psi x1 and x100 and on a two-joint case, both
+engines); from 1e-6 on every one solved. The default ``slack_quadratic`` (1e3) lies above
+the floor wherever mean(diag H) is below 1e9 (the IRp-6's MPC: 5e4 at psi x1, 5e6 at
+x100; the test suite's arms up to 5e7), where the floor changes nothing."""
 
 
 class SlackQp(NamedTuple):

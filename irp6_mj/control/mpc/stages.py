@@ -10,7 +10,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from irp6_mj.control.mpc.backends import QpBackend, QpSolution, kkt_residuals, make_backend
+from irp6_mj.control.mpc.backends import QpBackend, QpSolution, backend_class, kkt_residuals, make_backend
 from irp6_mj.control.mpc.condensed import CondensedQp
 from irp6_mj.control.mpc.slack_qps import SlackQp
 
@@ -99,16 +99,22 @@ class StageSolvers:
         ``reset_state``)."""
         self.hints.clear()
 
-    def prepare(self, key: Hashable, H: np.ndarray, A: np.ndarray) -> None:
+    def prepare(self, key: Hashable, H: np.ndarray, A: np.ndarray) -> bool:
         """Set up the backend of ``key`` for a QP with Hessian ``H`` (n, n) and rows ``A``
         (m, n) before its first :meth:`solve` (each solve hands over the linear term and
         the bounds), so that the step which first needs it pays no set-up: the fixed
-        model's engine knows its relaxed QP's matrices when it is built. A backend
-        already kept stays as it is."""
-        if key not in self._kept:
+        model's engine knows its relaxed QP's matrices when it is built. Only a backend
+        whose set-up does not depend on the data
+        (:attr:`~irp6_mj.control.mpc.backends.QpBackend.setup_without_data`: DAQP, not
+        OSQP, whose set-up reads the bounds) is prepared, so a prepared solve is the one
+        set up by its first solve. A backend already kept stays as it is. Whether one was
+        set up."""
+        if key not in self._kept and backend_class(self.solver).setup_without_data:
             n, m = H.shape[0], A.shape[0]
             self._kept[key] = make_backend(self.solver, H, A, np.zeros(n), -np.ones(n + m), np.ones(n + m))
             self.set_up += 1
+            return True
+        return False
 
     def solve(self, key: Hashable, problem: SlackQp | CondensedQp) -> QpSolution:
         """Solve ``problem`` on the backend kept under ``key`` (set up on first use).
