@@ -142,6 +142,20 @@ def test_console_table_has_units_and_the_controllers_own_violation():
     assert row_ctc.split()[6] == "-"  # no joint entered its range
 
 
+@pytest.mark.parametrize(
+    ("n", "groups"), [(6, ("j1-3", "j4-6")), (2, ("j1", "j2")), (3, ("j1", "j2-3")), (7, ("j1-4", "j5-7"))]
+)
+def test_console_table_names_its_joint_groups_for_any_arm(n, groups):
+    """The RMS columns split the joints as the hybrid's default does (all but the last
+    min(3, n - 1), then those): a group of one joint is named as one (j1, not j1-1)."""
+    m = _metrics("mpc", **{k: [0.0] * n for k in ("rms_error_rad", "max_abs_torque_nm", "saturation_fraction",
+                                                  "limit_violation_after_entry_rad")})  # fmt: skip
+    m["torque_limit_nm"] = [1.0] * n
+    head = tables.comparison_table([m]).splitlines()[0]
+    assert f"RMS err {groups[0]}" in head and f"RMS err {groups[1]}" in head
+    assert "j1-1" not in head and "j2-2" not in head
+
+
 def test_summary_and_per_joint_tables_from_small_records():
     res = {"mpc": _metrics("mpc", rms_error_rad=[0.3, 0.4, 0.0, 0.0, 0.0, 0.0], qp_solver="active-set (daqp)",
                            qp_iterations={"median": 2.0, "max": 9.0})}  # fmt: skip

@@ -37,8 +37,13 @@ def comparison_table(rows: list[dict[str, Any]]) -> str:
 
     n = len(rows[0]["rms_error_rad"]) if rows else 6
     split = n - min(3, n - 1)
+
+    def joints(a: int, b: int) -> str:
+        return f"j{a}" if a == b else f"j{a}-{b}"
+
     head = (
-        f"{'controller':<16}{'status':<9}{f'RMS err j1-{split}':>14}{f'RMS err j{split + 1}-{n}':>14}{'max|tau|/lim':>13}"
+        f"{'controller':<16}{'status':<9}{'RMS err ' + joints(1, split):>14}{'RMS err ' + joints(split + 1, n):>14}"
+        f"{'max|tau|/lim':>13}"
         f"{'sat':>7}{'viol after entry':>18}{'ctrl median':>13}{'p99':>10}{'QP fb':>6}"
     )
     units = (
