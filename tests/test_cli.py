@@ -147,10 +147,10 @@ def test_an_unknown_option_is_named_by_its_sub_command(command, capsys):
 
 
 def test_an_unknown_option_before_the_sub_command_is_the_main_parsers(capsys):
-    """``irp6 --bogus run ...``: the option sits in irp6's own part of the line, so irp6
-    names it (exit 2, one line), not the sub-command."""
+    """``irp6 --bogus run ... --other``: --bogus sits in irp6's own part of the line, so irp6
+    names it, and it alone (exit 2, one line), not the sub-command."""
     with pytest.raises(SystemExit) as exc:
-        main(["--bogus", "run", "--controller", "ctc-pd"])
+        main(["--bogus", "run", "--controller", "ctc-pd", "--other"])
     assert exc.value.code == 2 and capsys.readouterr().err == "irp6: error: unrecognized arguments: --bogus\n"
 
 

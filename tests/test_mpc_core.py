@@ -65,7 +65,7 @@ def test_fresh_engine_state_and_a_step_without_a_controller(dyn, kw: dict, engin
     dg = mpc.diagnostics
     np.testing.assert_array_equal(dg.max_slack, np.zeros(2))
     np.testing.assert_array_equal(dg.max_multiplier_ratio, np.zeros(2))
-    assert (dg.least_violation_steps, dg.backend_solves) == (0, 0)  # row_sets: the fast engine sets up two
+    assert (dg.least_violation_steps, dg.backend_solves) == (0, 0)  # row_sets: what the engine set up when built
     assert mpc.last_status == "" and mpc.last_solution is None
     np.testing.assert_array_equal(mpc.plan, np.zeros(6))
     q, qd = np.zeros(6), np.zeros(6)

@@ -79,10 +79,11 @@ def test_a_file_of_the_checkout_is_never_replaced(tmp_path, capsys, args, target
 
 
 def test_only_the_checkouts_tracked_files_are_protected(tmp_path, monkeypatch):
-    """In a checkout (here a git repository of our own): a file git tracks is refused, an
-    untracked one (an earlier --write-model into the checkout) and any file under runs/
-    are the user's to replace; where git cannot tell (no .git) every existing file there
-    is protected."""
+    """In a checkout (here a git repository of our own): a file git tracks is refused (also
+    with GIT_DIR pointing elsewhere), an untracked one (an earlier --write-model into the
+    checkout, a name with a glob character) and any file under runs/ are the user's to
+    replace, a file under a hidden folder (.git, .venv) never; where git cannot tell (a
+    broken .git file, no .git) every existing file there is protected."""
     import shutil
     import subprocess
 
@@ -103,7 +104,21 @@ def test_only_the_checkouts_tracked_files_are_protected(tmp_path, monkeypatch):
     targets.check_not_checkout_file(str(repo / "mine.xml"))
     targets.check_not_checkout_file(str(repo / "runs" / "old.json"))
     targets.check_not_checkout_file(str(repo / "models" / "new.xml"))  # no file there yet
+    (repo / "*.xml").write_text("x")  # a name git would read as a pattern: untracked, so replaceable
+    targets.check_not_checkout_file(str(repo / "*.xml"))
+    (repo / ".venv").mkdir()
+    (repo / ".venv" / "pyvenv.cfg").write_text("x")
+    for hidden in (".git/HEAD", ".venv/pyvenv.cfg"):  # a hidden folder of the checkout: never
+        with pytest.raises(ParameterError, match="a file of the irp6-mj checkout"):
+            targets.check_not_checkout_file(str(repo / hidden))
+    monkeypatch.setenv("GIT_DIR", str(tmp_path / "elsewhere"))  # git's environment is not the checkout's
+    with pytest.raises(ParameterError, match="would replace 'models/arm.xml'"):
+        targets.check_not_checkout_file(str(repo / "models" / "arm.xml"))
     shutil.rmtree(repo / ".git")
+    (repo / ".git").write_text("gitdir: /nonexistent/worktree\n")  # git cannot tell: protected
+    with pytest.raises(ParameterError, match="would replace 'mine.xml'"):
+        targets.check_not_checkout_file(str(repo / "mine.xml"))
+    (repo / ".git").unlink()  # no .git at all: protected too
     with pytest.raises(ParameterError, match="would replace 'mine.xml'"):
         targets.check_not_checkout_file(str(repo / "mine.xml"))
     targets.check_not_checkout_file(str(repo / "runs" / "old.json"))
@@ -144,6 +159,31 @@ def test_the_sweep_touches_its_own_name_only_and_puts_back_an_output_moved_aside
         raise RuntimeError("the command fails")
     assert (tmp_path / "out" / "earlier.txt").read_text() == "keep"
     assert not (tmp_path / ".out.irp6-old-dead").exists()
+
+
+def test_the_sweep_leaves_other_outputs_and_unlistable_folders_alone(tmp_path, monkeypatch):
+    """Only mkdtemp's names of the output's own (no further dot) are swept: those of an
+    output named ``x.irp6-tmp-y`` (its temporary and its lock) survive a command on ``x``.
+    A file output never puts back a folder under its name. A folder one may write but not
+    list is not swept, and the command goes on."""
+    other = [".x.irp6-tmp-y.irp6-tmp-abc", ".x.irp6-tmp-y.irp6-lock"]
+    for name in other:
+        (tmp_path / name).mkdir()
+    (tmp_path / ".v.mp4.irp6-old-dead" / "v.mp4").mkdir(parents=True)
+    with output_folder(str(tmp_path / "x")) as tmp:
+        (tmp / "a.txt").write_text("1")
+    with output_file(str(tmp_path / "v.mp4")) as tmp:
+        tmp.write_bytes(b"x")
+    assert (tmp_path / "v.mp4").is_file() and all((tmp_path / n).is_dir() for n in other)
+    assert not (tmp_path / ".v.mp4.irp6-old-dead").exists()
+
+    def unlistable(path):
+        raise PermissionError(13, "Permission denied", str(path))
+
+    monkeypatch.setattr(os, "scandir", unlistable)
+    with output_folder(str(tmp_path / "y")) as tmp:
+        (tmp / "b.txt").write_text("2")
+    assert (tmp_path / "y" / "b.txt").read_text() == "2"
 
 
 def test_a_second_command_on_the_same_folder_is_refused_while_the_first_holds_it(tmp_path):

@@ -226,18 +226,19 @@ def test_gl_failure_becomes_one_line_render_error(model, monkeypatch):
         FrameRenderer(model, 64, 48)
 
 
-def test_real_backend_failure_is_reported_without_traceback_and_a_second_try_does_not_abort():
-    """Without a display GLFW cannot make a context: one line naming the backends, and a
-    second attempt in the same process (which GLFW answers by aborting the process), even
-    after MUJOCO_GL is set to the hint's egl, is the same error, saying it failed before,
-    and the process goes on."""
+@pytest.mark.parametrize("value", ["glfw", "glx"])  # glx: MuJoCo's other name for GLFW
+def test_real_backend_failure_is_reported_without_traceback_and_a_second_try_does_not_abort(value):
+    """Without a display GLFW cannot make a context: one line naming the backend MuJoCo
+    loaded and the ones to try, and a second attempt in the same process (which GLFW
+    answers by aborting the process), even after MUJOCO_GL is set to the hint's egl, is
+    the same error, saying it failed before, and the process goes on."""
     env = {k: v for k, v in os.environ.items() if k not in ("DISPLAY", "WAYLAND_DISPLAY", "PYOPENGL_PLATFORM")}
-    env["MUJOCO_GL"] = "glfw"  # no display here: GLFW cannot make a context
+    env["MUJOCO_GL"] = value  # no display here: GLFW cannot make a context
     code = (
         "from irp6_mj.errors import RenderError\n"
         "from irp6_mj.visual.gl import check_gl\n"
         "import os\n"
-        "for backend in ('glfw', 'egl'):  # the second after the hint: MuJoCo keeps its first backend\n"
+        "for _ in range(2):  # the second after the hint's egl: MuJoCo keeps the backend it was imported with\n"
         "    try:\n        print('OK', check_gl())\n"
         "    except RenderError as e:\n        print('ERR', e)\n"
         "    os.environ['MUJOCO_GL'] = 'egl'\n"
@@ -248,6 +249,6 @@ def test_real_backend_failure_is_reported_without_traceback_and_a_second_try_doe
         pytest.skip("GLFW found a display here")
     assert out.returncode == 0, out.stderr
     first, second, end = out.stdout.splitlines()
-    assert first.startswith("ERR ") and "MUJOCO_GL=glfw" in first and "MUJOCO_GL=egl" in first
+    assert first.startswith("ERR ") and "MuJoCo's glfw backend" in first and "MUJOCO_GL=egl" in first
     assert second.startswith(first) and "failed earlier in this process" in second and end == "END"
     assert "Traceback" not in out.stderr

@@ -75,8 +75,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     args, unknown = parser.parse_known_args(words)
     if unknown:  # said by the parser whose part of the line holds them: "irp6 run: error: ..." after the command
         before = words[: words.index(args.command)] if args.command in words else words
-        owner = parser if any(u in before for u in unknown) else args._commands[args.command]
-        owner.error(f"unrecognized arguments: {' '.join(unknown)}")
+        mine = [u for u in unknown if u in before]  # irp6's own part of the line
+        if mine:
+            parser.error(f"unrecognized arguments: {' '.join(mine)}")
+        args._commands[args.command].error(f"unrecognized arguments: {' '.join(unknown)}")
     try:
         with signals_raise():
             status = int(args.func(args) or 0)

@@ -113,18 +113,27 @@ def _acquire(lock: Path, text: str, option: str) -> int:
         os.close(fd)
 
 
-def _sweep_stale(path: Path) -> None:
+def _sweep_stale(path: Path, *, restore: bool = False) -> None:
     """Clear what a killed command left beside ``path`` (``SIGKILL`` runs no clean-up): its
-    temporary folders, and its replaced folder, whose earlier output is put back first if
-    the kill came between :func:`_commit`'s two renames (``path`` gone, the output only
-    there). Called with ``path``'s lock held, so no live command is writing them; only
-    names that begin with ``path``'s own name and the two markers are touched."""
+    temporary folders and its replaced folder, whose earlier output (with ``restore``, an
+    output folder's) is put back first if the kill came between :func:`_commit`'s two
+    renames (``path`` gone, the output only there). Called with ``path``'s lock held, so
+    no live command is writing them; only the names ``mkdtemp`` gives ``path``'s own
+    (``.NAME.irp6-tmp-XXXX``, no further dot) are touched, and a folder that cannot be
+    listed is left as it is."""
     mine = (f".{path.name}.irp6-tmp-", f".{path.name}.irp6-old-")
-    for stale in sorted(path.parent.iterdir()) if path.parent.is_dir() else ():
-        if not stale.name.startswith(mine):
+    try:
+        with os.scandir(path.parent) as entries:
+            names = sorted(e.name for e in entries if e.name.startswith(mine))
+    except OSError:  # a folder one may write but not list: nothing to sweep that we can see
+        return
+    for name in names:
+        rest = name[len(mine[0]) :] if name.startswith(mine[0]) else name[len(mine[1]) :]
+        if not rest or "." in rest:  # another output's name that begins like ours (x.irp6-tmp-y)
             continue
+        stale = path.parent / name
         kept = stale / path.name
-        if stale.name.startswith(mine[1]) and not path.exists() and kept.exists() and not stale.is_symlink():
+        if restore and name.startswith(mine[1]) and not path.exists() and kept.is_dir() and not stale.is_symlink():
             os.rename(kept, path)  # the earlier output, which the killed command had moved aside
         if stale.is_dir() and not stale.is_symlink():
             shutil.rmtree(stale, ignore_errors=True)
@@ -185,8 +194,8 @@ def output_folder(text: str, option: str = "--out", command: str = "irp6") -> It
     made = _made_parents(path)
     try:
         with _locked(path, text, option):
+            _sweep_stale(path, restore=True)
             _check_replaceable(path, text, option)  # again, now that no other command writes it
-            _sweep_stale(path)
             tmp = None
             try:
                 with signals_held():  # a signal between making the folder and naming it would leave it behind

@@ -67,8 +67,9 @@ def check_target(text: str, option: str = "--out") -> Path:
 def check_not_checkout_file(text: str, option: str = "--out") -> None:
     """Refuse an output file that would replace a file of the source checkout
     (:data:`CHECKOUT`: ``models/irp6.xml``, ``README.md``, a committed video): one git
-    tracks there (every file there where git cannot tell), outside its output folders;
-    a new file there, or any file elsewhere, is the user's to name.
+    tracks there (every file there where git cannot tell), or any file under a hidden
+    folder of it (``.git``, ``.venv``), outside its output folders; a new file there, or
+    any file elsewhere, is the user's to name.
 
     Raises:
         ParameterError: naming the option, the path and where to write instead.
@@ -76,29 +77,31 @@ def check_not_checkout_file(text: str, option: str = "--out") -> None:
     path = resolved_target(text, option)
     if CHECKOUT is None or not path.is_file() or CHECKOUT not in path.parents:
         return
-    if any(CHECKOUT / d in (path, *path.parents) for d in CHECKOUT_OUTPUTS):
-        return
     rel = path.relative_to(CHECKOUT)
-    if not _tracked(rel):
+    if rel.parts[0] in CHECKOUT_OUTPUTS:
+        return
+    if not (len(rel.parts) > 1 and rel.parts[0].startswith(".")) and not _tracked(rel):
         return
     raise ParameterError(f"{option} {text!r} would replace {str(rel)!r}, a file of the irp6-mj checkout; expected a "
                          f"path under {' or '.join(d + '/' for d in CHECKOUT_OUTPUTS)} or outside the checkout")  # fmt: skip
 
 
 def _tracked(rel: Path) -> bool:
-    """Whether git tracks the checkout's file ``rel`` (True where git cannot say: no
-    ``.git``, no ``git`` command)."""
+    """Whether git tracks the checkout's file ``rel``: False only where git says it does
+    not (``ls-files --error-unmatch`` exits 1); True where git cannot say (no ``.git``, no
+    ``git``, an error of git's own), so that the file stays protected."""
     import subprocess
 
     git = shutil.which("git")
     if CHECKOUT is None or git is None or not (CHECKOUT / ".git").exists():
         return True
+    env = {k: v for k, v in os.environ.items() if k not in ("GIT_DIR", "GIT_WORK_TREE", "GIT_INDEX_FILE")}
     try:
-        done = subprocess.run([git, "-C", str(CHECKOUT), "ls-files", "--error-unmatch", "--", str(rel)],
-                              capture_output=True, timeout=10, check=False)  # fmt: skip
+        done = subprocess.run([git, "-C", str(CHECKOUT), "--literal-pathspecs", "ls-files", "--error-unmatch", "--",
+                               str(rel)], capture_output=True, timeout=10, check=False, env=env)  # fmt: skip
     except (OSError, subprocess.SubprocessError):
         return True
-    return done.returncode == 0
+    return done.returncode != 1
 
 
 def kind_of(path: Path) -> str:

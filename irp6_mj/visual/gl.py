@@ -18,18 +18,22 @@ from irp6_mj.errors import ParameterError, RenderError
 GL_HINT = "try MUJOCO_GL=egl (GPU, or Mesa's llvmpipe on a CPU) or MUJOCO_GL=osmesa (needs libOSMesa)"
 """The backends a :class:`~irp6_mj.errors.RenderError` suggests."""
 
-_NO_RETRY = ("default", "glfw")
-"""The backends that cannot be tried twice: a second attempt after a failed GLFW
-initialisation (GLFW is the default) aborts the whole process inside the GL library
-(``libc++abi: __cxa_guard_acquire detected recursive initialization``), whatever
-``MUJOCO_GL`` says by then (MuJoCo reads it once, when it makes its first context)."""
 _FAILED: list[str] = []
-"""The first context failure in this process of a backend of :data:`_NO_RETRY`: once it
-is there, no context is tried again in this process."""
+"""The first context failure of GLFW in this process: once it is there, no context is tried
+again here. After a failed GLFW initialisation (the backend ``MUJOCO_GL`` unset, ``glfw``,
+``glx`` or ``1`` give) a second attempt aborts the whole process inside the GL library
+(``libc++abi: __cxa_guard_acquire detected recursive initialization``), and MuJoCo keeps
+the backend it picked when it was imported, whatever ``MUJOCO_GL`` says by then. (EGL and
+OSMesa report a failure each time; they may be tried again.)"""
 
 
 def gl_backend() -> str:
-    """The OpenGL backend MuJoCo uses here (the ``MUJOCO_GL`` value, ``"default"`` if unset)."""
+    """The OpenGL backend MuJoCo uses in this process: ``glfw``, ``egl`` or ``osmesa``, the
+    one it picked from ``MUJOCO_GL`` when it was imported (where MuJoCo does not say, the
+    ``MUJOCO_GL`` value, ``"default"`` if unset)."""
+    module = getattr(getattr(mujoco, "GLContext", None), "__module__", None) or ""
+    if module.startswith("mujoco.") and module.count(".") == 1:
+        return module.split(".", 1)[1]
     return os.environ.get("MUJOCO_GL", "") or "default"
 
 
@@ -43,8 +47,7 @@ def make_renderer(model: mujoco.MjModel, width: int, height: int) -> mujoco.Rend
 
     Raises:
         RenderError: if no OpenGL context can be created (one line, naming the backends), or
-            if GLFW (the default backend) could not make one earlier in this process (with
-            any ``MUJOCO_GL`` since).
+            if GLFW could not make one earlier in this process (with any ``MUJOCO_GL`` since).
         ParameterError: if the image is larger than the model's off-screen buffer.
     """
     buf = (model.vis.global_.offwidth, model.vis.global_.offheight)
@@ -53,7 +56,7 @@ def make_renderer(model: mujoco.MjModel, width: int, height: int) -> mujoco.Rend
             f"image {width} x {height} px exceeds the model's off-screen buffer {buf[0]} x {buf[1]} px; "
             "use FrameRenderer (it enlarges the buffer) or set <visual><global offwidth/offheight>"
         )
-    if _FAILED:  # trying again would abort the process (_NO_RETRY), whatever MUJOCO_GL is now
+    if _FAILED:  # GLFW again (MuJoCo keeps its first backend): the attempt would abort the process
         raise RenderError(f"{_FAILED[0]} (failed earlier in this process, which cannot retry it: start a new "
                           "process with another MUJOCO_GL)")  # fmt: skip
     backend = gl_backend()
@@ -64,10 +67,10 @@ def make_renderer(model: mujoco.MjModel, width: int, height: int) -> mujoco.Rend
     except Exception as exc:  # FatalError, ImportError, RuntimeError, EGL/OSMesa errors ...
         text = str(exc).strip()
         first = text.splitlines()[0] if text else type(exc).__name__
-        text = (f"cannot create an OpenGL context for off-screen rendering with MUJOCO_GL={backend} "
-                f"({type(exc).__name__}: {first}); {GL_HINT}")  # fmt: skip
-        if backend in _NO_RETRY:
-            text += ", set before Python starts (this process cannot make a context any more)"
+        text = (f"cannot create an OpenGL context for off-screen rendering with MuJoCo's {backend} backend "
+                f"({type(exc).__name__}: {first}); {GL_HINT}, set before Python starts (MuJoCo reads it once, when "
+                "it is imported)")  # fmt: skip
+        if backend == "glfw":
             _FAILED.append(text)
         raise RenderError(text) from None
 
@@ -108,5 +111,5 @@ def check_gl(model: mujoco.MjModel | None = None) -> str:
     finally:
         renderer.close()
     if img is None or img.size == 0 or int(img.max()) == 0:
-        raise RenderError(f"the OpenGL context with MUJOCO_GL={gl_backend()} renders blank frames; {GL_HINT}")
+        raise RenderError(f"the OpenGL context of MuJoCo's {gl_backend()} backend renders blank frames; {GL_HINT}")
     return f"MUJOCO_GL={gl_backend()}{info}"

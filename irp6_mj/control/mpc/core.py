@@ -62,7 +62,9 @@ class MpcDiagnostics:
             it stays below 1), (n,).
         backend_solves: QPs handed to a backend, row sets and least-violation stages alike
             (a step may need several).
-        row_sets: QP backends set up (row sets and stages; each is kept and warm-started).
+        row_sets: QP backends set up (row sets and stages; each is kept and warm-started);
+            a run's count (from ``reset_diagnostics``) leaves out those the engine set up
+            when it was built.
     """
 
     max_slack: np.ndarray

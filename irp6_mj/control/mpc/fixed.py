@@ -136,7 +136,7 @@ class FixedModelMpc(LinearMpc):
         self._flags = FlagRows(o, self.ThS, n=n, Np=Np, Nu=Nu)  # each flag's rows, for the row sets
         # The relaxed QP (soft_limits.solve_relaxed) has the hard QP's matrices, fixed: its backend is set up here,
         # so that the first step with a joint outside its range (the paper's start) pays no set-up in the loop.
-        self.diagnostics.row_sets += self._stages.prepare("relaxed", H, Cc[nU:])  # counted as the row sets above
+        self._stages.prepare("relaxed", H, Cc[nU:])
         self._active_bits = 0
         self._xi = np.zeros(nxi)
         self._have_prev = False
