@@ -92,6 +92,7 @@ def test_menagerie_neither_cached_nor_checked_out(mm, offline):
     ("value", "message"),
     [
         ("menagerie:franka_panda", "Did you mean 'franka_emika_panda'"),
+        ("menagerie:zzzzzz", r"Unknown robot 'zzzzzz'; expected a Menagerie robot name \(`mujoco-menagerie names`"),
         ("menagerie:franka_emika_panda/nope", "has no entry point 'nope'"),
         ("menagerie:", "malformed"),
         ("menagerie:a/b/c", "malformed"),

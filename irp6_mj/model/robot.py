@@ -95,7 +95,10 @@ def menagerie_model(spec: str) -> Path:
         robot = mm.get(name)
         entry_point = robot.entry(entry)
     except mm.MenagerieError as exc:  # unknown robot (with a near match), unknown entry point
-        raise ModelError(f"--robot menagerie:{spec}: {exc}") from None
+        text = str(exc).strip()
+        if "Did you mean" not in text and text.startswith("Unknown robot"):  # say what a name looks like
+            text = text.rstrip(".") + "; expected a Menagerie robot name (`mujoco-menagerie names` lists them)"
+        raise ModelError(f"--robot menagerie:{spec}: {text}") from None
     cache = mm.Cache()
     if cache.root is not None:
         path = cache.root / robot.name / entry_point.file
