@@ -69,6 +69,9 @@ def parse_assignment(text: str) -> tuple[str, Any]:
     key, sep, raw = text.partition("=")
     if not sep or not key.strip():
         raise ParameterError(f"--set expects KEY=VALUE such as mpc.Np=20, got {text!r}")
+    if any(not part.strip() for part in key.split(".")):
+        raise ParameterError(f"--set {text!r}: the key {key.strip()!r} has an empty part; expected dotted names "
+                             "such as mpc.Np=20")  # fmt: skip
     try:
         value = tomllib.loads(f"v = {raw.strip()}")["v"]
     except tomllib.TOMLDecodeError:
