@@ -29,6 +29,7 @@ CASES = [
     ([*RUN, "--set", "hybrid.gains=5"], "hybrid.gains is a table of ['kp', 'kv']"),
     ([*RUN, "--set", "mpc.Np.x=1"], "'mpc.Np' is a value, not a table"),
     ([*RUN, "--set", "mpc.=5"], "the key 'mpc.' has an empty part; expected dotted names such as mpc.Np=20"),
+    ([*RUN, "--set", 'joints=["a","b"]'], "joints = ['a', 'b'] in the parameters; the robot 'irp6' has joints"),
     ([*RUN, "--set", ".Np=5"], "the key '.Np' has an empty part"),
     ([*RUN, "--set", "mpc.psi=[[1]]"], "mpc.psi must be a number or a flat list of numbers"),
     (["run", "--controller", "ctc-pd", "--duration", "1e-9"], "--duration 1e-09 is outside [0.05, 600] s (at least 5"),

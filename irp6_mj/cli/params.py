@@ -110,10 +110,16 @@ def params_from_args(args: argparse.Namespace, robot: Any = None) -> tuple[Contr
         split = overrides.get("hybrid.pd_joints", table.get("pd_joints") if isinstance(table, dict) else None)
         base = default_parameters(robot, split)
     label = name + ("+overrides" if overrides else "")
+    arm = robot.name if robot is not None else "irp6"
+    given = overrides.get("joints")
+    if given is not None and (not isinstance(given, (list, tuple)) or list(given) != list(base.joints)):
+        # before the sections are checked against them (each would name its own length)
+        raise ParameterError(f"joints = {given!r} in the parameters; the robot {arm!r} has joints "
+                             f"{list(base.joints)} (the key names them, it does not choose them)")  # fmt: skip
     params = with_overrides(base, overrides) if overrides else base
     if params.joints != base.joints:
-        raise ParameterError(f"joints = {list(params.joints)} in the parameters; the robot "
-                             f"{robot.name if robot is not None else 'irp6'!r} has joints {list(base.joints)}")  # fmt: skip
+        raise ParameterError(f"joints = {list(params.joints)} in the parameters; the robot {arm!r} has joints "
+                             f"{list(base.joints)}")  # fmt: skip
     return params, label
 
 
