@@ -18,7 +18,7 @@ from irp6_mj.simulation.runner import initial_state_offset, run
 from irp6_mj.simulation.scenarios import get_scenario
 from irp6_mj.studies import ensemble as ens
 from irp6_mj.studies.numbers import numbers_markdown, results_markdown
-from irp6_mj.studies.report import ensemble_samples
+from irp6_mj.studies.reproduction import ensemble_samples
 
 
 @pytest.mark.parametrize(

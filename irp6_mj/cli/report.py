@@ -16,7 +16,8 @@ def main(args: argparse.Namespace) -> int:
     from irp6_mj.io import write_json, write_text
 
     with output_folder(args.out, command="irp6 report") as tmp:
-        from irp6_mj.studies.report import reproduction_markdown, run_reproduction
+        from irp6_mj.studies.report import run_reproduction
+        from irp6_mj.studies.reproduction import reproduction_markdown
 
         data = run_reproduction(tmp, progress=phase, seeds=args.seeds)
         data["runs_dir"] = args.out  # the folder's name once it is in place, not the temporary one's

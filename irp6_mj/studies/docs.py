@@ -184,7 +184,7 @@ def results_section(runs: Path = ROOT / "runs" / "report") -> str:
     import json
 
     from irp6_mj.studies.ensemble import merge_texts
-    from irp6_mj.studies.report import ensemble_samples
+    from irp6_mj.studies.reproduction import ensemble_samples
     from irp6_mj.studies.tables import md_rows, rms_over
 
     def one(data: dict) -> str:

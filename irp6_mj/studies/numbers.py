@@ -8,7 +8,7 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any
 
-from irp6_mj.studies.report import ensemble_samples
+from irp6_mj.studies.reproduction import ensemble_samples
 
 
 def results_markdown(data: dict[str, Any]) -> str:
