@@ -24,18 +24,13 @@ def add_robot_option(p: argparse.ArgumentParser) -> None:
 def add_params_options(p: argparse.ArgumentParser, *, robot: bool = True) -> None:
     """Add ``--params``, ``--params-file`` and ``--set`` to a sub-command's parser
     (``robot``: the command also takes ``--robot``, :func:`add_robot_option`)."""
-    if robot:
-        p.add_argument("--params", default=None, choices=PARAMETER_SET_NAMES,
-                       help="the IRp-6's parameter set (default: paper; another arm runs with the defaults derived "
-                       "from its model)")  # fmt: skip
-        p.add_argument("--params-file", help="TOML file of overrides: key joints, tables [ctc-pd], [computed-torque], "
-                       "[mpc], [hybrid], and [robot] (torque_limit, torque_rate_limit, joints, start) with --robot")  # fmt: skip
-    else:
-        p.add_argument(
-            "--params", default=None, choices=PARAMETER_SET_NAMES, help="the IRp-6's parameter set (default: paper)"
-        )
-        p.add_argument("--params-file", help="TOML file of overrides: key joints, tables [ctc-pd], [computed-torque], "
-                       "[mpc], [hybrid] (this command runs the IRp-6: no [robot] table)")  # fmt: skip
+    arms = "; another arm runs with the defaults derived from its model" if robot else ""
+    table = ", and [robot] (torque_limit, torque_rate_limit, joints, start) with --robot" if robot else (
+        " (this command runs the IRp-6: no [robot] table)")  # fmt: skip
+    p.add_argument("--params", default=None, choices=PARAMETER_SET_NAMES,
+                   help=f"the IRp-6's parameter set (default: paper{arms})")  # fmt: skip
+    p.add_argument("--params-file", help="TOML file of overrides: key joints, tables [ctc-pd], [computed-torque], "
+                   f"[mpc], [hybrid]{table}")  # fmt: skip
     p.add_argument("--set", action="append", metavar="KEY=VALUE", help="override one parameter, e.g. mpc.Np=20")
 
 
@@ -110,17 +105,13 @@ def params_from_args(args: argparse.Namespace, robot: Any = None) -> tuple[Contr
         split = overrides.get("hybrid.pd_joints", table.get("pd_joints") if isinstance(table, dict) else None)
         base = default_parameters(robot, split)
     label = name + ("+overrides" if overrides else "")
-    arm = robot.name if robot is not None else "irp6"
-    given = overrides.get("joints")
-    if given is not None and (not isinstance(given, (list, tuple)) or list(given) != list(base.joints)):
+    joints = overrides.get("joints")
+    if joints is not None and (not isinstance(joints, (list, tuple)) or list(joints) != list(base.joints)):
         # before the sections are checked against them (each would name its own length)
-        raise ParameterError(f"joints = {given!r} in the parameters; the robot {arm!r} has joints "
-                             f"{list(base.joints)} (the key names them, it does not choose them)")  # fmt: skip
-    params = with_overrides(base, overrides) if overrides else base
-    if params.joints != base.joints:
-        raise ParameterError(f"joints = {list(params.joints)} in the parameters; the robot {arm!r} has joints "
-                             f"{list(base.joints)}")  # fmt: skip
-    return params, label
+        raise ParameterError(f"joints = {joints!r} in the parameters; the robot "
+                             f"{robot.name if robot is not None else 'irp6'!r} has joints {list(base.joints)} (the key "
+                             "names them, it does not choose them)")  # fmt: skip
+    return (with_overrides(base, overrides) if overrides else base), label
 
 
 def robot_toml(args: argparse.Namespace, robot: Any) -> str:

@@ -223,7 +223,7 @@ class LinearMpc:
         the record over, joint by joint: :meth:`take_entry_from`). A joint that has entered
         its range and crossed again is held to its least violation
         (docs/reading-the-paper.md, Reading 24)."""
-        return (self.last_relaxation.max(axis=0) > 0.0) & self.ranges.pending
+        return self.ranges.outside(self._q_now) & self.ranges.pending
 
     def take_entry_from(self, old: LinearMpc) -> None:
         """Take over from ``old`` which of this MPC's joints have entered their range (a
