@@ -154,6 +154,13 @@ def test_an_unknown_option_before_the_sub_command_is_the_main_parsers(capsys):
     assert exc.value.code == 2 and capsys.readouterr().err == "irp6: error: unrecognized arguments: --bogus\n"
 
 
+def test_check_dynamics_checks_its_sampling_before_any_model_is_read(tmp_path, capsys):
+    """A bad --seed with --robot naming a file that does not exist: the seed is the one
+    line (exit 2), so nothing was read or converted before the sampling was checked."""
+    code, out, err = _run_cli(["check-dynamics", "--robot", str(tmp_path / "missing.xml"), "--seed", "-1"], capsys)
+    assert code == 2 and out == "" and err == "irp6 check-dynamics: error: seed must be an integer >= 0, got -1\n"
+
+
 def test_malformed_parameter_file(tmp_path, capsys):
     f = tmp_path / "bad.toml"
     f.write_text("[mpc\nNp = ")
