@@ -80,7 +80,7 @@ _EXPORTS: dict[str, str] = {
     "scenarios_for": "irp6_mj.simulation.scenarios",
     "load_scenario_file": "irp6_mj.simulation.scenarios",
     "ClosedLoop": "irp6_mj.simulation.closed_loop",
-    "RunLog": "irp6_mj.simulation.closed_loop",
+    "RunLog": "irp6_mj.simulation.run_log",
     "RunResult": "irp6_mj.simulation.runner",
     "run": "irp6_mj.simulation.runner",
     "compare": "irp6_mj.simulation.runner",

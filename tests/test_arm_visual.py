@@ -14,7 +14,7 @@ from PIL import Image
 
 from irp6_mj.errors import ParameterError
 from irp6_mj.model.limits import IRP6_LIMITS, ArmLimits
-from irp6_mj.simulation.closed_loop import RunLog
+from irp6_mj.simulation.run_log import RunLog
 from irp6_mj.visual.camera import arm_heading, fit_camera
 from irp6_mj.visual.joints import ArmJoints, limits_of
 from irp6_mj.visual.overlay import outside_limits

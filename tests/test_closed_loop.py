@@ -291,7 +291,7 @@ def test_divergence_reasons_and_the_last_good_state(kind, reason):
 def test_log_time_base_and_sampling_on_a_hand_made_log():
     """duration = last t + Ts; sample interpolates q linearly, closes it with q_final at
     the duration, holds q_d after its last sample and clamps times outside the log."""
-    from irp6_mj.simulation.closed_loop import RunLog
+    from irp6_mj.simulation.run_log import RunLog
 
     t = np.array([0.0, 0.1, 0.2])
     q = np.array([[0.0] * 6, [1.0] * 6, [3.0] * 6]) * np.arange(1, 7)  # joint j scaled by j + 1

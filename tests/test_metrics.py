@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 
 from irp6_mj.model.params import PAPER
-from irp6_mj.simulation.closed_loop import RunLog
 from irp6_mj.simulation.metrics import clipped_tracking, compute_metrics
+from irp6_mj.simulation.run_log import RunLog
 from irp6_mj.simulation.scenarios import Scenario
 
 TS = 0.4

@@ -13,7 +13,7 @@ import pytest
 
 from irp6_mj.control.sets import parameter_set
 from irp6_mj.errors import Irp6Error, ParameterError
-from irp6_mj.simulation.closed_loop import RunLog
+from irp6_mj.simulation.run_log import RunLog
 from irp6_mj.simulation.runner import run
 from irp6_mj.simulation.scenarios import get_scenario
 from irp6_mj.simulation.stepping import Simulation

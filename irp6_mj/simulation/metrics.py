@@ -9,7 +9,7 @@ import numpy as np
 from irp6_mj.errors import ParameterError
 from irp6_mj.model.params import limit_violation
 from irp6_mj.model.robots import IRP6
-from irp6_mj.simulation.closed_loop import RunLog
+from irp6_mj.simulation.run_log import RunLog
 from irp6_mj.simulation.scenarios import Scenario
 
 

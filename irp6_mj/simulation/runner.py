@@ -20,8 +20,9 @@ from irp6_mj.errors import ParameterError
 from irp6_mj.model.dynamics import MujocoDynamics
 from irp6_mj.model.mjcf import load_model
 from irp6_mj.model.robots import Robot
-from irp6_mj.simulation.closed_loop import ActuatorModel, ClosedLoop, Disturbance, RunLog, SensorModel
+from irp6_mj.simulation.closed_loop import ActuatorModel, ClosedLoop, Disturbance, SensorModel
 from irp6_mj.simulation.metrics import compute_metrics
+from irp6_mj.simulation.run_log import RunLog
 from irp6_mj.simulation.scenarios import Scenario, get_scenario
 from irp6_mj.validation import check_vector
 

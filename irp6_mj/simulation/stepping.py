@@ -38,8 +38,9 @@ from irp6_mj.control.reference import TrajectoryPoint
 from irp6_mj.errors import ParameterError
 from irp6_mj.model.dynamics import MujocoDynamics
 from irp6_mj.model.mjcf import load_model
-from irp6_mj.simulation.closed_loop import ClosedLoop, Disturbance, RunLog, SensorModel
+from irp6_mj.simulation.closed_loop import ClosedLoop, Disturbance, SensorModel
 from irp6_mj.simulation.metrics import compute_metrics
+from irp6_mj.simulation.run_log import RunLog
 from irp6_mj.simulation.scenarios import Scenario, get_scenario
 
 if TYPE_CHECKING:

@@ -26,7 +26,7 @@ from matplotlib.layout_engine import TightLayoutEngine
 from irp6_mj.errors import ParameterError
 from irp6_mj.io import atomic_path
 from irp6_mj.model.limits import ArmLimits
-from irp6_mj.simulation.closed_loop import RunLog
+from irp6_mj.simulation.run_log import RunLog
 from irp6_mj.visual.joints import ArmJoints, limits_of
 
 DPI = 110

@@ -28,7 +28,7 @@ import numpy as np
 
 from irp6_mj.errors import ParameterError
 from irp6_mj.model.limits import ArmLimits
-from irp6_mj.simulation.closed_loop import RunLog
+from irp6_mj.simulation.run_log import RunLog
 from irp6_mj.visual.camera import CameraSpec, camera_record, fit_camera
 from irp6_mj.visual.joints import ArmJoints, limits_of
 from irp6_mj.visual.mp4 import DEFAULT_CRF, MIN_PANEL_SIZE, VideoInfo, check_video_args, mp4_writer, progress_bar

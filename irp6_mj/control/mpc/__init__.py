@@ -16,7 +16,7 @@
 * :mod:`~irp6_mj.control.mpc.backends`: the QP solvers behind one interface, and the
   registry of those installed (:func:`available_solvers`);
 * :mod:`~irp6_mj.control.mpc.core`: one MPC on a joint subset (state, reference,
-  fallback, diagnostics);
+  fallback), its records (diagnostics, reference) in :mod:`~irp6_mj.control.mpc.records`;
 * :mod:`~irp6_mj.control.mpc.fixed`: the engine of the fixed model, precomputed from
   the problem's parametric QP; its row sets in :mod:`~irp6_mj.control.mpc.row_sets`;
 * :mod:`~irp6_mj.control.mpc.varying`: the engine of a model evaluated every step,
@@ -40,12 +40,13 @@ from irp6_mj.control.mpc.backends import (
 )
 from irp6_mj.control.mpc.condensed import CondensedQp, reference_trajectory, smoothing_factor
 from irp6_mj.control.mpc.controller import MpcBackedController, MpcController, build_mpc
-from irp6_mj.control.mpc.core import INJECTED_FAILURE, LinearMpc, MpcDiagnostics, ProblemSpec
+from irp6_mj.control.mpc.core import INJECTED_FAILURE, LinearMpc, ProblemSpec
 from irp6_mj.control.mpc.estimator import disturbance_update, rest_disturbance
 from irp6_mj.control.mpc.fixed import FixedModelMpc
 from irp6_mj.control.mpc.linearisation import LINEARISATIONS, HorizonModel, Linearisation
 from irp6_mj.control.mpc.model import KnownTorque, SegmentedHorizon
 from irp6_mj.control.mpc.problem import MpcProblem, ParametricQp, Part, Prediction, Rows
+from irp6_mj.control.mpc.records import MpcDiagnostics
 from irp6_mj.control.mpc.soft_limits import (
     SoftSolution,
     solve_exact,

@@ -7,8 +7,9 @@ from collections.abc import Iterable
 import numpy as np
 
 from irp6_mj.control.base import QpController
-from irp6_mj.control.mpc.core import LinearMpc, MpcDiagnostics, ProblemSpec
+from irp6_mj.control.mpc.core import LinearMpc, ProblemSpec
 from irp6_mj.control.mpc.fixed import FixedModelMpc
+from irp6_mj.control.mpc.records import MpcDiagnostics
 from irp6_mj.control.mpc.varying import VaryingModelMpc
 from irp6_mj.control.params import MpcParams
 from irp6_mj.control.reference import TrajectoryPoint

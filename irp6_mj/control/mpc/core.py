@@ -22,20 +22,17 @@ treated as failed (status :data:`INJECTED_FAILURE`).
 from __future__ import annotations
 
 from collections.abc import Callable, Iterable
-from dataclasses import dataclass, field
 
 import numpy as np
 
 from irp6_mj.control.base import ControllerStats
 from irp6_mj.control.mpc.backends import solver_label
-from irp6_mj.control.mpc.condensed import (
-    CondensedQp,
-    smoothing_factor,
-)
+from irp6_mj.control.mpc.condensed import CondensedQp, smoothing_factor
 from irp6_mj.control.mpc.linearisation import Linearisation
 from irp6_mj.control.mpc.model import KnownTorque
 from irp6_mj.control.mpc.problem import MpcProblem
 from irp6_mj.control.mpc.ranges import JointRanges
+from irp6_mj.control.mpc.records import MpcDiagnostics, Reference
 from irp6_mj.control.mpc.soft_limits import SoftSolution, StageSolvers, relaxation
 from irp6_mj.control.mpc.terms import InputBounds, SlackCost, default_problem
 from irp6_mj.control.params import MpcParams
@@ -46,47 +43,6 @@ ProblemSpec = MpcProblem | Callable[[MpcProblem], MpcProblem] | None
 
 INJECTED_FAILURE = "injected failure"
 """Status text recorded for a solve failed on purpose (:attr:`LinearMpc.inject`)."""
-
-
-@dataclass
-class MpcDiagnostics:
-    """What the MPC saw over a run.
-
-    Attributes:
-        max_slack: largest planned violation of each joint's limits [rad], (n,): nonzero
-            only at steps whose hard QP was infeasible (or, with ``"penalty"``, where the
-            penalty let the plan cross).
-        least_violation_steps: steps whose hard QP was infeasible (stages 1-2 ran).
-        max_multiplier_ratio: ``"penalty"`` only: the largest sum of a joint's output-bound
-            multipliers over ``slack_penalty`` at zero slack (the penalty is exact while
-            it stays below 1), (n,).
-        backend_solves: QPs handed to a backend, row sets and least-violation stages alike
-            (a step may need several).
-        row_sets: QP backends set up (row sets and stages; each is kept and warm-started);
-            a run's count (from ``reset_diagnostics``) leaves out those the engine set up
-            when it was built.
-    """
-
-    max_slack: np.ndarray
-    max_multiplier_ratio: np.ndarray
-    least_violation_steps: int = 0
-    backend_solves: int = 0
-    row_sets: int = 0
-
-
-@dataclass
-class Reference:
-    """An MPC's reference of every joint (:attr:`LinearMpc.reference`).
-
-    Attributes:
-        q: desired positions at steps 0 .. T + Np [rad], (T + Np + 1, nv), the last one held.
-        qd: desired velocities [rad/s], (T + Np + 1, nv), zero beyond T.
-        T: samples given.
-    """
-
-    q: np.ndarray
-    qd: np.ndarray
-    T: int = field(default=1)
 
 
 class LinearMpc:
@@ -118,13 +74,11 @@ class LinearMpc:
         self.nv = dynamics.model.nv
         limits = dynamics.limits  # the arm's: eq. 5 and Table 1 on the IRp-6
         self.tau_max = limits.torque_limit[self.joints].copy()
-        self.q_min = limits.q_min[self.joints].copy()
-        self.q_max = limits.q_max[self.joints].copy()
+        self.q_min, self.q_max = limits.q_min[self.joints].copy(), limits.q_max[self.joints].copy()
         du_max = self.tau_max.copy() if pr.du_max is None else np.array(pr.du_max, dtype=float)
         # The actuators' rate limit bounds every increment too: |du| <= rate x Ts.
         self.du_max = np.minimum(du_max, limits.torque_rate_limit[self.joints] * Ts)
-        self.psi = np.asarray(pr.psi, float)
-        self.lam = np.asarray(pr.lam, float)
+        self.psi, self.lam = np.asarray(pr.psi, float), np.asarray(pr.lam, float)
         base = self.default_problem()
         self.problem = base if problem is None else problem(base) if callable(problem) else problem
         self.problem.term(InputBounds)  # every engine needs the three constraint terms
@@ -132,13 +86,10 @@ class LinearMpc:
         """The soft rows' slack cost (the problem's :class:`~irp6_mj.control.mpc.terms.SlackCost`)."""
         self.alpha = smoothing_factor(Ts, pr.T_ref)
         self.disturbance_gain = float(st.disturbance_gain)
-        self.solver = st.solver
-        self.solver_name = solver_label(st.solver)
+        self.solver, self.solver_name = st.solver, solver_label(st.solver)
         self.linearisation = Linearisation(dynamics, self.joints, pr.Np, st.linearisation, st.linearisation_points)
-        self.stats = ControllerStats()
-        self.inject: set[int] = set()
-        self.diagnostics = MpcDiagnostics(np.zeros(n), np.zeros(n))
-        self.last_status = ""
+        self.stats, self.inject = ControllerStats(), set[int]()
+        self.diagnostics, self.last_status = MpcDiagnostics(np.zeros(n), np.zeros(n)), ""
         self._q_now = np.zeros(n)  # the controlled joints' positions at the last step [rad]
         self.ranges = JointRanges(self.q_min, self.q_max)
         """The joints' Table 1 ranges: the projection onto them, and which joints have entered them."""
