@@ -162,6 +162,29 @@ def test_tracking_weights_may_vary_along_the_horizon():
     np.testing.assert_allclose(part.F[:, 0], 2 * ThS.T @ Psi @ (y_free - q_ref).ravel(), rtol=1e-12)
 
 
+def test_the_structured_gram_serves_only_weights_equal_over_the_horizon():
+    """A prediction may carry the engine's structured product (``gram``: ThS' diag(w) ThS
+    for weights w (n,) equal at every step). The tracking term asks it for 2 psi when psi is
+    (n,), and never when psi is given per step (Np, n), whose Hessian it forms itself."""
+    Theta, y_free, q_ref, u_prev, tau, kw, (n, Np, Nu) = _random_step(6)
+    ThS = Theta * np.tile(tau, Nu)
+    asked = []
+
+    def gram(w):
+        asked.append(np.array(w))
+        return ThS.T @ np.diag(np.tile(w, Np)) @ ThS
+
+    psi = np.array([3.0, 7.0])
+    part = Tracking(psi).part(Prediction.evaluated(ThS, y_free, q_ref, u_prev, tau, Np, Nu, gram))
+    assert len(asked) == 1
+    np.testing.assert_array_equal(asked[0], 2 * psi)
+    np.testing.assert_allclose(part.H, 2 * ThS.T @ np.diag(np.tile(psi, Np)) @ ThS, rtol=1e-12)
+    per_step = np.random.default_rng(6).uniform(1.0, 10.0, (Np, n))
+    part = Tracking(per_step).part(Prediction.evaluated(ThS, y_free, q_ref, u_prev, tau, Np, Nu, gram))
+    assert len(asked) == 1, "a per-step psi has no gram"
+    np.testing.assert_allclose(part.H, 2 * ThS.T @ np.diag(per_step.ravel()) @ ThS, rtol=1e-12)
+
+
 def test_the_one_sided_form_measures_each_finite_side_as_the_two_sided_rows_do():
     """Each row of G' z - h - W theta is one finite side of the two-sided QP at theta:
     row - upper for an upper side, lower - row for a lower side (so each sign of a
@@ -182,3 +205,36 @@ def test_the_one_sided_form_measures_each_finite_side_as_the_two_sided_rows_do()
         got = G1 @ z - h1 - W1 @ th
         assert got.shape == expected.shape
         np.testing.assert_allclose(np.sort(got), np.sort(expected), rtol=1e-10, atol=1e-10)
+
+
+@pytest.mark.parametrize("over", [{"mpc.linearisation": "initial"}, {"mpc.linearisation": "current"},
+                                  {"mpc.soft_limits": "penalty"}], ids=["fixed", "varying", "penalty"])  # fmt: skip
+def test_hard_output_rows_fail_the_steps_no_plan_keeps_and_change_nothing_else(model, dyn, over):
+    """``OutputBounds(soft=False)``: on ``paper``, whose joint 4 starts outside Table 1, no
+    plan keeps the rows, so every step fails with HARD_INFEASIBLE and falls back, in every
+    engine and either soft-limit form; on ``limits``, which starts inside and stays
+    feasible, the run is the exact soft limits' (which take the hard plan whenever one
+    exists), the penalty form's included."""
+    from dataclasses import replace
+
+    from irp6_mj.control.mpc import HARD_INFEASIBLE, OutputBounds
+
+    def hard(problem):
+        return problem.with_term(replace(problem.term(OutputBounds), soft=False))
+
+    ps = with_overrides(parameter_set("paper"), over)
+    exact = with_overrides(ps, {"mpc.soft_limits": "exact"})
+    for name, check in (("paper", "falls back"), ("limits", "as exact")):
+        sc = short_scenario(name, 0.3)
+        runs = []
+        for params, problem in ((ps, hard), (exact, None)):
+            ctrl = MpcController(dyn, ps.Ts, params.mpc, problem=problem)
+            assert ctrl.mpc.soft_outputs is (problem is None)
+            log = ClosedLoop(model, ctrl, sc.trajectory(), sc.duration).run()
+            runs.append((ctrl.stats, log.tau_cmd))
+        (st, tau), (_, tau_exact) = runs
+        if check == "falls back":
+            assert st.qp_fallbacks == tau.shape[0] and set(st.fallback_reasons) == {HARD_INFEASIBLE}
+        else:
+            assert st.qp_fallbacks == 0
+            np.testing.assert_allclose(tau, tau_exact, rtol=0, atol=1e-6 * np.abs(tau_exact).max())

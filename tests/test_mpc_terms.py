@@ -49,3 +49,32 @@ def test_condensed_qp_is_eq_12_evaluated_by_simulation():
     np.testing.assert_allclose(rows[nU : 2 * nU] + np.tile(u_prev / tau, Nu), (u[:Nu] / tau).ravel(), atol=1e-12)
     np.testing.assert_allclose(rows[qp.output_rows] + free.q.ravel(), y.ravel(), atol=1e-12)
     np.testing.assert_allclose(qp.upper[:nU], np.tile(0.5, nU))
+
+
+def test_the_bounds_a_term_keeps_between_steps_are_read_only():
+    """The output and input bounds and the input rows' matrix are made once per horizon
+    and handed out at every step: they are read-only, so an engine that wrote into one
+    step's bounds could not change the problem of every later step, and the second step
+    gets the same values as the first."""
+    import pytest
+
+    from irp6_mj.control.mpc import InputBounds, OutputBounds
+
+    n, Np, Nu = 2, 5, 2
+    tau = np.array([50.0, 20.0])
+    problem = default_problem(psi=np.ones(n), lam=np.full(n, 1e-4), du_max=tau, q_min=np.array([-1.0, -2.0]),
+                              q_max=np.array([1.0, 3.0]), slack_penalty=1e5, slack_quadratic=1e3)  # fmt: skip
+    pred = Prediction.evaluated(np.zeros((n * Np, n * Nu)), np.zeros((Np, n)), np.zeros((Np, n)), np.zeros(n), tau,
+                                Np, Nu)  # fmt: skip
+    for term, kept in ((OutputBounds, ("lo", "hi")), (InputBounds, ("G", "lo", "hi"))):
+        first = problem.term(term).part(pred).rows
+        for name in kept:
+            a = getattr(first, name)
+            with pytest.raises(ValueError, match="read-only"):
+                a[0] = 99.0
+        again = problem.term(term).part(pred).rows
+        for name in kept:
+            np.testing.assert_array_equal(getattr(again, name), getattr(first, name))
+    lo, hi = problem.term(OutputBounds).part(pred).rows[3:5]
+    np.testing.assert_array_equal(lo, np.tile([-1.0, -2.0], Np))
+    np.testing.assert_array_equal(hi, np.tile([1.0, 3.0], Np))

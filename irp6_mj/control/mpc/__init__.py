@@ -40,13 +40,13 @@ from irp6_mj.control.mpc.backends import (
 )
 from irp6_mj.control.mpc.condensed import CondensedQp, reference_trajectory, smoothing_factor
 from irp6_mj.control.mpc.controller import MpcBackedController, MpcController, build_mpc
-from irp6_mj.control.mpc.core import INJECTED_FAILURE, LinearMpc, ProblemSpec
+from irp6_mj.control.mpc.core import LinearMpc, ProblemSpec
 from irp6_mj.control.mpc.estimator import disturbance_update, rest_disturbance
 from irp6_mj.control.mpc.fixed import FixedModelMpc
 from irp6_mj.control.mpc.linearisation import LINEARISATIONS, HorizonModel, Linearisation
 from irp6_mj.control.mpc.model import KnownTorque, SegmentedHorizon
 from irp6_mj.control.mpc.problem import MpcProblem, ParametricQp, Part, Prediction, Rows
-from irp6_mj.control.mpc.records import MpcDiagnostics
+from irp6_mj.control.mpc.records import HARD_INFEASIBLE, INJECTED_FAILURE, MpcDiagnostics
 from irp6_mj.control.mpc.soft_limits import (
     SoftSolution,
     solve_exact,
@@ -69,6 +69,7 @@ __all__ = [
     "DaqpBackend",
     "FixedModelMpc",
     "HorizonModel",
+    "HARD_INFEASIBLE",
     "INJECTED_FAILURE",
     "IncrementBounds",
     "IncrementCost",

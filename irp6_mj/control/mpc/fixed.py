@@ -37,10 +37,11 @@ from collections.abc import Iterable
 import numpy as np
 
 from irp6_mj.control.mpc.condensed import CondensedQp, reference_trajectory
-from irp6_mj.control.mpc.core import INJECTED_FAILURE, LinearMpc
+from irp6_mj.control.mpc.core import LinearMpc
 from irp6_mj.control.mpc.estimator import disturbance_update
 from irp6_mj.control.mpc.model import KnownTorque, SegmentedHorizon
 from irp6_mj.control.mpc.problem import MpcProblem, Prediction, linear_map
+from irp6_mj.control.mpc.records import HARD_INFEASIBLE, INJECTED_FAILURE
 from irp6_mj.control.mpc.row_sets import FlagRows, RowSetQp, WorkLayout
 from irp6_mj.control.mpc.soft_limits import PRIMAL_TOL, SoftSolution, solve_relaxed
 from irp6_mj.control.mpc.stages import DUAL_TOL
@@ -289,6 +290,8 @@ class FixedModelMpc(LinearMpc):
             sides_bits |= int(np.bitwise_or.reduce(rq.ver_bits[ev > PRIMAL_TOL]))
         self._active_bits = 0
         self._ws.clear(valid=False)
+        if not self.soft_outputs:  # hard output rows: no plan keeps them, the step fails
+            return self._fallback(HARD_INFEASIBLE, its, u_prev)
         stages, dg = self._stages, self.diagnostics
         solves0, set_up0 = stages.solves, stages.set_up
         lv = solve_relaxed(self.step_qp(), self.last_relaxation, self.solver, its, stages,

@@ -88,7 +88,10 @@ class Rows(NamedTuple):
     Attributes:
         name: what the rows bound (``"increments"``, ``"inputs"``, ``"outputs"``).
         G: (r, nU). E: (r, m). lo, hi: (r,).
-        soft: the rows may give way when no plan keeps them (the output limits).
+        soft: the rows may give way when no plan keeps them (the output limits, by default:
+            ``OutputBounds(soft=True)``), as ``MpcParams.soft_limits`` says; hard rows
+            (``soft=False``) that no plan keeps fail the step, its status
+            :data:`~irp6_mj.control.mpc.records.HARD_INFEASIBLE`, and the MPC falls back.
     """
 
     name: str

@@ -1,11 +1,19 @@
 """The records an MPC keeps beside its state: what it saw over a run
-(:class:`MpcDiagnostics`) and the reference it tracks (:class:`Reference`)."""
+(:class:`MpcDiagnostics`), the reference it tracks (:class:`Reference`), and the status
+texts of the steps it fails on purpose or by its problem's definition."""
 
 from __future__ import annotations
 
 from dataclasses import dataclass, field
 
 import numpy as np
+
+INJECTED_FAILURE = "injected failure"
+"""Status text recorded for a solve failed on purpose (``LinearMpc.inject``)."""
+
+HARD_INFEASIBLE = "no plan keeps the hard output limits"
+"""Status of a step whose hard QP failed when the output rows may not give way
+(``OutputBounds(soft=False)``): the MPC falls back."""
 
 
 @dataclass

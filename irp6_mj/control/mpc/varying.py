@@ -39,11 +39,12 @@ from collections.abc import Iterable
 import numpy as np
 
 from irp6_mj.control.mpc.condensed import CondensedQp, reference_trajectory
-from irp6_mj.control.mpc.core import INJECTED_FAILURE, LinearMpc
+from irp6_mj.control.mpc.core import LinearMpc
 from irp6_mj.control.mpc.estimator import disturbance_update, rest_disturbance
 from irp6_mj.control.mpc.linearisation import HorizonModel
 from irp6_mj.control.mpc.model import KnownTorque, Rollout, SegmentedHorizon
 from irp6_mj.control.mpc.problem import MpcProblem, ParametricQp, Prediction
+from irp6_mj.control.mpc.records import HARD_INFEASIBLE, INJECTED_FAILURE
 from irp6_mj.control.mpc.row_sets import solve_on_sides
 from irp6_mj.control.mpc.soft_limits import PRIMAL_TOL, SoftSolution, solve_penalty, solve_relaxed
 from irp6_mj.control.mpc.stages import DUAL_TOL
@@ -76,7 +77,7 @@ class VaryingModelMpc(LinearMpc):
         # the step's buffers, written in place every step (the step's QP reads them until the next step)
         self._ThS, self._gram_out = np.empty((self.nY, nU)), np.empty((nU, nU))
         self._free = Rollout(q=np.empty((self.Np, n)), qd=np.empty((self.Np, n)))
-        self._penalty = params.problem.soft_limits == "penalty"
+        self._penalty = params.problem.soft_limits == "penalty" and self.soft_outputs  # hard rows: the hard QP alone
         self._predicts = self.linearisation.mode == "predicted"
         self._no_rows = (np.empty(0, dtype=np.int64), np.empty(0))
         self._active = np.zeros((2, n), dtype=bool)  # the output sides active at the last hard solve
@@ -304,6 +305,8 @@ class VaryingModelMpc(LinearMpc):
         # The hard QP (restricted, hence also the full one) is infeasible, or the solver
         # failed: the relaxed limits, then the least violation, from the pairs in play.
         self._active[:] = False
+        if not self.soft_outputs:  # hard output rows: no plan keeps them, the step fails
+            return SoftSolution(np.zeros(self.nU), np.zeros(self.n), False, HARD_INFEASIBLE, its, "hard", np.zeros(0))
         sol = solve_relaxed(qp, relax, self.solver, its, self._stages, penalty=slack.penalty,
                             quadratic=slack.quadratic, tolerance=tol, sides=sides,
                             granted=self.tolerance_joints)  # fmt: skip
