@@ -212,9 +212,10 @@ def test_the_one_sided_form_measures_each_finite_side_as_the_two_sided_rows_do()
 def test_hard_output_rows_fail_the_steps_no_plan_keeps_and_change_nothing_else(model, dyn, over):
     """``OutputBounds(soft=False)``: on ``paper``, whose joint 4 starts outside Table 1, no
     plan keeps the rows, so every step fails with HARD_INFEASIBLE and falls back, in every
-    engine and either soft-limit form; on ``limits``, which starts inside and stays
-    feasible, the run is the exact soft limits' (which take the hard plan whenever one
-    exists), the penalty form's included."""
+    engine and either soft-limit form, where the default problem's soft rows give way
+    without a fallback; on ``limits``, which starts inside and stays feasible, the run is
+    the exact soft limits' (which take the hard plan whenever one exists), the penalty
+    form's included."""
     from dataclasses import replace
 
     from irp6_mj.control.mpc import HARD_INFEASIBLE, OutputBounds
@@ -229,10 +230,10 @@ def test_hard_output_rows_fail_the_steps_no_plan_keeps_and_change_nothing_else(m
         runs = []
         for params, problem in ((ps, hard), (exact, None)):
             ctrl = MpcController(dyn, ps.Ts, params.mpc, problem=problem)
-            assert ctrl.mpc.soft_outputs is (problem is None)
             log = ClosedLoop(model, ctrl, sc.trajectory(), sc.duration).run()
             runs.append((ctrl.stats, log.tau_cmd))
-        (st, tau), (_, tau_exact) = runs
+        (st, tau), (st_exact, tau_exact) = runs
+        assert st_exact.qp_fallbacks == 0  # the default problem's rows are soft
         if check == "falls back":
             assert st.qp_fallbacks == tau.shape[0] and set(st.fallback_reasons) == {HARD_INFEASIBLE}
         else:

@@ -34,7 +34,7 @@ from irp6_mj.control.mpc.problem import MpcProblem
 from irp6_mj.control.mpc.ranges import JointRanges
 from irp6_mj.control.mpc.records import MpcDiagnostics, Reference
 from irp6_mj.control.mpc.soft_limits import SoftSolution, StageSolvers, relaxation
-from irp6_mj.control.mpc.terms import InputBounds, OutputBounds, SlackCost, default_problem
+from irp6_mj.control.mpc.terms import InputBounds, SlackCost, default_problem
 from irp6_mj.control.params import MpcParams
 from irp6_mj.model.dynamics import MujocoDynamics
 
@@ -81,9 +81,6 @@ class LinearMpc:
         self.problem.term(InputBounds)  # every engine needs the three constraint terms
         self.slack_cost: SlackCost = self.problem.term(SlackCost)
         """The soft rows' slack cost (the problem's :class:`~irp6_mj.control.mpc.terms.SlackCost`)."""
-        self.soft_outputs = bool(self.problem.term(OutputBounds).soft)
-        """The output rows may give way (:attr:`OutputBounds.soft <irp6_mj.control.mpc.terms.OutputBounds>`);
-        if not, a step whose hard QP is infeasible fails and falls back."""
         self.alpha = smoothing_factor(Ts, pr.T_ref)
         self.disturbance_gain = float(st.disturbance_gain)
         self.solver, self.solver_name = st.solver, solver_label(st.solver)

@@ -96,6 +96,7 @@ class FixedModelMpc(LinearMpc):
         self.Cc = Cc = pqp.G  # rows c = Cc z + E theta in [lo_c, hi_c]
         self._Ewin = pqp.E[:, nxi:]
         self.lo_c, self.hi_c = pqp.lo, pqp.hi
+        self._soft_outputs = bool(pqp.rows[2].soft)  # hard output rows: a step no plan keeps falls back
         Cx = Cc @ Kxi + pqp.E[:, :nxi]  # c(z0) = Cx xi + (the reference part)
         self._perm_lo = np.concatenate([np.arange(2 * nU, nc), np.arange(2 * nU)])
         Eu, Edm = np.eye(nxi)[iu], np.eye(nxi)[idm]  # the rows of xi that select u_prev, d - b0
@@ -290,7 +291,7 @@ class FixedModelMpc(LinearMpc):
             sides_bits |= int(np.bitwise_or.reduce(rq.ver_bits[ev > PRIMAL_TOL]))
         self._active_bits = 0
         self._ws.clear(valid=False)
-        if not self.soft_outputs:  # hard output rows: no plan keeps them, the step fails
+        if not self._soft_outputs:  # hard output rows: no plan keeps them, the step fails
             return self._fallback(HARD_INFEASIBLE, its, u_prev)
         stages, dg = self._stages, self.diagnostics
         solves0, set_up0 = stages.solves, stages.set_up

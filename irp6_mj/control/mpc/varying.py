@@ -77,7 +77,7 @@ class VaryingModelMpc(LinearMpc):
         # the step's buffers, written in place every step (the step's QP reads them until the next step)
         self._ThS, self._gram_out = np.empty((self.nY, nU)), np.empty((nU, nU))
         self._free = Rollout(q=np.empty((self.Np, n)), qd=np.empty((self.Np, n)))
-        self._penalty = params.problem.soft_limits == "penalty" and self.soft_outputs  # hard rows: the hard QP alone
+        self._penalty = params.problem.soft_limits == "penalty"
         self._predicts = self.linearisation.mode == "predicted"
         self._no_rows = (np.empty(0, dtype=np.int64), np.empty(0))
         self._active = np.zeros((2, n), dtype=bool)  # the output sides active at the last hard solve
@@ -226,7 +226,8 @@ class VaryingModelMpc(LinearMpc):
         """The step's QP solved: the first input of its plan (or the fallback's)."""
         stages, dg = self._stages, self.diagnostics
         solves0, set_up0 = stages.solves, stages.set_up
-        sol = self._solve_penalty(self.step_qp()) if self._penalty else self._solve_exact()
+        soft = self._step.rows[2].soft  # hard output rows: the hard QP alone, whatever soft_limits says
+        sol = self._solve_penalty(self.step_qp()) if self._penalty and soft else self._solve_exact()
         dg.backend_solves += stages.solves - solves0
         dg.row_sets += stages.set_up - set_up0
         return self.accept_plan(sol, u_prev) if sol.ok else self._fallback(sol.status, sol.iterations, u_prev)
@@ -305,7 +306,7 @@ class VaryingModelMpc(LinearMpc):
         # The hard QP (restricted, hence also the full one) is infeasible, or the solver
         # failed: the relaxed limits, then the least violation, from the pairs in play.
         self._active[:] = False
-        if not self.soft_outputs:  # hard output rows: no plan keeps them, the step fails
+        if not self._step.rows[2].soft:  # hard output rows: no plan keeps them, the step fails
             return SoftSolution(np.zeros(self.nU), np.zeros(self.n), False, HARD_INFEASIBLE, its, "hard", np.zeros(0))
         sol = solve_relaxed(qp, relax, self.solver, its, self._stages, penalty=slack.penalty,
                             quadratic=slack.quadratic, tolerance=tol, sides=sides,
