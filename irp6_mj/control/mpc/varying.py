@@ -39,11 +39,12 @@ from collections.abc import Iterable
 import numpy as np
 
 from irp6_mj.control.mpc.condensed import CondensedQp, reference_trajectory
-from irp6_mj.control.mpc.core import INJECTED_FAILURE, LinearMpc
+from irp6_mj.control.mpc.core import LinearMpc
 from irp6_mj.control.mpc.estimator import disturbance_update, rest_disturbance
 from irp6_mj.control.mpc.linearisation import HorizonModel
 from irp6_mj.control.mpc.model import KnownTorque, Rollout, SegmentedHorizon
 from irp6_mj.control.mpc.problem import MpcProblem, ParametricQp, Prediction
+from irp6_mj.control.mpc.records import HARD_INFEASIBLE, INJECTED_FAILURE
 from irp6_mj.control.mpc.row_sets import solve_on_sides
 from irp6_mj.control.mpc.soft_limits import PRIMAL_TOL, SoftSolution, solve_penalty, solve_relaxed
 from irp6_mj.control.mpc.stages import DUAL_TOL
@@ -225,7 +226,8 @@ class VaryingModelMpc(LinearMpc):
         """The step's QP solved: the first input of its plan (or the fallback's)."""
         stages, dg = self._stages, self.diagnostics
         solves0, set_up0 = stages.solves, stages.set_up
-        sol = self._solve_penalty(self.step_qp()) if self._penalty else self._solve_exact()
+        soft = self._step.rows[2].soft  # hard output rows: the hard QP alone, whatever soft_limits says
+        sol = self._solve_penalty(self.step_qp()) if self._penalty and soft else self._solve_exact()
         dg.backend_solves += stages.solves - solves0
         dg.row_sets += stages.set_up - set_up0
         return self.accept_plan(sol, u_prev) if sol.ok else self._fallback(sol.status, sol.iterations, u_prev)
@@ -304,6 +306,8 @@ class VaryingModelMpc(LinearMpc):
         # The hard QP (restricted, hence also the full one) is infeasible, or the solver
         # failed: the relaxed limits, then the least violation, from the pairs in play.
         self._active[:] = False
+        if not self._step.rows[2].soft:  # hard output rows: no plan keeps them, the step fails
+            return SoftSolution(np.zeros(self.nU), np.zeros(self.n), False, HARD_INFEASIBLE, its, "hard", np.zeros(0))
         sol = solve_relaxed(qp, relax, self.solver, its, self._stages, penalty=slack.penalty,
                             quadratic=slack.quadratic, tolerance=tol, sides=sides,
                             granted=self.tolerance_joints)  # fmt: skip
