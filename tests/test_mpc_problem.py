@@ -175,13 +175,13 @@ def test_the_structured_gram_serves_only_weights_equal_over_the_horizon():
         return ThS.T @ np.diag(np.tile(w, Np)) @ ThS
 
     psi = np.array([3.0, 7.0])
-    part = Tracking(psi).part(Prediction.evaluated(ThS, y_free, q_ref, u_prev, tau, Np, Nu, gram))
-    assert len(asked) == 1
-    np.testing.assert_array_equal(asked[0], 2 * psi)
-    np.testing.assert_allclose(part.H, 2 * ThS.T @ np.diag(np.tile(psi, Np)) @ ThS, rtol=1e-12)
+    for given in (psi, (3.0, 7.0)):  # a plain sequence is taken as the array
+        part = Tracking(given).part(Prediction.evaluated(ThS, y_free, q_ref, u_prev, tau, Np, Nu, gram))
+        np.testing.assert_array_equal(asked.pop(), 2 * psi)
+        np.testing.assert_allclose(part.H, 2 * ThS.T @ np.diag(np.tile(psi, Np)) @ ThS, rtol=1e-12)
     per_step = np.random.default_rng(6).uniform(1.0, 10.0, (Np, n))
     part = Tracking(per_step).part(Prediction.evaluated(ThS, y_free, q_ref, u_prev, tau, Np, Nu, gram))
-    assert len(asked) == 1, "a per-step psi has no gram"
+    assert not asked, "a per-step psi has no gram"
     np.testing.assert_allclose(part.H, 2 * ThS.T @ np.diag(per_step.ravel()) @ ThS, rtol=1e-12)
 
 

@@ -92,3 +92,18 @@ def test_endpoints_are_stored_as_float_vectors():
         JointTrajectory(np.zeros((2, 2)), QG, 1.0)
     with pytest.raises(StateError, match="q_goal must be finite"):
         JointTrajectory(Q0, np.full(6, np.nan), 1.0)
+
+
+def test_any_number_of_joints_from_one_and_a_scalar_is_not_a_vector():
+    """A move of one joint is a trajectory like any other (shapes (T, 1)); no joint at all is
+    refused in one line, and a bare number is not taken for a one-joint vector."""
+    from irp6_mj.errors import StateError
+
+    tr = JointTrajectory([0.5], [1.5], 2.0)
+    pt = tr(np.array([0.0, 1.0, 3.0]))
+    assert pt.q.shape == pt.qd.shape == pt.qdd.shape == (3, 1)
+    np.testing.assert_allclose(pt.q[:, 0], [0.5, 1.0, 1.5], atol=1e-12)  # the quintic's midpoint is halfway
+    with pytest.raises(ParameterError, match="^q_start must hold one position per joint, got none$"):
+        JointTrajectory([], [], 1.0)
+    with pytest.raises(StateError, match=r"q_start must have shape \(1,\), got shape \(\)"):
+        JointTrajectory(0.5, 1.5, 1.0)
