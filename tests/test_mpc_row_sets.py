@@ -63,11 +63,11 @@ def _work_vector(o: WorkLayout, lo: np.ndarray, hi: np.ndarray, c: np.ndarray) -
     return w
 
 
-def _row_set(sides_bits: int):
+def _row_set(sides_bits: int, solver: str = "active-set"):
     H, L, ThS, R, lo, hi, c = _row_set_problem()
     o = WorkLayout.of(N, NUU, NC)
     w = _work_vector(o, lo, hi, c)
-    rq = RowSetQp(sides_bits, o, w, H, L, ThS, n=N, Np=NP, Nu=NU, solver="active-set")
+    rq = RowSetQp(sides_bits, o, w, H, L, ThS, n=N, Np=NP, Nu=NU, solver=solver)
     return rq, w, H, R, lo, hi, c
 
 
@@ -87,23 +87,25 @@ def test_row_set_picks_its_rows_and_bounds_from_the_work_vector():
     assert rq.bu.shape == rq.bl.shape == (len(rows),)
 
 
-def test_row_set_solve_is_the_projection_onto_the_violated_row():
+@pytest.mark.parametrize(("solver", "tol"), [("active-set", 1e-12), ("osqp", 1e-6)])
+def test_row_set_solve_is_the_projection_onto_the_violated_row(solver: str, tol: float):
     """At z0 only output row 4 (joint 0's upper side, p = 0) is violated, by 0.1: the QP
     min 0.5 delta' H delta on the row set's rows has its answer on that row alone, in
     closed form delta = H^-1 a b / (a' H^-1 a), a the row, b = hi - c < 0, multiplier
-    -b / (a' H^-1 a) > 0, which full_rows maps to row 4 of [z; A z]."""
-    rq, w, H, R, lo, hi, c = _row_set(UPPER_0 | LOWER_1)
+    -b / (a' H^-1 a) > 0, which full_rows maps to row 4 of [z; A z]. OSQP too, whose set-up
+    reads the bounds the row set starts it with (each solve then hands over the step's)."""
+    rq, w, H, R, lo, hi, c = _row_set(UPPER_0 | LOWER_1, solver)
     a, b = R[4], (hi - c)[4]
     Hia = np.linalg.solve(H, a)
     delta = Hia * b / (a @ Hia)
     sol = rq.backend.solve(None, w[rq.il], w[rq.iu])
     assert sol.ok
-    np.testing.assert_allclose(sol.x, delta, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(sol.x, delta, rtol=0, atol=tol)
     full = np.zeros(NC)
     np.add.at(full, rq.full_rows, sol.lam)
     want = np.zeros(NC)
     want[4] = -b / (a @ Hia)
-    np.testing.assert_allclose(full, want, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(full, want, rtol=0, atol=tol)
 
 
 def test_rows_left_out_are_checked_as_their_violation():
