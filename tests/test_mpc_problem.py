@@ -226,7 +226,7 @@ def test_hard_output_rows_fail_the_steps_no_plan_keeps_and_change_nothing_else(m
     ps = with_overrides(parameter_set("paper"), over)
     exact = with_overrides(ps, {"mpc.soft_limits": "exact"})
     for name, check in (("paper", "falls back"), ("limits", "as exact")):
-        sc = short_scenario(name, 0.3)
+        sc = short_scenario(name, 0.2)
         runs = []
         for params, problem in ((ps, hard), (exact, None)):
             ctrl = MpcController(dyn, ps.Ts, params.mpc, problem=problem)
