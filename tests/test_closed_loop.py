@@ -233,7 +233,9 @@ def test_log_records_commands_iterations_and_compute_time(model, tmp_path):
     assert log.qp_iterations.dtype.kind == "i"
     assert np.all((log.compute_time >= 0) & (log.compute_time < 0.1))
     log.save(str(tmp_path / "log.npz"))
-    saved = np.load(tmp_path / "log.npz")
+    saved = np.load(tmp_path / "log.npz")  # numpy's default: no pickled object in the file
+    limits = {"joint_names", "torque_limit", "q_min", "q_max", "torque_rate_limit"}
+    assert set(saved.files) == (set(log.__dict__) - {"limits"}) | limits  # the arrays, and the limits as arrays
     for name, value in log.__dict__.items():
         if name != "limits":
             np.testing.assert_array_equal(saved[name], value, err_msg=name)

@@ -172,3 +172,32 @@ def test_a_reference_below_the_lower_limit_is_judged_against_that_limit():
     e4 = -np.pi / 2 - log.q[:, 3]
     assert m["rms_error_clipped_rad"][3] == pytest.approx(np.sqrt(np.mean(e4**2)))
     assert m["rms_error_rad"][3] == pytest.approx(np.sqrt(np.mean((-np.pi - log.q[:, 3]) ** 2)))
+
+
+def test_metrics_read_the_sampling_period_not_the_start_time():
+    """A log whose clock starts later (times shifted by 10 s) has the same durations (they
+    come from the period between samples, not from the first sample's time) and the same
+    errors against its own desired samples (overshoot, judged from the scenario's t_f on,
+    does depend on the time)."""
+    from dataclasses import replace
+
+    log = _log()
+    shifted = replace(log, t=log.t + 10.0)
+    a, b = _metrics(log), _metrics(shifted)
+    assert b["duration_s"] == pytest.approx(4 * TS)
+    assert b["limit_violation_time_s"] == pytest.approx(a["limit_violation_time_s"])
+    for key in ("rms_error_rad", "max_error_rad", "saturation_fraction", "limit_violation_max_rad"):
+        assert b[key] == a[key], key
+
+
+def test_a_log_for_other_joints_than_the_limits_is_refused_in_one_line():
+    """Samples of 5 joints against the IRp-6's 6 limits: one line naming both and what is expected."""
+    from dataclasses import replace
+
+    from irp6_mj.errors import ParameterError
+
+    log = _log()
+    five = replace(log, q=log.q[:, :5])
+    with pytest.raises(ParameterError, match=r"^the log has samples of shape \(4, 5\) but limits of 6 joints "
+                                             r"\['j1', 'j2', 'j3', 'j4', 'j5', 'j6'\]; expected \(K, 6\)$"):  # fmt: skip
+        _metrics(five)
