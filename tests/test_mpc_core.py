@@ -443,3 +443,21 @@ def test_the_desired_window_takes_joints_that_are_not_side_by_side(dyn):
     q_d = np.tile(np.arange(6.0), (20, 1))
     mpc.set_reference(q_d)
     np.testing.assert_array_equal(mpc.desired_window(0), q_d[0:9, [1, 3]])
+
+
+def test_an_integer_reference_is_its_values_as_floats(dyn):
+    """A reference given as integers (whole radians, beyond Table 1 for both joints, so the
+    default clipped reference projects them onto pi / 2 and pi) is the reference of the same
+    values as floats: nothing is truncated to an integer on the way."""
+    T = 5
+    whole = np.zeros((T, 6), dtype=int)
+    whole[:, 3], whole[:, 4] = 2, 4  # beyond the limits, which are not whole numbers of radians
+    mpcs = []
+    for given in (whole, whole.astype(float)):
+        mpc = build_mpc(dyn, 0.01, _params(), J)
+        mpc.set_reference(given)
+        mpcs.append(mpc)
+    a, b = mpcs[0].reference, mpcs[1].reference
+    assert a.q.dtype == float
+    np.testing.assert_array_equal(a.q, b.q)
+    np.testing.assert_array_equal(a.q[0, 3:5], PAPER.q_max[3:5])
