@@ -606,3 +606,28 @@ def test_a_start_at_mujocos_bound_is_a_run_that_diverges(model) -> None:
     log = loop.run()
     assert (loop.status, log.t.size) == ("diverged", 1)
     assert loop.diverged_reason == "state left |q| <= 50.0 rad, |qd| <= 100.0 rad/s at t = 0.010 s"
+
+
+def test_a_rate_limited_plant_limits_what_the_actuator_model_delivers(model):
+    """An arm with a torque-rate limit and an actuator model: the plant's rate limit acts on
+    the actuator model's output, step by step (tau = rate(k, actuator(k, tau_cmd))), the
+    limiter starting from the gravity torque that held the start pose."""
+    from dataclasses import replace
+
+    from irp6_mj.simulation.rate_limit import TorqueRateLimiter
+
+    limits = replace(IRP6_LIMITS, torque_rate_limit=np.full(6, 2000.0)).validated()  # 20 N m per 10 ms step
+    sc = get_scenario("limits")
+    dyn = MujocoDynamics(model)
+    cmd = np.array([120.0, -80.0, 60.0, 10.0, -5.0, 2.0])
+
+    def actuator(k, tau):
+        return tau + np.array([15.0 * k, 0.0, -7.0 * k, 0.0, 0.0, 0.0])
+
+    loop = ClosedLoop(model, _Recorder(dyn, 0.01, tau=cmd), sc.trajectory(), 0.08, actuator=actuator, limits=limits)
+    log = loop.run()
+    expect = TorqueRateLimiter(limits, 0.01, dyn.gravity(sc.q_start))
+    want = np.array([expect(k, actuator(k, cmd)) for k in range(log.t.size)])
+    np.testing.assert_allclose(log.tau, np.clip(want, -PAPER.torque_limit, PAPER.torque_limit), rtol=0, atol=1e-9)
+    np.testing.assert_array_equal(log.tau_cmd, np.tile(cmd, (log.t.size, 1)))
+    assert np.abs(np.diff(log.tau, axis=0)).max() <= 20.0 + 1e-9
