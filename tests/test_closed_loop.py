@@ -631,3 +631,15 @@ def test_a_rate_limited_plant_limits_what_the_actuator_model_delivers(model):
     np.testing.assert_allclose(log.tau, np.clip(want, -PAPER.torque_limit, PAPER.torque_limit), rtol=0, atol=1e-9)
     np.testing.assert_array_equal(log.tau_cmd, np.tile(cmd, (log.t.size, 1)))
     assert np.abs(np.diff(log.tau, axis=0)).max() <= 20.0 + 1e-9
+
+
+def test_limits_for_another_number_of_joints_than_the_plant_are_refused_in_one_line(model):
+    """The loop's limits must name the plant's joints: five for the IRp-6's six is one line
+    saying both counts, before anything runs."""
+    from irp6_mj.model.limits import ArmLimits
+
+    five = ArmLimits(names=tuple(f"j{i}" for i in range(1, 6)), torque_limit=np.ones(5), q_min=-np.ones(5),
+                     q_max=np.ones(5), torque_rate_limit=np.full(5, np.inf))  # fmt: skip
+    sc = get_scenario("limits")
+    with pytest.raises(ParameterError, match=r"^limits name 5 joints; the plant has nv = 6$"):
+        ClosedLoop(model, _Recorder(MujocoDynamics(model), 0.01), sc.trajectory(), 0.05, limits=five)
