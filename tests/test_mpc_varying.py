@@ -385,3 +385,17 @@ def test_every_accepted_slack_quadratic_solves_the_least_violation(dyn: MujocoDy
         assert mpc.stats.qp_fallbacks == 0
         plans.append(sol.z)
     np.testing.assert_allclose(plans[0], plans[1], atol=1e-6, rtol=0)
+
+
+def test_an_osqp_plan_naming_more_rows_than_variables_is_no_working_set_to_repair(model):
+    """OSQP's multipliers are inexact: a hard plan may carry more nonzero ones than the QP
+    has variables, which no working set can (at most nU independent rows). On ``limits``
+    with the current linearisation that happened at step 93 and the repair step crashed
+    (a buffer of nU rows); now such a plan is no working set, the solver decides, and
+    the run ends as any other."""
+    from irp6_mj.simulation.runner import run
+
+    params = with_overrides(parameter_set("paper"), {"mpc.linearisation": "current", "mpc.solver": "osqp"})
+    result = run("mpc", get_scenario("limits").with_duration(1.0), params)
+    assert result.metrics["status"] == "ok" and result.log.t.size == 100
+    assert np.all(np.isfinite(result.log.tau_cmd))

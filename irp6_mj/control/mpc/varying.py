@@ -252,7 +252,9 @@ class VaryingModelMpc(LinearMpc):
         code = k.plan_step(step.H, step.linear(), step.rows[1].G, step.rows[2].G, lower, upper, rows, sides, PRIMAL_TOL,
                            DUAL_TOL, self._L, self._z0, self._z, self._lam_w)  # fmt: skip
         its = 1
-        if code == k.PLAN_NEEDS_SOLVER and self._hard:  # the working set, rows added or dropped (active_set)
+        # The working set, rows added or dropped (active_set); a working set has at most nU rows (an OSQP plan's
+        # inexact multipliers can name more: no working set to repair, the solver decides).
+        if code == k.PLAN_NEEDS_SOLVER and self._hard and rows.size <= nU:
             m = rows.size
             self._rows_w[:m], self._sides_w[:m], self._iv[0] = rows, sides, m
             its = self._repair(self._L, self._z0, step.rows[1].G, step.rows[2].G, lower, upper, self._rows_w,
