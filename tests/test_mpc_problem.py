@@ -235,7 +235,32 @@ def test_hard_output_rows_fail_the_steps_no_plan_keeps_and_change_nothing_else(m
         (st, tau), (st_exact, tau_exact) = runs
         assert st_exact.qp_fallbacks == 0  # the default problem's rows are soft
         if check == "falls back":
-            assert st.qp_fallbacks == tau.shape[0] and set(st.fallback_reasons) == {HARD_INFEASIBLE}
+            assert st.qp_fallbacks == tau.shape[0]
+            assert all(r.startswith(f"{HARD_INFEASIBLE} (") for r in st.fallback_reasons), set(st.fallback_reasons)
         else:
             assert st.qp_fallbacks == 0
             np.testing.assert_allclose(tau, tau_exact, rtol=0, atol=1e-6 * np.abs(tau_exact).max())
+
+
+@pytest.mark.parametrize("mode", ["initial", "predicted"])
+def test_the_hybrids_wrist_keeps_hard_output_rows_too(model, dyn, mode):
+    """The hybrid's MPC takes the same problem: with hard output rows its steps on ``limits``
+    (T_ref = 0) that no plan can keep (the PD joints' coupling pushes the wrist) fail in the
+    solve, in either engine, and fall back, where the default soft rows give way without a
+    fallback."""
+    from dataclasses import replace
+
+    from irp6_mj.control.mpc import HARD_INFEASIBLE, OutputBounds
+
+    def hard(problem):
+        return problem.with_term(replace(problem.term(OutputBounds), soft=False))
+
+    ps = with_overrides(parameter_set("paper"), {"hybrid.mpc.T_ref": 0.0, "hybrid.mpc.linearisation": mode})
+    sc = short_scenario("limits", 1.0)
+    stats = []
+    for problem in (None, hard):
+        ctrl = HybridController(dyn, ps.Ts, ps.hybrid, problem=problem)
+        ClosedLoop(model, ctrl, sc.trajectory(), sc.duration).run()
+        stats.append(ctrl.stats)
+    assert stats[0].qp_fallbacks == 0 and stats[1].qp_fallbacks > 0
+    assert all(r.startswith(f"{HARD_INFEASIBLE} (") for r in stats[1].fallback_reasons)

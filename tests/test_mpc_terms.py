@@ -75,6 +75,13 @@ def test_the_bounds_a_term_keeps_between_steps_are_read_only():
         again = problem.term(term).part(pred).rows
         for name in kept:
             np.testing.assert_array_equal(getattr(again, name), getattr(first, name))
-    lo, hi = problem.term(OutputBounds).part(pred).rows[3:5]
-    np.testing.assert_array_equal(lo, np.tile([-1.0, -2.0], Np))
-    np.testing.assert_array_equal(hi, np.tile([1.0, 3.0], Np))
+    for steps in (Np, Np + 2):  # each horizon its own tiling
+        p = Prediction.evaluated(np.zeros((n * steps, n * Nu)), np.zeros((steps, n)), np.zeros((steps, n)),
+                                 np.zeros(n), tau, steps, Nu)  # fmt: skip
+        lo, hi = problem.term(OutputBounds).part(p).rows[3:5]
+        np.testing.assert_array_equal(lo, np.tile([-1.0, -2.0], steps))
+        np.testing.assert_array_equal(hi, np.tile([1.0, 3.0], steps))
+    hard = default_problem(psi=np.ones(n), lam=np.full(n, 1e-4), du_max=tau, q_min=-np.ones(n), q_max=np.ones(n),
+                           slack_penalty=1e5, slack_quadratic=1e3, soft=False)  # fmt: skip
+    assert problem.term(OutputBounds).soft is True and hard.term(OutputBounds).soft is False
+    assert hard.term(OutputBounds).part(pred).rows.soft is False

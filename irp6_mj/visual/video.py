@@ -1,7 +1,7 @@
 """MP4 videos of closed-loop runs: one controller, or several side by side on one time base.
 
 Frames are taken by simulation time: frame i shows t_i = i / fps, with the joint
-positions linearly interpolated between control samples (:meth:`irp6_mj.simulation.closed_loop.RunLog.sample`),
+positions linearly interpolated between control samples (:meth:`irp6_mj.simulation.run_log.RunLog.sample`),
 so a run of duration T gives round(T fps) frames. The frames are drawn by
 :class:`~irp6_mj.visual.renderer.FrameRenderer` and encoded by :mod:`irp6_mj.visual.mp4`
 (H.264, written atomically).
@@ -256,7 +256,7 @@ def render_run(
 
     Args:
         model: the arm's model (e.g. :func:`irp6_mj.model.mjcf.load_model`, or ``Robot.plant``).
-        log: the run's log (:class:`irp6_mj.simulation.closed_loop.RunLog`).
+        log: the run's log (:class:`irp6_mj.simulation.run_log.RunLog`).
         path: output ``.mp4`` file (written atomically).
         label: controller name for the overlay (``"ctc-pd"`` etc. get their display names).
         fps: frame rate [1/s]; the clip has round(duration * fps) frames.

@@ -16,7 +16,7 @@ solve it, each compiled from the problem's terms:
 Failures: a solve whose status is not optimal falls back to the previous plan shifted
 by one step, clipped to the increment and torque bounds (``stats.qp_fallbacks``,
 ``stats.fallback_reasons``). :attr:`LinearMpc.inject` holds control steps whose solve is
-treated as failed (status :data:`INJECTED_FAILURE`).
+treated as failed (status :data:`~irp6_mj.control.mpc.records.INJECTED_FAILURE`).
 """
 
 from __future__ import annotations

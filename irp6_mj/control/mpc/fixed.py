@@ -21,7 +21,9 @@ tests check every step of both scenarios against a cold solve of the step's QP:
 * If the hard QP is infeasible the step goes to the relaxed limits and, if need be, the
   least-violation stages (:func:`~irp6_mj.control.mpc.soft_limits.solve_relaxed`) on the
   step's QP (:meth:`FixedModelMpc.step_qp`); the relaxed QP's backend (the hard QP's
-  matrices) is set up with the engine, so no step in the loop pays for it.
+  matrices) is set up with the engine, so no step in the loop pays for it. Hard output
+  rows (``OutputBounds(soft=False)``) have no relaxed limits: such a step fails
+  (:data:`~irp6_mj.control.mpc.records.HARD_INFEASIBLE`) and the MPC falls back.
 
 The work vector ``w`` holds, in this order (offsets in :class:`~irp6_mj.control.mpc.row_sets.WorkLayout`): the input if z0
 is the answer (n), z0 (nU), the violations ``c - hi`` of rows [box; inputs; outputs]
@@ -292,7 +294,7 @@ class FixedModelMpc(LinearMpc):
         self._active_bits = 0
         self._ws.clear(valid=False)
         if not self._soft_outputs:  # hard output rows: no plan keeps them, the step fails
-            return self._fallback(HARD_INFEASIBLE, its, u_prev)
+            return self._fallback(f"{HARD_INFEASIBLE} ({sol.status})", its, u_prev)
         stages, dg = self._stages, self.diagnostics
         solves0, set_up0 = stages.solves, stages.set_up
         lv = solve_relaxed(self.step_qp(), self.last_relaxation, self.solver, its, stages,

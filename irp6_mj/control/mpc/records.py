@@ -11,9 +11,11 @@ import numpy as np
 INJECTED_FAILURE = "injected failure"
 """Status text recorded for a solve failed on purpose (``LinearMpc.inject``)."""
 
-HARD_INFEASIBLE = "no plan keeps the hard output limits"
-"""Status of a step whose hard QP failed when the output rows may not give way
-(``OutputBounds(soft=False)``): the MPC falls back."""
+HARD_INFEASIBLE = "hard output limits"
+"""How the status of a step begins whose hard QP found no plan when the output rows may not
+give way (``OutputBounds(soft=False)``): the MPC falls back. The reason follows in brackets:
+the solver's status, or ``out of reach`` where no increment within its bounds can bring a
+joint back (the QP is infeasible before any solve)."""
 
 
 @dataclass

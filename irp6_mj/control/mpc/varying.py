@@ -27,7 +27,9 @@ soft limits the step then tries, in order:
    :func:`~irp6_mj.control.mpc.kernels.out_of_reach`) goes there unsolved (the
    fixed-model engine solves it: its backends keep their factorisation from step to
    step, so the attempt costs it a warm solve, not a new factorisation).
-   A hard plan's active set seeds step 1 of the next step.
+   A hard plan's active set seeds step 1 of the next step. Hard output rows
+   (``OutputBounds(soft=False)``) have no relaxed limits: such a step fails
+   (:data:`~irp6_mj.control.mpc.records.HARD_INFEASIBLE`) and the MPC falls back.
 
 Steps 1-2 run compiled (:mod:`~irp6_mj.control.mpc.kernels`) on the built QP.
 """
@@ -300,7 +302,8 @@ class VaryingModelMpc(LinearMpc):
         sides, its = violated | self._active, 0
         # A joint outside its range and an output row out of reach of every increment within its bounds: the hard
         # QP is infeasible (kernels.out_of_reach), and the step goes to the relaxed limits without solving it.
-        if not (relax.any() and self._k.out_of_reach(qp.A[self.nU :], qp.lower, qp.upper, self.nU, PRIMAL_TOL)):
+        reach = not (relax.any() and self._k.out_of_reach(qp.A[self.nU :], qp.lower, qp.upper, self.nU, PRIMAL_TOL))
+        if reach:
             sol, sides, its = solve_on_sides(qp, sides, self._stages)
             if sol is not None:
                 self._active = sides
@@ -309,7 +312,8 @@ class VaryingModelMpc(LinearMpc):
         # failed: the relaxed limits, then the least violation, from the pairs in play.
         self._active[:] = False
         if not self._step.rows[2].soft:  # hard output rows: no plan keeps them, the step fails
-            return SoftSolution(np.zeros(self.nU), np.zeros(self.n), False, HARD_INFEASIBLE, its, "hard", np.zeros(0))
+            why = f"{HARD_INFEASIBLE} ({'infeasible or the solver failed' if reach else 'out of reach'})"
+            return SoftSolution(np.zeros(self.nU), np.zeros(self.n), False, why, its, "hard", np.zeros(0))
         sol = solve_relaxed(qp, relax, self.solver, its, self._stages, penalty=slack.penalty,
                             quadratic=slack.quadratic, tolerance=tol, sides=sides,
                             granted=self.tolerance_joints)  # fmt: skip

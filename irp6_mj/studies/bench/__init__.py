@@ -3,7 +3,7 @@
 What is measured (all on the same machine, in one process, after a warm-up):
 
 * per control step, the controller's compute time (median and 99th percentile over the
-  run's steps, from :attr:`RunLog.compute_time <irp6_mj.simulation.closed_loop.RunLog>`) of CTC-PD,
+  run's steps, from :attr:`RunLog.compute_time <irp6_mj.simulation.run_log.RunLog>`) of CTC-PD,
   computed torque, MPC and the hybrid;
 * the MPC's QP solve alone: every call of the QP backend's ``solve`` (the classes of
   :mod:`irp6_mj.control.mpc.backends`), timed by a shim installed around the method for one
