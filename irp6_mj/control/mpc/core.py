@@ -85,8 +85,10 @@ class LinearMpc:
         self.disturbance_gain = float(st.disturbance_gain)
         self.solver, self.solver_name = st.solver, solver_label(st.solver)
         self.linearisation = Linearisation(dynamics, self.joints, pr.Np, st.linearisation, st.linearisation_points)
-        self.stats, self.inject = ControllerStats(), set[int]()
-        self.diagnostics, self.last_status = MpcDiagnostics(np.zeros(n), np.zeros(n)), ""
+        self.stats = ControllerStats()
+        self.inject: set[int] = set()
+        self.diagnostics = MpcDiagnostics(np.zeros(n), np.zeros(n))
+        self.last_status = ""
         self._q_now = np.zeros(n)  # the controlled joints' positions at the last step [rad]
         self.ranges = JointRanges(self.q_min, self.q_max)
         """The joints' Table 1 ranges: the projection onto them, and which joints have entered them."""
