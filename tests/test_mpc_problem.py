@@ -242,6 +242,35 @@ def test_hard_output_rows_fail_the_steps_no_plan_keeps_and_change_nothing_else(m
             np.testing.assert_allclose(tau, tau_exact, rtol=0, atol=1e-6 * np.abs(tau_exact).max())
 
 
+@pytest.mark.parametrize("over", [{}, {"mpc.linearisation": "current"}], ids=["fixed", "varying"])
+def test_soft_limits_hard_is_the_default_problem_with_hard_output_rows(model, dyn, over):
+    """``mpc.soft_limits = "hard"`` (the door from ``--set`` and parameter files) runs the
+    default problem with ``OutputBounds(soft=False)`` on the same engine: on ``paper`` the
+    same commands and the same HARD_INFEASIBLE fallbacks as that problem given through
+    ``problem=``."""
+    from dataclasses import replace
+
+    from irp6_mj.control.mpc import OutputBounds
+
+    def hard(problem):
+        return problem.with_term(replace(problem.term(OutputBounds), soft=False))
+
+    ps = with_overrides(parameter_set("paper"), over)
+    by_param = with_overrides(ps, {"mpc.soft_limits": "hard"})
+    sc = short_scenario("paper", 0.2)
+    runs = []
+    for params, problem in ((by_param, None), (ps, hard)):
+        ctrl = MpcController(dyn, ps.Ts, params.mpc, problem=problem)
+        assert ctrl.mpc.problem.term(OutputBounds).soft is False
+        log = ClosedLoop(model, ctrl, sc.trajectory(), sc.duration).run()
+        runs.append((ctrl.stats, log.tau_cmd, type(ctrl.mpc)))
+    (st, tau, engine), (st_hard, tau_hard, engine_hard) = runs
+    assert engine is engine_hard  # the engine of the same linearisation (the fixed model's for "initial")
+    assert st.qp_fallbacks == st_hard.qp_fallbacks == tau.shape[0]
+    assert st.fallback_reasons == st_hard.fallback_reasons
+    np.testing.assert_array_equal(tau, tau_hard)
+
+
 @pytest.mark.parametrize("mode", ["initial", "predicted"])
 def test_the_hybrids_wrist_keeps_hard_output_rows_too(model, dyn, mode):
     """The hybrid's MPC takes the same problem: with hard output rows its steps on ``limits``

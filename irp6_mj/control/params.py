@@ -52,8 +52,9 @@ class PdGains:
 LINEARISATIONS = ("initial", "current", "predicted")
 """Where the MPC's model is linearised (:mod:`irp6_mj.control.mpc.linearisation`)."""
 
-SOFT_LIMITS = ("exact", "penalty")
-"""How the MPC treats its output limits (:mod:`irp6_mj.control.mpc.soft_limits`)."""
+SOFT_LIMITS = ("exact", "penalty", "hard")
+"""How the MPC treats its output limits (``MpcParams.soft_limits``;
+:mod:`irp6_mj.control.mpc.soft_limits`)."""
 REFERENCES = ("desired", "clipped")
 """What the MPC's tracking cost follows (``MpcParams.reference``): ``"clipped"`` (the
 default), q_d projected onto Table 1 and the reference trajectory started from the
@@ -119,7 +120,10 @@ class MpcParams:
             a plan can keep them, otherwise the joints cross them by the least possible
             total (:mod:`irp6_mj.control.mpc.soft_limits`); ``"penalty"``: the classic
             soft constraint with a fixed linear penalty ``slack_penalty``, exact only while
-            the limit multipliers stay below it.
+            the limit multipliers stay below it; ``"hard"``: hard rows
+            (``OutputBounds(soft=False)``), so a step whose QP has no plan that keeps
+            them fails (status :data:`~irp6_mj.control.mpc.records.HARD_INFEASIBLE`) and
+            the MPC falls back to its last plan, shifted.
         slack_penalty: linear penalty on each joint's largest violation over the horizon
             [1/rad], > 0; with ``"exact"`` it only shapes the plan within the least
             violation, when no plan keeps the limits.

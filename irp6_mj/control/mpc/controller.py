@@ -21,11 +21,11 @@ def build_mpc(dynamics: MujocoDynamics, Ts: float, params: MpcParams, joints: It
     """The MPC engine for validated ``params`` on ``joints``.
 
     :class:`~irp6_mj.control.mpc.fixed.FixedModelMpc` for the fixed model (the paper's
-    set-up) with exact soft limits and no known torque;
+    set-up) with exact soft limits (or hard ones) and no known torque;
     :class:`~irp6_mj.control.mpc.varying.VaryingModelMpc` otherwise. Both solve
     ``problem`` (:class:`~irp6_mj.control.mpc.core.LinearMpc`).
     """
-    exact, fixed = params.soft_limits == "exact", params.linearisation == "initial"
+    exact, fixed = params.soft_limits != "penalty", params.linearisation == "initial"
     if exact and fixed and not known_torque:
         return FixedModelMpc(dynamics, Ts, params, joints, problem)
     return VaryingModelMpc(dynamics, Ts, params, joints, problem)

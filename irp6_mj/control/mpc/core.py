@@ -108,7 +108,8 @@ class LinearMpc:
         """The problem of eq. 12 with this MPC's parameters and limits."""
         p = self.params.problem
         return default_problem(psi=self.psi, lam=self.lam, du_max=self.du_max, q_min=self.q_min, q_max=self.q_max,
-                               slack_penalty=p.slack_penalty, slack_quadratic=p.slack_quadratic)  # fmt: skip
+                               slack_penalty=p.slack_penalty, slack_quadratic=p.slack_quadratic,
+                               soft=p.soft_limits != "hard")  # fmt: skip
 
     # ------------------------------------------------------------------ reference
     def set_reference(self, q_d: np.ndarray, qd_d: np.ndarray | None = None) -> None:
