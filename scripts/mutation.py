@@ -201,8 +201,8 @@ def report(record: dict[str, dict], shas: dict[str, str]) -> str:
         "hand-made log (`tests/test_metrics.py`), the dynamics terms against an independent Newton-Euler "
         "model (`tests/test_dynamics.py`). Mutation testing checks the checks: each mutant changes one "
         "operator, constant or call in the modules below, and the tests that cover the changed function "
-        "must fail. The compiled kernels (`irp6_mj/control/mpc/kernels.py`, `cholesky.py` and the fixed-model engine's "
-        "`active_set.py`, numba) are not mutated (mutmut rewrites Python functions, and numba compiles them before a mutant "
+        "must fail. The compiled kernels (`irp6_mj/control/mpc/kernels.py`, `horizon_kernels.py`, `cholesky.py` "
+        "and the fixed-model engine's `active_set.py`, numba) are not mutated (mutmut rewrites Python functions, and numba compiles them before a mutant "
         "could run); `tests/test_kernels.py` and `tests/test_mpc_cholesky.py` check each kernel against numpy at random "
         "inputs, `tests/test_active_set.py` the working set's steps, and every step of both engines "
         "is checked against a cold solve of the step's QP (`tests/test_mpc_fixed.py`, `tests/test_mpc_varying.py`).",

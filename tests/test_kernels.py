@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 from qp_cases import input_rows
 
-from irp6_mj.control.mpc import kernels
+from irp6_mj.control.mpc import horizon_kernels, kernels
 from irp6_mj.control.mpc.condensed import CondensedQp
 from irp6_mj.control.mpc.model import SegmentedHorizon
 from irp6_mj.control.mpc.soft_limits import solve_exact
@@ -57,7 +57,7 @@ def test_segmented_gram_is_the_dense_one(seed):
     ref = Th.T @ np.diag(np.tile(psi, hz.Np)) @ Th
     nU = lam2.size
     out = np.empty((nU, nU))
-    kernels.segmented_gram(T, psi, 0.5 * G4, out)
+    horizon_kernels.segmented_gram(T, psi, 0.5 * G4, out)
     np.testing.assert_allclose(out, ref, rtol=1e-12, atol=1e-12 * np.abs(ref).max())
 
 
@@ -69,12 +69,12 @@ def test_free_response_and_predicted_states_are_the_numpy_ones():
     Minv = np.linalg.inv(M)
     ref = hz.free(q0, qd0, Minv, w)
     q, qd = np.empty((hz.Np, n)), np.empty((hz.Np, n))
-    kernels.free_response(q0, qd0, Minv, w, hz.Vq, hz.Vv, hz.Ts, q, qd)
+    horizon_kernels.free_response(q0, qd0, Minv, w, hz.Vq, hz.Vv, hz.Ts, q, qd)
     np.testing.assert_allclose(q, ref.q, rtol=1e-12, atol=1e-14)
     np.testing.assert_allclose(qd, ref.qd, rtol=1e-12, atol=1e-14)
     z = rng.standard_normal(hz.Nu * n)
     out = np.empty((hz.Np, 2, n))
-    kernels.predicted_states(T, np.ascontiguousarray(hz.Wq), np.ascontiguousarray(hz.Wv), z, q, qd, out)
+    horizon_kernels.predicted_states(T, np.ascontiguousarray(hz.Wq), np.ascontiguousarray(hz.Wv), z, q, qd, out)
     dU = (z.reshape(hz.Nu, n)).ravel()
     np.testing.assert_allclose(out[:, 0], q + (_dense_theta(hz, T) @ dU).reshape(hz.Np, n), rtol=1e-12, atol=1e-14)
     theta_v = hz.theta(T @ np.eye(n), velocity=True)  # T_s in place of M_s^-1: the velocity response of z
@@ -84,7 +84,7 @@ def test_free_response_and_predicted_states_are_the_numpy_ones():
 def test_scaled_theta_is_the_dense_one():
     _, hz, _, T, _, _, _, _, _ = _problem(8)
     out = np.full((hz.Np * 3, hz.Nu * 3), np.nan)
-    kernels.scaled_theta(T, np.ascontiguousarray(hz.Wq), out)
+    horizon_kernels.scaled_theta(T, np.ascontiguousarray(hz.Wq), out)
     np.testing.assert_allclose(out, _dense_theta(hz, T), rtol=1e-12, atol=1e-15)
 
 

@@ -20,7 +20,8 @@
 * :mod:`~irp6_mj.control.mpc.fixed`: the engine of the fixed model, precomputed from
   the problem's parametric QP; its row sets in :mod:`~irp6_mj.control.mpc.row_sets`;
 * :mod:`~irp6_mj.control.mpc.varying`: the engine of a model evaluated every step,
-  the problem's QP built each step (compiled parts in :mod:`~irp6_mj.control.mpc.kernels`);
+  the problem's QP built each step (compiled parts in :mod:`~irp6_mj.control.mpc.kernels` and
+  :mod:`~irp6_mj.control.mpc.horizon_kernels`);
 * :mod:`~irp6_mj.control.mpc.active_set`: the working-set step both engines take before
   a solver (compiled), accepted on the full QP's KKT conditions;
 * :mod:`~irp6_mj.control.mpc.controller`: the ``mpc`` controller, and the members every

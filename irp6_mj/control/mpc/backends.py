@@ -264,14 +264,8 @@ def backend_class(solver: str) -> type[QpBackend]:
         raise ValueError(f"unknown QP solver {solver!r}; expected one of {sorted(BACKENDS)}") from None
 
 
-def make_backend(
-    solver: str,
-    H: np.ndarray,
-    A: np.ndarray,
-    f: np.ndarray,
-    lower: np.ndarray,
-    upper: np.ndarray,
-) -> QpBackend:
+def make_backend(solver: str, H: np.ndarray, A: np.ndarray, f: np.ndarray, lower: np.ndarray,
+                 upper: np.ndarray) -> QpBackend:  # fmt: skip
     """Build the backend named by ``MpcParams.solver``."""
     return backend_class(solver)(H, A, f, lower, upper)
 

@@ -1,14 +1,14 @@
-"""Compiled kernels of the varying-model engine (:mod:`~irp6_mj.control.mpc.varying`).
+"""Compiled kernels of the varying-model engine's plan (:mod:`~irp6_mj.control.mpc.varying`).
 
 The engine's step is a few hundred small dense operations on the QP that
 :mod:`~irp6_mj.control.mpc.problem` builds (its H, f and rows are handed in); written as
-loops and compiled by numba they run without the per-call cost of numpy. The kernels of
-the prediction (:func:`scaled_theta`, :func:`segmented_gram`, :func:`free_response`,
-:func:`predicted_states`) evaluate the segmented horizon of
-:class:`~irp6_mj.control.mpc.model.SegmentedHorizon` from its weights;
-``tests/test_kernels.py`` checks each against numpy at random inputs. Shapes:
-``T`` (S, n, n) = M_s^-1 diag(tau_max), ``Wq`` (S, Np, Nu), ``z`` (nU,) ordered (l, joint),
-rows of [z; inputs; outputs] indexed as in :class:`~irp6_mj.control.mpc.condensed.CondensedQp`.
+loops and compiled by numba they run without the per-call cost of numpy: the first input of
+a plan (:func:`first_input`), the rows' checks (:func:`feasible`, :func:`out_of_reach`) and
+the working set's equality-constrained plan (:func:`equality_plan`, :func:`try_working_set`,
+:func:`plan_step`, :func:`accepted_working_set`). ``tests/test_kernels.py`` checks each
+against numpy at random inputs. Rows of [z; inputs; outputs] are indexed as in
+:class:`~irp6_mj.control.mpc.condensed.CondensedQp`, ``z`` (nU,) ordered (l, joint). The
+prediction's kernels are in :mod:`~irp6_mj.control.mpc.horizon_kernels`.
 
 The Cholesky factor, its solves and SPD inverses are in :mod:`~irp6_mj.control.mpc.cholesky`
 (re-exported here). numba compiles each kernel on first use and caches the machine code beside this file
@@ -31,71 +31,6 @@ PLAN_NEEDS_SOLVER = 2
 PLAN_NOT_DEFINITE = 3
 """:func:`plan_step`: H is not positive definite to round-off (no factor, no z0); the QP goes
 to the solve path, which computes its own unconstrained optimum."""
-
-
-@njit(cache=True)
-def segmented_gram(T: np.ndarray, psi: np.ndarray, G4: np.ndarray, H: np.ndarray) -> None:
-    """Theta_S' diag(Psi) Theta_S (nU, nU) into ``H`` for Theta_S = sum_s W_s kron T_s and
-    Psi = psi (n,) at every step: block (l, m) = sum_{s,t} G4[l, m, s, t] T_s' diag(psi) T_t,
-    G4 (Nu, Nu, S, S) = W_s' W_t."""
-    S, n = T.shape[0], T.shape[1]
-    Nu = G4.shape[0]
-    nn = n * n
-    B = np.zeros((S, S, nn))  # T_s' Psi T_t, each block flat (i, j) -> i n + j
-    for s in range(S):
-        for t in range(S):
-            for r in range(n):
-                for i in range(n):
-                    a = T[s, r, i] * psi[r]
-                    for j in range(n):
-                        B[s, t, i * n + j] += a * T[t, r, j]
-    blk = np.empty(nn)
-    for l in range(Nu):
-        for m in range(l, Nu):
-            blk[:] = 0.0
-            for s in range(S):
-                for t in range(S):
-                    g = G4[l, m, s, t]
-                    for ij in range(nn):
-                        blk[ij] += g * B[s, t, ij]
-            for i in range(n):
-                for j in range(n):
-                    H[l * n + i, m * n + j] = blk[i * n + j]
-                    H[m * n + j, l * n + i] = blk[i * n + j]
-
-
-@njit(cache=True)
-def _increments_through(T: np.ndarray, z: np.ndarray, Nu: int) -> np.ndarray:
-    """Z T_s' of every segment, (S, Nu, n)."""
-    S, n = T.shape[0], T.shape[1]
-    V = np.empty((S, Nu, n))
-    for s in range(S):
-        for l in range(Nu):
-            for j in range(n):
-                acc = 0.0
-                for i in range(n):
-                    acc += z[l * n + i] * T[s, j, i]
-                V[s, l, j] = acc
-    return V
-
-
-@njit(cache=True)
-def _weighted_sum(V: np.ndarray, W: np.ndarray, base: np.ndarray, out: np.ndarray) -> None:
-    """out[p] = base[p] + sum_{s, l} W[s, p, l] V[s, l], each sum from 0 over the nonzero
-    weights in (s, l) order (``out`` (Np, n), may be a view)."""
-    S, Nu, n = V.shape[0], V.shape[1], V.shape[2]
-    y = np.empty(n)
-    for p in range(W.shape[1]):
-        for j in range(n):
-            y[j] = 0.0
-        for s in range(S):
-            for l in range(Nu):
-                w = W[s, p, l]
-                if w != 0.0:  # segment s lies after step p, or l > p
-                    for j in range(n):
-                        y[j] += w * V[s, l, j]
-        for j in range(n):
-            out[p, j] = base[p, j] + y[j]
 
 
 @njit(cache=True)
@@ -254,58 +189,6 @@ def plan_step(H: np.ndarray, f: np.ndarray, A1: np.ndarray, A2: np.ndarray, lowe
 
 
 @njit(cache=True)
-def free_response(
-    q0: np.ndarray,
-    qd0: np.ndarray,
-    Minv_s: np.ndarray,
-    w: np.ndarray,
-    Vq: np.ndarray,
-    Vv: np.ndarray,
-    Ts: float,
-    q: np.ndarray,
-    qd: np.ndarray,
-) -> None:
-    """The free response of :meth:`~irp6_mj.control.mpc.model.SegmentedHorizon.free`:
-    a_s = M_s^-1 w_s, q_p = q0 + p Ts qd0 + sum_s Vq[p, s] a_s, qd_p = qd0 + sum_s Vv[p, s] a_s
-    (p = 1 .. Np), into ``q``, ``qd`` (Np, n)."""
-    S, n = Minv_s.shape[0], Minv_s.shape[1]
-    Np = Vq.shape[0]
-    a = np.empty((S, n))
-    for s in range(S):
-        for i in range(n):
-            acc = 0.0
-            for j in range(n):
-                acc += Minv_s[s, i, j] * w[s, j]
-            a[s, i] = acc
-    for p in range(Np):
-        for i in range(n):
-            aq = q0[i] + (p + 1) * Ts * qd0[i]
-            av = qd0[i]
-            for s in range(S):
-                aq += Vq[p, s] * a[s, i]
-                av += Vv[p, s] * a[s, i]
-            q[p, i] = aq
-            qd[p, i] = av
-
-
-@njit(cache=True)
-def predicted_states(
-    T: np.ndarray,
-    Wq: np.ndarray,
-    Wv: np.ndarray,
-    z: np.ndarray,
-    q_free: np.ndarray,
-    qd_free: np.ndarray,
-    out: np.ndarray,
-) -> None:
-    """The states the plan ``z`` predicts at k+1 .. k+Np into ``out`` (Np, 2, n):
-    [q_free + sum_s Wq_s Z T_s'; qd_free + sum_s Wv_s Z T_s']."""
-    V = _increments_through(T, z, Wq.shape[2])
-    _weighted_sum(V, Wq, q_free, out[:, 0])
-    _weighted_sum(V, Wv, qd_free, out[:, 1])
-
-
-@njit(cache=True)
 def accepted_working_set(
     rows: np.ndarray, sides: np.ndarray, lam_w: np.ndarray, nU: int, n: int, n_rows: int, active: np.ndarray
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -331,24 +214,3 @@ def accepted_working_set(
             keep_sides[c] = sides[k]
             c += 1
     return lam, keep_rows, keep_sides
-
-
-@njit(cache=True)
-def scaled_theta(T: np.ndarray, Wq: np.ndarray, out: np.ndarray) -> None:
-    """Theta diag(tau_max) (Np n, Nu n) into ``out``: block (p, l) = sum_s Wq[s, p, l] T_s
-    (summed from 0 in s order over the nonzero weights, in place in ``out``)."""
-    S, n = T.shape[0], T.shape[1]
-    Np, Nu = Wq.shape[1], Wq.shape[2]
-    for p in range(Np):
-        for l in range(Nu):
-            r0, c0 = p * n, l * n
-            for j in range(n):
-                for i in range(n):
-                    out[r0 + j, c0 + i] = 0.0
-            for s in range(S):
-                w = Wq[s, p, l]
-                if w != 0.0:
-                    for j in range(n):
-                        row, Tj = out[r0 + j], T[s, j]
-                        for i in range(n):
-                            row[c0 + i] += w * Tj[i]

@@ -6,7 +6,7 @@ the step (:mod:`~irp6_mj.control.mpc.linearisation`), constant on S segments of 
 horizon (:class:`~irp6_mj.control.mpc.model.SegmentedHorizon`), its free response and
 increment response, and the step's QP from the problem's terms
 (:meth:`~irp6_mj.control.mpc.problem.MpcProblem.qp`; the tracking term's Hessian from the
-segments' structure, :func:`~irp6_mj.control.mpc.kernels.segmented_gram`). With exact
+segments' structure, :func:`~irp6_mj.control.mpc.horizon_kernels.segmented_gram`). With exact
 soft limits the step then tries, in order:
 
 1. the last step's active set (the working set an active-set solver would start from):
@@ -65,9 +65,9 @@ class VaryingModelMpc(LinearMpc):
     def __init__(self, dynamics: MujocoDynamics, Ts: float, params: MpcParams, joints: Iterable[int],
                  problem: MpcProblem | None = None) -> None:  # fmt: skip
         super().__init__(dynamics, Ts, params, joints, problem)
-        from irp6_mj.control.mpc import kernels  # numba, imported with the first engine that needs it
+        from irp6_mj.control.mpc import horizon_kernels, kernels  # numba, imported with the first engine that needs it
 
-        self._k = kernels
+        self._k, self._hk = kernels, horizon_kernels
         n, Nu, nU = self.n, self.Nu, self.nU
         hz = self._horizon = SegmentedHorizon(self.Np, Nu, Ts, self.linearisation.steps)
         self._Wq, self._Wv = np.ascontiguousarray(hz.Wq), np.ascontiguousarray(hz.Wv)  # (S, Np, Nu)
@@ -184,7 +184,7 @@ class VaryingModelMpc(LinearMpc):
         w = u_prev - model.bias_s + self._d  # (S, n) net torque with u held at u(k-1)
         free = self._free
         hz = self._horizon
-        self._k.free_response(qJ, qdJ, model.Minv_s, w, hz.Vq, hz.Vv, self.Ts, free.q, free.qd)
+        self._hk.free_response(qJ, qdJ, model.Minv_s, w, hz.Vq, hz.Vv, self.Ts, free.q, free.qd)
         if known is not None:  # the known torque's response adds to the free response
             if known.horizon.shape != (Np, n):
                 raise ValueError(f"known.horizon must be (Np, n) = {(Np, n)}, got {known.horizon.shape}")
@@ -196,7 +196,7 @@ class VaryingModelMpc(LinearMpc):
             ThS = self._ThS_fixed
         else:
             ThS = self._ThS
-            self._k.scaled_theta(T, self._Wq, ThS)
+            self._hk.scaled_theta(T, self._Wq, ThS)
         pred = Prediction.evaluated(ThS, free.q, q_ref, u_prev, self.tau_max, Np, self.Nu, self._gram)
         self._step = self.problem.parametric(pred)  # this step's QP; built as a record on demand
         self._qp = None
@@ -206,21 +206,21 @@ class VaryingModelMpc(LinearMpc):
             u = self._plan(u_prev)
         if self._predicts:
             out = np.empty((Np, 2, n))
-            self._k.predicted_states(T, self._Wq, self._Wv, self.plan, free.q, free.qd, out)
+            self._hk.predicted_states(T, self._Wq, self._Wv, self.plan, free.q, free.qd, out)
             self._predicted = out
         self._u_prev = u
         return u.copy()
 
     def _scaled_theta(self, T: np.ndarray) -> np.ndarray:
         out = np.empty((self.nY, self.nU))
-        self._k.scaled_theta(T, self._Wq, out)
+        self._hk.scaled_theta(T, self._Wq, out)
         return out
 
     def _gram(self, psi: np.ndarray) -> np.ndarray:
         """Theta_S' diag(psi) Theta_S of this step's model (the engine's buffer, overwritten
         by the next step)."""
         out = self._gram_out
-        self._k.segmented_gram(self._T, psi, self._G4, out)
+        self._hk.segmented_gram(self._T, psi, self._G4, out)
         return out
 
     # ------------------------------------------------------------------ the plan
