@@ -75,7 +75,7 @@ def test_linearisation_on_every_run_command(tmp_path, capsys):
 
 BAD = [
     (["run", "--controller", "mpc", "--set", "mpc.linearisation=every"], "mpc.linearisation must be one of"),
-    (["view", "--controller", "mpc", "--set", "mpc.soft_limits=hard"], "mpc.soft_limits must be one of"),
+    (["view", "--controller", "mpc", "--set", "mpc.soft_limits=soft"], "mpc.soft_limits must be one of"),
     (["run", "--controller", "ctc-pd", "--set", "ctc-pd.kp=[1, 2, 3]"], "ctc-pd.kp must have 6 entries"),
     (["run", "--controller", "mpc", "--set", "mpc.psi=[1, 1, 1, 1, 1, 0]"], "mpc.psi must be > 0"),
     (["run", "--controller", "mpc", "--set", "mpc.lam=[-1, 0, 0, 0, 0, 0]"], "mpc.lam must be >= 0"),

@@ -406,7 +406,7 @@ def test_matrices_refused_by_the_solver_fall_back(model, dyn, monkeypatch):
         ({"violation_tol": 0.0}, r"mpc\.violation_tol must be a finite number >= 1e-05, got 0.0"),
         ({"solver": "cvx"}, r"mpc\.solver must be one of \['active-set', 'osqp'\]"),
         ({"linearisation": "every"}, r"mpc\.linearisation must be one of \['initial', 'current', 'predicted'\]"),
-        ({"soft_limits": "hard"}, r"mpc\.soft_limits must be one of \['exact', 'penalty'\]"),
+        ({"soft_limits": "soft"}, r"mpc\.soft_limits must be one of \['exact', 'penalty', 'hard'\]"),
         ({"linearisation_points": 0}, r"mpc\.linearisation_points must be an integer in \[1, 400\]"),
         ({"du_max": 0.0}, r"mpc\.du_max must be > 0"),
     ],

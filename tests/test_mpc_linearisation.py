@@ -81,3 +81,33 @@ def test_predicted_mode_linearises_along_the_last_plan(model, dyn):
     M0, _ = dyn.mass_and_bias(loop.log.q[-1], loop.log.qd[-1])  # step 0: the measured state
     np.testing.assert_allclose(used.M[:10], np.broadcast_to(M0, (10, 6, 6)), rtol=1e-12)
     assert not np.allclose(used.M[0], used.M[39])
+
+
+def test_along_assembles_each_point_from_the_measured_state_the_plan_and_the_other_joints(dyn):
+    """``Linearisation.along`` for the wrist (joints 4-6 of six): step 0 at the measured
+    state; point s at the plan's row s for the controlled joints and at ``others``' row for
+    the joints the MPC does not drive; without a plan, the measured state at every point."""
+    from irp6_mj.control.mpc.linearisation import Linearisation
+
+    J = np.array([3, 4, 5])
+    lin = Linearisation(dyn, J, 40, "predicted", 4)
+    rng = np.random.default_rng(7)
+    q, qd = rng.uniform(-0.5, 0.5, 6), rng.uniform(-1.0, 1.0, 6)
+    predicted = rng.uniform(-0.5, 0.5, (40, 2, 3))  # the plan's states of joints 4-6 at k+1 .. k+40
+    others = rng.uniform(-0.5, 0.5, (4, 2, 6))  # every joint at the points; joints 1-3 are read
+    model = lin.along(q, qd, predicted, others)
+    for r, s in enumerate(lin.steps):
+        x = others[r].copy()
+        x[:, J] = predicted[s]
+        if s == 0:
+            x = np.stack((q, qd))
+        M, b = dyn.mass_and_bias(x[0], x[1])
+        np.testing.assert_allclose(model.M_s[r], M[np.ix_(J, J)], rtol=1e-12)
+        np.testing.assert_allclose(model.bias_s[r], b[J], rtol=1e-12, atol=1e-12)
+    first = lin.along(q, qd, None, others)
+    M, b = dyn.mass_and_bias(q, qd)
+    for r in range(4):
+        np.testing.assert_allclose(first.M_s[r], M[np.ix_(J, J)], rtol=1e-12)
+        np.testing.assert_allclose(first.bias_s[r], b[J], rtol=1e-12, atol=1e-12)
+    fixed = Linearisation(dyn, J, 40, "initial", 4)
+    assert fixed.along(q, qd, predicted, others) is fixed.initial  # the fixed model reads no state

@@ -103,6 +103,30 @@ class Linearisation:
         M_s = np.stack(Ms)
         return HorizonModel(starts=starts, M_s=M_s, Minv_s=np.linalg.inv(M_s), bias_s=np.stack(bs), Np=self.Np)
 
+    def along(self, q: np.ndarray, qd: np.ndarray, predicted: np.ndarray | None,
+              others: np.ndarray | None = None) -> HorizonModel:  # fmt: skip
+        """The model of a step (module docstring): at the measured state ``q``, ``qd`` [rad,
+        rad/s] (nv,) at step 0 and the last plan's prediction beyond it.
+
+        Args:
+            predicted: the last plan's states [q; qd] of the controlled joints at k+1 .. k+Np,
+                (Np, 2, n) (row r - 1: step k + r); None on a run's first step (the measured
+                state throughout).
+            others: the states of every joint at the evaluation points (len(steps), 2, nv),
+                read for the joints the MPC does not drive (None: every joint is its own).
+        """
+        if self.mode == "initial":
+            return self.initial
+        states = np.empty((self.steps.size, 2, q.size))
+        if predicted is None:
+            states[:] = q, qd
+        else:
+            if others is not None:
+                states[:] = others
+            states[:, :, self.joints] = predicted[self.steps]  # row r: step k + r of the last plan
+            states[0, 0], states[0, 1] = q, qd  # steps[0] = 0: the measured state
+        return self.at(states)
+
     def at(self, states: np.ndarray | None) -> HorizonModel:
         """The model from full states (six joints, [q; qd]) at the evaluation points.
 

@@ -24,12 +24,11 @@ soft limits the step then tries, in order:
    least-violation stages (:func:`~irp6_mj.control.mpc.soft_limits.solve_relaxed`); one
    whose infeasibility is certain before any solve (a joint outside its range and an
    output row out of reach of every increment within its bounds,
-   :func:`~irp6_mj.control.mpc.kernels.out_of_reach`) goes there unsolved (the
-   fixed-model engine solves it: its backends keep their factorisation from step to
-   step, so the attempt costs it a warm solve, not a new factorisation).
-   A hard plan's active set seeds step 1 of the next step. Hard output rows
-   (``OutputBounds(soft=False)``) have no relaxed limits: such a step fails
-   (:data:`~irp6_mj.control.mpc.records.HARD_INFEASIBLE`) and the MPC falls back.
+   :func:`~irp6_mj.control.mpc.kernels.out_of_reach`) goes there unsolved (the fixed-model
+   engine, whose backends keep their factors, tries it). A hard plan's active set seeds
+   step 1 of the next step. Hard output rows (``OutputBounds(soft=False)``) have no
+   relaxed limits: such a step fails (:data:`~irp6_mj.control.mpc.records.HARD_INFEASIBLE`)
+   and the MPC falls back.
 
 Steps 1-2 run compiled (:mod:`~irp6_mj.control.mpc.kernels`) on the built QP.
 """
@@ -65,27 +64,24 @@ class VaryingModelMpc(LinearMpc):
     def __init__(self, dynamics: MujocoDynamics, Ts: float, params: MpcParams, joints: Iterable[int],
                  problem: MpcProblem | None = None) -> None:  # fmt: skip
         super().__init__(dynamics, Ts, params, joints, problem)
-        from irp6_mj.control.mpc import horizon_kernels, kernels  # numba, imported with the first engine that needs it
+        from irp6_mj.control.mpc import active_set, horizon_kernels, kernels  # numba, imported with the first engine
 
-        self._k, self._hk = kernels, horizon_kernels
+        self._k, self._hk, self._repair = kernels, horizon_kernels, active_set.repair_working_set
         n, Nu, nU = self.n, self.Nu, self.nU
         hz = self._horizon = SegmentedHorizon(self.Np, Nu, Ts, self.linearisation.steps)
         self._Wq, self._Wv = np.ascontiguousarray(hz.Wq), np.ascontiguousarray(hz.Wv)  # (S, Np, Nu)
         self._G4 = np.ascontiguousarray(np.einsum("spl,tpm->lmst", hz.Wq, hz.Wq))  # (Nu, Nu, S, S): W_s' W_t
         self._ThS_fixed = None  # the fixed model's increment response, if the model never changes
         if self.linearisation.mode == "initial":
-            self._ThS_fixed = self._scaled_theta(self.linearisation.initial.Minv_s * self.tau_max)
+            self._ThS_fixed = np.empty((self.nY, nU))
+            self._hk.scaled_theta(self.linearisation.initial.Minv_s * self.tau_max, self._Wq, self._ThS_fixed)
         self._L, self._z0, self._z, self._lam_w = np.empty((nU, nU)), np.empty(nU), np.empty(nU), np.empty(nU)
         # the step's buffers, written in place every step (the step's QP reads them until the next step)
         self._ThS, self._gram_out = np.empty((self.nY, nU)), np.empty((nU, nU))
         self._free = Rollout(q=np.empty((self.Np, n)), qd=np.empty((self.Np, n)))
-        self._penalty = params.problem.soft_limits == "penalty"
-        self._predicts = self.linearisation.mode == "predicted"
+        self._penalty, self._predicts = params.problem.soft_limits == "penalty", self.linearisation.mode == "predicted"
         self._no_rows = (np.empty(0, dtype=np.int64), np.empty(0))
         self._active = np.zeros((2, n), dtype=bool)  # the output sides active at the last hard solve
-        from irp6_mj.control.mpc.active_set import repair_working_set
-
-        self._repair = repair_working_set
         self._rows_w, self._sides_w = np.zeros(nU, dtype=np.int64), np.zeros(nU)  # the working set repaired
         self._iv = np.array([0, 3], dtype=np.int64)  # its size, most rows added or dropped in one step
         self.reset_state(np.zeros(n))
@@ -146,25 +142,14 @@ class VaryingModelMpc(LinearMpc):
 
     # ------------------------------------------------------------------ the step
     def _model_at(self, k: int, q: np.ndarray, qd: np.ndarray, known: KnownTorque | None) -> HorizonModel:
-        lin = self.linearisation
-        if lin.mode == "initial":
-            return lin.initial
-        steps = lin.steps  # steps[0] = 0: the measured state
-        states = np.empty((steps.size, 2, self.nv))
-        if self._predicted is None:
-            states[:] = q, qd
-        else:  # joints outside the MPC follow their desired trajectory
-            if self.n == self.nv:  # every joint is the MPC's
-                states[:] = self._predicted[steps]  # row r: step k + r of the last plan
-            else:
-                if known is not None and known.states is not None:  # the caller's prediction of the other joints
-                    states[:] = known.states[steps]
-                else:
-                    kk = np.minimum(k + steps, self._ref.q.shape[0] - 1)
-                    states[:, 0], states[:, 1] = self._ref.q[kk], self._ref.qd[kk]
-                states[:, :, self.joints] = self._predicted[steps]
-            states[0, 0], states[0, 1] = q, qd
-        return lin.at(states)
+        lin, others = self.linearisation, None
+        if lin.mode != "initial" and self._predicted is not None and self.n < self.nv:
+            if known is not None and known.states is not None:  # the caller's prediction of the other joints
+                others = known.states[lin.steps]
+            else:  # the other joints follow their desired trajectory
+                kk = np.minimum(k + lin.steps, self._ref.q.shape[0] - 1)
+                others = np.stack((self._ref.q[kk], self._ref.qd[kk]), axis=1)
+        return lin.along(q, qd, self._predicted, others)
 
     def step(self, k: int, q: np.ndarray, qd: np.ndarray, known: KnownTorque | None = None) -> np.ndarray:
         J, Np, n = self.joints, self.Np, self.n
@@ -210,11 +195,6 @@ class VaryingModelMpc(LinearMpc):
             self._predicted = out
         self._u_prev = u
         return u.copy()
-
-    def _scaled_theta(self, T: np.ndarray) -> np.ndarray:
-        out = np.empty((self.nY, self.nU))
-        self._hk.scaled_theta(T, self._Wq, out)
-        return out
 
     def _gram(self, psi: np.ndarray) -> np.ndarray:
         """Theta_S' diag(psi) Theta_S of this step's model (the engine's buffer, overwritten
