@@ -18,7 +18,8 @@
 * :mod:`~irp6_mj.control.mpc.core`: one MPC on a joint subset (state, reference,
   fallback), its records (diagnostics, reference) in :mod:`~irp6_mj.control.mpc.records`;
 * :mod:`~irp6_mj.control.mpc.fixed`: the engine of the fixed model, precomputed from
-  the problem's parametric QP; its row sets in :mod:`~irp6_mj.control.mpc.row_sets`;
+  the problem's parametric QP (:mod:`~irp6_mj.control.mpc.fixed_maps`); its row sets in
+  :mod:`~irp6_mj.control.mpc.row_sets`;
 * :mod:`~irp6_mj.control.mpc.varying`: the engine of a model evaluated every step,
   the problem's QP built each step (compiled parts in :mod:`~irp6_mj.control.mpc.kernels` and
   :mod:`~irp6_mj.control.mpc.horizon_kernels`);

@@ -1,10 +1,10 @@
 """The engine of the fixed model (``linearisation = "initial"``, exact soft limits).
 
-Its matrices come from the problem's parametric QP
-(:meth:`~irp6_mj.control.mpc.problem.MpcProblem.parametric`) with theta the engine's
-state vector and reference window, the maps from theta taken from the functions the
-time-varying engine evaluates (:func:`~irp6_mj.control.mpc.problem.linear_map`); the
-tests check every step of both scenarios against a cold solve of the step's QP:
+Its matrices are compiled once (:func:`~irp6_mj.control.mpc.fixed_maps.compile_maps`) from
+the problem's parametric QP (:meth:`~irp6_mj.control.mpc.problem.MpcProblem.parametric`)
+with theta the engine's state vector and reference window, the maps from theta taken from
+the functions the time-varying engine evaluates; the tests check every step of both
+scenarios against a cold solve of the step's QP:
 
 * A step is affine in xi = [q; qd; u(k-1); d - b0; qd(k-1)] plus a reference term known
   at reset, so one matrix-vector product w = W xi + pre_k yields the unconstrained
@@ -38,11 +38,11 @@ from collections.abc import Iterable
 
 import numpy as np
 
-from irp6_mj.control.mpc.condensed import CondensedQp, reference_trajectory
+from irp6_mj.control.mpc.condensed import CondensedQp
 from irp6_mj.control.mpc.core import LinearMpc
-from irp6_mj.control.mpc.estimator import disturbance_update
-from irp6_mj.control.mpc.model import KnownTorque, SegmentedHorizon
-from irp6_mj.control.mpc.problem import MpcProblem, Prediction, linear_map
+from irp6_mj.control.mpc.fixed_maps import compile_maps
+from irp6_mj.control.mpc.model import KnownTorque
+from irp6_mj.control.mpc.problem import MpcProblem
 from irp6_mj.control.mpc.records import HARD_INFEASIBLE, INJECTED_FAILURE
 from irp6_mj.control.mpc.row_sets import FlagRows, RowSetQp, WorkLayout
 from irp6_mj.control.mpc.soft_limits import PRIMAL_TOL, SoftSolution, solve_relaxed
@@ -65,56 +65,21 @@ class FixedModelMpc(LinearMpc):
     def __init__(self, dynamics: MujocoDynamics, Ts: float, params: MpcParams, joints: Iterable[int],
                  problem: MpcProblem | None = None) -> None:  # fmt: skip
         super().__init__(dynamics, Ts, params, joints, problem)
-        n, Np, Nu, nU, nY, N = self.n, self.Np, self.Nu, self.nU, self.nY, self.nv
+        n, Np, Nu, nU, nY = self.n, self.Np, self.Nu, self.nU, self.nY
         init = self.linearisation.initial
         self.M0, self.bias0 = init.M[0].copy(), init.bias[0].copy()
-        nc = 2 * nU + nY
-        self.nc = nc
-        # xi = [q (N); qd (N); u_prev (n); d - b0 (n); qd_prev (N)]; theta = [xi; q_d(k..k+Np)].
-        J = self.joints
-        nxi = 3 * N + 2 * n
-        iq, iqd, iu = slice(0, N), slice(N, 2 * N), slice(2 * N, 2 * N + n)
-        idm, iqdp = slice(2 * N + n, 2 * N + 2 * n), slice(2 * N + 2 * n, nxi)
-        self._iu, self._idm, self._iqdp = iu, idm, iqdp
-        m = nxi + (Np + 1) * n
-        horizon = SegmentedHorizon(Np, Nu, Ts, np.array([0]))
-        Minv0 = init.Minv_s
-        # The maps from theta, taken from the functions the time-varying engine evaluates:
-        # the free response (the held torque u_prev - b0 + d = u_prev + (d - b0)), the
-        # reference trajectory, the previous input.
-        pred = Prediction(
-            ThS=horizon.theta(Minv0) * np.tile(self.tau_max, Nu),
-            y_free=linear_map(lambda t: horizon.free(t[iq][J], t[iqd][J], Minv0, (t[iu] + t[idm])[None]).q, m),
-            q_ref=linear_map(lambda t: reference_trajectory(t[nxi:].reshape(Np + 1, n), t[iq][J], self.alpha), m),
-            u_prev=linear_map(lambda t: t[iu], m), tau_max=self.tau_max, Np=Np, Nu=Nu,
-        )  # fmt: skip
-        pqp = self.problem.parametric(pred)
+        nc = self.nc = 2 * nU + nY
+        maps = compile_maps(self.problem, self.joints, self.nv, Np, Nu, Ts, self.tau_max, self.alpha, init.Minv_s,
+                            self.M0, self.disturbance_gain)  # fmt: skip
+        pqp, x = maps.qp, maps.xi
+        self._iu, self._idm, self._iqdp = x.u, x.dm, x.qd_prev
         self.H = H = pqp.H  # (nU, nU)
-        self.ThS = pqp.G[2 * nU :]
-        self.L = pqp.G[nU : 2 * nU]
-        K = -np.linalg.solve(H, pqp.F)  # z0 = K theta + z0c
-        self._z0c = -np.linalg.solve(H, pqp.c)
-        Kxi, self._Kwin = K[:, :nxi], K[:, nxi:]
-        self.Cc = Cc = pqp.G  # rows c = Cc z + E theta in [lo_c, hi_c]
-        self._Ewin = pqp.E[:, nxi:]
+        self.Cc = Cc = maps.Cc  # rows c = Cc z + E theta in [lo_c, hi_c]
+        self.L, self.ThS = Cc[nU : 2 * nU], Cc[2 * nU :]
         self.lo_c, self.hi_c = pqp.lo, pqp.hi
+        self._maps, self._perm_lo = maps, maps.perm_lo
+        self._W0T, self._WT = maps.W0T, maps.WT  # first step of a run (no previous velocity), then every step
         self._soft_outputs = bool(pqp.rows[2].soft)  # hard output rows: a step no plan keeps falls back
-        Cx = Cc @ Kxi + pqp.E[:, :nxi]  # c(z0) = Cx xi + (the reference part)
-        self._perm_lo = np.concatenate([np.arange(2 * nU, nc), np.arange(2 * nU)])
-        Eu, Edm = np.eye(nxi)[iu], np.eye(nxi)[idm]  # the rows of xi that select u_prev, d - b0
-        W0 = np.vstack([Eu + self.tau_max[:, None] * Kxi[:n], Kxi, Cx, -Cx[self._perm_lo], Edm])
-        # The disturbance update of the estimator, folded in: the product with xi (new q, qd;
-        # old u_prev, d - b0, qd_prev) sees the updated d - b0 (the bias b0 cancels).
-        g = self.disturbance_gain
-
-        def updated(x: np.ndarray) -> np.ndarray:
-            out = x.copy()
-            out[idm] = disturbance_update(x[idm], x[iqd][J], x[iqdp][J], x[iu], self.M0, np.zeros(n), Ts, g)
-            return out
-
-        update = linear_map(updated, nxi)
-        self._W0T = np.ascontiguousarray(W0.T)  # first step of a run: no previous velocity
-        self._WT = np.ascontiguousarray((W0 @ update).T)  # transposed for the compiled product
         self._o = o = WorkLayout.of(n, nU, nc)
         nlin = o.hi_minus_c  # the part of w that the product with xi writes
         self._w = np.zeros(o.size)
@@ -134,7 +99,6 @@ class FixedModelMpc(LinearMpc):
         self._bits_of_ws = False  # the last plan's active sides are the working set's (not yet as bits)
         self._no_slack = np.zeros(n)
         self._no_slack.flags.writeable = False
-
         self._no_lam = np.zeros(0)
         self._rowqps: dict[int, RowSetQp] = {}
         self._flags = FlagRows(o, self.ThS, n=n, Np=Np, Nu=Nu)  # each flag's rows, for the row sets
@@ -142,16 +106,15 @@ class FixedModelMpc(LinearMpc):
         # so that the first step with a joint outside its range (the paper's start) pays no set-up in the loop.
         self._stages.prepare("relaxed", H, Cc[nU:])
         self._active_bits = 0
-        self._xi = np.zeros(nxi)
+        self._xi = np.zeros(x.size)
         self._have_prev = False
         self._pre = np.zeros((1, nlin))
         self._chunk0 = 0
         # A filter start other than q (MpcParams.reference = "clipped", LinearMpc.filter_start) is q_d(k) moved
         # by q - q_start in the window (the reference trajectory reads q_d(k) - q_start): its terms of w, per
         # unit of q - q_start, from the same map as the window's.
-        nw1 = (Np + 1) * n
-        unit = np.eye(n, nw1)  # window row 0, joint by joint
-        self._start_terms = np.ascontiguousarray(self._window_terms(unit, constant=False).T)
+        unit = np.eye(n, (Np + 1) * n)  # window row 0, joint by joint
+        self._start_terms = np.ascontiguousarray(maps.window_terms(unit, constant=False).T)
         self._reference_changed()
         self.reset_state(np.zeros(n))
         self._row_qp(0)  # the backends for the input rows alone, and for every row
@@ -174,18 +137,8 @@ class FixedModelMpc(LinearMpc):
         ks = np.arange(k0, k1)
         ref = self._ref.q[:, self.joints]
         win = ref[ks[:, None] + np.arange(Np + 1)].reshape(ks.size, (Np + 1) * n)  # q_d(k..k+Np)
-        self._pre = np.ascontiguousarray(self._window_terms(win))
+        self._pre = np.ascontiguousarray(self._maps.window_terms(win))
         self._chunk0 = k0
-
-    def _window_terms(self, win: np.ndarray, constant: bool = True) -> np.ndarray:
-        """The reference terms of w for desired windows ``win`` (K, (Np + 1) n), (K, len(pre));
-        without ``constant``, their part linear in ``win`` alone."""
-        zr = win @ self._Kwin.T + (self._z0c if constant else 0.0)  # (K, nU): z0's reference term
-        cz = zr @ self.Cc.T + win @ self._Ewin.T
-        hi, lo = (self.hi_c, self.lo_c) if constant else (0.0, 0.0)
-        return np.hstack([
-            self.tau_max * zr[:, :self.n], zr, cz - hi, (lo - cz)[:, self._perm_lo], np.zeros((win.shape[0], self.n)),
-        ])  # fmt: skip
 
     def reset_state(self, u_prev: np.ndarray, qd_prev: np.ndarray | None = None, d: np.ndarray | None = None) -> None:
         self.ranges.restart()
