@@ -26,7 +26,11 @@ def test_state_layout_tiles_xi():
     x = StateLayout.of(6, 3)
     parts = [x.q, x.qd, x.u, x.dm, x.qd_prev]
     assert [p.stop - p.start for p in parts] == [6, 6, 3, 3, 6] and x.size == 24
-    assert all(a.stop == b.start for a, b in zip(parts[:-1], parts[1:], strict=True)) and parts[0].start == 0 and parts[-1].stop == 24
+    assert (
+        all(a.stop == b.start for a, b in zip(parts[:-1], parts[1:], strict=True))
+        and parts[0].start == 0
+        and parts[-1].stop == 24
+    )
 
 
 @pytest.mark.parametrize("joints", [np.arange(6), np.array([3, 4, 5])], ids=["six", "wrist"])
