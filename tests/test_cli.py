@@ -21,6 +21,18 @@ def _run_cli(args, capsys):
     return code, captured.out, captured.err
 
 
+def test_run_warns_in_one_line_when_most_steps_find_no_plan(tmp_path, capsys):
+    """``mpc.soft_limits = "hard"`` from the paper's start (joint 4 outside Table 1): every
+    step's hard QP is infeasible, so ``irp6 run`` says so on stderr, with the count and the
+    reason, and still writes the run; the default soft limits give no such line."""
+    args = ["run", "--controller", "mpc", "--scenario", "paper", "--duration", "0.1"]
+    code, _, err = _run_cli([*args, "--set", "mpc.soft_limits=hard", "--out", str(tmp_path / "hard")], capsys)
+    assert code == 0 and err.count("\n") == 1 and "warning" in err and "no plan at 10 of 10 control steps" in err
+    assert "hard output limits" in err and (tmp_path / "hard" / "metrics.json").exists()
+    code, _, err = _run_cli([*args, "--out", str(tmp_path / "soft")], capsys)
+    assert code == 0 and "warning" not in err
+
+
 def test_run_writes_metrics_and_log(tmp_path, capsys):
     code, out, _ = _run_cli(["run", "--controller", "mpc", "--scenario", "limits", "--out", str(tmp_path)], capsys)
     assert code == 0 and "mpc" in out

@@ -86,6 +86,16 @@ def test_scaled_theta_is_the_dense_one():
     out = np.full((hz.Np * 3, hz.Nu * 3), np.nan)
     horizon_kernels.scaled_theta(T, np.ascontiguousarray(hz.Wq), out)
     np.testing.assert_allclose(out, _dense_theta(hz, T), rtol=1e-12, atol=1e-15)
+    # the sums the docstring names, to the bit: each block from 0 in segment order over the nonzero weights
+    n = T.shape[1]
+    exact = np.zeros_like(out)
+    for p in range(hz.Np):
+        for l in range(hz.Nu):
+            for s in range(T.shape[0]):
+                w = hz.Wq[s, p, l]
+                if w != 0.0:
+                    exact[p * n : (p + 1) * n, l * n : (l + 1) * n] += w * T[s]
+    np.testing.assert_array_equal(out, exact)
 
 
 def _rows_of(hz: SegmentedHorizon, T: np.ndarray, y_free: np.ndarray, ut: np.ndarray, dz, q_min, q_max):

@@ -86,7 +86,8 @@ def test_predicted_mode_linearises_along_the_last_plan(model, dyn):
 def test_along_assembles_each_point_from_the_measured_state_the_plan_and_the_other_joints(dyn):
     """``Linearisation.along`` for the wrist (joints 4-6 of six): step 0 at the measured
     state; point s at the plan's row s for the controlled joints and at ``others``' row for
-    the joints the MPC does not drive; without a plan, the measured state at every point."""
+    the joints the MPC does not drive (without them, those joints at their measured state);
+    without a plan, the measured state at every point."""
     from irp6_mj.control.mpc.linearisation import Linearisation
 
     J = np.array([3, 4, 5])
@@ -104,6 +105,14 @@ def test_along_assembles_each_point_from_the_measured_state_the_plan_and_the_oth
         M, b = dyn.mass_and_bias(x[0], x[1])
         np.testing.assert_allclose(model.M_s[r], M[np.ix_(J, J)], rtol=1e-12)
         np.testing.assert_allclose(model.bias_s[r], b[J], rtol=1e-12, atol=1e-12)
+    held = lin.along(q, qd, predicted, None)  # no states for joints 1-3: held where they are measured
+    for r, s in enumerate(lin.steps):
+        x = np.stack((q, qd))
+        if s:
+            x[:, J] = predicted[s]
+        M, b = dyn.mass_and_bias(x[0], x[1])
+        np.testing.assert_allclose(held.M_s[r], M[np.ix_(J, J)], rtol=1e-12)
+        np.testing.assert_allclose(held.bias_s[r], b[J], rtol=1e-12, atol=1e-12)
     first = lin.along(q, qd, None, others)
     M, b = dyn.mass_and_bias(q, qd)
     for r in range(4):

@@ -242,12 +242,14 @@ def test_hard_output_rows_fail_the_steps_no_plan_keeps_and_change_nothing_else(m
             np.testing.assert_allclose(tau, tau_exact, rtol=0, atol=1e-6 * np.abs(tau_exact).max())
 
 
+@pytest.mark.parametrize("scenario", ["paper", "limits"])
 @pytest.mark.parametrize("over", [{}, {"mpc.linearisation": "current"}], ids=["fixed", "varying"])
-def test_soft_limits_hard_is_the_default_problem_with_hard_output_rows(model, dyn, over):
+def test_soft_limits_hard_is_the_default_problem_with_hard_output_rows(model, dyn, over, scenario):
     """``mpc.soft_limits = "hard"`` (the door from ``--set`` and parameter files) runs the
-    default problem with ``OutputBounds(soft=False)`` on the same engine: on ``paper`` the
-    same commands and the same HARD_INFEASIBLE fallbacks as that problem given through
-    ``problem=``."""
+    default problem with ``OutputBounds(soft=False)`` on the same engine: the same commands
+    and fallbacks as that problem given through ``problem=``, on ``paper`` (joint 4 starts
+    outside Table 1: every step fails, HARD_INFEASIBLE) and on ``limits`` (hard plans at
+    every step, no fallback)."""
     from dataclasses import replace
 
     from irp6_mj.control.mpc import OutputBounds
@@ -257,7 +259,7 @@ def test_soft_limits_hard_is_the_default_problem_with_hard_output_rows(model, dy
 
     ps = with_overrides(parameter_set("paper"), over)
     by_param = with_overrides(ps, {"mpc.soft_limits": "hard"})
-    sc = short_scenario("paper", 0.2)
+    sc = short_scenario(scenario, 0.2 if scenario == "paper" else 1.0)
     runs = []
     for params, problem in ((by_param, None), (ps, hard)):
         ctrl = MpcController(dyn, ps.Ts, params.mpc, problem=problem)
@@ -266,7 +268,8 @@ def test_soft_limits_hard_is_the_default_problem_with_hard_output_rows(model, dy
         runs.append((ctrl.stats, log.tau_cmd, type(ctrl.mpc)))
     (st, tau, engine), (st_hard, tau_hard, engine_hard) = runs
     assert engine is engine_hard  # the engine of the same linearisation (the fixed model's for "initial")
-    assert st.qp_fallbacks == st_hard.qp_fallbacks == tau.shape[0]
+    assert st.qp_fallbacks == st_hard.qp_fallbacks == (tau.shape[0] if scenario == "paper" else 0)
+    assert scenario == "paper" or st.qp_solves > 0  # on limits, hard plans that the solver makes
     assert st.fallback_reasons == st_hard.fallback_reasons
     np.testing.assert_array_equal(tau, tau_hard)
 

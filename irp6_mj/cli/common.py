@@ -165,6 +165,18 @@ def report_divergence(command: str, metrics: dict[str, Any]) -> int:
     return EXIT_DIVERGED
 
 
+def report_fallbacks(command: str, metrics: dict[str, Any], steps: int) -> None:
+    """One line on stderr for a run whose QP fell back at half of its ``steps`` control steps
+    or more (each such step holds the last plan, shifted: ``mpc.soft_limits = "hard"`` from a
+    start outside Table 1, for example, fails every step), naming why."""
+    fallbacks = int(metrics.get("qp_fallbacks", 0))
+    if not steps or 2 * fallbacks < steps:
+        return
+    why = "; ".join(metrics.get("qp_fallback_reasons") or ["the solver failed"])
+    print(f"irp6 {command}: warning: {metrics['controller']}'s QP found no plan at {fallbacks} of {steps} control "
+          f"steps, which held the last plan shifted instead ({why})", file=sys.stderr)  # fmt: skip
+
+
 def phase(text: str) -> None:
     """A line on stderr naming the phase of a long command that starts now."""
     print(f"irp6: {text}", file=sys.stderr, flush=True)

@@ -12,6 +12,7 @@ from irp6_mj.cli.common import (
     add_scenario_options,
     print_table,
     report_divergence,
+    report_fallbacks,
     scenario_from_args,
     write_run,
 )
@@ -35,6 +36,7 @@ def main(args: argparse.Namespace) -> int:
             plot_run(result.log, tmp / f"{args.controller}.png", title=f"{args.controller} on {scenario.name}")
     print_table([result.metrics])
     print(f"wrote {args.out}/: metrics.json, log.npz, params.toml" + (f", {args.controller}.png" if args.plots else ""))
+    report_fallbacks("run", result.metrics, len(result.log.compute_time))
     return report_divergence("run", result.metrics)
 
 

@@ -85,7 +85,8 @@ class MpcParams:
             the limit multipliers stay below it; ``"hard"``: hard rows
             (``OutputBounds(soft=False)``), so a step whose QP has no plan that keeps
             them fails (status :data:`~irp6_mj.control.mpc.records.HARD_INFEASIBLE`) and
-            the MPC falls back to its last plan, shifted.
+            the MPC falls back to its last plan, shifted (from a start outside Table 1,
+            the paper's, every step does).
         slack_penalty: linear penalty on each joint's largest violation over the horizon
             [1/rad], > 0; with ``"exact"`` it only shapes the plan within the least
             violation, when no plan keeps the limits.

@@ -25,8 +25,8 @@ def build_mpc(dynamics: MujocoDynamics, Ts: float, params: MpcParams, joints: It
     :class:`~irp6_mj.control.mpc.varying.VaryingModelMpc` otherwise. Both solve
     ``problem`` (:class:`~irp6_mj.control.mpc.core.LinearMpc`).
     """
-    exact, fixed = params.soft_limits != "penalty", params.linearisation == "initial"
-    if exact and fixed and not known_torque:
+    staged, fixed = params.soft_limits != "penalty", params.linearisation == "initial"  # exact or hard rows
+    if staged and fixed and not known_torque:
         return FixedModelMpc(dynamics, Ts, params, joints, problem)
     return VaryingModelMpc(dynamics, Ts, params, joints, problem)
 

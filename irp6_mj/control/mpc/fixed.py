@@ -1,4 +1,4 @@
-"""The engine of the fixed model (``linearisation = "initial"``, exact soft limits).
+"""The engine of the fixed model (``linearisation = "initial"``, exact soft limits or hard ones).
 
 Its matrices are compiled once (:func:`~irp6_mj.control.mpc.fixed_maps.compile_maps`) from
 the problem's parametric QP (:meth:`~irp6_mj.control.mpc.problem.MpcProblem.parametric`)

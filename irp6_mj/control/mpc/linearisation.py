@@ -109,21 +109,21 @@ class Linearisation:
         rad/s] (nv,) at step 0 and the last plan's prediction beyond it.
 
         Args:
-            predicted: the last plan's states [q; qd] of the controlled joints at k+1 .. k+Np,
-                (Np, 2, n) (row r - 1: step k + r); None on a run's first step (the measured
-                state throughout).
+            predicted: the last step's plan: its states [q; qd] of the controlled joints at
+                its steps k .. k-1+Np, (Np, 2, n), so row r is this step's k + r; None on a
+                run's first step (the measured state throughout).
             others: the states of every joint at the evaluation points (len(steps), 2, nv),
-                read for the joints the MPC does not drive (None: every joint is its own).
+                read for the joints the MPC does not drive (None: those held at the measured
+                state).
         """
         if self.mode == "initial":
             return self.initial
         states = np.empty((self.steps.size, 2, q.size))
-        if predicted is None:
-            states[:] = q, qd
-        else:
+        states[:] = q, qd
+        if predicted is not None:
             if others is not None:
                 states[:] = others
-            states[:, :, self.joints] = predicted[self.steps]  # row r: step k + r of the last plan
+            states[:, :, self.joints] = predicted[self.steps]  # row r: step k + r
             states[0, 0], states[0, 1] = q, qd  # steps[0] = 0: the measured state
         return self.at(states)
 

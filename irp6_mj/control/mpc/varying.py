@@ -7,7 +7,7 @@ horizon (:class:`~irp6_mj.control.mpc.model.SegmentedHorizon`), its free respons
 increment response, and the step's QP from the problem's terms
 (:meth:`~irp6_mj.control.mpc.problem.MpcProblem.qp`; the tracking term's Hessian from the
 segments' structure, :func:`~irp6_mj.control.mpc.horizon_kernels.segmented_gram`). With exact
-soft limits the step then tries, in order:
+soft limits (or hard ones) the step then tries, in order:
 
 1. the last step's active set (the working set an active-set solver would start from):
    the equality-constrained QP on those rows, one KKT solve, accepted if every row holds
