@@ -113,6 +113,30 @@ def test_daqp_failures_are_reported_not_raised():
     assert sol.ok is False and sol.status == "iteration limit reached"
 
 
+def test_a_failed_solve_still_reports_its_last_iterate_and_multipliers():
+    """A solve stopped at its iteration limit is not ok, and hands back DAQP's last iterate
+    and one multiplier per row of [x; A x], as an optimal one does."""
+    H, A, f, lo, hi = _hand_qp()
+    sol = DaqpBackend(H, A, f, lo, hi, iter_limit=1).solve(f, lo, hi)
+    assert sol.ok is False and sol.x.shape == (2,) and np.asarray(sol.lam).shape == (3,)
+
+
+def test_daqp_takes_arrays_of_any_real_dtype():
+    """Integer arrays (H = diag(2, 4) as ints, integer bounds) set up, replace and solve as
+    their floats do: the same answer and multipliers."""
+    H, A, f, lo, hi = _hand_qp()
+    Hi, Ai, fi = H.astype(np.int64), A.astype(np.int64), f.astype(np.int64)
+    loi, hii = np.array([-5, -10, 2]), np.array([1, 10, 5])
+    ref = DaqpBackend(H, A, f, loi.astype(float), hii.astype(float)).solve(f, loi.astype(float), hii.astype(float))
+    sol = DaqpBackend(Hi, Ai, fi, loi, hii).solve(f, loi.astype(float), hii.astype(float))
+    np.testing.assert_array_equal(sol.x, ref.x)
+    np.testing.assert_array_equal(sol.lam, ref.lam)
+    b = DaqpBackend(H, A, f, lo, hi)
+    b.replace_matrices(Hi, Ai)
+    again = b.solve(f, loi.astype(float), hii.astype(float))
+    np.testing.assert_allclose(again.x, ref.x, rtol=0, atol=1e-12)
+
+
 def test_inconsistent_shapes_are_refused_before_any_solver_is_set_up():
     """Bounds of the wrong length (n + m expected) or A with the wrong number of columns:
     ValueError naming the shapes, for every backend."""

@@ -66,6 +66,18 @@ def test_osqp_defaults_are_the_preconditioned_polished_form():
     _same(a, _exact(H, A, f, lo, hi))
 
 
+def test_osqp_stops_at_the_tolerances_it_is_given():
+    """Without polishing, OSQP's answer is only as close as its termination tolerances: with
+    eps_abs = eps_rel = 1e-9 within 1e-6 of the active-set answer, with 1e-2 visibly not
+    (so the backend hands the tolerances on)."""
+    H, A, f, lo, hi = _qp(5)
+    ref = _exact(H, A, f, lo, hi)
+    tight = OsqpBackend(H, A, f, lo, hi, polish=False, eps_abs=1e-9, eps_rel=1e-9, max_iter=100000).solve(f, lo, hi)
+    loose = OsqpBackend(H, A, f, lo, hi, polish=False, eps_abs=1e-2, eps_rel=1e-2, max_iter=100000).solve(f, lo, hi)
+    assert tight.ok and loose.ok
+    assert np.abs(tight.x - ref.x).max() < 1e-6 < np.abs(loose.x - ref.x).max()
+
+
 def test_osqp_warm_starts_from_its_last_solution():
     """A second solve of the same data starts at the first one's answer: fewer iterations."""
     H, A, f, lo, hi = _qp(3)
