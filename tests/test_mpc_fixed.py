@@ -193,3 +193,43 @@ def test_least_violation_steps_at_a_non_default_slack_cost_are_cold_solves(dyn):
     assert isinstance(mpc, FixedModelMpc)
     stages = check_steps_at_slack_cost(dyn, mpc, state)
     assert stages[0] == "least violation", stages
+
+
+@pytest.mark.parametrize("scenario", ["paper", "limits"])
+def test_each_step_is_counted_once_and_its_plan_is_the_one_it_reports(model, dyn, scenario):
+    """The fixed engine's bookkeeping, step by step: each step is either skipped (the
+    unconstrained optimum kept every row: 0 iterations, status "optimal", no slack) or
+    solved (its iterations logged), never both, and one iteration entry per step; the plan
+    it keeps is the solution it reports; backends' solves and set-ups only ever add up, and
+    a skipped step hands nothing to a backend; the working set and every solve report
+    "optimal" plans with no slack where they keep the limits."""
+    ps = parameter_set("paper")
+    ctrl = MpcController(dyn, ps.Ts, ps.mpc)
+    mpc = ctrl.mpc
+    assert isinstance(mpc, FixedModelMpc)
+    sc = get_scenario(scenario)
+    loop = ClosedLoop(model, ctrl, sc.trajectory(), sc.duration)
+    st, dg = ctrl.stats, mpc.diagnostics
+    skipped = solved = 0
+    while not loop.done:
+        before = (st.qp_skipped, st.qp_solves, len(st.qp_iterations), dg.backend_solves, dg.row_sets)
+        loop.step()
+        d_skip, d_solve = st.qp_skipped - before[0], st.qp_solves - before[1]
+        assert (d_skip, d_solve) in ((1, 0), (0, 1)) and len(st.qp_iterations) == before[2] + 1
+        assert dg.backend_solves >= before[3] and dg.row_sets >= before[4]
+        sol = mpc.last_solution
+        assert sol.ok is True and mpc.last_status == sol.status
+        np.testing.assert_array_equal(mpc.plan, sol.z)
+        if d_skip:
+            skipped += 1
+            assert st.qp_iterations[-1] == 0 and sol.iterations == 0 and sol.status == "optimal"
+            assert sol.stage == "hard" and dg.backend_solves == before[3]
+            np.testing.assert_array_equal(sol.slack, np.zeros(6))
+        else:
+            solved += 1
+            assert st.qp_iterations[-1] == sol.iterations >= 1
+            if sol.stage == "hard":
+                assert sol.status == "optimal"
+                np.testing.assert_array_equal(sol.slack, np.zeros(6))
+    assert skipped > 0 and solved > 0 and st.qp_skipped == skipped and st.qp_solves == solved
+    assert dg.backend_solves > 1
