@@ -233,3 +233,33 @@ def test_each_step_is_counted_once_and_its_plan_is_the_one_it_reports(model, dyn
                 np.testing.assert_array_equal(sol.slack, np.zeros(6))
     assert skipped > 0 and solved > 0 and st.qp_skipped == skipped and st.qp_solves == solved
     assert dg.backend_solves > 1
+
+
+@pytest.mark.parametrize("scenario", ["paper", "limits"])
+def test_the_reference_terms_precomputed_in_chunks_give_the_run_of_one_chunk(model, dyn, scenario, monkeypatch):
+    """The engine precomputes the reference terms CHUNK steps at a time: with chunks of 7
+    steps (a new chunk every 7 steps, and the last ones past the reference's end, where its
+    last sample is held) the run is the run of one chunk, to the round-off that the products
+    over other chunks leave and the least-violation stages' tolerance carries on."""
+    ps = parameter_set("paper")
+    sc = get_scenario(scenario).with_duration(1.5)
+    logs = []
+    for chunk in (FixedModelMpc.CHUNK, 7):
+        monkeypatch.setattr(FixedModelMpc, "CHUNK", chunk)
+        ctrl = MpcController(dyn, ps.Ts, ps.mpc)
+        logs.append(ClosedLoop(model, ctrl, sc.trajectory(), sc.duration).run().tau_cmd)
+    np.testing.assert_allclose(logs[1], logs[0], rtol=0, atol=1e-6 * np.abs(logs[0]).max())
+
+
+def test_a_known_torque_is_refused_by_name(dyn):
+    """The fixed-model engine has no known-torque input: a step given one says what to
+    build instead."""
+    from irp6_mj.control.mpc.model import KnownTorque
+
+    ps = parameter_set("paper")
+    mpc = MpcController(dyn, ps.Ts, ps.mpc).mpc
+    mpc.set_reference(np.zeros((40, 6)))
+    with pytest.raises(
+        ValueError, match="the fixed-model engine takes no known torque: build the MPC with known_torque"
+    ):
+        mpc.step(0, np.zeros(6), np.zeros(6), KnownTorque(horizon=np.zeros((mpc.Np, 6)), previous=None))
