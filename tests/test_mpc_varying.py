@@ -18,8 +18,11 @@ from qp_cases import input_rows
 
 from irp6_mj.control import make_controller
 from irp6_mj.control.mpc import (
+    HARD_INFEASIBLE,
     INJECTED_FAILURE,
+    KnownTorque,
     MpcController,
+    Part,
     VaryingModelMpc,
     build_mpc,
     kernels,
@@ -270,6 +273,147 @@ def test_skipped_steps_are_counted_optimal_and_leave_no_row_in_play(dyn: MujocoD
     assert (mpc.stats.qp_skipped, mpc.stats.qp_solves) == (3, 0)
 
 
+def test_the_state_it_keeps_is_floats_whatever_it_is_given(dyn: MujocoDynamics) -> None:
+    """reset_state and step keep u(k-1), d and qd(k-1) as float arrays, their values those given."""
+    mpc = _engine(dyn)
+    mpc.set_reference(np.zeros((10, 6)))
+    mpc.reset_state(np.array([3, -2]), qd_prev=np.arange(6), d=np.array([1, 4]))
+    for got, want in ((mpc.u_prev, [3.0, -2.0]), (mpc.qd_prev, np.arange(6.0)), (mpc.d, [1.0, 4.0])):
+        assert got.dtype == np.float64
+        np.testing.assert_array_equal(got, want)
+    mpc.step(0, np.zeros(6), np.array([0, 0, 0, 1, 0, 0]))
+    assert mpc.qd_prev.dtype == np.float64 and mpc.u_prev.dtype == np.float64
+    np.testing.assert_array_equal(mpc.qd_prev, [0.0, 0.0, 0.0, 1.0, 0.0, 0.0])
+
+
+def test_step_qp_needs_a_step_since_the_last_reset(dyn: MujocoDynamics) -> None:
+    """step_qp() before any step, and again after reset_state, is refused by name; after a step it is that step's QP."""
+    mpc = _engine(dyn)
+    mpc.set_reference(np.zeros((10, 6)))
+    with pytest.raises(RuntimeError, match=r"^step_qp\(\) needs a step first: call step\(\)$"):
+        mpc.step_qp()
+    mpc.step(0, np.zeros(6), np.zeros(6))
+    assert mpc.step_qp().H.shape == (mpc.nU, mpc.nU)
+    mpc.reset_state(np.zeros(2))
+    with pytest.raises(RuntimeError, match=r"^step_qp\(\) needs a step first: call step\(\)$"):
+        mpc.step_qp()
+
+
+def test_a_hard_plan_reports_no_slack(dyn: MujocoDynamics) -> None:
+    """A plan that keeps every limit (skipped, working set or solved) reports a slack of zero for each of its joints."""
+    mpc = _engine(dyn)
+    q, qd, goal = _approach()
+    mpc.set_reference(np.tile(goal, (40, 1)))
+    tau = dyn.gravity(q)
+    mpc.reset_state(tau[J])
+    kinds = set()
+    for k in range(12):
+        skipped, backend = mpc.stats.qp_skipped, mpc.diagnostics.backend_solves
+        tau[J] = mpc.step(k, q, qd)
+        sol = mpc.last_solution
+        assert sol.stage == "hard"
+        assert isinstance(sol.slack, np.ndarray) and sol.slack.shape == (2,)
+        np.testing.assert_array_equal(sol.slack, 0.0)
+        kinds.add("skipped" if mpc.stats.qp_skipped > skipped else
+                  "working set" if mpc.diagnostics.backend_solves == backend else "solved")  # fmt: skip
+        q, qd = _plant(dyn, q, qd, tau)
+    rest = np.zeros(6)
+    mpc.set_reference(np.tile(rest, (10, 1)))
+    mpc.reset_state(dyn.gravity(rest)[J])
+    mpc.step(0, rest, np.zeros(6))
+    np.testing.assert_array_equal(mpc.last_solution.slack, np.zeros(2))
+    assert {"working set", "solved"} <= kinds, kinds
+
+
+def test_an_injected_failure_records_no_iteration(dyn: MujocoDynamics) -> None:
+    """A step failed on purpose counts as a fallback with 0 iterations of the solver."""
+    mpc = _engine(dyn)
+    mpc.set_reference(np.zeros((10, 6)))
+    mpc.inject = {0}
+    mpc.step(0, np.zeros(6), np.zeros(6))
+    assert mpc.last_status == INJECTED_FAILURE
+    assert mpc.stats.qp_iterations == [0] and mpc.stats.qp_fallbacks == 1
+
+
+def test_known_states_set_the_other_joints_of_the_predicted_model(dyn: MujocoDynamics) -> None:
+    """With ``"predicted"`` and a KnownTorque carrying states, the joints the MPC does not drive
+    enter each evaluation point at those states (the hybrid's predicted coupling), the driven
+    ones at the last plan's prediction, step 0 at the measured state."""
+    mpc = _engine(dyn, "predicted", known_torque=True)
+    q, qd = np.array([0.1, -0.4, 0.3, 0.2, -0.1, 0.0]), np.zeros(6)
+    mpc.set_reference(np.tile(q, (20, 1)))
+    mpc.reset_state(dyn.gravity(q)[J])
+    rng = np.random.default_rng(7)
+    zero = np.zeros((mpc.Np, 2))
+    mpc.step(0, q, qd, KnownTorque(previous=None, horizon=zero))
+    predicted = mpc.predicted_states  # (Np, 2, n): this step's k + r at row r
+    states = np.empty((mpc.Np, 2, 6))
+    states[:, 0] = q + rng.uniform(-0.5, 0.5, (mpc.Np, 6))
+    states[:, 1] = rng.uniform(-1.0, 1.0, (mpc.Np, 6))
+    mpc.step(1, q, qd, KnownTorque(previous=np.zeros(2), horizon=zero, states=states))
+    model = mpc.last_model
+    steps = model.starts
+    assert steps.size > 2 and steps[0] == 0
+    for i, s in enumerate(steps):
+        x = states[s].copy()
+        x[:, J] = predicted[s]
+        if s == 0:
+            x[0], x[1] = q, qd
+        M, b = dyn.mass_and_bias(x[0], x[1])
+        np.testing.assert_allclose(model.M_s[i], M[np.ix_(J, J)], rtol=1e-12, atol=1e-12, err_msg=f"point {i}")
+        np.testing.assert_allclose(model.bias_s[i], b[J], rtol=1e-12, atol=1e-12, err_msg=f"point {i}")
+
+
+@pytest.mark.parametrize("mode", ["current", "predicted"])
+def test_hard_output_rows_no_plan_keeps_say_why(dyn: MujocoDynamics, mode: str) -> None:
+    """Hard output rows (soft_limits = "hard") that no plan keeps fail the step, and its status says
+    why: "out of reach" for a joint outside its range whose next rows no increment can meet, the
+    solver's verdict for a joint inside that cannot stop in time."""
+    p = MpcParams(Np=8, Nu=3, psi=(1000.0, 1000.0), lam=(1e-4, 1e-4), T_ref=0.0, linearisation=mode,
+                  soft_limits="hard")  # fmt: skip
+    for where, want in (("outside", "out of reach"), ("inside", "infeasible or the solver failed")):
+        mpc = build_mpc(dyn, TS, p.validated(tuple(J), "mpc"), J)
+        q, qd = np.zeros(6), np.zeros(6)
+        q[3], qd[3] = (PAPER.q_max[3] + 0.1, 0.0) if where == "outside" else (PAPER.q_max[3] - 0.01, 6.0)
+        mpc.set_reference(np.tile(np.zeros(6), (20, 1)))
+        mpc.reset_state(dyn.gravity(q)[J])
+        mpc.step(0, q, qd)
+        assert mpc.stats.qp_fallbacks == 1 and mpc.last_solution is None
+        assert mpc.last_status == f"{HARD_INFEASIBLE} ({want})", (where, mpc.last_status)
+
+
+class _Concave:
+    """A term of one's own that makes the Hessian indefinite: -c I added to H."""
+
+    reads = ()
+
+    def __init__(self, c: float) -> None:
+        self.c = c
+
+    def part(self, pred):
+        return Part(H=-self.c * np.eye(pred.n * pred.Nu))
+
+
+def test_a_hessian_without_a_cholesky_factor_is_left_to_the_solver(dyn: MujocoDynamics) -> None:
+    """A step whose H has no Cholesky factor (here indefinite, through a term added to the
+    problem) is not planned on its stationary point: the solver decides, refuses it, and the
+    MPC falls back; the same problem with the term's sign turned is planned as usual."""
+    p = MpcParams(Np=8, Nu=3, psi=(1000.0, 1000.0), lam=(1e-4, 1e-4), T_ref=0.0, linearisation="current")
+    rest = np.array([0.0, 0.0, 0.0, 0.2, -0.1, 0.0])
+    for c, planned in ((1e9, False), (-1e9, True)):
+        mpc = build_mpc(dyn, TS, p.validated(tuple(J), "mpc"), J, problem=lambda pr, c=c: pr.with_term(_Concave(c)))
+        mpc.set_reference(np.tile(rest, (10, 1)))
+        mpc.reset_state(dyn.gravity(rest)[J])
+        mpc.step(0, rest, np.zeros(6))
+        H = mpc.step_qp().H
+        assert (np.linalg.eigvalsh(H).min() < 0.0) != planned
+        z0 = np.linalg.solve(H, -mpc.step_qp().f)
+        assert mpc.step_qp().violation(z0).max() == 0.0  # the stationary point meets every row
+        assert (mpc.last_solution is not None) == planned and mpc.stats.qp_fallbacks == (not planned), mpc.last_status
+        if planned:
+            np.testing.assert_allclose(mpc.last_solution.z, z0, rtol=0, atol=1e-12)
+
+
 # ----------------------------------------------------------------------------- after an injected failure
 def _inject_second_step(dyn: MujocoDynamics, mpc: VaryingModelMpc) -> list:
     """A skipped step at rest (the reference held), then an injected failure away from it."""
@@ -354,6 +498,7 @@ def test_penalty_steps_are_counted_kept_warm_and_their_multipliers_read_at_eithe
         assert mpc.stats.qp_solves == steps and mpc.stats.qp_fallbacks == 0
         assert mpc.diagnostics.backend_solves == steps and mpc.diagnostics.row_sets == 1
         ratios[side] = mpc.diagnostics.max_multiplier_ratio[0]
+        assert mpc.diagnostics.max_multiplier_ratio[1] == 0.0  # joint 5 stays inside: no multiplier of its own
     assert 0.0 < ratios["upper"] < 1.0 and 0.0 < ratios["lower"] < 1.0, ratios
 
 

@@ -30,7 +30,7 @@ PLAN_NEEDS_SOLVER = 2
 """:func:`plan_step`: neither; the QP goes to the solver (z0 holds the unconstrained optimum)."""
 PLAN_NOT_DEFINITE = 3
 """:func:`plan_step`: H is not positive definite to round-off (no factor, no z0); the QP goes
-to the solve path, which computes its own unconstrained optimum."""
+to the solver, which decides (DAQP refuses such an H, and the MPC falls back)."""
 
 
 @njit(cache=True)

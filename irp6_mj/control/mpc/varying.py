@@ -255,14 +255,11 @@ class VaryingModelMpc(LinearMpc):
             self._active[:] = False
             return SoftSolution(self._z.copy(), np.zeros(n), True, "optimal", 0, "hard", np.zeros(nrows))
         qp = self.step_qp()
-        z0 = self._z0.copy() if code == k.PLAN_NEEDS_SOLVER else np.linalg.solve(qp.H, -qp.f)
-        r = qp.rows(z0)
-        over, under = r - qp.upper, qp.lower - r
-        if max(over.max(), under.max()) <= 0.0:
-            self.stats.qp_skipped += 1
-            self._working, self._hard = None, True
-            self._active[:] = False
-            return SoftSolution(z0, np.zeros(n), True, "optimal", 0, "hard", np.zeros(nrows))
+        if code == k.PLAN_NEEDS_SOLVER:  # the unconstrained optimum z0 breaks a row: those rows are in play
+            r = qp.rows(self._z0)
+            over, under = r - qp.upper, qp.lower - r
+        else:  # PLAN_NOT_DEFINITE: no Cholesky factor of H, so no optimum to trust; the solver decides
+            over = under = np.full(qp.lower.size, -np.inf)
         self.stats.qp_solves += 1
         sol = self._solve_hard_or_least(qp, over, under)
         self._hard = sol.ok and sol.stage == "hard"
