@@ -414,6 +414,41 @@ def test_a_hessian_without_a_cholesky_factor_is_left_to_the_solver(dyn: MujocoDy
             np.testing.assert_allclose(mpc.last_solution.z, z0, rtol=0, atol=1e-12)
 
 
+def test_a_working_set_a_few_rows_off_is_repaired_without_the_solver(model) -> None:
+    """On ``limits`` with the current linearisation, a step whose last working set fails the
+    KKT conditions of its new QP is planned without the backend where a few rows added or
+    dropped give the optimum (:func:`~irp6_mj.control.mpc.active_set.repair_working_set`),
+    and each such plan is the cold solve's."""
+    params = with_overrides(parameter_set("paper"), {"mpc.linearisation": "current"})
+    ctrl = make_controller("mpc", MujocoDynamics(model, validate=False), params)
+    loop = ClosedLoop(model, ctrl, get_scenario("limits").trajectory(), 1.0)
+    loop.step(1)
+    repaired, prev = 0, None
+    while not loop.done:
+        sol = ctrl.mpc.last_solution
+        if sol is not None and sol.stage == "hard":
+            rows = np.flatnonzero(sol.lam)
+            prev = (rows, np.sign(sol.lam[rows]))
+        else:
+            prev = None
+        solves, backend = ctrl.stats.qp_solves, ctrl.diagnostics.backend_solves
+        loop.step(1)
+        mpc = ctrl.mpc
+        if prev is None or ctrl.stats.qp_solves != solves + 1 or ctrl.diagnostics.backend_solves != backend:
+            continue  # skipped, or the backend solved it
+        qp = mpc.step_qp()
+        if prev[0].size:
+            z, mu = _working_set_kkt(qp, *prev)
+            viol = qp.violation(z).max()
+            if viol <= 3 * PRIMAL_TOL and np.all(mu * prev[1] >= -DUAL_TOL):
+                continue  # the last working set itself (or too close to call)
+        repaired += 1
+        ref = solve_exact(qp, relax=mpc.last_relaxation)
+        assert ref.ok and ref.stage == "hard" == mpc.last_solution.stage
+        np.testing.assert_allclose(mpc.last_solution.z, ref.z, atol=1e-6, rtol=0, err_msg=f"step {loop.k - 1}")
+    assert repaired >= 5, repaired
+
+
 # ----------------------------------------------------------------------------- after an injected failure
 def _inject_second_step(dyn: MujocoDynamics, mpc: VaryingModelMpc) -> list:
     """A skipped step at rest (the reference held), then an injected failure away from it."""
