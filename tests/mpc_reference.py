@@ -242,3 +242,14 @@ def check_steps_at_slack_cost(dyn, mpc, state, steps: int = 3, Ts: float = 0.01)
         qdd = np.linalg.solve(M, tau - b)
         q, qd = q + Ts * qd + 0.5 * Ts**2 * qdd, qd + Ts * qdd
     return stages
+
+
+def working_set_kkt(qp, rows: np.ndarray, sides: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The equality-constrained optimum on ``rows`` at their sides' bounds (KKT system): (z, mu)."""
+    nU = qp.H.shape[0]
+    C = np.vstack([np.eye(nU), qp.A])[rows]
+    b = np.where(sides > 0, qp.upper[rows], qp.lower[rows])
+    m = rows.size
+    K = np.block([[qp.H, C.T], [C, np.zeros((m, m))]])
+    x = np.linalg.solve(K, np.concatenate([-qp.f, b]))
+    return x[:nU], x[nU:]

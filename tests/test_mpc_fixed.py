@@ -6,7 +6,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from mpc_reference import SLACK_COST, check_steps_at_slack_cost, moving_out
+from mpc_reference import SLACK_COST, check_steps_at_slack_cost, moving_out, working_set_kkt
 
 from irp6_mj.control import make_controller
 from irp6_mj.control.mpc import (
@@ -260,6 +260,165 @@ def test_a_known_torque_is_refused_by_name(dyn):
     mpc = MpcController(dyn, ps.Ts, ps.mpc).mpc
     mpc.set_reference(np.zeros((40, 6)))
     with pytest.raises(
-        ValueError, match="the fixed-model engine takes no known torque: build the MPC with known_torque"
+        ValueError, match=r"^the fixed-model engine takes no known torque: build the MPC with known_torque=True$"
     ):
         mpc.step(0, np.zeros(6), np.zeros(6), KnownTorque(horizon=np.zeros((mpc.Np, 6)), previous=None))
+
+
+J, TS = [3, 4], 0.01  # wrist joints 4-5
+
+
+def _wrist(dyn, known_torque: bool = False, problem=None, joints=J, **kw):
+    """An MPC on ``joints`` (Np = 8, Nu = 3) with the fixed model: the fixed-model engine, or
+    with ``known_torque`` the time-varying engine running the same model."""
+    from irp6_mj.control.mpc import build_mpc
+    from irp6_mj.control.params import MpcParams
+
+    n = len(joints)
+    args = dict(Np=8, Nu=3, psi=(1000.0,) * n, lam=(1e-4,) * n, T_ref=0.0, linearisation="initial")
+    p = MpcParams(**{**args, **kw})
+    return build_mpc(dyn, TS, p.validated(tuple(joints), "mpc"), joints, known_torque=known_torque, problem=problem)
+
+
+def _plant(dyn, q, qd, tau):
+    M, b = dyn.mass_and_bias(q, qd)
+    qdd = np.linalg.solve(M, tau - b)
+    return q + TS * qd + 0.5 * TS**2 * qdd, qd + TS * qdd
+
+
+def test_reset_state_takes_the_disturbance_estimate_it_is_given(dyn):
+    """reset_state(u, d=d) starts from the estimate d; without d, from rest under u (d = b0 - u... as G - u)."""
+    mpc = _wrist(dyn)
+    mpc.reset_state(np.array([5.0, -3.0]), d=np.array([1.5, -2.5]))
+    np.testing.assert_array_equal(mpc.d, [1.5, -2.5])
+    mpc.reset_state(np.array([5.0, -3.0]))
+    b0 = dyn.mass_and_bias(np.zeros(6), np.zeros(6))[1][J]
+    np.testing.assert_allclose(mpc.d, b0 - [5.0, -3.0], rtol=0, atol=1e-12)
+
+
+def test_a_reference_longer_than_a_chunk_and_steps_past_its_end(dyn):
+    """Steps anywhere on a reference longer than CHUNK, and past its end (its last sample
+    held), plan as the time-varying engine does on the same fixed model: the chunk holding
+    the step is loaded wherever the run jumps to, and the last sample is the last one (T_ref
+    > 0, so that the reference filter reads the window's first sample q_d(k))."""
+    T = FixedModelMpc.CHUNK + 76
+    t = np.arange(T) * TS
+    ref = np.zeros((T, 6))
+    ref[:, 3], ref[:, 4] = 0.3 * np.sin(0.7 * t), -0.2
+    ref[-1, 4] = -0.1  # the last two samples differ
+    fixed, varying = _wrist(dyn, T_ref=0.05), _wrist(dyn, known_torque=True, T_ref=0.05)
+    assert isinstance(fixed, FixedModelMpc) and isinstance(varying, VaryingModelMpc)
+    for mpc in (fixed, varying):
+        mpc.set_reference(ref)
+        mpc.reset_state(np.zeros(2))
+    q, qd = np.zeros(6), np.zeros(6)
+    for k in (0, 1, T - 30, T - 29, 5, T + 40, T - 2, T - 1, T, T + 41, FixedModelMpc.CHUNK, T + 3):
+        q[3], q[4], qd[3] = 0.3 * np.sin(0.7 * k * TS), -0.2, 0.1
+        u = fixed.step(k, q, qd)
+        np.testing.assert_allclose(u, varying.step(k, q, qd), rtol=1e-9, atol=1e-9, err_msg=f"step {k}")
+
+
+@pytest.mark.parametrize("side", ["upper", "lower"])
+def test_a_working_set_that_still_holds_is_planned_without_the_backend(dyn, side):
+    """Approaching either limit, a step whose last plan's active rows still meet the KKT
+    conditions of its QP is planned from them, without the backend (the working set of
+    active_set), and every step's plan is the cold solve's."""
+    from irp6_mj.control.mpc.soft_limits import PRIMAL_TOL
+    from irp6_mj.control.mpc.stages import DUAL_TOL
+    from irp6_mj.model.params import PAPER
+
+    mpc = _wrist(dyn, reference="desired")
+    q, qd, goal = np.zeros(6), np.zeros(6), np.zeros(6)
+    if side == "upper":
+        q[3], qd[3], goal[3] = PAPER.q_max[3] - 0.05, 1.0, PAPER.q_max[3] + 0.5
+    else:
+        q[3], qd[3], goal[3] = PAPER.q_min[3] + 0.05, -1.0, PAPER.q_min[3] - 0.5
+    mpc.set_reference(np.tile(goal, (40, 1)))
+    tau = dyn.gravity(q)
+    mpc.reset_state(tau[J])
+    prev, kept = None, 0
+    for k in range(25):
+        backend = mpc.diagnostics.backend_solves
+        tau[J] = mpc.step(k, q, qd)
+        qp, sol = mpc.step_qp(), mpc.last_solution
+        assert sol is not None and sol.stage == "hard", mpc.last_status
+        np.testing.assert_allclose(sol.z, solve_exact(qp).z, atol=1e-6, rtol=0, err_msg=f"step {k}")
+        if prev is not None and prev[0].size:
+            z, mu = working_set_kkt(qp, *prev)
+            viol = qp.violation(z).max()
+            if viol <= PRIMAL_TOL / 3 and np.all(mu * prev[1] >= DUAL_TOL):
+                assert mpc.diagnostics.backend_solves == backend, f"step {k}"
+                kept += 1
+        rows = np.flatnonzero(sol.lam)
+        prev = (rows, np.sign(sol.lam[rows]))
+        q, qd = _plant(dyn, q, qd, tau)
+    assert kept >= 3, kept
+
+
+def test_a_step_with_every_side_in_play_is_solved_on_every_row(dyn):
+    """One joint, its range a band of 40 mrad, a reference that swings above and below it
+    within the horizon (the increments' cost low enough for the plan to follow it): the unconstrained optimum breaks both sides, so the first row set
+    holds every output row, and its solution is the plan (the cold solve's)."""
+    from irp6_mj.control.mpc import OutputBounds
+
+    band = (np.array([-0.02]), np.array([0.02]))
+    mpc = _wrist(dyn, joints=[3], reference="desired", lam=(1e-8,), problem=lambda pr: pr.with_term(OutputBounds(*band)))
+    assert isinstance(mpc, FixedModelMpc)
+    swing = 0.1 * np.sin(np.arange(40) * 2 * np.pi / 8)
+    ref = np.zeros((40, 6))
+    ref[:, 3] = swing
+    mpc.set_reference(ref)
+    mpc.reset_state(dyn.gravity(np.zeros(6))[[3]])
+    mpc.step(0, np.zeros(6), np.zeros(6))
+    qp, sol = mpc.step_qp(), mpc.last_solution
+    z0 = np.linalg.solve(qp.H, -qp.f)
+    y0 = (qp.A @ z0)[mpc.nU :]  # the output rows at z0
+    assert (y0 > qp.upper[2 * mpc.nU :]).any() and (y0 < qp.lower[2 * mpc.nU :]).any()  # both sides broken
+    assert sol is not None and sol.stage == "hard" and mpc.diagnostics.backend_solves == 1
+    np.testing.assert_allclose(sol.z, solve_exact(qp).z, atol=1e-8, rtol=0)
+    assert np.isfinite(sol.lam).all() and np.count_nonzero(sol.lam[2 * mpc.nU :]) > 0
+
+
+def test_row_set_qps_are_set_up_once_and_kept(model, dyn):
+    """The row-set QPs a run sets up are kept: a second run of the same controller on the
+    same case sets up none and plans the same."""
+    ps = parameter_set("paper")
+    sc = get_scenario("limits").with_duration(1.0)
+    ctrl = MpcController(dyn, ps.Ts, ps.mpc)
+    counts, logs = [], []
+    for _ in range(2):
+        logs.append(ClosedLoop(model, ctrl, sc.trajectory(), sc.duration).run().tau_cmd)
+        counts.append(ctrl.diagnostics.row_sets)
+    assert counts[0] >= 2 and counts[1] == 0, counts
+    np.testing.assert_allclose(logs[1], logs[0], rtol=0, atol=1e-6 * np.abs(logs[0]).max())
+
+
+@pytest.mark.parametrize("scenario", ["paper", "limits"])
+def test_every_backend_call_is_counted_with_its_iterations(model, dyn, scenario, monkeypatch):
+    """Each step's diagnostics count every backend call it made (row sets, relaxed and
+    least-violation stages), and a step that called the backend reports the sum of their
+    iterations (``paper`` starts outside Table 1: relaxed steps; ``limits`` meets its limits)."""
+    calls = []
+    solve = DaqpBackend.solve
+
+    def counted(self, f, lower, upper):
+        sol = solve(self, f, lower, upper)
+        calls.append(sol.iterations)
+        return sol
+
+    monkeypatch.setattr(DaqpBackend, "solve", counted)
+    ps = parameter_set("paper")
+    ctrl = MpcController(dyn, ps.Ts, ps.mpc)
+    assert isinstance(ctrl.mpc, FixedModelMpc)
+    loop = ClosedLoop(model, ctrl, get_scenario(scenario).trajectory(), 1.0)
+    called = 0
+    while not loop.done:
+        calls.clear()
+        backend, reported = ctrl.diagnostics.backend_solves, len(ctrl.stats.qp_iterations)
+        loop.step(1)
+        assert ctrl.diagnostics.backend_solves - backend == len(calls), f"step {loop.k - 1}"
+        if calls:
+            called += 1
+            assert len(ctrl.stats.qp_iterations) == reported + 1
+            assert ctrl.stats.qp_iterations[-1] == sum(calls), f"step {loop.k - 1}"
+    assert called >= 5, called

@@ -13,6 +13,7 @@ from mpc_reference import (
     moving_out,
     record_steps,
     step_qp_by_hand,
+    working_set_kkt,
 )
 from qp_cases import input_rows
 
@@ -28,7 +29,6 @@ from irp6_mj.control.mpc import (
     kernels,
     solve_exact,
 )
-from irp6_mj.control.mpc.condensed import CondensedQp
 from irp6_mj.control.mpc.model import SegmentedHorizon
 from irp6_mj.control.mpc.soft_limits import PRIMAL_TOL, StageSolvers, solve_relaxed
 from irp6_mj.control.mpc.varying import DUAL_TOL
@@ -187,17 +187,6 @@ def _plant(dyn: MujocoDynamics, q: np.ndarray, qd: np.ndarray, tau: np.ndarray) 
     return q + TS * qd + 0.5 * TS**2 * qdd, qd + TS * qdd
 
 
-def _working_set_kkt(qp: CondensedQp, rows: np.ndarray, sides: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """The equality-constrained optimum on ``rows`` at their sides' bounds (KKT system): (z, mu)."""
-    nU = qp.H.shape[0]
-    C = np.vstack([np.eye(nU), qp.A])[rows]
-    b = np.where(sides > 0, qp.upper[rows], qp.lower[rows])
-    m = rows.size
-    K = np.block([[qp.H, C.T], [C, np.zeros((m, m))]])
-    x = np.linalg.solve(K, np.concatenate([-qp.f, b]))
-    return x[:nU], x[nU:]
-
-
 # ----------------------------------------------------------------------------- the engine's paths
 def test_a_freshly_built_engine_steps_from_zero_input(dyn: MujocoDynamics) -> None:
     """A freshly built engine (no reset_state) plans from u(k-1) = 0: the cold solve of its step's QP."""
@@ -227,7 +216,7 @@ def test_working_set_steps_are_the_optimum_and_counted_as_solves(dyn: MujocoDyna
         qp, sol = mpc.step_qp(), mpc.last_solution
         expected = False
         if prev is not None and prev[0].size:
-            z, mu = _working_set_kkt(qp, *prev)
+            z, mu = working_set_kkt(qp, *prev)
             viol = qp.violation(z).max()
             assert not PRIMAL_TOL / 3 < viol < 3 * PRIMAL_TOL, f"step {k}: too close to call"
             expected = viol <= PRIMAL_TOL and bool(np.all(mu * prev[1] >= -DUAL_TOL))
@@ -438,7 +427,7 @@ def test_a_working_set_a_few_rows_off_is_repaired_without_the_solver(model) -> N
             continue  # skipped, or the backend solved it
         qp = mpc.step_qp()
         if prev[0].size:
-            z, mu = _working_set_kkt(qp, *prev)
+            z, mu = working_set_kkt(qp, *prev)
             viol = qp.violation(z).max()
             if viol <= 3 * PRIMAL_TOL and np.all(mu * prev[1] >= -DUAL_TOL):
                 continue  # the last working set itself (or too close to call)
