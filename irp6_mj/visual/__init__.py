@@ -1,6 +1,7 @@
 """Pictures of runs: OpenGL set-up (:mod:`~irp6_mj.visual.gl`), the arm's joints and ranges
 read from its model (:mod:`~irp6_mj.visual.joints`), the camera fitted to the links' swept
-volume (:mod:`~irp6_mj.visual.camera`), the overlay with its per-joint gauges
+volume (:mod:`~irp6_mj.visual.camera`; the spheres that cover the links:
+:mod:`~irp6_mj.visual.spheres`), the overlay with its per-joint gauges
 (:mod:`~irp6_mj.visual.overlay`, :mod:`~irp6_mj.visual.gauges`), the frame renderer with
 its ghost of q_d (:mod:`~irp6_mj.visual.renderer`), frames of a stepped simulation
 (:mod:`~irp6_mj.visual.recording`), mp4 encoding (:mod:`~irp6_mj.visual.mp4`), videos of
