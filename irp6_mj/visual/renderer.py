@@ -3,17 +3,18 @@ joints outside their range tinted red, and the overlay (header and per-joint gau
 
 The ghost is drawn in a second pass: the arm's moving geoms placed at q_d (only those
 whose placement differs from the actual one) are rendered alone, opaque and lit, and
-blended over the first image with :data:`GHOST_ALPHA`. It shows "through" the arm
-(X-ray style), so a ghost that nearly coincides with a link tints it evenly instead of
-z-fighting with it, and a ghost hidden behind the arm is still seen. Both passes share one
-OpenGL context (making one costs more than a pass).
+blended over the first image with :data:`~irp6_mj.visual.ghost.GHOST_ALPHA`. It shows
+"through" the arm (X-ray style), so a ghost that nearly coincides with a link tints it
+evenly instead of z-fighting with it, and a ghost hidden behind the arm is still seen. Both
+passes share one OpenGL context (making one costs more than a pass).
 Under the overlay's opaque bands nothing is rendered: a frame with the overlay renders the
 window between them alone (:func:`window_frustum`), a third fewer pixels.
 The arm's joints (n, names and ranges) come from the run's limits, or the model
 (:class:`~irp6_mj.visual.joints.ArmJoints`).
 
 The OpenGL context comes from :func:`irp6_mj.visual.gl.make_renderer`, the camera from
-:mod:`irp6_mj.visual.camera` and the text from :mod:`irp6_mj.visual.overlay`.
+:mod:`irp6_mj.visual.camera`, the ghost's and the tint's colours, tolerances and blend from
+:mod:`irp6_mj.visual.ghost` and the text from :mod:`irp6_mj.visual.overlay`.
 """
 
 from __future__ import annotations
@@ -23,57 +24,13 @@ import numpy as np
 
 from irp6_mj.errors import ParameterError
 from irp6_mj.visual.camera import CameraSpec, fit_camera
+from irp6_mj.visual.ghost import GHOST_RGB, LIMIT_RGBA, blend_ghost, ghost_differs, joint_geoms
 from irp6_mj.visual.gl import make_renderer
 from irp6_mj.visual.joints import ArmJoints
 from irp6_mj.visual.overlay import draw_overlay, frame_text, joint_status, overlay_layout
 
-GHOST_RGB = (0.35, 0.8, 1.0)
-"""Colour of the desired-pose ghost."""
-GHOST_ALPHA = 0.45
-"""Opacity of the ghost composited over the rendered arm [-]."""
-GHOST_RGBA = (*GHOST_RGB, GHOST_ALPHA)
-"""Ghost colour and opacity as one RGBA tuple (for drawing a ghost in other scenes)."""
-LIMIT_RGBA = (0.95, 0.08, 0.05, 1.0)
-"""Tint of the links whose joint is outside its range."""
 BAND_RGB = (58, 60, 66)
 """Colour of the overlay's bands before they are dimmed (nothing is rendered under them)."""
-GHOST_POS_TOL = 2e-3
-"""Ghost copies are drawn for geoms whose desired position differs by more [m] ..."""
-GHOST_ROT_TOL = 5e-3
-"""... or whose desired rotation matrix differs by more in any entry [-] (about 0.3 deg)."""
-
-
-def blend_ghost(img: np.ndarray, ghost: np.ndarray, alpha: float = GHOST_ALPHA) -> np.ndarray:
-    """Blend the non-black pixels of ``ghost`` over ``img`` with opacity ``alpha`` [-].
-
-    Only the bounding box of the ghost's pixels is touched, so a small ghost costs little.
-
-    Args:
-        img: RGB image (H, W, 3), uint8.
-        ghost: RGB image of the same size, black (0, 0, 0) where there is no ghost.
-        alpha: opacity of the ghost.
-
-    Returns:
-        A new image.
-    """
-    mask = (ghost[..., 0] | ghost[..., 1] | ghost[..., 2]) > 0
-    out = img.copy()
-    rows, cols = np.flatnonzero(mask.any(axis=1)), np.flatnonzero(mask.any(axis=0))
-    if rows.size == 0:
-        return out
-    box = (slice(rows[0], rows[-1] + 1), slice(cols[0], cols[-1] + 1))
-    m, o, g = mask[box], out[box], ghost[box]
-    o[m] = (o[m] * (1 - alpha) + g[m] * alpha).astype(np.uint8)
-    return out
-
-
-def ghost_differs(data: mujoco.MjData, ghost_data: mujoco.MjData, geom: int) -> bool:
-    """Whether geom ``geom`` sits elsewhere at the ghost's pose than at the actual one (beyond
-    :data:`GHOST_POS_TOL` or :data:`GHOST_ROT_TOL`; kinematics done in both)."""
-    return bool(
-        np.linalg.norm(ghost_data.geom_xpos[geom] - data.geom_xpos[geom]) >= GHOST_POS_TOL
-        or np.max(np.abs(ghost_data.geom_xmat[geom] - data.geom_xmat[geom])) >= GHOST_ROT_TOL
-    )
 
 
 def window_frustum(scene: mujoco.MjvScene, rows: tuple[int, int], height: int) -> None:
@@ -86,22 +43,6 @@ def window_frustum(scene: mujoco.MjvScene, rows: tuple[int, int], height: int) -
         top, bottom = float(cam.frustum_top), float(cam.frustum_bottom)
         cam.frustum_top = top - (top - bottom) * r0 / height
         cam.frustum_bottom = top - (top - bottom) * r1 / height
-
-
-def joint_geoms(model: mujoco.MjModel, names: tuple[str, ...] | None = None) -> np.ndarray:
-    """Per geom, the index of the joint that moves its body directly, or -1 (the geoms tinted
-    when that joint is off its range): the index in ``names`` (a run's joints, matched to
-    the model's by name, in order where the model leaves some unnamed), default in
-    :class:`~irp6_mj.visual.joints.ArmJoints` order."""
-    kinds = (int(mujoco.mjtJoint.mjJNT_HINGE), int(mujoco.mjtJoint.mjJNT_SLIDE))
-    ids = [j for j in range(model.njnt) if int(model.jnt_type[j]) in kinds]
-    if names is not None:
-        index = {name: k for k, name in enumerate(names)}
-        pairs = [(index[model.joint(j).name], j) for j in ids if model.joint(j).name in index]
-    if names is None or (len(pairs) < len(names) and len(ids) == len(names)):  # unnamed joints: in order
-        pairs = list(enumerate(ids))
-    body_joint = {int(model.jnt_bodyid[j]): k for k, j in reversed(pairs)}
-    return np.array([body_joint.get(int(model.geom_bodyid[g]), -1) for g in range(model.ngeom)], int)
 
 
 class FrameRenderer:
@@ -275,8 +216,8 @@ class FrameRenderer:
 
         The ghost context's scene is filled at q_d and compacted in place into the ghost
         copies. A geom whose desired placement matches its actual one (within
-        :data:`GHOST_POS_TOL`, :data:`GHOST_ROT_TOL`) gets no copy, so the ghost appears
-        only where the poses differ.
+        :data:`~irp6_mj.visual.ghost.GHOST_POS_TOL`, :data:`~irp6_mj.visual.ghost.GHOST_ROT_TOL`)
+        gets no copy, so the ghost appears only where the poses differ.
         """
         m, d, gd = self.model, self.data, self.ghost_data
         gd.qpos[:] = q_d

@@ -18,9 +18,9 @@ import threading
 import mujoco
 import numpy as np
 
+from irp6_mj.visual.ghost import GHOST_RGB, GHOST_RGBA, LIMIT_RGBA, ghost_differs, joint_geoms
 from irp6_mj.visual.joints import ArmJoints
 from irp6_mj.visual.overlay import frame_text, joint_status, overlay_card
-from irp6_mj.visual.renderer import GHOST_RGB, GHOST_RGBA, LIMIT_RGBA, ghost_differs, joint_geoms
 
 CARD_WIDTH, CARD_HEIGHT = 480, 360
 """Frame size [px] whose overlay the viewer shows (the videos' default panel)."""
