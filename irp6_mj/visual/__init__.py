@@ -6,7 +6,8 @@ volume (:mod:`~irp6_mj.visual.camera`; the spheres that cover the links:
 its ghost of q_d (:mod:`~irp6_mj.visual.renderer`; the ghost's and the red tint's look:
 :mod:`~irp6_mj.visual.ghost`), frames of a stepped simulation
 (:mod:`~irp6_mj.visual.recording`), mp4 encoding (:mod:`~irp6_mj.visual.mp4`), videos of
-runs (:mod:`~irp6_mj.visual.video`), the paper's figures (:mod:`~irp6_mj.visual.plots`) and
-MuJoCo's interactive viewer with the same ghost, tint and overlay
-(:mod:`~irp6_mj.visual.viewer`, :mod:`~irp6_mj.visual.viewer_scene`).
+runs (:mod:`~irp6_mj.visual.video`; their frames: :mod:`~irp6_mj.visual.clip`), the
+paper's figures (:mod:`~irp6_mj.visual.plots`) and MuJoCo's interactive viewer with the
+same ghost, tint and overlay (:mod:`~irp6_mj.visual.viewer`,
+:mod:`~irp6_mj.visual.viewer_scene`).
 """

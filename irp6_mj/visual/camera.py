@@ -5,7 +5,7 @@ elevation whose distance and look-at point keep every moving link of every pose 
 links' swept volume, actual and desired) in frame, so the arm is as large as the motion
 allows; the fixed pedestal may be cropped. The overlay's header and footer bands
 (:func:`irp6_mj.visual.overlay.overlay_layout`) are kept free of the arm. The videos fit
-one camera to every run of a scenario (:func:`irp6_mj.visual.video.scenario_camera`), so
+one camera to every run of a scenario (:func:`irp6_mj.visual.clip.scenario_camera`), so
 all of them share it; the camera is never placed below the floor.
 :func:`camera_record` describes a camera as plain data.
 The spheres that cover the links come from :mod:`irp6_mj.visual.spheres`.

@@ -20,9 +20,9 @@ import numpy as np
 from irp6_mj.errors import ParameterError
 from irp6_mj.simulation.stepping import Simulation
 from irp6_mj.visual.camera import CameraSpec
+from irp6_mj.visual.clip import display_name
 from irp6_mj.visual.joints import ArmJoints
 from irp6_mj.visual.renderer import FrameRenderer
-from irp6_mj.visual.video import display_name
 
 FRAME_WIDTH = 320
 """Default width of :meth:`FrameRecorder.render` frames [px]."""

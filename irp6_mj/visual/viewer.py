@@ -33,8 +33,8 @@ import numpy as np
 from irp6_mj.errors import Irp6Error, ParameterError
 from irp6_mj.simulation.stepping import Simulation
 from irp6_mj.visual.camera import fit_camera
+from irp6_mj.visual.clip import display_name
 from irp6_mj.visual.joints import ArmJoints
-from irp6_mj.visual.video import display_name
 from irp6_mj.visual.viewer_scene import STEP_S, KeyControls, ViewerGhost, ViewerTint, viewer_card
 
 VIEWER_START_TIMEOUT = 20.0
