@@ -12,7 +12,8 @@ from typing import Any
 from irp6_mj.cli.common import add_scenario_options, scenario_from_args
 from irp6_mj.cli.params import add_params_options, add_robot_option, params_from_args, robot_from_args
 from irp6_mj.simulation.stepping import Simulation
-from irp6_mj.visual.viewer import DisplayUnavailable, display_problem, run_viewer
+from irp6_mj.visual.viewer import run_viewer
+from irp6_mj.visual.viewer_window import DisplayUnavailable, display_problem
 
 
 def main(args: argparse.Namespace) -> int:

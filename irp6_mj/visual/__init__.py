@@ -9,5 +9,5 @@ its ghost of q_d (:mod:`~irp6_mj.visual.renderer`; the ghost's and the red tint'
 runs (:mod:`~irp6_mj.visual.video`; their frames: :mod:`~irp6_mj.visual.clip`), the
 paper's figures (:mod:`~irp6_mj.visual.plots`) and MuJoCo's interactive viewer with the
 same ghost, tint and overlay (:mod:`~irp6_mj.visual.viewer`,
-:mod:`~irp6_mj.visual.viewer_scene`).
+:mod:`~irp6_mj.visual.viewer_scene`, its window :mod:`~irp6_mj.visual.viewer_window`).
 """
