@@ -11,16 +11,12 @@ from irp6_mj.studies.acceptance import acceptance_cells, acceptance_grid, accept
 from irp6_mj.studies.beyond import (
     SWEEP_SOFT_LIMITS,
     VARIANTS,
-    beyond_markdown,
     judged_joints,
-    plot_pressure,
-    robustness_table,
     soft_limit_forms,
     sweep_row,
-    sweep_table,
     variant_params,
-    worst,
 )
+from irp6_mj.studies.beyond_output import beyond_markdown, plot_pressure, robustness_table, sweep_table, worst
 
 
 def _metrics(rms, after, fallbacks=0):

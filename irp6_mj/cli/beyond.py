@@ -12,7 +12,8 @@ def main(args: argparse.Namespace) -> int:
     from irp6_mj.io import write_json, write_text
 
     with output_folder(args.out, command="irp6 beyond") as tmp:
-        from irp6_mj.studies.beyond import beyond_markdown, plot_pressure, run_beyond
+        from irp6_mj.studies.beyond import run_beyond
+        from irp6_mj.studies.beyond_output import beyond_markdown, plot_pressure
 
         data = run_beyond(quick=args.quick)
         plot_pressure(data, tmp / "beyond.png")

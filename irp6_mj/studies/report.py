@@ -93,7 +93,8 @@ def _reproduce(runs_dir: Path | None, progress: Callable[[str], None] | None, se
     from irp6_mj.simulation.scenarios import get_scenario
     from irp6_mj.studies.acceptance import acceptance_ensemble, acceptance_grid
     from irp6_mj.studies.bench.machine import blas_info
-    from irp6_mj.studies.beyond import plot_pressure, pressure_sweep, run_beyond
+    from irp6_mj.studies.beyond import pressure_sweep, run_beyond
+    from irp6_mj.studies.beyond_output import plot_pressure
     from irp6_mj.studies.ensemble import ENSEMBLE_SEEDS, ensemble
     from irp6_mj.studies.reference_choice import reference_runs
 

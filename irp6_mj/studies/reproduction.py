@@ -119,7 +119,7 @@ def _markdown_of(data: dict[str, Any]) -> str:
     from irp6_mj.model.params import PAPER
     from irp6_mj.simulation.scenarios import get_scenario
     from irp6_mj.studies.acceptance import acceptance_markdown
-    from irp6_mj.studies.beyond import beyond_markdown
+    from irp6_mj.studies.beyond_output import beyond_markdown
     from irp6_mj.studies.reference_choice import reference_markdown
 
     results, runs_dir = data["results"], data["runs_dir"]
