@@ -10,7 +10,8 @@ from typing import Any
 from irp6_mj.cli.common import positive_int
 from irp6_mj.studies.bench.arm import arm_lines
 from irp6_mj.studies.bench.measure import run_bench
-from irp6_mj.studies.bench.report import bench_table, machine_line, performance_markdown
+from irp6_mj.studies.bench.performance import machine_line, performance_markdown
+from irp6_mj.studies.bench.report import bench_table
 
 EXIT_TARGETS_MISSED = 1
 """Exit status of a full bench whose measurements miss a target (the JSON is written)."""

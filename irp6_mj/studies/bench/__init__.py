@@ -54,20 +54,21 @@ The package, one concept per module:
   quadprog, OSQP, Clarabel, ProxQP and PIQP timed on them (those installed);
 * :mod:`~irp6_mj.studies.bench.targets`: :data:`TARGETS` (ratios to those, and the 1 ms
   deadline), :func:`target_ratios` and :func:`evaluate_targets`;
-* :mod:`~irp6_mj.studies.bench.report`: the markdown table and the README section.
+* :mod:`~irp6_mj.studies.bench.report`: the markdown tables;
+* :mod:`~irp6_mj.studies.bench.performance`: the README section.
 """
 
 from __future__ import annotations
 
 from irp6_mj.studies.bench.machine import blas_info, limit_blas_threads, machine_info
 from irp6_mj.studies.bench.measure import run_bench
-from irp6_mj.studies.bench.report import (
+from irp6_mj.studies.bench.performance import (
     PAPER_CLAIMED_SAVING,
     PAPER_EXECUTION_TIME_S,
-    bench_table,
     machine_line,
     performance_markdown,
 )
+from irp6_mj.studies.bench.report import bench_table
 from irp6_mj.studies.bench.settings import BENCH_CONTROLLERS, FULL, QUICK, RENDER_SIZE, SCENARIO
 from irp6_mj.studies.bench.targets import TARGETS, evaluate_targets, target_ratios
 from irp6_mj.studies.bench.timing import time_qp_solves
