@@ -5,7 +5,8 @@ plant, the controller runs every Ts with a zero-order hold) and adds what a note
 a viewer needs between steps: the current and desired state, the last torque, the log
 so far, parameter changes validated exactly as at construction, and a controller swap
 that continues the run. Off-screen frames of a simulation come from
-:class:`irp6_mj.visual.recording.FrameRecorder`.
+:class:`irp6_mj.visual.recording.FrameRecorder`; the read-outs (state, desired state,
+torques, snapshot) are :class:`~irp6_mj.simulation.readouts.SimulationReadouts`'.
 
 Example::
 
@@ -34,7 +35,6 @@ from irp6_mj.control import CONTROLLERS, Controller, QpController, make_controll
 from irp6_mj.control.base import JointPdController
 from irp6_mj.control.overrides import with_overrides
 from irp6_mj.control.params import ControllerSet
-from irp6_mj.control.reference import TrajectoryPoint
 from irp6_mj.errors import ParameterError
 from irp6_mj.model.dynamics import MujocoDynamics
 from irp6_mj.model.mjcf import load_model
@@ -45,11 +45,12 @@ from irp6_mj.simulation.scenarios import Scenario, get_scenario
 
 if TYPE_CHECKING:
     from irp6_mj.model.robots import Robot
-from irp6_mj.simulation.snapshot import Event, JointState, Snapshot, describe_value, same_parameters
+from irp6_mj.simulation.readouts import SimulationReadouts
+from irp6_mj.simulation.snapshot import Event, Snapshot, describe_value, same_parameters
 
 
 # ----------------------------------------------------------------------- simulation
-class Simulation:
+class Simulation(SimulationReadouts):
     """A closed-loop run that can be stepped, inspected and re-tuned.
 
     Args:
@@ -129,73 +130,6 @@ class Simulation:
         if name not in CONTROLLERS:
             raise ParameterError(f"unknown controller {name!r}; expected one of {list(CONTROLLERS)}")
         return name
-
-    # ------------------------------------------------------------------ read-outs
-    @property
-    def loop(self) -> ClosedLoop:
-        """The closed loop this simulation steps: its ``model``, ``data``, ``controller``,
-        ``Ts``, ``k``, ``time``, ``n_steps``, ``duration``, ``done``, ``status``,
-        ``diverged_reason`` and ``log`` are the run's (read them; change the run only
-        through this class)."""
-        return self._loop
-
-    @property
-    def controller_name(self) -> str:
-        """Name of the controller in charge."""
-        return self._name
-
-    @property
-    def params(self) -> ControllerSet:
-        """The current (validated) parameter set."""
-        return self._params
-
-    @property
-    def state(self) -> JointState:
-        """Current plant state (copies)."""
-        return JointState(q=self._loop.data.qpos.copy(), qd=self._loop.data.qvel.copy())
-
-    @property
-    def desired(self) -> TrajectoryPoint:
-        """Desired q_d [rad], qd_d [rad/s], qdd_d [rad/s^2] at the current step, each (n,)."""
-        ref, k = self._loop.ref, self._loop.k
-        return TrajectoryPoint(q=ref.q[k].copy(), qd=ref.qd[k].copy(), qdd=ref.qdd[k].copy())
-
-    @property
-    def error(self) -> np.ndarray:
-        """Tracking error q_d - q [rad] at the current step, (n,)."""
-        return self.desired.q - self._loop.data.qpos
-
-    @property
-    def tau_cmd(self) -> np.ndarray | None:
-        """Torque commanded in the last step [N m], (n,); None before the first step."""
-        return self._loop.data.ctrl.copy() if self._loop.k else None
-
-    @property
-    def tau(self) -> np.ndarray | None:
-        """Torque applied (saturated to eq. 5) in the last step [N m], (n,); None before the first."""
-        return self._loop.data.actuator_force.copy() if self._loop.k else None
-
-    @property
-    def events(self) -> list[Event]:
-        """Parameter changes and controller swaps since the last reset, in order."""
-        return list(self._events)
-
-    def snapshot(self) -> Snapshot:
-        """The current step's state, desired state, last torque and status."""
-        s, d = self.state, self.desired
-        return Snapshot(
-            k=self._loop.k,
-            t=self._loop.time,
-            q=s.q,
-            qd=s.qd,
-            q_d=d.q,
-            qd_d=d.qd,
-            error=d.q - s.q,
-            tau_cmd=self.tau_cmd,
-            tau=self.tau,
-            controller=self._name,
-            status=self._loop.status,
-        )
 
     # ------------------------------------------------------------------ stepping
     def step(self, n: int = 1) -> Snapshot:
