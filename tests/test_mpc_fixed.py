@@ -375,6 +375,8 @@ def test_a_step_with_every_side_in_play_is_solved_on_every_row(dyn):
     y0 = (qp.A @ z0)[mpc.nU :]  # the output rows at z0
     assert (y0 > qp.upper[2 * mpc.nU :]).any() and (y0 < qp.lower[2 * mpc.nU :]).any()  # both sides broken
     assert sol is not None and sol.stage == "hard" and mpc.diagnostics.backend_solves == 1
+    assert mpc.last_status == "optimal" and sol.status == "optimal"
+    assert isinstance(mpc.stats.qp_iterations[-1], int) and mpc.stats.qp_iterations[-1] >= 1
     np.testing.assert_allclose(sol.z, solve_exact(qp).z, atol=1e-8, rtol=0)
     assert np.isfinite(sol.lam).all() and np.count_nonzero(sol.lam[2 * mpc.nU :]) > 0
 
@@ -395,30 +397,67 @@ def test_row_set_qps_are_set_up_once_and_kept(model, dyn):
 
 @pytest.mark.parametrize("scenario", ["paper", "limits"])
 def test_every_backend_call_is_counted_with_its_iterations(model, dyn, scenario, monkeypatch):
-    """Each step's diagnostics count every backend call it made (row sets, relaxed and
-    least-violation stages), and a step that called the backend reports the sum of their
-    iterations (``paper`` starts outside Table 1: relaxed steps; ``limits`` meets its limits)."""
-    calls = []
-    solve = DaqpBackend.solve
+    """Each step's diagnostics count every backend call it made and every backend it set up
+    (row sets, relaxed and least-violation stages), and a step that called the backend
+    reports the sum of their iterations (``paper`` starts outside Table 1: relaxed steps; ``limits`` meets its limits)."""
+    calls, built = [], []
+    solve, init = DaqpBackend.solve, DaqpBackend.__init__
 
     def counted(self, f, lower, upper):
         sol = solve(self, f, lower, upper)
         calls.append(sol.iterations)
         return sol
 
+    def counted_init(self, *args, **kwargs):
+        built.append(1)
+        init(self, *args, **kwargs)
+
     monkeypatch.setattr(DaqpBackend, "solve", counted)
+    monkeypatch.setattr(DaqpBackend, "__init__", counted_init)
     ps = parameter_set("paper")
     ctrl = MpcController(dyn, ps.Ts, ps.mpc)
     assert isinstance(ctrl.mpc, FixedModelMpc)
     loop = ClosedLoop(model, ctrl, get_scenario(scenario).trajectory(), 1.0)
-    called = 0
+    called = set_ups = 0
     while not loop.done:
         calls.clear()
-        backend, reported = ctrl.diagnostics.backend_solves, len(ctrl.stats.qp_iterations)
+        built.clear()
+        dg = ctrl.diagnostics
+        backend, sets, reported = dg.backend_solves, dg.row_sets, len(ctrl.stats.qp_iterations)
         loop.step(1)
+        if loop.k == 1:
+            continue  # the first step resets the diagnostics
         assert ctrl.diagnostics.backend_solves - backend == len(calls), f"step {loop.k - 1}"
+        assert ctrl.diagnostics.row_sets - sets == len(built), f"step {loop.k - 1}"
+        set_ups += len(built)
         if calls:
             called += 1
             assert len(ctrl.stats.qp_iterations) == reported + 1
             assert ctrl.stats.qp_iterations[-1] == sum(calls), f"step {loop.k - 1}"
-    assert called >= 5, called
+    assert called >= 5 and set_ups >= 1, (called, set_ups)
+
+
+def test_a_least_violation_step_counts_the_backends_it_sets_up(dyn, monkeypatch):
+    """The case of :func:`mpc_reference.moving_out` (hard and relaxed QPs infeasible): its
+    least-violation step sets up the stage's backend, and the diagnostics count each
+    backend the step set up and each call it made."""
+    built, calls = [], []
+    solve, init = DaqpBackend.solve, DaqpBackend.__init__
+
+    def counted(self, f, lower, upper):
+        calls.append(1)
+        return solve(self, f, lower, upper)
+
+    def counted_init(self, *args, **kwargs):
+        built.append(1)
+        init(self, *args, **kwargs)
+
+    mpc, (q, qd, _) = moving_out(dyn, "initial", SLACK_COST)
+    assert isinstance(mpc, FixedModelMpc)
+    monkeypatch.setattr(DaqpBackend, "solve", counted)
+    monkeypatch.setattr(DaqpBackend, "__init__", counted_init)
+    sets, backend = mpc.diagnostics.row_sets, mpc.diagnostics.backend_solves
+    mpc.step(0, q, qd)
+    assert mpc.last_solution.stage == "least violation", mpc.last_status
+    assert len(built) >= 1 and mpc.diagnostics.row_sets - sets == len(built)
+    assert mpc.diagnostics.backend_solves - backend == len(calls)
