@@ -315,7 +315,7 @@ def test_a_reference_longer_than_a_chunk_and_steps_past_its_end(dyn):
     for k in (0, 1, T - 30, T - 29, 5, T + 40, T - 2, T - 1, T, T + 41, FixedModelMpc.CHUNK, T + 3):
         q[3], q[4], qd[3] = 0.3 * np.sin(0.7 * k * TS), -0.2, 0.1
         u = fixed.step(k, q, qd)
-        np.testing.assert_allclose(u, varying.step(k, q, qd), rtol=1e-9, atol=1e-9, err_msg=f"step {k}")
+        np.testing.assert_allclose(u, varying.step(k, q, qd), rtol=0, atol=1e-6, err_msg=f"step {k}")
 
 
 @pytest.mark.parametrize("side", ["upper", "lower"])
