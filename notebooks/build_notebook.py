@@ -285,7 +285,7 @@ md(r"""
 ## 5. Changing a gain mid-run
 
 `Simulation.set_params` changes parameters between two steps. The whole parameter set
-is validated exactly as at construction (`irp6_mj.control.params.with_overrides`): a bad value
+is validated exactly as at construction (`irp6_mj.control.overrides.with_overrides`): a bad value
 raises `ParameterError` and leaves the simulation as it was. Keyword arguments name
 fields of the running controller (`kp=...` for CTC-PD, `psi=...` or `Np=...` for the
 MPC); dotted keys (`{"hybrid.gains.kp": [...]}`) reach any controller.

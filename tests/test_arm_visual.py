@@ -16,10 +16,11 @@ from irp6_mj.errors import ParameterError
 from irp6_mj.model.limits import IRP6_LIMITS, ArmLimits
 from irp6_mj.simulation.run_log import RunLog
 from irp6_mj.visual.camera import arm_heading, fit_camera
+from irp6_mj.visual.ghost import joint_geoms
 from irp6_mj.visual.joints import ArmJoints, limits_of
 from irp6_mj.visual.overlay import outside_limits
 from irp6_mj.visual.plots import DPI, ROW_HEIGHT_IN, plot_compare, plot_run
-from irp6_mj.visual.renderer import FrameRenderer, joint_geoms
+from irp6_mj.visual.renderer import FrameRenderer
 from irp6_mj.visual.video import render_videos
 
 THREE_JOINT_XML = """<mujoco model="three">

@@ -251,3 +251,26 @@ def test_rows_of_another_width_than_z_are_refused():
     for A1, A2 in ((np.ones((3, 2)), np.ones((4, 3))), (np.ones((3, 3)), np.ones((4, 4)))):
         with pytest.raises(ValueError, match="one column per entry of z0"):
             kernels.equality_plan(L, z0, input_rows(A1), A2, lo, hi, np.array([3]), np.array([1.0]), *work)
+
+
+def test_accepted_working_set_spreads_multipliers_flags_output_sides_and_keeps_nonzero_rows():
+    """accepted_working_set: every row's multiplier in its place (zero elsewhere), the
+    (side, joint) flags of the output rows in the set (rows from 2 nU on, joint = (row - 2 nU)
+    mod n, upper for a positive side), and the rows with a nonzero multiplier kept for the
+    next step; rows, sides and multipliers of different lengths are refused."""
+    nU, n, n_rows = 4, 2, 2 * 4 + 6
+    rows = np.array([1, 8, 11, 13], dtype=np.int64)  # an increment row; outputs: joint 0 up, joint 1 up, joint 1 down
+    sides = np.array([1.0, 1.0, 1.0, -1.0])
+    lam_w = np.array([0.5, 0.0, 2.0, -3.0])
+    active = np.ones((2, n), dtype=np.bool_)
+    lam, keep_rows, keep_sides = kernels.accepted_working_set(rows, sides, lam_w, nU, n, n_rows, active)
+    expected = np.zeros(n_rows)
+    expected[[1, 8, 11, 13]] = [0.5, 0.0, 2.0, -3.0]
+    np.testing.assert_array_equal(lam, expected)
+    np.testing.assert_array_equal(active, [[True, True], [False, True]])
+    np.testing.assert_array_equal(keep_rows, [1, 11, 13])
+    np.testing.assert_array_equal(keep_sides, [1.0, 1.0, -1.0])
+    with pytest.raises(ValueError, match="one entry per working-set row"):
+        kernels.accepted_working_set(rows, sides[:3], lam_w, nU, n, n_rows, active)
+    with pytest.raises(ValueError, match="one entry per working-set row"):
+        kernels.accepted_working_set(rows, sides, lam_w[:3], nU, n, n_rows, active)

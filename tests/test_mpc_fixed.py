@@ -287,7 +287,8 @@ def _plant(dyn, q, qd, tau):
 
 
 def test_reset_state_takes_the_disturbance_estimate_it_is_given(dyn):
-    """reset_state(u, d=d) starts from the estimate d; without d, from rest under u (d = b0 - u... as G - u)."""
+    """reset_state(u, d=d) starts from the estimate d; without d, from rest under u: d = b0 - u,
+    with b0 the controlled joints' bias N + G + F at the model's linearisation point."""
     mpc = _wrist(dyn)
     mpc.reset_state(np.array([5.0, -3.0]), d=np.array([1.5, -2.5]))
     np.testing.assert_array_equal(mpc.d, [1.5, -2.5])
@@ -355,22 +356,35 @@ def test_a_working_set_that_still_holds_is_planned_without_the_backend(dyn, side
     assert kept >= 3, kept
 
 
-def test_a_step_with_every_side_in_play_is_solved_on_every_row(dyn):
+def test_a_step_with_every_side_in_play_is_solved_on_every_row(dyn, monkeypatch):
     """One joint, its range a band of 40 mrad, a reference that swings above and below it
-    within the horizon (the increments' cost low enough for the plan to follow it): the unconstrained optimum breaks both sides, so the first row set
-    holds every output row, and its solution is the plan (the cold solve's)."""
+    within the horizon (the increments' cost low enough for the plan to follow it): the
+    unconstrained optimum breaks both sides, so the first row set holds every output row on
+    both of its sides, and its solution is the plan (the cold solve's)."""
     from irp6_mj.control.mpc import OutputBounds
 
     band = (np.array([-0.02]), np.array([0.02]))
-    mpc = _wrist(dyn, joints=[3], reference="desired", lam=(1e-8,), problem=lambda pr: pr.with_term(OutputBounds(*band)))
+    mpc = _wrist(
+        dyn, joints=[3], reference="desired", lam=(1e-8,), problem=lambda pr: pr.with_term(OutputBounds(*band))
+    )
     assert isinstance(mpc, FixedModelMpc)
     swing = 0.1 * np.sin(np.arange(40) * 2 * np.pi / 8)
     ref = np.zeros((40, 6))
     ref[:, 3] = swing
     mpc.set_reference(ref)
     mpc.reset_state(dyn.gravity(np.zeros(6))[[3]])
+    bounds, solve = [], DaqpBackend.solve
+
+    def recorded(self, f, lower, upper):
+        bounds.append(np.isfinite(lower).sum() + np.isfinite(upper).sum())
+        return solve(self, f, lower, upper)
+
+    monkeypatch.setattr(DaqpBackend, "solve", recorded)
     mpc.step(0, np.zeros(6), np.zeros(6))
     qp, sol = mpc.step_qp(), mpc.last_solution
+    # one solve, its finite bounds: the increments' box and the input rows on both sides
+    # (4 nU), and each of the Np n output rows on both of its sides (2 Np n)
+    assert bounds == [4 * mpc.nU + 2 * mpc.Np * mpc.n], bounds
     z0 = np.linalg.solve(qp.H, -qp.f)
     y0 = (qp.A @ z0)[mpc.nU :]  # the output rows at z0
     assert (y0 > qp.upper[2 * mpc.nU :]).any() and (y0 < qp.lower[2 * mpc.nU :]).any()  # both sides broken
@@ -461,3 +475,31 @@ def test_a_least_violation_step_counts_the_backends_it_sets_up(dyn, monkeypatch)
     assert mpc.last_solution.stage == "least violation", mpc.last_status
     assert len(built) >= 1 and mpc.diagnostics.row_sets - sets == len(built)
     assert mpc.diagnostics.backend_solves - backend == len(calls)
+
+
+class _Indefinite:
+    """A term of one's own that makes the Hessian indefinite: -c I added to H."""
+
+    reads = ()
+
+    def __init__(self, c: float) -> None:
+        self.c = c
+
+    def part(self, pred):
+        from irp6_mj.control.mpc import Part
+
+        return Part(H=-self.c * np.eye(pred.n * pred.Nu))
+
+
+def test_a_hessian_that_is_not_positive_definite_is_refused_when_the_engine_is_built(dyn):
+    """The fixed-model engine sets its solver up on H once: a problem whose H is indefinite
+    (a term of one's own adding -1e9 I) is refused when it is built, naming the cause; the
+    same term with its sign turned builds and plans."""
+    with pytest.raises(ValueError, match=r"is H positive definite\?"):
+        _wrist(dyn, problem=lambda pr: pr.with_term(_Indefinite(1e9)))
+    mpc = _wrist(dyn, problem=lambda pr: pr.with_term(_Indefinite(-1e9)))
+    assert isinstance(mpc, FixedModelMpc)
+    mpc.set_reference(np.zeros((10, 6)))
+    mpc.reset_state(dyn.gravity(np.zeros(6))[J])
+    mpc.step(0, np.zeros(6), np.zeros(6))
+    assert mpc.last_solution is not None and mpc.stats.qp_fallbacks == 0

@@ -309,7 +309,9 @@ def test_a_hard_plan_reports_no_slack(dyn: MujocoDynamics) -> None:
     rest = np.zeros(6)
     mpc.set_reference(np.tile(rest, (10, 1)))
     mpc.reset_state(dyn.gravity(rest)[J])
+    skipped = mpc.stats.qp_skipped
     mpc.step(0, rest, np.zeros(6))
+    assert mpc.stats.qp_skipped == skipped + 1  # at rest on its goal: the unconstrained optimum, no QP
     np.testing.assert_array_equal(mpc.last_solution.slack, np.zeros(2))
     assert {"working set", "solved"} <= kinds, kinds
 
@@ -399,6 +401,7 @@ def test_a_hessian_without_a_cholesky_factor_is_left_to_the_solver(dyn: MujocoDy
         z0 = np.linalg.solve(H, -mpc.step_qp().f)
         assert mpc.step_qp().violation(z0).max() == 0.0  # the stationary point meets every row
         assert (mpc.last_solution is not None) == planned and mpc.stats.qp_fallbacks == (not planned), mpc.last_status
+        assert mpc.last_status.startswith("setup failed") != planned, mpc.last_status  # the solver refused it
         if planned:
             np.testing.assert_allclose(mpc.last_solution.z, z0, rtol=0, atol=1e-12)
 

@@ -18,7 +18,8 @@ from irp6_mj.simulation.runner import run
 from irp6_mj.simulation.scenarios import get_scenario
 from irp6_mj.simulation.stepping import Simulation
 from irp6_mj.visual.recording import FrameRecorder
-from irp6_mj.visual.viewer import DisplayUnavailable, display_problem, launch_viewer, run_viewer
+from irp6_mj.visual.viewer import DisplayUnavailable, display_problem, run_viewer
+from irp6_mj.visual.viewer_window import launch_viewer
 
 
 def fast_params():

@@ -13,10 +13,11 @@ from irp6_mj.simulation.runner import run
 from irp6_mj.simulation.scenarios import Scenario
 from irp6_mj.visual.camera import fit_camera, overlay_reserve
 from irp6_mj.visual.gauges import gauge_domain
+from irp6_mj.visual.ghost import GHOST_RGB, LIMIT_RGBA
 from irp6_mj.visual.joints import ArmJoints
 from irp6_mj.visual.mp4 import ProgressLines
 from irp6_mj.visual.overlay import font, frame_text, joint_status, limit_status, overlay_layout
-from irp6_mj.visual.renderer import GHOST_RGB, LIMIT_RGBA, FrameRenderer
+from irp6_mj.visual.renderer import FrameRenderer
 from irp6_mj.visual.video import clip_times, scenario_camera
 
 W, H = 480, 360

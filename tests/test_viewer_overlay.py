@@ -9,8 +9,8 @@ import pytest
 from viewer_handle import ViewerHandle
 
 from irp6_mj.simulation.stepping import Simulation
+from irp6_mj.visual.ghost import LIMIT_RGBA, joint_geoms
 from irp6_mj.visual.joints import ArmJoints
-from irp6_mj.visual.renderer import LIMIT_RGBA, joint_geoms
 from irp6_mj.visual.video import display_name
 from irp6_mj.visual.viewer import END_PAUSE, run_viewer
 from irp6_mj.visual.viewer_scene import KEY_RIGHT, KEY_SPACE, STEP_S, viewer_card

@@ -3,7 +3,7 @@
 The IRp-6 has the paper's ``paper`` and ``limits`` (:data:`SCENARIOS`); any other arm
 gets ``reach`` and ``limits`` derived from its model (:mod:`~irp6_mj.simulation.arm_scenarios`),
 :func:`scenarios_for` either; a user's own move comes from a scenario file
-(:func:`~irp6_mj.simulation.arm_scenarios.load_scenario_file`)."""
+(:func:`load_scenario_file`)."""
 
 from __future__ import annotations
 

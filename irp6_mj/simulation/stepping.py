@@ -211,7 +211,7 @@ class Simulation(SimulationReadouts):
     def set_params(self, overrides: Mapping[str, Any] | None = None, /, **kwargs: Any) -> ControllerSet:
         """Change controller parameters from the next step on.
 
-        Keys are those of :func:`irp6_mj.control.params.with_overrides` (``"mpc.psi"``,
+        Keys are those of :func:`irp6_mj.control.overrides.with_overrides` (``"mpc.psi"``,
         ``"hybrid.gains.kp"``, ``"ctc-pd.kv"`` ...) in ``overrides``; keyword arguments
         name fields of the running controller's section (``kp=...`` for CTC-PD,
         ``psi=...``, ``Np=...`` for MPC, ``pd_joints=...`` or ``gains__kp=...`` (``__``

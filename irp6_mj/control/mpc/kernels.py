@@ -196,6 +196,8 @@ def accepted_working_set(
     ``rows``), ``active`` (2, n) set where an output row of the joint is in the set at
     its upper (row 0) or lower (row 1) bound, and the rows and sides whose multipliers
     are nonzero (the next step's working set)."""
+    if sides.size != rows.size or lam_w.size != rows.size:
+        raise ValueError("accepted_working_set: rows, sides and lam_w need one entry per working-set row")
     lam = np.zeros(n_rows)
     active[:, :] = False
     kept = 0

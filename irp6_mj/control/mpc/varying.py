@@ -30,7 +30,9 @@ soft limits (or hard ones) the step then tries, in order:
    relaxed limits: such a step fails (:data:`~irp6_mj.control.mpc.records.HARD_INFEASIBLE`)
    and the MPC falls back.
 
-Steps 1-2 run compiled (:mod:`~irp6_mj.control.mpc.kernels`) on the built QP.
+Steps 1-2 run compiled (:mod:`~irp6_mj.control.mpc.kernels`) on the built QP. A step
+whose H has no Cholesky factor (not the positive definite H the problem asks for) skips
+them and goes to 3 from the last solve's pairs: the solver refuses it, the MPC falls back.
 """
 
 from __future__ import annotations
