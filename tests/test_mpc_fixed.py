@@ -413,11 +413,13 @@ def test_row_set_qps_are_set_up_once_and_kept(model, dyn):
 def test_every_backend_call_is_counted_with_its_iterations(model, dyn, scenario, monkeypatch):
     """Each step's diagnostics count every backend call it made and every backend it set up
     (row sets, relaxed and least-violation stages), and a step that called the backend
-    reports the sum of their iterations (``paper`` starts outside Table 1: relaxed steps; ``limits`` meets its limits)."""
+    reports the sum of their iterations (``paper`` starts outside Table 1: relaxed steps; ``limits`` meets its limits).
+    Every bound a backend is handed is a number or an open side (+-inf), never NaN."""
     calls, built = [], []
     solve, init = DaqpBackend.solve, DaqpBackend.__init__
 
     def counted(self, f, lower, upper):
+        assert not (np.isnan(lower).any() or np.isnan(upper).any())
         sol = solve(self, f, lower, upper)
         calls.append(sol.iterations)
         return sol
