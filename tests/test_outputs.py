@@ -306,3 +306,42 @@ def test_a_resumable_folder_is_held_but_written_in_place(tmp_path):
     with held_folder(str(out)) as path:
         assert (path / "saved.json").exists()
     assert sorted(p.name for p in tmp_path.iterdir()) == ["lb"]
+
+
+def test_a_reader_that_closed_standard_output_ends_the_command_silently_with_sigpipes_status():
+    """``irp6 ... | head``: when the reader of standard output has gone, the command stops
+    with 141 (128 + SIGPIPE, as a program the signal killed) and says nothing, rather than
+    reporting the pipe as bad input (exit 2)."""
+    import os
+    import subprocess
+    import sys
+
+    read, write = os.pipe()
+    os.close(read)  # the reader is gone before the command writes a byte
+    try:
+        out = subprocess.run([sys.executable, "-m", "irp6_mj.cli", "check-dynamics", "--samples", "2"], stdout=write,
+                             stderr=subprocess.PIPE, text=True, timeout=120)  # fmt: skip
+    finally:
+        os.close(write)
+    assert out.returncode == 141, out.stderr
+    assert out.stderr == ""
+
+
+def test_once_a_command_has_finished_a_signal_no_longer_changes_its_status():
+    """The console script ignores SIGINT and SIGTERM once the command's ``main`` has
+    returned (the interpreter's teardown): a late Ctrl-C cannot turn a finished command's
+    status into 130. Seen from an exit handler, which runs in that teardown."""
+    import subprocess
+    import sys
+
+    code = (
+        "import atexit, signal, sys\n"
+        "import irp6_mj.cli as cli\n"
+        "cli.main = lambda argv=None: 0\n"
+        "atexit.register(lambda: print([signal.getsignal(s) is signal.SIG_IGN for s in (signal.SIGINT, signal.SIGTERM)]))\n"
+        "sys.argv = ['irp6']\n"
+        "cli.console()\n"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert out.returncode == 0, out.stderr
+    assert out.stdout.strip() == "[True, True]"

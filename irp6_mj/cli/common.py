@@ -27,6 +27,9 @@ EXIT_INTERRUPTED = 128 + signal.SIGINT
 """Exit status after Ctrl-C (SIGINT)."""
 EXIT_TERMINATED = 128 + signal.SIGTERM
 """Exit status after SIGTERM (the shell's convention, 128 + signal number)."""
+EXIT_BROKEN_PIPE = 128 + signal.SIGPIPE
+"""Exit status when the reader of standard output went away (``irp6 ... | head``): no
+message, as a program killed by SIGPIPE."""
 
 
 def _on_signal(signum: int, frame: object) -> None:
