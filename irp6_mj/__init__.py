@@ -85,6 +85,8 @@ _EXPORTS: dict[str, str] = {
     "run": "irp6_mj.simulation.runner",
     "compare": "irp6_mj.simulation.runner",
     "compute_metrics": "irp6_mj.simulation.metrics",
+    "Contact": "irp6_mj.simulation.contacts",
+    "first_contact": "irp6_mj.simulation.contacts",
     "Simulation": "irp6_mj.simulation.stepping",
     "Snapshot": "irp6_mj.simulation.snapshot",
     # visual: frames and videos of a run

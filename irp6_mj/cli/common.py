@@ -180,6 +180,19 @@ def report_fallbacks(command: str, metrics: dict[str, Any], steps: int) -> None:
           f"steps, which held the last plan shifted instead ({why})", file=sys.stderr)  # fmt: skip
 
 
+def report_contacts(command: str, name: str, plant: Any, log: Any) -> None:
+    """One line on stderr for a run in which the plant's links touched something (the
+    floor, another link): contact forces are outside the controllers' model
+    (:func:`irp6_mj.simulation.contacts.first_contact`)."""
+    from irp6_mj.simulation.contacts import first_contact
+
+    hit = first_contact(plant, log.t, log.q)
+    if hit is not None:
+        print(f"irp6 {command}: warning: {name}'s links touch ({hit.geoms[0]} and {hit.geoms[1]} from t = {hit.t:.2f} s, "
+              f"{hit.steps} of {len(log.t)} steps): the plant's contact forces are not in the controllers' model, so "
+              "these numbers measure a collision (docs/your-own-arm.md)", file=sys.stderr)  # fmt: skip
+
+
 def phase(text: str) -> None:
     """A line on stderr naming the phase of a long command that starts now."""
     print(f"irp6: {text}", file=sys.stderr, flush=True)

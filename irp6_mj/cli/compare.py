@@ -15,6 +15,7 @@ from irp6_mj.cli.common import (
     add_scenario_options,
     phase,
     print_table,
+    report_contacts,
     report_divergence,
     scenario_from_args,
     write_run,
@@ -102,6 +103,8 @@ def main(args: argparse.Namespace) -> int:
             if figures is not None:
                 figures()
     print_table(rows)
+    for name, result in results.items():
+        report_contacts("compare", name, robot.plant, result.log)
     print(f"wrote {args.out}/compare.json" + (", the logs" if args.logs else "") + (", the figures" if args.plots else "")
           + (f" in {args.out}/" if args.logs or args.plots else "")
           + (f"; the videos in {args.video_dir or args.out + '/videos'}" if args.video else ""))  # fmt: skip

@@ -11,6 +11,7 @@ from irp6_mj.cli.common import (
     add_duration_option,
     add_scenario_options,
     print_table,
+    report_contacts,
     report_divergence,
     report_fallbacks,
     scenario_from_args,
@@ -37,6 +38,7 @@ def main(args: argparse.Namespace) -> int:
     print_table([result.metrics])
     print(f"wrote {args.out}/: metrics.json, log.npz, params.toml" + (f", {args.controller}.png" if args.plots else ""))
     report_fallbacks("run", result.metrics, len(result.log.compute_time))
+    report_contacts("run", args.controller, robot.plant, result.log)
     return report_divergence("run", result.metrics)
 
 
