@@ -46,7 +46,7 @@ def first_contact(model: mujoco.MjModel, t: np.ndarray, q: np.ndarray) -> Contac
     step finds it), or None if none does or the model has contacts switched off."""
     if model.opt.disableflags & mujoco.mjtDisableBit.mjDSBL_CONTACT:
         return None
-    q = np.asarray(q, float)
+    q = np.asarray(q)  # qpos takes the values as floats
     if q.ndim != 2 or q.shape[1] != model.nq or len(t) != q.shape[0]:
         raise ValueError(f"q must be (len(t), nq) = ({len(t)}, {model.nq}), got {q.shape}")
     data = mujoco.MjData(model)
