@@ -146,6 +146,7 @@ def test_a_prepared_backend_solves_as_one_set_up_at_its_first_solve():
     np.testing.assert_allclose(a.lam, [0.0, 0.0, 2.0], rtol=0, atol=1e-12)
     assert prepared.prepare("k", qp.H, qp.A) is False
     assert prepared.set_up == 1 and prepared.solve("k", qp).iterations == 1  # the same backend, warm
+    assert prepared.prepare("other", qp.H, qp.A) is True and prepared.set_up == 2  # each set-up counted
 
 
 def test_a_backend_whose_set_up_reads_the_data_is_not_prepared():
