@@ -138,14 +138,18 @@ def test_daqp_takes_arrays_of_any_real_dtype():
 
 
 def test_inconsistent_shapes_are_refused_before_any_solver_is_set_up():
-    """Bounds of the wrong length (n + m expected) or A with the wrong number of columns:
-    ValueError naming the shapes, for every backend."""
+    """Bounds of the wrong length (n + m expected), A with the wrong number of columns, or
+    a linear term that is not n long (a missing one included): ValueError naming the
+    shapes, for every backend."""
     H, A, f, lo, hi = _hand_qp()
     for cls in (DaqpBackend, OsqpBackend):
-        with pytest.raises(ValueError, match=r"inconsistent QP shapes H \(2, 2\), A \(1, 2\), bounds \(2,\)"):
+        with pytest.raises(ValueError, match=r"inconsistent QP shapes H \(2, 2\), A \(1, 2\), f \(2,\), bounds \(2,\)"):
             cls(H, A, f, lo[:2], hi[:2])
         with pytest.raises(ValueError, match=r"inconsistent QP shapes H \(2, 2\), A \(1, 3\)"):
             cls(H, np.ones((1, 3)), f, lo, hi)
+        for bad in (None, f[:1]):
+            with pytest.raises(ValueError, match=r"inconsistent QP shapes H \(2, 2\), A \(1, 2\), f \((1,)?\)"):
+                cls(H, A, bad, lo, hi)
 
 
 def test_make_backend_builds_the_registry_class_and_refuses_other_names():

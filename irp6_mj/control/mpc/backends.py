@@ -89,8 +89,9 @@ class QpBackend(ABC):
     def __init__(self, H: np.ndarray, A: np.ndarray, f: np.ndarray, lower: np.ndarray, upper: np.ndarray) -> None:
         self.n = H.shape[0]
         self.m = A.shape[0]
-        if H.shape != (self.n, self.n) or A.shape[1] != self.n or lower.shape != (self.n + self.m,):
-            raise ValueError(f"inconsistent QP shapes H {H.shape}, A {A.shape}, bounds {lower.shape}")
+        if (H.shape != (self.n, self.n) or A.shape[1] != self.n or np.shape(f) != (self.n,)
+                or lower.shape != (self.n + self.m,)):  # fmt: skip
+            raise ValueError(f"inconsistent QP shapes H {H.shape}, A {A.shape}, f {np.shape(f)}, bounds {lower.shape}")
 
     @abstractmethod
     def solve(self, f: np.ndarray | None, lower: np.ndarray, upper: np.ndarray) -> QpSolution:
