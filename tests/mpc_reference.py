@@ -2,7 +2,8 @@
 forms (the package keeps only the segmented horizon the engines run), the condensed QP
 of eq. 10-12 built by hand, each independent of the package's code, a recorder of
 what an engine's steps saw, to rebuild their QPs by hand, and a case whose steps reach the
-least-violation stages at a slack cost of our choosing, checked against cold solves.
+least-violation stages at a slack cost of our choosing, checked against cold solves, and a
+term of one's own that makes the Hessian indefinite.
 
 Not a test module: the MPC's test modules import it.
 """
@@ -253,3 +254,17 @@ def working_set_kkt(qp, rows: np.ndarray, sides: np.ndarray) -> tuple[np.ndarray
     K = np.block([[qp.H, C.T], [C, np.zeros((m, m))]])
     x = np.linalg.solve(K, np.concatenate([-qp.f, b]))
     return x[:nU], x[nU:]
+
+
+class ConcaveTerm:
+    """A term of one's own that adds -c I to the Hessian (indefinite for c large enough)."""
+
+    reads = ()
+
+    def __init__(self, c: float) -> None:
+        self.c = c
+
+    def part(self, pred):
+        from irp6_mj.control.mpc import Part
+
+        return Part(H=-self.c * np.eye(pred.n * pred.Nu))

@@ -6,7 +6,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from mpc_reference import SLACK_COST, check_steps_at_slack_cost, moving_out, working_set_kkt
+from mpc_reference import SLACK_COST, ConcaveTerm, check_steps_at_slack_cost, moving_out, working_set_kkt
 
 from irp6_mj.control import make_controller
 from irp6_mj.control.mpc import (
@@ -479,27 +479,13 @@ def test_a_least_violation_step_counts_the_backends_it_sets_up(dyn, monkeypatch)
     assert mpc.diagnostics.backend_solves - backend == len(calls)
 
 
-class _Indefinite:
-    """A term of one's own that makes the Hessian indefinite: -c I added to H."""
-
-    reads = ()
-
-    def __init__(self, c: float) -> None:
-        self.c = c
-
-    def part(self, pred):
-        from irp6_mj.control.mpc import Part
-
-        return Part(H=-self.c * np.eye(pred.n * pred.Nu))
-
-
 def test_a_hessian_that_is_not_positive_definite_is_refused_when_the_engine_is_built(dyn):
     """The fixed-model engine sets its solver up on H once: a problem whose H is indefinite
     (a term of one's own adding -1e9 I) is refused when it is built, naming the cause; the
     same term with its sign turned builds and plans."""
     with pytest.raises(ValueError, match=r"is H positive definite\?"):
-        _wrist(dyn, problem=lambda pr: pr.with_term(_Indefinite(1e9)))
-    mpc = _wrist(dyn, problem=lambda pr: pr.with_term(_Indefinite(-1e9)))
+        _wrist(dyn, problem=lambda pr: pr.with_term(ConcaveTerm(1e9)))
+    mpc = _wrist(dyn, problem=lambda pr: pr.with_term(ConcaveTerm(-1e9)))
     assert isinstance(mpc, FixedModelMpc)
     mpc.set_reference(np.zeros((10, 6)))
     mpc.reset_state(dyn.gravity(np.zeros(6))[J])

@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 from mpc_reference import (
     SLACK_COST,
+    ConcaveTerm,
     check_steps_at_slack_cost,
     free_response_by_hand,
     moving_out,
@@ -23,7 +24,6 @@ from irp6_mj.control.mpc import (
     INJECTED_FAILURE,
     KnownTorque,
     MpcController,
-    Part,
     VaryingModelMpc,
     build_mpc,
     kernels,
@@ -180,6 +180,17 @@ def _approach() -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     return q0, qd0, goal
 
 
+def _approaching(dyn: MujocoDynamics) -> tuple[VaryingModelMpc, np.ndarray, np.ndarray, np.ndarray]:
+    """An engine (current model) tracking :func:`_approach`'s goal, reset at rest under
+    gravity: (mpc, q0, qd0, tau), tau the whole arm's gravity torque at q0 [N m]."""
+    mpc = _engine(dyn)
+    q, qd, goal = _approach()
+    mpc.set_reference(np.tile(goal, (40, 1)))
+    tau = dyn.gravity(q)
+    mpc.reset_state(tau[J])
+    return mpc, q, qd, tau
+
+
 def _plant(dyn: MujocoDynamics, q: np.ndarray, qd: np.ndarray, tau: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """One period of the arm under tau held (the exact hold of the acceleration at k)."""
     M, b = dyn.mass_and_bias(q, qd)
@@ -203,11 +214,7 @@ def test_a_freshly_built_engine_steps_from_zero_input(dyn: MujocoDynamics) -> No
 
 def test_working_set_steps_are_the_optimum_and_counted_as_solves(dyn: MujocoDynamics) -> None:
     """A step takes the last active set exactly when its KKT check passes; then optimal, 1 iteration, 1 solve."""
-    mpc = _engine(dyn)
-    q, qd, goal = _approach()
-    mpc.set_reference(np.tile(goal, (40, 1)))
-    tau = dyn.gravity(q)
-    mpc.reset_state(tau[J])
+    mpc, q, qd, tau = _approaching(dyn)
     prev = None  # (rows, sides) of the last hard plan's nonzero multipliers
     taken, runs, steps = [], 0, 20
     for k in range(steps):
@@ -290,11 +297,7 @@ def test_step_qp_needs_a_step_since_the_last_reset(dyn: MujocoDynamics) -> None:
 
 def test_a_hard_plan_reports_no_slack(dyn: MujocoDynamics) -> None:
     """A plan that keeps every limit (skipped, working set or solved) reports a slack of zero for each of its joints."""
-    mpc = _engine(dyn)
-    q, qd, goal = _approach()
-    mpc.set_reference(np.tile(goal, (40, 1)))
-    tau = dyn.gravity(q)
-    mpc.reset_state(tau[J])
+    mpc, q, qd, tau = _approaching(dyn)
     kinds = set()
     for k in range(12):
         skipped, backend = mpc.stats.qp_skipped, mpc.diagnostics.backend_solves
@@ -373,18 +376,6 @@ def test_hard_output_rows_no_plan_keeps_say_why(dyn: MujocoDynamics, mode: str) 
         assert mpc.last_status == f"{HARD_INFEASIBLE} ({want})", (where, mpc.last_status)
 
 
-class _Concave:
-    """A term of one's own that makes the Hessian indefinite: -c I added to H."""
-
-    reads = ()
-
-    def __init__(self, c: float) -> None:
-        self.c = c
-
-    def part(self, pred):
-        return Part(H=-self.c * np.eye(pred.n * pred.Nu))
-
-
 def test_a_hessian_without_a_cholesky_factor_is_left_to_the_solver(dyn: MujocoDynamics) -> None:
     """A step whose H has no Cholesky factor (here indefinite, through a term added to the
     problem) is not planned on its stationary point: the solver decides, refuses it, and the
@@ -392,7 +383,7 @@ def test_a_hessian_without_a_cholesky_factor_is_left_to_the_solver(dyn: MujocoDy
     p = MpcParams(Np=8, Nu=3, psi=(1000.0, 1000.0), lam=(1e-4, 1e-4), T_ref=0.0, linearisation="current")
     rest = np.array([0.0, 0.0, 0.0, 0.2, -0.1, 0.0])
     for c, planned in ((1e9, False), (-1e9, True)):
-        mpc = build_mpc(dyn, TS, p.validated(tuple(J), "mpc"), J, problem=lambda pr, c=c: pr.with_term(_Concave(c)))
+        mpc = build_mpc(dyn, TS, p.validated(tuple(J), "mpc"), J, problem=lambda pr, c=c: pr.with_term(ConcaveTerm(c)))
         mpc.set_reference(np.tile(rest, (10, 1)))
         mpc.reset_state(dyn.gravity(rest)[J])
         mpc.step(0, rest, np.zeros(6))
