@@ -96,6 +96,12 @@ def test_scaled_theta_is_the_dense_one():
                 if w != 0.0:
                     exact[p * n : (p + 1) * n, l * n : (l + 1) * n] += w * T[s]
     np.testing.assert_array_equal(out, exact)
+    # T of any layout (the hybrid's wrist block of a full inertia, a strided view): the same bits
+    strided = np.zeros((T.shape[0], n, 2 * n))
+    strided[:, :, ::2] = T
+    out2 = np.full_like(out, np.nan)
+    horizon_kernels.scaled_theta(strided[:, :, ::2], np.ascontiguousarray(hz.Wq), out2)
+    np.testing.assert_array_equal(out2, exact)
 
 
 def _rows_of(hz: SegmentedHorizon, T: np.ndarray, y_free: np.ndarray, ut: np.ndarray, dz, q_min, q_max):
@@ -126,6 +132,35 @@ def test_feasible_is_every_dense_row_within_its_bounds(seed):
         assert kernels.feasible(z, A1, A[2 * nU :], lo, hi, 1e-9) == expected
         answers.add(expected)
     assert answers == {True, False}
+
+
+def test_feasible_judges_each_row_sum_in_column_order_to_the_bit():
+    """The kernel sums four rows at a time; each row is still the sum from column 0 up.
+    With tol = 0 and each row's bounds at that sum, every row holds; one ulp inside either
+    bound of any one row (in a block of four or in the remainder: 7 input rows, 10 output
+    rows) and the check fails."""
+    rng = np.random.default_rng(11)
+    nU = 5
+    A1, A2 = rng.standard_normal((7, nU)), rng.standard_normal((10, nU))
+    z = rng.standard_normal(nU)
+
+    def by_columns(A):
+        out = np.zeros(A.shape[0])
+        for k in range(A.shape[0]):
+            for c in range(nU):
+                out[k] += A[k, c] * z[c]
+        return out
+
+    r = np.concatenate([z, by_columns(A1), by_columns(A2)])
+    assert kernels.feasible(z, A1, A2, r.copy(), r.copy(), 0.0)
+    for k in range(r.size):
+        for side in (+1, -1):
+            lo, hi = r.copy(), r.copy()
+            if side > 0:
+                lo[k] = np.nextafter(r[k], np.inf)  # the row now lies below its lower bound
+            else:
+                hi[k] = np.nextafter(r[k], -np.inf)  # ... above its upper one
+            assert not kernels.feasible(z, A1, A2, lo, hi, 0.0), (k, side)
 
 
 def test_out_of_reach_is_an_output_row_no_z_in_the_increment_box_meets():

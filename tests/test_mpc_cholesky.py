@@ -63,3 +63,31 @@ def test_cholesky_solve_may_overwrite_its_right_hand_side():
     want = np.linalg.solve(H, b)
     cholesky_solve(L, b, b)
     np.testing.assert_allclose(b, want, rtol=1e-10)
+
+
+def _factor_by_the_sums(A: np.ndarray) -> np.ndarray:
+    """The textbook factor, each entry's sum taken from k = 0 up, one entry at a time."""
+    N = A.shape[0]
+    L = np.zeros_like(A)
+    for j in range(N):
+        d = A[j, j]
+        for k in range(j):
+            d -= L[j, k] * L[j, k]
+        L[j, j] = np.sqrt(d)
+        for i in range(j + 1, N):
+            acc = A[i, j]
+            for k in range(j):
+                acc -= L[i, k] * L[j, k]
+            L[i, j] = acc / L[j, j]
+    return L
+
+
+def test_cholesky_entries_are_the_sums_in_k_order_to_the_bit():
+    """The kernel works four rows of a column at once; each entry is still the sum from
+    k = 0 up, so its factor equals the one-entry-at-a-time factor bit for bit, at every
+    size around the block of four (a remainder of 0 to 3 rows)."""
+    for n in range(1, 11):
+        A = _spd(10 + n, n)
+        L = np.full((n, n), np.nan)
+        assert cholesky(A, L)
+        np.testing.assert_array_equal(L, _factor_by_the_sums(A))

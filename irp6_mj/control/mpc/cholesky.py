@@ -25,7 +25,18 @@ def cholesky(A: np.ndarray, L: np.ndarray) -> bool:
             return False
         d = math.sqrt(d)
         L[j, j] = d
-        for i in range(j + 1, N):
+        i = j + 1
+        while i + 3 < N:  # four rows at a time, each entry summed in k order as below
+            a0, a1, a2, a3 = A[i, j], A[i + 1, j], A[i + 2, j], A[i + 3, j]
+            for k in range(j):
+                ljk = L[j, k]
+                a0 -= L[i, k] * ljk
+                a1 -= L[i + 1, k] * ljk
+                a2 -= L[i + 2, k] * ljk
+                a3 -= L[i + 3, k] * ljk
+            L[i, j], L[i + 1, j], L[i + 2, j], L[i + 3, j] = a0 / d, a1 / d, a2 / d, a3 / d
+            i += 4
+        for i in range(i, N):
             acc = A[i, j]
             for k in range(j):
                 acc -= L[i, k] * L[j, k]

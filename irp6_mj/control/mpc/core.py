@@ -99,7 +99,9 @@ class LinearMpc:
         from irp6_mj.control.mpc.kernels import first_input  # numba, imported with an engine
 
         self._first_input = first_input
-        self._ref = Reference(np.zeros((self.Np + 2, self.nv)), np.zeros((self.Np + 2, self.nv)))
+        zeros = np.zeros((self.Np + 2, self.nv))
+        zeros.flags.writeable = False
+        self._ref = Reference(zeros, zeros)
         self._stages = StageSolvers(self.solver, fixed_matrices=st.linearisation == "initial")
         """The backends of the stages after an infeasible hard QP (and the time-varying engine's row sets), kept
         between steps, with the stages' starting sides (:attr:`StageSolvers.hints`)."""
@@ -133,8 +135,9 @@ class LinearMpc:
         if self._clipped_reference:
             q_d[:, self.joints] = self.ranges.project(q_d[:, self.joints])
         pad = self.Np + 1
-        self._ref = Reference(np.vstack([q_d, np.repeat(q_d[-1:], pad, axis=0)]),
-                               np.vstack([qd_d, np.zeros((pad, q_d.shape[1]))]), q_d.shape[0])  # fmt: skip
+        q_ref, qd_ref = np.vstack([q_d, np.repeat(q_d[-1:], pad, axis=0)]), np.vstack([qd_d, np.zeros((pad, q_d.shape[1]))])
+        q_ref.flags.writeable = qd_ref.flags.writeable = False  # so is every window of it (desired_window)
+        self._ref = Reference(q_ref, qd_ref, q_d.shape[0])
         self._reference_changed()
 
     def _reference_changed(self) -> None:
@@ -192,9 +195,7 @@ class LinearMpc:
         ref = self._ref
         if k >= ref.T:
             k = ref.T - 1
-        out = ref.q[k : k + self.Np + 1, self._cols]
-        out.flags.writeable = False
-        return out
+        return ref.q[k : k + self.Np + 1, self._cols]  # a view of the read-only reference (set_reference)
 
     # ------------------------------------------------------------------ state
     def reset_state(self, u_prev: np.ndarray, qd_prev: np.ndarray | None = None, d: np.ndarray | None = None) -> None:

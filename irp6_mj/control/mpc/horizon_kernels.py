@@ -65,22 +65,28 @@ def _increments_through(T: np.ndarray, z: np.ndarray, Nu: int) -> np.ndarray:
 
 
 @njit(cache=True)
-def _weighted_sum(V: np.ndarray, W: np.ndarray, base: np.ndarray, out: np.ndarray) -> None:
-    """out[p] = base[p] + sum_{s, l} W[s, p, l] V[s, l], each sum from 0 over the nonzero
-    weights in (s, l) order (``out`` (Np, n), may be a view)."""
+def _weighted_sums(V: np.ndarray, Wq: np.ndarray, Wv: np.ndarray, q_free: np.ndarray, qd_free: np.ndarray,
+                   out: np.ndarray) -> None:  # fmt: skip
+    """out[p, 0] = q_free[p] + sum_{s, l} Wq[s, p, l] V[s, l] and out[p, 1] the same with
+    Wv and qd_free, each sum from 0 over the nonzero weights in (s, l) order."""
     S, Nu, n = V.shape[0], V.shape[1], V.shape[2]
-    y = np.empty(n)
-    for p in range(W.shape[1]):
+    yq, yv = np.empty(n), np.empty(n)
+    for p in range(Wq.shape[1]):
         for j in range(n):
-            y[j] = 0.0
+            yq[j] = 0.0
+            yv[j] = 0.0
         for s in range(S):
             for l in range(Nu):
-                w = W[s, p, l]
-                if w != 0.0:  # segment s lies after step p, or l > p
+                wq, wv = Wq[s, p, l], Wv[s, p, l]
+                if wq != 0.0:  # segment s lies after step p, or l > p
                     for j in range(n):
-                        y[j] += w * V[s, l, j]
+                        yq[j] += wq * V[s, l, j]
+                if wv != 0.0:
+                    for j in range(n):
+                        yv[j] += wv * V[s, l, j]
         for j in range(n):
-            out[p, j] = base[p, j] + y[j]
+            out[p, 0, j] = q_free[p, j] + yq[j]
+            out[p, 1, j] = qd_free[p, j] + yv[j]
 
 
 @njit(cache=True)
@@ -130,33 +136,37 @@ def predicted_states(
 ) -> None:
     """The states the plan ``z`` predicts at k+1 .. k+Np into ``out`` (Np, 2, n):
     [q_free + sum_s Wq_s Z T_s'; qd_free + sum_s Wv_s Z T_s']."""
-    V = _increments_through(T, z, Wq.shape[2])
-    _weighted_sum(V, Wq, q_free, out[:, 0])
-    _weighted_sum(V, Wv, qd_free, out[:, 1])
+    _weighted_sums(_increments_through(T, z, Wq.shape[2]), Wq, Wv, q_free, qd_free, out)
 
 
 @njit(cache=True)
 def scaled_theta(T: np.ndarray, Wq: np.ndarray, out: np.ndarray) -> None:
     """Theta diag(tau_max) (Np n, Nu n) into ``out``: block (p, l) = sum_s Wq[s, p, l] T_s
-    (summed from 0 in s order over the nonzero weights, in place in ``out``)."""
+    (summed from 0 in s order over the nonzero weights)."""
     S, n = T.shape[0], T.shape[1]
     Np, Nu = Wq.shape[1], Wq.shape[2]
+    nn = n * n
+    Tf = np.empty((S, nn))  # each segment's block flat, (j, i) -> j n + i (T of any layout)
+    for s in range(S):
+        for j in range(n):
+            for i in range(n):
+                Tf[s, j * n + i] = T[s, j, i]
+    blk = np.empty(nn)  # the block's sum so far
     for p in range(Np):
         for l in range(Nu):
-            r0, c0 = p * n, l * n
-            started = False  # the block holds the sum so far (0 + the first term: the same bits as 0 += it)
+            started = False  # 0 + the first term: the same bits as 0 += it
             for s in range(S):
                 w = Wq[s, p, l]
                 if w != 0.0 and started:
-                    for j in range(n):
-                        for i in range(n):
-                            out[r0 + j, c0 + i] += w * T[s, j, i]
+                    for ij in range(nn):
+                        blk[ij] += w * Tf[s, ij]
                 elif w != 0.0:
-                    for j in range(n):
-                        for i in range(n):
-                            out[r0 + j, c0 + i] = 0.0 + w * T[s, j, i]
+                    for ij in range(nn):
+                        blk[ij] = 0.0 + w * Tf[s, ij]
                     started = True
             if not started:
-                for j in range(n):
-                    for i in range(n):
-                        out[r0 + j, c0 + i] = 0.0
+                blk[:] = 0.0
+            r0, c0 = p * n, l * n
+            for j in range(n):
+                for i in range(n):
+                    out[r0 + j, c0 + i] = blk[j * n + i]

@@ -58,15 +58,38 @@ def feasible(z: np.ndarray, A1: np.ndarray, A2: np.ndarray, lower: np.ndarray, u
     for r in range(nU):
         if z[r] - upper[r] > tol or lower[r] - z[r] > tol:
             return False
-    for k in range(m1 + A2.shape[0]):
+    return _rows_within(A1, z, lower, upper, nU, tol) and _rows_within(A2, z, lower, upper, nU + m1, tol)
+
+
+@njit(cache=True)
+def _within(acc: float, lower: np.ndarray, upper: np.ndarray, r: int, tol: float) -> bool:
+    return not (acc - upper[r] > tol or lower[r] - acc > tol)
+
+
+@njit(cache=True)
+def _rows_within(A: np.ndarray, z: np.ndarray, lower: np.ndarray, upper: np.ndarray, off: int, tol: float) -> bool:
+    """Every row k of ``A z`` within [lower, upper] at ``off + k``, to ``tol``; each row
+    summed from 0 in column order, four rows at a time (the same bits as one by one)."""
+    nr, nU = A.shape[0], z.size
+    k = 0
+    while k + 3 < nr:
+        a0 = a1 = a2 = a3 = 0.0
+        for c in range(nU):
+            zc = z[c]
+            a0 += A[k, c] * zc
+            a1 += A[k + 1, c] * zc
+            a2 += A[k + 2, c] * zc
+            a3 += A[k + 3, c] * zc
+        r = off + k
+        if not (_within(a0, lower, upper, r, tol) and _within(a1, lower, upper, r + 1, tol)
+                and _within(a2, lower, upper, r + 2, tol) and _within(a3, lower, upper, r + 3, tol)):  # fmt: skip
+            return False
+        k += 4
+    for k in range(k, nr):
         acc = 0.0
-        if k < m1:
-            for c in range(nU):
-                acc += A1[k, c] * z[c]
-        else:
-            for c in range(nU):
-                acc += A2[k - m1, c] * z[c]
-        if acc - upper[nU + k] > tol or lower[nU + k] - acc > tol:
+        for c in range(nU):
+            acc += A[k, c] * z[c]
+        if not _within(acc, lower, upper, off + k, tol):
             return False
     return True
 

@@ -20,7 +20,7 @@ hybrid's predicted coupling, :mod:`~irp6_mj.control.coupling`), at that predicti
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 
@@ -30,8 +30,7 @@ from irp6_mj.model.dynamics import MujocoDynamics
 __all__ = ["LINEARISATIONS", "HorizonModel", "Linearisation", "point_steps"]
 
 
-@dataclass(frozen=True)
-class HorizonModel:
+class HorizonModel(NamedTuple):
     """The prediction model of one step, for the controlled joints: constant on segments
     of the horizon (one segment for ``"initial"`` and ``"current"``).
 
@@ -119,10 +118,13 @@ class Linearisation:
         if self.mode == "initial":
             return self.initial
         states = np.empty((self.steps.size, 2, q.size))
-        states[:] = q, qd
-        if predicted is not None:
+        if predicted is None:
+            states[:] = q, qd
+        else:
             if others is not None:
                 states[:] = others
+            elif self.joints.size < q.size:  # the other joints held at the measured state
+                states[:] = q, qd
             states[:, :, self.joints] = predicted[self.steps]  # row r: step k + r
             states[0, 0], states[0, 1] = q, qd  # steps[0] = 0: the measured state
         return self.at(states)
@@ -142,8 +144,8 @@ class Linearisation:
         if J.size == nv:  # every joint: MuJoCo writes straight into the segments' blocks
             M_s = np.empty((S, nv, nv))
             bias_s = np.empty((S, nv))
-            for i in range(S):
-                into(states[i, 0], states[i, 1], M_s[i], bias_s[i])
+            for (q, qd), M, b in zip(states, M_s, bias_s):
+                into(q, qd, M, b)
         else:
             M_full, b_full = np.empty((S, nv, nv)), np.empty((S, nv))
             for i in range(S):

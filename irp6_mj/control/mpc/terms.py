@@ -54,18 +54,21 @@ class Tracking:
     _w: dict = field(default_factory=dict, init=False, repr=False, compare=False)
     """psi as one weight per output row, by Np (the term is immutable: nothing invalidates it)."""
 
-    def _weights(self, Np: int) -> np.ndarray:
+    def _weights(self, Np: int) -> tuple[np.ndarray, np.ndarray]:
+        """psi per output row, (nY, 1), and twice it (read-only)."""
         w = self._w.get(Np)
         if w is None:
-            w = self._w[Np] = _per_step(self.psi, Np)[:, None]
-            w.flags.writeable = False
+            w1 = _per_step(self.psi, Np)[:, None]
+            w = self._w[Np] = (w1, 2.0 * w1)
+            for a in w:
+                a.flags.writeable = False
         return w
 
     def part(self, pred: Prediction) -> Part:
-        w = self._weights(pred.Np)
+        w, w2 = self._weights(pred.Np)
         if pred.gram is not None and self.psi.ndim == 1:
             # 2 psi in place of 2 (...): a factor 2 is exact in floating point, one product less
-            return Part(H=pred.gram(self._psi2), F=pred.ThS.T @ ((2.0 * w) * (pred.y_free - pred.q_ref)))
+            return Part(H=pred.gram(self._psi2), F=pred.ThS.T @ (w2 * (pred.y_free - pred.q_ref)))
         F = pred.ThS.T @ (w * (pred.y_free - pred.q_ref))
         F *= 2.0
         H = pred.ThS.T @ (w * pred.ThS)
