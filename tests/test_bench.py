@@ -57,7 +57,7 @@ def test_quick_json_has_every_field(quick):
     assert "daqp-warm" in b["peers"] and b["peers"]["daqp-warm"]["median"] > 0
     assert b["target_ratios"]["fixed_step_over_daqp_warm"] > 0 and b["target_ratios"]["successive_over_fixed"] > 0
     rounds = b["mpc_step_us_by_linearisation"]["rounds"]  # one median per round and mode, DAQP warm beside
-    assert set(rounds) == {"initial", "current", "predicted", "daqp-warm"}
+    assert set(rounds) == {"initial", "current", "predicted", "daqp-warm", "dynamics-call"}
     assert all(len(v) == b["settings"]["repeats"] and all(x > 0 for x in v) for v in rounds.values())
     assert b["target_ratios"]["fixed_step_over_daqp_warm_range"][0] > 0
     assert b["target_ratios"]["successive_over_fixed_range"][0] > 0
@@ -123,12 +123,14 @@ def test_evaluate_targets_pass_fail_and_missing():
     """Each target judges its ratio or bound on both sides; a missing value is not judged."""
     good = {"ctc_pd_step_us": _step(3.0), "computed_torque_step_us": _step(10.0), "mpc_step_us": _step(30.0),
             "hybrid_step_us": _step(10.0), "qp_fallbacks": 0, "hybrid_over_mpc_controller_time": 0.3,
-            "peers": {"daqp-warm": {"median": 31.0}},
+            "peers": {"daqp-warm": {"median": 31.0}}, "dynamics_terms_us": {"median": 5.0},
             "mpc_step_us_by_linearisation": {"initial": _step(30.0), "current": _step(60.0),
                                              "predicted": _step(75.0), "fallbacks": 0}}  # fmt: skip
     good["target_ratios"] = B.target_ratios(good)
     assert good["target_ratios"]["fixed_step_over_daqp_warm"] == pytest.approx(30.0 / 31.0)
     assert good["target_ratios"]["successive_over_fixed"] == pytest.approx(2.5)
+    assert good["target_ratios"]["fixed_step_over_dynamics_call"] == pytest.approx(6.0)  # <= 50 / 5.73
+    assert good["target_ratios"]["successive_step_over_dynamics_call"] == pytest.approx(15.0)  # <= 100 / 5.73
     t = B.evaluate_targets(good)
     assert t["all_pass"] and all(t[n]["pass"] for n, *_ in B.TARGETS)
     bad = copy.deepcopy(good)
@@ -136,10 +138,12 @@ def test_evaluate_targets_pass_fail_and_missing():
     bad["mpc_step_us_by_linearisation"]["predicted"]["median"] = 75.1
     bad["hybrid_step_us"] = _step(10.0, p999=1000.0, run=20)  # p99.9 must stay under 1 ms, misses under 20
     bad["qp_fallbacks"] = 3
+    bad["dynamics_terms_us"]["median"] = 3.0  # 30 / 3 = 10 > 8.73, 75.1 / 3 > 17.45: the steps now slow for the machine
     del bad["hybrid_over_mpc_controller_time"]
     bad["target_ratios"] = B.target_ratios(bad)
     t = B.evaluate_targets(bad)
-    for name in ("fixed_over_daqp", "successive_over_fixed", "step_p999", "miss_run", "mpc_qp_fallbacks"):
+    for name in ("fixed_over_daqp", "successive_over_fixed", "fixed_over_dynamics", "successive_over_dynamics",
+                 "step_p999", "miss_run", "mpc_qp_fallbacks"):
         assert t[name]["pass"] is False, name
     assert t["hybrid_over_mpc"]["pass"] is None and t["mpc_by_linearisation_fallbacks"]["pass"] is True
     assert not t["all_pass"]
@@ -151,8 +155,9 @@ def test_step_ratios_are_taken_round_by_round():
     alike), with its range over rounds; without them, the ratio of the medians."""
     lin = {"initial": _step(20.0), "current": _step(50.0), "predicted": _step(60.0), "fallbacks": 0,
            "rounds": {"initial": [10.0, 20.0, 40.0], "predicted": [25.0, 40.0, 120.0],
-                      "daqp-warm": [12.5, 20.0, 32.0]}}  # fmt: skip
+                      "daqp-warm": [12.5, 20.0, 32.0], "dynamics-call": [5.0, 10.0, 20.0]}}  # fmt: skip
     bench = {"mpc_step_us_by_linearisation": lin, "peers": {"daqp-warm": {"median": 10.0}},
+             "dynamics_terms_us": {"median": 10.0},
              "controller_time_ms_rounds": {"mpc": [20.0, 40.0, 10.0], "hybrid": [8.0, 24.0, 6.0]},
              "hybrid_over_mpc_controller_time": 0.9}  # fmt: skip
     r = B.target_ratios(bench)
@@ -162,11 +167,15 @@ def test_step_ratios_are_taken_round_by_round():
     assert r["fixed_step_over_daqp_warm_range"] == pytest.approx([0.8, 1.25])
     assert r["successive_over_fixed"] == pytest.approx(2.5)  # rounds 2.5, 2.0, 3.0
     assert r["successive_over_fixed_range"] == pytest.approx([2.0, 3.0])
+    assert r["fixed_step_over_dynamics_call"] == pytest.approx(2.0)  # rounds 2, 2, 2
+    assert r["successive_step_over_dynamics_call"] == pytest.approx(5.0)  # rounds 5, 4, 6
+    assert r["successive_step_over_dynamics_call_range"] == pytest.approx([4.0, 6.0])
     del lin["rounds"], bench["controller_time_ms_rounds"]
     r = B.target_ratios(bench)
     assert r["hybrid_over_mpc_controller_time"] == 0.9
     assert r["fixed_step_over_daqp_warm"] == pytest.approx(2.0) and r["successive_over_fixed"] == pytest.approx(3.0)
     assert r["successive_over_fixed_range"] == [None, None]
+    assert r["fixed_step_over_dynamics_call"] == pytest.approx(2.0) and r["successive_step_over_dynamics_call"] == 6.0
 
 
 def test_step_summary_percentiles_and_deadline_misses():

@@ -215,19 +215,42 @@ def _acceptance_rows(hybrid_violation: float) -> list[dict]:
 
 
 def test_acceptance_table_judged_on_the_ensemble():
-    """A cell whose members differ prints each number as median (range) and counts the
-    members it fails in; the verdict column says in how many of them the variant fails; a
-    cell whose members agree prints as the single run does."""
+    """A cell whose members differ prints each number as median (range), how many T_ref
+    cells fail in single runs and in how many members, then how many fail on the ensemble
+    (each run's median over the members); the verdict is the ensemble's. A cell whose
+    members agree prints as the single run does."""
     from irp6_mj.studies.acceptance import acceptance_markdown
 
+    def hybrid_row(members):
+        return next(ln for ln in acceptance_markdown(members[0], members) if ln.startswith("| hybrid"))
+
+    # violations 0.5, 0.8, 2, 4 mrad: width 3.5 -> units; median 1.4 -> 1, range 0 to 4; the median run crosses 1 mrad
     members = [_acceptance_rows(v) for v in (0.5e-3, 0.8e-3, 2e-3, 4e-3)]
-    row = next(ln for ln in acceptance_markdown(members[0], members) if ln.startswith("| hybrid"))
-    # violations 0.5, 0.8, 2, 4 mrad: width 3.5 -> units; median 1.4 -> 1, range 0 to 4
-    assert row == ("| hybrid | initial | 1 (0 to 4); x1.05 (0 to 1 of 2 fail; fails in 2 of 4 runs of the "
-                   "ensemble) | no in 2 of 4 |"), row  # fmt: skip
+    assert hybrid_row(members) == ("| hybrid | initial | 1 (0 to 4); x1.05 (single runs: 0 to 1 of 2 fail, in 2 of 4; "
+                                   "on the ensemble 1 of 2 fail) | no |"), hybrid_row(members)  # fmt: skip
+    # 0.5, 0.8, 0.9, 4 mrad: one member crosses, the median run (0.85 mrad) does not: the variant passes
+    members = [_acceptance_rows(v) for v in (0.5e-3, 0.8e-3, 0.9e-3, 4e-3)]
+    assert hybrid_row(members) == ("| hybrid | initial | 1 (0 to 4); x1.05 (single runs: 0 to 1 of 2 fail, in 1 "
+                                   "of 4; on the ensemble none fails) | yes |"), hybrid_row(members)  # fmt: skip
     agree = [_acceptance_rows(2e-3)] * 3
-    same = [ln for ln in acceptance_markdown(agree[0], agree) if ln.startswith("| hybrid")]
-    assert same == ["| hybrid | initial | 2; x1.05 (1 of 2 fail) | no |"], same
+    assert hybrid_row(agree) == "| hybrid | initial | 2; x1.05 (1 of 2 fail) | no |", hybrid_row(agree)
+
+
+def test_ensemble_rows_are_each_runs_median_with_any_members_fallback_or_joint_never_inside():
+    """The ensemble's run of each grid run: the median of its violation and tracking over
+    the members; the most fallbacks of any member and every joint that never entered in
+    any; members that do not hold the same runs in the same order are refused."""
+    from irp6_mj.studies.acceptance import ensemble_rows
+
+    members = [_acceptance_rows(v) for v in (1e-3, 3e-3, 2e-3)]
+    members[1][0] = {**members[1][0], "qp_fallbacks": 2, "never_inside": [4], "tracking_rad": 0.03}
+    members[2][0] = {**members[2][0], "never_inside": [5], "tracking_rad": 0.02}
+    out = ensemble_rows(members)
+    assert out[0]["violation_after_entry_rad"] == 2e-3 and out[0]["tracking_rad"] == 0.02
+    assert out[0]["qp_fallbacks"] == 2 and out[0]["never_inside"] == [4, 5]
+    assert out[1:] == members[0][1:]  # runs that agree are themselves
+    with pytest.raises(ValueError, match="same runs in the same order"):
+        ensemble_rows([members[0], members[1][::-1]])
 
 
 def test_call_pinned_runs_in_a_child_under_the_pinned_kernel(monkeypatch):
@@ -264,7 +287,8 @@ def test_numbers_section_names_the_acceptance_runs_that_are_ensembles():
 def test_acceptance_rows_rerun_as_the_grid_ran_them():
     """A row of the acceptance grid run again from its own fields is the same run, bit for
     bit (the ensemble's perturbed runs are the grid's runs, only perturbed)."""
-    from irp6_mj.studies.acceptance import acceptance_grid, rerun_rows
+    from irp6_mj.studies.acceptance import acceptance_grid
+    from irp6_mj.studies.acceptance_ensemble import rerun_rows
 
     rows = acceptance_grid(scenarios=("limits",), t_refs=(1.0,), psi_scales=(1.0,), variants=(("mpc", "initial", None),),
                            violation_tols=(1e-4,), penalties=())  # fmt: skip

@@ -19,6 +19,11 @@ predicted), a cell passes when, for every ``violation_tol`` of :data:`ACCEPT_VIO
     range does not track at the same limits (docs/reading-the-paper.md, Reading 24). The
     ratio to the best of all of them is kept beside it (``tracking_ratio_all``).
 
+A closed loop that amplifies round-off (the hybrid's, Reading 25) is judged on its
+ensemble (:mod:`~irp6_mj.studies.acceptance_ensemble`): each run's numbers the median over
+its perturbed runs, a fallback or a joint never inside in any of them counting
+(:func:`ensemble_rows`), then (a) and (b) as above.
+
 :func:`acceptance_grid` runs it, :func:`acceptance_markdown` renders it for REPRODUCTION.md.
 """
 
@@ -71,13 +76,13 @@ def acceptance_grid(
                                           ("penalty", "slack_penalty", penalties)):  # fmt: skip
                     for v in values:
                         fields = {"T_ref": float(T_ref), "psi_scale": float(scale), "form": soft, key: float(v)}
-                        yield fields, _cell_params(base, controller, lin, coupling, fields)
+                        yield fields, cell_params(base, controller, lin, coupling, fields)
 
-    return variant_grid(cells, _row, scenarios, variants, params)
+    return variant_grid(cells, row_of, scenarios, variants, params)
 
 
-def _cell_params(base: ControllerSet, controller: str, lin: str, coupling: str | None,
-                 fields: dict[str, Any]) -> ControllerSet:  # fmt: skip
+def cell_params(base: ControllerSet, controller: str, lin: str, coupling: str | None,
+                fields: dict[str, Any]) -> ControllerSet:  # fmt: skip
     """``base`` set to one run of the grid (``fields``: T_ref, psi_scale, form and its value)."""
     section = mpc_section(controller)
     psi0 = np.asarray(base.mpc.psi if controller == "mpc" else base.hybrid.mpc.psi, float)
@@ -87,78 +92,7 @@ def _cell_params(base: ControllerSet, controller: str, lin: str, coupling: str |
     return with_overrides(p, {f"{section}.psi": (fields["psi_scale"] * psi0).tolist(), f"{section}.{key}": fields[key]})
 
 
-def rerun_rows(rows: list[dict[str, Any]], params: str = "paper") -> list[dict[str, Any]]:
-    """Each row of :func:`acceptance_grid` run again as its fields say (under whatever
-    :func:`~irp6_mj.simulation.runner.initial_state_offset` is active): the same row with
-    its measured fields replaced."""
-    from irp6_mj.control.sets import parameter_set
-    from irp6_mj.model.mjcf import load_model
-    from irp6_mj.simulation.runner import run
-    from irp6_mj.simulation.scenarios import get_scenario
-
-    base, plant = parameter_set(params), load_model()
-    out = []
-    for r in rows:
-        p = _cell_params(base, r["controller"], r["linearisation"], r["coupling"], r)
-        out.append({**r, **_row(run(r["controller"], get_scenario(r["scenario"]), p, plant=plant).metrics, None)})
-    return out
-
-
-ENSEMBLE_CHUNK = 24
-"""Runs per task of the ensemble's process pool."""
-
-
-def _perturbed_task(task: tuple[int, list[dict[str, Any]], str]) -> dict[str, Any]:
-    """One task of :func:`acceptance_ensemble`'s pool: (seed, rows, params) rerun with that
-    seed's perturbation."""
-    from irp6_mj.simulation.runner import initial_state_offset
-    from irp6_mj.studies.ensemble import perturbation
-
-    seed, rows, params = task
-    with initial_state_offset(perturbation(seed)):
-        return {"rows": rerun_rows(rows, params)}
-
-
-def _perturbed(
-    rows: list[dict[str, Any]], seeds: range, params: str, workers: int | None
-) -> list[list[dict[str, Any]]]:
-    """``rows`` rerun under each seed's perturbation, one list per seed, on ``workers``
-    processes (default all CPUs; 1: this process), each run the same as in this process."""
-    from irp6_mj.studies.robustness.backends import execute
-
-    tasks = [(s, rows[i : i + ENSEMBLE_CHUNK], params) for s in seeds for i in range(0, len(rows), ENSEMBLE_CHUNK)]
-    done = execute(tasks, workers=workers, worker=_perturbed_task, desc="acceptance ensemble")  # type: ignore[arg-type]
-    per_seed: dict[int, list[dict[str, Any]]] = {s: [] for s in seeds}
-    for (s, _, _), d in zip(tasks, done, strict=True):
-        per_seed[s] += d["rows"]
-    return [per_seed[s] for s in seeds]
-
-
-def acceptance_ensemble(rows: list[dict[str, Any]], seeds: int, params: str = "paper",
-                        workers: int | None = None) -> list[list[dict[str, Any]]]:  # fmt: skip
-    """The grid's ensemble (:mod:`irp6_mj.studies.ensemble`): every row of
-    :func:`acceptance_grid` (``rows``, unperturbed) run once with seed 0's perturbation; if
-    none moves (:func:`~irp6_mj.studies.ensemble.largest_move` <= 1), no members. Else one
-    member per seed 0 .. ``seeds`` - 1: the rows that moved under seed 0 run with that seed's
-    perturbation, the others as unperturbed (running only the moved rows keeps the 16 passes
-    of the 1,512 runs to the chaotic ones). The runs share ``workers`` processes (default
-    all CPUs; 1: this process); the members do not depend on how many."""
-    from irp6_mj.studies.ensemble import largest_move, settled
-
-    (first,) = _perturbed(rows, range(1), params, workers)
-    moved = [i for i, (a, b) in enumerate(zip(rows, first, strict=True)) if largest_move(a, b) > 1.0]
-    if not moved:
-        return []
-    members = [settled(rows, first)]
-    for again in _perturbed([rows[i] for i in moved], range(1, seeds), params, workers):
-        member = list(rows)
-        for i, r in zip(moved, again, strict=True):
-            member[i] = settled(rows[i], r)
-        members.append(member)
-    return members
-
-
-def _row(metrics: dict[str, Any], joints: np.ndarray) -> dict[str, Any]:
+def row_of(metrics: dict[str, Any], joints: np.ndarray) -> dict[str, Any]:
     mpc = _MPC_JOINTS[metrics["controller"]]
     after = [metrics["limit_violation_after_entry_rad"][j] for j in mpc]
     viol = float(max([v for v in after if v is not None], default=0.0))
@@ -203,11 +137,42 @@ def acceptance_cells(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
     return out
 
 
-def _table_cell(samples: list[list[dict[str, Any]]]) -> str:
-    """One table cell from its judged cells (over T_ref) in each ensemble sample: the worst
-    violation [mrad], the worst tracking ratio, the fallbacks and how many T_ref cells fail,
-    each as one number where the samples agree and as the ensemble's median (range) where
-    they do not; a failure count that differs says in how many samples the cell fails."""
+_CONFIG = ("scenario", "controller", "linearisation", "coupling", "T_ref", "psi_scale", "form", "violation_tol",
+           "slack_penalty")
+"""The fields that name a run of the grid."""
+
+
+def ensemble_rows(members: list[list[dict[str, Any]]]) -> list[dict[str, Any]]:
+    """The ensemble's run of each run of the grid (``members``: the grid's rows once per
+    member, in the same order), as :func:`acceptance_cells` judges it: the median over the
+    members of its violation after entry and of its tracking score; a fallback, or a joint
+    that never enters its range, in any member counts (the most fallbacks, every such joint)."""
+    out = []
+    for runs in zip(*members, strict=True):
+        if len({tuple(r.get(k) for k in _CONFIG) for r in runs}) != 1:
+            raise ValueError("ensemble_rows: the members must hold the same runs in the same order")
+        out.append({**runs[0], "violation_after_entry_rad": float(np.median([r["violation_after_entry_rad"] for r in runs])),
+                    "tracking_rad": float(np.median([r["tracking_rad"] for r in runs])),
+                    "qp_fallbacks": max(r["qp_fallbacks"] for r in runs),
+                    "never_inside": sorted({j for r in runs for j in r["never_inside"]})})  # fmt: skip
+    return out
+
+
+def _cell_text(cells: list[dict[str, Any]]) -> tuple[str, int]:
+    """A column's judged cells (over T_ref) as the single run prints them, and how many fail."""
+    viol = 1e3 * max(c["violation_after_entry_rad"] for c in cells)
+    ratio = max(c["tracking_ratio"] for c in cells)
+    text = ("0" if viol == 0.0 else f"{viol:.3g}") + (f"; x{ratio:.2f}" if np.isfinite(ratio) else "")
+    fb = sum(c["qp_fallbacks"] for c in cells)
+    return text + (f", {fb} fallbacks" if fb else ""), sum(1 for c in cells if not c["passes"])
+
+
+def _table_cell(samples: list[list[dict[str, Any]]], judged: list[dict[str, Any]]) -> str:
+    """One table cell from its judged cells (over T_ref) in each ensemble sample and on the
+    ensemble (``judged``, :func:`ensemble_rows`): the worst violation [mrad], the worst
+    tracking ratio, the fallbacks and how many T_ref cells fail, as the single run where
+    the samples agree; where they do not, the samples' numbers as median (range) with how
+    many of them fail, then the ensemble's numbers and failures, which the verdict reads."""
     from irp6_mj.studies.ensemble import spread_text
 
     viol = [1e3 * max(c["violation_after_entry_rad"] for c in s) for s in samples]
@@ -225,33 +190,31 @@ def _table_cell(samples: list[list[dict[str, Any]]]) -> str:
     if all(np.isfinite(ratio_all)) and num(ratio_all, "{:.2f}") != num(ratio, "{:.2f}"):
         text += f" (x{num(ratio_all, '{:.2f}')} to all penalties)"
     text += f", {num(fb, '{:d}')} fallbacks" if any(fb) else ""
-    if len(set(bad)) == 1:
+    judged_bad = sum(1 for c in judged if not c["passes"])
+    single = _cell_text(samples[0])
+    if all(_cell_text(s) == single for s in samples[1:]) and _cell_text(judged) == single:
         return text + (f" ({bad[0]} of {n} fail)" if bad[0] else "")
     failing = sum(1 for b in bad if b)
-    return text + f" ({min(bad)} to {max(bad)} of {n} fail; fails in {failing} of {len(samples)} runs of the ensemble)"
-
-
-def _verdict(samples: list[list[dict[str, Any]]]) -> str:
-    """The "all pass" column over the ensemble's samples."""
-    failing = sum(1 for s in samples if not all(c["passes"] for c in s))
-    if failing in (0, len(samples)):
-        return "no" if failing else "yes"
-    return f"no in {failing} of {len(samples)}"
+    runs = f"{bad[0]}" if len(set(bad)) == 1 else f"{min(bad)} to {max(bad)}"
+    return text + (f" (single runs: {runs} of {n} fail, in {failing} of {len(samples)}; on the ensemble "
+                   + (f"{judged_bad} of {n} fail)" if judged_bad else "none fails)"))
 
 
 def acceptance_markdown(rows: list[dict[str, Any]], members: list[list[dict[str, Any]]] | None = None) -> list[str]:
     """The acceptance table: one row per variant, one column per (scenario, psi scale),
     each cell the worst violation after entry over T_ref and ``violation_tol`` [mrad], the
-    worst tracking ratio to the best fixed penalty, and how many T_ref cells fail; judged on
-    each of the ensemble's ``members`` (:func:`acceptance_ensemble`) where there are any,
-    each number that differs between them as median (range), each verdict as the count of
-    members it fails in."""
+    worst tracking ratio to the best fixed penalty, and how many T_ref cells fail. Where
+    the ensemble has ``members``
+    (:func:`~irp6_mj.studies.acceptance_ensemble.acceptance_ensemble`), each number that
+    differs between them prints as median (range) with how many members fail, and the
+    cells and the verdict are judged on the ensemble (:func:`ensemble_rows`)."""
     if not rows:
         return []
     from irp6_mj.studies.ensemble import PERTURBATION_RAD
 
     cells = acceptance_cells(rows)
     samples = [acceptance_cells(m) for m in members] if members else [cells]
+    judged = acceptance_cells(ensemble_rows(members)) if members else cells
     cols = sorted({(c["scenario"], c["psi_scale"]) for c in cells}, key=lambda c: (SCENARIOS.index(c[0]), c[1]))
     t_refs = sorted({c["T_ref"] for c in cells})
     tols = sorted({r["violation_tol"] for r in rows if r["form"] == "exact"})
@@ -274,8 +237,10 @@ def acceptance_markdown(rows: list[dict[str, Any]], members: list[list[dict[str,
         "round-off size (docs/reading-the-paper.md, Reading 25)"
         + (
             f": every run that moves under the {PERTURBATION_RAD:g} rad perturbation of the initial state is an "
-            f"ensemble of {len(samples)} perturbed runs, its numbers the median (range) and its failures counted over "
-            "the runs of the ensemble."
+            f"ensemble of {len(samples)} perturbed runs. Its cells show the single runs' numbers as median (range) and "
+            "how many of them fail, then the ensemble's: each run's violation and tracking score the median over "
+            "its perturbed runs (a fallback, or a joint that never enters its range, in any of them counts), judged "
+            "as above; the verdict is the ensemble's."
             if members
             else ": read its cells near a threshold as single samples."
         ),
@@ -292,7 +257,7 @@ def acceptance_markdown(rows: list[dict[str, Any]], members: list[list[dict[str,
         variant = (controller, lin, coupling)
         if not mine(cells, variant):
             continue
-        texts = [_table_cell([mine(s, variant, col) for s in samples]) for col in cols]
-        lines.append(f"| {variant_label(controller, coupling)} | {lin} | " + " | ".join(texts)
-                     + f" | {_verdict([mine(s, variant) for s in samples])} |")  # fmt: skip
+        texts = [_table_cell([mine(s, variant, col) for s in samples], mine(judged, variant, col)) for col in cols]
+        verdict = "yes" if all(c["passes"] for c in mine(judged, variant)) else "no"
+        lines.append(f"| {variant_label(controller, coupling)} | {lin} | " + " | ".join(texts) + f" | {verdict} |")
     return lines + [""]

@@ -94,8 +94,9 @@ def numbers_markdown(data: dict[str, Any]) -> str:
             f"shown as `median (low to high)` over {seeds} runs, each started {PERTURBATION_RAD:g} rad off "
             "per joint (deterministic seeds), printed to the digits the range allows "
             "(`irp6_mj.studies.ensemble.spread_text`); a verdict that differs between members names each reading, "
-            "marked `(varies with round-off)`, and the acceptance grid counts the runs of the ensemble in which a "
-            "cell fails.",
+            "marked `(varies with round-off)`, and the acceptance grid judges each such run on its ensemble (the "
+            f"median of its numbers over the {seeds} runs; a fallback, or a joint that never enters its range, in any of "
+            "them counts), counting beside it the single runs in which a cell fails.",
             "* **Where your machine differs.** `irp6 report` computes with one BLAS thread under one OpenBLAS "
             f"kernel, `OPENBLAS_CORETYPE={PINNED_KERNEL}`, the baseline every x86-64 CPU runs (`irp6_mj.studies.kernel`"
             + (f"; the committed record ran numpy's OpenBLAS {', '.join(kernels)} kernel" if kernels else "")

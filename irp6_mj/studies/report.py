@@ -59,7 +59,7 @@ def compare_all() -> dict[str, dict[str, dict[str, Any]]]:
 ENSEMBLE_SECTIONS = ("results", "osqp", "sweep", "acceptance")
 """The parts of the reproduction record re-run as ensembles (:func:`irp6_mj.studies.ensemble.ensemble`)
 when a run in them moves: the compare runs, the OSQP runs, the T_ref sweep, and the acceptance
-grid (:func:`irp6_mj.studies.acceptance.acceptance_ensemble`: of its 1,512 runs only those that
+grid (:func:`irp6_mj.studies.acceptance_ensemble.acceptance_ensemble`: of its 1,512 runs only those that
 moved run once per seed). The robustness study (a process pool, runs of the MPC alone) and the
 torque q_d needs are single."""
 
@@ -91,7 +91,8 @@ def _reproduce(runs_dir: Path | None, progress: Callable[[str], None] | None, se
     from irp6_mj.model.dynamics import MujocoDynamics
     from irp6_mj.model.mjcf import load_model
     from irp6_mj.simulation.scenarios import get_scenario
-    from irp6_mj.studies.acceptance import acceptance_ensemble, acceptance_grid
+    from irp6_mj.studies.acceptance import acceptance_grid
+    from irp6_mj.studies.acceptance_ensemble import acceptance_ensemble
     from irp6_mj.studies.bench.machine import blas_info
     from irp6_mj.studies.beyond import pressure_sweep, run_beyond
     from irp6_mj.studies.beyond_output import plot_pressure

@@ -12,6 +12,7 @@ from irp6_mj.studies.bench.settings import (
     LABEL,
     LINEARISATION_MODES,
     LOCKSTEP_CHUNK,
+    LOCKSTEP_DYNAMICS_CALLS,
     RENDER_SIZE,
     SCENARIO,
     STEP_KEY,
@@ -126,11 +127,14 @@ def bench_table(bench: dict[str, Any]) -> str:
                      f"| {num(t.get('measured'))}{unit} | {res} |")  # fmt: skip
     tr = bench.get("target_ratios") or {}
     spans = {w: tr.get(f"{k}_range") or [None] for w, k in (("fixed / DAQP warm", "fixed_step_over_daqp_warm"),
-             ("successive / fixed", "successive_over_fixed"), ("hybrid / MPC", "hybrid_over_mpc_controller_time"))}  # fmt: skip
+             ("successive / fixed", "successive_over_fixed"), ("fixed / dynamics call", "fixed_step_over_dynamics_call"),
+             ("successive / dynamics call", "successive_step_over_dynamics_call"),
+             ("hybrid / MPC", "hybrid_over_mpc_controller_time"))}  # fmt: skip
     if all(r[0] is not None for r in spans.values()):
         lines += ["", "The ratio targets are taken in lockstep: each round runs one loop per linearisation, in turn "
-                  f"{LOCKSTEP_CHUNK} control steps each, and DAQP warm on the fixed-model loop's QPs after each of its "
-                  "chunks, then an MPC and a hybrid loop the same way; a target's value is the median over rounds of "
+                  f"{LOCKSTEP_CHUNK} control steps each, DAQP warm on the fixed-model loop's QPs after each of its "
+                  f"chunks and {LOCKSTEP_DYNAMICS_CALLS} MuJoCo dynamics-terms calls after each of the successive "
+                  "loop's, then an MPC and a hybrid loop the same way; a target's value is the median over rounds of "
                   "the round's ratio of medians (of controller times for hybrid / MPC; range over rounds: "
                   + "; ".join(f"{w} {num(r[0])}-{num(r[1])}" for w, r in spans.items()) + ")."]  # fmt: skip
     lines += ["", "Garbage is collected before each timed piece, and what survives stays out of later collections "

@@ -52,3 +52,6 @@ LOCKSTEP_CHUNK = 50
 """Control steps a loop of :func:`~irp6_mj.studies.bench.timing.lockstep_rounds` runs before the next one takes over: short
 enough that the loops' samples lie milliseconds apart, long enough that each runs on its own
 warm caches but for its first few steps."""
+LOCKSTEP_DYNAMICS_CALLS = 50
+"""MuJoCo dynamics-terms calls timed after each chunk of the successive-linearisation loop in
+:func:`~irp6_mj.studies.bench.timing.lockstep_rounds` (the step targets' yardstick)."""

@@ -12,7 +12,7 @@ import numpy as np
 
 from irp6_mj.studies.bench.heap import settle_heap
 from irp6_mj.studies.bench.loop import bench_loop
-from irp6_mj.studies.bench.settings import LINEARISATION_MODES, LOCKSTEP_CHUNK, SCENARIO
+from irp6_mj.studies.bench.settings import LINEARISATION_MODES, LOCKSTEP_CHUNK, LOCKSTEP_DYNAMICS_CALLS, SCENARIO
 from irp6_mj.studies.bench.stats import step_summary
 
 
@@ -178,29 +178,41 @@ def lockstep_rounds(plant: Any, params: Any, repeats: int, duration: float | Non
     ratio are then taken milliseconds apart, so a machine whose speed drifts from one
     second to the next (a shared or throttled core) moves both sides alike, while each loop
     keeps its own warm caches but for a chunk's first steps. Round 0 is a warm-up; returns
-    ``{mode: [median per round], ..., "daqp-warm": [...]}``."""
+    ``{mode: [median per round], ..., "daqp-warm": [...], "dynamics-call": [...]}``, the
+    last the median of :data:`LOCKSTEP_DYNAMICS_CALLS` MuJoCo dynamics-terms calls (the
+    yardstick of :data:`~irp6_mj.studies.bench.targets.TARGETS`' step targets) after each
+    chunk of the successive-linearisation loop."""
     from irp6_mj.control.overrides import with_overrides
+    from irp6_mj.model.dynamics import MujocoDynamics
     from irp6_mj.studies.bench.peers import make_solver
 
     clock = time.perf_counter
-    out: dict[str, list[float]] = {mode: [] for mode in (*LINEARISATION_MODES, "daqp-warm")}
+    dyn = MujocoDynamics(plant, validate=False)
+    x, M, b = np.full(plant.nv, 0.3), np.empty((plant.nv, plant.nv)), np.empty(plant.nv)
+    out: dict[str, list[float]] = {mode: [] for mode in (*LINEARISATION_MODES, "daqp-warm", "dynamics-call")}
     for r in range(repeats + 1):
         loops = [(mode, bench_loop("mpc", plant, with_overrides(params, {"mpc.linearisation": mode}), duration))
                  for mode in LINEARISATION_MODES]  # fmt: skip
-        solve, daqp_t = make_solver("daqp-warm", qps[0]), []
+        solve, daqp_t, dyn_t = make_solver("daqp-warm", qps[0]), [], []
 
-        def daqp_after_fixed(mode: str, k0: int, k1: int, solve: Any = solve, daqp_t: list = daqp_t) -> None:
-            if mode == "initial":
+        def after(mode: str, k0: int, k1: int, solve: Any = solve, daqp_t: list = daqp_t, dyn_t: list = dyn_t) -> None:
+            if mode == "initial":  # DAQP on the QPs of the steps just run
                 for qp in qps[k0:k1]:
                     t0 = clock()
                     solve(qp)
                     daqp_t.append(clock() - t0)
+            elif mode == "predicted":
+                for _ in range(LOCKSTEP_DYNAMICS_CALLS):
+                    t0 = clock()
+                    dyn.mass_and_bias_into(x, x, M, b)
+                    dyn_t.append(clock() - t0)
 
-        take_turns(loops, daqp_after_fixed)
+        take_turns(loops, after)
         if r:
             for mode, loop in loops:
                 out[mode].append(1e6 * float(np.median(loop.log.compute_time)))
-            out["daqp-warm"].append(1e6 * float(np.median(daqp_t)) if daqp_t else float("nan"))
+            for key, ts in (("daqp-warm", daqp_t), ("dynamics-call", dyn_t)):
+                out[key].append(1e6 * float(np.median(ts)) if ts else float("nan"))
     return out
 
 
