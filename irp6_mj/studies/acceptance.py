@@ -172,7 +172,8 @@ def _table_cell(samples: list[list[dict[str, Any]]], judged: list[dict[str, Any]
     ensemble (``judged``, :func:`ensemble_rows`): the worst violation [mrad], the worst
     tracking ratio, the fallbacks and how many T_ref cells fail, as the single run where
     the samples agree; where they do not, the samples' numbers as median (range) with how
-    many of them fail, then the ensemble's numbers and failures, which the verdict reads."""
+    many T_ref cells fail in them and in how many samples, then how many fail on the
+    ensemble, which the verdict reads."""
     from irp6_mj.studies.ensemble import spread_text
 
     viol = [1e3 * max(c["violation_after_entry_rad"] for c in s) for s in samples]
