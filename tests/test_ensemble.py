@@ -232,6 +232,9 @@ def test_acceptance_table_judged_on_the_ensemble():
     members = [_acceptance_rows(v) for v in (0.5e-3, 0.8e-3, 0.9e-3, 4e-3)]
     assert hybrid_row(members) == ("| hybrid | initial | 1 (0 to 4); x1.05 (single runs: 0 to 1 of 2 fail, in 1 "
                                    "of 4; on the ensemble none fails) | yes |"), hybrid_row(members)  # fmt: skip
+    # 0.1 to 0.4 mrad: every run passes, the numbers move: no count to show
+    members = [_acceptance_rows(v) for v in (1e-4, 2e-4, 4e-4)]
+    assert hybrid_row(members) == "| hybrid | initial | 0.2 (0.1 to 0.4); x1.05 | yes |", hybrid_row(members)
     agree = [_acceptance_rows(2e-3)] * 3
     assert hybrid_row(agree) == "| hybrid | initial | 2; x1.05 (1 of 2 fail) | no |", hybrid_row(agree)
 

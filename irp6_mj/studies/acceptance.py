@@ -195,6 +195,8 @@ def _table_cell(samples: list[list[dict[str, Any]]], judged: list[dict[str, Any]
     single = _cell_text(samples[0])
     if all(_cell_text(s) == single for s in samples[1:]) and _cell_text(judged) == single:
         return text + (f" ({bad[0]} of {n} fail)" if bad[0] else "")
+    if not any(bad) and not judged_bad:  # the numbers move, no verdict does
+        return text
     failing = sum(1 for b in bad if b)
     runs = f"{bad[0]}" if len(set(bad)) == 1 else f"{min(bad)} to {max(bad)}"
     return text + (f" (single runs: {runs} of {n} fail, in {failing} of {len(samples)}; on the ensemble "
