@@ -26,6 +26,7 @@ from irp6_mj.studies.bench.stats import finite_median, finite_range, json_number
 from irp6_mj.studies.bench.targets import evaluate_targets, target_ratios
 from irp6_mj.studies.bench.timing import (
     by_linearisation,
+    dynamics_states,
     lockstep_rounds,
     lockstep_totals,
     qp_run,
@@ -187,8 +188,7 @@ def _measure(
 
     # ---- dynamics terms, one call each.
     say("dynamics terms timing")
-    rng = np.random.default_rng(0)
-    states = np.stack([rng.uniform(-np.pi, np.pi, (64, 6)), rng.uniform(-2.0, 2.0, (64, 6))], axis=1)
+    states = dynamics_states()
     mj_dyn = MujocoDynamics(plant, validate=False)
     an_dyn = AnalyticDynamics()
     time_calls(mj_dyn, states, 200)  # warm-up

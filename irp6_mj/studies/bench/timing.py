@@ -117,6 +117,13 @@ def timed_run(name: str, plant: Any, params: Any, duration: float | None = None)
     return {"metrics": metrics, "log": log, "wall": t1 - t0, "cpu": c1 - c0, "setup": t0 - t_setup}
 
 
+def dynamics_states() -> np.ndarray:
+    """The 64 states (64, 2, 6) the dynamics-terms calls are timed at: q uniform in
+    [-pi, pi] [rad], qd in [-2, 2] [rad/s], seed 0."""
+    rng = np.random.default_rng(0)
+    return np.stack([rng.uniform(-np.pi, np.pi, (64, 6)), rng.uniform(-2.0, 2.0, (64, 6))], axis=1)
+
+
 def time_calls(f: Callable[[np.ndarray, np.ndarray], Any], states: np.ndarray, n: int) -> np.ndarray:
     """Seconds of each of ``n`` calls ``f(q, qd)``, cycling through ``states`` (S, 2, 6)."""
     clock = time.perf_counter
@@ -179,16 +186,16 @@ def lockstep_rounds(plant: Any, params: Any, repeats: int, duration: float | Non
     second to the next (a shared or throttled core) moves both sides alike, while each loop
     keeps its own warm caches but for a chunk's first steps. Round 0 is a warm-up; returns
     ``{mode: [median per round], ..., "daqp-warm": [...], "dynamics-call": [...]}``, the
-    last the median of :data:`LOCKSTEP_DYNAMICS_CALLS` MuJoCo dynamics-terms calls (the
-    yardstick of :data:`~irp6_mj.studies.bench.targets.TARGETS`' step targets) after each
-    chunk of the successive-linearisation loop."""
+    last the median of :data:`LOCKSTEP_DYNAMICS_CALLS` MuJoCo dynamics-terms calls (M, N,
+    G, F at :func:`dynamics_states`, as the bench's ``dynamics_terms_us``: the yardstick of
+    :data:`~irp6_mj.studies.bench.targets.TARGETS`' step targets) after each chunk of the
+    successive-linearisation loop."""
     from irp6_mj.control.overrides import with_overrides
     from irp6_mj.model.dynamics import MujocoDynamics
     from irp6_mj.studies.bench.peers import make_solver
 
     clock = time.perf_counter
-    dyn = MujocoDynamics(plant, validate=False)
-    x, M, b = np.full(plant.nv, 0.3), np.empty((plant.nv, plant.nv)), np.empty(plant.nv)
+    dyn, states = MujocoDynamics(plant, validate=False), dynamics_states()
     out: dict[str, list[float]] = {mode: [] for mode in (*LINEARISATION_MODES, "daqp-warm", "dynamics-call")}
     for r in range(repeats + 1):
         loops = [(mode, bench_loop("mpc", plant, with_overrides(params, {"mpc.linearisation": mode}), duration))
@@ -201,11 +208,8 @@ def lockstep_rounds(plant: Any, params: Any, repeats: int, duration: float | Non
                     t0 = clock()
                     solve(qp)
                     daqp_t.append(clock() - t0)
-            elif mode == "predicted":
-                for _ in range(LOCKSTEP_DYNAMICS_CALLS):
-                    t0 = clock()
-                    dyn.mass_and_bias_into(x, x, M, b)
-                    dyn_t.append(clock() - t0)
+            elif mode == "predicted":  # the yardstick, as dynamics_terms_us times it
+                dyn_t.extend(time_calls(dyn, states, LOCKSTEP_DYNAMICS_CALLS))
 
         take_turns(loops, after)
         if r:
