@@ -142,8 +142,15 @@ def test_evaluate_targets_pass_fail_and_missing():
     del bad["hybrid_over_mpc_controller_time"]
     bad["target_ratios"] = B.target_ratios(bad)
     t = B.evaluate_targets(bad)
-    for name in ("fixed_over_daqp", "successive_over_fixed", "fixed_over_dynamics", "successive_over_dynamics",
-                 "step_p999", "miss_run", "mpc_qp_fallbacks"):
+    for name in (
+        "fixed_over_daqp",
+        "successive_over_fixed",
+        "fixed_over_dynamics",
+        "successive_over_dynamics",
+        "step_p999",
+        "miss_run",
+        "mpc_qp_fallbacks",
+    ):
         assert t[name]["pass"] is False, name
     assert t["hybrid_over_mpc"]["pass"] is None and t["mpc_by_linearisation_fallbacks"]["pass"] is True
     assert not t["all_pass"]

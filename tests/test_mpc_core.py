@@ -443,6 +443,18 @@ def test_the_desired_window_takes_joints_that_are_not_side_by_side(dyn):
     q_d = np.tile(np.arange(6.0), (20, 1))
     mpc.set_reference(q_d)
     np.testing.assert_array_equal(mpc.desired_window(0), q_d[0:9, [1, 3]])
+    assert not mpc.desired_window(0).flags.writeable  # a gathered copy is read-only too
+
+
+def test_the_reference_is_read_only_before_and_after_it_is_set(dyn):
+    """The reference (q and qd of every joint) cannot be written through the property, at
+    rest before set_reference and as set_reference leaves it."""
+    mpc = LinearMpc(dyn, 0.01, _params(), J)
+    for _ in range(2):
+        ref = mpc.reference
+        assert not ref.q.flags.writeable and not ref.qd.flags.writeable
+        np.testing.assert_array_equal(ref.q, np.zeros_like(ref.q))
+        mpc.set_reference(np.zeros((5, 6)))
 
 
 def test_an_integer_reference_is_its_values_as_floats(dyn):

@@ -19,7 +19,8 @@ predicted), a cell passes when, for every ``violation_tol`` of :data:`ACCEPT_VIO
     range does not track at the same limits (docs/reading-the-paper.md, Reading 24). The
     ratio to the best of all of them is kept beside it (``tracking_ratio_all``).
 
-A closed loop that amplifies round-off (the hybrid's, Reading 25) is judged on its
+A run that moves under a round-off-level perturbation of the initial state (the hybrid's
+closed loop amplifies round-off, Reading 25; some of the MPC's runs move too) is judged on its
 ensemble (:mod:`~irp6_mj.studies.acceptance_ensemble`): each run's numbers the median over
 its perturbed runs, a fallback or a joint never inside in any of them counting
 (:func:`ensemble_rows`), then (a) and (b) as above.
@@ -92,7 +93,12 @@ def cell_params(base: ControllerSet, controller: str, lin: str, coupling: str | 
     return with_overrides(p, {f"{section}.psi": (fields["psi_scale"] * psi0).tolist(), f"{section}.{key}": fields[key]})
 
 
-def row_of(metrics: dict[str, Any], joints: np.ndarray) -> dict[str, Any]:
+def row_of(metrics: dict[str, Any], joints: np.ndarray | None) -> dict[str, Any]:
+    """The measured fields of a grid row from a run's metrics: the largest violation after
+    entry over the joints the MPC controls [rad] (``joints``, the judged joints
+    :func:`~irp6_mj.studies.beyond.variant_grid` hands in, is not read: the controller's
+    MPC joints are), those never inside their range (1-based), the tracking score [rad],
+    the fallbacks and the status."""
     mpc = _MPC_JOINTS[metrics["controller"]]
     after = [metrics["limit_violation_after_entry_rad"][j] for j in mpc]
     viol = float(max([v for v in after if v is not None], default=0.0))
@@ -137,8 +143,17 @@ def acceptance_cells(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
     return out
 
 
-_CONFIG = ("scenario", "controller", "linearisation", "coupling", "T_ref", "psi_scale", "form", "violation_tol",
-           "slack_penalty")
+_CONFIG = (
+    "scenario",
+    "controller",
+    "linearisation",
+    "coupling",
+    "T_ref",
+    "psi_scale",
+    "form",
+    "violation_tol",
+    "slack_penalty",
+)
 """The fields that name a run of the grid."""
 
 
@@ -199,8 +214,10 @@ def _table_cell(samples: list[list[dict[str, Any]]], judged: list[dict[str, Any]
         return text
     failing = sum(1 for b in bad if b)
     runs = f"{bad[0]}" if len(set(bad)) == 1 else f"{min(bad)} to {max(bad)}"
-    return text + (f" (single runs: {runs} of {n} fail, in {failing} of {len(samples)}; on the ensemble "
-                   + (f"{judged_bad} of {n} fail)" if judged_bad else "none fails)"))
+    return text + (
+        f" (single runs: {runs} of {n} fail, in {failing} of {len(samples)}; on the ensemble "
+        + (f"{judged_bad} of {n} fail)" if judged_bad else "none fails)")
+    )
 
 
 def acceptance_markdown(rows: list[dict[str, Any]], members: list[list[dict[str, Any]]] | None = None) -> list[str]:

@@ -36,11 +36,11 @@ def cholesky(A: np.ndarray, L: np.ndarray) -> bool:
                 a3 -= L[i + 3, k] * ljk
             L[i, j], L[i + 1, j], L[i + 2, j], L[i + 3, j] = a0 / d, a1 / d, a2 / d, a3 / d
             i += 4
-        for i in range(i, N):
-            acc = A[i, j]
+        for r in range(i, N):
+            acc = A[r, j]
             for k in range(j):
-                acc -= L[i, k] * L[j, k]
-            L[i, j] = acc / d
+                acc -= L[r, k] * L[j, k]
+            L[r, j] = acc / d
         for i in range(j):
             L[i, j] = 0.0
     return True

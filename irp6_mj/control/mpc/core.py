@@ -99,9 +99,8 @@ class LinearMpc:
         from irp6_mj.control.mpc.kernels import first_input  # numba, imported with an engine
 
         self._first_input = first_input
-        zeros = np.zeros((self.Np + 2, self.nv))
-        zeros.flags.writeable = False
-        self._ref = Reference(zeros, zeros)
+        (rest := np.zeros((2, self.Np + 2, self.nv))).flags.writeable = False
+        self._ref = Reference(*rest)  # q and qd at rest, read-only as set_reference leaves them
         self._stages = StageSolvers(self.solver, fixed_matrices=st.linearisation == "initial")
         """The backends of the stages after an infeasible hard QP (and the time-varying engine's row sets), kept
         between steps, with the stages' starting sides (:attr:`StageSolvers.hints`)."""
@@ -135,7 +134,8 @@ class LinearMpc:
         if self._clipped_reference:
             q_d[:, self.joints] = self.ranges.project(q_d[:, self.joints])
         pad = self.Np + 1
-        q_ref, qd_ref = np.vstack([q_d, np.repeat(q_d[-1:], pad, axis=0)]), np.vstack([qd_d, np.zeros((pad, q_d.shape[1]))])
+        q_ref = np.vstack([q_d, np.repeat(q_d[-1:], pad, axis=0)])
+        qd_ref = np.vstack([qd_d, np.zeros((pad, q_d.shape[1]))])
         q_ref.flags.writeable = qd_ref.flags.writeable = False  # so is every window of it (desired_window)
         self._ref = Reference(q_ref, qd_ref, q_d.shape[0])
         self._reference_changed()
@@ -192,10 +192,11 @@ class LinearMpc:
     def desired_window(self, k: int) -> np.ndarray:
         """q_d of the controlled joints at steps k..k+Np [rad], (Np + 1, n), read-only (a
         view of the reference where the joints are contiguous)."""
-        ref = self._ref
-        if k >= ref.T:
-            k = ref.T - 1
-        return ref.q[k : k + self.Np + 1, self._cols]  # a view of the read-only reference (set_reference)
+        k = min(k, self._ref.T - 1)
+        out = self._ref.q[k : k + self.Np + 1, self._cols]  # a read-only view, or a copy (joints apart)
+        if out.flags.writeable:
+            out.flags.writeable = False
+        return out
 
     # ------------------------------------------------------------------ state
     def reset_state(self, u_prev: np.ndarray, qd_prev: np.ndarray | None = None, d: np.ndarray | None = None) -> None:
@@ -240,12 +241,9 @@ class LinearMpc:
 
     def step(self, k: int, q: np.ndarray, qd: np.ndarray, known: KnownTorque | None = None) -> np.ndarray:
         """Torque of the joints [N m], (n,), at control step ``k`` from the measured state
-        ``q``, ``qd`` of all six joints. The returned array is the caller's.
-
-        Args:
-            known: torques the model leaves out but the caller knows (engines with
-                :attr:`accepts_known_torque` only; build with ``known_torque=True``).
-        """
+        ``q``, ``qd`` of all six joints; ``known``: torques the model leaves out but the
+        caller knows (engines with :attr:`accepts_known_torque` only; build with
+        ``known_torque=True``). The returned array is the caller's."""
         raise NotImplementedError
 
     def planned_inputs(self) -> np.ndarray:

@@ -85,11 +85,11 @@ def _rows_within(A: np.ndarray, z: np.ndarray, lower: np.ndarray, upper: np.ndar
                 and _within(a2, lower, upper, r + 2, tol) and _within(a3, lower, upper, r + 3, tol)):  # fmt: skip
             return False
         k += 4
-    for k in range(k, nr):
+    for r in range(k, nr):
         acc = 0.0
         for c in range(nU):
-            acc += A[k, c] * z[c]
-        if not _within(acc, lower, upper, off + k, tol):
+            acc += A[r, c] * z[c]
+        if not _within(acc, lower, upper, off + r, tol):
             return False
     return True
 

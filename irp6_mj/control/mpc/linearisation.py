@@ -144,8 +144,8 @@ class Linearisation:
         if J.size == nv:  # every joint: MuJoCo writes straight into the segments' blocks
             M_s = np.empty((S, nv, nv))
             bias_s = np.empty((S, nv))
-            for (q, qd), M, b in zip(states, M_s, bias_s):
-                into(q, qd, M, b)
+            for i in range(S):
+                into(states[i, 0], states[i, 1], M_s[i], bias_s[i])
         else:
             M_full, b_full = np.empty((S, nv, nv)), np.empty((S, nv))
             for i in range(S):

@@ -52,7 +52,8 @@ class Tracking:
     psi: np.ndarray
     reads = ("ThS", "y_free", "q_ref")
     _w: dict = field(default_factory=dict, init=False, repr=False, compare=False)
-    """psi as one weight per output row, by Np (the term is immutable: nothing invalidates it)."""
+    """psi as one weight per output row and twice it, by Np (the term is immutable: nothing
+    invalidates it)."""
 
     def _weights(self, Np: int) -> tuple[np.ndarray, np.ndarray]:
         """psi per output row, (nY, 1), and twice it (read-only)."""

@@ -26,12 +26,14 @@ What is measured (all on the same machine, in one process, after a warm-up):
 * yardsticks of the machine and peers on the fixed-model MPC's own QPs, in the same run
   (:mod:`~irp6_mj.studies.bench.yardsticks`, :mod:`~irp6_mj.studies.bench.peers`), so that
   the targets are ratios that hold on a faster or slower machine; every step's p50, p99,
-  p99.9, max and its misses of a 1 ms deadline (count, longest run in a row). The two
-  step targets are taken in lockstep (:func:`~irp6_mj.studies.bench.timing.lockstep_rounds`):
-  each round runs one closed loop per linearisation, in turn a few dozen control steps each,
-  and DAQP warm on the fixed-model loop's QPs after each of its chunks; a target's value is
-  the median over rounds of the round's ratio, so that a machine whose speed drifts from
-  second to second moves both sides of a ratio alike.
+  p99.9, max and its misses of a 1 ms deadline (count, longest run in a row). The four
+  step targets (the fixed-model step over DAQP warm and over one dynamics-terms call, the
+  successive step over the fixed one and over that call) are taken in lockstep
+  (:func:`~irp6_mj.studies.bench.timing.lockstep_rounds`): each round runs one closed loop
+  per linearisation, in turn a few dozen control steps each, DAQP warm on the fixed-model
+  loop's QPs after each of its chunks and the dynamics-terms calls after each of the
+  successive loop's; a target's value is the median over rounds of the round's ratio, so
+  that a machine whose speed drifts from second to second moves both sides of a ratio alike.
 
 The controllers run round-robin, one run of each per repeat, so load from other
 processes falls on all of them alike; medians over repeats are reported with their

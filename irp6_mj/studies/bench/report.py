@@ -130,7 +130,8 @@ def bench_table(bench: dict[str, Any]) -> str:
              ("successive / fixed", "successive_over_fixed"), ("fixed / dynamics call", "fixed_step_over_dynamics_call"),
              ("successive / dynamics call", "successive_step_over_dynamics_call"),
              ("hybrid / MPC", "hybrid_over_mpc_controller_time"))}  # fmt: skip
-    if all(r[0] is not None for r in spans.values()):
+    spans = {w: r for w, r in spans.items() if r[0] is not None}  # a record from before a target lacks its range
+    if spans:
         lines += ["", "The ratio targets are taken in lockstep: each round runs one loop per linearisation, in turn "
                   f"{LOCKSTEP_CHUNK} control steps each, DAQP warm on the fixed-model loop's QPs after each of its "
                   f"chunks and {LOCKSTEP_DYNAMICS_CALLS} MuJoCo dynamics-terms calls after each of the successive "

@@ -52,6 +52,9 @@ LOCKSTEP_CHUNK = 50
 """Control steps a loop of :func:`~irp6_mj.studies.bench.timing.lockstep_rounds` runs before the next one takes over: short
 enough that the loops' samples lie milliseconds apart, long enough that each runs on its own
 warm caches but for its first few steps."""
-LOCKSTEP_DYNAMICS_CALLS = 50
+LOCKSTEP_DYNAMICS_CALLS = 64
 """MuJoCo dynamics-terms calls timed after each chunk of the successive-linearisation loop in
-:func:`~irp6_mj.studies.bench.timing.lockstep_rounds` (the step targets' yardstick)."""
+:func:`~irp6_mj.studies.bench.timing.lockstep_rounds` (the step targets' yardstick): one at
+each of the 64 states ``dynamics_terms_us`` is timed at."""
+LOCKSTEP_DYNAMICS_WARM_UP = 16
+"""Untimed calls before them: the loop's chunk has just run on the same core's caches."""

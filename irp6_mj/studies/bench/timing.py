@@ -12,7 +12,13 @@ import numpy as np
 
 from irp6_mj.studies.bench.heap import settle_heap
 from irp6_mj.studies.bench.loop import bench_loop
-from irp6_mj.studies.bench.settings import LINEARISATION_MODES, LOCKSTEP_CHUNK, LOCKSTEP_DYNAMICS_CALLS, SCENARIO
+from irp6_mj.studies.bench.settings import (
+    LINEARISATION_MODES,
+    LOCKSTEP_CHUNK,
+    LOCKSTEP_DYNAMICS_CALLS,
+    LOCKSTEP_DYNAMICS_WARM_UP,
+    SCENARIO,
+)
 from irp6_mj.studies.bench.stats import step_summary
 
 
@@ -187,9 +193,10 @@ def lockstep_rounds(plant: Any, params: Any, repeats: int, duration: float | Non
     keeps its own warm caches but for a chunk's first steps. Round 0 is a warm-up; returns
     ``{mode: [median per round], ..., "daqp-warm": [...], "dynamics-call": [...]}``, the
     last the median of :data:`LOCKSTEP_DYNAMICS_CALLS` MuJoCo dynamics-terms calls (M, N,
-    G, F at :func:`dynamics_states`, as the bench's ``dynamics_terms_us``: the yardstick of
+    G, F at each of :func:`dynamics_states`, as the bench's ``dynamics_terms_us``, after
+    :data:`LOCKSTEP_DYNAMICS_WARM_UP` untimed ones: the yardstick of
     :data:`~irp6_mj.studies.bench.targets.TARGETS`' step targets) after each chunk of the
-    successive-linearisation loop."""
+    successive-linearisation loop, the heap left as :func:`take_turns` settled it."""
     from irp6_mj.control.overrides import with_overrides
     from irp6_mj.model.dynamics import MujocoDynamics
     from irp6_mj.studies.bench.peers import make_solver
@@ -208,8 +215,13 @@ def lockstep_rounds(plant: Any, params: Any, repeats: int, duration: float | Non
                     t0 = clock()
                     solve(qp)
                     daqp_t.append(clock() - t0)
-            elif mode == "predicted":  # the yardstick, as dynamics_terms_us times it
-                dyn_t.extend(time_calls(dyn, states, LOCKSTEP_DYNAMICS_CALLS))
+            elif mode == "predicted":  # the yardstick at the states dynamics_terms_us cycles through, warmed up
+                for i in range(-LOCKSTEP_DYNAMICS_WARM_UP, LOCKSTEP_DYNAMICS_CALLS):
+                    q, qd = states[i % len(states)]
+                    t0 = clock()
+                    dyn(q, qd)
+                    if i >= 0:
+                        dyn_t.append(clock() - t0)
 
         take_turns(loops, after)
         if r:
