@@ -130,12 +130,16 @@ def dynamics_states() -> np.ndarray:
     return np.stack([rng.uniform(-np.pi, np.pi, (64, 6)), rng.uniform(-2.0, 2.0, (64, 6))], axis=1)
 
 
-def time_calls(f: Callable[[np.ndarray, np.ndarray], Any], states: np.ndarray, n: int) -> np.ndarray:
-    """Seconds of each of ``n`` calls ``f(q, qd)``, cycling through ``states`` (S, 2, 6)."""
+def time_calls(
+    f: Callable[[np.ndarray, np.ndarray], Any], states: np.ndarray, n: int, *, settle: bool = True
+) -> np.ndarray:
+    """Seconds of each of ``n`` calls ``f(q, qd)``, cycling through ``states`` (S, 2, 6),
+    the heap settled first (:func:`settle_heap`) unless ``settle`` is False."""
     clock = time.perf_counter
     out = np.empty(n)
     S = len(states)
-    settle_heap()
+    if settle:
+        settle_heap()
     for i in range(n):
         q, qd = states[i % S]
         t0 = clock()
@@ -216,12 +220,8 @@ def lockstep_rounds(plant: Any, params: Any, repeats: int, duration: float | Non
                     solve(qp)
                     daqp_t.append(clock() - t0)
             elif mode == "predicted":  # the yardstick at the states dynamics_terms_us cycles through, warmed up
-                for i in range(-LOCKSTEP_DYNAMICS_WARM_UP, LOCKSTEP_DYNAMICS_CALLS):
-                    q, qd = states[i % len(states)]
-                    t0 = clock()
-                    dyn(q, qd)
-                    if i >= 0:
-                        dyn_t.append(clock() - t0)
+                n = LOCKSTEP_DYNAMICS_WARM_UP + LOCKSTEP_DYNAMICS_CALLS
+                dyn_t.extend(time_calls(dyn, states, n, settle=False)[LOCKSTEP_DYNAMICS_WARM_UP:])
 
         take_turns(loops, after)
         if r:
