@@ -207,3 +207,47 @@ def test_variant_grid_rows_carry_the_variant_the_cell_and_the_judged_joints():
          "T_ref": T, "joints": wrist, "n_judged": len(wrist), "status": "ok"}
         for T in (1.0, 0.5)
     ]  # fmt: skip
+
+
+def test_acceptance_judges_and_prints_each_parameter_set_as_its_own_rows():
+    """The same variant and cell under two parameter sets are two cells: each judged on its
+    own runs, each its own row of the table (the paper set's first, the other labelled with
+    its PD gains), and a note names the other set; rows without a set are the paper's."""
+    cell = {"scenario": "limits", "controller": "hybrid", "linearisation": "current", "coupling": "estimated",
+            "T_ref": 0.2, "psi_scale": 1.0}  # fmt: skip
+
+    def runs(params: str | None, viol: float) -> list[dict]:
+        tag = {} if params is None else {"params": params}
+        return [{**cell, **tag, "form": "exact", "violation_tol": 1e-5, "violation_after_entry_rad": viol,
+                 "tracking_rad": 0.0105, "qp_fallbacks": 0, "never_inside": []},
+                {**cell, **tag, "form": "penalty", "slack_penalty": 1e6, "violation_after_entry_rad": 0.0,
+                 "tracking_rad": 0.01, "qp_fallbacks": 0, "never_inside": []}]  # fmt: skip
+
+    rows = runs("tuned", 0.0) + runs(None, 0.02)
+    cells = acceptance_cells(rows)
+    assert [(c["params"], c["passes"]) for c in cells] == [("tuned", True), ("paper", False)]
+    lines = acceptance_markdown(rows)
+    table = [ln for ln in lines if ln.startswith("| hybrid")]
+    assert table == ["| hybrid | current | 20; x1.05 (1 of 1 fail) | no |",
+                     "| hybrid, PD gains `tuned` | current | 0; x1.05 | yes |"], table  # fmt: skip
+    assert any("The rows marked PD gains `tuned` run the hybrid with that parameter set" in ln for ln in lines)
+    assert not any("PD gains" in ln for ln in acceptance_markdown(runs(None, 0.0)))
+
+
+def test_acceptance_record_runs_the_grid_once_per_parameter_set_in_order(monkeypatch):
+    """acceptance_record: acceptance_grid for each (set, variants) of ACCEPT_SETS, the paper's
+    every variant first, then the hybrid's alone under `tuned`, the other arguments passed on."""
+    import irp6_mj.studies.acceptance as acc
+
+    calls = []
+
+    def grid(**kw):
+        calls.append(kw)
+        return [{"params": kw["params"], "n": len(kw["variants"])}]
+
+    monkeypatch.setattr(acc, "acceptance_grid", grid)
+    out = acc.acceptance_record(t_refs=(1.0,))
+    assert [c["params"] for c in calls] == ["paper", "tuned"] and all(c["t_refs"] == (1.0,) for c in calls)
+    assert calls[0]["variants"] == VARIANTS and {v[0] for v in calls[1]["variants"]} == {"hybrid"}
+    assert len(calls[1]["variants"]) == sum(v[0] == "hybrid" for v in VARIANTS)
+    assert out == [{"params": "paper", "n": len(VARIANTS)}, {"params": "tuned", "n": len(calls[1]["variants"])}]

@@ -304,3 +304,22 @@ def test_a_sweep_row_whose_timing_alone_differs_has_not_moved():
     row = {"controller": "hybrid", "rms_error_rad": 0.02, "step_us_median": 300.0}
     later = {**row, "step_us_median": 400.0}
     assert ens.largest_move(row, later) == 0.0 and ens.settled(row, later) is row
+
+
+def test_acceptance_rows_rerun_under_their_own_parameter_set():
+    """A grid row names its parameter set and is run again under it: the hybrid's row under
+    `tuned` reruns bit for bit, and differs from the same cell run under `paper` (other PD
+    gains), which the rerun of the row relabelled `paper` reproduces."""
+    from irp6_mj.studies.acceptance import acceptance_grid
+    from irp6_mj.studies.acceptance_ensemble import rerun_rows
+
+    grid = dict(scenarios=("limits",), t_refs=(1.0,), psi_scales=(1.0,), variants=(("hybrid", "current", "estimated"),),
+                violation_tols=(1e-4,), penalties=())  # fmt: skip
+    (tuned,) = acceptance_grid(params="tuned", **grid)
+    assert tuned["params"] == "tuned" and rerun_rows([tuned]) == [tuned]
+    (paper,) = rerun_rows([{**tuned, "params": "paper"}])
+    assert paper["params"] == "paper" and paper["tracking_rad"] != tuned["tracking_rad"]
+    assert (
+        rerun_rows([{k: v for k, v in tuned.items() if k != "params"}], "tuned")[0]["tracking_rad"]
+        == tuned["tracking_rad"]
+    )

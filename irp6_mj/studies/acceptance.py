@@ -19,13 +19,21 @@ predicted), a cell passes when, for every ``violation_tol`` of :data:`ACCEPT_VIO
     range does not track at the same limits (docs/reading-the-paper.md, Reading 24). The
     ratio to the best of all of them is kept beside it (``tracking_ratio_all``).
 
+The grid runs the parameter set ``paper`` with every variant, and the hybrid's variants
+again under ``tuned`` (:data:`ACCEPT_SETS`): with the paper's kp3 = 20000 the PD joints
+switch between their torque limits (docs/reading-the-paper.md, Reading 19) and push the
+wrist harder than its torque limits can hold; the tuned gains keep that loop inside its
+stability limit, so those rows show what the MPC's limits do beside PD joints that
+behave.
+
 A run that moves under a round-off-level perturbation of the initial state (the hybrid's
 closed loop amplifies round-off, Reading 25; some of the MPC's runs move too) is judged on its
 ensemble (:mod:`~irp6_mj.studies.acceptance_ensemble`): each run's numbers the median over
 its perturbed runs, a fallback or a joint never inside in any of them counting
 (:func:`ensemble_rows`), then (a) and (b) as above.
 
-:func:`acceptance_grid` runs it, :func:`acceptance_markdown` renders it for REPRODUCTION.md.
+:func:`acceptance_grid` runs one parameter set, :func:`acceptance_record` every one of
+:data:`ACCEPT_SETS`, :func:`acceptance_markdown` renders them for REPRODUCTION.md.
 """
 
 from __future__ import annotations
@@ -53,6 +61,10 @@ ACCEPT_LIMIT_RAD = 1e-3
 ACCEPT_TRACKING_RATIO = 1.1
 """Largest tracking score over the best fixed penalty's a cell may show."""
 
+ACCEPT_SETS = (("paper", VARIANTS), ("tuned", tuple(v for v in VARIANTS if v[0] == "hybrid")))
+"""(parameter set, variants) the grid runs: every variant with the paper's gains and
+weights, the hybrid's again with the PD gains of ``tuned``."""
+
 _MPC_JOINTS = {"mpc": np.arange(6), "hybrid": np.arange(3, 6)}
 
 
@@ -68,7 +80,8 @@ def acceptance_grid(
     """One row per (scenario, variant, T_ref, psi scale, form): ``form`` is ``"exact"``
     (with its ``violation_tol``) or ``"penalty"`` (with its ``slack_penalty``); each row
     the largest violation after entry over the MPC's joints [rad], the tracking score
-    [rad] and the fallbacks. :func:`acceptance_cells` judges them."""
+    [rad] and the fallbacks, and ``params``, the parameter set. :func:`acceptance_cells`
+    judges them."""
 
     def cells(base: ControllerSet, controller: str, lin: str, coupling: str | None) -> Iterator[Cell]:
         for T_ref in t_refs:
@@ -79,7 +92,13 @@ def acceptance_grid(
                         fields = {"T_ref": float(T_ref), "psi_scale": float(scale), "form": soft, key: float(v)}
                         yield fields, cell_params(base, controller, lin, coupling, fields)
 
-    return variant_grid(cells, row_of, scenarios, variants, params)
+    return [{**r, "params": params} for r in variant_grid(cells, row_of, scenarios, variants, params)]
+
+
+def acceptance_record(**grid: Any) -> list[dict[str, Any]]:
+    """:func:`acceptance_grid` for each (parameter set, variants) of :data:`ACCEPT_SETS`,
+    the rows in that order (``grid``: its other arguments)."""
+    return [r for params, variants in ACCEPT_SETS for r in acceptance_grid(variants=variants, params=params, **grid)]
 
 
 def cell_params(base: ControllerSet, controller: str, lin: str, coupling: str | None,
@@ -121,10 +140,18 @@ def acceptance_cells(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
     keep (a)), the ratios to them, and whether (a) and (b) of the module docstring hold."""
     keys: dict[tuple, dict[str, Any]] = {}
     for r in rows:
-        k = (r["scenario"], r["controller"], r["linearisation"], r.get("coupling"), r["T_ref"], r["psi_scale"])
+        k = (
+            r["scenario"],
+            r["controller"],
+            r["linearisation"],
+            r.get("coupling"),
+            r.get("params", "paper"),
+            r["T_ref"],
+            r["psi_scale"],
+        )
         keys.setdefault(k, {"exact": [], "penalty": []})[r["form"]].append(r)
     out = []
-    for (scenario, controller, lin, coupling, T_ref, scale), forms in keys.items():
+    for (scenario, controller, lin, coupling, params, T_ref, scale), forms in keys.items():
         exact, penalty = forms["exact"], forms["penalty"]
         viol = max((r["violation_after_entry_rad"] for r in exact), default=0.0)
         fb = sum(r["qp_fallbacks"] for r in exact)
@@ -135,7 +162,7 @@ def acceptance_cells(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
         ratio = track / held_to if penalty else float("nan")
         tracking_ok = bool(ratio <= ACCEPT_TRACKING_RATIO) if penalty else True
         out.append({"scenario": scenario, "controller": controller, "linearisation": lin, "coupling": coupling,
-                    "T_ref": T_ref, "psi_scale": scale, "violation_after_entry_rad": viol, "qp_fallbacks": fb,
+                    "params": params, "T_ref": T_ref, "psi_scale": scale, "violation_after_entry_rad": viol, "qp_fallbacks": fb,
                     "tracking_rad": track, "best_penalty_tracking_rad": best,
                     "limit_keeping_penalty_tracking_rad": min(kept) if kept else float("nan"), "tracking_ratio": ratio,
                     "tracking_ratio_all": track / best if penalty else float("nan"),
@@ -148,6 +175,7 @@ _CONFIG = (
     "controller",
     "linearisation",
     "coupling",
+    "params",
     "T_ref",
     "psi_scale",
     "form",
@@ -270,14 +298,23 @@ def acceptance_markdown(rows: list[dict[str, Any]], members: list[list[dict[str,
     ]
 
     def mine(sample: list[dict[str, Any]], variant: tuple, col: tuple | None = None) -> list[dict[str, Any]]:
-        return [c for c in sample if (c["controller"], c["linearisation"], c["coupling"]) == variant
+        return [c for c in sample if (c["controller"], c["linearisation"], c["coupling"], c["params"]) == variant
                 and (col is None or (c["scenario"], c["psi_scale"]) == col)]  # fmt: skip
 
-    for controller, lin, coupling in VARIANTS:
-        variant = (controller, lin, coupling)
-        if not mine(cells, variant):
-            continue
-        texts = [_table_cell([mine(s, variant, col) for s in samples], mine(judged, variant, col)) for col in cols]
-        verdict = "yes" if all(c["passes"] for c in mine(judged, variant)) else "no"
-        lines.append(f"| {variant_label(controller, coupling)} | {lin} | " + " | ".join(texts) + f" | {verdict} |")
+    sets = [name for name, _ in ACCEPT_SETS] + sorted({c["params"] for c in cells} - {n for n, _ in ACCEPT_SETS})
+    for params in sets:
+        for controller, lin, coupling in VARIANTS:
+            variant = (controller, lin, coupling, params)
+            if not mine(cells, variant):
+                continue
+            texts = [_table_cell([mine(s, variant, col) for s in samples], mine(judged, variant, col)) for col in cols]
+            verdict = "yes" if all(c["passes"] for c in mine(judged, variant)) else "no"
+            label = variant_label(controller, coupling) + ("" if params == "paper" else f", PD gains `{params}`")
+            lines.append(f"| {label} | {lin} | " + " | ".join(texts) + f" | {verdict} |")
+    others = [s for s in sets if s != "paper" and any(c["params"] == s for c in cells)]
+    if others:
+        lines += ["", "The rows marked PD gains `" + "`, `".join(others) + "` run the hybrid with that parameter set "
+                  "(its PD joints at the gains `irp6 tune` chose, a loop inside its stability limit; the MPC's weights "
+                  "as in `paper`), so they show the MPC's limits beside PD joints that do not switch between their "
+                  "torque limits (docs/reading-the-paper.md, Reading 26)."]  # fmt: skip
     return lines + [""]

@@ -7,21 +7,26 @@ from __future__ import annotations
 
 from typing import Any
 
+from irp6_mj.control.params import ControllerSet
 from irp6_mj.studies.acceptance import cell_params, row_of
 
 
 def rerun_rows(rows: list[dict[str, Any]], params: str = "paper") -> list[dict[str, Any]]:
     """Each row of :func:`~irp6_mj.studies.acceptance.acceptance_grid` run again as its fields say (under whatever
     :func:`~irp6_mj.simulation.runner.initial_state_offset` is active): the same row with
-    its measured fields replaced."""
+    its measured fields replaced. A row's ``params`` names its parameter set (``params``
+    where it names none)."""
     from irp6_mj.control.sets import parameter_set
     from irp6_mj.model.mjcf import load_model
     from irp6_mj.simulation.runner import run
     from irp6_mj.simulation.scenarios import get_scenario
 
-    base, plant = parameter_set(params), load_model()
+    plant = load_model()
+    bases: dict[str, ControllerSet] = {}
     out = []
     for r in rows:
+        name = r.get("params", params)
+        base = bases.get(name) or bases.setdefault(name, parameter_set(name))
         p = cell_params(base, r["controller"], r["linearisation"], r["coupling"], r)
         out.append({**r, **row_of(run(r["controller"], get_scenario(r["scenario"]), p, plant=plant).metrics, None)})
     return out
@@ -64,7 +69,7 @@ def acceptance_ensemble(rows: list[dict[str, Any]], seeds: int, params: str = "p
     none moves (:func:`~irp6_mj.studies.ensemble.largest_move` <= 1), no members. Else one
     member per seed 0 .. ``seeds`` - 1: the rows that moved under seed 0 run with that seed's
     perturbation, the others as unperturbed (running only the moved rows keeps the 16 passes
-    of the 1,512 runs to the chaotic ones). The runs share ``workers`` processes (default
+    of the 2,520 runs to the chaotic ones). The runs share ``workers`` processes (default
     all CPUs; 1: this process); the members do not depend on how many."""
     from irp6_mj.studies.ensemble import largest_move, settled
 

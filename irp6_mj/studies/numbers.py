@@ -57,6 +57,7 @@ def moved_acceptance(data: dict[str, Any]) -> tuple[list[str], int]:
     where: dict[str, set[str]] = {}
     for r in moved:
         variant = f"{r['controller']}{' (coupling predicted)' if r.get('coupling') == 'predicted' else ''}"
+        variant += "" if r.get("params", "paper") == "paper" else f" (PD gains `{r['params']}`)"
         where.setdefault(variant, set()).add(f"`{r['scenario']}`")
     labels = [f"{v} on {' and '.join(sorted(s))}" for v, s in sorted(where.items())]
     return labels, len(moved)

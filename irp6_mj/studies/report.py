@@ -59,7 +59,7 @@ def compare_all() -> dict[str, dict[str, dict[str, Any]]]:
 ENSEMBLE_SECTIONS = ("results", "osqp", "sweep", "acceptance")
 """The parts of the reproduction record re-run as ensembles (:func:`irp6_mj.studies.ensemble.ensemble`)
 when a run in them moves: the compare runs, the OSQP runs, the T_ref sweep, and the acceptance
-grid (:func:`irp6_mj.studies.acceptance_ensemble.acceptance_ensemble`: of its 1,512 runs only those that
+grid (:func:`irp6_mj.studies.acceptance_ensemble.acceptance_ensemble`: of its 2,520 runs only those that
 moved run once per seed). The robustness study (a process pool, runs of the MPC alone) and the
 torque q_d needs are single."""
 
@@ -91,7 +91,7 @@ def _reproduce(runs_dir: Path | None, progress: Callable[[str], None] | None, se
     from irp6_mj.model.dynamics import MujocoDynamics
     from irp6_mj.model.mjcf import load_model
     from irp6_mj.simulation.scenarios import get_scenario
-    from irp6_mj.studies.acceptance import acceptance_grid
+    from irp6_mj.studies.acceptance import acceptance_record
     from irp6_mj.studies.acceptance_ensemble import acceptance_ensemble
     from irp6_mj.studies.bench.machine import blas_info
     from irp6_mj.studies.beyond import pressure_sweep, run_beyond
@@ -111,7 +111,7 @@ def _reproduce(runs_dir: Path | None, progress: Callable[[str], None] | None, se
     write_json(runs_dir / "beyond" / "beyond.json", beyond)
     plot_pressure(beyond, runs_dir / "beyond" / "beyond.png")
     say("the exact soft limits at any tracking pressure (T_ref x psi grid)")
-    acceptance = acceptance_grid()
+    acceptance = acceptance_record()
     write_json(runs_dir / "beyond" / "acceptance.json", acceptance)
     say("the MPC under both references")
     reference = reference_runs()
@@ -130,12 +130,17 @@ def _reproduce(runs_dir: Path | None, progress: Callable[[str], None] | None, se
         ensembles[name] = list(ensemble(produce, seeds, nominal=nominal, workers=None).members)
     say(f"round-off check of the acceptance grid ({seeds} perturbed runs of each run that moves)")
     ensembles["acceptance"] = acceptance_ensemble(acceptance, seeds)
+    dyn = MujocoDynamics(load_model())
     data = {
         "runs_dir": str(runs_dir),
         "results": results,
         "osqp": osqp,
         "required_torque_nm": required_torque(get_scenario("paper")).tolist(),
-        "M0_33": float(MujocoDynamics(load_model())(np.zeros(6), np.zeros(6)).M[2, 2]),
+        "M0_33": float(dyn(np.zeros(6), np.zeros(6)).M[2, 2]),
+        "M_44": {
+            "q0": float(dyn(np.zeros(6), np.zeros(6)).M[3, 3]),
+            "limits_goal": float(dyn(get_scenario("limits").q_goal, np.zeros(6)).M[3, 3]),
+        },
         "beyond": beyond,
         "acceptance": acceptance,
         "reference": reference,

@@ -204,6 +204,11 @@ def _markdown_of(data: dict[str, Any]) -> str:
     lines += [*beyond_markdown(data["beyond"], BEYOND_FIGURE), ""]
     lines += reference_markdown(data.get("reference", []), ps.mpc.problem.reference)
     lines += acceptance_markdown(data.get("acceptance", []), (data.get("ensembles") or {}).get("acceptance"))
+    if "M_44" in data:
+        m44 = data["M_44"]
+        lines += [f"Joint 4's inertia M(4,4) in the model the `initial` linearisation holds (q = 0): {m44['q0']:.3g} "
+                  f"kg m^2; at the `limits` goal, joint 5 turned to {lim.q_goal[4]:g} rad: {m44['limits_goal']:.3g} kg m^2 "
+                  "(Reading 26).", ""]  # fmt: skip
     lines += ["## All runs", ""]
     for key, res in results.items():
         scenario, params = key.split("-", 1)
