@@ -89,6 +89,7 @@ class Linearisation:
         self.dynamics, self.joints, self.Np, self.mode = dynamics, np.asarray(joints), Np, mode
         nv = dynamics.model.nv
         self._ix = np.ix_(self.joints, self.joints)
+        self._every_joint = bool(np.array_equal(self.joints, np.arange(nv)))  # the joints 0..nv-1, in order
         M0, b0 = dynamics.mass_and_bias(np.zeros(nv), np.zeros(nv))
         self.steps = point_steps(Np, points) if mode == "predicted" else np.array([0])
         """First horizon step of each segment (the evaluation points)."""
@@ -117,15 +118,16 @@ class Linearisation:
         """
         if self.mode == "initial":
             return self.initial
-        states = np.empty((self.steps.size, 2, q.size))
         if predicted is None:
+            states = np.empty((self.steps.size, 2, q.size))
             states[:] = q, qd
         else:
-            if others is not None:
-                states[:] = others
-            elif self.joints.size < q.size:  # the other joints held at the measured state
-                states[:] = q, qd
-            states[:, :, self.joints] = predicted[self.steps]  # row r: step k + r
+            if self._every_joint:  # the plan's states are the whole state: gathered in one copy
+                states = predicted[self.steps]  # row r: step k + r
+            else:
+                states = np.empty((self.steps.size, 2, q.size))
+                states[:] = (q, qd) if others is None else others  # None: the others held at the measured state
+                states[:, :, self.joints] = predicted[self.steps]
             states[0, 0], states[0, 1] = q, qd  # steps[0] = 0: the measured state
         return self.at(states)
 
