@@ -17,8 +17,10 @@ from irp6_mj.control.mpc import (
     IncrementCost,
     MpcController,
     MpcProblem,
+    OutputBounds,
     Part,
     Prediction,
+    Rows,
     Tracking,
     VaryingModelMpc,
     default_problem,
@@ -296,3 +298,107 @@ def test_the_hybrids_wrist_keeps_hard_output_rows_too(model, dyn, mode):
         stats.append(ctrl.stats)
     assert stats[0].qp_fallbacks == 0 and stats[1].qp_fallbacks > 0
     assert all(r.startswith(f"{HARD_INFEASIBLE} (") for r in stats[1].fallback_reasons)
+
+
+@dataclass(frozen=True)
+class LinearCost:
+    """A cost the package does not have: (F theta + c)' z, reading the free response
+    (``dynamic``) or nothing but the shapes."""
+
+    F: np.ndarray
+    c: np.ndarray
+    dynamic: bool = True
+
+    @property
+    def reads(self) -> tuple[str, ...]:
+        return ("y_free",) if self.dynamic else ()
+
+    def part(self, pred: Prediction) -> Part:
+        return Part(F=self.F, c=self.c)
+
+
+def test_the_builder_sums_every_terms_linear_part_and_constant():
+    """F and c of the parametric QP are the sums over all terms, those that read only the
+    shapes and those that read the step's data, however many give one; f = F theta + c."""
+    rng = np.random.default_rng(11)
+    Theta, _, _, _, tau, kw, (n, Np, Nu) = _random_step(4)
+    m, nU = 2, n * Nu
+    Y, R, U = rng.standard_normal((n * Np, m)), rng.standard_normal((n * Np, m)), rng.standard_normal((n, m))
+    pred = Prediction(Theta * np.tile(tau, Nu), Y, R, U, tau, Np, Nu)
+    base = default_problem(**kw, slack_penalty=1e5, slack_quadratic=1e3)
+    extra = [LinearCost(rng.standard_normal((nU, m)), rng.standard_normal(nU), dynamic=d) for d in (False, True, True)]
+    own = base.parametric(pred)
+    for k in range(1, len(extra) + 1):
+        pqp = MpcProblem((*base.terms, *extra[:k])).parametric(pred)
+        np.testing.assert_allclose(pqp.F, own.F + sum(t.F for t in extra[:k]), rtol=1e-14, atol=1e-14)
+        np.testing.assert_allclose(pqp.c, own.c + sum(t.c for t in extra[:k]), rtol=1e-14, atol=1e-14)
+        th = rng.standard_normal(m)
+        np.testing.assert_allclose(pqp.linear(th), pqp.F @ th + pqp.c, rtol=1e-14, atol=1e-14)
+        np.testing.assert_allclose(pqp.linear(), pqp.F[:, 0] + pqp.c, rtol=1e-14, atol=1e-14)
+    only = MpcProblem((*base.terms, extra[1], extra[2]))  # two step terms with c, nothing static
+    np.testing.assert_allclose(only.parametric(pred).c, extra[1].c + extra[2].c, rtol=1e-14)
+
+
+class Outputs:
+    """Output rows whose bounds the test sets: ``lo`` and ``hi`` handed back as they are
+    (the same writable arrays, which the test may rewrite) or, with ``fresh``, as new
+    read-only copies at every step."""
+
+    reads = ("ThS", "y_free")
+
+    def __init__(self, lo: np.ndarray, hi: np.ndarray, fresh: bool = False) -> None:
+        self.lo, self.hi, self.fresh = lo, hi, fresh
+
+    def part(self, pred: Prediction) -> Part:
+        lo, hi = self.lo, self.hi
+        if self.fresh:
+            lo, hi = lo.copy(), hi.copy()
+            lo.flags.writeable = hi.flags.writeable = False
+        return Part(rows=Rows("outputs", pred.ThS, pred.y_free, lo, hi))
+
+
+def test_constant_parts_are_built_once_per_shape_and_changed_bounds_are_read_at_every_step():
+    """Steps of one shape share the parts that read only the shapes (the same read-only
+    increment rows) and, while every bound is the same read-only array, the same stacked
+    read-only bounds; bounds rewritten in place, or new at every step, are stacked anew
+    each step; another shape gets its own parts."""
+    Theta, y_free, q_ref, u_prev, tau, kw, (n, Np, Nu) = _random_step(2)
+    base = default_problem(**kw, slack_penalty=1e5, slack_quadratic=1e3)
+    ThS = Theta * np.tile(tau, Nu)
+
+    def pred(scale: float = 1.0, Nu_: int = Nu) -> Prediction:
+        return Prediction.evaluated(ThS[:, : n * Nu_], scale * y_free, q_ref, u_prev, tau, Np, Nu_)
+
+    a, b = base.parametric(pred()), base.parametric(pred(2.0))
+    assert a.rows[0] is b.rows[0] and not a.rows[0].lo.flags.writeable and not a.rows[0].hi.flags.writeable
+    assert a.lo is b.lo and a.hi is b.hi and not a.lo.flags.writeable and not a.hi.flags.writeable
+    other = base.parametric(pred(Nu_=Nu - 1))  # another shape: its own rows, its own stacking
+    assert other.H.shape == (n * (Nu - 1),) * 2 and other.lo.size == 2 * n * (Nu - 1) + n * Np
+    np.testing.assert_array_equal(base.parametric(pred()).lo, a.lo)
+
+    lo, hi = -np.ones(n * Np), np.ones(n * Np)
+    for fresh in (False, True):
+        mine = Outputs(lo.copy(), hi.copy(), fresh)
+        problem = MpcProblem(tuple(t for t in base.terms if not isinstance(t, OutputBounds)) + (mine,))
+        first = problem.parametric(pred())
+        assert first.hi[-1] == 1.0
+        mine.hi[:] = 2.0  # in place (fresh: copied at the next step)
+        mine.lo[-1] = -3.0
+        again = problem.parametric(pred())
+        assert again.hi[-1] == 2.0 and again.lo[-1] == -3.0, fresh
+
+
+def test_linear_map_refuses_a_function_that_is_not_linear_and_term_names_a_missing_type():
+    """linear_map(fn) reads the columns fn(e_i) only of a linear fn: f(0) != 0 is refused
+    with what it needs; a problem asked for a term type it lacks raises KeyError with the
+    type's name."""
+    from irp6_mj.control.mpc.problem import linear_map
+
+    np.testing.assert_array_equal(linear_map(lambda x: 2.0 * x[::-1], 3), 2.0 * np.eye(3)[::-1])
+    with pytest.raises(ValueError) as err:
+        linear_map(lambda x: x + 1.0, 3)
+    assert str(err.value) == "linear_map needs a linear function (f(0) = 0)"
+    _, _, _, _, _, kw, _ = _random_step(0)
+    with pytest.raises(KeyError) as err:
+        default_problem(**kw, slack_penalty=1e5, slack_quadratic=1e3).term(IncrementSize)
+    assert err.value.args == ("IncrementSize",)
