@@ -98,3 +98,76 @@ def test_of_parameters_reads_eq5_and_table1_from_the_record_it_is_given():
     assert not got.torque_limit.flags.writeable
     names = ("a", "b", "c", "d", "e", "f")
     assert ArmLimits.of_parameters(params, names).names == names
+
+
+def _base(**change):
+    base = {"names": ("a",), "torque_limit": [1.0], "q_min": [-1.0], "q_max": [1.0], "torque_rate_limit": [np.inf]}
+    return ArmLimits(**{**base, **change})
+
+
+def test_validated_refuses_each_bad_value_in_one_line_and_keeps_good_ones_as_read_only_floats():
+    """validated(): a name twice, a rate limit 0 or NaN, a NaN bound or q_min = q_max are
+    refused with the field, its value and what is expected; a rate limit below 1 and integer
+    values are accepted, every vector coming back as a read-only float array."""
+    from irp6_mj.model.limits import frozen_array
+
+    with pytest.raises(ModelError) as err:
+        _base(names=("a", "a"), torque_limit=[1.0, 1.0], q_min=[-1.0, -1.0], q_max=[1.0, 1.0],
+              torque_rate_limit=[1.0, 1.0]).validated()  # fmt: skip
+    assert str(err.value) == "limits.names = ('a', 'a') names a joint twice; expected distinct names"
+    for rate in (0.0, np.nan):
+        with pytest.raises(ModelError, match=r"torque_rate_limit = .*expected values > 0"):
+            _base(torque_rate_limit=[rate]).validated()
+    for lo, hi in ((np.nan, 1.0), (-1.0, np.nan), (1.0, 1.0)):
+        with pytest.raises(ModelError, match="expected q_min < q_max per joint"):
+            _base(q_min=[lo], q_max=[hi]).validated()
+    ok = _base(torque_limit=[2], q_min=[-1], q_max=[1], torque_rate_limit=[0.5]).validated()
+    for v in (ok.torque_limit, ok.q_min, ok.q_max, ok.torque_rate_limit):
+        assert v.dtype == np.float64 and not v.flags.writeable
+    assert ok.torque_rate_limit[0] == 0.5
+    a = frozen_array([1, 2])
+    assert a.dtype == np.float64 and not a.flags.writeable and a.tolist() == [1.0, 2.0]
+
+
+def test_from_model_reads_each_motor_and_range_and_refuses_what_is_not_one_torque_motor_per_joint():
+    """from_model on edits of the IRp-6's spec: a joint without a range has none (+-inf); a
+    motor of ctrlrange +-0.5 has the limit 0.5; a missing actuator, a joint with two, a
+    motor without ctrlrange and an asymmetric one are each refused in one line saying
+    what is expected."""
+    import mujoco
+
+    from irp6_mj import load_spec
+
+    spec = load_spec()
+    spec.joints[5].range = [0.0, 0.0]  # limited="false" and no range: no position limit
+    spec.actuators[0].ctrlrange = [-0.5, 0.5]
+    lim = ArmLimits.from_model(spec.compile())
+    assert lim.q_min[5] == -np.inf and lim.q_max[5] == np.inf and lim.torque_limit[0] == 0.5
+    assert np.array_equal(lim.q_min[:5], IRP6_LIMITS.q_min[:5]) and lim.limited.tolist() == [True] * 5 + [False]
+
+    def refused(edit) -> str:
+        spec = load_spec()
+        edit(spec)
+        with pytest.raises(ModelError) as err:
+            ArmLimits.from_model(spec.compile())
+        return str(err.value)
+
+    assert refused(lambda s: s.delete(s.actuators[5])) == (
+        "the model has nq=6, nv=6, nu=5; expected a torque-driven arm with one motor per hinge or slide joint "
+        "(irp6_mj.torque_arm converts one)")  # fmt: skip
+
+    def two_on_j1(s):
+        s.actuators[1].target = "j1"
+
+    assert refused(two_on_j1) == ("joint 'j1' has 2 actuators; expected one torque motor; convert the model with "
+                                  "irp6_mj.torque_arm (irp6 ... --robot FILE)")  # fmt: skip
+
+    def no_ctrlrange(s):
+        s.actuators[0].ctrllimited = mujoco.mjtLimited.mjLIMITED_FALSE
+
+    assert refused(no_ctrlrange) == "actuator 'a1' has no ctrlrange; expected its torque limit -limit..limit [N m]"
+
+    def asymmetric(s):
+        s.actuators[0].ctrlrange = [-5.0, 4.0]
+
+    assert refused(asymmetric) == "actuator 'a1' ctrlrange [-5, 4]; expected a symmetric range -limit..limit [N m]"

@@ -348,3 +348,22 @@ def test_the_default_grant_is_the_joints_outside_not_the_sides():
     assert sol.ok and sol.stage == "least violation"
     np.testing.assert_allclose(sol.least, [0.5, 0.3], rtol=0, atol=1e-7)
     np.testing.assert_allclose(sol.z, [1.0 + VIOLATION_TOL, 1.1], rtol=0, atol=1e-9)
+
+
+def test_the_relaxed_plan_carries_its_status_multipliers_and_planned_violation_per_side():
+    """The relaxed stage's solution: the backend's status, a multiplier per row of the
+    relaxed QP, and ``sides``, the planned violation of Table 1 per (side, joint), whose
+    largest over the sides is its slack; with no joint outside (relax 0) no relaxed QP is
+    solved: the least violation's iterations are the whole count, and its plan is
+    solve_least_violation's with the same defaults (penalty, quadratic, tolerance)."""
+    qp = _infeasible(-10.0)
+    sol = solve_relaxed(qp, np.array([[0.7], [0.0]]))
+    assert sol.stage == "relaxed" and sol.status == "optimal"
+    assert sol.lam is not None and sol.lam.shape == (qp.lower.size,) and np.any(sol.lam != 0.0)
+    np.testing.assert_allclose(sol.sides, qp.side_violation(sol.z), rtol=0, atol=1e-12)
+    np.testing.assert_allclose(sol.sides.max(axis=0), sol.slack, rtol=0, atol=1e-12)
+    direct = solve_least_violation(qp, iterations=0)
+    inside = solve_relaxed(qp, np.zeros((2, 1)))
+    assert inside.stage == direct.stage == "least violation" and inside.iterations == direct.iterations
+    np.testing.assert_array_equal(inside.z, direct.z)
+    np.testing.assert_array_equal(inside.least, direct.least)
