@@ -26,7 +26,9 @@ def rerun_rows(rows: list[dict[str, Any]], params: str = "paper") -> list[dict[s
     out = []
     for r in rows:
         name = r.get("params", params)
-        base = bases.get(name) or bases.setdefault(name, parameter_set(name))
+        if name not in bases:
+            bases[name] = parameter_set(name)
+        base = bases[name]
         p = cell_params(base, r["controller"], r["linearisation"], r["coupling"], r)
         out.append({**r, **row_of(run(r["controller"], get_scenario(r["scenario"]), p, plant=plant).metrics, None)})
     return out

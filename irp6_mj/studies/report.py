@@ -131,14 +131,15 @@ def _reproduce(runs_dir: Path | None, progress: Callable[[str], None] | None, se
     say(f"round-off check of the acceptance grid ({seeds} perturbed runs of each run that moves)")
     ensembles["acceptance"] = acceptance_ensemble(acceptance, seeds)
     dyn = MujocoDynamics(load_model())
+    M0 = dyn(np.zeros(6), np.zeros(6)).M  # the model the `initial` linearisation holds
     data = {
         "runs_dir": str(runs_dir),
         "results": results,
         "osqp": osqp,
         "required_torque_nm": required_torque(get_scenario("paper")).tolist(),
-        "M0_33": float(dyn(np.zeros(6), np.zeros(6)).M[2, 2]),
+        "M0_33": float(M0[2, 2]),
         "M_44": {
-            "q0": float(dyn(np.zeros(6), np.zeros(6)).M[3, 3]),
+            "q0": float(M0[3, 3]),
             "limits_goal": float(dyn(get_scenario("limits").q_goal, np.zeros(6)).M[3, 3]),
         },
         "beyond": beyond,
