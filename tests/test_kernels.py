@@ -79,6 +79,11 @@ def test_free_response_and_predicted_states_are_the_numpy_ones():
     np.testing.assert_allclose(out[:, 0], q + (_dense_theta(hz, T) @ dU).reshape(hz.Np, n), rtol=1e-12, atol=1e-14)
     theta_v = hz.theta(T @ np.eye(n), velocity=True)  # T_s in place of M_s^-1: the velocity response of z
     np.testing.assert_allclose(out[:, 1], qd + (theta_v @ dU).reshape(hz.Np, n), rtol=1e-12, atol=1e-14)
+    # at chosen rows only (the next step's linearisation points): those rows of the whole prediction, to the bit
+    rows = np.array([0, 3, hz.Np - 1], dtype=np.int64)
+    at = np.full((rows.size, 2, n), np.nan)
+    horizon_kernels.predicted_states_at(T, np.ascontiguousarray(hz.Wq), np.ascontiguousarray(hz.Wv), z, q, qd, rows, at)
+    np.testing.assert_array_equal(at, out[rows])
 
 
 def test_scaled_theta_is_the_dense_one():

@@ -85,7 +85,7 @@ def test_predicted_mode_linearises_along_the_last_plan(model, dyn):
 
 def test_along_assembles_each_point_from_the_measured_state_the_plan_and_the_other_joints(dyn):
     """``Linearisation.along`` for the wrist (joints 4-6 of six): step 0 at the measured
-    state; point s at the plan's row s for the controlled joints and at ``others``' row for
+    state; point r at the plan's states at that point for the controlled joints and at ``others``' row for
     the joints the MPC does not drive (without them, those joints at their measured state);
     without a plan, the measured state at every point."""
     from irp6_mj.control.mpc.linearisation import Linearisation
@@ -94,22 +94,22 @@ def test_along_assembles_each_point_from_the_measured_state_the_plan_and_the_oth
     lin = Linearisation(dyn, J, 40, "predicted", 4)
     rng = np.random.default_rng(7)
     q, qd = rng.uniform(-0.5, 0.5, 6), rng.uniform(-1.0, 1.0, 6)
-    predicted = rng.uniform(-0.5, 0.5, (40, 2, 3))  # the plan's states of joints 4-6 at k+1 .. k+40
+    planned = rng.uniform(-0.5, 0.5, (4, 2, 3))  # the plan's states of joints 4-6 at the points k + steps
     others = rng.uniform(-0.5, 0.5, (4, 2, 6))  # every joint at the points; joints 1-3 are read
-    model = lin.along(q, qd, predicted, others)
+    model = lin.along(q, qd, planned, others)
     for r, s in enumerate(lin.steps):
         x = others[r].copy()
-        x[:, J] = predicted[s]
+        x[:, J] = planned[r]
         if s == 0:
             x = np.stack((q, qd))
         M, b = dyn.mass_and_bias(x[0], x[1])
         np.testing.assert_allclose(model.M_s[r], M[np.ix_(J, J)], rtol=1e-12)
         np.testing.assert_allclose(model.bias_s[r], b[J], rtol=1e-12, atol=1e-12)
-    held = lin.along(q, qd, predicted, None)  # no states for joints 1-3: held where they are measured
+    held = lin.along(q, qd, planned, None)  # no states for joints 1-3: held where they are measured
     for r, s in enumerate(lin.steps):
         x = np.stack((q, qd))
         if s:
-            x[:, J] = predicted[s]
+            x[:, J] = planned[r]
         M, b = dyn.mass_and_bias(x[0], x[1])
         np.testing.assert_allclose(held.M_s[r], M[np.ix_(J, J)], rtol=1e-12)
         np.testing.assert_allclose(held.bias_s[r], b[J], rtol=1e-12, atol=1e-12)
@@ -119,4 +119,21 @@ def test_along_assembles_each_point_from_the_measured_state_the_plan_and_the_oth
         np.testing.assert_allclose(first.M_s[r], M[np.ix_(J, J)], rtol=1e-12)
         np.testing.assert_allclose(first.bias_s[r], b[J], rtol=1e-12, atol=1e-12)
     fixed = Linearisation(dyn, J, 40, "initial", 4)
-    assert fixed.along(q, qd, predicted, others) is fixed.initial  # the fixed model reads no state
+    assert fixed.along(q, qd, planned, others) is fixed.initial  # the fixed model reads no state
+
+
+def test_a_permuted_full_joint_set_gets_its_blocks_in_its_own_order(dyn):
+    """``Linearisation.at`` for every joint listed out of order: the model's blocks are
+    M[J, J] and b[J] in the order J names them, not the arm's (only 0..nv-1 in order has
+    MuJoCo write straight into the blocks)."""
+    from irp6_mj.control.mpc.linearisation import Linearisation
+
+    J = np.array([1, 0, 2, 5, 4, 3])
+    rng = np.random.default_rng(11)
+    x = np.stack((rng.uniform(-0.5, 0.5, 6), rng.uniform(-1.0, 1.0, 6)))
+    model = Linearisation(dyn, J, 40, "current", 1).at(x[None])
+    M, b = dyn.mass_and_bias(x[0], x[1])
+    np.testing.assert_array_equal(model.M_s[0], M[np.ix_(J, J)])
+    np.testing.assert_array_equal(model.bias_s[0], b[J])
+    in_order = Linearisation(dyn, np.arange(6), 40, "current", 1).at(x[None])
+    np.testing.assert_array_equal(in_order.M_s[0], M)

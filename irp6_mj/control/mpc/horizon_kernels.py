@@ -4,8 +4,8 @@ for the varying-model engine (:mod:`~irp6_mj.control.mpc.varying`).
 Each step of a model that changes along the horizon needs the increment response Theta_S
 (:func:`scaled_theta`), the tracking Hessian from the segments' structure
 (:func:`segmented_gram`), the free response (:func:`free_response`) and the states the plan
-predicts (:func:`predicted_states`, the next step's linearisation points). Written as loops
-and compiled by numba they run without the per-call cost of numpy; ``tests/test_kernels.py``
+predicts (:func:`predicted_states`; :func:`predicted_states_at` at the next step's
+linearisation points only). Written as loops and compiled by numba they run without the per-call cost of numpy; ``tests/test_kernels.py``
 checks each against numpy at random inputs. Shapes: ``T`` (S, n, n) = M_s^-1 diag(tau_max),
 ``Wq``, ``Wv`` (S, Np, Nu) the segments' position and velocity weights, ``z`` (nU,) ordered
 (l, joint). numba compiles each kernel on first use and caches the machine code beside this
@@ -66,12 +66,14 @@ def _increments_through(T: np.ndarray, z: np.ndarray, Nu: int) -> np.ndarray:
 
 @njit(cache=True)
 def _weighted_sums(V: np.ndarray, Wq: np.ndarray, Wv: np.ndarray, q_free: np.ndarray, qd_free: np.ndarray,
-                   out: np.ndarray) -> None:  # fmt: skip
-    """out[p, 0] = q_free[p] + sum_{s, l} Wq[s, p, l] V[s, l] and out[p, 1] the same with
-    Wv and qd_free, each sum from 0 over the nonzero weights in (s, l) order."""
+                   rows: np.ndarray, out: np.ndarray) -> None:  # fmt: skip
+    """For each horizon step p = rows[i]: out[i, 0] = q_free[p] + sum_{s, l} Wq[s, p, l] V[s, l]
+    and out[i, 1] the same with Wv and qd_free, each sum from 0 over the nonzero weights in
+    (s, l) order."""
     S, Nu, n = V.shape[0], V.shape[1], V.shape[2]
     yq, yv = np.empty(n), np.empty(n)
-    for p in range(Wq.shape[1]):
+    for i in range(rows.size):
+        p = rows[i]
         for j in range(n):
             yq[j] = 0.0
             yv[j] = 0.0
@@ -85,8 +87,8 @@ def _weighted_sums(V: np.ndarray, Wq: np.ndarray, Wv: np.ndarray, q_free: np.nda
                     for j in range(n):
                         yv[j] += wv * V[s, l, j]
         for j in range(n):
-            out[p, 0, j] = q_free[p, j] + yq[j]
-            out[p, 1, j] = qd_free[p, j] + yv[j]
+            out[i, 0, j] = q_free[p, j] + yq[j]
+            out[i, 1, j] = qd_free[p, j] + yv[j]
 
 
 @njit(cache=True)
@@ -136,7 +138,23 @@ def predicted_states(
 ) -> None:
     """The states the plan ``z`` predicts at k+1 .. k+Np into ``out`` (Np, 2, n):
     [q_free + sum_s Wq_s Z T_s'; qd_free + sum_s Wv_s Z T_s']."""
-    _weighted_sums(_increments_through(T, z, Wq.shape[2]), Wq, Wv, q_free, qd_free, out)
+    predicted_states_at(T, Wq, Wv, z, q_free, qd_free, np.arange(Wq.shape[1]), out)
+
+
+@njit(cache=True)
+def predicted_states_at(
+    T: np.ndarray,
+    Wq: np.ndarray,
+    Wv: np.ndarray,
+    z: np.ndarray,
+    q_free: np.ndarray,
+    qd_free: np.ndarray,
+    rows: np.ndarray,
+    out: np.ndarray,
+) -> None:
+    """:func:`predicted_states` at the horizon rows ``rows`` (int64) only, into ``out``
+    (rows.size, 2, n): out[i] is row rows[i] of the whole prediction, to the bit."""
+    _weighted_sums(_increments_through(T, z, Wq.shape[2]), Wq, Wv, q_free, qd_free, rows, out)
 
 
 @njit(cache=True)

@@ -103,14 +103,15 @@ class Linearisation:
         M_s = np.stack(Ms)
         return HorizonModel(starts=starts, M_s=M_s, Minv_s=np.linalg.inv(M_s), bias_s=np.stack(bs), Np=self.Np)
 
-    def along(self, q: np.ndarray, qd: np.ndarray, predicted: np.ndarray | None,
+    def along(self, q: np.ndarray, qd: np.ndarray, planned: np.ndarray | None,
               others: np.ndarray | None = None) -> HorizonModel:  # fmt: skip
         """The model of a step (module docstring): at the measured state ``q``, ``qd`` [rad,
         rad/s] (nv,) at step 0 and the last plan's prediction beyond it.
 
         Args:
-            predicted: the last step's plan: its states [q; qd] of the controlled joints at
-                its steps k .. k-1+Np, (Np, 2, n), so row r is this step's k + r; None on a
+            planned: the last step's plan at this step's evaluation points: its states
+                [q; qd] of the controlled joints at this step's k + ``steps``, (len(steps),
+                2, n) (row 0, step k itself, is not read: the measured state); None on a
                 run's first step (the measured state throughout).
             others: the states of every joint at the evaluation points (len(steps), 2, nv),
                 read for the joints the MPC does not drive (None: those held at the measured
@@ -118,16 +119,16 @@ class Linearisation:
         """
         if self.mode == "initial":
             return self.initial
-        if predicted is None:
+        if planned is None:
             states = np.empty((self.steps.size, 2, q.size))
             states[:] = q, qd
         else:
-            if self._every_joint:  # the plan's states are the whole state: gathered in one copy
-                states = predicted[self.steps]  # row r: step k + r
+            if self._every_joint:  # the plan's states are the whole state: one copy
+                states = np.array(planned, dtype=float)
             else:
                 states = np.empty((self.steps.size, 2, q.size))
                 states[:] = (q, qd) if others is None else others  # None: the others held at the measured state
-                states[:, :, self.joints] = predicted[self.steps]
+                states[:, :, self.joints] = planned
             states[0, 0], states[0, 1] = q, qd  # steps[0] = 0: the measured state
         return self.at(states)
 
@@ -143,7 +144,7 @@ class Linearisation:
         J, ix = self.joints, self._ix
         S, nv = len(states), states.shape[2]
         into = self.dynamics.mass_and_bias_into
-        if J.size == nv:  # every joint: MuJoCo writes straight into the segments' blocks
+        if self._every_joint:  # every joint, in order: MuJoCo writes straight into the segments' blocks
             M_s = np.empty((S, nv, nv))
             bias_s = np.empty((S, nv))
             for i in range(S):

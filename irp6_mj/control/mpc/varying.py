@@ -96,7 +96,8 @@ class VaryingModelMpc(LinearMpc):
         self._rest_pending = d is None  # the first step's own model then sets the rest estimate
         self._qd_prev = None if qd_prev is None else np.array(qd_prev, dtype=float)
         self._model_prev: HorizonModel = self.linearisation.initial  # the model of the last step
-        self._predicted: np.ndarray | None = None  # (Np, 2, n): the last plan's states k+1..k+Np
+        self._predicted: np.ndarray | None = None  # (S, 2, n): the last plan's states at the next step's points
+        self._last_plan: tuple | None = None  # (T, z, q_free, qd_free) of the last plan, for predicted_states
         self._working: tuple[np.ndarray, np.ndarray] | None = None  # rows and sides active in the last plan
         self._hard = True  # the last plan kept every limit (a working set is worth repairing)
         self._active[:] = False
@@ -111,7 +112,7 @@ class VaryingModelMpc(LinearMpc):
         if isinstance(old, VaryingModelMpc) and old.Np == self.Np and np.array_equal(old.joints, self.joints):
             self._model_prev = old.last_model  # the model the last step predicted with
             if np.array_equal(old.linearisation.steps, self.linearisation.steps):
-                self._predicted = old.predicted_states
+                self._predicted, self._last_plan = old._predicted, old._last_plan  # never written after their step
 
     @property
     def u_prev(self) -> np.ndarray:
@@ -139,8 +140,14 @@ class VaryingModelMpc(LinearMpc):
 
     @property
     def predicted_states(self) -> np.ndarray | None:
-        """``"predicted"`` only: the last plan's states [q; qd] at k+1 .. k+Np, (Np, 2, n)."""
-        return None if self._predicted is None else self._predicted.copy()
+        """``"predicted"`` only: the last plan's states [q; qd] at k+1 .. k+Np, (Np, 2, n)
+        (the step itself computes only the rows at the next step's evaluation points, the
+        same numbers)."""
+        if self._last_plan is None:
+            return None
+        out = np.empty((self.Np, 2, self.n))
+        self._hk.predicted_states(self._last_plan[0], self._Wq, self._Wv, *self._last_plan[1:], out)
+        return out
 
     # ------------------------------------------------------------------ the step
     def _model_at(self, k: int, q: np.ndarray, qd: np.ndarray, known: KnownTorque | None) -> HorizonModel:
@@ -169,7 +176,7 @@ class VaryingModelMpc(LinearMpc):
             self._d = rest_disturbance(model.bias_s[0], u_prev)
             self._rest_pending = False
         w = u_prev - model.bias_s + self._d  # (S, n) net torque with u held at u(k-1)
-        free = self._free
+        free = Rollout(q=np.empty((Np, n)), qd=np.empty((Np, n))) if self._predicts else self._free  # kept by the plan
         hz = self._horizon
         self._hk.free_response(qJ, qdJ, model.Minv_s, w, hz.Vq, hz.Vv, self.Ts, free.q, free.qd)
         if known is not None:  # the known torque's response adds to the free response
@@ -191,10 +198,11 @@ class VaryingModelMpc(LinearMpc):
             u = self._fallback(INJECTED_FAILURE, 0, u_prev)
         else:
             u = self._plan(u_prev)
-        if self._predicts:
-            out = np.empty((Np, 2, n))
-            self._hk.predicted_states(T, self._Wq, self._Wv, self.plan, free.q, free.qd, out)
-            self._predicted = out
+        if self._predicts:  # the next step's model reads the plan's states at its points only
+            steps = self.linearisation.steps
+            at = np.empty((steps.size, 2, n))
+            self._hk.predicted_states_at(T, self._Wq, self._Wv, self.plan, free.q, free.qd, steps, at)
+            self._predicted, self._last_plan = at, (T, self.plan.copy(), free.q, free.qd)
         self._u_prev = u
         return u.copy()
 
