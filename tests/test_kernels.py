@@ -86,6 +86,31 @@ def test_free_response_and_predicted_states_are_the_numpy_ones():
     np.testing.assert_array_equal(at, out[rows])
 
 
+def test_step_responses_are_the_numpy_net_torque_free_response_and_theta_to_the_bit():
+    """``step_responses``: w = u(k-1) - b_s + d and T = M_s^-1 diag(tau_max) as numpy forms
+    them, the free response of that w and Theta_S of that T, each equal to its own kernel's
+    to the bit; without ``theta``, ThS is left as it was."""
+    rng, hz, M, _, _, _, _, _, _ = _problem(5)
+    n, S = 3, hz.S
+    q0, qd0 = rng.standard_normal(n), rng.standard_normal(n)
+    Minv = np.linalg.inv(M)
+    u_prev, bias, d = 80.0 * rng.standard_normal(n), 40.0 * rng.standard_normal((S, n)), rng.standard_normal(n)
+    tau = rng.uniform(50.0, 300.0, n)
+    Wq = np.ascontiguousarray(hz.Wq)
+    q, qd, T, ThS = np.empty((hz.Np, n)), np.empty((hz.Np, n)), np.empty((S, n, n)), np.empty((hz.Np * n, hz.Nu * n))
+    horizon_kernels.step_responses(q0, qd0, Minv, u_prev, bias, d, tau, hz.Vq, hz.Vv, Wq, hz.Ts, q, qd, T, ThS, True)
+    q_ref, qd_ref = np.empty_like(q), np.empty_like(qd)
+    horizon_kernels.free_response(q0, qd0, Minv, u_prev - bias + d, hz.Vq, hz.Vv, hz.Ts, q_ref, qd_ref)
+    T_ref = Minv * tau
+    ThS_ref = np.empty_like(ThS)
+    horizon_kernels.scaled_theta(T_ref, Wq, ThS_ref)
+    for got, want in ((q, q_ref), (qd, qd_ref), (T, T_ref), (ThS, ThS_ref)):
+        np.testing.assert_array_equal(got, want)
+    kept = np.full_like(ThS, 7.0)
+    horizon_kernels.step_responses(q0, qd0, Minv, u_prev, bias, d, tau, hz.Vq, hz.Vv, Wq, hz.Ts, q, qd, T, kept, False)
+    assert (kept == 7.0).all()
+
+
 def test_scaled_theta_is_the_dense_one():
     _, hz, _, T, _, _, _, _, _ = _problem(8)
     out = np.full((hz.Np * 3, hz.Nu * 3), np.nan)

@@ -3,7 +3,8 @@ for the varying-model engine (:mod:`~irp6_mj.control.mpc.varying`).
 
 Each step of a model that changes along the horizon needs the increment response Theta_S
 (:func:`scaled_theta`), the tracking Hessian from the segments' structure
-(:func:`segmented_gram`), the free response (:func:`free_response`) and the states the plan
+(:func:`segmented_gram`), the free response (:func:`free_response`; with Theta_S in one call,
+:func:`step_responses`) and the states the plan
 predicts (:func:`predicted_states`; :func:`predicted_states_at` at the next step's
 linearisation points only). Written as loops and compiled by numba they run without the per-call cost of numpy; ``tests/test_kernels.py``
 checks each against numpy at random inputs. Shapes: ``T`` (S, n, n) = M_s^-1 diag(tau_max),
@@ -188,3 +189,40 @@ def scaled_theta(T: np.ndarray, Wq: np.ndarray, out: np.ndarray) -> None:
             for j in range(n):
                 for i in range(n):
                     out[r0 + j, c0 + i] = blk[j * n + i]
+
+
+@njit(cache=True)
+def step_responses(
+    q0: np.ndarray,
+    qd0: np.ndarray,
+    Minv_s: np.ndarray,
+    u_prev: np.ndarray,
+    bias_s: np.ndarray,
+    d: np.ndarray,
+    tau_max: np.ndarray,
+    Vq: np.ndarray,
+    Vv: np.ndarray,
+    Wq: np.ndarray,
+    Ts: float,
+    q: np.ndarray,
+    qd: np.ndarray,
+    T: np.ndarray,
+    ThS: np.ndarray,
+    theta: bool,
+) -> None:
+    """One step's responses in one call: the net torque with u held at u(k-1),
+    w_s = (u(k-1) - b_s) + d, its :func:`free_response` into ``q``, ``qd`` (Np, n);
+    T_s = M_s^-1 diag(tau_max) into ``T`` (S, n, n); and, if ``theta``, :func:`scaled_theta`
+    into ``ThS``. The same operations, in the same order, as each on its own."""
+    S, n = Minv_s.shape[0], Minv_s.shape[1]
+    w = np.empty((S, n))
+    for s in range(S):
+        for j in range(n):
+            w[s, j] = (u_prev[j] - bias_s[s, j]) + d[j]
+    free_response(q0, qd0, Minv_s, w, Vq, Vv, Ts, q, qd)
+    for s in range(S):
+        for i in range(n):
+            for j in range(n):
+                T[s, i, j] = Minv_s[s, i, j] * tau_max[j]
+    if theta:
+        scaled_theta(T, Wq, ThS)

@@ -175,22 +175,19 @@ class VaryingModelMpc(LinearMpc):
         if self._rest_pending:  # rest under the model of this first step, not the initial one
             self._d = rest_disturbance(model.bias_s[0], u_prev)
             self._rest_pending = False
-        w = u_prev - model.bias_s + self._d  # (S, n) net torque with u held at u(k-1)
         free = Rollout(q=np.empty((Np, n)), qd=np.empty((Np, n))) if self._predicts else self._free  # kept by the plan
         hz = self._horizon
-        self._hk.free_response(qJ, qdJ, model.Minv_s, w, hz.Vq, hz.Vv, self.Ts, free.q, free.qd)
+        # the free response (u held at u(k-1)), T = M_s^-1 diag(tau_max) and the increment response Theta_S
+        T = self._T = np.empty_like(model.Minv_s)
+        ThS = self._ThS if self._ThS_fixed is None else self._ThS_fixed
+        self._hk.step_responses(qJ, qdJ, model.Minv_s, u_prev, model.bias_s, self._d, self.tau_max, hz.Vq, hz.Vv,
+                                self._Wq, self.Ts, free.q, free.qd, T, ThS, self._ThS_fixed is None)  # fmt: skip
         if known is not None:  # the known torque's response adds to the free response
             if known.horizon.shape != (Np, n):
                 raise ValueError(f"known.horizon must be (Np, n) = {(Np, n)}, got {known.horizon.shape}")
             extra = hz.known_response(model.Minv_s, known.horizon)
             free = Rollout(q=free.q + extra.q, qd=free.qd + extra.qd)
         q_ref = reference_trajectory(self.desired_window(k), self.filter_start(qJ), self.alpha)
-        T = self._T = model.Minv_s * self.tau_max  # (S, n, n): M_s^-1 diag(tau_max)
-        if self._ThS_fixed is not None:
-            ThS = self._ThS_fixed
-        else:
-            ThS = self._ThS
-            self._hk.scaled_theta(T, self._Wq, ThS)
         pred = Prediction.evaluated(ThS, free.q, q_ref, u_prev, self.tau_max, Np, self.Nu, self._gram)
         self._step = self.problem.parametric(pred)  # this step's QP; built as a record on demand
         self._qp = None
