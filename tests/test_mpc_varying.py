@@ -562,3 +562,64 @@ def test_an_osqp_plan_naming_more_rows_than_variables_is_no_working_set_to_repai
     result = run("mpc", get_scenario("limits").with_duration(1.0), params)
     assert result.metrics["status"] == "ok" and result.log.t.size == 100
     assert np.all(np.isfinite(result.log.tau_cmd))
+
+
+@pytest.mark.parametrize("mode", ["initial", "current", "predicted"])
+def test_predicted_states_exist_only_after_a_predicted_step(dyn: MujocoDynamics, mode: str) -> None:
+    """``predicted_states`` is None before the first step, after ``reset_state`` and for a
+    model that is not linearised along the plan; with ``"predicted"`` it is the last
+    plan's (Np, 2, n) states, whose rows at the linearisation points the next step's model
+    reads."""
+    mpc = _engine(dyn, mode, known_torque=mode == "initial")  # the fixed model runs here with a known torque
+    q, qd, goal = _approach()
+    mpc.set_reference(np.tile(goal, (20, 1)))
+    assert mpc.predicted_states is None
+    known = KnownTorque(None, np.zeros((mpc.Np, 2))) if mode == "initial" else None
+    mpc.step(0, q, qd, known)
+    if mode != "predicted":
+        assert mpc.predicted_states is None
+        return
+    first = mpc.predicted_states
+    assert first.shape == (mpc.Np, 2, 2) and np.isfinite(first).all()
+    assert mpc.predicted_states is not first  # a copy each time, the same numbers
+    np.testing.assert_array_equal(mpc.predicted_states, first)
+    mpc.reset_state(dyn.gravity(q)[J])
+    assert mpc.predicted_states is None
+
+
+def test_a_known_torque_of_the_wrong_shape_is_refused_before_the_step_changes_anything(dyn: MujocoDynamics) -> None:
+    """A known torque whose horizon is not (Np, n) raises ValueError before the step
+    touches the engine's state: the estimate, the last input and the prediction stay as
+    they were, and the next step gives what it gives without the refused one."""
+    runs = []
+    for refused in (False, True):
+        mpc = _engine(dyn, "predicted", known_torque=True)
+        q, qd, goal = _approach()
+        mpc.set_reference(np.tile(goal, (20, 1)))
+        none = KnownTorque(None, np.zeros((mpc.Np, 2)))
+        mpc.step(0, q, qd, none)
+        before = (mpc.d, mpc.u_prev, mpc.qd_prev, mpc.predicted_states)
+        if refused:
+            with pytest.raises(ValueError, match=r"known.horizon must be \(Np, n\)"):
+                mpc.step(1, q + 0.01, qd, KnownTorque(None, np.zeros((mpc.Np - 1, 2))))
+            for was, now in zip(before, (mpc.d, mpc.u_prev, mpc.qd_prev, mpc.predicted_states), strict=True):
+                np.testing.assert_array_equal(now, was)
+        runs.append((mpc.step(1, q, qd, none), mpc.predicted_states))
+    np.testing.assert_array_equal(runs[1][0], runs[0][0])
+    np.testing.assert_array_equal(runs[1][1], runs[0][1])
+
+
+def test_a_carried_prediction_is_the_old_engines_and_its_own(dyn: MujocoDynamics) -> None:
+    """``carry_state_from``: the new engine's ``predicted_states`` are the old engine's last
+    plan's, and stay so when the old engine steps on (nothing is shared)."""
+    old = _engine(dyn, "predicted")
+    q, qd, goal = _approach()
+    old.set_reference(np.tile(goal, (20, 1)))
+    old.step(0, q, qd)
+    new = _engine(dyn, "predicted")
+    new.carry_state_from(old)
+    carried = old.predicted_states
+    np.testing.assert_array_equal(new.predicted_states, carried)
+    old.step(1, q + 0.02, qd + 0.5)
+    assert not np.array_equal(old.predicted_states, carried)
+    np.testing.assert_array_equal(new.predicted_states, carried)

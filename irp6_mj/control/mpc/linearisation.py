@@ -124,7 +124,7 @@ class Linearisation:
             states[:] = q, qd
         else:
             if self._every_joint:  # the plan's states are the whole state: one copy
-                states = np.array(planned, dtype=float)
+                states = np.array(planned)
             else:
                 states = np.empty((self.steps.size, 2, q.size))
                 states[:] = (q, qd) if others is None else others  # None: the others held at the measured state

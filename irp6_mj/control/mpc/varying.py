@@ -81,6 +81,7 @@ class VaryingModelMpc(LinearMpc):
         # the step's buffers, written in place every step (the step's QP reads them until the next step)
         self._ThS, self._gram_out = np.empty((self.nY, nU)), np.empty((nU, nU))
         self._free = Rollout(q=np.empty((self.Np, n)), qd=np.empty((self.Np, n)))
+        self._T = np.empty((self.linearisation.steps.size, n, n))  # M_s^-1 diag(tau_max) of the step's model
         self._penalty, self._predicts = params.problem.soft_limits == "penalty", self.linearisation.mode == "predicted"
         self._no_rows = (np.empty(0, dtype=np.int64), np.empty(0))
         self._active = np.zeros((2, n), dtype=bool)  # the output sides active at the last hard solve
@@ -98,6 +99,7 @@ class VaryingModelMpc(LinearMpc):
         self._model_prev: HorizonModel = self.linearisation.initial  # the model of the last step
         self._predicted: np.ndarray | None = None  # (S, 2, n): the last plan's states at the next step's points
         self._last_plan: tuple | None = None  # (T, z, q_free, qd_free) of the last plan, for predicted_states
+        # (T and the free response are the engine's buffers: the next step overwrites them and replaces the record)
         self._working: tuple[np.ndarray, np.ndarray] | None = None  # rows and sides active in the last plan
         self._hard = True  # the last plan kept every limit (a working set is worth repairing)
         self._active[:] = False
@@ -112,7 +114,8 @@ class VaryingModelMpc(LinearMpc):
         if isinstance(old, VaryingModelMpc) and old.Np == self.Np and np.array_equal(old.joints, self.joints):
             self._model_prev = old.last_model  # the model the last step predicted with
             if np.array_equal(old.linearisation.steps, self.linearisation.steps):
-                self._predicted, self._last_plan = old._predicted, old._last_plan  # never written after their step
+                self._predicted = old._predicted  # never written after its step
+                self._last_plan = None if old._last_plan is None else tuple(np.array(a) for a in old._last_plan)
 
     @property
     def u_prev(self) -> np.ndarray:
@@ -162,6 +165,8 @@ class VaryingModelMpc(LinearMpc):
 
     def step(self, k: int, q: np.ndarray, qd: np.ndarray, known: KnownTorque | None = None) -> np.ndarray:
         J, Np, n = self.joints, self.Np, self.n
+        if known is not None and known.horizon.shape != (Np, n):  # before the step changes any state
+            raise ValueError(f"known.horizon must be (Np, n) = {(Np, n)}, got {known.horizon.shape}")
         qJ, qdJ = q[J], qd[J]
         self._measured(qJ)
         if self._qd_prev is not None:
@@ -175,16 +180,12 @@ class VaryingModelMpc(LinearMpc):
         if self._rest_pending:  # rest under the model of this first step, not the initial one
             self._d = rest_disturbance(model.bias_s[0], u_prev)
             self._rest_pending = False
-        free = Rollout(q=np.empty((Np, n)), qd=np.empty((Np, n))) if self._predicts else self._free  # kept by the plan
-        hz = self._horizon
+        free, T, hz = self._free, self._T, self._horizon
         # the free response (u held at u(k-1)), T = M_s^-1 diag(tau_max) and the increment response Theta_S
-        T = self._T = np.empty_like(model.Minv_s)
         ThS = self._ThS if self._ThS_fixed is None else self._ThS_fixed
         self._hk.step_responses(qJ, qdJ, model.Minv_s, u_prev, model.bias_s, self._d, self.tau_max, hz.Vq, hz.Vv,
                                 self._Wq, self.Ts, free.q, free.qd, T, ThS, self._ThS_fixed is None)  # fmt: skip
         if known is not None:  # the known torque's response adds to the free response
-            if known.horizon.shape != (Np, n):
-                raise ValueError(f"known.horizon must be (Np, n) = {(Np, n)}, got {known.horizon.shape}")
             extra = hz.known_response(model.Minv_s, known.horizon)
             free = Rollout(q=free.q + extra.q, qd=free.qd + extra.qd)
         q_ref = reference_trajectory(self.desired_window(k), self.filter_start(qJ), self.alpha)
