@@ -2,7 +2,7 @@
 
     python scripts/regenerate.py            # everything (a few minutes on 2 cores)
     python scripts/regenerate.py --no-bench # skip the benchmark reference run
-    python scripts/regenerate.py --bench-only  # only the benchmark reference and the generated sections
+    python scripts/regenerate.py --bench-only  # only the benchmark reference and its section
     python scripts/regenerate.py --tune     # only the tuned gains (then regenerate the rest)
 
 This script alone writes the committed results: every ``irp6`` command writes under
@@ -108,20 +108,20 @@ def main() -> int:
     parser.add_argument("--leaderboard-only", action="store_true",
                         help="only run the leaderboard and regenerate its section")  # fmt: skip
     parser.add_argument("--bench-only", action="store_true",
-                        help="only run the benchmark reference and regenerate the sections from the records")  # fmt: skip
+                        help="only run the benchmark reference and regenerate its section")  # fmt: skip
     parser.add_argument("--tune", action="store_true",
                         help="only rerun the gain search and replace irp6_mj/control/tuned.json")  # fmt: skip
     args = parser.parse_args()
-    from irp6_mj.studies.docs import leaderboard_section, update_docs
+    from irp6_mj.studies.docs import leaderboard_section, performance_section, update_docs
 
     if args.tune:
         tune()
         print("replaced irp6_mj/control/tuned.json; run scripts/regenerate.py for the numbers that depend on it")
         return 0
-    if args.bench_only:
+    if args.bench_only:  # the other sections read records under runs/ that only the whole regeneration makes
         bench()
-        update_docs()
-        print("updated the generated sections")
+        update_docs(sections={"performance": performance_section})
+        print("updated the performance section")
         return 0
     if args.leaderboard_only:
         leaderboard()
