@@ -30,16 +30,12 @@ def _parser() -> argparse.ArgumentParser:
 
 @pytest.fixture(scope="module")
 def quick(tmp_path_factory):
-    """One ``bench --quick`` through the command function; its JSON, table and section."""
+    """One ``bench --quick`` through the command function; its JSON, table and performance markdown."""
     out = tmp_path_factory.mktemp("bench")
-    args = _parser().parse_args(["bench", "--quick", "--json", str(out / "b.json"), "--table", str(out / "b.md"),
-                                 "--section", str(out / "perf.md")])  # fmt: skip
+    args = _parser().parse_args(["bench", "--quick", "--json", str(out / "b.json"), "--table", str(out / "b.md")])
     assert args.func(args) == 0
-    return {
-        "json": json.loads((out / "b.json").read_text()),
-        "table": (out / "b.md").read_text(),
-        "section": (out / "perf.md").read_text(),
-    }
+    bench = json.loads((out / "b.json").read_text())
+    return {"json": bench, "table": (out / "b.md").read_text(), "section": B.performance_markdown(bench)}
 
 
 @pytest.mark.slow  # the quick bench runs every controller and linearisation (CI runs it)
@@ -301,3 +297,53 @@ def test_frozen_heap_gives_the_objects_back_to_the_collector_even_when_the_block
     assert gc.get_freeze_count() == 0
     settle_heap()
     assert gc.get_freeze_count() == 0
+
+
+def _full(quick_json: dict) -> dict:
+    """The quick run's JSON as a full run's (targets judged), for the command's writing paths."""
+    full = json.loads(json.dumps(quick_json))
+    full["settings"]["quick"] = False
+    full["targets"] = B.evaluate_targets(full)
+    return full
+
+
+@pytest.mark.slow  # reads the quick bench's JSON (CI runs it)
+def test_section_rewrites_only_the_marked_section_or_writes_a_new_file(quick, tmp_path, monkeypatch):
+    """``--section DOC``: between DOC's performance markers the section generated from the
+    run (the same body the regeneration writes into docs/performance.md), the rest of DOC
+    as it was; a file that does not exist yet gets the markers and the section alone."""
+    from irp6_mj import cli
+    from irp6_mj.studies.docs import performance_body
+
+    bench = _full(quick["json"])
+    monkeypatch.setattr(bench_cli, "run_bench", lambda **kw: bench)
+    doc = tmp_path / "doc.md"
+    doc.write_text("# Title\n\n<!-- BEGIN performance -->\nold numbers\n<!-- END performance -->\n\nafter\n")
+    args = ["bench", "--json", str(tmp_path / "b.json"), "--table", str(tmp_path / "b.md"), "--section"]
+    assert cli.main([*args, str(doc)]) in (0, bench_cli.EXIT_TARGETS_MISSED)
+    body = performance_body(bench)
+    assert doc.read_text() == f"# Title\n\n<!-- BEGIN performance -->\n{body}\n<!-- END performance -->\n\nafter\n"
+    new = tmp_path / "new.md"
+    assert cli.main([*args, str(new)]) in (0, bench_cli.EXIT_TARGETS_MISSED)
+    assert new.read_text() == f"<!-- BEGIN performance -->\n{body}\n<!-- END performance -->\n"
+
+
+@pytest.mark.parametrize("quick_run", [False, True])
+def test_section_without_markers_or_with_quick_is_refused_before_any_work(tmp_path, monkeypatch, capsys, quick_run):
+    """``--section`` naming a document without the performance markers (README.md, a note),
+    or given with ``--quick``: one line, exit 2, before anything is timed; the document,
+    the JSON and the table untouched."""
+    from irp6_mj import cli
+
+    def never(**kw):
+        raise AssertionError("the bench ran")
+
+    monkeypatch.setattr(bench_cli, "run_bench", never)
+    doc = tmp_path / "notes.md"
+    doc.write_text("<!-- BEGIN performance -->\nmine\n<!-- END performance -->\n" if quick_run else "my notes\n")
+    before = doc.read_text()
+    argv = ["bench", "--json", str(tmp_path / "b.json"), "--table", str(tmp_path / "b.md"), "--section", str(doc)]
+    assert cli.main([*argv, *(["--quick"] if quick_run else [])]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and ("--quick is a smoke test" if quick_run else "has no <!-- BEGIN performance -->") in err[0]
+    assert doc.read_text() == before and not (tmp_path / "b.json").exists() and not (tmp_path / "b.md").exists()

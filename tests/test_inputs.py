@@ -42,7 +42,12 @@ CASES = [
     (["compare", "--video", "--width", "1366"], "--width 1366 makes the side-by-side compare.mp4 3 x 1366 = 4098 px"),
     (["compare", "--video", "--width", "-2"], "--width -2 --height 360: width must be an even number"),
     (["compare", "--video", "--height", "100000"], "height must be an even number of pixels in [64, 4096]"),
-    (["robustness", "--quick", "--workers", "100000"], "workers = 100000 is outside the allowed range"),
+    (["robustness", "--quick", "--workers", "100000"], "workers = 100000 is more than this machine's"),
+    (["robustness", "--quick", "--workers", "99"], "workers = 99 is more than this machine's"),  # as the leaderboard's
+    (
+        ["robustness", "--quick", "--backend", "ray", "--address", "auto", "--workers", "100000"],
+        "workers = 100000 is outside the allowed range",
+    ),  # a cluster's own CPUs: only the cap
     ([*RUN, "--out", "/"], "--out '/' is the file system's root"),
     ([*RUN, "--out", ""], "--out is empty"),
     ([*RUN, "--out", "/proc/irp6"], "is under /proc, a pseudo file system"),

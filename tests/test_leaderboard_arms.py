@@ -137,7 +137,7 @@ def _lb(argv, capsys):
 def test_robots_gives_one_leaderboard_per_arm_and_a_table_across(two, tmp_path, monkeypatch, capsys):
     """``--robots irp6,FILE``: each arm's leaderboard in its own folder, the table across arms
     (a column per arm, a row per controller family, the unapplied criteria named); a rerun
-    resumes every run from the records."""
+    resumes every run from the records in the folder the first run marked as its output."""
     from irp6_mj.studies.leaderboard import figure
 
     monkeypatch.setattr(lb_tasks, "execute_task", fake_execute_task)
@@ -155,6 +155,7 @@ def test_robots_gives_one_leaderboard_per_arm_and_a_table_across(two, tmp_path, 
     md = (out / "arms.md").read_text()
     assert "| family | irp6 | two |" in md and "| hybrid | fails at nominal (settled)" in md
     assert "two: friction:" in md and md in text
+    assert (out / ".irp6-output").read_text() == "irp6 leaderboard\n"  # marked: the rerun may resume in it
     rc, text, _ = _lb(["--robots", f"irp6,{two.source}", "--out", str(out)], capsys)
     assert rc == 0 and "irp6: ran 0 of" in text and "two: ran 0 of" in text
 

@@ -256,6 +256,7 @@ def test_an_interrupted_sweep_keeps_whole_records_and_resumes_to_the_same_docume
         (["--address", "auto"], "only used with backend 'ray'"),
         (["--out", "FILE"], "is a file; expected a folder"),
         (["--out", "FILE/sub"], "is not a writable folder"),
+        (["--out", "MINE"], "holds files irp6 did not write"),
     ],
 )
 def test_bad_input_one_line_exit_2_nothing_written(argv, message, tmp_path, capsys, monkeypatch):
@@ -264,7 +265,9 @@ def test_bad_input_one_line_exit_2_nothing_written(argv, message, tmp_path, caps
 
     monkeypatch.setattr(lb_tasks, "execute_task", must_not_run)
     (tmp_path / "FILE").write_text("x")
-    argv = [str(tmp_path / a) if a.startswith("FILE") else a for a in argv]
+    (tmp_path / "MINE").mkdir()  # a folder of the user's own files
+    (tmp_path / "MINE" / "notes.txt").write_text("mine")
+    argv = [str(tmp_path / a) if a.startswith(("FILE", "MINE")) else a for a in argv]
     out = [] if "--out" in argv else ["--out", str(tmp_path / "o")]
     try:
         rc = main(["leaderboard", "--quick", *argv, *out])
@@ -273,7 +276,8 @@ def test_bad_input_one_line_exit_2_nothing_written(argv, message, tmp_path, caps
     assert rc == 2
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and message in err and "Traceback" not in err
-    assert sorted(p.name for p in tmp_path.iterdir()) == ["FILE"] and (tmp_path / "FILE").read_text() == "x"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["FILE", "MINE"] and (tmp_path / "FILE").read_text() == "x"
+    assert [p.name for p in (tmp_path / "MINE").iterdir()] == ["notes.txt"]  # nothing written beside the user's file
 
 
 SHORT = Task("short", "irp6", IRP6_TASKS[0].q_start, tuple(x + 0.05 for x in IRP6_TASKS[0].q_start), 0.3, 0.9)

@@ -1,4 +1,4 @@
-"""``irp6 bench``: the benchmarks, their JSON, table and README section."""
+"""``irp6 bench``: the benchmarks, their JSON, table and generated performance section."""
 
 from __future__ import annotations
 
@@ -10,7 +10,7 @@ from typing import Any
 from irp6_mj.cli.common import positive_int
 from irp6_mj.studies.bench.arm import arm_lines
 from irp6_mj.studies.bench.measure import run_bench
-from irp6_mj.studies.bench.performance import machine_line, performance_markdown
+from irp6_mj.studies.bench.performance import machine_line
 from irp6_mj.studies.bench.report import bench_table
 
 EXIT_TARGETS_MISSED = 1
@@ -26,7 +26,7 @@ def main(args: argparse.Namespace) -> int:
     if args.table:
         check_out_file(str(args.table), "--table")
     if args.section:
-        check_out_file(str(args.section), "--section", edits=True)
+        check_section_target(args.section, args.quick)
     robot = None
     if args.robot is not None:  # converted before anything is timed: a bad arm is one line, exit 2
         from irp6_mj.model.arm_options import load_robot_options
@@ -62,7 +62,9 @@ def main(args: argparse.Namespace) -> int:
         write_text(args.table, table)
         written.append(str(args.table))
     if args.section:
-        write_text(args.section, performance_markdown(bench))
+        from irp6_mj.studies.docs import performance_body  # imports the model: after the process settings
+
+        write_text(args.section, with_section(args.section, performance_body(bench)))
         written.append(str(args.section))
     print(f"machine: {machine_line(bench)}")
     print(table, end="")
@@ -76,6 +78,61 @@ def main(args: argparse.Namespace) -> int:
         print(f"irp6 bench: {len(failed)} of {len(targets)} targets not met: {'; '.join(failed)}", file=sys.stderr)
         return EXIT_TARGETS_MISSED
     return 0
+
+
+SECTION = "performance"
+"""The name of the generated section ``--section`` rewrites (its ``<!-- BEGIN performance -->``
+and ``<!-- END performance -->`` markers, as in docs/performance.md)."""
+
+
+def check_section_target(path: Path, quick: bool) -> None:
+    """``--section``'s document, before any work: a file that does not exist yet (it is
+    written as the section between its markers), or a text file that holds the section's
+    markers (only the section is rewritten); never with ``--quick``, a smoke test.
+
+    Raises:
+        ParameterError: naming the option, the file and what it lacks.
+    """
+    from irp6_mj.cli.common import check_out_file
+    from irp6_mj.errors import ParameterError
+
+    if quick:
+        raise ParameterError("--section records a measurement and --quick is a smoke test; drop one of them")
+    check_out_file(str(path), "--section", edits=True)
+    if path.exists():
+        text = _document(path)
+        begin, end = f"<!-- BEGIN {SECTION} -->", f"<!-- END {SECTION} -->"
+        if begin not in text or end not in text.split(begin, 1)[1]:
+            raise ParameterError(f"--section {str(path)!r} has no {begin} ... {end} markers; expected a document "
+                                 "that holds them (as docs/performance.md does) or a new file name")  # fmt: skip
+
+
+def with_section(path: Path, body: str) -> str:
+    """The text of ``--section``'s document with the section's body replaced (a new file:
+    the body between the markers)."""
+    from irp6_mj.studies.docs import replace_section
+
+    if not path.exists():
+        return f"<!-- BEGIN {SECTION} -->\n{body.rstrip()}\n<!-- END {SECTION} -->\n"
+    return replace_section(_document(path), SECTION, body)
+
+
+def _document(path: Path) -> str:
+    """The UTF-8 text of ``--section``'s existing document (a regular file of at most
+    :data:`~irp6_mj.io.MAX_INPUT_BYTES`).
+
+    Raises:
+        ParameterError: not a regular file, too large, unreadable or not UTF-8 text.
+    """
+    from irp6_mj.errors import ParameterError
+    from irp6_mj.io import check_input_file
+
+    check_input_file(path, "--section", kind="a markdown document")
+    try:
+        return path.read_text(encoding="utf-8")
+    except (OSError, UnicodeDecodeError) as exc:
+        why = getattr(exc, "strerror", None) or "not UTF-8 text"
+        raise ParameterError(f"--section {str(path)!r} cannot be read ({why}); expected a markdown document") from None
 
 
 def add_parser(subparsers: Any) -> argparse.ArgumentParser:
@@ -98,7 +155,8 @@ def add_parser(subparsers: Any) -> argparse.ArgumentParser:
     p.add_argument("--json", type=Path, default=Path("runs/bench.json"), help="output JSON (default runs/bench.json)")
     p.add_argument("--table", type=Path, default=Path("runs/bench.md"),
                    help="output markdown table (default runs/bench.md)")  # fmt: skip
-    p.add_argument("--section", type=Path, default=None, help="also write the README Performance section here")
+    p.add_argument("--section", type=Path, default=None, help="also rewrite the generated performance section (between its BEGIN/END performance markers) of this "
+                   "document, e.g. docs/performance.md; a new file gets the section alone")  # fmt: skip
     p.add_argument("--quick", action="store_true",
                    help="small sizes and fewer repeats (irp6_mj.studies.bench.QUICK): a smoke test, not a measurement")  # fmt: skip
     p.add_argument("--repeats", type=positive_int, default=None,

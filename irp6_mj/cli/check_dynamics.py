@@ -74,7 +74,11 @@ def add_parser(subparsers: Any) -> argparse.ArgumentParser:
     p.add_argument("--samples", type=int, default=200, help="random states (default 200)")
     p.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
     p.add_argument("--model", help="MJCF file of the IRp-6 (default models/scene.xml)")
-    p.add_argument("--robot", help="any arm: an MJCF file or menagerie:NAME[/ENTRY] (docs/your-own-arm.md)")
+    p.add_argument(
+        "--robot",
+        metavar="FILE|menagerie:NAME",
+        help="any arm: an MJCF file or menagerie:NAME[/ENTRY] (docs/your-own-arm.md)",
+    )
     p.add_argument("--params-file", help="TOML file whose [robot] table completes the model (torque_limit, "
                    "torque_rate_limit, joints, start); with --robot")  # fmt: skip
     p.add_argument("--write-model", metavar="PATH", help="write the torque-driven model (MJCF, .xml); with --robot")

@@ -92,7 +92,8 @@ def main(args: argparse.Namespace) -> int:
     from irp6_mj.cli.outputs import held_folder
 
     docs = {}
-    with held_folder(args.out) as out:  # checked and locked: a second leaderboard on it is refused
+    # checked (a folder of files irp6 did not write is refused) and locked: a second leaderboard on it is refused
+    with held_folder(args.out, command="irp6 leaderboard") as out:
         for name, spec in specs.items():
             folder = out / name if across else out  # each arm its own records and outputs
             doc, rows, execution = run_leaderboard(spec, folder, backend=backend, workers=workers, address=address)

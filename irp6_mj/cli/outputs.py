@@ -260,23 +260,40 @@ def output_file(text: str, option: str = "--out", suffix: str | None = None) -> 
         raise
 
 
+def _check_resumable(path: Path, text: str, option: str) -> None:
+    """A folder :func:`held_folder` may write in: none yet, an empty one, or one an irp6
+    command wrote (it holds :data:`MARKER`)."""
+    if not path.exists():
+        return
+    if not path.is_dir():
+        raise ParameterError(f"{option} {text!r} is {kind_of(path)}; expected a folder")
+    if not (path / MARKER).is_file() and any(path.iterdir()):
+        raise ParameterError(f"{option} {text!r} holds files irp6 did not write; expected a new or empty folder, or "
+                             "an earlier output folder of this command (whose saved records it resumes)")  # fmt: skip
+
+
 @contextmanager
-def held_folder(text: str, option: str = "--out") -> Iterator[Path]:
-    """Check ``text`` (:func:`check_target`) and hold its lock for the block, writing in
+def held_folder(text: str, option: str = "--out", command: str = "irp6") -> Iterator[Path]:
+    """Check ``text`` (:func:`check_target`; a folder of files irp6 did not write is
+    refused, as by :func:`output_folder`) and hold its lock for the block, writing in
     place: for a command that resumes from what an interrupted run saved there (the
     leaderboard's ``runs/``), where a temporary folder would lose that; each file it writes
-    must itself be atomic. Yields the resolved folder.
+    must itself be atomic. The folder gets :data:`MARKER` (``command``) before the block.
+    Yields the resolved folder.
 
     Raises:
-        ParameterError: a bad path, a file there, or a folder another command holds.
+        ParameterError: a bad path, a file there, a folder of files irp6 did not write, or
+            a folder another command holds.
     """
     path = check_target(text, option)
-    if path.exists() and not path.is_dir():
-        raise ParameterError(f"{option} {text!r} is {kind_of(path)}; expected a folder")
+    _check_resumable(path, text, option)
     made = _made_parents(path)
     try:
         with _locked(path, text, option):
+            _check_resumable(path, text, option)  # again, now that no other command writes it
             path.mkdir(exist_ok=True)
+            if not (path / MARKER).is_file():
+                (path / MARKER).write_text(f"{command}\n")
             yield path
     except BaseException:
         _remove_made(made)

@@ -224,9 +224,16 @@ def performance_section(path: Path = ROOT / "docs" / "bench_reference.json") -> 
     """The Performance section from the committed benchmark reference run."""
     import json
 
+    return performance_body(json.loads(path.read_text()))
+
+
+def performance_body(bench: dict) -> str:
+    """The body of the generated performance section for the bench JSON object ``bench``
+    (``irp6 bench``'s): its markdown without the top heading, the sub-headings one level
+    down (the section sits under the document's own heading)."""
     from irp6_mj.studies.bench import performance_markdown
 
-    text = performance_markdown(json.loads(path.read_text()))
+    text = performance_markdown(bench)
     return text.replace("## Performance\n\n", "", 1).rstrip("\n").replace("\n### ", "\n#### ")
 
 

@@ -14,43 +14,17 @@ with a :class:`WorkerError`, never a hang.
 
 from __future__ import annotations
 
-import os
 import signal
 import sys
 from collections.abc import Callable, Sequence
 from typing import Any
 
-from irp6_mj.errors import Irp6Error, ParameterError
-from irp6_mj.studies.robustness.backends import one_blas_thread_for_children
-from irp6_mj.validation import check_count
+from irp6_mj.errors import Irp6Error
+from irp6_mj.studies.robustness.backends import available_cores, check_workers, one_blas_thread_for_children
 
 
 class WorkerError(Irp6Error):
     """A worker process died, or a run raised in it (the finished records are kept)."""
-
-
-def available_cores() -> int:
-    """The CPU cores this process may run on."""
-    if hasattr(os, "sched_getaffinity"):
-        return len(os.sched_getaffinity(0))
-    return os.cpu_count() or 1
-
-
-def check_workers(workers: Any, backend: str = "local", address: str | None = None) -> int | None:
-    """``workers`` validated: an integer in [1, :func:`available_cores`] (``None``: all cores).
-
-    A Ray cluster (``address`` given) has its own CPUs: there the core limit does not apply.
-
-    Raises:
-        ParameterError: naming the value and the allowed range.
-    """
-    if workers is None:
-        return None
-    workers = check_count(workers, "workers", 1)
-    cores = available_cores()
-    if workers > cores and not (backend == "ray" and address):
-        raise ParameterError(f"workers = {workers} is more than this machine's {cores} cores; expected 1 to {cores}")
-    return workers
 
 
 def _call(run: Any) -> dict[str, Any]:

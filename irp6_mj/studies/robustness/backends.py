@@ -208,21 +208,47 @@ MAX_WORKERS = 256
 """Most parallel worker processes (or Ray CPUs) a study may ask for."""
 
 
-def check_backend(backend: str, workers: Any, address: Any) -> tuple[str, int | None, str | None]:
-    """Validate the execution options."""
-    if backend not in BACKENDS:
-        raise ParameterError(f"backend must be one of {list(BACKENDS)}, got {backend!r}")
-    if workers is not None:
-        workers = check_count(workers, "workers", 1)
+def available_cores() -> int:
+    """The CPU cores this process may run on."""
+    if hasattr(os, "sched_getaffinity"):
+        return len(os.sched_getaffinity(0))
+    return os.cpu_count() or 1
+
+
+def check_workers(workers: Any, backend: str = "local", address: str | None = None) -> int | None:
+    """``workers`` validated: an integer in [1, :func:`available_cores`] (``None``: all cores).
+
+    A Ray cluster (``address`` given) has its own CPUs: there the core limit does not apply,
+    only :data:`MAX_WORKERS`.
+
+    Raises:
+        ParameterError: naming the value and the allowed range.
+    """
+    if workers is None:
+        return None
+    workers = check_count(workers, "workers", 1)
+    if backend == "ray" and address:
         if workers > MAX_WORKERS:
             raise ParameterError(f"workers = {workers} is outside the allowed range: an integer in [1, {MAX_WORKERS}] "
                                  "(each is a process with its own model)")  # fmt: skip
+        return workers
+    cores = available_cores()
+    if workers > cores:
+        raise ParameterError(f"workers = {workers} is more than this machine's {cores} cores; expected 1 to {cores}")
+    return workers
+
+
+def check_backend(backend: str, workers: Any, address: Any) -> tuple[str, int | None, str | None]:
+    """Validate the execution options (``workers``: :func:`check_workers`)."""
+    if backend not in BACKENDS:
+        raise ParameterError(f"backend must be one of {list(BACKENDS)}, got {backend!r}")
     if address is not None:
         if backend != "ray":
             raise ParameterError(f"address {address!r} is only used with backend 'ray', got backend {backend!r}")
         if not isinstance(address, str) or not address.strip():
             raise ParameterError(f"address must be a Ray address such as 'auto' or 'ray://host:10001', got {address!r}")
         address = address.strip()
+    workers = check_workers(workers, backend, address)
     if backend == "ray":
         _import_ray()
     return backend, workers, address
