@@ -74,7 +74,7 @@ def tune_pd(controller: str, scenario: str = "paper", base: ControllerSet | None
         runs += 1
         return run(controller, scenario, _with_gains(params, controller, PdGains(kp=kp_, kv=kv_))).metrics
 
-    for _ in range(sweeps):
+    for sweep in range(sweeps):
         for i in range(len(kp)):
             best = _score(evaluate(kp, kv), joints[i])
             for kp_i in KP_GRID:
@@ -87,7 +87,8 @@ def tune_pd(controller: str, scenario: str = "paper", base: ControllerSet | None
                     if s < best:
                         best, kp, kv = s, trial_kp, trial_kv
             if progress:
-                print(f"{controller} joint {joints[i] + 1}: kp={kp[i]:.4g} kv={kv[i]:.4g} score={best:.4g}")
+                print(f"{controller} sweep {sweep + 1} of {sweeps}, joint {joints[i] + 1}: kp={kp[i]:.4g} "
+                      f"kv={kv[i]:.4g} score={best:.4g}")  # fmt: skip
     final = evaluate(kp, kv)
     record = {
         "runs": runs,
