@@ -139,8 +139,8 @@ def test_every_side_in_play_leaves_nothing_to_check_and_none_takes_the_inputs_on
 class _Keys(StageSolvers):
     """StageSolvers that keeps the key and the iterations of every solve."""
 
-    def __init__(self) -> None:
-        super().__init__("active-set")
+    def __init__(self, solver: str = "active-set") -> None:
+        super().__init__(solver)
         self.keys: list[Hashable] = []
         self.iterations: list[int] = []
 
@@ -240,3 +240,36 @@ def test_solve_on_sides_names_the_active_sides_by_the_signs_of_their_multipliers
     np.testing.assert_array_equal(active, [[True, False], [False, True]])
     assert active.dtype == bool
     np.testing.assert_array_equal(sol.slack, np.zeros(2))
+
+
+@pytest.mark.parametrize(("solver", "tol", "status"), [("active-set", 1e-12, "optimal"), ("osqp", 1e-6, "solved")])
+def test_a_lower_side_left_out_and_broken_joins_alone_with_its_upper_side_open(solver: str, tol: float, status: str):
+    """min |z - (0, -0.9)|^2 with joint 1's output z1 >= -0.5, from no side in play: the
+    input rows alone give z1 = -0.9, below the limit left out, so joint 1's lower side
+    joins alone (its upper side stays open, +inf, in the restricted QP: a bound OSQP reads
+    too) and the answer is the hand one, z = (0, -0.5) with multiplier -2 (0.9 - 0.5) = -0.8
+    on joint 1's output row, joint 1's lower side active, the backend's own status (DAQP's "optimal", OSQP's "solved")."""
+    eye = np.eye(2)
+    qp = CondensedQp(H=2.0 * eye, f=np.array([0.0, 1.8]), A=np.vstack([eye, eye]),
+                     lower=np.array([-5.0, -5.0, -5.0, -5.0, -10.0, -0.5]),
+                     upper=np.array([5.0, 5.0, 5.0, 5.0, 10.0, 10.0]), n=2, Np=1, Nu=1)  # fmt: skip
+    st = _Keys(solver)
+    sol, active, _ = solve_on_sides(qp, np.zeros((2, 2), dtype=bool), st)
+    assert st.keys == [("rows", False, False, False, False), ("rows", False, False, False, True)]
+    assert sol.ok and sol.stage == "hard" and sol.status == status
+    np.testing.assert_allclose(sol.z, [0.0, -0.5], rtol=0, atol=tol)
+    np.testing.assert_allclose(sol.lam, [0.0, 0.0, 0.0, 0.0, 0.0, -0.8], rtol=0, atol=tol)
+    np.testing.assert_array_equal(active, [[False, False], [False, True]])
+
+
+@pytest.mark.parametrize(("y1_min", "joins"), [(PRIMAL_TOL, False), (2.0 * PRIMAL_TOL, True)])
+def test_a_lower_side_left_out_counts_as_met_up_to_the_primal_tolerance(y1_min: float, joins: bool):
+    """The lower side's twin of the test above: joint 1's plan z1 = 0 against its lower
+    limit ``y1_min`` left out; short of it by PRIMAL_TOL exactly counts as met (one solve,
+    z1 = 0), by twice that brings the side in (z1 on its limit)."""
+    qp = _decoupled(-5.0, 1.0)
+    qp = CondensedQp(H=qp.H, f=qp.f, A=qp.A, lower=np.r_[qp.lower[:5], y1_min], upper=qp.upper, n=2, Np=1, Nu=1)
+    st = _Keys()
+    sol, _, _ = solve_on_sides(qp, np.array([[True, False], [True, False]]), st)
+    assert sol.ok and len(st.keys) == (2 if joins else 1)
+    assert sol.z[1] == pytest.approx(y1_min if joins else 0.0, abs=1e-15)
