@@ -220,11 +220,12 @@ def _interrupted_runs(args_of, expected_of, out, delays, capsys):
     lies beside it. Returns the exit statuses."""
     rng = random.Random(0)
     active = {"on": False}
-    outside = signal.getsignal(signal.SIGINT)  # pytest's (or a test worker's) handler, not main's
+    outside = {s: signal.getsignal(s) for s in (signal.SIGINT, signal.SIGTERM)}  # pytest's (or a worker's)
 
     def fire(signum, frame):
-        # Only while main's own handlers are installed (not after it restored the outside one).
-        if active["on"] and signal.getsignal(signal.SIGINT) is not outside:
+        # Only while main's own handlers are installed, both of them: main installs and restores them one after
+        # the other, and a SIGTERM while the worker's own handler (the default) is still in place ends the worker.
+        if active["on"] and all(signal.getsignal(s) is not h for s, h in outside.items()):
             os.kill(os.getpid(), rng.choice([signal.SIGINT, signal.SIGTERM]))
 
     previous = signal.signal(signal.SIGALRM, fire)
