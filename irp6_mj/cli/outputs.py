@@ -59,7 +59,10 @@ def clear_signals() -> None:
     _pending.clear()
 
 
-def _check_replaceable(path: Path, text: str, option: str) -> None:
+def _check_replaceable(path: Path, text: str, option: str,
+                       earlier: str = "an earlier irp6 output folder (which is replaced)") -> None:  # fmt: skip
+    """A folder an irp6 command may take: none yet, an empty one, or one an irp6 command
+    wrote (it holds :data:`MARKER`); ``earlier`` says in the refusal what becomes of that."""
     if not path.exists():
         return
     if not path.is_dir():
@@ -69,7 +72,7 @@ def _check_replaceable(path: Path, text: str, option: str) -> None:
         return
     if any(path.iterdir()):
         raise ParameterError(f"{option} {text!r} holds files irp6 did not write; expected a new or empty folder, or "
-                             "an earlier irp6 output folder (which is replaced)")  # fmt: skip
+                             f"{earlier}")  # fmt: skip
 
 
 @contextmanager
@@ -260,16 +263,8 @@ def output_file(text: str, option: str = "--out", suffix: str | None = None) -> 
         raise
 
 
-def _check_resumable(path: Path, text: str, option: str) -> None:
-    """A folder :func:`held_folder` may write in: none yet, an empty one, or one an irp6
-    command wrote (it holds :data:`MARKER`)."""
-    if not path.exists():
-        return
-    if not path.is_dir():
-        raise ParameterError(f"{option} {text!r} is {kind_of(path)}; expected a folder")
-    if not (path / MARKER).is_file() and any(path.iterdir()):
-        raise ParameterError(f"{option} {text!r} holds files irp6 did not write; expected a new or empty folder, or "
-                             "an earlier output folder of this command (whose saved records it resumes)")  # fmt: skip
+_RESUMED = "an earlier output folder of this command (whose saved records it resumes)"
+"""What :func:`held_folder`'s refusal says becomes of an earlier output folder."""
 
 
 @contextmanager
@@ -286,11 +281,11 @@ def held_folder(text: str, option: str = "--out", command: str = "irp6") -> Iter
             a folder another command holds.
     """
     path = check_target(text, option)
-    _check_resumable(path, text, option)
+    _check_replaceable(path, text, option, _RESUMED)
     made = _made_parents(path)
     try:
         with _locked(path, text, option):
-            _check_resumable(path, text, option)  # again, now that no other command writes it
+            _check_replaceable(path, text, option, _RESUMED)  # again, now that no other command writes it
             path.mkdir(exist_ok=True)
             if not (path / MARKER).is_file():
                 (path / MARKER).write_text(f"{command}\n")

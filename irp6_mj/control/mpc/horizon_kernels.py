@@ -4,9 +4,9 @@ for the varying-model engine (:mod:`~irp6_mj.control.mpc.varying`).
 Each step of a model that changes along the horizon needs the increment response Theta_S
 (:func:`scaled_theta`), the tracking Hessian from the segments' structure
 (:func:`segmented_gram`), the free response (:func:`free_response`; with Theta_S in one call,
-:func:`step_responses`) and the states the plan
-predicts (:func:`predicted_states`; :func:`predicted_states_at` at the next step's
-linearisation points only). Written as loops and compiled by numba they run without the per-call cost of numpy; ``tests/test_kernels.py``
+:func:`step_responses`) and the states the plan predicts (:func:`predicted_states`;
+:func:`predicted_states_at` at the next step's linearisation points only). Written as loops
+and compiled by numba they run without the per-call cost of numpy; ``tests/test_kernels.py``
 checks each against numpy at random inputs. Shapes: ``T`` (S, n, n) = M_s^-1 diag(tau_max),
 ``Wq``, ``Wv`` (S, Np, Nu) the segments' position and velocity weights, ``z`` (nU,) ordered
 (l, joint). numba compiles each kernel on first use and caches the machine code beside this
